@@ -1,0 +1,3 @@
+//! Bias control (Konle): collection of deviations, spatial bias estimation,
+//! time-offset solver on the sensor overlap graph, feedback correction.
+//! Must not touch the store or the tracker's internals.

@@ -1,0 +1,2 @@
+//! One module per subcommand: each has `Args` (clap) and
+//! `run(args) -> anyhow::Result<i32>` returning the exit status.

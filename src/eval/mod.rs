@@ -1,0 +1,1 @@
+//! Truth metrics: compares tracker output with simulated ground truth.

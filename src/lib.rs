@@ -1,0 +1,16 @@
+//! radalign: multi-radar bias audit.
+//!
+//! The modules follow the pipeline, each owning one stage and its data type;
+//! data flows one way: `model` <- `geo` <- `sim` / `ingest` -> `store` ->
+//! `track` + `bias` -> `report`, with `eval` reading truth and tracker output.
+
+pub mod bias;
+pub mod eval;
+pub mod geo;
+pub mod ingest;
+pub mod model;
+pub mod report;
+pub mod sim;
+pub mod store;
+pub mod track;
+pub mod util;

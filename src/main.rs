@@ -1,0 +1,28 @@
+//! The `radalign` command line: parses arguments and hands each subcommand
+//! to its module under `cli/`. No pipeline logic lives here.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "radalign", version, about = "Multi-radar bias audit")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result: anyhow::Result<i32> = match cli.command {};
+    match result {
+        Ok(code) => std::process::ExitCode::from(code as u8),
+        Err(e) => {
+            eprintln!("radalign: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

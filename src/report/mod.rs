@@ -1,0 +1,1 @@
+//! Reports: report.json (CONTRACT section 4), HTML, corrections, diff.

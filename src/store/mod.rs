@@ -1,0 +1,1 @@
+//! The partitioned Parquet plot store: layout, writer, reader.

@@ -1,0 +1,1 @@
+//! Centralized multi-sensor tracker (IMM, gating, assignment, lifecycle).
