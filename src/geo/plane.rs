@@ -11,7 +11,7 @@
 //! where EPSG's `c` is exp(2 c_half). EPSG's sin chi0 = sin phi0 / n makes
 //! the point scale exactly 1 at the centre.
 
-use super::ellipsoid::{meridian_radius, prime_vertical_radius, Geodetic, WGS84_A, WGS84_E2};
+use super::ellipsoid::{meridian_radius, prime_vertical_radius, Geodetic, WGS84_E2};
 use nalgebra::{Matrix2, Vector2};
 
 const E: f64 = 0.081_819_190_842_621_49; // sqrt(WGS84_E2), checked in a test

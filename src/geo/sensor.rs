@@ -222,11 +222,13 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2048))]
+
         #[test]
         fn polar_plane_round_trip((lat, lon, alt, dc) in site_strategy(),
-                                  e in -500_000.0f64..500_000.0, n in -500_000.0f64..500_000.0,
+                                  d in 500.0f64..500_000.0, b in 0.0f64..std::f64::consts::TAU,
                                   h in 0.0f64..15_000.0) {
-            prop_assume!(e.hypot(n) > 500.0 && e.hypot(n) < 500_000.0);
+            let (e, n) = (d * b.sin(), d * b.cos());
             let (sg, g) = setup(lat, lon, alt, dc, e, n, h);
             let truth_xy = sg.plane().plane_from_geodetic(g.lat_deg, g.lon_deg);
             let p = polar_from_enu(&sg.enu.enu_from_geodetic(&g));
@@ -242,17 +244,19 @@ mod tests {
 
         #[test]
         fn jacobians_vs_central_difference((lat, lon, alt, dc) in site_strategy(),
-                                           e in -500_000.0f64..500_000.0, n in -500_000.0f64..500_000.0,
+                                           d in 2_000.0f64..500_000.0, b in 0.0f64..std::f64::consts::TAU,
                                            h in 0.0f64..15_000.0) {
-            prop_assume!(e.hypot(n) > 2_000.0 && e.hypot(n) < 500_000.0);
+            let (e, n) = (d * b.sin(), d * b.cos());
             let (sg, g) = setup(lat, lon, alt, dc, e, n, h);
             let p = polar_from_enu(&sg.enu.enu_from_geodetic(&g));
             let (xy, j) = sg.plane_from_polar(p.range_m, p.azimuth_rad, h);
-            // Steps: 1 m in range and 1 m of arc in azimuth. Truncation is
-            // O(step^2 * curvature) ~ 1e-12 relative; rounding of 5e5 m plane
-            // coordinates (~1e-10 m) over 2 m is 1e-10 relative.
-            let dr = 1.0;
-            let da = 1.0 / p.range_m;
+            // Steps: 0.1 m in range and 0.1 m of arc in azimuth. Truncation
+            // is step^2 / 6 * f''' / f'; worst for steep geometry (2 km
+            // ground, 15 km up), where ground ~ sqrt(r^2 - dh^2) has
+            // f''' / f' ~ 3 dh^2 / g^4 ~ 4e-5 m^-2: 7e-8 relative. Rounding
+            // of 5e5 m plane coordinates (~1e-10 m) over 0.2 m: 5e-10.
+            let dr = 0.1;
+            let da = 0.1 / p.range_m;
             let fr = (sg.plane_from_polar(p.range_m + dr, p.azimuth_rad, h).0
                 - sg.plane_from_polar(p.range_m - dr, p.azimuth_rad, h).0) / (2.0 * dr);
             let fa = (sg.plane_from_polar(p.range_m, p.azimuth_rad + da, h).0
@@ -263,7 +267,7 @@ mod tests {
             prop_assert!((fa - j.column(1)).norm() < 1e-6 * fa.norm(), "{fa:?} vs {j:?}");
 
             let (_, hm) = sg.polar_from_plane(&xy, h);
-            let d = 1.0;
+            let d = 0.1;
             let polar_at = |x: f64, y: f64| {
                 let (q, _) = sg.polar_from_plane(&Vector2::new(x, y), h);
                 Vector2::new(q.range_m, q.azimuth_rad)
