@@ -11,22 +11,19 @@
 //! where EPSG's `c` is exp(2 c_half). EPSG's sin chi0 = sin phi0 / n makes
 //! the point scale exactly 1 at the centre.
 
-use super::ellipsoid::{meridian_radius, prime_vertical_radius, Geodetic, WGS84_E2};
+use super::ellipsoid::{Geodetic, WGS84_A, WGS84_F};
 use nalgebra::{Matrix2, Vector2};
-
-const E: f64 = 0.081_819_190_842_621_49; // sqrt(WGS84_E2), checked in a test
-
-/// Isometric latitude of the ellipsoid.
-#[inline]
-fn isometric(sin_phi: f64) -> f64 {
-    sin_phi.atanh() - E * (E * sin_phi).atanh()
-}
 
 /// Oblique stereographic system plane (conformal sphere of the ellipsoid at
 /// the centre, as ATC trackers use), x east, y north at the centre, metres.
 #[derive(Debug, Clone)]
 pub struct SystemPlane {
     pub centre: Geodetic,
+    /// Ellipsoid semi-major axis, eccentricity and its square (WGS-84
+    /// unless built with `on_ellipsoid`).
+    a: f64,
+    e: f64,
+    e2: f64,
     /// Gauss sphere radius R = sqrt(M0 N0).
     r: f64,
     /// Longitude scaling of the conformal mapping.
@@ -50,18 +47,34 @@ struct SpherePartials {
 
 impl SystemPlane {
     pub fn new(centre_lat_deg: f64, centre_lon_deg: f64) -> Self {
+        Self::on_ellipsoid(WGS84_A, WGS84_F, centre_lat_deg, centre_lon_deg)
+    }
+
+    /// The same projection on another ellipsoid (semi-major axis `a`,
+    /// flattening `f`). radalign itself always uses WGS-84 (`new`); this
+    /// exists so the formulas can be checked against EPSG's published
+    /// example, which is on the Bessel ellipsoid. Multiply the plane
+    /// coordinates by k0 and add the false origin to get EPSG's E, N.
+    pub fn on_ellipsoid(a: f64, f: f64, centre_lat_deg: f64, centre_lon_deg: f64) -> Self {
+        let e2 = f * (2.0 - f);
+        let e = e2.sqrt();
         let phi0 = centre_lat_deg.to_radians();
         let (s0, c0) = phi0.sin_cos();
-        let r = (meridian_radius(phi0) * prime_vertical_radius(phi0)).sqrt();
-        let n = (1.0 + WGS84_E2 * c0.powi(4) / (1.0 - WGS84_E2)).sqrt();
+        let w2 = 1.0 - e2 * s0 * s0;
+        // Gauss sphere radius sqrt(M0 N0) = a sqrt(1 - e^2) / (1 - e^2 sin^2).
+        let r = a * (1.0 - e2).sqrt() / w2;
+        let n = (1.0 + e2 * c0.powi(4) / (1.0 - e2)).sqrt();
         let sin_chi0 = s0 / n;
-        let c_half = sin_chi0.atanh() - n * isometric(s0);
+        let c_half = sin_chi0.atanh() - n * isometric(e, s0);
         SystemPlane {
             centre: Geodetic {
                 lat_deg: centre_lat_deg,
                 lon_deg: centre_lon_deg,
                 alt_m: 0.0,
             },
+            a,
+            e,
+            e2,
             r,
             n,
             c_half,
@@ -86,7 +99,15 @@ impl SystemPlane {
 
     #[inline]
     fn sin_chi(&self, sin_phi: f64) -> f64 {
-        (self.n * isometric(sin_phi) + self.c_half).tanh()
+        (self.n * isometric(self.e, sin_phi) + self.c_half).tanh()
+    }
+
+    /// Prime-vertical and meridian radii of curvature at a latitude.
+    #[inline]
+    fn radii(&self, sin_phi: f64) -> (f64, f64) {
+        let w2 = 1.0 - self.e2 * sin_phi * sin_phi;
+        let nn = self.a / w2.sqrt();
+        (nn, nn * (1.0 - self.e2) / w2)
     }
 
     fn sphere(&self, sin_chi: f64, dl: f64, with_partials: bool) -> SpherePartials {
@@ -140,8 +161,7 @@ impl SystemPlane {
         // d chi / d phi = n cos chi / (N cos phi) * M, so per metre north at
         // height h: n cos chi M / (N cos phi (M + h)); per metre east:
         // n / ((N + h) cos phi). Both share n / cos phi.
-        let nn = prime_vertical_radius(lat_rad);
-        let mm = meridian_radius(lat_rad);
+        let (nn, mm) = self.radii(sin_phi);
         let common = self.n / cos_phi;
         let f_e = common / (nn + alt_m);
         let f_n = common * sp.cos_chi * mm / (nn * (mm + alt_m));
@@ -178,7 +198,7 @@ impl SystemPlane {
         let mut phi = 2.0 * target.exp().atan() - std::f64::consts::FRAC_PI_2;
         for _ in 0..8 {
             let (s, c) = phi.sin_cos();
-            let step = (isometric(s) - target) * c * (1.0 - WGS84_E2 * s * s) / (1.0 - WGS84_E2);
+            let step = (isometric(self.e, s) - target) * c * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
             phi -= step;
             if step.abs() < 1e-15 {
                 break;
@@ -209,7 +229,8 @@ impl SystemPlane {
         // mapping ellipsoid -> sphere along a parallel.
         let rho2 = xy.norm_squared();
         let k_sphere = 1.0 + rho2 / (4.0 * self.r * self.r);
-        let k_conf = self.r * self.n * cos_chi / (prime_vertical_radius(phi) * phi.cos());
+        let (sp, cp) = phi.sin_cos();
+        let k_conf = self.r * self.n * cos_chi / (self.radii(sp).0 * cp);
         k_sphere * k_conf
     }
 
@@ -222,6 +243,12 @@ impl SystemPlane {
     }
 }
 
+/// Isometric latitude of an ellipsoid of eccentricity `e`.
+#[inline]
+fn isometric(e: f64, sin_phi: f64) -> f64 {
+    sin_phi.atanh() - e * (e * sin_phi).atanh()
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::ellipsoid::EnuFrame;
@@ -229,9 +256,21 @@ mod tests {
     use nalgebra::Vector3;
     use proptest::prelude::*;
 
+    use super::super::ellipsoid::{meridian_radius, prime_vertical_radius};
+
+    /// EPSG guidance note 7-2, method 9809 example (Amersfoort / RD New,
+    /// Bessel 1841): 53 N 6 E -> E 196105.283, N 557057.739.
     #[test]
-    fn eccentricity_constant() {
-        assert!((E * E - WGS84_E2).abs() < 1e-17);
+    fn epsg_rd_new_example() {
+        let lat0 = 52.0 + 9.0 / 60.0 + 22.178 / 3600.0;
+        let lon0 = 5.0 + 23.0 / 60.0 + 15.5 / 3600.0;
+        let p = SystemPlane::on_ellipsoid(6_377_397.155, 1.0 / 299.152_812_8, lat0, lon0);
+        let (k0, fe, fnn) = (0.999_907_9, 155_000.0, 463_000.0);
+        let xy = p.plane_from_geodetic(53.0, 6.0);
+        assert!((fe + k0 * xy.x - 196_105.283).abs() < 1e-3, "{xy:?}");
+        assert!((fnn + k0 * xy.y - 557_057.739).abs() < 1e-3, "{xy:?}");
+        let (lat, lon) = p.geodetic_from_plane(&xy);
+        assert!((lat - 53.0).abs() < 1e-10 && (lon - 6.0).abs() < 1e-10);
     }
 
     #[test]
