@@ -7,6 +7,9 @@
 //! LocalCartesian), so ECEF and ENU are checked against the published
 //! numbers and an independent solver instead.
 
+// Published reference values are quoted with all their digits.
+#![allow(clippy::excessive_precision)]
+
 use geographiclib_rs::{DirectGeodesic, Geodesic, InverseGeodesic};
 use nalgebra::{Vector2, Vector3};
 use proptest::prelude::*;
@@ -31,8 +34,14 @@ fn epsg_geocentric_example() {
     assert!((p - published).abs().max() < 0.5e-3 + 1e-9, "{p:?}");
     let back = geodetic_from_ecef(&published);
     // The published angles are to 0.001" (~3 cm), the height to the mm.
-    assert!((back.lat_deg - g.lat_deg).abs() < 0.0005 / 3600.0, "{back:?}");
-    assert!((back.lon_deg - g.lon_deg).abs() < 0.0005 / 3600.0, "{back:?}");
+    assert!(
+        (back.lat_deg - g.lat_deg).abs() < 0.0005 / 3600.0,
+        "{back:?}"
+    );
+    assert!(
+        (back.lon_deg - g.lon_deg).abs() < 0.0005 / 3600.0,
+        "{back:?}"
+    );
     assert!((back.alt_m - 73.0).abs() < 1e-3, "{back:?}");
 }
 
@@ -71,7 +80,7 @@ fn epsg_topocentric_example() {
         lon_deg: 5.0,
         alt_m: 200.0,
     });
-    let published_origin = Vector3::new(3_652_755.3058, 319_574.6799, 5_201_547.3536);
+    let published_origin = Vector3::new(3_652_755.305_8, 319_574.679_9, 5_201_547.353_6);
     // The published origin is our origin rounded to 0.1 mm.
     assert!((f.origin_ecef - published_origin).abs().max() < 0.5e-4 + 1e-9);
     f.origin_ecef = published_origin;
@@ -137,7 +146,10 @@ fn reference_geodetic(p: &Vector3<f64>) -> (f64, f64) {
     }
     let phi = 0.5 * (lo + hi);
     let (s, c) = phi.sin_cos();
-    (phi, rho * c + p.z * s - WGS84_A * (1.0 - WGS84_E2 * s * s).sqrt())
+    (
+        phi,
+        rho * c + p.z * s - WGS84_A * (1.0 - WGS84_E2 * s * s).sqrt(),
+    )
 }
 
 /// A point within 500 km (along a geodesic) of a site, 0-15 km up.
@@ -336,5 +348,8 @@ fn radar_horizon_on_four_thirds_earth() {
     let h = 10_000.0;
     let tangent = r43 * (r43 / (r43 + h)).acos();
     let rule = 4_120.0 * h.sqrt();
-    assert!(((tangent - rule) / rule).abs() < 3e-3, "{tangent} vs {rule}");
+    assert!(
+        ((tangent - rule) / rule).abs() < 3e-3,
+        "{tangent} vs {rule}"
+    );
 }

@@ -85,17 +85,7 @@ pub fn geodetic_from_ecef(p: &Vector3<f64>) -> Geodetic {
 pub(crate) fn rot_ecef_to_enu(lat_rad: f64, lon_rad: f64) -> Matrix3<f64> {
     let (sp, cp) = lat_rad.sin_cos();
     let (sl, cl) = lon_rad.sin_cos();
-    Matrix3::new(
-        -sl,
-        cl,
-        0.0,
-        -sp * cl,
-        -sp * sl,
-        cp,
-        cp * cl,
-        cp * sl,
-        sp,
-    )
+    Matrix3::new(-sl, cl, 0.0, -sp * cl, -sp * sl, cp, cp * cl, cp * sl, sp)
 }
 
 /// A local East-North-Up frame tangent to the ellipsoid at `origin`.

@@ -79,8 +79,7 @@ pub fn geodesic_step(start: &Geodetic, azimuth_rad: f64, distance_m: f64) -> (Ge
         - (1.0 - c)
             * WGS84_F
             * sin_alpha
-            * (sigma
-                + c * sin_s * (cos_2sm + c * cos_s * (-1.0 + 2.0 * cos_2sm * cos_2sm)));
+            * (sigma + c * sin_s * (cos_2sm + c * cos_s * (-1.0 + 2.0 * cos_2sm * cos_2sm)));
     let mut lon2 = start.lon_deg.to_radians() + l;
     lon2 = (lon2 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     let az2 = wrap_two_pi(sin_alpha.atan2(-tmp));
@@ -99,7 +98,11 @@ pub fn geodesic_step(start: &Geodetic, azimuth_rad: f64, distance_m: f64) -> (Ge
 /// converge (nearly antipodal points, thousands of km beyond any radar
 /// network). Heights are ignored: the distance is on the ellipsoid.
 pub fn geodesic_inverse_checked(a: &Geodetic, b: &Geodetic) -> Result<(f64, f64), GeoError> {
-    if !(a.lat_deg.is_finite() && a.lon_deg.is_finite() && b.lat_deg.is_finite() && b.lon_deg.is_finite()) {
+    if !(a.lat_deg.is_finite()
+        && a.lon_deg.is_finite()
+        && b.lat_deg.is_finite()
+        && b.lon_deg.is_finite())
+    {
         return Err(GeoError::NonFinite);
     }
     let fail = || GeoError::GeodesicNoConvergence {
@@ -143,8 +146,7 @@ pub fn geodesic_inverse_checked(a: &Geodetic, b: &Geodetic) -> Result<(f64, f64)
             + (1.0 - c)
                 * WGS84_F
                 * sin_alpha
-                * (sigma
-                    + c * sin_s * (cos_2sm + c * cos_s * (-1.0 + 2.0 * cos_2sm * cos_2sm)));
+                * (sigma + c * sin_s * (cos_2sm + c * cos_s * (-1.0 + 2.0 * cos_2sm * cos_2sm)));
         iter += 1;
         if !next.is_finite() || next.abs() > std::f64::consts::PI || iter > MAX_ITER {
             return Err(fail());
@@ -158,7 +160,11 @@ pub fn geodesic_inverse_checked(a: &Geodetic, b: &Geodetic) -> Result<(f64, f64)
             let sin_s = t1.hypot(t2);
             let cos_s = su1 * su2 + cu1 * cu2 * cl;
             let sigma = sin_s.atan2(cos_s);
-            let sin_alpha = if sin_s != 0.0 { cu1 * cu2 * sl / sin_s } else { 0.0 };
+            let sin_alpha = if sin_s != 0.0 {
+                cu1 * cu2 * sl / sin_s
+            } else {
+                0.0
+            };
             let cos2_alpha = 1.0 - sin_alpha * sin_alpha;
             let cos_2sm = if cos2_alpha != 0.0 {
                 cos_s - 2.0 * su1 * su2 / cos2_alpha
@@ -193,8 +199,16 @@ mod tests {
         // Equator to pole along a meridian: the published WGS-84 quarter
         // meridian is 10 001 965.729 m.
         let (d, az) = geodesic_inverse(
-            &Geodetic { lat_deg: 0.0, lon_deg: 10.0, alt_m: 0.0 },
-            &Geodetic { lat_deg: 90.0, lon_deg: 10.0, alt_m: 0.0 },
+            &Geodetic {
+                lat_deg: 0.0,
+                lon_deg: 10.0,
+                alt_m: 0.0,
+            },
+            &Geodetic {
+                lat_deg: 90.0,
+                lon_deg: 10.0,
+                alt_m: 0.0,
+            },
         );
         assert!((d - 10_001_965.729).abs() < 1e-3, "{d}");
         assert!(az.abs() < 1e-12);
@@ -202,20 +216,36 @@ mod tests {
 
     #[test]
     fn antipodal_is_an_error_not_a_hang() {
-        let a = Geodetic { lat_deg: 0.0, lon_deg: 0.0, alt_m: 0.0 };
-        let b = Geodetic { lat_deg: 0.5, lon_deg: 179.7, alt_m: 0.0 };
+        let a = Geodetic {
+            lat_deg: 0.0,
+            lon_deg: 0.0,
+            alt_m: 0.0,
+        };
+        let b = Geodetic {
+            lat_deg: 0.5,
+            lon_deg: 179.7,
+            alt_m: 0.0,
+        };
         assert!(matches!(
             geodesic_inverse_checked(&a, &b),
             Err(GeoError::GeodesicNoConvergence { .. })
         ));
         assert!(geodesic_inverse(&a, &b).0.is_nan());
-        let c = Geodetic { lat_deg: f64::NAN, lon_deg: 0.0, alt_m: 0.0 };
+        let c = Geodetic {
+            lat_deg: f64::NAN,
+            lon_deg: 0.0,
+            alt_m: 0.0,
+        };
         assert_eq!(geodesic_inverse_checked(&a, &c), Err(GeoError::NonFinite));
     }
 
     #[test]
     fn coincident_points() {
-        let a = Geodetic { lat_deg: 45.0, lon_deg: 7.0, alt_m: 0.0 };
+        let a = Geodetic {
+            lat_deg: 45.0,
+            lon_deg: 7.0,
+            alt_m: 0.0,
+        };
         assert_eq!(geodesic_inverse_checked(&a, &a), Ok((0.0, 0.0)));
     }
 

@@ -26,8 +26,8 @@ pub use ellipsoid::{
 pub use geodesic::{geodesic_inverse, geodesic_inverse_checked, geodesic_step};
 pub use plane::SystemPlane;
 pub use polar::{
-    elevation_from_slant_and_height, enu_from_polar, ground_range_from_slant,
-    local_earth_radius, polar_from_enu, slant_from_ground_range, Polar,
+    elevation_from_slant_and_height, enu_from_polar, ground_range_from_slant, local_earth_radius,
+    polar_from_enu, slant_from_ground_range, Polar,
 };
 pub use sensor::SensorGeometry;
 

@@ -198,7 +198,8 @@ impl SystemPlane {
         let mut phi = 2.0 * target.exp().atan() - std::f64::consts::FRAC_PI_2;
         for _ in 0..8 {
             let (s, c) = phi.sin_cos();
-            let step = (isometric(self.e, s) - target) * c * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
+            let step =
+                (isometric(self.e, s) - target) * c * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
             phi -= step;
             if step.abs() < 1e-15 {
                 break;
@@ -296,7 +297,11 @@ mod tests {
 
     /// Plane point of a local ENU horizontal offset from a geodetic point.
     fn plane_of_offset(p: &SystemPlane, lat: f64, lon: f64, de: f64, dn: f64) -> Vector2<f64> {
-        let f = EnuFrame::new(Geodetic { lat_deg: lat, lon_deg: lon, alt_m: 0.0 });
+        let f = EnuFrame::new(Geodetic {
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: 0.0,
+        });
         let g = f.geodetic_from_enu(&Vector3::new(de, dn, 0.0));
         p.plane_from_geodetic(g.lat_deg, g.lon_deg)
     }
@@ -375,7 +380,8 @@ mod tests {
         let p = SystemPlane::new(50.0, 8.0);
         let xy = p.plane_from_geodetic(54.5, 8.0);
         let k = p.scale_at(&xy);
-        let r = (meridian_radius(50f64.to_radians()) * prime_vertical_radius(50f64.to_radians())).sqrt();
+        let r = (meridian_radius(50f64.to_radians()) * prime_vertical_radius(50f64.to_radians()))
+            .sqrt();
         let d = xy.norm();
         assert!((k - (1.0 + d * d / (4.0 * r * r))).abs() < 2e-5, "{k}");
         assert!(k > 1.001);

@@ -3,8 +3,8 @@
 //! caller passes the local radius, or 4/3 of it for standard refraction).
 //! Owns no ellipsoid-exact conversions (those are in `sensor`).
 
-use super::ellipsoid::WGS84_E2;
 use super::ellipsoid::WGS84_A;
+use super::ellipsoid::WGS84_E2;
 use nalgebra::Vector3;
 
 /// Sensor polar measurement: slant range, azimuth (rad, clockwise from true
@@ -130,7 +130,8 @@ mod tests {
     fn local_radius_is_geometric_mean() {
         for lat in [-80.0, -30.0, 0.0, 45.0, 89.0f64] {
             let r = local_earth_radius(lat);
-            let gm = (meridian_radius(lat.to_radians()) * prime_vertical_radius(lat.to_radians())).sqrt();
+            let gm = (meridian_radius(lat.to_radians()) * prime_vertical_radius(lat.to_radians()))
+                .sqrt();
             assert!((r - gm).abs() < 1e-6, "{r} {gm}");
         }
         // Equator: a sqrt(1 - e^2) = b; pole: a^2 / b (published 6 399 593.626 m).
@@ -148,7 +149,11 @@ mod tests {
         let r = local_earth_radius(50.0);
         let r43 = r * 4.0 / 3.0;
         let hs = 120.0;
-        for &(s, ht) in &[(50_000.0, 3_000.0), (200_000.0, 10_000.0), (400_000.0, 12_000.0)] {
+        for &(s, ht) in &[
+            (50_000.0, 3_000.0),
+            (200_000.0, 10_000.0),
+            (400_000.0, 12_000.0),
+        ] {
             let independent = |re: f64| {
                 let el = elevation_from_slant_and_height(s, hs, ht, re);
                 // Sensor at (0, re + hs); ray at elevation el towards +x.

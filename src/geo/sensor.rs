@@ -12,7 +12,9 @@
 //! local east/north unit vectors seen from the sensor, and the plane's
 //! conformal Jacobian at the target.
 
-use super::ellipsoid::{lat_alt_from_pz, EnuFrame, Geodetic, meridian_radius, prime_vertical_radius};
+use super::ellipsoid::{
+    lat_alt_from_pz, meridian_radius, prime_vertical_radius, EnuFrame, Geodetic,
+};
 use super::plane::SystemPlane;
 use super::polar::{elevation_from_slant_and_height, wrap_two_pi, Polar};
 use nalgebra::{Matrix2, Vector2, Vector3};
@@ -61,10 +63,9 @@ impl SensorGeometry {
         &self.plane
     }
 
-    /// Local frame of a target given in ECEF, with its geodetic latitude and
-    /// longitude (rad) already known.
-    fn target_frame(&self, ecef: &Vector3<f64>, enu: Vector3<f64>, lat: f64, lon: f64) -> TargetFrame {
-        let _ = ecef;
+    /// Local frame of a target at sensor ENU `enu`, with its geodetic
+    /// latitude and longitude (rad) already known.
+    fn target_frame(&self, enu: Vector3<f64>, lat: f64, lon: f64) -> TargetFrame {
         let (sp, cp) = lat.sin_cos();
         let (sl, cl) = lon.sin_cos();
         let east_ecef = Vector3::new(-sl, cl, 0.0);
@@ -115,8 +116,7 @@ impl SensorGeometry {
     ) -> (Vector2<f64>, Matrix2<f64>) {
         let (sa, ca) = azimuth_rad.sin_cos();
         let r_az = 1.0 / (ca * ca / self.site_m + sa * sa / self.site_n);
-        let mut el =
-            elevation_from_slant_and_height(range_m, self.site.alt_m, target_alt_m, r_az);
+        let mut el = elevation_from_slant_and_height(range_m, self.site.alt_m, target_alt_m, r_az);
         let half_pi = std::f64::consts::FRAC_PI_2;
         let rot_t = self.enu.rot.transpose();
         let mut ecef;
@@ -137,7 +137,11 @@ impl SensorGeometry {
                 break;
             }
             let (sp, cp) = lat.sin_cos();
-            let (cl, sl) = if p > 0.0 { (ecef.x / p, ecef.y / p) } else { (1.0, 0.0) };
+            let (cl, sl) = if p > 0.0 {
+                (ecef.x / p, ecef.y / p)
+            } else {
+                (1.0, 0.0)
+            };
             let up = Vector3::new(cp * cl, cp * sl, sp);
             let d_enu = Vector3::new(-range_m * se * sa, -range_m * se * ca, range_m * ce);
             let dh = up.dot(&(rot_t * d_enu));
@@ -147,8 +151,10 @@ impl SensorGeometry {
             el = (el - f / dh).clamp(-half_pi, half_pi);
         }
         let lon = ecef.y.atan2(ecef.x);
-        let t = self.target_frame(&ecef, enu, lat, lon);
-        let (xy, j_plane) = self.plane.plane_and_jacobian_at(t.lat_rad, t.lon_rad, target_alt_m);
+        let t = self.target_frame(enu, lat, lon);
+        let (xy, j_plane) = self
+            .plane
+            .plane_and_jacobian_at(t.lat_rad, t.lon_rad, target_alt_m);
         let g = Self::polar_jacobian(&t);
         // d(x,y)/d(r,a) = d(x,y)/d(e_t,n_t) * (d(r,a)/d(e_t,n_t))^-1.
         let j = j_plane * inverse2(&g);
@@ -170,7 +176,7 @@ impl SensorGeometry {
         let ecef = super::ellipsoid::ecef_from_geodetic(&g);
         let enu = self.enu.enu_from_ecef(&ecef);
         let (lat, lon) = (lat_deg.to_radians(), lon_deg.to_radians());
-        let t = self.target_frame(&ecef, enu, lat, lon);
+        let t = self.target_frame(enu, lat, lon);
         let (_, j_plane) = self.plane.plane_and_jacobian_at(lat, lon, target_alt_m);
         let gj = Self::polar_jacobian(&t);
         let h = gj * inverse2(&j_plane);
@@ -209,7 +215,11 @@ mod tests {
         n: f64,
         h: f64,
     ) -> (SensorGeometry, Geodetic) {
-        let site = Geodetic { lat_deg: lat, lon_deg: lon, alt_m: alt };
+        let site = Geodetic {
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: alt,
+        };
         let plane = SystemPlane::new(lat + dc.0, lon + dc.1);
         let sg = SensorGeometry::new(site, &plane);
         let mut g = sg.enu.geodetic_from_enu(&Vector3::new(e, n, 0.0));
@@ -218,7 +228,12 @@ mod tests {
     }
 
     fn site_strategy() -> impl Strategy<Value = (f64, f64, f64, (f64, f64))> {
-        (-70.0f64..70.0, -180.0f64..180.0, 0.0f64..2_000.0, (-2.5f64..2.5, -2.5f64..2.5))
+        (
+            -70.0f64..70.0,
+            -180.0f64..180.0,
+            0.0f64..2_000.0,
+            (-2.5f64..2.5, -2.5f64..2.5),
+        )
     }
 
     proptest! {
@@ -295,20 +310,34 @@ mod tests {
     fn flat_earth_limit_near_the_sensor() {
         // 10 km north at the sensor's own height: the point is very nearly
         // at ground range 10 km along the plane's north (sensor at centre).
-        let site = Geodetic { lat_deg: 52.0, lon_deg: 5.0, alt_m: 0.0 };
+        let site = Geodetic {
+            lat_deg: 52.0,
+            lon_deg: 5.0,
+            alt_m: 0.0,
+        };
         let plane = SystemPlane::new(52.0, 5.0);
         let sg = SensorGeometry::new(site, &plane);
         assert!(sg.site_xy.norm() < 1e-9);
         let (xy, j) = sg.plane_from_polar(10_000.0, 0.0, 0.0);
         // Sagitta: the point lies d^2 / 2R ~ 7.8 m below the tangent plane,
         // the chord equals the slant range, ground arc a hair longer.
-        assert!(xy.x.abs() < 1e-6 && (xy.y - 10_000.0).abs() < 0.01, "{xy:?}");
-        assert!((j[(1, 0)] - 1.0).abs() < 1e-3 && (j[(0, 1)] - 10_000.0).abs() < 10.0, "{j:?}");
+        assert!(
+            xy.x.abs() < 1e-6 && (xy.y - 10_000.0).abs() < 0.01,
+            "{xy:?}"
+        );
+        assert!(
+            (j[(1, 0)] - 1.0).abs() < 1e-3 && (j[(0, 1)] - 10_000.0).abs() < 10.0,
+            "{j:?}"
+        );
     }
 
     #[test]
     fn short_range_does_not_panic() {
-        let site = Geodetic { lat_deg: 52.0, lon_deg: 5.0, alt_m: 0.0 };
+        let site = Geodetic {
+            lat_deg: 52.0,
+            lon_deg: 5.0,
+            alt_m: 0.0,
+        };
         let sg = SensorGeometry::new(site, &SystemPlane::new(52.0, 5.0));
         // Range shorter than the height difference: clamped to overhead.
         let (xy, _) = sg.plane_from_polar(500.0, 1.0, 10_000.0);
