@@ -47,33 +47,41 @@ pub fn ecef_from_geodetic(g: &Geodetic) -> Vector3<f64> {
     )
 }
 
-/// Geodetic latitude (rad) and height of an ECEF point given its distance
-/// from the polar axis `p` and `z`. Bowring's iteration on the parametric
-/// latitude converges cubically: from the usual start two steps reach
-/// 1e-12 rad for heights -10 km .. 100 km; a third costs little and buys
-/// margin. The height formula `p cos + z sin - a w` has no pole singularity.
+/// Geodetic latitude of an ECEF point as (sin, cos, ellipsoidal height),
+/// given its distance from the polar axis `p` and `z`. Bowring's iteration
+/// on the parametric latitude beta converges cubically: from the usual
+/// start two steps reach 1e-12 rad for heights -10 km .. 100 km; a third
+/// costs little and buys margin. Written on tangents and square roots only
+/// (no trigonometric calls): this sits in the tracker's inner loop. The
+/// height formula `p cos + z sin - a w` has no pole singularity.
 #[inline]
-pub(crate) fn lat_alt_from_pz(p: f64, z: f64) -> (f64, f64) {
-    let b = WGS84_B;
-    let mut beta = z.atan2((1.0 - WGS84_F) * p);
-    let mut lat = 0.0;
+pub(crate) fn lat_sc_alt_from_pz(p: f64, z: f64) -> (f64, f64, f64) {
+    // Direction (den, num) of the normal; start from the parametric
+    // latitude of the point's own direction.
+    let (mut cb, mut sb) = ((1.0 - WGS84_F) * p, z);
+    let mut num = z;
+    let mut den = p;
     for _ in 0..3 {
-        let (sb, cb) = beta.sin_cos();
-        lat = (z + WGS84_EP2 * b * sb * sb * sb).atan2(p - WGS84_E2 * WGS84_A * cb * cb * cb);
-        let (sp, cp) = lat.sin_cos();
-        beta = ((1.0 - WGS84_F) * sp).atan2(cp);
+        let inv = 1.0 / cb.hypot(sb);
+        let (c, s) = (cb * inv, sb * inv);
+        num = z + WGS84_EP2 * WGS84_B * s * s * s;
+        den = p - WGS84_E2 * WGS84_A * c * c * c;
+        // tan beta = (1 - f) tan phi.
+        cb = den;
+        sb = (1.0 - WGS84_F) * num;
     }
-    let (sp, cp) = lat.sin_cos();
+    let inv = 1.0 / den.hypot(num);
+    let (sp, cp) = (num * inv, den * inv);
     let alt = p * cp + z * sp - WGS84_A * (1.0 - WGS84_E2 * sp * sp).sqrt();
-    (lat, alt)
+    (sp, cp, alt)
 }
 
 /// Exact to well under a millimetre for heights -10 km .. 100 km.
 pub fn geodetic_from_ecef(p: &Vector3<f64>) -> Geodetic {
     let rho = p.x.hypot(p.y);
-    let (lat, alt) = lat_alt_from_pz(rho, p.z);
+    let (sp, cp, alt) = lat_sc_alt_from_pz(rho, p.z);
     Geodetic {
-        lat_deg: lat.to_degrees(),
+        lat_deg: sp.atan2(cp).to_degrees(),
         lon_deg: p.y.atan2(p.x).to_degrees(),
         alt_m: alt,
     }

@@ -31,8 +31,22 @@ pub struct SystemPlane {
     /// Additive constant of the conformal isometric latitude (ln(c) / 2).
     c_half: f64,
     lon0: f64,
+    sin_lon0: f64,
+    cos_lon0: f64,
     sin_chi0: f64,
     cos_chi0: f64,
+}
+
+/// A geodetic point as the projection sees it: geodetic latitude (sin,
+/// cos), longitude difference from the centre meridian (rad), conformal
+/// latitude (sin) and conformal longitude difference (rad).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PlanePoint {
+    pub sin_phi: f64,
+    pub cos_phi: f64,
+    pub dlon: f64,
+    pub sin_chi: f64,
+    pub dl: f64,
 }
 
 /// Partial derivatives of the plane coordinates with respect to the
@@ -79,27 +93,51 @@ impl SystemPlane {
             n,
             c_half,
             lon0: centre_lon_deg.to_radians(),
+            sin_lon0: centre_lon_deg.to_radians().sin(),
+            cos_lon0: centre_lon_deg.to_radians().cos(),
             sin_chi0,
             cos_chi0: (1.0 - sin_chi0 * sin_chi0).sqrt(),
         }
     }
 
-    /// Conformal longitude difference, wrapped so that the plane is
-    /// continuous across the antimeridian.
+    /// The centre's longitude as (sin, cos), for longitude differences
+    /// straight from ECEF.
+    #[inline]
+    pub(crate) fn lon0_sin_cos(&self) -> (f64, f64) {
+        (self.sin_lon0, self.cos_lon0)
+    }
+
+    /// Longitude difference from the centre meridian, wrapped into
+    /// (-pi, pi] so that the plane is continuous across the antimeridian.
     #[inline]
     fn dlon(&self, lon_rad: f64) -> f64 {
         let mut d = lon_rad - self.lon0;
         if d > std::f64::consts::PI {
             d -= std::f64::consts::TAU;
-        } else if d < -std::f64::consts::PI {
+        } else if d <= -std::f64::consts::PI {
             d += std::f64::consts::TAU;
         }
         d
     }
 
+    /// Longitude difference (rad, in (-pi, pi]) of an ECEF point from the
+    /// centre meridian: one atan2 of the point's direction rotated by -lon0.
     #[inline]
-    fn sin_chi(&self, sin_phi: f64) -> f64 {
-        (self.n * isometric(self.e, sin_phi) + self.c_half).tanh()
+    pub(crate) fn dlon_of_ecef(&self, x: f64, y: f64) -> f64 {
+        (y * self.cos_lon0 - x * self.sin_lon0).atan2(x * self.cos_lon0 + y * self.sin_lon0)
+    }
+
+    /// A geodetic point (sin and cos of latitude, longitude difference from
+    /// the centre) with its conformal coordinates.
+    #[inline]
+    pub(crate) fn point(&self, sin_phi: f64, cos_phi: f64, dlon: f64) -> PlanePoint {
+        PlanePoint {
+            sin_phi,
+            cos_phi,
+            dlon,
+            sin_chi: (self.n * isometric(self.e, sin_phi) + self.c_half).tanh(),
+            dl: self.n * dlon,
+        }
     }
 
     /// Prime-vertical and meridian radii of curvature at a latitude.
@@ -140,29 +178,26 @@ impl SystemPlane {
     }
 
     pub fn plane_from_geodetic(&self, lat_deg: f64, lon_deg: f64) -> Vector2<f64> {
-        let sin_phi = lat_deg.to_radians().sin();
-        let dl = self.n * self.dlon(lon_deg.to_radians());
-        self.sphere(self.sin_chi(sin_phi), dl, false).xy
+        let (sin_phi, cos_phi) = lat_deg.to_radians().sin_cos();
+        let pt = self.point(sin_phi, cos_phi, self.dlon(lon_deg.to_radians()));
+        self.sphere(pt.sin_chi, pt.dl, false).xy
     }
 
     /// Plane position and d(x, y)/d(east, north) for a horizontal
     /// displacement at height `alt_m` above the point (at height h a metre
     /// east spans N/(N+h) metres of ellipsoid surface, similarly M/(M+h)
-    /// north).
-    pub(crate) fn plane_and_jacobian_at(
+    /// north). Undefined exactly at a pole (cos(lat) = 0).
+    pub(crate) fn xy_and_jacobian(
         &self,
-        lat_rad: f64,
-        lon_rad: f64,
+        pt: &PlanePoint,
         alt_m: f64,
     ) -> (Vector2<f64>, Matrix2<f64>) {
-        let (sin_phi, cos_phi) = lat_rad.sin_cos();
-        let dl = self.n * self.dlon(lon_rad);
-        let sp = self.sphere(self.sin_chi(sin_phi), dl, true);
+        let sp = self.sphere(pt.sin_chi, pt.dl, true);
         // d chi / d phi = n cos chi / (N cos phi) * M, so per metre north at
         // height h: n cos chi M / (N cos phi (M + h)); per metre east:
         // n / ((N + h) cos phi). Both share n / cos phi.
-        let (nn, mm) = self.radii(sin_phi);
-        let common = self.n / cos_phi;
+        let (nn, mm) = self.radii(pt.sin_phi);
+        let common = self.n / pt.cos_phi;
         let f_e = common / (nn + alt_m);
         let f_n = common * sp.cos_chi * mm / (nn * (mm + alt_m));
         let j = Matrix2::new(
@@ -174,64 +209,74 @@ impl SystemPlane {
         (sp.xy, j)
     }
 
-    /// Conformal latitude (sin) and conformal longitude difference of a
-    /// plane point (inverse stereographic on the Gauss sphere).
-    fn sphere_inverse(&self, xy: &Vector2<f64>) -> (f64, f64) {
-        let rho = xy.x.hypot(xy.y);
-        if rho == 0.0 {
-            return (self.sin_chi0, 0.0);
+    /// Inverse stereographic on the Gauss sphere, then the geodetic latitude
+    /// from the conformal one. With t = tan(c / 2) = rho / 2R the angular
+    /// distance c needs no trigonometry (sin c = 2t / (1 + t^2), cos c =
+    /// (1 - t^2) / (1 + t^2)); the factor rho cancels, so the centre is not
+    /// a special case.
+    pub(crate) fn point_from_plane(&self, xy: &Vector2<f64>) -> PlanePoint {
+        let t2 = xy.norm_squared() / (4.0 * self.r * self.r);
+        let cc = (1.0 - t2) / (1.0 + t2);
+        // sin(c) / rho
+        let q = 1.0 / (self.r * (1.0 + t2));
+        let sin_chi = (cc * self.sin_chi0 + xy.y * q * self.cos_chi0).clamp(-1.0, 1.0);
+        let dl = (xy.x * q).atan2(self.cos_chi0 * cc - xy.y * self.sin_chi0 * q);
+        let (sin_phi, cos_phi) = self.lat_from_sin_chi(sin_chi);
+        PlanePoint {
+            sin_phi,
+            cos_phi,
+            dlon: dl / self.n,
+            sin_chi,
+            dl,
         }
-        let c = 2.0 * (rho / (2.0 * self.r)).atan();
-        let (sc, cc) = c.sin_cos();
-        let sin_chi = (cc * self.sin_chi0 + xy.y * sc * self.cos_chi0 / rho).clamp(-1.0, 1.0);
-        let dl = (xy.x * sc).atan2(rho * self.cos_chi0 * cc - xy.y * self.sin_chi0 * sc);
-        (sin_chi, dl)
     }
 
-    /// Geodetic latitude (rad) from the conformal latitude: Newton on the
-    /// isometric latitude, d psi / d phi = (1 - e^2) / ((1 - e^2 sin^2) cos).
-    fn lat_from_sin_chi(&self, sin_chi: f64) -> f64 {
+    /// Geodetic latitude as (sin, cos) from the conformal latitude: Newton
+    /// on s = sin(phi) for the isometric latitude,
+    /// psi(s) = atanh(s) - e atanh(e s), psi'(s) = (1 - e^2) / ((1 - s^2)
+    /// (1 - e^2 s^2)), from one fixed-point step off the sphere (error
+    /// ~e^2 of the distance to the solution); quadratic convergence needs
+    /// two or three steps.
+    fn lat_from_sin_chi(&self, sin_chi: f64) -> (f64, f64) {
         let target = (sin_chi.atanh() - self.c_half) / self.n;
         if !target.is_finite() {
-            return sin_chi.signum() * std::f64::consts::FRAC_PI_2;
+            return (sin_chi.signum(), 0.0);
         }
-        let mut phi = 2.0 * target.exp().atan() - std::f64::consts::FRAC_PI_2;
-        for _ in 0..8 {
-            let (s, c) = phi.sin_cos();
-            let step =
-                (isometric(self.e, s) - target) * c * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
-            phi -= step;
-            if step.abs() < 1e-15 {
+        let s0 = target.tanh();
+        let mut s = (target + self.e * (self.e * s0).atanh()).tanh();
+        for _ in 0..6 {
+            let g = isometric(self.e, s) - target;
+            let d = (1.0 - s * s) * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
+            let step = g * d;
+            s = (s - step).clamp(-1.0, 1.0);
+            if step.abs() < 1e-16 {
                 break;
             }
         }
-        phi
+        (s, ((1.0 - s) * (1.0 + s)).sqrt())
     }
 
     pub fn geodetic_from_plane(&self, xy: &Vector2<f64>) -> (f64, f64) {
-        let (sin_chi, dl) = self.sphere_inverse(xy);
-        let phi = self.lat_from_sin_chi(sin_chi);
-        let mut lon = self.lon0 + dl / self.n;
+        let pt = self.point_from_plane(xy);
+        let mut lon = self.lon0 + pt.dlon;
         if lon > std::f64::consts::PI {
             lon -= std::f64::consts::TAU;
-        } else if lon < -std::f64::consts::PI {
+        } else if lon <= -std::f64::consts::PI {
             lon += std::f64::consts::TAU;
         }
-        (phi.to_degrees(), lon.to_degrees())
+        (pt.sin_phi.atan2(pt.cos_phi).to_degrees(), lon.to_degrees())
     }
 
     /// Point scale factor k at a plane point (distance on the plane /
     /// distance on the ellipsoid).
     pub fn scale_at(&self, xy: &Vector2<f64>) -> f64 {
-        let (sin_chi, _) = self.sphere_inverse(xy);
-        let phi = self.lat_from_sin_chi(sin_chi);
-        let cos_chi = (1.0 - sin_chi * sin_chi).max(0.0).sqrt();
+        let pt = self.point_from_plane(xy);
+        let cos_chi = (1.0 - pt.sin_chi * pt.sin_chi).max(0.0).sqrt();
         // Stereographic scale on the sphere times the scale of the conformal
         // mapping ellipsoid -> sphere along a parallel.
         let rho2 = xy.norm_squared();
         let k_sphere = 1.0 + rho2 / (4.0 * self.r * self.r);
-        let (sp, cp) = phi.sin_cos();
-        let k_conf = self.r * self.n * cos_chi / (self.radii(sp).0 * cp);
+        let k_conf = self.r * self.n * cos_chi / (self.radii(pt.sin_phi).0 * pt.cos_phi);
         k_sphere * k_conf
     }
 
@@ -239,8 +284,9 @@ impl SystemPlane {
     /// local ENU horizontal displacement to plane metres (scale and grid
     /// convergence).
     pub fn plane_jacobian_from_enu(&self, lat_deg: f64, lon_deg: f64) -> Matrix2<f64> {
-        self.plane_and_jacobian_at(lat_deg.to_radians(), lon_deg.to_radians(), 0.0)
-            .1
+        let (sin_phi, cos_phi) = lat_deg.to_radians().sin_cos();
+        let pt = self.point(sin_phi, cos_phi, self.dlon(lon_deg.to_radians()));
+        self.xy_and_jacobian(&pt, 0.0).1
     }
 }
 

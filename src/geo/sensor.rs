@@ -13,7 +13,8 @@
 //! conformal Jacobian at the target.
 
 use super::ellipsoid::{
-    lat_alt_from_pz, meridian_radius, prime_vertical_radius, EnuFrame, Geodetic,
+    lat_sc_alt_from_pz, meridian_radius, prime_vertical_radius, EnuFrame, Geodetic, WGS84_A,
+    WGS84_E2,
 };
 use super::plane::SystemPlane;
 use super::polar::{elevation_from_slant_and_height, wrap_two_pi, Polar};
@@ -34,18 +35,18 @@ pub struct SensorGeometry {
     site_n: f64,
 }
 
-/// A target fixed in ECEF, with its local frame.
+/// A target with its local horizontal frame.
 struct TargetFrame {
     /// Target in ENU at the sensor.
     enu: Vector3<f64>,
-    lat_rad: f64,
-    lon_rad: f64,
     /// Target's local east and north unit vectors, in the sensor's ENU.
     east: Vector3<f64>,
     north: Vector3<f64>,
 }
 
 impl SensorGeometry {
+    /// `plane` must be a WGS-84 plane (`SystemPlane::new`): the sensor side
+    /// of the conversion is WGS-84.
     pub fn new(site: Geodetic, plane: &SystemPlane) -> Self {
         let lat = site.lat_deg.to_radians();
         SensorGeometry {
@@ -63,17 +64,21 @@ impl SensorGeometry {
         &self.plane
     }
 
-    /// Local frame of a target at sensor ENU `enu`, with its geodetic
-    /// latitude and longitude (rad) already known.
-    fn target_frame(&self, enu: Vector3<f64>, lat: f64, lon: f64) -> TargetFrame {
-        let (sp, cp) = lat.sin_cos();
-        let (sl, cl) = lon.sin_cos();
+    /// Local frame of a target at sensor ENU `enu`, from the sin and cos of
+    /// its geodetic latitude and longitude.
+    #[inline]
+    fn target_frame(
+        &self,
+        enu: Vector3<f64>,
+        lat_sc: (f64, f64),
+        lon_sc: (f64, f64),
+    ) -> TargetFrame {
+        let (sp, cp) = lat_sc;
+        let (sl, cl) = lon_sc;
         let east_ecef = Vector3::new(-sl, cl, 0.0);
         let north_ecef = Vector3::new(-sp * cl, -sp * sl, cp);
         TargetFrame {
             enu,
-            lat_rad: lat,
-            lon_rad: lon,
             east: self.enu.rot * east_ecef,
             north: self.enu.rot * north_ecef,
         }
@@ -81,6 +86,7 @@ impl SensorGeometry {
 
     /// d(range, azimuth)/d(east_t, north_t) for displacements in the
     /// target's own horizontal plane (metres at the target's height).
+    #[inline]
     fn polar_jacobian(t: &TargetFrame) -> Matrix2<f64> {
         let e = &t.enu;
         let r = e.norm();
@@ -103,11 +109,12 @@ impl SensorGeometry {
     /// Finds the elevation at which the point at slant range `range_m` and
     /// azimuth `azimuth_rad` (in the sensor's ENU) has ellipsoidal height
     /// `target_alt_m`: start on the sphere osculating the ellipsoid at the
-    /// site in the plot's azimuth, then Newton on the exact height. Height is
-    /// monotonic in elevation on [-90, 90] deg, so the solution is unique. A
-    /// range shorter than the height difference yields the point straight
-    /// above/below (elevation clamped). The azimuth Jacobian is singular for
-    /// a target exactly overhead (non-finite entries then).
+    /// site in the plot's azimuth (already good to millimetres at hundreds
+    /// of km), then Newton on the exact height. Height is monotonic in
+    /// elevation on [-90, 90] deg, so the solution is unique. A range shorter
+    /// than the height difference yields the point straight above/below
+    /// (elevation clamped). The azimuth Jacobian is singular for a target
+    /// exactly overhead (non-finite entries then).
     pub fn plane_from_polar(
         &self,
         range_m: f64,
@@ -119,24 +126,21 @@ impl SensorGeometry {
         let mut el = elevation_from_slant_and_height(range_m, self.site.alt_m, target_alt_m, r_az);
         let half_pi = std::f64::consts::FRAC_PI_2;
         let rot_t = self.enu.rot.transpose();
-        let mut ecef;
-        let mut enu;
-        let mut lat;
+        let (mut ecef, mut enu, mut p, mut sp, mut cp);
         let mut iter = 0;
         loop {
             let (se, ce) = el.sin_cos();
             enu = Vector3::new(range_m * ce * sa, range_m * ce * ca, range_m * se);
             ecef = rot_t * enu + self.enu.origin_ecef;
-            let p = ecef.x.hypot(ecef.y);
+            p = ecef.x.hypot(ecef.y);
             let alt;
-            (lat, alt) = lat_alt_from_pz(p, ecef.z);
+            (sp, cp, alt) = lat_sc_alt_from_pz(p, ecef.z);
             let f = alt - target_alt_m;
             iter += 1;
             // Rounding of a height computed from 6e6 m coordinates is ~1e-9 m.
             if f.abs() < 1e-8 || iter >= 8 {
                 break;
             }
-            let (sp, cp) = lat.sin_cos();
             let (cl, sl) = if p > 0.0 {
                 (ecef.x / p, ecef.y / p)
             } else {
@@ -150,15 +154,19 @@ impl SensorGeometry {
             }
             el = (el - f / dh).clamp(-half_pi, half_pi);
         }
-        let lon = ecef.y.atan2(ecef.x);
-        let t = self.target_frame(enu, lat, lon);
-        let (xy, j_plane) = self
+        let lon_sc = if p > 0.0 {
+            (ecef.y / p, ecef.x / p)
+        } else {
+            (0.0, 1.0)
+        };
+        let pt = self
             .plane
-            .plane_and_jacobian_at(t.lat_rad, t.lon_rad, target_alt_m);
+            .point(sp, cp, self.plane.dlon_of_ecef(ecef.x, ecef.y));
+        let (xy, j_plane) = self.plane.xy_and_jacobian(&pt, target_alt_m);
+        let t = self.target_frame(enu, (sp, cp), lon_sc);
         let g = Self::polar_jacobian(&t);
         // d(x,y)/d(r,a) = d(x,y)/d(e_t,n_t) * (d(r,a)/d(e_t,n_t))^-1.
-        let j = j_plane * inverse2(&g);
-        (xy, j)
+        (xy, j_plane * inverse2(&g))
     }
 
     /// Plane position at height `target_alt_m` -> (slant range, azimuth rad),
@@ -167,19 +175,21 @@ impl SensorGeometry {
     /// The returned elevation is geometric. The azimuth row of H is singular
     /// for a target exactly overhead (non-finite entries then).
     pub fn polar_from_plane(&self, xy: &Vector2<f64>, target_alt_m: f64) -> (Polar, Matrix2<f64>) {
-        let (lat_deg, lon_deg) = self.plane.geodetic_from_plane(xy);
-        let g = Geodetic {
-            lat_deg,
-            lon_deg,
-            alt_m: target_alt_m,
-        };
-        let ecef = super::ellipsoid::ecef_from_geodetic(&g);
+        let pt = self.plane.point_from_plane(xy);
+        let (sd, cd) = pt.dlon.sin_cos();
+        let (s0, c0) = self.plane.lon0_sin_cos();
+        let (sl, cl) = (s0 * cd + c0 * sd, c0 * cd - s0 * sd);
+        let (sp, cp) = (pt.sin_phi, pt.cos_phi);
+        let nn = WGS84_A / (1.0 - WGS84_E2 * sp * sp).sqrt();
+        let ecef = Vector3::new(
+            (nn + target_alt_m) * cp * cl,
+            (nn + target_alt_m) * cp * sl,
+            (nn * (1.0 - WGS84_E2) + target_alt_m) * sp,
+        );
         let enu = self.enu.enu_from_ecef(&ecef);
-        let (lat, lon) = (lat_deg.to_radians(), lon_deg.to_radians());
-        let t = self.target_frame(enu, lat, lon);
-        let (_, j_plane) = self.plane.plane_and_jacobian_at(lat, lon, target_alt_m);
-        let gj = Self::polar_jacobian(&t);
-        let h = gj * inverse2(&j_plane);
+        let (_, j_plane) = self.plane.xy_and_jacobian(&pt, target_alt_m);
+        let t = self.target_frame(enu, (sp, cp), (sl, cl));
+        let h = Self::polar_jacobian(&t) * inverse2(&j_plane);
         let horiz = enu.x.hypot(enu.y);
         let polar = Polar {
             range_m: enu.norm(),
