@@ -50,8 +50,9 @@ pub fn ecef_from_geodetic(g: &Geodetic) -> Vector3<f64> {
 /// Geodetic latitude of an ECEF point as (sin, cos, ellipsoidal height),
 /// given its distance from the polar axis `p` and `z`. Bowring's iteration
 /// on the parametric latitude beta converges cubically: from the usual
-/// start two steps reach 1e-12 rad for heights -10 km .. 100 km; a third
-/// costs little and buys margin. Written on tangents and square roots only
+/// start two steps are at rounding level for heights -10 km .. 100 km
+/// (measured over all latitudes: 4e-16 rad, 3e-9 m; the unit tests hold it
+/// to 1e-7 m and 1e-14 rad). Written on tangents and square roots only
 /// (no trigonometric calls): this sits in the tracker's inner loop. The
 /// height formula `p cos + z sin - a w` has no pole singularity.
 #[inline]
@@ -61,7 +62,7 @@ pub(crate) fn lat_sc_alt_from_pz(p: f64, z: f64) -> (f64, f64, f64) {
     let (mut cb, mut sb) = ((1.0 - WGS84_F) * p, z);
     let mut num = z;
     let mut den = p;
-    for _ in 0..3 {
+    for _ in 0..2 {
         let inv = 1.0 / cb.hypot(sb);
         let (c, s) = (cb * inv, sb * inv);
         num = z + WGS84_EP2 * WGS84_B * s * s * s;
@@ -184,8 +185,10 @@ mod tests {
             let back = geodetic_from_ecef(&p);
             let p2 = ecef_from_geodetic(&back);
             prop_assert!((p - p2).norm() < 1e-4, "{:?} -> {:?}", g, back);
-            prop_assert!((back.alt_m - alt).abs() < 1e-4);
-            prop_assert!((back.lat_deg - lat).abs() < 1e-4 / 111_000.0);
+            // Rounding of 6.4e6 m coordinates is ~1.4e-9 m per operation;
+            // the conversion must be at that level, not merely sub-mm.
+            prop_assert!((back.alt_m - alt).abs() < 1e-7, "{}", back.alt_m - alt);
+            prop_assert!((back.lat_deg - lat).abs().to_radians() < 1e-14);
         }
 
         #[test]
