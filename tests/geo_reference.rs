@@ -224,12 +224,16 @@ proptest! {
     }
 
     #[test]
-    fn geodesic_step_matches_geographiclib(lat in -80.0f64..80.0, lon in -180.0f64..180.0,
+    fn geodesic_step_matches_geographiclib(lat in -89.99f64..89.99, lon in -180.0f64..180.0,
                                            az in 0.0f64..360.0, d in 0.0f64..10_000.0) {
         let g = Geodesic::wgs84();
         let (lat2, lon2, az2): (f64, f64, f64) = g.direct(lat, lon, az, d);
-        let (end, az_end) = geodesic_step(&Geodetic { lat_deg: lat, lon_deg: lon, alt_m: 500.0 },
-                                          az.to_radians(), d);
+        let start = Geodetic { lat_deg: lat, lon_deg: lon, alt_m: 500.0 };
+        let (end, az_end) = geodesic_step(&start, az.to_radians(), d);
+        // A negative distance walks the same geodesic backwards.
+        let (back, _) = geodesic_step(&start, az.to_radians() + std::f64::consts::PI, -d);
+        let gap_back: f64 = g.inverse(lat2, lon2, back.lat_deg, back.lon_deg);
+        prop_assert!(gap_back < 1e-3, "{gap_back}");
         prop_assert_eq!(end.alt_m, 500.0);
         let gap: f64 = g.inverse(lat2, lon2, end.lat_deg, end.lon_deg);
         prop_assert!(gap < 1e-3, "{gap}");
