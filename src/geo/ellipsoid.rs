@@ -53,7 +53,9 @@ pub fn ecef_from_geodetic(g: &Geodetic) -> Vector3<f64> {
 /// start two steps are at rounding level for heights -10 km .. 100 km
 /// (measured over all latitudes: 4e-16 rad, 3e-9 m; the unit tests hold it
 /// to 1e-7 m and 1e-14 rad). Written on tangents and square roots only
-/// (no trigonometric calls): this sits in the tracker's inner loop. The
+/// (no trigonometric calls, and plain sqrt rather than the slower
+/// overflow-safe `hypot`, pointless at Earth scale): this sits in the
+/// tracker's inner loop. The
 /// height formula `p cos + z sin - a w` has no pole singularity.
 #[inline]
 pub(crate) fn lat_sc_alt_from_pz(p: f64, z: f64) -> (f64, f64, f64) {
@@ -63,7 +65,7 @@ pub(crate) fn lat_sc_alt_from_pz(p: f64, z: f64) -> (f64, f64, f64) {
     let mut num = z;
     let mut den = p;
     for _ in 0..2 {
-        let inv = 1.0 / cb.hypot(sb);
+        let inv = (cb * cb + sb * sb).sqrt().recip();
         let (c, s) = (cb * inv, sb * inv);
         num = z + WGS84_EP2 * WGS84_B * s * s * s;
         den = p - WGS84_E2 * WGS84_A * c * c * c;
@@ -71,7 +73,7 @@ pub(crate) fn lat_sc_alt_from_pz(p: f64, z: f64) -> (f64, f64, f64) {
         cb = den;
         sb = (1.0 - WGS84_F) * num;
     }
-    let inv = 1.0 / den.hypot(num);
+    let inv = (den * den + num * num).sqrt().recip();
     let (sp, cp) = (num * inv, den * inv);
     let alt = p * cp + z * sp - WGS84_A * (1.0 - WGS84_E2 * sp * sp).sqrt();
     (sp, cp, alt)
@@ -79,7 +81,7 @@ pub(crate) fn lat_sc_alt_from_pz(p: f64, z: f64) -> (f64, f64, f64) {
 
 /// Exact to well under a millimetre for heights -10 km .. 100 km.
 pub fn geodetic_from_ecef(p: &Vector3<f64>) -> Geodetic {
-    let rho = p.x.hypot(p.y);
+    let rho = (p.x * p.x + p.y * p.y).sqrt();
     let (sp, cp, alt) = lat_sc_alt_from_pz(rho, p.z);
     Geodetic {
         lat_deg: sp.atan2(cp).to_degrees(),

@@ -235,8 +235,7 @@ impl SystemPlane {
     /// on s = sin(phi) for the isometric latitude,
     /// psi(s) = atanh(s) - e atanh(e s), psi'(s) = (1 - e^2) / ((1 - s^2)
     /// (1 - e^2 s^2)), from one fixed-point step off the sphere (error
-    /// ~e^2 of the distance to the solution); quadratic convergence needs
-    /// two or three steps.
+    /// ~e^4, 3e-5); quadratic convergence needs two or three steps.
     fn lat_from_sin_chi(&self, sin_chi: f64) -> (f64, f64) {
         let target = (sin_chi.atanh() - self.c_half) / self.n;
         if !target.is_finite() {
@@ -249,7 +248,10 @@ impl SystemPlane {
             let d = (1.0 - s * s) * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
             let step = g * d;
             s = (s - step).clamp(-1.0, 1.0);
-            if step.abs() < 1e-16 {
+            // Quadratic convergence: the error left after a step of size d
+            // is ~ K d^2 with K = |psi'' / 2 psi'| ~ |s| / (1 - s^2) < 35 up
+            // to 80 deg latitude, so a step below 1e-10 leaves < 4e-19.
+            if step.abs() < 1e-10 {
                 break;
             }
         }

@@ -30,7 +30,7 @@ pub(crate) fn wrap_two_pi(a: f64) -> f64 {
 
 /// ENU (at the sensor) -> polar; exact, no refraction.
 pub fn polar_from_enu(e: &Vector3<f64>) -> Polar {
-    let horiz = e.x.hypot(e.y);
+    let horiz = (e.x * e.x + e.y * e.y).sqrt();
     Polar {
         range_m: e.norm(),
         azimuth_rad: wrap_two_pi(e.x.atan2(e.y)),

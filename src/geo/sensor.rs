@@ -132,7 +132,7 @@ impl SensorGeometry {
             let (se, ce) = el.sin_cos();
             enu = Vector3::new(range_m * ce * sa, range_m * ce * ca, range_m * se);
             ecef = rot_t * enu + self.enu.origin_ecef;
-            p = ecef.x.hypot(ecef.y);
+            p = (ecef.x * ecef.x + ecef.y * ecef.y).sqrt();
             let alt;
             (sp, cp, alt) = lat_sc_alt_from_pz(p, ecef.z);
             let f = alt - target_alt_m;
@@ -190,7 +190,7 @@ impl SensorGeometry {
         let (_, j_plane) = self.plane.xy_and_jacobian(&pt, target_alt_m);
         let t = self.target_frame(enu, (sp, cp), (sl, cl));
         let h = Self::polar_jacobian(&t) * inverse2(&j_plane);
-        let horiz = enu.x.hypot(enu.y);
+        let horiz = (enu.x * enu.x + enu.y * enu.y).sqrt();
         let polar = Polar {
             range_m: enu.norm(),
             azimuth_rad: wrap_two_pi(enu.x.atan2(enu.y)),
