@@ -13,11 +13,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Truth metrics of a replay run against the simulator's truth.
+    Evaluate(cli::evaluate::Args),
+}
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result: anyhow::Result<i32> = match cli.command {};
+    let result: anyhow::Result<i32> = match cli.command {
+        Command::Evaluate(a) => cli::evaluate::run(a),
+    };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
         Err(e) => {

@@ -1,1 +1,542 @@
-//! Truth metrics: compares tracker output with simulated ground truth.
+//! Truth metrics: compares the replay's track updates with the simulator's
+//! ground truth (position and velocity RMSE, GOSPA, completeness, false
+//! tracks, continuity, maneuver detection latency). Reads only the two
+//! Parquet files through `load`; never touches the tracker or the store.
+
+pub mod assign;
+pub mod load;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::geo::{ecef_from_geodetic, Geodetic, SystemPlane};
+use load::{TrackSample, TruthSample};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("{file}: {reason}")]
+    Input { file: String, reason: String },
+}
+
+/// Evaluation constants, all with documented defaults.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EvalConfig {
+    /// Spacing of the evaluation epochs (s). Default 5.
+    pub epoch_s: f64,
+    /// GOSPA cut-off c and assignment gate (m). Default 2000.
+    pub cutoff_m: f64,
+    /// A confirmed track counts as alive at an epoch when its last update is
+    /// at most this old (s). Default 30 (about two scans of a slow radar).
+    pub max_age_s: f64,
+    /// Mode probability above which a track is said to detect a maneuver.
+    /// Default 0.5.
+    pub maneuver_threshold: f64,
+    /// A target is "held by one track" when one track covers at least this
+    /// fraction of its epochs after the first assignment. Default 0.9.
+    pub held_fraction: f64,
+    /// System plane centre of the run (to compare velocities); without it
+    /// the velocity RMSE is not computed.
+    pub plane_centre_deg: Option<(f64, f64)>,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        EvalConfig {
+            epoch_s: 5.0,
+            cutoff_m: 2000.0,
+            max_age_s: 30.0,
+            maneuver_threshold: 0.5,
+            held_fraction: 0.9,
+            plane_centre_deg: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gospa {
+    pub c_m: f64,
+    pub p: f64,
+    /// Mean over epochs of the per-epoch GOSPA distance (m).
+    pub mean_m: f64,
+    /// Mean localisation part, missed and false counts per epoch.
+    pub mean_localisation_m: f64,
+    pub mean_missed: f64,
+    pub mean_false: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Continuity {
+    pub targets: usize,
+    pub targets_tracked: usize,
+    pub held_by_one_track: usize,
+    pub held_by_one_fraction: f64,
+    pub breaks: usize,
+    pub id_swaps: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Maneuvers {
+    pub onsets: usize,
+    pub detected: usize,
+    pub mean_latency_s: Option<f64>,
+    pub median_latency_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub format: String,
+    pub epochs: usize,
+    pub truth_targets: usize,
+    pub confirmed_tracks: usize,
+    /// Over every distinct confirmed-track update assigned to a target.
+    pub position_rmse_m: Option<f64>,
+    pub velocity_rmse_mps: Option<f64>,
+    pub assigned_updates: usize,
+    pub gospa: Gospa,
+    /// Assigned target-epochs / target-epochs.
+    pub completeness: f64,
+    /// Unassigned confirmed track-epochs / confirmed track-epochs.
+    pub false_track_fraction: f64,
+    /// Confirmed tracks assigned in fewer than half of their epochs.
+    pub false_tracks: usize,
+    pub continuity: Continuity,
+    pub maneuvers: Maneuvers,
+}
+
+fn surface_ecef(lat: f64, lon: f64) -> nalgebra::Vector3<f64> {
+    ecef_from_geodetic(&Geodetic {
+        lat_deg: lat,
+        lon_deg: lon,
+        alt_m: 0.0,
+    })
+}
+
+/// Truth of one target interpolated at `t` (None outside its lifetime).
+fn truth_at(samples: &[TruthSample], t: i64) -> Option<TruthSample> {
+    let first = samples.first()?;
+    let last = samples.last()?;
+    if t < first.time_ns || t > last.time_ns {
+        return None;
+    }
+    let k = samples.partition_point(|s| s.time_ns <= t);
+    let a = samples[k - 1];
+    if a.time_ns == t || k == samples.len() {
+        return Some(a);
+    }
+    let b = samples[k];
+    let w = (t - a.time_ns) as f64 / (b.time_ns - a.time_ns) as f64;
+    let lerp = |x: f64, y: f64| x + w * (y - x);
+    Some(TruthSample {
+        time_ns: t,
+        lat_deg: lerp(a.lat_deg, b.lat_deg),
+        lon_deg: lerp(a.lon_deg, b.lon_deg),
+        alt_m: lerp(a.alt_m, b.alt_m),
+        vel_east_mps: lerp(a.vel_east_mps, b.vel_east_mps),
+        vel_north_mps: lerp(a.vel_north_mps, b.vel_north_mps),
+        turning: if w < 0.5 { a.turning } else { b.turning },
+    })
+}
+
+/// Latest update of a track at or before `t`.
+fn track_at(samples: &[TrackSample], t: i64) -> Option<(usize, &TrackSample)> {
+    let k = samples.partition_point(|s| s.time_ns <= t);
+    (k > 0).then(|| (k - 1, &samples[k - 1]))
+}
+
+/// Evaluates the files of a run against the truth.
+pub fn evaluate_files(
+    tracks: &Path,
+    truth: &Path,
+    config: &EvalConfig,
+) -> Result<EvalReport, EvalError> {
+    let truth = load::load_truth(truth)?;
+    let tracks = load::load_tracks(tracks)?;
+    Ok(evaluate(&truth, &tracks, config))
+}
+
+/// The metrics, from truth per target and track updates per track.
+pub fn evaluate(
+    truth: &BTreeMap<u32, Vec<TruthSample>>,
+    tracks: &BTreeMap<u64, Vec<TrackSample>>,
+    config: &EvalConfig,
+) -> EvalReport {
+    let epoch_ns = (config.epoch_s * 1e9).round().max(1.0) as i64;
+    let max_age_ns = (config.max_age_s * 1e9).round() as i64;
+    let c = config.cutoff_m;
+    let t0 = truth
+        .values()
+        .filter_map(|v| v.first())
+        .map(|s| s.time_ns)
+        .min();
+    let t1 = truth
+        .values()
+        .filter_map(|v| v.last())
+        .map(|s| s.time_ns)
+        .max();
+    let plane = config
+        .plane_centre_deg
+        .map(|(lat, lon)| SystemPlane::new(lat, lon));
+    let truth_ids: Vec<u32> = truth.keys().copied().collect();
+    let track_ids: Vec<u64> = tracks.keys().copied().collect();
+    // Metric frame for candidate search: equirectangular about the mean.
+    let (lat0, lon0) = {
+        let mut n = 0.0;
+        let (mut a, mut b) = (0.0, 0.0);
+        for s in truth.values().filter_map(|v| v.first()) {
+            a += s.lat_deg;
+            b += s.lon_deg;
+            n += 1.0;
+        }
+        if n > 0.0 {
+            (a / n, b / n)
+        } else {
+            (0.0, 0.0)
+        }
+    };
+    let coslat = lat0.to_radians().cos();
+    let local = |lat: f64, lon: f64| assign::Candidate {
+        x: (lon - lon0).to_radians() * 6_371_000.0 * coslat,
+        y: (lat - lat0).to_radians() * 6_371_000.0,
+    };
+
+    let mut epochs = 0usize;
+    let mut gospa_sum = 0.0;
+    let mut loc_sum = 0.0;
+    let (mut missed_sum, mut false_sum) = (0usize, 0usize);
+    let (mut truth_epochs, mut truth_assigned) = (0usize, 0usize);
+    let (mut track_epochs, mut track_unassigned) = (0usize, 0usize);
+    let mut per_track_epochs: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
+    let mut per_target: BTreeMap<u32, Vec<Option<u64>>> = BTreeMap::new();
+    let mut used_updates: BTreeSet<(u64, usize)> = BTreeSet::new();
+    let (mut pos_sq, mut vel_sq, mut vel_n) = (0.0, 0.0, 0usize);
+    // Maneuver onsets: (target, onset time, end time).
+    let mut onsets: Vec<(u32, i64, i64)> = Vec::new();
+    for (&id, v) in truth {
+        let mut start: Option<i64> = None;
+        for (k, s) in v.iter().enumerate() {
+            let prev = k > 0 && v[k - 1].turning;
+            if s.turning && !prev {
+                start = Some(s.time_ns);
+            }
+            if !s.turning && prev {
+                if let Some(st) = start.take() {
+                    onsets.push((id, st, s.time_ns));
+                }
+            }
+        }
+        if let (Some(st), Some(l)) = (start, v.last()) {
+            onsets.push((id, st, l.time_ns));
+        }
+    }
+    // Target -> (epoch time, track) assignments, for the maneuver latency.
+    let mut assigned_at: BTreeMap<u32, Vec<(i64, u64)>> = BTreeMap::new();
+
+    if let (Some(t0), Some(t1)) = (t0, t1) {
+        let mut t = t0;
+        while t <= t1 {
+            epochs += 1;
+            let alive_truth: Vec<(u32, TruthSample)> = truth_ids
+                .iter()
+                .filter_map(|id| truth_at(&truth[id], t).map(|s| (*id, s)))
+                .collect();
+            let alive_tracks: Vec<(u64, usize, TrackSample)> = track_ids
+                .iter()
+                .filter_map(|id| {
+                    let (k, s) = track_at(&tracks[id], t)?;
+                    (s.confirmed && t - s.time_ns <= max_age_ns).then_some((*id, k, *s))
+                })
+                .collect();
+            let tc: Vec<assign::Candidate> = alive_truth
+                .iter()
+                .map(|(_, s)| local(s.lat_deg, s.lon_deg))
+                .collect();
+            let kc: Vec<assign::Candidate> = alive_tracks
+                .iter()
+                .map(|(_, _, s)| local(s.lat_deg, s.lon_deg))
+                .collect();
+            let dist = |i: usize, j: usize| {
+                let (tid, _) = alive_truth[i];
+                let (_, _, ts) = alive_tracks[j];
+                match truth_at(&truth[&tid], ts.time_ns) {
+                    Some(tr) => (surface_ecef(tr.lat_deg, tr.lon_deg)
+                        - surface_ecef(ts.lat_deg, ts.lon_deg))
+                    .norm(),
+                    None => f64::INFINITY,
+                }
+            };
+            let radius = c + config.max_age_s * 400.0;
+            let pairs = assign::assign(&tc, &kc, radius, c, dist);
+            let mut truth_hit = vec![None; alive_truth.len()];
+            let mut track_hit = vec![false; alive_tracks.len()];
+            let mut loc = 0.0;
+            for &(i, j, d) in &pairs {
+                truth_hit[i] = Some(alive_tracks[j].0);
+                track_hit[j] = true;
+                loc += d * d;
+                let (trk, k, ts) = alive_tracks[j];
+                assigned_at
+                    .entry(alive_truth[i].0)
+                    .or_default()
+                    .push((t, trk));
+                if used_updates.insert((trk, k)) {
+                    pos_sq += d * d;
+                    if let Some(plane) = &plane {
+                        if let Some(tr) = truth_at(&truth[&alive_truth[i].0], ts.time_ns) {
+                            let jac = plane.plane_jacobian_from_enu(tr.lat_deg, tr.lon_deg);
+                            let vt = jac * Vector2::new(tr.vel_east_mps, tr.vel_north_mps);
+                            let xy = plane.plane_from_geodetic(tr.lat_deg, tr.lon_deg);
+                            let k_scale = plane.scale_at(&xy);
+                            let dv = (Vector2::new(ts.vx_mps, ts.vy_mps) - vt).norm() / k_scale;
+                            vel_sq += dv * dv;
+                            vel_n += 1;
+                        }
+                    }
+                }
+            }
+            let missed = alive_truth.len() - pairs.len();
+            let falses = alive_tracks.len() - pairs.len();
+            gospa_sum += (loc + c * c / 2.0 * (missed + falses) as f64).sqrt();
+            loc_sum += loc.sqrt();
+            missed_sum += missed;
+            false_sum += falses;
+            truth_epochs += alive_truth.len();
+            truth_assigned += pairs.len();
+            track_epochs += alive_tracks.len();
+            track_unassigned += falses;
+            for (j, (id, _, _)) in alive_tracks.iter().enumerate() {
+                let e = per_track_epochs.entry(*id).or_insert((0, 0));
+                e.0 += 1;
+                if track_hit[j] {
+                    e.1 += 1;
+                }
+            }
+            for (i, (id, _)) in alive_truth.iter().enumerate() {
+                per_target.entry(*id).or_default().push(truth_hit[i]);
+            }
+            t += epoch_ns;
+        }
+    }
+
+    // Continuity: per target, its run of assigned tracks over its epochs.
+    let mut cont = Continuity {
+        targets: per_target.len(),
+        targets_tracked: 0,
+        held_by_one_track: 0,
+        held_by_one_fraction: 0.0,
+        breaks: 0,
+        id_swaps: 0,
+    };
+    for seq in per_target.values() {
+        let Some(first) = seq.iter().position(|s| s.is_some()) else {
+            continue;
+        };
+        cont.targets_tracked += 1;
+        let tail = &seq[first..];
+        let mut last: Option<u64> = None;
+        let mut gap = false;
+        let mut counts: BTreeMap<u64, usize> = BTreeMap::new();
+        for s in tail {
+            match (s, last) {
+                (Some(id), Some(prev)) => {
+                    if *id != prev {
+                        cont.id_swaps += 1;
+                    } else if gap {
+                        cont.breaks += 1;
+                    }
+                    gap = false;
+                }
+                (None, Some(_)) => gap = true,
+                _ => {}
+            }
+            if let Some(id) = s {
+                last = Some(*id);
+                *counts.entry(*id).or_default() += 1;
+            }
+        }
+        let best = counts.values().copied().max().unwrap_or(0);
+        if best as f64 >= config.held_fraction * tail.len() as f64 {
+            cont.held_by_one_track += 1;
+        }
+    }
+    if cont.targets > 0 {
+        cont.held_by_one_fraction = cont.held_by_one_track as f64 / cont.targets as f64;
+    }
+
+    // Maneuver latency: first update at or after the onset, of the track
+    // assigned to the target then, whose turn mode passes the threshold.
+    let mut latencies: Vec<f64> = Vec::new();
+    for &(id, start, end) in &onsets {
+        let Some(assigned) = assigned_at.get(&id) else {
+            continue;
+        };
+        let mut found = None;
+        let k0 = assigned.partition_point(|a| a.0 < start);
+        let mut seen: BTreeSet<u64> = BTreeSet::new();
+        for &(_, trk) in &assigned[k0..] {
+            if !seen.insert(trk) {
+                continue;
+            }
+            let v = &tracks[&trk];
+            let k = v.partition_point(|s| s.time_ns < start);
+            if let Some(s) = v[k..]
+                .iter()
+                .take_while(|s| s.time_ns <= end)
+                .find(|s| s.mode_turn > config.maneuver_threshold)
+            {
+                let l = (s.time_ns - start) as f64 * 1e-9;
+                found = Some(found.map_or(l, |f: f64| f.min(l)));
+            }
+        }
+        if let Some(l) = found {
+            latencies.push(l);
+        }
+    }
+    latencies.sort_by(f64::total_cmp);
+    let maneuvers = Maneuvers {
+        onsets: onsets.len(),
+        detected: latencies.len(),
+        mean_latency_s: (!latencies.is_empty())
+            .then(|| latencies.iter().sum::<f64>() / latencies.len() as f64),
+        median_latency_s: (!latencies.is_empty()).then(|| latencies[latencies.len() / 2]),
+    };
+
+    let confirmed_tracks = tracks
+        .values()
+        .filter(|v| v.iter().any(|s| s.confirmed))
+        .count();
+    let false_tracks = per_track_epochs
+        .values()
+        .filter(|(n, hit)| 2 * hit < *n)
+        .count();
+    let ep = epochs.max(1) as f64;
+    let n_upd = used_updates.len();
+    EvalReport {
+        format: "radalign.eval/1".into(),
+        epochs,
+        truth_targets: truth.len(),
+        confirmed_tracks,
+        position_rmse_m: (n_upd > 0).then(|| (pos_sq / n_upd as f64).sqrt()),
+        velocity_rmse_mps: (vel_n > 0).then(|| (vel_sq / vel_n as f64).sqrt()),
+        assigned_updates: n_upd,
+        gospa: Gospa {
+            c_m: c,
+            p: 2.0,
+            mean_m: gospa_sum / ep,
+            mean_localisation_m: loc_sum / ep,
+            mean_missed: missed_sum as f64 / ep,
+            mean_false: false_sum as f64 / ep,
+        },
+        completeness: if truth_epochs > 0 {
+            truth_assigned as f64 / truth_epochs as f64
+        } else {
+            0.0
+        },
+        false_track_fraction: if track_epochs > 0 {
+            track_unassigned as f64 / track_epochs as f64
+        } else {
+            0.0
+        },
+        false_tracks,
+        continuity: cont,
+        maneuvers,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const R: f64 = 6_371_000.0;
+
+    /// A target flying east at 200 m/s from (50 N, 10 E + offset).
+    fn truth_line(lon_off: f64, n: i64, turning: impl Fn(i64) -> bool) -> Vec<TruthSample> {
+        (0..n)
+            .map(|k| TruthSample {
+                time_ns: k * 1_000_000_000,
+                lat_deg: 50.0,
+                lon_deg: 10.0
+                    + lon_off
+                    + (200.0 * k as f64 / (R * 50f64.to_radians().cos())).to_degrees(),
+                alt_m: 10_000.0,
+                vel_east_mps: 200.0,
+                vel_north_mps: 0.0,
+                turning: turning(k),
+            })
+            .collect()
+    }
+
+    /// Track updates every 4 s, `north_m` north of the truth.
+    fn follow(
+        truth: &[TruthSample],
+        north_m: f64,
+        range: std::ops::Range<usize>,
+    ) -> Vec<TrackSample> {
+        truth[range]
+            .iter()
+            .step_by(4)
+            .map(|s| TrackSample {
+                time_ns: s.time_ns,
+                lat_deg: s.lat_deg + (north_m / R).to_degrees(),
+                lon_deg: s.lon_deg,
+                vx_mps: 200.0,
+                vy_mps: 0.0,
+                mode_turn: if s.turning { 0.9 } else { 0.1 },
+                confirmed: true,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn offset_track_gives_its_offset_as_rmse() {
+        let a = truth_line(0.0, 300, |_| false);
+        let truth = BTreeMap::from([(1u32, a.clone())]);
+        let tracks = BTreeMap::from([(7u64, follow(&a, 100.0, 0..300))]);
+        let r = evaluate(&truth, &tracks, &EvalConfig::default());
+        let rmse = r.position_rmse_m.unwrap();
+        // The ellipsoid's meridian radius at 50 N is ~0.1 % off the sphere.
+        assert!((rmse - 100.0).abs() < 0.5, "rmse {rmse}");
+        assert_eq!(r.false_tracks, 0);
+        assert_eq!(r.continuity.held_by_one_track, 1);
+        assert_eq!(r.continuity.id_swaps, 0);
+        assert!(r.completeness > 0.98, "{}", r.completeness);
+        assert!(r.gospa.mean_m > 90.0 && r.gospa.mean_m < 200.0);
+    }
+
+    #[test]
+    fn swap_and_false_track_are_counted() {
+        let a = truth_line(0.0, 400, |_| false);
+        let truth = BTreeMap::from([(1u32, a.clone())]);
+        let far = truth_line(3.0, 400, |_| false);
+        let tracks = BTreeMap::from([
+            (1u64, follow(&a, 10.0, 0..200)),
+            (2u64, follow(&a, 10.0, 200..400)),
+            (3u64, follow(&far, 0.0, 0..400)),
+        ]);
+        let r = evaluate(&truth, &tracks, &EvalConfig::default());
+        assert_eq!(r.continuity.id_swaps, 1);
+        assert_eq!(r.continuity.held_by_one_track, 0);
+        assert_eq!(r.false_tracks, 1);
+        assert!(r.false_track_fraction > 0.4);
+    }
+
+    #[test]
+    fn maneuver_latency_is_first_flagged_update() {
+        let a = truth_line(0.0, 400, |k| (100..200).contains(&k));
+        let truth = BTreeMap::from([(1u32, a.clone())]);
+        let mut trk = follow(&a, 0.0, 0..400);
+        // The filter notices the turn 12 s late.
+        for s in &mut trk {
+            let t = s.time_ns / 1_000_000_000;
+            s.mode_turn = if (112..200).contains(&t) { 0.8 } else { 0.1 };
+        }
+        let tracks = BTreeMap::from([(1u64, trk)]);
+        let r = evaluate(&truth, &tracks, &EvalConfig::default());
+        assert_eq!(r.maneuvers.onsets, 1);
+        assert_eq!(r.maneuvers.detected, 1);
+        assert!((r.maneuvers.mean_latency_s.unwrap() - 12.0).abs() < 1e-9);
+    }
+}
