@@ -357,3 +357,51 @@ fn radar_horizon_on_four_thirds_earth() {
         "{tangent} vs {rule}"
     );
 }
+
+/// The public API keeps the signatures other modules were written against
+/// (the skeleton's `src/geo/mod.rs`); this fails to compile if one changes.
+#[test]
+fn api_signatures_are_the_published_ones() {
+    use nalgebra::{Matrix2, Matrix3};
+    let _: f64 = WGS84_A + WGS84_F;
+    let _: fn(&Geodetic) -> Vector3<f64> = ecef_from_geodetic;
+    let _: fn(&Vector3<f64>) -> Geodetic = geodetic_from_ecef;
+    let _: fn(Geodetic) -> EnuFrame = EnuFrame::new;
+    let _: fn(&EnuFrame, &Vector3<f64>) -> Vector3<f64> = EnuFrame::enu_from_ecef;
+    let _: fn(&EnuFrame, &Vector3<f64>) -> Vector3<f64> = EnuFrame::ecef_from_enu;
+    let _: fn(&EnuFrame, &Geodetic) -> Vector3<f64> = EnuFrame::enu_from_geodetic;
+    let _: fn(&EnuFrame, &Vector3<f64>) -> Geodetic = EnuFrame::geodetic_from_enu;
+    let f = EnuFrame::new(Geodetic {
+        lat_deg: 1.0,
+        lon_deg: 2.0,
+        alt_m: 3.0,
+    });
+    let (_, _, _): (Geodetic, Vector3<f64>, Matrix3<f64>) = (f.origin, f.origin_ecef, f.rot);
+    let _: fn(f64, f64) -> SystemPlane = SystemPlane::new;
+    let _: fn(&SystemPlane, f64, f64) -> Vector2<f64> = SystemPlane::plane_from_geodetic;
+    let _: fn(&SystemPlane, &Vector2<f64>) -> (f64, f64) = SystemPlane::geodetic_from_plane;
+    let _: fn(&SystemPlane, &Vector2<f64>) -> f64 = SystemPlane::scale_at;
+    let _: fn(&SystemPlane, f64, f64) -> Matrix2<f64> = SystemPlane::plane_jacobian_from_enu;
+    let _: Geodetic = SystemPlane::new(0.0, 0.0).centre;
+    let _: fn(&Vector3<f64>) -> Polar = polar_from_enu;
+    let _: fn(&Polar) -> Vector3<f64> = enu_from_polar;
+    let _: fn(f64, f64, f64, f64) -> f64 = elevation_from_slant_and_height;
+    let _: fn(f64, f64, f64, f64) -> f64 = ground_range_from_slant;
+    let _: fn(f64, f64, f64, f64) -> f64 = slant_from_ground_range;
+    let _: fn(f64) -> f64 = local_earth_radius;
+    let _: fn(Geodetic, &SystemPlane) -> SensorGeometry = SensorGeometry::new;
+    let _: fn(&SensorGeometry, f64, f64, f64) -> (Vector2<f64>, Matrix2<f64>) =
+        SensorGeometry::plane_from_polar;
+    let _: fn(&SensorGeometry, &Vector2<f64>, f64) -> (Polar, Matrix2<f64>) =
+        SensorGeometry::polar_from_plane;
+    let sg = SensorGeometry::new(f.origin, &SystemPlane::new(0.0, 0.0));
+    let (_, _, _): (Geodetic, EnuFrame, Vector2<f64>) = (sg.site, sg.enu, sg.site_xy);
+    let _: fn(&Geodetic, f64, f64) -> (Geodetic, f64) = geodesic_step;
+    let _: fn(&Geodetic, &Geodetic) -> (f64, f64) = geodesic_inverse;
+    let p = Polar {
+        range_m: 1.0,
+        azimuth_rad: 0.0,
+        elevation_rad: 0.0,
+    };
+    assert_eq!(p.range_m, 1.0);
+}
