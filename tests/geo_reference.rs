@@ -361,6 +361,7 @@ fn radar_horizon_on_four_thirds_earth() {
 /// The public API keeps the signatures other modules were written against
 /// (the skeleton's `src/geo/mod.rs`); this fails to compile if one changes.
 #[test]
+#[allow(clippy::type_complexity)] // the signatures are spelled out on purpose
 fn api_signatures_are_the_published_ones() {
     use nalgebra::{Matrix2, Matrix3};
     let _: f64 = WGS84_A + WGS84_F;
