@@ -39,9 +39,10 @@ pub struct SensorGeometry {
 struct TargetFrame {
     /// Target in ENU at the sensor.
     enu: Vector3<f64>,
-    /// Target's local east and north unit vectors, in the sensor's ENU.
+    /// Target's local east, north and up unit vectors, in the sensor's ENU.
     east: Vector3<f64>,
     north: Vector3<f64>,
+    up: Vector3<f64>,
 }
 
 impl SensorGeometry {
@@ -77,28 +78,34 @@ impl SensorGeometry {
         let (sl, cl) = lon_sc;
         let east_ecef = Vector3::new(-sl, cl, 0.0);
         let north_ecef = Vector3::new(-sp * cl, -sp * sl, cp);
+        let up_ecef = Vector3::new(cp * cl, cp * sl, sp);
         TargetFrame {
             enu,
             east: self.enu.rot * east_ecef,
             north: self.enu.rot * north_ecef,
+            up: self.enu.rot * up_ecef,
         }
     }
 
     /// d(range, azimuth)/d(east_t, north_t) for displacements in the
-    /// target's own horizontal plane (metres at the target's height).
+    /// target's own horizontal plane (metres at the target's height), and
+    /// d(range, azimuth)/d(up_t).
     #[inline]
-    fn polar_jacobian(t: &TargetFrame) -> Matrix2<f64> {
+    fn polar_jacobian(t: &TargetFrame) -> (Matrix2<f64>, Vector2<f64>) {
         let e = &t.enu;
         let r = e.norm();
         let h2 = e.x * e.x + e.y * e.y;
         let dr = e / r;
         // azimuth = atan2(e, n): d az = (n de - e dn) / (e^2 + n^2).
         let da = Vector3::new(e.y / h2, -e.x / h2, 0.0);
-        Matrix2::new(
-            dr.dot(&t.east),
-            dr.dot(&t.north),
-            da.dot(&t.east),
-            da.dot(&t.north),
+        (
+            Matrix2::new(
+                dr.dot(&t.east),
+                dr.dot(&t.north),
+                da.dot(&t.east),
+                da.dot(&t.north),
+            ),
+            Vector2::new(dr.dot(&t.up), da.dot(&t.up)),
         )
     }
 
@@ -121,6 +128,21 @@ impl SensorGeometry {
         azimuth_rad: f64,
         target_alt_m: f64,
     ) -> (Vector2<f64>, Matrix2<f64>) {
+        let (xy, j, _) = self.plane_from_polar_with_height(range_m, azimuth_rad, target_alt_m);
+        (xy, j)
+    }
+
+    /// `plane_from_polar`, plus d(x, y)/d(target_alt_m) at fixed range and
+    /// azimuth: how far the plane position moves per metre of height error
+    /// (Mode C error, or the track height used for a 2-D plot), for the
+    /// measurement covariance. Near the sensor it grows like
+    /// height / ground range (see DESIGN-NOTES).
+    pub fn plane_from_polar_with_height(
+        &self,
+        range_m: f64,
+        azimuth_rad: f64,
+        target_alt_m: f64,
+    ) -> (Vector2<f64>, Matrix2<f64>, Vector2<f64>) {
         let (sa, ca) = azimuth_rad.sin_cos();
         let r_az = 1.0 / (ca * ca / self.site_m + sa * sa / self.site_n);
         let mut el = elevation_from_slant_and_height(range_m, self.site.alt_m, target_alt_m, r_az);
@@ -164,9 +186,13 @@ impl SensorGeometry {
             .point(sp, cp, self.plane.dlon_of_ecef(ecef.x, ecef.y));
         let (xy, j_plane) = self.plane.xy_and_jacobian(&pt, target_alt_m);
         let t = self.target_frame(enu, (sp, cp), lon_sc);
-        let g = Self::polar_jacobian(&t);
+        let (g, g_up) = Self::polar_jacobian(&t);
         // d(x,y)/d(r,a) = d(x,y)/d(e_t,n_t) * (d(r,a)/d(e_t,n_t))^-1.
-        (xy, j_plane * inverse2(&g))
+        let g_inv = inverse2(&g);
+        // At fixed (r, a) a height change du must be balanced by a
+        // horizontal move: G (de, dn) + g_up du = 0.
+        let d_h = -(j_plane * (g_inv * g_up));
+        (xy, j_plane * g_inv, d_h)
     }
 
     /// Plane position at height `target_alt_m` -> (slant range, azimuth rad),
@@ -175,6 +201,17 @@ impl SensorGeometry {
     /// The returned elevation is geometric. The azimuth row of H is singular
     /// for a target exactly overhead (non-finite entries then).
     pub fn polar_from_plane(&self, xy: &Vector2<f64>, target_alt_m: f64) -> (Polar, Matrix2<f64>) {
+        let (p, h, _) = self.polar_from_plane_with_height(xy, target_alt_m);
+        (p, h)
+    }
+
+    /// `polar_from_plane`, plus d(range, azimuth)/d(target_alt_m) at a fixed
+    /// plane position (the H column of a height state).
+    pub fn polar_from_plane_with_height(
+        &self,
+        xy: &Vector2<f64>,
+        target_alt_m: f64,
+    ) -> (Polar, Matrix2<f64>, Vector2<f64>) {
         let pt = self.plane.point_from_plane(xy);
         let (sd, cd) = pt.dlon.sin_cos();
         let (s0, c0) = self.plane.lon0_sin_cos();
@@ -189,14 +226,15 @@ impl SensorGeometry {
         let enu = self.enu.enu_from_ecef(&ecef);
         let (_, j_plane) = self.plane.xy_and_jacobian(&pt, target_alt_m);
         let t = self.target_frame(enu, (sp, cp), (sl, cl));
-        let h = Self::polar_jacobian(&t) * inverse2(&j_plane);
+        let (g, g_up) = Self::polar_jacobian(&t);
+        let h = g * inverse2(&j_plane);
         let horiz = (enu.x * enu.x + enu.y * enu.y).sqrt();
         let polar = Polar {
             range_m: enu.norm(),
             azimuth_rad: wrap_two_pi(enu.x.atan2(enu.y)),
             elevation_rad: enu.z.atan2(horiz),
         };
-        (polar, h)
+        (polar, h, g_up)
     }
 }
 
@@ -293,14 +331,14 @@ mod tests {
 
             let (_, hm) = sg.polar_from_plane(&xy, h);
             let d = 0.1;
-            let polar_at = |x: f64, y: f64| {
+            let polar_at = |x: f64, y: f64, h: f64| {
                 let (q, _) = sg.polar_from_plane(&Vector2::new(x, y), h);
                 Vector2::new(q.range_m, q.azimuth_rad)
             };
             let wrap = |v: Vector2<f64>| Vector2::new(v.x,
                 (v.y + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI);
-            let fx = wrap(polar_at(xy.x + d, xy.y) - polar_at(xy.x - d, xy.y)) / (2.0 * d);
-            let fy = wrap(polar_at(xy.x, xy.y + d) - polar_at(xy.x, xy.y - d)) / (2.0 * d);
+            let fx = wrap(polar_at(xy.x + d, xy.y, h) - polar_at(xy.x - d, xy.y, h)) / (2.0 * d);
+            let fy = wrap(polar_at(xy.x, xy.y + d, h) - polar_at(xy.x, xy.y - d, h)) / (2.0 * d);
             let fd = Matrix2::from_columns(&[fx, fy]);
             // Row by row: range row ~1, azimuth row ~1 / range.
             for i in 0..2 {
@@ -308,6 +346,24 @@ mod tests {
                 let got = hm.row(i).into_owned();
                 prop_assert!((want - got).norm() < 1e-6 * want.norm(), "row {i}: {fd:?} vs {hm:?}");
             }
+            // Height sensitivities against central differences in h, step
+            // 0.1 m (truncation as above). These derivatives can be tiny
+            // (zero where the line of sight grazes the height surface), so
+            // the bound adds the rounding floor: positions through 6.4e6 m
+            // ECEF coordinates carry ~1e-8 m of noise, /(2 step) twice.
+            let dh = 0.1;
+            let floor = 1e-8 / dh;
+            let (_, _, jh) = sg.plane_from_polar_with_height(p.range_m, p.azimuth_rad, h);
+            let fh = (sg.plane_from_polar(p.range_m, p.azimuth_rad, h + dh).0
+                - sg.plane_from_polar(p.range_m, p.azimuth_rad, h - dh).0)
+                / (2.0 * dh);
+            prop_assert!((fh - jh).norm() < 1e-6 * fh.norm() + floor, "{fh:?} vs {jh:?}");
+            let (_, _, hh) = sg.polar_from_plane_with_height(&xy, h);
+            let fhp = wrap(polar_at(xy.x, xy.y, h + dh) - polar_at(xy.x, xy.y, h - dh)) / (2.0 * dh);
+            // Compare in arc metres (azimuth times range).
+            let sc = Vector2::new(1.0, p.range_m);
+            let (fa_m, ha_m) = (fhp.component_mul(&sc), hh.component_mul(&sc));
+            prop_assert!((fa_m - ha_m).norm() < 1e-6 * fa_m.norm() + floor, "{fhp:?} vs {hh:?}");
             // The two charts are inverse to each other. Scale azimuth to arc
             // metres first so that every entry is O(1).
             let s = Matrix2::new(1.0, 0.0, 0.0, p.range_m);
