@@ -107,6 +107,9 @@ pub struct EvalReport {
     pub maneuvers: Maneuvers,
 }
 
+/// Assignment cost added per second since a track's last update (m/s).
+const AGE_PENALTY_M_PER_S: f64 = 0.5;
+
 fn surface_ecef(lat: f64, lon: f64) -> nalgebra::Vector3<f64> {
     ecef_from_geodetic(&Geodetic {
         lat_deg: lat,
@@ -258,7 +261,7 @@ pub fn evaluate(
                 .iter()
                 .map(|(_, _, s)| local(s.lat_deg, s.lon_deg))
                 .collect();
-            let dist = |i: usize, j: usize| {
+            let pure_dist = |i: usize, j: usize| {
                 let (tid, _) = alive_truth[i];
                 let (_, _, ts) = alive_tracks[j];
                 match truth_at(&truth[&tid], ts.time_ns) {
@@ -267,6 +270,13 @@ pub fn evaluate(
                     .norm(),
                     None => f64::INFINITY,
                 }
+            };
+            // A coasting track and the fresh track that took over are both
+            // close to the truth; the age penalty makes the fresh one win
+            // instead of a tie flipping between them epoch by epoch.
+            let dist = |i: usize, j: usize| {
+                let age_s = (t - alive_tracks[j].2.time_ns) as f64 * 1e-9;
+                pure_dist(i, j) + AGE_PENALTY_M_PER_S * age_s
             };
             let radius = c + config.max_age_s * 400.0;
             let pairs = assign::assign(&tc, &kc, radius, c, dist);
@@ -283,6 +293,7 @@ pub fn evaluate(
                     .or_default()
                     .push((t, trk));
                 if used_updates.insert((trk, k)) {
+                    let d = pure_dist(i, j);
                     pos_sq += d * d;
                     if let Some(plane) = &plane {
                         if let Some(tr) = truth_at(&truth[&alive_truth[i].0], ts.time_ns) {
