@@ -1,2 +1,947 @@
-//! Ingest: MCAP recordings -> validated plots for the store, with every
-//! message accounted for (used, duplicate, quarantined or skipped).
+//! Ingest: MCAP recordings -> validated plots in the Parquet store, with
+//! every message accounted for (see `store::InputCounts` for the counting
+//! rule). This module owns the pipeline (read, decode in parallel, spill
+//! sorted runs, merge, dedup, commit); the on-disk format belongs to
+//! `store`, the MCAP record reading to `source`. It must not touch any
+//! other stage.
+//!
+//! Rules:
+//! - Plausible time window: a plot's `time_ns` must lie in
+//!   [1970-01-01, 2200-01-01) and, when its message has a non-zero
+//!   `log_time`, within one day of that log time.
+//! - Sensors in force: the store's table, replaced per id by descriptions
+//!   read from the recordings (later ones win), replaced by `--sensors`.
+//!   A plot is quarantined when its sensor is not in that table at the end
+//!   of the run (a description may come after the plots it describes).
+//! - Duplicates: same sensor, time, range and azimuth (bit for bit). The
+//!   first by (file order, message index, plot index) is stored; others
+//!   are counted. Plots already in the store count as duplicates too; only
+//!   existing parts of the same sensor and date whose time range overlaps
+//!   are read for that.
+//! - Crash safety: parts are written under temporary names, renamed once
+//!   all are complete, then sensors.json, then manifest.json (the commit
+//!   point), each atomically. The next ingest removes files the manifest
+//!   does not list.
+
+mod decode;
+mod source;
+mod spill;
+
+use crate::model::Sensor;
+use crate::store::layout;
+use crate::store::manifest::{FileEntry, InputCounts, Manifest, PartEntry, QuarantineEntry};
+use crate::store::parts::{PartWriter, PendingFile, PlotRow, QuarantineRow, QuarantineWriter, RAW_LIMIT};
+use crate::store::{StoreError, StoreReader, TimeRange};
+use rayon::prelude::*;
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+use source::{End, OpenError, OuterReader, Records, Unit};
+use spill::{SpillPlot, Spiller};
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::File;
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+pub use decode::{MAX_TIME_NS, WINDOW_NS};
+
+/// Tuning and inputs of an ingest run.
+#[derive(Debug, Clone)]
+pub struct IngestOptions {
+    /// A JSON list of sensor descriptions that wins over the recordings.
+    pub sensors_file: Option<PathBuf>,
+    /// Largest record (and decompressed chunk) accepted, bytes.
+    pub record_length_limit: usize,
+    /// Plots buffered before a sorted run is spilled to disk.
+    pub spill_plots: usize,
+    /// Rows per plot part before a new part is started.
+    pub part_rows: usize,
+    /// Record bytes read per parallel decoding batch.
+    pub batch_bytes: usize,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for IngestOptions {
+    fn default() -> Self {
+        IngestOptions {
+            sensors_file: None,
+            record_length_limit: 256 << 20,
+            spill_plots: 2_000_000,
+            part_rows: 1 << 20,
+            batch_bytes: 16 << 20,
+            progress: false,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {reason}")]
+    BadInput { path: PathBuf, reason: String },
+    #[error("{path}: store is locked by a running ingest (pid {pid})")]
+    Locked { path: PathBuf, pid: String },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> IngestError + '_ {
+    move |source| IngestError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FileStatus {
+    Ingested,
+    /// Its content hash is already in the manifest (or earlier in this run).
+    AlreadyIngested,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FileSummary {
+    pub file: String,
+    pub sha256: String,
+    pub status: FileStatus,
+    pub counts: InputCounts,
+    pub warnings: Vec<String>,
+}
+
+/// What a run did. Deterministic: no wall-clock, no absolute paths beyond
+/// the file names as given.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IngestSummary {
+    pub files: Vec<FileSummary>,
+    /// Sum over the files ingested by this run.
+    pub counts: InputCounts,
+    pub parts_written: u64,
+    pub quarantine_rows: u64,
+    /// Sensors in force after the run.
+    pub sensors: usize,
+    /// Plot rows in the whole store after the run.
+    pub store_plots: u64,
+}
+
+impl IngestSummary {
+    /// The one-line summary the CLI prints.
+    pub fn line(&self) -> String {
+        let c = &self.counts;
+        let skipped_files = self
+            .files
+            .iter()
+            .filter(|f| f.status == FileStatus::AlreadyIngested)
+            .count();
+        let warnings: usize = self.files.iter().map(|f| f.warnings.len()).sum();
+        format!(
+            "ingested {} file(s) ({} already in store): messages {} = sensor {} + plot {} + quarantined {} + skipped {}; \
+             plots {} = stored {} + duplicates {} + quarantined {}; corrupt chunks {}; warnings {}; store holds {} plots of {} sensors",
+            self.files.len() - skipped_files,
+            skipped_files,
+            c.messages,
+            c.sensor_messages,
+            c.plot_messages,
+            c.quarantined_messages,
+            c.skipped,
+            c.plots,
+            c.stored,
+            c.duplicates,
+            c.quarantined_plots,
+            c.quarantined_chunks,
+            warnings,
+            self.store_plots,
+            self.sensors
+        )
+    }
+}
+
+/// Files named by `inputs` (folders: every `*.mcap` below, sorted), with
+/// the names the manifest records.
+fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, IngestError> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), IngestError> {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(io_err(dir))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(io_err(dir))?;
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|e| e == "mcap") {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for i in inputs {
+        let meta = std::fs::metadata(i).map_err(io_err(i))?;
+        if meta.is_dir() {
+            walk(i, &mut out)?;
+        } else {
+            out.push(i.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn sha256_file(path: &Path) -> Result<(String, u64), IngestError> {
+    let mut f = File::open(path).map_err(io_err(path))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut n_total = 0u64;
+    loop {
+        let n = f.read(&mut buf).map_err(io_err(path))?;
+        if n == 0 {
+            break;
+        }
+        n_total += n as u64;
+        h.update(&buf[..n]);
+    }
+    Ok((crate::store::reader::hex(&h.finalize()), n_total))
+}
+
+fn load_sensors_file(path: &Path) -> Result<Vec<Sensor>, IngestError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let list: Vec<Sensor> = serde_json::from_slice(&bytes).map_err(|e| IngestError::BadInput {
+        path: path.to_path_buf(),
+        reason: format!("not a JSON list of sensors: {e}"),
+    })?;
+    let mut seen = BTreeSet::new();
+    for s in &list {
+        s.validate().map_err(|e| IngestError::BadInput {
+            path: path.to_path_buf(),
+            reason: format!("sensor {:?}: {e}", s.id),
+        })?;
+        if !seen.insert(s.id.clone()) {
+            return Err(IngestError::BadInput {
+                path: path.to_path_buf(),
+                reason: format!("sensor {:?} described twice", s.id),
+            });
+        }
+    }
+    Ok(list)
+}
+
+/// Holds the store lock and the scratch folder; releases both when dropped.
+struct Guard {
+    lock: PathBuf,
+    scratch: PathBuf,
+    pending: Vec<PendingFile>,
+    committed: bool,
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if !self.committed {
+            for p in &self.pending {
+                p.discard();
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.scratch);
+        let _ = std::fs::remove_file(&self.lock);
+    }
+}
+
+fn acquire_lock(store: &Path) -> Result<PathBuf, IngestError> {
+    let lock = store.join(layout::LOCK);
+    for _ in 0..2 {
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&lock) {
+            Ok(mut f) => {
+                write!(f, "{}", std::process::id()).map_err(io_err(&lock))?;
+                return Ok(lock);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let pid = std::fs::read_to_string(&lock).unwrap_or_default();
+                let pid = pid.trim().to_string();
+                // A lock whose process is gone is left by a kill: take it over.
+                let alive = !pid.is_empty() && Path::new("/proc").join(&pid).exists();
+                if alive {
+                    return Err(IngestError::Locked { path: lock, pid });
+                }
+                let _ = std::fs::remove_file(&lock);
+            }
+            Err(e) => return Err(io_err(&lock)(e)),
+        }
+    }
+    Err(IngestError::Locked {
+        path: lock,
+        pid: "unknown".into(),
+    })
+}
+
+/// Removes what an interrupted ingest left behind: files under plots/ and
+/// quarantine/ that the manifest does not list, temp files, scratch folders.
+fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
+    let listed: BTreeSet<PathBuf> = m
+        .parts
+        .iter()
+        .map(|p| layout::resolve(store, &p.path))
+        .chain(m.quarantine.iter().map(|q| layout::resolve(store, &q.path)))
+        .collect();
+    fn walk(dir: &Path, listed: &BTreeSet<PathBuf>) -> Result<(), IngestError> {
+        let rd = match std::fs::read_dir(dir) {
+            Ok(rd) => rd,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(io_err(dir)(e)),
+        };
+        for e in rd {
+            let p = e.map_err(io_err(dir))?.path();
+            if p.is_dir() {
+                walk(&p, listed)?;
+            } else if !listed.contains(&p) {
+                std::fs::remove_file(&p).map_err(io_err(&p))?;
+            }
+        }
+        Ok(())
+    }
+    walk(&store.join(layout::PLOTS_DIR), &listed)?;
+    walk(&store.join(layout::QUARANTINE_DIR), &listed)?;
+    for e in std::fs::read_dir(store).map_err(io_err(store))? {
+        let e = e.map_err(io_err(store))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let p = e.path();
+        if name.starts_with(layout::SCRATCH_PREFIX) {
+            let _ = std::fs::remove_dir_all(&p);
+        } else if name.ends_with(".tmp")
+            && (name.starts_with(layout::MANIFEST) || name.starts_with(layout::SENSORS))
+        {
+            let _ = std::fs::remove_file(&p);
+        }
+    }
+    Ok(())
+}
+
+/// Run-wide state of the decode phase.
+struct Run<'a> {
+    opts: &'a IngestOptions,
+    names: Vec<String>,
+    name_ids: BTreeMap<String, u32>,
+    /// Sensors described so far (store, --sensors, recordings).
+    known: BTreeSet<String>,
+    recorded: BTreeMap<String, Sensor>,
+    override_ids: BTreeSet<String>,
+    base: BTreeMap<String, Sensor>,
+    spiller: Spiller,
+    raw: BufWriter<File>,
+    raw_len: u64,
+    quarantine: QuarantineWriter,
+    /// Per (sensor, day): min and max time of accepted plots.
+    partitions: BTreeMap<(u32, i64), (i64, i64)>,
+    counts: Vec<InputCounts>,
+    warnings: Vec<Vec<String>>,
+    file_names: Vec<String>,
+    scratch: PathBuf,
+}
+
+impl Run<'_> {
+    fn intern(&mut self, id: &str) -> u32 {
+        if let Some(&i) = self.name_ids.get(id) {
+            return i;
+        }
+        let i = self.names.len() as u32;
+        self.names.push(id.to_string());
+        self.name_ids.insert(id.to_string(), i);
+        i
+    }
+
+    fn q(&mut self, row: QuarantineRow) -> Result<(), IngestError> {
+        self.quarantine.push(&row)?;
+        Ok(())
+    }
+
+    /// Reads one file through all four phases, batch by batch.
+    fn ingest_file(&mut self, fi: usize, path: &Path, bar: Option<&indicatif::ProgressBar>) -> Result<(), IngestError> {
+        let f = File::open(path).map_err(io_err(path))?;
+        let mut outer = OuterReader::new(f, self.opts.record_length_limit);
+        let mut channels = decode::Channels::default();
+        let mut next_index = 0u64;
+        let name = self.file_names[fi].clone();
+        let limit = self.opts.record_length_limit;
+        let mut last_bytes = 0u64;
+        loop {
+            let units = outer.next_batch(self.opts.batch_bytes).map_err(|e| match e {
+                OpenError::Io(source) => IngestError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                },
+                OpenError::NotMcap(reason) => IngestError::BadInput {
+                    path: path.to_path_buf(),
+                    reason,
+                },
+            })?;
+            if let Some(b) = bar {
+                b.inc(outer.bytes_read - last_bytes);
+                last_bytes = outer.bytes_read;
+            }
+            if units.is_empty() {
+                break;
+            }
+            // Phase A (parallel): decompress chunks.
+            let decoded: Vec<(Option<u64>, Result<Records, String>, Vec<u8>)> = units
+                .into_par_iter()
+                .map(|u| match u {
+                    Unit::Loose(r) => (None, Ok(r), Vec::new()),
+                    Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
+                        Ok(r) => (Some(index), Ok(r), Vec::new()),
+                        Err(e) => {
+                            let head = body[..body.len().min(RAW_LIMIT)].to_vec();
+                            (Some(index), Err(e), head)
+                        }
+                    },
+                })
+                .collect();
+            // Phase B (sequential): channels and message numbering.
+            let mut work = Vec::with_capacity(decoded.len());
+            for (chunk, recs, head) in &decoded {
+                match recs {
+                    Err(reason) => {
+                        self.counts[fi].quarantined_chunks += 1;
+                        self.q(QuarantineRow {
+                            file: &name,
+                            message_index: None,
+                            chunk_index: *chunk,
+                            channel: None,
+                            kind: "chunk",
+                            reason: &format!("corrupt chunk: {reason}"),
+                            plots: 0,
+                            raw: head,
+                        })?;
+                        work.push(Vec::new());
+                    }
+                    Ok(recs) => {
+                        let mut bad = Vec::new();
+                        let msgs = channels.resolve(recs, &mut next_index, &mut bad);
+                        for (i, reason) in bad {
+                            self.q(QuarantineRow {
+                                file: &name,
+                                message_index: None,
+                                chunk_index: *chunk,
+                                channel: None,
+                                kind: "record",
+                                reason: &reason,
+                                plots: 0,
+                                raw: recs.get(i).1,
+                            })?;
+                        }
+                        work.push(msgs);
+                    }
+                }
+            }
+            // Phase C (parallel): JSON decoding and field validation.
+            let results: Vec<Vec<decode::Decoded>> = decoded
+                .par_iter()
+                .zip(work.par_iter())
+                .map(|((_, recs, _), msgs)| match recs {
+                    Err(_) => Vec::new(),
+                    Ok(recs) => msgs
+                        .iter()
+                        .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
+                        .collect(),
+                })
+                .collect();
+            // Phase D (sequential): accounting, quarantine, spill.
+            for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
+                let Ok(recs) = recs else { continue };
+                for (m, d) in msgs.iter().zip(res) {
+                    self.counts[fi].messages += 1;
+                    let body = recs.get(m.span).1;
+                    let payload = decode::payload(body);
+                    let topic = channels.topic(m.channel).map(str::to_string);
+                    match d {
+                        decode::Decoded::Skipped => self.counts[fi].skipped += 1,
+                        decode::Decoded::Bad(reason) => {
+                            self.counts[fi].quarantined_messages += 1;
+                            self.q(QuarantineRow {
+                                file: &name,
+                                message_index: Some(m.index),
+                                chunk_index: *chunk,
+                                channel: topic.as_deref(),
+                                kind: "message",
+                                reason: &reason,
+                                plots: 0,
+                                raw: payload,
+                            })?;
+                        }
+                        decode::Decoded::Sensor(s) => {
+                            self.counts[fi].sensor_messages += 1;
+                            self.describe(fi, s);
+                        }
+                        decode::Decoded::Plots { sensor, plots } => {
+                            self.counts[fi].plot_messages += 1;
+                            self.counts[fi].plots += plots.len() as u64;
+                            let sid = self.intern(&sensor);
+                            let mut raw_ref = None;
+                            for (pi, p) in plots.into_iter().enumerate() {
+                                match p {
+                                    Err(reason) => {
+                                        self.counts[fi].quarantined_plots += 1;
+                                        self.q(QuarantineRow {
+                                            file: &name,
+                                            message_index: Some(m.index),
+                                            chunk_index: *chunk,
+                                            channel: topic.as_deref(),
+                                            kind: "plot",
+                                            reason: &format!("plot {pi}: {reason}"),
+                                            plots: 1,
+                                            raw: payload,
+                                        })?;
+                                    }
+                                    Ok(p) => {
+                                        if raw_ref.is_none() && !self.known.contains(&sensor) {
+                                            raw_ref = Some(self.keep_raw(payload)?);
+                                        }
+                                        let sp = SpillPlot {
+                                            sensor: sid,
+                                            time_ns: p.time_ns,
+                                            range_m: p.range_m,
+                                            azimuth_deg: p.azimuth_deg,
+                                            height_m: p.height_m,
+                                            elevation_deg: p.elevation_deg,
+                                            mode3a: p.mode3a,
+                                            mode_s: p.mode_s,
+                                            plot_id: p.plot_id,
+                                            file: fi as u32,
+                                            message_index: m.index,
+                                            plot_index: pi as u32,
+                                            raw: raw_ref,
+                                        };
+                                        let day = layout::day_of_time_ns(p.time_ns);
+                                        let e = self.partitions.entry((sid, day)).or_insert((i64::MAX, i64::MIN));
+                                        e.0 = e.0.min(p.time_ns);
+                                        e.1 = e.1.max(p.time_ns);
+                                        self.spiller
+                                            .push(sp, &self.names)
+                                            .map_err(io_err(&self.scratch))?;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        match outer.end.clone() {
+            Some(End::Complete) | None => {}
+            Some(End::Truncated) => self.warnings[fi].push(
+                "truncated: the file ends inside a record or before its footer; every complete record was read".into(),
+            ),
+            Some(End::Broken { reason }) => {
+                let w = format!("unreadable from a record on, rest of file ignored: {reason}");
+                self.q(QuarantineRow {
+                    file: &name,
+                    message_index: None,
+                    chunk_index: None,
+                    channel: None,
+                    kind: "record",
+                    reason: &w,
+                    plots: 0,
+                    raw: &[],
+                })?;
+                self.warnings[fi].push(w);
+            }
+        }
+        let qc = self.counts[fi].quarantined_chunks;
+        if qc > 0 {
+            self.warnings[fi].push(format!("{qc} corrupt chunk(s) quarantined"));
+        }
+        Ok(())
+    }
+
+    fn describe(&mut self, fi: usize, s: Sensor) {
+        if !self.override_ids.contains(&s.id) {
+            let prev = self.recorded.get(&s.id).or_else(|| self.base.get(&s.id));
+            if prev.is_some_and(|p| *p != s) {
+                self.warnings[fi].push(format!(
+                    "sensor {} is described differently than before; this description replaces it",
+                    s.id
+                ));
+            }
+        }
+        self.known.insert(s.id.clone());
+        self.recorded.insert(s.id.clone(), s);
+    }
+
+    fn keep_raw(&mut self, payload: &[u8]) -> Result<(u64, u32), IngestError> {
+        let b = &payload[..payload.len().min(RAW_LIMIT)];
+        let off = self.raw_len;
+        self.raw.write_all(b).map_err(io_err(&self.scratch))?;
+        self.raw_len += b.len() as u64;
+        Ok((off, b.len() as u32))
+    }
+}
+
+/// Existing rows of a partition within `[lo, hi]`: (time, range bits, azimuth bits), sorted.
+fn existing_keys(
+    store: &Path,
+    manifest: &Manifest,
+    sensors: &[Sensor],
+    date: &str,
+    sensor: &str,
+    lo: i64,
+    hi: i64,
+) -> Result<Vec<(i64, u64, u64)>, IngestError> {
+    let parts: Vec<&PartEntry> = manifest
+        .parts
+        .iter()
+        .filter(|p| p.date == date && p.sensor == sensor && p.max_time_ns >= lo && p.min_time_ns <= hi)
+        .collect();
+    let mut keys = Vec::new();
+    if parts.is_empty() {
+        return Ok(keys);
+    }
+    // A one-partition view of the store reuses the reader's pruning.
+    let view = Manifest {
+        sensors: sensors.to_vec(),
+        parts: parts.into_iter().cloned().collect(),
+        ..Manifest::default()
+    };
+    let reader = StoreReader::from_manifest(store, view);
+    let range = TimeRange {
+        from_ns: Some(lo),
+        to_ns: hi.checked_add(1),
+    };
+    let cols = crate::store::PlotColumns {
+        height: false,
+        elevation: false,
+        codes: false,
+    };
+    for p in reader.plots_projected(range, cols)? {
+        let p = p?;
+        keys.push((p.time_ns, p.range_m.to_bits(), p.azimuth_deg.to_bits()));
+    }
+    keys.sort_unstable();
+    Ok(keys)
+}
+
+/// Ingests `inputs` into the store at `store` (created if missing).
+pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<IngestSummary, IngestError> {
+    let files = expand_inputs(inputs)?;
+    let overrides = match &opts.sensors_file {
+        Some(p) => load_sensors_file(p)?,
+        None => Vec::new(),
+    };
+    std::fs::create_dir_all(store).map_err(io_err(store))?;
+    let lock = acquire_lock(store)?;
+    let scratch = store.join(format!("{}{}", layout::SCRATCH_PREFIX, std::process::id()));
+    let mut guard = Guard {
+        lock,
+        scratch: scratch.clone(),
+        pending: Vec::new(),
+        committed: false,
+    };
+    let (mut manifest, existed) = match Manifest::load(store)? {
+        Some((m, _)) => (m, true),
+        None => (Manifest::default(), false),
+    };
+    clean_debris(store, &manifest)?;
+
+    // Which files are new (by content hash).
+    let mut seen: BTreeSet<String> = manifest.files.iter().map(|f| f.sha256.clone()).collect();
+    let mut summaries = Vec::new();
+    let mut todo = Vec::new();
+    for f in &files {
+        let (sha, bytes) = sha256_file(f)?;
+        let name = f.to_string_lossy().into_owned();
+        let status = if seen.insert(sha.clone()) {
+            todo.push((summaries.len(), f.clone(), bytes));
+            FileStatus::Ingested
+        } else {
+            FileStatus::AlreadyIngested
+        };
+        summaries.push(FileSummary {
+            file: name,
+            sha256: sha,
+            status,
+            counts: InputCounts::default(),
+            warnings: Vec::new(),
+        });
+    }
+    let store_plots = |m: &Manifest| m.parts.iter().map(|p| p.rows).sum::<u64>();
+    if todo.is_empty() && existed {
+        return Ok(IngestSummary {
+            files: summaries,
+            counts: InputCounts::default(),
+            parts_written: 0,
+            quarantine_rows: 0,
+            sensors: manifest.sensors.len(),
+            store_plots: store_plots(&manifest),
+        });
+    }
+
+    std::fs::create_dir_all(&scratch).map_err(io_err(&scratch))?;
+    let raw_path = scratch.join("raw.bin");
+    let raw = BufWriter::new(File::create(&raw_path).map_err(io_err(&raw_path))?);
+    let q_number = manifest
+        .quarantine
+        .iter()
+        .filter_map(|q| layout::part_number(&q.path))
+        .max()
+        .map_or(0, |n| n + 1);
+    let q_rel = layout::quarantine_rel_path(q_number);
+    let quarantine = QuarantineWriter::create(&layout::resolve(store, &q_rel))?;
+    let base: BTreeMap<String, Sensor> = manifest.sensors.iter().map(|s| (s.id.clone(), s.clone())).collect();
+    let mut known: BTreeSet<String> = base.keys().cloned().collect();
+    known.extend(overrides.iter().map(|s| s.id.clone()));
+    let mut run = Run {
+        opts,
+        names: Vec::new(),
+        name_ids: BTreeMap::new(),
+        known,
+        recorded: BTreeMap::new(),
+        override_ids: overrides.iter().map(|s| s.id.clone()).collect(),
+        base,
+        spiller: Spiller::new(&scratch, opts.spill_plots),
+        raw,
+        raw_len: 0,
+        quarantine,
+        partitions: BTreeMap::new(),
+        counts: vec![InputCounts::default(); todo.len()],
+        warnings: vec![Vec::new(); todo.len()],
+        file_names: todo.iter().map(|(i, _, _)| summaries[*i].file.clone()).collect(),
+        scratch: scratch.clone(),
+    };
+    let bar = (opts.progress && !todo.is_empty()).then(|| {
+        indicatif::ProgressBar::with_draw_target(
+            Some(todo.iter().map(|t| t.2).sum()),
+            indicatif::ProgressDrawTarget::stderr(),
+        )
+    });
+    for (fi, (_, path, _)) in todo.iter().enumerate() {
+        run.ingest_file(fi, path, bar.as_ref())?;
+    }
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+
+    // Sensors in force.
+    let mut table = run.base.clone();
+    table.extend(run.recorded.clone());
+    table.extend(overrides.iter().map(|s| (s.id.clone(), s.clone())));
+    let sensors: Vec<Sensor> = table.values().cloned().collect();
+
+    // Merge, dedup, write partitions.
+    run.raw.flush().map_err(io_err(&raw_path))?;
+    let mut raw_in = File::open(&raw_path).map_err(io_err(&raw_path))?;
+    let Run {
+        spiller,
+        names,
+        mut quarantine,
+        partitions,
+        mut counts,
+        warnings,
+        file_names,
+        ..
+    } = run;
+    let mut merge = spiller.into_merge(&names).map_err(io_err(&scratch))?;
+    let mut new_parts: Vec<PartEntry> = Vec::new();
+    let mut cur: Option<Partition> = None;
+    while let Some(p) = merge.next().map_err(io_err(&scratch))? {
+        let day = layout::day_of_time_ns(p.time_ns);
+        if cur.as_ref().map(|c| (c.sensor, c.day)) != Some((p.sensor, day)) {
+            if let Some(c) = cur.take() {
+                c.finish(&mut guard.pending, &mut new_parts)?;
+            }
+            let sensor_id = &names[p.sensor as usize];
+            let date = layout::date_of_day(day);
+            let described = table.contains_key(sensor_id);
+            let (lo, hi) = partitions[&(p.sensor, day)];
+            let existing = if described {
+                existing_keys(store, &manifest, &sensors, &date, sensor_id, lo, hi)?
+            } else {
+                Vec::new()
+            };
+            let next_number = manifest
+                .parts
+                .iter()
+                .filter(|e| e.date == date && e.sensor == *sensor_id)
+                .filter_map(|e| layout::part_number(&e.path))
+                .max()
+                .map_or(0, |n| n + 1);
+            cur = Some(Partition {
+                sensor: p.sensor,
+                day,
+                date,
+                sensor_id: sensor_id.clone(),
+                described,
+                existing,
+                writer: None,
+                next_number,
+                last: None,
+                store: store.to_path_buf(),
+                part_rows: opts.part_rows as u64,
+            });
+        }
+        let c = cur.as_mut().expect("partition set");
+        let fi = p.file as usize;
+        if !c.described {
+            counts[fi].quarantined_plots += 1;
+            let mut buf = Vec::new();
+            if let Some((off, len)) = p.raw {
+                buf.resize(len as usize, 0);
+                raw_in.seek(SeekFrom::Start(off)).map_err(io_err(&raw_path))?;
+                raw_in.read_exact(&mut buf).map_err(io_err(&raw_path))?;
+            }
+            quarantine.push(&QuarantineRow {
+                file: &file_names[fi],
+                message_index: Some(p.message_index),
+                chunk_index: None,
+                channel: None,
+                kind: "plot",
+                reason: &format!(
+                    "plot {}: sensor {:?} is not described by any radalign.Sensor message, the store or --sensors",
+                    p.plot_index, c.sensor_id
+                ),
+                plots: 1,
+                raw: &buf,
+            })?;
+            continue;
+        }
+        let dup = c.last.is_some_and(|l| l.same_plot(&p))
+            || c
+                .existing
+                .binary_search(&(p.time_ns, p.range_m.to_bits(), p.azimuth_deg.to_bits()))
+                .is_ok();
+        c.last = Some(p);
+        if dup {
+            counts[fi].duplicates += 1;
+            continue;
+        }
+        counts[fi].stored += 1;
+        c.push(&p, &file_names[fi], &mut guard.pending, &mut new_parts)?;
+    }
+    if let Some(c) = cur.take() {
+        c.finish(&mut guard.pending, &mut new_parts)?;
+    }
+    let (q_pending, q_rows) = quarantine.finish()?;
+    let q_entry = if q_rows > 0 {
+        guard.pending.push(q_pending);
+        Some(QuarantineEntry {
+            path: q_rel,
+            rows: q_rows,
+        })
+    } else {
+        q_pending.discard();
+        None
+    };
+
+    // Counts and the new manifest.
+    let mut total = InputCounts::default();
+    for (k, (si, _, _)) in todo.iter().enumerate() {
+        let c = &mut counts[k];
+        c.quarantined = c.quarantined_messages + c.quarantined_plots;
+        debug_assert!(c.balanced(), "counts do not balance: {c:?}");
+        total.add(c);
+        summaries[*si].counts = *c;
+        summaries[*si].warnings = warnings[k].clone();
+        manifest.files.push(FileEntry {
+            file: summaries[*si].file.clone(),
+            sha256: summaries[*si].sha256.clone(),
+            bytes: todo[k].2,
+            counts: *c,
+            warnings: warnings[k].clone(),
+        });
+    }
+    let parts_written = new_parts.len() as u64;
+    manifest.parts.extend(new_parts);
+    manifest.parts.sort_by(|a, b| a.path.cmp(&b.path));
+    manifest.quarantine.extend(q_entry);
+    manifest.totals.add(&total);
+    manifest.sensors = sensors;
+
+    // Commit: parts, then sensors.json, then the manifest.
+    for p in &guard.pending {
+        p.commit()?;
+    }
+    guard.committed = true;
+    let mut sj = serde_json::to_vec_pretty(&manifest.sensors).expect("sensors serialise");
+    sj.push(b'\n');
+    let sp = store.join(layout::SENSORS);
+    crate::util::write_atomic(&sp, &sj).map_err(io_err(&sp))?;
+    let mp = store.join(layout::MANIFEST);
+    crate::util::write_atomic(&mp, &manifest.to_bytes()).map_err(io_err(&mp))?;
+    drop(guard);
+    Ok(IngestSummary {
+        files: summaries,
+        counts: total,
+        parts_written,
+        quarantine_rows: q_rows,
+        sensors: manifest.sensors.len(),
+        store_plots: store_plots(&manifest),
+    })
+}
+
+/// One (sensor, date) partition being written.
+struct Partition {
+    sensor: u32,
+    day: i64,
+    date: String,
+    sensor_id: String,
+    described: bool,
+    existing: Vec<(i64, u64, u64)>,
+    writer: Option<PartWriter>,
+    next_number: u32,
+    last: Option<SpillPlot>,
+    store: PathBuf,
+    part_rows: u64,
+}
+
+impl Partition {
+    fn push(
+        &mut self,
+        p: &SpillPlot,
+        file: &str,
+        pending: &mut Vec<PendingFile>,
+        parts: &mut Vec<PartEntry>,
+    ) -> Result<(), IngestError> {
+        if self.writer.as_ref().is_some_and(|w| w.rows() >= self.part_rows) {
+            self.close(pending, parts)?;
+        }
+        if self.writer.is_none() {
+            let rel = layout::part_rel_path(&self.date, &self.sensor_id, self.next_number);
+            self.writer = Some(PartWriter::create(&layout::resolve(&self.store, &rel))?);
+        }
+        self.writer.as_mut().expect("writer").push(&PlotRow {
+            time_ns: p.time_ns,
+            range_m: p.range_m,
+            azimuth_deg: p.azimuth_deg,
+            height_m: p.height_m,
+            elevation_deg: p.elevation_deg,
+            mode3a: p.mode3a,
+            mode_s: p.mode_s,
+            plot_id: p.plot_id,
+            source_file: file,
+            message_index: p.message_index,
+            plot_index: p.plot_index,
+        })?;
+        Ok(())
+    }
+
+    fn close(&mut self, pending: &mut Vec<PendingFile>, parts: &mut Vec<PartEntry>) -> Result<(), IngestError> {
+        if let Some(w) = self.writer.take() {
+            let (pf, rows, min, max) = w.finish()?;
+            pending.push(pf);
+            parts.push(PartEntry {
+                path: layout::part_rel_path(&self.date, &self.sensor_id, self.next_number),
+                date: self.date.clone(),
+                sensor: self.sensor_id.clone(),
+                rows,
+                min_time_ns: min,
+                max_time_ns: max,
+            });
+            self.next_number += 1;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, pending: &mut Vec<PendingFile>, parts: &mut Vec<PartEntry>) -> Result<(), IngestError> {
+        self.close(pending, parts)
+    }
+}

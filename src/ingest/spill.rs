@@ -1,0 +1,361 @@
+//! External sort of accepted plots: an in-memory buffer that, when full,
+//! is sorted and written as a run file to the ingest's scratch folder; then
+//! a k-way merge of the runs. Order: sensor id (as a string), time_ns,
+//! plot_id, range and azimuth bits, then provenance (file, message, plot
+//! index), so exact duplicates are adjacent and the first by provenance
+//! comes first.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+/// A plot waiting for the store.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SpillPlot {
+    /// Interned sensor id (index into the run's sensor name table).
+    pub sensor: u32,
+    pub time_ns: i64,
+    pub range_m: f64,
+    pub azimuth_deg: f64,
+    pub height_m: Option<f64>,
+    pub elevation_deg: Option<f64>,
+    pub mode3a: Option<u16>,
+    pub mode_s: Option<u32>,
+    pub plot_id: u64,
+    pub file: u32,
+    pub message_index: u64,
+    pub plot_index: u32,
+    /// Offset and length of the message's raw bytes in the scratch raw
+    /// file, kept when its sensor was not yet described at decode time.
+    pub raw: Option<(u64, u32)>,
+}
+
+const REC_LEN: usize = 4 + 1 + 8 * 5 + 2 + 4 + 8 + 4 + 8 + 4 + 8 + 4;
+
+impl SpillPlot {
+    fn encode(&self, out: &mut [u8; REC_LEN]) {
+        let mut flags = 0u8;
+        let mut w = 0usize;
+        let mut put = |b: &[u8]| {
+            out[w..w + b.len()].copy_from_slice(b);
+            w += b.len();
+        };
+        put(&self.sensor.to_le_bytes());
+        if self.height_m.is_some() {
+            flags |= 1;
+        }
+        if self.elevation_deg.is_some() {
+            flags |= 2;
+        }
+        if self.mode3a.is_some() {
+            flags |= 4;
+        }
+        if self.mode_s.is_some() {
+            flags |= 8;
+        }
+        if self.raw.is_some() {
+            flags |= 16;
+        }
+        put(&[flags]);
+        put(&self.time_ns.to_le_bytes());
+        put(&self.range_m.to_le_bytes());
+        put(&self.azimuth_deg.to_le_bytes());
+        put(&self.height_m.unwrap_or(0.0).to_le_bytes());
+        put(&self.elevation_deg.unwrap_or(0.0).to_le_bytes());
+        put(&self.mode3a.unwrap_or(0).to_le_bytes());
+        put(&self.mode_s.unwrap_or(0).to_le_bytes());
+        put(&self.plot_id.to_le_bytes());
+        put(&self.file.to_le_bytes());
+        put(&self.message_index.to_le_bytes());
+        put(&self.plot_index.to_le_bytes());
+        let (ro, rl) = self.raw.unwrap_or((0, 0));
+        put(&ro.to_le_bytes());
+        put(&rl.to_le_bytes());
+    }
+
+    fn decode(b: &[u8; REC_LEN]) -> SpillPlot {
+        let mut r = 0usize;
+        let mut take = |n: usize| {
+            let s = &b[r..r + n];
+            r += n;
+            s
+        };
+        let u32_ = |s: &[u8]| u32::from_le_bytes(s.try_into().expect("4 bytes"));
+        let u64_ = |s: &[u8]| u64::from_le_bytes(s.try_into().expect("8 bytes"));
+        let sensor = u32_(take(4));
+        let flags = take(1)[0];
+        let time_ns = u64_(take(8)) as i64;
+        let range_m = f64::from_bits(u64_(take(8)));
+        let azimuth_deg = f64::from_bits(u64_(take(8)));
+        let height = f64::from_bits(u64_(take(8)));
+        let elev = f64::from_bits(u64_(take(8)));
+        let m3a = u16::from_le_bytes(take(2).try_into().expect("2 bytes"));
+        let ms = u32_(take(4));
+        let plot_id = u64_(take(8));
+        let file = u32_(take(4));
+        let message_index = u64_(take(8));
+        let plot_index = u32_(take(4));
+        let ro = u64_(take(8));
+        let rl = u32_(take(4));
+        SpillPlot {
+            sensor,
+            time_ns,
+            range_m,
+            azimuth_deg,
+            height_m: (flags & 1 != 0).then_some(height),
+            elevation_deg: (flags & 2 != 0).then_some(elev),
+            mode3a: (flags & 4 != 0).then_some(m3a),
+            mode_s: (flags & 8 != 0).then_some(ms),
+            plot_id,
+            file,
+            message_index,
+            plot_index,
+            raw: (flags & 16 != 0).then_some((ro, rl)),
+        }
+    }
+
+    /// Same sensor, time, range and azimuth: an exact duplicate.
+    pub fn same_plot(&self, o: &SpillPlot) -> bool {
+        self.sensor == o.sensor
+            && self.time_ns == o.time_ns
+            && self.range_m.to_bits() == o.range_m.to_bits()
+            && self.azimuth_deg.to_bits() == o.azimuth_deg.to_bits()
+    }
+}
+
+/// Compares by the store order; `rank[sensor]` is the sensor's position by id.
+fn cmp(rank: &[u32], a: &SpillPlot, b: &SpillPlot) -> Ordering {
+    rank[a.sensor as usize]
+        .cmp(&rank[b.sensor as usize])
+        .then(a.time_ns.cmp(&b.time_ns))
+        .then(a.plot_id.cmp(&b.plot_id))
+        .then(a.range_m.to_bits().cmp(&b.range_m.to_bits()))
+        .then(a.azimuth_deg.to_bits().cmp(&b.azimuth_deg.to_bits()))
+        .then(a.file.cmp(&b.file))
+        .then(a.message_index.cmp(&b.message_index))
+        .then(a.plot_index.cmp(&b.plot_index))
+}
+
+/// Ranks of interned names by string order.
+pub(crate) fn ranks(names: &[String]) -> Vec<u32> {
+    let mut order: Vec<usize> = (0..names.len()).collect();
+    order.sort_by(|&a, &b| names[a].cmp(&names[b]));
+    let mut rank = vec![0u32; names.len()];
+    for (r, &i) in order.iter().enumerate() {
+        rank[i] = r as u32;
+    }
+    rank
+}
+
+/// Buffers plots and spills sorted runs.
+pub(crate) struct Spiller {
+    dir: PathBuf,
+    limit: usize,
+    buf: Vec<SpillPlot>,
+    runs: Vec<PathBuf>,
+}
+
+impl Spiller {
+    pub fn new(dir: &Path, limit: usize) -> Self {
+        Spiller {
+            dir: dir.to_path_buf(),
+            limit: limit.max(1),
+            buf: Vec::new(),
+            runs: Vec::new(),
+        }
+    }
+
+    pub fn push(&mut self, p: SpillPlot, names: &[String]) -> std::io::Result<()> {
+        self.buf.push(p);
+        if self.buf.len() >= self.limit {
+            self.spill(names)?;
+        }
+        Ok(())
+    }
+
+    fn spill(&mut self, names: &[String]) -> std::io::Result<()> {
+        let rank = ranks(names);
+        self.buf.sort_unstable_by(|a, b| cmp(&rank, a, b));
+        let path = self.dir.join(format!("run-{:05}.bin", self.runs.len()));
+        let mut w = BufWriter::with_capacity(1 << 20, File::create(&path)?);
+        let mut rec = [0u8; REC_LEN];
+        for p in &self.buf {
+            p.encode(&mut rec);
+            w.write_all(&rec)?;
+        }
+        w.into_inner().map_err(|e| e.into_error())?;
+        self.buf.clear();
+        self.runs.push(path);
+        Ok(())
+    }
+
+    /// Sorts what is left and merges it with the spilled runs.
+    pub fn into_merge(mut self, names: &[String]) -> std::io::Result<Merge> {
+        let rank = ranks(names);
+        self.buf.sort_unstable_by(|a, b| cmp(&rank, a, b));
+        let mut sources = Vec::new();
+        for p in &self.runs {
+            sources.push(Source::File(BufReader::with_capacity(1 << 16, File::open(p)?)));
+        }
+        sources.push(Source::Mem(std::mem::take(&mut self.buf).into_iter()));
+        let mut m = Merge {
+            rank,
+            sources,
+            heap: BinaryHeap::new(),
+        };
+        for i in 0..m.sources.len() {
+            if let Some(p) = m.sources[i].next()? {
+                m.heap.push(Entry {
+                    key: key(&m.rank, &p),
+                    plot: p,
+                    src: i,
+                });
+            }
+        }
+        Ok(m)
+    }
+}
+
+enum Source {
+    File(BufReader<File>),
+    Mem(std::vec::IntoIter<SpillPlot>),
+}
+
+impl Source {
+    fn next(&mut self) -> std::io::Result<Option<SpillPlot>> {
+        match self {
+            Source::Mem(it) => Ok(it.next()),
+            Source::File(r) => {
+                let mut rec = [0u8; REC_LEN];
+                match r.read_exact(&mut rec) {
+                    Ok(()) => Ok(Some(SpillPlot::decode(&rec))),
+                    Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(None),
+                    Err(e) => Err(e),
+                }
+            }
+        }
+    }
+}
+
+type Key = (u32, i64, u64, u64, u64, u32, u64, u32);
+
+fn key(rank: &[u32], p: &SpillPlot) -> Key {
+    (
+        rank[p.sensor as usize],
+        p.time_ns,
+        p.plot_id,
+        p.range_m.to_bits(),
+        p.azimuth_deg.to_bits(),
+        p.file,
+        p.message_index,
+        p.plot_index,
+    )
+}
+
+struct Entry {
+    key: Key,
+    plot: SpillPlot,
+    src: usize,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.key == o.key && self.src == o.src
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    // Reversed: BinaryHeap is a max-heap.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.key.cmp(&self.key).then(o.src.cmp(&self.src))
+    }
+}
+
+/// The merged, sorted stream.
+pub(crate) struct Merge {
+    rank: Vec<u32>,
+    sources: Vec<Source>,
+    heap: BinaryHeap<Entry>,
+}
+
+impl Merge {
+    pub fn next(&mut self) -> std::io::Result<Option<SpillPlot>> {
+        let Some(e) = self.heap.pop() else {
+            return Ok(None);
+        };
+        if let Some(p) = self.sources[e.src].next()? {
+            self.heap.push(Entry {
+                key: key(&self.rank, &p),
+                plot: p,
+                src: e.src,
+            });
+        }
+        Ok(Some(e.plot))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plot(sensor: u32, t: i64, r: f64, file: u32) -> SpillPlot {
+        SpillPlot {
+            sensor,
+            time_ns: t,
+            range_m: r,
+            azimuth_deg: 1.5,
+            height_m: (t % 2 == 0).then_some(100.0),
+            elevation_deg: None,
+            mode3a: (t % 3 == 0).then_some(0o1234),
+            mode_s: Some(0xABCDEF),
+            plot_id: crate::model::plot_id_of("x", t, r, 1.5),
+            file,
+            message_index: t as u64,
+            plot_index: 0,
+            raw: (t % 5 == 0).then_some((t as u64 * 10, 7)),
+        }
+    }
+
+    #[test]
+    fn record_round_trip() {
+        let p = plot(3, -17, 1234.5, 2);
+        let mut rec = [0u8; REC_LEN];
+        p.encode(&mut rec);
+        assert_eq!(SpillPlot::decode(&rec), p);
+        let p = plot(0, 30, 5.0, 0);
+        p.encode(&mut rec);
+        assert_eq!(SpillPlot::decode(&rec), p);
+    }
+
+    #[test]
+    fn spilled_merge_equals_in_memory_sort() {
+        let dir = tempfile::tempdir().unwrap();
+        // Names interned out of string order: the rank table must fix it.
+        let names: Vec<String> = vec!["b".into(), "a".into(), "c".into()];
+        let mut all = Vec::new();
+        let mut s = Spiller::new(dir.path(), 7);
+        let mut x = 12345u64;
+        for i in 0..100 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let p = plot((x >> 33) as u32 % 3, ((x >> 20) % 50) as i64, (i % 4) as f64, i);
+            all.push(p);
+            s.push(p, &names).unwrap();
+        }
+        let mut m = s.into_merge(&names).unwrap();
+        let mut got = Vec::new();
+        while let Some(p) = m.next().unwrap() {
+            got.push(p);
+        }
+        let rank = ranks(&names);
+        all.sort_by(|a, b| cmp(&rank, a, b));
+        assert_eq!(got, all);
+        assert!(got.windows(2).all(|w| names[w[0].sensor as usize] <= names[w[1].sensor as usize]));
+    }
+}

@@ -1,0 +1,109 @@
+//! Store paths and the UTC calendar date of a plot time. Sensor ids are
+//! validated before they reach any path built here.
+
+use std::path::{Path, PathBuf};
+
+pub const MANIFEST: &str = "manifest.json";
+pub const SENSORS: &str = "sensors.json";
+pub const PLOTS_DIR: &str = "plots";
+pub const QUARANTINE_DIR: &str = "quarantine";
+pub const LOCK: &str = ".ingest.lock";
+/// Prefix of the scratch folder an ingest spills sorted runs into.
+pub const SCRATCH_PREFIX: &str = ".ingest-scratch-";
+
+const NS_PER_DAY: i64 = 86_400_000_000_000;
+
+/// Days since 1970-01-01 (UTC) of a time in ns since the epoch.
+pub fn day_of_time_ns(t: i64) -> i64 {
+    t.div_euclid(NS_PER_DAY)
+}
+
+/// `YYYY-MM-DD` of a day number (proleptic Gregorian, H. Hinnant's
+/// civil_from_days).
+pub fn date_of_day(day: i64) -> String {
+    let z = day + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// Relative path (with `/` separators, as the manifest records it) of a plot part.
+pub fn part_rel_path(date: &str, sensor: &str, number: u32) -> String {
+    format!("{PLOTS_DIR}/date={date}/sensor={sensor}/part-{number:05}.parquet")
+}
+
+/// Relative path of a quarantine part.
+pub fn quarantine_rel_path(number: u32) -> String {
+    format!("{QUARANTINE_DIR}/part-{number:05}.parquet")
+}
+
+/// Joins a manifest-relative path onto the store directory.
+pub fn resolve(store: &Path, rel: &str) -> PathBuf {
+    let mut p = store.to_path_buf();
+    for c in rel.split('/') {
+        p.push(c);
+    }
+    p
+}
+
+/// The part number in a `part-NNNNN.parquet` name.
+pub fn part_number(rel: &str) -> Option<u32> {
+    let name = rel.rsplit('/').next()?;
+    name.strip_prefix("part-")?
+        .strip_suffix(".parquet")?
+        .parse()
+        .ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates() {
+        assert_eq!(date_of_day(0), "1970-01-01");
+        assert_eq!(date_of_day(-1), "1969-12-31");
+        assert_eq!(date_of_day(11_016), "2000-02-29");
+        assert_eq!(date_of_day(20_800), "2026-12-13");
+        assert_eq!(day_of_time_ns(-1), -1);
+        assert_eq!(day_of_time_ns(NS_PER_DAY), 1);
+    }
+
+    #[test]
+    fn dates_match_a_day_by_day_walk() {
+        // Walk the calendar forward from 1970 and compare: catches any
+        // off-by-one in the closed form at month and leap-year edges.
+        let mut y = 1970;
+        let mut m = 1;
+        let mut d = 1;
+        for day in 0..40_000 {
+            assert_eq!(date_of_day(day), format!("{y:04}-{m:02}-{d:02}"));
+            let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+            let len = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31][m - 1];
+            d += 1;
+            if d > len {
+                d = 1;
+                m += 1;
+                if m > 12 {
+                    m = 1;
+                    y += 1;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn paths() {
+        let p = part_rel_path("2026-01-02", "R1", 7);
+        assert_eq!(p, "plots/date=2026-01-02/sensor=R1/part-00007.parquet");
+        assert_eq!(part_number(&p), Some(7));
+        assert_eq!(part_number("plots/x.parquet"), None);
+    }
+}
