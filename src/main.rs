@@ -13,11 +13,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Ingest MCAP plot recordings into a Parquet plot store.
+    Ingest(cli::ingest::Args),
+}
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result: anyhow::Result<i32> = match cli.command {};
+    let result: anyhow::Result<i32> = match cli.command {
+        Command::Ingest(a) => cli::ingest::run(a),
+    };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
         Err(e) => {

@@ -24,6 +24,7 @@
 //!   does not list.
 
 mod decode;
+pub mod fixture;
 mod source;
 mod spill;
 

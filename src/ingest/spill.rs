@@ -319,7 +319,7 @@ mod tests {
             file,
             message_index: t as u64,
             plot_index: 0,
-            raw: (t % 5 == 0).then_some((t as u64 * 10, 7)),
+            raw: (t % 5 == 0).then(|| ((t as u64).wrapping_mul(10), 7)),
         }
     }
 

@@ -172,6 +172,10 @@ struct Cursor {
 
 #[derive(Clone, Copy)]
 struct ColPos {
+    time: usize,
+    range: usize,
+    azimuth: usize,
+    plot_id: usize,
     height: Option<usize>,
     elevation: Option<usize>,
     mode3a: Option<usize>,
@@ -195,32 +199,47 @@ impl Cursor {
         let b = ParquetRecordBatchReaderBuilder::try_new(f)
             .map_err(|e| StoreError::parquet(&path, e))?;
         let schema = b.schema().clone();
-        let names: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
-        let want = |n: &str| names.iter().position(|x| *x == n);
-        for n in ["time_ns", "range_m", "azimuth_deg", "plot_id"] {
-            if want(n).is_none() {
-                return Err(StoreError::format(&path, format!("column {n} missing")));
+        let want = |n: &str| schema.fields().iter().position(|f| f.name() == n);
+        // Check names and types up front: decoding then cannot fail.
+        use arrow_schema::DataType as T;
+        let typed = |n: &str, t: T, required: bool| -> Result<Option<usize>, StoreError> {
+            match want(n) {
+                Some(i) if *schema.field(i).data_type() == t => Ok(Some(i)),
+                Some(i) => Err(StoreError::format(
+                    &path,
+                    format!("column {n} has type {}, expected {t}", schema.field(i).data_type()),
+                )),
+                None if required => Err(StoreError::format(&path, format!("column {n} missing"))),
+                None => Ok(None),
             }
-        }
-        let mut roots = vec![want("time_ns"), want("range_m"), want("azimuth_deg"), want("plot_id")];
-        let opt = |on: bool, n: &str| if on { want(n) } else { None };
-        let extra = [
-            opt(columns.height, "height_m"),
-            opt(columns.elevation, "elevation_deg"),
-            opt(columns.codes, "mode3a"),
-            opt(columns.codes, "mode_s"),
+        };
+        let base = [
+            typed("time_ns", T::Int64, true)?,
+            typed("range_m", T::Float64, true)?,
+            typed("azimuth_deg", T::Float64, true)?,
+            typed("plot_id", T::UInt64, true)?,
         ];
-        roots.extend(extra);
-        let mut chosen: Vec<usize> = roots.iter().flatten().copied().collect();
+        let opt = |on: bool, n: &str, t: T| if on { typed(n, t, false) } else { Ok(None) };
+        let extra = [
+            opt(columns.height, "height_m", T::Float64)?,
+            opt(columns.elevation, "elevation_deg", T::Float64)?,
+            opt(columns.codes, "mode3a", T::UInt16)?,
+            opt(columns.codes, "mode_s", T::UInt32)?,
+        ];
+        let mut chosen: Vec<usize> = base.iter().chain(extra.iter()).flatten().copied().collect();
         chosen.sort_unstable();
         let pos_of = |i: Option<usize>| i.map(|i| chosen.iter().position(|c| *c == i).expect("chosen"));
         let cols = ColPos {
+            time: pos_of(base[0]).expect("required"),
+            range: pos_of(base[1]).expect("required"),
+            azimuth: pos_of(base[2]).expect("required"),
+            plot_id: pos_of(base[3]).expect("required"),
             height: pos_of(extra[0]),
             elevation: pos_of(extra[1]),
             mode3a: pos_of(extra[2]),
             mode_s: pos_of(extra[3]),
         };
-        let time_col = want("time_ns").expect("checked");
+        let time_col = base[0].expect("required");
         // Row-group pruning on the time statistics.
         let meta = b.metadata().clone();
         let mut groups = Vec::new();
@@ -256,7 +275,7 @@ impl Cursor {
     }
 
     fn times(&self) -> &arrow_array::PrimitiveArray<Int64Type> {
-        self.batch.as_ref().expect("has batch").batch.column(0).as_primitive::<Int64Type>()
+        self.batch.as_ref().expect("has batch").batch.column(self.cols.time).as_primitive::<Int64Type>()
     }
 
     /// Moves to the next row within the range; `batch` is None at the end.
@@ -299,8 +318,8 @@ impl Cursor {
     fn key(&self) -> (i64, u64) {
         let b = &self.batch.as_ref().expect("batch").batch;
         (
-            b.column(0).as_primitive::<Int64Type>().value(self.row),
-            b.column(3).as_primitive::<UInt64Type>().value(self.row),
+            b.column(self.cols.time).as_primitive::<Int64Type>().value(self.row),
+            b.column(self.cols.plot_id).as_primitive::<UInt64Type>().value(self.row),
         )
     }
 
@@ -314,11 +333,11 @@ impl Cursor {
             })
         };
         Plot {
-            plot_id: b.column(3).as_primitive::<UInt64Type>().value(r),
+            plot_id: b.column(self.cols.plot_id).as_primitive::<UInt64Type>().value(r),
             sensor: self.sensor,
-            time_ns: b.column(0).as_primitive::<Int64Type>().value(r),
-            range_m: b.column(1).as_primitive::<Float64Type>().value(r),
-            azimuth_deg: b.column(2).as_primitive::<Float64Type>().value(r),
+            time_ns: b.column(self.cols.time).as_primitive::<Int64Type>().value(r),
+            range_m: b.column(self.cols.range).as_primitive::<Float64Type>().value(r),
+            azimuth_deg: b.column(self.cols.azimuth).as_primitive::<Float64Type>().value(r),
             height_m: f64_opt(self.cols.height),
             elevation_deg: f64_opt(self.cols.elevation),
             mode3a: self.cols.mode3a.and_then(|c| {
@@ -340,7 +359,7 @@ pub struct PlotStream {
     columns: PlotColumns,
     /// Sorted by first time, latest first (popped from the back).
     unopened: Vec<(PartEntry, SensorIdx)>,
-    cursors: Vec<Cursor>,
+    cursors: Vec<Option<Cursor>>,
     heap: BinaryHeap<Reverse<(i64, SensorIdx, u64, usize)>>,
     failed: bool,
 }
@@ -351,7 +370,7 @@ impl PlotStream {
             let (t, id) = c.key();
             let slot = self.cursors.len();
             self.heap.push(Reverse((t, c.sensor, id, slot)));
-            self.cursors.push(c);
+            self.cursors.push(Some(c));
         }
     }
 
@@ -378,13 +397,16 @@ impl PlotStream {
         let Some(Reverse((_, _, _, slot))) = self.heap.pop() else {
             return Ok(None);
         };
-        let c = &mut self.cursors[slot];
+        let c = self.cursors[slot].as_mut().expect("cursor in heap is open");
         let plot = c.plot();
         c.row += 1;
         c.advance_to_valid(&self.range)?;
         if c.batch.is_some() {
             let (t, id) = c.key();
             self.heap.push(Reverse((t, c.sensor, id, slot)));
+        } else {
+            // Exhausted: close the file and free its buffers.
+            self.cursors[slot] = None;
         }
         Ok(Some(plot))
     }
