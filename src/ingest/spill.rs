@@ -162,7 +162,9 @@ impl Spiller {
         Spiller {
             dir: dir.to_path_buf(),
             limit: limit.max(1),
-            buf: Vec::new(),
+            // Virtual reservation only: pages are touched as plots arrive,
+            // and the buffer is reused by every run without regrowing.
+            buf: Vec::with_capacity(limit.max(1)),
             runs: Vec::new(),
         }
     }
