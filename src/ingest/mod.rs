@@ -741,48 +741,51 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
         file_names,
         ..
     } = run;
-    let mut merge = spiller.into_merge(&names).map_err(io_err(&scratch))?;
+    let spilled = spiller.finish(&names);
+    let (described, undescribed): (Vec<u32>, Vec<u32>) = spilled
+        .sensors()
+        .into_iter()
+        .partition(|&s| table.contains_key(&names[s as usize]));
+    // Sensors are independent: merge, dedup and write them in parallel.
+    let ctx = WriteCtx {
+        store,
+        manifest: &manifest,
+        sensors: &sensors,
+        names: &names,
+        partitions: &partitions,
+        file_names: &file_names,
+        part_rows: opts.part_rows.max(1) as u64,
+        scratch: &scratch,
+    };
+    let outputs: Vec<Result<SensorOut, IngestError>> = described
+        .par_iter()
+        .map(|&s| write_sensor(&ctx, &spilled, s))
+        .collect();
     let mut new_parts: Vec<PartEntry> = Vec::new();
-    let mut cur: Option<Partition> = None;
-    while let Some(p) = merge.next().map_err(io_err(&scratch))? {
-        let day = layout::day_of_time_ns(p.time_ns);
-        if cur.as_ref().map(|c| (c.sensor, c.day)) != Some((p.sensor, day)) {
-            if let Some(c) = cur.take() {
-                c.finish(&mut guard.pending, &mut new_parts)?;
+    let mut first_err = None;
+    for o in outputs {
+        match o {
+            Ok(o) => {
+                guard.pending.extend(o.pending);
+                new_parts.extend(o.parts);
+                for (fi, (st, du)) in o.stored.iter().zip(&o.duplicates).enumerate() {
+                    counts[fi].stored += st;
+                    counts[fi].duplicates += du;
+                }
             }
-            let sensor_id = &names[p.sensor as usize];
-            let date = layout::date_of_day(day);
-            let described = table.contains_key(sensor_id);
-            let (lo, hi) = partitions[&(p.sensor, day)];
-            let existing = if described {
-                existing_keys(store, &manifest, &sensors, &date, sensor_id, lo, hi)?
-            } else {
-                Vec::new()
-            };
-            let next_number = manifest
-                .parts
-                .iter()
-                .filter(|e| e.date == date && e.sensor == *sensor_id)
-                .filter_map(|e| layout::part_number(&e.path))
-                .max()
-                .map_or(0, |n| n + 1);
-            cur = Some(Partition {
-                sensor: p.sensor,
-                day,
-                date,
-                sensor_id: sensor_id.clone(),
-                described,
-                existing,
-                writer: None,
-                next_number,
-                last: None,
-                store: store.to_path_buf(),
-                part_rows: opts.part_rows as u64,
-            });
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
         }
-        let c = cur.as_mut().expect("partition set");
-        let fi = p.file as usize;
-        if !c.described {
+    }
+    if let Some(e) = first_err {
+        return Err(e);
+    }
+    // Plots of sensors nobody described: quarantined, in sensor order.
+    for &s in &undescribed {
+        let mut merge = spilled.merge_sensor(s).map_err(io_err(&scratch))?;
+        while let Some(p) = merge.next().map_err(io_err(&scratch))? {
+            let fi = p.file as usize;
             counts[fi].quarantined_plots += 1;
             let mut buf = Vec::new();
             if let Some((off, len)) = p.raw {
@@ -798,28 +801,12 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
                 kind: "plot",
                 reason: &format!(
                     "plot {}: sensor {:?} is not described by any radalign.Sensor message, the store or --sensors",
-                    p.plot_index, c.sensor_id
+                    p.plot_index, names[s as usize]
                 ),
                 plots: 1,
                 raw: &buf,
             })?;
-            continue;
         }
-        let dup = c.last.is_some_and(|l| l.same_plot(&p))
-            || c
-                .existing
-                .binary_search(&(p.time_ns, p.range_m.to_bits(), p.azimuth_deg.to_bits()))
-                .is_ok();
-        c.last = Some(p);
-        if dup {
-            counts[fi].duplicates += 1;
-            continue;
-        }
-        counts[fi].stored += 1;
-        c.push(&p, &file_names[fi], &mut guard.pending, &mut new_parts)?;
-    }
-    if let Some(c) = cur.take() {
-        c.finish(&mut guard.pending, &mut new_parts)?;
     }
     let (q_pending, q_rows) = quarantine.finish()?;
     let q_entry = if q_rows > 0 {
@@ -879,13 +866,111 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
     })
 }
 
+/// What the per-sensor writers share.
+struct WriteCtx<'a> {
+    store: &'a Path,
+    manifest: &'a Manifest,
+    sensors: &'a [Sensor],
+    names: &'a [String],
+    partitions: &'a BTreeMap<(u32, i64), (i64, i64)>,
+    file_names: &'a [String],
+    part_rows: u64,
+    scratch: &'a Path,
+}
+
+/// One described sensor's result: its new parts (not yet committed) and,
+/// per input file, plots stored and duplicates.
+struct SensorOut {
+    pending: Vec<PendingFile>,
+    parts: Vec<PartEntry>,
+    stored: Vec<u64>,
+    duplicates: Vec<u64>,
+}
+
+/// Merges, deduplicates and writes one sensor's plots, date by date.
+fn write_sensor(ctx: &WriteCtx, spilled: &spill::Spilled, sensor: u32) -> Result<SensorOut, IngestError> {
+    let mut out = SensorOut {
+        pending: Vec::new(),
+        parts: Vec::new(),
+        stored: vec![0; ctx.file_names.len()],
+        duplicates: vec![0; ctx.file_names.len()],
+    };
+    let r = write_sensor_into(ctx, spilled, sensor, &mut out);
+    match r {
+        Ok(()) => Ok(out),
+        Err(e) => {
+            for p in &out.pending {
+                p.discard();
+            }
+            Err(e)
+        }
+    }
+}
+
+fn write_sensor_into(
+    ctx: &WriteCtx,
+    spilled: &spill::Spilled,
+    sensor: u32,
+    out: &mut SensorOut,
+) -> Result<(), IngestError> {
+    let sensor_id = &ctx.names[sensor as usize];
+    let mut merge = spilled.merge_sensor(sensor).map_err(io_err(ctx.scratch))?;
+    let mut cur: Option<Partition> = None;
+    while let Some(p) = merge.next().map_err(io_err(ctx.scratch))? {
+        let day = layout::day_of_time_ns(p.time_ns);
+        if cur.as_ref().map(|c| c.day) != Some(day) {
+            if let Some(mut c) = cur.take() {
+                c.close(out)?;
+            }
+            let date = layout::date_of_day(day);
+            let (lo, hi) = ctx.partitions[&(sensor, day)];
+            let existing = existing_keys(ctx.store, ctx.manifest, ctx.sensors, &date, sensor_id, lo, hi)?;
+            let next_number = ctx
+                .manifest
+                .parts
+                .iter()
+                .filter(|e| e.date == date && e.sensor == *sensor_id)
+                .filter_map(|e| layout::part_number(&e.path))
+                .max()
+                .map_or(0, |n| n + 1);
+            cur = Some(Partition {
+                day,
+                date,
+                sensor_id: sensor_id.clone(),
+                existing,
+                writer: None,
+                next_number,
+                last: None,
+                store: ctx.store.to_path_buf(),
+                part_rows: ctx.part_rows,
+            });
+        }
+        let c = cur.as_mut().expect("partition set");
+        let fi = p.file as usize;
+        let dup = c.last.is_some_and(|l| l.same_plot(&p))
+            || c
+                .existing
+                .binary_search(&(p.time_ns, p.range_m.to_bits(), p.azimuth_deg.to_bits()))
+                .is_ok();
+        c.last = Some(p);
+        if dup {
+            out.duplicates[fi] += 1;
+            continue;
+        }
+        out.stored[fi] += 1;
+        c.push(&p, &ctx.file_names[fi], out)?;
+    }
+    if let Some(mut c) = cur.take() {
+        c.close(out)?;
+    }
+    Ok(())
+}
+
 /// One (sensor, date) partition being written.
 struct Partition {
-    sensor: u32,
     day: i64,
     date: String,
     sensor_id: String,
-    described: bool,
     existing: Vec<(i64, u64, u64)>,
     writer: Option<PartWriter>,
     next_number: u32,
@@ -895,15 +980,9 @@ struct Partition {
 }
 
 impl Partition {
-    fn push(
-        &mut self,
-        p: &SpillPlot,
-        file: &str,
-        pending: &mut Vec<PendingFile>,
-        parts: &mut Vec<PartEntry>,
-    ) -> Result<(), IngestError> {
+    fn push(&mut self, p: &SpillPlot, file: &str, out: &mut SensorOut) -> Result<(), IngestError> {
         if self.writer.as_ref().is_some_and(|w| w.rows() >= self.part_rows) {
-            self.close(pending, parts)?;
+            self.close(out)?;
         }
         if self.writer.is_none() {
             let rel = layout::part_rel_path(&self.date, &self.sensor_id, self.next_number);
@@ -925,11 +1004,11 @@ impl Partition {
         Ok(())
     }
 
-    fn close(&mut self, pending: &mut Vec<PendingFile>, parts: &mut Vec<PartEntry>) -> Result<(), IngestError> {
+    fn close(&mut self, out: &mut SensorOut) -> Result<(), IngestError> {
         if let Some(w) = self.writer.take() {
             let (pf, rows, min, max) = w.finish()?;
-            pending.push(pf);
-            parts.push(PartEntry {
+            out.pending.push(pf);
+            out.parts.push(PartEntry {
                 path: layout::part_rel_path(&self.date, &self.sensor_id, self.next_number),
                 date: self.date.clone(),
                 sensor: self.sensor_id.clone(),
@@ -940,9 +1019,5 @@ impl Partition {
             self.next_number += 1;
         }
         Ok(())
-    }
-
-    fn finish(mut self, pending: &mut Vec<PendingFile>, parts: &mut Vec<PartEntry>) -> Result<(), IngestError> {
-        self.close(pending, parts)
     }
 }

@@ -6,9 +6,9 @@
 //! comes first.
 
 use std::cmp::Ordering;
-use std::collections::BinaryHeap;
+use std::collections::{BTreeMap, BinaryHeap};
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// A plot waiting for the store.
@@ -154,7 +154,26 @@ pub(crate) struct Spiller {
     dir: PathBuf,
     limit: usize,
     buf: Vec<SpillPlot>,
-    runs: Vec<PathBuf>,
+    runs: Vec<Run>,
+}
+
+/// A spilled run and, per sensor, its record range `[start, end)`.
+struct Run {
+    path: PathBuf,
+    ranges: BTreeMap<u32, (u64, u64)>,
+}
+
+/// Per-sensor ranges of a slice sorted by `cmp`.
+fn ranges_of(buf: &[SpillPlot]) -> BTreeMap<u32, (u64, u64)> {
+    let mut out = BTreeMap::new();
+    let mut i = 0;
+    while i < buf.len() {
+        let s = buf[i].sensor;
+        let j = i + buf[i..].iter().take_while(|p| p.sensor == s).count();
+        out.insert(s, (i as u64, j as u64));
+        i = j;
+    }
+    out
 }
 
 impl Spiller {
@@ -188,29 +207,70 @@ impl Spiller {
             w.write_all(&rec)?;
         }
         w.into_inner().map_err(|e| e.into_error())?;
+        let ranges = ranges_of(&self.buf);
         self.buf.clear();
-        self.runs.push(path);
+        self.runs.push(Run { path, ranges });
         Ok(())
     }
 
-    /// Sorts what is left and merges it with the spilled runs.
-    pub fn into_merge(mut self, names: &[String]) -> std::io::Result<Merge> {
+    /// Sorts what is left in memory; the runs can then be merged per sensor.
+    pub fn finish(mut self, names: &[String]) -> Spilled {
         let rank = ranks(names);
         self.buf.sort_unstable_by(|a, b| cmp(&rank, a, b));
-        let mut sources = Vec::new();
-        for p in &self.runs {
-            sources.push(Source::File(BufReader::with_capacity(1 << 16, File::open(p)?)));
-        }
-        sources.push(Source::Mem(std::mem::take(&mut self.buf).into_iter()));
-        let mut m = Merge {
+        let mem_ranges = ranges_of(&self.buf);
+        Spilled {
             rank,
+            runs: self.runs,
+            mem: self.buf,
+            mem_ranges,
+        }
+    }
+}
+
+/// All accepted plots, sorted, in runs on disk and one in memory.
+pub(crate) struct Spilled {
+    rank: Vec<u32>,
+    runs: Vec<Run>,
+    mem: Vec<SpillPlot>,
+    mem_ranges: BTreeMap<u32, (u64, u64)>,
+}
+
+impl Spilled {
+    /// Interned sensors that have plots, in id order.
+    pub fn sensors(&self) -> Vec<u32> {
+        let mut s: Vec<u32> = self
+            .runs
+            .iter()
+            .flat_map(|r| r.ranges.keys().copied())
+            .chain(self.mem_ranges.keys().copied())
+            .collect();
+        s.sort_unstable_by_key(|&i| self.rank[i as usize]);
+        s.dedup();
+        s
+    }
+
+    /// The sorted stream of one sensor's plots (reads only its ranges).
+    pub fn merge_sensor(&self, sensor: u32) -> std::io::Result<Merge<'_>> {
+        let mut sources = Vec::new();
+        for r in &self.runs {
+            if let Some(&(a, b)) = r.ranges.get(&sensor) {
+                let mut f = File::open(&r.path)?;
+                f.seek(SeekFrom::Start(a * REC_LEN as u64))?;
+                sources.push(Source::File(BufReader::with_capacity(1 << 16, f), b - a));
+            }
+        }
+        if let Some(&(a, b)) = self.mem_ranges.get(&sensor) {
+            sources.push(Source::Mem(self.mem[a as usize..b as usize].iter()));
+        }
+        let mut m = Merge {
+            rank: &self.rank,
             sources,
             heap: BinaryHeap::new(),
         };
         for i in 0..m.sources.len() {
             if let Some(p) = m.sources[i].next()? {
                 m.heap.push(Entry {
-                    key: key(&m.rank, &p),
+                    key: key(m.rank, &p),
                     plot: p,
                     src: i,
                 });
@@ -220,22 +280,22 @@ impl Spiller {
     }
 }
 
-enum Source {
-    File(BufReader<File>),
-    Mem(std::vec::IntoIter<SpillPlot>),
+enum Source<'a> {
+    /// A run file positioned at a sensor's range, with records left.
+    File(BufReader<File>, u64),
+    Mem(std::slice::Iter<'a, SpillPlot>),
 }
 
-impl Source {
+impl Source<'_> {
     fn next(&mut self) -> std::io::Result<Option<SpillPlot>> {
         match self {
-            Source::Mem(it) => Ok(it.next()),
-            Source::File(r) => {
+            Source::Mem(it) => Ok(it.next().copied()),
+            Source::File(_, 0) => Ok(None),
+            Source::File(r, left) => {
                 let mut rec = [0u8; REC_LEN];
-                match r.read_exact(&mut rec) {
-                    Ok(()) => Ok(Some(SpillPlot::decode(&rec))),
-                    Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(None),
-                    Err(e) => Err(e),
-                }
+                r.read_exact(&mut rec)?;
+                *left -= 1;
+                Ok(Some(SpillPlot::decode(&rec)))
             }
         }
     }
@@ -281,20 +341,20 @@ impl Ord for Entry {
 }
 
 /// The merged, sorted stream.
-pub(crate) struct Merge {
-    rank: Vec<u32>,
-    sources: Vec<Source>,
+pub(crate) struct Merge<'a> {
+    rank: &'a [u32],
+    sources: Vec<Source<'a>>,
     heap: BinaryHeap<Entry>,
 }
 
-impl Merge {
+impl Merge<'_> {
     pub fn next(&mut self) -> std::io::Result<Option<SpillPlot>> {
         let Some(e) = self.heap.pop() else {
             return Ok(None);
         };
         if let Some(p) = self.sources[e.src].next()? {
             self.heap.push(Entry {
-                key: key(&self.rank, &p),
+                key: key(self.rank, &p),
                 plot: p,
                 src: e.src,
             });
@@ -350,10 +410,16 @@ mod tests {
             all.push(p);
             s.push(p, &names).unwrap();
         }
-        let mut m = s.into_merge(&names).unwrap();
+        let spilled = s.finish(&names);
         let mut got = Vec::new();
-        while let Some(p) = m.next().unwrap() {
-            got.push(p);
+        // Sensors come in id order: a, b, c = interned 1, 0, 2.
+        assert_eq!(spilled.sensors(), vec![1, 0, 2]);
+        for sensor in spilled.sensors() {
+            let mut m = spilled.merge_sensor(sensor).unwrap();
+            while let Some(p) = m.next().unwrap() {
+                assert_eq!(p.sensor, sensor);
+                got.push(p);
+            }
         }
         let rank = ranks(&names);
         all.sort_by(|a, b| cmp(&rank, a, b));
