@@ -256,3 +256,41 @@ fn walk(p: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+#[test]
+fn lock_and_debris() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bytes, _) = recording(FixtureOptions::default(), 500, 9);
+    let a = write(dir.path(), "a.mcap", &bytes);
+    let store = dir.path().join("store");
+    std::fs::create_dir_all(&store).unwrap();
+    // A live ingest (this process) holds the lock: refused, nothing written.
+    std::fs::write(store.join(".ingest.lock"), std::process::id().to_string()).unwrap();
+    let e = ingest(&[a.clone()], &store, &IngestOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("locked"), "{e}");
+    assert!(!store.join("manifest.json").exists());
+    // A dead process's lock is taken over.
+    std::fs::write(store.join(".ingest.lock"), "4000000000").unwrap();
+    let s1 = ingest(&[a], &store, &IngestOptions::default()).unwrap();
+    assert!(!store.join(".ingest.lock").exists());
+    // Debris of an interrupted run: an unlisted part, a temp part, a scratch
+    // folder, a temp manifest. The reader ignores them; the next ingest
+    // removes them.
+    let part_dir = store.join("plots/date=2026-01-02/sensor=R1");
+    std::fs::copy(
+        walk(&part_dir).into_iter().next().unwrap(),
+        part_dir.join("part-00077.parquet"),
+    )
+    .unwrap();
+    std::fs::write(part_dir.join("part-00078.parquet.123.tmp"), b"x").unwrap();
+    std::fs::create_dir_all(store.join(".ingest-scratch-123")).unwrap();
+    std::fs::write(store.join("manifest.json.123.tmp"), b"{").unwrap();
+    assert_eq!(read_all(&store).len() as u64, s1.store_plots);
+    let (bytes, _) = recording(FixtureOptions::default(), 300, 10);
+    let b = write(dir.path(), "b.mcap", &bytes);
+    ingest(&[b], &store, &IngestOptions::default()).unwrap();
+    assert!(!part_dir.join("part-00077.parquet").exists());
+    assert!(!part_dir.join("part-00078.parquet.123.tmp").exists());
+    assert!(!store.join(".ingest-scratch-123").exists());
+    assert!(!store.join("manifest.json.123.tmp").exists());
+}

@@ -327,6 +327,8 @@ struct Run<'a> {
     name_ids: BTreeMap<String, u32>,
     /// Sensors described so far (store, --sensors, recordings).
     known: BTreeSet<String>,
+    /// `known`, by interned id.
+    known_id: Vec<bool>,
     recorded: BTreeMap<String, Sensor>,
     override_ids: BTreeSet<String>,
     base: BTreeMap<String, Sensor>,
@@ -348,6 +350,7 @@ impl Run<'_> {
             return i;
         }
         let i = self.names.len() as u32;
+        self.known_id.push(self.known.contains(id));
         self.names.push(id.to_string());
         self.name_ids.insert(id.to_string(), i);
         i
@@ -455,7 +458,7 @@ impl Run<'_> {
                     self.counts[fi].messages += 1;
                     let body = recs.get(m.span).1;
                     let payload = decode::payload(body);
-                    let topic = channels.topic(m.channel).map(str::to_string);
+                    let topic = channels.topic(m.channel);
                     match d {
                         decode::Decoded::Skipped => self.counts[fi].skipped += 1,
                         decode::Decoded::Bad(reason) => {
@@ -464,7 +467,7 @@ impl Run<'_> {
                                 file: &name,
                                 message_index: Some(m.index),
                                 chunk_index: *chunk,
-                                channel: topic.as_deref(),
+                                channel: topic,
                                 kind: "message",
                                 reason: &reason,
                                 plots: 0,
@@ -488,7 +491,7 @@ impl Run<'_> {
                                             file: &name,
                                             message_index: Some(m.index),
                                             chunk_index: *chunk,
-                                            channel: topic.as_deref(),
+                                            channel: topic,
                                             kind: "plot",
                                             reason: &format!("plot {pi}: {reason}"),
                                             plots: 1,
@@ -496,7 +499,7 @@ impl Run<'_> {
                                         })?;
                                     }
                                     Ok(p) => {
-                                        if raw_ref.is_none() && !self.known.contains(&sensor) {
+                                        if raw_ref.is_none() && !self.known_id[sid as usize] {
                                             raw_ref = Some(self.keep_raw(payload)?);
                                         }
                                         let sp = SpillPlot {
@@ -565,6 +568,9 @@ impl Run<'_> {
                     s.id
                 ));
             }
+        }
+        if let Some(&i) = self.name_ids.get(&s.id) {
+            self.known_id[i as usize] = true;
         }
         self.known.insert(s.id.clone());
         self.recorded.insert(s.id.clone(), s);
@@ -695,6 +701,7 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
         opts,
         names: Vec::new(),
         name_ids: BTreeMap::new(),
+        known_id: Vec::new(),
         known,
         recorded: BTreeMap::new(),
         override_ids: overrides.iter().map(|s| s.id.clone()).collect(),
