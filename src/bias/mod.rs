@@ -1,3 +1,7 @@
 //! Bias control (Konle): collection of deviations, spatial bias estimation,
 //! time-offset solver on the sensor overlap graph, feedback correction.
 //! Must not touch the store or the tracker's internals.
+
+pub mod graph;
+pub mod linalg;
+pub mod lowpass;
