@@ -5,3 +5,4 @@
 pub mod graph;
 pub mod linalg;
 pub mod lowpass;
+pub mod solver;

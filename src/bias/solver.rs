@@ -1,0 +1,369 @@
+//! The time-offset solve: `min sum_e w_e (t_a - t_b - d_e)^2` per group,
+//! rank-revealing (dense symmetric eigen-decomposition for small groups, a
+//! grounded Cholesky with a pivot check for large ones, falling back to the
+//! eigen path), zero sum per group or a pinned reference sensor, standard
+//! errors from the Laplacian's pseudo-inverse scaled by the residual
+//! variance of the fit, effective resistances and edge leverages. Knows
+//! nothing of sensors or clocks beyond node indices.
+
+use super::graph::{self, Edge};
+use super::linalg;
+use faer::Mat;
+
+/// One pair statistic: `d ~ t_a - t_b` with weight `w` (inverse variance).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairMeasurement {
+    pub a: usize,
+    pub b: usize,
+    pub w: f64,
+    pub d: f64,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SolveError {
+    #[error("pair ({a}, {b}) has a non-finite or non-positive weight or value")]
+    BadMeasurement { a: usize, b: usize },
+    #[error("node {0} is out of range")]
+    BadNode(usize),
+    #[error("the eigen-decomposition did not converge")]
+    NoConvergence,
+}
+
+/// The solution of one group.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroupSolution {
+    /// Node indices, sorted; the vectors below follow this order.
+    pub members: Vec<usize>,
+    pub offsets: Vec<f64>,
+    /// Standard errors: of each offset under the zero-sum constraint, or of
+    /// its difference to the reference.
+    pub sigmas: Vec<f64>,
+    /// Weighted residual sum of squares over degrees of freedom (1 when
+    /// there are none).
+    pub residual_variance: f64,
+    pub dof: usize,
+    pub rank: usize,
+    /// (index into the measurement slice, leverage w_e R_e) for the edges in
+    /// the group.
+    pub leverage: Vec<(usize, f64)>,
+    /// The pseudo-inverse of the group's Laplacian (member order).
+    pub pinv: Mat<f64>,
+}
+
+impl GroupSolution {
+    /// Effective resistance between two members (local indices).
+    pub fn effective_resistance(&self, i: usize, j: usize) -> f64 {
+        self.pinv[(i, i)] + self.pinv[(j, j)] - 2.0 * self.pinv[(i, j)]
+    }
+}
+
+fn check(n: usize, meas: &[PairMeasurement]) -> Result<(), SolveError> {
+    for m in meas {
+        if m.a >= n || m.b >= n || m.a == m.b {
+            return Err(SolveError::BadNode(m.a.max(m.b)));
+        }
+        if !(m.w > 0.0) || !m.w.is_finite() || !m.d.is_finite() {
+            return Err(SolveError::BadMeasurement { a: m.a, b: m.b });
+        }
+    }
+    Ok(())
+}
+
+/// Solves one group (the members must be connected through `meas` for the
+/// zero-sum or reference offsets to mean anything; a disconnected set gets
+/// the minimum-norm solution, zero-sum per component). `reference` is a
+/// node index inside `members`. Groups larger than `dense_max` use the
+/// grounded Cholesky path.
+pub fn solve_group(
+    members: &[usize],
+    meas: &[PairMeasurement],
+    reference: Option<usize>,
+    dense_max: usize,
+) -> Result<GroupSolution, SolveError> {
+    let mut members = members.to_vec();
+    members.sort_unstable();
+    members.dedup();
+    let m = members.len();
+    let nmax = members.last().map_or(0, |&x| x + 1);
+    let mut local = vec![usize::MAX; nmax];
+    for (i, &u) in members.iter().enumerate() {
+        local[u] = i;
+    }
+    let inside = |u: usize| u < nmax && local[u] != usize::MAX;
+    let idx: Vec<usize> = (0..meas.len())
+        .filter(|&k| inside(meas[k].a) && inside(meas[k].b))
+        .collect();
+    let edges: Vec<Edge> = idx
+        .iter()
+        .map(|&k| Edge {
+            a: local[meas[k].a],
+            b: local[meas[k].b],
+            w: meas[k].w,
+        })
+        .collect();
+    let nodes: Vec<usize> = (0..m).collect();
+    let l = graph::laplacian(&nodes, &edges, &|_| true);
+    let mut b = vec![0.0; m];
+    for &k in &idx {
+        let e = &meas[k];
+        b[local[e.a]] += e.w * e.d;
+        b[local[e.b]] -= e.w * e.d;
+    }
+    let ref_local = reference.filter(|&r| inside(r)).map(|r| local[r]);
+
+    let chol = if m > dense_max && m > 1 {
+        let g = ref_local.unwrap_or(0);
+        graph::grounded_cholesky(&l, g).map(|f| (g, f))
+    } else {
+        None
+    };
+    let (mut t, pinv, rank) = match chol {
+        Some((g, f)) => {
+            let others: Vec<usize> = (0..m).filter(|&i| i != g).collect();
+            let mut rhs = Mat::from_fn(m - 1, 1, |i, _| b[others[i]]);
+            linalg::cholesky_solve(&f, &mut rhs);
+            let mut t = vec![0.0; m];
+            for (i, &o) in others.iter().enumerate() {
+                t[o] = rhs[(i, 0)];
+            }
+            // L^+ = P X0 P with X0 the grounded inverse padded by zeros.
+            let xi = linalg::cholesky_inverse(&f);
+            let mut x0 = Mat::<f64>::zeros(m, m);
+            for (i, &oi) in others.iter().enumerate() {
+                for (j, &oj) in others.iter().enumerate() {
+                    x0[(oi, oj)] = xi[(i, j)];
+                }
+            }
+            let row: Vec<f64> = (0..m).map(|i| (0..m).map(|j| x0[(i, j)]).sum()).collect();
+            let tot: f64 = row.iter().sum();
+            let mf = m as f64;
+            let pinv = Mat::from_fn(m, m, |i, j| {
+                x0[(i, j)] - row[i] / mf - row[j] / mf + tot / (mf * mf)
+            });
+            (t, pinv, m - 1)
+        }
+        None => {
+            let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
+            let lmax = vals.iter().cloned().fold(0.0, f64::max);
+            let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
+            let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
+            let pinv = Mat::from_fn(m, m, |i, j| {
+                keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
+            });
+            let t = (0..m)
+                .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
+                .collect();
+            (t, pinv, keep.len())
+        }
+    };
+    // The minimum-norm solution is already zero-sum per component; the
+    // Cholesky one is grounded: centre it (only valid connected, which the
+    // pivot check ensured).
+    if let Some(r) = ref_local {
+        let tr = t[r];
+        t.iter_mut().for_each(|x| *x -= tr);
+    } else if chol_used(m, dense_max, rank) {
+        let mean = t.iter().sum::<f64>() / m as f64;
+        t.iter_mut().for_each(|x| *x -= mean);
+    }
+    let wrss: f64 = idx
+        .iter()
+        .zip(&edges)
+        .map(|(&k, e)| e.w * (t[e.a] - t[e.b] - meas[k].d).powi(2))
+        .sum();
+    let dof = edges.len().saturating_sub(rank);
+    let s2 = if dof > 0 { wrss / dof as f64 } else { 1.0 };
+    let sigmas = (0..m)
+        .map(|i| match ref_local {
+            Some(r) => {
+                let reff = pinv[(i, i)] + pinv[(r, r)] - 2.0 * pinv[(i, r)];
+                (reff.max(0.0) * s2).sqrt()
+            }
+            None => (pinv[(i, i)].max(0.0) * s2).sqrt(),
+        })
+        .collect();
+    let leverage = idx
+        .iter()
+        .zip(&edges)
+        .map(|(&k, e)| {
+            let r = pinv[(e.a, e.a)] + pinv[(e.b, e.b)] - 2.0 * pinv[(e.a, e.b)];
+            (k, e.w * r)
+        })
+        .collect();
+    Ok(GroupSolution {
+        members,
+        offsets: t,
+        sigmas,
+        residual_variance: s2,
+        dof,
+        rank,
+        leverage,
+        pinv,
+    })
+}
+
+fn chol_used(m: usize, dense_max: usize, rank: usize) -> bool {
+    m > dense_max && m > 1 && rank + 1 == m
+}
+
+/// Solves every connected component of the measurement graph on `n` nodes
+/// independently. Nodes without any measurement get `None`.
+pub fn solve_components(
+    n: usize,
+    meas: &[PairMeasurement],
+    reference: Option<usize>,
+    dense_max: usize,
+) -> Result<Vec<Option<(f64, f64)>>, SolveError> {
+    check(n, meas)?;
+    let edges: Vec<Edge> = meas
+        .iter()
+        .map(|m| Edge {
+            a: m.a.min(m.b),
+            b: m.a.max(m.b),
+            w: m.w,
+        })
+        .collect();
+    let mut out = vec![None; n];
+    for comp in graph::components(n, &edges) {
+        if comp.len() < 2 {
+            continue;
+        }
+        let r = reference.filter(|r| comp.contains(r));
+        let sol = solve_group(&comp, meas, r, dense_max)?;
+        for (i, &u) in sol.members.iter().enumerate() {
+            out[u] = Some((sol.offsets[i], sol.sigmas[i]));
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn pm(a: usize, b: usize, w: f64, d: f64) -> PairMeasurement {
+        PairMeasurement { a, b, w, d }
+    }
+
+    #[test]
+    fn consistent_triangle_is_exact() {
+        // True offsets 0.3, -0.1, -0.2 (zero sum).
+        let t = [0.3, -0.1, -0.2];
+        let meas = vec![
+            pm(0, 1, 2.0, t[0] - t[1]),
+            pm(1, 2, 1.0, t[1] - t[2]),
+            pm(0, 2, 3.0, t[0] - t[2]),
+        ];
+        for dense_max in [0, 100] {
+            let s = solve_group(&[0, 1, 2], &meas, None, dense_max).unwrap();
+            for i in 0..3 {
+                assert!((s.offsets[i] - t[i]).abs() < 1e-12);
+            }
+            let r = solve_group(&[0, 1, 2], &meas, Some(1), dense_max).unwrap();
+            for i in 0..3 {
+                assert!((r.offsets[i] - (t[i] - t[1])).abs() < 1e-12);
+            }
+            assert_eq!(r.sigmas[1], 0.0);
+        }
+    }
+
+    #[test]
+    fn tree_leverage_is_one() {
+        let meas = vec![pm(0, 1, 2.0, 0.1), pm(1, 2, 5.0, 0.2), pm(1, 3, 0.5, -0.3)];
+        let s = solve_group(&[0, 1, 2, 3], &meas, None, 100).unwrap();
+        assert_eq!(s.dof, 0);
+        for (_, lev) in &s.leverage {
+            assert!((lev - 1.0).abs() < 1e-9);
+        }
+        // Cycle: leverages sum to n - 1 and each is < 1.
+        let meas = vec![pm(0, 1, 1.0, 0.1), pm(1, 2, 1.0, 0.2), pm(0, 2, 1.0, 0.25)];
+        let s = solve_group(&[0, 1, 2], &meas, None, 100).unwrap();
+        let sum: f64 = s.leverage.iter().map(|x| x.1).sum();
+        assert!((sum - 2.0).abs() < 1e-9);
+        assert!(s.leverage.iter().all(|x| x.1 < 1.0));
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        assert!(solve_components(2, &[pm(0, 1, f64::NAN, 0.0)], None, 10).is_err());
+        assert!(solve_components(2, &[pm(0, 5, 1.0, 0.0)], None, 10).is_err());
+    }
+
+    /// Random multigraph with several components, isolated nodes and
+    /// weights over four orders of magnitude.
+    fn graph_strategy() -> impl Strategy<Value = (usize, Vec<PairMeasurement>)> {
+        (2usize..24).prop_flat_map(|n| {
+            let m = prop::collection::vec((0..n, 0..n, -3.0f64..1.0, -2.0f64..2.0), 0..(3 * n));
+            (Just(n), m).prop_map(|(n, raw)| {
+                let meas = raw
+                    .into_iter()
+                    .filter(|(a, b, _, _)| a != b)
+                    .map(|(a, b, lw, d)| pm(a, b, 10f64.powf(lw), d))
+                    .collect();
+                (n, meas)
+            })
+        })
+    }
+
+    fn dense_reference(n: usize, meas: &[PairMeasurement]) -> Vec<f64> {
+        let mut l = Mat::<f64>::zeros(n, n);
+        let mut b = Mat::<f64>::zeros(n, 1);
+        for e in meas {
+            l[(e.a, e.a)] += e.w;
+            l[(e.b, e.b)] += e.w;
+            l[(e.a, e.b)] -= e.w;
+            l[(e.b, e.a)] -= e.w;
+            b[(e.a, 0)] += e.w * e.d;
+            b[(e.b, 0)] -= e.w * e.d;
+        }
+        let (p, _) = linalg::pinv_svd(&l, 1e-11).unwrap();
+        (0..n).map(|i| (0..n).map(|j| p[(i, j)] * b[(j, 0)]).sum()).collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn agrees_with_dense_pseudo_inverse((n, meas) in graph_strategy(), dense_max in prop::sample::select(vec![0usize, 4, 1000])) {
+            let got = solve_components(n, &meas, None, dense_max).unwrap();
+            let want = dense_reference(n, &meas);
+            let scale = meas.iter().map(|m| m.d.abs()).fold(1.0, f64::max);
+            for i in 0..n {
+                let g = got[i].map_or(0.0, |x| x.0);
+                prop_assert!((g - want[i]).abs() < 1e-6 * scale, "node {i}: {g} vs {}", want[i]);
+            }
+            // Zero sum per component.
+            let edges: Vec<Edge> = meas.iter().map(|m| Edge { a: m.a.min(m.b), b: m.a.max(m.b), w: m.w }).collect();
+            for comp in graph::components(n, &edges) {
+                let s: f64 = comp.iter().map(|&u| got[u].map_or(0.0, |x| x.0)).sum();
+                prop_assert!(s.abs() < 1e-7 * scale * comp.len() as f64);
+            }
+        }
+
+        #[test]
+        fn independent_of_sensor_order((n, meas) in graph_strategy(), seed in 0u64..1000) {
+            // Relabel nodes by a permutation and reverse the measurement order.
+            let mut perm: Vec<usize> = (0..n).collect();
+            let mut s = seed;
+            for i in (1..n).rev() {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                perm.swap(i, (s >> 33) as usize % (i + 1));
+            }
+            let mut pmeas: Vec<PairMeasurement> = meas.iter().map(|m| pm(perm[m.b], perm[m.a], m.w, -m.d)).collect();
+            pmeas.reverse();
+            let a = solve_components(n, &meas, None, 1000).unwrap();
+            let b = solve_components(n, &pmeas, None, 1000).unwrap();
+            for i in 0..n {
+                match (a[i], b[perm[i]]) {
+                    (None, None) => {}
+                    (Some(x), Some(y)) => {
+                        prop_assert!((x.0 - y.0).abs() < 1e-7 * (1.0 + x.0.abs()));
+                        prop_assert!((x.1 - y.1).abs() < 1e-6 * (1.0 + x.1.abs()));
+                    }
+                    _ => prop_assert!(false, "support differs at {i}"),
+                }
+            }
+        }
+    }
+}
