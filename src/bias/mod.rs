@@ -2,7 +2,9 @@
 //! time-offset solver on the sensor overlap graph, feedback correction.
 //! Must not touch the store or the tracker's internals.
 
+pub mod collect;
 pub mod graph;
 pub mod linalg;
 pub mod lowpass;
 pub mod solver;
+pub mod spatial;

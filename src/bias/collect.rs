@@ -1,0 +1,617 @@
+//! Data collection inside the replay (Konle step 1): per (track, sensor)
+//! low-passed deviation states, the per-sensor coverage cells of the
+//! normalised polar residuals and the per-pair time-difference statistics
+//! aggregated over tracks.
+//!
+//! Everything is stored in a *correction-invariant* form: the correction
+//! that was applied to a plot is added back before a deviation is filtered,
+//! and the coefficients that map any later correction into the same
+//! quantity are filtered alongside. Re-referencing the statistics to the
+//! corrections now in force is then exact and linear, so the feedback loop
+//! never integrates stale residuals (that is what keeps it free of
+//! oscillation). Knows nothing of the solver, the fit or files.
+
+use super::lowpass::{decay, LowPass};
+use crate::model::{Observation, PlotCorrection, SensorIdx};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Number of correction parameters per sensor: range offset (m), range
+/// gain (ppm), azimuth bias (rad), minus the clock offset (s). A plot's
+/// correction moves it in the plane by `sum_k P_k coef_k` with the
+/// coefficient vectors `u_r`, `1e-6 r u_r`, `r u_c`, `v`.
+pub const NPAR: usize = 4;
+
+/// A sensor's correction as the parameter vector of the coefficients.
+pub fn param_vector(dr: f64, gain_ppm: f64, az_rad: f64, time_s: f64) -> [f64; NPAR] {
+    [dr, gain_ppm, az_rad, -time_s]
+}
+
+pub fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
+    param_vector(
+        c.range_offset_m,
+        c.range_gain_ppm,
+        c.azimuth_bias_rad,
+        c.time_offset_ns as f64 * 1e-9,
+    )
+}
+
+/// Settings the collector needs (a subset of `BiasConfig`).
+#[derive(Debug, Clone, Copy)]
+pub struct CollectRules {
+    pub tau_track_s: f64,
+    pub tau_s: f64,
+    pub range_bin_m: f64,
+    pub azimuth_bin_deg: f64,
+    pub max_state_age_s: f64,
+    pub min_state_count: f64,
+    pub min_speed_mps: f64,
+    pub min_geometry: f64,
+    pub spatial_skip_maneuvering: bool,
+    pub use_tentative: bool,
+}
+
+/// One sensor's state on one track.
+#[derive(Debug, Clone, Default)]
+pub struct SensorTrackState {
+    /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2), v(2)]`
+    /// where z = predicted - plot with the applied correction added back.
+    pub z: LowPass<10>,
+    /// Information-weighted low-pass of `[dt_raw, a_dr, a_gain, a_az]`: the
+    /// along-track time deviation and the coefficients that map spatial
+    /// corrections into it.
+    pub dt: LowPass<4>,
+    /// Track-specific residual after the corrections in force (plot minus
+    /// the other sensors' mean, radial and cross-range, m).
+    pub resid: LowPass<2>,
+    /// Plane rotation from the sensor's local north to plane north here.
+    pub phi: f64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct TrackState {
+    pub sensors: BTreeMap<SensorIdx, SensorTrackState>,
+    pub pairs_seen: BTreeSet<(SensorIdx, SensorIdx)>,
+    pub last_ns: i64,
+}
+
+/// Decaying weighted sums of one residual component (radial or cross) in a
+/// cell: weight, weighted raw residual, weighted own coefficients, weighted
+/// partner coefficients per partner sensor, weighted range.
+#[derive(Debug, Clone, Default)]
+pub struct CompAcc {
+    pub w: f64,
+    pub y: f64,
+    pub wr: f64,
+    pub own: [f64; NPAR],
+    pub cross: BTreeMap<SensorIdx, [f64; NPAR]>,
+}
+
+impl CompAcc {
+    fn scale(&mut self, e: f64) {
+        self.w *= e;
+        self.y *= e;
+        self.wr *= e;
+        self.own.iter_mut().for_each(|x| *x *= e);
+        for c in self.cross.values_mut() {
+            c.iter_mut().for_each(|x| *x *= e);
+        }
+    }
+
+    /// Weighted mean of the residual re-referenced to the parameter vectors
+    /// `params` (indexed by sensor), for sensor `own`.
+    pub fn current_mean(&self, own: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
+        if !(self.w > 0.0) {
+            return 0.0;
+        }
+        let p = &params[own as usize];
+        let mut s = self.y - dot(&self.own, p);
+        for (&j, c) in &self.cross {
+            s += dot(c, &params[j as usize]);
+        }
+        s / self.w
+    }
+
+    /// Regressors of the sensor's own bias parameters (cell means).
+    pub fn regressors(&self) -> [f64; NPAR] {
+        let mut r = self.own;
+        if self.w > 0.0 {
+            r.iter_mut().for_each(|x| *x /= self.w);
+        }
+        r
+    }
+
+    pub fn mean_range(&self) -> f64 {
+        if self.w > 0.0 {
+            self.wr / self.w
+        } else {
+            0.0
+        }
+    }
+}
+
+/// One coverage cell of one sensor.
+#[derive(Debug, Clone, Default)]
+pub struct Cell {
+    pub radial: CompAcc,
+    pub cross: CompAcc,
+    /// Decayed sample count.
+    pub n: f64,
+    /// Samples ever added.
+    pub count: u64,
+    pub last_ns: i64,
+}
+
+impl Cell {
+    fn decay_to(&mut self, t_ns: i64, tau_s: f64) {
+        if self.count > 0 {
+            let e = decay(self.last_ns, t_ns, tau_s);
+            if e < 1.0 {
+                self.radial.scale(e);
+                self.cross.scale(e);
+                self.n *= e;
+            }
+        }
+        self.last_ns = self.last_ns.max(t_ns);
+    }
+
+    /// The decay factor a fit at `t_ns` applies to this cell's weights.
+    pub fn decay_at(&self, t_ns: i64, tau_s: f64) -> f64 {
+        decay(self.last_ns, t_ns, tau_s)
+    }
+}
+
+/// Cell key: (range bin, azimuth bin).
+pub type CellKey = (u32, u32);
+
+/// Time-difference statistic of a sensor pair (lo < hi): decaying sums of
+/// the weight, the weighted difference `dt_lo - dt_hi` and the weighted
+/// spatial coefficients of both sensors.
+#[derive(Debug, Clone, Default)]
+pub struct PairAcc {
+    pub w: f64,
+    pub wd: f64,
+    pub a_lo: [f64; 3],
+    pub a_hi: [f64; 3],
+    pub common_tracks: u64,
+    pub samples: u64,
+    pub last_ns: i64,
+}
+
+impl PairAcc {
+    fn decay_to(&mut self, t_ns: i64, tau_s: f64) {
+        if self.samples > 0 {
+            let e = decay(self.last_ns, t_ns, tau_s);
+            if e < 1.0 {
+                self.w *= e;
+                self.wd *= e;
+                self.a_lo.iter_mut().for_each(|x| *x *= e);
+                self.a_hi.iter_mut().for_each(|x| *x *= e);
+            }
+        }
+        self.last_ns = self.last_ns.max(t_ns);
+    }
+
+    pub fn weight_at(&self, t_ns: i64, tau_s: f64) -> f64 {
+        self.w * decay(self.last_ns, t_ns, tau_s)
+    }
+
+    /// `t_lo - t_hi` re-referenced to the spatial corrections `params`.
+    pub fn current_difference(&self, lo: SensorIdx, hi: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
+        if !(self.w > 0.0) {
+            return 0.0;
+        }
+        let pl = &params[lo as usize];
+        let ph = &params[hi as usize];
+        let s = self.wd + dot3(&self.a_lo, pl) - dot3(&self.a_hi, ph);
+        s / self.w
+    }
+}
+
+/// Per-sensor counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SensorCounts {
+    pub observations: u64,
+    pub spatial_samples: u64,
+    pub time_samples: u64,
+    /// Observations refused (non-finite fields, degenerate covariance).
+    pub rejected: u64,
+    /// Observations of tentative tracks, skipped by configuration.
+    pub tentative: u64,
+}
+
+/// All collected statistics.
+#[derive(Debug, Clone)]
+pub struct Collector {
+    pub rules: CollectRules,
+    pub n_sensors: usize,
+    pub tracks: BTreeMap<u64, TrackState>,
+    pub cells: Vec<BTreeMap<CellKey, Cell>>,
+    pub pairs: BTreeMap<(SensorIdx, SensorIdx), PairAcc>,
+    pub counts: Vec<SensorCounts>,
+    /// Observations naming a sensor index outside the table.
+    pub unknown_sensor: u64,
+}
+
+fn dot(a: &[f64; NPAR], b: &[f64; NPAR]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+fn dot3(a: &[f64; 3], b: &[f64; NPAR]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+fn rot(phi: f64, v: [f64; 2]) -> [f64; 2] {
+    // Counter-clockwise rotation of an (east, north) vector.
+    let (s, c) = phi.sin_cos();
+    [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+}
+fn quad(cov: &[f64; 4], u: [f64; 2]) -> f64 {
+    u[0] * (cov[0] * u[0] + cov[1] * u[1]) + u[1] * (cov[2] * u[0] + cov[3] * u[1])
+}
+
+fn wrap_pi(x: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let y = (x + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI;
+    if y.is_finite() {
+        y
+    } else {
+        0.0
+    }
+}
+
+fn finite_obs(o: &Observation) -> bool {
+    let v = [
+        o.plot_range_m,
+        o.plot_azimuth_rad,
+        o.predicted_range_m,
+        o.predicted_azimuth_rad,
+        o.dx[0],
+        o.dx[1],
+        o.track_xy[0],
+        o.track_xy[1],
+        o.velocity[0],
+        o.velocity[1],
+    ];
+    v.iter().chain(o.cov.iter()).all(|x| x.is_finite())
+        && o.plot_range_m > 0.0
+        && o.cov[0] > 0.0
+        && o.cov[3] > 0.0
+        && o.cov[0] * o.cov[3] - o.cov[1] * o.cov[2] > 0.0
+}
+
+impl Collector {
+    pub fn new(n_sensors: usize, rules: CollectRules) -> Self {
+        Collector {
+            rules,
+            n_sensors,
+            tracks: BTreeMap::new(),
+            cells: vec![BTreeMap::new(); n_sensors],
+            pairs: BTreeMap::new(),
+            counts: vec![SensorCounts::default(); n_sensors],
+            unknown_sensor: 0,
+        }
+    }
+
+    pub fn cell_key(&self, range_m: f64, azimuth_rad: f64) -> CellKey {
+        let rb = (range_m / self.rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
+        let az = azimuth_rad.rem_euclid(std::f64::consts::TAU).to_degrees();
+        let nb = (360.0 / self.rules.azimuth_bin_deg).ceil().max(1.0);
+        let ab = ((az / self.rules.azimuth_bin_deg).floor()).clamp(0.0, nb - 1.0) as u32;
+        (rb, ab)
+    }
+
+    /// One associated plot. `applied` is the correction the replay applied
+    /// to this plot; `params` the current estimates of every sensor (for
+    /// the track-specific residual).
+    pub fn observe(&mut self, o: &Observation, applied: &PlotCorrection, params: &[[f64; NPAR]]) {
+        let s = o.sensor;
+        if s as usize >= self.n_sensors {
+            self.unknown_sensor += 1;
+            return;
+        }
+        let si = s as usize;
+        self.counts[si].observations += 1;
+        if !o.confirmed && !self.rules.use_tentative {
+            self.counts[si].tentative += 1;
+            return;
+        }
+        if !finite_obs(o) {
+            self.counts[si].rejected += 1;
+            return;
+        }
+        let r = o.plot_range_m;
+        let a = o.plot_azimuth_rad;
+        let t = o.time_ns;
+        let rules = self.rules;
+
+        // Local radial / cross directions of the plot, and the rotation
+        // into the plane from this very observation: dx and the polar
+        // deviation describe the same two points.
+        let ur_loc = [a.sin(), a.cos()];
+        let uc_loc = [a.cos(), -a.sin()];
+        let d_range = o.predicted_range_m - r;
+        let d_cross = r * wrap_pi(o.predicted_azimuth_rad - a);
+        let e_loc = [
+            d_range * ur_loc[0] + d_cross * uc_loc[0],
+            d_range * ur_loc[1] + d_cross * uc_loc[1],
+        ];
+        let track = self.tracks.entry(o.track_id).or_default();
+        track.last_ns = track.last_ns.max(t);
+        let prev_phi = track.sensors.get(&s).map(|st| st.phi);
+        let ne = dot2(e_loc, e_loc).sqrt();
+        let nd = dot2(o.dx, o.dx).sqrt();
+        let phi = if ne > 1e-3 && nd > 1e-3 && (nd / ne - 1.0).abs() < 0.2 {
+            let cr = e_loc[0] * o.dx[1] - e_loc[1] * o.dx[0];
+            (cr).atan2(dot2(e_loc, o.dx))
+        } else {
+            prev_phi.unwrap_or(0.0)
+        };
+        let ur = rot(phi, ur_loc);
+        let uc = rot(phi, uc_loc);
+        let v = o.velocity;
+        let coefs = [
+            ur,
+            [1e-6 * r * ur[0], 1e-6 * r * ur[1]],
+            [r * uc[0], r * uc[1]],
+            v,
+        ];
+        let pa = applied_vector(applied);
+        let mut z = o.dx;
+        for k in 0..NPAR {
+            z[0] -= pa[k] * coefs[k][0];
+            z[1] -= pa[k] * coefs[k][1];
+        }
+
+        // Partners: the other sensors' fresh states on this track.
+        let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
+        let partners: Vec<(SensorIdx, f64, [f64; 10])> = track
+            .sensors
+            .iter()
+            .filter(|(&j, st)| {
+                j != s
+                    && st.z.g > 0.0
+                    && t - st.z.last_ns <= max_age_ns
+                    && st.z.weight_at(t, rules.tau_track_s) >= rules.min_state_count
+            })
+            .map(|(&j, st)| (j, st.z.weight_at(t, rules.tau_track_s), st.z.x))
+            .collect();
+        let skip_spatial = o.maneuvering && rules.spatial_skip_maneuvering;
+        if !partners.is_empty() && !skip_spatial {
+            let gsum: f64 = partners.iter().map(|p| p.1).sum();
+            let mut m_o = [0.0; 2];
+            for (_, g, x) in &partners {
+                m_o[0] += g / gsum * x[0];
+                m_o[1] += g / gsum * x[1];
+            }
+            let y_raw = [m_o[0] - z[0], m_o[1] - z[1]];
+            let key = {
+                let rb = (r / rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
+                let az = a.rem_euclid(std::f64::consts::TAU).to_degrees();
+                let nb = (360.0 / rules.azimuth_bin_deg).ceil().max(1.0);
+                (rb, (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32)
+            };
+            let cell = self.cells[si].entry(key).or_default();
+            cell.decay_to(t, rules.tau_s);
+            cell.n += 1.0;
+            cell.count += 1;
+            // Current residual for the track-specific state.
+            let mut y_cur = y_raw;
+            for k in 0..NPAR {
+                let pi = params[si][k];
+                y_cur[0] -= pi * coefs[k][0];
+                y_cur[1] -= pi * coefs[k][1];
+            }
+            for (u, acc) in [(ur, &mut cell.radial), (uc, &mut cell.cross)] {
+                let var = quad(&o.cov, u);
+                let w = 1.0 / var;
+                acc.w += w;
+                acc.y += w * dot2(u, y_raw);
+                acc.wr += w * r;
+                for k in 0..NPAR {
+                    acc.own[k] += w * dot2(u, coefs[k]);
+                }
+                for (j, g, x) in &partners {
+                    let f = g / gsum;
+                    let c = acc.cross.entry(*j).or_insert([0.0; NPAR]);
+                    for k in 0..NPAR {
+                        let ck = [x[2 + 2 * k], x[3 + 2 * k]];
+                        c[k] += w * f * dot2(u, ck);
+                    }
+                }
+            }
+            for (j, g, x) in &partners {
+                let f = g / gsum;
+                let pj = &params[*j as usize];
+                for k in 0..NPAR {
+                    y_cur[0] += f * pj[k] * x[2 + 2 * k];
+                    y_cur[1] += f * pj[k] * x[3 + 2 * k];
+                }
+            }
+            let st = track.sensors.entry(s).or_default();
+            st.resid
+                .add(t, &[dot2(ur, y_cur), dot2(uc, y_cur)], 1.0, rules.tau_track_s);
+            self.counts[si].spatial_samples += 1;
+        }
+
+        // Time statistics: along-track deviation, away from manoeuvres and
+        // radial legs.
+        let v2 = dot2(v, v);
+        let speed = v2.sqrt();
+        if !o.maneuvering && speed >= rules.min_speed_mps {
+            let vhat = [v[0] / speed, v[1] / speed];
+            let geom = 1.0 - dot2(vhat, ur).powi(2);
+            let var = quad(&o.cov, v) / (v2 * v2);
+            if geom >= rules.min_geometry && var > 0.0 {
+                let w = geom / var;
+                let dt_raw = dot2(z, v) / v2;
+                let a_s = [
+                    dot2(coefs[0], v) / v2,
+                    dot2(coefs[1], v) / v2,
+                    dot2(coefs[2], v) / v2,
+                ];
+                let time_partners: Vec<(SensorIdx, f64, [f64; 4])> = track
+                    .sensors
+                    .iter()
+                    .filter(|(&j, st)| {
+                        j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns
+                    })
+                    .map(|(&j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x))
+                    .collect();
+                for (j, gj, xj) in time_partners {
+                    if !(gj > 0.0) {
+                        continue;
+                    }
+                    let wp = 1.0 / (1.0 / w + 1.0 / gj);
+                    let (lo, hi) = if s < j { (s, j) } else { (j, s) };
+                    let (d, alo, ahi) = if s == lo {
+                        (dt_raw - xj[0], a_s, [xj[1], xj[2], xj[3]])
+                    } else {
+                        (xj[0] - dt_raw, [xj[1], xj[2], xj[3]], a_s)
+                    };
+                    let pair = self.pairs.entry((lo, hi)).or_default();
+                    pair.decay_to(t, rules.tau_s);
+                    pair.w += wp;
+                    pair.wd += wp * d;
+                    for k in 0..3 {
+                        pair.a_lo[k] += wp * alo[k];
+                        pair.a_hi[k] += wp * ahi[k];
+                    }
+                    pair.samples += 1;
+                    if track.pairs_seen.insert((lo, hi)) {
+                        pair.common_tracks += 1;
+                    }
+                }
+                let st = track.sensors.entry(s).or_default();
+                st.dt.add(t, &[dt_raw, a_s[0], a_s[1], a_s[2]], w, rules.tau_track_s);
+                self.counts[si].time_samples += 1;
+            }
+        }
+
+        let st = track.sensors.entry(s).or_default();
+        let mut zs = [0.0; 10];
+        zs[0] = z[0];
+        zs[1] = z[1];
+        for k in 0..NPAR {
+            zs[2 + 2 * k] = coefs[k][0];
+            zs[3 + 2 * k] = coefs[k][1];
+        }
+        st.z.add(t, &zs, 1.0, rules.tau_track_s);
+        st.phi = phi;
+    }
+
+    pub fn track_ended(&mut self, track_id: u64) {
+        self.tracks.remove(&track_id);
+    }
+
+    /// Drops track states not updated since `before_ns` (tracks whose end
+    /// the replay never reported).
+    pub fn prune(&mut self, before_ns: i64) {
+        self.tracks.retain(|_, t| t.last_ns >= before_ns);
+    }
+
+    /// The decayed spatial sample count of a sensor at `t_ns`.
+    pub fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
+        self.cells[sensor]
+            .values()
+            .map(|c| c.n * c.decay_at(t_ns, self.rules.tau_s))
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn rules() -> CollectRules {
+        CollectRules {
+            tau_track_s: 30.0,
+            tau_s: 300.0,
+            range_bin_m: 20_000.0,
+            azimuth_bin_deg: 15.0,
+            max_state_age_s: 30.0,
+            min_state_count: 1.0,
+            min_speed_mps: 30.0,
+            min_geometry: 0.05,
+            spatial_skip_maneuvering: true,
+            use_tentative: false,
+        }
+    }
+
+    fn obs(sensor: SensorIdx, t_s: f64, r: f64, az_deg: f64, dx: [f64; 2]) -> Observation {
+        let a = az_deg.to_radians();
+        // Deviation in local polar for a flat plane (no rotation).
+        let ur = [a.sin(), a.cos()];
+        let uc = [a.cos(), -a.sin()];
+        let dr = dx[0] * ur[0] + dx[1] * ur[1];
+        let dc = dx[0] * uc[0] + dx[1] * uc[1];
+        Observation {
+            track_id: 7,
+            sensor,
+            time_ns: (t_s * 1e9) as i64,
+            plot_range_m: r,
+            plot_azimuth_rad: a,
+            predicted_range_m: r + dr,
+            predicted_azimuth_rad: a + dc / r,
+            dx,
+            cov: [2500.0, 0.0, 0.0, 2500.0],
+            track_xy: [r * ur[0], r * ur[1]],
+            velocity: [200.0, 0.0],
+            maneuvering: false,
+            confirmed: true,
+        }
+    }
+
+    #[test]
+    fn rotation_is_recovered_and_zero_here() {
+        let mut c = Collector::new(2, rules());
+        let p = vec![[0.0; NPAR]; 2];
+        c.observe(&obs(0, 0.0, 50_000.0, 30.0, [40.0, -10.0]), &PlotCorrection::NONE, &p);
+        let st = &c.tracks[&7].sensors[&0];
+        assert!(st.phi.abs() < 1e-6, "{}", st.phi);
+    }
+
+    #[test]
+    fn applied_correction_is_added_back() {
+        // The same plot observed with and without a correction in force
+        // must give the same invariant state.
+        let p = vec![[0.0; NPAR]; 2];
+        let corr = PlotCorrection {
+            range_offset_m: 100.0,
+            ..PlotCorrection::NONE
+        };
+        let a = 30f64.to_radians();
+        let ur = [a.sin(), a.cos()];
+        // With the correction the plot sits 100 m closer, so dx grows by
+        // 100 m along the line of sight.
+        let mut c1 = Collector::new(2, rules());
+        c1.observe(&obs(0, 0.0, 50_000.0, 30.0, [10.0, 5.0]), &PlotCorrection::NONE, &p);
+        let mut c2 = Collector::new(2, rules());
+        c2.observe(
+            &obs(0, 0.0, 50_000.0 - 100.0, 30.0, [10.0 + 100.0 * ur[0], 5.0 + 100.0 * ur[1]]),
+            &corr,
+            &p,
+        );
+        let z1 = c1.tracks[&7].sensors[&0].z.x;
+        let z2 = c2.tracks[&7].sensors[&0].z.x;
+        assert!((z1[0] - z2[0]).abs() < 1e-6 && (z1[1] - z2[1]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn bad_observations_are_counted() {
+        let mut c = Collector::new(1, rules());
+        let p = vec![[0.0; NPAR]; 1];
+        let mut o = obs(0, 0.0, 50_000.0, 30.0, [1.0, 1.0]);
+        o.dx[0] = f64::NAN;
+        c.observe(&o, &PlotCorrection::NONE, &p);
+        o.sensor = 5;
+        c.observe(&o, &PlotCorrection::NONE, &p);
+        let mut t = obs(0, 0.0, 50_000.0, 30.0, [1.0, 1.0]);
+        t.confirmed = false;
+        c.observe(&t, &PlotCorrection::NONE, &p);
+        assert_eq!(c.counts[0].rejected, 1);
+        assert_eq!(c.counts[0].tentative, 1);
+        assert_eq!(c.unknown_sensor, 1);
+        assert!(c.tracks.is_empty());
+    }
+}
