@@ -1,10 +1,19 @@
 //! Bias control (Konle): collection of deviations, spatial bias estimation,
 //! time-offset solver on the sensor overlap graph, feedback correction.
 //! Must not touch the store or the tracker's internals.
+//!
+//! `collect` (data collection) -> `spatial` (per-sensor fit) and `graph` +
+//! `solver` (clock offsets) -> `control` (the feedback loop, `BiasFeedback`)
+//! -> `result` (bias.json and the two Parquet files).
 
 pub mod collect;
+pub mod control;
 pub mod graph;
 pub mod linalg;
 pub mod lowpass;
+pub mod result;
 pub mod solver;
 pub mod spatial;
+
+pub use control::{BiasConfig, BiasControl, BiasError, HistoryRow};
+pub use result::{BiasJson, BiasResult, GroupOut, PairOut, SensorEstimate};

@@ -1,0 +1,606 @@
+//! The bias control as the replay sees it (Konle step 3): `BiasConfig`
+//! (every constant, documented defaults), `BiasControl` implementing
+//! `model::BiasFeedback` (collect on `observe`, re-estimate and update the
+//! corrections on `tick`), history sampling, and `finish` into a
+//! `BiasResult`. Corrections only ever reach the plots the tracker sees,
+//! never the stored plots; with `feedback = false` the same estimates are
+//! computed but every correction is `PlotCorrection::NONE`.
+//!
+//! Loop: every `update_interval_s` the pair statistics, re-referenced to
+//! the current spatial estimates, go through the graph split and the
+//! time-offset solver (their time part is correction-invariant, so the
+//! solution *is* the clock estimate); then each sensor's cells,
+//! re-referenced to all current estimates, give the remaining spatial bias
+//! `delta`, and the estimate moves by `beta * delta` (a damped Jacobi
+//! iteration on data that do not depend on the corrections already applied,
+//! hence no integrator wind-up and no oscillation). A bias step is followed
+//! at the pace the statistics forget the old value: to within a fraction
+//! `q` of the step after about `tau_s * ln(1/q)` (`settling_time_s` below).
+
+use super::collect::{CollectRules, Collector, NPAR};
+use super::graph::{self, Edge, Group, SplitRules};
+use super::result::BiasResult;
+use super::solver::{self, PairMeasurement};
+use super::spatial::{self, FitRules, SpatialFit};
+use crate::model::{BiasFeedback, Observation, PlotCorrection, Sensor, SensorIdx};
+use serde::{Deserialize, Serialize};
+
+/// Every constant of the bias control. Defaults in `Default`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BiasConfig {
+    /// Memory of the per (track, sensor) deviation filters, s (default 30:
+    /// a few scans of every sensor, short enough that the track has not
+    /// turned much).
+    pub tau_track_s: f64,
+    /// Memory of the per-sensor cell and per-pair statistics, s (default
+    /// 300). Sets both the noise of the estimates and the settling time.
+    pub tau_s: f64,
+    /// Feedback gain beta per update, 0 < beta < 1 (default 0.5).
+    pub beta: f64,
+    /// Plot time between estimate updates, s (default 5).
+    pub update_interval_s: f64,
+    /// Plot time between rows of bias_history.parquet, s (default 10).
+    pub history_interval_s: f64,
+    /// Range bin of the coverage cells, m (default 20000).
+    pub range_bin_m: f64,
+    /// Azimuth bin of the coverage cells, deg (default 15).
+    pub azimuth_bin_deg: f64,
+    /// Another sensor's state on a track older than this is not used as a
+    /// reference, s (default 30).
+    pub max_state_age_s: f64,
+    /// Minimum decayed sample count of a partner state (default 1.5).
+    pub min_state_count: f64,
+    /// Slower targets give no time statistics, m/s (default 30).
+    pub min_speed_mps: f64,
+    /// Minimum sin^2 of the angle between track velocity and line of sight
+    /// for a time sample; the weight is multiplied by it (radial legs
+    /// confuse a clock error with a range offset). Default 0.05.
+    pub min_geometry: f64,
+    /// Leave manoeuvring observations out of the spatial statistics too
+    /// (default true; they are always out of the time statistics).
+    pub spatial_skip_maneuvering: bool,
+    /// Use tentative tracks' observations (default false).
+    pub use_tentative: bool,
+    /// A sensor whose decayed spatial sample count is below this gets no
+    /// correction and inflated noise, and null estimates (default 100).
+    pub min_weight: f64,
+    /// Minimum number of coverage cells for a spatial fit (default 3).
+    pub min_cells: usize,
+    /// Cells with fewer decayed samples are left out of the fit (default 3).
+    pub min_cell_count: f64,
+    /// Minimum range span of the cells to estimate a gain, m (default
+    /// 40000).
+    pub min_range_span_m: f64,
+    /// Measurement noise multiplier for sensors below `min_weight` (>= 1,
+    /// default 2).
+    pub noise_inflation: f64,
+    /// Clamps of the applied estimates.
+    pub max_range_offset_m: f64,
+    pub max_range_gain_ppm: f64,
+    pub max_azimuth_bias_deg: f64,
+    pub max_time_offset_ms: f64,
+    /// A pair enters the overlap graph with at least this many common
+    /// tracks (default 3) ...
+    pub min_common_tracks: u64,
+    /// ... and this much decayed weight, s^-2 (default 1).
+    pub min_pair_weight: f64,
+    /// A bridge lighter than this fraction of the median edge weight is a
+    /// weak link (default 0.1).
+    pub weak_bridge_ratio: f64,
+    /// A group whose algebraic connectivity is below this fraction of its
+    /// median edge weight is split along its Fiedler vector (default 0.05).
+    pub min_relative_connectivity: f64,
+    /// Groups larger than this are solved through a grounded Cholesky
+    /// instead of a dense eigen-decomposition (default 160).
+    pub dense_solver_max: usize,
+    /// Iterations of the estimate update on the final statistics at the
+    /// end of the replay (default 300).
+    pub finish_iterations: usize,
+}
+
+impl Default for BiasConfig {
+    fn default() -> Self {
+        BiasConfig {
+            tau_track_s: 30.0,
+            tau_s: 300.0,
+            beta: 0.5,
+            update_interval_s: 5.0,
+            history_interval_s: 10.0,
+            range_bin_m: 20_000.0,
+            azimuth_bin_deg: 15.0,
+            max_state_age_s: 30.0,
+            min_state_count: 1.5,
+            min_speed_mps: 30.0,
+            min_geometry: 0.05,
+            spatial_skip_maneuvering: true,
+            use_tentative: false,
+            min_weight: 100.0,
+            min_cells: 3,
+            min_cell_count: 3.0,
+            min_range_span_m: 40_000.0,
+            noise_inflation: 2.0,
+            max_range_offset_m: 3000.0,
+            max_range_gain_ppm: 5000.0,
+            max_azimuth_bias_deg: 3.0,
+            max_time_offset_ms: 10_000.0,
+            min_common_tracks: 3,
+            min_pair_weight: 1.0,
+            weak_bridge_ratio: 0.1,
+            min_relative_connectivity: 0.05,
+            dense_solver_max: graph::DENSE_EIGEN_MAX,
+            finish_iterations: 300,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BiasError {
+    #[error("bias config: {field} is {value}, must be {rule}")]
+    BadConfig {
+        field: &'static str,
+        value: String,
+        rule: &'static str,
+    },
+    #[error("time reference {0:?} is not a known sensor id")]
+    UnknownReference(String),
+    #[error("more than 65536 sensors ({0})")]
+    TooManySensors(usize),
+    #[error("writing {path}: {reason}")]
+    Write { path: String, reason: String },
+}
+
+impl BiasConfig {
+    /// Time for the estimates to follow a step to within a fraction `q` of
+    /// it (statistics forgetting the old value; the iteration itself is
+    /// fast against `tau_s`).
+    pub fn settling_time_s(&self, q: f64) -> f64 {
+        self.tau_s * (1.0 / q).ln() + 3.0 * self.update_interval_s / self.beta
+    }
+
+    pub fn validate(&self) -> Result<(), BiasError> {
+        let pos = [
+            ("tau_track_s", self.tau_track_s),
+            ("tau_s", self.tau_s),
+            ("update_interval_s", self.update_interval_s),
+            ("history_interval_s", self.history_interval_s),
+            ("range_bin_m", self.range_bin_m),
+            ("azimuth_bin_deg", self.azimuth_bin_deg),
+            ("max_state_age_s", self.max_state_age_s),
+            ("max_range_offset_m", self.max_range_offset_m),
+            ("max_range_gain_ppm", self.max_range_gain_ppm),
+            ("max_azimuth_bias_deg", self.max_azimuth_bias_deg),
+            ("max_time_offset_ms", self.max_time_offset_ms),
+            ("weak_bridge_ratio", self.weak_bridge_ratio),
+            ("min_relative_connectivity", self.min_relative_connectivity),
+        ];
+        for (field, v) in pos {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(BiasError::BadConfig {
+                    field,
+                    value: v.to_string(),
+                    rule: "finite and > 0",
+                });
+            }
+        }
+        let nonneg = [
+            ("min_state_count", self.min_state_count),
+            ("min_speed_mps", self.min_speed_mps),
+            ("min_geometry", self.min_geometry),
+            ("min_weight", self.min_weight),
+            ("min_cell_count", self.min_cell_count),
+            ("min_range_span_m", self.min_range_span_m),
+            ("min_pair_weight", self.min_pair_weight),
+        ];
+        for (field, v) in nonneg {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(BiasError::BadConfig {
+                    field,
+                    value: v.to_string(),
+                    rule: "finite and >= 0",
+                });
+            }
+        }
+        if !(self.beta > 0.0 && self.beta < 1.0) {
+            return Err(BiasError::BadConfig {
+                field: "beta",
+                value: self.beta.to_string(),
+                rule: "in (0, 1)",
+            });
+        }
+        if !(self.noise_inflation >= 1.0 && self.noise_inflation.is_finite()) {
+            return Err(BiasError::BadConfig {
+                field: "noise_inflation",
+                value: self.noise_inflation.to_string(),
+                rule: ">= 1",
+            });
+        }
+        if self.azimuth_bin_deg > 360.0 {
+            return Err(BiasError::BadConfig {
+                field: "azimuth_bin_deg",
+                value: self.azimuth_bin_deg.to_string(),
+                rule: "<= 360",
+            });
+        }
+        Ok(())
+    }
+
+    fn collect_rules(&self) -> CollectRules {
+        CollectRules {
+            tau_track_s: self.tau_track_s,
+            tau_s: self.tau_s,
+            range_bin_m: self.range_bin_m,
+            azimuth_bin_deg: self.azimuth_bin_deg,
+            max_state_age_s: self.max_state_age_s,
+            min_state_count: self.min_state_count,
+            min_speed_mps: self.min_speed_mps,
+            min_geometry: self.min_geometry,
+            spatial_skip_maneuvering: self.spatial_skip_maneuvering,
+            use_tentative: self.use_tentative,
+        }
+    }
+
+    fn fit_rules(&self) -> FitRules {
+        FitRules {
+            tau_s: self.tau_s,
+            min_cells: self.min_cells,
+            min_cell_count: self.min_cell_count,
+            min_range_span_m: self.min_range_span_m,
+        }
+    }
+
+    fn split_rules(&self) -> SplitRules {
+        SplitRules {
+            weak_bridge_ratio: self.weak_bridge_ratio,
+            min_relative_connectivity: self.min_relative_connectivity,
+        }
+    }
+}
+
+/// One row of bias_history.parquet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistoryRow {
+    pub time_ns: i64,
+    pub sensor: SensorIdx,
+    pub range_offset_m: Option<f64>,
+    pub range_gain_ppm: Option<f64>,
+    pub azimuth_bias_deg: Option<f64>,
+    pub time_offset_ms: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct TimeState {
+    groups: Vec<Group>,
+    /// Edges of the overlap graph (pair keys), in the solver's edge order.
+    keys: Vec<(SensorIdx, SensorIdx)>,
+    /// Per sensor: (offset s, sigma s) when its group could be solved.
+    sol: Vec<Option<(f64, f64)>>,
+}
+
+/// The bias control of one replay.
+#[derive(Debug, Clone)]
+pub struct BiasControl {
+    ids: Vec<String>,
+    cfg: BiasConfig,
+    feedback: bool,
+    time_reference: Option<SensorIdx>,
+    col: Collector,
+    /// Current estimates as parameter vectors (range offset m, gain ppm,
+    /// azimuth rad, minus clock offset s).
+    params: Vec<[f64; NPAR]>,
+    /// Whether each estimate has ever been supported by the data.
+    known: Vec<[bool; NPAR]>,
+    applied: Vec<PlotCorrection>,
+    fits: Vec<SpatialFit>,
+    time: TimeState,
+    history: Vec<HistoryRow>,
+    now_ns: Option<i64>,
+    next_update_ns: i64,
+    next_history_ns: i64,
+    updates: u64,
+}
+
+fn empty_fit() -> SpatialFit {
+    SpatialFit {
+        range_offset_m: None,
+        range_gain_ppm: None,
+        azimuth_bias_rad: None,
+        cells: 0,
+        weight: 0.0,
+    }
+}
+
+impl BiasControl {
+    /// `sensors` in `SensorIdx` order (the store's, sorted by id).
+    pub fn new(
+        sensors: &[Sensor],
+        config: BiasConfig,
+        feedback: bool,
+        time_reference: Option<String>,
+    ) -> Result<Self, BiasError> {
+        config.validate()?;
+        let n = sensors.len();
+        if n > SensorIdx::MAX as usize + 1 {
+            return Err(BiasError::TooManySensors(n));
+        }
+        let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+        let time_reference = match time_reference {
+            None => None,
+            Some(r) => Some(
+                ids.iter()
+                    .position(|i| *i == r)
+                    .ok_or(BiasError::UnknownReference(r))? as SensorIdx,
+            ),
+        };
+        let init = if feedback {
+            PlotCorrection {
+                noise_inflation: config.noise_inflation,
+                ..PlotCorrection::NONE
+            }
+        } else {
+            PlotCorrection::NONE
+        };
+        Ok(BiasControl {
+            col: Collector::new(n, config.collect_rules()),
+            ids,
+            feedback,
+            time_reference,
+            params: vec![[0.0; NPAR]; n],
+            known: vec![[false; NPAR]; n],
+            applied: vec![init; n],
+            fits: vec![empty_fit(); n],
+            time: TimeState {
+                sol: vec![None; n],
+                ..TimeState::default()
+            },
+            history: Vec::new(),
+            now_ns: None,
+            next_update_ns: i64::MIN,
+            next_history_ns: i64::MIN,
+            updates: 0,
+            cfg: config,
+        })
+    }
+
+    pub fn config(&self) -> &BiasConfig {
+        &self.cfg
+    }
+
+    /// The track-and-sensor specific residual (radial, cross-range, m;
+    /// plot minus the other sensors' mean after the corrections in force):
+    /// the spatially varying part the per-sensor estimates do not absorb.
+    /// `model::PlotCorrection` carries per-sensor values only, so the
+    /// replay can only use this through `BiasControl` itself.
+    pub fn track_residual(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
+        let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
+        (st.resid.g > 0.0).then_some(st.resid.x)
+    }
+
+    /// Current estimate of a sensor: (range offset m, gain ppm, azimuth deg,
+    /// time offset ms), `None` where not yet supported.
+    pub fn current(&self, sensor: SensorIdx) -> [Option<f64>; 4] {
+        let i = sensor as usize;
+        let p = self.params[i];
+        let k = self.known[i];
+        [
+            k[0].then_some(p[0]),
+            k[1].then_some(p[1]),
+            k[2].then_some(p[2].to_degrees()),
+            k[3].then_some(-p[3] * 1e3),
+        ]
+    }
+
+    fn solve_time(&mut self, t: i64) {
+        let n = self.ids.len();
+        let mut meas = Vec::new();
+        let mut keys = Vec::new();
+        for (&(lo, hi), p) in &self.col.pairs {
+            let w = p.weight_at(t, self.cfg.tau_s);
+            if p.common_tracks < self.cfg.min_common_tracks
+                || !(w >= self.cfg.min_pair_weight && w > 0.0 && w.is_finite())
+            {
+                continue;
+            }
+            let d = p.current_difference(lo, hi, &self.params);
+            if d.is_finite() {
+                meas.push(PairMeasurement {
+                    a: lo as usize,
+                    b: hi as usize,
+                    w,
+                    d,
+                });
+                keys.push((lo, hi));
+            }
+        }
+        let edges: Vec<Edge> = meas
+            .iter()
+            .map(|m| Edge {
+                a: m.a,
+                b: m.b,
+                w: m.w,
+            })
+            .collect();
+        let groups = graph::split_groups(n, &edges, &self.cfg.split_rules());
+        let mut sol = vec![None; n];
+        for g in &groups {
+            if g.members.len() < 2 {
+                continue;
+            }
+            let r = self
+                .time_reference
+                .map(|r| r as usize)
+                .filter(|r| g.members.contains(r));
+            if let Ok(s) = solver::solve_group(&g.members, &meas, r, self.cfg.dense_solver_max) {
+                for (i, &u) in s.members.iter().enumerate() {
+                    if s.offsets[i].is_finite() && s.sigmas[i].is_finite() {
+                        sol[u] = Some((s.offsets[i], s.sigmas[i]));
+                    }
+                }
+            }
+        }
+        let lim = self.cfg.max_time_offset_ms * 1e-3;
+        for (i, s) in sol.iter().enumerate() {
+            if let Some((off, _)) = s {
+                self.params[i][3] = -off.clamp(-lim, lim);
+                self.known[i][3] = true;
+            }
+        }
+        self.time = TimeState { groups, keys, sol };
+    }
+
+    /// One damped Jacobi step of the spatial estimates; returns the largest
+    /// step in units of (1 cm, 0.01 ppm, 1e-7 rad).
+    fn fit_spatial(&mut self, t: i64, beta: f64) -> f64 {
+        let n = self.ids.len();
+        let rules = self.cfg.fit_rules();
+        let fits: Vec<SpatialFit> = (0..n)
+            .map(|i| spatial::fit_sensor(i as SensorIdx, &self.col.cells[i], &self.params, t, &rules))
+            .collect();
+        let lim = [
+            self.cfg.max_range_offset_m,
+            self.cfg.max_range_gain_ppm,
+            self.cfg.max_azimuth_bias_deg.to_radians(),
+        ];
+        let unit = [0.01, 0.01, 1e-7];
+        let mut step: f64 = 0.0;
+        for (i, f) in fits.iter().enumerate() {
+            let deltas = [f.range_offset_m, f.range_gain_ppm, f.azimuth_bias_rad];
+            for k in 0..3 {
+                if let Some((d, _)) = deltas[k] {
+                    let new = (self.params[i][k] + beta * d).clamp(-lim[k], lim[k]);
+                    step = step.max((new - self.params[i][k]).abs() / unit[k]);
+                    self.params[i][k] = new;
+                    self.known[i][k] = true;
+                }
+            }
+        }
+        self.fits = fits;
+        step
+    }
+
+    fn correctable_now(&self, i: usize, t: i64) -> bool {
+        let f = &self.fits[i];
+        self.col.spatial_weight(i, t) >= self.cfg.min_weight
+            && f.range_offset_m.is_some()
+            && f.azimuth_bias_rad.is_some()
+    }
+
+    fn refresh_applied(&mut self, t: i64) {
+        for i in 0..self.ids.len() {
+            self.applied[i] = if !self.feedback {
+                PlotCorrection::NONE
+            } else if self.correctable_now(i, t) {
+                let p = self.params[i];
+                PlotCorrection {
+                    range_offset_m: p[0],
+                    range_gain_ppm: p[1],
+                    azimuth_bias_rad: p[2],
+                    time_offset_ns: if self.known[i][3] {
+                        (-p[3] * 1e9).round() as i64
+                    } else {
+                        0
+                    },
+                    noise_inflation: 1.0,
+                }
+            } else {
+                PlotCorrection {
+                    noise_inflation: self.cfg.noise_inflation,
+                    ..PlotCorrection::NONE
+                }
+            };
+        }
+    }
+
+    fn record_history(&mut self, t: i64) {
+        for i in 0..self.ids.len() {
+            let c = self.current(i as SensorIdx);
+            self.history.push(HistoryRow {
+                time_ns: t,
+                sensor: i as SensorIdx,
+                range_offset_m: c[0],
+                range_gain_ppm: c[1],
+                azimuth_bias_deg: c[2],
+                time_offset_ms: c[3],
+            });
+        }
+    }
+
+    fn update(&mut self, t: i64) {
+        self.solve_time(t);
+        self.fit_spatial(t, self.cfg.beta);
+        self.refresh_applied(t);
+        self.updates += 1;
+        let keep_ns = (10.0 * self.cfg.tau_track_s.max(self.cfg.max_state_age_s) * 1e9) as i64;
+        self.col.prune(t.saturating_sub(keep_ns));
+    }
+
+    /// Converges the estimates on the final statistics and assembles the
+    /// result.
+    pub fn finish(mut self) -> BiasResult {
+        let t = self.now_ns.unwrap_or(0);
+        for _ in 0..self.cfg.finish_iterations {
+            self.solve_time(t);
+            if self.fit_spatial(t, self.cfg.beta) < 1.0 {
+                break;
+            }
+        }
+        self.solve_time(t);
+        self.fit_spatial(t, 0.0);
+        self.refresh_applied(t);
+        self.record_history(t);
+        super::result::assemble(self.into_parts(t))
+    }
+
+    fn into_parts(self, t: i64) -> super::result::Parts {
+        super::result::Parts {
+            t_ns: t,
+            ids: self.ids,
+            cfg: self.cfg,
+            time_reference: self.time_reference,
+            params: self.params,
+            fits: self.fits,
+            groups: self.time.groups,
+            edge_keys: self.time.keys,
+            time_sol: self.time.sol,
+            collector: self.col,
+            history: self.history,
+        }
+    }
+}
+
+impl BiasFeedback for BiasControl {
+    fn correction(&self, sensor: SensorIdx) -> PlotCorrection {
+        self.applied
+            .get(sensor as usize)
+            .copied()
+            .unwrap_or(PlotCorrection::NONE)
+    }
+
+    fn observe(&mut self, obs: &Observation) {
+        let applied = self.correction(obs.sensor);
+        self.col.observe(obs, &applied, &self.params);
+    }
+
+    fn track_ended(&mut self, track_id: u64) {
+        self.col.track_ended(track_id);
+    }
+
+    fn tick(&mut self, time_ns: i64) {
+        let now = self.now_ns.map_or(time_ns, |n| n.max(time_ns));
+        self.now_ns = Some(now);
+        let step = (self.cfg.update_interval_s * 1e9) as i64;
+        if self.next_update_ns == i64::MIN {
+            self.next_update_ns = now + step;
+            self.next_history_ns = now + step;
+            return;
+        }
+        if now >= self.next_update_ns {
+            self.update(now);
+            self.next_update_ns = now + step;
+            if now >= self.next_history_ns {
+                self.record_history(now);
+                self.next_history_ns = now + (self.cfg.history_interval_s * 1e9) as i64;
+            }
+        }
+    }
+}
