@@ -53,9 +53,10 @@ pub struct CollectRules {
 /// One sensor's state on one track.
 #[derive(Debug, Clone, Default)]
 pub struct SensorTrackState {
-    /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2), v(2)]`
+    /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2), v(2),
+    /// cov_xx, cov_xy, cov_yy]`
     /// where z = predicted - plot with the applied correction added back.
-    pub z: LowPass<10>,
+    pub z: LowPass<13>,
     /// Information-weighted low-pass of `[dt_raw, a_dr, a_gain, a_az]`: the
     /// along-track time deviation and the coefficients that map spatial
     /// corrections into it.
@@ -330,12 +331,11 @@ impl Collector {
         // deviation describe the same two points.
         let ur_loc = [a.sin(), a.cos()];
         let uc_loc = [a.cos(), -a.sin()];
-        let d_range = o.predicted_range_m - r;
-        let d_cross = r * wrap_pi(o.predicted_azimuth_rad - a);
-        let e_loc = [
-            d_range * ur_loc[0] + d_cross * uc_loc[0],
-            d_range * ur_loc[1] + d_cross * uc_loc[1],
-        ];
+        // Exact plot-to-prediction vector in the sensor's local frame (not
+        // the linearised polar difference, which is off by d^2 / r).
+        let pa_ = o.predicted_azimuth_rad;
+        let pr_ = o.predicted_range_m;
+        let e_loc = [pr_ * pa_.sin() - r * a.sin(), pr_ * pa_.cos() - r * a.cos()];
         let track = self.tracks.entry(o.track_id).or_default();
         track.last_ns = track.last_ns.max(t);
         let prev_phi = track.sensors.get(&s).map(|st| st.phi);
@@ -363,9 +363,37 @@ impl Collector {
             z[1] -= pa[k] * coefs[k][1];
         }
 
+        // The own state is updated first and compared, filtered, with the
+        // partners' filtered states: both then lag the track by about the
+        // same time, so a slowly varying track error cancels.
+        {
+            let st = track.sensors.entry(s).or_default();
+            let mut zs = [0.0; 13];
+            zs[0] = z[0];
+            zs[1] = z[1];
+            for k in 0..NPAR {
+                zs[2 + 2 * k] = coefs[k][0];
+                zs[3 + 2 * k] = coefs[k][1];
+            }
+            zs[10] = o.cov[0];
+            zs[11] = 0.5 * (o.cov[1] + o.cov[2]);
+            zs[12] = o.cov[3];
+            st.z.add(t, &zs, 1.0, rules.tau_track_s);
+            st.phi = phi;
+        }
+        let own_z = track.sensors[&s].z.x;
+        let own_n = track.sensors[&s].z.g;
+        let z_f = [own_z[0], own_z[1]];
+        let coefs_f = [
+            [own_z[2], own_z[3]],
+            [own_z[4], own_z[5]],
+            [own_z[6], own_z[7]],
+            [own_z[8], own_z[9]],
+        ];
+
         // Partners: the other sensors' fresh states on this track.
         let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
-        let partners: Vec<(SensorIdx, f64, [f64; 10])> = track
+        let partners: Vec<(SensorIdx, f64, [f64; 13])> = track
             .sensors
             .iter()
             .filter(|(&j, st)| {
@@ -384,7 +412,7 @@ impl Collector {
                 m_o[0] += g / gsum * x[0];
                 m_o[1] += g / gsum * x[1];
             }
-            let y_raw = [m_o[0] - z[0], m_o[1] - z[1]];
+            let y_raw = [m_o[0] - z_f[0], m_o[1] - z_f[1]];
             let key = {
                 let rb = (r / rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
                 let az = a.rem_euclid(std::f64::consts::TAU).to_degrees();
@@ -399,17 +427,26 @@ impl Collector {
             let mut y_cur = y_raw;
             for k in 0..NPAR {
                 let pi = params[si][k];
-                y_cur[0] -= pi * coefs[k][0];
-                y_cur[1] -= pi * coefs[k][1];
+                y_cur[0] -= pi * coefs_f[k][0];
+                y_cur[1] -= pi * coefs_f[k][1];
             }
             for (u, acc) in [(ur, &mut cell.radial), (uc, &mut cell.cross)] {
-                let var = quad(&o.cov, u);
-                let w = 1.0 / var;
+                // Variance of the filtered difference (own filter plus the
+                // partners' mean), and consecutive samples share most of it:
+                // an AR(1) of about own_n samples, so each sample carries
+                // 1 / (2 own_n) of the information.
+                let mut var = quad(&o.cov, u) / own_n.max(1.0);
+                for (_, g, x) in &partners {
+                    let f = g / gsum;
+                    let cj = [x[10], x[11], x[11], x[12]];
+                    var += f * f * quad(&cj, u) / g.max(1.0);
+                }
+                let w = 1.0 / (var * (2.0 * own_n - 1.0).max(1.0));
                 acc.w += w;
                 acc.y += w * dot2(u, y_raw);
                 acc.wr += w * r;
                 for k in 0..NPAR {
-                    acc.own[k] += w * dot2(u, coefs[k]);
+                    acc.own[k] += w * dot2(u, coefs_f[k]);
                 }
                 for (j, g, x) in &partners {
                     let f = g / gsum;
@@ -450,6 +487,12 @@ impl Collector {
                     dot2(coefs[1], v) / v2,
                     dot2(coefs[2], v) / v2,
                 ];
+                let own_dt = {
+                    let st = track.sensors.entry(s).or_default();
+                    st.dt.add(t, &[dt_raw, a_s[0], a_s[1], a_s[2]], w, rules.tau_track_s);
+                    (st.dt.x, st.dt.g)
+                };
+                let (own_dt, own_dt_g) = own_dt;
                 let time_partners: Vec<(SensorIdx, f64, [f64; 4])> = track
                     .sensors
                     .iter()
@@ -462,12 +505,17 @@ impl Collector {
                     if !(gj > 0.0) {
                         continue;
                     }
-                    let wp = 1.0 / (1.0 / w + 1.0 / gj);
+                    // Variance of the difference of the two filtered
+                    // values, spread over the ~2 n correlated samples.
+                    let g_own = own_dt_g.max(w);
+                    let wp = 1.0 / ((1.0 / g_own + 1.0 / gj) * (2.0 * own_n - 1.0).max(1.0));
                     let (lo, hi) = if s < j { (s, j) } else { (j, s) };
+                    let a_own = [own_dt[1], own_dt[2], own_dt[3]];
+                    let a_j = [xj[1], xj[2], xj[3]];
                     let (d, alo, ahi) = if s == lo {
-                        (dt_raw - xj[0], a_s, [xj[1], xj[2], xj[3]])
+                        (own_dt[0] - xj[0], a_own, a_j)
                     } else {
-                        (xj[0] - dt_raw, [xj[1], xj[2], xj[3]], a_s)
+                        (xj[0] - own_dt[0], a_j, a_own)
                     };
                     let pair = self.pairs.entry((lo, hi)).or_default();
                     pair.decay_to(t, rules.tau_s);
@@ -482,22 +530,10 @@ impl Collector {
                         pair.common_tracks += 1;
                     }
                 }
-                let st = track.sensors.entry(s).or_default();
-                st.dt.add(t, &[dt_raw, a_s[0], a_s[1], a_s[2]], w, rules.tau_track_s);
                 self.counts[si].time_samples += 1;
             }
         }
 
-        let st = track.sensors.entry(s).or_default();
-        let mut zs = [0.0; 10];
-        zs[0] = z[0];
-        zs[1] = z[1];
-        for k in 0..NPAR {
-            zs[2 + 2 * k] = coefs[k][0];
-            zs[3 + 2 * k] = coefs[k][1];
-        }
-        st.z.add(t, &zs, 1.0, rules.tau_track_s);
-        st.phi = phi;
     }
 
     pub fn track_ended(&mut self, track_id: u64) {

@@ -1,0 +1,384 @@
+//! The whole bias loop without the tracker: a flat-plane world with known
+//! straight-flying targets, four radars with injected biases of every kind
+//! (CONTRACT section 2 signs), and a stand-in "tracker" whose predicted
+//! position is the truth plus the mean of all sensors' corrected
+//! systematic deviations plus a little random error (a fused track). The
+//! estimates must converge to the injected biases, and a step in the middle
+//! must be followed within the settling time without overshoot.
+
+use radalign::bias::{BiasConfig, BiasControl, BiasResult};
+use radalign::model::{BiasFeedback, Observation, PlotCorrection, Sensor, SensorKind};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+#[derive(Clone, Copy)]
+struct Bias {
+    dr: f64,
+    gain_ppm: f64,
+    az_deg: f64,
+    time_ms: f64,
+}
+
+struct Radar {
+    site: [f64; 2],
+    period_s: f64,
+    bias: Bias,
+    /// (time s, new bias) applied from that time on.
+    step: Option<(f64, Bias)>,
+}
+
+impl Radar {
+    fn bias_at(&self, t: f64) -> Bias {
+        match self.step {
+            Some((ts, b)) if t >= ts => b,
+            _ => self.bias,
+        }
+    }
+}
+
+const SIGMA_R: f64 = 50.0;
+const SIGMA_AZ_DEG: f64 = 0.06;
+const TRACK_SIGMA: f64 = 15.0;
+const MAX_RANGE: f64 = 250_000.0;
+
+struct Target {
+    p0: [f64; 2],
+    v: [f64; 2],
+    t0: f64,
+    t1: f64,
+    id: u64,
+}
+
+impl Target {
+    fn pos(&self, t: f64) -> [f64; 2] {
+        [self.p0[0] + self.v[0] * (t - self.t0), self.p0[1] + self.v[1] * (t - self.t0)]
+    }
+}
+
+fn polar(site: [f64; 2], p: [f64; 2]) -> (f64, f64) {
+    let (e, n) = (p[0] - site[0], p[1] - site[1]);
+    ((e * e + n * n).sqrt(), e.atan2(n).rem_euclid(std::f64::consts::TAU))
+}
+
+fn from_polar(site: [f64; 2], r: f64, a: f64) -> [f64; 2] {
+    [site[0] + r * a.sin(), site[1] + r * a.cos()]
+}
+
+fn sensors(radars: &[Radar]) -> Vec<Sensor> {
+    radars
+        .iter()
+        .enumerate()
+        .map(|(i, r)| Sensor {
+            id: format!("R{}", i + 1),
+            name: None,
+            lat_deg: 50.0,
+            lon_deg: 8.0,
+            alt_m: 100.0,
+            kind: SensorKind::Mssr,
+            sigma_range_m: SIGMA_R,
+            sigma_azimuth_deg: SIGMA_AZ_DEG,
+            scan_period_s: r.period_s,
+            max_range_m: Some(MAX_RANGE),
+            dimension: 2,
+        })
+        .collect()
+}
+
+/// Noise-free corrected plot position sensor `k` would report for the
+/// target at corrected time `tc` under correction `c`.
+fn systematic_plot(radar: &Radar, c: &PlotCorrection, tgt: &Target, tc: f64) -> [f64; 2] {
+    let b = radar.bias_at(tc);
+    let t_true = tc + c.time_offset_ns as f64 * 1e-9 - b.time_ms * 1e-3;
+    let (r, a) = polar(radar.site, tgt.pos(t_true));
+    let r_rep = (1.0 + b.gain_ppm * 1e-6) * r + b.dr;
+    let a_rep = a + b.az_deg.to_radians();
+    from_polar(radar.site, c.range(r_rep), c.azimuth(a_rep))
+}
+
+struct World {
+    radars: Vec<Radar>,
+    targets: Vec<Target>,
+    duration_s: f64,
+}
+
+fn world(steps: bool, seed: u64) -> World {
+    let b = |dr, gain_ppm, az_deg, time_ms| Bias {
+        dr,
+        gain_ppm,
+        az_deg,
+        time_ms,
+    };
+    let mut radars = vec![
+        Radar { site: [0.0, 0.0], period_s: 5.0, bias: b(120.0, 80.0, 0.08, 150.0), step: None },
+        Radar { site: [160_000.0, 10_000.0], period_s: 6.0, bias: b(-60.0, -40.0, -0.05, -300.0), step: None },
+        Radar { site: [10_000.0, 150_000.0], period_s: 4.0, bias: b(200.0, 150.0, 0.12, 50.0), step: None },
+        Radar { site: [150_000.0, 160_000.0], period_s: 8.0, bias: b(-100.0, 0.0, -0.1, 100.0), step: None },
+    ];
+    let duration_s = if steps { 4800.0 } else { 3600.0 };
+    if steps {
+        radars[1].step = Some((2400.0, b(90.0, -40.0, -0.05, -300.0)));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut targets = Vec::new();
+    let life = 1200.0;
+    let n_live = 50;
+    let mut id = 0;
+    for k in 0..n_live {
+        let mut t0 = -(k as f64) * life / n_live as f64;
+        while t0 < duration_s {
+            let p0 = [rng.random_range(-40_000.0..200_000.0), rng.random_range(-40_000.0..200_000.0)];
+            let hdg: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let speed = rng.random_range(150.0..250.0);
+            id += 1;
+            targets.push(Target {
+                p0,
+                v: [speed * hdg.sin(), speed * hdg.cos()],
+                t0,
+                t1: t0 + life,
+                id,
+            });
+            t0 += life;
+        }
+    }
+    World {
+        radars,
+        targets,
+        duration_s,
+    }
+}
+
+/// Runs the loop; returns the result and the control's snapshots.
+fn run(w: &World, cfg: BiasConfig, feedback: bool, seed: u64) -> BiasResult {
+    let sensors = sensors(&w.radars);
+    let mut ctl = BiasControl::new(&sensors, cfg, feedback, None).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let nr = Normal::new(0.0, SIGMA_R).unwrap();
+    let na = Normal::new(0.0, SIGMA_AZ_DEG.to_radians()).unwrap();
+    let nt = Normal::new(0.0, TRACK_SIGMA).unwrap();
+    // Scan events: (true detection time, radar, target), in time order.
+    let mut events: Vec<(f64, usize, usize)> = Vec::new();
+    for (ri, radar) in w.radars.iter().enumerate() {
+        for (ti, tgt) in w.targets.iter().enumerate() {
+            let mut k = (tgt.t0.max(0.0) / radar.period_s).floor();
+            loop {
+                let ts = k * radar.period_s;
+                if ts > tgt.t1.min(w.duration_s) {
+                    break;
+                }
+                // Detection when the beam passes the target's azimuth.
+                let (_, a) = polar(radar.site, tgt.pos(ts));
+                let t = ts + a / std::f64::consts::TAU * radar.period_s;
+                if t >= tgt.t0.max(0.0) && t <= tgt.t1.min(w.duration_s) {
+                    let (r, _) = polar(radar.site, tgt.pos(t));
+                    if r < MAX_RANGE && r > 5_000.0 {
+                        events.push((t, ri, ti));
+                    }
+                }
+                k += 1.0;
+            }
+        }
+    }
+    events.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let mut next_tick = 0.0;
+    for &(t, ri, ti) in &events {
+        while next_tick <= t {
+            ctl.tick((next_tick * 1e9) as i64);
+            next_tick += 1.0;
+        }
+        let radar = &w.radars[ri];
+        let tgt = &w.targets[ti];
+        let b = radar.bias_at(t);
+        let (r, a) = polar(radar.site, tgt.pos(t));
+        let r_rep = (1.0 + b.gain_ppm * 1e-6) * r + b.dr + nr.sample(&mut rng);
+        let a_rep = (a + b.az_deg.to_radians() + na.sample(&mut rng)).rem_euclid(std::f64::consts::TAU);
+        let t_rep_ns = ((t + b.time_ms * 1e-3) * 1e9).round() as i64;
+        let c = ctl.correction(ri as u16);
+        let rc = c.range(r_rep);
+        let ac = c.azimuth(a_rep);
+        let tc = c.time(t_rep_ns) as f64 * 1e-9;
+        let plot = from_polar(radar.site, rc, ac);
+        // The fused track: truth plus the mean systematic deviation of the
+        // sensors that see the target, plus random error.
+        let truth = tgt.pos(tc);
+        let mut err = [0.0, 0.0];
+        let mut n = 0.0;
+        for (k, rk) in w.radars.iter().enumerate() {
+            let (rr, _) = polar(rk.site, truth);
+            if rr < MAX_RANGE && rr > 5_000.0 {
+                let ck = ctl.correction(k as u16);
+                let sp = systematic_plot(rk, &ck, tgt, tc);
+                err[0] += sp[0] - truth[0];
+                err[1] += sp[1] - truth[1];
+                n += 1.0;
+            }
+        }
+        let pred = [
+            truth[0] + err[0] / n + nt.sample(&mut rng),
+            truth[1] + err[1] / n + nt.sample(&mut rng),
+        ];
+        let (pr, pa) = polar(radar.site, pred);
+        // Plot covariance in the plane plus the track's.
+        let (ur, uc) = ([ac.sin(), ac.cos()], [ac.cos(), -ac.sin()]);
+        let sr2 = (SIGMA_R * c.noise_inflation).powi(2);
+        let sc2 = (rc * SIGMA_AZ_DEG.to_radians() * c.noise_inflation).powi(2);
+        let t2 = TRACK_SIGMA * TRACK_SIGMA;
+        let cov = [
+            sr2 * ur[0] * ur[0] + sc2 * uc[0] * uc[0] + t2,
+            sr2 * ur[0] * ur[1] + sc2 * uc[0] * uc[1],
+            sr2 * ur[0] * ur[1] + sc2 * uc[0] * uc[1],
+            sr2 * ur[1] * ur[1] + sc2 * uc[1] * uc[1] + t2,
+        ];
+        ctl.observe(&Observation {
+            track_id: tgt.id,
+            sensor: ri as u16,
+            time_ns: (tc * 1e9).round() as i64,
+            plot_range_m: rc,
+            plot_azimuth_rad: ac,
+            predicted_range_m: pr,
+            predicted_azimuth_rad: pa,
+            dx: [pred[0] - plot[0], pred[1] - plot[1]],
+            cov,
+            track_xy: pred,
+            velocity: tgt.v,
+            maneuvering: false,
+            confirmed: true,
+        });
+    }
+    ctl.tick((w.duration_s * 1e9) as i64);
+    ctl.finish()
+}
+
+fn check_converged(res: &BiasResult, w: &World, t_end: f64, acceptance_factor: f64) {
+    let mean_time: f64 =
+        w.radars.iter().map(|r| r.bias_at(t_end).time_ms).sum::<f64>() / w.radars.len() as f64;
+    for (i, radar) in w.radars.iter().enumerate() {
+        let id = format!("R{}", i + 1);
+        let s = res.sensor(&id).unwrap();
+        let b = radar.bias_at(t_end);
+        assert!(s.correctable, "{id} not correctable: {:?}", s.reason);
+        let checks = [
+            ("range offset", s.range_offset_m, s.range_offset_sigma_m, b.dr, 10.0),
+            ("gain", s.range_gain_ppm, s.range_gain_sigma_ppm, b.gain_ppm, 50.0),
+            ("azimuth", s.azimuth_bias_deg, s.azimuth_bias_sigma_deg, b.az_deg, 0.01),
+            ("time", s.time_offset_ms, s.time_offset_sigma_ms, b.time_ms - mean_time, 20.0),
+        ];
+        for (what, est, sig, truth, acceptance) in checks {
+            let (est, sig) = (est.unwrap(), sig.unwrap());
+            let err = est - truth;
+            eprintln!("{id} {what}: est {est:.4} truth {truth:.4} err {err:.4} sigma {sig:.4}");
+            // Acceptance bound of the issue, and consistency with the
+            // reported standard error (5 sigma, plus the acceptance
+            // bound's tenth for the stand-in tracker's linearisation).
+            let acceptance = acceptance * acceptance_factor;
+            assert!(err.abs() <= acceptance, "{id} {what}: error {err} beyond {acceptance}");
+            assert!(
+                acceptance_factor > 1.0 || err.abs() <= 5.0 * sig + 0.1 * acceptance,
+                "{id} {what}: error {err} inconsistent with sigma {sig}"
+            );
+        }
+    }
+}
+
+fn test_config() -> BiasConfig {
+    BiasConfig {
+        tau_s: 400.0,
+        ..BiasConfig::default()
+    }
+}
+
+#[test]
+fn loop_converges_to_injected_biases() {
+    let w = world(false, 1);
+    let res = run(&w, test_config(), true, 1);
+    check_converged(&res, &w, w.duration_s, 1.0);
+    assert_eq!(res.json.groups.len(), 1);
+    assert!(!res.json.groups[0].loosely_coupled);
+    // Residual cells after correction are small on average.
+    let mean_abs: f64 = res.cells.iter().map(|c| c.mean_range_residual_m.abs()).sum::<f64>()
+        / res.cells.len() as f64;
+    assert!(mean_abs < 30.0, "mean |range residual| {mean_abs}");
+}
+
+#[test]
+fn open_loop_estimates_the_same_biases() {
+    // --no-bias-control: no correction reaches the plots, the estimates are
+    // still formed.
+    let w = world(false, 2);
+    let res = run(&w, test_config(), false, 2);
+    // Open loop the tracks carry the mean bias of all sensors, which
+    // varies along the track and leaks into the statistics (a bias the
+    // standard errors do not cover): only twice the acceptance bound holds.
+    check_converged(&res, &w, w.duration_s, 2.0);
+}
+
+#[test]
+fn step_is_tracked_without_overshoot() {
+    let w = world(true, 3);
+    let cfg = BiasConfig {
+        tau_s: 200.0,
+        ..BiasConfig::default()
+    };
+    let q = 0.05;
+    let settle = cfg.settling_time_s(q);
+    let res = run(&w, cfg, true, 3);
+    let (t_step, new) = w.radars[1].step.unwrap();
+    let old = w.radars[1].bias.dr;
+    let step = new.dr - old;
+    let hist: Vec<(f64, f64)> = res
+        .history
+        .iter()
+        .filter(|h| h.sensor == 1)
+        .filter_map(|h| Some((h.time_ns as f64 * 1e-9, h.range_offset_m?)))
+        .collect();
+    // Before the step: at the old value.
+    let before = hist.iter().rev().find(|h| h.0 < t_step).unwrap().1;
+    assert!((before - old).abs() < 10.0, "before step {before} vs {old}");
+    // The estimator's own noise: the scatter of the estimate about the
+    // truth over the settled half hour before the step.
+    let settled: Vec<f64> = hist
+        .iter()
+        .filter(|h| h.0 >= t_step - 1200.0 && h.0 < t_step)
+        .map(|h| h.1 - old)
+        .collect();
+    let rms = (settled.iter().map(|d| d * d).sum::<f64>() / settled.len() as f64).sqrt();
+    eprintln!("steady-state rms {rms:.2} m, settling time {settle:.0} s");
+    // Within the settling time: within q of the step (plus noise) and
+    // staying there; never beyond the new value by more than noise.
+    let noise = 4.0 * rms;
+    for &(t, v) in hist.iter().filter(|h| h.0 >= t_step) {
+        let overshoot = (v - new.dr) * step.signum();
+        assert!(overshoot <= noise, "t {t}: {v} overshoots {}", new.dr);
+        if t >= t_step + settle {
+            assert!(
+                (v - new.dr).abs() <= q * step.abs() + noise,
+                "t {t}: {v} not settled to {} (settling {settle} s)",
+                new.dr
+            );
+        }
+    }
+    // The response is monotone up to noise: no oscillation.
+    let after: Vec<f64> = hist.iter().filter(|h| h.0 >= t_step).map(|h| h.1).collect();
+    let mut peak = f64::NEG_INFINITY;
+    for v in &after {
+        let x = (v - old) * step.signum();
+        assert!(x >= peak - noise, "response turned back: {x} after {peak}");
+        peak = peak.max(x);
+    }
+    check_converged(&res, &w, w.duration_s, 1.0);
+}
+
+#[test]
+#[ignore]
+fn print_step_trace() {
+    let w = world(true, 3);
+    let cfg = BiasConfig {
+        tau_s: 200.0,
+        ..BiasConfig::default()
+    };
+    let res = run(&w, cfg, true, 3);
+    for h in res.history.iter().filter(|h| h.sensor == 1 && h.time_ns % 60_000_000_000 < 10_000_000_000) {
+        let o: Vec<String> = res.history.iter().filter(|x| x.time_ns == h.time_ns).map(|x| format!("{:8.1} {:7.1} {:7.4} {:7.1}", x.range_offset_m.unwrap_or(f64::NAN), x.range_gain_ppm.unwrap_or(f64::NAN), x.azimuth_bias_deg.unwrap_or(f64::NAN), x.time_offset_ms.unwrap_or(f64::NAN))).collect();
+        eprintln!("{:6.0} | {}", h.time_ns as f64 * 1e-9, o.join(" | "));
+    }
+}
