@@ -96,6 +96,35 @@ fn systematic_plot(radar: &Radar, c: &PlotCorrection, tgt: &Target, tc: f64) -> 
     from_polar(radar.site, c.range(r_rep), c.azimuth(a_rep))
 }
 
+/// Straight-flying targets: per region (x range, y range, number alive at
+/// any time), each living 1200 s, respawned at a random place and heading.
+fn targets(regions: &[([f64; 2], [f64; 2], usize)], duration_s: f64, seed: u64) -> Vec<Target> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut targets = Vec::new();
+    let life = 1200.0;
+    let mut id = 0;
+    for &(xr, yr, n_live) in regions {
+        for k in 0..n_live {
+            let mut t0 = -(k as f64) * life / n_live as f64;
+            while t0 < duration_s {
+                let p0 = [rng.random_range(xr[0]..xr[1]), rng.random_range(yr[0]..yr[1])];
+                let hdg: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let speed = rng.random_range(150.0..250.0);
+                id += 1;
+                targets.push(Target {
+                    p0,
+                    v: [speed * hdg.sin(), speed * hdg.cos()],
+                    t0,
+                    t1: t0 + life,
+                    id,
+                });
+                t0 += life;
+            }
+        }
+    }
+    targets
+}
+
 struct World {
     radars: Vec<Radar>,
     targets: Vec<Target>,
@@ -119,28 +148,7 @@ fn world(steps: bool, seed: u64) -> World {
     if steps {
         radars[1].step = Some((2400.0, b(90.0, -40.0, -0.05, -300.0)));
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut targets = Vec::new();
-    let life = 1200.0;
-    let n_live = 50;
-    let mut id = 0;
-    for k in 0..n_live {
-        let mut t0 = -(k as f64) * life / n_live as f64;
-        while t0 < duration_s {
-            let p0 = [rng.random_range(-40_000.0..200_000.0), rng.random_range(-40_000.0..200_000.0)];
-            let hdg: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-            let speed = rng.random_range(150.0..250.0);
-            id += 1;
-            targets.push(Target {
-                p0,
-                v: [speed * hdg.sin(), speed * hdg.cos()],
-                t0,
-                t1: t0 + life,
-                id,
-            });
-            t0 += life;
-        }
-    }
+    let targets = targets(&[([-40_000.0, 200_000.0], [-40_000.0, 200_000.0], 50)], duration_s, seed);
     World {
         radars,
         targets,
@@ -380,5 +388,78 @@ fn print_step_trace() {
     for h in res.history.iter().filter(|h| h.sensor == 1 && h.time_ns % 60_000_000_000 < 10_000_000_000) {
         let o: Vec<String> = res.history.iter().filter(|x| x.time_ns == h.time_ns).map(|x| format!("{:8.1} {:7.1} {:7.4} {:7.1}", x.range_offset_m.unwrap_or(f64::NAN), x.range_gain_ppm.unwrap_or(f64::NAN), x.azimuth_bias_deg.unwrap_or(f64::NAN), x.time_offset_ms.unwrap_or(f64::NAN))).collect();
         eprintln!("{:6.0} | {}", h.time_ns as f64 * 1e-9, o.join(" | "));
+    }
+}
+
+#[test]
+fn disconnected_groups_and_a_loosely_coupled_radar() {
+    let b = |dr, gain_ppm, az_deg, time_ms| Bias {
+        dr,
+        gain_ppm,
+        az_deg,
+        time_ms,
+    };
+    let r = |x: f64, y: f64, period_s, bias| Radar {
+        site: [x * 1e3, y * 1e3],
+        period_s,
+        bias,
+        step: None,
+    };
+    // Group A (R1-R3) and group B (R4-R6) 1000 km apart; R7 west of A
+    // sees A's traffic only where both coverages barely meet.
+    let radars = vec![
+        r(0.0, 0.0, 5.0, b(100.0, 50.0, 0.05, 100.0)),
+        r(150.0, 0.0, 6.0, b(-50.0, 0.0, -0.05, -50.0)),
+        r(0.0, 150.0, 4.0, b(0.0, -50.0, 0.1, -50.0)),
+        r(1000.0, 0.0, 5.0, b(80.0, 20.0, 0.02, 200.0)),
+        r(1150.0, 0.0, 6.0, b(-80.0, -20.0, -0.02, -100.0)),
+        r(1000.0, 150.0, 4.0, b(40.0, 0.0, 0.08, -100.0)),
+        r(-430.0, 75.0, 5.0, b(60.0, 0.0, 0.03, 0.0)),
+    ];
+    let duration_s = 2400.0;
+    let targets = targets(
+        &[
+            ([-40e3, 190e3], [-40e3, 190e3], 40),
+            ([960e3, 1190e3], [-40e3, 190e3], 40),
+            ([-560e3, -300e3], [-50e3, 200e3], 15),
+        ],
+        duration_s,
+        11,
+    );
+    let w = World {
+        radars,
+        targets,
+        duration_s,
+    };
+    let res = run(&w, test_config(), true, 11);
+    for g in &res.json.groups {
+        eprintln!("{g:?}");
+    }
+    for p in &res.json.pairs {
+        eprintln!("{p:?}");
+    }
+    for s in &res.json.sensors {
+        eprintln!("{} {:?} {:?} {:?} {:?} {:?}", s.id, s.range_offset_m, s.range_gain_ppm, s.azimuth_bias_deg, s.time_offset_ms, s.time_offset_sigma_ms);
+    }
+    let group_of = |id: &str| res.sensor(id).unwrap().group.clone();
+    // The two clusters are separate groups.
+    assert_eq!(group_of("R1"), group_of("R2"));
+    assert_eq!(group_of("R1"), group_of("R3"));
+    assert_eq!(group_of("R4"), group_of("R5"));
+    assert_eq!(group_of("R4"), group_of("R6"));
+    assert_ne!(group_of("R1"), group_of("R4"));
+    assert!(!res.json.pairs.iter().any(|p| p.a == "R1" && p.b == "R4"));
+    // R7 overlaps A a little: flagged, split off, no clock estimate.
+    let r7 = res.sensor("R7").unwrap();
+    let g7 = res.json.groups.iter().find(|g| g.id == r7.group).unwrap();
+    assert!(g7.loosely_coupled, "{g7:?}");
+    assert!(!g7.weak_links.is_empty());
+    assert_eq!(r7.time_offset_ms, None);
+    assert!(!r7.correctable);
+    assert_eq!(r7.reason.as_deref(), Some("loosely coupled"));
+    // Zero sum of the clock offsets within each solved group.
+    for g in res.json.groups.iter().filter(|g| g.sensors.len() > 1) {
+        let sum: f64 = g.sensors.iter().map(|id| res.sensor(id).unwrap().time_offset_ms.unwrap()).sum();
+        assert!(sum.abs() < 1e-6, "{} sums to {sum}", g.id);
     }
 }

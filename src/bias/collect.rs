@@ -40,6 +40,7 @@ pub fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
 pub struct CollectRules {
     pub tau_track_s: f64,
     pub tau_s: f64,
+    pub tau_long_s: f64,
     pub range_bin_m: f64,
     pub azimuth_bin_deg: f64,
     pub max_state_age_s: f64,
@@ -208,6 +209,59 @@ impl PairAcc {
     }
 }
 
+/// One residual component's contribution of one sample to a cell.
+#[derive(Debug, Clone, Default)]
+pub struct CompSample {
+    pub w: f64,
+    pub y: f64,
+    pub wr: f64,
+    pub own: [f64; NPAR],
+    pub cross: Vec<(SensorIdx, [f64; NPAR])>,
+}
+
+impl CompAcc {
+    fn add(&mut self, c: &CompSample) {
+        self.w += c.w;
+        self.y += c.y;
+        self.wr += c.wr;
+        for k in 0..NPAR {
+            self.own[k] += c.own[k];
+        }
+        for (j, v) in &c.cross {
+            let e = self.cross.entry(*j).or_insert([0.0; NPAR]);
+            for k in 0..NPAR {
+                e[k] += v[k];
+            }
+        }
+    }
+}
+
+/// Cells and pair statistics with one memory time.
+#[derive(Debug, Clone)]
+pub struct Memory {
+    pub tau_s: f64,
+    pub cells: Vec<BTreeMap<CellKey, Cell>>,
+    pub pairs: BTreeMap<(SensorIdx, SensorIdx), PairAcc>,
+}
+
+impl Memory {
+    fn new(n: usize, tau_s: f64) -> Self {
+        Memory {
+            tau_s,
+            cells: vec![BTreeMap::new(); n],
+            pairs: BTreeMap::new(),
+        }
+    }
+
+    /// The decayed spatial sample count of a sensor at `t_ns`.
+    pub fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
+        self.cells[sensor]
+            .values()
+            .map(|c| c.n * c.decay_at(t_ns, self.tau_s))
+            .sum()
+    }
+}
+
 /// Per-sensor counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct SensorCounts {
@@ -226,8 +280,10 @@ pub struct Collector {
     pub rules: CollectRules,
     pub n_sensors: usize,
     pub tracks: BTreeMap<u64, TrackState>,
-    pub cells: Vec<BTreeMap<CellKey, Cell>>,
-    pub pairs: BTreeMap<(SensorIdx, SensorIdx), PairAcc>,
+    /// Statistics with the loop's memory `tau_s`.
+    pub short: Memory,
+    /// The same with the long memory of the final estimates.
+    pub long: Memory,
     pub counts: Vec<SensorCounts>,
     /// Observations naming a sensor index outside the table.
     pub unknown_sensor: u64,
@@ -287,19 +343,11 @@ impl Collector {
             rules,
             n_sensors,
             tracks: BTreeMap::new(),
-            cells: vec![BTreeMap::new(); n_sensors],
-            pairs: BTreeMap::new(),
+            short: Memory::new(n_sensors, rules.tau_s),
+            long: Memory::new(n_sensors, rules.tau_long_s),
             counts: vec![SensorCounts::default(); n_sensors],
             unknown_sensor: 0,
         }
-    }
-
-    pub fn cell_key(&self, range_m: f64, azimuth_rad: f64) -> CellKey {
-        let rb = (range_m / self.rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
-        let az = azimuth_rad.rem_euclid(std::f64::consts::TAU).to_degrees();
-        let nb = (360.0 / self.rules.azimuth_bin_deg).ceil().max(1.0);
-        let ab = ((az / self.rules.azimuth_bin_deg).floor()).clamp(0.0, nb - 1.0) as u32;
-        (rb, ab)
     }
 
     /// One associated plot. `applied` is the correction the replay applied
@@ -419,10 +467,6 @@ impl Collector {
                 let nb = (360.0 / rules.azimuth_bin_deg).ceil().max(1.0);
                 (rb, (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32)
             };
-            let cell = self.cells[si].entry(key).or_default();
-            cell.decay_to(t, rules.tau_s);
-            cell.n += 1.0;
-            cell.count += 1;
             // Current residual for the track-specific state.
             let mut y_cur = y_raw;
             for k in 0..NPAR {
@@ -430,7 +474,9 @@ impl Collector {
                 y_cur[0] -= pi * coefs_f[k][0];
                 y_cur[1] -= pi * coefs_f[k][1];
             }
-            for (u, acc) in [(ur, &mut cell.radial), (uc, &mut cell.cross)] {
+            let mut comps: [CompSample; 2] = Default::default();
+            let [c_rad, c_cross] = &mut comps;
+            for (u, cs) in [(ur, c_rad), (uc, c_cross)] {
                 // Variance of the filtered difference (own filter plus the
                 // partners' mean), and consecutive samples share most of it:
                 // an AR(1) of about own_n samples, so each sample carries
@@ -442,20 +488,29 @@ impl Collector {
                     var += f * f * quad(&cj, u) / g.max(1.0);
                 }
                 let w = 1.0 / (var * (2.0 * own_n - 1.0).max(1.0));
-                acc.w += w;
-                acc.y += w * dot2(u, y_raw);
-                acc.wr += w * r;
+                cs.w = w;
+                cs.y = w * dot2(u, y_raw);
+                cs.wr = w * r;
                 for k in 0..NPAR {
-                    acc.own[k] += w * dot2(u, coefs_f[k]);
+                    cs.own[k] = w * dot2(u, coefs_f[k]);
                 }
                 for (j, g, x) in &partners {
                     let f = g / gsum;
-                    let c = acc.cross.entry(*j).or_insert([0.0; NPAR]);
+                    let mut c = [0.0; NPAR];
                     for k in 0..NPAR {
                         let ck = [x[2 + 2 * k], x[3 + 2 * k]];
-                        c[k] += w * f * dot2(u, ck);
+                        c[k] = w * f * dot2(u, ck);
                     }
+                    cs.cross.push((*j, c));
                 }
+            }
+            for mem in [&mut self.short, &mut self.long] {
+                let cell = mem.cells[si].entry(key).or_default();
+                cell.decay_to(t, mem.tau_s);
+                cell.n += 1.0;
+                cell.count += 1;
+                cell.radial.add(&comps[0]);
+                cell.cross.add(&comps[1]);
             }
             for (j, g, x) in &partners {
                 let f = g / gsum;
@@ -517,17 +572,20 @@ impl Collector {
                     } else {
                         (xj[0] - own_dt[0], a_j, a_own)
                     };
-                    let pair = self.pairs.entry((lo, hi)).or_default();
-                    pair.decay_to(t, rules.tau_s);
-                    pair.w += wp;
-                    pair.wd += wp * d;
-                    for k in 0..3 {
-                        pair.a_lo[k] += wp * alo[k];
-                        pair.a_hi[k] += wp * ahi[k];
-                    }
-                    pair.samples += 1;
-                    if track.pairs_seen.insert((lo, hi)) {
-                        pair.common_tracks += 1;
+                    let first = track.pairs_seen.insert((lo, hi));
+                    for mem in [&mut self.short, &mut self.long] {
+                        let pair = mem.pairs.entry((lo, hi)).or_default();
+                        pair.decay_to(t, mem.tau_s);
+                        pair.w += wp;
+                        pair.wd += wp * d;
+                        for k in 0..3 {
+                            pair.a_lo[k] += wp * alo[k];
+                            pair.a_hi[k] += wp * ahi[k];
+                        }
+                        pair.samples += 1;
+                        if first {
+                            pair.common_tracks += 1;
+                        }
                     }
                 }
                 self.counts[si].time_samples += 1;
@@ -548,10 +606,7 @@ impl Collector {
 
     /// The decayed spatial sample count of a sensor at `t_ns`.
     pub fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
-        self.cells[sensor]
-            .values()
-            .map(|c| c.n * c.decay_at(t_ns, self.rules.tau_s))
-            .sum()
+        self.short.spatial_weight(sensor, t_ns)
     }
 }
 
@@ -563,6 +618,7 @@ mod tests {
         CollectRules {
             tau_track_s: 30.0,
             tau_s: 300.0,
+            tau_long_s: 3600.0,
             range_bin_m: 20_000.0,
             azimuth_bin_deg: 15.0,
             max_state_age_s: 30.0,
@@ -576,22 +632,20 @@ mod tests {
 
     fn obs(sensor: SensorIdx, t_s: f64, r: f64, az_deg: f64, dx: [f64; 2]) -> Observation {
         let a = az_deg.to_radians();
-        // Deviation in local polar for a flat plane (no rotation).
-        let ur = [a.sin(), a.cos()];
-        let uc = [a.cos(), -a.sin()];
-        let dr = dx[0] * ur[0] + dx[1] * ur[1];
-        let dc = dx[0] * uc[0] + dx[1] * uc[1];
+        // Flat plane, sensor at the origin: the prediction is plot + dx.
+        let plot = [r * a.sin(), r * a.cos()];
+        let pred = [plot[0] + dx[0], plot[1] + dx[1]];
         Observation {
             track_id: 7,
             sensor,
             time_ns: (t_s * 1e9) as i64,
             plot_range_m: r,
             plot_azimuth_rad: a,
-            predicted_range_m: r + dr,
-            predicted_azimuth_rad: a + dc / r,
+            predicted_range_m: (pred[0] * pred[0] + pred[1] * pred[1]).sqrt(),
+            predicted_azimuth_rad: pred[0].atan2(pred[1]).rem_euclid(std::f64::consts::TAU),
             dx,
             cov: [2500.0, 0.0, 0.0, 2500.0],
-            track_xy: [r * ur[0], r * ur[1]],
+            track_xy: pred,
             velocity: [200.0, 0.0],
             maneuvering: false,
             confirmed: true,
@@ -599,12 +653,17 @@ mod tests {
     }
 
     #[test]
-    fn rotation_is_recovered_and_zero_here() {
-        let mut c = Collector::new(2, rules());
+    fn rotation_is_recovered() {
         let p = vec![[0.0; NPAR]; 2];
-        c.observe(&obs(0, 0.0, 50_000.0, 30.0, [40.0, -10.0]), &PlotCorrection::NONE, &p);
-        let st = &c.tracks[&7].sensors[&0];
-        assert!(st.phi.abs() < 1e-6, "{}", st.phi);
+        for phi0 in [0.0f64, 0.03, -0.05] {
+            let mut c = Collector::new(2, rules());
+            let mut o = obs(0, 0.0, 50_000.0, 30.0, [40.0, -10.0]);
+            // The plane is the local frame turned by phi0 (convergence).
+            o.dx = rot(phi0, o.dx);
+            c.observe(&o, &PlotCorrection::NONE, &p);
+            let st = &c.tracks[&7].sensors[&0];
+            assert!((st.phi - phi0).abs() < 1e-9, "{} vs {phi0}", st.phi);
+        }
     }
 
     #[test]

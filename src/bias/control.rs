@@ -17,7 +17,7 @@
 //! at the pace the statistics forget the old value: to within a fraction
 //! `q` of the step after about `tau_s * ln(1/q)` (`settling_time_s` below).
 
-use super::collect::{CollectRules, Collector, NPAR};
+use super::collect::{CollectRules, Collector, Memory, NPAR};
 use super::graph::{self, Edge, Group, SplitRules};
 use super::result::BiasResult;
 use super::solver::{self, PairMeasurement};
@@ -36,6 +36,14 @@ pub struct BiasConfig {
     /// Memory of the per-sensor cell and per-pair statistics, s (default
     /// 300). Sets both the noise of the estimates and the settling time.
     pub tau_s: f64,
+    /// Memory of the statistics behind the final estimates in bias.json, s
+    /// (default 3600): longer than `tau_s` so the report averages more of
+    /// the recording than the loop does ...
+    pub tau_final_s: f64,
+    /// ... unless the long- and short-memory estimates of any sensor differ
+    /// by more than this many combined standard errors (a bias changed
+    /// during the recording): then the short memory's (default 4).
+    pub step_detection_sigmas: f64,
     /// Feedback gain beta per update, 0 < beta < 1 (default 0.5).
     pub beta: f64,
     /// Plot time between estimate updates, s (default 5).
@@ -104,6 +112,8 @@ impl Default for BiasConfig {
         BiasConfig {
             tau_track_s: 30.0,
             tau_s: 300.0,
+            tau_final_s: 3600.0,
+            step_detection_sigmas: 4.0,
             beta: 0.5,
             update_interval_s: 5.0,
             history_interval_s: 10.0,
@@ -162,6 +172,8 @@ impl BiasConfig {
         let pos = [
             ("tau_track_s", self.tau_track_s),
             ("tau_s", self.tau_s),
+            ("tau_final_s", self.tau_final_s),
+            ("step_detection_sigmas", self.step_detection_sigmas),
             ("update_interval_s", self.update_interval_s),
             ("history_interval_s", self.history_interval_s),
             ("range_bin_m", self.range_bin_m),
@@ -229,6 +241,7 @@ impl BiasConfig {
         CollectRules {
             tau_track_s: self.tau_track_s,
             tau_s: self.tau_s,
+            tau_long_s: self.tau_final_s,
             range_bin_m: self.range_bin_m,
             azimuth_bin_deg: self.azimuth_bin_deg,
             max_state_age_s: self.max_state_age_s,
@@ -240,9 +253,9 @@ impl BiasConfig {
         }
     }
 
-    fn fit_rules(&self) -> FitRules {
+    fn fit_rules(&self, tau_s: f64) -> FitRules {
         FitRules {
-            tau_s: self.tau_s,
+            tau_s,
             min_cells: self.min_cells,
             min_cell_count: self.min_cell_count,
             min_range_span_m: self.min_range_span_m,
@@ -390,12 +403,21 @@ impl BiasControl {
         ]
     }
 
-    fn solve_time(&mut self, t: i64) {
+    fn memory(&self, long: bool) -> &Memory {
+        if long {
+            &self.col.long
+        } else {
+            &self.col.short
+        }
+    }
+
+    fn solve_time(&mut self, t: i64, long: bool) {
         let n = self.ids.len();
         let mut meas = Vec::new();
         let mut keys = Vec::new();
-        for (&(lo, hi), p) in &self.col.pairs {
-            let w = p.weight_at(t, self.cfg.tau_s);
+        let mem = self.memory(long);
+        for (&(lo, hi), p) in &mem.pairs {
+            let w = p.weight_at(t, mem.tau_s);
             if p.common_tracks < self.cfg.min_common_tracks
                 || !(w >= self.cfg.min_pair_weight && w > 0.0 && w.is_finite())
             {
@@ -450,11 +472,12 @@ impl BiasControl {
 
     /// One damped Jacobi step of the spatial estimates; returns the largest
     /// step in units of (1 cm, 0.01 ppm, 1e-7 rad).
-    fn fit_spatial(&mut self, t: i64, beta: f64) -> f64 {
+    fn fit_spatial(&mut self, t: i64, beta: f64, long: bool) -> f64 {
         let n = self.ids.len();
-        let rules = self.cfg.fit_rules();
+        let mem = self.memory(long);
+        let rules = self.cfg.fit_rules(mem.tau_s);
         let fits: Vec<SpatialFit> = (0..n)
-            .map(|i| spatial::fit_sensor(i as SensorIdx, &self.col.cells[i], &self.params, t, &rules))
+            .map(|i| spatial::fit_sensor(i as SensorIdx, &mem.cells[i], &self.params, t, &rules))
             .collect();
         let lim = [
             self.cfg.max_range_offset_m,
@@ -526,34 +549,72 @@ impl BiasControl {
     }
 
     fn update(&mut self, t: i64) {
-        self.solve_time(t);
-        self.fit_spatial(t, self.cfg.beta);
+        self.solve_time(t, false);
+        self.fit_spatial(t, self.cfg.beta, false);
         self.refresh_applied(t);
         self.updates += 1;
         let keep_ns = (10.0 * self.cfg.tau_track_s.max(self.cfg.max_state_age_s) * 1e9) as i64;
         self.col.prune(t.saturating_sub(keep_ns));
     }
 
-    /// Converges the estimates on the final statistics and assembles the
-    /// result.
-    pub fn finish(mut self) -> BiasResult {
-        let t = self.now_ns.unwrap_or(0);
+    /// Converges the estimates on the final statistics of one memory.
+    fn converge(&mut self, t: i64, long: bool) {
         for _ in 0..self.cfg.finish_iterations {
-            self.solve_time(t);
-            if self.fit_spatial(t, self.cfg.beta) < 1.0 {
+            self.solve_time(t, long);
+            if self.fit_spatial(t, self.cfg.beta, long) < 1.0 {
                 break;
             }
         }
-        self.solve_time(t);
-        self.fit_spatial(t, 0.0);
-        self.refresh_applied(t);
-        self.record_history(t);
-        super::result::assemble(self.into_parts(t))
+        self.solve_time(t, long);
+        self.fit_spatial(t, 0.0, long);
     }
 
-    fn into_parts(self, t: i64) -> super::result::Parts {
+    /// Whether some sensor's long-memory estimate is inconsistent with its
+    /// short-memory one (a bias changed during the recording).
+    fn step_detected(short: &BiasControl, long: &BiasControl, k: f64) -> bool {
+        let n = short.ids.len();
+        (0..n).any(|i| {
+            let fs = &short.fits[i];
+            let fl = &long.fits[i];
+            let pairs = [
+                (fs.range_offset_m, fl.range_offset_m, 0),
+                (fs.range_gain_ppm, fl.range_gain_ppm, 1),
+                (fs.azimuth_bias_rad, fl.azimuth_bias_rad, 2),
+            ];
+            let spatial = pairs.iter().any(|&(a, b, j)| match (a, b) {
+                (Some((da, sa)), Some((db, sb))) => {
+                    let ea = short.params[i][j] + da;
+                    let eb = long.params[i][j] + db;
+                    (ea - eb).abs() > k * (sa * sa + sb * sb).sqrt()
+                }
+                _ => false,
+            });
+            let time = match (short.time.sol[i], long.time.sol[i]) {
+                (Some((a, sa)), Some((b, sb))) => (a - b).abs() > k * (sa * sa + sb * sb).sqrt(),
+                _ => false,
+            };
+            spatial || time
+        })
+    }
+
+    /// Converges the estimates on the final statistics and assembles the
+    /// result: the long memory's unless it disagrees with the short one.
+    pub fn finish(mut self) -> BiasResult {
+        let t = self.now_ns.unwrap_or(0);
+        self.converge(t, false);
+        let mut long = self.clone();
+        long.converge(t, true);
+        let use_long = !Self::step_detected(&self, &long, self.cfg.step_detection_sigmas);
+        let mut chosen = if use_long { long } else { self };
+        chosen.refresh_applied(t);
+        chosen.record_history(t);
+        super::result::assemble(chosen.into_parts(t, use_long))
+    }
+
+    fn into_parts(self, t: i64, long: bool) -> super::result::Parts {
         super::result::Parts {
             t_ns: t,
+            long,
             ids: self.ids,
             cfg: self.cfg,
             time_reference: self.time_reference,

@@ -18,6 +18,8 @@ use std::sync::Arc;
 /// What the control hands over at the end.
 pub(crate) struct Parts {
     pub t_ns: i64,
+    /// Whether the long-memory statistics were used.
+    pub long: bool,
     pub ids: Vec<String>,
     pub cfg: BiasConfig,
     pub time_reference: Option<SensorIdx>,
@@ -100,6 +102,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
     let t = p.t_ns;
     let cfg = &p.cfg;
     let col = &p.collector;
+    let mem = if p.long { &col.long } else { &col.short };
     // Group of each sensor; which sensors touch a cut link.
     let mut group_of = vec![0usize; n];
     for (g, grp) in p.groups.iter().enumerate() {
@@ -116,7 +119,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
         }
     }
     let mut has_pair = vec![false; n];
-    for &(a, b) in col.pairs.keys() {
+    for &(a, b) in mem.pairs.keys() {
         has_pair[a as usize] = true;
         has_pair[b as usize] = true;
     }
@@ -125,7 +128,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
     let mut sensors = Vec::with_capacity(n);
     for i in 0..n {
         let fit = &p.fits[i];
-        let weight = col.spatial_weight(i, t);
+        let weight = mem.spatial_weight(i, t);
         let samples = col.counts[i].spatial_samples;
         let enough = weight >= cfg.min_weight;
         let par = p.params[i];
@@ -208,7 +211,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
         })
         .collect();
 
-    let pairs = col
+    let pairs = mem
         .pairs
         .iter()
         .filter(|(_, pa)| pa.samples > 0)
@@ -216,7 +219,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             Some(PairOut {
                 a: p.ids[a as usize].clone(),
                 b: p.ids[b as usize].clone(),
-                weight: finite(pa.weight_at(t, cfg.tau_s))?,
+                weight: finite(pa.weight_at(t, mem.tau_s))?,
                 common_tracks: pa.common_tracks,
                 time_difference_ms: finite(pa.current_difference(a, b, &p.params) * 1e3)?,
             })
@@ -227,7 +230,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
     for i in 0..n {
         for c in spatial::residual_cells(
             i as SensorIdx,
-            &col.cells[i],
+            &mem.cells[i],
             &p.params,
             cfg.range_bin_m,
             cfg.azimuth_bin_deg,
