@@ -463,3 +463,65 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
         assert!(sum.abs() < 1e-6, "{} sums to {sum}", g.id);
     }
 }
+
+#[test]
+fn run_files_are_written_and_deterministic() {
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let mut w = world(false, 5);
+    w.duration_s = 900.0;
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = Vec::new();
+    for k in 0..2 {
+        let res = run(&w, test_config(), true, 5);
+        let d = dir.path().join(format!("run{k}"));
+        std::fs::create_dir_all(&d).unwrap();
+        res.write_run_files(&d).unwrap();
+        let json = std::fs::read(d.join("bias.json")).unwrap();
+        let parsed: radalign::bias::BiasJson = serde_json::from_slice(&json).unwrap();
+        assert_eq!(parsed, res.json);
+        assert_eq!(parsed.format, "radalign.bias/1");
+        let v: serde_json::Value = serde_json::from_slice(&json).unwrap();
+        for key in [
+            "id",
+            "range_offset_m",
+            "range_offset_sigma_m",
+            "range_gain_ppm",
+            "range_gain_sigma_ppm",
+            "azimuth_bias_deg",
+            "azimuth_bias_sigma_deg",
+            "time_offset_ms",
+            "time_offset_sigma_ms",
+            "group",
+            "correctable",
+            "samples",
+            "weight",
+            "reason",
+        ] {
+            assert!(v["sensors"][0].get(key).is_some(), "missing {key}");
+        }
+        let read = |name: &str| {
+            let f = std::fs::File::open(d.join(name)).unwrap();
+            let r = ParquetRecordBatchReaderBuilder::try_new(f).unwrap().build().unwrap();
+            let batches: Vec<_> = r.map(|b| b.unwrap()).collect();
+            let rows: usize = batches.iter().map(|b| b.num_rows()).sum();
+            (batches[0].schema(), rows)
+        };
+        let (hs, hrows) = read("bias_history.parquet");
+        assert_eq!(hrows, res.history.len());
+        let names: Vec<&str> = hs.fields().iter().map(|f| f.name().as_str()).collect();
+        assert_eq!(
+            names,
+            ["time_ns", "sensor", "range_offset_m", "range_gain_ppm", "azimuth_bias_deg", "time_offset_ms"]
+        );
+        let (cs, crows) = read("residual_cells.parquet");
+        assert_eq!(crows, res.cells.len());
+        assert!(crows > 0);
+        assert_eq!(cs.field(5).name(), "count");
+        bytes.push((
+            json,
+            std::fs::read(d.join("bias_history.parquet")).unwrap(),
+            std::fs::read(d.join("residual_cells.parquet")).unwrap(),
+        ));
+    }
+    assert!(bytes[0] == bytes[1], "two identical runs gave different files");
+}

@@ -18,7 +18,7 @@
 //! `q` of the step after about `tau_s * ln(1/q)` (`settling_time_s` below).
 
 use super::collect::{CollectRules, Collector, Memory, NPAR};
-use super::graph::{self, Edge, Group, SplitRules};
+use super::graph::{self, Group, SplitRules};
 use super::result::BiasResult;
 use super::solver::{self, PairMeasurement};
 use super::spatial::{self, FitRules, SpatialFit};
@@ -93,11 +93,12 @@ pub struct BiasConfig {
     pub min_common_tracks: u64,
     /// ... and this much decayed weight, s^-2 (default 1).
     pub min_pair_weight: f64,
-    /// A bridge lighter than this fraction of the median edge weight is a
-    /// weak link (default 0.1).
-    pub weak_bridge_ratio: f64,
+    /// An edge lighter than this fraction of the median edge weight whose
+    /// removal splits the group is a weak link (default 0.1).
+    pub weak_link_ratio: f64,
     /// A group whose algebraic connectivity is below this fraction of its
-    /// median edge weight is split along its Fiedler vector (default 0.05).
+    /// median edge weight is cut along its Fiedler vector, if that cut
+    /// weighs less than one median edge (default 0.05).
     pub min_relative_connectivity: f64,
     /// Groups larger than this are solved through a grounded Cholesky
     /// instead of a dense eigen-decomposition (default 160).
@@ -136,7 +137,7 @@ impl Default for BiasConfig {
             max_time_offset_ms: 10_000.0,
             min_common_tracks: 3,
             min_pair_weight: 1.0,
-            weak_bridge_ratio: 0.1,
+            weak_link_ratio: 0.1,
             min_relative_connectivity: 0.05,
             dense_solver_max: graph::DENSE_EIGEN_MAX,
             finish_iterations: 300,
@@ -183,7 +184,7 @@ impl BiasConfig {
             ("max_range_gain_ppm", self.max_range_gain_ppm),
             ("max_azimuth_bias_deg", self.max_azimuth_bias_deg),
             ("max_time_offset_ms", self.max_time_offset_ms),
-            ("weak_bridge_ratio", self.weak_bridge_ratio),
+            ("weak_link_ratio", self.weak_link_ratio),
             ("min_relative_connectivity", self.min_relative_connectivity),
         ];
         for (field, v) in pos {
@@ -264,7 +265,7 @@ impl BiasConfig {
 
     fn split_rules(&self) -> SplitRules {
         SplitRules {
-            weak_bridge_ratio: self.weak_bridge_ratio,
+            weak_link_ratio: self.weak_link_ratio,
             min_relative_connectivity: self.min_relative_connectivity,
         }
     }
@@ -434,32 +435,19 @@ impl BiasControl {
                 keys.push((lo, hi));
             }
         }
-        let edges: Vec<Edge> = meas
-            .iter()
-            .map(|m| Edge {
-                a: m.a,
-                b: m.b,
-                w: m.w,
-            })
-            .collect();
-        let groups = graph::split_groups(n, &edges, &self.cfg.split_rules());
-        let mut sol = vec![None; n];
-        for g in &groups {
-            if g.members.len() < 2 {
-                continue;
-            }
-            let r = self
-                .time_reference
-                .map(|r| r as usize)
-                .filter(|r| g.members.contains(r));
-            if let Ok(s) = solver::solve_group(&g.members, &meas, r, self.cfg.dense_solver_max) {
-                for (i, &u) in s.members.iter().enumerate() {
-                    if s.offsets[i].is_finite() && s.sigmas[i].is_finite() {
-                        sol[u] = Some((s.offsets[i], s.sigmas[i]));
-                    }
-                }
-            }
-        }
+        let reference = self.time_reference.map(|r| r as usize);
+        let (groups, sol) = match solver::solve_network(
+            n,
+            &meas,
+            reference,
+            &self.cfg.split_rules(),
+            self.cfg.dense_solver_max,
+        ) {
+            Ok(x) => x,
+            // Measurements are checked finite and positive above, so this
+            // is a non-converging eigen-decomposition: keep the last state.
+            Err(_) => return,
+        };
         let lim = self.cfg.max_time_offset_ms * 1e-3;
         for (i, s) in sol.iter().enumerate() {
             if let Some((off, _)) = s {

@@ -1,8 +1,9 @@
 //! The sensor overlap graph: connected components, bridges and articulation
 //! points (Tarjan), the algebraic connectivity and Fiedler vector of a
 //! weighted Laplacian, and the splitting of a component into loosely coupled
-//! sub-configurations (weak bridges, small algebraic connectivity relative
-//! to the typical edge weight). Pure graph code: knows nothing of sensors,
+//! sub-configurations (light links that hold parts together, small
+//! algebraic connectivity relative to the typical edge weight with a weak
+//! Fiedler cut). Pure graph code: knows nothing of sensors,
 //! times or files.
 
 use super::linalg;
@@ -255,8 +256,13 @@ fn lanczos_fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
             }
         }
         let b = norm(&w);
-        // Ritz pair of the tridiagonal so far.
         let m = alpha.len();
+        // The Ritz pair of the tridiagonal is checked every few steps only.
+        if m % 4 != 0 && b > 1e-14 * a.abs() && k + 1 < k_max {
+            beta.push(b);
+            q.push(w.iter().map(|x| x / b).collect());
+            continue;
+        }
         let t = Mat::from_fn(m, m, |i, j| {
             if i == j {
                 alpha[i]
@@ -270,8 +276,8 @@ fn lanczos_fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
         });
         let (vals, u) = linalg::sym_eigen(&t)?;
         let theta = vals[m - 1];
-        let converged = (theta - prev_theta).abs() <= 1e-12 * theta.abs()
-            || b * u[(m - 1, m - 1)].abs() <= 1e-10 * theta.abs();
+        let converged = (theta - prev_theta).abs() <= 1e-11 * theta.abs()
+            || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs();
         prev_theta = theta;
         if converged || b <= 1e-14 * theta.abs() || k + 1 == k_max {
             if !(theta > 0.0) {
@@ -302,11 +308,12 @@ fn norm(a: &[f64]) -> f64 {
 /// Settings of the weak-link detection.
 #[derive(Debug, Clone, Copy)]
 pub struct SplitRules {
-    /// A bridge lighter than this fraction of the group's median edge weight
-    /// is a weak link.
-    pub weak_bridge_ratio: f64,
+    /// An edge lighter than this fraction of the group's median edge weight
+    /// is light; light edges whose removal splits the group are weak links.
+    pub weak_link_ratio: f64,
     /// A group whose algebraic connectivity is below this fraction of its
-    /// median edge weight is split along its Fiedler vector.
+    /// median edge weight is cut along its Fiedler vector (best ratio cut)
+    /// when that cut weighs less than one median edge.
     pub min_relative_connectivity: f64,
 }
 
@@ -369,16 +376,25 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             .filter(|&k| !cut[k] && inset[edges[k].a] && inset[edges[k].b])
             .collect();
         let typical = median(inner.iter().map(|&k| edges[k].w).collect());
-        let (bridges, _) = {
+        // Light links: without the edges lighter than weak_link_ratio times
+        // the typical edge, does the group fall apart? Then the light edges
+        // between the pieces are weak links (this covers light bridges and
+        // sensors or clusters hanging on several light edges).
+        let light = |k: usize| edges[k].w < rules.weak_link_ratio * typical;
+        let pieces = {
             let cut_ref = &cut;
-            bridges_and_cuts(&members, &adj, &|k| !cut_ref[k])
+            components_of(&members, &adj, &|k| !cut_ref[k] && !light(k))
         };
-        let weak: Vec<usize> = bridges
-            .into_iter()
-            .filter(|&k| edges[k].w < rules.weak_bridge_ratio * typical)
-            .collect();
-        if !weak.is_empty() {
-            weak.iter().for_each(|&k| cut[k] = true);
+        if pieces.len() > 1 {
+            let mut piece = vec![usize::MAX; n];
+            for (p, c) in pieces.iter().enumerate() {
+                c.iter().for_each(|&u| piece[u] = p);
+            }
+            for &k in &inner {
+                if piece[edges[k].a] != piece[edges[k].b] {
+                    cut[k] = true;
+                }
+            }
             todo.push(members);
             continue;
         }
@@ -394,6 +410,10 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             done.push((members, lambda2));
             continue;
         }
+        // Small algebraic connectivity: look for the cut along the Fiedler
+        // vector; it is a weak link only if less than one typical edge's
+        // weight holds the two sides together (a big mesh has a small
+        // lambda2 too, but no weak cut).
         // Sweep cut along the Fiedler vector: the prefix of minimum ratio
         // cut `cut * m / (|S| |S'|)`, the quantity lambda2 relaxes
         // (conductance would never cut off a pendant sensor).
@@ -423,6 +443,19 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             if phi < best.0 {
                 best = (phi, p);
             }
+        }
+        let best_cut = {
+            let mut s = vec![false; m];
+            order.iter().take(best.1 + 1).for_each(|&i| s[i] = true);
+            inner
+                .iter()
+                .filter(|&&k| s[local[edges[k].a]] != s[local[edges[k].b]])
+                .map(|&k| edges[k].w)
+                .sum::<f64>()
+        };
+        if best_cut >= typical {
+            done.push((members, lambda2));
+            continue;
         }
         let side: Vec<bool> = {
             let mut s = vec![false; m];
@@ -467,7 +500,7 @@ mod tests {
 
     fn rules() -> SplitRules {
         SplitRules {
-            weak_bridge_ratio: 0.1,
+            weak_link_ratio: 0.1,
             min_relative_connectivity: 0.05,
         }
     }
@@ -517,6 +550,33 @@ mod tests {
         edges[6].w = 5.0;
         let g = split_groups(6, &edges, &rules());
         assert_eq!(g.len(), 1);
+    }
+
+    #[test]
+    fn big_mesh_is_not_loosely_coupled() {
+        // A 20 x 20 grid has lambda2 ~ 0.025 w, far below 0.05 w, but no
+        // weak cut; a sensor on two light edges is still found.
+        let side = 20;
+        let mut edges = vec![];
+        for i in 0..side * side {
+            if i % side + 1 < side {
+                edges.push(e(i, i + 1, 1.0));
+            }
+            if i + side < side * side {
+                edges.push(e(i, i + side, 1.0));
+            }
+        }
+        let n = side * side;
+        let g = split_groups(n, &edges, &rules());
+        assert_eq!(g.len(), 1);
+        assert!(!g[0].loosely_coupled());
+        assert!(g[0].algebraic_connectivity < 0.05);
+        edges.push(e(5, n, 0.03));
+        edges.push(e(17, n, 0.03));
+        let g = split_groups(n + 1, &edges, &rules());
+        assert_eq!(g.len(), 2);
+        assert_eq!(g[1].members, vec![n]);
+        assert_eq!(g[1].weak_links.len(), 2);
     }
 
     #[test]

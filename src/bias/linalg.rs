@@ -129,6 +129,19 @@ pub fn cholesky_solve(l: &Mat<f64>, b: &mut Mat<f64>) {
     );
 }
 
+/// `L^-1` of a lower triangular factor (lower triangular again).
+pub fn lower_inverse(l: &Mat<f64>) -> Mat<f64> {
+    let n = l.nrows();
+    let mut out = Mat::<f64>::zeros(n, n);
+    faer::linalg::triangular_inverse::invert_lower_triangular(out.as_mut(), l.as_ref(), Par::Seq);
+    for j in 0..n {
+        for i in 0..j {
+            out[(i, j)] = 0.0;
+        }
+    }
+    out
+}
+
 /// `(L L^T)^-1` from the factor: the covariance of a grounded system (used
 /// for standard errors, never to solve).
 pub fn cholesky_inverse(l: &Mat<f64>) -> Mat<f64> {

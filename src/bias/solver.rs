@@ -44,17 +44,9 @@ pub struct GroupSolution {
     pub dof: usize,
     pub rank: usize,
     /// (index into the measurement slice, leverage w_e R_e) for the edges in
-    /// the group.
+    /// the group: R_e is the effective resistance (e_a - e_b)^T L^+ (e_a -
+    /// e_b); a leverage of 1 is a bridge (no redundancy).
     pub leverage: Vec<(usize, f64)>,
-    /// The pseudo-inverse of the group's Laplacian (member order).
-    pub pinv: Mat<f64>,
-}
-
-impl GroupSolution {
-    /// Effective resistance between two members (local indices).
-    pub fn effective_resistance(&self, i: usize, j: usize) -> f64 {
-        self.pinv[(i, i)] + self.pinv[(j, j)] - 2.0 * self.pinv[(i, j)]
-    }
 }
 
 fn check(n: usize, meas: &[PairMeasurement]) -> Result<(), SolveError> {
@@ -117,45 +109,78 @@ pub fn solve_group(
     } else {
         None
     };
-    let (mut t, pinv, rank) = match chol {
-        Some((g, f)) => {
-            let others: Vec<usize> = (0..m).filter(|&i| i != g).collect();
-            let mut rhs = Mat::from_fn(m - 1, 1, |i, _| b[others[i]]);
-            linalg::cholesky_solve(&f, &mut rhs);
-            let mut t = vec![0.0; m];
-            for (i, &o) in others.iter().enumerate() {
-                t[o] = rhs[(i, 0)];
-            }
-            // L^+ = P X0 P with X0 the grounded inverse padded by zeros.
-            let xi = linalg::cholesky_inverse(&f);
-            let mut x0 = Mat::<f64>::zeros(m, m);
-            for (i, &oi) in others.iter().enumerate() {
-                for (j, &oj) in others.iter().enumerate() {
-                    x0[(oi, oj)] = xi[(i, j)];
+    // What the standard errors need from L^+: its diagonal, and the
+    // effective resistance of each edge.
+    let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Box<dyn Fn(usize, usize) -> f64>, usize) =
+        match chol {
+            Some((g, f)) => {
+                let others: Vec<usize> = (0..m).filter(|&i| i != g).collect();
+                let mut rhs = Mat::from_fn(m - 1, 1, |i, _| b[others[i]]);
+                linalg::cholesky_solve(&f, &mut rhs);
+                let mut t = vec![0.0; m];
+                for (i, &o) in others.iter().enumerate() {
+                    t[o] = rhs[(i, 0)];
                 }
+                // X0 = grounded inverse padded by zeros = Z^T Z with
+                // Z = L^-1 (columns of the grounded nodes); L^+ = P X0 P.
+                let z = linalg::lower_inverse(&f);
+                let k = m - 1;
+                let mut col_of = vec![usize::MAX; m];
+                for (i, &o) in others.iter().enumerate() {
+                    col_of[o] = i;
+                }
+                let zs = z.as_ref();
+                // X0 row sums: X0 1 = Z^T (Z 1).
+                let z1: Vec<f64> = (0..k).map(|r| (0..=r).map(|c| zs[(r, c)]).sum()).collect();
+                let x0_row: Vec<f64> = (0..m)
+                    .map(|i| match col_of[i] {
+                        usize::MAX => 0.0,
+                        c => (c..k).map(|r| zs[(r, c)] * z1[r]).sum(),
+                    })
+                    .collect();
+                let tot: f64 = x0_row.iter().sum();
+                let mf = m as f64;
+                let x0_diag: Vec<f64> = (0..m)
+                    .map(|i| match col_of[i] {
+                        usize::MAX => 0.0,
+                        c => (c..k).map(|r| zs[(r, c)].powi(2)).sum(),
+                    })
+                    .collect();
+                let pdiag = (0..m)
+                    .map(|i| x0_diag[i] - 2.0 * x0_row[i] / mf + tot / (mf * mf))
+                    .collect();
+                let reff = move |i: usize, j: usize| -> f64 {
+                    // ||Z (e_i - e_j)||^2, grounding-invariant.
+                    let (ci, cj) = (col_of[i], col_of[j]);
+                    let mut s = 0.0;
+                    for r in 0..k {
+                        let a = if ci != usize::MAX && r >= ci { z[(r, ci)] } else { 0.0 };
+                        let bb = if cj != usize::MAX && r >= cj { z[(r, cj)] } else { 0.0 };
+                        s += (a - bb) * (a - bb);
+                    }
+                    s
+                };
+                (t, pdiag, Box::new(reff), m - 1)
             }
-            let row: Vec<f64> = (0..m).map(|i| (0..m).map(|j| x0[(i, j)]).sum()).collect();
-            let tot: f64 = row.iter().sum();
-            let mf = m as f64;
-            let pinv = Mat::from_fn(m, m, |i, j| {
-                x0[(i, j)] - row[i] / mf - row[j] / mf + tot / (mf * mf)
-            });
-            (t, pinv, m - 1)
-        }
-        None => {
-            let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
-            let lmax = vals.iter().cloned().fold(0.0, f64::max);
-            let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
-            let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
-            let pinv = Mat::from_fn(m, m, |i, j| {
-                keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
-            });
-            let t = (0..m)
-                .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
-                .collect();
-            (t, pinv, keep.len())
-        }
-    };
+            None => {
+                let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
+                let lmax = vals.iter().cloned().fold(0.0, f64::max);
+                let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
+                let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
+                let pinv = Mat::from_fn(m, m, |i, j| {
+                    keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
+                });
+                let t = (0..m)
+                    .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
+                    .collect();
+                let pdiag = (0..m).map(|i| pinv[(i, i)]).collect();
+                let rank = keep.len();
+                let reff = move |i: usize, j: usize| -> f64 {
+                    pinv[(i, i)] + pinv[(j, j)] - 2.0 * pinv[(i, j)]
+                };
+                (t, pdiag, Box::new(reff), rank)
+            }
+        };
     // The minimum-norm solution is already zero-sum per component; the
     // Cholesky one is grounded: centre it (only valid connected, which the
     // pivot check ensured).
@@ -175,20 +200,15 @@ pub fn solve_group(
     let s2 = if dof > 0 { wrss / dof as f64 } else { 1.0 };
     let sigmas = (0..m)
         .map(|i| match ref_local {
-            Some(r) => {
-                let reff = pinv[(i, i)] + pinv[(r, r)] - 2.0 * pinv[(i, r)];
-                (reff.max(0.0) * s2).sqrt()
-            }
-            None => (pinv[(i, i)].max(0.0) * s2).sqrt(),
+            Some(r) if r == i => 0.0,
+            Some(r) => (reff(i, r).max(0.0) * s2).sqrt(),
+            None => (pdiag[i].max(0.0) * s2).sqrt(),
         })
         .collect();
     let leverage = idx
         .iter()
         .zip(&edges)
-        .map(|(&k, e)| {
-            let r = pinv[(e.a, e.a)] + pinv[(e.b, e.b)] - 2.0 * pinv[(e.a, e.b)];
-            (k, e.w * r)
-        })
+        .map(|(&k, e)| (k, e.w * reff(e.a, e.b)))
         .collect();
     Ok(GroupSolution {
         members,
@@ -198,12 +218,48 @@ pub fn solve_group(
         dof,
         rank,
         leverage,
-        pinv,
     })
 }
 
 fn chol_used(m: usize, dense_max: usize, rank: usize) -> bool {
     m > dense_max && m > 1 && rank + 1 == m
+}
+
+/// The production path of the clock solve: split the overlap graph into
+/// groups (components, weak bridges, Fiedler cuts; `graph::split_groups`)
+/// and solve each group of two or more independently. Returns the groups
+/// (edge indices refer to `meas`) and per node `(offset, sigma)` or `None`.
+pub fn solve_network(
+    n: usize,
+    meas: &[PairMeasurement],
+    reference: Option<usize>,
+    rules: &graph::SplitRules,
+    dense_max: usize,
+) -> Result<(Vec<graph::Group>, Vec<Option<(f64, f64)>>), SolveError> {
+    check(n, meas)?;
+    let edges: Vec<Edge> = meas
+        .iter()
+        .map(|m| Edge {
+            a: m.a.min(m.b),
+            b: m.a.max(m.b),
+            w: m.w,
+        })
+        .collect();
+    let groups = graph::split_groups(n, &edges, rules);
+    let mut out = vec![None; n];
+    for g in &groups {
+        if g.members.len() < 2 {
+            continue;
+        }
+        let r = reference.filter(|r| g.members.contains(r));
+        let sol = solve_group(&g.members, meas, r, dense_max)?;
+        for (i, &u) in sol.members.iter().enumerate() {
+            if sol.offsets[i].is_finite() && sol.sigmas[i].is_finite() {
+                out[u] = Some((sol.offsets[i], sol.sigmas[i]));
+            }
+        }
+    }
+    Ok((groups, out))
 }
 
 /// Solves every connected component of the measurement graph on `n` nodes
