@@ -158,8 +158,12 @@ fn world(steps: bool, seed: u64) -> World {
 
 /// Runs the loop; returns the result and the control's snapshots.
 fn run(w: &World, cfg: BiasConfig, feedback: bool, seed: u64) -> BiasResult {
+    run_with(w, cfg, feedback, seed, None)
+}
+
+fn run_with(w: &World, cfg: BiasConfig, feedback: bool, seed: u64, reference: Option<&str>) -> BiasResult {
     let sensors = sensors(&w.radars);
-    let mut ctl = BiasControl::new(&sensors, cfg, feedback, None).unwrap();
+    let mut ctl = BiasControl::new(&sensors, cfg, feedback, reference.map(str::to_string)).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let nr = Normal::new(0.0, SIGMA_R).unwrap();
     let na = Normal::new(0.0, SIGMA_AZ_DEG.to_radians()).unwrap();
@@ -524,4 +528,26 @@ fn run_files_are_written_and_deterministic() {
         ));
     }
     assert!(bytes[0] == bytes[1], "two identical runs gave different files");
+}
+
+#[test]
+fn time_reference_pins_one_clock() {
+    let mut w = world(false, 7);
+    w.duration_s = 1800.0;
+    let res = run_with(&w, test_config(), true, 7, Some("R2"));
+    assert_eq!(res.json.time_reference.as_deref(), Some("R2"));
+    let r2 = res.sensor("R2").unwrap();
+    assert_eq!(r2.time_offset_ms, Some(0.0));
+    assert_eq!(r2.time_offset_sigma_ms, Some(0.0));
+    let t2 = w.radars[1].bias.time_ms;
+    for (i, radar) in w.radars.iter().enumerate() {
+        let s = res.sensor(&format!("R{}", i + 1)).unwrap();
+        let err = s.time_offset_ms.unwrap() - (radar.bias.time_ms - t2);
+        let sig = s.time_offset_sigma_ms.unwrap();
+        eprintln!("R{} time rel. R2: err {err:.2} ms sigma {sig:.2}", i + 1);
+        assert!(err.abs() <= 20.0, "R{} error {err}", i + 1);
+    }
+    // An unknown reference is refused.
+    let sensors = sensors(&w.radars);
+    assert!(BiasControl::new(&sensors, test_config(), true, Some("R9".into())).is_err());
 }

@@ -48,7 +48,8 @@ pub struct BiasConfig {
     pub beta: f64,
     /// Plot time between estimate updates, s (default 5).
     pub update_interval_s: f64,
-    /// Plot time between rows of bias_history.parquet, s (default 10).
+    /// Plot time between rows of bias_history.parquet, s (default 5: a row
+    /// per sensor at every estimate update).
     pub history_interval_s: f64,
     /// Range bin of the coverage cells, m (default 20000).
     pub range_bin_m: f64,
@@ -117,7 +118,7 @@ impl Default for BiasConfig {
             step_detection_sigmas: 4.0,
             beta: 0.5,
             update_interval_s: 5.0,
-            history_interval_s: 10.0,
+            history_interval_s: 5.0,
             range_bin_m: 20_000.0,
             azimuth_bin_deg: 15.0,
             max_state_age_s: 30.0,
@@ -651,5 +652,73 @@ impl BiasFeedback for BiasControl {
                 self.next_history_ns = now + (self.cfg.history_interval_s * 1e9) as i64;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::SensorKind;
+
+    fn sensor(id: &str) -> Sensor {
+        Sensor {
+            id: id.into(),
+            name: None,
+            lat_deg: 50.0,
+            lon_deg: 8.0,
+            alt_m: 0.0,
+            kind: SensorKind::Mssr,
+            sigma_range_m: 50.0,
+            sigma_azimuth_deg: 0.05,
+            scan_period_s: 5.0,
+            max_range_m: None,
+            dimension: 2,
+        }
+    }
+
+    #[test]
+    fn config_is_validated_and_round_trips() {
+        let c = BiasConfig::default();
+        c.validate().unwrap();
+        let j = serde_json::to_string(&c).unwrap();
+        assert_eq!(serde_json::from_str::<BiasConfig>(&j).unwrap(), c);
+        // Partial configs take the defaults; unknown keys are refused.
+        let p: BiasConfig = serde_json::from_str(r#"{"beta": 0.3}"#).unwrap();
+        assert_eq!(p.beta, 0.3);
+        assert_eq!(p.tau_s, c.tau_s);
+        assert!(serde_json::from_str::<BiasConfig>(r#"{"betta": 0.3}"#).is_err());
+        for bad in [
+            BiasConfig { beta: 1.0, ..c.clone() },
+            BiasConfig { tau_s: 0.0, ..c.clone() },
+            BiasConfig { noise_inflation: 0.5, ..c.clone() },
+            BiasConfig { min_weight: f64::NAN, ..c.clone() },
+        ] {
+            assert!(bad.validate().is_err());
+            assert!(BiasControl::new(&[sensor("R1")], bad, true, None).is_err());
+        }
+    }
+
+    #[test]
+    fn no_data_means_no_correction_and_null_estimates() {
+        let sensors = [sensor("A"), sensor("B")];
+        let mut ctl = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
+        // Below the weight threshold: no correction, inflated noise.
+        let c = ctl.correction(0);
+        assert_eq!(c.range_offset_m, 0.0);
+        assert_eq!(c.noise_inflation, BiasConfig::default().noise_inflation);
+        assert_eq!(ctl.correction(7), PlotCorrection::NONE);
+        for t in 0..100 {
+            ctl.tick(t * 1_000_000_000);
+        }
+        let res = ctl.finish();
+        for s in &res.json.sensors {
+            assert!(!s.correctable);
+            assert_eq!(s.range_offset_m, None);
+            assert_eq!(s.time_offset_ms, None);
+            assert_eq!(s.reason.as_deref(), Some("no overlap"));
+        }
+        // Without feedback nothing is ever corrected or inflated.
+        let open = BiasControl::new(&sensors, BiasConfig::default(), false, None).unwrap();
+        assert_eq!(open.correction(0), PlotCorrection::NONE);
     }
 }

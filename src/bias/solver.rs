@@ -398,6 +398,29 @@ mod tests {
         }
 
         #[test]
+        fn cholesky_path_matches_eigen_path((n, meas) in graph_strategy(), with_ref in any::<bool>()) {
+            let edges: Vec<Edge> = meas.iter().map(|m| Edge { a: m.a.min(m.b), b: m.a.max(m.b), w: m.w }).collect();
+            for comp in graph::components(n, &edges) {
+                if comp.len() < 2 {
+                    continue;
+                }
+                let r = with_ref.then_some(comp[comp.len() / 2]);
+                let a = solve_group(&comp, &meas, r, 0).unwrap();
+                let b = solve_group(&comp, &meas, r, 10_000).unwrap();
+                let scale = meas.iter().map(|m| m.d.abs()).fold(1.0, f64::max);
+                for i in 0..comp.len() {
+                    prop_assert!((a.offsets[i] - b.offsets[i]).abs() < 1e-6 * scale);
+                    prop_assert!((a.sigmas[i] - b.sigmas[i]).abs() < 1e-6 * (1.0 + b.sigmas[i]));
+                }
+                for (x, y) in a.leverage.iter().zip(&b.leverage) {
+                    prop_assert_eq!(x.0, y.0);
+                    prop_assert!((x.1 - y.1).abs() < 1e-6, "leverage {} vs {}", x.1, y.1);
+                    prop_assert!(y.1 > 0.0 && y.1 <= 1.0 + 1e-9);
+                }
+            }
+        }
+
+        #[test]
         fn independent_of_sensor_order((n, meas) in graph_strategy(), seed in 0u64..1000) {
             // Relabel nodes by a permutation and reverse the measurement order.
             let mut perm: Vec<usize> = (0..n).collect();
