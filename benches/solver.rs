@@ -28,7 +28,12 @@ pub fn network(n: usize, seed: u64) -> Vec<PairMeasurement> {
         let k = rng.random_range(4..=8);
         let mut near: Vec<(f64, usize)> = (0..n)
             .filter(|&j| j != i)
-            .map(|j| ((pos[i][0] - pos[j][0]).powi(2) + (pos[i][1] - pos[j][1]).powi(2), j))
+            .map(|j| {
+                (
+                    (pos[i][0] - pos[j][0]).powi(2) + (pos[i][1] - pos[j][1]).powi(2),
+                    j,
+                )
+            })
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         for &(_, j) in near.iter().take(k / 2 + 1) {
@@ -36,7 +41,12 @@ pub fn network(n: usize, seed: u64) -> Vec<PairMeasurement> {
             if seen.insert(key) {
                 let w = rng.random_range(50.0..500.0);
                 let d = truth[key.0] - truth[key.1] + rng.random_range(-0.01..0.01);
-                meas.push(PairMeasurement { a: key.0, b: key.1, w, d });
+                meas.push(PairMeasurement {
+                    a: key.0,
+                    b: key.1,
+                    w,
+                    d,
+                });
             }
         }
     }
@@ -44,11 +54,26 @@ pub fn network(n: usize, seed: u64) -> Vec<PairMeasurement> {
     // through one light edge, and hang three sensors on light edges.
     let cluster: Vec<usize> = (0..10).map(|k| n - 1 - k).collect();
     meas.retain(|m| cluster.contains(&m.a) == cluster.contains(&m.b));
-    meas.push(PairMeasurement { a: n / 2, b: n - 1, w: 0.5, d: truth[n / 2] - truth[n - 1] });
+    meas.push(PairMeasurement {
+        a: n / 2,
+        b: n - 1,
+        w: 0.5,
+        d: truth[n / 2] - truth[n - 1],
+    });
     for p in [3usize, 300, 600] {
         meas.retain(|m| m.a != p && m.b != p);
-        meas.push(PairMeasurement { a: p, b: p + 1, w: 0.3, d: truth[p] - truth[p + 1] });
-        meas.push(PairMeasurement { a: p, b: p + side, w: 0.3, d: truth[p] - truth[p + side] });
+        meas.push(PairMeasurement {
+            a: p,
+            b: p + 1,
+            w: 0.3,
+            d: truth[p] - truth[p + 1],
+        });
+        meas.push(PairMeasurement {
+            a: p,
+            b: p + side,
+            w: 0.3,
+            d: truth[p] - truth[p + side],
+        });
     }
     meas
 }
@@ -65,7 +90,11 @@ fn bench(c: &mut Criterion) {
     eprintln!("one solve: {:?}", t0.elapsed());
     let edges: Vec<radalign::bias::graph::Edge> = meas
         .iter()
-        .map(|m| radalign::bias::graph::Edge { a: m.a, b: m.b, w: m.w })
+        .map(|m| radalign::bias::graph::Edge {
+            a: m.a,
+            b: m.b,
+            w: m.w,
+        })
         .collect();
     let t1 = std::time::Instant::now();
     let g = radalign::bias::graph::split_groups(n, &edges, &rules);

@@ -52,13 +52,19 @@ struct Target {
 
 impl Target {
     fn pos(&self, t: f64) -> [f64; 2] {
-        [self.p0[0] + self.v[0] * (t - self.t0), self.p0[1] + self.v[1] * (t - self.t0)]
+        [
+            self.p0[0] + self.v[0] * (t - self.t0),
+            self.p0[1] + self.v[1] * (t - self.t0),
+        ]
     }
 }
 
 fn polar(site: [f64; 2], p: [f64; 2]) -> (f64, f64) {
     let (e, n) = (p[0] - site[0], p[1] - site[1]);
-    ((e * e + n * n).sqrt(), e.atan2(n).rem_euclid(std::f64::consts::TAU))
+    (
+        (e * e + n * n).sqrt(),
+        e.atan2(n).rem_euclid(std::f64::consts::TAU),
+    )
 }
 
 fn from_polar(site: [f64; 2], r: f64, a: f64) -> [f64; 2] {
@@ -107,7 +113,10 @@ fn targets(regions: &[([f64; 2], [f64; 2], usize)], duration_s: f64, seed: u64) 
         for k in 0..n_live {
             let mut t0 = -(k as f64) * life / n_live as f64;
             while t0 < duration_s {
-                let p0 = [rng.random_range(xr[0]..xr[1]), rng.random_range(yr[0]..yr[1])];
+                let p0 = [
+                    rng.random_range(xr[0]..xr[1]),
+                    rng.random_range(yr[0]..yr[1]),
+                ];
                 let hdg: f64 = rng.random_range(0.0..std::f64::consts::TAU);
                 let speed = rng.random_range(150.0..250.0);
                 id += 1;
@@ -139,16 +148,40 @@ fn world(steps: bool, seed: u64) -> World {
         time_ms,
     };
     let mut radars = vec![
-        Radar { site: [0.0, 0.0], period_s: 5.0, bias: b(120.0, 80.0, 0.08, 150.0), step: None },
-        Radar { site: [160_000.0, 10_000.0], period_s: 6.0, bias: b(-60.0, -40.0, -0.05, -300.0), step: None },
-        Radar { site: [10_000.0, 150_000.0], period_s: 4.0, bias: b(200.0, 150.0, 0.12, 50.0), step: None },
-        Radar { site: [150_000.0, 160_000.0], period_s: 8.0, bias: b(-100.0, 0.0, -0.1, 100.0), step: None },
+        Radar {
+            site: [0.0, 0.0],
+            period_s: 5.0,
+            bias: b(120.0, 80.0, 0.08, 150.0),
+            step: None,
+        },
+        Radar {
+            site: [160_000.0, 10_000.0],
+            period_s: 6.0,
+            bias: b(-60.0, -40.0, -0.05, -300.0),
+            step: None,
+        },
+        Radar {
+            site: [10_000.0, 150_000.0],
+            period_s: 4.0,
+            bias: b(200.0, 150.0, 0.12, 50.0),
+            step: None,
+        },
+        Radar {
+            site: [150_000.0, 160_000.0],
+            period_s: 8.0,
+            bias: b(-100.0, 0.0, -0.1, 100.0),
+            step: None,
+        },
     ];
     let duration_s = if steps { 4800.0 } else { 3600.0 };
     if steps {
         radars[1].step = Some((2400.0, b(90.0, -40.0, -0.05, -300.0)));
     }
-    let targets = targets(&[([-40_000.0, 200_000.0], [-40_000.0, 200_000.0], 50)], duration_s, seed);
+    let targets = targets(
+        &[([-40_000.0, 200_000.0], [-40_000.0, 200_000.0], 50)],
+        duration_s,
+        seed,
+    );
     World {
         radars,
         targets,
@@ -161,7 +194,13 @@ fn run(w: &World, cfg: BiasConfig, feedback: bool, seed: u64) -> BiasResult {
     run_with(w, cfg, feedback, seed, None)
 }
 
-fn run_with(w: &World, cfg: BiasConfig, feedback: bool, seed: u64, reference: Option<&str>) -> BiasResult {
+fn run_with(
+    w: &World,
+    cfg: BiasConfig,
+    feedback: bool,
+    seed: u64,
+    reference: Option<&str>,
+) -> BiasResult {
     let sensors = sensors(&w.radars);
     let mut ctl = BiasControl::new(&sensors, cfg, feedback, reference.map(str::to_string)).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
@@ -203,7 +242,8 @@ fn run_with(w: &World, cfg: BiasConfig, feedback: bool, seed: u64, reference: Op
         let b = radar.bias_at(t);
         let (r, a) = polar(radar.site, tgt.pos(t));
         let r_rep = (1.0 + b.gain_ppm * 1e-6) * r + b.dr + nr.sample(&mut rng);
-        let a_rep = (a + b.az_deg.to_radians() + na.sample(&mut rng)).rem_euclid(std::f64::consts::TAU);
+        let a_rep =
+            (a + b.az_deg.to_radians() + na.sample(&mut rng)).rem_euclid(std::f64::consts::TAU);
         let t_rep_ns = ((t + b.time_ms * 1e-3) * 1e9).round() as i64;
         let c = ctl.correction(ri as u16);
         let rc = c.range(r_rep);
@@ -262,18 +302,46 @@ fn run_with(w: &World, cfg: BiasConfig, feedback: bool, seed: u64, reference: Op
 }
 
 fn check_converged(res: &BiasResult, w: &World, t_end: f64, acceptance_factor: f64) {
-    let mean_time: f64 =
-        w.radars.iter().map(|r| r.bias_at(t_end).time_ms).sum::<f64>() / w.radars.len() as f64;
+    let mean_time: f64 = w
+        .radars
+        .iter()
+        .map(|r| r.bias_at(t_end).time_ms)
+        .sum::<f64>()
+        / w.radars.len() as f64;
     for (i, radar) in w.radars.iter().enumerate() {
         let id = format!("R{}", i + 1);
         let s = res.sensor(&id).unwrap();
         let b = radar.bias_at(t_end);
         assert!(s.correctable, "{id} not correctable: {:?}", s.reason);
         let checks = [
-            ("range offset", s.range_offset_m, s.range_offset_sigma_m, b.dr, 10.0),
-            ("gain", s.range_gain_ppm, s.range_gain_sigma_ppm, b.gain_ppm, 50.0),
-            ("azimuth", s.azimuth_bias_deg, s.azimuth_bias_sigma_deg, b.az_deg, 0.01),
-            ("time", s.time_offset_ms, s.time_offset_sigma_ms, b.time_ms - mean_time, 20.0),
+            (
+                "range offset",
+                s.range_offset_m,
+                s.range_offset_sigma_m,
+                b.dr,
+                10.0,
+            ),
+            (
+                "gain",
+                s.range_gain_ppm,
+                s.range_gain_sigma_ppm,
+                b.gain_ppm,
+                50.0,
+            ),
+            (
+                "azimuth",
+                s.azimuth_bias_deg,
+                s.azimuth_bias_sigma_deg,
+                b.az_deg,
+                0.01,
+            ),
+            (
+                "time",
+                s.time_offset_ms,
+                s.time_offset_sigma_ms,
+                b.time_ms - mean_time,
+                20.0,
+            ),
         ];
         for (what, est, sig, truth, acceptance) in checks {
             let (est, sig) = (est.unwrap(), sig.unwrap());
@@ -283,7 +351,10 @@ fn check_converged(res: &BiasResult, w: &World, t_end: f64, acceptance_factor: f
             // reported standard error (5 sigma, plus the acceptance
             // bound's tenth for the stand-in tracker's linearisation).
             let acceptance = acceptance * acceptance_factor;
-            assert!(err.abs() <= acceptance, "{id} {what}: error {err} beyond {acceptance}");
+            assert!(
+                err.abs() <= acceptance,
+                "{id} {what}: error {err} beyond {acceptance}"
+            );
             assert!(
                 acceptance_factor > 1.0 || err.abs() <= 5.0 * sig + 0.1 * acceptance,
                 "{id} {what}: error {err} inconsistent with sigma {sig}"
@@ -307,7 +378,11 @@ fn loop_converges_to_injected_biases() {
     assert_eq!(res.json.groups.len(), 1);
     assert!(!res.json.groups[0].loosely_coupled);
     // Residual cells after correction are small on average.
-    let mean_abs: f64 = res.cells.iter().map(|c| c.mean_range_residual_m.abs()).sum::<f64>()
+    let mean_abs: f64 = res
+        .cells
+        .iter()
+        .map(|c| c.mean_range_residual_m.abs())
+        .sum::<f64>()
         / res.cells.len() as f64;
     assert!(mean_abs < 30.0, "mean |range residual| {mean_abs}");
 }
@@ -389,8 +464,25 @@ fn print_step_trace() {
         ..BiasConfig::default()
     };
     let res = run(&w, cfg, true, 3);
-    for h in res.history.iter().filter(|h| h.sensor == 1 && h.time_ns % 60_000_000_000 < 10_000_000_000) {
-        let o: Vec<String> = res.history.iter().filter(|x| x.time_ns == h.time_ns).map(|x| format!("{:8.1} {:7.1} {:7.4} {:7.1}", x.range_offset_m.unwrap_or(f64::NAN), x.range_gain_ppm.unwrap_or(f64::NAN), x.azimuth_bias_deg.unwrap_or(f64::NAN), x.time_offset_ms.unwrap_or(f64::NAN))).collect();
+    for h in res
+        .history
+        .iter()
+        .filter(|h| h.sensor == 1 && h.time_ns % 60_000_000_000 < 10_000_000_000)
+    {
+        let o: Vec<String> = res
+            .history
+            .iter()
+            .filter(|x| x.time_ns == h.time_ns)
+            .map(|x| {
+                format!(
+                    "{:8.1} {:7.1} {:7.4} {:7.1}",
+                    x.range_offset_m.unwrap_or(f64::NAN),
+                    x.range_gain_ppm.unwrap_or(f64::NAN),
+                    x.azimuth_bias_deg.unwrap_or(f64::NAN),
+                    x.time_offset_ms.unwrap_or(f64::NAN)
+                )
+            })
+            .collect();
         eprintln!("{:6.0} | {}", h.time_ns as f64 * 1e-9, o.join(" | "));
     }
 }
@@ -443,7 +535,15 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
         eprintln!("{p:?}");
     }
     for s in &res.json.sensors {
-        eprintln!("{} {:?} {:?} {:?} {:?} {:?}", s.id, s.range_offset_m, s.range_gain_ppm, s.azimuth_bias_deg, s.time_offset_ms, s.time_offset_sigma_ms);
+        eprintln!(
+            "{} {:?} {:?} {:?} {:?} {:?}",
+            s.id,
+            s.range_offset_m,
+            s.range_gain_ppm,
+            s.azimuth_bias_deg,
+            s.time_offset_ms,
+            s.time_offset_sigma_ms
+        );
     }
     let group_of = |id: &str| res.sensor(id).unwrap().group.clone();
     // The two clusters are separate groups.
@@ -463,7 +563,11 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
     assert_eq!(r7.reason.as_deref(), Some("loosely coupled"));
     // Zero sum of the clock offsets within each solved group.
     for g in res.json.groups.iter().filter(|g| g.sensors.len() > 1) {
-        let sum: f64 = g.sensors.iter().map(|id| res.sensor(id).unwrap().time_offset_ms.unwrap()).sum();
+        let sum: f64 = g
+            .sensors
+            .iter()
+            .map(|id| res.sensor(id).unwrap().time_offset_ms.unwrap())
+            .sum();
         assert!(sum.abs() < 1e-6, "{} sums to {sum}", g.id);
     }
 }
@@ -505,7 +609,10 @@ fn run_files_are_written_and_deterministic() {
         }
         let read = |name: &str| {
             let f = std::fs::File::open(d.join(name)).unwrap();
-            let r = ParquetRecordBatchReaderBuilder::try_new(f).unwrap().build().unwrap();
+            let r = ParquetRecordBatchReaderBuilder::try_new(f)
+                .unwrap()
+                .build()
+                .unwrap();
             let batches: Vec<_> = r.map(|b| b.unwrap()).collect();
             let rows: usize = batches.iter().map(|b| b.num_rows()).sum();
             (batches[0].schema(), rows)
@@ -515,7 +622,14 @@ fn run_files_are_written_and_deterministic() {
         let names: Vec<&str> = hs.fields().iter().map(|f| f.name().as_str()).collect();
         assert_eq!(
             names,
-            ["time_ns", "sensor", "range_offset_m", "range_gain_ppm", "azimuth_bias_deg", "time_offset_ms"]
+            [
+                "time_ns",
+                "sensor",
+                "range_offset_m",
+                "range_gain_ppm",
+                "azimuth_bias_deg",
+                "time_offset_ms"
+            ]
         );
         let (cs, crows) = read("residual_cells.parquet");
         assert_eq!(crows, res.cells.len());
@@ -527,7 +641,10 @@ fn run_files_are_written_and_deterministic() {
             std::fs::read(d.join("residual_cells.parquet")).unwrap(),
         ));
     }
-    assert!(bytes[0] == bytes[1], "two identical runs gave different files");
+    assert!(
+        bytes[0] == bytes[1],
+        "two identical runs gave different files"
+    );
 }
 
 #[test]

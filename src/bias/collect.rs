@@ -102,7 +102,7 @@ impl CompAcc {
     /// Weighted mean of the residual re-referenced to the parameter vectors
     /// `params` (indexed by sensor), for sensor `own`.
     pub fn current_mean(&self, own: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
-        if !(self.w > 0.0) {
+        if self.w.is_nan() || self.w <= 0.0 {
             return 0.0;
         }
         let p = &params[own as usize];
@@ -199,7 +199,7 @@ impl PairAcc {
 
     /// `t_lo - t_hi` re-referenced to the spatial corrections `params`.
     pub fn current_difference(&self, lo: SensorIdx, hi: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
-        if !(self.w > 0.0) {
+        if self.w.is_nan() || self.w <= 0.0 {
             return 0.0;
         }
         let pl = &params[lo as usize];
@@ -305,16 +305,6 @@ fn rot(phi: f64, v: [f64; 2]) -> [f64; 2] {
 }
 fn quad(cov: &[f64; 4], u: [f64; 2]) -> f64 {
     u[0] * (cov[0] * u[0] + cov[1] * u[1]) + u[1] * (cov[2] * u[0] + cov[3] * u[1])
-}
-
-fn wrap_pi(x: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let y = (x + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI;
-    if y.is_finite() {
-        y
-    } else {
-        0.0
-    }
 }
 
 fn finite_obs(o: &Observation) -> bool {
@@ -465,7 +455,10 @@ impl Collector {
                 let rb = (r / rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
                 let az = a.rem_euclid(std::f64::consts::TAU).to_degrees();
                 let nb = (360.0 / rules.azimuth_bin_deg).ceil().max(1.0);
-                (rb, (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32)
+                (
+                    rb,
+                    (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32,
+                )
             };
             // Current residual for the track-specific state.
             let mut y_cur = y_raw;
@@ -521,8 +514,12 @@ impl Collector {
                 }
             }
             let st = track.sensors.entry(s).or_default();
-            st.resid
-                .add(t, &[dot2(ur, y_cur), dot2(uc, y_cur)], 1.0, rules.tau_track_s);
+            st.resid.add(
+                t,
+                &[dot2(ur, y_cur), dot2(uc, y_cur)],
+                1.0,
+                rules.tau_track_s,
+            );
             self.counts[si].spatial_samples += 1;
         }
 
@@ -544,20 +541,19 @@ impl Collector {
                 ];
                 let own_dt = {
                     let st = track.sensors.entry(s).or_default();
-                    st.dt.add(t, &[dt_raw, a_s[0], a_s[1], a_s[2]], w, rules.tau_track_s);
+                    st.dt
+                        .add(t, &[dt_raw, a_s[0], a_s[1], a_s[2]], w, rules.tau_track_s);
                     (st.dt.x, st.dt.g)
                 };
                 let (own_dt, own_dt_g) = own_dt;
                 let time_partners: Vec<(SensorIdx, f64, [f64; 4])> = track
                     .sensors
                     .iter()
-                    .filter(|(&j, st)| {
-                        j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns
-                    })
+                    .filter(|(&j, st)| j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns)
                     .map(|(&j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x))
                     .collect();
                 for (j, gj, xj) in time_partners {
-                    if !(gj > 0.0) {
+                    if gj.is_nan() || gj <= 0.0 {
                         continue;
                     }
                     // Variance of the difference of the two filtered
@@ -591,7 +587,6 @@ impl Collector {
                 self.counts[si].time_samples += 1;
             }
         }
-
     }
 
     pub fn track_ended(&mut self, track_id: u64) {
@@ -680,10 +675,20 @@ mod tests {
         // With the correction the plot sits 100 m closer, so dx grows by
         // 100 m along the line of sight.
         let mut c1 = Collector::new(2, rules());
-        c1.observe(&obs(0, 0.0, 50_000.0, 30.0, [10.0, 5.0]), &PlotCorrection::NONE, &p);
+        c1.observe(
+            &obs(0, 0.0, 50_000.0, 30.0, [10.0, 5.0]),
+            &PlotCorrection::NONE,
+            &p,
+        );
         let mut c2 = Collector::new(2, rules());
         c2.observe(
-            &obs(0, 0.0, 50_000.0 - 100.0, 30.0, [10.0 + 100.0 * ur[0], 5.0 + 100.0 * ur[1]]),
+            &obs(
+                0,
+                0.0,
+                50_000.0 - 100.0,
+                30.0,
+                [10.0 + 100.0 * ur[0], 5.0 + 100.0 * ur[1]],
+            ),
             &corr,
             &p,
         );

@@ -688,10 +688,22 @@ mod tests {
         assert_eq!(p.tau_s, c.tau_s);
         assert!(serde_json::from_str::<BiasConfig>(r#"{"betta": 0.3}"#).is_err());
         for bad in [
-            BiasConfig { beta: 1.0, ..c.clone() },
-            BiasConfig { tau_s: 0.0, ..c.clone() },
-            BiasConfig { noise_inflation: 0.5, ..c.clone() },
-            BiasConfig { min_weight: f64::NAN, ..c.clone() },
+            BiasConfig {
+                beta: 1.0,
+                ..c.clone()
+            },
+            BiasConfig {
+                tau_s: 0.0,
+                ..c.clone()
+            },
+            BiasConfig {
+                noise_inflation: 0.5,
+                ..c.clone()
+            },
+            BiasConfig {
+                min_weight: f64::NAN,
+                ..c.clone()
+            },
         ] {
             assert!(bad.validate().is_err());
             assert!(BiasControl::new(&[sensor("R1")], bad, true, None).is_err());

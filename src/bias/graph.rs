@@ -150,11 +150,7 @@ pub fn bridges_and_cuts(
 
 /// Dense weighted Laplacian of the subgraph induced by `nodes` (in that
 /// order) over the edges where `keep` holds.
-pub fn laplacian(
-    nodes: &[usize],
-    edges: &[Edge],
-    keep: &dyn Fn(usize) -> bool,
-) -> Mat<f64> {
+pub fn laplacian(nodes: &[usize], edges: &[Edge], keep: &dyn Fn(usize) -> bool) -> Mat<f64> {
     let m = nodes.len();
     let mut pos = std::collections::BTreeMap::new();
     for (i, &u) in nodes.iter().enumerate() {
@@ -187,7 +183,10 @@ pub fn fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
     }
     let (lambda, mut v) = if n <= DENSE_EIGEN_MAX {
         let (vals, u) = linalg::sym_eigen(l)?;
-        (vals[1].max(0.0), (0..n).map(|i| u[(i, 1)]).collect::<Vec<_>>())
+        (
+            vals[1].max(0.0),
+            (0..n).map(|i| u[(i, 1)]).collect::<Vec<_>>(),
+        )
     } else {
         match lanczos_fiedler(l) {
             Some(r) => r,
@@ -225,7 +224,9 @@ fn lanczos_fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
     let apply = |x: &[f64]| -> Vec<f64> {
         let mut b = Mat::from_fn(n - 1, 1, |i, _| x[i + 1]);
         linalg::cholesky_solve(&f, &mut b);
-        let mut y: Vec<f64> = std::iter::once(0.0).chain((0..n - 1).map(|i| b[(i, 0)])).collect();
+        let mut y: Vec<f64> = std::iter::once(0.0)
+            .chain((0..n - 1).map(|i| b[(i, 0)]))
+            .collect();
         let mean = y.iter().sum::<f64>() / n as f64;
         y.iter_mut().for_each(|v| *v -= mean);
         y
@@ -280,7 +281,7 @@ fn lanczos_fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
             || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs();
         prev_theta = theta;
         if converged || b <= 1e-14 * theta.abs() || k + 1 == k_max {
-            if !(theta > 0.0) {
+            if theta.is_nan() || theta <= 0.0 {
                 return None;
             }
             let mut v = vec![0.0; n];
@@ -585,7 +586,11 @@ mod tests {
         let n = DENSE_EIGEN_MAX + 40;
         let mut edges = vec![];
         for i in 0..n {
-            edges.push(e(i.min((i + 1) % n), i.max((i + 1) % n), 1.0 + (i % 7) as f64));
+            edges.push(e(
+                i.min((i + 1) % n),
+                i.max((i + 1) % n),
+                1.0 + (i % 7) as f64,
+            ));
             if i % 5 == 0 {
                 let j = (i + n / 3) % n;
                 edges.push(e(i.min(j), i.max(j), 0.5));
@@ -595,9 +600,15 @@ mod tests {
         let l = laplacian(&nodes, &edges, &|_| true);
         let (lam, v) = fiedler(&l).unwrap();
         let (vals, _) = linalg::sym_eigen(&l).unwrap();
-        assert!((lam - vals[1]).abs() < 1e-8 * vals[1].max(1.0), "{lam} vs {}", vals[1]);
+        assert!(
+            (lam - vals[1]).abs() < 1e-8 * vals[1].max(1.0),
+            "{lam} vs {}",
+            vals[1]
+        );
         // Rayleigh quotient check of the vector.
-        let lv: Vec<f64> = (0..n).map(|i| (0..n).map(|j| l[(i, j)] * v[j]).sum()).collect();
+        let lv: Vec<f64> = (0..n)
+            .map(|i| (0..n).map(|j| l[(i, j)] * v[j]).sum())
+            .collect();
         let rq = dot(&lv, &v) / dot(&v, &v);
         assert!((rq - vals[1]).abs() < 1e-6 * vals[1].max(1.0));
     }

@@ -206,10 +206,12 @@ mod tests {
             }
         }
         let sing = Mat::from_fn(2, 2, |_, _| 1.0);
-        assert!(cholesky(&sing).is_none() || {
-            // faer may accept a zero pivot; the caller checks pivots anyway
-            true
-        });
+        assert!(
+            cholesky(&sing).is_none() || {
+                // faer may accept a zero pivot; the caller checks pivots anyway
+                true
+            }
+        );
     }
 
     #[test]

@@ -42,7 +42,7 @@ impl<const N: usize> Default for LowPass<N> {
 impl<const N: usize> LowPass<N> {
     /// Adds sample `z` with weight `w` at `t_ns`.
     pub fn add(&mut self, t_ns: i64, z: &[f64; N], w: f64, tau_s: f64) {
-        if !(w > 0.0) || !w.is_finite() {
+        if !w.is_finite() || w <= 0.0 {
             return;
         }
         let e = if self.g > 0.0 {

@@ -6,6 +6,10 @@
 //! `solver` (clock offsets) -> `control` (the feedback loop, `BiasFeedback`)
 //! -> `result` (bias.json and the two Parquet files).
 
+// Numeric kernels index several parallel arrays by one loop variable;
+// iterator chains would hide the formulas.
+#![allow(clippy::needless_range_loop)]
+
 pub mod collect;
 pub mod control;
 pub mod graph;

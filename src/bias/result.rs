@@ -308,7 +308,9 @@ impl BiasResult {
             )),
             Arc::new(Float64Array::from_iter(h.iter().map(|r| r.range_offset_m))),
             Arc::new(Float64Array::from_iter(h.iter().map(|r| r.range_gain_ppm))),
-            Arc::new(Float64Array::from_iter(h.iter().map(|r| r.azimuth_bias_deg))),
+            Arc::new(Float64Array::from_iter(
+                h.iter().map(|r| r.azimuth_bias_deg),
+            )),
             Arc::new(Float64Array::from_iter(h.iter().map(|r| r.time_offset_ms))),
         ];
         let batch = RecordBatch::try_new(schema, cols).map_err(|e| werr(&path, e))?;

@@ -10,6 +10,12 @@ use super::graph::{self, Edge};
 use super::linalg;
 use faer::Mat;
 
+/// Effective resistance between two local indices.
+type Resistance = Box<dyn Fn(usize, usize) -> f64>;
+
+/// The groups and, per node, `(offset, sigma)` when its group was solved.
+pub type NetworkSolution = (Vec<graph::Group>, Vec<Option<(f64, f64)>>);
+
 /// One pair statistic: `d ~ t_a - t_b` with weight `w` (inverse variance).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairMeasurement {
@@ -54,7 +60,7 @@ fn check(n: usize, meas: &[PairMeasurement]) -> Result<(), SolveError> {
         if m.a >= n || m.b >= n || m.a == m.b {
             return Err(SolveError::BadNode(m.a.max(m.b)));
         }
-        if !(m.w > 0.0) || !m.w.is_finite() || !m.d.is_finite() {
+        if !m.w.is_finite() || m.w <= 0.0 || !m.d.is_finite() {
             return Err(SolveError::BadMeasurement { a: m.a, b: m.b });
         }
     }
@@ -111,76 +117,83 @@ pub fn solve_group(
     };
     // What the standard errors need from L^+: its diagonal, and the
     // effective resistance of each edge.
-    let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Box<dyn Fn(usize, usize) -> f64>, usize) =
-        match chol {
-            Some((g, f)) => {
-                let others: Vec<usize> = (0..m).filter(|&i| i != g).collect();
-                let mut rhs = Mat::from_fn(m - 1, 1, |i, _| b[others[i]]);
-                linalg::cholesky_solve(&f, &mut rhs);
-                let mut t = vec![0.0; m];
-                for (i, &o) in others.iter().enumerate() {
-                    t[o] = rhs[(i, 0)];
-                }
-                // X0 = grounded inverse padded by zeros = Z^T Z with
-                // Z = L^-1 (columns of the grounded nodes); L^+ = P X0 P.
-                let z = linalg::lower_inverse(&f);
-                let k = m - 1;
-                let mut col_of = vec![usize::MAX; m];
-                for (i, &o) in others.iter().enumerate() {
-                    col_of[o] = i;
-                }
-                let zs = z.as_ref();
-                // X0 row sums: X0 1 = Z^T (Z 1).
-                let z1: Vec<f64> = (0..k).map(|r| (0..=r).map(|c| zs[(r, c)]).sum()).collect();
-                let x0_row: Vec<f64> = (0..m)
-                    .map(|i| match col_of[i] {
-                        usize::MAX => 0.0,
-                        c => (c..k).map(|r| zs[(r, c)] * z1[r]).sum(),
-                    })
-                    .collect();
-                let tot: f64 = x0_row.iter().sum();
-                let mf = m as f64;
-                let x0_diag: Vec<f64> = (0..m)
-                    .map(|i| match col_of[i] {
-                        usize::MAX => 0.0,
-                        c => (c..k).map(|r| zs[(r, c)].powi(2)).sum(),
-                    })
-                    .collect();
-                let pdiag = (0..m)
-                    .map(|i| x0_diag[i] - 2.0 * x0_row[i] / mf + tot / (mf * mf))
-                    .collect();
-                let reff = move |i: usize, j: usize| -> f64 {
-                    // ||Z (e_i - e_j)||^2, grounding-invariant.
-                    let (ci, cj) = (col_of[i], col_of[j]);
-                    let mut s = 0.0;
-                    for r in 0..k {
-                        let a = if ci != usize::MAX && r >= ci { z[(r, ci)] } else { 0.0 };
-                        let bb = if cj != usize::MAX && r >= cj { z[(r, cj)] } else { 0.0 };
-                        s += (a - bb) * (a - bb);
-                    }
-                    s
-                };
-                (t, pdiag, Box::new(reff), m - 1)
+    let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Resistance, usize) = match chol {
+        Some((g, f)) => {
+            let others: Vec<usize> = (0..m).filter(|&i| i != g).collect();
+            let mut rhs = Mat::from_fn(m - 1, 1, |i, _| b[others[i]]);
+            linalg::cholesky_solve(&f, &mut rhs);
+            let mut t = vec![0.0; m];
+            for (i, &o) in others.iter().enumerate() {
+                t[o] = rhs[(i, 0)];
             }
-            None => {
-                let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
-                let lmax = vals.iter().cloned().fold(0.0, f64::max);
-                let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
-                let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
-                let pinv = Mat::from_fn(m, m, |i, j| {
-                    keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
-                });
-                let t = (0..m)
-                    .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
-                    .collect();
-                let pdiag = (0..m).map(|i| pinv[(i, i)]).collect();
-                let rank = keep.len();
-                let reff = move |i: usize, j: usize| -> f64 {
-                    pinv[(i, i)] + pinv[(j, j)] - 2.0 * pinv[(i, j)]
-                };
-                (t, pdiag, Box::new(reff), rank)
+            // X0 = grounded inverse padded by zeros = Z^T Z with
+            // Z = L^-1 (columns of the grounded nodes); L^+ = P X0 P.
+            let z = linalg::lower_inverse(&f);
+            let k = m - 1;
+            let mut col_of = vec![usize::MAX; m];
+            for (i, &o) in others.iter().enumerate() {
+                col_of[o] = i;
             }
-        };
+            let zs = z.as_ref();
+            // X0 row sums: X0 1 = Z^T (Z 1).
+            let z1: Vec<f64> = (0..k).map(|r| (0..=r).map(|c| zs[(r, c)]).sum()).collect();
+            let x0_row: Vec<f64> = (0..m)
+                .map(|i| match col_of[i] {
+                    usize::MAX => 0.0,
+                    c => (c..k).map(|r| zs[(r, c)] * z1[r]).sum(),
+                })
+                .collect();
+            let tot: f64 = x0_row.iter().sum();
+            let mf = m as f64;
+            let x0_diag: Vec<f64> = (0..m)
+                .map(|i| match col_of[i] {
+                    usize::MAX => 0.0,
+                    c => (c..k).map(|r| zs[(r, c)].powi(2)).sum(),
+                })
+                .collect();
+            let pdiag = (0..m)
+                .map(|i| x0_diag[i] - 2.0 * x0_row[i] / mf + tot / (mf * mf))
+                .collect();
+            let reff = move |i: usize, j: usize| -> f64 {
+                // ||Z (e_i - e_j)||^2, grounding-invariant.
+                let (ci, cj) = (col_of[i], col_of[j]);
+                let mut s = 0.0;
+                for r in 0..k {
+                    let a = if ci != usize::MAX && r >= ci {
+                        z[(r, ci)]
+                    } else {
+                        0.0
+                    };
+                    let bb = if cj != usize::MAX && r >= cj {
+                        z[(r, cj)]
+                    } else {
+                        0.0
+                    };
+                    s += (a - bb) * (a - bb);
+                }
+                s
+            };
+            (t, pdiag, Box::new(reff), m - 1)
+        }
+        None => {
+            let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
+            let lmax = vals.iter().cloned().fold(0.0, f64::max);
+            let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
+            let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
+            let pinv = Mat::from_fn(m, m, |i, j| {
+                keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
+            });
+            let t = (0..m)
+                .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
+                .collect();
+            let pdiag = (0..m).map(|i| pinv[(i, i)]).collect();
+            let rank = keep.len();
+            let reff = move |i: usize, j: usize| -> f64 {
+                pinv[(i, i)] + pinv[(j, j)] - 2.0 * pinv[(i, j)]
+            };
+            (t, pdiag, Box::new(reff), rank)
+        }
+    };
     // The minimum-norm solution is already zero-sum per component; the
     // Cholesky one is grounded: centre it (only valid connected, which the
     // pivot check ensured).
@@ -235,7 +248,7 @@ pub fn solve_network(
     reference: Option<usize>,
     rules: &graph::SplitRules,
     dense_max: usize,
-) -> Result<(Vec<graph::Group>, Vec<Option<(f64, f64)>>), SolveError> {
+) -> Result<NetworkSolution, SolveError> {
     check(n, meas)?;
     let edges: Vec<Edge> = meas
         .iter()
@@ -374,7 +387,9 @@ mod tests {
             b[(e.b, 0)] -= e.w * e.d;
         }
         let (p, _) = linalg::pinv_svd(&l, 1e-11).unwrap();
-        (0..n).map(|i| (0..n).map(|j| p[(i, j)] * b[(j, 0)]).sum()).collect()
+        (0..n)
+            .map(|i| (0..n).map(|j| p[(i, j)] * b[(j, 0)]).sum())
+            .collect()
     }
 
     proptest! {

@@ -29,8 +29,10 @@ pub struct Wls {
 /// row-weighted design. Columns whose singular direction is below
 /// `rel_tol` are left out (rank-revealing); `None` if there are no rows.
 pub fn wls(rows: &[(Vec<f64>, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
-    let rows: Vec<&(Vec<f64>, f64, f64)> =
-        rows.iter().filter(|r| r.2 > 0.0 && r.2.is_finite()).collect();
+    let rows: Vec<&(Vec<f64>, f64, f64)> = rows
+        .iter()
+        .filter(|r| r.2 > 0.0 && r.2.is_finite())
+        .collect();
     let m = rows.len();
     if m == 0 || p == 0 {
         return None;
@@ -54,7 +56,9 @@ pub fn wls(rows: &[(Vec<f64>, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls>
     }
     let (u, s, v) = linalg::svd(&a)?;
     let smax = s.iter().cloned().fold(0.0, f64::max);
-    let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > rel_tol * smax && s[k] > 0.0).collect();
+    let keep: Vec<usize> = (0..s.len())
+        .filter(|&k| s[k] > rel_tol * smax && s[k] > 0.0)
+        .collect();
     let mut beta = vec![0.0; p];
     for &k in &keep {
         let ub: f64 = (0..m).map(|i| u[(i, k)] * b[i]).sum();
@@ -161,7 +165,10 @@ pub fn fit_sensor(
         }
     }
     if fit.range_offset_m.is_none() {
-        let rows: Vec<_> = radial_rows.iter().map(|(x, y, w)| (vec![x[0]], *y, *w)).collect();
+        let rows: Vec<_> = radial_rows
+            .iter()
+            .map(|(x, y, w)| (vec![x[0]], *y, *w))
+            .collect();
         if let Some(w) = wls(&rows, 1, 1e-8) {
             if w.rank == 1 {
                 fit.range_offset_m = Some((w.beta[0], w.sigma[0]));
