@@ -1,0 +1,233 @@
+//! Assembling the [`Report`] from a run folder's run.json and bias.json and
+//! the store's sensor descriptions: merging by sensor id, normalising the
+//! order (sensors, groups, pairs by id; pairs with a < b), and checking
+//! that groups, pairs and sensors agree. Must not render or write.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use super::model::{
+    GroupReport, InputSummary, PairReport, Report, SensorReport, Tool, TrackingReport,
+    REPORT_FORMAT,
+};
+use super::run::{BiasJson, RunJson};
+use super::ReportError;
+use crate::model::{Sensor, SensorKind};
+
+fn kind_name(k: SensorKind) -> &'static str {
+    match k {
+        SensorKind::Psr => "psr",
+        SensorKind::Ssr => "ssr",
+        SensorKind::Mssr => "mssr",
+        SensorKind::Cmb => "cmb",
+    }
+}
+
+/// Merges the replay's and the bias control's view of the run into the
+/// report. `bias` is `None` when the run had no bias control output; every
+/// estimate is then null. `bias_file` names bias.json in errors.
+pub fn assemble(
+    run: &RunJson,
+    bias: Option<&BiasJson>,
+    bias_file: &str,
+    sites: &[Sensor],
+) -> Result<Report, ReportError> {
+    let err = |reason: String| ReportError::invalid(bias_file, reason);
+    let sites: BTreeMap<&str, &Sensor> = sites.iter().map(|s| (s.id.as_str(), s)).collect();
+
+    let mut sensors: BTreeMap<String, SensorReport> = BTreeMap::new();
+    for s in &run.sensors {
+        let site = sites.get(s.id.as_str());
+        sensors.insert(
+            s.id.clone(),
+            SensorReport {
+                id: s.id.clone(),
+                name: site.and_then(|x| x.name.clone()),
+                kind: site.map(|x| kind_name(x.kind).to_string()),
+                lat_deg: site.map(|x| x.lat_deg),
+                lon_deg: site.map(|x| x.lon_deg),
+                plots: s.plots,
+                associated_plots: s.associated_plots,
+                range_offset_m: None,
+                range_offset_sigma_m: None,
+                range_gain_ppm: None,
+                range_gain_sigma_ppm: None,
+                azimuth_bias_deg: None,
+                azimuth_bias_sigma_deg: None,
+                time_offset_ms: None,
+                time_offset_sigma_ms: None,
+                group: None,
+                correctable: false,
+                samples: None,
+                weight: None,
+                reason: Some(if bias.is_some() {
+                    "no estimate".to_string()
+                } else {
+                    "no bias control output".to_string()
+                }),
+            },
+        );
+    }
+
+    let mut groups = Vec::new();
+    let mut pairs = Vec::new();
+    let mut time_reference = None;
+    if let Some(bias) = bias {
+        let mut seen = BTreeSet::new();
+        for b in &bias.sensors {
+            if !seen.insert(b.id.as_str()) {
+                return Err(err(format!("sensor {:?} listed twice", b.id)));
+            }
+            let s = sensors.get_mut(&b.id).ok_or_else(|| {
+                err(format!(
+                    "sensor {:?} is not among run.json's sensors",
+                    b.id
+                ))
+            })?;
+            s.range_offset_m = b.range_offset_m;
+            s.range_offset_sigma_m = b.range_offset_sigma_m;
+            s.range_gain_ppm = b.range_gain_ppm;
+            s.range_gain_sigma_ppm = b.range_gain_sigma_ppm;
+            s.azimuth_bias_deg = b.azimuth_bias_deg;
+            s.azimuth_bias_sigma_deg = b.azimuth_bias_sigma_deg;
+            s.time_offset_ms = b.time_offset_ms;
+            s.time_offset_sigma_ms = b.time_offset_sigma_ms;
+            s.group = b.group.clone();
+            s.correctable = b.correctable;
+            s.samples = b.samples;
+            s.weight = b.weight;
+            s.reason = b.reason.clone();
+        }
+
+        let mut group_ids = BTreeSet::new();
+        for g in &bias.groups {
+            if !group_ids.insert(g.id.clone()) {
+                return Err(err(format!("group {:?} listed twice", g.id)));
+            }
+            let mut members = g.sensors.clone();
+            members.sort();
+            members.dedup();
+            if members.len() != g.sensors.len() {
+                return Err(err(format!("group {} lists a sensor twice", g.id)));
+            }
+            for m in &members {
+                let s = sensors
+                    .get(m)
+                    .ok_or_else(|| err(format!("group {} names unknown sensor {m:?}", g.id)))?;
+                if s.group.as_deref() != Some(g.id.as_str()) {
+                    return Err(err(format!(
+                        "group {} lists sensor {m} whose group is {:?}",
+                        g.id, s.group
+                    )));
+                }
+            }
+            let mut weak: Vec<[String; 2]> = g
+                .weak_links
+                .iter()
+                .map(|[a, b]| {
+                    if a <= b {
+                        [a.clone(), b.clone()]
+                    } else {
+                        [b.clone(), a.clone()]
+                    }
+                })
+                .collect();
+            for [a, b] in &weak {
+                for id in [a, b] {
+                    if !sensors.contains_key(id) {
+                        return Err(err(format!(
+                            "group {} weak link {a}-{b} names unknown sensor {id:?}",
+                            g.id
+                        )));
+                    }
+                }
+            }
+            weak.sort();
+            weak.dedup();
+            groups.push(GroupReport {
+                id: g.id.clone(),
+                sensors: members,
+                algebraic_connectivity: g.algebraic_connectivity,
+                loosely_coupled: g.loosely_coupled,
+                weak_links: weak,
+            });
+        }
+        groups.sort_by(|a, b| a.id.cmp(&b.id));
+        for s in sensors.values() {
+            if let Some(g) = &s.group {
+                let listed = groups
+                    .iter()
+                    .find(|x| &x.id == g)
+                    .is_some_and(|x| x.sensors.contains(&s.id));
+                if !listed {
+                    return Err(err(format!(
+                        "sensor {} names group {g:?}, which does not list it",
+                        s.id
+                    )));
+                }
+            }
+        }
+
+        let mut pair_keys = BTreeSet::new();
+        for p in &bias.pairs {
+            // t_a - t_b changes sign when the pair is written the other way round.
+            let (a, b, dt) = if p.a <= p.b {
+                (p.a.clone(), p.b.clone(), p.time_difference_ms)
+            } else {
+                (p.b.clone(), p.a.clone(), p.time_difference_ms.map(|d| -d))
+            };
+            if a == b {
+                return Err(err(format!("pair {a}-{b} pairs a sensor with itself")));
+            }
+            for id in [&a, &b] {
+                if !sensors.contains_key(id) {
+                    return Err(err(format!("pair {a}-{b} names unknown sensor {id:?}")));
+                }
+            }
+            if !pair_keys.insert((a.clone(), b.clone())) {
+                return Err(err(format!("pair {a}-{b} listed twice")));
+            }
+            pairs.push(PairReport {
+                a,
+                b,
+                weight: p.weight,
+                common_tracks: p.common_tracks,
+                time_difference_ms: dt,
+            });
+        }
+        pairs.sort_by(|x, y| (&x.a, &x.b).cmp(&(&y.a, &y.b)));
+        if let Some(r) = &bias.time_reference {
+            if !sensors.contains_key(r) {
+                return Err(err(format!("time_reference names unknown sensor {r:?}")));
+            }
+            time_reference = Some(r.clone());
+        }
+    }
+
+    let report = Report {
+        format: REPORT_FORMAT.to_string(),
+        tool: Tool::this(),
+        input: InputSummary {
+            messages: run.input.messages,
+            plots: run.input.plots,
+            quarantined: run.input.quarantined,
+            duplicates: run.input.duplicates,
+            skipped: run.input.skipped,
+        },
+        sensors: sensors.into_values().collect(),
+        groups,
+        pairs,
+        tracking: TrackingReport {
+            plots: run.tracking.plots,
+            tracks: run.tracking.tracks,
+            confirmed_tracks: run.tracking.confirmed_tracks,
+            associated_fraction: run.tracking.associated_fraction,
+            associated_plots: run.tracking.associated_plots,
+        },
+        time_reference,
+        bias_control: run.bias_control,
+        time_range_ns: run.time_range_ns,
+        store_manifest_sha256: run.store_manifest_sha256.clone(),
+    };
+    report.validate(bias_file)?;
+    Ok(report)
+}

@@ -1,0 +1,582 @@
+//! The report's figures as inline SVG strings (plotters' SVG backend):
+//! estimate convergence, the pairwise time-difference matrix, the site map
+//! with overlap edges, and per-sensor polar residual maps. Pure functions
+//! of the data; no file access, no HTML around them.
+
+use std::collections::BTreeMap;
+
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::model::{Estimate, Report};
+use super::run::{HistoryRow, ResidualCell};
+use super::ReportError;
+
+/// Tableau-10: distinguishable, colour-blind tolerant, and fixed, so the
+/// same sensor has the same colour in every figure.
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+pub fn palette(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// CSS form of a palette colour, for the HTML legend and table.
+pub fn css(c: RGBColor) -> String {
+    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+}
+
+/// Diverging blue-white-red map of `v` on [-scale, scale].
+pub fn diverging(v: f64, scale: f64) -> RGBColor {
+    let t = if scale > 0.0 {
+        (v / scale).clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    let (end, w) = if t < 0.0 {
+        ((33.0, 102.0, 172.0), -t)
+    } else {
+        ((178.0, 24.0, 43.0), t)
+    };
+    let mix = |e: f64| (255.0 + (e - 255.0) * w).round() as u8;
+    RGBColor(mix(end.0), mix(end.1), mix(end.2))
+}
+
+fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> ReportError {
+    move |e| ReportError::render(what, e)
+}
+
+/// A "nice" symmetric scale covering max |v|: 1, 2 or 5 times a power of ten.
+pub fn nice_scale(max_abs: f64) -> f64 {
+    if !(max_abs.is_finite() && max_abs > 0.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(max_abs.log10().floor());
+    for m in [1.0, 2.0, 5.0, 10.0] {
+        if m * p >= max_abs {
+            return m * p;
+        }
+    }
+    10.0 * p
+}
+
+fn history_value(r: &HistoryRow, e: Estimate) -> Option<f64> {
+    match e {
+        Estimate::RangeOffset => r.range_offset_m,
+        Estimate::RangeGain => r.range_gain_ppm,
+        Estimate::AzimuthBias => r.azimuth_bias_deg,
+        Estimate::TimeOffset => r.time_offset_ms,
+    }
+}
+
+/// Index of each sensor id in the report, for its colour.
+pub fn sensor_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
+    report
+        .sensors
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.id.as_str(), palette(i)))
+        .collect()
+}
+
+/// One estimate of every sensor over time (hours since `t0_ns`), each
+/// sensor's final value as a dotted line. None when no sensor has a value.
+pub fn history_chart(
+    report: &Report,
+    history: &[HistoryRow],
+    e: Estimate,
+    t0_ns: i64,
+) -> Result<Option<String>, ReportError> {
+    let colours = sensor_colours(report);
+    let mut series: BTreeMap<&str, Vec<(f64, f64)>> = BTreeMap::new();
+    for r in history {
+        if let Some(v) = history_value(r, e) {
+            let h = (r.time_ns - t0_ns) as f64 / 3.6e12;
+            series.entry(r.sensor.as_str()).or_default().push((h, v));
+        }
+    }
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let pts = series.values().flatten();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    for s in &report.sensors {
+        if let Some((_, Some(v), _)) = s.estimates().iter().find(|x| x.0 == e) {
+            if series.contains_key(s.id.as_str()) {
+                y0 = y0.min(*v);
+                y1 = y1.max(*v);
+            }
+        }
+    }
+    let x0 = x0.min(0.0);
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = ((y1 - y0) * 0.08).max(1e-9 + (y1.abs().max(y0.abs())) * 0.01);
+    let (y0, y1) = (y0 - pad, y1 + pad);
+
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, (560, 260)).into_drawing_area();
+        root.fill(&WHITE).map_err(err("history chart"))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("{} ({})", e.label(), e.unit()),
+                ("sans-serif", 16),
+            )
+            .margin(8)
+            .x_label_area_size(34)
+            .y_label_area_size(62)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err("history chart"))?;
+        let dec = e.decimals();
+        chart
+            .configure_mesh()
+            .x_desc("hours since start")
+            .x_labels(8)
+            .y_labels(6)
+            .y_label_formatter(&|v| format!("{v:.dec$}"))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err("history chart"))?;
+        for (id, pts) in &series {
+            let c = colours.get(id).copied().unwrap_or(BLACK);
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+                .map_err(err("history chart"))?
+                .label(id.to_string())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+            if let Some(s) = report.sensor(id) {
+                if let Some((_, Some(v), _)) = s.estimates().iter().find(|x| x.0 == e) {
+                    chart
+                        .draw_series(DashedLineSeries::new(
+                            [(x0, *v), (x1, *v)],
+                            4,
+                            4,
+                            c.stroke_width(1),
+                        ))
+                        .map_err(err("history chart"))?;
+                }
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font(("sans-serif", 12))
+            .draw()
+            .map_err(err("history chart"))?;
+        root.present().map_err(err("history chart"))?;
+    }
+    Ok(Some(buf))
+}
+
+/// The pairwise clock-difference matrix t_row - t_col (ms) as a heat map;
+/// grey where two sensors have no overlap.
+pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
+    let ids: Vec<&str> = report.sensors.iter().map(|s| s.id.as_str()).collect();
+    let n = ids.len().max(1);
+    let mut dt: BTreeMap<(usize, usize), f64> = BTreeMap::new();
+    let idx = |id: &str| ids.iter().position(|x| *x == id);
+    for p in &report.pairs {
+        if let (Some(a), Some(b), Some(d)) = (idx(&p.a), idx(&p.b), p.time_difference_ms) {
+            dt.insert((a, b), d);
+            dt.insert((b, a), -d);
+        }
+    }
+    let scale = nice_scale(dt.values().fold(0.0f64, |m, v| m.max(v.abs())));
+    let cell = (420 / n).clamp(28, 64) as i32;
+    let left = 70;
+    let top = 40;
+    let w = left + cell * n as i32 + 20;
+    let h = top + cell * n as i32 + 50;
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, (w as u32, h as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(err("time matrix"))?;
+        let font = ("sans-serif", 13).into_font();
+        let centre = TextStyle::from(font.clone()).pos(Pos::new(HPos::Center, VPos::Center));
+        let right = TextStyle::from(font.clone()).pos(Pos::new(HPos::Right, VPos::Center));
+        root.draw(&Text::new(
+            "row minus column, ms",
+            (left, 14),
+            TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Left, VPos::Center)),
+        ))
+        .map_err(err("time matrix"))?;
+        for (i, id) in ids.iter().enumerate() {
+            let i = i as i32;
+            root.draw(&Text::new(
+                id.to_string(),
+                (left - 6, top + cell * i + cell / 2),
+                right.clone(),
+            ))
+            .map_err(err("time matrix"))?;
+            root.draw(&Text::new(
+                id.to_string(),
+                (left + cell * i + cell / 2, top - 10),
+                centre.clone(),
+            ))
+            .map_err(err("time matrix"))?;
+        }
+        for r in 0..ids.len() {
+            for c in 0..ids.len() {
+                let x = left + cell * c as i32;
+                let y = top + cell * r as i32;
+                let v = dt.get(&(r, c)).copied();
+                let fill = match v {
+                    Some(v) => diverging(v, scale),
+                    None if r == c => RGBColor(255, 255, 255),
+                    None => RGBColor(225, 225, 225),
+                };
+                root.draw(&Rectangle::new(
+                    [(x, y), (x + cell, y + cell)],
+                    fill.filled(),
+                ))
+                .map_err(err("time matrix"))?;
+                root.draw(&Rectangle::new(
+                    [(x, y), (x + cell, y + cell)],
+                    RGBColor(200, 200, 200).stroke_width(1),
+                ))
+                .map_err(err("time matrix"))?;
+                let label = match v {
+                    Some(v) => format!("{v:+.1}"),
+                    None if r == c => String::new(),
+                    None => "-".to_string(),
+                };
+                if !label.is_empty() {
+                    root.draw(&Text::new(label, (x + cell / 2, y + cell / 2), centre.clone()))
+                        .map_err(err("time matrix"))?;
+                }
+            }
+        }
+        // Colour bar under the matrix.
+        let bar_y = top + cell * n as i32 + 14;
+        let bar_w = cell * n as i32;
+        let steps = 40;
+        for k in 0..steps {
+            let v = -scale + 2.0 * scale * (k as f64 + 0.5) / steps as f64;
+            let x = left + bar_w * k / steps;
+            let x2 = left + bar_w * (k + 1) / steps;
+            root.draw(&Rectangle::new(
+                [(x, bar_y), (x2, bar_y + 10)],
+                diverging(v, scale).filled(),
+            ))
+            .map_err(err("time matrix"))?;
+        }
+        let small = TextStyle::from(("sans-serif", 11).into_font());
+        for (x, text) in [
+            (left, format!("{:+}", -scale)),
+            (left + bar_w / 2, "0".to_string()),
+            (left + bar_w, format!("{:+}", scale)),
+        ] {
+            root.draw(&Text::new(
+                text,
+                (x, bar_y + 22),
+                small.clone().pos(Pos::new(HPos::Center, VPos::Center)),
+            ))
+            .map_err(err("time matrix"))?;
+        }
+        root.present().map_err(err("time matrix"))?;
+    }
+    Ok(buf)
+}
+
+/// Sites on a local east/north plane (km) around their mean position.
+fn site_plane(report: &Report) -> Vec<(&str, f64, f64)> {
+    let sites: Vec<(&str, f64, f64)> = report
+        .sensors
+        .iter()
+        .filter_map(|s| Some((s.id.as_str(), s.lat_deg?, s.lon_deg?)))
+        .collect();
+    if sites.is_empty() {
+        return Vec::new();
+    }
+    let lat0 = sites.iter().map(|s| s.1).sum::<f64>() / sites.len() as f64;
+    let lon0 = sites.iter().map(|s| s.2).sum::<f64>() / sites.len() as f64;
+    // Equirectangular is plenty for a sketch of sites a few hundred km apart.
+    let km_per_deg = 6371.0088 * std::f64::consts::PI / 180.0;
+    sites
+        .into_iter()
+        .map(|(id, lat, lon)| {
+            let mut dlon = lon - lon0;
+            if dlon > 180.0 {
+                dlon -= 360.0;
+            } else if dlon < -180.0 {
+                dlon += 360.0;
+            }
+            (
+                id,
+                dlon * km_per_deg * lat0.to_radians().cos(),
+                (lat - lat0) * km_per_deg,
+            )
+        })
+        .collect()
+}
+
+/// Colour of each group, by its index in the report's sorted group list.
+pub fn group_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
+    report
+        .groups
+        .iter()
+        .enumerate()
+        .map(|(i, g)| (g.id.as_str(), palette(i)))
+        .collect()
+}
+
+/// The sensor sites with their overlap edges (stroke by weight), sites
+/// coloured by group, weak links dashed red. None without any site.
+pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
+    let sites = site_plane(report);
+    if sites.is_empty() {
+        return Ok(None);
+    }
+    let pos: BTreeMap<&str, (f64, f64)> = sites.iter().map(|&(id, x, y)| (id, (x, y))).collect();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(_, x, y) in &sites {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    // Square extent so distances look like distances.
+    let half = ((x1 - x0).max(y1 - y0) / 2.0 * 1.2).max(10.0);
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let weak: Vec<(&str, &str)> = report
+        .groups
+        .iter()
+        .flat_map(|g| g.weak_links.iter().map(|[a, b]| (a.as_str(), b.as_str())))
+        .collect();
+    let wmax = report.pairs.iter().fold(0.0f64, |m, p| m.max(p.weight));
+    let gcol = group_colours(report);
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, (480, 480)).into_drawing_area();
+        root.fill(&WHITE).map_err(err("site map"))?;
+        let mut chart = ChartBuilder::on(&root)
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(44)
+            .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))
+            .map_err(err("site map"))?;
+        chart
+            .configure_mesh()
+            .x_desc("east, km")
+            .y_desc("north, km")
+            .light_line_style(RGBColor(240, 240, 240))
+            .draw()
+            .map_err(err("site map"))?;
+        for p in &report.pairs {
+            let (Some(&a), Some(&b)) = (pos.get(p.a.as_str()), pos.get(p.b.as_str())) else {
+                continue;
+            };
+            let is_weak = weak.contains(&(p.a.as_str(), p.b.as_str()));
+            let width = if wmax > 0.0 {
+                1 + (7.0 * p.weight / wmax).round() as u32
+            } else {
+                1
+            };
+            if is_weak {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        [a, b],
+                        8,
+                        6,
+                        RGBColor(214, 39, 40).stroke_width(width.max(2)),
+                    ))
+                    .map_err(err("site map"))?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new([a, b], RGBColor(90, 90, 90).stroke_width(width)))
+                    .map_err(err("site map"))?;
+            }
+            let mid = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
+            let label = if is_weak {
+                format!("weak {:.0}", p.weight)
+            } else {
+                format!("{:.0}", p.weight)
+            };
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    label,
+                    mid,
+                    ("sans-serif", 11).into_font().color(&RGBColor(60, 60, 60)),
+                )))
+                .map_err(err("site map"))?;
+        }
+        for s in &report.sensors {
+            let Some(&(x, y)) = pos.get(s.id.as_str()) else {
+                continue;
+            };
+            let c = s
+                .group
+                .as_deref()
+                .and_then(|g| gcol.get(g).copied())
+                .unwrap_or(RGBColor(160, 160, 160));
+            chart
+                .draw_series(std::iter::once(Circle::new((x, y), 7, c.filled())))
+                .map_err(err("site map"))?;
+            chart
+                .draw_series(std::iter::once(Circle::new((x, y), 7, BLACK.stroke_width(1))))
+                .map_err(err("site map"))?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    s.id.clone(),
+                    (x, y),
+                    ("sans-serif", 14)
+                        .into_font()
+                        .style(FontStyle::Bold)
+                        .into_text_style(&root)
+                        .pos(Pos::new(HPos::Left, VPos::Bottom)),
+                )))
+                .map_err(err("site map"))?;
+        }
+        root.present().map_err(err("site map"))?;
+    }
+    Ok(Some(buf))
+}
+
+/// Which mean residual a polar map shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResidualKind {
+    Range,
+    Azimuth,
+}
+
+impl ResidualKind {
+    pub fn value(self, c: &ResidualCell) -> f64 {
+        match self {
+            ResidualKind::Range => c.mean_range_residual_m,
+            ResidualKind::Azimuth => c.mean_azimuth_residual_deg,
+        }
+    }
+    pub fn title(self) -> &'static str {
+        match self {
+            ResidualKind::Range => "mean range residual (m)",
+            ResidualKind::Azimuth => "mean azimuth residual (deg)",
+        }
+    }
+}
+
+/// One sensor's coverage cells as polar wedges (north up, clockwise),
+/// coloured on [-scale, scale], with range rings every `ring_km`.
+pub fn residual_polar(
+    cells: &[&ResidualCell],
+    kind: ResidualKind,
+    scale: f64,
+) -> Result<String, ReportError> {
+    let rmax_km = cells
+        .iter()
+        .fold(0.0f64, |m, c| m.max(c.range_max_m))
+        .max(1.0)
+        / 1000.0;
+    let ring_km = nice_scale(rmax_km / 4.0);
+    let mut buf = String::new();
+    {
+        let root = SVGBackend::with_string(&mut buf, (300, 300)).into_drawing_area();
+        root.fill(&WHITE).map_err(err("residual map"))?;
+        let lim = rmax_km * 1.08;
+        let mut chart = ChartBuilder::on(&root)
+            .margin(6)
+            .build_cartesian_2d(-lim..lim, -lim..lim)
+            .map_err(err("residual map"))?;
+        let polar = |r_km: f64, az_deg: f64| {
+            let a = az_deg.to_radians();
+            (r_km * a.sin(), r_km * a.cos())
+        };
+        for c in cells {
+            let (r0, r1) = (c.range_min_m / 1000.0, c.range_max_m / 1000.0);
+            // Arc points every 2 degrees at most, so wide cells stay round.
+            let n = ((c.azimuth_max_deg - c.azimuth_min_deg) / 2.0).ceil().max(1.0) as usize;
+            let mut pts = Vec::with_capacity(2 * n + 2);
+            for k in 0..=n {
+                let a = c.azimuth_min_deg + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
+                pts.push(polar(r1, a));
+            }
+            for k in (0..=n).rev() {
+                let a = c.azimuth_min_deg + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
+                pts.push(polar(r0, a));
+            }
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    pts,
+                    diverging(kind.value(c), scale).filled(),
+                )))
+                .map_err(err("residual map"))?;
+        }
+        let grey = RGBColor(150, 150, 150);
+        let mut r = ring_km;
+        while r <= rmax_km + 1e-9 {
+            let ring: Vec<(f64, f64)> = (0..=180).map(|k| polar(r, k as f64 * 2.0)).collect();
+            chart
+                .draw_series(LineSeries::new(ring, grey.stroke_width(1)))
+                .map_err(err("residual map"))?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!("{r:.0} km"),
+                    polar(r, 45.0),
+                    ("sans-serif", 10).into_font().color(&RGBColor(90, 90, 90)),
+                )))
+                .map_err(err("residual map"))?;
+            r += ring_km;
+        }
+        for az in [0.0, 90.0, 180.0, 270.0] {
+            chart
+                .draw_series(LineSeries::new(
+                    [(0.0, 0.0), polar(rmax_km, az)],
+                    grey.stroke_width(1),
+                ))
+                .map_err(err("residual map"))?;
+        }
+        chart
+            .draw_series(std::iter::once(Text::new(
+                "N",
+                polar(rmax_km * 1.04, 0.0),
+                ("sans-serif", 12)
+                    .into_font()
+                    .into_text_style(&root)
+                    .pos(Pos::new(HPos::Center, VPos::Center)),
+            )))
+            .map_err(err("residual map"))?;
+        root.present().map_err(err("residual map"))?;
+    }
+    Ok(buf)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diverging_ends_and_centre() {
+        assert_eq!(diverging(0.0, 1.0), RGBColor(255, 255, 255));
+        assert_eq!(diverging(5.0, 1.0), RGBColor(178, 24, 43));
+        assert_eq!(diverging(-1.0, 1.0), RGBColor(33, 102, 172));
+        assert_eq!(diverging(3.0, 0.0), RGBColor(255, 255, 255));
+    }
+
+    #[test]
+    fn nice_scales() {
+        assert_eq!(nice_scale(0.0), 1.0);
+        assert_eq!(nice_scale(3.2), 5.0);
+        assert_eq!(nice_scale(12.0), 20.0);
+        assert_eq!(nice_scale(0.0031), 0.005);
+        assert_eq!(nice_scale(100.0), 100.0);
+    }
+}

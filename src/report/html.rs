@@ -1,0 +1,409 @@
+//! report.html: one self-contained page (inline CSS and SVG, no script, no
+//! network) that a radar engineer reads in a minute. Every string that
+//! comes from input is HTML-escaped here. Layout only: the figures come
+//! from `charts`, the numbers from the report and corrections.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use super::charts::{self, ResidualKind};
+use super::corrections::{Corrections, SensorCorrection};
+use super::model::{Estimate, Report, SensorReport};
+use super::run::ResidualCell;
+use super::{ReportError, RunData};
+
+/// Escapes text for HTML element content and quoted attribute values.
+pub fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// UTC date and time of a Unix-epoch nanosecond count, "YYYY-MM-DD hh:mm:ss".
+pub fn utc(ns: i64) -> String {
+    let secs = ns.div_euclid(1_000_000_000);
+    let days = secs.div_euclid(86_400);
+    let sod = secs.rem_euclid(86_400);
+    // Howard Hinnant's civil_from_days.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}",
+        sod / 3600,
+        sod % 3600 / 60,
+        sod % 60
+    )
+}
+
+/// "value ± sigma" at the estimate's resolution, or a dash for null.
+pub fn estimate_text(e: Estimate, v: Option<f64>, sigma: Option<f64>) -> String {
+    let d = e.decimals();
+    match (v, sigma) {
+        (Some(v), Some(s)) => format!("{v:+.d$} ± {s:.d$}"),
+        (Some(v), None) => format!("{v:+.d$}"),
+        (None, _) => "—".to_string(),
+    }
+}
+
+const STYLE: &str = "
+body{font-family:sans-serif;margin:24px;color:#222;max-width:1340px}
+h1{font-size:22px;margin:0 0 4px}
+h2{font-size:17px;margin:28px 0 8px;border-bottom:1px solid #ccc;padding-bottom:3px}
+p.meta{color:#555;font-size:13px;margin:2px 0}
+table{border-collapse:collapse;font-size:13px}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right;white-space:nowrap}
+th{background:#f0f0f0}
+td.l,th.l{text-align:left}
+tr.bad td{background:#fff4f0}
+.yes{color:#176b1e;font-weight:bold}
+.no{color:#b02a1a;font-weight:bold}
+.grid{display:flex;flex-wrap:wrap;gap:12px;align-items:flex-start}
+.fig{border:1px solid #ddd;padding:4px}
+.cap{font-size:12px;color:#444;margin:2px 4px;max-width:560px;white-space:normal}
+.bar{height:10px;width:200px;background:linear-gradient(to right,rgb(33,102,172),#fff,rgb(178,24,43));border:1px solid #aaa}
+.barl{display:flex;justify-content:space-between;width:200px;font-size:11px}
+.swatch{display:inline-block;width:10px;height:10px;margin-right:4px;border:1px solid #555}
+.summary{font-size:15px;margin:10px 0}
+";
+
+fn sensor_row(
+    out: &mut String,
+    s: &SensorReport,
+    c: &SensorCorrection,
+    colour: &str,
+) {
+    let cls = if c.recommended { "" } else { " class=\"bad\"" };
+    let _ = write!(
+        out,
+        "<tr{cls}><td class=\"l\"><span class=\"swatch\" style=\"background:{colour}\"></span><b>{}</b></td><td class=\"l\">{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
+        esc(&s.id),
+        esc(s.name.as_deref().unwrap_or("")),
+        esc(s.kind.as_deref().unwrap_or("")),
+        esc(s.group.as_deref().unwrap_or("—")),
+        s.plots,
+        s.associated_plots,
+        s.samples.map(|v| v.to_string()).unwrap_or_else(|| "—".into()),
+        s.weight.map(|v| format!("{v:.1}")).unwrap_or_else(|| "—".into()),
+    );
+    for (e, v, sigma) in s.estimates() {
+        let _ = write!(out, "<td>{}</td>", esc(&estimate_text(e, v, sigma)));
+    }
+    let corr = if s.correctable {
+        "<span class=\"yes\">yes</span>".to_string()
+    } else {
+        "<span class=\"no\">no</span>".to_string()
+    };
+    let rec = if c.recommended {
+        "<span class=\"yes\">apply</span>".to_string()
+    } else {
+        format!(
+            "<span class=\"no\">hold</span> {}",
+            esc(c.reason.as_deref().unwrap_or(""))
+        )
+    };
+    let _ = writeln!(out, "<td class=\"l\">{corr}</td><td class=\"l\">{rec}</td></tr>");
+}
+
+fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
+    let colours = charts::sensor_colours(r);
+    out.push_str("<table><tr><th class=\"l\">sensor</th><th class=\"l\">name</th><th class=\"l\">kind</th><th class=\"l\">group</th><th>plots</th><th>associated</th><th>samples</th><th>weight</th>");
+    for e in Estimate::ALL {
+        let _ = write!(out, "<th>{} ({})</th>", e.label(), e.unit());
+    }
+    out.push_str("<th class=\"l\">correctable</th><th class=\"l\">recommendation</th></tr>\n");
+    for (s, c) in r.sensors.iter().zip(&corr.sensors) {
+        let colour = colours
+            .get(s.id.as_str())
+            .map(|&c| charts::css(c))
+            .unwrap_or_default();
+        sensor_row(out, s, c, &colour);
+    }
+    out.push_str("</table>\n");
+    let _ = writeln!(
+        out,
+        "<p class=\"cap\">Estimates ± one standard error. {} {} Recommended: correctable and weight ≥ {}.</p>",
+        esc(&corr.sign_convention),
+        esc(&corr.time_offsets),
+        corr.min_weight
+    );
+}
+
+fn figure(out: &mut String, svg: &str, caption: &str) {
+    let _ = writeln!(
+        out,
+        "<div class=\"fig\">{svg}<div class=\"cap\">{}</div></div>",
+        esc(caption)
+    );
+}
+
+fn colour_bar(out: &mut String, scale: f64, unit: &str) {
+    let _ = writeln!(
+        out,
+        "<div class=\"bar\"></div><div class=\"barl\"><span>{}</span><span>0</span><span>{}</span></div>",
+        esc(&format!("{:+} {unit}", -scale)),
+        esc(&format!("{:+} {unit}", scale))
+    );
+}
+
+/// The 95th percentile of |v|: a scale one stray cell cannot wash out.
+fn robust_scale(cells: &[ResidualCell], kind: ResidualKind) -> f64 {
+    let mut v: Vec<f64> = cells.iter().map(|c| kind.value(c).abs()).collect();
+    if v.is_empty() {
+        return 1.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * 0.95).round() as usize;
+    charts::nice_scale(v[i])
+}
+
+fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
+    out.push_str("<div class=\"grid\">");
+    match charts::site_map(r)? {
+        Some(svg) => figure(
+            out,
+            &svg,
+            "Sensor sites, coloured by group (grey: no group). Lines: overlap, width by weight (number); red dashed: weak link.",
+        ),
+        None => out.push_str("<p>No site positions known (no sensors.json given).</p>"),
+    }
+    figure(
+        out,
+        &charts::time_matrix(r)?,
+        "Measured pairwise clock differences t(row) − t(column), ms. Grey: no overlap or not measurable.",
+    );
+    out.push_str("</div>\n");
+    let gcol = charts::group_colours(r);
+    out.push_str("<table><tr><th class=\"l\">group</th><th class=\"l\">sensors</th><th>algebraic connectivity</th><th class=\"l\">loosely coupled</th><th class=\"l\">weak links</th></tr>\n");
+    for g in &r.groups {
+        let colour = gcol.get(g.id.as_str()).map(|&c| charts::css(c)).unwrap_or_default();
+        let links: Vec<String> = g.weak_links.iter().map(|[a, b]| format!("{a}–{b}")).collect();
+        let _ = writeln!(
+            out,
+            "<tr><td class=\"l\"><span class=\"swatch\" style=\"background:{colour}\"></span>{}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+            esc(&g.id),
+            esc(&g.sensors.join(", ")),
+            g.algebraic_connectivity.map(|v| format!("{v:.3}")).unwrap_or_else(|| "—".into()),
+            if g.loosely_coupled { "<span class=\"no\">yes</span>" } else { "no" },
+            esc(&links.join(", ")),
+        );
+    }
+    out.push_str("</table>\n");
+    out.push_str("<table style=\"margin-top:8px\"><tr><th class=\"l\">pair</th><th>weight</th><th>common tracks</th><th>time difference (ms)</th></tr>\n");
+    for p in &r.pairs {
+        let _ = writeln!(
+            out,
+            "<tr><td class=\"l\">{}–{}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
+            esc(&p.a),
+            esc(&p.b),
+            p.weight,
+            p.common_tracks,
+            p.time_difference_ms.map(|v| format!("{v:+.1}")).unwrap_or_else(|| "—".into()),
+        );
+    }
+    out.push_str("</table>\n");
+    Ok(())
+}
+
+fn residuals(out: &mut String, data: &RunData) -> Result<(), ReportError> {
+    if data.cells.is_empty() {
+        out.push_str("<p>No residual cells in this run.</p>\n");
+        return Ok(());
+    }
+    let range_scale = robust_scale(&data.cells, ResidualKind::Range);
+    let az_scale = robust_scale(&data.cells, ResidualKind::Azimuth);
+    let mut by_sensor: BTreeMap<&str, Vec<&ResidualCell>> = BTreeMap::new();
+    for c in &data.cells {
+        by_sensor.entry(c.sensor.as_str()).or_default().push(c);
+    }
+    let _ = writeln!(
+        out,
+        "<p class=\"cap\">Mean residual after correction per coverage cell (north up, clockwise). One colour scale for all sensors (95th percentile of |mean|): a sensor with structure here has a bias the model does not capture.</p>"
+    );
+    out.push_str("<div class=\"grid\">");
+    for (id, cells) in &by_sensor {
+        let n: u64 = cells.iter().map(|c| c.count).sum();
+        let _ = write!(
+            out,
+            "<div class=\"fig\"><div><b>{}</b> — {} cells, {} residuals</div><div class=\"grid\">",
+            esc(id),
+            cells.len(),
+            n
+        );
+        for (kind, scale, unit) in [
+            (ResidualKind::Range, range_scale, "m"),
+            (ResidualKind::Azimuth, az_scale, "deg"),
+        ] {
+            let _ = write!(
+                out,
+                "<div>{}<div class=\"cap\">{}</div>",
+                charts::residual_polar(cells, kind, scale)?,
+                kind.title()
+            );
+            colour_bar(out, scale, unit);
+            out.push_str("</div>");
+        }
+        out.push_str("</div></div>\n");
+    }
+    out.push_str("</div>\n");
+    Ok(())
+}
+
+fn tracking(out: &mut String, r: &Report) {
+    let t = &r.tracking;
+    out.push_str("<table><tr><th class=\"l\">tracking</th><th>value</th></tr>\n");
+    let mut rows = vec![
+        ("plots fed to the tracker", t.plots.to_string()),
+        ("tracks", t.tracks.to_string()),
+        ("confirmed tracks", t.confirmed_tracks.to_string()),
+        (
+            "associated fraction",
+            format!("{:.1} %", 100.0 * t.associated_fraction),
+        ),
+    ];
+    if let Some(a) = t.associated_plots {
+        rows.insert(1, ("associated plots", a.to_string()));
+    }
+    let i = &r.input;
+    rows.push(("input messages", i.messages.to_string()));
+    rows.push(("input plots", i.plots.to_string()));
+    rows.push(("quarantined", i.quarantined.to_string()));
+    if let Some(d) = i.duplicates {
+        rows.push(("duplicates", d.to_string()));
+    }
+    if let Some(s) = i.skipped {
+        rows.push(("skipped messages", s.to_string()));
+    }
+    for (k, v) in rows {
+        let _ = writeln!(out, "<tr><td class=\"l\">{k}</td><td>{v}</td></tr>");
+    }
+    out.push_str("</table>\n");
+}
+
+/// The whole page.
+pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError> {
+    let r = &data.report;
+    let mut out = String::with_capacity(256 * 1024);
+    let _ = write!(
+        out,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+<meta name=\"viewport\" content=\"width=device-width\">\
+<title>radalign bias report</title><style>{STYLE}</style></head><body>\n"
+    );
+    out.push_str("<h1>radalign bias report</h1>\n");
+    let _ = writeln!(
+        out,
+        "<p class=\"meta\">{} {} · format {}{}{}</p>",
+        esc(&r.tool.name),
+        esc(&r.tool.version),
+        esc(&r.format),
+        match r.time_range_ns {
+            Some([a, b]) => format!(" · data {} to {} UTC", utc(a), utc(b)),
+            None => String::new(),
+        },
+        match &r.store_manifest_sha256 {
+            Some(h) => format!(" · store {}", esc(h)),
+            None => String::new(),
+        }
+    );
+    let n = r.sensors.len();
+    let rec = corr.sensors.iter().filter(|c| c.recommended).count();
+    let held: Vec<String> = corr
+        .sensors
+        .iter()
+        .filter(|c| !c.recommended)
+        .map(|c| format!("{} ({})", c.id, c.reason.as_deref().unwrap_or("")))
+        .collect();
+    let _ = writeln!(
+        out,
+        "<p class=\"summary\"><b>{rec} of {n}</b> sensors have corrections to apply. {}Tracking: {} tracks ({} confirmed), {:.1} % of {} plots associated.</p>",
+        if held.is_empty() {
+            String::new()
+        } else {
+            format!("Hold: {}. ", esc(&held.join(", ")))
+        },
+        r.tracking.tracks,
+        r.tracking.confirmed_tracks,
+        100.0 * r.tracking.associated_fraction,
+        r.tracking.plots,
+    );
+    out.push_str("<h2>Sensors</h2>\n");
+    sensors_table(&mut out, r, corr);
+
+    out.push_str("<h2>Convergence of the estimates</h2>\n<div class=\"grid\">");
+    let t0 = r
+        .time_range_ns
+        .map(|t| t[0])
+        .or_else(|| data.history.iter().map(|h| h.time_ns).min())
+        .unwrap_or(0);
+    let mut any = false;
+    for e in Estimate::ALL {
+        if let Some(svg) = charts::history_chart(r, &data.history, e, t0)? {
+            any = true;
+            figure(
+                &mut out,
+                &svg,
+                &format!("{} per sensor over the run; dashed: final estimate.", e.label()),
+            );
+        }
+    }
+    if !any {
+        out.push_str("<p>No estimate history in this run.</p>");
+    }
+    out.push_str("</div>\n");
+
+    out.push_str("<h2>Network: overlap, groups, clock differences</h2>\n");
+    network(&mut out, r)?;
+    out.push_str("<h2>Residual maps</h2>\n");
+    residuals(&mut out, data)?;
+    out.push_str("<h2>Tracking and input</h2>\n");
+    tracking(&mut out, r);
+    out.push_str("</body></html>\n");
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn escapes_markup() {
+        assert_eq!(
+            esc("<script>a&b</script>\"'"),
+            "&lt;script&gt;a&amp;b&lt;/script&gt;&quot;&#39;"
+        );
+    }
+
+    #[test]
+    fn utc_dates() {
+        assert_eq!(utc(0), "1970-01-01 00:00:00");
+        // 2026-12-13 08:54:34 UTC
+        assert_eq!(utc(1_797_152_074_000_000_000), "2026-12-13 08:54:34");
+        assert_eq!(utc(951_782_400_000_000_000), "2000-02-29 00:00:00");
+        assert_eq!(utc(-1_000_000_000), "1969-12-31 23:59:59");
+    }
+
+    #[test]
+    fn estimate_texts() {
+        assert_eq!(
+            estimate_text(Estimate::RangeOffset, Some(12.345), Some(1.26)),
+            "+12.3 ± 1.3"
+        );
+        assert_eq!(estimate_text(Estimate::AzimuthBias, None, Some(1.0)), "—");
+    }
+}

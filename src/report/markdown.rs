@@ -1,0 +1,100 @@
+//! report.md: the short Markdown summary for the nightly mail. Free text
+//! from input is escaped for Markdown tables; layout only.
+
+use std::fmt::Write as _;
+
+use super::corrections::Corrections;
+use super::html::{estimate_text, utc};
+use super::model::{Estimate, Report};
+
+/// Escapes characters that would break a Markdown table cell or inline
+/// markup.
+pub fn md_esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '|' | '\\' | '*' | '_' | '`' | '[' | ']' | '<' | '>' | '#' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            '\n' | '\r' => out.push(' '),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+pub fn render(r: &Report, corr: &Corrections) -> String {
+    let mut out = String::new();
+    out.push_str("# radalign bias report\n\n");
+    if let Some([a, b]) = r.time_range_ns {
+        let _ = writeln!(out, "Data {} to {} UTC. ", utc(a), utc(b));
+    }
+    let rec = corr.sensors.iter().filter(|c| c.recommended).count();
+    let _ = writeln!(
+        out,
+        "**{rec} of {} sensors** have corrections to apply. Tracking: {} tracks ({} confirmed), {:.1} % of {} plots associated; {} input messages, {} quarantined.\n",
+        r.sensors.len(),
+        r.tracking.tracks,
+        r.tracking.confirmed_tracks,
+        100.0 * r.tracking.associated_fraction,
+        r.tracking.plots,
+        r.input.messages,
+        r.input.quarantined,
+    );
+    out.push_str("| sensor | group |");
+    for e in Estimate::ALL {
+        let _ = write!(out, " {} ({}) |", e.label(), e.unit());
+    }
+    out.push_str(" action |\n|---|---|---:|---:|---:|---:|---|\n");
+    for (s, c) in r.sensors.iter().zip(&corr.sensors) {
+        let _ = write!(
+            out,
+            "| {} | {} |",
+            md_esc(&s.id),
+            md_esc(s.group.as_deref().unwrap_or("-"))
+        );
+        for (e, v, sigma) in s.estimates() {
+            let _ = write!(out, " {} |", estimate_text(e, v, sigma));
+        }
+        let action = if c.recommended {
+            "apply".to_string()
+        } else {
+            format!("hold: {}", md_esc(c.reason.as_deref().unwrap_or("")))
+        };
+        let _ = writeln!(out, " {action} |");
+    }
+    out.push('\n');
+    let loose: Vec<String> = r
+        .groups
+        .iter()
+        .filter(|g| g.loosely_coupled)
+        .map(|g| {
+            let links: Vec<String> = g.weak_links.iter().map(|[a, b]| format!("{a}-{b}")).collect();
+            if links.is_empty() {
+                md_esc(&g.id)
+            } else {
+                format!("{} (weak links {})", md_esc(&g.id), md_esc(&links.join(", ")))
+            }
+        })
+        .collect();
+    if !loose.is_empty() {
+        let _ = writeln!(out, "Loosely coupled groups: {}.\n", loose.join("; "));
+    }
+    let _ = writeln!(
+        out,
+        "Values are each sensor's systematic error (estimate ± standard error); maintenance subtracts them. {}",
+        corr.time_offsets
+    );
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn escapes_table_breakers() {
+        assert_eq!(md_esc("a|b_c\nd"), "a\\|b\\_c d");
+    }
+}
