@@ -13,11 +13,19 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Write report.json, report.html, report.md and corrections from a run folder.
+    Report(cli::report::Args),
+    /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
+    Diff(cli::diff::Args),
+}
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result: anyhow::Result<i32> = match cli.command {};
+    let result: anyhow::Result<i32> = match cli.command {
+        Command::Report(a) => cli::report::run(a),
+        Command::Diff(a) => cli::diff::run(a),
+    };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
         Err(e) => {

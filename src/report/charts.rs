@@ -429,22 +429,17 @@ pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
                 .as_deref()
                 .and_then(|g| gcol.get(g).copied())
                 .unwrap_or(RGBColor(160, 160, 160));
+            let label = ("sans-serif", 14)
+                .into_font()
+                .style(FontStyle::Bold)
+                .into_text_style(&root)
+                .pos(Pos::new(HPos::Left, VPos::Bottom));
+            let site = EmptyElement::at((x, y))
+                + Circle::new((0, 0), 7, c.filled())
+                + Circle::new((0, 0), 7, BLACK.stroke_width(1))
+                + Text::new(s.id.clone(), (8, -6), label);
             chart
-                .draw_series(std::iter::once(Circle::new((x, y), 7, c.filled())))
-                .map_err(err("site map"))?;
-            chart
-                .draw_series(std::iter::once(Circle::new((x, y), 7, BLACK.stroke_width(1))))
-                .map_err(err("site map"))?;
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    s.id.clone(),
-                    (x, y),
-                    ("sans-serif", 14)
-                        .into_font()
-                        .style(FontStyle::Bold)
-                        .into_text_style(&root)
-                        .pos(Pos::new(HPos::Left, VPos::Bottom)),
-                )))
+                .draw_series(std::iter::once(site))
                 .map_err(err("site map"))?;
         }
         root.present().map_err(err("site map"))?;

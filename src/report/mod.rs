@@ -182,3 +182,245 @@ pub fn write_reports(data: &RunData, out_dir: &Path, opts: &ReportOptions) -> Re
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::testdata::{make_run, sensors, write_batch};
+    use super::*;
+    use std::sync::Arc;
+
+    fn basic() -> (tempfile::TempDir, RunData) {
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        let data = build_report(tmp.path(), &sensors()).unwrap();
+        (tmp, data)
+    }
+
+    fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(path, serde_json::to_vec(&v).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn fixture_is_normalised() {
+        let (_t, d) = basic();
+        let r = &d.report;
+        let ids: Vec<&str> = r.sensors.iter().map(|s| s.id.as_str()).collect();
+        assert_eq!(ids, ["R1", "R2", "R3", "R4", "R5"]);
+        let groups: Vec<&str> = r.groups.iter().map(|g| g.id.as_str()).collect();
+        assert_eq!(groups, ["G1", "G2"]);
+        assert_eq!(r.groups[1].sensors, ["R4", "R5"]);
+        assert_eq!(r.groups[1].weak_links, [["R3".to_string(), "R4".to_string()]]);
+        // bias.json lists R2-R1 with -43.1: turned round, the sign flips.
+        assert_eq!((r.pairs[0].a.as_str(), r.pairs[0].b.as_str()), ("R1", "R2"));
+        assert_eq!(r.pairs[0].time_difference_ms, Some(43.1));
+        let r5 = r.sensor("R5").unwrap();
+        assert!(r5.range_offset_m.is_none() && !r5.correctable);
+        assert_eq!(r5.reason.as_deref(), Some("too few samples"));
+        assert_eq!(r.sensor("R3").unwrap().kind.as_deref(), Some("ssr"));
+        // history sorted by sensor then time; 48 rows each
+        assert_eq!(d.history.len(), 5 * 48);
+        assert!(d
+            .history
+            .windows(2)
+            .all(|w| (&w[0].sensor, w[0].time_ns) <= (&w[1].sensor, w[1].time_ns)));
+        assert!(d.cells.iter().all(|c| c.range_min_m < c.range_max_m));
+    }
+
+    #[test]
+    fn output_is_byte_identical_and_path_free() {
+        let (t, d) = basic();
+        let a = t.path().join("a");
+        let b = t.path().join("b");
+        write_reports(&d, &a, &ReportOptions::default()).unwrap();
+        // A second build from scratch, in another folder, with sensors given
+        // in another order.
+        let t2 = tempfile::tempdir().unwrap();
+        make_run(t2.path(), "run_basic");
+        let mut s = sensors();
+        s.reverse();
+        let d2 = build_report(t2.path(), &s).unwrap();
+        write_reports(&d2, &b, &ReportOptions::default()).unwrap();
+        for f in ["report.json", "report.html", "report.md", "corrections.json", "corrections.csv"] {
+            let x = std::fs::read(a.join(f)).unwrap();
+            assert_eq!(x, std::fs::read(b.join(f)).unwrap(), "{f}");
+            let text = String::from_utf8(x).unwrap();
+            assert!(!text.contains(&*t.path().to_string_lossy()), "{f} holds a path");
+            assert!(!text.contains(&*t2.path().to_string_lossy()), "{f} holds a path");
+        }
+        let back = Report::from_json_bytes("x", &std::fs::read(a.join("report.json")).unwrap())
+            .unwrap();
+        assert_eq!(back, d.report);
+    }
+
+    #[test]
+    fn html_escapes_input_and_is_self_contained() {
+        let (_t, d) = basic();
+        let corr = corrections::corrections(&d.report, 0.0);
+        let html = html::render(&d, &corr).unwrap();
+        assert!(html.contains("Lech &lt;Sued&gt; &amp; &quot;Co&quot;"));
+        assert!(!html.contains("<Sued>"));
+        assert!(!html.contains("<script"));
+        assert!(!html.contains("http://") || !html.contains("src=\"http"));
+        assert!(!html.contains("src="), "no external resources");
+        // one SVG per figure: 4 histories, map, matrix, 2 x 5 residual maps
+        assert_eq!(html.matches("<svg").count(), 4 + 2 + 10);
+    }
+
+    #[test]
+    fn corrections_units_and_threshold() {
+        let (_t, d) = basic();
+        let c = corrections::corrections(&d.report, 200.0);
+        let r1 = &c.sensors[0];
+        assert!(r1.recommended && r1.reason.is_none());
+        assert_eq!(r1.range_offset_nm256, Some(85.3 / 7.234375));
+        assert_eq!(r1.range_offset_nm256_steps, Some(12));
+        assert_eq!(r1.azimuth_bias_acp, Some(0.072 * 16384.0 / 360.0));
+        assert_eq!(r1.azimuth_bias_acp_steps, Some(3));
+        // R3 weight 190.2 < 200: correctable, but held with the reason.
+        let r3 = &c.sensors[2];
+        assert!(r3.correctable && !r3.recommended);
+        assert!(r3.reason.as_deref().unwrap().contains("below --min-weight 200"));
+        assert_eq!(c.sensors[3].reason.as_deref(), Some("loosely coupled"));
+        assert_eq!(c.sensors[4].reason.as_deref(), Some("too few samples"));
+        let csv = corrections::to_csv(&c);
+        let rows: Vec<&str> = csv.lines().filter(|l| !l.starts_with('#')).collect();
+        assert_eq!(rows.len(), 6);
+        let ncol = rows[0].split(',').count();
+        assert!(rows.iter().all(|r| r.split(',').count() == ncol));
+        assert!(write_reports(&d, Path::new("/nonexistent"), &ReportOptions { min_weight: f64::NAN }).is_err());
+    }
+
+    #[test]
+    fn missing_and_corrupt_inputs_name_the_file() {
+        for (file, what) in [
+            ("run.json", "missing"),
+            ("bias.json", "missing"),
+            ("bias_history.parquet", "missing"),
+            ("residual_cells.parquet", "missing"),
+            ("run.json", "corrupt"),
+            ("bias.json", "corrupt"),
+            ("residual_cells.parquet", "corrupt"),
+        ] {
+            let tmp = tempfile::tempdir().unwrap();
+            make_run(tmp.path(), "run_basic");
+            let p = tmp.path().join(file);
+            if what == "missing" {
+                std::fs::remove_file(&p).unwrap();
+            } else {
+                std::fs::write(&p, b"{\"format\": \"radalign.").unwrap();
+            }
+            let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
+            assert!(e.contains(file), "{file} {what}: {e}");
+        }
+    }
+
+    #[test]
+    fn newer_formats_are_refused_with_version() {
+        for (file, fmt) in [("run.json", "radalign.run/2"), ("bias.json", "radalign.bias/7")] {
+            let tmp = tempfile::tempdir().unwrap();
+            make_run(tmp.path(), "run_basic");
+            edit_json(&tmp.path().join(file), |v| v["format"] = fmt.into());
+            let e = build_report(tmp.path(), &[]).unwrap_err();
+            assert!(matches!(e, ReportError::NewerFormat { .. }), "{e}");
+            assert!(e.to_string().contains(fmt), "{e}");
+        }
+    }
+
+    #[test]
+    fn inconsistent_bias_json_is_an_error() {
+        type Edit = fn(&mut serde_json::Value);
+        let cases: [(&str, Edit); 6] = [
+            ("is not among run.json", |v| v["sensors"][0]["id"] = "R9".into()),
+            ("names unknown", |v| v["pairs"][0]["b"] = "R9".into()),
+            ("listed twice", |v| {
+                let p = v["pairs"][1].clone();
+                v["pairs"].as_array_mut().unwrap().push(p)
+            }),
+            ("does not list it", |v| v["sensors"][0]["group"] = "G2".into()),
+            ("correctable but has no estimate", |v| v["sensors"][4]["correctable"] = true.into()),
+            ("not valid JSON", |v| v["sensors"][0]["range_offset_m"] = "85".into()),
+        ];
+        for (want, edit) in cases {
+            let tmp = tempfile::tempdir().unwrap();
+            make_run(tmp.path(), "run_basic");
+            edit_json(&tmp.path().join("bias.json"), edit);
+            let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
+            assert!(e.contains("bias.json") && e.contains(want), "{want}: {e}");
+        }
+    }
+
+    #[test]
+    fn non_finite_parquet_values_are_rejected() {
+        use arrow_array::{ArrayRef, Float64Array, Int64Array, StringArray};
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        write_batch(
+            &tmp.path().join("bias_history.parquet"),
+            vec![
+                ("time_ns", Arc::new(Int64Array::from(vec![1i64, 2])) as ArrayRef),
+                ("sensor", Arc::new(StringArray::from(vec!["R1", "R1"]))),
+                ("range_offset_m", Arc::new(Float64Array::from(vec![1.0, f64::NAN]))),
+                ("range_gain_ppm", Arc::new(Float64Array::from(vec![None, Some(1.0)]))),
+                ("azimuth_bias_deg", Arc::new(Float64Array::from(vec![0.0, 0.0]))),
+                ("time_offset_ms", Arc::new(Float64Array::from(vec![0.0, 0.0]))),
+            ],
+        );
+        let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
+        assert!(
+            e.contains("bias_history.parquet") && e.contains("range_offset_m") && e.contains("row 1"),
+            "{e}"
+        );
+        // A wrong column type is an error too, not a panic.
+        write_batch(
+            &tmp.path().join("bias_history.parquet"),
+            vec![
+                ("time_ns", Arc::new(StringArray::from(vec!["x"])) as ArrayRef),
+                ("sensor", Arc::new(StringArray::from(vec!["R1"]))),
+                ("range_offset_m", Arc::new(Float64Array::from(vec![1.0]))),
+                ("range_gain_ppm", Arc::new(Float64Array::from(vec![1.0]))),
+                ("azimuth_bias_deg", Arc::new(Float64Array::from(vec![0.0]))),
+                ("time_offset_ms", Arc::new(Float64Array::from(vec![0.0]))),
+            ],
+        );
+        let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
+        assert!(e.contains("time_ns") && e.contains("integer"), "{e}");
+    }
+
+    #[test]
+    fn report_validation_rejects_non_finite_and_unsorted() {
+        let (_t, d) = basic();
+        let mut r = d.report.clone();
+        r.sensors[0].range_gain_ppm = Some(f64::INFINITY);
+        assert!(r.to_json_bytes().unwrap_err().to_string().contains("range_gain_ppm"));
+        let mut r = d.report.clone();
+        r.sensors.swap(0, 1);
+        assert!(r.validate("x").unwrap_err().to_string().contains("sorted"));
+        let mut r = d.report.clone();
+        r.pairs.swap(0, 1);
+        assert!(r.validate("x").unwrap_err().to_string().contains("sorted"));
+    }
+
+    #[test]
+    fn run_without_bias_control_reports_nulls() {
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        edit_json(&tmp.path().join("run.json"), |v| v["bias_control"] = false.into());
+        for f in ["bias.json", "bias_history.parquet", "residual_cells.parquet"] {
+            std::fs::remove_file(tmp.path().join(f)).unwrap();
+        }
+        let d = build_report(tmp.path(), &sensors()).unwrap();
+        assert!(d.report.groups.is_empty() && d.report.pairs.is_empty());
+        assert!(d
+            .report
+            .sensors
+            .iter()
+            .all(|s| !s.correctable && s.estimates().iter().all(|e| e.1.is_none())));
+        let out = tmp.path().join("out");
+        write_reports(&d, &out, &ReportOptions::default()).unwrap();
+        let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+        assert!(html.contains("No estimate history") && html.contains("No residual cells"));
+    }
+}

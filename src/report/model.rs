@@ -299,6 +299,21 @@ impl Report {
             finite_opt(file, format!("sensor {} lat_deg", s.id), s.lat_deg)?;
             finite_opt(file, format!("sensor {} lon_deg", s.id), s.lon_deg)?;
             finite_opt(file, format!("sensor {} weight", s.id), s.weight)?;
+            if s.weight.is_some_and(|w| w < 0.0) {
+                return Err(ReportError::invalid(
+                    file,
+                    format!("sensor {} weight is negative", s.id),
+                ));
+            }
+            if s.associated_plots > s.plots {
+                return Err(ReportError::invalid(
+                    file,
+                    format!(
+                        "sensor {}: associated_plots {} exceeds plots {}",
+                        s.id, s.associated_plots, s.plots
+                    ),
+                ));
+            }
             if s.correctable && s.estimates().iter().all(|(_, v, _)| v.is_none()) {
                 return Err(ReportError::invalid(
                     file,
@@ -357,6 +372,9 @@ impl Report {
                 }
             }
             finite(file, format!("{what} weight"), p.weight)?;
+            if p.weight < 0.0 {
+                return Err(ReportError::invalid(file, format!("{what} weight is negative")));
+            }
             finite_opt(file, format!("{what} time_difference_ms"), p.time_difference_ms)?;
         }
         for w in self.pairs.windows(2) {

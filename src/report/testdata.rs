@@ -133,7 +133,11 @@ pub fn write_cells(path: &Path, variant: &str) {
                 cols.1[3].push(a + 15.0);
                 cols.1[4].push(mr);
                 cols.1[5].push(ma);
-                cols.2.push(20 + ((k * 37 + i * 11 + r as usize) % 400) as u64);
+                cols.2.push(if i == 4 {
+                    1 + (k % 3) as u64
+                } else {
+                    20 + ((k * 37 + i * 11 + r as usize) % 400) as u64
+                });
             }
             r += 20.0;
         }
