@@ -115,8 +115,9 @@ pub fn assemble(
                     .ok_or_else(|| err(format!("group {} names unknown sensor {m:?}", g.id)))?;
                 if s.group.as_deref() != Some(g.id.as_str()) {
                     return Err(err(format!(
-                        "group {} lists sensor {m} whose group is {:?}",
-                        g.id, s.group
+                        "group {} lists sensor {m} whose group is {}",
+                        g.id,
+                        s.group.as_deref().unwrap_or("null")
                     )));
                 }
             }

@@ -339,7 +339,7 @@ mod tests {
                 let p = v["pairs"][1].clone();
                 v["pairs"].as_array_mut().unwrap().push(p)
             }),
-            ("does not list it", |v| v["sensors"][0]["group"] = "G2".into()),
+            ("whose group is G2", |v| v["sensors"][0]["group"] = "G2".into()),
             ("correctable but has no estimate", |v| v["sensors"][4]["correctable"] = true.into()),
             ("not valid JSON", |v| v["sensors"][0]["range_offset_m"] = "85".into()),
         ];
