@@ -228,6 +228,10 @@ pub fn assemble(
         bias_control: run.bias_control,
         time_range_ns: run.time_range_ns,
         store_manifest_sha256: run.store_manifest_sha256.clone(),
+        run_tool: Some(Tool {
+            name: run.tool.name.clone(),
+            version: run.tool.version.clone(),
+        }),
     };
     report.validate(bias_file)?;
     Ok(report)

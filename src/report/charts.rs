@@ -367,7 +367,7 @@ pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
     let gcol = group_colours(report);
     let mut buf = String::new();
     {
-        let root = SVGBackend::with_string(&mut buf, (480, 480)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut buf, (440, 440)).into_drawing_area();
         root.fill(&WHITE).map_err(err("site map"))?;
         let mut chart = ChartBuilder::on(&root)
             .margin(10)
@@ -407,11 +407,12 @@ pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
                     .map_err(err("site map"))?;
             }
             let mid = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
-            let label = if is_weak {
-                format!("weak {:.0}", p.weight)
+            let w = if p.weight < 10.0 {
+                format!("{:.1}", p.weight)
             } else {
                 format!("{:.0}", p.weight)
             };
+            let label = if is_weak { format!("weak {w}") } else { w };
             chart
                 .draw_series(std::iter::once(Text::new(
                     label,
@@ -446,6 +447,12 @@ pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
     }
     Ok(Some(buf))
 }
+
+/// Side of one polar residual map, pixels: three sensors fit a row.
+pub const POLAR_PX: u32 = 205;
+
+/// Cells with fewer residuals than this are drawn faint.
+pub const FEW_RESIDUALS: u64 = 10;
 
 /// Which mean residual a polar map shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -484,7 +491,7 @@ pub fn residual_polar(
     let ring_km = nice_scale(rmax_km / 4.0);
     let mut buf = String::new();
     {
-        let root = SVGBackend::with_string(&mut buf, (300, 300)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut buf, (POLAR_PX, POLAR_PX)).into_drawing_area();
         root.fill(&WHITE).map_err(err("residual map"))?;
         let lim = rmax_km * 1.08;
         let mut chart = ChartBuilder::on(&root)
@@ -508,10 +515,12 @@ pub fn residual_polar(
                 let a = c.azimuth_min_deg + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
                 pts.push(polar(r0, a));
             }
+            // A mean of a handful of residuals is mostly noise: drawn faint.
+            let alpha = if c.count < FEW_RESIDUALS { 0.35 } else { 1.0 };
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     pts,
-                    diverging(kind.value(c), scale).filled(),
+                    diverging(kind.value(c), scale).mix(alpha).filled(),
                 )))
                 .map_err(err("residual map"))?;
         }

@@ -194,6 +194,8 @@ pub struct AssociationDiff {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diff {
     pub format: &'static str,
+    /// Version of the radalign that ran each replay (or wrote the report
+    /// when the report does not say).
     pub old_tool_version: String,
     pub new_tool_version: String,
     pub tolerances: Tolerances,
@@ -241,11 +243,12 @@ fn sensor_diffs(old: &Report, new: &Report, tol: &Tolerances, findings: &mut Vec
                 if b {
                     findings.push(match change {
                         Some(c) => format!(
-                            "sensor {id} {}: {} -> {} {} (change {c:+}, tolerance {t})",
+                            "sensor {id} {}: {} -> {} {} (change {c:+.prec$}, tolerance {t})",
                             e.field(),
                             fmt_opt(ov),
                             fmt_opt(nv),
-                            e.unit()
+                            e.unit(),
+                            prec = e.decimals() + 1
                         ),
                         None => format!(
                             "sensor {id} {}: {} -> {} (estimate {})",
@@ -313,7 +316,7 @@ fn groups_diff(old: &Report, new: &Report, findings: &mut Vec<String>) -> Groups
     for (members, (id, loose)) in &o {
         match n.get(members) {
             None => {
-                findings.push(format!("group {id} [{}] vanished", members.join(", ")));
+                findings.push(format!("group {id} {{{}}} vanished", members.join(", ")));
                 d.vanished.push(GroupChange {
                     sensors: members.clone(),
                     id: id.clone(),
@@ -321,7 +324,7 @@ fn groups_diff(old: &Report, new: &Report, findings: &mut Vec<String>) -> Groups
             }
             Some((_, nl)) if nl != loose => {
                 findings.push(format!(
-                    "group [{}] loosely_coupled: {loose} -> {nl}",
+                    "group {{{}}} loosely_coupled: {loose} -> {nl}",
                     members.join(", ")
                 ));
                 d.coupling_changed.push((members.clone(), *loose, *nl));
@@ -331,7 +334,7 @@ fn groups_diff(old: &Report, new: &Report, findings: &mut Vec<String>) -> Groups
     }
     for (members, (id, _)) in &n {
         if !o.contains_key(members) {
-            findings.push(format!("group {id} [{}] appeared", members.join(", ")));
+            findings.push(format!("group {id} {{{}}} appeared", members.join(", ")));
             d.appeared.push(GroupChange {
                 sensors: members.clone(),
                 id: id.clone(),
@@ -527,6 +530,10 @@ pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff
     }
 }
 
+fn replay_version(r: &Report) -> String {
+    r.run_tool.as_ref().unwrap_or(&r.tool).version.clone()
+}
+
 /// Compares two sides.
 pub fn diff(old: &Side, new: &Side, tol: &Tolerances) -> Result<Diff, ReportError> {
     let mut findings = Vec::new();
@@ -553,8 +560,8 @@ pub fn diff(old: &Side, new: &Side, tol: &Tolerances) -> Result<Diff, ReportErro
     };
     Ok(Diff {
         format: DIFF_FORMAT,
-        old_tool_version: old.report.tool.version.clone(),
-        new_tool_version: new.report.tool.version.clone(),
+        old_tool_version: replay_version(&old.report),
+        new_tool_version: replay_version(&new.report),
         tolerances: tol.clone(),
         within_tolerance: findings.is_empty(),
         sensors,
@@ -586,7 +593,7 @@ pub fn to_markdown(d: &Diff) -> String {
     );
     if !d.findings.is_empty() {
         for f in &d.findings {
-            let _ = writeln!(out, "- {}", super::markdown::md_esc(f));
+            let _ = writeln!(out, "- {}", super::markdown::md_esc_inline(f));
         }
         out.push('\n');
     }

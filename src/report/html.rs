@@ -74,10 +74,10 @@ tr.bad td{background:#fff4f0}
 .yes{color:#176b1e;font-weight:bold}
 .no{color:#b02a1a;font-weight:bold}
 .grid{display:flex;flex-wrap:wrap;gap:12px;align-items:flex-start}
-.fig{border:1px solid #ddd;padding:4px}
-.cap{font-size:12px;color:#444;margin:2px 4px;max-width:560px;white-space:normal}
-.bar{height:10px;width:200px;background:linear-gradient(to right,rgb(33,102,172),#fff,rgb(178,24,43));border:1px solid #aaa}
-.barl{display:flex;justify-content:space-between;width:200px;font-size:11px}
+.fig{border:1px solid #ddd;padding:4px;width:min-content}
+.cap{font-size:12px;color:#444;margin:2px 4px;min-width:180px;max-width:560px;white-space:normal}
+.bar{height:10px;width:180px;background:linear-gradient(to right,rgb(33,102,172),#fff,rgb(178,24,43));border:1px solid #aaa}
+.barl{display:flex;justify-content:space-between;width:180px;font-size:11px}
 .swatch{display:inline-block;width:10px;height:10px;margin-right:4px;border:1px solid #555}
 .summary{font-size:15px;margin:10px 0}
 ";
@@ -137,7 +137,7 @@ fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
     out.push_str("</table>\n");
     let _ = writeln!(
         out,
-        "<p class=\"cap\">Estimates ± one standard error. {} {} Recommended: correctable and weight ≥ {}.</p>",
+        "<p class=\"cap\" style=\"max-width:1100px\">Estimates ± one standard error. {} {} Recommended: correctable and weight ≥ {}.</p>",
         esc(&corr.sign_convention),
         esc(&corr.time_offsets),
         corr.min_weight
@@ -187,9 +187,9 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
         &charts::time_matrix(r)?,
         "Measured pairwise clock differences t(row) − t(column), ms. Grey: no overlap or not measurable.",
     );
-    out.push_str("</div>\n");
+    out.push_str("<div>");
     let gcol = charts::group_colours(r);
-    out.push_str("<table><tr><th class=\"l\">group</th><th class=\"l\">sensors</th><th>algebraic connectivity</th><th class=\"l\">loosely coupled</th><th class=\"l\">weak links</th></tr>\n");
+    out.push_str("<table><tr><th class=\"l\">group</th><th class=\"l\">sensors</th><th title=\"algebraic connectivity (Fiedler value)\">connectivity</th><th class=\"l\">loose</th><th class=\"l\">weak links</th></tr>\n");
     for g in &r.groups {
         let colour = gcol.get(g.id.as_str()).map(|&c| charts::css(c)).unwrap_or_default();
         let links: Vec<String> = g.weak_links.iter().map(|[a, b]| format!("{a}–{b}")).collect();
@@ -204,7 +204,7 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
         );
     }
     out.push_str("</table>\n");
-    out.push_str("<table style=\"margin-top:8px\"><tr><th class=\"l\">pair</th><th>weight</th><th>common tracks</th><th>time difference (ms)</th></tr>\n");
+    out.push_str("<table style=\"margin-top:8px\"><tr><th class=\"l\">pair</th><th>weight</th><th>tracks</th><th>Δt (ms)</th></tr>\n");
     for p in &r.pairs {
         let _ = writeln!(
             out,
@@ -216,7 +216,7 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
             p.time_difference_ms.map(|v| format!("{v:+.1}")).unwrap_or_else(|| "—".into()),
         );
     }
-    out.push_str("</table>\n");
+    out.push_str("</table></div></div>\n");
     Ok(())
 }
 
@@ -233,14 +233,15 @@ fn residuals(out: &mut String, data: &RunData) -> Result<(), ReportError> {
     }
     let _ = writeln!(
         out,
-        "<p class=\"cap\">Mean residual after correction per coverage cell (north up, clockwise). One colour scale for all sensors (95th percentile of |mean|): a sensor with structure here has a bias the model does not capture.</p>"
+        "<p class=\"cap\">Mean residual after correction per coverage cell (north up, clockwise). One colour scale for all sensors (95th percentile of |mean|): a sensor with structure here has a bias the model does not capture. Faint: fewer than {} residuals in the cell.</p>",
+        charts::FEW_RESIDUALS
     );
     out.push_str("<div class=\"grid\">");
     for (id, cells) in &by_sensor {
         let n: u64 = cells.iter().map(|c| c.count).sum();
         let _ = write!(
             out,
-            "<div class=\"fig\"><div><b>{}</b> — {} cells, {} residuals</div><div class=\"grid\">",
+            "<div class=\"fig\"><div><b>{}</b></div><div class=\"cap\">{} cells, {} residuals</div><div class=\"grid\">",
             esc(id),
             cells.len(),
             n
@@ -308,9 +309,13 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
     out.push_str("<h1>radalign bias report</h1>\n");
     let _ = writeln!(
         out,
-        "<p class=\"meta\">{} {} · format {}{}{}</p>",
+        "<p class=\"meta\">report by {} {}{} · format {}{}{}</p>",
         esc(&r.tool.name),
         esc(&r.tool.version),
+        match &r.run_tool {
+            Some(t) => format!(" · replay by {} {}", esc(&t.name), esc(&t.version)),
+            None => String::new(),
+        },
         esc(&r.format),
         match r.time_range_ns {
             Some([a, b]) => format!(" · data {} to {} UTC", utc(a), utc(b)),

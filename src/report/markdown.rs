@@ -24,6 +24,23 @@ pub fn md_esc(s: &str) -> String {
     out
 }
 
+/// Lighter escaping for running text (list items): only what starts
+/// markup there. Underscores inside words and arrows stay readable.
+pub fn md_esc_inline(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for ch in s.chars() {
+        match ch {
+            '\\' | '`' | '*' | '<' | '[' | ']' | '|' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            '\n' | '\r' => out.push(' '),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 pub fn render(r: &Report, corr: &Corrections) -> String {
     let mut out = String::new();
     out.push_str("# radalign bias report\n\n");
@@ -96,5 +113,6 @@ mod tests {
     #[test]
     fn escapes_table_breakers() {
         assert_eq!(md_esc("a|b_c\nd"), "a\\|b\\_c d");
+        assert_eq!(md_esc_inline("a_b -> <c>"), "a_b -> \\<c>");
     }
 }

@@ -25,12 +25,10 @@ pub use run::{HistoryRow, ResidualCell};
 /// the file concerned.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
+    // The io::Error is part of the message, not a `source`, so that
+    // anyhow's chain does not print it twice.
+    #[error("{file}: {error}")]
+    Io { file: String, error: std::io::Error },
     #[error("{file}: not valid JSON for this format: {reason}")]
     Parse { file: String, reason: String },
     #[error("{file}: {reason}")]
@@ -60,7 +58,7 @@ impl ReportError {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         ReportError::Io {
             file: path.display().to_string(),
-            source,
+            error: source,
         }
     }
     pub fn parse(file: &str, reason: String) -> Self {

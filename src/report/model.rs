@@ -214,6 +214,9 @@ pub struct Report {
     pub time_range_ns: Option<[i64; 2]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub store_manifest_sha256: Option<String>,
+    /// The program that ran the replay (run.json's tool), when it is known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run_tool: Option<Tool>,
 }
 
 /// Parses a `radalign.<kind>/N` format string: the version, or an error
