@@ -265,10 +265,20 @@ pub fn plot_from_msg(
         "in [0, 360)",
     )?;
     if let Some(h) = msg.height_m {
-        check("height_m", h, (-1000.0..=30_000.0).contains(&h), "in [-1000, 30000]")?;
+        check(
+            "height_m",
+            h,
+            (-1000.0..=30_000.0).contains(&h),
+            "in [-1000, 30000]",
+        )?;
     }
     if let Some(e) = msg.elevation_deg {
-        check("elevation_deg", e, (-90.0..=90.0).contains(&e), "in [-90, 90]")?;
+        check(
+            "elevation_deg",
+            e,
+            (-90.0..=90.0).contains(&e),
+            "in [-90, 90]",
+        )?;
     }
     let mode3a = msg.mode3a.as_deref().map(parse_mode3a).transpose()?;
     let mode_s = msg.mode_s.as_deref().map(parse_mode_s).transpose()?;
@@ -417,11 +427,21 @@ mod tests {
             mode_s: None,
         };
         assert!(plot_from_msg(&m, "R1", 0).is_err());
-        let m = PlotMsg { range_m: 5.0, azimuth_deg: 360.0, ..m };
+        let m = PlotMsg {
+            range_m: 5.0,
+            azimuth_deg: 360.0,
+            ..m
+        };
         assert!(plot_from_msg(&m, "R1", 0).is_err());
-        let m = PlotMsg { azimuth_deg: f64::NAN, ..m };
+        let m = PlotMsg {
+            azimuth_deg: f64::NAN,
+            ..m
+        };
         assert!(plot_from_msg(&m, "R1", 0).is_err());
-        let m = PlotMsg { azimuth_deg: 359.9, ..m };
+        let m = PlotMsg {
+            azimuth_deg: 359.9,
+            ..m
+        };
         let p = plot_from_msg(&m, "R1", 0).unwrap();
         assert_eq!(p.plot_id, plot_id_of("R1", 1, 5.0, 359.9));
     }

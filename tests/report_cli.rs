@@ -33,7 +33,12 @@ fn report(args: &[&std::ffi::OsStr]) -> Output {
 }
 
 fn run_report(run: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut a: Vec<&std::ffi::OsStr> = vec!["--run".as_ref(), run.as_os_str(), "--out".as_ref(), out.as_os_str()];
+    let mut a: Vec<&std::ffi::OsStr> = vec![
+        "--run".as_ref(),
+        run.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ];
     a.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
     report(&a)
 }
@@ -69,7 +74,8 @@ fn writes_all_outputs_deterministically() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(names.len(), 5, "{names:?}");
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
     assert_eq!(r["format"], "radalign.report/1");
     assert_eq!(r["sensors"][2]["name"], "Lech <Sued> & \"Co\"");
     assert_eq!(r["pairs"][0]["a"], "R1");
@@ -94,7 +100,11 @@ fn min_weight_decides_recommendation() {
     assert_eq!(c["min_weight"], 200.0);
     let csv = std::fs::read_to_string(out.join("corrections.csv")).unwrap();
     assert!(csv.contains("R3,G1,true,false,weight 190.2 below --min-weight 200"));
-    assert!(csv.lines().next().unwrap().starts_with("# radalign.corrections/1"));
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("# radalign.corrections/1"));
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("**2 of 5 sensors**"), "{md}");
 }
@@ -110,7 +120,10 @@ fn bad_inputs_exit_2_naming_the_file() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     // missing run folder
-    fails_naming(&run_report(&tmp.path().join("nope"), &out, &[]), "nope/run.json");
+    fails_naming(
+        &run_report(&tmp.path().join("nope"), &out, &[]),
+        "nope/run.json",
+    );
     // run.json without a store path and no --sensors
     let run = tmp.path().join("nostore");
     copy_dir(&fixture("run_basic"), &run);
@@ -122,7 +135,10 @@ fn bad_inputs_exit_2_naming_the_file() {
     // corrupt sensors file
     let bad = tmp.path().join("sensors.json");
     std::fs::write(&bad, "[{\"id\": \"R1\"}]").unwrap();
-    fails_naming(&run_report(&run, &out, &["--sensors", bad.to_str().unwrap()]), "sensors.json");
+    fails_naming(
+        &run_report(&run, &out, &["--sensors", bad.to_str().unwrap()]),
+        "sensors.json",
+    );
     // corrupt bias.json
     let run2 = tmp.path().join("corrupt");
     copy_dir(&fixture("run_basic"), &run2);
@@ -135,14 +151,22 @@ fn bad_inputs_exit_2_naming_the_file() {
     let bytes = std::fs::read(&pq).unwrap();
     std::fs::write(&pq, &bytes[..bytes.len() / 2]).unwrap();
     fails_naming(&run_report(&run3, &out, &[]), "residual_cells.parquet");
-    assert!(!out.join("report.json").exists(), "no partial output on error");
+    assert!(
+        !out.join("report.json").exists(),
+        "no partial output on error"
+    );
     // newer run format
     let run4 = tmp.path().join("newer");
     copy_dir(&fixture("run_basic"), &run4);
     let p = run4.join("run.json");
-    let s = std::fs::read_to_string(&p).unwrap().replace("radalign.run/1", "radalign.run/3");
+    let s = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("radalign.run/1", "radalign.run/3");
     std::fs::write(&p, s).unwrap();
     fails_naming(&run_report(&run4, &out, &[]), "radalign.run/3");
     // a negative weight threshold
-    fails_naming(&run_report(&fixture("run_basic"), &out, &["--min-weight=-1"]), "min_weight");
+    fails_naming(
+        &run_report(&fixture("run_basic"), &out, &["--min-weight=-1"]),
+        "min_weight",
+    );
 }

@@ -57,12 +57,30 @@ fn identical_inputs_are_within_tolerance() {
     let tmp = tempfile::tempdir().unwrap();
     let r = make_report(tmp.path(), "run_basic");
     let o = diff(&r, &r, &[]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert!(String::from_utf8_lossy(&o.stdout).contains("All within tolerance"));
     // A report folder and a run folder are accepted as well.
-    let o = diff(r.parent().unwrap(), &fixture("run_basic"), &["--format", "json"]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
-    let o = diff(&fixture("run_basic"), &fixture("run_basic"), &["--format", "json"]);
+    let o = diff(
+        r.parent().unwrap(),
+        &fixture("run_basic"),
+        &["--format", "json"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let o = diff(
+        &fixture("run_basic"),
+        &fixture("run_basic"),
+        &["--format", "json"],
+    );
     assert_eq!(o.status.code(), Some(0));
     let d = json(&o);
     assert_eq!(d["within_tolerance"], true);
@@ -83,7 +101,12 @@ fn estimate_changes_against_tolerances() {
         s["time_offset_ms"] = (12.4 + 4.9).into();
     });
     let o = diff(&r, &small, &[]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     for (field, value) in [
         ("range_offset_m", 85.3 + 5.5),
         ("range_gain_ppm", 112.0 + 21.0),
@@ -98,7 +121,12 @@ fn estimate_changes_against_tolerances() {
         let d = json(&o);
         let f = d["findings"].as_array().unwrap();
         assert_eq!(f.len(), 1, "{f:?}");
-        assert!(f[0].as_str().unwrap().starts_with(&format!("sensor R1 {field}")), "{f:?}");
+        assert!(
+            f[0].as_str()
+                .unwrap()
+                .starts_with(&format!("sensor R1 {field}")),
+            "{f:?}"
+        );
     }
     // An estimate turning null is beyond any tolerance.
     let gone = edited(&r, &tmp.path().join("gone.json"), |v| {
@@ -114,7 +142,12 @@ fn estimate_changes_against_tolerances() {
     let tol = tmp.path().join("tol.json");
     std::fs::write(&tol, r#"{"range_offset_m": 10}"#).unwrap();
     let o = diff(&r, &big, &["--tolerances", tol.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
 }
 
 #[test]
@@ -130,16 +163,37 @@ fn sensors_appearing_and_tracking_changes() {
     let o = diff(&r, &fewer, &["--format", "json"]);
     assert_eq!(o.status.code(), Some(1));
     let d = json(&o);
-    let f: Vec<&str> = d["findings"].as_array().unwrap().iter().map(|x| x.as_str().unwrap()).collect();
+    let f: Vec<&str> = d["findings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
     assert!(f.contains(&"sensor R5 vanished"), "{f:?}");
-    assert!(f.iter().any(|x| x.contains("group G2 {R4, R5} vanished")), "{f:?}");
-    assert!(f.iter().any(|x| x.contains("group G2 {R4} appeared")), "{f:?}");
+    assert!(
+        f.iter().any(|x| x.contains("group G2 {R4, R5} vanished")),
+        "{f:?}"
+    );
+    assert!(
+        f.iter().any(|x| x.contains("group G2 {R4} appeared")),
+        "{f:?}"
+    );
     let o = diff(&fewer, &r, &["--format", "json"]);
-    assert!(json(&o)["findings"].as_array().unwrap().iter().any(|x| x == "sensor R5 appeared"));
+    assert!(json(&o)["findings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|x| x == "sensor R5 appeared"));
     // 6 % fewer tracks is beyond the 5 % default; 4 % is not.
     for (tracks, code) in [(1842 - 111, 1), (1842 - 73, 0)] {
-        let t = edited(&r, &tmp.path().join("t.json"), |v| v["tracking"]["tracks"] = tracks.into());
-        assert_eq!(diff(&r, &t, &[]).status.code(), Some(code), "tracks {tracks}");
+        let t = edited(&r, &tmp.path().join("t.json"), |v| {
+            v["tracking"]["tracks"] = tracks.into()
+        });
+        assert_eq!(
+            diff(&r, &t, &[]).status.code(),
+            Some(code),
+            "tracks {tracks}"
+        );
     }
     // Renumbered group ids alone are no change.
     let renamed = edited(&r, &tmp.path().join("renamed.json"), |v| {
@@ -150,22 +204,49 @@ fn sensors_appearing_and_tracking_changes() {
         }
     });
     let o = diff(&r, &renamed, &[]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
 }
 
 #[test]
 fn run_folders_compare_groups_links_and_associations() {
-    let o = diff(&fixture("run_basic"), &fixture("run_changed"), &["--format", "json"]);
+    let o = diff(
+        &fixture("run_basic"),
+        &fixture("run_changed"),
+        &["--format", "json"],
+    );
     assert_eq!(o.status.code(), Some(1));
     let d = json(&o);
-    let f: Vec<&str> = d["findings"].as_array().unwrap().iter().map(|x| x.as_str().unwrap()).collect();
+    let f: Vec<&str> = d["findings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
     // R2 range offset moved 8.3 m; R3 gain moved 1.5 ppm (within).
-    assert!(f.iter().any(|x| x.starts_with("sensor R2 range_offset_m")), "{f:?}");
-    assert!(!f.iter().any(|x| x.starts_with("sensor R3 range_gain_ppm")), "{f:?}");
+    assert!(
+        f.iter().any(|x| x.starts_with("sensor R2 range_offset_m")),
+        "{f:?}"
+    );
+    assert!(
+        !f.iter().any(|x| x.starts_with("sensor R3 range_gain_ppm")),
+        "{f:?}"
+    );
     assert!(f.contains(&"weak link R3-R4 vanished"), "{f:?}");
     assert!(f.contains(&"sensor R4 correctable: false -> true"), "{f:?}");
-    assert!(f.contains(&"sensor R4 time_offset_ms: null -> 4.5 (estimate appeared)"), "{f:?}");
-    assert!(f.iter().any(|x| x.contains("group G1 {R1, R2, R3, R4} appeared")), "{f:?}");
+    assert!(
+        f.contains(&"sensor R4 time_offset_ms: null -> 4.5 (estimate appeared)"),
+        "{f:?}"
+    );
+    assert!(
+        f.iter()
+            .any(|x| x.contains("group G1 {R1, R2, R3, R4} appeared")),
+        "{f:?}"
+    );
     let a = &d["associations"];
     assert_eq!(a["common_plots"], 398);
     assert_eq!(a["only_old"], 2);
@@ -175,12 +256,18 @@ fn run_folders_compare_groups_links_and_associations() {
     assert_eq!(a["changed_outcome"], 5);
     assert_eq!(a["changed_track"], 10);
     assert_eq!(a["beyond"], true);
-    assert!(f.iter().any(|x| x.starts_with("associations: 15 of 398")), "{f:?}");
+    assert!(
+        f.iter().any(|x| x.starts_with("associations: 15 of 398")),
+        "{f:?}"
+    );
     // Markdown names the same findings.
     let o = diff(&fixture("run_basic"), &fixture("run_changed"), &[]);
     assert_eq!(o.status.code(), Some(1));
     let md = String::from_utf8_lossy(&o.stdout);
-    assert!(md.contains("weak link R3-R4 vanished") && md.contains("Associations: 398 common plots"), "{md}");
+    assert!(
+        md.contains("weak link R3-R4 vanished") && md.contains("Associations: 398 common plots"),
+        "{md}"
+    );
 }
 
 fn fails(o: &Output, what: &str) {
@@ -198,9 +285,13 @@ fn bad_inputs_exit_2() {
     let corrupt = tmp.path().join("corrupt.json");
     std::fs::write(&corrupt, "{\"format\": \"radalign.report/1\", \"tool\": ").unwrap();
     fails(&diff(&corrupt, &r, &[]), "corrupt.json");
-    let newer = edited(&r, &tmp.path().join("newer.json"), |v| v["format"] = "radalign.report/2".into());
+    let newer = edited(&r, &tmp.path().join("newer.json"), |v| {
+        v["format"] = "radalign.report/2".into()
+    });
     fails(&diff(&r, &newer, &[]), "radalign.report/2");
-    let other = edited(&r, &tmp.path().join("other.json"), |v| v["format"] = "radalign.bias/1".into());
+    let other = edited(&r, &tmp.path().join("other.json"), |v| {
+        v["format"] = "radalign.bias/1".into()
+    });
     fails(&diff(&r, &other, &[]), "other.json");
     let nan_free = edited(&r, &tmp.path().join("unsorted.json"), |v| {
         v["sensors"].as_array_mut().unwrap().swap(0, 1);
@@ -213,18 +304,35 @@ fn bad_inputs_exit_2() {
     // Two run folders, one without associations.parquet.
     let run = tmp.path().join("run");
     std::fs::create_dir(&run).unwrap();
-    for f in ["run.json", "bias.json", "bias_history.parquet", "residual_cells.parquet"] {
+    for f in [
+        "run.json",
+        "bias.json",
+        "bias_history.parquet",
+        "residual_cells.parquet",
+    ] {
         std::fs::copy(fixture("run_basic").join(f), run.join(f)).unwrap();
     }
-    fails(&diff(&fixture("run_basic"), &run, &[]), "associations.parquet");
+    fails(
+        &diff(&fixture("run_basic"), &run, &[]),
+        "associations.parquet",
+    );
     // A corrupt run folder.
     std::fs::write(run.join("bias.json"), "[]").unwrap();
     fails(&diff(&fixture("run_basic"), &run, &[]), "bias.json");
     // Bad tolerances: unknown field, negative value, unreadable.
     let tol = tmp.path().join("tol.json");
     std::fs::write(&tol, r#"{"range_offset": 5}"#).unwrap();
-    fails(&diff(&r, &r, &["--tolerances", tol.to_str().unwrap()]), "range_offset");
+    fails(
+        &diff(&r, &r, &["--tolerances", tol.to_str().unwrap()]),
+        "range_offset",
+    );
     std::fs::write(&tol, r#"{"time_offset_ms": -1}"#).unwrap();
-    fails(&diff(&r, &r, &["--tolerances", tol.to_str().unwrap()]), "time_offset_ms");
-    fails(&diff(&r, &r, &["--tolerances", "/nonexistent/tol.json"]), "tol.json");
+    fails(
+        &diff(&r, &r, &["--tolerances", tol.to_str().unwrap()]),
+        "time_offset_ms",
+    );
+    fails(
+        &diff(&r, &r, &["--tolerances", "/nonexistent/tol.json"]),
+        "tol.json",
+    );
 }

@@ -54,7 +54,12 @@ fn real_outputs_validate() {
 
 /// The fields CONTRACT.md section 4 lists, by object path.
 const CONTRACT: [(&str, &[&str]); 7] = [
-    ("", &["format", "tool", "input", "sensors", "groups", "pairs", "tracking"]),
+    (
+        "",
+        &[
+            "format", "tool", "input", "sensors", "groups", "pairs", "tracking",
+        ],
+    ),
     ("/tool", &["name", "version"]),
     ("/input", &["messages", "plots", "quarantined"]),
     (
@@ -77,10 +82,22 @@ const CONTRACT: [(&str, &[&str]); 7] = [
     ),
     (
         "/groups/0",
-        &["id", "sensors", "algebraic_connectivity", "loosely_coupled", "weak_links"],
+        &[
+            "id",
+            "sensors",
+            "algebraic_connectivity",
+            "loosely_coupled",
+            "weak_links",
+        ],
     ),
-    ("/pairs/0", &["a", "b", "weight", "common_tracks", "time_difference_ms"]),
-    ("/tracking", &["plots", "tracks", "confirmed_tracks", "associated_fraction"]),
+    (
+        "/pairs/0",
+        &["a", "b", "weight", "common_tracks", "time_difference_ms"],
+    ),
+    (
+        "/tracking",
+        &["plots", "tracks", "confirmed_tracks", "associated_fraction"],
+    ),
 ];
 
 #[test]
@@ -92,7 +109,10 @@ fn schema_requires_every_contract_field() {
             let mut x = r.clone();
             let obj = x.pointer_mut(path).unwrap().as_object_mut().unwrap();
             assert!(obj.remove(*f).is_some(), "fixture lacks {path}/{f}");
-            assert!(!v.is_valid(&x), "schema accepts a report without {path}/{f}");
+            assert!(
+                !v.is_valid(&x),
+                "schema accepts a report without {path}/{f}"
+            );
         }
     }
 }
@@ -104,12 +124,22 @@ fn schema_rejects_contract_violations() {
     type Edit = fn(&mut Value);
     let cases: [(&str, Edit); 7] = [
         ("newer format", |x| x["format"] = "radalign.report/2".into()),
-        ("string estimate", |x| x["sensors"][0]["range_offset_m"] = "85.3".into()),
-        ("made-up correctable", |x| x["sensors"][4]["correctable"] = true.into()),
-        ("negative sigma", |x| x["sensors"][0]["range_offset_sigma_m"] = (-1.0).into()),
+        ("string estimate", |x| {
+            x["sensors"][0]["range_offset_m"] = "85.3".into()
+        }),
+        ("made-up correctable", |x| {
+            x["sensors"][4]["correctable"] = true.into()
+        }),
+        ("negative sigma", |x| {
+            x["sensors"][0]["range_offset_sigma_m"] = (-1.0).into()
+        }),
         ("bad id", |x| x["sensors"][0]["id"] = "R 1".into()),
-        ("fraction > 1", |x| x["tracking"]["associated_fraction"] = 1.5.into()),
-        ("weak link of three", |x| x["groups"][1]["weak_links"][0] = serde_json::json!(["R3", "R4", "R5"])),
+        ("fraction > 1", |x| {
+            x["tracking"]["associated_fraction"] = 1.5.into()
+        }),
+        ("weak link of three", |x| {
+            x["groups"][1]["weak_links"][0] = serde_json::json!(["R3", "R4", "R5"])
+        }),
     ];
     assert!(v.is_valid(&r));
     for (what, edit) in cases {
@@ -129,7 +159,12 @@ fn corrections_schema_requires_its_fields() {
         x.as_object_mut().unwrap().remove(f);
         assert!(!v.is_valid(&x), "accepts corrections without {f}");
     }
-    let fields = c["sensors"][0].as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    let fields = c["sensors"][0]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect::<Vec<_>>();
     assert_eq!(fields.len(), 21);
     for f in &fields {
         let mut x = c.clone();

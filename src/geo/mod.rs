@@ -176,11 +176,7 @@ impl SensorGeometry {
 
     /// Plane position at height `target_alt_m` -> (slant range, azimuth rad),
     /// and the Jacobian d(range, azimuth)/d(x, y) (the EKF's H).
-    pub fn polar_from_plane(
-        &self,
-        xy: &Vector2<f64>,
-        target_alt_m: f64,
-    ) -> (Polar, Matrix2<f64>) {
+    pub fn polar_from_plane(&self, xy: &Vector2<f64>, target_alt_m: f64) -> (Polar, Matrix2<f64>) {
         todo!()
     }
 }

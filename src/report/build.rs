@@ -77,12 +77,9 @@ pub fn assemble(
             if !seen.insert(b.id.as_str()) {
                 return Err(err(format!("sensor {:?} listed twice", b.id)));
             }
-            let s = sensors.get_mut(&b.id).ok_or_else(|| {
-                err(format!(
-                    "sensor {:?} is not among run.json's sensors",
-                    b.id
-                ))
-            })?;
+            let s = sensors
+                .get_mut(&b.id)
+                .ok_or_else(|| err(format!("sensor {:?} is not among run.json's sensors", b.id)))?;
             s.range_offset_m = b.range_offset_m;
             s.range_offset_sigma_m = b.range_offset_sigma_m;
             s.range_gain_ppm = b.range_gain_ppm;

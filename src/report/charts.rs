@@ -136,10 +136,7 @@ pub fn history_chart(
         let root = SVGBackend::with_string(&mut buf, (560, 260)).into_drawing_area();
         root.fill(&WHITE).map_err(err("history chart"))?;
         let mut chart = ChartBuilder::on(&root)
-            .caption(
-                format!("{} ({})", e.label(), e.unit()),
-                ("sans-serif", 16),
-            )
+            .caption(format!("{} ({})", e.label(), e.unit()), ("sans-serif", 16))
             .margin(8)
             .x_label_area_size(34)
             .y_label_area_size(62)
@@ -161,7 +158,9 @@ pub fn history_chart(
                 .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
                 .map_err(err("history chart"))?
                 .label(id.to_string())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                });
             if let Some(s) = report.sensor(id) {
                 if let Some((_, Some(v), _)) = s.estimates().iter().find(|x| x.0 == e) {
                     chart
@@ -261,8 +260,12 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
                     None => "-".to_string(),
                 };
                 if !label.is_empty() {
-                    root.draw(&Text::new(label, (x + cell / 2, y + cell / 2), centre.clone()))
-                        .map_err(err("time matrix"))?;
+                    root.draw(&Text::new(
+                        label,
+                        (x + cell / 2, y + cell / 2),
+                        centre.clone(),
+                    ))
+                    .map_err(err("time matrix"))?;
                 }
             }
         }
@@ -403,7 +406,10 @@ pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
                     .map_err(err("site map"))?;
             } else {
                 chart
-                    .draw_series(LineSeries::new([a, b], RGBColor(90, 90, 90).stroke_width(width)))
+                    .draw_series(LineSeries::new(
+                        [a, b],
+                        RGBColor(90, 90, 90).stroke_width(width),
+                    ))
                     .map_err(err("site map"))?;
             }
             let mid = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
@@ -505,14 +511,18 @@ pub fn residual_polar(
         for c in cells {
             let (r0, r1) = (c.range_min_m / 1000.0, c.range_max_m / 1000.0);
             // Arc points every 2 degrees at most, so wide cells stay round.
-            let n = ((c.azimuth_max_deg - c.azimuth_min_deg) / 2.0).ceil().max(1.0) as usize;
+            let n = ((c.azimuth_max_deg - c.azimuth_min_deg) / 2.0)
+                .ceil()
+                .max(1.0) as usize;
             let mut pts = Vec::with_capacity(2 * n + 2);
             for k in 0..=n {
-                let a = c.azimuth_min_deg + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
+                let a = c.azimuth_min_deg
+                    + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
                 pts.push(polar(r1, a));
             }
             for k in (0..=n).rev() {
-                let a = c.azimuth_min_deg + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
+                let a = c.azimuth_min_deg
+                    + (c.azimuth_max_deg - c.azimuth_min_deg) * k as f64 / n as f64;
                 pts.push(polar(r0, a));
             }
             // A mean of a handful of residuals is mostly noise: drawn faint.

@@ -139,7 +139,9 @@ pub fn corrections(report: &Report, min_weight: f64) -> Corrections {
         })
         .collect();
     let time_offsets = match &report.time_reference {
-        Some(r) => format!("Time offsets are relative to sensor {r}, whose offset is zero by definition."),
+        Some(r) => {
+            format!("Time offsets are relative to sensor {r}, whose offset is zero by definition.")
+        }
         None => TIME_NOTE_ZERO_SUM.to_string(),
     };
     Corrections {
@@ -150,8 +152,9 @@ pub fn corrections(report: &Report, min_weight: f64) -> Corrections {
         time_reference: report.time_reference.clone(),
         units: Units {
             range_offset_nm256: "1/256 NM, 1 NM = 1852 m (7.234375 m)".to_string(),
-            azimuth_bias_acp: "azimuth change pulses of a 14-bit encoder, 360/16384 deg (0.02197265625 deg)"
-                .to_string(),
+            azimuth_bias_acp:
+                "azimuth change pulses of a 14-bit encoder, 360/16384 deg (0.02197265625 deg)"
+                    .to_string(),
             range_gain_ppm: "parts per million of slant range".to_string(),
             time_offset_ms: "milliseconds".to_string(),
         },

@@ -70,7 +70,10 @@ impl Tolerances {
             ("time_offset_ms", t.time_offset_ms),
             ("associated_fraction", t.associated_fraction),
             ("tracks_relative", t.tracks_relative),
-            ("changed_associations_fraction", t.changed_associations_fraction),
+            (
+                "changed_associations_fraction",
+                t.changed_associations_fraction,
+            ),
         ];
         for (name, v) in all {
             if !(v.is_finite() && v >= 0.0) {
@@ -208,7 +211,12 @@ pub struct Diff {
     pub findings: Vec<String>,
 }
 
-fn sensor_diffs(old: &Report, new: &Report, tol: &Tolerances, findings: &mut Vec<String>) -> Vec<SensorDiff> {
+fn sensor_diffs(
+    old: &Report,
+    new: &Report,
+    tol: &Tolerances,
+    findings: &mut Vec<String>,
+) -> Vec<SensorDiff> {
     let ids: BTreeSet<&str> = old
         .sensors
         .iter()
@@ -292,7 +300,8 @@ fn sensor_diffs(old: &Report, new: &Report, tol: &Tolerances, findings: &mut Vec
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
-    v.map(|x| x.to_string()).unwrap_or_else(|| "null".to_string())
+    v.map(|x| x.to_string())
+        .unwrap_or_else(|| "null".to_string())
 }
 
 /// Groups are compared by their member sets: ids may be renumbered between
@@ -342,7 +351,10 @@ fn groups_diff(old: &Report, new: &Report, findings: &mut Vec<String>) -> Groups
         }
     }
     let links = |r: &Report| -> BTreeSet<[String; 2]> {
-        r.groups.iter().flat_map(|g| g.weak_links.iter().cloned()).collect()
+        r.groups
+            .iter()
+            .flat_map(|g| g.weak_links.iter().cloned())
+            .collect()
     };
     let (ol, nl) = (links(old), links(new));
     for l in ol.difference(&nl) {
@@ -361,7 +373,12 @@ fn groups_diff(old: &Report, new: &Report, findings: &mut Vec<String>) -> Groups
     d
 }
 
-fn tracking_diff(old: &Report, new: &Report, tol: &Tolerances, findings: &mut Vec<String>) -> Vec<FieldDiff> {
+fn tracking_diff(
+    old: &Report,
+    new: &Report,
+    tol: &Tolerances,
+    findings: &mut Vec<String>,
+) -> Vec<FieldDiff> {
     let (o, n) = (&old.tracking, &new.tracking);
     let relative = |field: &'static str, a: u64, b: u64| {
         let (a, b) = (a as f64, b as f64);
@@ -408,14 +425,24 @@ fn tracking_diff(old: &Report, new: &Report, tol: &Tolerances, findings: &mut Ve
                 f.old,
                 f.new,
                 f.tolerance.unwrap_or(0.0),
-                if f.field == "associated_fraction" { "" } else { " relative" }
+                if f.field == "associated_fraction" {
+                    ""
+                } else {
+                    " relative"
+                }
             ));
         }
     }
     v
 }
 
-const OUTCOMES: [&str; 5] = ["associated", "initiated", "gated_out", "clutter", "conflict"];
+const OUTCOMES: [&str; 5] = [
+    "associated",
+    "initiated",
+    "gated_out",
+    "clutter",
+    "conflict",
+];
 
 /// One plot's fate: (plot_id, track_id, outcome index into OUTCOMES).
 type Fate = (u64, Option<u64>, u8);
@@ -506,7 +533,12 @@ pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff
             _ => changed_track += 1,
         }
     }
-    let distinct = |v: &[Fate]| v.iter().filter_map(|f| f.1).collect::<BTreeSet<u64>>().len() as u64;
+    let distinct = |v: &[Fate]| {
+        v.iter()
+            .filter_map(|f| f.1)
+            .collect::<BTreeSet<u64>>()
+            .len() as u64
+    };
     let n_common = common.len() as u64;
     let changed_fraction = if n_common == 0 {
         0.0
@@ -574,7 +606,8 @@ pub fn diff(old: &Side, new: &Side, tol: &Tolerances) -> Result<Diff, ReportErro
 
 fn cell(v: Option<f64>, e: Estimate) -> String {
     let d = e.decimals();
-    v.map(|x| format!("{x:+.d$}")).unwrap_or_else(|| "—".to_string())
+    v.map(|x| format!("{x:+.d$}"))
+        .unwrap_or_else(|| "—".to_string())
 }
 
 /// The diff as Markdown for people.
@@ -603,7 +636,12 @@ pub fn to_markdown(d: &Diff) -> String {
     }
     out.push_str("\n|---|---|---:|---:|---:|---:|\n");
     for s in &d.sensors {
-        let _ = write!(out, "| {} | {} |", s.id, if s.beyond { "**beyond**" } else { "ok" });
+        let _ = write!(
+            out,
+            "| {} | {} |",
+            s.id,
+            if s.beyond { "**beyond**" } else { "ok" }
+        );
         if s.estimates.is_empty() {
             let _ = writeln!(out, " {} | | | |", s.status);
             continue;
@@ -617,7 +655,11 @@ pub fn to_markdown(d: &Diff) -> String {
     out.push_str("\n| tracking | old | new | change |\n|---|---:|---:|---:|\n");
     for f in &d.tracking {
         let mark = if f.beyond { " ⚠" } else { "" };
-        let _ = writeln!(out, "| {} | {} | {} | {:+}{mark} |", f.field, f.old, f.new, f.change);
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {:+}{mark} |",
+            f.field, f.old, f.new, f.change
+        );
     }
     if let Some(a) = &d.associations {
         let _ = writeln!(
@@ -681,7 +723,10 @@ mod tests {
         assert!((d.changed_fraction - 2.0 / 7.0).abs() < 1e-15);
         assert!(d.beyond);
         let same = association_diff(&old, &old, 0.0);
-        assert_eq!(same.changed_outcome + same.changed_track + same.renumbered, 0);
+        assert_eq!(
+            same.changed_outcome + same.changed_track + same.renumbered,
+            0
+        );
         assert!(!same.beyond);
     }
 }

@@ -82,12 +82,7 @@ tr.bad td{background:#fff4f0}
 .summary{font-size:15px;margin:10px 0}
 ";
 
-fn sensor_row(
-    out: &mut String,
-    s: &SensorReport,
-    c: &SensorCorrection,
-    colour: &str,
-) {
+fn sensor_row(out: &mut String, s: &SensorReport, c: &SensorCorrection, colour: &str) {
     let cls = if c.recommended { "" } else { " class=\"bad\"" };
     let _ = write!(
         out,
@@ -117,7 +112,10 @@ fn sensor_row(
             esc(c.reason.as_deref().unwrap_or(""))
         )
     };
-    let _ = writeln!(out, "<td class=\"l\">{corr}</td><td class=\"l\">{rec}</td></tr>");
+    let _ = writeln!(
+        out,
+        "<td class=\"l\">{corr}</td><td class=\"l\">{rec}</td></tr>"
+    );
 }
 
 fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
@@ -191,8 +189,15 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
     let gcol = charts::group_colours(r);
     out.push_str("<table><tr><th class=\"l\">group</th><th class=\"l\">sensors</th><th title=\"algebraic connectivity (Fiedler value)\">connectivity</th><th class=\"l\">loose</th><th class=\"l\">weak links</th></tr>\n");
     for g in &r.groups {
-        let colour = gcol.get(g.id.as_str()).map(|&c| charts::css(c)).unwrap_or_default();
-        let links: Vec<String> = g.weak_links.iter().map(|[a, b]| format!("{a}–{b}")).collect();
+        let colour = gcol
+            .get(g.id.as_str())
+            .map(|&c| charts::css(c))
+            .unwrap_or_default();
+        let links: Vec<String> = g
+            .weak_links
+            .iter()
+            .map(|[a, b]| format!("{a}–{b}"))
+            .collect();
         let _ = writeln!(
             out,
             "<tr><td class=\"l\"><span class=\"swatch\" style=\"background:{colour}\"></span>{}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
@@ -213,7 +218,9 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
             esc(&p.b),
             p.weight,
             p.common_tracks,
-            p.time_difference_ms.map(|v| format!("{v:+.1}")).unwrap_or_else(|| "—".into()),
+            p.time_difference_ms
+                .map(|v| format!("{v:+.1}"))
+                .unwrap_or_else(|| "—".into()),
         );
     }
     out.push_str("</table></div></div>\n");
@@ -363,7 +370,10 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
             figure(
                 &mut out,
                 &svg,
-                &format!("{} per sensor over the run; dashed: final estimate.", e.label()),
+                &format!(
+                    "{} per sensor over the run; dashed: final estimate.",
+                    e.label()
+                ),
             );
         }
     }

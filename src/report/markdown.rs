@@ -87,11 +87,19 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
         .iter()
         .filter(|g| g.loosely_coupled)
         .map(|g| {
-            let links: Vec<String> = g.weak_links.iter().map(|[a, b]| format!("{a}-{b}")).collect();
+            let links: Vec<String> = g
+                .weak_links
+                .iter()
+                .map(|[a, b]| format!("{a}-{b}"))
+                .collect();
             if links.is_empty() {
                 md_esc(&g.id)
             } else {
-                format!("{} (weak links {})", md_esc(&g.id), md_esc(&links.join(", ")))
+                format!(
+                    "{} (weak links {})",
+                    md_esc(&g.id),
+                    md_esc(&links.join(", "))
+                )
             }
         })
         .collect();

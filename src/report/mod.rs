@@ -118,7 +118,10 @@ impl Default for ReportOptions {
 /// names, kinds and sites); sensors missing there are reported without
 /// site. When run.json says `"bias_control": false` the bias files may be
 /// absent; otherwise each missing file is an error naming it.
-pub fn build_report(run_dir: &Path, sensors: &[crate::model::Sensor]) -> Result<RunData, ReportError> {
+pub fn build_report(
+    run_dir: &Path,
+    sensors: &[crate::model::Sensor],
+) -> Result<RunData, ReportError> {
     let run = run::read_run_json(run_dir)?;
     let bias_path = run_dir.join("bias.json");
     let optional = run.bias_control == Some(false);
@@ -128,7 +131,12 @@ pub fn build_report(run_dir: &Path, sensors: &[crate::model::Sensor]) -> Result<
     } else {
         Some(run::read_bias_json(run_dir)?)
     };
-    let report = build::assemble(&run, bias.as_ref(), &bias_path.display().to_string(), sensors)?;
+    let report = build::assemble(
+        &run,
+        bias.as_ref(),
+        &bias_path.display().to_string(),
+        sensors,
+    )?;
     let known = |id: &str| report.sensor(id).is_some();
     let hist_path = run_dir.join("bias_history.parquet");
     let history = if absent(&hist_path) {
@@ -153,7 +161,11 @@ pub fn build_report(run_dir: &Path, sensors: &[crate::model::Sensor]) -> Result<
 /// corrections.csv into `out_dir` (created if missing), each atomically.
 /// Everything is rendered before the first file is written, so a render
 /// error leaves no partial set behind.
-pub fn write_reports(data: &RunData, out_dir: &Path, opts: &ReportOptions) -> Result<(), ReportError> {
+pub fn write_reports(
+    data: &RunData,
+    out_dir: &Path,
+    opts: &ReportOptions,
+) -> Result<(), ReportError> {
     if !(opts.min_weight.is_finite() && opts.min_weight >= 0.0) {
         return Err(ReportError::invalid(
             "options",
@@ -210,7 +222,10 @@ mod tests {
         let groups: Vec<&str> = r.groups.iter().map(|g| g.id.as_str()).collect();
         assert_eq!(groups, ["G1", "G2"]);
         assert_eq!(r.groups[1].sensors, ["R4", "R5"]);
-        assert_eq!(r.groups[1].weak_links, [["R3".to_string(), "R4".to_string()]]);
+        assert_eq!(
+            r.groups[1].weak_links,
+            [["R3".to_string(), "R4".to_string()]]
+        );
         // bias.json lists R2-R1 with -43.1: turned round, the sign flips.
         assert_eq!((r.pairs[0].a.as_str(), r.pairs[0].b.as_str()), ("R1", "R2"));
         assert_eq!(r.pairs[0].time_difference_ms, Some(43.1));
@@ -241,15 +256,27 @@ mod tests {
         s.reverse();
         let d2 = build_report(t2.path(), &s).unwrap();
         write_reports(&d2, &b, &ReportOptions::default()).unwrap();
-        for f in ["report.json", "report.html", "report.md", "corrections.json", "corrections.csv"] {
+        for f in [
+            "report.json",
+            "report.html",
+            "report.md",
+            "corrections.json",
+            "corrections.csv",
+        ] {
             let x = std::fs::read(a.join(f)).unwrap();
             assert_eq!(x, std::fs::read(b.join(f)).unwrap(), "{f}");
             let text = String::from_utf8(x).unwrap();
-            assert!(!text.contains(&*t.path().to_string_lossy()), "{f} holds a path");
-            assert!(!text.contains(&*t2.path().to_string_lossy()), "{f} holds a path");
+            assert!(
+                !text.contains(&*t.path().to_string_lossy()),
+                "{f} holds a path"
+            );
+            assert!(
+                !text.contains(&*t2.path().to_string_lossy()),
+                "{f} holds a path"
+            );
         }
-        let back = Report::from_json_bytes("x", &std::fs::read(a.join("report.json")).unwrap())
-            .unwrap();
+        let back =
+            Report::from_json_bytes("x", &std::fs::read(a.join("report.json")).unwrap()).unwrap();
         assert_eq!(back, d.report);
     }
 
@@ -280,7 +307,11 @@ mod tests {
         // R3 weight 190.2 < 200: correctable, but held with the reason.
         let r3 = &c.sensors[2];
         assert!(r3.correctable && !r3.recommended);
-        assert!(r3.reason.as_deref().unwrap().contains("below --min-weight 200"));
+        assert!(r3
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("below --min-weight 200"));
         assert_eq!(c.sensors[3].reason.as_deref(), Some("loosely coupled"));
         assert_eq!(c.sensors[4].reason.as_deref(), Some("too few samples"));
         let csv = corrections::to_csv(&c);
@@ -288,7 +319,14 @@ mod tests {
         assert_eq!(rows.len(), 6);
         let ncol = rows[0].split(',').count();
         assert!(rows.iter().all(|r| r.split(',').count() == ncol));
-        assert!(write_reports(&d, Path::new("/nonexistent"), &ReportOptions { min_weight: f64::NAN }).is_err());
+        assert!(write_reports(
+            &d,
+            Path::new("/nonexistent"),
+            &ReportOptions {
+                min_weight: f64::NAN
+            }
+        )
+        .is_err());
     }
 
     #[test]
@@ -317,7 +355,10 @@ mod tests {
 
     #[test]
     fn newer_formats_are_refused_with_version() {
-        for (file, fmt) in [("run.json", "radalign.run/2"), ("bias.json", "radalign.bias/7")] {
+        for (file, fmt) in [
+            ("run.json", "radalign.run/2"),
+            ("bias.json", "radalign.bias/7"),
+        ] {
             let tmp = tempfile::tempdir().unwrap();
             make_run(tmp.path(), "run_basic");
             edit_json(&tmp.path().join(file), |v| v["format"] = fmt.into());
@@ -331,15 +372,23 @@ mod tests {
     fn inconsistent_bias_json_is_an_error() {
         type Edit = fn(&mut serde_json::Value);
         let cases: [(&str, Edit); 6] = [
-            ("is not among run.json", |v| v["sensors"][0]["id"] = "R9".into()),
+            ("is not among run.json", |v| {
+                v["sensors"][0]["id"] = "R9".into()
+            }),
             ("names unknown", |v| v["pairs"][0]["b"] = "R9".into()),
             ("listed twice", |v| {
                 let p = v["pairs"][1].clone();
                 v["pairs"].as_array_mut().unwrap().push(p)
             }),
-            ("whose group is G2", |v| v["sensors"][0]["group"] = "G2".into()),
-            ("correctable but has no estimate", |v| v["sensors"][4]["correctable"] = true.into()),
-            ("not valid JSON", |v| v["sensors"][0]["range_offset_m"] = "85".into()),
+            ("whose group is G2", |v| {
+                v["sensors"][0]["group"] = "G2".into()
+            }),
+            ("correctable but has no estimate", |v| {
+                v["sensors"][4]["correctable"] = true.into()
+            }),
+            ("not valid JSON", |v| {
+                v["sensors"][0]["range_offset_m"] = "85".into()
+            }),
         ];
         for (want, edit) in cases {
             let tmp = tempfile::tempdir().unwrap();
@@ -358,24 +407,44 @@ mod tests {
         write_batch(
             &tmp.path().join("bias_history.parquet"),
             vec![
-                ("time_ns", Arc::new(Int64Array::from(vec![1i64, 2])) as ArrayRef),
+                (
+                    "time_ns",
+                    Arc::new(Int64Array::from(vec![1i64, 2])) as ArrayRef,
+                ),
                 ("sensor", Arc::new(StringArray::from(vec!["R1", "R1"]))),
-                ("range_offset_m", Arc::new(Float64Array::from(vec![1.0, f64::NAN]))),
-                ("range_gain_ppm", Arc::new(Float64Array::from(vec![None, Some(1.0)]))),
-                ("azimuth_bias_deg", Arc::new(Float64Array::from(vec![0.0, 0.0]))),
-                ("time_offset_ms", Arc::new(Float64Array::from(vec![0.0, 0.0]))),
+                (
+                    "range_offset_m",
+                    Arc::new(Float64Array::from(vec![1.0, f64::NAN])),
+                ),
+                (
+                    "range_gain_ppm",
+                    Arc::new(Float64Array::from(vec![None, Some(1.0)])),
+                ),
+                (
+                    "azimuth_bias_deg",
+                    Arc::new(Float64Array::from(vec![0.0, 0.0])),
+                ),
+                (
+                    "time_offset_ms",
+                    Arc::new(Float64Array::from(vec![0.0, 0.0])),
+                ),
             ],
         );
         let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
         assert!(
-            e.contains("bias_history.parquet") && e.contains("range_offset_m") && e.contains("row 1"),
+            e.contains("bias_history.parquet")
+                && e.contains("range_offset_m")
+                && e.contains("row 1"),
             "{e}"
         );
         // A wrong column type is an error too, not a panic.
         write_batch(
             &tmp.path().join("bias_history.parquet"),
             vec![
-                ("time_ns", Arc::new(StringArray::from(vec!["x"])) as ArrayRef),
+                (
+                    "time_ns",
+                    Arc::new(StringArray::from(vec!["x"])) as ArrayRef,
+                ),
                 ("sensor", Arc::new(StringArray::from(vec!["R1"]))),
                 ("range_offset_m", Arc::new(Float64Array::from(vec![1.0]))),
                 ("range_gain_ppm", Arc::new(Float64Array::from(vec![1.0]))),
@@ -392,7 +461,11 @@ mod tests {
         let (_t, d) = basic();
         let mut r = d.report.clone();
         r.sensors[0].range_gain_ppm = Some(f64::INFINITY);
-        assert!(r.to_json_bytes().unwrap_err().to_string().contains("range_gain_ppm"));
+        assert!(r
+            .to_json_bytes()
+            .unwrap_err()
+            .to_string()
+            .contains("range_gain_ppm"));
         let mut r = d.report.clone();
         r.sensors.swap(0, 1);
         assert!(r.validate("x").unwrap_err().to_string().contains("sorted"));
@@ -405,8 +478,14 @@ mod tests {
     fn run_without_bias_control_reports_nulls() {
         let tmp = tempfile::tempdir().unwrap();
         make_run(tmp.path(), "run_basic");
-        edit_json(&tmp.path().join("run.json"), |v| v["bias_control"] = false.into());
-        for f in ["bias.json", "bias_history.parquet", "residual_cells.parquet"] {
+        edit_json(&tmp.path().join("run.json"), |v| {
+            v["bias_control"] = false.into()
+        });
+        for f in [
+            "bias.json",
+            "bias_history.parquet",
+            "residual_cells.parquet",
+        ] {
             std::fs::remove_file(tmp.path().join(f)).unwrap();
         }
         let d = build_report(tmp.path(), &sensors()).unwrap();

@@ -285,7 +285,11 @@ impl Report {
                 ));
             }
         }
-        let known = |id: &str| self.sensors.binary_search_by(|s| s.id.as_str().cmp(id)).is_ok();
+        let known = |id: &str| {
+            self.sensors
+                .binary_search_by(|s| s.id.as_str().cmp(id))
+                .is_ok()
+        };
         for s in &self.sensors {
             for (e, v, sigma) in s.estimates() {
                 finite_opt(file, format!("sensor {} {}", s.id, e.field()), v)?;
@@ -376,9 +380,16 @@ impl Report {
             }
             finite(file, format!("{what} weight"), p.weight)?;
             if p.weight < 0.0 {
-                return Err(ReportError::invalid(file, format!("{what} weight is negative")));
+                return Err(ReportError::invalid(
+                    file,
+                    format!("{what} weight is negative"),
+                ));
             }
-            finite_opt(file, format!("{what} time_difference_ms"), p.time_difference_ms)?;
+            finite_opt(
+                file,
+                format!("{what} time_difference_ms"),
+                p.time_difference_ms,
+            )?;
         }
         for w in self.pairs.windows(2) {
             if (&w[0].a, &w[0].b) >= (&w[1].a, &w[1].b) {
@@ -416,8 +427,8 @@ impl Report {
     /// Parses and validates a report.json. The format is checked first so
     /// that a newer version is refused as such, not as a field mismatch.
     pub fn from_json_bytes(file: &str, bytes: &[u8]) -> Result<Report, ReportError> {
-        let value: serde_json::Value = serde_json::from_slice(bytes)
-            .map_err(|e| ReportError::parse(file, e.to_string()))?;
+        let value: serde_json::Value =
+            serde_json::from_slice(bytes).map_err(|e| ReportError::parse(file, e.to_string()))?;
         let format = value
             .get("format")
             .and_then(|f| f.as_str())
@@ -450,7 +461,12 @@ mod tests {
         let e = check_format("f", "radalign.report/2", REPORT_FORMAT_PREFIX, 1).unwrap_err();
         assert!(matches!(e, ReportError::NewerFormat { .. }));
         assert!(e.to_string().contains("radalign.report/2"), "{e}");
-        for bad in ["radalign.run/1", "radalign.report/x", "radalign.report/0", ""] {
+        for bad in [
+            "radalign.run/1",
+            "radalign.report/x",
+            "radalign.report/0",
+            "",
+        ] {
             let e = check_format("f", bad, REPORT_FORMAT_PREFIX, 1).unwrap_err();
             assert!(matches!(e, ReportError::Format { .. }), "{bad}: {e}");
         }

@@ -24,9 +24,11 @@ pub fn write_batch(path: &Path, columns: Vec<(&str, ArrayRef)>) {
         .map(|(n, a)| Field::new(*n, a.data_type().clone(), true))
         .collect();
     let schema = Arc::new(Schema::new(fields));
-    let batch =
-        RecordBatch::try_new(schema.clone(), columns.into_iter().map(|(_, a)| a).collect())
-            .unwrap();
+    let batch = RecordBatch::try_new(
+        schema.clone(),
+        columns.into_iter().map(|(_, a)| a).collect(),
+    )
+    .unwrap();
     let f = File::create(path).unwrap();
     let mut w = ArrowWriter::try_new(f, schema, None).unwrap();
     w.write(&batch).unwrap();
@@ -41,7 +43,12 @@ const SENSORS: [&str; 5] = ["R1", "R2", "R3", "R4", "R5"];
 fn finals(variant: &str) -> [[Option<f64>; 4]; 5] {
     let changed = variant == "run_changed";
     [
-        [Some(85.3), Some(112.0), Some(0.072), Some(if changed { 10.9 } else { 12.4 })],
+        [
+            Some(85.3),
+            Some(112.0),
+            Some(0.072),
+            Some(if changed { 10.9 } else { 12.4 }),
+        ],
         [
             Some(if changed { -51.0 } else { -42.7 }),
             Some(-35.0),
@@ -54,7 +61,12 @@ fn finals(variant: &str) -> [[Option<f64>; 4]; 5] {
             Some(0.205),
             Some(if changed { 16.7 } else { 18.2 }),
         ],
-        [Some(63.0), Some(40.1), Some(-0.051), if changed { Some(4.5) } else { None }],
+        [
+            Some(63.0),
+            Some(40.1),
+            Some(-0.051),
+            if changed { Some(4.5) } else { None },
+        ],
         [None, None, None, None],
     ]
 }
@@ -75,7 +87,8 @@ pub fn write_history(path: &Path, variant: &str) {
             let settle = (-minutes / tau).exp();
             for (j, col) in cols.iter_mut().enumerate() {
                 col.push(finals[i][j].map(|f| {
-                    let wobble = scales[j] * (minutes / 17.0 + i as f64 + j as f64).sin() * settle.sqrt();
+                    let wobble =
+                        scales[j] * (minutes / 17.0 + i as f64 + j as f64).sin() * settle.sqrt();
                     f * (1.0 - settle) + wobble
                 }));
             }
@@ -153,10 +166,23 @@ pub fn write_cells(path: &Path, variant: &str) {
             ("azimuth_max_deg", Arc::new(Float64Array::from(a1))),
             ("count", Arc::new(UInt64Array::from(n))),
             ("mean_range_residual_m", Arc::new(Float64Array::from(mr))),
-            ("mean_azimuth_residual_deg", Arc::new(Float64Array::from(ma))),
+            (
+                "mean_azimuth_residual_deg",
+                Arc::new(Float64Array::from(ma)),
+            ),
         ],
     );
 }
+
+/// plot_id, sensor, time_ns, track_id, outcome, distance2.
+type AssocColumns = (
+    Vec<u64>,
+    Vec<String>,
+    Vec<i64>,
+    Vec<Option<u64>>,
+    Vec<String>,
+    Vec<Option<f64>>,
+);
 
 /// 400 plots of 40 tracks (ten plots each) in time order, plot ids from a
 /// hash so the file is not sorted by plot_id. In run_changed the tracks are
@@ -164,14 +190,20 @@ pub fn write_cells(path: &Path, variant: &str) {
 /// outcome, and plots 398..399 are replaced by two new ones.
 pub fn write_associations(path: &Path, variant: &str) {
     let changed = variant == "run_changed";
-    let mut cols: (Vec<u64>, Vec<String>, Vec<i64>, Vec<Option<u64>>, Vec<String>, Vec<Option<f64>>) =
-        Default::default();
+    let mut cols: AssocColumns = Default::default();
     for p in 0..400u64 {
         let id = if changed && p >= 398 { p + 10_000 } else { p };
         let mut h = crate::util::Fnv64::new();
         h.write(&id.to_le_bytes());
         let track = p / 10;
-        let (mut tid, mut outcome) = (Some(track + 1), if p % 10 == 0 { "initiated" } else { "associated" });
+        let (mut tid, mut outcome) = (
+            Some(track + 1),
+            if p % 10 == 0 {
+                "initiated"
+            } else {
+                "associated"
+            },
+        );
         if p % 50 == 7 {
             tid = None;
             outcome = "gated_out";
