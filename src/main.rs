@@ -14,6 +14,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Truth metrics of a replay run against the simulator's truth.
+    Evaluate(cli::evaluate::Args),
     /// Write report.json, report.html, report.md and corrections from a run folder.
     Report(cli::report::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
@@ -23,6 +25,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
+        Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Diff(a) => cli::diff::run(a),
     };
