@@ -9,7 +9,7 @@ use super::model::{
     GroupReport, InputSummary, PairReport, Report, SensorReport, Tool, TrackingReport,
     REPORT_FORMAT,
 };
-use super::run::{BiasJson, RunJson};
+use super::run::{counts_of, BiasJson, RunJson};
 use super::ReportError;
 use crate::model::{Sensor, SensorKind};
 
@@ -210,6 +210,7 @@ pub fn assemble(
             quarantined: run.input.quarantined,
             duplicates: run.input.duplicates,
             skipped: run.input.skipped,
+            extra: counts_of(&run.input.extra),
         },
         sensors: sensors.into_values().collect(),
         groups,
@@ -220,6 +221,8 @@ pub fn assemble(
             confirmed_tracks: run.tracking.confirmed_tracks,
             associated_fraction: run.tracking.associated_fraction,
             associated_plots: run.tracking.associated_plots,
+            outcomes: run.tracking.outcomes.clone(),
+            extra: counts_of(&run.tracking.extra),
         },
         time_reference,
         bias_control: run.bias_control,

@@ -287,6 +287,15 @@ fn tracking(out: &mut String, r: &Report) {
     if let Some(a) = t.associated_plots {
         rows.insert(1, ("associated plots", a.to_string()));
     }
+    let mut owned: Vec<(String, String)> = Vec::new();
+    if let Some(o) = &t.outcomes {
+        for (k, v) in o {
+            owned.push((format!("outcome {k}"), v.to_string()));
+        }
+    }
+    for (k, v) in &t.extra {
+        owned.push((k.replace('_', " "), v.to_string()));
+    }
     let i = &r.input;
     rows.push(("input messages", i.messages.to_string()));
     rows.push(("input plots", i.plots.to_string()));
@@ -299,6 +308,20 @@ fn tracking(out: &mut String, r: &Report) {
     }
     for (k, v) in rows {
         let _ = writeln!(out, "<tr><td class=\"l\">{k}</td><td>{v}</td></tr>");
+    }
+    for (k, v) in owned.iter().chain(
+        i.extra
+            .iter()
+            .map(|(k, v)| (format!("input {}", k.replace('_', " ")), v.to_string()))
+            .collect::<Vec<_>>()
+            .iter(),
+    ) {
+        let _ = writeln!(
+            out,
+            "<tr><td class=\"l\">{}</td><td>{}</td></tr>",
+            esc(k),
+            esc(v)
+        );
     }
     out.push_str("</table>\n");
 }

@@ -240,6 +240,26 @@ mod tests {
             .windows(2)
             .all(|w| (&w[0].sensor, w[0].time_ns) <= (&w[1].sensor, w[1].time_ns)));
         assert!(d.cells.iter().all(|c| c.range_min_m < c.range_max_m));
+        // Further integer counts pass through by name; outcomes are kept.
+        assert_eq!(r.input.extra.get("plot_messages"), Some(&214_995));
+        assert_eq!(r.tracking.extra.get("merged_tracks"), Some(&12));
+        assert_eq!(r.tracking.outcomes.as_ref().unwrap()["gated_out"], 20_000);
+    }
+
+    #[test]
+    fn null_time_range_is_accepted() {
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        edit_json(&tmp.path().join("run.json"), |v| {
+            v["time_range_ns"] = serde_json::Value::Null
+        });
+        let d = build_report(tmp.path(), &[]).unwrap();
+        assert_eq!(d.report.time_range_ns, None);
+        assert!(d.report.sensors.iter().all(|s| s.lat_deg.is_none()));
+        let out = tmp.path().join("out");
+        write_reports(&d, &out, &ReportOptions::default()).unwrap();
+        let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+        assert!(html.contains("No site positions known"));
     }
 
     #[test]

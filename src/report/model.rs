@@ -3,6 +3,8 @@
 //! Owns the byte form of report.json; must not read run folders (see
 //! `report::run`) or render anything.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use super::ReportError;
@@ -41,6 +43,10 @@ pub struct InputSummary {
     pub duplicates: Option<u64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skipped: Option<u64>,
+    /// Further counts the ingest reported (sensor_messages, ...), passed
+    /// through by name.
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, u64>,
 }
 
 /// One sensor's line: counts, the four estimates with their standard errors,
@@ -192,6 +198,12 @@ pub struct TrackingReport {
     pub associated_fraction: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub associated_plots: Option<u64>,
+    /// Plots per association outcome (associated, initiated, ...).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcomes: Option<BTreeMap<String, u64>>,
+    /// Further counts the replay reported (merged_tracks, ...).
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, u64>,
 }
 
 /// The whole report.json.

@@ -34,6 +34,8 @@ pub struct RunInput {
     pub quarantined: u64,
     #[serde(default)]
     pub skipped: Option<u64>,
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, serde_json::Value>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -44,6 +46,19 @@ pub struct RunTracking {
     pub tracks: u64,
     pub confirmed_tracks: u64,
     pub associated_fraction: f64,
+    #[serde(default)]
+    pub outcomes: Option<BTreeMap<String, u64>>,
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, serde_json::Value>,
+}
+
+/// The non-negative integer members of a free-form count object; other
+/// members (nested objects, strings) are not counts and are left out.
+pub fn counts_of(extra: &BTreeMap<String, serde_json::Value>) -> BTreeMap<String, u64> {
+    extra
+        .iter()
+        .filter_map(|(k, v)| Some((k.clone(), v.as_u64()?)))
+        .collect()
 }
 
 #[derive(Debug, Clone, Deserialize)]
