@@ -70,6 +70,79 @@ pub fn nice_scale(max_abs: f64) -> f64 {
     10.0 * p
 }
 
+/// More points than this per line add bytes, not information, at the
+/// chart's width.
+pub const MAX_LINE_POINTS: usize = 600;
+
+/// At most `max` points of `pts`, evenly spaced by index, first and last kept.
+pub fn thin(pts: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    if pts.len() <= max || max < 2 {
+        return pts.to_vec();
+    }
+    let n = pts.len() - 1;
+    (0..max)
+        .map(|k| pts[(k * n + (max - 1) / 2) / (max - 1)])
+        .collect()
+}
+
+/// More cells than this per map are merged into coarser display cells.
+pub const MAX_MAP_CELLS: usize = 2400;
+
+/// The cells of one sensor, merged into a coarser grid (count-weighted
+/// means) when there are more than `max`; unchanged otherwise. The grid
+/// steps are whole multiples of the finest cell size, so merged cells stay
+/// nested when the input grid is regular.
+pub fn coarsen(cells: &[&ResidualCell], max: usize) -> Vec<ResidualCell> {
+    if cells.len() <= max || cells.is_empty() {
+        return cells.iter().map(|c| (*c).clone()).collect();
+    }
+    let dr = cells
+        .iter()
+        .map(|c| c.range_max_m - c.range_min_m)
+        .fold(f64::INFINITY, f64::min);
+    let da = cells
+        .iter()
+        .map(|c| c.azimuth_max_deg - c.azimuth_min_deg)
+        .fold(f64::INFINITY, f64::min);
+    let rmax = cells.iter().fold(0.0f64, |m, c| m.max(c.range_max_m));
+    let nr = (rmax / dr).ceil().max(1.0) as usize;
+    let na = (360.0 / da).ceil().max(1.0) as usize;
+    let (mut fr, mut fa) = (1usize, 1usize);
+    while nr.div_ceil(fr) * na.div_ceil(fa) > max {
+        if nr.div_ceil(fr) >= na.div_ceil(fa) {
+            fr += 1;
+        } else {
+            fa += 1;
+        }
+    }
+    let (sr, sa) = (dr * fr as f64, da * fa as f64);
+    // (sum count, sum count * range residual, sum count * azimuth residual)
+    let mut bins: BTreeMap<(usize, usize), (u64, f64, f64)> = BTreeMap::new();
+    for c in cells {
+        let mid_r = 0.5 * (c.range_min_m + c.range_max_m);
+        let mid_a = 0.5 * (c.azimuth_min_deg + c.azimuth_max_deg);
+        let key = ((mid_r / sr) as usize, (mid_a / sa) as usize);
+        let b = bins.entry(key).or_insert((0, 0.0, 0.0));
+        let w = c.count.max(1);
+        b.0 += w;
+        b.1 += w as f64 * c.mean_range_residual_m;
+        b.2 += w as f64 * c.mean_azimuth_residual_deg;
+    }
+    let sensor = cells[0].sensor.clone();
+    bins.into_iter()
+        .map(|((i, j), (n, sr_sum, sa_sum))| ResidualCell {
+            sensor: sensor.clone(),
+            range_min_m: i as f64 * sr,
+            range_max_m: (i + 1) as f64 * sr,
+            azimuth_min_deg: j as f64 * sa,
+            azimuth_max_deg: ((j + 1) as f64 * sa).min(360.0),
+            count: n,
+            mean_range_residual_m: sr_sum / n as f64,
+            mean_azimuth_residual_deg: sa_sum / n as f64,
+        })
+        .collect()
+}
+
 fn history_value(r: &HistoryRow, e: Estimate) -> Option<f64> {
     match e {
         Estimate::RangeOffset => r.range_offset_m,
@@ -107,6 +180,9 @@ pub fn history_chart(
     }
     if series.is_empty() {
         return Ok(None);
+    }
+    for pts in series.values_mut() {
+        *pts = thin(pts, MAX_LINE_POINTS);
     }
     let pts = series.values().flatten();
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -583,6 +659,58 @@ mod tests {
         assert_eq!(diverging(5.0, 1.0), RGBColor(178, 24, 43));
         assert_eq!(diverging(-1.0, 1.0), RGBColor(33, 102, 172));
         assert_eq!(diverging(3.0, 0.0), RGBColor(255, 255, 255));
+    }
+
+    #[test]
+    fn thinning_keeps_ends_and_count() {
+        let pts: Vec<(f64, f64)> = (0..10_000).map(|i| (i as f64, (i * i) as f64)).collect();
+        let t = thin(&pts, 600);
+        assert_eq!(t.len(), 600);
+        assert_eq!(t[0], pts[0]);
+        assert_eq!(*t.last().unwrap(), *pts.last().unwrap());
+        assert!(t.windows(2).all(|w| w[0].0 < w[1].0));
+        assert_eq!(thin(&pts[..10], 600).len(), 10);
+    }
+
+    #[test]
+    fn coarsening_keeps_counts_and_weighted_means() {
+        // 1 km x 1 deg cells out to 100 km: 36000 cells.
+        let mut cells = Vec::new();
+        for i in 0..100 {
+            for j in 0..360 {
+                cells.push(ResidualCell {
+                    sensor: "R1".into(),
+                    range_min_m: i as f64 * 1000.0,
+                    range_max_m: (i + 1) as f64 * 1000.0,
+                    azimuth_min_deg: j as f64,
+                    azimuth_max_deg: (j + 1) as f64,
+                    count: 1 + (i * j % 7) as u64,
+                    mean_range_residual_m: (j as f64).to_radians().sin() * 10.0,
+                    mean_azimuth_residual_deg: i as f64 * 1e-4,
+                });
+            }
+        }
+        let refs: Vec<&ResidualCell> = cells.iter().collect();
+        let c = coarsen(&refs, MAX_MAP_CELLS);
+        assert!(
+            c.len() <= MAX_MAP_CELLS && c.len() > MAX_MAP_CELLS / 4,
+            "{}",
+            c.len()
+        );
+        let total: u64 = cells.iter().map(|c| c.count).sum();
+        assert_eq!(c.iter().map(|c| c.count).sum::<u64>(), total);
+        let wmean = |v: &[ResidualCell]| {
+            v.iter()
+                .map(|c| c.count as f64 * c.mean_range_residual_m)
+                .sum::<f64>()
+                / total as f64
+        };
+        assert!((wmean(&c) - wmean(&cells)).abs() < 1e-9);
+        assert!(c
+            .iter()
+            .all(|x| x.range_min_m < x.range_max_m && x.azimuth_max_deg <= 360.0));
+        // Few cells: unchanged.
+        assert_eq!(coarsen(&refs[..50], MAX_MAP_CELLS).len(), 50);
     }
 
     #[test]

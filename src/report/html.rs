@@ -246,6 +246,8 @@ fn residuals(out: &mut String, data: &RunData) -> Result<(), ReportError> {
     out.push_str("<div class=\"grid\">");
     for (id, cells) in &by_sensor {
         let n: u64 = cells.iter().map(|c| c.count).sum();
+        let shown = charts::coarsen(cells, charts::MAX_MAP_CELLS);
+        let shown: Vec<&ResidualCell> = shown.iter().collect();
         let _ = write!(
             out,
             "<div class=\"fig\"><div><b>{}</b></div><div class=\"cap\">{} cells, {} residuals</div><div class=\"grid\">",
@@ -260,7 +262,7 @@ fn residuals(out: &mut String, data: &RunData) -> Result<(), ReportError> {
             let _ = write!(
                 out,
                 "<div>{}<div class=\"cap\">{}</div>",
-                charts::residual_polar(cells, kind, scale)?,
+                charts::residual_polar(&shown, kind, scale)?,
                 kind.title()
             );
             colour_bar(out, scale, unit);
