@@ -297,6 +297,10 @@ fn bad_inputs_exit_2() {
         v["sensors"].as_array_mut().unwrap().swap(0, 1);
     });
     fails(&diff(&r, &nan_free, &[]), "sorted");
+    let bad_id = edited(&r, &tmp.path().join("bad_id.json"), |v| {
+        v["sensors"][0]["id"] = "R1 <b>".into();
+    });
+    fails(&diff(&r, &bad_id, &[]), "sensor id");
     // A folder that is neither a run nor a report folder.
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).unwrap();

@@ -184,8 +184,8 @@ pub struct AssociationDiff {
     pub old_tracks: u64,
     pub new_tracks: u64,
     pub changed_outcome: u64,
-    /// Same outcome, but the plot went to a different track than the rest
-    /// of its old track (after matching old to new track ids by majority).
+    /// Same outcome, but the plot left its old track's counterpart (old and
+    /// new tracks matched one to one by mutual majority of common plots).
     pub changed_track: u64,
     /// Plots whose track id differs only by renumbering.
     pub renumbered: u64,
@@ -506,13 +506,21 @@ pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff
     }
     only_old += (old.len() - i) as u64;
     only_new += (new.len() - j) as u64;
-    // Each old track's counterpart: the new track holding most of its
-    // plots; ties go to the smaller id (BTreeMap order, strict >).
+    // Tracks are matched one to one: an old and a new track are
+    // counterparts when each holds most of the other's common plots (ties
+    // to the smaller id: BTreeMap order, strict >). A plot that stays with
+    // its track's counterpart is unchanged; one that went elsewhere, or into
+    // a track that merged two old ones, changed.
     let mut best: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
+    let mut best_old: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
     for (&(a, b), &n) in &pairs {
         let e = best.entry(a).or_insert((b, n));
         if n > e.1 {
             *e = (b, n);
+        }
+        let e = best_old.entry(b).or_insert((a, n));
+        if n > e.1 {
+            *e = (a, n);
         }
     }
     let (mut changed_outcome, mut changed_track, mut renumbered) = (0u64, 0u64, 0u64);
@@ -523,7 +531,9 @@ pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff
         }
         match (ot, nt) {
             (Some(a), Some(b)) => {
-                if best.get(a).map(|x| x.0) != Some(*b) {
+                let matched = best.get(a).map(|x| x.0) == Some(*b)
+                    && best_old.get(b).map(|x| x.0) == Some(*a);
+                if !matched {
                     changed_track += 1;
                 } else if a != b {
                     renumbered += 1;
@@ -668,6 +678,9 @@ pub fn to_markdown(d: &Diff) -> String {
             a.common_plots, a.only_old, a.only_new, a.changed_outcome, a.changed_track, a.renumbered, a.old_tracks, a.new_tracks
         );
     }
+    if d.associations.is_none() {
+        out.push_str("\nAssociations not compared: that needs two run folders.\n");
+    }
     let _ = writeln!(
         out,
         "\nTolerances: {} m, {} ppm, {} deg, {} ms; associated fraction {}; track counts {} relative; changed associations {}.",
@@ -685,6 +698,39 @@ pub fn to_markdown(d: &Diff) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    fn fates(v: Vec<(u16, Option<u8>, u8)>) -> Vec<Fate> {
+        let mut f: Vec<Fate> = v
+            .into_iter()
+            .map(|(p, t, o)| (p as u64, t.map(u64::from), o % 5))
+            .collect();
+        f.sort_unstable();
+        f.dedup_by_key(|x| x.0);
+        f
+    }
+
+    proptest! {
+        #[test]
+        fn association_diff_accounts_for_every_plot(
+            a in proptest::collection::vec((0u16..300, proptest::option::of(0u8..20), 0u8..5), 0..200),
+            b in proptest::collection::vec((0u16..300, proptest::option::of(0u8..20), 0u8..5), 0..200),
+        ) {
+            let (a, b) = (fates(a), fates(b));
+            let d = association_diff(&a, &b, 0.01);
+            prop_assert_eq!(d.common_plots + d.only_old, a.len() as u64);
+            prop_assert_eq!(d.common_plots + d.only_new, b.len() as u64);
+            prop_assert!(d.changed_outcome + d.changed_track + d.renumbered <= d.common_plots);
+            prop_assert!((0.0..=1.0).contains(&d.changed_fraction));
+            let same = association_diff(&a, &a, 0.0);
+            prop_assert_eq!(same.changed_outcome + same.changed_track + same.renumbered, 0);
+            // Renumbering every track changes nothing but the numbers.
+            let shifted: Vec<Fate> = a.iter().map(|&(p, t, o)| (p, t.map(|t| t + 100), o)).collect();
+            let r = association_diff(&a, &shifted, 0.0);
+            prop_assert_eq!(r.changed_outcome + r.changed_track, 0);
+            prop_assert!(!r.beyond);
+        }
+    }
 
     #[test]
     fn association_merge_counts() {
@@ -698,6 +744,9 @@ mod tests {
             (21, Some(2), 0),
             (30, None, 3),
             (40, Some(2), 0),
+            (60, Some(3), 0),
+            (61, Some(3), 0),
+            (70, Some(4), 0),
         ];
         // New: track 1 renumbered 7, plot 13 moved to track 8; 30 now
         // initiates; 40 gone; 50 new.
@@ -710,17 +759,21 @@ mod tests {
             (21, Some(2), 0),
             (30, Some(9), 1),
             (50, None, 3),
+            // tracks 3 and 4 merged into 20: plot 70 changed association
+            (60, Some(20), 0),
+            (61, Some(20), 0),
+            (70, Some(20), 0),
         ];
         let d = association_diff(&old, &new, 0.01);
-        assert_eq!(d.common_plots, 7);
+        assert_eq!(d.common_plots, 10);
         assert_eq!(d.only_old, 1);
         assert_eq!(d.only_new, 1);
         assert_eq!(d.changed_outcome, 1);
-        assert_eq!(d.changed_track, 1);
-        assert_eq!(d.renumbered, 3);
-        assert_eq!(d.old_tracks, 2);
-        assert_eq!(d.new_tracks, 4);
-        assert!((d.changed_fraction - 2.0 / 7.0).abs() < 1e-15);
+        assert_eq!(d.changed_track, 2);
+        assert_eq!(d.renumbered, 5);
+        assert_eq!(d.old_tracks, 4);
+        assert_eq!(d.new_tracks, 5);
+        assert!((d.changed_fraction - 3.0 / 10.0).abs() < 1e-15);
         assert!(d.beyond);
         let same = association_diff(&old, &old, 0.0);
         assert_eq!(

@@ -303,6 +303,8 @@ impl Report {
                 .is_ok()
         };
         for s in &self.sensors {
+            crate::model::validate_sensor_id(&s.id)
+                .map_err(|e| ReportError::invalid(file, e.to_string()))?;
             for (e, v, sigma) in s.estimates() {
                 finite_opt(file, format!("sensor {} {}", s.id, e.field()), v)?;
                 finite_opt(file, format!("sensor {} {} sigma", s.id, e.field()), sigma)?;
