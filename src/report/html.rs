@@ -274,50 +274,13 @@ fn residuals(out: &mut String, data: &RunData) -> Result<(), ReportError> {
     Ok(())
 }
 
-fn tracking(out: &mut String, r: &Report) {
-    let t = &r.tracking;
-    out.push_str("<table><tr><th class=\"l\">tracking</th><th>value</th></tr>\n");
-    let mut rows = vec![
-        ("plots fed to the tracker", t.plots.to_string()),
-        ("tracks", t.tracks.to_string()),
-        ("confirmed tracks", t.confirmed_tracks.to_string()),
-        (
-            "associated fraction",
-            format!("{:.1} %", 100.0 * t.associated_fraction),
-        ),
-    ];
-    if let Some(a) = t.associated_plots {
-        rows.insert(1, ("associated plots", a.to_string()));
-    }
-    let mut owned: Vec<(String, String)> = Vec::new();
-    if let Some(o) = &t.outcomes {
-        for (k, v) in o {
-            owned.push((format!("outcome {k}"), v.to_string()));
-        }
-    }
-    for (k, v) in &t.extra {
-        owned.push((k.replace('_', " "), v.to_string()));
-    }
-    let i = &r.input;
-    rows.push(("input messages", i.messages.to_string()));
-    rows.push(("input plots", i.plots.to_string()));
-    rows.push(("quarantined", i.quarantined.to_string()));
-    if let Some(d) = i.duplicates {
-        rows.push(("duplicates", d.to_string()));
-    }
-    if let Some(s) = i.skipped {
-        rows.push(("skipped messages", s.to_string()));
-    }
+fn count_table(out: &mut String, title: &str, rows: &[(String, String)]) {
+    let _ = writeln!(
+        out,
+        "<table><tr><th class=\"l\">{}</th><th>count</th></tr>",
+        esc(title)
+    );
     for (k, v) in rows {
-        let _ = writeln!(out, "<tr><td class=\"l\">{k}</td><td>{v}</td></tr>");
-    }
-    for (k, v) in owned.iter().chain(
-        i.extra
-            .iter()
-            .map(|(k, v)| (format!("input {}", k.replace('_', " ")), v.to_string()))
-            .collect::<Vec<_>>()
-            .iter(),
-    ) {
         let _ = writeln!(
             out,
             "<tr><td class=\"l\">{}</td><td>{}</td></tr>",
@@ -326,6 +289,52 @@ fn tracking(out: &mut String, r: &Report) {
         );
     }
     out.push_str("</table>\n");
+}
+
+fn tracking(out: &mut String, r: &Report) {
+    let t = &r.tracking;
+    let mut rows: Vec<(String, String)> =
+        vec![("plots fed to the tracker".into(), t.plots.to_string())];
+    if let Some(a) = t.associated_plots {
+        rows.push(("associated plots".into(), a.to_string()));
+    }
+    rows.push((
+        "associated fraction".into(),
+        format!("{:.1} %", 100.0 * t.associated_fraction),
+    ));
+    rows.push(("tracks".into(), t.tracks.to_string()));
+    rows.push(("confirmed tracks".into(), t.confirmed_tracks.to_string()));
+    for (k, v) in &t.extra {
+        rows.push((k.replace('_', " "), v.to_string()));
+    }
+    let outcomes: Vec<(String, String)> = t
+        .outcomes
+        .iter()
+        .flatten()
+        .map(|(k, v)| (k.replace('_', " "), v.to_string()))
+        .collect();
+    let i = &r.input;
+    let mut input: Vec<(String, String)> = vec![
+        ("messages".into(), i.messages.to_string()),
+        ("plots".into(), i.plots.to_string()),
+        ("quarantined".into(), i.quarantined.to_string()),
+    ];
+    if let Some(d) = i.duplicates {
+        input.push(("duplicates".into(), d.to_string()));
+    }
+    if let Some(s) = i.skipped {
+        input.push(("skipped messages".into(), s.to_string()));
+    }
+    for (k, v) in &i.extra {
+        input.push((k.replace('_', " "), v.to_string()));
+    }
+    out.push_str("<div class=\"grid\">");
+    count_table(out, "tracking", &rows);
+    if !outcomes.is_empty() {
+        count_table(out, "plot outcome", &outcomes);
+    }
+    count_table(out, "input", &input);
+    out.push_str("</div>\n");
 }
 
 /// The whole page.
