@@ -16,6 +16,8 @@ struct Cli {
 enum Command {
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Ingest MCAP plot recordings into a Parquet plot store.
+    Ingest(cli::ingest::Args),
     /// Write report.json, report.html, report.md and corrections from a run folder.
     Report(cli::report::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
@@ -26,6 +28,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
         Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Ingest(a) => cli::ingest::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Diff(a) => cli::diff::run(a),
     };

@@ -3,4 +3,5 @@
 
 pub mod diff;
 pub mod evaluate;
+pub mod ingest;
 pub mod report;
