@@ -63,6 +63,15 @@ fn writes_all_outputs_deterministically() {
     let sensors = copy.join("store/sensors.json");
     let o = run_report(&copy, &b, &["--sensors", sensors.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A store folder works as --sensors too.
+    let c = tmp.path().join("c");
+    let store = copy.join("store");
+    let o = run_report(&copy, &c, &["--sensors", store.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(a.join("report.json")).unwrap(),
+        std::fs::read(c.join("report.json")).unwrap()
+    );
     for f in OUTPUTS {
         let x = std::fs::read(a.join(f)).unwrap();
         assert!(!x.is_empty(), "{f}");

@@ -16,8 +16,8 @@ pub struct Args {
     /// Where the reports go (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Sensor descriptions (a JSON list of radalign.Sensor); default: the
-    /// store's sensors.json that run.json records.
+    /// Sensor descriptions: a JSON list of radalign.Sensor, or a plot store
+    /// folder holding sensors.json. Default: the store run.json records.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
     /// Recommend a correctable sensor's corrections only when its
@@ -28,6 +28,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
     let sensors_path = match args.sensors {
+        Some(p) if p.is_dir() => p.join("sensors.json"),
         Some(p) => p,
         None => run::sensors_path_from_run(&args.run)?.with_context(|| {
             format!(
