@@ -45,7 +45,7 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
     let mut out = String::new();
     out.push_str("# radalign bias report\n\n");
     if let Some([a, b]) = r.time_range_ns {
-        let _ = writeln!(out, "Data {} to {} UTC. ", utc(a), utc(b));
+        let _ = writeln!(out, "Data {} to {} UTC.", utc(a), utc(b));
     }
     let rec = corr.sensors.iter().filter(|c| c.recommended).count();
     let _ = writeln!(
