@@ -247,6 +247,29 @@ mod tests {
     }
 
     #[test]
+    fn empty_run_renders() {
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        edit_json(&tmp.path().join("run.json"), |v| {
+            v["sensors"] = serde_json::json!([]);
+            v["tracking"]["associated_fraction"] = 0.0.into();
+        });
+        use super::testdata::PARQUET_FILES;
+        for f in &PARQUET_FILES[..2] {
+            std::fs::remove_file(tmp.path().join(f)).unwrap();
+        }
+        edit_json(&tmp.path().join("run.json"), |v| {
+            v["bias_control"] = false.into()
+        });
+        std::fs::remove_file(tmp.path().join("bias.json")).unwrap();
+        let d = build_report(tmp.path(), &[]).unwrap();
+        assert!(d.report.sensors.is_empty());
+        write_reports(&d, &tmp.path().join("out"), &ReportOptions::default()).unwrap();
+        let md = std::fs::read_to_string(tmp.path().join("out/report.md")).unwrap();
+        assert!(md.contains("**0 of 0 sensors**"), "{md}");
+    }
+
+    #[test]
     fn null_time_range_is_accepted() {
         let tmp = tempfile::tempdir().unwrap();
         make_run(tmp.path(), "run_basic");
