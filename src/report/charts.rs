@@ -86,7 +86,7 @@ pub fn thin(pts: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
 }
 
 /// More cells than this per map are merged into coarser display cells.
-pub const MAX_MAP_CELLS: usize = 2400;
+pub const MAX_MAP_CELLS: usize = 720;
 
 /// The cells of one sensor, merged into a coarser grid (count-weighted
 /// means) when there are more than `max`; unchanged otherwise. The grid

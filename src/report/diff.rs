@@ -478,42 +478,44 @@ pub fn read_associations(path: &Path) -> Result<Vec<Fate>, ReportError> {
     Ok(rows)
 }
 
-/// Sorted merge of two plot fate lists.
-pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff {
-    let mut pairs: BTreeMap<(u64, u64), u64> = BTreeMap::new();
-    let mut common: Vec<(Fate, Fate)> = Vec::new();
-    let (mut i, mut j) = (0, 0);
-    let (mut only_old, mut only_new) = (0u64, 0u64);
+/// Calls `each` for every plot_id present in both sorted lists.
+fn for_common(old: &[Fate], new: &[Fate], mut each: impl FnMut(&Fate, &Fate)) -> u64 {
+    let (mut i, mut j, mut n) = (0, 0, 0u64);
     while i < old.len() && j < new.len() {
         match old[i].0.cmp(&new[j].0) {
-            std::cmp::Ordering::Less => {
-                only_old += 1;
-                i += 1;
-            }
-            std::cmp::Ordering::Greater => {
-                only_new += 1;
-                j += 1;
-            }
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
             std::cmp::Ordering::Equal => {
-                if let (Some(a), Some(b)) = (old[i].1, new[j].1) {
-                    *pairs.entry((a, b)).or_default() += 1;
-                }
-                common.push((old[i], new[j]));
+                each(&old[i], &new[j]);
+                n += 1;
                 i += 1;
                 j += 1;
             }
         }
     }
-    only_old += (old.len() - i) as u64;
-    only_new += (new.len() - j) as u64;
+    n
+}
+
+/// Sorted merge of two plot fate lists (each sorted by plot_id, unique):
+/// two passes, so that memory stays at the two lists plus one pair per
+/// common tracked plot.
+pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff {
+    let mut pairs: Vec<(u64, u64)> = Vec::new();
+    let n_common = for_common(old, new, |o, n| {
+        if let (Some(a), Some(b)) = (o.1, n.1) {
+            pairs.push((a, b));
+        }
+    });
+    pairs.sort_unstable();
     // Tracks are matched one to one: an old and a new track are
     // counterparts when each holds most of the other's common plots (ties
-    // to the smaller id: BTreeMap order, strict >). A plot that stays with
+    // to the smaller id: sorted order, strict >). A plot that stays with
     // its track's counterpart is unchanged; one that went elsewhere, or into
     // a track that merged two old ones, changed.
     let mut best: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
     let mut best_old: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
-    for (&(a, b), &n) in &pairs {
+    for run in pairs.chunk_by(|x, y| x == y) {
+        let ((a, b), n) = (run[0], run.len() as u64);
         let e = best.entry(a).or_insert((b, n));
         if n > e.1 {
             *e = (b, n);
@@ -523,16 +525,17 @@ pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff
             *e = (a, n);
         }
     }
+    drop(pairs);
     let (mut changed_outcome, mut changed_track, mut renumbered) = (0u64, 0u64, 0u64);
-    for ((_, ot, oo), (_, nt, no)) in &common {
+    for_common(old, new, |&(_, ot, oo), &(_, nt, no)| {
         if oo != no {
             changed_outcome += 1;
-            continue;
+            return;
         }
         match (ot, nt) {
             (Some(a), Some(b)) => {
-                let matched = best.get(a).map(|x| x.0) == Some(*b)
-                    && best_old.get(b).map(|x| x.0) == Some(*a);
+                let matched = best.get(&a).map(|x| x.0) == Some(b)
+                    && best_old.get(&b).map(|x| x.0) == Some(a);
                 if !matched {
                     changed_track += 1;
                 } else if a != b {
@@ -542,14 +545,15 @@ pub fn association_diff(old: &[Fate], new: &[Fate], tol: f64) -> AssociationDiff
             (None, None) => {}
             _ => changed_track += 1,
         }
-    }
+    });
+    let only_old = old.len() as u64 - n_common;
+    let only_new = new.len() as u64 - n_common;
     let distinct = |v: &[Fate]| {
         v.iter()
             .filter_map(|f| f.1)
             .collect::<BTreeSet<u64>>()
             .len() as u64
     };
-    let n_common = common.len() as u64;
     let changed_fraction = if n_common == 0 {
         0.0
     } else {
