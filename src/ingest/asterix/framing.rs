@@ -288,6 +288,8 @@ pub fn encode_recording(framing: Framing, datagrams: &[Datagram]) -> Result<Vec<
 fn encode_mcap(datagrams: &[Datagram]) -> mcap::McapResult<Vec<u8>> {
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
+        // Small chunks: a cut file loses less.
+        .chunk_size(Some(64 * 1024))
         .library(concat!("radalign ", env!("CARGO_PKG_VERSION")))
         .create(std::io::Cursor::new(Vec::new()))?;
     let schema = w.add_schema(SCHEMA_NAME, MESSAGE_ENCODING, SCHEMA_TEXT)?;
