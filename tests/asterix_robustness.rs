@@ -45,6 +45,9 @@ fn exercise(bytes: &[u8]) -> usize {
 
 fn round_trip(r: &Record) {
     match r {
+        // A record of skipped items only has nothing to re-encode.
+        Record::Cat048(rec) if (Cat048Record { skipped_items: 0, ..*rec }) == Cat048Record::default() => {}
+        Record::Cat034(rec) if (Cat034Record { skipped_items: 0, ..*rec }) == Cat034Record::default() => {}
         Record::Cat048(rec) => {
             let mut v = Vec::new();
             cat048::encode_record(rec, &mut v);

@@ -5,16 +5,19 @@
 
 use libfuzzer_sys::fuzz_target;
 
-#[allow(dead_code)]
+#[allow(dead_code, unused_imports)]
 #[path = "../../src/ingest/asterix/codec/mod.rs"]
 mod codec;
 
-#[allow(dead_code)]
+#[allow(dead_code, unused_imports)]
 #[path = "../../src/ingest/asterix/capture/mod.rs"]
 mod capture;
 
 fn check_round_trip(r: codec::Record) {
     match r {
+        // A record of skipped items only has nothing to re-encode.
+        codec::Record::Cat048(rec) if (codec::Cat048Record { skipped_items: 0, ..rec }) == Default::default() => {}
+        codec::Record::Cat034(rec) if (codec::Cat034Record { skipped_items: 0, ..rec }) == Default::default() => {}
         codec::Record::Cat048(rec) => {
             let mut v = Vec::new();
             codec::cat048::encode_record(&rec, &mut v);
