@@ -9,13 +9,13 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
 use radalign::ingest::asterix::codec::cat048::{
-    self, AircraftId, Cat048Record, Descriptor, FlightLevel, Mode3A, PlotCharacteristics, PolarVelocity,
-    RawItem,
+    self, AircraftId, Cat048Record, Descriptor, FlightLevel, Mode3A, PlotCharacteristics,
+    PolarVelocity, RawItem,
 };
 use radalign::ingest::asterix::codec::{decode_stream, BlockWriter, Record};
 use radalign::ingest::asterix::framing::{encode_recording, AsterixReader, Datagram, Framing};
-use radalign::ingest::asterix::stage::{decode_asterix, AsterixOptions};
 use radalign::ingest::asterix::sensors::{SacSicEntry, SacSicMap};
+use radalign::ingest::asterix::stage::{decode_asterix, AsterixOptions};
 
 const RECORDS: usize = 1_000_000;
 const DAY0_NS: i64 = 19_844 * 86_400_000_000_000;
@@ -25,23 +25,50 @@ fn record(i: usize) -> Cat048Record {
     Cat048Record {
         source: Some((25, 1 + (i % 4) as u8)),
         time_of_day: Some((36_000 * 128 + i32_ / 8) % (86_400 * 128)),
-        descriptor: Some(Descriptor { typ: 5, ..Default::default() }),
+        descriptor: Some(Descriptor {
+            typ: 5,
+            ..Default::default()
+        }),
         rho: Some(1000 + (i32_.wrapping_mul(2654435761) % 60_000) as u16),
         theta: Some((i32_.wrapping_mul(40503) % 65_536) as u16),
-        mode3a: Some(Mode3A { code: (i % 4096) as u16, ..Default::default() }),
-        flight_level: Some(FlightLevel { quarter_fl: (i % 1400) as i16, v: false, g: false }),
-        plot_characteristics: Some(PlotCharacteristics { srl: Some(40), srr: Some(9), sam: Some(-70), ..Default::default() }),
+        mode3a: Some(Mode3A {
+            code: (i % 4096) as u16,
+            ..Default::default()
+        }),
+        flight_level: Some(FlightLevel {
+            quarter_fl: (i % 1400) as i16,
+            v: false,
+            g: false,
+        }),
+        plot_characteristics: Some(PlotCharacteristics {
+            srl: Some(40),
+            srr: Some(9),
+            sam: Some(-70),
+            ..Default::default()
+        }),
         aircraft_address: Some(0x3C0000 | (i as u32 % 0xFFFF)),
         aircraft_id: AircraftId::from_text("DLH65A"),
         track_number: Some((i % 4096) as u16),
-        velocity: Some(PolarVelocity { ground_speed: 1977, heading: 22573 }),
+        velocity: Some(PolarVelocity {
+            ground_speed: 1977,
+            heading: 22573,
+        }),
         skipped_items: 0,
     }
 }
 
 /// Datagram-sized blocks of `RECORDS` records.
 fn datagrams() -> Vec<Vec<u8>> {
-    let extra = [RawItem { frn: 14, bytes: vec![0x40] }, RawItem { frn: 21, bytes: vec![0x20, 0xF5] }];
+    let extra = [
+        RawItem {
+            frn: 14,
+            bytes: vec![0x40],
+        },
+        RawItem {
+            frn: 21,
+            bytes: vec![0x20, 0xF5],
+        },
+    ];
     let mut out = Vec::new();
     let mut w = BlockWriter::new(cat048::CATEGORY, 1400);
     let mut scratch = Vec::new();
@@ -87,13 +114,27 @@ fn bench(c: &mut Criterion) {
     let dg: Vec<Datagram> = grams
         .iter()
         .enumerate()
-        .map(|(k, bytes)| Datagram { time_ns: DAY0_NS + 36_000_000_000_000 + k as i64 * 1_000_000, topic: String::new(), bytes: bytes.clone() })
+        .map(|(k, bytes)| Datagram {
+            time_ns: DAY0_NS + 36_000_000_000_000 + k as i64 * 1_000_000,
+            topic: String::new(),
+            bytes: bytes.clone(),
+        })
         .collect();
     let pcap = AsterixReader::from_bytes(encode_recording(Framing::Pcap, &dg).unwrap());
-    let entries: Vec<SacSicEntry> = (1..=4).map(|s| SacSicEntry { id: format!("R{s}"), sac: 25, sic: s }).collect();
+    let entries: Vec<SacSicEntry> = (1..=4)
+        .map(|s| SacSicEntry {
+            id: format!("R{s}"),
+            sac: 25,
+            sic: s,
+        })
+        .collect();
     let map = SacSicMap::new(&entries, "bench").unwrap();
     let ids: Vec<String> = (1..=4).map(|s| format!("R{s}")).collect();
-    let opts = AsterixOptions { map: &map, sensor_ids: &ids, date: None };
+    let opts = AsterixOptions {
+        map: &map,
+        sensor_ids: &ids,
+        date: None,
+    };
     g.bench_function("pcap_to_validated_plots_1M_records", |b| {
         b.iter(|| {
             let out = decode_asterix(&pcap, "bench.pcap", &opts).unwrap();

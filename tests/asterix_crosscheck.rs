@@ -16,12 +16,15 @@ use serde_json::{json, Map, Value};
 
 use radalign::ingest::asterix::codec::cat034::{self, Cat034Record, SourcePosition};
 use radalign::ingest::asterix::codec::cat048::{
-    self, AircraftId, Cat048Record, Descriptor, FlightLevel, Mode3A, PlotCharacteristics, PolarVelocity,
-    RawItem,
+    self, AircraftId, Cat048Record, Descriptor, FlightLevel, Mode3A, PlotCharacteristics,
+    PolarVelocity, RawItem,
 };
 use radalign::ingest::asterix::codec::{decode_stream, BlockWriter, Record};
 
-const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/asterix_crosscheck.py");
+const SCRIPT: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/python/asterix_crosscheck.py"
+);
 
 fn python(args: &[&str]) -> Option<Value> {
     let skip = std::env::var("RADALIGN_SKIP_PYTHON").is_ok_and(|v| v == "1");
@@ -43,7 +46,11 @@ fn python(args: &[&str]) -> Option<Value> {
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    assert!(out.status.success(), "script failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "script failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     Some(serde_json::from_slice(&out.stdout).expect("script prints JSON"))
 }
 
@@ -98,7 +105,9 @@ fn random_cat048(rng: &mut ChaCha8Rng) -> (Cat048Record, Vec<RawItem>) {
         }),
         aircraft_address: maybe(rng, 0.7, |r| r.random_range(0..1 << 24)),
         aircraft_id: maybe(rng, 0.6, |r| {
-            let s: String = (0..8).map(|_| ALPHABET[r.random_range(0..ALPHABET.len())] as char).collect();
+            let s: String = (0..8)
+                .map(|_| ALPHABET[r.random_range(0..ALPHABET.len())] as char)
+                .collect();
             AircraftId::from_text(&s).unwrap()
         }),
         track_number: maybe(rng, 0.7, |r| r.random_range(0..4096)),
@@ -109,7 +118,11 @@ fn random_cat048(rng: &mut ChaCha8Rng) -> (Cat048Record, Vec<RawItem>) {
         skipped_items: 0,
     };
     let rec = match maybe(rng, 0.95, |r| (r.random::<u16>(), r.random::<u16>())) {
-        Some((rho, theta)) => Cat048Record { rho: Some(rho), theta: Some(theta), ..rec },
+        Some((rho, theta)) => Cat048Record {
+            rho: Some(rho),
+            theta: Some(theta),
+            ..rec
+        },
         None => rec,
     };
     let mut extra = Vec::new();
@@ -118,7 +131,8 @@ fn random_cat048(rng: &mut ChaCha8Rng) -> (Cat048Record, Vec<RawItem>) {
             extra.push(RawItem { frn, bytes });
         }
     };
-    let bytes = |rng: &mut ChaCha8Rng, n: usize| -> Vec<u8> { (0..n).map(|_| rng.random()).collect() };
+    let bytes =
+        |rng: &mut ChaCha8Rng, n: usize| -> Vec<u8> { (0..n).map(|_| rng.random()).collect() };
     let b = bytes(rng, 8);
     add(rng, 10, [vec![1], b].concat()); // I048/250, one BDS register
     let b = bytes(rng, 4);
@@ -333,9 +347,16 @@ fn compare(ours: &[Value], theirs: &[Value], what: &str) -> usize {
         let (o, t) = (o.as_object().unwrap(), t.as_object().unwrap());
         let ok: Vec<_> = o.keys().collect();
         let tk: Vec<_> = t.keys().collect();
-        assert_eq!(ok, tk, "{what} record {i}: different fields\nours   {o:?}\ntheirs {t:?}");
+        assert_eq!(
+            ok, tk,
+            "{what} record {i}: different fields\nours   {o:?}\ntheirs {t:?}"
+        );
         for (k, v) in o {
-            assert!(same(v, &t[k]), "{what} record {i} field {k}: ours {v} theirs {}\nours   {o:?}\ntheirs {t:?}", t[k]);
+            assert!(
+                same(v, &t[k]),
+                "{what} record {i} field {k}: ours {v} theirs {}\nours   {o:?}\ntheirs {t:?}",
+                t[k]
+            );
             fields += 1;
         }
     }
@@ -344,7 +365,11 @@ fn compare(ours: &[Value], theirs: &[Value], what: &str) -> usize {
 
 fn decode_ours(bytes: &[u8]) -> Vec<Value> {
     let mut out = Vec::new();
-    let c = decode_stream(bytes, |_, r| out.push(ours(&r)), |d| panic!("damage: {d:?}"));
+    let c = decode_stream(
+        bytes,
+        |_, r| out.push(ours(&r)),
+        |d| panic!("damage: {d:?}"),
+    );
     assert!(c.records > 0);
     out
 }
@@ -373,7 +398,9 @@ fn radalign_encoding_matches_independent_decoder() {
         }
     }
     std::fs::write(&path, &bytes).unwrap();
-    let Some(theirs) = python(&[path.to_str().unwrap()]) else { return };
+    let Some(theirs) = python(&[path.to_str().unwrap()]) else {
+        return;
+    };
     let ours = decode_ours(&bytes);
     let n = compare(&ours, theirs.as_array().unwrap(), "generated");
     assert!(n > 30_000, "only {n} fields compared");
@@ -381,7 +408,9 @@ fn radalign_encoding_matches_independent_decoder() {
 
 #[test]
 fn decoder_samples_match() {
-    let Some(list) = python(&["--samples"]) else { return };
+    let Some(list) = python(&["--samples"]) else {
+        return;
+    };
     let files = list.as_array().unwrap();
     assert_eq!(files.len(), 2, "{files:?}");
     for f in files {

@@ -7,11 +7,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use radalign::ingest::asterix::codec::{cat048, encode_cat048, Cat048Record};
-use radalign::ingest::asterix::framing::{encode_recording, write_recording, AsterixReader, Datagram, Framing};
+use radalign::ingest::asterix::framing::{
+    encode_recording, write_recording, AsterixReader, Datagram, Framing,
+};
 use radalign::ingest::asterix::stage::{decode_asterix, median_scan_periods, QuarantineKind};
 use radalign::ingest::asterix::{
-    capture, read_asterix_file, AsterixInput, AsterixInputError, AsterixOptions, RecordingEncoder, SacSicMap,
-    UtcDate,
+    capture, read_asterix_file, AsterixInput, AsterixInputError, AsterixOptions, RecordingEncoder,
+    SacSicMap, UtcDate,
 };
 use radalign::model::{plot_from_msg, Plot, PlotMsg};
 
@@ -27,9 +29,14 @@ fn map() -> SacSicMap {
     SacSicMap::from_json(br#"[{"id":"R1","sac":25,"sic":1},{"id":"R2","sac":25,"sic":2},{"id":"R3","sac":7,"sic":9}]"#, "map").unwrap()
 }
 
+/// (sensor, plot, reception time).
+type Received = (String, Plot, i64);
+/// (sensor, north crossing time, scan period).
+type Marker = (String, i64, f64);
+
 /// Plots of R1 and R2 (4 s and 5 s scans) over 20 minutes, as a simulator
 /// would give them, in reception order; with their scan periods.
-fn traffic() -> (Vec<(String, Plot, i64)>, Vec<(String, i64, f64)>) {
+fn traffic() -> (Vec<Received>, Vec<Marker>) {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut plots = Vec::new();
     let mut markers = Vec::new();
@@ -46,10 +53,22 @@ fn traffic() -> (Vec<(String, Plot, i64)>, Vec<(String, i64, f64)>) {
                     time_ns: t,
                     range_m: rng.random_range(5_000.0..400_000.0),
                     azimuth_deg: az,
-                    height_m: if a % 4 == 0 { None } else { Some(rng.random_range(0.0..12_000.0)) },
+                    height_m: if a % 4 == 0 {
+                        None
+                    } else {
+                        Some(rng.random_range(0.0..12_000.0))
+                    },
                     elevation_deg: None,
-                    mode3a: if a % 3 == 0 { None } else { Some(format!("{:04o}", rng.random_range(0..4096))) },
-                    mode_s: if a % 2 == 0 { Some(format!("{:06X}", rng.random_range(0..1 << 24))) } else { None },
+                    mode3a: if a % 3 == 0 {
+                        None
+                    } else {
+                        Some(format!("{:04o}", rng.random_range(0..4096)))
+                    },
+                    mode_s: if a % 2 == 0 {
+                        Some(format!("{:06X}", rng.random_range(0..1 << 24)))
+                    } else {
+                        None
+                    },
                 };
                 let p = plot_from_msg(&msg, id, si as u16).unwrap();
                 plots.push((id.to_string(), p, t + 30_000_000));
@@ -61,7 +80,7 @@ fn traffic() -> (Vec<(String, Plot, i64)>, Vec<(String, i64, f64)>) {
     (plots, markers)
 }
 
-fn datagrams() -> (Vec<Datagram>, Vec<(String, Plot, i64)>) {
+fn datagrams() -> (Vec<Datagram>, Vec<Received>) {
     let (plots, markers) = traffic();
     let mut enc = RecordingEncoder::new(map());
     let mut mi = 0;
@@ -77,20 +96,33 @@ fn datagrams() -> (Vec<Datagram>, Vec<(String, Plot, i64)>) {
 }
 
 fn opts<'a>(map: &'a SacSicMap, ids: &'a [String], date: Option<UtcDate>) -> AsterixOptions<'a> {
-    AsterixOptions { map, sensor_ids: ids, date }
+    AsterixOptions {
+        map,
+        sensor_ids: ids,
+        date,
+    }
 }
 
-fn check_plots(got: &AsterixInput, want: &[(String, Plot, i64)]) {
+fn check_plots(got: &AsterixInput, want: &[Received]) {
     assert_eq!(got.plots.len(), want.len(), "{:?}", got.quarantine.first());
     // Both in the same order? The encoder sends per-sensor datagrams, so
     // compare per sensor in time order.
     for s in 0..2u16 {
         let mut g: Vec<&Plot> = got.plots.iter().filter(|p| p.sensor == s).collect();
-        let mut w: Vec<&Plot> = want.iter().map(|x| &x.1).filter(|p| p.sensor == s).collect();
+        let mut w: Vec<&Plot> = want
+            .iter()
+            .map(|x| &x.1)
+            .filter(|p| p.sensor == s)
+            .collect();
         g.sort_by_key(|p| p.time_ns);
         w.sort_by_key(|p| p.time_ns);
         for (g, w) in g.iter().zip(&w) {
-            assert!((g.time_ns - w.time_ns).abs() <= 3_906_250, "time {} vs {}", g.time_ns, w.time_ns);
+            assert!(
+                (g.time_ns - w.time_ns).abs() <= 3_906_250,
+                "time {} vs {}",
+                g.time_ns,
+                w.time_ns
+            );
             assert!((g.range_m - w.range_m).abs() <= 1852.0 / 512.0 + 1e-9);
             let da = (g.azimuth_deg - w.azimuth_deg + 540.0).rem_euclid(360.0) - 180.0;
             assert!(da.abs() <= 360.0 / 131_072.0 + 1e-12);
@@ -116,11 +148,18 @@ fn every_framing_gives_the_plots_back() {
         let date = (framing == Framing::Raw).then(|| "2024-05-01".parse().unwrap());
         let got = read_asterix_file(&path, &opts(&m, &ids, date)).unwrap();
         assert_eq!(got.framing, framing);
-        assert!(got.quarantine.is_empty(), "{framing:?}: {:?}", &got.quarantine[..1]);
+        assert!(
+            got.quarantine.is_empty(),
+            "{framing:?}: {:?}",
+            &got.quarantine[..1]
+        );
         check_plots(&got, &plots);
         assert_eq!(got.counts.plots as usize, plots.len());
         let periods = median_scan_periods(&got.scan_periods);
-        assert_eq!(periods, vec![("R1".to_string(), 4.0), ("R2".to_string(), 5.0)]);
+        assert_eq!(
+            periods,
+            vec![("R1".to_string(), 4.0), ("R2".to_string(), 5.0)]
+        );
         // Past midnight, times are on the next day.
         assert!(got.plots.iter().any(|p| p.time_ns >= 19_845 * DAY_NS));
         results.push(got);
@@ -138,7 +177,12 @@ fn raw_needs_a_date() {
     let (grams, _) = datagrams();
     let bytes = encode_recording(Framing::Raw, &grams).unwrap();
     let (m, ids) = (map(), ids());
-    let e = decode_asterix(&AsterixReader::from_bytes(bytes), "x.ast", &opts(&m, &ids, None)).unwrap_err();
+    let e = decode_asterix(
+        &AsterixReader::from_bytes(bytes),
+        "x.ast",
+        &opts(&m, &ids, None),
+    )
+    .unwrap_err();
     assert!(matches!(e, AsterixInputError::NeedDate { .. }));
     assert!(e.to_string().contains("--date"), "{e}");
 }
@@ -170,20 +214,45 @@ fn damaged_input_is_quarantined_and_the_rest_decoded() {
     // A record cut short after one good record: FSPEC says I048/040 but the
     // block ends.
     let mut two = Vec::new();
-    cat048::encode_record(&Cat048Record { source: Some((25, 1)), time_of_day: Some(tod), rho: Some(5), theta: Some(6), ..Default::default() }, &mut two);
+    cat048::encode_record(
+        &Cat048Record {
+            source: Some((25, 1)),
+            time_of_day: Some(tod),
+            rho: Some(5),
+            theta: Some(6),
+            ..Default::default()
+        },
+        &mut two,
+    );
     two.extend_from_slice(&[0xF0, 25, 1]);
     payloads.push([vec![48, 0, 3 + two.len() as u8], two].concat());
     // FSPEC running past the end of the block.
     payloads.push(vec![48, 0, 5, 0xFF, 0xFF]);
     // A SAC/SIC nobody maps, and one mapped to an undescribed sensor.
     payloads.push(good_block(tod, 77));
-    payloads.push(encode_cat048(&[Cat048Record { source: Some((7, 9)), time_of_day: Some(tod), rho: Some(9), theta: Some(9), ..Default::default() }]));
+    payloads.push(encode_cat048(&[Cat048Record {
+        source: Some((7, 9)),
+        time_of_day: Some(tod),
+        rho: Some(9),
+        theta: Some(9),
+        ..Default::default()
+    }]));
     // A report without position and a test target.
-    payloads.push(encode_cat048(&[Cat048Record { source: Some((25, 1)), time_of_day: Some(tod), ..Default::default() }]));
+    payloads.push(encode_cat048(&[Cat048Record {
+        source: Some((25, 1)),
+        time_of_day: Some(tod),
+        ..Default::default()
+    }]));
     let mut frames: Vec<(i64, &[u8])> = payloads.iter().map(|p| (t, p.as_slice())).collect();
     let mut pcap = capture::write_pcap(frames.drain(..), 8600);
     // A non-UDP frame (ARP) and a frame cut by the snapshot length.
-    let arp = [vec![0xFF; 6], vec![2, 0, 0, 0, 0, 1], vec![0x08, 0x06], vec![0; 28]].concat();
+    let arp = [
+        vec![0xFF; 6],
+        vec![2, 0, 0, 0, 0, 1],
+        vec![0x08, 0x06],
+        vec![0; 28],
+    ]
+    .concat();
     for (frame, orig) in [(&arp, arp.len() as u32), (&arp, arp.len() as u32 + 10)] {
         pcap.extend_from_slice(&((t / 1_000_000_000) as u32).to_le_bytes());
         pcap.extend_from_slice(&0u32.to_le_bytes());
@@ -195,7 +264,12 @@ fn damaged_input_is_quarantined_and_the_rest_decoded() {
     pcap.extend_from_slice(&[1, 2, 3]);
     let ids = vec!["R1".to_string(), "R2".to_string()];
     let m = map();
-    let got = decode_asterix(&AsterixReader::from_bytes(pcap), "bad.pcap", &opts(&m, &ids, None)).unwrap();
+    let got = decode_asterix(
+        &AsterixReader::from_bytes(pcap),
+        "bad.pcap",
+        &opts(&m, &ids, None),
+    )
+    .unwrap();
     // Good: block 1, the block after the CAT062 one, the first record of
     // the cut block.
     assert_eq!(got.plots.len(), 3, "{:#?}", got.quarantine);
@@ -214,11 +288,18 @@ fn damaged_input_is_quarantined_and_the_rest_decoded() {
         "snapshot length",
         "file ends inside a packet record",
     ] {
-        assert!(has(needle), "no quarantine reason {needle:?} in {reasons:#?}");
+        assert!(
+            has(needle),
+            "no quarantine reason {needle:?} in {reasons:#?}"
+        );
     }
     assert_eq!(got.counts.skipped, 1);
     assert_eq!(got.counts.quarantined_records, 3);
-    let bytes_q = got.quarantine.iter().filter(|q| matches!(q.kind, QuarantineKind::Bytes { .. })).count() as u64;
+    let bytes_q = got
+        .quarantine
+        .iter()
+        .filter(|q| matches!(q.kind, QuarantineKind::Bytes { .. }))
+        .count() as u64;
     assert_eq!(bytes_q, got.counts.damaged_spans);
     // Every record is accounted for.
     let c = got.counts;
@@ -231,8 +312,16 @@ fn truncated_mcap_keeps_complete_chunks() {
     let bytes = encode_recording(Framing::Mcap, &grams).unwrap();
     let (m, ids) = (map(), ids());
     let cut = bytes[..bytes.len() * 2 / 3].to_vec();
-    let got = decode_asterix(&AsterixReader::from_bytes(cut), "cut.mcap", &opts(&m, &ids, None)).unwrap();
+    let got = decode_asterix(
+        &AsterixReader::from_bytes(cut),
+        "cut.mcap",
+        &opts(&m, &ids, None),
+    )
+    .unwrap();
     assert!(!got.plots.is_empty() && got.plots.len() < plots.len());
     let last = got.quarantine.last().expect("the cut is reported");
-    assert!(last.reason.contains("MCAP") && last.reason.contains("rest of the file"), "{last:?}");
+    assert!(
+        last.reason.contains("MCAP") && last.reason.contains("rest of the file"),
+        "{last:?}"
+    );
 }

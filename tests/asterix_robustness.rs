@@ -8,9 +8,12 @@ use proptest::prelude::*;
 use radalign::ingest::asterix::capture::{self, CaptureReader};
 use radalign::ingest::asterix::codec::cat034::{self, Cat034Record, SourcePosition};
 use radalign::ingest::asterix::codec::cat048::{
-    self, AircraftId, Cat048Record, Descriptor, FlightLevel, Mode3A, PlotCharacteristics, PolarVelocity,
+    self, AircraftId, Cat048Record, Descriptor, FlightLevel, Mode3A, PlotCharacteristics,
+    PolarVelocity,
 };
-use radalign::ingest::asterix::codec::{decode_block, decode_stream, encode_cat034, encode_cat048, Record};
+use radalign::ingest::asterix::codec::{
+    decode_block, decode_stream, encode_cat034, encode_cat048, Record,
+};
 
 /// Decodes `bytes` every way the fuzz target does, checking invariants.
 fn exercise(bytes: &[u8]) -> usize {
@@ -35,7 +38,9 @@ fn exercise(bytes: &[u8]) -> usize {
     }
     if let Ok(r) = CaptureReader::new(bytes) {
         for f in r.flatten() {
-            if let Ok(capture::Packet::Udp { payload, .. }) = capture::udp_payload(f.linktype, f.data) {
+            if let Ok(capture::Packet::Udp { payload, .. }) =
+                capture::udp_payload(f.linktype, f.data)
+            {
                 decode_stream(payload, |_, r| round_trip(&r), |_| {});
             }
         }
@@ -46,19 +51,45 @@ fn exercise(bytes: &[u8]) -> usize {
 fn round_trip(r: &Record) {
     match r {
         // A record of skipped items only has nothing to re-encode.
-        Record::Cat048(rec) if (Cat048Record { skipped_items: 0, ..*rec }) == Cat048Record::default() => {}
-        Record::Cat034(rec) if (Cat034Record { skipped_items: 0, ..*rec }) == Cat034Record::default() => {}
+        Record::Cat048(rec)
+            if (Cat048Record {
+                skipped_items: 0,
+                ..*rec
+            }) == Cat048Record::default() => {}
+        Record::Cat034(rec)
+            if (Cat034Record {
+                skipped_items: 0,
+                ..*rec
+            }) == Cat034Record::default() => {}
         Record::Cat048(rec) => {
             let mut v = Vec::new();
             cat048::encode_record(rec, &mut v);
             let (back, n) = cat048::decode_record(&v).unwrap();
-            assert_eq!((back, n), (Cat048Record { skipped_items: 0, ..*rec }, v.len()));
+            assert_eq!(
+                (back, n),
+                (
+                    Cat048Record {
+                        skipped_items: 0,
+                        ..*rec
+                    },
+                    v.len()
+                )
+            );
         }
         Record::Cat034(rec) => {
             let mut v = Vec::new();
             cat034::encode_record(rec, &mut v);
             let (back, n) = cat034::decode_record(&v).unwrap();
-            assert_eq!((back, n), (Cat034Record { skipped_items: 0, ..*rec }, v.len()));
+            assert_eq!(
+                (back, n),
+                (
+                    Cat034Record {
+                        skipped_items: 0,
+                        ..*rec
+                    },
+                    v.len()
+                )
+            );
         }
     }
 }
@@ -103,21 +134,35 @@ fn arb_cat048() -> impl Strategy<Value = Cat048Record> {
             proptest::option::of(any::<(u16, u16)>()),
         ),
     )
-        .prop_map(|((source, tod, descriptor, pos, m3a, fl), (pc, aa, id, tn, vel))| Cat048Record {
-            source,
-            time_of_day: tod,
-            descriptor,
-            rho: pos.map(|p| p.0),
-            theta: pos.map(|p| p.1),
-            mode3a: m3a.map(|(code, b)| Mode3A { code, v: b[0], g: b[1], l: b[2] }),
-            flight_level: fl.map(|(q, b)| FlightLevel { quarter_fl: q, v: b[0], g: b[1] }),
-            plot_characteristics: pc,
-            aircraft_address: aa,
-            aircraft_id: id.map(|c| AircraftId(c.map(|x| x & 0x3F))),
-            track_number: tn,
-            velocity: vel.map(|(g, h)| PolarVelocity { ground_speed: g, heading: h }),
-            skipped_items: 0,
-        })
+        .prop_map(
+            |((source, tod, descriptor, pos, m3a, fl), (pc, aa, id, tn, vel))| Cat048Record {
+                source,
+                time_of_day: tod,
+                descriptor,
+                rho: pos.map(|p| p.0),
+                theta: pos.map(|p| p.1),
+                mode3a: m3a.map(|(code, b)| Mode3A {
+                    code,
+                    v: b[0],
+                    g: b[1],
+                    l: b[2],
+                }),
+                flight_level: fl.map(|(q, b)| FlightLevel {
+                    quarter_fl: q,
+                    v: b[0],
+                    g: b[1],
+                }),
+                plot_characteristics: pc,
+                aircraft_address: aa,
+                aircraft_id: id.map(|c| AircraftId(c.map(|x| x & 0x3F))),
+                track_number: tn,
+                velocity: vel.map(|(g, h)| PolarVelocity {
+                    ground_speed: g,
+                    heading: h,
+                }),
+                skipped_items: 0,
+            },
+        )
         // An empty record has no encoding (its FSPEC would be empty).
         .prop_filter("non-empty", |r| *r != Cat048Record::default())
 }
@@ -129,7 +174,11 @@ fn arb_cat034() -> impl Strategy<Value = Cat034Record> {
         proptest::option::of(0u32..86_400 * 128),
         proptest::option::of(any::<u8>()),
         proptest::option::of(any::<u16>()),
-        proptest::option::of((any::<i16>(), -(1i32 << 23)..(1 << 23), -(1i32 << 23)..(1 << 23))),
+        proptest::option::of((
+            any::<i16>(),
+            -(1i32 << 23)..(1 << 23),
+            -(1i32 << 23)..(1 << 23),
+        )),
         proptest::option::of(any::<(i8, i8)>()),
     )
         .prop_map(|(src, mt, tod, sec, rot, pos, col)| Cat034Record {
@@ -138,7 +187,11 @@ fn arb_cat034() -> impl Strategy<Value = Cat034Record> {
             time_of_day: tod,
             sector_number: sec,
             antenna_rotation_period: rot,
-            source_position: pos.map(|(h, lat, lon)| SourcePosition { height_m: h, lat, lon }),
+            source_position: pos.map(|(h, lat, lon)| SourcePosition {
+                height_m: h,
+                lat,
+                lon,
+            }),
             collimation_error: col,
             skipped_items: 0,
         })

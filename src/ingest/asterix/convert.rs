@@ -41,7 +41,10 @@ pub enum PlotError {
 ///   extracted this scan, is kept: it still names the aircraft);
 /// - Mode S: I048/220;
 /// - no elevation (CAT048 has none).
-pub fn plot_msg_from_cat048(rec: &Cat048Record, absolute_time_ns: i64) -> Result<PlotMsg, PlotError> {
+pub fn plot_msg_from_cat048(
+    rec: &Cat048Record,
+    absolute_time_ns: i64,
+) -> Result<PlotMsg, PlotError> {
     if let Some(d) = rec.descriptor {
         if d.typ == 0 {
             return Err(PlotError::NoDetection);
@@ -182,18 +185,41 @@ mod tests {
         let rec = cat048_from_plot(1, 2, &p).unwrap();
         // 359.999 deg rounds up to a full turn: THETA wraps to 0.
         assert_eq!(rec.theta, Some(0));
-        let t = TimeResolver::new(None).resolve(rec.time_of_day.unwrap(), Some(p.time_ns)).unwrap();
+        let t = TimeResolver::new(None)
+            .resolve(rec.time_of_day.unwrap(), Some(p.time_ns))
+            .unwrap();
         let back = plot_from_cat048(&rec, 3, "R1", t).unwrap();
         let half_rho = METRES_PER_NM / 512.0;
-        assert!((back.range_m - p.range_m).abs() <= half_rho, "{} {}", back.range_m, p.range_m);
+        assert!(
+            (back.range_m - p.range_m).abs() <= half_rho,
+            "{} {}",
+            back.range_m,
+            p.range_m
+        );
         assert!((back.time_ns - p.time_ns).abs() <= NS_PER_TOD_LSB / 2);
         assert!((back.height_m.unwrap() - p.height_m.unwrap()).abs() <= 25.0 * METRES_PER_FT / 2.0);
-        assert_eq!((back.mode3a, back.mode_s, back.sensor), (p.mode3a, p.mode_s, 3));
-        assert_eq!(back.plot_id, model::plot_id_of("R1", back.time_ns, back.range_m, back.azimuth_deg));
+        assert_eq!(
+            (back.mode3a, back.mode_s, back.sensor),
+            (p.mode3a, p.mode_s, 3)
+        );
+        assert_eq!(
+            back.plot_id,
+            model::plot_id_of("R1", back.time_ns, back.range_m, back.azimuth_deg)
+        );
         // FL 330 is exactly 10058.4 m.
-        let fl = FlightLevel { quarter_fl: 1320, v: false, g: false };
-        let r = Cat048Record { flight_level: Some(fl), ..rec };
-        assert_eq!(plot_msg_from_cat048(&r, 0).unwrap().height_m, Some(330.0 * 30.48));
+        let fl = FlightLevel {
+            quarter_fl: 1320,
+            v: false,
+            g: false,
+        };
+        let r = Cat048Record {
+            flight_level: Some(fl),
+            ..rec
+        };
+        assert_eq!(
+            plot_msg_from_cat048(&r, 0).unwrap().height_m,
+            Some(330.0 * 30.48)
+        );
     }
 
     #[test]
@@ -202,37 +228,76 @@ mod tests {
         let with = |f: &dyn Fn(&mut Descriptor)| {
             let mut d = rec.descriptor.unwrap();
             f(&mut d);
-            plot_from_cat048(&Cat048Record { descriptor: Some(d), ..rec }, 0, "R1", 5)
+            plot_from_cat048(
+                &Cat048Record {
+                    descriptor: Some(d),
+                    ..rec
+                },
+                0,
+                "R1",
+                5,
+            )
         };
         assert_eq!(with(&|d| d.typ = 0), Err(PlotError::NoDetection));
         assert_eq!(with(&|d| d.tst = true), Err(PlotError::TestTarget));
         assert_eq!(with(&|d| d.sim = true), Err(PlotError::Simulated));
         assert!(with(&|d| d.rab = true).is_ok());
-        let no_pos = Cat048Record { rho: None, theta: None, ..rec };
-        assert_eq!(plot_from_cat048(&no_pos, 0, "R1", 5), Err(PlotError::NoPosition));
-        let zero = Cat048Record { rho: Some(0), ..rec };
-        assert!(matches!(plot_from_cat048(&zero, 0, "R1", 5), Err(PlotError::Model(_))));
+        let no_pos = Cat048Record {
+            rho: None,
+            theta: None,
+            ..rec
+        };
+        assert_eq!(
+            plot_from_cat048(&no_pos, 0, "R1", 5),
+            Err(PlotError::NoPosition)
+        );
+        let zero = Cat048Record {
+            rho: Some(0),
+            ..rec
+        };
+        assert!(matches!(
+            plot_from_cat048(&zero, 0, "R1", 5),
+            Err(PlotError::Model(_))
+        ));
         // Doubtful codes and heights are dropped, the plot kept.
         let doubt = Cat048Record {
-            mode3a: Some(Mode3A { code: 0o1234, g: true, ..Default::default() }),
-            flight_level: Some(FlightLevel { quarter_fl: 400, v: true, g: false }),
+            mode3a: Some(Mode3A {
+                code: 0o1234,
+                g: true,
+                ..Default::default()
+            }),
+            flight_level: Some(FlightLevel {
+                quarter_fl: 400,
+                v: true,
+                g: false,
+            }),
             ..rec
         };
         let p = plot_from_cat048(&doubt, 0, "R1", 5).unwrap();
         assert_eq!((p.mode3a, p.height_m), (None, None));
         // FL 2000 is out of the contract's height range: not a plot.
         let high = Cat048Record {
-            flight_level: Some(FlightLevel { quarter_fl: 8000, v: false, g: false }),
+            flight_level: Some(FlightLevel {
+                quarter_fl: 8000,
+                v: false,
+                g: false,
+            }),
             ..rec
         };
-        assert!(matches!(plot_from_cat048(&high, 0, "R1", 5), Err(PlotError::Model(_))));
+        assert!(matches!(
+            plot_from_cat048(&high, 0, "R1", 5),
+            Err(PlotError::Model(_))
+        ));
     }
 
     #[test]
     fn encode_limits() {
         let mut p = plot();
         p.range_m = 256.0 * METRES_PER_NM;
-        assert!(matches!(cat048_from_plot(1, 2, &p), Err(EncodeError::RangeTooLong(_))));
+        assert!(matches!(
+            cat048_from_plot(1, 2, &p),
+            Err(EncodeError::RangeTooLong(_))
+        ));
         p.range_m = 1000.0;
         p.height_m = Some(80_000.0);
         assert!(cat048_from_plot(1, 2, &p).is_err());

@@ -54,7 +54,12 @@ impl RecordingEncoder {
     }
 
     /// Adds one plot of `sensor`, received at `reception_ns`.
-    pub fn plot(&mut self, sensor: &str, plot: &Plot, reception_ns: i64) -> Result<(), EncodeError> {
+    pub fn plot(
+        &mut self,
+        sensor: &str,
+        plot: &Plot,
+        reception_ns: i64,
+    ) -> Result<(), EncodeError> {
         let (sac, sic) = self.code(sensor)?;
         let rec = cat048_from_plot(sac, sic, plot)?;
         let mut bytes = Vec::with_capacity(32);
@@ -79,7 +84,12 @@ impl RecordingEncoder {
 
     /// A north marker of `sensor` at `time_ns` stating its rotation period;
     /// the sensor's open datagram is sent first.
-    pub fn north_marker(&mut self, sensor: &str, time_ns: i64, period_s: f64) -> Result<(), EncodeError> {
+    pub fn north_marker(
+        &mut self,
+        sensor: &str,
+        time_ns: i64,
+        period_s: f64,
+    ) -> Result<(), EncodeError> {
         let (sac, sic) = self.code(sensor)?;
         let p = (period_s * 128.0).round();
         if !(1.0..=u16::MAX as f64).contains(&p) {

@@ -54,7 +54,9 @@ impl std::str::FromStr for Framing {
             "pcap" => Ok(Framing::Pcap),
             "pcapng" => Ok(Framing::Pcapng),
             "mcap" => Ok(Framing::Mcap),
-            _ => Err(format!("unknown ASTERIX framing {s:?} (raw, pcap, pcapng, mcap)")),
+            _ => Err(format!(
+                "unknown ASTERIX framing {s:?} (raw, pcap, pcapng, mcap)"
+            )),
         }
     }
 }
@@ -106,9 +108,16 @@ pub enum FramingEvent<'a> {
     Payload(Payload<'a>),
     /// A frame or message that does not carry ASTERIX (not UDP, another
     /// MCAP schema): counted, not an error.
-    Skipped { offset: u64, what: String },
+    Skipped {
+        offset: u64,
+        what: String,
+    },
     /// A damaged frame or file; `fatal` ones end the file.
-    Fault { offset: u64, reason: String, fatal: bool },
+    Fault {
+        offset: u64,
+        reason: String,
+        fatal: bool,
+    },
 }
 
 /// A whole file in memory, with its framing.
@@ -236,7 +245,12 @@ impl AsterixReader {
                     });
                 }
             };
-            let schema = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.as_str())
+                .unwrap_or("");
             if schema != SCHEMA_NAME {
                 f(FramingEvent::Skipped {
                     offset: ordinal as u64,
@@ -278,7 +292,10 @@ pub const DEFAULT_UDP_PORT: u16 = 8600;
 pub fn encode_recording(framing: Framing, datagrams: &[Datagram]) -> Result<Vec<u8>, String> {
     let it = || datagrams.iter().map(|d| (d.time_ns, d.bytes.as_slice()));
     match framing {
-        Framing::Raw => Ok(datagrams.iter().flat_map(|d| d.bytes.iter().copied()).collect()),
+        Framing::Raw => Ok(datagrams
+            .iter()
+            .flat_map(|d| d.bytes.iter().copied())
+            .collect()),
         Framing::Pcap => Ok(capture::write_pcap(it(), DEFAULT_UDP_PORT)),
         Framing::Pcapng => Ok(capture::write_pcapng(it(), DEFAULT_UDP_PORT)),
         Framing::Mcap => encode_mcap(datagrams).map_err(|e| format!("MCAP: {e}")),
@@ -296,7 +313,11 @@ fn encode_mcap(datagrams: &[Datagram]) -> mcap::McapResult<Vec<u8>> {
     let mut channels: BTreeMap<&str, u16> = BTreeMap::new();
     let mut seq: BTreeMap<u16, u32> = BTreeMap::new();
     for d in datagrams {
-        let topic = if d.topic.is_empty() { "/asterix" } else { d.topic.as_str() };
+        let topic = if d.topic.is_empty() {
+            "/asterix"
+        } else {
+            d.topic.as_str()
+        };
         let id = match channels.get(topic) {
             Some(&id) => id,
             None => {
@@ -323,7 +344,11 @@ fn encode_mcap(datagrams: &[Datagram]) -> mcap::McapResult<Vec<u8>> {
 }
 
 /// Writes datagrams to `path` in `framing`, atomically.
-pub fn write_recording(path: &Path, framing: Framing, datagrams: &[Datagram]) -> std::io::Result<()> {
+pub fn write_recording(
+    path: &Path,
+    framing: Framing,
+    datagrams: &[Datagram],
+) -> std::io::Result<()> {
     let bytes = encode_recording(framing, datagrams).map_err(std::io::Error::other)?;
     crate::util::write_atomic(path, &bytes)
 }
@@ -358,7 +383,10 @@ mod tests {
             let bytes = encode_recording(framing, &g).unwrap();
             let r = AsterixReader::from_bytes(bytes);
             assert_eq!(r.framing(), framing);
-            let want: Vec<_> = g.iter().map(|d| (Some(d.time_ns), d.bytes.clone())).collect();
+            let want: Vec<_> = g
+                .iter()
+                .map(|d| (Some(d.time_ns), d.bytes.clone()))
+                .collect();
             assert_eq!(payloads(&r), want, "{framing:?}");
         }
         let raw = encode_recording(Framing::Raw, &g).unwrap();
@@ -373,12 +401,25 @@ mod tests {
             .compression(None)
             .create(std::io::Cursor::new(Vec::new()))
             .unwrap();
-        let s = w.add_schema("radalign.Sensor", "jsonschema", b"{}").unwrap();
-        let c = w.add_channel(s, "/sensors", "json", &BTreeMap::new()).unwrap();
-        let a = w.add_schema(SCHEMA_NAME, MESSAGE_ENCODING, SCHEMA_TEXT).unwrap();
-        let ca = w.add_channel(a, "/asterix", MESSAGE_ENCODING, &BTreeMap::new()).unwrap();
+        let s = w
+            .add_schema("radalign.Sensor", "jsonschema", b"{}")
+            .unwrap();
+        let c = w
+            .add_channel(s, "/sensors", "json", &BTreeMap::new())
+            .unwrap();
+        let a = w
+            .add_schema(SCHEMA_NAME, MESSAGE_ENCODING, SCHEMA_TEXT)
+            .unwrap();
+        let ca = w
+            .add_channel(a, "/asterix", MESSAGE_ENCODING, &BTreeMap::new())
+            .unwrap();
         for (i, ch) in [c, ca, ca].into_iter().enumerate() {
-            let h = mcap::records::MessageHeader { channel_id: ch, sequence: i as u32, log_time: 7, publish_time: 7 };
+            let h = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: i as u32,
+                log_time: 7,
+                publish_time: 7,
+            };
             w.write_to_known_channel(&h, &[48, 0, 3]).unwrap();
         }
         w.finish().unwrap();

@@ -37,8 +37,8 @@ pub use framing::{
 };
 pub use sensors::SacSicMap;
 pub use stage::{
-    read_asterix_file, AsterixCounts, AsterixInput, AsterixInputError, AsterixOptions,
-    Quarantined, ScanPeriodFact,
+    read_asterix_file, AsterixCounts, AsterixInput, AsterixInputError, AsterixOptions, Quarantined,
+    ScanPeriodFact,
 };
 pub use time::{TimeResolver, UtcDate};
 
@@ -56,7 +56,9 @@ pub const CAT034_EDITIONS: &[&str] = &["1.27", "1.28", "1.29"];
 pub enum EditionError {
     #[error("ASTERIX category {0} is not read by radalign (CAT034 and CAT048 are)")]
     Category(String),
-    #[error("CAT{category:03} edition {edition} is not supported: radalign reads editions {supported}")]
+    #[error(
+        "CAT{category:03} edition {edition} is not supported: radalign reads editions {supported}"
+    )]
     Unsupported {
         category: u8,
         edition: String,
@@ -90,7 +92,9 @@ pub fn parse_edition_arg(s: &str) -> Result<(u8, String), EditionError> {
     let (cat, ed) = s
         .split_once(['=', ':'])
         .ok_or_else(|| EditionError::Syntax(s.to_string()))?;
-    let cat = cat.trim().trim_start_matches(['c', 'C', 'a', 'A', 't', 'T']);
+    let cat = cat
+        .trim()
+        .trim_start_matches(['c', 'C', 'a', 'A', 't', 'T']);
     let category: u8 = cat
         .parse()
         .map_err(|_| EditionError::Category(cat.to_string()))?;
@@ -114,9 +118,18 @@ mod tests {
             "CAT048 edition 1.15 is not supported: radalign reads editions 1.21 to 1.32"
         );
         assert!(check_edition(34, "1.26").is_err());
-        assert!(matches!(check_edition(62, "1.18"), Err(EditionError::Category(_))));
-        assert_eq!(parse_edition_arg("048=1.31").unwrap(), (48, "1.31".to_string()));
-        assert_eq!(parse_edition_arg("cat034:1.27").unwrap(), (34, "1.27".to_string()));
+        assert!(matches!(
+            check_edition(62, "1.18"),
+            Err(EditionError::Category(_))
+        ));
+        assert_eq!(
+            parse_edition_arg("048=1.31").unwrap(),
+            (48, "1.31".to_string())
+        );
+        assert_eq!(
+            parse_edition_arg("cat034:1.27").unwrap(),
+            (34, "1.27".to_string())
+        );
         assert!(parse_edition_arg("048").is_err());
         assert!(parse_edition_arg("021=2.6").is_err());
     }

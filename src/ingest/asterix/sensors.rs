@@ -69,10 +69,11 @@ impl SacSicMap {
     }
 
     pub fn from_json(bytes: &[u8], origin: &str) -> Result<Self, MapError> {
-        let entries: Vec<SacSicEntry> = serde_json::from_slice(bytes).map_err(|source| MapError::Json {
-            origin: origin.to_string(),
-            source,
-        })?;
+        let entries: Vec<SacSicEntry> =
+            serde_json::from_slice(bytes).map_err(|source| MapError::Json {
+                origin: origin.to_string(),
+                source,
+            })?;
         Self::new(&entries, origin)
     }
 
@@ -96,7 +97,11 @@ impl SacSicMap {
     pub fn entries(&self) -> Vec<SacSicEntry> {
         self.by_id
             .iter()
-            .map(|(id, &(sac, sic))| SacSicEntry { id: id.clone(), sac, sic })
+            .map(|(id, &(sac, sic))| SacSicEntry {
+                id: id.clone(),
+                sac,
+                sic,
+            })
             .collect()
     }
 
@@ -132,11 +137,18 @@ mod tests {
 
     #[test]
     fn parse_and_check() {
-        let m = SacSicMap::from_json(br#"[{"id":"R1","sac":25,"sic":201},{"id":"R2","sac":25,"sic":14}]"#, "m.json").unwrap();
+        let m = SacSicMap::from_json(
+            br#"[{"id":"R1","sac":25,"sic":201},{"id":"R2","sac":25,"sic":14}]"#,
+            "m.json",
+        )
+        .unwrap();
         assert_eq!(m.sensor(25, 14), Some("R2"));
         assert_eq!(m.code("R1"), Some((25, 201)));
         assert_eq!(m.sensor(1, 1), None);
-        assert_eq!(SacSicMap::from_json(m.to_json().as_bytes(), "x").unwrap(), m);
+        assert_eq!(
+            SacSicMap::from_json(m.to_json().as_bytes(), "x").unwrap(),
+            m
+        );
         for bad in [
             &br#"[{"id":"R1","sac":1,"sic":2},{"id":"R2","sac":1,"sic":2}]"#[..],
             br#"[{"id":"R1","sac":1,"sic":2},{"id":"R1","sac":1,"sic":3}]"#,

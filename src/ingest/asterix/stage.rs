@@ -95,7 +95,10 @@ pub enum AsterixInputError {
 }
 
 /// Reads and decodes one file.
-pub fn read_asterix_file(path: &Path, opts: &AsterixOptions<'_>) -> Result<AsterixInput, AsterixInputError> {
+pub fn read_asterix_file(
+    path: &Path,
+    opts: &AsterixOptions<'_>,
+) -> Result<AsterixInput, AsterixInputError> {
     let reader = AsterixReader::open(path).map_err(|source| AsterixInputError::Io {
         path: path.display().to_string(),
         source,
@@ -139,7 +142,11 @@ pub fn decode_asterix(
             };
             let mut records = Vec::new();
             let mut damage: Vec<Damage> = Vec::new();
-            let c = decode_stream(&p.bytes, |off, r| records.push((off, r)), |d| damage.push(d));
+            let c = decode_stream(
+                &p.bytes,
+                |off, r| records.push((off, r)),
+                |d| damage.push(d),
+            );
             st.out.counts.blocks += c.blocks as u64;
             for (off, r) in records {
                 st.record(&r, p.capture_time_ns, &loc(off));
@@ -149,22 +156,40 @@ pub fn decode_asterix(
                 st.out.counts.damaged_bytes += d.bytes as u64;
                 st.out.quarantine.push(Quarantined {
                     location: loc(d.offset),
-                    kind: QuarantineKind::Bytes { len: d.bytes as u64 },
+                    kind: QuarantineKind::Bytes {
+                        len: d.bytes as u64,
+                    },
                     reason: d.error.to_string(),
                 });
             }
         }
         FramingEvent::Skipped { .. } => st.out.counts.skipped += 1,
-        FramingEvent::Fault { offset, reason, fatal } => {
+        FramingEvent::Fault {
+            offset,
+            reason,
+            fatal,
+        } => {
             // A fatal fault gives up the rest of the file; other faults
             // one frame, whose length the framing could not tell.
-            let len = if fatal && !mcap { file_len.saturating_sub(offset) } else { 0 };
+            let len = if fatal && !mcap {
+                file_len.saturating_sub(offset)
+            } else {
+                0
+            };
             st.out.counts.damaged_spans += 1;
             st.out.counts.damaged_bytes += len;
             st.out.quarantine.push(Quarantined {
-                location: if mcap { format!("MCAP message {offset}") } else { format!("byte {offset}") },
+                location: if mcap {
+                    format!("MCAP message {offset}")
+                } else {
+                    format!("byte {offset}")
+                },
                 kind: QuarantineKind::Bytes { len },
-                reason: if fatal { format!("{reason}; the rest of the file is lost") } else { reason },
+                reason: if fatal {
+                    format!("{reason}; the rest of the file is lost")
+                } else {
+                    reason
+                },
             });
         }
     });
@@ -193,16 +218,22 @@ impl State<'_, '_> {
             return Err(format!("no {item} data source identifier"));
         };
         let Some(id) = self.opts.map.sensor(sac, sic) else {
-            return Err(format!("no sensor mapped to SAC/SIC {sac}/{sic} (--asterix-map)"));
+            return Err(format!(
+                "no sensor mapped to SAC/SIC {sac}/{sic} (--asterix-map)"
+            ));
         };
         match self.opts.sensor_ids.iter().position(|s| s == id) {
             Some(i) if i <= SensorIdx::MAX as usize => Ok((i as SensorIdx, id.to_string())),
-            _ => Err(format!("sensor {id} (SAC/SIC {sac}/{sic}) is not described (--sensors)")),
+            _ => Err(format!(
+                "sensor {id} (SAC/SIC {sac}/{sic}) is not described (--sensors)"
+            )),
         }
     }
 
     fn time(&mut self, tod: u32, capture: Option<i64>) -> Result<i64, String> {
-        self.resolver.resolve(tod, capture).map_err(|e: TimeError| e.to_string())
+        self.resolver
+            .resolve(tod, capture)
+            .map_err(|e: TimeError| e.to_string())
     }
 
     fn record(&mut self, r: &Record, capture: Option<i64>, location: &str) {
@@ -266,7 +297,11 @@ pub fn median_scan_periods(facts: &[ScanPeriodFact]) -> Vec<(String, f64)> {
         .map(|(id, mut v)| {
             v.sort_by(f64::total_cmp);
             let n = v.len();
-            let m = if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 };
+            let m = if n % 2 == 1 {
+                v[n / 2]
+            } else {
+                (v[n / 2 - 1] + v[n / 2]) / 2.0
+            };
             (id.to_string(), m)
         })
         .collect()

@@ -41,7 +41,20 @@ impl std::str::FromStr for UtcDate {
         };
         let (y, m, d) = (num(0..4)? as i32, num(5..7)?, num(8..10)?);
         let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
-        let days_in = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+        let days_in = [
+            31,
+            if leap { 29 } else { 28 },
+            31,
+            30,
+            31,
+            30,
+            31,
+            31,
+            30,
+            31,
+            30,
+            31,
+        ];
         if !(1..=12).contains(&m) || d == 0 || d > days_in[m as usize - 1] || y < 1970 {
             return Err(bad());
         }
@@ -136,8 +149,19 @@ mod tests {
         assert_eq!(date("1970-01-01").days_since_epoch(), 0);
         assert_eq!(date("2000-03-01").days_since_epoch(), 11_017);
         assert_eq!(date("2024-02-29").days_since_epoch(), 19_782);
-        assert_eq!(date("2026-12-13").midnight_ns(), 1_797_120_000 * 1_000_000_000);
-        for bad in ["2023-02-29", "2024-13-01", "2024-1-01", "24-01-01", "2024-01-00", "abcd-01-01", "1969-12-31"] {
+        assert_eq!(
+            date("2026-12-13").midnight_ns(),
+            1_797_120_000 * 1_000_000_000
+        );
+        for bad in [
+            "2023-02-29",
+            "2024-13-01",
+            "2024-1-01",
+            "24-01-01",
+            "2024-01-00",
+            "abcd-01-01",
+            "1969-12-31",
+        ] {
             assert!(bad.parse::<UtcDate>().is_err(), "{bad}");
         }
     }
@@ -147,13 +171,28 @@ mod tests {
         let m = date("2024-05-01").midnight_ns();
         let mut r = TimeResolver::new(Some(date("2024-05-01")));
         let tod = |s: f64| (s * 128.0) as u32;
-        assert_eq!(r.resolve(tod(86_390.0), None).unwrap(), m + 86_390 * 1_000_000_000);
+        assert_eq!(
+            r.resolve(tod(86_390.0), None).unwrap(),
+            m + 86_390 * 1_000_000_000
+        );
         // Past midnight: next day.
-        assert_eq!(r.resolve(tod(2.0), None).unwrap(), m + NS_PER_DAY + 2_000_000_000);
+        assert_eq!(
+            r.resolve(tod(2.0), None).unwrap(),
+            m + NS_PER_DAY + 2_000_000_000
+        );
         // A late record from before midnight stays on the first day.
-        assert_eq!(r.resolve(tod(86_399.5), None).unwrap(), m + 86_399_500_000_000);
-        assert_eq!(r.resolve(tod(3.0), None).unwrap(), m + NS_PER_DAY + 3_000_000_000);
-        assert_eq!(TimeResolver::new(None).resolve(0, None), Err(TimeError::NoDay));
+        assert_eq!(
+            r.resolve(tod(86_399.5), None).unwrap(),
+            m + 86_399_500_000_000
+        );
+        assert_eq!(
+            r.resolve(tod(3.0), None).unwrap(),
+            m + NS_PER_DAY + 3_000_000_000
+        );
+        assert_eq!(
+            TimeResolver::new(None).resolve(0, None),
+            Err(TimeError::NoDay)
+        );
     }
 
     #[test]
@@ -161,7 +200,9 @@ mod tests {
         let m = date("2024-05-01").midnight_ns();
         let mut r = TimeResolver::new(None);
         // Captured just after midnight, stamped just before by the sensor.
-        let t = r.resolve(86_399 * 128 + 64, Some(m + NS_PER_DAY + 300_000_000)).unwrap();
+        let t = r
+            .resolve(86_399 * 128 + 64, Some(m + NS_PER_DAY + 300_000_000))
+            .unwrap();
         assert_eq!(t, m + 86_399_500_000_000);
         // Captured just before midnight, sensor clock already past it.
         let t = r.resolve(64, Some(m + NS_PER_DAY - 200_000_000)).unwrap();

@@ -65,9 +65,10 @@ pub enum CaptureFormat {
 
 pub fn sniff(head: &[u8]) -> Option<CaptureFormat> {
     match head.get(..4)? {
-        [0xD4, 0xC3, 0xB2, 0xA1] | [0xA1, 0xB2, 0xC3, 0xD4] | [0x4D, 0x3C, 0xB2, 0xA1] | [0xA1, 0xB2, 0x3C, 0x4D] => {
-            Some(CaptureFormat::Pcap)
-        }
+        [0xD4, 0xC3, 0xB2, 0xA1]
+        | [0xA1, 0xB2, 0xC3, 0xD4]
+        | [0x4D, 0x3C, 0xB2, 0xA1]
+        | [0xA1, 0xB2, 0x3C, 0x4D] => Some(CaptureFormat::Pcap),
         [0x0A, 0x0D, 0x0D, 0x0A] => Some(CaptureFormat::Pcapng),
         _ => None,
     }
@@ -171,7 +172,12 @@ impl<'a> CaptureReader<'a> {
         }))
     }
 
-    fn next_pcap(&mut self, e: Endian, nanos: bool, linktype: u32) -> Option<Result<Frame<'a>, CaptureFault>> {
+    fn next_pcap(
+        &mut self,
+        e: Endian,
+        nanos: bool,
+        linktype: u32,
+    ) -> Option<Result<Frame<'a>, CaptureFault>> {
         let rest = &self.buf[self.pos..];
         if rest.is_empty() {
             return None;
@@ -222,8 +228,8 @@ impl<'a> CaptureReader<'a> {
             let btype = e.u32(rest);
             let blen = e.u32(&rest[4..]);
             let bl = blen as usize;
-            if bl < 12 || bl % 4 != 0 || bl > rest.len() || e.u32(&rest[bl - 4..]) != blen {
-                if bl > rest.len() && bl % 4 == 0 && bl >= 12 {
+            if bl < 12 || !bl.is_multiple_of(4) || bl > rest.len() || e.u32(&rest[bl - 4..]) != blen {
+                if bl > rest.len() && bl.is_multiple_of(4) && bl >= 12 {
                     return self.fatal(CaptureError::TruncatedRecord);
                 }
                 return self.fatal(CaptureError::BadBlockLength(blen));
@@ -373,7 +379,10 @@ impl<'a> Iterator for CaptureReader<'a> {
 
 /// A pcap file (nanosecond timestamps, little-endian, Ethernet) holding one
 /// UDP datagram per `(capture time ns, payload)`.
-pub fn write_pcap<'p>(datagrams: impl IntoIterator<Item = (i64, &'p [u8])>, dst_port: u16) -> Vec<u8> {
+pub fn write_pcap<'p>(
+    datagrams: impl IntoIterator<Item = (i64, &'p [u8])>,
+    dst_port: u16,
+) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend_from_slice(&0xA1B2_3C4Du32.to_le_bytes());
     out.extend_from_slice(&2u16.to_le_bytes());
@@ -397,7 +406,10 @@ pub fn write_pcap<'p>(datagrams: impl IntoIterator<Item = (i64, &'p [u8])>, dst_
 
 /// A pcapng file (one section, one Ethernet interface with nanosecond
 /// resolution, enhanced packet blocks) of the same content.
-pub fn write_pcapng<'p>(datagrams: impl IntoIterator<Item = (i64, &'p [u8])>, dst_port: u16) -> Vec<u8> {
+pub fn write_pcapng<'p>(
+    datagrams: impl IntoIterator<Item = (i64, &'p [u8])>,
+    dst_port: u16,
+) -> Vec<u8> {
     let mut out = Vec::new();
     let block = |out: &mut Vec<u8>, btype: u32, body: &[u8]| {
         let len = (12 + body.len().div_ceil(4) * 4) as u32;
@@ -503,7 +515,13 @@ mod tests {
             block(&mut f, 6, &epb);
         }
         let got = payloads(CaptureReader::new(&f).unwrap());
-        assert_eq!(got, vec![(Some(1_500_000_000), b"abc".to_vec()), (Some(3_000_000_000), b"abc".to_vec())]);
+        assert_eq!(
+            got,
+            vec![
+                (Some(1_500_000_000), b"abc".to_vec()),
+                (Some(3_000_000_000), b"abc".to_vec())
+            ]
+        );
     }
 
     #[test]
@@ -514,7 +532,9 @@ mod tests {
             let full = CaptureReader::new(&file).unwrap().count();
             assert_eq!(full, 3);
             for cut in 0..file.len() {
-                let Ok(r) = CaptureReader::new(&file[..cut]) else { continue };
+                let Ok(r) = CaptureReader::new(&file[..cut]) else {
+                    continue;
+                };
                 let items: Vec<_> = r.collect();
                 let ok = items.iter().filter(|i| i.is_ok()).count();
                 assert!(ok <= 3);
@@ -523,6 +543,9 @@ mod tests {
                 }
             }
         }
-        assert!(matches!(CaptureReader::new(b"xyzw"), Err(CaptureError::BadMagic(_))));
+        assert!(matches!(
+            CaptureReader::new(b"xyzw"),
+            Err(CaptureError::BadMagic(_))
+        ));
     }
 }

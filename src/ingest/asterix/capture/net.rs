@@ -52,8 +52,8 @@ pub fn udp_payload(link: u32, frame: &[u8]) -> Result<Packet<'_>, CaptureError> 
             by_ethertype(et, &frame[pos..])
         }
         linktype::RAW | linktype::IPV4 | linktype::IPV6 => match frame.first().map(|b| b >> 4) {
-            Some(4) => ipv4(&frame[..]),
-            Some(6) => ipv6(&frame[..]),
+            Some(4) => ipv4(frame),
+            Some(6) => ipv6(frame),
             Some(_) => Ok(Packet::Other),
             None => Err(short("empty raw IP frame")),
         },
@@ -198,15 +198,30 @@ mod tests {
             }
         );
         // Raw IP and Linux cooked framings of the same packet.
-        assert!(matches!(udp_payload(linktype::RAW, &f[14..]).unwrap(), Packet::Udp { payload: b"hello", .. }));
+        assert!(matches!(
+            udp_payload(linktype::RAW, &f[14..]).unwrap(),
+            Packet::Udp {
+                payload: b"hello",
+                ..
+            }
+        ));
         let mut sll = vec![0u8; 14];
         sll.extend_from_slice(&f[12..]);
-        assert!(matches!(udp_payload(linktype::LINUX_SLL, &sll).unwrap(), Packet::Udp { .. }));
+        assert!(matches!(
+            udp_payload(linktype::LINUX_SLL, &sll).unwrap(),
+            Packet::Udp { .. }
+        ));
         // A VLAN tag.
         let mut v = f[..12].to_vec();
         v.extend_from_slice(&[0x81, 0x00, 0x00, 0x05]);
         v.extend_from_slice(&f[12..]);
-        assert!(matches!(udp_payload(linktype::ETHERNET, &v).unwrap(), Packet::Udp { payload: b"hello", .. }));
+        assert!(matches!(
+            udp_payload(linktype::ETHERNET, &v).unwrap(),
+            Packet::Udp {
+                payload: b"hello",
+                ..
+            }
+        ));
         // A valid IPv4 header checksum sums to 0xFFFF.
         let mut sum = 0u32;
         for c in f[14..34].chunks(2) {
@@ -222,14 +237,23 @@ mod tests {
     fn faults() {
         let f = ethernet_udp_frame(b"hello", 1, 2);
         for cut in 0..f.len() {
-            assert!(udp_payload(linktype::ETHERNET, &f[..cut]).is_err(), "cut {cut}");
+            assert!(
+                udp_payload(linktype::ETHERNET, &f[..cut]).is_err(),
+                "cut {cut}"
+            );
         }
         let mut frag = f.clone();
         frag[20] = 0x20; // more fragments
-        assert_eq!(udp_payload(linktype::ETHERNET, &frag), Err(CaptureError::Fragmented));
+        assert_eq!(
+            udp_payload(linktype::ETHERNET, &frag),
+            Err(CaptureError::Fragmented)
+        );
         let mut tcp = f.clone();
         tcp[23] = 6;
         assert_eq!(udp_payload(linktype::ETHERNET, &tcp), Ok(Packet::Other));
-        assert_eq!(udp_payload(147, &f), Err(CaptureError::UnsupportedLinkType(147)));
+        assert_eq!(
+            udp_payload(147, &f),
+            Err(CaptureError::UnsupportedLinkType(147))
+        );
     }
 }

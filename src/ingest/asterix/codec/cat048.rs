@@ -370,7 +370,10 @@ fn decode_i130(name: &'static str, d: &[u8]) -> Result<(PlotCharacteristics, usi
         // nothing: the editions define seven subfields.
         let n = super::wire::extended_len(name, d)?;
         if d[1..n].iter().any(|&o| o & 0xFE != 0) {
-            return Err(invalid(name, "compound subfield not defined in the edition"));
+            return Err(invalid(
+                name,
+                "compound subfield not defined in the edition",
+            ));
         }
         return decode_i130_body(name, p, &d[n..]).map(|(pc, m)| (pc, n + m));
     }
@@ -484,7 +487,8 @@ pub fn encode_record_with(rec: &Cat048Record, extra: &[RawItem], out: &mut Vec<u
             }
             frn::I070 => {
                 let m = rec.mode3a.unwrap_or_default();
-                let w = (m.v as u16) << 15 | (m.g as u16) << 14 | (m.l as u16) << 13 | m.code & 0x0FFF;
+                let w =
+                    (m.v as u16) << 15 | (m.g as u16) << 14 | (m.l as u16) << 13 | m.code & 0x0FFF;
                 out.extend_from_slice(&w.to_be_bytes());
             }
             frn::I090 => {
@@ -594,9 +598,10 @@ mod tests {
     #[test]
     fn known_bytes() {
         let bytes = [
-            0xfd, 0xf7, 0x02, 0x19, 0xc9, 0x35, 0x6d, 0x4d, 0xa0, 0xc5, 0xaf, 0xf1, 0xe0, 0x02, 0x00,
-            0x05, 0x28, 0x3c, 0x66, 0x0c, 0x10, 0xc2, 0x36, 0xd4, 0x18, 0x20, 0x01, 0xc0, 0x78, 0x00,
-            0x31, 0xbc, 0x00, 0x00, 0x40, 0x0d, 0xeb, 0x07, 0xb9, 0x58, 0x2e, 0x41, 0x00, 0x20, 0xf5,
+            0xfd, 0xf7, 0x02, 0x19, 0xc9, 0x35, 0x6d, 0x4d, 0xa0, 0xc5, 0xaf, 0xf1, 0xe0, 0x02,
+            0x00, 0x05, 0x28, 0x3c, 0x66, 0x0c, 0x10, 0xc2, 0x36, 0xd4, 0x18, 0x20, 0x01, 0xc0,
+            0x78, 0x00, 0x31, 0xbc, 0x00, 0x00, 0x40, 0x0d, 0xeb, 0x07, 0xb9, 0x58, 0x2e, 0x41,
+            0x00, 0x20, 0xf5,
         ];
         let (r, n) = decode_record(&bytes).unwrap();
         assert_eq!(n, bytes.len());
@@ -621,30 +626,87 @@ mod tests {
     fn skips_every_other_item() {
         let rec = full();
         let extra = vec![
-            RawItem { frn: 10, bytes: vec![2, 1, 2, 3, 4, 5, 6, 7, 0x40, 8, 9, 10, 11, 12, 13, 14, 0x50] },
-            RawItem { frn: 12, bytes: vec![1, 2, 3, 4] },
-            RawItem { frn: 14, bytes: vec![0x41, 0x01, 0x00] },
-            RawItem { frn: 15, bytes: vec![1, 2, 3, 4] },
-            RawItem { frn: 16, bytes: vec![0x03, 0x05, 0x2A] },
-            RawItem { frn: 17, bytes: vec![0, 1] },
-            RawItem { frn: 18, bytes: vec![1, 2, 3, 4] },
-            RawItem { frn: 19, bytes: vec![0, 9] },
-            RawItem { frn: 20, bytes: vec![0xC0, 0x80, 0x10, 2, 0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6] },
-            RawItem { frn: 21, bytes: vec![0x20, 0xF5] },
-            RawItem { frn: 22, bytes: vec![1, 2, 3, 4, 5, 6, 7] },
-            RawItem { frn: 23, bytes: vec![1] },
-            RawItem { frn: 24, bytes: vec![1, 2] },
-            RawItem { frn: 25, bytes: vec![1] },
-            RawItem { frn: 26, bytes: vec![1, 2] },
-            RawItem { frn: 27, bytes: vec![3, 0xAA, 0xBB] },
-            RawItem { frn: 28, bytes: vec![1] },
+            RawItem {
+                frn: 10,
+                bytes: vec![2, 1, 2, 3, 4, 5, 6, 7, 0x40, 8, 9, 10, 11, 12, 13, 14, 0x50],
+            },
+            RawItem {
+                frn: 12,
+                bytes: vec![1, 2, 3, 4],
+            },
+            RawItem {
+                frn: 14,
+                bytes: vec![0x41, 0x01, 0x00],
+            },
+            RawItem {
+                frn: 15,
+                bytes: vec![1, 2, 3, 4],
+            },
+            RawItem {
+                frn: 16,
+                bytes: vec![0x03, 0x05, 0x2A],
+            },
+            RawItem {
+                frn: 17,
+                bytes: vec![0, 1],
+            },
+            RawItem {
+                frn: 18,
+                bytes: vec![1, 2, 3, 4],
+            },
+            RawItem {
+                frn: 19,
+                bytes: vec![0, 9],
+            },
+            RawItem {
+                frn: 20,
+                bytes: vec![0xC0, 0x80, 0x10, 2, 0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6],
+            },
+            RawItem {
+                frn: 21,
+                bytes: vec![0x20, 0xF5],
+            },
+            RawItem {
+                frn: 22,
+                bytes: vec![1, 2, 3, 4, 5, 6, 7],
+            },
+            RawItem {
+                frn: 23,
+                bytes: vec![1],
+            },
+            RawItem {
+                frn: 24,
+                bytes: vec![1, 2],
+            },
+            RawItem {
+                frn: 25,
+                bytes: vec![1],
+            },
+            RawItem {
+                frn: 26,
+                bytes: vec![1, 2],
+            },
+            RawItem {
+                frn: 27,
+                bytes: vec![3, 0xAA, 0xBB],
+            },
+            RawItem {
+                frn: 28,
+                bytes: vec![1],
+            },
         ];
         let mut v = Vec::new();
         encode_record_with(&rec, &extra, &mut v);
         let (back, n) = decode_record(&v).unwrap();
         assert_eq!(n, v.len());
         let skipped: u32 = extra.iter().map(|x| 1 << (x.frn - 1)).sum();
-        assert_eq!(back, Cat048Record { skipped_items: skipped, ..rec });
+        assert_eq!(
+            back,
+            Cat048Record {
+                skipped_items: skipped,
+                ..rec
+            }
+        );
         // Every prefix is a truncated record, never a panic or a success
         // that claims the whole length.
         for cut in 0..v.len() {

@@ -106,7 +106,10 @@ pub struct DataBlock {
 pub fn decode_block(bytes: &[u8]) -> Result<DataBlock, AsterixError> {
     let h = block_header(bytes)?;
     let mut records = Vec::new();
-    let damage = for_each_record(h.category, &bytes[HEADER_LEN..h.len], |_, r| records.push(r)).err();
+    let damage = for_each_record(h.category, &bytes[HEADER_LEN..h.len], |_, r| {
+        records.push(r)
+    })
+    .err();
     Ok(DataBlock {
         category: h.category,
         len: h.len,
@@ -134,7 +137,8 @@ pub fn for_each_record(
     match category {
         cat048::CATEGORY => {
             while pos < body.len() {
-                let (r, n) = cat048::decode_record(&body[pos..]).map_err(|e| wrap(index, pos, e))?;
+                let (r, n) =
+                    cat048::decode_record(&body[pos..]).map_err(|e| wrap(index, pos, e))?;
                 f(HEADER_LEN + pos, Record::Cat048(r));
                 pos += n;
                 index += 1;
@@ -142,7 +146,8 @@ pub fn for_each_record(
         }
         cat034::CATEGORY => {
             while pos < body.len() {
-                let (r, n) = cat034::decode_record(&body[pos..]).map_err(|e| wrap(index, pos, e))?;
+                let (r, n) =
+                    cat034::decode_record(&body[pos..]).map_err(|e| wrap(index, pos, e))?;
                 f(HEADER_LEN + pos, Record::Cat034(r));
                 pos += n;
                 index += 1;
@@ -320,7 +325,10 @@ mod tests {
         let c = decode_stream(&bytes, |_, r| got.push(r), |d| damage.push(d));
         assert!(damage.is_empty());
         assert!(c.blocks > 1, "{c:?}");
-        assert_eq!(got, recs.iter().map(|r| Record::Cat048(*r)).collect::<Vec<_>>());
+        assert_eq!(
+            got,
+            recs.iter().map(|r| Record::Cat048(*r)).collect::<Vec<_>>()
+        );
     }
 
     #[test]
@@ -343,19 +351,37 @@ mod tests {
         let c = decode_stream(&bytes, |_, r| got.push(r), |d| damage.push(d));
         assert_eq!(got.len(), 5);
         assert_eq!(c.damaged, 3);
-        assert!(matches!(damage[0].error, AsterixError::UnknownCategory { category: 62 }));
+        assert!(matches!(
+            damage[0].error,
+            AsterixError::UnknownCategory { category: 62 }
+        ));
         assert_eq!((damage[0].offset, damage[0].bytes), (0, 5));
-        assert!(matches!(damage[1].error, AsterixError::Record { index: 1, .. }));
-        assert!(matches!(damage[2].error, AsterixError::LenPastEnd { declared: 200, .. }));
+        assert!(matches!(
+            damage[1].error,
+            AsterixError::Record { index: 1, .. }
+        ));
+        assert!(matches!(
+            damage[2].error,
+            AsterixError::LenPastEnd { declared: 200, .. }
+        ));
         assert_eq!(damage[2].bytes, 4);
         let msg = damage[1].error.to_string();
-        assert!(msg.contains("CAT048 record 1") && msg.contains("truncated"), "{msg}");
+        assert!(
+            msg.contains("CAT048 record 1") && msg.contains("truncated"),
+            "{msg}"
+        );
     }
 
     #[test]
     fn header_errors() {
-        assert!(matches!(block_header(&[48, 0]), Err(AsterixError::ShortHeader { available: 2 })));
-        assert!(matches!(block_header(&[48, 0, 2]), Err(AsterixError::LenTooSmall { declared: 2 })));
+        assert!(matches!(
+            block_header(&[48, 0]),
+            Err(AsterixError::ShortHeader { available: 2 })
+        ));
+        assert!(matches!(
+            block_header(&[48, 0, 2]),
+            Err(AsterixError::LenTooSmall { declared: 2 })
+        ));
         let b = decode_block(&[34, 0, 3, 9]).unwrap();
         assert_eq!((b.len, b.records.len(), b.damage), (3, 0, None));
     }

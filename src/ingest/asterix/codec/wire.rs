@@ -165,7 +165,10 @@ pub fn item_len(item: &'static str, rule: LenRule, data: &[u8]) -> Result<usize,
                     match subs.get(idx).copied().flatten() {
                         Some(sub) => pos += item_len(item, sub, &data[pos..])?,
                         None => {
-                            return Err(invalid(item, "compound subfield not defined in the edition"))
+                            return Err(invalid(
+                                item,
+                                "compound subfield not defined in the edition",
+                            ))
                         }
                     }
                 }
@@ -247,11 +250,8 @@ mod tests {
         assert!(item_len("x", LenRule::Repetitive(8), &[2; 16]).is_err());
         assert_eq!(item_len("x", LenRule::Explicit, &[3, 0, 0, 7]).unwrap(), 3);
         assert!(item_len("x", LenRule::Explicit, &[0, 0]).is_err());
-        const SUBS: &[Option<LenRule>] = &[
-            Some(LenRule::Fixed(2)),
-            None,
-            Some(LenRule::Repetitive(6)),
-        ];
+        const SUBS: &[Option<LenRule>] =
+            &[Some(LenRule::Fixed(2)), None, Some(LenRule::Repetitive(6))];
         // Primary 0xA0: subfields 1 and 3.
         let d = [0xA0, 9, 9, 1, 0, 0, 0, 0, 0, 0, 42];
         assert_eq!(item_len("x", LenRule::Compound(SUBS), &d).unwrap(), 10);
