@@ -228,7 +228,8 @@ impl<'a> CaptureReader<'a> {
             let btype = e.u32(rest);
             let blen = e.u32(&rest[4..]);
             let bl = blen as usize;
-            if bl < 12 || !bl.is_multiple_of(4) || bl > rest.len() || e.u32(&rest[bl - 4..]) != blen {
+            if bl < 12 || !bl.is_multiple_of(4) || bl > rest.len() || e.u32(&rest[bl - 4..]) != blen
+            {
                 if bl > rest.len() && bl.is_multiple_of(4) && bl >= 12 {
                     return self.fatal(CaptureError::TruncatedRecord);
                 }
