@@ -134,6 +134,7 @@ fn bench(c: &mut Criterion) {
         map: &map,
         sensor_ids: &ids,
         date: None,
+        editions: &[],
     };
     g.bench_function("pcap_to_validated_plots_1M_records", |b| {
         b.iter(|| {

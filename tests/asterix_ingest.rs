@@ -100,6 +100,7 @@ fn opts<'a>(map: &'a SacSicMap, ids: &'a [String], date: Option<UtcDate>) -> Ast
         map,
         sensor_ids: ids,
         date,
+        editions: &[],
     }
 }
 
@@ -170,6 +171,32 @@ fn every_framing_gives_the_plots_back() {
         assert_eq!(r.plots, results[0].plots);
         assert_eq!(r.scan_periods, results[0].scan_periods);
     }
+}
+
+#[test]
+fn stated_editions_are_checked() {
+    let (grams, _) = datagrams();
+    let reader = AsterixReader::from_bytes(encode_recording(Framing::Pcap, &grams).unwrap());
+    let (m, ids) = (map(), ids());
+    let good = [(48, "1.31".to_string()), (34, "1.29".to_string())];
+    let o = AsterixOptions {
+        editions: &good,
+        ..opts(&m, &ids, None)
+    };
+    assert!(!decode_asterix(&reader, "x.pcap", &o)
+        .unwrap()
+        .plots
+        .is_empty());
+    let bad = [(48, "1.14".to_string())];
+    let o = AsterixOptions {
+        editions: &bad,
+        ..opts(&m, &ids, None)
+    };
+    let e = decode_asterix(&reader, "x.pcap", &o).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "CAT048 edition 1.14 is not supported: radalign reads editions 1.21 to 1.32"
+    );
 }
 
 #[test]

@@ -22,6 +22,10 @@ pub struct AsterixOptions<'a> {
     pub sensor_ids: &'a [String],
     /// UTC date of the first record, for framings without capture times.
     pub date: Option<UtcDate>,
+    /// Editions the user states the feed is in, as (category, edition),
+    /// e.g. from `--asterix-edition 048=1.31`; each is checked against the
+    /// editions implemented before anything is read. Empty: not stated.
+    pub editions: &'a [(u8, String)],
 }
 
 /// A scan period stated by a CAT034 record (I034/041).
@@ -90,6 +94,8 @@ pub enum AsterixInputError {
         #[source]
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Edition(#[from] super::EditionError),
     #[error("{origin}: raw ASTERIX has no capture timestamps; give the UTC date of its first record (--date YYYY-MM-DD)")]
     NeedDate { origin: String },
 }
@@ -112,6 +118,9 @@ pub fn decode_asterix(
     origin: &str,
     opts: &AsterixOptions<'_>,
 ) -> Result<AsterixInput, AsterixInputError> {
+    for (category, edition) in opts.editions {
+        super::check_edition(*category, edition)?;
+    }
     if !reader.framing().has_capture_times() && opts.date.is_none() {
         return Err(AsterixInputError::NeedDate {
             origin: origin.to_string(),
