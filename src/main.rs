@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Ingest MCAP plot recordings into a Parquet plot store.
+    Ingest(cli::ingest::Args),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
         Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Ingest(a) => cli::ingest::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),

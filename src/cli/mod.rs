@@ -2,3 +2,4 @@
 //! `run(args) -> anyhow::Result<i32>` returning the exit status.
 
 pub mod evaluate;
+pub mod ingest;
