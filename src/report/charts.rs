@@ -12,9 +12,10 @@ use super::model::{Estimate, Report};
 use super::run::{HistoryRow, ResidualCell};
 use super::ReportError;
 
-/// Tableau-10: distinguishable, colour-blind tolerant, and fixed, so the
-/// same sensor has the same colour in every figure.
-const PALETTE: [RGBColor; 10] = [
+/// Tableau-10 then its light companions (Tableau-20 order): distinguishable
+/// and fixed, so the same sensor has the same colour in every figure.
+/// Beyond 20 sensors colours repeat; the legends still name each line.
+const PALETTE: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -25,6 +26,16 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
+    RGBColor(196, 156, 148),
+    RGBColor(247, 182, 210),
+    RGBColor(199, 199, 199),
+    RGBColor(219, 219, 141),
+    RGBColor(158, 218, 229),
 ];
 
 pub fn palette(i: usize) -> RGBColor {
@@ -209,7 +220,9 @@ pub fn history_chart(
 
     let mut buf = String::new();
     {
-        let root = SVGBackend::with_string(&mut buf, (560, 260)).into_drawing_area();
+        // Tall enough for the legend inside the plot: one line per sensor.
+        let height = (90 + 15 * series.len() as u32).max(260);
+        let root = SVGBackend::with_string(&mut buf, (560, height)).into_drawing_area();
         root.fill(&WHITE).map_err(err("history chart"))?;
         let mut chart = ChartBuilder::on(&root)
             .caption(format!("{} ({})", e.label(), e.unit()), ("sans-serif", 16))

@@ -70,6 +70,8 @@ table{border-collapse:collapse;font-size:13px}
 th,td{border:1px solid #ccc;padding:3px 7px;text-align:right;white-space:nowrap}
 th{background:#f0f0f0}
 td.l,th.l{text-align:left}
+td.w{white-space:normal;max-width:380px;text-align:left}
+.scroll{max-height:420px;overflow-y:auto;display:inline-block;margin-top:8px}
 tr.bad td{background:#fff4f0}
 .yes{color:#176b1e;font-weight:bold}
 .no{color:#b02a1a;font-weight:bold}
@@ -200,7 +202,7 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
             .collect();
         let _ = writeln!(
             out,
-            "<tr><td class=\"l\"><span class=\"swatch\" style=\"background:{colour}\"></span>{}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+            "<tr><td class=\"l\"><span class=\"swatch\" style=\"background:{colour}\"></span>{}</td><td class=\"w\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"w\">{}</td></tr>",
             esc(&g.id),
             esc(&g.sensors.join(", ")),
             g.algebraic_connectivity.map(|v| format!("{v:.3}")).unwrap_or_else(|| "—".into()),
@@ -209,7 +211,7 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
         );
     }
     out.push_str("</table>\n");
-    out.push_str("<table style=\"margin-top:8px\"><tr><th class=\"l\">pair</th><th>weight</th><th>tracks</th><th>Δt (ms)</th></tr>\n");
+    out.push_str("<div class=\"scroll\"><table><tr><th class=\"l\">pair</th><th>weight</th><th>tracks</th><th>Δt (ms)</th></tr>\n");
     for p in &r.pairs {
         let _ = writeln!(
             out,
@@ -223,7 +225,7 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
                 .unwrap_or_else(|| "—".into()),
         );
     }
-    out.push_str("</table></div></div>\n");
+    out.push_str("</table></div></div></div>\n");
     Ok(())
 }
 
