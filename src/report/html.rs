@@ -174,11 +174,24 @@ fn robust_scale(cells: &[ResidualCell], kind: ResidualKind) -> f64 {
 
 fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
     out.push_str("<div class=\"grid\">");
+    let unsited: Vec<&str> = r
+        .sensors
+        .iter()
+        .filter(|s| s.lat_deg.is_none() || s.lon_deg.is_none())
+        .map(|s| s.id.as_str())
+        .collect();
     match charts::site_map(r)? {
         Some(svg) => figure(
             out,
             &svg,
-            "Sensor sites, coloured by group (grey: no group). Lines: overlap, width by weight (number); red dashed: weak link.",
+            &format!(
+                "Sensor sites, coloured by group (grey: no group). Lines: overlap, width by weight (number); red dashed: weak link.{}",
+                if unsited.is_empty() {
+                    String::new()
+                } else {
+                    format!(" Not drawn (no site known): {}.", unsited.join(", "))
+                }
+            ),
         ),
         None => out.push_str("<p>No site positions known (no sensors.json given).</p>"),
     }

@@ -324,6 +324,18 @@ mod tests {
     }
 
     #[test]
+    fn sensors_without_site_are_named_under_the_map() {
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        let mut s = sensors();
+        s.retain(|x| x.id != "R4");
+        let d = build_report(tmp.path(), &s).unwrap();
+        let corr = corrections::corrections(&d.report, 0.0);
+        let html = html::render(&d, &corr).unwrap();
+        assert!(html.contains("Not drawn (no site known): R4."));
+    }
+
+    #[test]
     fn html_escapes_input_and_is_self_contained() {
         let (_t, d) = basic();
         let corr = corrections::corrections(&d.report, 0.0);
