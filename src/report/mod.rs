@@ -343,8 +343,13 @@ mod tests {
         assert!(html.contains("Lech &lt;Sued&gt; &amp; &quot;Co&quot;"));
         assert!(!html.contains("<Sued>"));
         assert!(!html.contains("<script"));
-        assert!(!html.contains("http://") || !html.contains("src=\"http"));
         assert!(!html.contains("src="), "no external resources");
+        assert!(!html.contains("href="), "no links");
+        // The only URL is the SVG namespace.
+        assert_eq!(
+            html.matches("http").count(),
+            html.matches("http://www.w3.org/2000/svg").count()
+        );
         // one SVG per figure: 4 histories, map, matrix, 2 x 5 residual maps
         assert_eq!(html.matches("<svg").count(), 4 + 2 + 10);
     }
