@@ -324,6 +324,18 @@ mod tests {
     }
 
     #[test]
+    fn sensors_without_site_are_named_under_the_map() {
+        let tmp = tempfile::tempdir().unwrap();
+        make_run(tmp.path(), "run_basic");
+        let mut s = sensors();
+        s.retain(|x| x.id != "R4");
+        let d = build_report(tmp.path(), &s).unwrap();
+        let corr = corrections::corrections(&d.report, 0.0);
+        let html = html::render(&d, &corr).unwrap();
+        assert!(html.contains("Not drawn (no site known): R4."));
+    }
+
+    #[test]
     fn html_escapes_input_and_is_self_contained() {
         let (_t, d) = basic();
         let corr = corrections::corrections(&d.report, 0.0);
@@ -331,8 +343,13 @@ mod tests {
         assert!(html.contains("Lech &lt;Sued&gt; &amp; &quot;Co&quot;"));
         assert!(!html.contains("<Sued>"));
         assert!(!html.contains("<script"));
-        assert!(!html.contains("http://") || !html.contains("src=\"http"));
         assert!(!html.contains("src="), "no external resources");
+        assert!(!html.contains("href="), "no links");
+        // The only URL is the SVG namespace.
+        assert_eq!(
+            html.matches("http").count(),
+            html.matches("http://www.w3.org/2000/svg").count()
+        );
         // one SVG per figure: 4 histories, map, matrix, 2 x 5 residual maps
         assert_eq!(html.matches("<svg").count(), 4 + 2 + 10);
     }
