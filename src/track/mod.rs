@@ -1,1 +1,45 @@
-//! Centralized multi-sensor tracker (IMM, gating, assignment, lifecycle).
+//! Centralized multi-sensor tracker and replay: IMM filtering in the system
+//! plane with polar measurement models (`filter`), spatial index (`grid`),
+//! GNN assignment (`assign`), track lifecycle (`tracker`), the time-ordered
+//! replay driver with bias-control hooks (`replay`), output rows and sinks
+//! (`sink`, `parquet_sink`) and `run.json` (`run`). Reads plots from any
+//! iterator; must not reach into the store's files or the bias control's
+//! internals (only `model::BiasFeedback`).
+
+pub mod assign;
+pub mod config;
+pub mod filter;
+pub mod grid;
+pub mod replay;
+pub mod sink;
+pub mod tracker;
+
+pub use config::{ConfigError, TrackerConfig};
+pub use replay::{replay, ReplaySummary};
+pub use sink::{
+    AssociationRow, MemorySink, NullSink, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow,
+};
+pub use tracker::{Counts, OUTCOMES};
+
+use crate::model::SensorIdx;
+
+/// Why a replay failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrackError {
+    #[error("tracker configuration: {0}")]
+    Config(#[from] ConfigError),
+    #[error("sensor {id}: {reason}")]
+    Sensor { id: String, reason: String },
+    #[error("reading plots: {0}")]
+    Input(Box<dyn std::error::Error + Send + Sync>),
+    #[error("plot {plot_id:016x} names sensor index {sensor} but only {sensors} sensors are described")]
+    UnknownSensor {
+        plot_id: u64,
+        sensor: SensorIdx,
+        sensors: usize,
+    },
+    #[error("plot {plot_id:016x}: {reason}")]
+    Correction { plot_id: u64, reason: String },
+    #[error(transparent)]
+    Sink(#[from] SinkError),
+}

@@ -1,0 +1,251 @@
+//! Tracker configuration (`TrackerConfig`): every tunable of the replay with
+//! its documented default. Pure data; serde with defaults so a config file
+//! need only name what it changes. Must not hold behaviour.
+
+use serde::{Deserialize, Serialize};
+
+/// The tracker and replay configuration in force. Each field's doc comment
+/// states its default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerConfig {
+    /// Chi-square gate on the 2-D (range, azimuth) innovation. Default 13.82
+    /// (2 degrees of freedom, 99.9 %).
+    pub gate_chi2: f64,
+    /// Confirmation: `confirm_m` hits among the first `confirm_n` expected
+    /// detections. Defaults 3 of 5.
+    pub confirm_m: u32,
+    pub confirm_n: u32,
+    /// Faster confirmation when at least two sensors have detected the
+    /// tentative track: this many hits suffice. Default 2.
+    pub confirm_m_multi_sensor: u32,
+    /// A confirmed track is deleted after this many missed expected
+    /// detections in a row (summed over the sensors that should see it).
+    /// Default 3.
+    pub delete_misses: u32,
+    /// A track not updated for this long is deleted whatever the miss
+    /// count (it also bounds the spatial index search radius). Default 40 s.
+    pub max_coast_s: f64,
+    /// Process noise (white acceleration spectral density, m^2/s^3) of the
+    /// near-constant-velocity model. Default 0.5.
+    pub q_cv: f64,
+    /// Process noise of the manoeuvre model. Default 100.
+    pub q_maneuver: f64,
+    /// IMM Markov switching probabilities per second: CV -> manoeuvre and
+    /// manoeuvre -> CV. Defaults 0.01 and 0.05 per second.
+    pub p_cv_to_maneuver_per_s: f64,
+    pub p_maneuver_to_cv_per_s: f64,
+    /// Manoeuvre flag: probability of the manoeuvre model above this.
+    /// Default 0.5.
+    pub maneuver_threshold: f64,
+    /// Initial velocity standard deviation per axis for a new track (m/s).
+    /// Default 150.
+    pub init_velocity_sigma_mps: f64,
+    /// Targets faster than this are not expected (m/s); bounds the search
+    /// radius of the spatial index. Default 400.
+    pub max_speed_mps: f64,
+    /// Altitude assumed for a track with no Mode C yet, and its standard
+    /// deviation (m). Defaults 6000 and 4000.
+    pub default_altitude_m: f64,
+    pub default_altitude_sigma_m: f64,
+    /// Mode C noise (1-sigma, m; 100 ft quantisation plus barometric
+    /// scatter). Default 30.
+    pub mode_c_sigma_m: f64,
+    /// Altitude filter process noise (m^2/s^3). Default 1.0.
+    pub q_altitude: f64,
+    /// Association cost reduction for an equal Mode S address and for an
+    /// equal Mode 3/A code (in units of the normalised distance squared).
+    /// Defaults 20 and 6.
+    pub mode_s_bonus: f64,
+    pub mode3a_bonus: f64,
+    /// Consecutive plots of one sensor within `batch_window_scan_fraction`
+    /// of its scan period (capped at `batch_window_max_s`) are associated
+    /// together. Defaults 1/32 and 0.5 s.
+    pub batch_window_scan_fraction: f64,
+    pub batch_window_max_s: f64,
+    /// Read-ahead beyond the largest time correction, for reception latency
+    /// (s). Default 2.
+    pub read_ahead_s: f64,
+    /// Spatial index cell size (m). Default 20000.
+    pub grid_cell_m: f64,
+    /// Duplicate test: two confirmed tracks whose position difference has a
+    /// normalised distance squared below `merge_chi2` (and whose codes do not
+    /// conflict) on `merge_checks` consecutive one-second checks are merged
+    /// into the older. Defaults 9.21 and 3.
+    pub merge_chi2: f64,
+    pub merge_checks: u32,
+    /// Rows per Parquet row group. Default 65536.
+    pub row_group_rows: usize,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            gate_chi2: 13.82,
+            confirm_m: 3,
+            confirm_n: 5,
+            confirm_m_multi_sensor: 2,
+            delete_misses: 3,
+            max_coast_s: 40.0,
+            q_cv: 0.5,
+            q_maneuver: 100.0,
+            p_cv_to_maneuver_per_s: 0.01,
+            p_maneuver_to_cv_per_s: 0.05,
+            maneuver_threshold: 0.5,
+            init_velocity_sigma_mps: 150.0,
+            max_speed_mps: 400.0,
+            default_altitude_m: 6000.0,
+            default_altitude_sigma_m: 4000.0,
+            mode_c_sigma_m: 30.0,
+            q_altitude: 1.0,
+            mode_s_bonus: 20.0,
+            mode3a_bonus: 6.0,
+            batch_window_scan_fraction: 1.0 / 32.0,
+            batch_window_max_s: 0.5,
+            read_ahead_s: 2.0,
+            grid_cell_m: 20_000.0,
+            merge_chi2: 9.21,
+            merge_checks: 3,
+            row_group_rows: 65_536,
+        }
+    }
+}
+
+/// Why a configuration cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("tracker config field {field} is {value}, must be {rule}")]
+pub struct ConfigError {
+    pub field: &'static str,
+    pub value: String,
+    pub rule: &'static str,
+}
+
+fn pos(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError {
+            field,
+            value: v.to_string(),
+            rule: "finite and > 0",
+        })
+    }
+}
+
+fn prob(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError {
+            field,
+            value: v.to_string(),
+            rule: "in [0, 1]",
+        })
+    }
+}
+
+impl TrackerConfig {
+    /// Checks that every value is usable, so the tracker need not.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        pos("gate_chi2", self.gate_chi2)?;
+        if self.confirm_m == 0 || self.confirm_m > self.confirm_n {
+            return Err(ConfigError {
+                field: "confirm_m",
+                value: format!("{} of {}", self.confirm_m, self.confirm_n),
+                rule: "1 <= confirm_m <= confirm_n",
+            });
+        }
+        if self.confirm_m_multi_sensor == 0 {
+            return Err(ConfigError {
+                field: "confirm_m_multi_sensor",
+                value: "0".into(),
+                rule: ">= 1",
+            });
+        }
+        if self.delete_misses == 0 {
+            return Err(ConfigError {
+                field: "delete_misses",
+                value: "0".into(),
+                rule: ">= 1",
+            });
+        }
+        pos("max_coast_s", self.max_coast_s)?;
+        pos("q_cv", self.q_cv)?;
+        pos("q_maneuver", self.q_maneuver)?;
+        prob("p_cv_to_maneuver_per_s", self.p_cv_to_maneuver_per_s)?;
+        prob("p_maneuver_to_cv_per_s", self.p_maneuver_to_cv_per_s)?;
+        prob("maneuver_threshold", self.maneuver_threshold)?;
+        pos("init_velocity_sigma_mps", self.init_velocity_sigma_mps)?;
+        pos("max_speed_mps", self.max_speed_mps)?;
+        if !self.default_altitude_m.is_finite() {
+            return Err(ConfigError {
+                field: "default_altitude_m",
+                value: self.default_altitude_m.to_string(),
+                rule: "finite",
+            });
+        }
+        pos("default_altitude_sigma_m", self.default_altitude_sigma_m)?;
+        pos("mode_c_sigma_m", self.mode_c_sigma_m)?;
+        pos("q_altitude", self.q_altitude)?;
+        for (f, v) in [("mode_s_bonus", self.mode_s_bonus), ("mode3a_bonus", self.mode3a_bonus)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError {
+                    field: f,
+                    value: v.to_string(),
+                    rule: "finite and >= 0",
+                });
+            }
+        }
+        pos("batch_window_scan_fraction", self.batch_window_scan_fraction)?;
+        pos("batch_window_max_s", self.batch_window_max_s)?;
+        if !(self.read_ahead_s.is_finite() && self.read_ahead_s >= 0.0) {
+            return Err(ConfigError {
+                field: "read_ahead_s",
+                value: self.read_ahead_s.to_string(),
+                rule: "finite and >= 0",
+            });
+        }
+        pos("grid_cell_m", self.grid_cell_m)?;
+        pos("merge_chi2", self.merge_chi2)?;
+        if self.row_group_rows == 0 {
+            return Err(ConfigError {
+                field: "row_group_rows",
+                value: "0".into(),
+                rule: ">= 1",
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_round_trip() {
+        let c = TrackerConfig::default();
+        c.validate().unwrap();
+        let s = serde_json::to_string(&c).unwrap();
+        let back: TrackerConfig = serde_json::from_str(&s).unwrap();
+        assert_eq!(back, c);
+        let partial: TrackerConfig = serde_json::from_str(r#"{"confirm_m": 2}"#).unwrap();
+        assert_eq!(partial.confirm_m, 2);
+        assert_eq!(partial.confirm_n, c.confirm_n);
+    }
+
+    #[test]
+    fn bad_values_rejected() {
+        let c = TrackerConfig {
+            confirm_m: 6,
+            ..Default::default()
+        };
+        assert_eq!(c.validate().unwrap_err().field, "confirm_m");
+        let c = TrackerConfig {
+            gate_chi2: f64::NAN,
+            ..Default::default()
+        };
+        assert!(c.validate().is_err());
+        assert!(serde_json::from_str::<TrackerConfig>(r#"{"nope": 1}"#).is_err());
+    }
+}

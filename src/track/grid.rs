@@ -1,0 +1,94 @@
+//! Spatial index of tracks on the system plane: square cells holding the
+//! ids of the tracks whose gate may reach them, so a plot's candidate
+//! tracks come from the few cells it touches (cost grows with local
+//! density, not with the number of tracks). Lookups only; the map is never
+//! iterated, so its order cannot reach any output. Must not know filters.
+
+use std::collections::HashMap;
+
+/// Track ids binned by square cells of `cell_m` metres.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    cell_m: f64,
+    cells: HashMap<(i32, i32), Vec<u64>>,
+}
+
+fn cell_of(v: f64, cell: f64) -> i32 {
+    // Clamp so a wild coordinate cannot overflow the key.
+    (v / cell).floor().clamp(-1e9, 1e9) as i32
+}
+
+impl Grid {
+    pub fn new(cell_m: f64) -> Self {
+        Grid {
+            cell_m,
+            cells: HashMap::new(),
+        }
+    }
+
+    /// Empties every cell, keeping the allocations.
+    pub fn clear(&mut self) {
+        for v in self.cells.values_mut() {
+            v.clear();
+        }
+        // Cells empty for a whole rebuild are dropped so memory follows the
+        // traffic, not its history.
+        if self.cells.len() > 4096 {
+            self.cells.clear();
+        }
+    }
+
+    /// Registers `id` in every cell a disc (centre, radius) overlaps
+    /// (its bounding square).
+    pub fn insert_disc(&mut self, id: u64, x: f64, y: f64, radius: f64) {
+        let c = self.cell_m;
+        let (i0, i1) = (cell_of(x - radius, c), cell_of(x + radius, c));
+        let (j0, j1) = (cell_of(y - radius, c), cell_of(y + radius, c));
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                self.cells.entry((i, j)).or_default().push(id);
+            }
+        }
+    }
+
+    /// Appends to `out` the ids registered in cells the square (centre,
+    /// half-size `radius`) overlaps; `out` is then sorted and deduplicated.
+    pub fn query(&self, x: f64, y: f64, radius: f64, out: &mut Vec<u64>) {
+        out.clear();
+        let c = self.cell_m;
+        let (i0, i1) = (cell_of(x - radius, c), cell_of(x + radius, c));
+        let (j0, j1) = (cell_of(y - radius, c), cell_of(y + radius, c));
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                if let Some(v) = self.cells.get(&(i, j)) {
+                    out.extend_from_slice(v);
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_overlapping_and_not_distant() {
+        let mut g = Grid::new(10_000.0);
+        g.insert_disc(1, 0.0, 0.0, 1000.0);
+        g.insert_disc(2, 9_500.0, 0.0, 1000.0);
+        g.insert_disc(3, 100_000.0, 0.0, 1000.0);
+        let mut out = Vec::new();
+        g.query(-500.0, 0.0, 500.0, &mut out);
+        assert_eq!(out, vec![1]);
+        g.query(10_200.0, 0.0, 500.0, &mut out);
+        assert_eq!(out, vec![2]);
+        g.query(5_000.0, 0.0, 6_000.0, &mut out);
+        assert_eq!(out, vec![1, 2]);
+        g.clear();
+        g.query(0.0, 0.0, 100.0, &mut out);
+        assert!(out.is_empty());
+    }
+}

@@ -1,0 +1,859 @@
+//! The centralized tracker: system tracks (IMM + altitude filter) updated by
+//! every sensor's corrected plots, batch by batch; gating, GNN association
+//! with code evidence, M-of-N initiation, deletion by missed expected
+//! detections, duplicate merging. It talks to the outside only through
+//! `Outputs` (sink + bias feedback). Must not read stores or files, nor
+//! order the input (that is `replay`).
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use rayon::prelude::*;
+
+use super::assign::{assign, Edge};
+use super::config::TrackerConfig;
+use super::filter::{gate_distance, AltFilter, Imm, ImmParams, Linearized, Prediction};
+use super::grid::Grid;
+use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
+use crate::geo::{local_earth_radius, Geodetic, SensorGeometry, SystemPlane};
+use crate::model::{BiasFeedback, Observation, Plot, Sensor, SensorIdx};
+
+/// One sensor as the tracker uses it.
+#[derive(Debug, Clone)]
+pub struct SensorInfo {
+    pub geom: SensorGeometry,
+    pub sigma_range_m: f64,
+    pub sigma_azimuth_rad: f64,
+    pub scan_period_s: f64,
+    pub max_range_m: Option<f64>,
+    pub alt_m: f64,
+    pub earth_radius_m: f64,
+    /// Plots of this sensor closer than this to a batch's first plot join
+    /// the batch.
+    pub batch_window_ns: i64,
+}
+
+/// The system plane and every sensor in it.
+#[derive(Debug, Clone)]
+pub struct Geometry {
+    pub plane: SystemPlane,
+    pub sensors: Vec<SensorInfo>,
+}
+
+impl Geometry {
+    /// The system plane is centred on the centroid of the sensor sites
+    /// (arithmetic mean of latitudes and of longitudes: networks do not
+    /// straddle the antimeridian).
+    pub fn new(sensors: &[Sensor], cfg: &TrackerConfig) -> Self {
+        let n = sensors.len().max(1) as f64;
+        let lat = sensors.iter().map(|s| s.lat_deg).sum::<f64>() / n;
+        let lon = sensors.iter().map(|s| s.lon_deg).sum::<f64>() / n;
+        let plane = SystemPlane::new(lat, lon);
+        let infos = sensors
+            .iter()
+            .map(|s| {
+                let site = Geodetic {
+                    lat_deg: s.lat_deg,
+                    lon_deg: s.lon_deg,
+                    alt_m: s.alt_m,
+                };
+                let window_s = (s.scan_period_s * cfg.batch_window_scan_fraction)
+                    .min(cfg.batch_window_max_s);
+                SensorInfo {
+                    geom: SensorGeometry::new(site, &plane),
+                    sigma_range_m: s.sigma_range_m,
+                    sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
+                    scan_period_s: s.scan_period_s,
+                    max_range_m: s.max_range_m,
+                    alt_m: s.alt_m,
+                    earth_radius_m: local_earth_radius(s.lat_deg),
+                    batch_window_ns: (window_s * 1e9) as i64,
+                }
+            })
+            .collect();
+        Geometry {
+            plane,
+            sensors: infos,
+        }
+    }
+}
+
+/// A plot after the bias control's correction, as the tracker sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CorrectedPlot {
+    /// The plot as stored (reported values, original time).
+    pub plot: Plot,
+    /// Corrected time (ns), range (m), azimuth (rad, [0, 2 pi)).
+    pub time_ns: i64,
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    /// Noise after inflation (m, rad).
+    pub sigma_range_m: f64,
+    pub sigma_azimuth_rad: f64,
+}
+
+/// Per-sensor and overall counts of the plots' final outcomes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Counts {
+    pub plots: u64,
+    /// Plots that ended with a track (associated, initiated, conflict with
+    /// a confirmed track).
+    pub associated_plots: u64,
+    pub per_sensor_plots: Vec<u64>,
+    pub per_sensor_associated: Vec<u64>,
+    /// Final outcome counts, indexed like `OUTCOMES`.
+    pub outcomes: [u64; 5],
+    pub tracks: u64,
+    pub confirmed_tracks: u64,
+    pub merged_tracks: u64,
+    pub deleted_tracks: u64,
+}
+
+/// The outcomes in the order of `Counts::outcomes`.
+pub const OUTCOMES: [Outcome; 5] = [
+    Outcome::Associated,
+    Outcome::Initiated,
+    Outcome::GatedOut,
+    Outcome::Clutter,
+    Outcome::Conflict,
+];
+
+fn outcome_index(o: Outcome) -> usize {
+    OUTCOMES.iter().position(|&x| x == o).expect("listed outcome")
+}
+
+/// Where the tracker's results go.
+pub struct Outputs<'a> {
+    pub sink: &'a mut dyn ReplaySink,
+    pub feedback: &'a mut dyn BiasFeedback,
+}
+
+#[derive(Debug, Clone)]
+struct Track {
+    id: u64,
+    imm: Imm,
+    alt: AltFilter,
+    /// Time of the last altitude (Mode C) update.
+    alt_time_ns: i64,
+    /// Time of the last update by any sensor.
+    time_ns: i64,
+    confirmed: bool,
+    hits: u32,
+    /// Missed expected detections accumulated before the last update.
+    missed_before: u32,
+    /// (sensor, time of its last detection), sorted by sensor.
+    sensors: Vec<(SensorIdx, i64)>,
+    mode3a: Option<u16>,
+    mode_s: Option<u32>,
+    /// Older track this one duplicates, and on how many checks in a row.
+    dup: Option<(u64, u32)>,
+    /// A tentative track's rows wait here until it is confirmed (then they
+    /// are written) or deleted (then its plots were clutter).
+    pending_assoc: Vec<AssociationRow>,
+    pending_resid: Vec<ResidualRow>,
+}
+
+/// A plot-track pairing evaluated at the plot time.
+#[derive(Debug, Clone)]
+struct PairEval {
+    pred: Prediction,
+    lin: Linearized,
+    d2: f64,
+    alt_m: f64,
+    predicted_range_m: f64,
+    predicted_azimuth_rad: f64,
+}
+
+/// The tracker state: live tracks in id (= creation) order.
+pub struct Tracker {
+    cfg: TrackerConfig,
+    params: ImmParams,
+    pub geo: Geometry,
+    tracks: BTreeMap<u64, Track>,
+    next_id: u64,
+    grid: Grid,
+    pub counts: Counts,
+    cands: Vec<u64>,
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let w = a.rem_euclid(std::f64::consts::TAU);
+    if w > std::f64::consts::PI {
+        w - std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+/// Largest eigenvalue of a symmetric 2x2 matrix.
+fn lambda_max(m: &Matrix2<f64>) -> f64 {
+    let (a, b, d) = (m[(0, 0)], 0.5 * (m[(0, 1)] + m[(1, 0)]), m[(1, 1)]);
+    let h = 0.5 * (a + d);
+    let g = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    (h + g).max(0.0)
+}
+
+fn pos_cov(p: &Matrix4<f64>) -> Matrix2<f64> {
+    p.fixed_view::<2, 2>(0, 0).into_owned()
+}
+
+/// Codes that cannot belong to one aircraft. Mode S decides when both
+/// carry it (a squawk may change, an address does not); otherwise Mode 3/A.
+fn codes_conflict(tr: &Track, p: &Plot) -> bool {
+    match (tr.mode_s, p.mode_s) {
+        (Some(a), Some(b)) => a != b,
+        _ => matches!((tr.mode3a, p.mode3a), (Some(a), Some(b)) if a != b),
+    }
+}
+
+impl Tracker {
+    pub fn new(sensors: &[Sensor], cfg: &TrackerConfig) -> Self {
+        let geo = Geometry::new(sensors, cfg);
+        let n = sensors.len();
+        Tracker {
+            params: ImmParams {
+                q: [cfg.q_cv, cfg.q_maneuver],
+                p01_per_s: cfg.p_cv_to_maneuver_per_s,
+                p10_per_s: cfg.p_maneuver_to_cv_per_s,
+            },
+            cfg: cfg.clone(),
+            geo,
+            tracks: BTreeMap::new(),
+            next_id: 1,
+            grid: Grid::new(cfg.grid_cell_m),
+            counts: Counts {
+                per_sensor_plots: vec![0; n],
+                per_sensor_associated: vec![0; n],
+                ..Default::default()
+            },
+            cands: Vec::new(),
+        }
+    }
+
+    /// Number of live tracks.
+    pub fn live_tracks(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// Slant-range sensitivity to target height, for the measurement noise
+    /// of an uncertain height: d(slant)/d(h) = (h - h_site - r^2 / 2R) / r.
+    fn drange_dheight(info: &SensorInfo, range_m: f64, alt_m: f64) -> f64 {
+        let drop = range_m * range_m / (2.0 * info.earth_radius_m);
+        ((alt_m - info.alt_m - drop) / range_m).clamp(-1.0, 1.0)
+    }
+
+    fn meas_cov(info: &SensorInfo, cp: &CorrectedPlot, alt_m: f64, var_h: f64) -> Matrix2<f64> {
+        let k = Self::drange_dheight(info, cp.range_m, alt_m);
+        Matrix2::new(
+            cp.sigma_range_m * cp.sigma_range_m + k * k * var_h,
+            0.0,
+            0.0,
+            cp.sigma_azimuth_rad * cp.sigma_azimuth_rad,
+        )
+    }
+
+    fn evaluate(&self, tr: &Track, cp: &CorrectedPlot) -> PairEval {
+        let info = &self.geo.sensors[cp.plot.sensor as usize];
+        let dt_s = (cp.time_ns - tr.time_ns) as f64 * 1e-9;
+        let pred = tr.imm.predict(dt_s, &self.params);
+        let (alt_m, var_h) = match cp.plot.height_m {
+            Some(h) => (h, self.cfg.mode_c_sigma_m * self.cfg.mode_c_sigma_m),
+            None => {
+                let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
+                let (x, p) = tr.alt.predict(adt, self.cfg.q_altitude);
+                (x[0], p[(0, 0)])
+            }
+        };
+        let xy = Vector2::new(pred.xc[0], pred.xc[1]);
+        let (polar, h) = info.geom.polar_from_plane(&xy, alt_m);
+        let nu = Vector2::new(
+            cp.range_m - polar.range_m,
+            wrap_pi(cp.azimuth_rad - polar.azimuth_rad),
+        );
+        let lin = Linearized {
+            nu,
+            h,
+            r: Self::meas_cov(info, cp, alt_m, var_h),
+        };
+        let d2 = gate_distance(&pred, &lin).map_or(f64::INFINITY, |(d2, _)| d2);
+        PairEval {
+            pred,
+            lin,
+            d2,
+            alt_m,
+            predicted_range_m: polar.range_m,
+            predicted_azimuth_rad: polar.azimuth_rad,
+        }
+    }
+
+    /// Associates one batch of plots of one sensor (time-ordered, already
+    /// corrected) and updates, initiates or rejects each.
+    pub fn process_batch(
+        &mut self,
+        batch: &[CorrectedPlot],
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
+        let gate = self.cfg.gate_chi2;
+        let sqrt_gate = gate.sqrt();
+        let mut cols: Vec<u64> = Vec::new();
+        let mut edges: Vec<Edge> = Vec::new();
+        let mut evals: Vec<PairEval> = Vec::new();
+        let mut best_confirmed: Vec<Option<f64>> = vec![None; batch.len()];
+        let mut conflict = vec![false; batch.len()];
+        let mut cands = std::mem::take(&mut self.cands);
+        for (i, cp) in batch.iter().enumerate() {
+            let info = &self.geo.sensors[cp.plot.sensor as usize];
+            let (alt0, sig_h) = match cp.plot.height_m {
+                Some(h) => (h, self.cfg.mode_c_sigma_m),
+                None => (self.cfg.default_altitude_m, self.cfg.default_altitude_sigma_m),
+            };
+            let (xy0, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt0);
+            let k = Self::drange_dheight(info, cp.range_m, alt0).abs();
+            let extent = sqrt_gate
+                * (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad)
+                + k * sig_h;
+            self.grid.query(xy0[0], xy0[1], extent, &mut cands);
+            for &id in &cands {
+                let Some(tr) = self.tracks.get(&id) else {
+                    continue;
+                };
+                let ev = self.evaluate(tr, cp);
+                if ev.d2 > gate {
+                    continue;
+                }
+                if codes_conflict(tr, &cp.plot) {
+                    conflict[i] = true;
+                    continue;
+                }
+                let mut cost = ev.d2;
+                if matches!((tr.mode_s, cp.plot.mode_s), (Some(a), Some(b)) if a == b) {
+                    cost -= self.cfg.mode_s_bonus;
+                }
+                if matches!((tr.mode3a, cp.plot.mode3a), (Some(a), Some(b)) if a == b) {
+                    cost -= self.cfg.mode3a_bonus;
+                }
+                if tr.confirmed {
+                    let b = best_confirmed[i].get_or_insert(ev.d2);
+                    *b = b.min(ev.d2);
+                }
+                let col = match cols.iter().position(|&c| c == id) {
+                    Some(c) => c,
+                    None => {
+                        cols.push(id);
+                        cols.len() - 1
+                    }
+                };
+                edges.push(Edge {
+                    plot: i,
+                    track: col,
+                    cost,
+                });
+                evals.push(ev);
+            }
+        }
+        self.cands = cands;
+        let assignment = assign(batch.len(), cols.len(), &edges, gate);
+        for (i, cp) in batch.iter().enumerate() {
+            self.count_plot(cp.plot.sensor);
+            match assignment[i] {
+                Some(k) => {
+                    let id = cols[edges[k].track];
+                    if !self.apply_update(id, cp, &evals[k], out)? {
+                        self.initiate(cp, Outcome::Initiated, out)?;
+                    }
+                }
+                None => match best_confirmed[i] {
+                    Some(d2) => self.emit_assoc(
+                        AssociationRow {
+                            plot_id: cp.plot.plot_id,
+                            sensor: cp.plot.sensor,
+                            time_ns: cp.time_ns,
+                            track_id: None,
+                            outcome: Outcome::GatedOut,
+                            distance2: Some(d2),
+                        },
+                        out,
+                    )?,
+                    None => {
+                        let o = if conflict[i] {
+                            Outcome::Conflict
+                        } else {
+                            Outcome::Initiated
+                        };
+                        self.initiate(cp, o, out)?;
+                    }
+                },
+            }
+        }
+        Ok(())
+    }
+
+    fn count_plot(&mut self, s: SensorIdx) {
+        self.counts.plots += 1;
+        self.counts.per_sensor_plots[s as usize] += 1;
+    }
+
+    fn emit_assoc(&mut self, row: AssociationRow, out: &mut Outputs<'_>) -> Result<(), SinkError> {
+        self.counts.outcomes[outcome_index(row.outcome)] += 1;
+        if row.track_id.is_some() {
+            self.counts.associated_plots += 1;
+            self.counts.per_sensor_associated[row.sensor as usize] += 1;
+        }
+        out.sink.association(&row)
+    }
+
+    /// Missed expected detections since the track's last update, summed over
+    /// the sensors that should still see it, and whether any should. A
+    /// sensor counts a miss once 1.5 of its scan periods have passed without
+    /// a detection, then one per further scan; a sensor that has missed
+    /// more than `delete_misses` scans since its own last detection, or
+    /// whose declared range the track has left, is no longer expected.
+    fn misses(&self, tr: &Track, now_ns: i64, xy: &Vector2<f64>) -> (u32, bool) {
+        let k = self.cfg.delete_misses as f64;
+        let mut total = 0u32;
+        let mut any = false;
+        for &(s, last) in &tr.sensors {
+            let info = &self.geo.sensors[s as usize];
+            let scan = info.scan_period_s;
+            if (now_ns - last) as f64 * 1e-9 > (k + 0.5) * scan {
+                continue;
+            }
+            if let Some(maxr) = info.max_range_m {
+                if (xy - info.geom.site_xy).norm() > maxr {
+                    continue;
+                }
+            }
+            any = true;
+            let m = ((now_ns - tr.time_ns) as f64 * 1e-9 / scan - 0.5).floor();
+            total += m.max(0.0) as u32;
+        }
+        (total, any)
+    }
+
+    /// Updates track `id` with its assigned plot; false if the filter could
+    /// not take it (the caller then starts a new track from the plot).
+    fn apply_update(
+        &mut self,
+        id: u64,
+        cp: &CorrectedPlot,
+        ev: &PairEval,
+        out: &mut Outputs<'_>,
+    ) -> Result<bool, SinkError> {
+        let Some(imm) = Imm::update(&ev.pred, &ev.lin) else {
+            return Ok(false);
+        };
+        let cfg = &self.cfg;
+        let info = &self.geo.sensors[cp.plot.sensor as usize];
+        let pred_xy = Vector2::new(ev.pred.xc[0], ev.pred.xc[1]);
+        let (prev_misses, _) = {
+            let tr = &self.tracks[&id];
+            self.misses(tr, cp.time_ns, &pred_xy)
+        };
+        let (plot_xy, jp) = info
+            .geom
+            .plane_from_polar(cp.range_m, cp.azimuth_rad, ev.alt_m);
+        let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
+        let dx = pred_xy - plot_xy;
+        let maneuvering = imm.mu[1] > cfg.maneuver_threshold;
+        let (m_need, m_multi) = (cfg.confirm_m, cfg.confirm_m_multi_sensor);
+        let (q_alt, sig_c) = (cfg.q_altitude, cfg.mode_c_sigma_m);
+
+        let tr = self.tracks.get_mut(&id).expect("assigned track is live");
+        tr.imm = imm;
+        if let Some(h) = cp.plot.height_m {
+            let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
+            tr.alt.update(adt, q_alt, h, sig_c);
+            tr.alt_time_ns = cp.time_ns;
+        }
+        if cp.plot.mode_s.is_some() {
+            tr.mode_s = cp.plot.mode_s;
+        }
+        if cp.plot.mode3a.is_some() {
+            tr.mode3a = cp.plot.mode3a;
+        }
+        tr.missed_before += prev_misses;
+        tr.hits += 1;
+        tr.time_ns = tr.time_ns.max(cp.time_ns);
+        match tr.sensors.binary_search_by_key(&cp.plot.sensor, |&(s, _)| s) {
+            Ok(k) => tr.sensors[k].1 = cp.time_ns,
+            Err(k) => tr.sensors.insert(k, (cp.plot.sensor, cp.time_ns)),
+        }
+        let newly_confirmed = !tr.confirmed
+            && (tr.hits >= m_need || (tr.hits >= m_multi && tr.sensors.len() >= 2));
+        if newly_confirmed {
+            tr.confirmed = true;
+        }
+        let confirmed = tr.confirmed;
+        let (xc, _) = tr.imm.combined();
+
+        out.feedback.observe(&Observation {
+            track_id: id,
+            sensor: cp.plot.sensor,
+            time_ns: cp.time_ns,
+            plot_range_m: cp.range_m,
+            plot_azimuth_rad: cp.azimuth_rad,
+            predicted_range_m: ev.predicted_range_m,
+            predicted_azimuth_rad: ev.predicted_azimuth_rad,
+            dx: [dx[0], dx[1]],
+            cov: [s_dev[(0, 0)], s_dev[(0, 1)], s_dev[(1, 0)], s_dev[(1, 1)]],
+            track_xy: [xc[0], xc[1]],
+            velocity: [xc[2], xc[3]],
+            maneuvering,
+            confirmed,
+        });
+        let row = self.track_row(id, cp);
+        out.sink.track(&row)?;
+        let assoc = AssociationRow {
+            plot_id: cp.plot.plot_id,
+            sensor: cp.plot.sensor,
+            time_ns: cp.time_ns,
+            track_id: Some(id),
+            outcome: Outcome::Associated,
+            distance2: Some(ev.d2),
+        };
+        let resid = ResidualRow {
+            plot_id: cp.plot.plot_id,
+            track_id: id,
+            sensor: cp.plot.sensor,
+            time_ns: cp.time_ns,
+            dx_m: dx[0],
+            dy_m: dx[1],
+            d_range_m: -ev.lin.nu[0],
+            d_azimuth_deg: (-ev.lin.nu[1]).to_degrees(),
+            s_xx: s_dev[(0, 0)],
+            s_xy: s_dev[(0, 1)],
+            s_yy: s_dev[(1, 1)],
+            range_m: cp.range_m,
+            azimuth_deg: cp.azimuth_rad.to_degrees(),
+            maneuvering,
+        };
+        if newly_confirmed {
+            self.counts.confirmed_tracks += 1;
+            self.flush_pending(id, None, out)?;
+        }
+        if confirmed {
+            self.emit_assoc(assoc, out)?;
+            out.sink.residual(&resid)?;
+        } else {
+            let tr = self.tracks.get_mut(&id).expect("live");
+            tr.pending_assoc.push(assoc);
+            tr.pending_resid.push(resid);
+        }
+        Ok(true)
+    }
+
+    /// Writes a track's held-back rows: as they are (`as_clutter` None) or
+    /// as clutter without a track (residuals dropped).
+    fn flush_pending(
+        &mut self,
+        id: u64,
+        as_clutter: Option<()>,
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
+        let (assoc, resid) = match self.tracks.get_mut(&id) {
+            Some(tr) => (
+                std::mem::take(&mut tr.pending_assoc),
+                std::mem::take(&mut tr.pending_resid),
+            ),
+            None => return Ok(()),
+        };
+        for mut a in assoc {
+            if as_clutter.is_some() {
+                a.track_id = None;
+                a.outcome = Outcome::Clutter;
+            }
+            self.emit_assoc(a, out)?;
+        }
+        if as_clutter.is_none() {
+            for r in &resid {
+                out.sink.residual(r)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn track_row(&self, id: u64, cp: &CorrectedPlot) -> TrackRow {
+        let tr = &self.tracks[&id];
+        let (xc, pc) = tr.imm.combined();
+        let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
+        let (alt, _) = tr.alt.predict(adt, self.cfg.q_altitude);
+        let (lat, lon) = self
+            .geo
+            .plane
+            .geodetic_from_plane(&Vector2::new(xc[0], xc[1]));
+        TrackRow {
+            track_id: id,
+            time_ns: cp.time_ns,
+            x_m: xc[0],
+            y_m: xc[1],
+            vx_mps: xc[2],
+            vy_mps: xc[3],
+            alt_m: alt[0],
+            alt_rate_mps: alt[1],
+            p_xx: pc[(0, 0)],
+            p_xy: pc[(0, 1)],
+            p_yy: pc[(1, 1)],
+            p_vxvx: pc[(2, 2)],
+            p_vyvy: pc[(3, 3)],
+            mode_cv: tr.imm.mu[0],
+            mode_turn: tr.imm.mu[1],
+            sensor: cp.plot.sensor,
+            plot_id: cp.plot.plot_id,
+            confirmed: tr.confirmed,
+            lat_deg: lat,
+            lon_deg: lon,
+            mode3a: tr.mode3a,
+            mode_s: tr.mode_s,
+        }
+    }
+
+    /// Starts a tentative track from one plot.
+    fn initiate(
+        &mut self,
+        cp: &CorrectedPlot,
+        outcome: Outcome,
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
+        let cfg = &self.cfg;
+        let info = &self.geo.sensors[cp.plot.sensor as usize];
+        let (alt, alt_m, var_h) = match cp.plot.height_m {
+            Some(h) => {
+                let mut a = AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m);
+                a.update(0.0, cfg.q_altitude, h, cfg.mode_c_sigma_m);
+                (a, h, cfg.mode_c_sigma_m * cfg.mode_c_sigma_m)
+            }
+            None => (
+                AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m),
+                cfg.default_altitude_m,
+                cfg.default_altitude_sigma_m * cfg.default_altitude_sigma_m,
+            ),
+        };
+        let (xy, j) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt_m);
+        let r = Self::meas_cov(info, cp, alt_m, var_h);
+        let pp = j * r * j.transpose();
+        let mut p = Matrix4::zeros();
+        p.fixed_view_mut::<2, 2>(0, 0).copy_from(&pp);
+        let sv = cfg.init_velocity_sigma_mps * cfg.init_velocity_sigma_mps;
+        p[(2, 2)] = sv;
+        p[(3, 3)] = sv;
+        let imm = Imm::new(Vector4::new(xy[0], xy[1], 0.0, 0.0), p, [0.5, 0.5]);
+        let id = self.next_id;
+        self.next_id += 1;
+        let confirmed = cfg.confirm_m <= 1;
+        let disc = self.disc_for(&imm, 1.0);
+        self.tracks.insert(
+            id,
+            Track {
+                id,
+                imm,
+                alt,
+                alt_time_ns: cp.time_ns,
+                time_ns: cp.time_ns,
+                confirmed,
+                hits: 1,
+                missed_before: 0,
+                sensors: vec![(cp.plot.sensor, cp.time_ns)],
+                mode3a: cp.plot.mode3a,
+                mode_s: cp.plot.mode_s,
+                dup: None,
+                pending_assoc: Vec::new(),
+                pending_resid: Vec::new(),
+            },
+        );
+        self.grid.insert_disc(id, xy[0], xy[1], disc);
+        self.counts.tracks += 1;
+        if confirmed {
+            self.counts.confirmed_tracks += 1;
+        }
+        let row = self.track_row(id, cp);
+        out.sink.track(&row)?;
+        let assoc = AssociationRow {
+            plot_id: cp.plot.plot_id,
+            sensor: cp.plot.sensor,
+            time_ns: cp.time_ns,
+            track_id: Some(id),
+            outcome,
+            distance2: None,
+        };
+        if confirmed {
+            self.emit_assoc(assoc, out)?;
+        } else {
+            self.tracks.get_mut(&id).expect("live").pending_assoc.push(assoc);
+        }
+        Ok(())
+    }
+
+    /// Radius of the disc a track must be registered under so that every
+    /// plot that could fall in its gate during the next `horizon_s` seconds
+    /// finds it: drift over the horizon plus twice the gate extent of its
+    /// position uncertainty (the plot's own extent is added at query time).
+    fn disc_for(&self, imm: &Imm, horizon_s: f64) -> f64 {
+        let pred = imm.predict(horizon_s, &self.params);
+        let (x0, _) = imm.combined();
+        let drift = ((pred.xc[0] - x0[0]).powi(2) + (pred.xc[1] - x0[1]).powi(2)).sqrt();
+        drift + 2.0 * (self.cfg.gate_chi2 * lambda_max(&pos_cov(&pred.pc))).sqrt() + 100.0
+    }
+
+    /// Once a second of plot time: deletes tracks that missed too many
+    /// expected detections (or coasted too long), rebuilds the spatial index
+    /// at the tracks' predicted positions, and merges duplicates.
+    pub fn maintain(&mut self, now_ns: i64, out: &mut Outputs<'_>) -> Result<(), SinkError> {
+        // Predictions to now, in parallel, collected in id order.
+        let params = self.params;
+        let snapshot: Vec<(u64, Vector4<f64>, Matrix4<f64>)> = self
+            .tracks
+            .values()
+            .collect::<Vec<_>>()
+            .par_iter()
+            .map(|tr| {
+                let dt = (now_ns - tr.time_ns) as f64 * 1e-9;
+                let p = tr.imm.predict(dt, &params);
+                (tr.id, p.xc, p.pc)
+            })
+            .collect();
+        let max_coast_ns = (self.cfg.max_coast_s * 1e9) as i64;
+        let mut doomed = Vec::new();
+        for (id, x, _) in &snapshot {
+            let tr = &self.tracks[id];
+            let xy = Vector2::new(x[0], x[1]);
+            let (m, any) = self.misses(tr, now_ns, &xy);
+            let dead = now_ns - tr.time_ns > max_coast_ns
+                || !any
+                || if tr.confirmed {
+                    m >= self.cfg.delete_misses
+                } else {
+                    tr.hits + tr.missed_before + m >= self.cfg.confirm_n
+                };
+            if dead {
+                doomed.push(*id);
+            }
+        }
+        for id in doomed {
+            self.delete(id, false, out)?;
+        }
+        // Rebuild the index (discs computed in parallel, inserted in order).
+        let horizon = 1.0;
+        let discs: Vec<(u64, f64, f64, f64)> = self
+            .tracks
+            .values()
+            .collect::<Vec<_>>()
+            .par_iter()
+            .map(|tr| {
+                let dt = (now_ns - tr.time_ns) as f64 * 1e-9;
+                let p = tr.imm.predict(dt, &params);
+                let now_imm = Imm {
+                    x: p.x,
+                    p: p.p,
+                    mu: p.c,
+                };
+                let r = self.disc_for(&now_imm, horizon);
+                let mid = now_imm.predict(0.5 * horizon, &params).xc;
+                (tr.id, mid[0], mid[1], r)
+            })
+            .collect();
+        self.grid.clear();
+        for &(id, x, y, r) in &discs {
+            self.grid.insert_disc(id, x, y, r);
+        }
+        self.merge_duplicates(&snapshot, out)
+    }
+
+    fn merge_duplicates(
+        &mut self,
+        snapshot: &[(u64, Vector4<f64>, Matrix4<f64>)],
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
+        let mut found: BTreeMap<u64, u64> = BTreeMap::new(); // younger -> older
+        let mut cands = std::mem::take(&mut self.cands);
+        let by_id: BTreeMap<u64, usize> = snapshot
+            .iter()
+            .enumerate()
+            .map(|(k, (id, _, _))| (*id, k))
+            .collect();
+        for (a_id, xa, pa) in snapshot {
+            let Some(a) = self.tracks.get(a_id) else {
+                continue;
+            };
+            if !a.confirmed {
+                continue;
+            }
+            let r = (self.cfg.merge_chi2 * lambda_max(&pos_cov(pa))).sqrt() * 2.0 + 100.0;
+            self.grid.query(xa[0], xa[1], r, &mut cands);
+            for &b_id in cands.iter().filter(|&&b| b > *a_id) {
+                let (Some(b), Some(&k)) = (self.tracks.get(&b_id), by_id.get(&b_id)) else {
+                    continue;
+                };
+                if !b.confirmed || found.contains_key(&b_id) {
+                    continue;
+                }
+                let conflict = match (a.mode_s, b.mode_s) {
+                    (Some(x), Some(y)) => x != y,
+                    _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
+                };
+                if conflict {
+                    continue;
+                }
+                let (_, xb, pb) = &snapshot[k];
+                let d = xa - xb;
+                let Some(inv) = (pa + pb).try_inverse() else {
+                    continue;
+                };
+                let d2 = (d.transpose() * inv * d)[(0, 0)];
+                if d2 < self.cfg.merge_chi2 {
+                    found.insert(b_id, *a_id);
+                }
+            }
+        }
+        self.cands = cands;
+        let mut merged = Vec::new();
+        let ids: Vec<u64> = self.tracks.keys().copied().collect();
+        for id in ids {
+            let tr = self.tracks.get_mut(&id).expect("live");
+            match found.get(&id) {
+                Some(&older) => {
+                    let n = match tr.dup {
+                        Some((o, n)) if o == older => n + 1,
+                        _ => 1,
+                    };
+                    tr.dup = Some((older, n));
+                    if n >= self.cfg.merge_checks {
+                        merged.push(id);
+                    }
+                }
+                None => tr.dup = None,
+            }
+        }
+        for id in merged {
+            self.delete(id, true, out)?;
+        }
+        Ok(())
+    }
+
+    fn delete(&mut self, id: u64, merged: bool, out: &mut Outputs<'_>) -> Result<(), SinkError> {
+        let confirmed = match self.tracks.get(&id) {
+            Some(t) => t.confirmed,
+            None => return Ok(()),
+        };
+        self.flush_pending(id, if confirmed { None } else { Some(()) }, out)?;
+        self.tracks.remove(&id);
+        if merged {
+            self.counts.merged_tracks += 1;
+        } else {
+            self.counts.deleted_tracks += 1;
+        }
+        out.feedback.track_ended(id);
+        Ok(())
+    }
+
+    /// End of the data: every live track ends; a tentative track's rows are
+    /// written as they are (unresolved, not proven clutter).
+    pub fn finish(&mut self, out: &mut Outputs<'_>) -> Result<(), SinkError> {
+        let ids: Vec<u64> = self.tracks.keys().copied().collect();
+        for id in ids {
+            self.flush_pending(id, None, out)?;
+            self.tracks.remove(&id);
+            out.feedback.track_ended(id);
+        }
+        Ok(())
+    }
+}
