@@ -302,20 +302,25 @@ mod tests {
 
     /// Linear position measurements of a straight target: the normalised
     /// estimation error squared averages to the state dimension.
-    #[test]
-    fn nees_is_consistent_on_straight_target() {
+    /// Mean NEES (combined state vs truth) over `runs` independent runs of
+    /// a target whose truth follows the CV model with process noise
+    /// `q_truth`, position measured with 50 m noise every 4 s.
+    fn mean_nees(params: &ImmParams, q_truth: f64, runs: usize) -> (f64, usize) {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let sigma = 50.0;
         let noise = Normal::new(0.0, sigma).unwrap();
+        let unit = Normal::new(0.0, 1.0).unwrap();
         let r = Matrix2::identity() * (sigma * sigma);
-        let runs = 200;
+        let dt = 4.0;
+        let (f_true, q_true) = cv_transition(dt, q_truth);
+        let lq = q_true.cholesky().unwrap().l();
         let steps = 40;
         let mut nees_sum = 0.0;
         let mut n = 0usize;
         for _ in 0..runs {
-            let v = Vector2::new(200.0, -120.0);
-            let p0 = Vector2::new(1000.0, 2000.0);
-            let z0 = p0 + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+            let mut truth = Vector4::new(1000.0, 2000.0, 200.0, -120.0);
+            let z0 = Vector2::new(truth[0], truth[1])
+                + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
             let mut pinit = Matrix4::zeros();
             pinit[(0, 0)] = sigma * sigma;
             pinit[(1, 1)] = sigma * sigma;
@@ -323,10 +328,11 @@ mod tests {
             pinit[(3, 3)] = 150.0 * 150.0;
             let mut f = Imm::new(Vector4::new(z0[0], z0[1], 0.0, 0.0), pinit, [0.5, 0.5]);
             for k in 1..=steps {
-                let t = 4.0 * k as f64;
-                let truth = p0 + v * t;
-                let z = truth + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
-                let pred = f.predict(4.0, &params());
+                let w = Vector4::from_fn(|_, _| unit.sample(&mut rng));
+                truth = f_true * truth + lq * w;
+                let z = Vector2::new(truth[0], truth[1])
+                    + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+                let pred = f.predict(dt, params);
                 let nu = z - Vector2::new(pred.xc[0], pred.xc[1]);
                 let m = Linearized {
                     nu,
@@ -336,19 +342,42 @@ mod tests {
                 f = Imm::update(&pred, &m).unwrap();
                 if k >= 10 {
                     let (xc, pc) = f.combined();
-                    let e = Vector4::new(truth[0], truth[1], v[0], v[1]) - xc;
-                    let nees = (e.transpose() * pc.try_inverse().unwrap() * e)[(0, 0)];
-                    nees_sum += nees;
+                    let e = truth - xc;
+                    nees_sum += (e.transpose() * pc.try_inverse().unwrap() * e)[(0, 0)];
                     n += 1;
                 }
             }
         }
-        let mean = nees_sum / n as f64;
-        // The IMM mixes in the manoeuvre model, so it is slightly
-        // conservative: accept mean NEES in [2, 4 + 3 sigma of the mean of
-        // n chi-square(4) values, inflated for correlation along a run].
-        let bound = 4.0 + 3.0 * (8.0f64 / runs as f64).sqrt() * 3.0;
-        assert!(mean > 2.0 && mean < bound, "mean NEES {mean}");
+        (nees_sum / n as f64, n)
+    }
+
+    /// The single CV model on a CV truth: mean NEES is chi-square(4)/1
+    /// averaged; with n samples correlated along each run (about 31 per run,
+    /// treat each run as one independent sample of the run mean) the 99.9 %
+    /// band of the overall mean is 4 +- 3.3 * sqrt(8 / runs).
+    #[test]
+    fn nees_is_consistent_cv_only() {
+        let cv_only = ImmParams {
+            q: [0.5, 0.5],
+            p01_per_s: 0.0,
+            p10_per_s: 1.0,
+        };
+        let runs = 200;
+        let (mean, _) = mean_nees(&cv_only, 0.5, runs);
+        let half = 3.3 * (8.0 / runs as f64).sqrt();
+        assert!((mean - 4.0).abs() < half, "mean NEES {mean} outside 4 +- {half}");
+    }
+
+    /// The IMM on a CV truth: the manoeuvre model only adds covariance, so
+    /// the IMM may be conservative but must stay within the same band's
+    /// upper limit and not fall below half the dimension.
+    #[test]
+    fn nees_is_consistent_imm() {
+        let runs = 200;
+        let (mean, _) = mean_nees(&params(), 0.5, runs);
+        let half = 3.3 * (8.0 / runs as f64).sqrt();
+        assert!(mean < 4.0 + half && mean > 2.0, "IMM mean NEES {mean}");
+        eprintln!("IMM mean NEES {mean}");
     }
 
     #[test]

@@ -81,9 +81,9 @@ mod tests {
         g.insert_disc(2, 9_500.0, 0.0, 1000.0);
         g.insert_disc(3, 100_000.0, 0.0, 1000.0);
         let mut out = Vec::new();
-        g.query(-500.0, 0.0, 500.0, &mut out);
+        g.query(-5_000.0, 0.0, 500.0, &mut out);
         assert_eq!(out, vec![1]);
-        g.query(10_200.0, 0.0, 500.0, &mut out);
+        g.query(10_600.0, 0.0, 500.0, &mut out);
         assert_eq!(out, vec![2]);
         g.query(5_000.0, 0.0, 6_000.0, &mut out);
         assert_eq!(out, vec![1, 2]);
