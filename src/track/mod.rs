@@ -10,12 +10,16 @@ pub mod assign;
 pub mod config;
 pub mod filter;
 pub mod grid;
+pub mod parquet_sink;
 pub mod replay;
+pub mod run;
 pub mod sink;
 pub mod tracker;
 
 pub use config::{ConfigError, TrackerConfig};
+pub use parquet_sink::ParquetSink;
 pub use replay::{replay, ReplaySummary};
+pub use run::{write_run_json, RunInfo};
 pub use sink::{
     AssociationRow, MemorySink, NullSink, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow,
 };

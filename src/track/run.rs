@@ -1,0 +1,80 @@
+//! `run.json`: what a replay ran with and what it did (docs/run-format.md).
+//! Written last, atomically, from the replay summary. Must hold no
+//! wall-clock time or absolute path, so equal inputs give equal bytes.
+
+use std::path::Path;
+
+use serde_json::{json, Value};
+
+use super::replay::ReplaySummary;
+use super::tracker::OUTCOMES;
+use crate::model::Sensor;
+
+pub const RUN_FILE: &str = "run.json";
+
+/// What the caller knows about the run beyond the replay itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunInfo {
+    pub store_manifest_sha256: String,
+    /// The configuration in force (`{"tracker": ..., ...}`).
+    pub config: Value,
+    pub bias_control: bool,
+    /// The store's input counts (messages, plots, duplicates, ...).
+    pub input: Value,
+}
+
+/// The `run.json` document.
+pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> Value {
+    let c = &summary.counts;
+    let outcomes: serde_json::Map<String, Value> = OUTCOMES
+        .iter()
+        .zip(c.outcomes.iter())
+        .map(|(o, n)| (o.as_str().to_string(), json!(n)))
+        .collect();
+    let per_sensor: Vec<Value> = sensors
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            json!({
+                "id": s.id,
+                "plots": c.per_sensor_plots.get(i).copied().unwrap_or(0),
+                "associated_plots": c.per_sensor_associated.get(i).copied().unwrap_or(0),
+            })
+        })
+        .collect();
+    json!({
+        "format": "radalign.run/1",
+        "tool": {"name": "radalign", "version": env!("CARGO_PKG_VERSION")},
+        "store_manifest_sha256": info.store_manifest_sha256,
+        "config": info.config,
+        "bias_control": info.bias_control,
+        "input": info.input,
+        "tracking": {
+            "plots": c.plots,
+            "associated_plots": c.associated_plots,
+            "tracks": c.tracks,
+            "confirmed_tracks": c.confirmed_tracks,
+            "associated_fraction": summary.associated_fraction(),
+            "outcomes": outcomes,
+            "merged_tracks": c.merged_tracks,
+            "deleted_tracks": c.deleted_tracks,
+            "out_of_order_plots": summary.out_of_order,
+            "batches": summary.batches,
+        },
+        "sensors": per_sensor,
+        "time_range_ns": summary.time_range_ns.map(|(a, b)| json!([a, b])).unwrap_or(Value::Null),
+    })
+}
+
+/// Writes `dir/run.json` atomically.
+pub fn write_run_json(
+    dir: &Path,
+    info: &RunInfo,
+    sensors: &[Sensor],
+    summary: &ReplaySummary,
+) -> std::io::Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(&run_json(info, sensors, summary))
+        .map_err(std::io::Error::other)?;
+    bytes.push(b'\n');
+    crate::util::write_atomic(&dir.join(RUN_FILE), &bytes)
+}
