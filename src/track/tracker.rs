@@ -560,7 +560,10 @@ impl Tracker {
         for mut a in assoc {
             if as_clutter.is_some() {
                 a.track_id = None;
-                a.outcome = Outcome::Clutter;
+                // A code conflict stays one: it says more than "clutter".
+                if a.outcome != Outcome::Conflict {
+                    a.outcome = Outcome::Clutter;
+                }
             }
             self.emit_assoc(a, out)?;
         }
