@@ -1,0 +1,147 @@
+//! `radalign replay --store DIR --out RUN [--config FILE] [--from T] [--to T]`:
+//! replays a store through the tracker into a run folder (tracks,
+//! associations, residuals Parquet, then run.json). Argument handling and
+//! wiring only; the work is `radalign::track`.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use radalign::model::NoFeedback;
+use radalign::store::{StoreReader, TimeRange};
+use radalign::track::{replay, write_run_json, ParquetSink, ReplayConfig, RunInfo};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Store folder written by `radalign ingest`.
+    #[arg(long)]
+    pub store: PathBuf,
+    /// Run folder to write (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// JSON configuration `{"tracker": {...}}`; omitted fields take their
+    /// defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Replay plots from this time on: ns since the epoch, or UTC
+    /// `YYYY-MM-DDTHH:MM:SS[.f]Z`.
+    #[arg(long, value_parser = parse_time)]
+    pub from: Option<i64>,
+    /// Replay plots before this time (same forms as --from).
+    #[arg(long, value_parser = parse_time)]
+    pub to: Option<i64>,
+}
+
+/// Days from 1970-01-01 to a proleptic Gregorian date (H. Hinnant).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// A time argument: integer ns since the epoch, or RFC 3339 UTC.
+pub fn parse_time(s: &str) -> Result<i64, String> {
+    if let Ok(ns) = s.parse::<i64>() {
+        return Ok(ns);
+    }
+    let bad = || format!("{s:?} is neither ns since the epoch nor YYYY-MM-DDTHH:MM:SS[.f]Z");
+    let body = s.strip_suffix('Z').ok_or_else(bad)?;
+    let (date, time) = body.split_once('T').ok_or_else(bad)?;
+    let d: Vec<&str> = date.split('-').collect();
+    let t: Vec<&str> = time.split(':').collect();
+    if d.len() != 3 || t.len() != 3 {
+        return Err(bad());
+    }
+    let num = |x: &str| x.parse::<i64>().map_err(|_| bad());
+    let (y, mo, da) = (num(d[0])?, num(d[1])?, num(d[2])?);
+    let (h, mi) = (num(t[0])?, num(t[1])?);
+    let (sec, frac) = match t[2].split_once('.') {
+        Some((a, b)) => (a, b),
+        None => (t[2], ""),
+    };
+    let sec = num(sec)?;
+    if !(1..=12).contains(&mo) || !(1..=31).contains(&da) || h > 23 || mi > 59 || sec > 60 {
+        return Err(bad());
+    }
+    if frac.len() > 9 || !frac.bytes().all(|b| b.is_ascii_digit()) {
+        return Err(bad());
+    }
+    let frac_ns = if frac.is_empty() {
+        0
+    } else {
+        num(frac)? * 10i64.pow(9 - frac.len() as u32)
+    };
+    let secs = days_from_civil(y, mo, da) * 86_400 + h * 3600 + mi * 60 + sec;
+    secs.checked_mul(1_000_000_000)
+        .and_then(|v| v.checked_add(frac_ns))
+        .ok_or_else(bad)
+}
+
+pub fn run(args: Args) -> anyhow::Result<i32> {
+    let config: ReplayConfig = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading config {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("config {}", p.display()))?
+        }
+        None => ReplayConfig::default(),
+    };
+    config
+        .tracker
+        .validate()
+        .with_context(|| format!("config {}", args.config.as_ref().map_or("(defaults)".into(), |p| p.display().to_string())))?;
+    let store = StoreReader::open(&args.store)
+        .with_context(|| format!("opening store {}", args.store.display()))?;
+    let sensors = store.sensors().to_vec();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating run folder {}", args.out.display()))?;
+    let plots = store
+        .plots(TimeRange {
+            from_ns: args.from,
+            to_ns: args.to,
+        })
+        .with_context(|| format!("reading plots of {}", args.store.display()))?;
+    let ids = sensors.iter().map(|s| s.id.clone()).collect();
+    let mut sink = ParquetSink::create(&args.out, ids, config.tracker.row_group_rows)
+        .with_context(|| format!("run folder {}", args.out.display()))?;
+    let mut feedback = NoFeedback;
+    let summary = replay(plots, &sensors, &config.tracker, &mut feedback, &mut sink)
+        .with_context(|| format!("replaying {}", args.store.display()))?;
+    let info = RunInfo {
+        store_manifest_sha256: store.manifest_sha256(),
+        config: serde_json::to_value(&config)?,
+        bias_control: false,
+        input: serde_json::to_value(store.input_counts())?,
+    };
+    write_run_json(&args.out, &info, &sensors, &summary)
+        .with_context(|| format!("writing run.json in {}", args.out.display()))?;
+    eprintln!(
+        "replay: {} plots, {} tracks ({} confirmed), associated fraction {:.3}",
+        summary.counts.plots,
+        summary.counts.tracks,
+        summary.counts.confirmed_tracks,
+        summary.associated_fraction()
+    );
+    Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_arguments() {
+        assert_eq!(parse_time("123").unwrap(), 123);
+        assert_eq!(parse_time("1970-01-01T00:00:00Z").unwrap(), 0);
+        assert_eq!(
+            parse_time("2023-11-14T22:13:20Z").unwrap(),
+            1_700_000_000_000_000_000
+        );
+        assert_eq!(parse_time("2023-11-14T22:13:20.5Z").unwrap(), 1_700_000_000_500_000_000);
+        assert!(parse_time("2023-11-14 22:13:20").is_err());
+        assert!(parse_time("2023-13-14T22:13:20Z").is_err());
+    }
+}
