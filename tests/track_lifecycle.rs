@@ -29,30 +29,77 @@ fn first_n_of_sensor(sc: &Scenario, sensor: u16, n: usize) -> Vec<Plot> {
     sc.plots.iter().filter(|g| g.plot.sensor == sensor).take(n).map(|g| g.plot).collect()
 }
 
+/// Target 0 (the one under test) and target 1 far away, whose plots keep
+/// the replay's clock running after target 0's last plot.
+fn two_targets(sensors: Vec<Sensor>) -> Scenario {
+    let mut a = Target::straight((20_000.0, 10_000.0), 45.0, 200.0, 300.0);
+    a.mode_s = Some(0x3C0001);
+    let mut b = Target::straight((-60_000.0, -40_000.0), 300.0, 200.0, 300.0);
+    b.mode_s = Some(0x3C0002);
+    generate(sensors, vec![a, b], &GenOptions { duration_s: 300.0, pd: 1.0, seed: 3, ..Default::default() })
+}
+
+/// All of target 1's plots, and the first `n` of target 0.
+fn cut(sc: &Scenario, n: usize) -> (Vec<Plot>, Vec<u64>) {
+    let mut kept = 0;
+    let mut ids = Vec::new();
+    let plots = sc
+        .plots
+        .iter()
+        .filter(|g| {
+            if g.target != Some(0) {
+                return true;
+            }
+            kept += 1;
+            if kept <= n {
+                ids.push(g.plot.plot_id);
+            }
+            kept <= n
+        })
+        .map(|g| g.plot)
+        .collect();
+    (plots, ids)
+}
+
 #[test]
 fn m_of_n_confirmation() {
     let sensors = vec![three_sensors()[0].clone()];
-    let sc = one_target(sensors.clone(), 3);
+    let sc = two_targets(sensors.clone());
     let cfg = TrackerConfig::default();
     assert_eq!(cfg.confirm_m, 3);
-    // Two hits of one sensor: not confirmed, both plots clutter.
-    let (sink, s, _) = run_plots(&first_n_of_sensor(&sc, 0, 2), &sensors, &cfg);
-    assert_eq!(s.counts.confirmed_tracks, 0);
-    assert!(sink.associations.iter().all(|a| a.outcome == Outcome::Clutter && a.track_id.is_none()));
-    assert!(sink.residuals.is_empty());
+    let rows_of = |sink: &MemorySink, ids: &[u64]| -> Vec<(Outcome, Option<u64>)> {
+        ids.iter()
+            .map(|id| {
+                let a = sink.associations.iter().find(|a| a.plot_id == *id).unwrap();
+                (a.outcome, a.track_id)
+            })
+            .collect()
+    };
+    // Two hits of one sensor, then nothing: never confirmed, both plots
+    // end as clutter when the tentative track is deleted.
+    let (plots, ids) = cut(&sc, 2);
+    let (sink, s, _) = run_plots(&plots, &sensors, &cfg);
+    assert_eq!(s.counts.confirmed_tracks, 1, "only target 1");
+    assert_eq!(rows_of(&sink, &ids), vec![(Outcome::Clutter, None); 2]);
+    assert!(sink.residuals.iter().all(|r| !ids.contains(&r.plot_id)));
     // Three hits: confirmed, and the held-back rows come out with the track.
-    let (sink, s, _) = run_plots(&first_n_of_sensor(&sc, 0, 3), &sensors, &cfg);
-    assert_eq!(s.counts.confirmed_tracks, 1);
-    let outcomes: Vec<Outcome> = sink.associations.iter().map(|a| a.outcome).collect();
-    assert_eq!(outcomes, vec![Outcome::Initiated, Outcome::Associated, Outcome::Associated]);
-    assert!(sink.associations.iter().all(|a| a.track_id == Some(1)));
-    assert_eq!(sink.residuals.len(), 2);
-    assert!(sink.tracks.last().unwrap().confirmed);
-    assert!(!sink.tracks[0].confirmed);
+    let (plots, ids) = cut(&sc, 3);
+    let (sink, s, _) = run_plots(&plots, &sensors, &cfg);
+    assert_eq!(s.counts.confirmed_tracks, 2);
+    let rows = rows_of(&sink, &ids);
+    let id = rows[0].1.expect("track");
+    assert_eq!(
+        rows,
+        vec![(Outcome::Initiated, Some(id)), (Outcome::Associated, Some(id)), (Outcome::Associated, Some(id))]
+    );
+    assert_eq!(sink.residuals.iter().filter(|r| ids.contains(&r.plot_id)).count(), 2);
+    let states: Vec<bool> = sink.tracks.iter().filter(|r| r.track_id == id).map(|r| r.confirmed).collect();
+    assert_eq!(states, vec![false, false, true]);
     // Configurable: 2 of 3.
     let cfg2 = TrackerConfig { confirm_m: 2, confirm_n: 3, ..Default::default() };
-    let (_, s, _) = run_plots(&first_n_of_sensor(&sc, 0, 2), &sensors, &cfg2);
-    assert_eq!(s.counts.confirmed_tracks, 1);
+    let (plots, _) = cut(&sc, 2);
+    let (_, s, _) = run_plots(&plots, &sensors, &cfg2);
+    assert_eq!(s.counts.confirmed_tracks, 2);
 }
 
 #[test]

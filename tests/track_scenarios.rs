@@ -160,6 +160,16 @@ fn turning_target_keeps_its_track_and_flags_the_turn() {
     other.mode_s = Some(0x123456);
     let sc = generate(three_sensors(), vec![tg, other], &GenOptions { duration_s: 500.0, ..Default::default() });
     let (sink, _) = run(&sc, &TrackerConfig::default());
+    if std::env::var("DBG").is_ok() {
+        let truth = sc.truth_of();
+        for a in &sink.associations {
+            let ts = (a.time_ns - T0_NS) as f64 * 1e-9;
+            if truth[&a.plot_id] == Some(0) && (120.0..260.0).contains(&ts) {
+                let r = sink.residuals.iter().find(|r| r.plot_id == a.plot_id);
+                eprintln!("{ts:7.2} s{} {:?} {:?} d2 {:?} res {:?}", a.sensor, a.track_id, a.outcome, a.distance2, r.map(|r| (r.d_range_m, r.d_azimuth_deg, r.maneuvering)));
+            }
+        }
+    }
     let t = tally(&sc, &sink);
     assert_continuity(&sc, &t, 0.95);
     // The manoeuvre flag is set in the turn and mostly clear on the legs.
@@ -206,6 +216,15 @@ fn clutter_gives_few_false_tracks() {
         sink.tracks.iter().filter(|r| r.confirmed).map(|r| r.track_id).collect();
     let false_tracks = confirmed.iter().filter(|id| dom.get(id) == Some(&None)).count();
     let clutter_plots = sc.plots.iter().filter(|g| g.target.is_none()).count();
+    if std::env::var("DBG").is_ok() {
+        for id in confirmed.iter().filter(|id| dom.get(id) == Some(&None)) {
+            let rows: Vec<_> = sink.tracks.iter().filter(|r| r.track_id == *id).collect();
+            for r in &rows {
+                let p = sc.plots.iter().find(|g| g.plot.plot_id == r.plot_id).unwrap();
+                eprintln!("false {id}: t {:.1} s{} range {:.0} v ({:.0},{:.0}) conf {} pvv {:.0}", (r.time_ns - T0_NS) as f64 * 1e-9, r.sensor, p.plot.range_m, r.vx_mps, r.vy_mps, r.confirmed, r.p_vxvx.sqrt());
+            }
+        }
+    }
     eprintln!(
         "{} clutter plots, {} confirmed tracks, {} false; outcomes {:?}",
         clutter_plots,

@@ -16,8 +16,14 @@ pub struct TrackerConfig {
     /// detections. Defaults 3 of 5.
     pub confirm_m: u32,
     pub confirm_n: u32,
-    /// Faster confirmation when at least two sensors have detected the
-    /// tentative track: this many hits suffice. Default 2.
+    /// Primary-only tentative tracks (no plot with a code or Mode C: where
+    /// clutter comes from) need `confirm_m_primary` of `confirm_n_primary`.
+    /// Defaults 5 of 7.
+    pub confirm_m_primary: u32,
+    pub confirm_n_primary: u32,
+    /// Faster confirmation when at least two sensors have detected a
+    /// tentative track with transponder data: this many hits suffice.
+    /// Default 2.
     pub confirm_m_multi_sensor: u32,
     /// A confirmed track is deleted after this many missed expected
     /// detections in a row (summed over the sensors that should see it).
@@ -29,7 +35,7 @@ pub struct TrackerConfig {
     /// Process noise (white acceleration spectral density, m^2/s^3) of the
     /// near-constant-velocity model. Default 0.5.
     pub q_cv: f64,
-    /// Process noise of the manoeuvre model. Default 100.
+    /// Process noise of the manoeuvre model. Default 400 (a 3 deg/s turn at 220 m/s is 11.5 m/s^2).
     pub q_maneuver: f64,
     /// IMM Markov switching probabilities per second: CV -> manoeuvre and
     /// manoeuvre -> CV. Defaults 0.01 and 0.05 per second.
@@ -41,8 +47,11 @@ pub struct TrackerConfig {
     /// Initial velocity standard deviation per axis for a new track (m/s).
     /// Default 150.
     pub init_velocity_sigma_mps: f64,
-    /// Targets faster than this are not expected (m/s); bounds the search
-    /// radius of the spatial index. Default 400.
+    /// A track (or a plot starting one) whose position standard deviation
+    /// exceeds this (m) is dropped: it would gate everything. Default 15000.
+    pub max_position_sigma_m: f64,
+    /// Targets faster than this are not expected (m/s): a tentative track
+    /// estimated faster is not confirmed. Default 400.
     pub max_speed_mps: f64,
     /// Altitude assumed for a track with no Mode C yet, and its standard
     /// deviation (m). Defaults 6000 and 4000.
@@ -84,15 +93,18 @@ impl Default for TrackerConfig {
             gate_chi2: 13.82,
             confirm_m: 3,
             confirm_n: 5,
+            confirm_m_primary: 5,
+            confirm_n_primary: 7,
             confirm_m_multi_sensor: 2,
             delete_misses: 3,
             max_coast_s: 40.0,
             q_cv: 0.5,
-            q_maneuver: 100.0,
+            q_maneuver: 400.0,
             p_cv_to_maneuver_per_s: 0.01,
             p_maneuver_to_cv_per_s: 0.05,
             maneuver_threshold: 0.5,
             init_velocity_sigma_mps: 150.0,
+            max_position_sigma_m: 15_000.0,
             max_speed_mps: 400.0,
             default_altitude_m: 6000.0,
             default_altitude_sigma_m: 4000.0,
@@ -163,6 +175,13 @@ impl TrackerConfig {
                 rule: "1 <= confirm_m <= confirm_n",
             });
         }
+        if self.confirm_m_primary == 0 || self.confirm_m_primary > self.confirm_n_primary {
+            return Err(ConfigError {
+                field: "confirm_m_primary",
+                value: format!("{} of {}", self.confirm_m_primary, self.confirm_n_primary),
+                rule: "1 <= confirm_m_primary <= confirm_n_primary",
+            });
+        }
         if self.confirm_m_multi_sensor == 0 {
             return Err(ConfigError {
                 field: "confirm_m_multi_sensor",
@@ -185,6 +204,7 @@ impl TrackerConfig {
         prob("maneuver_threshold", self.maneuver_threshold)?;
         pos("init_velocity_sigma_mps", self.init_velocity_sigma_mps)?;
         pos("max_speed_mps", self.max_speed_mps)?;
+        pos("max_position_sigma_m", self.max_position_sigma_m)?;
         if !self.default_altitude_m.is_finite() {
             return Err(ConfigError {
                 field: "default_altitude_m",

@@ -18,6 +18,17 @@ fn cell_of(v: f64, cell: f64) -> i32 {
     (v / cell).floor().clamp(-1e9, 1e9) as i32
 }
 
+/// No disc or query spans more cells than this per axis: a bound on the
+/// work and memory one wild covariance can cause (the tracker drops such
+/// tracks; this is the last line).
+const MAX_SPAN_CELLS: f64 = 16.0;
+
+/// The clamped cell range of [v - r, v + r].
+fn span(v: f64, r: f64, cell: f64) -> (i32, i32) {
+    let r = if r.is_finite() { r.clamp(0.0, MAX_SPAN_CELLS * cell * 0.5) } else { 0.0 };
+    (cell_of(v - r, cell), cell_of(v + r, cell))
+}
+
 impl Grid {
     pub fn new(cell_m: f64) -> Self {
         Grid {
@@ -41,9 +52,12 @@ impl Grid {
     /// Registers `id` in every cell a disc (centre, radius) overlaps
     /// (its bounding square).
     pub fn insert_disc(&mut self, id: u64, x: f64, y: f64, radius: f64) {
+        if !(x.is_finite() && y.is_finite()) {
+            return;
+        }
         let c = self.cell_m;
-        let (i0, i1) = (cell_of(x - radius, c), cell_of(x + radius, c));
-        let (j0, j1) = (cell_of(y - radius, c), cell_of(y + radius, c));
+        let (i0, i1) = span(x, radius, c);
+        let (j0, j1) = span(y, radius, c);
         for i in i0..=i1 {
             for j in j0..=j1 {
                 self.cells.entry((i, j)).or_default().push(id);
@@ -55,9 +69,12 @@ impl Grid {
     /// half-size `radius`) overlaps; `out` is then sorted and deduplicated.
     pub fn query(&self, x: f64, y: f64, radius: f64, out: &mut Vec<u64>) {
         out.clear();
+        if !(x.is_finite() && y.is_finite()) {
+            return;
+        }
         let c = self.cell_m;
-        let (i0, i1) = (cell_of(x - radius, c), cell_of(x + radius, c));
-        let (j0, j1) = (cell_of(y - radius, c), cell_of(y + radius, c));
+        let (i0, i1) = span(x, radius, c);
+        let (j0, j1) = span(y, radius, c);
         for i in i0..=i1 {
             for j in j0..=j1 {
                 if let Some(v) = self.cells.get(&(i, j)) {

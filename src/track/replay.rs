@@ -74,19 +74,28 @@ struct Driver<'a, 'b> {
 }
 
 const SECOND_NS: i64 = 1_000_000_000;
+/// Ticks run through a gap in the plots before the clock jumps.
+const MAX_TICKS_IN_GAP: u32 = 600;
 
 impl Driver<'_, '_> {
-    /// Ticks (maintenance + bias control) for every second boundary up to
-    /// `t`; gaps longer than a second get one tick.
+    /// Ticks (maintenance + bias control) at every whole second of plot
+    /// time up to `t`; a gap of more than `MAX_TICKS_IN_GAP` seconds without
+    /// plots is skipped after that many ticks.
     fn ticks_until(&mut self, t: i64) -> Result<(), TrackError> {
-        let next = *self
-            .next_tick_ns
-            .get_or_insert_with(|| t.div_euclid(SECOND_NS) * SECOND_NS + SECOND_NS);
-        if t >= next {
-            self.tracker.maintain(t, &mut self.out)?;
-            self.out.feedback.tick(t);
-            self.next_tick_ns = Some(t.div_euclid(SECOND_NS) * SECOND_NS + SECOND_NS);
+        let first = t.div_euclid(SECOND_NS) * SECOND_NS;
+        let mut next = *self.next_tick_ns.get_or_insert(first + SECOND_NS);
+        let mut n = 0;
+        while next <= t {
+            self.tracker.maintain(next, &mut self.out)?;
+            self.out.feedback.tick(next);
+            n += 1;
+            next = if n >= MAX_TICKS_IN_GAP && t - next > SECOND_NS {
+                t.div_euclid(SECOND_NS) * SECOND_NS
+            } else {
+                next + SECOND_NS
+            };
         }
+        self.next_tick_ns = Some(next);
         Ok(())
     }
 

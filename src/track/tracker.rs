@@ -138,6 +138,9 @@ struct Track {
     /// Time of the last update by any sensor.
     time_ns: i64,
     confirmed: bool,
+    /// Whether any of its plots carried a code or Mode C (primary-only
+    /// tracks, the ones clutter makes, need more hits).
+    secondary: bool,
     hits: u32,
     /// Missed expected detections accumulated before the last update.
     missed_before: u32,
@@ -197,6 +200,17 @@ fn pos_cov(p: &Matrix4<f64>) -> Matrix2<f64> {
     p.fixed_view::<2, 2>(0, 0).into_owned()
 }
 
+/// Speed of the combined estimate (m/s).
+fn xc_speed(imm: &Imm) -> f64 {
+    let (x, _) = imm.combined();
+    (x[2] * x[2] + x[3] * x[3]).sqrt()
+}
+
+/// Whether a plot carries transponder data (codes or Mode C).
+fn has_secondary(p: &Plot) -> bool {
+    p.mode_s.is_some() || p.mode3a.is_some() || p.height_m.is_some()
+}
+
 /// Codes that cannot belong to one aircraft. Mode S decides when both
 /// carry it (a squawk may change, an address does not); otherwise Mode 3/A.
 fn codes_conflict(tr: &Track, p: &Plot) -> bool {
@@ -242,6 +256,15 @@ impl Tracker {
         ((alt_m - info.alt_m - drop) / range_m).clamp(-1.0, 1.0)
     }
 
+    /// A height the plot's slant range can reach: a PSR plot close to the
+    /// sensor cannot be at the default cruise altitude (nor a Mode C height
+    /// above the slant range), and the polar-to-plane conversion needs a
+    /// real ground range.
+    fn feasible_alt(info: &SensorInfo, range_m: f64, alt_m: f64) -> f64 {
+        let reach = 0.9 * range_m;
+        alt_m.clamp(info.alt_m - reach, info.alt_m + reach)
+    }
+
     fn meas_cov(info: &SensorInfo, cp: &CorrectedPlot, alt_m: f64, var_h: f64) -> Matrix2<f64> {
         let k = Self::drange_dheight(info, cp.range_m, alt_m);
         Matrix2::new(
@@ -261,9 +284,16 @@ impl Tracker {
             None => {
                 let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
                 let (x, p) = tr.alt.predict(adt, self.cfg.q_altitude);
-                (x[0], p[(0, 0)])
+                // A height-less track seen by this sensor alone lives in
+                // that sensor's projection at the default height: the
+                // height error is common to its plots, not noise.
+                let own = !tr.alt.measured
+                    && tr.sensors.len() == 1
+                    && tr.sensors[0].0 == cp.plot.sensor;
+                (x[0], if own { 0.0 } else { p[(0, 0)] })
             }
         };
+        let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
         let xy = Vector2::new(pred.xc[0], pred.xc[1]);
         let (polar, h) = info.geom.polar_from_plane(&xy, alt_m);
         let nu = Vector2::new(
@@ -307,6 +337,7 @@ impl Tracker {
                 Some(h) => (h, self.cfg.mode_c_sigma_m),
                 None => (self.cfg.default_altitude_m, self.cfg.default_altitude_sigma_m),
             };
+            let alt0 = Self::feasible_alt(info, cp.range_m, alt0);
             let (xy0, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt0);
             let k = Self::drange_dheight(info, cp.range_m, alt0).abs();
             let extent = sqrt_gate
@@ -455,7 +486,9 @@ impl Tracker {
         let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
         let dx = pred_xy - plot_xy;
         let maneuvering = imm.mu[1] > cfg.maneuver_threshold;
-        let (m_need, m_multi) = (cfg.confirm_m, cfg.confirm_m_multi_sensor);
+        let (m_multi, m_primary) = (cfg.confirm_m_multi_sensor, cfg.confirm_m_primary);
+        let m_need = cfg.confirm_m;
+        let max_speed = cfg.max_speed_mps;
         let (q_alt, sig_c) = (cfg.q_altitude, cfg.mode_c_sigma_m);
 
         let tr = self.tracks.get_mut(&id).expect("assigned track is live");
@@ -478,8 +511,15 @@ impl Tracker {
             Ok(k) => tr.sensors[k].1 = cp.time_ns,
             Err(k) => tr.sensors.insert(k, (cp.plot.sensor, cp.time_ns)),
         }
+        tr.secondary |= has_secondary(&cp.plot);
         let newly_confirmed = !tr.confirmed
-            && (tr.hits >= m_need || (tr.hits >= m_multi && tr.sensors.len() >= 2));
+            && if tr.secondary {
+                tr.hits >= m_need || (tr.hits >= m_multi && tr.sensors.len() >= 2)
+            } else {
+                tr.hits >= m_primary
+            }
+            // Clutter strung together often moves faster than aircraft.
+            && xc_speed(&tr.imm) <= max_speed;
         if newly_confirmed {
             tr.confirmed = true;
         }
@@ -625,15 +665,38 @@ impl Tracker {
                 a.update(0.0, cfg.q_altitude, h, cfg.mode_c_sigma_m);
                 (a, h, cfg.mode_c_sigma_m * cfg.mode_c_sigma_m)
             }
+            // Projected at the default height; the height uncertainty
+            // enters when another sensor's plot is compared (`evaluate`).
             None => (
                 AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m),
                 cfg.default_altitude_m,
-                cfg.default_altitude_sigma_m * cfg.default_altitude_sigma_m,
+                0.0,
             ),
         };
+        let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
         let (xy, j) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt_m);
         let r = Self::meas_cov(info, cp, alt_m, var_h);
         let pp = j * r * j.transpose();
+        let sigma = lambda_max(&pp).sqrt();
+        if !(xy[0].is_finite() && xy[1].is_finite() && sigma <= cfg.max_position_sigma_m) {
+            // Too vague to start anything (a primary plot right over the
+            // sensor, say): it stays clutter.
+            return self.emit_assoc(
+                AssociationRow {
+                    plot_id: cp.plot.plot_id,
+                    sensor: cp.plot.sensor,
+                    time_ns: cp.time_ns,
+                    track_id: None,
+                    outcome: if outcome == Outcome::Conflict {
+                        Outcome::Conflict
+                    } else {
+                        Outcome::Clutter
+                    },
+                    distance2: None,
+                },
+                out,
+            );
+        }
         let mut p = Matrix4::zeros();
         p.fixed_view_mut::<2, 2>(0, 0).copy_from(&pp);
         let sv = cfg.init_velocity_sigma_mps * cfg.init_velocity_sigma_mps;
@@ -642,7 +705,11 @@ impl Tracker {
         let imm = Imm::new(Vector4::new(xy[0], xy[1], 0.0, 0.0), p, [0.5, 0.5]);
         let id = self.next_id;
         self.next_id += 1;
-        let confirmed = cfg.confirm_m <= 1;
+        let confirmed = if has_secondary(&cp.plot) {
+            cfg.confirm_m <= 1
+        } else {
+            cfg.confirm_m_primary <= 1
+        };
         let disc = self.disc_for(&imm, 1.0);
         self.tracks.insert(
             id,
@@ -653,6 +720,7 @@ impl Tracker {
                 alt_time_ns: cp.time_ns,
                 time_ns: cp.time_ns,
                 confirmed,
+                secondary: has_secondary(&cp.plot),
                 hits: 1,
                 missed_before: 0,
                 sensors: vec![(cp.plot.sensor, cp.time_ns)],
@@ -716,16 +784,23 @@ impl Tracker {
             .collect();
         let max_coast_ns = (self.cfg.max_coast_s * 1e9) as i64;
         let mut doomed = Vec::new();
-        for (id, x, _) in &snapshot {
+        for (id, x, p) in &snapshot {
             let tr = &self.tracks[id];
             let xy = Vector2::new(x[0], x[1]);
             let (m, any) = self.misses(tr, now_ns, &xy);
+            let vague = !(lambda_max(&pos_cov(p)).sqrt() <= self.cfg.max_position_sigma_m);
             let dead = now_ns - tr.time_ns > max_coast_ns
+                || vague
                 || !any
                 || if tr.confirmed {
                     m >= self.cfg.delete_misses
                 } else {
-                    tr.hits + tr.missed_before + m >= self.cfg.confirm_n
+                    let n = if tr.secondary {
+                        self.cfg.confirm_n
+                    } else {
+                        self.cfg.confirm_n_primary
+                    };
+                    tr.hits + tr.missed_before + m >= n
                 };
             if dead {
                 doomed.push(*id);
@@ -756,6 +831,7 @@ impl Tracker {
             .collect();
         self.grid.clear();
         for &(id, x, y, r) in &discs {
+
             self.grid.insert_disc(id, x, y, r);
         }
         self.merge_duplicates(&snapshot, out)

@@ -175,6 +175,7 @@ pub fn generate(sensors: Vec<Sensor>, targets: Vec<Target>, opt: &GenOptions) ->
         let phase = rng.random::<f64>() * s.scan_period_s;
         let offset_ns = (opt.time_offset_ms.get(si).copied().unwrap_or(0.0) * 1e6) as i64;
         let scans = (opt.duration_s / s.scan_period_s) as i64 + 1;
+        let mut last_seen = vec![f64::NEG_INFINITY; targets.len()];
         for n in 0..scans {
             let t_scan = phase + n as f64 * s.scan_period_s;
             for (ti, tg) in targets.iter().enumerate() {
@@ -194,6 +195,12 @@ pub fn generate(sensors: Vec<Sensor>, targets: Vec<Target>, opt: &GenOptions) ->
                 if t < tg.t_start_s || t > tg.t_end_s || t > opt.duration_s || t < 0.0 {
                     continue;
                 }
+                // A target crossing north is met by the end of one sweep and
+                // the start of the next: the beam sees it once.
+                if last_seen[ti] > t - 0.5 * s.scan_period_s {
+                    continue;
+                }
+                last_seen[ti] = t;
                 if pol.range_m > s.max_range_m.unwrap_or(f64::INFINITY) {
                     continue;
                 }
