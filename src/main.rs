@@ -18,6 +18,8 @@ enum Command {
     Evaluate(cli::evaluate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
+    /// Replay a plot store through the centralized tracker into a run folder.
+    Replay(cli::replay::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -25,6 +27,7 @@ fn main() -> std::process::ExitCode {
     let result: anyhow::Result<i32> = match cli.command {
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
+        Command::Replay(a) => cli::replay::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),

@@ -1,0 +1,127 @@
+//! `radalign ingest` then `radalign replay` on a synthetic recording: the
+//! run folder's files, byte-identical across runs, the time window, and a
+//! bad config file.
+
+mod track_support;
+
+use std::path::Path;
+use std::process::Command;
+
+use radalign::ingest::fixture::{Fixture, FixtureOptions};
+use radalign::model::{format_mode3a, format_mode_s, PlotMsg};
+use track_support::*;
+
+const BIN: &str = env!("CARGO_BIN_EXE_radalign");
+
+fn scenario() -> Scenario {
+    let mut targets = Vec::new();
+    for k in 0..5 {
+        let mut t = Target::straight((-50_000.0 + 20_000.0 * k as f64, 30_000.0), 120.0 + 15.0 * k as f64, 220.0, 200.0);
+        t.mode_s = Some(0x4A0000 + k);
+        t.mode3a = Some(0o3000 + k as u16);
+        targets.push(t);
+    }
+    generate(
+        three_sensors(),
+        targets,
+        &GenOptions { duration_s: 200.0, clutter_per_scan: 20, ..Default::default() },
+    )
+}
+
+fn write_mcap(sc: &Scenario, path: &Path) {
+    let mut f = Fixture::new(std::io::Cursor::new(Vec::new()), FixtureOptions::default());
+    for s in &sc.sensors {
+        f.sensor(s, T0_NS as u64);
+    }
+    for g in &sc.plots {
+        let p = &g.plot;
+        let msg = PlotMsg {
+            sensor: Some(sc.sensors[p.sensor as usize].id.clone()),
+            time_ns: p.time_ns,
+            range_m: p.range_m,
+            azimuth_deg: p.azimuth_deg,
+            height_m: p.height_m,
+            elevation_deg: None,
+            mode3a: p.mode3a.map(format_mode3a),
+            mode_s: p.mode_s.map(format_mode_s),
+        };
+        f.plot(&msg, p.time_ns as u64);
+    }
+    std::fs::write(path, f.finish().into_inner()).unwrap();
+}
+
+fn radalign(args: &[&str]) -> std::process::Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn run_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("run.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn ingest_then_replay_twice_gives_identical_run_folders() {
+    let sc = scenario();
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    write_mcap(&sc, &rec);
+    let store = dir.path().join("store");
+    let o = radalign(&["ingest", "--store", store.to_str().unwrap(), rec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let runs: Vec<_> = ["run1", "run2"].iter().map(|r| dir.path().join(r)).collect();
+    for r in &runs {
+        let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", r.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for f in ["tracks.parquet", "associations.parquet", "residuals.parquet", "run.json"] {
+        let a = std::fs::read(runs[0].join(f)).unwrap();
+        let b = std::fs::read(runs[1].join(f)).unwrap();
+        assert!(a == b, "{f} differs between runs");
+    }
+    let j = run_json(&runs[0]);
+    assert_eq!(j["format"], "radalign.run/1");
+    assert_eq!(j["tool"]["name"], "radalign");
+    assert_eq!(j["bias_control"], false);
+    assert_eq!(j["store_manifest_sha256"].as_str().unwrap().len(), 64);
+    assert_eq!(j["tracking"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
+    assert_eq!(j["input"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
+    assert_eq!(j["tracking"]["confirmed_tracks"].as_u64().unwrap(), 5, "{j}");
+    assert_eq!(j["sensors"].as_array().unwrap().len(), 3);
+    assert_eq!(j["config"]["tracker"]["gate_chi2"], 13.82);
+    let tr = j["time_range_ns"].as_array().unwrap();
+    assert!(tr[0].as_i64().unwrap() >= T0_NS && tr[1].as_i64().unwrap() <= T0_NS + 200_000_000_000);
+    // Nothing but the four outputs in the run folder.
+    let mut names: Vec<String> = std::fs::read_dir(&runs[0])
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["associations.parquet", "residuals.parquet", "run.json", "tracks.parquet"]);
+
+    // A time window replays only its plots.
+    let w = dir.path().join("window");
+    let from = (T0_NS + 50_000_000_000).to_string();
+    let o = radalign(&[
+        "replay", "--store", store.to_str().unwrap(), "--out", w.to_str().unwrap(), "--from", &from,
+        "--to", "2023-11-14T22:15:00Z",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let expect = sc
+        .plots
+        .iter()
+        .filter(|g| g.plot.time_ns >= T0_NS + 50_000_000_000 && g.plot.time_ns < T0_NS + 100_000_000_000)
+        .count();
+    assert_eq!(run_json(&w)["tracking"]["plots"].as_u64().unwrap() as usize, expect);
+
+    // A config file changes the tracker; a bad one is refused with its name.
+    let cfg = dir.path().join("cfg.json");
+    std::fs::write(&cfg, r#"{"tracker": {"confirm_m": 4, "confirm_n": 6}}"#).unwrap();
+    let c = dir.path().join("cfgrun");
+    let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", c.to_str().unwrap(), "--config", cfg.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(run_json(&c)["config"]["tracker"]["confirm_m"], 4);
+    std::fs::write(&cfg, r#"{"tracker": {"confirm_mm": 4}}"#).unwrap();
+    let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", c.to_str().unwrap(), "--config", cfg.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("cfg.json") && err.contains("confirm_mm"), "{err}");
+}
