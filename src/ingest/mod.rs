@@ -23,6 +23,7 @@
 //!   point), each atomically. The next ingest removes files the manifest
 //!   does not list.
 
+pub mod asterix;
 mod decode;
 pub mod fixture;
 mod source;
