@@ -4,4 +4,5 @@
 pub mod diff;
 pub mod evaluate;
 pub mod ingest;
+pub mod replay;
 pub mod report;
