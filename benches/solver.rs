@@ -116,9 +116,77 @@ fn bench(c: &mut Criterion) {
     });
 }
 
+/// Throughput of `BiasControl::observe` (plus the ticks) on a GIADS-like
+/// load: 20 sensors, 3000 tracks, each seen by 3 sensors.
+fn bench_observe(c: &mut Criterion) {
+    use radalign::bias::{BiasConfig, BiasControl};
+    use radalign::model::{BiasFeedback, Observation, Sensor, SensorKind};
+    let sensors: Vec<Sensor> = (0..20)
+        .map(|i| Sensor {
+            id: format!("R{i:02}"),
+            name: None,
+            lat_deg: 50.0,
+            lon_deg: 8.0,
+            alt_m: 0.0,
+            kind: SensorKind::Mssr,
+            sigma_range_m: 50.0,
+            sigma_azimuth_deg: 0.05,
+            scan_period_s: 5.0,
+            max_range_m: None,
+            dimension: 2,
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n_obs = 200_000;
+    let obs: Vec<Observation> = (0..n_obs)
+        .map(|k| {
+            let track = (k % 3000) as u64;
+            let sensor = ((track as usize * 7 + (k / 3000) % 3) % 20) as u16;
+            let r: f64 = rng.random_range(20_000.0..250_000.0);
+            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let dx = [
+                rng.random_range(-100.0..100.0),
+                rng.random_range(-100.0..100.0),
+            ];
+            let plot = [r * a.sin(), r * a.cos()];
+            let pred = [plot[0] + dx[0], plot[1] + dx[1]];
+            Observation {
+                track_id: track,
+                sensor,
+                time_ns: (k as i64) * 1_666_667,
+                plot_range_m: r,
+                plot_azimuth_rad: a,
+                predicted_range_m: (pred[0] * pred[0] + pred[1] * pred[1]).sqrt(),
+                predicted_azimuth_rad: pred[0].atan2(pred[1]).rem_euclid(std::f64::consts::TAU),
+                dx,
+                cov: [2500.0, 100.0, 100.0, 9000.0],
+                track_xy: pred,
+                velocity: [150.0, 120.0],
+                maneuvering: false,
+                confirmed: true,
+            }
+        })
+        .collect();
+    let mut g = c.benchmark_group("observe");
+    g.throughput(criterion::Throughput::Elements(n_obs as u64));
+    g.bench_function("observe_200k", |b| {
+        b.iter(|| {
+            let mut ctl = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
+            for o in &obs {
+                if o.time_ns % 1_000_000_000 < 1_666_667 {
+                    ctl.tick(o.time_ns);
+                }
+                ctl.observe(o);
+            }
+            ctl
+        })
+    });
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10);
-    targets = bench
+    targets = bench, bench_observe
 }
 criterion_main!(benches);

@@ -596,6 +596,8 @@ impl BiasControl {
         let use_long = !Self::step_detected(&self, &long, self.cfg.step_detection_sigmas);
         let mut chosen = if use_long { long } else { self };
         chosen.refresh_applied(t);
+        // The final estimates replace an update's row at the same time.
+        chosen.history.retain(|h| h.time_ns != t);
         chosen.record_history(t);
         super::result::assemble(chosen.into_parts(t, use_long))
     }
