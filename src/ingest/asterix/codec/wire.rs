@@ -94,12 +94,9 @@ pub fn read_fspec(data: &[u8], max_octets: usize) -> Result<(u64, usize), Record
                 "more FSPEC octets than the UAP of this category has",
             ));
         }
-        // Bits 8..2 of octet i are FRNs 7i+1 .. 7i+7.
-        for b in 0..7 {
-            if octet & (0x80 >> b) != 0 {
-                bits |= 1u64 << (7 * i + b);
-            }
-        }
+        // Bits 8..2 of octet i are FRNs 7i+1 .. 7i+7: reversed, bit 8
+        // lands on bit 0 and FX on bit 7, which the mask drops.
+        bits |= ((octet.reverse_bits() & 0x7F) as u64) << (7 * i);
         i += 1;
         if octet & 1 == 0 {
             break;
