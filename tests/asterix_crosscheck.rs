@@ -403,7 +403,8 @@ fn radalign_encoding_matches_independent_decoder() {
     };
     let ours = decode_ours(&bytes);
     let n = compare(&ours, theirs.as_array().unwrap(), "generated");
-    assert!(n > 30_000, "only {n} fields compared");
+    eprintln!("{} records, {n} fields compared", ours.len());
+    assert!(n > 50_000, "only {n} fields compared");
 }
 
 #[test]
