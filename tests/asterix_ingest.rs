@@ -7,6 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use radalign::ingest::asterix::codec::{cat048, encode_cat048, Cat048Record};
+use radalign::ingest::asterix::encoder::encode_plots;
 use radalign::ingest::asterix::framing::{
     encode_recording, write_recording, AsterixReader, Datagram, Framing,
 };
@@ -197,6 +198,33 @@ fn stated_editions_are_checked() {
         e.to_string(),
         "CAT048 edition 1.14 is not supported: radalign reads editions 1.21 to 1.32"
     );
+}
+
+#[test]
+fn encode_plots_gives_markers_and_plots() {
+    let (plots, _) = traffic();
+    let periods = [("R1".to_string(), 4.0), ("R2".to_string(), 5.0)]
+        .into_iter()
+        .collect();
+    let grams = encode_plots(map(), &periods, &plots).unwrap();
+    let reader = AsterixReader::from_bytes(encode_recording(Framing::Pcapng, &grams).unwrap());
+    let (m, ids) = (map(), ids());
+    let got = decode_asterix(&reader, "x.pcapng", &opts(&m, &ids, None)).unwrap();
+    check_plots(&got, &plots);
+    assert_eq!(
+        median_scan_periods(&got.scan_periods),
+        vec![("R1".to_string(), 4.0), ("R2".to_string(), 5.0)]
+    );
+    // One marker per scan over the 20 minutes.
+    let n = |id: &str| got.scan_periods.iter().filter(|f| f.sensor == id).count();
+    assert!(
+        (299..=300).contains(&n("R1")) && (239..=240).contains(&n("R2")),
+        "{} {}",
+        n("R1"),
+        n("R2")
+    );
+    let unmapped = [("R9".to_string(), plots[0].1, 0)];
+    assert!(encode_plots(map(), &periods, &unmapped).is_err());
 }
 
 #[test]

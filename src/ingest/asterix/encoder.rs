@@ -136,6 +136,54 @@ impl RecordingEncoder {
     }
 }
 
+/// A whole recording at once: `plots` as (sensor id, plot, reception
+/// time) in reception order, and a north marker for each sensor with a
+/// period in `scan_periods` every period from its first plot's time on
+/// (up to its last plot), sent before the plots that follow it.
+pub fn encode_plots(
+    map: SacSicMap,
+    scan_periods: &BTreeMap<String, f64>,
+    plots: &[(String, Plot, i64)],
+) -> Result<Vec<Datagram>, EncodeError> {
+    // (first, last) plot time per sensor with a known period.
+    let mut span: BTreeMap<&str, (i64, i64)> = BTreeMap::new();
+    for (id, p, _) in plots {
+        if scan_periods.contains_key(id) {
+            let e = span.entry(id).or_insert((p.time_ns, p.time_ns));
+            e.0 = e.0.min(p.time_ns);
+            e.1 = e.1.max(p.time_ns);
+        }
+    }
+    let mut markers: Vec<(i64, &str, f64)> = Vec::new();
+    for (&id, &(first, last)) in &span {
+        let period = scan_periods[id];
+        if !(period > 0.0 && period.is_finite()) {
+            return Err(EncodeError::NotEncodable {
+                field: "scan_period_s",
+                value: period.to_string(),
+            });
+        }
+        let step = (period * 1e9).round() as i64;
+        let mut t = first;
+        while t <= last {
+            markers.push((t, id, period));
+            t += step.max(1);
+        }
+    }
+    markers.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(b.1)));
+    let mut enc = RecordingEncoder::new(map);
+    let mut next = 0;
+    for (id, p, rx) in plots {
+        while next < markers.len() && markers[next].0 <= p.time_ns {
+            let (t, mid, period) = markers[next];
+            enc.north_marker(mid, t, period)?;
+            next += 1;
+        }
+        enc.plot(id, p, *rx)?;
+    }
+    Ok(enc.finish())
+}
+
 fn topic(sensor: &str) -> String {
     format!("/asterix/{sensor}")
 }

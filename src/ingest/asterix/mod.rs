@@ -30,7 +30,7 @@ pub use codec::{
     AsterixError, DataBlock, Record,
 };
 pub use convert::{cat048_from_plot, plot_from_cat048, EncodeError, PlotError};
-pub use encoder::RecordingEncoder;
+pub use encoder::{encode_plots, RecordingEncoder};
 pub use framing::{
     detect_framing, write_recording, AsterixReader, Datagram, Framing, FramingEvent, Payload,
     SCHEMA_NAME,
