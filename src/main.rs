@@ -18,6 +18,12 @@ enum Command {
     Evaluate(cli::evaluate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
+    /// Replay a plot store through the centralized tracker into a run folder.
+    Replay(cli::replay::Args),
+    /// Write report.json, report.html, report.md and corrections from a run folder.
+    Report(cli::report::Args),
+    /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
+    Diff(cli::diff::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -25,6 +31,9 @@ fn main() -> std::process::ExitCode {
     let result: anyhow::Result<i32> = match cli.command {
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
+        Command::Replay(a) => cli::replay::run(a),
+        Command::Report(a) => cli::report::run(a),
+        Command::Diff(a) => cli::diff::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
