@@ -20,6 +20,7 @@ use radalign::ingest::asterix::codec::cat048::{
     PolarVelocity, RawItem,
 };
 use radalign::ingest::asterix::codec::{decode_stream, BlockWriter, Record};
+use radalign::ingest::asterix::framing::{AsterixReader, FramingEvent};
 
 const SCRIPT: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -407,17 +408,34 @@ fn radalign_encoding_matches_independent_decoder() {
     assert!(n > 50_000, "only {n} fields compared");
 }
 
+/// The decoder's sample recordings: two raw files, and a real pcap capture
+/// whose UDP payloads radalign's capture reader extracts (the Python side
+/// decodes those payloads as a raw file).
 #[test]
 fn decoder_samples_match() {
     let Some(list) = python(&["--samples"]) else {
         return;
     };
     let files = list.as_array().unwrap();
-    assert_eq!(files.len(), 2, "{files:?}");
+    assert_eq!(files.len(), 3, "{files:?}");
+    let dir = tempfile::tempdir().unwrap();
     for f in files {
         let p = f.as_str().unwrap();
-        let bytes = std::fs::read(Path::new(p)).unwrap();
-        let theirs = python(&[p]).unwrap();
-        compare(&decode_ours(&bytes), theirs.as_array().unwrap(), p);
+        let reader = AsterixReader::open(Path::new(p)).unwrap();
+        let mut bytes = Vec::new();
+        reader.for_each(|e| match e {
+            FramingEvent::Payload(pl) => bytes.extend_from_slice(&pl.bytes),
+            other => panic!("{p}: {other:?}"),
+        });
+        let raw = dir.path().join("payloads.ast");
+        std::fs::write(&raw, &bytes).unwrap();
+        let theirs = python(&[raw.to_str().unwrap()]).unwrap();
+        let ours = decode_ours(&bytes);
+        let n = compare(&ours, theirs.as_array().unwrap(), p);
+        eprintln!(
+            "{p} ({:?}): {} records, {n} fields compared",
+            reader.framing(),
+            ours.len()
+        );
     }
 }

@@ -8,7 +8,8 @@ physical units as the decoder gives them, plus the list of items present.
 tests/asterix_crosscheck.rs compares every field with radalign's decoding.
 
     asterix_crosscheck.py FILE     decode FILE
-    asterix_crosscheck.py --samples  print the decoder's own sample files
+    asterix_crosscheck.py --samples  print the decoder's own CAT034/048 sample
+                                     files (raw recordings and a pcap capture)
 
 Exit status 3 if the module is missing, so the Rust test can tell.
 """
@@ -109,7 +110,8 @@ def cat034(rec):
 
 def main():
     if sys.argv[1:] == ["--samples"]:
-        names = [f for f in asterix.list_sample_files() if f.endswith(("cat048.raw", "cat034.raw"))]
+        names = [f for f in asterix.list_sample_files()
+                 if f.endswith(("cat048.raw", "cat034.raw", "cat_034_048.pcap"))]
         print(json.dumps(sorted(names)))
         return 0
     if len(sys.argv) != 2:

@@ -168,8 +168,9 @@ impl PolarVelocity {
 pub struct AircraftId(pub [u8; 8]);
 
 impl AircraftId {
-    /// ICAO Annex 10 6-bit alphabet: 1-26 A-Z, 32 space, 48-57 0-9; any
-    /// other code is shown as `?`.
+    /// ICAO Annex 10 6-bit alphabet: 1-26 A-Z, 32 space, 48-57 0-9; code
+    /// 0 (an unset character: transponders pad with it) is shown as a
+    /// space, as other decoders do; any other code as `?`.
     pub fn to_text(&self) -> String {
         self.0.iter().map(|&c| icao_char(c)).collect()
     }
@@ -195,7 +196,7 @@ impl AircraftId {
 fn icao_char(c: u8) -> char {
     match c {
         1..=26 => (b'A' + c - 1) as char,
-        32 => ' ',
+        0 | 32 => ' ',
         48..=57 => c as char,
         _ => '?',
     }
