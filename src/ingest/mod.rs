@@ -362,177 +362,64 @@ impl Run<'_> {
     }
 
     /// Reads one file through all four phases, batch by batch.
+    /// Reads one file: a reader thread parses the container while this
+    /// thread decodes the previous batch.
     fn ingest_file(&mut self, fi: usize, path: &Path, bar: Option<&indicatif::ProgressBar>) -> Result<(), IngestError> {
         let f = File::open(path).map_err(io_err(path))?;
         let mut outer = OuterReader::new(f, self.opts.record_length_limit);
         let mut channels = decode::Channels::default();
         let mut next_index = 0u64;
         let name = self.file_names[fi].clone();
-        let limit = self.opts.record_length_limit;
-        let mut last_bytes = 0u64;
-        loop {
-            let units = outer.next_batch(self.opts.batch_bytes).map_err(|e| match e {
-                OpenError::Io(source) => IngestError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                },
-                OpenError::NotMcap(reason) => IngestError::BadInput {
-                    path: path.to_path_buf(),
-                    reason,
-                },
-            })?;
-            if let Some(b) = bar {
-                b.inc(outer.bytes_read - last_bytes);
-                last_bytes = outer.bytes_read;
-            }
-            if units.is_empty() {
-                break;
-            }
-            // Phase A (parallel): decompress chunks.
-            let decoded: Vec<(Option<u64>, Result<Records, String>, Vec<u8>)> = units
-                .into_par_iter()
-                .map(|u| match u {
-                    Unit::Loose(r) => (None, Ok(r), Vec::new()),
-                    Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
-                        Ok(r) => (Some(index), Ok(r), Vec::new()),
-                        Err(e) => {
-                            let head = body[..body.len().min(RAW_LIMIT)].to_vec();
-                            (Some(index), Err(e), head)
-                        }
-                    },
-                })
-                .collect();
-            // Phase B (sequential): channels and message numbering.
-            let mut work = Vec::with_capacity(decoded.len());
-            for (chunk, recs, head) in &decoded {
-                match recs {
-                    Err(reason) => {
-                        self.counts[fi].quarantined_chunks += 1;
-                        self.q(QuarantineRow {
-                            file: &name,
-                            message_index: None,
-                            chunk_index: *chunk,
-                            channel: None,
-                            kind: "chunk",
-                            reason: &format!("corrupt chunk: {reason}"),
-                            plots: 0,
-                            raw: head,
-                        })?;
-                        work.push(Vec::new());
-                    }
-                    Ok(recs) => {
-                        let mut bad = Vec::new();
-                        let msgs = channels.resolve(recs, &mut next_index, &mut bad);
-                        for (i, reason) in bad {
-                            self.q(QuarantineRow {
-                                file: &name,
-                                message_index: None,
-                                chunk_index: *chunk,
-                                channel: None,
-                                kind: "record",
-                                reason: &reason,
-                                plots: 0,
-                                raw: recs.get(i).1,
-                            })?;
-                        }
-                        work.push(msgs);
+        let batch_bytes = self.opts.batch_bytes;
+        let to_err = |e: OpenError| match e {
+            OpenError::Io(source) => IngestError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            OpenError::NotMcap(reason) => IngestError::BadInput {
+                path: path.to_path_buf(),
+                reason,
+            },
+        };
+        // One batch in flight bounds the memory the overlap costs.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Result<Vec<Unit>, OpenError>, u64)>(1);
+        let end = std::thread::scope(|scope| -> Result<Option<End>, IngestError> {
+            let reader = scope.spawn(move || {
+                loop {
+                    let r = outer.next_batch(batch_bytes);
+                    let last = !matches!(&r, Ok(u) if !u.is_empty());
+                    if tx.send((r, outer.bytes_read)).is_err() || last {
+                        break;
                     }
                 }
-            }
-            // Phase C (parallel): JSON decoding and field validation.
-            let results: Vec<Vec<decode::Decoded>> = decoded
-                .par_iter()
-                .zip(work.par_iter())
-                .map(|((_, recs, _), msgs)| match recs {
-                    Err(_) => Vec::new(),
-                    Ok(recs) => msgs
-                        .iter()
-                        .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
-                        .collect(),
-                })
-                .collect();
-            // Phase D (sequential): accounting, quarantine, spill.
-            for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
-                let Ok(recs) = recs else { continue };
-                for (m, d) in msgs.iter().zip(res) {
-                    self.counts[fi].messages += 1;
-                    let body = recs.get(m.span).1;
-                    let payload = decode::payload(body);
-                    let topic = channels.topic(m.channel);
-                    match d {
-                        decode::Decoded::Skipped => self.counts[fi].skipped += 1,
-                        decode::Decoded::Bad(reason) => {
-                            self.counts[fi].quarantined_messages += 1;
-                            self.q(QuarantineRow {
-                                file: &name,
-                                message_index: Some(m.index),
-                                chunk_index: *chunk,
-                                channel: topic,
-                                kind: "message",
-                                reason: &reason,
-                                plots: 0,
-                                raw: payload,
-                            })?;
-                        }
-                        decode::Decoded::Sensor(s) => {
-                            self.counts[fi].sensor_messages += 1;
-                            self.describe(fi, s);
-                        }
-                        decode::Decoded::Plots { sensor, plots } => {
-                            self.counts[fi].plot_messages += 1;
-                            self.counts[fi].plots += plots.len() as u64;
-                            let sid = self.intern(&sensor);
-                            let mut raw_ref = None;
-                            for (pi, p) in plots.into_iter().enumerate() {
-                                match p {
-                                    Err(reason) => {
-                                        self.counts[fi].quarantined_plots += 1;
-                                        self.q(QuarantineRow {
-                                            file: &name,
-                                            message_index: Some(m.index),
-                                            chunk_index: *chunk,
-                                            channel: topic,
-                                            kind: "plot",
-                                            reason: &format!("plot {pi}: {reason}"),
-                                            plots: 1,
-                                            raw: payload,
-                                        })?;
-                                    }
-                                    Ok(p) => {
-                                        if raw_ref.is_none() && !self.known_id[sid as usize] {
-                                            raw_ref = Some(self.keep_raw(payload)?);
-                                        }
-                                        let sp = SpillPlot {
-                                            sensor: sid,
-                                            time_ns: p.time_ns,
-                                            range_m: p.range_m,
-                                            azimuth_deg: p.azimuth_deg,
-                                            height_m: p.height_m,
-                                            elevation_deg: p.elevation_deg,
-                                            mode3a: p.mode3a,
-                                            mode_s: p.mode_s,
-                                            plot_id: p.plot_id,
-                                            file: fi as u32,
-                                            message_index: m.index,
-                                            plot_index: pi as u32,
-                                            raw: raw_ref,
-                                        };
-                                        let day = layout::day_of_time_ns(p.time_ns);
-                                        let e = self.partitions.entry((sid, day)).or_insert((i64::MAX, i64::MIN));
-                                        e.0 = e.0.min(p.time_ns);
-                                        e.1 = e.1.max(p.time_ns);
-                                        self.spiller
-                                            .push(sp, &self.names)
-                                            .map_err(io_err(&self.scratch))?;
-                                    }
-                                }
-                            }
-                        }
+                outer.end
+            });
+            let mut last_bytes = 0u64;
+            let mut result = Ok(());
+            for (units, bytes) in rx.iter() {
+                if let Some(b) = bar {
+                    b.inc(bytes - last_bytes);
+                }
+                last_bytes = bytes;
+                let units = match units {
+                    Ok(u) if u.is_empty() => break,
+                    Ok(u) => u,
+                    Err(e) => {
+                        result = Err(to_err(e));
+                        break;
                     }
+                };
+                if let Err(e) = self.process_batch(fi, &name, &mut channels, &mut next_index, units) {
+                    result = Err(e);
+                    break;
                 }
             }
-        }
-        match outer.end.clone() {
+            // Dropping the receiver stops the reader early on an error.
+            drop(rx);
+            let end = reader.join().expect("reader thread panicked");
+            result.map(|()| end)
+        })?;
+        match end {
             Some(End::Complete) | None => {}
             Some(End::Truncated) => self.warnings[fi].push(
                 "truncated: the file ends inside a record or before its footer; every complete record was read".into(),
@@ -555,6 +442,162 @@ impl Run<'_> {
         let qc = self.counts[fi].quarantined_chunks;
         if qc > 0 {
             self.warnings[fi].push(format!("{qc} corrupt chunk(s) quarantined"));
+        }
+        Ok(())
+    }
+
+    /// Phases A-D of one batch of units.
+    fn process_batch(
+        &mut self,
+        fi: usize,
+        name: &str,
+        channels: &mut decode::Channels,
+        next_index: &mut u64,
+        units: Vec<Unit>,
+    ) -> Result<(), IngestError> {
+        let limit = self.opts.record_length_limit;
+        // Phase A (parallel): decompress chunks.
+        let decoded: Vec<(Option<u64>, Result<Records, String>, Vec<u8>)> = units
+            .into_par_iter()
+            .map(|u| match u {
+                Unit::Loose(r) => (None, Ok(r), Vec::new()),
+                Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
+                    Ok(r) => (Some(index), Ok(r), Vec::new()),
+                    Err(e) => {
+                        let head = body[..body.len().min(RAW_LIMIT)].to_vec();
+                        (Some(index), Err(e), head)
+                    }
+                },
+            })
+            .collect();
+        // Phase B (sequential): channels and message numbering.
+        let mut work = Vec::with_capacity(decoded.len());
+        for (chunk, recs, head) in &decoded {
+            match recs {
+                Err(reason) => {
+                    self.counts[fi].quarantined_chunks += 1;
+                    self.q(QuarantineRow {
+                        file: &name,
+                        message_index: None,
+                        chunk_index: *chunk,
+                        channel: None,
+                        kind: "chunk",
+                        reason: &format!("corrupt chunk: {reason}"),
+                        plots: 0,
+                        raw: head,
+                    })?;
+                    work.push(Vec::new());
+                }
+                Ok(recs) => {
+                    let mut bad = Vec::new();
+                    let msgs = channels.resolve(recs, next_index, &mut bad);
+                    for (i, reason) in bad {
+                        self.q(QuarantineRow {
+                            file: &name,
+                            message_index: None,
+                            chunk_index: *chunk,
+                            channel: None,
+                            kind: "record",
+                            reason: &reason,
+                            plots: 0,
+                            raw: recs.get(i).1,
+                        })?;
+                    }
+                    work.push(msgs);
+                }
+            }
+        }
+        // Phase C (parallel): JSON decoding and field validation.
+        let results: Vec<Vec<decode::Decoded>> = decoded
+            .par_iter()
+            .zip(work.par_iter())
+            .map(|((_, recs, _), msgs)| match recs {
+                Err(_) => Vec::new(),
+                Ok(recs) => msgs
+                    .iter()
+                    .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
+                    .collect(),
+            })
+            .collect();
+        // Phase D (sequential): accounting, quarantine, spill.
+        for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
+            let Ok(recs) = recs else { continue };
+            for (m, d) in msgs.iter().zip(res) {
+                self.counts[fi].messages += 1;
+                let body = recs.get(m.span).1;
+                let payload = decode::payload(body);
+                let topic = channels.topic(m.channel);
+                match d {
+                    decode::Decoded::Skipped => self.counts[fi].skipped += 1,
+                    decode::Decoded::Bad(reason) => {
+                        self.counts[fi].quarantined_messages += 1;
+                        self.q(QuarantineRow {
+                            file: &name,
+                            message_index: Some(m.index),
+                            chunk_index: *chunk,
+                            channel: topic,
+                            kind: "message",
+                            reason: &reason,
+                            plots: 0,
+                            raw: payload,
+                        })?;
+                    }
+                    decode::Decoded::Sensor(s) => {
+                        self.counts[fi].sensor_messages += 1;
+                        self.describe(fi, s);
+                    }
+                    decode::Decoded::Plots { sensor, plots } => {
+                        self.counts[fi].plot_messages += 1;
+                        self.counts[fi].plots += plots.len() as u64;
+                        let sid = self.intern(&sensor);
+                        let mut raw_ref = None;
+                        for (pi, p) in plots.into_iter().enumerate() {
+                            match p {
+                                Err(reason) => {
+                                    self.counts[fi].quarantined_plots += 1;
+                                    self.q(QuarantineRow {
+                                        file: &name,
+                                        message_index: Some(m.index),
+                                        chunk_index: *chunk,
+                                        channel: topic,
+                                        kind: "plot",
+                                        reason: &format!("plot {pi}: {reason}"),
+                                        plots: 1,
+                                        raw: payload,
+                                    })?;
+                                }
+                                Ok(p) => {
+                                    if raw_ref.is_none() && !self.known_id[sid as usize] {
+                                        raw_ref = Some(self.keep_raw(payload)?);
+                                    }
+                                    let sp = SpillPlot {
+                                        sensor: sid,
+                                        time_ns: p.time_ns,
+                                        range_m: p.range_m,
+                                        azimuth_deg: p.azimuth_deg,
+                                        height_m: p.height_m,
+                                        elevation_deg: p.elevation_deg,
+                                        mode3a: p.mode3a,
+                                        mode_s: p.mode_s,
+                                        plot_id: p.plot_id,
+                                        file: fi as u32,
+                                        message_index: m.index,
+                                        plot_index: pi as u32,
+                                        raw: raw_ref,
+                                    };
+                                    let day = layout::day_of_time_ns(p.time_ns);
+                                    let e = self.partitions.entry((sid, day)).or_insert((i64::MAX, i64::MIN));
+                                    e.0 = e.0.min(p.time_ns);
+                                    e.1 = e.1.max(p.time_ns);
+                                    self.spiller
+                                        .push(sp, &self.names)
+                                        .map_err(io_err(&self.scratch))?;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
         }
         Ok(())
     }
