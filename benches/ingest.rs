@@ -24,7 +24,10 @@ fn write_fixture<W: std::io::Write + std::io::Seek>(out: W, plots: usize) -> W {
     );
     let ids: Vec<String> = (0..20).map(|i| format!("R{i:02}")).collect();
     for (i, id) in ids.iter().enumerate() {
-        f.sensor(&sensor(id, 45.0 + i as f64 * 0.3, 5.0 + i as f64 * 0.2), T0 as u64);
+        f.sensor(
+            &sensor(id, 45.0 + i as f64 * 0.3, 5.0 + i as f64 * 0.2),
+            T0 as u64,
+        );
     }
     let mut x = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = || {
@@ -62,13 +65,19 @@ fn main() {
         let f = std::fs::File::create(&out).expect("create fixture");
         let t = Instant::now();
         write_fixture(BufWriter::new(f), plots);
-        eprintln!("wrote {plots} plots to {out} in {:.1} s", t.elapsed().as_secs_f64());
+        eprintln!(
+            "wrote {plots} plots to {out} in {:.1} s",
+            t.elapsed().as_secs_f64()
+        );
         return;
     }
     let dir = tempfile::tempdir().expect("temp dir");
     let input = dir.path().join("bench.mcap");
     let t = Instant::now();
-    write_fixture(BufWriter::new(std::fs::File::create(&input).expect("create")), plots);
+    write_fixture(
+        BufWriter::new(std::fs::File::create(&input).expect("create")),
+        plots,
+    );
     let size = std::fs::metadata(&input).expect("size").len();
     eprintln!(
         "fixture: {plots} plots, {:.1} MB zstd, written in {:.1} s",

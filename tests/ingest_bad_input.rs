@@ -30,7 +30,11 @@ fn quarantine(store: &Path) -> Vec<QRow> {
     let mut out = Vec::new();
     for q in &m.manifest().quarantine {
         let f = std::fs::File::open(store.join(&q.path)).unwrap();
-        for b in ParquetRecordBatchReaderBuilder::try_new(f).unwrap().build().unwrap() {
+        for b in ParquetRecordBatchReaderBuilder::try_new(f)
+            .unwrap()
+            .build()
+            .unwrap()
+        {
             let b = b.unwrap();
             let col = |n: &str| b.column(b.schema().index_of(n).unwrap()).clone();
             let (mi, ci, kind, reason, plots, raw) = (
@@ -51,7 +55,9 @@ fn quarantine(store: &Path) -> Vec<QRow> {
                     chunk_index: opt(&ci),
                     kind: kind.as_string::<i32>().value(i).to_string(),
                     reason: reason.as_string::<i32>().value(i).to_string(),
-                    plots: plots.as_primitive::<arrow_array::types::UInt32Type>().value(i),
+                    plots: plots
+                        .as_primitive::<arrow_array::types::UInt32Type>()
+                        .value(i),
                     raw: raw.as_binary::<i32>().value(i).to_vec(),
                 });
             }
@@ -74,7 +80,10 @@ fn simple(opts: FixtureOptions, n: usize) -> Vec<u8> {
     for i in 0..n {
         let t = T0 + i as i64 * 1_000_000;
         let id = if i % 2 == 0 { "R1" } else { "R2" };
-        f.plot(&plot(Some(id), t, 10_000.0 + i as f64, (i % 360) as f64), t as u64);
+        f.plot(
+            &plot(Some(id), t, 10_000.0 + i as f64, (i % 360) as f64),
+            t as u64,
+        );
     }
     f.into_bytes()
 }
@@ -88,7 +97,11 @@ fn small_chunks(compression: Option<Compression>) -> FixtureOptions {
 }
 
 fn stored(store: &Path) -> usize {
-    StoreReader::open(store).unwrap().plots(TimeRange::ALL).unwrap().count()
+    StoreReader::open(store)
+        .unwrap()
+        .plots(TimeRange::ALL)
+        .unwrap()
+        .count()
 }
 
 #[test]
@@ -121,9 +134,16 @@ fn truncated_recording_keeps_complete_chunks() {
     assert_eq!(s.counts.messages, oracle, "{:?}", s.counts);
     assert_eq!(s.counts.stored, oracle - 2); // two sensor messages
     assert!(s.counts.balanced());
-    assert!(s.files[0].warnings.iter().any(|w| w.contains("truncated")), "{:?}", s.files[0].warnings);
+    assert!(
+        s.files[0].warnings.iter().any(|w| w.contains("truncated")),
+        "{:?}",
+        s.files[0].warnings
+    );
     let m = StoreReader::open(&store).unwrap();
-    assert!(m.manifest().files[0].warnings.iter().any(|w| w.contains("truncated")));
+    assert!(m.manifest().files[0]
+        .warnings
+        .iter()
+        .any(|w| w.contains("truncated")));
     assert_eq!(stored(&store) as u64, oracle - 2);
 
     // Cut exactly after a complete chunk (the footer is missing): still a
@@ -148,7 +168,9 @@ fn corrupt_one_chunk(compression: Option<Compression>, expect_reason: &str) {
     let k = 2;
     let ci = &summary.chunk_indexes[k];
     let in_chunk = chunk_messages(&bytes, k);
-    let total: u64 = (0..summary.chunk_indexes.len()).map(|i| chunk_messages(&bytes, i)).sum();
+    let total: u64 = (0..summary.chunk_indexes.len())
+        .map(|i| chunk_messages(&bytes, i))
+        .sum();
     let start = ci.compressed_data_offset().unwrap() as usize;
     let mid = start + ci.compressed_size as usize / 2;
     // In an uncompressed chunk, change a digit: the JSON stays valid, only
@@ -174,7 +196,11 @@ fn corrupt_one_chunk(compression: Option<Compression>, expect_reason: &str) {
     assert_eq!(q.len(), 1, "{q:?}");
     assert_eq!(q[0].kind, "chunk");
     assert_eq!(q[0].chunk_index, Some(k as u64));
-    assert!(q[0].reason.to_lowercase().contains(expect_reason), "{}", q[0].reason);
+    assert!(
+        q[0].reason.to_lowercase().contains(expect_reason),
+        "{}",
+        q[0].reason
+    );
     // The raw bytes are the head of the chunk record body.
     let body_start = ci.chunk_start_offset as usize + 9;
     assert_eq!(q[0].raw, bytes[body_start..body_start + q[0].raw.len()]);
@@ -206,13 +232,48 @@ fn bad_messages_are_quarantined_with_reasons() {
     let good = |t: i64| plot(Some("R1"), T0 + t, 5000.0, 10.0);
     let lt = T0 as u64;
     let mut cases: Vec<(Vec<u8>, &str, &str)> = Vec::new(); // raw, kind, reason fragment
-    cases.push((b"{not json".to_vec(), "message", "invalid radalign.plot json"));
-    cases.push((br#"{"sensor":"R1","time_ns":1767225600000000000,"azimuth_deg":1.0}"#.to_vec(), "message", "missing field `range_m`"));
-    cases.push((br#"{"sensor":"R1","time_ns":1767225600000000000,"range_m":1e999,"azimuth_deg":1.0}"#.to_vec(), "message", "json"));
-    cases.push((br#"{"sensor":"R1","time_ns":1767225600000000000,"range_m":NaN,"azimuth_deg":1.0}"#.to_vec(), "message", "json"));
-    cases.push((br#"{"sensor":"../../etc","time_ns":1767225600000000000,"range_m":5.0,"azimuth_deg":1.0}"#.to_vec(), "message", "sensor id"));
-    cases.push((format!(r#"{{"sensor":"{}","time_ns":1767225600000000000,"range_m":5.0,"azimuth_deg":1.0}}"#, "x".repeat(33)).into_bytes(), "message", "sensor id"));
-    cases.push((br#"{"time_ns":1767225600000000000,"range_m":5.0,"azimuth_deg":1.0}"#.to_vec(), "message", "without a sensor"));
+    cases.push((
+        b"{not json".to_vec(),
+        "message",
+        "invalid radalign.plot json",
+    ));
+    cases.push((
+        br#"{"sensor":"R1","time_ns":1767225600000000000,"azimuth_deg":1.0}"#.to_vec(),
+        "message",
+        "missing field `range_m`",
+    ));
+    cases.push((
+        br#"{"sensor":"R1","time_ns":1767225600000000000,"range_m":1e999,"azimuth_deg":1.0}"#
+            .to_vec(),
+        "message",
+        "json",
+    ));
+    cases.push((
+        br#"{"sensor":"R1","time_ns":1767225600000000000,"range_m":NaN,"azimuth_deg":1.0}"#
+            .to_vec(),
+        "message",
+        "json",
+    ));
+    cases.push((
+        br#"{"sensor":"../../etc","time_ns":1767225600000000000,"range_m":5.0,"azimuth_deg":1.0}"#
+            .to_vec(),
+        "message",
+        "sensor id",
+    ));
+    cases.push((
+        format!(
+            r#"{{"sensor":"{}","time_ns":1767225600000000000,"range_m":5.0,"azimuth_deg":1.0}}"#,
+            "x".repeat(33)
+        )
+        .into_bytes(),
+        "message",
+        "sensor id",
+    ));
+    cases.push((
+        br#"{"time_ns":1767225600000000000,"range_m":5.0,"azimuth_deg":1.0}"#.to_vec(),
+        "message",
+        "without a sensor",
+    ));
     let mut p = good(1);
     p.range_m = -3.0;
     cases.push((serde_json::to_vec(&p).unwrap(), "plot", "range_m"));
@@ -262,7 +323,11 @@ fn bad_messages_are_quarantined_with_reasons() {
             .find(|r| r.message_index == Some(idx))
             .unwrap_or_else(|| panic!("case {k} not quarantined: {q:#?}"));
         assert_eq!(row.kind, *kind, "case {k}: {}", row.reason);
-        assert!(row.reason.to_lowercase().contains(&frag.to_lowercase()), "case {k}: {}", row.reason);
+        assert!(
+            row.reason.to_lowercase().contains(&frag.to_lowercase()),
+            "case {k}: {}",
+            row.reason
+        );
         assert_eq!(&row.raw, raw, "case {k}");
         assert_eq!(row.plots, u32::from(*kind == "plot"));
     }
@@ -297,7 +362,9 @@ fn sensor_described_after_its_plots_and_by_sensors_file() {
     assert_eq!(s.counts.quarantined_plots, 20);
     let q = quarantine(&store);
     assert_eq!(q.len(), 20);
-    assert!(q.iter().all(|r| r.reason.contains("\"R3\"") && r.kind == "plot"));
+    assert!(q
+        .iter()
+        .all(|r| r.reason.contains("\"R3\"") && r.kind == "plot"));
     // The raw bytes of a late-judged plot are its message.
     let want = serde_json::to_vec(&plot(Some("R3"), T0, 5000.0, 1.0)).unwrap();
     assert!(q.iter().any(|r| r.raw == want));
@@ -356,7 +423,11 @@ fn hostile_record_lengths_do_not_allocate() {
     chunk.extend_from_slice(&0u32.to_le_bytes()); // compression ""
     chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
     chunk.extend_from_slice(&inner);
-    let b = write(dir.path(), "huge-inner.mcap", &handmade(&[(0x06, chunk.clone())], true));
+    let b = write(
+        dir.path(),
+        "huge-inner.mcap",
+        &handmade(&[(0x06, chunk.clone())], true),
+    );
 
     // A zstd chunk declaring a 2^50-byte uncompressed size.
     let mut z = Vec::new();
@@ -377,7 +448,14 @@ fn hostile_record_lengths_do_not_allocate() {
     let s = ingest(&[a, b, c], &store, &opts).unwrap();
     assert!(s.counts.balanced());
     assert_eq!(s.counts.stored, 0);
-    assert!(s.files[0].warnings.iter().any(|w| w.contains("too large") || w.contains("unreadable")), "{:?}", s.files[0].warnings);
+    assert!(
+        s.files[0]
+            .warnings
+            .iter()
+            .any(|w| w.contains("too large") || w.contains("unreadable")),
+        "{:?}",
+        s.files[0].warnings
+    );
     assert_eq!(s.files[1].counts.quarantined_chunks, 1, "{:?}", s.files[1]);
     assert_eq!(s.files[2].counts.quarantined_chunks, 1, "{:?}", s.files[2]);
     let q = quarantine(&store);
@@ -391,8 +469,16 @@ fn not_an_mcap_file_is_an_error_naming_it() {
     let store = dir.path().join("store");
     let e = ingest(&[input], &store, &IngestOptions::default()).unwrap_err();
     let msg = e.to_string();
-    assert!(msg.contains("notes.mcap") && msg.contains("not an MCAP"), "{msg}");
-    let e = ingest(&[dir.path().join("missing.mcap")], &store, &IngestOptions::default()).unwrap_err();
+    assert!(
+        msg.contains("notes.mcap") && msg.contains("not an MCAP"),
+        "{msg}"
+    );
+    let e = ingest(
+        &[dir.path().join("missing.mcap")],
+        &store,
+        &IngestOptions::default(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("missing.mcap"));
     // The failed run left no manifest behind.
     assert!(!store.join("manifest.json").exists());

@@ -20,7 +20,9 @@ fn recording(opts: FixtureOptions, n: usize, seed: u64) -> (Vec<u8>, Vec<(String
     let mut all = Vec::new();
     let mut x = seed;
     let mut next = || {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         x >> 11
     };
     let mut i = 0;
@@ -78,7 +80,10 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
 /// All plots of the store, in stream order.
 fn read_all(store: &Path) -> Vec<radalign::model::Plot> {
     let r = StoreReader::open(store).unwrap();
-    r.plots(TimeRange::ALL).unwrap().map(|p| p.unwrap()).collect()
+    r.plots(TimeRange::ALL)
+        .unwrap()
+        .map(|p| p.unwrap())
+        .collect()
 }
 
 /// The expected stream: validated plots, deduplicated, in (time, sensor, id) order.
@@ -92,10 +97,27 @@ fn expected(all: &[(String, PlotMsg)]) -> Vec<radalign::model::Plot> {
         })
         .collect();
     v.sort_by(|a, b| {
-        (a.time_ns, a.sensor, a.plot_id, a.range_m.to_bits(), a.azimuth_deg.to_bits())
-            .cmp(&(b.time_ns, b.sensor, b.plot_id, b.range_m.to_bits(), b.azimuth_deg.to_bits()))
+        (
+            a.time_ns,
+            a.sensor,
+            a.plot_id,
+            a.range_m.to_bits(),
+            a.azimuth_deg.to_bits(),
+        )
+            .cmp(&(
+                b.time_ns,
+                b.sensor,
+                b.plot_id,
+                b.range_m.to_bits(),
+                b.azimuth_deg.to_bits(),
+            ))
     });
-    v.dedup_by(|a, b| a.sensor == b.sensor && a.time_ns == b.time_ns && a.range_m == b.range_m && a.azimuth_deg == b.azimuth_deg);
+    v.dedup_by(|a, b| {
+        a.sensor == b.sensor
+            && a.time_ns == b.time_ns
+            && a.range_m == b.range_m
+            && a.azimuth_deg == b.azimuth_deg
+    });
     v
 }
 
@@ -134,18 +156,35 @@ fn round_trip_every_container() {
         assert_eq!(c.quarantined, 0, "{name}: {c:?}");
         assert_eq!(c.sensor_messages, 3, "{name}");
         assert!(c.skipped > 0, "{name}");
-        assert!(s.files[0].warnings.is_empty(), "{name}: {:?}", s.files[0].warnings);
+        assert!(
+            s.files[0].warnings.is_empty(),
+            "{name}: {:?}",
+            s.files[0].warnings
+        );
         let want = expected(&all);
         assert_eq!(c.stored as usize, want.len(), "{name}");
         assert_eq!(c.duplicates as usize, all.len() - want.len(), "{name}");
         let got = read_all(&store);
         assert_eq!(got.len(), want.len(), "{name}");
-        assert!(got == want, "{name}: stream differs from the expected order");
+        assert!(
+            got == want,
+            "{name}: stream differs from the expected order"
+        );
         let r = StoreReader::open(&store).unwrap();
-        assert_eq!(r.sensors().iter().map(|s| s.id.as_str()).collect::<Vec<_>>(), ["R1", "R2", "R3"]);
+        assert_eq!(
+            r.sensors()
+                .iter()
+                .map(|s| s.id.as_str())
+                .collect::<Vec<_>>(),
+            ["R1", "R2", "R3"]
+        );
         assert_eq!(r.input_counts(), c);
-        let dates: std::collections::BTreeSet<_> = r.manifest().parts.iter().map(|p| p.date.clone()).collect();
-        assert_eq!(dates.into_iter().collect::<Vec<_>>(), ["2026-01-01", "2026-01-02"]);
+        let dates: std::collections::BTreeSet<_> =
+            r.manifest().parts.iter().map(|p| p.date.clone()).collect();
+        assert_eq!(
+            dates.into_iter().collect::<Vec<_>>(),
+            ["2026-01-01", "2026-01-02"]
+        );
     }
 }
 
@@ -155,23 +194,49 @@ fn time_range_and_projection() {
     let (bytes, all) = recording(FixtureOptions::default(), 2000, 11);
     let input = write(dir.path(), "rec.mcap", &bytes);
     let store = dir.path().join("store");
-    ingest(&[input], &store, &IngestOptions { part_rows: 300, ..Default::default() }).unwrap();
+    ingest(
+        &[input],
+        &store,
+        &IngestOptions {
+            part_rows: 300,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let want = expected(&all);
     let from = want[want.len() / 4].time_ns;
     let to = want[3 * want.len() / 4].time_ns;
     let r = StoreReader::open(&store).unwrap();
     let got: Vec<_> = r
-        .plots(TimeRange { from_ns: Some(from), to_ns: Some(to) })
+        .plots(TimeRange {
+            from_ns: Some(from),
+            to_ns: Some(to),
+        })
         .unwrap()
         .map(|p| p.unwrap())
         .collect();
-    let w: Vec<_> = want.iter().filter(|p| p.time_ns >= from && p.time_ns < to).copied().collect();
+    let w: Vec<_> = want
+        .iter()
+        .filter(|p| p.time_ns >= from && p.time_ns < to)
+        .copied()
+        .collect();
     assert_eq!(got, w);
-    let cols = radalign::store::PlotColumns { height: false, elevation: false, codes: true };
-    let got: Vec<_> = r.plots_projected(TimeRange::ALL, cols).unwrap().map(|p| p.unwrap()).collect();
+    let cols = radalign::store::PlotColumns {
+        height: false,
+        elevation: false,
+        codes: true,
+    };
+    let got: Vec<_> = r
+        .plots_projected(TimeRange::ALL, cols)
+        .unwrap()
+        .map(|p| p.unwrap())
+        .collect();
     assert_eq!(got.len(), want.len());
     assert!(got.iter().all(|p| p.height_m.is_none()));
-    assert!(got.iter().zip(&want).all(|(a, b)| a.mode_s == b.mode_s && a.time_ns == b.time_ns));
+    assert!(got
+        .iter()
+        .zip(&want)
+        .all(|(a, b)| a.mode_s == b.mode_s && a.time_ns == b.time_ns));
 }
 
 #[test]
@@ -232,10 +297,22 @@ fn output_is_deterministic() {
         walk(&store)
             .into_iter()
             .filter(|p| p.extension().is_some_and(|e| e == "parquet" || e == "json"))
-            .map(|p| (p.strip_prefix(&store).unwrap().to_path_buf(), std::fs::read(&p).unwrap()))
+            .map(|p| {
+                (
+                    p.strip_prefix(&store).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                )
+            })
             .collect::<Vec<_>>()
     };
-    let a = run(0, IngestOptions { spill_plots: 500, batch_bytes: 20_000, ..Default::default() });
+    let a = run(
+        0,
+        IngestOptions {
+            spill_plots: 500,
+            batch_bytes: 20_000,
+            ..Default::default()
+        },
+    );
     let b = run(1, IngestOptions::default());
     assert!(a.len() > 3);
     assert_eq!(a, b);

@@ -24,7 +24,15 @@ fn recording(dir: &Path, name: &str, n: usize, offset: f64) -> PathBuf {
     for i in 0..n {
         let t = T0 + i as i64 * 3_000_000;
         let id = format!("S{}", i % 8);
-        f.plot(&plot(Some(&id), t, 2000.0 + offset + i as f64 * 0.5, (i % 3600) as f64 * 0.1), t as u64);
+        f.plot(
+            &plot(
+                Some(&id),
+                t,
+                2000.0 + offset + i as f64 * 0.5,
+                (i % 3600) as f64 * 0.1,
+            ),
+            t as u64,
+        );
     }
     let p = dir.join(name);
     std::fs::write(&p, f.finish().into_inner()).unwrap();
@@ -32,7 +40,12 @@ fn recording(dir: &Path, name: &str, n: usize, offset: f64) -> PathBuf {
 }
 
 fn count(store: &Path) -> usize {
-    StoreReader::open(store).unwrap().plots(TimeRange::ALL).unwrap().map(|p| p.unwrap()).count()
+    StoreReader::open(store)
+        .unwrap()
+        .plots(TimeRange::ALL)
+        .unwrap()
+        .map(|p| p.unwrap())
+        .count()
 }
 
 #[test]
@@ -40,28 +53,66 @@ fn exit_status_summary_and_json() {
     let dir = tempfile::tempdir().unwrap();
     let a = recording(dir.path(), "a.mcap", 500, 0.0);
     let store = dir.path().join("store");
-    let out = Command::new(BIN).arg("ingest").arg(&a).arg("--store").arg(&store).output().unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(BIN)
+        .arg("ingest")
+        .arg(&a)
+        .arg("--store")
+        .arg(&store)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let line = String::from_utf8_lossy(&out.stdout);
-    assert!(line.contains("messages 508 = sensor 8 + plot 500 + quarantined 0 + skipped 0"), "{line}");
-    assert!(line.contains("plots 500 = stored 500 + duplicates 0 + quarantined 0"), "{line}");
+    assert!(
+        line.contains("messages 508 = sensor 8 + plot 500 + quarantined 0 + skipped 0"),
+        "{line}"
+    );
+    assert!(
+        line.contains("plots 500 = stored 500 + duplicates 0 + quarantined 0"),
+        "{line}"
+    );
 
     // Folder input, --json: the file is already ingested.
-    let out = Command::new(BIN).arg("ingest").arg(dir.path()).arg("--store").arg(&store).arg("--json").output().unwrap();
+    let out = Command::new(BIN)
+        .arg("ingest")
+        .arg(dir.path())
+        .arg("--store")
+        .arg(&store)
+        .arg("--json")
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(0));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["files"][0]["status"], "already_ingested");
     assert_eq!(v["store_plots"], 500);
 
     // Unreadable path: exit 2, the message names it.
-    let out = Command::new(BIN).arg("ingest").arg(dir.path().join("nope.mcap")).arg("--store").arg(&store).output().unwrap();
+    let out = Command::new(BIN)
+        .arg("ingest")
+        .arg(dir.path().join("nope.mcap"))
+        .arg("--store")
+        .arg(&store)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nope.mcap"));
 
     // A bad --sensors file: exit 2, naming it.
     let bad = dir.path().join("sensors.json");
     std::fs::write(&bad, b"[{\"id\": \"x\"}]").unwrap();
-    let out = Command::new(BIN).arg("ingest").arg(&a).arg("--store").arg(&store).arg("--sensors").arg(&bad).output().unwrap();
+    let out = Command::new(BIN)
+        .arg("ingest")
+        .arg(&a)
+        .arg("--store")
+        .arg(&store)
+        .arg("--sensors")
+        .arg(&bad)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("sensors.json"));
 }
@@ -97,7 +148,13 @@ fn sigkill_leaves_the_store_before_or_after() {
     // Reference: what the store holds after a complete second ingest.
     let reference = dir.path().join("reference");
     for f in [&a, &b] {
-        let st = Command::new(BIN).arg("ingest").arg(f).arg("--store").arg(&reference).output().unwrap();
+        let st = Command::new(BIN)
+            .arg("ingest")
+            .arg(f)
+            .arg("--store")
+            .arg(&reference)
+            .output()
+            .unwrap();
         assert!(st.status.success());
     }
     let after = count(&reference);
@@ -105,7 +162,13 @@ fn sigkill_leaves_the_store_before_or_after() {
     let mut outcomes = [0usize; 2];
     for (k, delay_ms) in [5u64, 30, 80, 150, 250, 400, 600, 900].iter().enumerate() {
         let store = dir.path().join(format!("store{k}"));
-        let st = Command::new(BIN).arg("ingest").arg(&a).arg("--store").arg(&store).output().unwrap();
+        let st = Command::new(BIN)
+            .arg("ingest")
+            .arg(&a)
+            .arg("--store")
+            .arg(&store)
+            .output()
+            .unwrap();
         assert!(st.status.success());
         let mut child = Command::new(BIN)
             .arg("ingest")
@@ -133,11 +196,24 @@ fn sigkill_leaves_the_store_before_or_after() {
             x => panic!("killed after {delay_ms} ms: {x} plots, neither {before} nor {after}"),
         }
         // The next ingest completes the work and clears the debris.
-        let st = Command::new(BIN).arg("ingest").arg(&b).arg("--store").arg(&store).output().unwrap();
-        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        let st = Command::new(BIN)
+            .arg("ingest")
+            .arg(&b)
+            .arg("--store")
+            .arg(&store)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
         assert_eq!(count(&store), after);
         assert_eq!(debris(&store), Vec::<PathBuf>::new());
     }
     eprintln!("outcomes (before, after): {outcomes:?}");
-    assert!(outcomes[0] > 0, "no kill landed inside the ingest: input too small");
+    assert!(
+        outcomes[0] > 0,
+        "no kill landed inside the ingest: input too small"
+    );
 }

@@ -36,7 +36,15 @@ fn duckdb_or_pyarrow_reads_the_store() {
     let input = dir.path().join("rec.mcap");
     std::fs::write(&input, f.into_bytes()).unwrap();
     let store = dir.path().join("store");
-    let s = ingest(&[input], &store, &IngestOptions { part_rows: 700, ..Default::default() }).unwrap();
+    let s = ingest(
+        &[input],
+        &store,
+        &IngestOptions {
+            part_rows: 700,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(s.counts.stored, n);
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_store.py");
     let out = Command::new("python3")

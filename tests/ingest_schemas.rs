@@ -13,13 +13,18 @@ use std::path::Path;
 const T0: i64 = 1_767_225_600_000_000_000;
 
 fn schema(name: &str) -> Value {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("schemas")
+        .join(name);
     serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
 }
 
 fn validate(schema: &Value, v: &Value, what: &str) {
     let val = jsonschema::validator_for(schema).unwrap();
-    let errors: Vec<String> = val.iter_errors(v).map(|e| format!("{e} at {}", e.instance_path)).collect();
+    let errors: Vec<String> = val
+        .iter_errors(v)
+        .map(|e| format!("{e} at {}", e.instance_path))
+        .collect();
     assert!(errors.is_empty(), "{what}: {errors:#?}");
 }
 
@@ -31,7 +36,12 @@ fn store() -> (tempfile::TempDir, std::path::PathBuf) {
     f.sensor(&s, T0 as u64);
     f.sensor(&sensor("R2", 51.0, 8.0), T0 as u64);
     for i in 0..500i64 {
-        let mut p = plot(Some(if i % 2 == 0 { "R1" } else { "R2" }), T0 + i * 1_000_000, 100.0 + i as f64, 1.0);
+        let mut p = plot(
+            Some(if i % 2 == 0 { "R1" } else { "R2" }),
+            T0 + i * 1_000_000,
+            100.0 + i as f64,
+            1.0,
+        );
         if i % 3 == 0 {
             p.height_m = None;
             p.mode_s = None;
@@ -52,8 +62,10 @@ fn store() -> (tempfile::TempDir, std::path::PathBuf) {
 #[test]
 fn manifest_and_sensors_match_their_schemas() {
     let (_d, st) = store();
-    let m: Value = serde_json::from_slice(&std::fs::read(st.join("manifest.json")).unwrap()).unwrap();
-    let s: Value = serde_json::from_slice(&std::fs::read(st.join("sensors.json")).unwrap()).unwrap();
+    let m: Value =
+        serde_json::from_slice(&std::fs::read(st.join("manifest.json")).unwrap()).unwrap();
+    let s: Value =
+        serde_json::from_slice(&std::fs::read(st.join("sensors.json")).unwrap()).unwrap();
     validate(&schema("store_manifest.json"), &m, "manifest.json");
     validate(&schema("store_sensors.json"), &s, "sensors.json");
     assert_eq!(m["sensors"], s);
@@ -91,12 +103,27 @@ fn check_parquet(path: &Path, sch: &Value) {
     let b = ParquetRecordBatchReaderBuilder::try_new(f).unwrap();
     let arrow = b.schema().clone();
     let props = sch["properties"].as_object().unwrap();
-    let required: Vec<&str> = sch["required"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    let required: Vec<&str> = sch["required"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
     assert_eq!(arrow.fields().len(), props.len(), "{}", path.display());
     for field in arrow.fields() {
         let p = &props[field.name()];
-        assert_eq!(p["x-parquet"], arrow_name(field.data_type()), "column {}", field.name());
-        assert_eq!(field.is_nullable(), !required.contains(&field.name().as_str()), "nullability of {}", field.name());
+        assert_eq!(
+            p["x-parquet"],
+            arrow_name(field.data_type()),
+            "column {}",
+            field.name()
+        );
+        assert_eq!(
+            field.is_nullable(),
+            !required.contains(&field.name().as_str()),
+            "nullability of {}",
+            field.name()
+        );
     }
     let val = jsonschema::validator_for(sch).unwrap();
     for batch in b.build().unwrap() {
@@ -104,7 +131,11 @@ fn check_parquet(path: &Path, sch: &Value) {
         for r in 0..batch.num_rows() {
             let v = row_json(&batch, r);
             let errs: Vec<String> = val.iter_errors(&v).map(|e| e.to_string()).collect();
-            assert!(errs.is_empty(), "{}: row {r}: {errs:?} in {v}", path.display());
+            assert!(
+                errs.is_empty(),
+                "{}: row {r}: {errs:?} in {v}",
+                path.display()
+            );
         }
     }
 }
@@ -143,5 +174,8 @@ fn parquet_columns_match_their_schemas() {
     }
     assert_eq!(m.quarantine.len(), 1);
     assert_eq!(m.quarantine[0].rows, 3);
-    check_parquet(&st.join(&m.quarantine[0].path), &schema("store_quarantine.json"));
+    check_parquet(
+        &st.join(&m.quarantine[0].path),
+        &schema("store_quarantine.json"),
+    );
 }

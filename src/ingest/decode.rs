@@ -95,7 +95,8 @@ impl Channels {
             let (opcode, body) = recs.get(i);
             match mcap::parse_record(opcode, body) {
                 Ok(Record::Schema { header, .. }) => {
-                    self.schemas.insert(header.id, (header.name, header.encoding));
+                    self.schemas
+                        .insert(header.id, (header.name, header.encoding));
                 }
                 Ok(Record::Channel(c)) => {
                     self.channels.insert(
@@ -128,7 +129,9 @@ impl Channels {
                     });
                     *next_index += 1;
                 }
-                Err(e) => bad_records.push((i, format!("unreadable record (opcode {opcode:#04x}): {e}"))),
+                Err(e) => {
+                    bad_records.push((i, format!("unreadable record (opcode {opcode:#04x}): {e}")))
+                }
             }
         }
         out

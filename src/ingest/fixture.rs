@@ -74,9 +74,15 @@ impl<W: Write + Seek> Fixture<W> {
             schema(&mut w, schema_name::PLOT_BATCH),
         );
         let none = BTreeMap::new();
-        let sensors = w.add_channel(s, "/sensors", "json", &none).expect("channel");
-        let plots = w.add_channel(p, "/radar/plots", "json", &none).expect("channel");
-        let batches = w.add_channel(b, "/radar/batches", "json", &none).expect("channel");
+        let sensors = w
+            .add_channel(s, "/sensors", "json", &none)
+            .expect("channel");
+        let plots = w
+            .add_channel(p, "/radar/plots", "json", &none)
+            .expect("channel");
+        let batches = w
+            .add_channel(b, "/radar/batches", "json", &none)
+            .expect("channel");
         Fixture {
             w,
             sensors,
@@ -95,7 +101,9 @@ impl<W: Write + Seek> Fixture<W> {
             log_time,
             publish_time: log_time,
         };
-        self.w.write_to_known_channel(&h, data).expect("write message");
+        self.w
+            .write_to_known_channel(&h, data)
+            .expect("write message");
     }
 
     pub fn sensor(&mut self, s: &Sensor, log_time: u64) {
@@ -123,7 +131,10 @@ impl<W: Write + Seek> Fixture<W> {
         let ch = match self.channels.get(schema) {
             Some(&c) => c,
             None => {
-                let s = self.w.add_schema(schema, "jsonschema", b"{}").expect("schema");
+                let s = self
+                    .w
+                    .add_schema(schema, "jsonschema", b"{}")
+                    .expect("schema");
                 let c = self
                     .w
                     .add_channel(s, &format!("/other/{schema}"), "json", &BTreeMap::new())

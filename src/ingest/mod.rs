@@ -31,7 +31,9 @@ mod spill;
 use crate::model::Sensor;
 use crate::store::layout;
 use crate::store::manifest::{FileEntry, InputCounts, Manifest, PartEntry, QuarantineEntry};
-use crate::store::parts::{PartWriter, PendingFile, PlotRow, QuarantineRow, QuarantineWriter, RAW_LIMIT};
+use crate::store::parts::{
+    PartWriter, PendingFile, PlotRow, QuarantineRow, QuarantineWriter, RAW_LIMIT,
+};
 use crate::store::{StoreError, StoreReader, TimeRange};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -254,7 +256,11 @@ impl Drop for Guard {
 fn acquire_lock(store: &Path) -> Result<PathBuf, IngestError> {
     let lock = store.join(layout::LOCK);
     for _ in 0..2 {
-        match std::fs::OpenOptions::new().write(true).create_new(true).open(&lock) {
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&lock)
+        {
             Ok(mut f) => {
                 write!(f, "{}", std::process::id()).map_err(io_err(&lock))?;
                 return Ok(lock);
@@ -364,7 +370,12 @@ impl Run<'_> {
     /// Reads one file through all four phases, batch by batch.
     /// Reads one file: a reader thread parses the container while this
     /// thread decodes the previous batch.
-    fn ingest_file(&mut self, fi: usize, path: &Path, bar: Option<&indicatif::ProgressBar>) -> Result<(), IngestError> {
+    fn ingest_file(
+        &mut self,
+        fi: usize,
+        path: &Path,
+        bar: Option<&indicatif::ProgressBar>,
+    ) -> Result<(), IngestError> {
         let f = File::open(path).map_err(io_err(path))?;
         let mut outer = OuterReader::new(f, self.opts.record_length_limit);
         let mut channels = decode::Channels::default();
@@ -409,7 +420,8 @@ impl Run<'_> {
                         break;
                     }
                 };
-                if let Err(e) = self.process_batch(fi, &name, &mut channels, &mut next_index, units) {
+                if let Err(e) = self.process_batch(fi, &name, &mut channels, &mut next_index, units)
+                {
                     result = Err(e);
                     break;
                 }
@@ -586,7 +598,10 @@ impl Run<'_> {
                                         raw: raw_ref,
                                     };
                                     let day = layout::day_of_time_ns(p.time_ns);
-                                    let e = self.partitions.entry((sid, day)).or_insert((i64::MAX, i64::MIN));
+                                    let e = self
+                                        .partitions
+                                        .entry((sid, day))
+                                        .or_insert((i64::MAX, i64::MIN));
                                     e.0 = e.0.min(p.time_ns);
                                     e.1 = e.1.max(p.time_ns);
                                     self.spiller
@@ -641,7 +656,9 @@ fn existing_keys(
     let parts: Vec<&PartEntry> = manifest
         .parts
         .iter()
-        .filter(|p| p.date == date && p.sensor == sensor && p.max_time_ns >= lo && p.min_time_ns <= hi)
+        .filter(|p| {
+            p.date == date && p.sensor == sensor && p.max_time_ns >= lo && p.min_time_ns <= hi
+        })
         .collect();
     let mut keys = Vec::new();
     if parts.is_empty() {
@@ -672,7 +689,11 @@ fn existing_keys(
 }
 
 /// Ingests `inputs` into the store at `store` (created if missing).
-pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<IngestSummary, IngestError> {
+pub fn ingest(
+    inputs: &[PathBuf],
+    store: &Path,
+    opts: &IngestOptions,
+) -> Result<IngestSummary, IngestError> {
     let files = expand_inputs(inputs)?;
     let overrides = match &opts.sensors_file {
         Some(p) => load_sensors_file(p)?,
@@ -737,7 +758,11 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
         .map_or(0, |n| n + 1);
     let q_rel = layout::quarantine_rel_path(q_number);
     let quarantine = QuarantineWriter::create(&layout::resolve(store, &q_rel))?;
-    let base: BTreeMap<String, Sensor> = manifest.sensors.iter().map(|s| (s.id.clone(), s.clone())).collect();
+    let base: BTreeMap<String, Sensor> = manifest
+        .sensors
+        .iter()
+        .map(|s| (s.id.clone(), s.clone()))
+        .collect();
     let mut known: BTreeSet<String> = base.keys().cloned().collect();
     known.extend(overrides.iter().map(|s| s.id.clone()));
     let mut run = Run {
@@ -756,7 +781,10 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
         partitions: BTreeMap::new(),
         counts: vec![InputCounts::default(); todo.len()],
         warnings: vec![Vec::new(); todo.len()],
-        file_names: todo.iter().map(|(i, _, _)| summaries[*i].file.clone()).collect(),
+        file_names: todo
+            .iter()
+            .map(|(i, _, _)| summaries[*i].file.clone())
+            .collect(),
         scratch: scratch.clone(),
     };
     let bar = (opts.progress && !todo.is_empty()).then(|| {
@@ -840,7 +868,9 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
             let mut buf = Vec::new();
             if let Some((off, len)) = p.raw {
                 buf.resize(len as usize, 0);
-                raw_in.seek(SeekFrom::Start(off)).map_err(io_err(&raw_path))?;
+                raw_in
+                    .seek(SeekFrom::Start(off))
+                    .map_err(io_err(&raw_path))?;
                 raw_in.read_exact(&mut buf).map_err(io_err(&raw_path))?;
             }
             quarantine.push(&QuarantineRow {
@@ -938,7 +968,11 @@ struct SensorOut {
 }
 
 /// Merges, deduplicates and writes one sensor's plots, date by date.
-fn write_sensor(ctx: &WriteCtx, spilled: &spill::Spilled, sensor: u32) -> Result<SensorOut, IngestError> {
+fn write_sensor(
+    ctx: &WriteCtx,
+    spilled: &spill::Spilled,
+    sensor: u32,
+) -> Result<SensorOut, IngestError> {
     let mut out = SensorOut {
         pending: Vec::new(),
         parts: Vec::new(),
@@ -974,7 +1008,15 @@ fn write_sensor_into(
             }
             let date = layout::date_of_day(day);
             let (lo, hi) = ctx.partitions[&(sensor, day)];
-            let existing = existing_keys(ctx.store, ctx.manifest, ctx.sensors, &date, sensor_id, lo, hi)?;
+            let existing = existing_keys(
+                ctx.store,
+                ctx.manifest,
+                ctx.sensors,
+                &date,
+                sensor_id,
+                lo,
+                hi,
+            )?;
             let next_number = ctx
                 .manifest
                 .parts
@@ -998,8 +1040,7 @@ fn write_sensor_into(
         let c = cur.as_mut().expect("partition set");
         let fi = p.file as usize;
         let dup = c.last.is_some_and(|l| l.same_plot(&p))
-            || c
-                .existing
+            || c.existing
                 .binary_search(&(p.time_ns, p.range_m.to_bits(), p.azimuth_deg.to_bits()))
                 .is_ok();
         c.last = Some(p);
@@ -1031,7 +1072,11 @@ struct Partition {
 
 impl Partition {
     fn push(&mut self, p: &SpillPlot, file: &str, out: &mut SensorOut) -> Result<(), IngestError> {
-        if self.writer.as_ref().is_some_and(|w| w.rows() >= self.part_rows) {
+        if self
+            .writer
+            .as_ref()
+            .is_some_and(|w| w.rows() >= self.part_rows)
+        {
             self.close(out)?;
         }
         if self.writer.is_none() {

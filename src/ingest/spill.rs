@@ -405,8 +405,15 @@ mod tests {
         let mut s = Spiller::new(dir.path(), 7);
         let mut x = 12345u64;
         for i in 0..100 {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let p = plot((x >> 33) as u32 % 3, ((x >> 20) % 50) as i64, (i % 4) as f64, i);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let p = plot(
+                (x >> 33) as u32 % 3,
+                ((x >> 20) % 50) as i64,
+                (i % 4) as f64,
+                i,
+            );
             all.push(p);
             s.push(p, &names).unwrap();
         }
@@ -424,6 +431,8 @@ mod tests {
         let rank = ranks(&names);
         all.sort_by(|a, b| cmp(&rank, a, b));
         assert_eq!(got, all);
-        assert!(got.windows(2).all(|w| names[w[0].sensor as usize] <= names[w[1].sensor as usize]));
+        assert!(got
+            .windows(2)
+            .all(|w| names[w[0].sensor as usize] <= names[w[1].sensor as usize]));
     }
 }

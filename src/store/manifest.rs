@@ -146,21 +146,36 @@ impl Manifest {
                 .map_err(|e| StoreError::format(path, format!("sensor {:?}: {e}", s.id)))?;
         }
         if !self.sensors.windows(2).all(|w| w[0].id < w[1].id) {
-            return Err(StoreError::format(path, "sensors are not sorted by unique id"));
+            return Err(StoreError::format(
+                path,
+                "sensors are not sorted by unique id",
+            ));
         }
         for p in &self.parts {
             crate::model::validate_sensor_id(&p.sensor)
                 .map_err(|e| StoreError::format(path, format!("part {}: {e}", p.path)))?;
-            if p.path != layout::part_rel_path(&p.date, &p.sensor, layout::part_number(&p.path).unwrap_or(u32::MAX))
+            if p.path
+                != layout::part_rel_path(
+                    &p.date,
+                    &p.sensor,
+                    layout::part_number(&p.path).unwrap_or(u32::MAX),
+                )
                 || p.date.len() != 10
                 || !p.date.bytes().all(|b| b.is_ascii_digit() || b == b'-')
             {
-                return Err(StoreError::format(path, format!("bad part path {:?}", p.path)));
+                return Err(StoreError::format(
+                    path,
+                    format!("bad part path {:?}", p.path),
+                ));
             }
         }
         for q in &self.quarantine {
-            if layout::part_number(&q.path).map(layout::quarantine_rel_path) != Some(q.path.clone()) {
-                return Err(StoreError::format(path, format!("bad quarantine path {:?}", q.path)));
+            if layout::part_number(&q.path).map(layout::quarantine_rel_path) != Some(q.path.clone())
+            {
+                return Err(StoreError::format(
+                    path,
+                    format!("bad quarantine path {:?}", q.path),
+                ));
             }
         }
         Ok(())

@@ -266,10 +266,13 @@ impl PartWriter {
     }
 
     fn flush_batch(&mut self) -> Result<(), StoreError> {
-        let batch = self.builders.finish(&self.schema).map_err(|source| StoreError::Arrow {
-            path: self.pending.tmp.clone(),
-            source,
-        })?;
+        let batch = self
+            .builders
+            .finish(&self.schema)
+            .map_err(|source| StoreError::Arrow {
+                path: self.pending.tmp.clone(),
+                source,
+            })?;
         self.writer
             .write(&batch)
             .map_err(|e| StoreError::parquet(&self.pending.tmp, e))

@@ -79,7 +79,10 @@ impl StoreReader {
 
     pub fn open(dir: &Path) -> Result<Self, StoreError> {
         let (manifest, bytes) = Manifest::load(dir)?.ok_or_else(|| {
-            StoreError::format(dir.join(layout::MANIFEST), "no manifest: not a radalign store")
+            StoreError::format(
+                dir.join(layout::MANIFEST),
+                "no manifest: not a radalign store",
+            )
         })?;
         let manifest_sha256 = hex(&Sha256::digest(&bytes));
         for p in &manifest.parts {
@@ -135,7 +138,9 @@ impl StoreReader {
             })
             .collect();
         // Opened from the back: latest first time at the front.
-        parts.sort_by(|a, b| (b.0.min_time_ns, b.1, &b.0.path).cmp(&(a.0.min_time_ns, a.1, &a.0.path)));
+        parts.sort_by(|a, b| {
+            (b.0.min_time_ns, b.1, &b.0.path).cmp(&(a.0.min_time_ns, a.1, &a.0.path))
+        });
         Ok(PlotStream {
             dir: self.dir.clone(),
             range,
@@ -207,7 +212,10 @@ impl Cursor {
                 Some(i) if *schema.field(i).data_type() == t => Ok(Some(i)),
                 Some(i) => Err(StoreError::format(
                     &path,
-                    format!("column {n} has type {}, expected {t}", schema.field(i).data_type()),
+                    format!(
+                        "column {n} has type {}, expected {t}",
+                        schema.field(i).data_type()
+                    ),
                 )),
                 None if required => Err(StoreError::format(&path, format!("column {n} missing"))),
                 None => Ok(None),
@@ -228,7 +236,8 @@ impl Cursor {
         ];
         let mut chosen: Vec<usize> = base.iter().chain(extra.iter()).flatten().copied().collect();
         chosen.sort_unstable();
-        let pos_of = |i: Option<usize>| i.map(|i| chosen.iter().position(|c| *c == i).expect("chosen"));
+        let pos_of =
+            |i: Option<usize>| i.map(|i| chosen.iter().position(|c| *c == i).expect("chosen"));
         let cols = ColPos {
             time: pos_of(base[0]).expect("required"),
             range: pos_of(base[1]).expect("required"),
@@ -275,13 +284,20 @@ impl Cursor {
     }
 
     fn times(&self) -> &arrow_array::PrimitiveArray<Int64Type> {
-        self.batch.as_ref().expect("has batch").batch.column(self.cols.time).as_primitive::<Int64Type>()
+        self.batch
+            .as_ref()
+            .expect("has batch")
+            .batch
+            .column(self.cols.time)
+            .as_primitive::<Int64Type>()
     }
 
     /// Moves to the next row within the range; `batch` is None at the end.
     fn advance_to_valid(&mut self, range: &TimeRange) -> Result<(), StoreError> {
         loop {
-            if self.batch.is_none() || self.row >= self.batch.as_ref().expect("batch").batch.num_rows() {
+            if self.batch.is_none()
+                || self.row >= self.batch.as_ref().expect("batch").batch.num_rows()
+            {
                 match self.reader.next() {
                     None => {
                         self.batch = None;
@@ -318,8 +334,12 @@ impl Cursor {
     fn key(&self) -> (i64, u64) {
         let b = &self.batch.as_ref().expect("batch").batch;
         (
-            b.column(self.cols.time).as_primitive::<Int64Type>().value(self.row),
-            b.column(self.cols.plot_id).as_primitive::<UInt64Type>().value(self.row),
+            b.column(self.cols.time)
+                .as_primitive::<Int64Type>()
+                .value(self.row),
+            b.column(self.cols.plot_id)
+                .as_primitive::<UInt64Type>()
+                .value(self.row),
         )
     }
 
@@ -333,11 +353,23 @@ impl Cursor {
             })
         };
         Plot {
-            plot_id: b.column(self.cols.plot_id).as_primitive::<UInt64Type>().value(r),
+            plot_id: b
+                .column(self.cols.plot_id)
+                .as_primitive::<UInt64Type>()
+                .value(r),
             sensor: self.sensor,
-            time_ns: b.column(self.cols.time).as_primitive::<Int64Type>().value(r),
-            range_m: b.column(self.cols.range).as_primitive::<Float64Type>().value(r),
-            azimuth_deg: b.column(self.cols.azimuth).as_primitive::<Float64Type>().value(r),
+            time_ns: b
+                .column(self.cols.time)
+                .as_primitive::<Int64Type>()
+                .value(r),
+            range_m: b
+                .column(self.cols.range)
+                .as_primitive::<Float64Type>()
+                .value(r),
+            azimuth_deg: b
+                .column(self.cols.azimuth)
+                .as_primitive::<Float64Type>()
+                .value(r),
             height_m: f64_opt(self.cols.height),
             elevation_deg: f64_opt(self.cols.elevation),
             mode3a: self.cols.mode3a.and_then(|c| {
