@@ -88,7 +88,12 @@ fn main() {
     for run in 0..3 {
         let store = dir.path().join(format!("store{run}"));
         let t = Instant::now();
-        let s = ingest(&[input.clone()], &store, &IngestOptions::default()).expect("ingest");
+        let s = ingest(
+            std::slice::from_ref(&input),
+            &store,
+            &IngestOptions::default(),
+        )
+        .expect("ingest");
         let dt = t.elapsed().as_secs_f64();
         assert_eq!(s.counts.stored as usize, plots);
         let rate = plots as f64 / dt;

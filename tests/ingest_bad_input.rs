@@ -101,6 +101,7 @@ fn stored(store: &Path) -> usize {
         .unwrap()
         .plots(TimeRange::ALL)
         .unwrap()
+        .inspect(|p| assert!(p.is_ok(), "{p:?}"))
         .count()
 }
 
@@ -379,7 +380,7 @@ fn sensor_described_after_its_plots_and_by_sensors_file() {
 /// A minimal MCAP byte stream: magic, header, then `records`.
 fn handmade(records: &[(u8, Vec<u8>)], footer: bool) -> Vec<u8> {
     let mut v = b"\x89MCAP0\r\n".to_vec();
-    let mut rec = |v: &mut Vec<u8>, op: u8, body: &[u8], len: Option<u64>| {
+    let rec = |v: &mut Vec<u8>, op: u8, body: &[u8], len: Option<u64>| {
         v.push(op);
         v.extend_from_slice(&len.unwrap_or(body.len() as u64).to_le_bytes());
         v.extend_from_slice(body);

@@ -245,7 +245,7 @@ fn reingest_changes_nothing_and_overlap_is_deduplicated() {
     let (bytes, all) = recording(FixtureOptions::default(), 2000, 3);
     let a = write(dir.path(), "a.mcap", &bytes);
     let store = dir.path().join("store");
-    let s1 = ingest(&[a.clone()], &store, &IngestOptions::default()).unwrap();
+    let s1 = ingest(std::slice::from_ref(&a), &store, &IngestOptions::default()).unwrap();
     let snapshot = |p: &Path| {
         let mut v = Vec::new();
         for e in walk(p) {
@@ -254,7 +254,7 @@ fn reingest_changes_nothing_and_overlap_is_deduplicated() {
         v
     };
     let before = snapshot(&store);
-    let s2 = ingest(&[a.clone()], &store, &IngestOptions::default()).unwrap();
+    let s2 = ingest(std::slice::from_ref(&a), &store, &IngestOptions::default()).unwrap();
     assert_eq!(s2.files[0].status, FileStatus::AlreadyIngested);
     assert_eq!(s2.counts.messages, 0);
     assert_eq!(snapshot(&store), before, "re-ingest modified the store");
@@ -293,7 +293,7 @@ fn output_is_deterministic() {
     let input = write(dir.path(), "rec.mcap", &bytes);
     let run = |k: usize, opts: IngestOptions| {
         let store = dir.path().join(format!("store{k}"));
-        ingest(&[input.clone()], &store, &opts).unwrap();
+        ingest(std::slice::from_ref(&input), &store, &opts).unwrap();
         walk(&store)
             .into_iter()
             .filter(|p| p.extension().is_some_and(|e| e == "parquet" || e == "json"))
@@ -343,7 +343,7 @@ fn lock_and_debris() {
     std::fs::create_dir_all(&store).unwrap();
     // A live ingest (this process) holds the lock: refused, nothing written.
     std::fs::write(store.join(".ingest.lock"), std::process::id().to_string()).unwrap();
-    let e = ingest(&[a.clone()], &store, &IngestOptions::default()).unwrap_err();
+    let e = ingest(std::slice::from_ref(&a), &store, &IngestOptions::default()).unwrap_err();
     assert!(e.to_string().contains("locked"), "{e}");
     assert!(!store.join("manifest.json").exists());
     // A dead process's lock is taken over.

@@ -40,11 +40,10 @@ fn recording(dir: &Path, name: &str, n: usize, offset: f64) -> PathBuf {
 }
 
 fn count(store: &Path) -> usize {
-    StoreReader::open(store)
+    let r = StoreReader::open(store).unwrap();
+    r.plots(TimeRange::ALL)
         .unwrap()
-        .plots(TimeRange::ALL)
-        .unwrap()
-        .map(|p| p.unwrap())
+        .inspect(|p| assert!(p.is_ok(), "{p:?}"))
         .count()
 }
 

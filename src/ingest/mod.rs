@@ -326,6 +326,10 @@ fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
     Ok(())
 }
 
+/// A unit after phase A: chunk ordinal, records or why not, and the raw
+/// head of a corrupt chunk.
+type DecodedUnit = (Option<u64>, Result<Records, String>, Vec<u8>);
+
 /// Run-wide state of the decode phase.
 struct Run<'a> {
     opts: &'a IngestOptions,
@@ -469,7 +473,7 @@ impl Run<'_> {
     ) -> Result<(), IngestError> {
         let limit = self.opts.record_length_limit;
         // Phase A (parallel): decompress chunks.
-        let decoded: Vec<(Option<u64>, Result<Records, String>, Vec<u8>)> = units
+        let decoded: Vec<DecodedUnit> = units
             .into_par_iter()
             .map(|u| match u {
                 Unit::Loose(r) => (None, Ok(r), Vec::new()),
@@ -489,7 +493,7 @@ impl Run<'_> {
                 Err(reason) => {
                     self.counts[fi].quarantined_chunks += 1;
                     self.q(QuarantineRow {
-                        file: &name,
+                        file: name,
                         message_index: None,
                         chunk_index: *chunk,
                         channel: None,
@@ -505,7 +509,7 @@ impl Run<'_> {
                     let msgs = channels.resolve(recs, next_index, &mut bad);
                     for (i, reason) in bad {
                         self.q(QuarantineRow {
-                            file: &name,
+                            file: name,
                             message_index: None,
                             chunk_index: *chunk,
                             channel: None,
@@ -544,7 +548,7 @@ impl Run<'_> {
                     decode::Decoded::Bad(reason) => {
                         self.counts[fi].quarantined_messages += 1;
                         self.q(QuarantineRow {
-                            file: &name,
+                            file: name,
                             message_index: Some(m.index),
                             chunk_index: *chunk,
                             channel: topic,
@@ -568,7 +572,7 @@ impl Run<'_> {
                                 Err(reason) => {
                                     self.counts[fi].quarantined_plots += 1;
                                     self.q(QuarantineRow {
-                                        file: &name,
+                                        file: name,
                                         message_index: Some(m.index),
                                         chunk_index: *chunk,
                                         channel: topic,
