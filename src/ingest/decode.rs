@@ -242,3 +242,72 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
         },
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(t: i64) -> PlotMsg {
+        PlotMsg {
+            sensor: Some("R1".into()),
+            time_ns: t,
+            range_m: 10.0,
+            azimuth_deg: 1.0,
+            height_m: None,
+            elevation_deg: None,
+            mode3a: None,
+            mode_s: None,
+        }
+    }
+
+    #[test]
+    fn time_window_edges() {
+        let lt = 1_767_225_600_000_000_000u64;
+        let l = lt as i64;
+        assert!(check_time(&msg(l + WINDOW_NS), lt).is_ok());
+        assert!(check_time(&msg(l - WINDOW_NS), lt).is_ok());
+        assert!(check_time(&msg(l + WINDOW_NS + 1), lt).is_err());
+        assert!(check_time(&msg(l - WINDOW_NS - 1), lt).is_err());
+        // Without log times only the absolute window applies.
+        assert!(check_time(&msg(0), 0).is_ok());
+        assert!(check_time(&msg(MAX_TIME_NS - 1), 0).is_ok());
+        assert!(check_time(&msg(MAX_TIME_NS), 0).is_err());
+        assert!(check_time(&msg(-1), 0).is_err());
+        // A log time beyond i64 must not wrap.
+        assert!(check_time(&msg(l), u64::MAX).is_err());
+    }
+
+    #[test]
+    fn batch_plots_must_match_the_batch_sensor() {
+        let body = |json: &str| {
+            let mut b = vec![0u8; 22];
+            b.extend_from_slice(json.as_bytes());
+            b
+        };
+        let d = decode(
+            &Ok(Kind::Batch),
+            &body(
+                r#"{"sensor":"R1","plots":[{"time_ns":5,"range_m":1.0,"azimuth_deg":2.0},{"sensor":"R2","time_ns":6,"range_m":1.0,"azimuth_deg":2.0},{"time_ns":7,"range_m":-1.0,"azimuth_deg":2.0}]}"#,
+            ),
+            0,
+        );
+        let Decoded::Plots { sensor, plots } = d else {
+            panic!("{d:?}")
+        };
+        assert_eq!(sensor, "R1");
+        assert!(plots[0].is_ok());
+        assert!(plots[1].as_ref().unwrap_err().contains("names sensor"));
+        assert!(plots[2].as_ref().unwrap_err().contains("range_m"));
+        let d = decode(&Ok(Kind::Batch), &body(r#"{"sensor":"a b","plots":[]}"#), 0);
+        assert!(matches!(d, Decoded::Bad(r) if r.contains("sensor id")));
+        assert!(matches!(
+            decode(&Ok(Kind::Other), &body("garbage"), 0),
+            Decoded::Skipped
+        ));
+        // A record too short to hold a message header has no payload.
+        assert!(matches!(
+            decode(&Ok(Kind::Plot), &[1, 2, 3], 0),
+            Decoded::Bad(_)
+        ));
+    }
+}
