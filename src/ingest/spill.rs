@@ -5,6 +5,7 @@
 //! index), so exact duplicates are adjacent and the first by provenance
 //! comes first.
 
+use rayon::slice::ParallelSliceMut;
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::fs::File;
@@ -198,7 +199,9 @@ impl Spiller {
 
     fn spill(&mut self, names: &[String]) -> std::io::Result<()> {
         let rank = ranks(names);
-        self.buf.sort_unstable_by(|a, b| cmp(&rank, a, b));
+        // The order is total (provenance breaks every tie), so a parallel
+        // sort gives the one possible result.
+        self.buf.par_sort_unstable_by(|a, b| cmp(&rank, a, b));
         let path = self.dir.join(format!("run-{:05}.bin", self.runs.len()));
         let mut w = BufWriter::with_capacity(1 << 20, File::create(&path)?);
         let mut rec = [0u8; REC_LEN];
@@ -216,7 +219,9 @@ impl Spiller {
     /// Sorts what is left in memory; the runs can then be merged per sensor.
     pub fn finish(mut self, names: &[String]) -> Spilled {
         let rank = ranks(names);
-        self.buf.sort_unstable_by(|a, b| cmp(&rank, a, b));
+        // The order is total (provenance breaks every tie), so a parallel
+        // sort gives the one possible result.
+        self.buf.par_sort_unstable_by(|a, b| cmp(&rank, a, b));
         let mem_ranges = ranges_of(&self.buf);
         Spilled {
             rank,
@@ -434,5 +439,18 @@ mod tests {
         assert!(got
             .windows(2)
             .all(|w| names[w[0].sensor as usize] <= names[w[1].sensor as usize]));
+    }
+}
+
+#[cfg(test)]
+mod size {
+    #[test]
+    fn spill_plot_stays_small() {
+        // The spill buffer's memory is this times `spill_plots`.
+        assert!(std::mem::size_of::<super::SpillPlot>() <= 128);
+        eprintln!(
+            "SpillPlot: {} bytes",
+            std::mem::size_of::<super::SpillPlot>()
+        );
     }
 }
