@@ -3,8 +3,10 @@
 //! parallel). Nothing here touches the store.
 
 use super::source::Records;
-use crate::model::{self, schema_name, Plot, PlotBatchMsg, PlotMsg, Sensor};
+use crate::model::{self, schema_name, Plot, PlotMsg, Sensor};
 use mcap::records::{op, Record};
+use serde::Deserialize;
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 
 /// What a channel carries, as far as radalign cares.
@@ -180,9 +182,61 @@ fn check_time(p: &PlotMsg, log_time: u64) -> Result<(), String> {
     Ok(())
 }
 
-fn plot_of(p: &PlotMsg, sensor: &str, log_time: u64) -> Result<Plot, String> {
-    check_time(p, log_time)?;
-    model::plot_from_msg(p, sensor, 0).map_err(|e| e.to_string())
+/// `model::PlotMsg` with borrowed strings: the same fields and defaults,
+/// without three allocations per plot.
+#[derive(Debug, Deserialize)]
+struct PlotWire<'a> {
+    #[serde(default, borrow)]
+    sensor: Option<Cow<'a, str>>,
+    time_ns: i64,
+    range_m: f64,
+    azimuth_deg: f64,
+    #[serde(default)]
+    height_m: Option<f64>,
+    #[serde(default)]
+    elevation_deg: Option<f64>,
+    #[serde(default, borrow)]
+    mode3a: Option<Cow<'a, str>>,
+    #[serde(default, borrow)]
+    mode_s: Option<Cow<'a, str>>,
+}
+
+/// `model::PlotBatchMsg`, borrowed.
+#[derive(Debug, Deserialize)]
+struct BatchWire<'a> {
+    #[serde(borrow)]
+    sensor: Cow<'a, str>,
+    #[serde(borrow)]
+    plots: Vec<PlotWire<'a>>,
+}
+
+/// Validates with `model::plot_from_msg` (numbers, then codes, in its order).
+fn plot_of(w: &PlotWire, sensor: &str, log_time: u64) -> Result<Plot, String> {
+    let m = PlotMsg {
+        sensor: None,
+        time_ns: w.time_ns,
+        range_m: w.range_m,
+        azimuth_deg: w.azimuth_deg,
+        height_m: w.height_m,
+        elevation_deg: w.elevation_deg,
+        mode3a: None,
+        mode_s: None,
+    };
+    check_time(&m, log_time)?;
+    let mut p = model::plot_from_msg(&m, sensor, 0).map_err(|e| e.to_string())?;
+    p.mode3a = w
+        .mode3a
+        .as_deref()
+        .map(model::parse_mode3a)
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    p.mode_s = w
+        .mode_s
+        .as_deref()
+        .map(model::parse_mode_s)
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    Ok(p)
 }
 
 /// Decodes one message (pure: safe to run in parallel).
@@ -201,23 +255,23 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                 Err(e) => Decoded::Bad(format!("invalid sensor: {e}")),
             },
         },
-        Kind::Plot => match serde_json::from_slice::<PlotMsg>(data) {
+        Kind::Plot => match serde_json::from_slice::<PlotWire>(data) {
             Err(e) => Decoded::Bad(format!("invalid radalign.Plot JSON: {e}")),
             Ok(p) => {
-                let Some(sensor) = p.sensor.clone() else {
+                let Some(sensor) = p.sensor.as_deref() else {
                     return Decoded::Bad("radalign.Plot without a sensor field".into());
                 };
-                if let Err(e) = model::validate_sensor_id(&sensor) {
+                if let Err(e) = model::validate_sensor_id(sensor) {
                     return Decoded::Bad(e.to_string());
                 }
-                let plot = plot_of(&p, &sensor, log_time);
+                let plot = plot_of(&p, sensor, log_time);
                 Decoded::Plots {
-                    sensor,
+                    sensor: sensor.to_string(),
                     plots: vec![plot],
                 }
             }
         },
-        Kind::Batch => match serde_json::from_slice::<PlotBatchMsg>(data) {
+        Kind::Batch => match serde_json::from_slice::<BatchWire>(data) {
             Err(e) => Decoded::Bad(format!("invalid radalign.PlotBatch JSON: {e}")),
             Ok(b) => {
                 if let Err(e) = model::validate_sensor_id(&b.sensor) {
@@ -235,7 +289,7 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                     })
                     .collect();
                 Decoded::Plots {
-                    sensor: b.sensor,
+                    sensor: b.sensor.into_owned(),
                     plots,
                 }
             }
@@ -309,5 +363,49 @@ mod tests {
             decode(&Ok(Kind::Plot), &[1, 2, 3], 0),
             Decoded::Bad(_)
         ));
+    }
+
+    proptest::proptest! {
+        /// The borrowed wire form decodes and validates exactly as
+        /// `model::PlotMsg` + `model::plot_from_msg` would.
+        #[test]
+        fn wire_path_equals_model_path(
+            t in -10i64..2_000_000_000_000_000_000,
+            r in -10.0f64..1e6,
+            a in -1.0f64..400.0,
+            h in proptest::option::of(-2000.0f64..40_000.0),
+            e in proptest::option::of(-100.0f64..100.0),
+            m3a in proptest::option::of("[0-9]{3,5}"),
+            ms in proptest::option::of("[0-9A-Ga-g]{5,7}"),
+            escaped in proptest::bool::ANY,
+        ) {
+            let id = "R1";
+            let p = PlotMsg {
+                sensor: Some(id.into()),
+                time_ns: t,
+                range_m: r,
+                azimuth_deg: a,
+                height_m: h,
+                elevation_deg: e,
+                mode3a: m3a,
+                mode_s: ms,
+            };
+            let mut json = serde_json::to_string(&p).unwrap();
+            if escaped {
+                // An escaped id must decode to the same string.
+                json = json.replacen("\"R1\"", "\"\\u00521\"", 1);
+            }
+            let mut body = vec![0u8; 22];
+            body.extend_from_slice(json.as_bytes());
+            let want = check_time(&p, 0).and_then(|()| model::plot_from_msg(&p, id, 0).map_err(|e| e.to_string()));
+            match decode(&Ok(Kind::Plot), &body, 0) {
+                Decoded::Plots { sensor, plots } => {
+                    proptest::prop_assert_eq!(sensor, id);
+                    proptest::prop_assert_eq!(plots.len(), 1);
+                    proptest::prop_assert_eq!(&plots[0], &want);
+                }
+                d => proptest::prop_assert!(false, "{:?}", d),
+            }
+        }
     }
 }
