@@ -3,8 +3,11 @@
 //! binary (harness = false): `cargo bench --bench ingest`.
 //!
 //! Environment: `RADALIGN_BENCH_PLOTS` (default 2 000 000),
-//! `RADALIGN_BENCH_OUT=FILE` writes the fixture there and stops (for a
-//! peak-RSS run of `radalign ingest` under `/usr/bin/time -v`).
+//! `RADALIGN_BENCH_OUT=FILE` writes the fixture there and stops,
+//! `RADALIGN_BENCH_INPUT=FILE` ingests that file once (for a peak-RSS run
+//! under `/usr/bin/time -v`). Besides wall time it reports the process's
+//! CPU time (user + system, from /proc/self/stat): on a shared machine
+//! plots per CPU-second is the figure that does not depend on the load.
 
 use radalign::ingest::fixture::{sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, IngestOptions};
@@ -55,6 +58,33 @@ fn write_fixture<W: std::io::Write + std::io::Seek>(out: W, plots: usize) -> W {
     f.finish()
 }
 
+/// User + system CPU seconds of this process so far (Linux; 0 elsewhere).
+fn cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields, in clock ticks (100 per second on Linux).
+    let rest = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// Peak resident set size so far, MB (VmHWM).
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; ignore arguments.
     let plots: usize = std::env::var("RADALIGN_BENCH_PLOTS")
@@ -68,6 +98,25 @@ fn main() {
         eprintln!(
             "wrote {plots} plots to {out} in {:.1} s",
             t.elapsed().as_secs_f64()
+        );
+        return;
+    }
+    if let Ok(input) = std::env::var("RADALIGN_BENCH_INPUT") {
+        let dir = tempfile::tempdir_in(".").expect("temp dir");
+        let (t, c) = (Instant::now(), cpu_seconds());
+        let s = ingest(
+            &[input.into()],
+            &dir.path().join("store"),
+            &IngestOptions::default(),
+        )
+        .expect("ingest");
+        let (dt, dc) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
+        println!(
+            "ingest: {} plots stored in {dt:.1} s wall, {dc:.1} s CPU ({:.2} M plots/s wall, {:.2} M plots per CPU-s), peak RSS {:.0} MB",
+            s.counts.stored,
+            s.counts.stored as f64 / dt / 1e6,
+            s.counts.stored as f64 / dc / 1e6,
+            peak_rss_mb()
         );
         return;
     }
@@ -87,24 +136,30 @@ fn main() {
     let mut rates = Vec::new();
     for run in 0..3 {
         let store = dir.path().join(format!("store{run}"));
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         let s = ingest(
             std::slice::from_ref(&input),
             &store,
             &IngestOptions::default(),
         )
         .expect("ingest");
-        let dt = t.elapsed().as_secs_f64();
+        let (dt, dc) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
         assert_eq!(s.counts.stored as usize, plots);
         let rate = plots as f64 / dt;
-        eprintln!("run {run}: {dt:.2} s, {:.2} M plots/s", rate / 1e6);
-        rates.push(rate);
+        eprintln!(
+            "run {run}: {dt:.2} s wall, {dc:.2} s CPU: {:.2} M plots/s, {:.2} M plots per CPU-s",
+            rate / 1e6,
+            plots as f64 / dc / 1e6
+        );
+        rates.push((rate, plots as f64 / dc));
         std::fs::remove_dir_all(&store).expect("clean");
     }
-    rates.sort_by(f64::total_cmp);
+    rates.sort_by(|a, b| a.0.total_cmp(&b.0));
     println!(
-        "ingest: median {:.2} M plots/s over 3 runs ({plots} plots, {} threads)",
-        rates[1] / 1e6,
-        rayon::current_num_threads()
+        "ingest: median {:.2} M plots/s wall ({:.2} M plots per CPU-s) over 3 runs ({plots} plots, {} threads, peak RSS {:.0} MB)",
+        rates[1].0 / 1e6,
+        rates[1].1 / 1e6,
+        rayon::current_num_threads(),
+        peak_rss_mb()
     );
 }

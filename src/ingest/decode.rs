@@ -151,6 +151,73 @@ pub const WINDOW_NS: i64 = 86_400_000_000_000;
 /// Plot times must lie in [1970-01-01, 2200-01-01).
 pub const MAX_TIME_NS: i64 = 7_258_118_400_000_000_000;
 
+/// A validated sensor id held inline (ids are at most 32 ASCII bytes), so
+/// that decoding a message does not allocate for it.
+#[derive(Clone, Copy)]
+pub(crate) struct SensorId {
+    len: u8,
+    buf: [u8; 32],
+}
+
+impl SensorId {
+    /// An error unless `id` passes `model::validate_sensor_id`.
+    fn new(id: &str) -> Result<SensorId, String> {
+        model::validate_sensor_id(id).map_err(|e| e.to_string())?;
+        let mut buf = [0u8; 32];
+        buf[..id.len()].copy_from_slice(id.as_bytes());
+        Ok(SensorId {
+            len: id.len() as u8,
+            buf,
+        })
+    }
+    pub fn as_str(&self) -> &str {
+        std::str::from_utf8(&self.buf[..self.len as usize]).expect("validated ASCII")
+    }
+}
+
+impl std::fmt::Debug for SensorId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+impl PartialEq<&str> for SensorId {
+    fn eq(&self, o: &&str) -> bool {
+        self.as_str() == *o
+    }
+}
+
+/// The plots of one message: one (`radalign.Plot`) or many (a batch),
+/// each validated or with the reason it is not.
+#[derive(Debug)]
+pub(crate) enum Plots {
+    One(Result<Plot, String>),
+    Many(Vec<Result<Plot, String>>),
+}
+
+impl Plots {
+    pub fn len(&self) -> usize {
+        match self {
+            Plots::One(_) => 1,
+            Plots::Many(v) => v.len(),
+        }
+    }
+}
+
+impl IntoIterator for Plots {
+    type Item = Result<Plot, String>;
+    type IntoIter = std::iter::Chain<
+        std::option::IntoIter<Result<Plot, String>>,
+        std::vec::IntoIter<Result<Plot, String>>,
+    >;
+    fn into_iter(self) -> Self::IntoIter {
+        match self {
+            Plots::One(p) => Some(p).into_iter().chain(Vec::new()),
+            Plots::Many(v) => None.into_iter().chain(v),
+        }
+    }
+}
+
 /// A decoded message.
 #[derive(Debug)]
 pub(crate) enum Decoded {
@@ -159,8 +226,8 @@ pub(crate) enum Decoded {
     Sensor(Sensor),
     /// One sensor's plots; the `sensor` field of each `Plot` is not yet set.
     Plots {
-        sensor: String,
-        plots: Vec<Result<Plot, String>>,
+        sensor: SensorId,
+        plots: Plots,
     },
 }
 
@@ -261,22 +328,23 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                 let Some(sensor) = p.sensor.as_deref() else {
                     return Decoded::Bad("radalign.Plot without a sensor field".into());
                 };
-                if let Err(e) = model::validate_sensor_id(sensor) {
-                    return Decoded::Bad(e.to_string());
-                }
-                let plot = plot_of(&p, sensor, log_time);
+                let id = match SensorId::new(sensor) {
+                    Ok(id) => id,
+                    Err(e) => return Decoded::Bad(e),
+                };
                 Decoded::Plots {
-                    sensor: sensor.to_string(),
-                    plots: vec![plot],
+                    sensor: id,
+                    plots: Plots::One(plot_of(&p, sensor, log_time)),
                 }
             }
         },
         Kind::Batch => match serde_json::from_slice::<BatchWire>(data) {
             Err(e) => Decoded::Bad(format!("invalid radalign.PlotBatch JSON: {e}")),
             Ok(b) => {
-                if let Err(e) = model::validate_sensor_id(&b.sensor) {
-                    return Decoded::Bad(e.to_string());
-                }
+                let id = match SensorId::new(&b.sensor) {
+                    Ok(id) => id,
+                    Err(e) => return Decoded::Bad(e),
+                };
                 let plots = b
                     .plots
                     .iter()
@@ -289,8 +357,8 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                     })
                     .collect();
                 Decoded::Plots {
-                    sensor: b.sensor.into_owned(),
-                    plots,
+                    sensor: id,
+                    plots: Plots::Many(plots),
                 }
             }
         },
@@ -349,6 +417,7 @@ mod tests {
             panic!("{d:?}")
         };
         assert_eq!(sensor, "R1");
+        let plots: Vec<_> = plots.into_iter().collect();
         assert!(plots[0].is_ok());
         assert!(plots[1].as_ref().unwrap_err().contains("names sensor"));
         assert!(plots[2].as_ref().unwrap_err().contains("range_m"));
@@ -400,7 +469,8 @@ mod tests {
             let want = check_time(&p, 0).and_then(|()| model::plot_from_msg(&p, id, 0).map_err(|e| e.to_string()));
             match decode(&Ok(Kind::Plot), &body, 0) {
                 Decoded::Plots { sensor, plots } => {
-                    proptest::prop_assert_eq!(sensor, id);
+                    proptest::prop_assert_eq!(sensor.as_str(), id);
+                    let plots: Vec<_> = plots.into_iter().collect();
                     proptest::prop_assert_eq!(plots.len(), 1);
                     proptest::prop_assert_eq!(&plots[0], &want);
                 }

@@ -565,7 +565,7 @@ impl Run<'_> {
                     decode::Decoded::Plots { sensor, plots } => {
                         self.counts[fi].plot_messages += 1;
                         self.counts[fi].plots += plots.len() as u64;
-                        let sid = self.intern(&sensor);
+                        let sid = self.intern(sensor.as_str());
                         let mut raw_ref = None;
                         for (pi, p) in plots.into_iter().enumerate() {
                             match p {

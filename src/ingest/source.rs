@@ -162,17 +162,30 @@ pub(crate) fn decode_chunk(body: &[u8], limit: usize) -> Result<Records, String>
         .with_prevalidate_chunk_crcs(true)
         .with_record_length_limit(limit);
     let mut reader = LinearReader::new_with_options(opts);
-    let mut framed = Vec::with_capacity(9 + body.len());
-    framed.push(op::CHUNK);
-    framed.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    framed.extend_from_slice(body);
+    // The record as it was in the file: opcode, length, body.
+    let mut head = [0u8; 9];
+    head[0] = op::CHUNK;
+    head[1..].copy_from_slice(&(body.len() as u64).to_le_bytes());
+    let total = head.len() + body.len();
     let mut fed = 0usize;
     let mut out = Records::default();
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
-                let n = need.min(framed.len() - fed);
-                reader.insert(n).copy_from_slice(&framed[fed..fed + n]);
+                let n = need.min(total - fed);
+                let dst = reader.insert(n);
+                let mut w = 0;
+                while w < n {
+                    let at = fed + w;
+                    let src = if at < head.len() {
+                        &head[at..]
+                    } else {
+                        &body[at - head.len()..]
+                    };
+                    let k = src.len().min(n - w);
+                    dst[w..w + k].copy_from_slice(&src[..k]);
+                    w += k;
+                }
                 reader.notify_read(n);
                 fed += n;
             }

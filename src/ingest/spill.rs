@@ -5,7 +5,7 @@
 //! index), so exact duplicates are adjacent and the first by provenance
 //! comes first.
 
-use rayon::slice::ParallelSliceMut;
+use rayon::prelude::*;
 use std::cmp::Ordering;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::fs::File;
@@ -127,6 +127,7 @@ impl SpillPlot {
 }
 
 /// Compares by the store order; `rank[sensor]` is the sensor's position by id.
+#[cfg(test)]
 fn cmp(rank: &[u32], a: &SpillPlot, b: &SpillPlot) -> Ordering {
     rank[a.sensor as usize]
         .cmp(&rank[b.sensor as usize])
@@ -150,11 +151,13 @@ pub(crate) fn ranks(names: &[String]) -> Vec<u32> {
     rank
 }
 
-/// Buffers plots and spills sorted runs.
+/// Buffers plots (one bucket per sensor) and spills sorted runs.
 pub(crate) struct Spiller {
     dir: PathBuf,
     limit: usize,
-    buf: Vec<SpillPlot>,
+    /// Indexed by interned sensor; kept (with capacity) across spills.
+    buckets: Vec<Vec<SpillPlot>>,
+    buffered: usize,
     runs: Vec<Run>,
 }
 
@@ -164,17 +167,16 @@ struct Run {
     ranges: BTreeMap<u32, (u64, u64)>,
 }
 
-/// Per-sensor ranges of a slice sorted by `cmp`.
-fn ranges_of(buf: &[SpillPlot]) -> BTreeMap<u32, (u64, u64)> {
-    let mut out = BTreeMap::new();
-    let mut i = 0;
-    while i < buf.len() {
-        let s = buf[i].sensor;
-        let j = i + buf[i..].iter().take_while(|p| p.sensor == s).count();
-        out.insert(s, (i as u64, j as u64));
-        i = j;
-    }
-    out
+/// The order within one sensor (everything after the sensor in `cmp`).
+fn cmp_within(a: &SpillPlot, b: &SpillPlot) -> Ordering {
+    a.time_ns
+        .cmp(&b.time_ns)
+        .then(a.plot_id.cmp(&b.plot_id))
+        .then(a.range_m.to_bits().cmp(&b.range_m.to_bits()))
+        .then(a.azimuth_deg.to_bits().cmp(&b.azimuth_deg.to_bits()))
+        .then(a.file.cmp(&b.file))
+        .then(a.message_index.cmp(&b.message_index))
+        .then(a.plot_index.cmp(&b.plot_index))
 }
 
 impl Spiller {
@@ -182,36 +184,63 @@ impl Spiller {
         Spiller {
             dir: dir.to_path_buf(),
             limit: limit.max(1),
-            // Virtual reservation only: pages are touched as plots arrive,
-            // and the buffer is reused by every run without regrowing.
-            buf: Vec::with_capacity(limit.max(1)),
+            buckets: Vec::new(),
+            buffered: 0,
             runs: Vec::new(),
         }
     }
 
     pub fn push(&mut self, p: SpillPlot, names: &[String]) -> std::io::Result<()> {
-        self.buf.push(p);
-        if self.buf.len() >= self.limit {
+        let s = p.sensor as usize;
+        if self.buckets.len() <= s {
+            self.buckets.resize_with(s + 1, Vec::new);
+        }
+        self.buckets[s].push(p);
+        self.buffered += 1;
+        if self.buffered >= self.limit {
             self.spill(names)?;
         }
         Ok(())
     }
 
+    /// Sorts every bucket. A sensor's plots arrive nearly in time order, which
+    /// the stable merge sort exploits; the order is total (provenance breaks
+    /// every tie), so the result does not depend on the algorithm.
+    fn sort(&mut self) {
+        self.buckets
+            .par_iter_mut()
+            .for_each(|b| b.sort_by(cmp_within));
+    }
+
+    /// Interned sensors with buffered plots, in id order.
+    fn order(&self, rank: &[u32]) -> Vec<u32> {
+        let mut s: Vec<u32> = (0..self.buckets.len() as u32)
+            .filter(|&i| !self.buckets[i as usize].is_empty())
+            .collect();
+        s.sort_unstable_by_key(|&i| rank[i as usize]);
+        s
+    }
+
     fn spill(&mut self, names: &[String]) -> std::io::Result<()> {
         let rank = ranks(names);
-        // The order is total (provenance breaks every tie), so a parallel
-        // sort gives the one possible result.
-        self.buf.par_sort_unstable_by(|a, b| cmp(&rank, a, b));
+        self.sort();
         let path = self.dir.join(format!("run-{:05}.bin", self.runs.len()));
         let mut w = BufWriter::with_capacity(1 << 20, File::create(&path)?);
         let mut rec = [0u8; REC_LEN];
-        for p in &self.buf {
-            p.encode(&mut rec);
-            w.write_all(&rec)?;
+        let mut ranges = BTreeMap::new();
+        let mut at = 0u64;
+        for s in self.order(&rank) {
+            let b = &mut self.buckets[s as usize];
+            for p in b.iter() {
+                p.encode(&mut rec);
+                w.write_all(&rec)?;
+            }
+            ranges.insert(s, (at, at + b.len() as u64));
+            at += b.len() as u64;
+            b.clear();
         }
         w.into_inner().map_err(|e| e.into_error())?;
-        let ranges = ranges_of(&self.buf);
-        self.buf.clear();
+        self.buffered = 0;
         self.runs.push(Run { path, ranges });
         Ok(())
     }
@@ -219,15 +248,16 @@ impl Spiller {
     /// Sorts what is left in memory; the runs can then be merged per sensor.
     pub fn finish(mut self, names: &[String]) -> Spilled {
         let rank = ranks(names);
-        // The order is total (provenance breaks every tie), so a parallel
-        // sort gives the one possible result.
-        self.buf.par_sort_unstable_by(|a, b| cmp(&rank, a, b));
-        let mem_ranges = ranges_of(&self.buf);
+        self.sort();
+        let mut sensors: Vec<u32> = self.order(&rank);
+        sensors.extend(self.runs.iter().flat_map(|r| r.ranges.keys().copied()));
+        sensors.sort_unstable_by_key(|&i| rank[i as usize]);
+        sensors.dedup();
         Spilled {
             rank,
             runs: self.runs,
-            mem: self.buf,
-            mem_ranges,
+            mem: self.buckets,
+            sensors,
         }
     }
 }
@@ -236,22 +266,14 @@ impl Spiller {
 pub(crate) struct Spilled {
     rank: Vec<u32>,
     runs: Vec<Run>,
-    mem: Vec<SpillPlot>,
-    mem_ranges: BTreeMap<u32, (u64, u64)>,
+    mem: Vec<Vec<SpillPlot>>,
+    sensors: Vec<u32>,
 }
 
 impl Spilled {
     /// Interned sensors that have plots, in id order.
     pub fn sensors(&self) -> Vec<u32> {
-        let mut s: Vec<u32> = self
-            .runs
-            .iter()
-            .flat_map(|r| r.ranges.keys().copied())
-            .chain(self.mem_ranges.keys().copied())
-            .collect();
-        s.sort_unstable_by_key(|&i| self.rank[i as usize]);
-        s.dedup();
-        s
+        self.sensors.clone()
     }
 
     /// The sorted stream of one sensor's plots (reads only its ranges).
@@ -264,8 +286,8 @@ impl Spilled {
                 sources.push(Source::File(BufReader::with_capacity(1 << 16, f), b - a));
             }
         }
-        if let Some(&(a, b)) = self.mem_ranges.get(&sensor) {
-            sources.push(Source::Mem(self.mem[a as usize..b as usize].iter()));
+        if let Some(b) = self.mem.get(sensor as usize).filter(|b| !b.is_empty()) {
+            sources.push(Source::Mem(b.iter()));
         }
         let mut m = Merge {
             rank: &self.rank,

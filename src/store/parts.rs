@@ -69,8 +69,10 @@ pub fn quarantine_schema() -> SchemaRef {
     ]))
 }
 
+/// Level 1: most of a part (ids, floats) does not compress anyway, and the
+/// time columns are delta-encoded first.
 fn zstd() -> Compression {
-    Compression::ZSTD(ZstdLevel::try_new(3).expect("zstd level 3 is valid"))
+    Compression::ZSTD(ZstdLevel::try_new(1).expect("zstd level 1 is valid"))
 }
 
 fn plot_props() -> WriterProperties {
