@@ -191,15 +191,17 @@ impl Spiller {
     }
 
     pub fn push(&mut self, p: SpillPlot, names: &[String]) -> std::io::Result<()> {
+        // Spill before adding, so that an input of exactly `limit` plots
+        // never touches the disk.
+        if self.buffered >= self.limit {
+            self.spill(names)?;
+        }
         let s = p.sensor as usize;
         if self.buckets.len() <= s {
             self.buckets.resize_with(s + 1, Vec::new);
         }
         self.buckets[s].push(p);
         self.buffered += 1;
-        if self.buffered >= self.limit {
-            self.spill(names)?;
-        }
         Ok(())
     }
 
