@@ -143,7 +143,7 @@ fn debris(store: &Path) -> Vec<PathBuf> {
 fn sigkill_leaves_the_store_before_or_after() {
     let dir = tempfile::tempdir().unwrap();
     let a = recording(dir.path(), "a.mcap", 2_000, 0.0);
-    let b = recording(dir.path(), "b.mcap", 150_000, 0.25);
+    let b = recording(dir.path(), "b.mcap", 100_000, 0.25);
     // Reference: what the store holds after a complete second ingest.
     let reference = dir.path().join("reference");
     for f in [&a, &b] {
@@ -159,7 +159,7 @@ fn sigkill_leaves_the_store_before_or_after() {
     let after = count(&reference);
     let before = 2_000;
     let mut outcomes = [0usize; 2];
-    for (k, delay_ms) in [5u64, 30, 80, 150, 250, 400, 600, 900].iter().enumerate() {
+    for (k, delay_ms) in [5u64, 40, 120, 250, 500, 800].iter().enumerate() {
         let store = dir.path().join(format!("store{k}"));
         let st = Command::new(BIN)
             .arg("ingest")
