@@ -14,14 +14,26 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Truth metrics of a replay run against the simulator's truth.
+    Evaluate(cli::evaluate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
+    /// Replay a plot store through the centralized tracker into a run folder.
+    Replay(cli::replay::Args),
+    /// Write report.json, report.html, report.md and corrections from a run folder.
+    Report(cli::report::Args),
+    /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
+    Diff(cli::diff::Args),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
+        Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
+        Command::Replay(a) => cli::replay::run(a),
+        Command::Report(a) => cli::report::run(a),
+        Command::Diff(a) => cli::diff::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
