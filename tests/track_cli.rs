@@ -72,7 +72,15 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
         let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", r.to_str().unwrap()]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
-    for f in ["tracks.parquet", "associations.parquet", "residuals.parquet", "run.json"] {
+    for f in [
+        "tracks.parquet",
+        "associations.parquet",
+        "residuals.parquet",
+        "run.json",
+        "bias.json",
+        "bias_history.parquet",
+        "residual_cells.parquet",
+    ] {
         let a = std::fs::read(runs[0].join(f)).unwrap();
         let b = std::fs::read(runs[1].join(f)).unwrap();
         assert!(a == b, "{f} differs between runs");
@@ -80,7 +88,8 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
     let j = run_json(&runs[0]);
     assert_eq!(j["format"], "radalign.run/1");
     assert_eq!(j["tool"]["name"], "radalign");
-    assert_eq!(j["bias_control"], false);
+    assert_eq!(j["bias_control"], true);
+    assert_eq!(j["config"]["bias_feedback"], true);
     assert_eq!(j["store_manifest_sha256"].as_str().unwrap().len(), 64);
     assert_eq!(j["tracking"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
     assert_eq!(j["input"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
@@ -89,13 +98,33 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
     assert_eq!(j["config"]["tracker"]["gate_chi2"], 13.82);
     let tr = j["time_range_ns"].as_array().unwrap();
     assert!(tr[0].as_i64().unwrap() >= T0_NS && tr[1].as_i64().unwrap() <= T0_NS + 200_000_000_000);
-    // Nothing but the four outputs in the run folder.
-    let mut names: Vec<String> = std::fs::read_dir(&runs[0])
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    assert_eq!(names, ["associations.parquet", "residuals.parquet", "run.json", "tracks.parquet"]);
+    // Nothing but the outputs in the run folder.
+    let names = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(
+        names(&runs[0]),
+        [
+            "associations.parquet",
+            "bias.json",
+            "bias_history.parquet",
+            "residual_cells.parquet",
+            "residuals.parquet",
+            "run.json",
+            "tracks.parquet"
+        ]
+    );
+    // Without bias control: the tracker's files only.
+    let nb = dir.path().join("nobias");
+    let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", nb.to_str().unwrap(), "--no-bias"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(names(&nb), ["associations.parquet", "residuals.parquet", "run.json", "tracks.parquet"]);
+    assert_eq!(run_json(&nb)["bias_control"], false);
 
     // A time window replays only its plots.
     let w = dir.path().join("window");

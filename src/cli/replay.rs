@@ -6,9 +6,21 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use radalign::model::NoFeedback;
+use radalign::bias::{BiasConfig, BiasControl};
+use radalign::model::{BiasFeedback, NoFeedback};
 use radalign::store::{StoreReader, TimeRange};
-use radalign::track::{replay, write_run_json, ParquetSink, ReplayConfig, RunInfo};
+use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackerConfig};
+use serde::{Deserialize, Serialize};
+
+/// The configuration file (`--config FILE`): `{"tracker": {...}, "bias":
+/// {...}}`, every field optional (defaults documented on `TrackerConfig`
+/// and `BiasConfig`); unknown fields are refused.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    pub tracker: TrackerConfig,
+    pub bias: BiasConfig,
+}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,6 +41,16 @@ pub struct Args {
     /// Replay plots before this time (same forms as --from).
     #[arg(long, value_parser = parse_time)]
     pub to: Option<i64>,
+    /// Replay without bias control (no bias files, no corrections).
+    #[arg(long)]
+    pub no_bias: bool,
+    /// Estimate biases but do not feed the corrections back to the plots.
+    #[arg(long, conflicts_with = "no_bias")]
+    pub no_feedback: bool,
+    /// Sensor id whose clock is the time reference (else the time offsets
+    /// have zero sum per group).
+    #[arg(long, conflicts_with = "no_bias")]
+    pub time_reference: Option<String>,
 }
 
 /// Days from 1970-01-01 to a proleptic Gregorian date (H. Hinnant).
@@ -92,6 +114,8 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     config
         .tracker
         .validate()
+        .map_err(anyhow::Error::from)
+        .and_then(|()| config.bias.validate().map_err(anyhow::Error::from))
         .with_context(|| format!("config {}", args.config.as_ref().map_or("(defaults)".into(), |p| p.display().to_string())))?;
     let store = StoreReader::open(&args.store)
         .with_context(|| format!("opening store {}", args.store.display()))?;
@@ -107,13 +131,37 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let ids = sensors.iter().map(|s| s.id.clone()).collect();
     let mut sink = ParquetSink::create(&args.out, ids, config.tracker.row_group_rows)
         .with_context(|| format!("run folder {}", args.out.display()))?;
-    let mut feedback = NoFeedback;
-    let summary = replay(plots, &sensors, &config.tracker, &mut feedback, &mut sink)
+    let mut bias = if args.no_bias {
+        None
+    } else {
+        Some(
+            BiasControl::new(&sensors, config.bias.clone(), !args.no_feedback, args.time_reference.clone())
+                .context("bias control")?,
+        )
+    };
+    let mut none = NoFeedback;
+    let feedback: &mut dyn BiasFeedback = match bias.as_mut() {
+        Some(b) => b,
+        None => &mut none,
+    };
+    let summary = replay(plots, &sensors, &config.tracker, feedback, &mut sink)
         .with_context(|| format!("replaying {}", args.store.display()))?;
+    if let Some(b) = bias {
+        b.finish()
+            .write_run_files(&args.out)
+            .with_context(|| format!("writing bias files in {}", args.out.display()))?;
+    }
+    let mut config_json = serde_json::to_value(&config)?;
+    if args.no_bias {
+        config_json["bias"] = serde_json::Value::Null;
+    } else {
+        config_json["bias_feedback"] = serde_json::Value::Bool(!args.no_feedback);
+        config_json["time_reference"] = serde_json::to_value(&args.time_reference)?;
+    }
     let info = RunInfo {
         store_manifest_sha256: store.manifest_sha256(),
-        config: serde_json::to_value(&config)?,
-        bias_control: false,
+        config: config_json,
+        bias_control: !args.no_bias,
         input: serde_json::to_value(store.input_counts())?,
     };
     write_run_json(&args.out, &info, &sensors, &summary)

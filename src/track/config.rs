@@ -123,14 +123,6 @@ impl Default for TrackerConfig {
     }
 }
 
-/// The replay's configuration file (`radalign replay --config FILE`):
-/// `{"tracker": {...}}`, every field optional.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ReplayConfig {
-    pub tracker: TrackerConfig,
-}
-
 /// Why a configuration cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("tracker config field {field} is {value}, must be {rule}")]

@@ -16,7 +16,7 @@ pub mod run;
 pub mod sink;
 pub mod tracker;
 
-pub use config::{ConfigError, ReplayConfig, TrackerConfig};
+pub use config::{ConfigError, TrackerConfig};
 pub use parquet_sink::ParquetSink;
 pub use replay::{replay, ReplaySummary};
 pub use run::{write_run_json, RunInfo};
