@@ -19,9 +19,11 @@ fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
@@ -34,7 +36,11 @@ fn main() {
     let mut sensors = Vec::new();
     for i in 0..4 {
         for j in 0..5 {
-            let kind = if (i + j) % 3 == 0 { SensorKind::Cmb } else { SensorKind::Mssr };
+            let kind = if (i + j) % 3 == 0 {
+                SensorKind::Cmb
+            } else {
+                SensorKind::Mssr
+            };
             let scan = [4.0, 5.0, 6.0, 8.0, 10.0][(i * 5 + j) % 5];
             sensors.push(sensor(
                 &format!("R{:02}", i * 5 + j),
@@ -84,7 +90,14 @@ fn main() {
     let cfg = TrackerConfig::default();
 
     let t0 = Instant::now();
-    let s = replay(sc.plot_stream(), &sc.sensors, &cfg, &mut NoFeedback, &mut NullSink).unwrap();
+    let s = replay(
+        sc.plot_stream(),
+        &sc.sensors,
+        &cfg,
+        &mut NoFeedback,
+        &mut NullSink,
+    )
+    .unwrap();
     let dt = t0.elapsed().as_secs_f64();
     println!(
         "replay (null sink): {n} plots in {dt:.2} s = {:.0} plots/s; tracks {} confirmed {} associated {:.3}",
@@ -98,7 +111,14 @@ fn main() {
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
     let mut sink = ParquetSink::create(dir.path(), ids, cfg.row_group_rows).unwrap();
     let t0 = Instant::now();
-    replay(sc.plot_stream(), &sc.sensors, &cfg, &mut NoFeedback, &mut sink).unwrap();
+    replay(
+        sc.plot_stream(),
+        &sc.sensors,
+        &cfg,
+        &mut NoFeedback,
+        &mut sink,
+    )
+    .unwrap();
     let dt = t0.elapsed().as_secs_f64();
     let bytes: u64 = std::fs::read_dir(dir.path())
         .unwrap()
@@ -109,5 +129,8 @@ fn main() {
         n as f64 / dt,
         bytes as f64 / 1e6
     );
-    println!("peak RSS {:.0} MB (includes the generated plots)", peak_rss_mb());
+    println!(
+        "peak RSS {:.0} MB (includes the generated plots)",
+        peak_rss_mb()
+    );
 }

@@ -16,7 +16,12 @@ const BIN: &str = env!("CARGO_BIN_EXE_radalign");
 fn scenario() -> Scenario {
     let mut targets = Vec::new();
     for k in 0..5 {
-        let mut t = Target::straight((-50_000.0 + 20_000.0 * k as f64, 30_000.0), 120.0 + 15.0 * k as f64, 220.0, 200.0);
+        let mut t = Target::straight(
+            (-50_000.0 + 20_000.0 * k as f64, 30_000.0),
+            120.0 + 15.0 * k as f64,
+            220.0,
+            200.0,
+        );
         t.mode_s = Some(0x4A0000 + k);
         t.mode3a = Some(0o3000 + k as u16);
         targets.push(t);
@@ -24,7 +29,11 @@ fn scenario() -> Scenario {
     generate(
         three_sensors(),
         targets,
-        &GenOptions { duration_s: 200.0, clutter_per_scan: 20, ..Default::default() },
+        &GenOptions {
+            duration_s: 200.0,
+            clutter_per_scan: 20,
+            ..Default::default()
+        },
     )
 }
 
@@ -65,11 +74,25 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
     let rec = dir.path().join("rec.mcap");
     write_mcap(&sc, &rec);
     let store = dir.path().join("store");
-    let o = radalign(&["ingest", "--store", store.to_str().unwrap(), rec.to_str().unwrap()]);
+    let o = radalign(&[
+        "ingest",
+        "--store",
+        store.to_str().unwrap(),
+        rec.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let runs: Vec<_> = ["run1", "run2"].iter().map(|r| dir.path().join(r)).collect();
+    let runs: Vec<_> = ["run1", "run2"]
+        .iter()
+        .map(|r| dir.path().join(r))
+        .collect();
     for r in &runs {
-        let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", r.to_str().unwrap()]);
+        let o = radalign(&[
+            "replay",
+            "--store",
+            store.to_str().unwrap(),
+            "--out",
+            r.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     for f in [
@@ -91,9 +114,19 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
     assert_eq!(j["bias_control"], true);
     assert_eq!(j["config"]["bias_feedback"], true);
     assert_eq!(j["store_manifest_sha256"].as_str().unwrap().len(), 64);
-    assert_eq!(j["tracking"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
-    assert_eq!(j["input"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
-    assert_eq!(j["tracking"]["confirmed_tracks"].as_u64().unwrap(), 5, "{j}");
+    assert_eq!(
+        j["tracking"]["plots"].as_u64().unwrap() as usize,
+        sc.plots.len()
+    );
+    assert_eq!(
+        j["input"]["plots"].as_u64().unwrap() as usize,
+        sc.plots.len()
+    );
+    assert_eq!(
+        j["tracking"]["confirmed_tracks"].as_u64().unwrap(),
+        5,
+        "{j}"
+    );
     assert_eq!(j["sensors"].as_array().unwrap().len(), 3);
     assert_eq!(j["config"]["tracker"]["gate_chi2"], 13.82);
     let tr = j["time_range_ns"].as_array().unwrap();
@@ -121,36 +154,82 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
     );
     // Without bias control: the tracker's files only.
     let nb = dir.path().join("nobias");
-    let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", nb.to_str().unwrap(), "--no-bias"]);
+    let o = radalign(&[
+        "replay",
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        nb.to_str().unwrap(),
+        "--no-bias",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(names(&nb), ["associations.parquet", "residuals.parquet", "run.json", "tracks.parquet"]);
+    assert_eq!(
+        names(&nb),
+        [
+            "associations.parquet",
+            "residuals.parquet",
+            "run.json",
+            "tracks.parquet"
+        ]
+    );
     assert_eq!(run_json(&nb)["bias_control"], false);
 
     // A time window replays only its plots.
     let w = dir.path().join("window");
     let from = (T0_NS + 50_000_000_000).to_string();
     let o = radalign(&[
-        "replay", "--store", store.to_str().unwrap(), "--out", w.to_str().unwrap(), "--from", &from,
-        "--to", "2023-11-14T22:15:00Z",
+        "replay",
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        w.to_str().unwrap(),
+        "--from",
+        &from,
+        "--to",
+        "2023-11-14T22:15:00Z",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let expect = sc
         .plots
         .iter()
-        .filter(|g| g.plot.time_ns >= T0_NS + 50_000_000_000 && g.plot.time_ns < T0_NS + 100_000_000_000)
+        .filter(|g| {
+            g.plot.time_ns >= T0_NS + 50_000_000_000 && g.plot.time_ns < T0_NS + 100_000_000_000
+        })
         .count();
-    assert_eq!(run_json(&w)["tracking"]["plots"].as_u64().unwrap() as usize, expect);
+    assert_eq!(
+        run_json(&w)["tracking"]["plots"].as_u64().unwrap() as usize,
+        expect
+    );
 
     // A config file changes the tracker; a bad one is refused with its name.
     let cfg = dir.path().join("cfg.json");
     std::fs::write(&cfg, r#"{"tracker": {"confirm_m": 4, "confirm_n": 6}}"#).unwrap();
     let c = dir.path().join("cfgrun");
-    let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", c.to_str().unwrap(), "--config", cfg.to_str().unwrap()]);
+    let o = radalign(&[
+        "replay",
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        c.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(run_json(&c)["config"]["tracker"]["confirm_m"], 4);
     std::fs::write(&cfg, r#"{"tracker": {"confirm_mm": 4}}"#).unwrap();
-    let o = radalign(&["replay", "--store", store.to_str().unwrap(), "--out", c.to_str().unwrap(), "--config", cfg.to_str().unwrap()]);
+    let o = radalign(&[
+        "replay",
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        c.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("cfg.json") && err.contains("confirm_mm"), "{err}");
+    assert!(
+        err.contains("cfg.json") && err.contains("confirm_mm"),
+        "{err}"
+    );
 }

@@ -11,7 +11,11 @@ use radalign::track::{
 };
 use track_support::*;
 
-fn run_plots(plots: &[Plot], sensors: &[Sensor], cfg: &TrackerConfig) -> (MemorySink, ReplaySummary, Recorder) {
+fn run_plots(
+    plots: &[Plot],
+    sensors: &[Sensor],
+    cfg: &TrackerConfig,
+) -> (MemorySink, ReplaySummary, Recorder) {
     let mut sink = MemorySink::default();
     let mut fb = Recorder::default();
     let it = plots.iter().map(|p| Ok::<_, std::convert::Infallible>(*p));
@@ -22,11 +26,25 @@ fn run_plots(plots: &[Plot], sensors: &[Sensor], cfg: &TrackerConfig) -> (Memory
 fn one_target(sensors: Vec<Sensor>, seed: u64) -> Scenario {
     let mut t = Target::straight((20_000.0, 10_000.0), 45.0, 200.0, 300.0);
     t.mode_s = Some(0x3C0001);
-    generate(sensors, vec![t], &GenOptions { duration_s: 300.0, pd: 1.0, seed, ..Default::default() })
+    generate(
+        sensors,
+        vec![t],
+        &GenOptions {
+            duration_s: 300.0,
+            pd: 1.0,
+            seed,
+            ..Default::default()
+        },
+    )
 }
 
 fn first_n_of_sensor(sc: &Scenario, sensor: u16, n: usize) -> Vec<Plot> {
-    sc.plots.iter().filter(|g| g.plot.sensor == sensor).take(n).map(|g| g.plot).collect()
+    sc.plots
+        .iter()
+        .filter(|g| g.plot.sensor == sensor)
+        .take(n)
+        .map(|g| g.plot)
+        .collect()
 }
 
 /// Target 0 (the one under test) and target 1 far away, whose plots keep
@@ -36,7 +54,16 @@ fn two_targets(sensors: Vec<Sensor>) -> Scenario {
     a.mode_s = Some(0x3C0001);
     let mut b = Target::straight((-60_000.0, -40_000.0), 300.0, 200.0, 300.0);
     b.mode_s = Some(0x3C0002);
-    generate(sensors, vec![a, b], &GenOptions { duration_s: 300.0, pd: 1.0, seed: 3, ..Default::default() })
+    generate(
+        sensors,
+        vec![a, b],
+        &GenOptions {
+            duration_s: 300.0,
+            pd: 1.0,
+            seed: 3,
+            ..Default::default()
+        },
+    )
 }
 
 /// All of target 1's plots, and the first `n` of target 0.
@@ -90,13 +117,32 @@ fn m_of_n_confirmation() {
     let id = rows[0].1.expect("track");
     assert_eq!(
         rows,
-        vec![(Outcome::Initiated, Some(id)), (Outcome::Associated, Some(id)), (Outcome::Associated, Some(id))]
+        vec![
+            (Outcome::Initiated, Some(id)),
+            (Outcome::Associated, Some(id)),
+            (Outcome::Associated, Some(id))
+        ]
     );
-    assert_eq!(sink.residuals.iter().filter(|r| ids.contains(&r.plot_id)).count(), 2);
-    let states: Vec<bool> = sink.tracks.iter().filter(|r| r.track_id == id).map(|r| r.confirmed).collect();
+    assert_eq!(
+        sink.residuals
+            .iter()
+            .filter(|r| ids.contains(&r.plot_id))
+            .count(),
+        2
+    );
+    let states: Vec<bool> = sink
+        .tracks
+        .iter()
+        .filter(|r| r.track_id == id)
+        .map(|r| r.confirmed)
+        .collect();
     assert_eq!(states, vec![false, false, true]);
     // Configurable: 2 of 3.
-    let cfg2 = TrackerConfig { confirm_m: 2, confirm_n: 3, ..Default::default() };
+    let cfg2 = TrackerConfig {
+        confirm_m: 2,
+        confirm_n: 3,
+        ..Default::default()
+    };
     let (plots, _) = cut(&sc, 2);
     let (_, s, _) = run_plots(&plots, &sensors, &cfg2);
     assert_eq!(s.counts.confirmed_tracks, 2);
@@ -123,7 +169,15 @@ fn deletion_after_missed_detections() {
     a.mode_s = Some(0x3C0001);
     let mut b = Target::straight((-30_000.0, -20_000.0), 300.0, 200.0, 300.0);
     b.mode_s = Some(0x3C0002);
-    let sc = generate(sensors.clone(), vec![a, b], &GenOptions { duration_s: 300.0, pd: 1.0, ..Default::default() });
+    let sc = generate(
+        sensors.clone(),
+        vec![a, b],
+        &GenOptions {
+            duration_s: 300.0,
+            pd: 1.0,
+            ..Default::default()
+        },
+    );
     let cfg = TrackerConfig::default();
     let plots: Vec<Plot> = sc.plots.iter().map(|g| g.plot).collect();
     let (sink, s, fb) = run_plots(&plots, &sensors, &cfg);
@@ -136,15 +190,27 @@ fn deletion_after_missed_detections() {
         .map(|r| r.time_ns)
         .max()
         .unwrap();
-    let track_a = sink.associations.iter().find(|r| truth[&r.plot_id] == Some(0)).unwrap().track_id.unwrap();
+    let track_a = sink
+        .associations
+        .iter()
+        .find(|r| truth[&r.plot_id] == Some(0))
+        .unwrap()
+        .track_id
+        .unwrap();
     let ended_at = fb.ended.iter().find(|e| e.0 == track_a).unwrap().1;
     let gap = (ended_at - last_a) as f64 * 1e-9;
     // 3 misses: the first after 1.5 scans, then one per scan -> 3.5 scans,
     // seen at the next one-second maintenance tick.
     let expect = (cfg.delete_misses as f64 + 0.5) * sensors[0].scan_period_s;
-    assert!(gap >= expect && gap <= expect + 1.5, "deleted {gap} s after its last plot, expected {expect}");
+    assert!(
+        gap >= expect && gap <= expect + 1.5,
+        "deleted {gap} s after its last plot, expected {expect}"
+    );
     // Configurable: 6 misses take longer.
-    let cfg6 = TrackerConfig { delete_misses: 6, ..Default::default() };
+    let cfg6 = TrackerConfig {
+        delete_misses: 6,
+        ..Default::default()
+    };
     let (_, _, fb6) = run_plots(&plots, &sensors, &cfg6);
     let ended6 = fb6.ended.iter().find(|e| e.0 == track_a).unwrap().1;
     assert!(((ended6 - last_a) as f64 * 1e-9) >= 6.5 * sensors[0].scan_period_s);
@@ -178,7 +244,11 @@ fn duplicate_tracks_are_merged() {
     split.plot_id ^= 0x5555;
     plots.insert(1, split);
     // Every plot confirms at once, so both halves become confirmed tracks.
-    let cfg = TrackerConfig { confirm_m: 1, confirm_n: 1, ..Default::default() };
+    let cfg = TrackerConfig {
+        confirm_m: 1,
+        confirm_n: 1,
+        ..Default::default()
+    };
     let (sink, s, fb) = run_plots(&plots, &sensors, &cfg);
     assert_eq!(s.counts.tracks, 2, "{:?}", s.counts);
     assert_eq!(s.counts.merged_tracks, 1, "{:?}", s.counts);
@@ -203,22 +273,37 @@ fn conflicting_codes_forbid_pairing() {
     impostor.plot_id ^= 0x77;
     plots[k] = impostor;
     let (sink, _, _) = run_plots(&plots, &sensors, &TrackerConfig::default());
-    let row = sink.associations.iter().find(|a| a.plot_id == impostor.plot_id).unwrap();
+    let row = sink
+        .associations
+        .iter()
+        .find(|a| a.plot_id == impostor.plot_id)
+        .unwrap();
     assert_eq!(row.outcome, Outcome::Conflict);
     assert_ne!(row.track_id, Some(1));
     // The genuine track kept going on the next plots.
-    let next = sink.associations.iter().find(|a| a.plot_id == plots[k + 1].plot_id).unwrap();
+    let next = sink
+        .associations
+        .iter()
+        .find(|a| a.plot_id == plots[k + 1].plot_id)
+        .unwrap();
     assert_eq!(next.track_id, Some(1));
     // The same plot with the right address is associated.
     let mut fine = plots.clone();
     fine[k].mode_s = Some(0x3C0001);
     let (sink, _, _) = run_plots(&fine, &sensors, &TrackerConfig::default());
-    let row = sink.associations.iter().find(|a| a.plot_id == impostor.plot_id).unwrap();
+    let row = sink
+        .associations
+        .iter()
+        .find(|a| a.plot_id == impostor.plot_id)
+        .unwrap();
     assert_eq!((row.outcome, row.track_id), (Outcome::Associated, Some(1)));
 }
 
 fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
-    let cfg = TrackerConfig { row_group_rows: 500, ..Default::default() };
+    let cfg = TrackerConfig {
+        row_group_rows: 500,
+        ..Default::default()
+    };
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
     let mut sink = ParquetSink::create(dir, ids, cfg.row_group_rows).unwrap();
     let mut fb = NoFeedback;
@@ -236,17 +321,31 @@ fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
 fn parquet_outputs_are_byte_identical_across_runs() {
     let mut targets = Vec::new();
     for k in 0..6 {
-        let mut t = Target::straight((-40_000.0 + 15_000.0 * k as f64, -30_000.0), 10.0 * k as f64, 210.0, 240.0);
+        let mut t = Target::straight(
+            (-40_000.0 + 15_000.0 * k as f64, -30_000.0),
+            10.0 * k as f64,
+            210.0,
+            240.0,
+        );
         t.mode_s = Some(0x500000 + k);
         targets.push(t);
     }
-    let opt = GenOptions { duration_s: 240.0, clutter_per_scan: 30, ..Default::default() };
+    let opt = GenOptions {
+        duration_s: 240.0,
+        clutter_per_scan: 30,
+        ..Default::default()
+    };
     let sc = generate(three_sensors(), targets, &opt);
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
     parquet_run(&sc, a.path());
     parquet_run(&sc, b.path());
-    for f in ["tracks.parquet", "associations.parquet", "residuals.parquet", "run.json"] {
+    for f in [
+        "tracks.parquet",
+        "associations.parquet",
+        "residuals.parquet",
+        "run.json",
+    ] {
         let x = std::fs::read(a.path().join(f)).unwrap();
         let y = std::fs::read(b.path().join(f)).unwrap();
         assert!(x.len() > 100, "{f} is {} bytes", x.len());
@@ -262,10 +361,17 @@ fn parquet_outputs_are_byte_identical_across_runs() {
     let f = std::fs::File::open(a.path().join("associations.parquet")).unwrap();
     let r = parquet::file::reader::SerializedFileReader::new(f).unwrap();
     use parquet::file::reader::FileReader;
-    assert_eq!(r.metadata().file_metadata().num_rows() as usize, sc.plots.len());
-    let run: serde_json::Value = serde_json::from_slice(&std::fs::read(a.path().join("run.json")).unwrap()).unwrap();
+    assert_eq!(
+        r.metadata().file_metadata().num_rows() as usize,
+        sc.plots.len()
+    );
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.path().join("run.json")).unwrap()).unwrap();
     assert_eq!(run["format"], "radalign.run/1");
-    assert_eq!(run["tracking"]["plots"].as_u64().unwrap() as usize, sc.plots.len());
+    assert_eq!(
+        run["tracking"]["plots"].as_u64().unwrap() as usize,
+        sc.plots.len()
+    );
 }
 
 #[test]
@@ -275,12 +381,36 @@ fn bad_input_is_an_error() {
     let mut p = sc.plots[0].plot;
     p.sensor = 3;
     let mut sink = MemorySink::default();
-    let e = replay(std::iter::once(Ok::<_, std::convert::Infallible>(p)), &sensors, &TrackerConfig::default(), &mut NoFeedback, &mut sink).unwrap_err();
-    assert!(matches!(e, TrackError::UnknownSensor { sensor: 3, .. }), "{e}");
-    let it = vec![Ok(sc.plots[0].plot), Err(std::io::Error::other("disk on fire"))].into_iter();
-    let e = replay(it, &sensors, &TrackerConfig::default(), &mut NoFeedback, &mut sink).unwrap_err();
+    let e = replay(
+        std::iter::once(Ok::<_, std::convert::Infallible>(p)),
+        &sensors,
+        &TrackerConfig::default(),
+        &mut NoFeedback,
+        &mut sink,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(e, TrackError::UnknownSensor { sensor: 3, .. }),
+        "{e}"
+    );
+    let it = vec![
+        Ok(sc.plots[0].plot),
+        Err(std::io::Error::other("disk on fire")),
+    ]
+    .into_iter();
+    let e = replay(
+        it,
+        &sensors,
+        &TrackerConfig::default(),
+        &mut NoFeedback,
+        &mut sink,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("disk on fire"), "{e}");
-    let bad = TrackerConfig { gate_chi2: -1.0, ..Default::default() };
+    let bad = TrackerConfig {
+        gate_chi2: -1.0,
+        ..Default::default()
+    };
     let e = replay(sc.plot_stream(), &sensors, &bad, &mut NoFeedback, &mut sink).unwrap_err();
     assert!(matches!(e, TrackError::Config(_)));
 }

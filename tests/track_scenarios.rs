@@ -32,7 +32,11 @@ fn tally(sc: &Scenario, sink: &MemorySink) -> Tally {
         target_plots: BTreeMap::new(),
         by_track: BTreeMap::new(),
     };
-    assert_eq!(sink.associations.len(), sc.plots.len(), "one association row per plot");
+    assert_eq!(
+        sink.associations.len(),
+        sc.plots.len(),
+        "one association row per plot"
+    );
     for a in &sink.associations {
         let who = truth[&a.plot_id];
         if let Some(ti) = who {
@@ -56,10 +60,20 @@ fn assert_continuity(sc: &Scenario, t: &Tally, min_frac: f64) {
         let n = t.target_plots.get(&ti).copied().unwrap_or(0);
         assert!(n > 20, "target {ti} has only {n} plots");
         let tracks = t.by_target.get(&ti).cloned().unwrap_or_default();
-        let (best, count) = tracks.iter().max_by_key(|(_, c)| **c).map(|(a, b)| (*a, *b)).unwrap();
+        let (best, count) = tracks
+            .iter()
+            .max_by_key(|(_, c)| **c)
+            .map(|(a, b)| (*a, *b))
+            .unwrap();
         let frac = count as f64 / n as f64;
-        assert!(frac >= min_frac, "target {ti}: best track {best} has {frac:.3} of its plots; tracks {tracks:?}");
-        let big: Vec<_> = tracks.iter().filter(|(_, c)| **c as f64 > 0.05 * n as f64).collect();
+        assert!(
+            frac >= min_frac,
+            "target {ti}: best track {best} has {frac:.3} of its plots; tracks {tracks:?}"
+        );
+        let big: Vec<_> = tracks
+            .iter()
+            .filter(|(_, c)| **c as f64 > 0.05 * n as f64)
+            .collect();
         assert_eq!(big.len(), 1, "target {ti} split over tracks {tracks:?}");
     }
     for (id, who) in &t.by_track {
@@ -77,7 +91,15 @@ fn assert_continuity(sc: &Scenario, t: &Tally, min_frac: f64) {
 fn dominant_target(t: &Tally) -> BTreeMap<u64, Option<usize>> {
     t.by_track
         .iter()
-        .map(|(id, who)| (*id, who.iter().max_by_key(|(_, c)| **c).map(|(w, _)| *w).unwrap()))
+        .map(|(id, who)| {
+            (
+                *id,
+                who.iter()
+                    .max_by_key(|(_, c)| **c)
+                    .map(|(w, _)| *w)
+                    .unwrap(),
+            )
+        })
         .collect()
 }
 
@@ -103,7 +125,12 @@ fn straight_targets_continuity_accuracy_consistency() {
     let (sink, summary) = run(&sc, &TrackerConfig::default());
     let t = tally(&sc, &sink);
     assert_continuity(&sc, &t, 0.95);
-    assert_eq!(summary.counts.confirmed_tracks as usize, sc.targets.len(), "{:?}", summary.counts);
+    assert_eq!(
+        summary.counts.confirmed_tracks as usize,
+        sc.targets.len(),
+        "{:?}",
+        summary.counts
+    );
 
     // Accuracy and consistency of confirmed track updates after a minute.
     let dom = dominant_target(&t);
@@ -112,7 +139,9 @@ fn straight_targets_continuity_accuracy_consistency() {
     let mut n = 0usize;
     for r in &sink.tracks {
         let ts = (r.time_ns - T0_NS) as f64 * 1e-9;
-        let Some(Some(ti)) = dom.get(&r.track_id) else { continue };
+        let Some(Some(ti)) = dom.get(&r.track_id) else {
+            continue;
+        };
         if !r.confirmed || ts < 60.0 {
             continue;
         }
@@ -144,11 +173,17 @@ fn straight_targets_continuity_accuracy_consistency() {
         best_plot_rms = best_plot_rms.min((s2 / m as f64).sqrt());
     }
     eprintln!("track RMSE {rmse:.1} m, best plot RMS {best_plot_rms:.1} m, mean position NEES {mean_nees:.2} over {n}");
-    assert!(rmse < best_plot_rms, "track RMSE {rmse} not below plot noise {best_plot_rms}");
+    assert!(
+        rmse < best_plot_rms,
+        "track RMSE {rmse} not below plot noise {best_plot_rms}"
+    );
     // 2-D position NEES: chi-square(2) has mean 2; the IMM's manoeuvre model
     // makes it conservative (about half, see filter tests) but an
     // overconfident filter (mean well above 2) fails.
-    assert!(mean_nees > 0.5 && mean_nees < 2.0 * 1.25, "mean NEES {mean_nees}");
+    assert!(
+        mean_nees > 0.5 && mean_nees < 2.0 * 1.25,
+        "mean NEES {mean_nees}"
+    );
 }
 
 #[test]
@@ -158,7 +193,14 @@ fn turning_target_keeps_its_track_and_flags_the_turn() {
     tg.mode_s = Some(0xABCDEF);
     let mut other = Target::straight((30_000.0, 40_000.0), 200.0, 200.0, 500.0);
     other.mode_s = Some(0x123456);
-    let sc = generate(three_sensors(), vec![tg, other], &GenOptions { duration_s: 500.0, ..Default::default() });
+    let sc = generate(
+        three_sensors(),
+        vec![tg, other],
+        &GenOptions {
+            duration_s: 500.0,
+            ..Default::default()
+        },
+    );
     let (sink, _) = run(&sc, &TrackerConfig::default());
     if std::env::var("DBG").is_ok() {
         let truth = sc.truth_of();
@@ -166,7 +208,14 @@ fn turning_target_keeps_its_track_and_flags_the_turn() {
             let ts = (a.time_ns - T0_NS) as f64 * 1e-9;
             if truth[&a.plot_id] == Some(0) && (120.0..260.0).contains(&ts) {
                 let r = sink.residuals.iter().find(|r| r.plot_id == a.plot_id);
-                eprintln!("{ts:7.2} s{} {:?} {:?} d2 {:?} res {:?}", a.sensor, a.track_id, a.outcome, a.distance2, r.map(|r| (r.d_range_m, r.d_azimuth_deg, r.maneuvering)));
+                eprintln!(
+                    "{ts:7.2} s{} {:?} {:?} d2 {:?} res {:?}",
+                    a.sensor,
+                    a.track_id,
+                    a.outcome,
+                    a.distance2,
+                    r.map(|r| (r.d_range_m, r.d_azimuth_deg, r.maneuvering))
+                );
             }
         }
     }
@@ -188,7 +237,10 @@ fn turning_target_keeps_its_track_and_flags_the_turn() {
             leg_flag += r.maneuvering as usize;
         }
     }
-    let (tf, lf) = (turn_flag as f64 / turn_n as f64, leg_flag as f64 / leg_n as f64);
+    let (tf, lf) = (
+        turn_flag as f64 / turn_n as f64,
+        leg_flag as f64 / leg_n as f64,
+    );
     eprintln!("manoeuvre flag: turn {tf:.2}, legs {lf:.2}");
     assert!(tf > 0.5, "turn flagged {tf}");
     assert!(lf < 0.2, "legs flagged {lf}");
@@ -212,16 +264,36 @@ fn clutter_gives_few_false_tracks() {
     assert_continuity(&sc, &t, 0.9);
     // A confirmed track is false when most of its plots are clutter.
     let dom = dominant_target(&t);
-    let confirmed: std::collections::BTreeSet<u64> =
-        sink.tracks.iter().filter(|r| r.confirmed).map(|r| r.track_id).collect();
-    let false_tracks = confirmed.iter().filter(|id| dom.get(id) == Some(&None)).count();
+    let confirmed: std::collections::BTreeSet<u64> = sink
+        .tracks
+        .iter()
+        .filter(|r| r.confirmed)
+        .map(|r| r.track_id)
+        .collect();
+    let false_tracks = confirmed
+        .iter()
+        .filter(|id| dom.get(id) == Some(&None))
+        .count();
     let clutter_plots = sc.plots.iter().filter(|g| g.target.is_none()).count();
     if std::env::var("DBG").is_ok() {
         for id in confirmed.iter().filter(|id| dom.get(id) == Some(&None)) {
             let rows: Vec<_> = sink.tracks.iter().filter(|r| r.track_id == *id).collect();
             for r in &rows {
-                let p = sc.plots.iter().find(|g| g.plot.plot_id == r.plot_id).unwrap();
-                eprintln!("false {id}: t {:.1} s{} range {:.0} v ({:.0},{:.0}) conf {} pvv {:.0}", (r.time_ns - T0_NS) as f64 * 1e-9, r.sensor, p.plot.range_m, r.vx_mps, r.vy_mps, r.confirmed, r.p_vxvx.sqrt());
+                let p = sc
+                    .plots
+                    .iter()
+                    .find(|g| g.plot.plot_id == r.plot_id)
+                    .unwrap();
+                eprintln!(
+                    "false {id}: t {:.1} s{} range {:.0} v ({:.0},{:.0}) conf {} pvv {:.0}",
+                    (r.time_ns - T0_NS) as f64 * 1e-9,
+                    r.sensor,
+                    p.plot.range_m,
+                    r.vx_mps,
+                    r.vy_mps,
+                    r.confirmed,
+                    r.p_vxvx.sqrt()
+                );
             }
         }
     }
@@ -237,7 +309,11 @@ fn clutter_gives_few_false_tracks() {
         "{false_tracks} false confirmed tracks of {}",
         confirmed.len()
     );
-    let clutter_rows = sink.associations.iter().filter(|a| a.outcome == Outcome::Clutter).count();
+    let clutter_rows = sink
+        .associations
+        .iter()
+        .filter(|a| a.outcome == Outcome::Clutter)
+        .count();
     assert!(clutter_rows as f64 > 0.9 * clutter_plots as f64);
 }
 
@@ -252,7 +328,14 @@ fn crossing_targets_with_codes_do_not_swap() {
     b.mode_s = Some(0xBBBBBB);
     a.mode3a = Some(0o2001);
     b.mode3a = Some(0o2002);
-    let sc = generate(three_sensors(), vec![a, b], &GenOptions { duration_s: 450.0, ..Default::default() });
+    let sc = generate(
+        three_sensors(),
+        vec![a, b],
+        &GenOptions {
+            duration_s: 450.0,
+            ..Default::default()
+        },
+    );
     let (sink, _) = run(&sc, &TrackerConfig::default());
     let t = tally(&sc, &sink);
     assert_continuity(&sc, &t, 0.95);
@@ -290,14 +373,29 @@ fn time_corrected_plots_are_fed_in_corrected_order() {
         ..Default::default()
     };
     let mut sink = MemorySink::default();
-    let summary = replay(sc.plot_stream(), &sc.sensors, &TrackerConfig::default(), &mut fb, &mut sink).unwrap();
+    let summary = replay(
+        sc.plot_stream(),
+        &sc.sensors,
+        &TrackerConfig::default(),
+        &mut fb,
+        &mut sink,
+    )
+    .unwrap();
     assert_eq!(summary.out_of_order, 0);
     assert!(sink.tracks.windows(2).all(|w| w[0].time_ns <= w[1].time_ns));
     // Ticks at least once per second of plot time, in order.
-    assert!(fb.ticks.windows(2).all(|w| w[0] < w[1] && w[1] - w[0] <= 1_600_000_000));
+    assert!(fb
+        .ticks
+        .windows(2)
+        .all(|w| w[0] < w[1] && w[1] - w[0] <= 1_600_000_000));
     // Observations carry the corrected time and every field is finite.
     for o in &fb.observations {
-        assert!(o.dx.iter().chain(o.cov.iter()).chain(o.track_xy.iter()).all(|v| v.is_finite()));
+        assert!(o
+            .dx
+            .iter()
+            .chain(o.cov.iter())
+            .chain(o.track_xy.iter())
+            .all(|v| v.is_finite()));
         assert!(o.cov[0] > 0.0 && o.cov[3] > 0.0);
     }
     let t = tally(&sc, &sink);

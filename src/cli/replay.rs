@@ -116,7 +116,14 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         .validate()
         .map_err(anyhow::Error::from)
         .and_then(|()| config.bias.validate().map_err(anyhow::Error::from))
-        .with_context(|| format!("config {}", args.config.as_ref().map_or("(defaults)".into(), |p| p.display().to_string())))?;
+        .with_context(|| {
+            format!(
+                "config {}",
+                args.config
+                    .as_ref()
+                    .map_or("(defaults)".into(), |p| p.display().to_string())
+            )
+        })?;
     let store = StoreReader::open(&args.store)
         .with_context(|| format!("opening store {}", args.store.display()))?;
     let sensors = store.sensors().to_vec();
@@ -135,8 +142,13 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         None
     } else {
         Some(
-            BiasControl::new(&sensors, config.bias.clone(), !args.no_feedback, args.time_reference.clone())
-                .context("bias control")?,
+            BiasControl::new(
+                &sensors,
+                config.bias.clone(),
+                !args.no_feedback,
+                args.time_reference.clone(),
+            )
+            .context("bias control")?,
         )
     };
     let mut none = NoFeedback;
@@ -188,7 +200,10 @@ mod tests {
             parse_time("2023-11-14T22:13:20Z").unwrap(),
             1_700_000_000_000_000_000
         );
-        assert_eq!(parse_time("2023-11-14T22:13:20.5Z").unwrap(), 1_700_000_000_500_000_000);
+        assert_eq!(
+            parse_time("2023-11-14T22:13:20.5Z").unwrap(),
+            1_700_000_000_500_000_000
+        );
         assert!(parse_time("2023-11-14 22:13:20").is_err());
         assert!(parse_time("2023-13-14T22:13:20Z").is_err());
     }

@@ -27,7 +27,12 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
 /// assignment; the total cost is minimal, leaving a plot unassigned costs
 /// `miss_cost` (edges costing more are never chosen). Deterministic: the
 /// result depends only on the inputs' order.
-pub fn assign(n_plots: usize, n_tracks: usize, edges: &[Edge], miss_cost: f64) -> Vec<Option<usize>> {
+pub fn assign(
+    n_plots: usize,
+    n_tracks: usize,
+    edges: &[Edge],
+    miss_cost: f64,
+) -> Vec<Option<usize>> {
     let mut result = vec![None; n_plots];
     if edges.is_empty() {
         return result;
@@ -35,7 +40,10 @@ pub fn assign(n_plots: usize, n_tracks: usize, edges: &[Edge], miss_cost: f64) -
     let n = n_plots + n_tracks;
     let mut parent: Vec<usize> = (0..n).collect();
     for e in edges {
-        let (a, b) = (find(&mut parent, e.plot), find(&mut parent, n_plots + e.track));
+        let (a, b) = (
+            find(&mut parent, e.plot),
+            find(&mut parent, n_plots + e.track),
+        );
         if a != b {
             // The smaller index becomes the root: independent of edge order.
             let (lo, hi) = if a < b { (a, b) } else { (b, a) };
@@ -148,7 +156,10 @@ mod tests {
     #[test]
     fn independent_clusters() {
         let edges = [e(0, 0, 1.0), e(1, 1, 2.0), e(2, 1, 1.0)];
-        assert_eq!(assign(4, 2, &edges, 13.8), vec![Some(0), None, Some(2), None]);
+        assert_eq!(
+            assign(4, 2, &edges, 13.8),
+            vec![Some(0), None, Some(2), None]
+        );
     }
 
     fn brute(n_plots: usize, n_tracks: usize, edges: &[Edge], miss: f64) -> f64 {

@@ -207,7 +207,10 @@ impl TrackerConfig {
         pos("default_altitude_sigma_m", self.default_altitude_sigma_m)?;
         pos("mode_c_sigma_m", self.mode_c_sigma_m)?;
         pos("q_altitude", self.q_altitude)?;
-        for (f, v) in [("mode_s_bonus", self.mode_s_bonus), ("mode3a_bonus", self.mode3a_bonus)] {
+        for (f, v) in [
+            ("mode_s_bonus", self.mode_s_bonus),
+            ("mode3a_bonus", self.mode3a_bonus),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError {
                     field: f,
@@ -216,7 +219,10 @@ impl TrackerConfig {
                 });
             }
         }
-        pos("batch_window_scan_fraction", self.batch_window_scan_fraction)?;
+        pos(
+            "batch_window_scan_fraction",
+            self.batch_window_scan_fraction,
+        )?;
         pos("batch_window_max_s", self.batch_window_max_s)?;
         if !(self.read_ahead_s.is_finite() && self.read_ahead_s >= 0.0) {
             return Err(ConfigError {

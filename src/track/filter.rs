@@ -164,10 +164,7 @@ impl Imm {
         let mut p = pred.p;
         let mut ll = [0.0; N_MODELS];
         for j in 0..N_MODELS {
-            let dpos = Vector2::new(
-                pred.x[j][0] - pred.xc[0],
-                pred.x[j][1] - pred.xc[1],
-            );
+            let dpos = Vector2::new(pred.x[j][0] - pred.xc[0], pred.x[j][1] - pred.xc[1]);
             let nu = m.nu - m.h * dpos;
             let ph = pred.p[j] * h.transpose();
             let s = h * ph + m.r;
@@ -365,7 +362,10 @@ mod tests {
         let runs = 200;
         let (mean, _) = mean_nees(&cv_only, 0.5, runs);
         let half = 3.3 * (8.0 / runs as f64).sqrt();
-        assert!((mean - 4.0).abs() < half, "mean NEES {mean} outside 4 +- {half}");
+        assert!(
+            (mean - 4.0).abs() < half,
+            "mean NEES {mean} outside 4 +- {half}"
+        );
     }
 
     /// The IMM on a CV truth: the manoeuvre model only adds covariance, so

@@ -25,7 +25,11 @@ const MAX_SPAN_CELLS: f64 = 16.0;
 
 /// The clamped cell range of [v - r, v + r].
 fn span(v: f64, r: f64, cell: f64) -> (i32, i32) {
-    let r = if r.is_finite() { r.clamp(0.0, MAX_SPAN_CELLS * cell * 0.5) } else { 0.0 };
+    let r = if r.is_finite() {
+        r.clamp(0.0, MAX_SPAN_CELLS * cell * 0.5)
+    } else {
+        0.0
+    };
     (cell_of(v - r, cell), cell_of(v + r, cell))
 }
 

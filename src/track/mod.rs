@@ -36,7 +36,9 @@ pub enum TrackError {
     Sensor { id: String, reason: String },
     #[error("reading plots: {0}")]
     Input(Box<dyn std::error::Error + Send + Sync>),
-    #[error("plot {plot_id:016x} names sensor index {sensor} but only {sensors} sensors are described")]
+    #[error(
+        "plot {plot_id:016x} names sensor index {sensor} but only {sensors} sensors are described"
+    )]
     UnknownSensor {
         plot_id: u64,
         sensor: SensorIdx,

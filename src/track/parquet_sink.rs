@@ -61,7 +61,9 @@ impl<R: Send + 'static> TableWriter<R> {
         let tmp = temp_path_for(&path);
         let file = File::create(&tmp).map_err(|e| err(name, e))?;
         let props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(ZstdLevel::try_new(1).expect("valid level")))
+            .set_compression(Compression::ZSTD(
+                ZstdLevel::try_new(1).expect("valid level"),
+            ))
             .set_max_row_group_row_count(Some(cap))
             .build();
         let mut writer = ArrowWriter::try_new(BufWriter::new(file), schema, Some(props))
@@ -103,10 +105,16 @@ impl<R: Send + 'static> TableWriter<R> {
 
     fn send(&mut self) -> Result<(), SinkError> {
         let rows = std::mem::replace(&mut self.buf, Vec::with_capacity(self.cap));
-        let tx = self.tx.as_ref().ok_or_else(|| err(self.name, "already finished"))?;
+        let tx = self
+            .tx
+            .as_ref()
+            .ok_or_else(|| err(self.name, "already finished"))?;
         if tx.send(rows).is_err() {
             // The thread stopped: its error says why.
-            return Err(self.join().err().unwrap_or_else(|| err(self.name, "writer stopped")));
+            return Err(self
+                .join()
+                .err()
+                .unwrap_or_else(|| err(self.name, "writer stopped")));
         }
         Ok(())
     }
@@ -171,8 +179,19 @@ pub fn tracks_schema() -> SchemaRef {
     use DataType::*;
     let mut f = vec![field("track_id", UInt64), field("time_ns", Int64)];
     for n in [
-        "x_m", "y_m", "vx_mps", "vy_mps", "alt_m", "alt_rate_mps", "p_xx", "p_xy", "p_yy",
-        "p_vxvx", "p_vyvy", "mode_cv", "mode_turn",
+        "x_m",
+        "y_m",
+        "vx_mps",
+        "vy_mps",
+        "alt_m",
+        "alt_rate_mps",
+        "p_xx",
+        "p_xy",
+        "p_yy",
+        "p_vxvx",
+        "p_vyvy",
+        "mode_cv",
+        "mode_turn",
     ] {
         f.push(field(n, Float64));
     }
@@ -186,7 +205,10 @@ pub fn tracks_schema() -> SchemaRef {
     Arc::new(Schema::new(f))
 }
 
-fn encode_tracks(rows: &[TrackRow], sensors: &[String]) -> Result<RecordBatch, arrow_schema::ArrowError> {
+fn encode_tracks(
+    rows: &[TrackRow],
+    sensors: &[String],
+) -> Result<RecordBatch, arrow_schema::ArrowError> {
     let cols: Vec<ArrayRef> = vec![
         u64_col(rows, |r| r.track_id),
         i64_col(rows, |r| r.time_ns),
@@ -208,8 +230,12 @@ fn encode_tracks(rows: &[TrackRow], sensors: &[String]) -> Result<RecordBatch, a
         bool_col(rows, |r| r.confirmed),
         f64_col(rows, |r| r.lat_deg),
         f64_col(rows, |r| r.lon_deg),
-        Arc::new(UInt16Array::from(rows.iter().map(|r| r.mode3a).collect::<Vec<_>>())),
-        Arc::new(UInt32Array::from(rows.iter().map(|r| r.mode_s).collect::<Vec<_>>())),
+        Arc::new(UInt16Array::from(
+            rows.iter().map(|r| r.mode3a).collect::<Vec<_>>(),
+        )),
+        Arc::new(UInt32Array::from(
+            rows.iter().map(|r| r.mode_s).collect::<Vec<_>>(),
+        )),
     ];
     RecordBatch::try_new(tracks_schema(), cols)
 }
@@ -234,9 +260,15 @@ fn encode_associations(
         u64_col(rows, |r| r.plot_id),
         sensor_col(rows, sensors, |r| r.sensor),
         i64_col(rows, |r| r.time_ns),
-        Arc::new(UInt64Array::from(rows.iter().map(|r| r.track_id).collect::<Vec<_>>())),
-        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.outcome.as_str()))),
-        Arc::new(Float64Array::from(rows.iter().map(|r| r.distance2).collect::<Vec<_>>())),
+        Arc::new(UInt64Array::from(
+            rows.iter().map(|r| r.track_id).collect::<Vec<_>>(),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.outcome.as_str()),
+        )),
+        Arc::new(Float64Array::from(
+            rows.iter().map(|r| r.distance2).collect::<Vec<_>>(),
+        )),
     ];
     RecordBatch::try_new(associations_schema(), cols)
 }
@@ -250,7 +282,14 @@ pub fn residuals_schema() -> SchemaRef {
         field("time_ns", Int64),
     ];
     for n in [
-        "dx_m", "dy_m", "d_range_m", "d_azimuth_deg", "s_xx", "s_xy", "s_yy", "range_m",
+        "dx_m",
+        "dy_m",
+        "d_range_m",
+        "d_azimuth_deg",
+        "s_xx",
+        "s_xy",
+        "s_yy",
+        "range_m",
         "azimuth_deg",
     ] {
         f.push(field(n, Float64));
@@ -292,11 +331,22 @@ pub struct ParquetSink {
 impl ParquetSink {
     /// Opens the three tables in `dir` (which must exist). `sensor_ids` maps
     /// `SensorIdx` to the id written in the `sensor` columns.
-    pub fn create(dir: &Path, sensor_ids: Vec<String>, row_group_rows: usize) -> Result<Self, SinkError> {
+    pub fn create(
+        dir: &Path,
+        sensor_ids: Vec<String>,
+        row_group_rows: usize,
+    ) -> Result<Self, SinkError> {
         let ids = Arc::new(sensor_ids);
         let cap = row_group_rows.max(1);
         Ok(ParquetSink {
-            tracks: TableWriter::create(dir, TRACKS_FILE, tracks_schema(), encode_tracks, ids.clone(), cap)?,
+            tracks: TableWriter::create(
+                dir,
+                TRACKS_FILE,
+                tracks_schema(),
+                encode_tracks,
+                ids.clone(),
+                cap,
+            )?,
             associations: TableWriter::create(
                 dir,
                 ASSOCIATIONS_FILE,

@@ -43,7 +43,12 @@ struct Pending(CorrectedPlot, u64);
 
 impl Pending {
     fn key(&self) -> (i64, u16, u64, u64) {
-        (self.0.time_ns, self.0.plot.sensor, self.0.plot.plot_id, self.1)
+        (
+            self.0.time_ns,
+            self.0.plot.sensor,
+            self.0.plot.plot_id,
+            self.1,
+        )
     }
 }
 impl PartialEq for Pending {
@@ -213,7 +218,9 @@ where
         heap.push(Reverse(Pending(cp, arrival)));
         arrival += 1;
         // Anything not yet read has a corrected time of at least this.
-        let safe = p.time_ns.saturating_sub(max_corr_ns.saturating_add(margin_ns));
+        let safe = p
+            .time_ns
+            .saturating_sub(max_corr_ns.saturating_add(margin_ns));
         while heap.peek().is_some_and(|Reverse(x)| x.0.time_ns < safe) {
             let Reverse(Pending(cp, _)) = heap.pop().expect("peeked");
             d.feed(cp)?;

@@ -57,8 +57,8 @@ impl Geometry {
                     lon_deg: s.lon_deg,
                     alt_m: s.alt_m,
                 };
-                let window_s = (s.scan_period_s * cfg.batch_window_scan_fraction)
-                    .min(cfg.batch_window_max_s);
+                let window_s =
+                    (s.scan_period_s * cfg.batch_window_scan_fraction).min(cfg.batch_window_max_s);
                 SensorInfo {
                     geom: SensorGeometry::new(site, &plane),
                     sigma_range_m: s.sigma_range_m,
@@ -119,7 +119,10 @@ pub const OUTCOMES: [Outcome; 5] = [
 ];
 
 fn outcome_index(o: Outcome) -> usize {
-    OUTCOMES.iter().position(|&x| x == o).expect("listed outcome")
+    OUTCOMES
+        .iter()
+        .position(|&x| x == o)
+        .expect("listed outcome")
 }
 
 /// Where the tracker's results go.
@@ -287,9 +290,8 @@ impl Tracker {
                 // A height-less track seen by this sensor alone lives in
                 // that sensor's projection at the default height: the
                 // height error is common to its plots, not noise.
-                let own = !tr.alt.measured
-                    && tr.sensors.len() == 1
-                    && tr.sensors[0].0 == cp.plot.sensor;
+                let own =
+                    !tr.alt.measured && tr.sensors.len() == 1 && tr.sensors[0].0 == cp.plot.sensor;
                 (x[0], if own { 0.0 } else { p[(0, 0)] })
             }
         };
@@ -335,7 +337,10 @@ impl Tracker {
             let info = &self.geo.sensors[cp.plot.sensor as usize];
             let (alt0, sig_h) = match cp.plot.height_m {
                 Some(h) => (h, self.cfg.mode_c_sigma_m),
-                None => (self.cfg.default_altitude_m, self.cfg.default_altitude_sigma_m),
+                None => (
+                    self.cfg.default_altitude_m,
+                    self.cfg.default_altitude_sigma_m,
+                ),
             };
             let alt0 = Self::feasible_alt(info, cp.range_m, alt0);
             let (xy0, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt0);
@@ -507,7 +512,10 @@ impl Tracker {
         tr.missed_before += prev_misses;
         tr.hits += 1;
         tr.time_ns = tr.time_ns.max(cp.time_ns);
-        match tr.sensors.binary_search_by_key(&cp.plot.sensor, |&(s, _)| s) {
+        match tr
+            .sensors
+            .binary_search_by_key(&cp.plot.sensor, |&(s, _)| s)
+        {
             Ok(k) => tr.sensors[k].1 = cp.time_ns,
             Err(k) => tr.sensors.insert(k, (cp.plot.sensor, cp.time_ns)),
         }
@@ -661,7 +669,8 @@ impl Tracker {
         let info = &self.geo.sensors[cp.plot.sensor as usize];
         let (alt, alt_m, var_h) = match cp.plot.height_m {
             Some(h) => {
-                let mut a = AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m);
+                let mut a =
+                    AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m);
                 a.update(0.0, cfg.q_altitude, h, cfg.mode_c_sigma_m);
                 (a, h, cfg.mode_c_sigma_m * cfg.mode_c_sigma_m)
             }
@@ -674,7 +683,9 @@ impl Tracker {
             ),
         };
         let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
-        let (xy, j) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt_m);
+        let (xy, j) = info
+            .geom
+            .plane_from_polar(cp.range_m, cp.azimuth_rad, alt_m);
         let r = Self::meas_cov(info, cp, alt_m, var_h);
         let pp = j * r * j.transpose();
         let sigma = lambda_max(&pp).sqrt();
@@ -749,7 +760,11 @@ impl Tracker {
         if confirmed {
             self.emit_assoc(assoc, out)?;
         } else {
-            self.tracks.get_mut(&id).expect("live").pending_assoc.push(assoc);
+            self.tracks
+                .get_mut(&id)
+                .expect("live")
+                .pending_assoc
+                .push(assoc);
         }
         Ok(())
     }
@@ -831,7 +846,6 @@ impl Tracker {
             .collect();
         self.grid.clear();
         for &(id, x, y, r) in &discs {
-
             self.grid.insert_disc(id, x, y, r);
         }
         self.merge_duplicates(&snapshot, out)

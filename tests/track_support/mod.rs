@@ -276,7 +276,10 @@ impl Scenario {
 
     /// plot_id -> generating target.
     pub fn truth_of(&self) -> std::collections::BTreeMap<u64, Option<usize>> {
-        self.plots.iter().map(|g| (g.plot.plot_id, g.target)).collect()
+        self.plots
+            .iter()
+            .map(|g| (g.plot.plot_id, g.target))
+            .collect()
     }
 }
 
