@@ -135,6 +135,12 @@ pub struct Outputs<'a> {
 struct Track {
     id: u64,
     imm: Imm,
+    /// Combined estimate of `imm` and the square roots of the largest
+    /// eigenvalues of its position and velocity covariance blocks: a cheap
+    /// conservative pre-gate before the full IMM prediction.
+    xc: Vector4<f64>,
+    sig_pos: f64,
+    sig_vel: f64,
     alt: AltFilter,
     /// Time of the last altitude (Mode C) update.
     alt_time_ns: i64,
@@ -201,6 +207,16 @@ fn lambda_max(m: &Matrix2<f64>) -> f64 {
 
 fn pos_cov(p: &Matrix4<f64>) -> Matrix2<f64> {
     p.fixed_view::<2, 2>(0, 0).into_owned()
+}
+
+fn vel_cov(p: &Matrix4<f64>) -> Matrix2<f64> {
+    p.fixed_view::<2, 2>(2, 2).into_owned()
+}
+
+/// (combined state, position sigma bound, velocity sigma bound).
+fn summary_of(imm: &Imm) -> (Vector4<f64>, f64, f64) {
+    let (x, p) = imm.combined();
+    (x, lambda_max(&pos_cov(&p)).sqrt(), lambda_max(&vel_cov(&p)).sqrt())
 }
 
 /// Speed of the combined estimate (m/s).
@@ -349,10 +365,27 @@ impl Tracker {
                 * (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad)
                 + k * sig_h;
             self.grid.query(xy0[0], xy0[1], extent, &mut cands);
+            let plot_sigma = (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad);
             for &id in &cands {
                 let Some(tr) = self.tracks.get(&id) else {
                     continue;
                 };
+                // Conservative pre-gate: the predicted position's distance
+                // from the plot against a bound of the gate's extent
+                // (sqrt of the largest eigenvalue is subadditive).
+                let dt = ((cp.time_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
+                let px = tr.xc[0] + tr.xc[2] * dt - xy0[0];
+                let py = tr.xc[1] + tr.xc[3] * dt - xy0[1];
+                let reach = sqrt_gate
+                    * (tr.sig_pos
+                        + tr.sig_vel * dt
+                        + (self.cfg.q_maneuver * dt * dt * dt / 3.0).sqrt()
+                        + plot_sigma)
+                    + k * sig_h
+                    + 50.0;
+                if px * px + py * py > reach * reach {
+                    continue;
+                }
                 let ev = self.evaluate(tr, cp);
                 if ev.d2 > gate {
                     continue;
@@ -497,6 +530,7 @@ impl Tracker {
         let (q_alt, sig_c) = (cfg.q_altitude, cfg.mode_c_sigma_m);
 
         let tr = self.tracks.get_mut(&id).expect("assigned track is live");
+        (tr.xc, tr.sig_pos, tr.sig_vel) = summary_of(&imm);
         tr.imm = imm;
         if let Some(h) = cp.plot.height_m {
             let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
@@ -722,11 +756,15 @@ impl Tracker {
             cfg.confirm_m_primary <= 1
         };
         let disc = self.disc_for(&imm, 1.0);
+        let (xc, sig_pos, sig_vel) = summary_of(&imm);
         self.tracks.insert(
             id,
             Track {
                 id,
                 imm,
+                xc,
+                sig_pos,
+                sig_vel,
                 alt,
                 alt_time_ns: cp.time_ns,
                 time_ns: cp.time_ns,
@@ -824,24 +862,23 @@ impl Tracker {
         for id in doomed {
             self.delete(id, false, out)?;
         }
-        // Rebuild the index (discs computed in parallel, inserted in order).
+        // Rebuild the index from the predictions: each disc, centred half a
+        // second ahead, covers the drift over the next second plus twice the
+        // gate extent of the position uncertainty then (bounded through the
+        // subadditive sqrt of the largest eigenvalue).
         let horizon = 1.0;
-        let discs: Vec<(u64, f64, f64, f64)> = self
-            .tracks
-            .values()
-            .collect::<Vec<_>>()
-            .par_iter()
-            .map(|tr| {
-                let dt = (now_ns - tr.time_ns) as f64 * 1e-9;
-                let p = tr.imm.predict(dt, &params);
-                let now_imm = Imm {
-                    x: p.x,
-                    p: p.p,
-                    mu: p.c,
-                };
-                let r = self.disc_for(&now_imm, horizon);
-                let mid = now_imm.predict(0.5 * horizon, &params).xc;
-                (tr.id, mid[0], mid[1], r)
+        let sqrt_gate = self.cfg.gate_chi2.sqrt();
+        let q_grow = (self.cfg.q_maneuver * horizon * horizon * horizon / 3.0).sqrt();
+        let discs: Vec<(u64, f64, f64, f64)> = snapshot
+            .iter()
+            .filter(|(id, _, _)| self.tracks.contains_key(id))
+            .map(|(id, x, p)| {
+                let speed = (x[2] * x[2] + x[3] * x[3]).sqrt();
+                let sig = lambda_max(&pos_cov(p)).sqrt()
+                    + horizon * lambda_max(&vel_cov(p)).sqrt()
+                    + q_grow;
+                let r = 0.5 * speed * horizon + 2.0 * sqrt_gate * sig + 100.0;
+                (*id, x[0] + 0.5 * horizon * x[2], x[1] + 0.5 * horizon * x[3], r)
             })
             .collect();
         self.grid.clear();
