@@ -14,6 +14,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The nightly audit: ingest, replay with bias control and report in one go.
+    Audit(cli::audit::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
@@ -29,6 +31,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
+        Command::Audit(a) => cli::audit::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),

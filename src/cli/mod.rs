@@ -2,6 +2,7 @@
 //! `run(args) -> anyhow::Result<i32>` returning the exit status.
 
 pub mod diff;
+pub mod audit;
 pub mod evaluate;
 pub mod ingest;
 pub mod replay;

@@ -1,0 +1,96 @@
+//! `radalign audit INPUT... --out DIR`: the nightly job in one command
+//! (CONTRACT section 3): ingest into `DIR/store`, replay with bias control
+//! into `DIR/run`, report into `DIR`. Only sequencing lives here; each stage
+//! is the same code as its own subcommand.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use super::{ingest, replay, report};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// MCAP recordings, or folders searched for *.mcap.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output folder: report.json, report.html, report.md, corrections.json,
+    /// corrections.csv, plus the work folders `store/` and `run/`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// JSON list of sensor descriptions; wins over the recordings.
+    #[arg(long)]
+    pub sensors: Option<PathBuf>,
+    /// Replay configuration `{"tracker": {...}, "bias": {...}}`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Sensor whose clock is the time reference (else zero sum per group).
+    #[arg(long)]
+    pub time_reference: Option<String>,
+    /// Run the replay without bias control (for comparison).
+    #[arg(long)]
+    pub no_bias_control: bool,
+    /// Recommend corrections only for sensors with at least this weight.
+    #[arg(long, default_value_t = radalign::report::corrections::DEFAULT_MIN_WEIGHT)]
+    pub min_weight: f64,
+}
+
+/// The work folders are radalign's own: a fresh audit starts them anew so
+/// that the report speaks of exactly the inputs given now.
+fn fresh_dir(path: &Path) -> anyhow::Result<()> {
+    if path.exists() {
+        std::fs::remove_dir_all(path)
+            .with_context(|| format!("cannot clear work folder {}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn stage(n: usize, name: &str) {
+    if std::io::stderr().is_terminal() {
+        eprintln!("audit: [{n}/3] {name}");
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<i32> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let store = args.out.join("store");
+    let run_dir = args.out.join("run");
+    fresh_dir(&store)?;
+    fresh_dir(&run_dir)?;
+
+    stage(1, "ingest");
+    let code = ingest::run(ingest::Args {
+        inputs: args.inputs,
+        store: store.clone(),
+        sensors: args.sensors,
+        json: false,
+    })?;
+    if code != 0 {
+        return Ok(code);
+    }
+
+    stage(2, "replay");
+    let code = replay::run(replay::Args {
+        store: store.clone(),
+        out: run_dir.clone(),
+        config: args.config,
+        from: None,
+        to: None,
+        no_bias: args.no_bias_control,
+        no_feedback: false,
+        time_reference: args.time_reference,
+    })?;
+    if code != 0 {
+        return Ok(code);
+    }
+
+    stage(3, "report");
+    report::run(report::Args {
+        run: run_dir,
+        out: args.out,
+        sensors: Some(store),
+        min_weight: args.min_weight,
+    })
+}
