@@ -13,11 +13,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Generate a recording and its ground truth from a scenario file.
+    Simulate(cli::simulate::Args),
+}
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result: anyhow::Result<i32> = match cli.command {};
+    let result: anyhow::Result<i32> = match cli.command {
+        Command::Simulate(a) => cli::simulate::run(a),
+    };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
         Err(e) => {

@@ -1,2 +1,4 @@
 //! One module per subcommand: each has `Args` (clap) and
 //! `run(args) -> anyhow::Result<i32>` returning the exit status.
+
+pub mod simulate;
