@@ -38,12 +38,16 @@ const FILES: [&str; 3] = ["recording.mcap", "truth.json", "truth_tracks.parquet"
 #[test]
 fn committed_sample_is_reproduced_exactly() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = std::fs::read_to_string(format!("{ROOT}/samples/scenarios/sample.json")).unwrap();
+    let scenario =
+        std::fs::read_to_string(format!("{ROOT}/samples/scenarios/sample.json")).unwrap();
     let out = simulate(&scenario, dir.path(), &[]);
     for f in FILES {
         let committed = read(&Path::new(ROOT).join("samples/sample").join(f));
         let fresh = read(&out.join(f));
-        assert!(committed == fresh, "samples/sample/{f} differs from what simulate produces now");
+        assert!(
+            committed == fresh,
+            "samples/sample/{f} differs from what simulate produces now"
+        );
     }
     let size = std::fs::metadata(out.join("recording.mcap")).unwrap().len();
     assert!(size <= 5 << 20, "sample recording is {size} bytes");
@@ -52,10 +56,18 @@ fn committed_sample_is_reproduced_exactly() {
     let truth = read_json(&out.join("truth.json"));
     let sensors = truth["sensors"].as_array().unwrap();
     assert!((5..=6).contains(&sensors.len()));
-    let kinds: Vec<&str> = sensors.iter().map(|s| s["kind"].as_str().unwrap()).collect();
+    let kinds: Vec<&str> = sensors
+        .iter()
+        .map(|s| s["kind"].as_str().unwrap())
+        .collect();
     assert!(kinds.contains(&"psr") && (kinds.contains(&"mssr") || kinds.contains(&"cmb")));
     for s in sensors {
-        for k in ["range_offset_m", "range_gain_ppm", "azimuth_bias_deg", "time_offset_ms"] {
+        for k in [
+            "range_offset_m",
+            "range_gain_ppm",
+            "azimuth_bias_deg",
+            "time_offset_ms",
+        ] {
             assert!(s[k].as_f64().unwrap() != 0.0, "{} has no {k}", s["id"]);
         }
     }
@@ -69,16 +81,23 @@ fn same_seed_gives_identical_bytes() {
     let o1 = simulate(SMALL, d1.path(), &[]);
     let o2 = simulate(SMALL, d2.path(), &[]);
     for f in FILES {
-        assert!(read(&o1.join(f)) == read(&o2.join(f)), "{f} differs between two runs");
+        assert!(
+            read(&o1.join(f)) == read(&o2.join(f)),
+            "{f} differs between two runs"
+        );
     }
     let o3 = simulate(&SMALL.replace("\"seed\": 5", "\"seed\": 6"), d3.path(), &[]);
     for f in FILES {
-        assert!(read(&o1.join(f)) != read(&o3.join(f)), "{f} does not depend on the seed");
+        assert!(
+            read(&o1.join(f)) != read(&o3.join(f)),
+            "{f} does not depend on the seed"
+        );
     }
 }
 
 fn validator(file: &str) -> jsonschema::Validator {
-    let schema: Value = serde_json::from_slice(&read(&Path::new(ROOT).join("schemas").join(file))).unwrap();
+    let schema: Value =
+        serde_json::from_slice(&read(&Path::new(ROOT).join("schemas").join(file))).unwrap();
     jsonschema::validator_for(&schema).unwrap()
 }
 
@@ -105,10 +124,16 @@ fn every_message_validates_against_the_schemas() {
     for m in &msgs {
         assert_eq!(m.schema_encoding, "jsonschema");
         assert_eq!(m.message_encoding, "json");
-        let file = files.get(m.schema_name.as_str()).expect("known schema name");
-        assert_eq!(m.schema_data, read(&Path::new(ROOT).join("schemas").join(file)));
+        let file = files
+            .get(m.schema_name.as_str())
+            .expect("known schema name");
+        assert_eq!(
+            m.schema_data,
+            read(&Path::new(ROOT).join("schemas").join(file))
+        );
         assert_valid(&validators[m.schema_name.as_str()], &m.json, &m.schema_name);
-        let embedded = jsonschema::validator_for(&serde_json::from_slice(&m.schema_data).unwrap()).unwrap();
+        let embedded =
+            jsonschema::validator_for(&serde_json::from_slice(&m.schema_data).unwrap()).unwrap();
         assert!(embedded.is_valid(&m.json));
         match m.schema_name.as_str() {
             "radalign.Sensor" => assert_eq!(m.topic, "/sensors"),
@@ -120,7 +145,10 @@ fn every_message_validates_against_the_schemas() {
         *seen.entry(m.schema_name.clone()).or_default() += 1;
     }
     assert_eq!(seen["radalign.Sensor"], 3);
-    assert!(seen["radalign.Plot"] > 100 && seen["radalign.PlotBatch"] > 50, "{seen:?}");
+    assert!(
+        seen["radalign.Plot"] > 100 && seen["radalign.PlotBatch"] > 50,
+        "{seen:?}"
+    );
 
     // The schemas say what the contract says, in both directions.
     let plot = validator("plot.schema.json");
@@ -143,8 +171,15 @@ fn every_message_validates_against_the_schemas() {
     no_sensor.as_object_mut().unwrap().remove("sensor");
     assert!(!plot.is_valid(&no_sensor));
     let batch = validator("plot_batch.schema.json");
-    assert_valid(&batch, &json!({"sensor": "R1", "plots": [no_sensor]}), "batch");
-    assert!(!batch.is_valid(&json!({"sensor": "R1", "plots": [good]})), "batch plot with a sensor field");
+    assert_valid(
+        &batch,
+        &json!({"sensor": "R1", "plots": [no_sensor]}),
+        "batch",
+    );
+    assert!(
+        !batch.is_valid(&json!({"sensor": "R1", "plots": [good]})),
+        "batch plot with a sensor field"
+    );
     let sensor = validator("sensor.schema.json");
     let s = json!({"id": "R1", "lat_deg": 50.0, "lon_deg": 8.0, "alt_m": 100.0, "kind": "cmb",
                    "sigma_range_m": 50.0, "sigma_azimuth_deg": 0.08, "scan_period_s": 5.0});
@@ -152,7 +187,11 @@ fn every_message_validates_against_the_schemas() {
     // What radalign's own model writes validates too.
     let m: radalign::model::Sensor = serde_json::from_value(s.clone()).unwrap();
     assert_valid(&sensor, &serde_json::to_value(&m).unwrap(), "model sensor");
-    for (k, v) in [("kind", json!("radar")), ("dimension", json!(4)), ("sigma_range_m", json!(0.0))] {
+    for (k, v) in [
+        ("kind", json!("radar")),
+        ("dimension", json!(4)),
+        ("sigma_range_m", json!(0.0)),
+    ] {
         let mut bad = s.clone();
         bad[k] = v;
         assert!(!sensor.is_valid(&bad), "sensor with bad {k} accepted");
@@ -161,7 +200,9 @@ fn every_message_validates_against_the_schemas() {
     // Scenario presets validate against the scenario schema.
     let scen = validator("scenario.schema.json");
     for f in ["sample.json", "giads.json", "two_groups.json"] {
-        let v: Value = serde_json::from_slice(&read(&Path::new(ROOT).join("samples/scenarios").join(f))).unwrap();
+        let v: Value =
+            serde_json::from_slice(&read(&Path::new(ROOT).join("samples/scenarios").join(f)))
+                .unwrap();
         assert_valid(&scen, &v, f);
     }
     let v: Value = serde_json::from_str(SMALL).unwrap();
@@ -178,10 +219,17 @@ fn recording_is_in_reception_order() {
     let truth = read_json(&out.join("truth.json"));
     let msgs = read_mcap(&out.join("recording.mcap"));
     // Sensor descriptions first, then plots by reception time.
-    let n_sensors = msgs.iter().take_while(|m| m.schema_name == "radalign.Sensor").count();
+    let n_sensors = msgs
+        .iter()
+        .take_while(|m| m.schema_name == "radalign.Sensor")
+        .count();
     assert_eq!(n_sensors, 3);
-    assert!(msgs[n_sensors..].iter().all(|m| m.schema_name != "radalign.Sensor"));
-    assert!(msgs.windows(2).all(|w| w[0].publish_time <= w[1].publish_time));
+    assert!(msgs[n_sensors..]
+        .iter()
+        .all(|m| m.schema_name != "radalign.Sensor"));
+    assert!(msgs
+        .windows(2)
+        .all(|w| w[0].publish_time <= w[1].publish_time));
     let plot_msgs = &msgs[n_sensors..];
     // log_time and time_ns are not sorted across sensors.
     assert!(plot_msgs.windows(2).any(|w| w[1].log_time < w[0].log_time));
@@ -202,7 +250,10 @@ fn recording_is_in_reception_order() {
         .map(|s| {
             (
                 s["id"].as_str().unwrap(),
-                (s["time_offset_ms"].as_f64().unwrap(), s["latency_ms"].as_f64().unwrap()),
+                (
+                    s["time_offset_ms"].as_f64().unwrap(),
+                    s["latency_ms"].as_f64().unwrap(),
+                ),
             )
         })
         .collect();
@@ -211,19 +262,37 @@ fn recording_is_in_reception_order() {
         let (off, lat) = offsets[id];
         let true_log = m.log_time as f64 * 1e-6 - off;
         let delay = m.publish_time as f64 * 1e-6 - true_log;
-        assert!(delay >= lat - 0.01 && delay <= lat + 20.0 + 1.0, "{id}: delay {delay} ms");
+        assert!(
+            delay >= lat - 0.01 && delay <= lat + 20.0 + 1.0,
+            "{id}: delay {delay} ms"
+        );
         assert_eq!(m.log_time as i64 % 1000, 0);
     }
     // A batch holds one sector's plots, in time order, spread over the sector:
     // the plots of a scan are not simultaneous.
     let mut spread_seen = false;
-    for m in plot_msgs.iter().filter(|m| m.schema_name == "radalign.PlotBatch") {
-        let t: Vec<i64> = m.json["plots"].as_array().unwrap().iter().map(|p| p["time_ns"].as_i64().unwrap()).collect();
+    for m in plot_msgs
+        .iter()
+        .filter(|m| m.schema_name == "radalign.PlotBatch")
+    {
+        let t: Vec<i64> = m.json["plots"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["time_ns"].as_i64().unwrap())
+            .collect();
         assert!(t.windows(2).all(|w| w[0] <= w[1]));
         let span = (t[t.len() - 1] - t[0]) as f64 * 1e-9;
-        let sector = if m.json["sensor"] == "S3" { 6.0 / 16.0 } else { 4.8 / 32.0 };
+        let sector = if m.json["sensor"] == "S3" {
+            6.0 / 16.0
+        } else {
+            4.8 / 32.0
+        };
         assert!(span <= sector + 1e-6, "batch spans {span} s");
-        assert!(*t.last().unwrap() as u64 <= m.log_time, "plot after its sector's end");
+        assert!(
+            *t.last().unwrap() as u64 <= m.log_time,
+            "plot after its sector's end"
+        );
         spread_seen |= span > 0.1 * sector;
     }
     assert!(spread_seen);
@@ -241,12 +310,22 @@ fn duration_override_and_bad_scenarios() {
     let span = truth["end_time_ns"].as_i64().unwrap() - truth["start_time_ns"].as_i64().unwrap();
     assert_eq!(span, 30_500_000_000);
     let tracks = read_truth_tracks(&out.join("truth_tracks.parquet"));
-    let last = tracks.values().flat_map(|t| t.iter().map(|r| r.time_ns)).max().unwrap();
-    assert_eq!(last - truth["start_time_ns"].as_i64().unwrap(), 31_000_000_000);
+    let last = tracks
+        .values()
+        .flat_map(|t| t.iter().map(|r| r.time_ns))
+        .max()
+        .unwrap();
+    assert_eq!(
+        last - truth["start_time_ns"].as_i64().unwrap(),
+        31_000_000_000
+    );
     let plots = plots_of(&read_mcap(&out.join("recording.mcap")));
     assert!(!plots.is_empty());
 
-    let bad = SMALL.replace("\"kind\": \"psr\", \"clutter_per_scan\": 10", "\"kind\": \"ssr\", \"clutter_per_scan\": 10");
+    let bad = SMALL.replace(
+        "\"kind\": \"psr\", \"clutter_per_scan\": 10",
+        "\"kind\": \"ssr\", \"clutter_per_scan\": 10",
+    );
     let sc = dir.path().join("bad.json");
     std::fs::write(&sc, bad).unwrap();
     let r = std::process::Command::new(bin())
@@ -258,6 +337,9 @@ fn duration_override_and_bad_scenarios() {
         .unwrap();
     assert!(!r.status.success());
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("clutter_per_scan") && err.contains("bad.json"), "{err}");
+    assert!(
+        err.contains("clutter_per_scan") && err.contains("bad.json"),
+        "{err}"
+    );
     assert!(!dir.path().join("bad_out/recording.mcap").exists());
 }

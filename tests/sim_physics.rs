@@ -128,7 +128,11 @@ impl SensorTruth {
             let off_ns = (self.schedule[i].4 * 1e3).round() as i64 * 1000;
             let t = stamped - off_ns;
             let ts = (t - start_ns) as f64 * 1e-9;
-            let next = self.schedule.get(i + 1).map(|e| e.0).unwrap_or(f64::INFINITY);
+            let next = self
+                .schedule
+                .get(i + 1)
+                .map(|e| e.0)
+                .unwrap_or(f64::INFINITY);
             if ts >= self.schedule[i].0 && ts < next {
                 let miss = wrap180(azimuth_deg - self.schedule[i].3 - self.antenna_deg(ts)).abs();
                 if best.is_none_or(|b| miss < b.0) {
@@ -136,7 +140,12 @@ impl SensorTruth {
                 }
             }
         }
-        let (_, t, i) = best.unwrap_or_else(|| panic!("sensor {}: no bias interval explains time {stamped}", self.id));
+        let (_, t, i) = best.unwrap_or_else(|| {
+            panic!(
+                "sensor {}: no bias interval explains time {stamped}",
+                self.id
+            )
+        });
         (t, i)
     }
     fn primary(&self) -> bool {
@@ -176,7 +185,11 @@ fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64, f64, f64) {
     let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
     let b1 = sxy / sxx;
     let b0 = my - b1 * mx;
-    let rss: f64 = x.iter().zip(y).map(|(a, b)| (b - b0 - b1 * a).powi(2)).sum();
+    let rss: f64 = x
+        .iter()
+        .zip(y)
+        .map(|(a, b)| (b - b0 - b1 * a).powi(2))
+        .sum();
     let s2 = rss / (n - 2.0);
     let se1 = (s2 / sxx).sqrt();
     let se0 = (s2 * (1.0 / n + mx * mx / sxx)).sqrt();
@@ -209,7 +222,10 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
     for p in &plots {
         let s = by_id[p.sensor.as_str()];
         let (t_ns, iv) = s.true_time(start_ns, p.time_ns, p.azimuth_deg);
-        assert!(t_ns >= start_ns && t_ns < end_ns, "plot outside the scenario");
+        assert!(
+            t_ns >= start_ns && t_ns < end_ns,
+            "plot outside the scenario"
+        );
         let (_, off, gain, azb, _) = s.schedule[iv];
         let predict = |id: u32| -> Option<Matched> {
             let (pos, alt) = truth_at(&tracks[&id], t_ns)?;
@@ -264,7 +280,11 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
             }
             None => {
                 assert!(p.mode3a.is_none(), "coded plot without a target");
-                assert!(s.primary(), "{}: unexplained plot on a secondary radar", s.id);
+                assert!(
+                    s.primary(),
+                    "{}: unexplained plot on a secondary radar",
+                    s.id
+                );
                 unmatched.entry(s.id.as_str()).or_default().push(p.range_m);
             }
         }
@@ -293,24 +313,49 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
             }
             if let Some(h) = p.height_m {
                 let steps = h / 30.48;
-                assert!((steps - steps.round()).abs() < 1e-6, "Mode C {h} not in 100 ft steps");
-                assert!((m.alt - h).abs() < 40.0 + 25.0 + 15.3, "Mode C {h} vs true {}", m.alt);
+                assert!(
+                    (steps - steps.round()).abs() < 1e-6,
+                    "Mode C {h} not in 100 ft steps"
+                );
+                assert!(
+                    (m.alt - h).abs() < 40.0 + 25.0 + 15.3,
+                    "Mode C {h} vs true {}",
+                    m.alt
+                );
             }
             assert_eq!(p.elevation_deg.is_some(), s.id == "P");
             // Coverage: every plot's target was inside it.
-            let (r_ok, hor_ok, el_ok) =
-                covered(m.slant - 0.01, s.alt, m.alt, s.re, s.min_r - 0.01, s.max_r, s.min_el - 1e-4);
+            let (r_ok, hor_ok, el_ok) = covered(
+                m.slant - 0.01,
+                s.alt,
+                m.alt,
+                s.re,
+                s.min_r - 0.01,
+                s.max_r,
+                s.min_el - 1e-4,
+            );
             assert!(r_ok && hor_ok && el_ok, "{}: plot outside coverage", s.id);
             // Stamped when the beam crossed the target (true time).
             let beam = s.antenna_deg((m.t_ns - start_ns) as f64 * 1e-9);
             let miss = wrap180(m.az - beam);
-            assert!(miss.abs() < 2e-3, "{}: beam {beam} target {} at its stamp", s.id, m.az);
+            assert!(
+                miss.abs() < 2e-3,
+                "{}: beam {beam} target {} at its stamp",
+                s.id,
+                m.az
+            );
         }
         let coded: Vec<&Matched> = ms.iter().filter(|m| m.plot.height_m.is_some()).collect();
         if !coded.is_empty() {
-            let d: Vec<f64> = coded.iter().map(|m| m.alt - m.plot.height_m.unwrap()).collect();
+            let d: Vec<f64> = coded
+                .iter()
+                .map(|m| m.alt - m.plot.height_m.unwrap())
+                .collect();
             let (mean, _) = mean_sd(&d);
-            assert!(mean.abs() > 5.0, "Mode C equals the geometric height on average");
+            assert!(
+                mean.abs() > 5.0,
+                "Mode C equals the geometric height on average"
+            );
         }
 
         // Biases per interval of the schedule.
@@ -322,7 +367,11 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
             let y: Vec<f64> = g.iter().map(|m| m.plot.range_m - m.slant).collect();
             let (b0, b1, se0, se1, sd) = line_fit(&x, &y);
             let sigma_q = (s.sigma_r.powi(2) + 1.0 / 12.0).sqrt();
-            assert!((b0 - off).abs() < 4.0 * se0, "{} range offset {b0} +- {se0}, injected {off}", s.id);
+            assert!(
+                (b0 - off).abs() < 4.0 * se0,
+                "{} range offset {b0} +- {se0}, injected {off}",
+                s.id
+            );
             assert!(
                 (b1 * 1e6 - gain).abs() < 4.0 * se1 * 1e6,
                 "{} range gain {} +- {} ppm, injected {gain}",
@@ -330,8 +379,15 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
                 b1 * 1e6,
                 se1 * 1e6
             );
-            assert!((sd / sigma_q - 1.0).abs() < 4.0 / (2.0 * n).sqrt() + 0.01, "{} range sd {sd}", s.id);
-            let da: Vec<f64> = g.iter().map(|m| wrap180(m.plot.azimuth_deg - m.az)).collect();
+            assert!(
+                (sd / sigma_q - 1.0).abs() < 4.0 / (2.0 * n).sqrt() + 0.01,
+                "{} range sd {sd}",
+                s.id
+            );
+            let da: Vec<f64> = g
+                .iter()
+                .map(|m| wrap180(m.plot.azimuth_deg - m.az))
+                .collect();
             let (ma, sa) = mean_sd(&da);
             assert!(
                 (ma - azb).abs() < 4.0 * sa / n.sqrt(),
@@ -340,7 +396,11 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
                 sa / n.sqrt()
             );
             let sigma_aq = (s.sigma_a.powi(2) + 1e-6 / 12.0).sqrt();
-            assert!((sa / sigma_aq - 1.0).abs() < 4.0 / (2.0 * n).sqrt() + 0.01, "{} az sd {sa}", s.id);
+            assert!(
+                (sa / sigma_aq - 1.0).abs() < 4.0 / (2.0 * n).sqrt() + 0.01,
+                "{} az sd {sa}",
+                s.id
+            );
             // Clock: the reported azimuth says when the beam was there; the
             // stamp differs from that by the clock offset.
             let w = 360.0 / s.period;
@@ -360,10 +420,16 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
                 st * 1e3 / n.sqrt()
             );
             if s.id == "P" {
-                let de: Vec<f64> = g.iter().map(|m| m.plot.elevation_deg.unwrap() - m.el).collect();
+                let de: Vec<f64> = g
+                    .iter()
+                    .map(|m| m.plot.elevation_deg.unwrap() - m.el)
+                    .collect();
                 let (me, se) = mean_sd(&de);
                 assert!(me.abs() < 4.0 * se / n.sqrt(), "elevation mean error {me}");
-                assert!((se / s.sigma_e - 1.0).abs() < 4.0 / (2.0 * n).sqrt() + 0.02, "elevation sd {se}");
+                assert!(
+                    (se / s.sigma_e - 1.0).abs() < 4.0 / (2.0 * n).sqrt() + 0.02,
+                    "elevation sd {se}"
+                );
             }
         }
 
@@ -372,7 +438,7 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
         let mut opportunities = 0u64;
         let mut expected = 0.0;
         let mut variance = 0.0;
-        for (_, track) in &tracks {
+        for track in tracks.values() {
             let transponder = track[0].mode3a.is_some();
             if !s.primary() && !transponder {
                 continue;
@@ -431,7 +497,11 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
         if s.primary() {
             let scans = (end_ns - start_ns) as f64 * 1e-9 / s.period;
             let lambda = s.clutter_per_scan * scans;
-            assert!((sim_clutter - lambda).abs() < 4.0 * lambda.sqrt(), "{}: clutter {sim_clutter}", s.id);
+            assert!(
+                (sim_clutter - lambda).abs() < 4.0 * lambda.sqrt(),
+                "{}: clutter {sim_clutter}",
+                s.id
+            );
             assert!(
                 (clutter.len() as f64 - sim_clutter).abs() <= 3.0 + 0.01 * sim_clutter,
                 "{}: {} unexplained primary plots, {sim_clutter} clutter",
@@ -441,7 +511,8 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
             let (mr, _) = mean_sd(&clutter);
             let sd_u = (s.max_r - s.min_r) / 12f64.sqrt();
             assert!(
-                (mr - 0.5 * (s.max_r + s.min_r)).abs() < 4.0 * sd_u / (clutter.len() as f64).sqrt() + 50.0,
+                (mr - 0.5 * (s.max_r + s.min_r)).abs()
+                    < 4.0 * sd_u / (clutter.len() as f64).sqrt() + 50.0,
                 "{}: clutter mean range {mr}",
                 s.id
             );

@@ -98,7 +98,16 @@ pub fn simulate(
     let mut result: Option<(u64, u64, u64, usize)> = None;
     let outer = crate::util::write_atomic_with(&mcap_path, |mw| {
         crate::util::write_atomic_with(&tracks_path, |tw| {
-            match run(scenario, &mut radars, start_ns, dur, mw, tw, &mcap_path, &tracks_path) {
+            match run(
+                scenario,
+                &mut radars,
+                start_ns,
+                dur,
+                mw,
+                tw,
+                &mcap_path,
+                &tracks_path,
+            ) {
                 Ok(r) => {
                     result = Some(r);
                     Ok(())

@@ -85,8 +85,7 @@ pub fn in_coverage(
     let (hs, ht) = (sensor_alt_m, target_alt_m);
     // Central angle from the geometric slant on the true sphere (haversine
     // form, stable at short range).
-    let q = (slant_m * slant_m - (ht - hs) * (ht - hs))
-        / (4.0 * (r_earth + hs) * (r_earth + ht));
+    let q = (slant_m * slant_m - (ht - hs) * (ht - hs)) / (4.0 * (r_earth + hs) * (r_earth + ht));
     let phi = 2.0 * q.clamp(0.0, 1.0).sqrt().asin();
     let kr = REFRACTION_K * r_earth;
     let phi_k = phi * r_earth / kr;
@@ -97,7 +96,8 @@ pub fn in_coverage(
     let s2 = (phi_k / 2.0).sin();
     let slant_k2 = (ht - hs) * (ht - hs) + 4.0 * (kr + hs) * (kr + ht) * s2 * s2;
     let slant_k = slant_k2.sqrt();
-    let sin_el = ((kr + ht) * (kr + ht) - (kr + hs) * (kr + hs) - slant_k2) / (2.0 * (kr + hs) * slant_k);
+    let sin_el =
+        ((kr + ht) * (kr + ht) - (kr + hs) * (kr + hs) - slant_k2) / (2.0 * (kr + hs) * slant_k);
     sin_el.clamp(-1.0, 1.0).asin() >= min_el_deg.to_radians()
 }
 
@@ -316,7 +316,11 @@ impl RadarSim {
             let az_rate = (e.y * ev.x - e.x * ev.y) / rh2;
             let w_rel = (self.omega - az_rate).max(0.2 * self.omega);
             let lead = (az - self.antenna(k)).rem_euclid(TAU);
-            let earliest = if a.id >= ctx.born_at_k_from_id { k } else { k - MARGIN_S };
+            let earliest = if a.id >= ctx.born_at_k_from_id {
+                k
+            } else {
+                k - MARGIN_S
+            };
             let mut accepted: Vec<f64> = Vec::new();
             let mut t1 = k + (lead - TAU) / w_rel;
             while t1 < ctx.t_hi + MARGIN_S {
@@ -440,7 +444,11 @@ impl RadarSim {
             azimuth_deg: wrap_deg(az_deg, s.azimuth_resolution_deg),
             height_m: with_codes.then(|| mode_c_height_m(ctx.baro, pos)),
             elevation_deg: (s.dimension == 3).then(|| quantise(el_deg, 0.001)),
-            mode3a: if with_codes { a.mode3a.map(format_mode3a) } else { None },
+            mode3a: if with_codes {
+                a.mode3a.map(format_mode3a)
+            } else {
+                None
+            },
             mode_s: if with_codes && matches!(s.kind, SensorKind::Mssr | SensorKind::Cmb) {
                 a.mode_s.map(format_mode_s)
             } else {
@@ -477,11 +485,14 @@ impl RadarSim {
         let mut plots: Vec<Pending> = Vec::new();
         if s.kind.has_primary() && s.clutter_per_scan > 0.0 && hi > lo {
             let lambda = s.clutter_per_scan * (hi - lo) / TAU;
-            let count = Poisson::new(lambda).map(|p| p.sample(&mut self.rng)).unwrap_or(0.0) as u64;
+            let count = Poisson::new(lambda)
+                .map(|p| p.sample(&mut self.rng))
+                .unwrap_or(0.0) as u64;
             for i in 0..count {
                 let th = lo + (hi - lo) * self.rng.random::<f64>();
                 let t = (th - self.theta0) / self.omega;
-                let range = s.min_range_m + (s.max_range_m - s.min_range_m) * self.rng.random::<f64>();
+                let range =
+                    s.min_range_m + (s.max_range_m - s.min_range_m) * self.rng.random::<f64>();
                 let el = 3.0 * self.rng.random::<f64>();
                 plots.push(Pending {
                     t,
@@ -550,24 +561,53 @@ mod tests {
     fn coverage_limits() {
         let r = 6_371_000.0;
         // 10 km up at 100 km: visible; the same at 2 m up far away: not.
-        assert!(in_coverage(100_000.0, 50.0, 10_000.0, r, 500.0, 400_000.0, -2.0));
-        assert!(!in_coverage(100_000.0, 2.0, 20.0, r, 500.0, 400_000.0, -2.0));
-        assert!(!in_coverage(450_000.0, 50.0, 10_000.0, r, 500.0, 400_000.0, -2.0));
+        assert!(in_coverage(
+            100_000.0, 50.0, 10_000.0, r, 500.0, 400_000.0, -2.0
+        ));
+        assert!(!in_coverage(
+            100_000.0, 2.0, 20.0, r, 500.0, 400_000.0, -2.0
+        ));
+        assert!(!in_coverage(
+            450_000.0, 50.0, 10_000.0, r, 500.0, 400_000.0, -2.0
+        ));
         assert!(!in_coverage(300.0, 50.0, 100.0, r, 500.0, 400_000.0, -2.0));
         // Radio horizon of a 10 km target over a 4/3 Earth from 50 m:
         // sqrt(2 k R h_s) + sqrt(2 k R h_t) = 33.7 km + 412 km.
         let kr = REFRACTION_K * r;
         let d = (2.0 * kr * 50.0f64).sqrt() + (2.0 * kr * 10_000.0f64).sqrt();
-        assert!(in_coverage(d * 0.98, 50.0, 10_000.0, r, 0.0, 900_000.0, -10.0));
-        assert!(!in_coverage(d * 1.02, 50.0, 10_000.0, r, 0.0, 900_000.0, -10.0));
+        assert!(in_coverage(
+            d * 0.98,
+            50.0,
+            10_000.0,
+            r,
+            0.0,
+            900_000.0,
+            -10.0
+        ));
+        assert!(!in_coverage(
+            d * 1.02,
+            50.0,
+            10_000.0,
+            r,
+            0.0,
+            900_000.0,
+            -10.0
+        ));
         // Minimum elevation: 10 km target at 150 km is at about +3 deg.
-        assert!(in_coverage(150_000.0, 0.0, 10_000.0, r, 0.0, 900_000.0, 2.5));
-        assert!(!in_coverage(150_000.0, 0.0, 10_000.0, r, 0.0, 900_000.0, 3.5));
+        assert!(in_coverage(
+            150_000.0, 0.0, 10_000.0, r, 0.0, 900_000.0, 2.5
+        ));
+        assert!(!in_coverage(
+            150_000.0, 0.0, 10_000.0, r, 0.0, 900_000.0, 3.5
+        ));
     }
 
     #[test]
     fn quantisation_prints_short() {
-        assert_eq!(serde_json::to_string(&quantise(123.456_4, 0.001)).unwrap(), "123.456");
+        assert_eq!(
+            serde_json::to_string(&quantise(123.456_4, 0.001)).unwrap(),
+            "123.456"
+        );
         assert_eq!(quantise(12.6, 1.0), 13.0);
         assert_eq!(wrap_deg(359.999_9, 0.001), 0.0);
         assert_eq!(wrap_deg(-0.25, 0.001), 359.75);

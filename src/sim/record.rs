@@ -47,15 +47,24 @@ impl<W: Write + Seek> Recorder<W> {
             .profile("");
         let mut w = opts.create(out)?;
         let meta = BTreeMap::new();
-        let sensor_schema = w.add_schema(schema_name::SENSOR, "jsonschema", SENSOR_SCHEMA.as_bytes())?;
+        let sensor_schema =
+            w.add_schema(schema_name::SENSOR, "jsonschema", SENSOR_SCHEMA.as_bytes())?;
         let plot_schema = w.add_schema(schema_name::PLOT, "jsonschema", PLOT_SCHEMA.as_bytes())?;
-        let batch_schema =
-            w.add_schema(schema_name::PLOT_BATCH, "jsonschema", PLOT_BATCH_SCHEMA.as_bytes())?;
+        let batch_schema = w.add_schema(
+            schema_name::PLOT_BATCH,
+            "jsonschema",
+            PLOT_BATCH_SCHEMA.as_bytes(),
+        )?;
         let sensor_channel = w.add_channel(sensor_schema, "/sensors", "json", &meta)?;
         let mut plot_channels = Vec::with_capacity(sensors.len());
         for (id, batch) in sensors {
             let schema = if *batch { batch_schema } else { plot_schema };
-            plot_channels.push(w.add_channel(schema, &format!("/radar/{id}/plots"), "json", &meta)?);
+            plot_channels.push(w.add_channel(
+                schema,
+                &format!("/radar/{id}/plots"),
+                "json",
+                &meta,
+            )?);
         }
         Ok(Recorder {
             w,
@@ -68,7 +77,13 @@ impl<W: Write + Seek> Recorder<W> {
         })
     }
 
-    fn write(&mut self, channel: u16, log_ns: i64, pub_ns: i64, data: &[u8]) -> mcap::McapResult<()> {
+    fn write(
+        &mut self,
+        channel: u16,
+        log_ns: i64,
+        pub_ns: i64,
+        data: &[u8],
+    ) -> mcap::McapResult<()> {
         let seq = self.sequences.entry(channel).or_insert(0);
         let header = MessageHeader {
             channel_id: channel,
@@ -88,7 +103,8 @@ impl<W: Write + Seek> Recorder<W> {
 
     pub fn queue(&mut self, msgs: Vec<OutMsg>) {
         for m in msgs {
-            self.buffer.insert((m.rec_ns, m.sensor, m.seq), (m.log_ns, m.data));
+            self.buffer
+                .insert((m.rec_ns, m.sensor, m.seq), (m.log_ns, m.data));
         }
         self.max_buffered = self.max_buffered.max(self.buffer.len());
     }

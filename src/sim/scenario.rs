@@ -365,7 +365,10 @@ impl Scenario {
         let mut ids: Vec<&str> = self.sensors.iter().map(|s| s.id.as_str()).collect();
         ids.sort_unstable();
         if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
-            return Err(invalid("sensors", format!("sensor id {:?} given twice", w[0])));
+            return Err(invalid(
+                "sensors",
+                format!("sensor id {:?} given twice", w[0]),
+            ));
         }
         for s in &self.sensors {
             s.validate()?;
@@ -417,7 +420,10 @@ fn interval(field: &str, v: [f64; 2], lo: f64, hi: f64) -> Result<(), ScenarioEr
     in_range(field, v[0], lo, hi)?;
     in_range(field, v[1], lo, hi)?;
     if v[0] > v[1] {
-        return Err(invalid(field, format!("[{}, {}] is not ordered", v[0], v[1])));
+        return Err(invalid(
+            field,
+            format!("[{}, {}] is not ordered", v[0], v[1]),
+        ));
     }
     Ok(())
 }
@@ -437,7 +443,12 @@ impl SensorSpec {
         pos(&f("sigma_elevation_deg"), self.sigma_elevation_deg)?;
         in_range(&f("scan_period_s"), self.scan_period_s, 1.0, 60.0)?;
         in_range(&f("max_range_m"), self.max_range_m, 1000.0, 1_000_000.0)?;
-        in_range(&f("min_range_m"), self.min_range_m, 0.0, self.max_range_m * 0.5)?;
+        in_range(
+            &f("min_range_m"),
+            self.min_range_m,
+            0.0,
+            self.max_range_m * 0.5,
+        )?;
         in_range(&f("min_elevation_deg"), self.min_elevation_deg, -10.0, 10.0)?;
         in_range(&f("pd"), self.pd, 0.0, 1.0)?;
         in_range(&f("pd_primary"), self.pd_primary, 0.0, 1.0)?;
@@ -453,11 +464,21 @@ impl SensorSpec {
         in_range(&f("azimuth_bias_deg"), self.azimuth_bias_deg, -10.0, 10.0)?;
         in_range(&f("time_offset_ms"), self.time_offset_ms, -1.0e5, 1.0e5)?;
         in_range(&f("latency_ms"), self.latency_ms, 0.0, 60_000.0)?;
-        in_range(&f("latency_jitter_ms"), self.latency_jitter_ms, 0.0, 10_000.0)?;
+        in_range(
+            &f("latency_jitter_ms"),
+            self.latency_jitter_ms,
+            0.0,
+            10_000.0,
+        )?;
         if !(1..=1024).contains(&self.sectors) {
             return Err(invalid(f("sectors"), "must be 1-1024"));
         }
-        in_range(&f("range_resolution_m"), self.range_resolution_m, 0.0, 100.0)?;
+        in_range(
+            &f("range_resolution_m"),
+            self.range_resolution_m,
+            0.0,
+            100.0,
+        )?;
         in_range(
             &f("azimuth_resolution_deg"),
             self.azimuth_resolution_deg,
@@ -496,7 +517,12 @@ impl Traffic {
         }
         let a = &self.area;
         in_range("traffic.area.center_lat_deg", a.center_lat_deg, -80.0, 80.0)?;
-        in_range("traffic.area.center_lon_deg", a.center_lon_deg, -180.0, 180.0)?;
+        in_range(
+            "traffic.area.center_lon_deg",
+            a.center_lon_deg,
+            -180.0,
+            180.0,
+        )?;
         in_range("traffic.area.width_km", a.width_km, 1.0, 5000.0)?;
         in_range("traffic.area.height_km", a.height_km, 1.0, 5000.0)?;
         interval("traffic.speed_mps", self.speed_mps, 10.0, 700.0)?;
@@ -507,7 +533,12 @@ impl Traffic {
         interval("traffic.leg_s", self.leg_s, 1.0, 1.0e5)?;
         interval("traffic.level_s", self.level_s, 1.0, 1.0e5)?;
         interval("traffic.flight_s", self.flight_s, 1.0, 1.0e6)?;
-        in_range("traffic.departures_fraction", self.departures_fraction, 0.0, 1.0)?;
+        in_range(
+            "traffic.departures_fraction",
+            self.departures_fraction,
+            0.0,
+            1.0,
+        )?;
         in_range("traffic.mode_s_fraction", self.mode_s_fraction, 0.0, 1.0)?;
         in_range(
             "traffic.no_transponder_fraction",
@@ -582,8 +613,14 @@ mod tests {
             parse_utc("2026-01-15T08:00:00Z"),
             Some(1_768_464_000 * 1_000_000_000)
         );
-        assert_eq!(parse_utc("2000-03-01T00:00:01.5Z"), Some(951_868_801_500_000_000));
-        assert_eq!(parse_utc("2024-02-29T12:00:00Z"), Some(1_709_208_000_000_000_000));
+        assert_eq!(
+            parse_utc("2000-03-01T00:00:01.5Z"),
+            Some(951_868_801_500_000_000)
+        );
+        assert_eq!(
+            parse_utc("2024-02-29T12:00:00Z"),
+            Some(1_709_208_000_000_000_000)
+        );
         assert_eq!(parse_utc("2023-02-29T12:00:00Z"), None);
         assert_eq!(parse_utc("2026-01-15 08:00:00Z"), None);
         assert_eq!(parse_utc("2026-01-15T08:00:00"), None);

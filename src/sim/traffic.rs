@@ -167,8 +167,11 @@ impl Aircraft {
 
     fn refresh_velocity(&mut self) {
         self.vel_enu = velocity_enu(&self.state, &self.ctl);
-        self.vel_ecef =
-            ecef_vector_from_enu(self.state.pos.lat_deg, self.state.pos.lon_deg, &self.vel_enu);
+        self.vel_ecef = ecef_vector_from_enu(
+            self.state.pos.lat_deg,
+            self.state.pos.lon_deg,
+            &self.vel_enu,
+        );
     }
 }
 
@@ -328,7 +331,9 @@ impl TrafficSim {
             vert_left: 0,
             life_left: whole_seconds(life),
         };
-        a.horiz_left = whole_seconds(uni(&mut a.rng, sp.leg_s) * if initial { a.rng.random::<f64>() } else { 1.0 });
+        a.horiz_left = whole_seconds(
+            uni(&mut a.rng, sp.leg_s) * if initial { a.rng.random::<f64>() } else { 1.0 },
+        );
         if let Some(target) = climb_to {
             let rate = uni(&mut a.rng, sp.climb_rate_mps);
             let n = whole_seconds((target - a.state.pos.alt_m).abs() / rate);
@@ -352,7 +357,9 @@ impl TrafficSim {
                     let wanted = uni(rng, spec.turn_rate_deg_s).to_radians();
                     let bank_limit = G * spec.max_bank_deg.to_radians().tan() / a.state.speed;
                     let rate = wanted.min(bank_limit);
-                    let n = whole_seconds(delta / rate);
+                    // Rounding up keeps the rate within the wanted and the
+                    // bank limit.
+                    let n = whole_seconds((delta / rate).ceil());
                     a.horiz_left = n;
                     Horizontal::Turn(sign * delta / f64::from(n))
                 } else if u < 0.85 {
@@ -493,5 +500,148 @@ mod tests {
         let u = ecef_vector_from_enu(47.0, 11.0, &[0.0, 0.0, 1.0]);
         assert!((e.dot(&n)).abs() < 1e-15 && (e.dot(&u)).abs() < 1e-15);
         assert!((e.cross(&n) - u).norm() < 1e-15);
+    }
+
+    fn dist(a: &Geodetic, b: &Geodetic) -> f64 {
+        (geo::ecef_from_geodetic(a) - geo::ecef_from_geodetic(b)).norm()
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn propagation_composes_and_reverses(
+            lat in -70.0f64..70.0, lon in -180.0f64..180.0, alt in 0.0f64..12_000.0,
+            hd in 0.0f64..std::f64::consts::TAU, v in 100.0f64..280.0, w in -0.06f64..0.06,
+            acc in -1.0f64..1.0, vz in -15.0f64..15.0, tau in 0.0f64..1.0, turn in proptest::bool::ANY,
+        ) {
+            let s = State { pos: Geodetic { lat_deg: lat, lon_deg: lon, alt_m: alt }, heading: hd, speed: v };
+            let c = Controls { turn_rate: if turn { w } else { 0.0 }, accel: if turn { 0.0 } else { acc }, vz };
+            let whole = propagate(&s, &c, 1.0);
+            let part = propagate(&propagate(&s, &c, tau), &c, 1.0 - tau);
+            proptest::prop_assert!(dist(&whole.pos, &part.pos) < 1e-3);
+            proptest::prop_assert!((whole.speed - part.speed).abs() < 1e-9);
+            let back = propagate(&whole, &c, -1.0);
+            proptest::prop_assert!(dist(&back.pos, &s.pos) < 1e-3);
+            // Distance flown: arc length v for turns (chord slightly less),
+            // v + a/2 along a straight leg.
+            let flown = geo::geodesic_inverse(&s.pos, &Geodetic { alt_m: s.pos.alt_m, ..whole.pos }).0;
+            let expect = if turn { 2.0 * v / w * (w / 2.0).sin() } else { v + acc / 2.0 };
+            let expect = if turn && w == 0.0 { v } else { expect };
+            proptest::prop_assert!((flown - expect.abs()).abs() < 1e-3, "flown {} expected {}", flown, expect);
+            let dh = (whole.heading - s.heading - c.turn_rate).rem_euclid(std::f64::consts::TAU);
+            // Heading change is the turn (plus geodesic convergence, small).
+            proptest::prop_assert!(dh.min(std::f64::consts::TAU - dh) < 1e-3);
+        }
+    }
+
+    #[test]
+    fn a_full_turn_closes_a_circle_of_radius_v_over_omega() {
+        let s = State {
+            pos: Geodetic {
+                lat_deg: 50.0,
+                lon_deg: 8.0,
+                alt_m: 0.0,
+            },
+            heading: 0.3,
+            speed: 200.0,
+        };
+        let n = 120;
+        let c = Controls {
+            turn_rate: std::f64::consts::TAU / n as f64,
+            accel: 0.0,
+            vz: 0.0,
+        };
+        let mut x = s;
+        let mut far: f64 = 0.0;
+        for _ in 0..n {
+            x = propagate(&x, &c, 1.0);
+            far = far.max(dist(&x.pos, &s.pos));
+        }
+        assert!(dist(&x.pos, &s.pos) < 0.5, "{}", dist(&x.pos, &s.pos));
+        let r = 200.0 / c.turn_rate;
+        assert!((far - 2.0 * r).abs() < 1.0, "diameter {far} vs {}", 2.0 * r);
+    }
+
+    fn spec() -> Traffic {
+        serde_json::from_str(
+            r#"{"aircraft": 200, "area": {"center_lat_deg": 50, "center_lon_deg": 9,
+                "width_km": 300, "height_km": 200}}"#,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn traffic_stays_plausible() {
+        let sp = spec();
+        let mut t = TrafficSim::new(&sp, 3);
+        let mut left = 0;
+        let mut headings = [0usize; 8];
+        let mut turning = 0usize;
+        let mut climbing = 0usize;
+        let mut samples = 0usize;
+        for _ in 0..900 {
+            t.prepare_second();
+            for a in &t.aircraft {
+                assert!(
+                    a.state.speed >= sp.speed_mps[0] - 1e-9
+                        && a.state.speed <= sp.speed_mps[1] + 1e-9
+                );
+                assert!(a.state.pos.alt_m > 0.0 && a.state.pos.alt_m <= sp.altitude_m[1] + 1e-6);
+                let w = a.ctl.turn_rate.abs().to_degrees();
+                if w > 0.0 {
+                    turning += 1;
+                    let bank = (a.ctl.turn_rate.abs() * a.state.speed / G)
+                        .atan()
+                        .to_degrees();
+                    assert!(bank <= sp.max_bank_deg + 1.0, "bank {bank}");
+                    assert!(w <= sp.turn_rate_deg_s[1] + 0.1, "turn {w} deg/s");
+                }
+                climbing += usize::from(a.ctl.vz != 0.0);
+                headings[(a.state.heading / std::f64::consts::TAU * 8.0) as usize % 8] += 1;
+                samples += 1;
+            }
+            left += t.advance().len();
+            assert_eq!(t.aircraft.len(), 200);
+            assert!(t.aircraft.windows(2).all(|w| w[0].id < w[1].id));
+        }
+        assert!(
+            left > 20,
+            "only {left} aircraft left the area in 15 minutes"
+        );
+        for h in headings {
+            assert!(
+                h as f64 > samples as f64 / 8.0 * 0.5,
+                "headings {headings:?}"
+            );
+        }
+        let share = turning as f64 / samples as f64;
+        assert!(share > 0.05 && share < 0.6, "turning share {share}");
+        assert!(climbing as f64 / samples as f64 > 0.05);
+        // Codes: transponder aircraft squawk, Mode S addresses are unique.
+        let mut addrs: Vec<u32> = t.aircraft.iter().filter_map(|a| a.mode_s).collect();
+        let n = addrs.len();
+        addrs.sort_unstable();
+        addrs.dedup();
+        assert_eq!(addrs.len(), n);
+        assert!(t
+            .aircraft
+            .iter()
+            .all(|a| a.mode_s.is_none() || a.mode3a.is_some()));
+    }
+
+    #[test]
+    fn traffic_is_reproducible() {
+        let sp = spec();
+        let mut a = TrafficSim::new(&sp, 9);
+        let mut b = TrafficSim::new(&sp, 9);
+        for _ in 0..50 {
+            a.prepare_second();
+            b.prepare_second();
+            a.advance();
+            b.advance();
+        }
+        for (x, y) in a.aircraft.iter().zip(&b.aircraft) {
+            assert_eq!(x.state, y.state);
+            assert_eq!(x.mode3a, y.mode3a);
+        }
     }
 }

@@ -93,7 +93,9 @@ pub struct TruthWriter<W: Write + Send> {
 impl<W: Write + Send> TruthWriter<W> {
     pub fn new(out: W, group: usize, zstd_level: u32) -> parquet::errors::Result<Self> {
         let mut props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(ZstdLevel::try_new(zstd_level.clamp(1, 22) as i32)?))
+            .set_compression(Compression::ZSTD(ZstdLevel::try_new(
+                zstd_level.clamp(1, 22) as i32,
+            )?))
             .set_max_row_group_row_count(Some(group))
             .set_created_by("radalign-sim/1 (parquet-rs)".to_string());
         for c in FLOAT_COLUMNS {
@@ -130,7 +132,9 @@ impl<W: Write + Send> TruthWriter<W> {
             Arc::new(Float64Array::from_iter_values(rows.iter().map(f)))
         };
         let cols: Vec<ArrayRef> = vec![
-            Arc::new(UInt32Array::from_iter_values(rows.iter().map(|r| r.target_id))),
+            Arc::new(UInt32Array::from_iter_values(
+                rows.iter().map(|r| r.target_id),
+            )),
             Arc::new(Int64Array::from_iter_values(rows.iter().map(|r| r.time_ns))),
             col(&|r| r.lat_deg),
             col(&|r| r.lon_deg),
@@ -138,9 +142,15 @@ impl<W: Write + Send> TruthWriter<W> {
             col(&|r| r.vel[0]),
             col(&|r| r.vel[1]),
             col(&|r| r.vel[2]),
-            Arc::new(UInt16Array::from(rows.iter().map(|r| r.mode3a).collect::<Vec<_>>())),
-            Arc::new(UInt32Array::from(rows.iter().map(|r| r.mode_s).collect::<Vec<_>>())),
-            Arc::new(BooleanArray::from(rows.iter().map(|r| r.turning).collect::<Vec<_>>())),
+            Arc::new(UInt16Array::from(
+                rows.iter().map(|r| r.mode3a).collect::<Vec<_>>(),
+            )),
+            Arc::new(UInt32Array::from(
+                rows.iter().map(|r| r.mode_s).collect::<Vec<_>>(),
+            )),
+            Arc::new(BooleanArray::from(
+                rows.iter().map(|r| r.turning).collect::<Vec<_>>(),
+            )),
         ];
         let batch = RecordBatch::try_new(self.schema.clone(), cols)?;
         self.w.write(&batch)?;

@@ -61,7 +61,11 @@ pub fn read_mcap(path: &Path) -> Vec<Msg> {
         .unwrap()
         .map(|m| {
             let m = m.unwrap();
-            let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .expect("every channel has a schema");
             Msg {
                 topic: m.channel.topic.clone(),
                 schema_name: schema.name.clone(),
@@ -138,19 +142,51 @@ pub struct TruthRow {
 /// Truth tracks per target, sorted by time.
 pub fn read_truth_tracks(path: &Path) -> BTreeMap<u32, Vec<TruthRow>> {
     let f = std::fs::File::open(path).unwrap();
-    let reader = ParquetRecordBatchReaderBuilder::try_new(f).unwrap().build().unwrap();
+    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+        .unwrap()
+        .build()
+        .unwrap();
     let mut out: BTreeMap<u32, Vec<TruthRow>> = BTreeMap::new();
     for b in reader {
         let b = b.unwrap();
         let c = |n: &str| b.column_by_name(n).unwrap().clone();
-        let f64c = |n: &str| c(n).as_any().downcast_ref::<Float64Array>().unwrap().clone();
-        let id = c("target_id").as_any().downcast_ref::<UInt32Array>().unwrap().clone();
-        let t = c("time_ns").as_any().downcast_ref::<Int64Array>().unwrap().clone();
+        let f64c = |n: &str| {
+            c(n).as_any()
+                .downcast_ref::<Float64Array>()
+                .unwrap()
+                .clone()
+        };
+        let id = c("target_id")
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .unwrap()
+            .clone();
+        let t = c("time_ns")
+            .as_any()
+            .downcast_ref::<Int64Array>()
+            .unwrap()
+            .clone();
         let (lat, lon, alt) = (f64c("lat_deg"), f64c("lon_deg"), f64c("alt_m"));
-        let (ve, vn, vu) = (f64c("vel_east_mps"), f64c("vel_north_mps"), f64c("vel_up_mps"));
-        let m3 = c("mode3a").as_any().downcast_ref::<UInt16Array>().unwrap().clone();
-        let ms = c("mode_s").as_any().downcast_ref::<UInt32Array>().unwrap().clone();
-        let turning = c("turning").as_any().downcast_ref::<BooleanArray>().unwrap().clone();
+        let (ve, vn, vu) = (
+            f64c("vel_east_mps"),
+            f64c("vel_north_mps"),
+            f64c("vel_up_mps"),
+        );
+        let m3 = c("mode3a")
+            .as_any()
+            .downcast_ref::<UInt16Array>()
+            .unwrap()
+            .clone();
+        let ms = c("mode_s")
+            .as_any()
+            .downcast_ref::<UInt32Array>()
+            .unwrap()
+            .clone();
+        let turning = c("turning")
+            .as_any()
+            .downcast_ref::<BooleanArray>()
+            .unwrap()
+            .clone();
         for i in 0..b.num_rows() {
             out.entry(id.value(i)).or_default().push(TruthRow {
                 time_ns: t.value(i),
@@ -181,7 +217,11 @@ pub fn ecef(lat: f64, lon: f64, h: f64) -> V3 {
     let (sp, cp) = lat.to_radians().sin_cos();
     let (sl, cl) = lon.to_radians().sin_cos();
     let n = A / (1.0 - e2 * sp * sp).sqrt();
-    [(n + h) * cp * cl, (n + h) * cp * sl, (n * (1.0 - e2) + h) * sp]
+    [
+        (n + h) * cp * cl,
+        (n + h) * cp * sl,
+        (n * (1.0 - e2) + h) * sp,
+    ]
 }
 
 /// Rows of the ECEF -> ENU rotation at a point.
@@ -215,12 +255,20 @@ impl Site {
     }
     /// (slant range m, azimuth deg [0, 360), elevation deg) of a point.
     pub fn polar(&self, p: &V3) -> (f64, f64, f64) {
-        let d = [p[0] - self.ecef[0], p[1] - self.ecef[1], p[2] - self.ecef[2]];
+        let d = [
+            p[0] - self.ecef[0],
+            p[1] - self.ecef[1],
+            p[2] - self.ecef[2],
+        ];
         let e = dot(&self.basis[0], &d);
         let n = dot(&self.basis[1], &d);
         let u = dot(&self.basis[2], &d);
         let r = (e * e + n * n + u * u).sqrt();
-        (r, e.atan2(n).to_degrees().rem_euclid(360.0), u.atan2(e.hypot(n)).to_degrees())
+        (
+            r,
+            e.atan2(n).to_degrees().rem_euclid(360.0),
+            u.atan2(e.hypot(n)).to_degrees(),
+        )
     }
 }
 
@@ -262,7 +310,15 @@ pub fn truth_at(track: &[TruthRow], t_ns: i64) -> Option<(V3, f64)> {
 }
 
 /// Coverage as the scenario defines it, written out independently.
-pub fn covered(slant: f64, hs: f64, ht: f64, re: f64, min_r: f64, max_r: f64, min_el: f64) -> (bool, bool, bool) {
+pub fn covered(
+    slant: f64,
+    hs: f64,
+    ht: f64,
+    re: f64,
+    min_r: f64,
+    max_r: f64,
+    min_el: f64,
+) -> (bool, bool, bool) {
     let in_range = slant >= min_r && slant <= max_r;
     let central = 2.0
         * ((slant * slant - (ht - hs).powi(2)) / (4.0 * (re + hs) * (re + ht)))
