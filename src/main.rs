@@ -14,6 +14,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Truth metrics of a replay run against the simulator's truth.
+    Evaluate(cli::evaluate::Args),
     /// Generate a recording and its ground truth from a scenario file.
     Simulate(cli::simulate::Args),
 }
@@ -21,6 +23,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
+        Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Simulate(a) => cli::simulate::run(a),
     };
     match result {
