@@ -71,6 +71,44 @@ fn committed_sample_is_reproduced_exactly() {
             assert!(s[k].as_f64().unwrap() != 0.0, "{} has no {k}", s["id"]);
         }
     }
+    // Overlap: the share of a sensor's Mode S plots whose aircraft another
+    // sensor saw within 10 s. R6 must overlap, but only weakly.
+    let plots = plots_of(&read_mcap(&out.join("recording.mcap")));
+    let mut seen: BTreeMap<u32, Vec<(i64, String)>> = BTreeMap::new();
+    for p in &plots {
+        if let Some(a) = p.mode_s {
+            seen.entry(a)
+                .or_default()
+                .push((p.time_ns, p.sensor.clone()));
+        }
+    }
+    for v in seen.values_mut() {
+        v.sort();
+    }
+    let mut share: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    for v in seen.values() {
+        for (t, s) in v {
+            let lo = v.partition_point(|(x, _)| *x < t - 10_000_000_000);
+            let hi = v.partition_point(|(x, _)| *x <= t + 10_000_000_000);
+            let shared = v[lo..hi].iter().any(|(_, o)| o != s);
+            let e = share.entry(s.clone()).or_default();
+            e.0 += usize::from(shared);
+            e.1 += 1;
+        }
+    }
+    let frac = |id: &str| share[id].0 as f64 / share[id].1 as f64;
+    eprintln!(
+        "overlap shares: {:?}",
+        share.keys().map(|k| (k, frac(k))).collect::<Vec<_>>()
+    );
+    assert!(
+        frac("R6") > 0.01 && frac("R6") < 0.3,
+        "R6 overlap share {}",
+        frac("R6")
+    );
+    for id in ["R1", "R2", "R5"] {
+        assert!(frac(id) > 2.0 * frac("R6"), "{id} overlaps less than R6");
+    }
 }
 
 #[test]

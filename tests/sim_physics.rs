@@ -339,7 +339,7 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
             let beam = s.antenna_deg((m.t_ns - start_ns) as f64 * 1e-9);
             let miss = wrap180(m.az - beam);
             assert!(
-                miss.abs() < 2e-3,
+                miss.abs() < 5e-4,
                 "{}: beam {beam} target {} at its stamp",
                 s.id,
                 m.az
@@ -477,6 +477,11 @@ fn plots_regenerated_from_truth_reproduce_the_physics() {
                 }
             }
         }
+        assert_eq!(
+            s.counts["unconverged"], 0,
+            "{}: crossing times that did not converge",
+            s.id
+        );
         let sim_opp = s.counts["opportunities"].as_u64().unwrap();
         assert!(
             (opportunities as f64 - sim_opp as f64).abs() <= 2.0 + 0.002 * sim_opp as f64,

@@ -145,6 +145,9 @@ pub struct Counts {
     pub primary_only: u64,
     pub clutter: u64,
     pub messages: u64,
+    /// Beam crossings whose time did not converge (none expected; a
+    /// target circling the antenna at the beam's speed would).
+    pub unconverged: u64,
 }
 
 /// An encoded message waiting for its reception time.
@@ -325,17 +328,20 @@ impl RadarSim {
             let mut t1 = k + (lead - TAU) / w_rel;
             while t1 < ctx.t_hi + MARGIN_S {
                 if t1 >= k - MARGIN_S {
-                    if let Some((t, st, e)) = self.refine(a, k, t1, w_rel) {
-                        let dup = |tr: f64| (tr - t).abs() < 0.5 * self.spec.scan_period_s;
-                        let seen = accepted.iter().any(|&x| dup(x))
-                            || self.recent.iter().any(|&(id, x)| id == a.id && dup(x));
-                        if t >= earliest && t < ctx.t_hi && !seen {
-                            accepted.push(t);
-                            if t >= ctx.t_hi - MARGIN_S {
-                                recent.push((a.id, t));
-                            }
-                            self.crossing(ctx, a, t, &st.pos, &e);
+                    let Some((t, st, e)) = self.refine(a, k, t1, w_rel) else {
+                        self.counts.unconverged += 1;
+                        t1 += TAU / w_rel;
+                        continue;
+                    };
+                    let dup = |tr: f64| (tr - t).abs() < 0.5 * self.spec.scan_period_s;
+                    let seen = accepted.iter().any(|&x| dup(x))
+                        || self.recent.iter().any(|&(id, x)| id == a.id && dup(x));
+                    if t >= earliest && t < ctx.t_hi && !seen {
+                        accepted.push(t);
+                        if t >= ctx.t_hi - MARGIN_S {
+                            recent.push((a.id, t));
                         }
+                        self.crossing(ctx, a, t, &st.pos, &e);
                     }
                 }
                 t1 += TAU / w_rel;
@@ -362,31 +368,47 @@ impl RadarSim {
         out
     }
 
-    /// Newton on azimuth(target) = azimuth(beam), from a linear first guess.
+    /// Solves azimuth(beam) = azimuth(target) from a linear first guess:
+    /// a Newton step with the predicted closing rate, then secant steps.
+    /// None if it does not converge (counted, never silently dropped).
     fn refine(
         &self,
         a: &Aircraft,
         k: f64,
-        mut t: f64,
+        t: f64,
         w_rel: f64,
     ) -> Option<(f64, super::traffic::State, Vector3<f64>)> {
-        for _ in 0..4 {
+        // Converged when the beam is within 2 us of the target: below the
+        // stamp's 1 us resolution plus a little.
+        const TOL_S: f64 = 2e-6;
+        let eval = |t: f64| {
             let st = a.at(t - k);
             let p = geo::ecef_from_geodetic(&st.pos);
             let e = self.frame.rot * (p - self.site_ecef);
-            let az = e.x.atan2(e.y);
-            let dt = wrap_pi(az - self.antenna(t)) / w_rel;
-            if dt.abs() < 2e-5 {
-                // Residual misalignment below 1e-5 s of beam motion; the
-                // position at t is exact for the stamp t.
-                return Some((t, st, e));
-            }
-            t += dt;
+            // Beam minus target azimuth: grows at the closing rate.
+            let g = wrap_pi(self.antenna(t) - e.x.atan2(e.y));
+            (g, st, e)
+        };
+        let (mut ta, (mut ga, st, e)) = (t, eval(t));
+        if ga.abs() < TOL_S * w_rel {
+            return Some((ta, st, e));
         }
-        let st = a.at(t - k);
-        let p = geo::ecef_from_geodetic(&st.pos);
-        let e = self.frame.rot * (p - self.site_ecef);
-        Some((t, st, e))
+        let mut rate = w_rel;
+        for _ in 0..8 {
+            let tb = ta - ga / rate;
+            let (gb, st, e) = eval(tb);
+            if gb.abs() < TOL_S * w_rel {
+                return Some((tb, st, e));
+            }
+            let secant = (gb - ga) / (tb - ta);
+            rate = if secant.is_finite() && secant > 0.05 * self.omega {
+                secant
+            } else {
+                w_rel
+            };
+            (ta, ga) = (tb, gb);
+        }
+        None
     }
 
     fn crossing(&mut self, ctx: &StepCtx, a: &Aircraft, t: f64, pos: &Geodetic, e: &Vector3<f64>) {
