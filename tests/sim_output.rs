@@ -381,3 +381,33 @@ fn duration_override_and_bad_scenarios() {
     );
     assert!(!dir.path().join("bad_out/recording.mcap").exists());
 }
+
+#[test]
+fn two_groups_preset_is_two_disconnected_groups() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario =
+        std::fs::read_to_string(format!("{ROOT}/samples/scenarios/two_groups.json")).unwrap();
+    let out = simulate(&scenario, dir.path(), &["--duration-s", "300"]);
+    let plots = plots_of(&read_mcap(&out.join("recording.mcap")));
+    let mut by_addr: BTreeMap<u32, Vec<(i64, char, String)>> = BTreeMap::new();
+    for p in &plots {
+        if let Some(a) = p.mode_s {
+            let group = p.sensor.chars().next().unwrap();
+            by_addr
+                .entry(a)
+                .or_default()
+                .push((p.time_ns, group, p.sensor.clone()));
+        }
+    }
+    let mut within: BTreeMap<char, usize> = BTreeMap::new();
+    for v in by_addr.values() {
+        let groups: std::collections::BTreeSet<char> = v.iter().map(|x| x.1).collect();
+        assert_eq!(groups.len(), 1, "an aircraft seen by both groups");
+        let sensors: std::collections::BTreeSet<&String> = v.iter().map(|x| &x.2).collect();
+        if sensors.len() > 1 {
+            *within.entry(v[0].1).or_default() += 1;
+        }
+    }
+    assert!(within.get(&'A').copied().unwrap_or(0) > 5, "{within:?}");
+    assert!(within.get(&'B').copied().unwrap_or(0) > 5, "{within:?}");
+}
