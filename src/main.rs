@@ -18,6 +18,14 @@ enum Command {
     Evaluate(cli::evaluate::Args),
     /// Generate a recording and its ground truth from a scenario file.
     Simulate(cli::simulate::Args),
+    /// Ingest MCAP plot recordings into a Parquet plot store.
+    Ingest(cli::ingest::Args),
+    /// Replay a plot store through the centralized tracker into a run folder.
+    Replay(cli::replay::Args),
+    /// Write report.json, report.html, report.md and corrections from a run folder.
+    Report(cli::report::Args),
+    /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
+    Diff(cli::diff::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -25,6 +33,10 @@ fn main() -> std::process::ExitCode {
     let result: anyhow::Result<i32> = match cli.command {
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Simulate(a) => cli::simulate::run(a),
+        Command::Ingest(a) => cli::ingest::run(a),
+        Command::Replay(a) => cli::replay::run(a),
+        Command::Report(a) => cli::report::run(a),
+        Command::Diff(a) => cli::diff::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
