@@ -18,6 +18,8 @@ enum Command {
     Audit(cli::audit::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Generate a recording and its ground truth from a scenario file.
+    Simulate(cli::simulate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
     /// Replay a plot store through the centralized tracker into a run folder.
@@ -33,6 +35,7 @@ fn main() -> std::process::ExitCode {
     let result: anyhow::Result<i32> = match cli.command {
         Command::Audit(a) => cli::audit::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Simulate(a) => cli::simulate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),
