@@ -118,8 +118,8 @@ pub struct FileSummary {
     pub warnings: Vec<String>,
 }
 
-/// What a run did. Deterministic: no wall-clock, no absolute paths beyond
-/// the file names as given.
+/// What a run did. Deterministic: no wall-clock, no paths (files are
+/// named by their base names).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct IngestSummary {
     pub files: Vec<FileSummary>,
@@ -725,7 +725,13 @@ pub fn ingest(
     let mut todo = Vec::new();
     for f in &files {
         let (sha, bytes) = sha256_file(f)?;
-        let name = f.to_string_lossy().into_owned();
+        // The base name, not the path: the store (and every report that
+        // cites its manifest hash) must not depend on where the recording
+        // lay; the content hash identifies the file.
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| f.to_string_lossy().into_owned());
         let status = if seen.insert(sha.clone()) {
             todo.push((summaries.len(), f.clone(), bytes));
             FileStatus::Ingested
