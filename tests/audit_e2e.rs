@@ -17,7 +17,10 @@ fn root() -> PathBuf {
 }
 
 fn run(args: &[&str]) {
-    let out = Command::new(bin()).args(args).output().expect("run radalign");
+    let out = Command::new(bin())
+        .args(args)
+        .output()
+        .expect("run radalign");
     assert!(
         out.status.success(),
         "radalign {args:?} failed: {}",
@@ -46,7 +49,10 @@ fn simulate_and_audit(scenario: &str, dir: &Path) -> (Value, Value) {
         "--out",
         audit.to_str().unwrap(),
     ]);
-    (json(&audit.join("report.json")), json(&sim.join("truth.json")))
+    (
+        json(&audit.join("report.json")),
+        json(&sim.join("truth.json")),
+    )
 }
 
 fn truth_of<'a>(truth: &'a Value, id: &str) -> &'a Value {
@@ -59,7 +65,8 @@ fn truth_of<'a>(truth: &'a Value, id: &str) -> &'a Value {
 }
 
 fn num(v: &Value, k: &str) -> f64 {
-    v[k].as_f64().unwrap_or_else(|| panic!("{k} is not a number: {v}"))
+    v[k].as_f64()
+        .unwrap_or_else(|| panic!("{k} is not a number: {v}"))
 }
 
 /// Per group, the truth clock offsets relative to the group's zero sum.
@@ -91,7 +98,10 @@ fn sample_audit_reproduces_committed_reports() {
     let out = dir.path().join("audit");
     run(&[
         "audit",
-        root().join("samples/sample/recording.mcap").to_str().unwrap(),
+        root()
+            .join("samples/sample/recording.mcap")
+            .to_str()
+            .unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);

@@ -1,8 +1,8 @@
 //! One module per subcommand: each has `Args` (clap) and
 //! `run(args) -> anyhow::Result<i32>` returning the exit status.
 
-pub mod diff;
 pub mod audit;
+pub mod diff;
 pub mod evaluate;
 pub mod ingest;
 pub mod replay;
