@@ -4,6 +4,9 @@
 //! (geo) is done by the caller and handed in as `Linearized`. Must not know
 //! about plots, sensors, tracks' lifecycle or output.
 
+// The IMM formulas index the models' arrays by model number.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Matrix2, Matrix4, SMatrix, Vector2, Vector4};
 
 /// Model 0: near-constant velocity; model 1: manoeuvre (high process noise).

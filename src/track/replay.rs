@@ -182,8 +182,7 @@ where
     let margin_ns = (config.read_ahead_s * 1e9) as i64;
     let mut max_corr_ns: i64 = 0;
     let mut heap: BinaryHeap<Reverse<Pending>> = BinaryHeap::new();
-    let mut arrival = 0u64;
-    for item in plots {
+    for (arrival, item) in plots.enumerate() {
         let p = item.map_err(|e| TrackError::Input(Box::new(e)))?;
         if p.sensor as usize >= sensors.len() {
             return Err(TrackError::UnknownSensor {
@@ -215,8 +214,7 @@ where
             sigma_range_m: s.sigma_range_m * infl,
             sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians() * infl,
         };
-        heap.push(Reverse(Pending(cp, arrival)));
-        arrival += 1;
+        heap.push(Reverse(Pending(cp, arrival as u64)));
         // Anything not yet read has a corrected time of at least this.
         let safe = p
             .time_ns

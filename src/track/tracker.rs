@@ -216,7 +216,11 @@ fn vel_cov(p: &Matrix4<f64>) -> Matrix2<f64> {
 /// (combined state, position sigma bound, velocity sigma bound).
 fn summary_of(imm: &Imm) -> (Vector4<f64>, f64, f64) {
     let (x, p) = imm.combined();
-    (x, lambda_max(&pos_cov(&p)).sqrt(), lambda_max(&vel_cov(&p)).sqrt())
+    (
+        x,
+        lambda_max(&pos_cov(&p)).sqrt(),
+        lambda_max(&vel_cov(&p)).sqrt(),
+    )
 }
 
 /// Speed of the combined estimate (m/s).
@@ -841,7 +845,8 @@ impl Tracker {
             let tr = &self.tracks[id];
             let xy = Vector2::new(x[0], x[1]);
             let (m, any) = self.misses(tr, now_ns, &xy);
-            let vague = !(lambda_max(&pos_cov(p)).sqrt() <= self.cfg.max_position_sigma_m);
+            let sp = lambda_max(&pos_cov(p)).sqrt();
+            let vague = sp.is_nan() || sp > self.cfg.max_position_sigma_m;
             let dead = now_ns - tr.time_ns > max_coast_ns
                 || vague
                 || !any
@@ -878,7 +883,12 @@ impl Tracker {
                     + horizon * lambda_max(&vel_cov(p)).sqrt()
                     + q_grow;
                 let r = 0.5 * speed * horizon + 2.0 * sqrt_gate * sig + 100.0;
-                (*id, x[0] + 0.5 * horizon * x[2], x[1] + 0.5 * horizon * x[3], r)
+                (
+                    *id,
+                    x[0] + 0.5 * horizon * x[2],
+                    x[1] + 0.5 * horizon * x[3],
+                    r,
+                )
             })
             .collect();
         self.grid.clear();
