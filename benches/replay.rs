@@ -106,6 +106,13 @@ fn main() {
         s.counts.confirmed_tracks,
         s.associated_fraction()
     );
+    println!(
+        "  outcomes [associated, initiated, gated_out, clutter, conflict] {:?}; merged {} deleted {}; {} clutter plots",
+        s.counts.outcomes,
+        s.counts.merged_tracks,
+        s.counts.deleted_tracks,
+        sc.plots.iter().filter(|g| g.target.is_none()).count()
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
