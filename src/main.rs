@@ -14,8 +14,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The nightly audit: ingest, replay with bias control and report in one go.
+    Audit(cli::audit::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Generate a recording and its ground truth from a scenario file.
+    Simulate(cli::simulate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
     /// Replay a plot store through the centralized tracker into a run folder.
@@ -29,7 +33,9 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
+        Command::Audit(a) => cli::audit::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Simulate(a) => cli::simulate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),

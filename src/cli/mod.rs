@@ -2,7 +2,9 @@
 //! `run(args) -> anyhow::Result<i32>` returning the exit status.
 
 pub mod diff;
+pub mod audit;
 pub mod evaluate;
 pub mod ingest;
 pub mod replay;
 pub mod report;
+pub mod simulate;
