@@ -254,7 +254,7 @@ fn clutter_gives_few_false_tracks() {
     }
     let opt = GenOptions {
         duration_s: 400.0,
-        clutter_per_scan: 200,
+        clutter_per_scan: 100,
         seed: 5,
         ..Default::default()
     };

@@ -12,6 +12,12 @@ pub struct TrackerConfig {
     /// Chi-square gate on the 2-D (range, azimuth) innovation. Default 13.82
     /// (2 degrees of freedom, 99.9 %).
     pub gate_chi2: f64,
+    /// Systematic errors the gate allows for on top of the noise (1-sigma
+    /// range m, azimuth deg): uncorrected sensor biases, before the bias
+    /// control has converged or without it. Not used in the filter update.
+    /// Defaults 150 m and 0.1 deg.
+    pub gate_systematic_range_m: f64,
+    pub gate_systematic_azimuth_deg: f64,
     /// Confirmation: `confirm_m` hits among the first `confirm_n` expected
     /// detections. Defaults 3 of 5.
     pub confirm_m: u32,
@@ -91,6 +97,8 @@ impl Default for TrackerConfig {
     fn default() -> Self {
         TrackerConfig {
             gate_chi2: 13.82,
+            gate_systematic_range_m: 150.0,
+            gate_systematic_azimuth_deg: 0.1,
             confirm_m: 3,
             confirm_n: 5,
             confirm_m_primary: 5,
@@ -160,6 +168,21 @@ impl TrackerConfig {
     /// Checks that every value is usable, so the tracker need not.
     pub fn validate(&self) -> Result<(), ConfigError> {
         pos("gate_chi2", self.gate_chi2)?;
+        for (f, v) in [
+            ("gate_systematic_range_m", self.gate_systematic_range_m),
+            (
+                "gate_systematic_azimuth_deg",
+                self.gate_systematic_azimuth_deg,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError {
+                    field: f,
+                    value: v.to_string(),
+                    rule: "finite and >= 0",
+                });
+            }
+        }
         if self.confirm_m == 0 || self.confirm_m > self.confirm_n {
             return Err(ConfigError {
                 field: "confirm_m",

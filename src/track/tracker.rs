@@ -186,6 +186,8 @@ pub struct Tracker {
     grid: Grid,
     pub counts: Counts,
     cands: Vec<u64>,
+    /// Systematic range (m) and azimuth (rad) allowance of the gate.
+    gate_sys: [f64; 2],
 }
 
 fn wrap_pi(a: f64) -> f64 {
@@ -264,6 +266,10 @@ impl Tracker {
                 ..Default::default()
             },
             cands: Vec::new(),
+            gate_sys: [
+                cfg.gate_systematic_range_m,
+                cfg.gate_systematic_azimuth_deg.to_radians(),
+            ],
         }
     }
 
@@ -327,7 +333,19 @@ impl Tracker {
             h,
             r: Self::meas_cov(info, cp, alt_m, var_h),
         };
-        let d2 = gate_distance(&pred, &lin).map_or(f64::INFINITY, |(d2, _)| d2);
+        // The gate allows for the sensors' uncorrected systematic errors
+        // (the filter update does not: they are not noise).
+        let gate_lin = Linearized {
+            r: lin.r
+                + Matrix2::new(
+                    self.gate_sys[0] * self.gate_sys[0],
+                    0.0,
+                    0.0,
+                    self.gate_sys[1] * self.gate_sys[1],
+                ),
+            ..lin
+        };
+        let d2 = gate_distance(&pred, &gate_lin).map_or(f64::INFINITY, |(d2, _)| d2);
         PairEval {
             pred,
             lin,
