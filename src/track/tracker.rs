@@ -186,6 +186,8 @@ pub struct Tracker {
     grid: Grid,
     pub counts: Counts,
     cands: Vec<u64>,
+    /// Systematic range (m) and azimuth (rad) allowance of the gate.
+    gate_sys: [f64; 2],
 }
 
 fn wrap_pi(a: f64) -> f64 {
@@ -216,7 +218,11 @@ fn vel_cov(p: &Matrix4<f64>) -> Matrix2<f64> {
 /// (combined state, position sigma bound, velocity sigma bound).
 fn summary_of(imm: &Imm) -> (Vector4<f64>, f64, f64) {
     let (x, p) = imm.combined();
-    (x, lambda_max(&pos_cov(&p)).sqrt(), lambda_max(&vel_cov(&p)).sqrt())
+    (
+        x,
+        lambda_max(&pos_cov(&p)).sqrt(),
+        lambda_max(&vel_cov(&p)).sqrt(),
+    )
 }
 
 /// Speed of the combined estimate (m/s).
@@ -260,6 +266,10 @@ impl Tracker {
                 ..Default::default()
             },
             cands: Vec::new(),
+            gate_sys: [
+                cfg.gate_systematic_range_m,
+                cfg.gate_systematic_azimuth_deg.to_radians(),
+            ],
         }
     }
 
@@ -323,7 +333,19 @@ impl Tracker {
             h,
             r: Self::meas_cov(info, cp, alt_m, var_h),
         };
-        let d2 = gate_distance(&pred, &lin).map_or(f64::INFINITY, |(d2, _)| d2);
+        // The gate allows for the sensors' uncorrected systematic errors
+        // (the filter update does not: they are not noise).
+        let gate_lin = Linearized {
+            r: lin.r
+                + Matrix2::new(
+                    self.gate_sys[0] * self.gate_sys[0],
+                    0.0,
+                    0.0,
+                    self.gate_sys[1] * self.gate_sys[1],
+                ),
+            ..lin
+        };
+        let d2 = gate_distance(&pred, &gate_lin).map_or(f64::INFINITY, |(d2, _)| d2);
         PairEval {
             pred,
             lin,
@@ -841,7 +863,8 @@ impl Tracker {
             let tr = &self.tracks[id];
             let xy = Vector2::new(x[0], x[1]);
             let (m, any) = self.misses(tr, now_ns, &xy);
-            let vague = !(lambda_max(&pos_cov(p)).sqrt() <= self.cfg.max_position_sigma_m);
+            let sp = lambda_max(&pos_cov(p)).sqrt();
+            let vague = sp.is_nan() || sp > self.cfg.max_position_sigma_m;
             let dead = now_ns - tr.time_ns > max_coast_ns
                 || vague
                 || !any
@@ -878,7 +901,12 @@ impl Tracker {
                     + horizon * lambda_max(&vel_cov(p)).sqrt()
                     + q_grow;
                 let r = 0.5 * speed * horizon + 2.0 * sqrt_gate * sig + 100.0;
-                (*id, x[0] + 0.5 * horizon * x[2], x[1] + 0.5 * horizon * x[3], r)
+                (
+                    *id,
+                    x[0] + 0.5 * horizon * x[2],
+                    x[1] + 0.5 * horizon * x[3],
+                    r,
+                )
             })
             .collect();
         self.grid.clear();
