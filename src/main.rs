@@ -16,8 +16,6 @@ struct Cli {
 enum Command {
     /// The nightly audit: ingest, replay with bias control and report in one go.
     Audit(cli::audit::Args),
-    /// Truth metrics of a replay run against the simulator's truth.
-    Evaluate(cli::evaluate::Args),
     /// Generate a recording and its ground truth from a scenario file.
     Simulate(cli::simulate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
@@ -28,6 +26,8 @@ enum Command {
     Report(cli::report::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
     Diff(cli::diff::Args),
+    /// Truth metrics of a replay run against the simulator's truth.
+    Evaluate(cli::evaluate::Args),
 }
 
 fn main() -> std::process::ExitCode {

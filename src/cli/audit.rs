@@ -28,7 +28,8 @@ pub struct Args {
     /// Sensor whose clock is the time reference (else zero sum per group).
     #[arg(long)]
     pub time_reference: Option<String>,
-    /// Run the replay without bias control (for comparison).
+    /// Estimate the biases but feed no corrections back into the replay
+    /// (open loop, for comparison).
     #[arg(long)]
     pub no_bias_control: bool,
     /// Recommend corrections only for sensors with at least this weight.
@@ -78,8 +79,8 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         config: args.config,
         from: None,
         to: None,
-        no_bias: args.no_bias_control,
-        no_feedback: false,
+        no_bias: false,
+        no_feedback: args.no_bias_control,
         time_reference: args.time_reference,
     })?;
     if code != 0 {

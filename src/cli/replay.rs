@@ -45,7 +45,8 @@ pub struct Args {
     #[arg(long)]
     pub no_bias: bool,
     /// Estimate biases but do not feed the corrections back to the plots.
-    #[arg(long, conflicts_with = "no_bias")]
+    /// (`--no-bias-control` is the issue tracker's name for the same.)
+    #[arg(long, alias = "no-bias-control", conflicts_with = "no_bias")]
     pub no_feedback: bool,
     /// Sensor id whose clock is the time reference (else the time offsets
     /// have zero sum per group).
