@@ -54,53 +54,14 @@ pub struct Args {
     pub time_reference: Option<String>,
 }
 
-/// Days from 1970-01-01 to a proleptic Gregorian date (H. Hinnant).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
-}
-
-/// A time argument: integer ns since the epoch, or RFC 3339 UTC.
+/// A time argument: integer ns since the epoch, or UTC
+/// `YYYY-MM-DDTHH:MM:SS[.f]Z`.
 pub fn parse_time(s: &str) -> Result<i64, String> {
     if let Ok(ns) = s.parse::<i64>() {
         return Ok(ns);
     }
-    let bad = || format!("{s:?} is neither ns since the epoch nor YYYY-MM-DDTHH:MM:SS[.f]Z");
-    let body = s.strip_suffix('Z').ok_or_else(bad)?;
-    let (date, time) = body.split_once('T').ok_or_else(bad)?;
-    let d: Vec<&str> = date.split('-').collect();
-    let t: Vec<&str> = time.split(':').collect();
-    if d.len() != 3 || t.len() != 3 {
-        return Err(bad());
-    }
-    let num = |x: &str| x.parse::<i64>().map_err(|_| bad());
-    let (y, mo, da) = (num(d[0])?, num(d[1])?, num(d[2])?);
-    let (h, mi) = (num(t[0])?, num(t[1])?);
-    let (sec, frac) = match t[2].split_once('.') {
-        Some((a, b)) => (a, b),
-        None => (t[2], ""),
-    };
-    let sec = num(sec)?;
-    if !(1..=12).contains(&mo) || !(1..=31).contains(&da) || h > 23 || mi > 59 || sec > 60 {
-        return Err(bad());
-    }
-    if frac.len() > 9 || !frac.bytes().all(|b| b.is_ascii_digit()) {
-        return Err(bad());
-    }
-    let frac_ns = if frac.is_empty() {
-        0
-    } else {
-        num(frac)? * 10i64.pow(9 - frac.len() as u32)
-    };
-    let secs = days_from_civil(y, mo, da) * 86_400 + h * 3600 + mi * 60 + sec;
-    secs.checked_mul(1_000_000_000)
-        .and_then(|v| v.checked_add(frac_ns))
-        .ok_or_else(bad)
+    radalign::util::parse_utc_ns(s)
+        .ok_or_else(|| format!("{s:?} is neither ns since the epoch nor YYYY-MM-DDTHH:MM:SS[.f]Z"))
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {

@@ -336,7 +336,7 @@ impl Scenario {
 
     /// Start time, ns since the Unix epoch.
     pub fn start_time_ns(&self) -> Result<i64, ScenarioError> {
-        parse_utc(&self.start_time).ok_or_else(|| {
+        crate::util::parse_utc_ns(&self.start_time).ok_or_else(|| {
             invalid(
                 "start_time",
                 format!("{:?} is not YYYY-MM-DDTHH:MM:SS[.f]Z", self.start_time),
@@ -550,82 +550,9 @@ impl Traffic {
     }
 }
 
-/// Days since 1970-01-01 of a proleptic Gregorian date (Howard Hinnant's
-/// algorithm).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
-}
-
-/// `YYYY-MM-DDTHH:MM:SS[.fffffffff]Z` -> ns since the epoch.
-pub fn parse_utc(s: &str) -> Option<i64> {
-    let b = s.as_bytes();
-    if b.len() < 20 || *b.last()? != b'Z' {
-        return None;
-    }
-    let num = |r: std::ops::Range<usize>| -> Option<i64> {
-        let t = s.get(r)?;
-        if !t.bytes().all(|c| c.is_ascii_digit()) {
-            return None;
-        }
-        t.parse().ok()
-    };
-    if b[4] != b'-' || b[7] != b'-' || b[10] != b'T' || b[13] != b':' || b[16] != b':' {
-        return None;
-    }
-    let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
-    let (h, mi, se) = (num(11..13)?, num(14..16)?, num(17..19)?);
-    let dim = [31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
-    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
-    if !(1970..=2200).contains(&y) || !(1..=12).contains(&mo) {
-        return None;
-    }
-    let mdays = dim[(mo - 1) as usize] + i64::from(mo == 2 && leap);
-    if d < 1 || d > mdays || h > 23 || mi > 59 || se > 59 {
-        return None;
-    }
-    let mut frac_ns = 0i64;
-    let rest = &s[19..s.len() - 1];
-    if !rest.is_empty() {
-        let digits = rest.strip_prefix('.')?;
-        if digits.is_empty() || digits.len() > 9 || !digits.bytes().all(|c| c.is_ascii_digit()) {
-            return None;
-        }
-        frac_ns = digits.parse::<i64>().ok()? * 10i64.pow(9 - digits.len() as u32);
-    }
-    let secs = days_from_civil(y, mo, d) * 86_400 + h * 3600 + mi * 60 + se;
-    Some(secs * 1_000_000_000 + frac_ns)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn utc_parsing() {
-        assert_eq!(parse_utc("1970-01-01T00:00:00Z"), Some(0));
-        assert_eq!(
-            parse_utc("2026-01-15T08:00:00Z"),
-            Some(1_768_464_000 * 1_000_000_000)
-        );
-        assert_eq!(
-            parse_utc("2000-03-01T00:00:01.5Z"),
-            Some(951_868_801_500_000_000)
-        );
-        assert_eq!(
-            parse_utc("2024-02-29T12:00:00Z"),
-            Some(1_709_208_000_000_000_000)
-        );
-        assert_eq!(parse_utc("2023-02-29T12:00:00Z"), None);
-        assert_eq!(parse_utc("2026-01-15 08:00:00Z"), None);
-        assert_eq!(parse_utc("2026-01-15T08:00:00"), None);
-        assert_eq!(parse_utc("2026-01-15T08:00:00.Z"), None);
-    }
 
     fn minimal() -> String {
         r#"{"format": "radalign.scenario/1", "seed": 1,

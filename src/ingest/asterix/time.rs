@@ -69,13 +69,7 @@ impl std::str::FromStr for UtcDate {
 impl UtcDate {
     /// Days since 1970-01-01 (proleptic Gregorian; H. Hinnant's algorithm).
     pub fn days_since_epoch(&self) -> i64 {
-        let y = self.year as i64 - (self.month <= 2) as i64;
-        let era = y.div_euclid(400);
-        let yoe = y - era * 400;
-        let m = self.month as i64;
-        let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + self.day as i64 - 1;
-        let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-        era * 146_097 + doe - 719_468
+        crate::util::days_from_civil(self.year as i64, self.month as i64, self.day as i64)
     }
 
     pub fn midnight_ns(&self) -> i64 {
