@@ -24,6 +24,8 @@ enum Command {
     Report(cli::report::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
     Diff(cli::diff::Args),
+    /// Generate a recording and its ground truth from a scenario file.
+    Simulate(cli::simulate::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -34,6 +36,7 @@ fn main() -> std::process::ExitCode {
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Diff(a) => cli::diff::run(a),
+        Command::Simulate(a) => cli::simulate::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),

@@ -6,3 +6,4 @@ pub mod evaluate;
 pub mod ingest;
 pub mod replay;
 pub mod report;
+pub mod simulate;
