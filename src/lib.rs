@@ -6,6 +6,7 @@
 
 pub mod bias;
 pub mod eval;
+pub mod fusion;
 pub mod geo;
 pub mod ingest;
 pub mod model;

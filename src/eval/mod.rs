@@ -4,6 +4,7 @@
 //! Parquet files through `load`; never touches the tracker or the store.
 
 pub mod assign;
+pub mod crlb;
 pub mod load;
 
 use std::collections::{BTreeMap, BTreeSet};
