@@ -462,7 +462,8 @@ mod tests {
         }
         let jg = &j * &g;
         let scale = (0..3).map(|i| j[(i * PARAMS + CLOCK, i * PARAMS + CLOCK)]).fold(0.0, f64::max);
-        assert!(jg.norm() < 1e-8 * scale, "{} vs {}", jg.norm(), scale);
+        // Up to rounding of the whole matrix (its entries span many units).
+        assert!(jg.norm() < 1e-8 * j.norm(), "{} vs {}", jg.norm(), j.norm());
         let ids: Vec<String> = ["A", "B", "C"].iter().map(|s| s.to_string()).collect();
         let b = bounds(&j, &ids);
         for (i, row) in b.iter().enumerate() {

@@ -135,8 +135,11 @@ mod tests {
     /// 4 sqrt(2/n) times the largest variance).
     #[test]
     fn consistent_for_any_cross_correlation() {
-        let pa = Matrix4::from_diagonal(&Vector4::new(100.0, 400.0, 4.0, 1.0))
-            + Matrix4::from_fn(|r, c| if r != c { 5.0 } else { 0.0 });
+        let mut pa = Matrix4::from_diagonal(&Vector4::new(100.0, 400.0, 4.0, 1.0));
+        pa[(0, 1)] = 120.0;
+        pa[(1, 0)] = 120.0;
+        pa[(0, 2)] = 8.0;
+        pa[(2, 0)] = 8.0;
         let pb = Matrix4::from_diagonal(&Vector4::new(900.0, 50.0, 1.0, 9.0));
         let la = pa.cholesky().unwrap().l();
         let lb = pb.cholesky().unwrap().l();
