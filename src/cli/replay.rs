@@ -29,6 +29,10 @@ pub struct Args {
     /// Replay plots before this time (same forms as --from).
     #[arg(long, value_parser = parse_time)]
     pub to: Option<i64>,
+    /// `centralized` (one tracker on all plots) or `track-fusion` (one
+    /// tracker per sensor, source tracks fused by covariance intersection).
+    #[arg(long, default_value = "centralized", value_parser = ["centralized", "track-fusion"])]
+    pub architecture: String,
 }
 
 /// Days from 1970-01-01 to a proleptic Gregorian date (H. Hinnant).
@@ -107,6 +111,39 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let ids = sensors.iter().map(|s| s.id.clone()).collect();
     let mut sink = ParquetSink::create(&args.out, ids, config.tracker.row_group_rows)
         .with_context(|| format!("run folder {}", args.out.display()))?;
+    if args.architecture == "track-fusion" {
+        let range = TimeRange {
+            from_ns: args.from,
+            to_ns: args.to,
+        };
+        drop(plots);
+        let fs = radalign::fusion::fuse(
+            |_| {
+                store
+                    .plots(range)
+                    .map_err(|e| radalign::track::TrackError::Input(Box::new(e)))
+            },
+            &sensors,
+            &config.tracker,
+            &radalign::fusion::FusionConfig::default(),
+            &mut sink,
+        )
+        .with_context(|| format!("track fusion of {}", args.store.display()))?;
+        let summary = radalign::fusion::combined_summary(&fs);
+        let info = RunInfo {
+            store_manifest_sha256: store.manifest_sha256(),
+            config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
+            bias_control: false,
+            input: serde_json::to_value(store.input_counts())?,
+        };
+        write_run_json(&args.out, &info, &sensors, &summary)
+            .with_context(|| format!("writing run.json in {}", args.out.display()))?;
+        eprintln!(
+            "replay (track fusion): {} source updates, {} system tracks",
+            fs.source_updates, fs.system_tracks
+        );
+        return Ok(0);
+    }
     let mut feedback = NoFeedback;
     let summary = replay(plots, &sensors, &config.tracker, &mut feedback, &mut sink)
         .with_context(|| format!("replaying {}", args.store.display()))?;

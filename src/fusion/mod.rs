@@ -222,3 +222,43 @@ where
         ci_failures,
     })
 }
+
+/// One `ReplaySummary` for `run.json`: the plot counts of all source
+/// replays summed (each plot went through exactly one of them), the track
+/// counts replaced by the system tracks (all confirmed), the time range the
+/// union of the sources'.
+pub fn combined_summary(fs: &FusionSummary) -> ReplaySummary {
+    let n = fs.sources.len();
+    let mut c = crate::track::Counts {
+        per_sensor_plots: vec![0; n],
+        per_sensor_associated: vec![0; n],
+        ..Default::default()
+    };
+    let mut range: Option<(i64, i64)> = None;
+    let (mut ooo, mut batches) = (0, 0);
+    for s in &fs.sources {
+        let sc = &s.counts;
+        c.plots += sc.plots;
+        c.associated_plots += sc.associated_plots;
+        for i in 0..n.min(sc.per_sensor_plots.len()) {
+            c.per_sensor_plots[i] += sc.per_sensor_plots[i];
+            c.per_sensor_associated[i] += sc.per_sensor_associated[i];
+        }
+        for (o, v) in c.outcomes.iter_mut().zip(sc.outcomes) {
+            *o += v;
+        }
+        if let Some((a, b)) = s.time_range_ns {
+            range = Some(range.map_or((a, b), |(x, y)| (x.min(a), y.max(b))));
+        }
+        ooo += s.out_of_order;
+        batches += s.batches;
+    }
+    c.tracks = fs.system_tracks;
+    c.confirmed_tracks = fs.system_tracks;
+    ReplaySummary {
+        counts: c,
+        time_range_ns: range,
+        out_of_order: ooo,
+        batches,
+    }
+}
