@@ -16,6 +16,8 @@ struct Cli {
 enum Command {
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Simulate, replay (centralized with/without bias control, track fusion) and evaluate a scenario with and without biases.
+    Experiment(cli::experiment::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
     /// Replay a plot store through the centralized tracker into a run folder.
@@ -32,6 +34,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
         Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Experiment(a) => cli::experiment::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),

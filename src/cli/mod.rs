@@ -3,6 +3,7 @@
 
 pub mod diff;
 pub mod evaluate;
+pub mod experiment;
 pub mod ingest;
 pub mod replay;
 pub mod report;
