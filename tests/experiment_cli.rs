@@ -54,7 +54,10 @@ fn experiment_table_has_every_variant_and_metric() {
     let json = run(&sc, &out);
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     let variants = v["variants"].as_array().unwrap();
-    let names: Vec<&str> = variants.iter().map(|x| x["variant"].as_str().unwrap()).collect();
+    let names: Vec<&str> = variants
+        .iter()
+        .map(|x| x["variant"].as_str().unwrap())
+        .collect();
     assert_eq!(
         names,
         [
@@ -74,7 +77,10 @@ fn experiment_table_has_every_variant_and_metric() {
     for x in variants {
         let m = &x["metrics"];
         for key in ["position_rmse_m", "velocity_rmse_mps"] {
-            assert!(m[key].as_f64().is_some_and(|f| f.is_finite() && f > 0.0), "{key}: {m}");
+            assert!(
+                m[key].as_f64().is_some_and(|f| f.is_finite() && f > 0.0),
+                "{key}: {m}"
+            );
         }
         assert!(m["gospa"]["mean_m"].as_f64().is_some());
         assert!(m["continuity"]["held_by_one_fraction"].as_f64().is_some());
@@ -98,7 +104,10 @@ fn experiment_table_has_every_variant_and_metric() {
             "azimuth_bias_sigma_deg",
             "time_offset_sigma_ms",
         ] {
-            assert!(b[key].as_f64().is_some_and(|f| f.is_finite() && f > 0.0), "{key}: {b}");
+            assert!(
+                b[key].as_f64().is_some_and(|f| f.is_finite() && f > 0.0),
+                "{key}: {b}"
+            );
         }
     }
     // The truth the biased run is judged against is the scenario's (time
@@ -107,7 +116,15 @@ fn experiment_table_has_every_variant_and_metric() {
     assert_eq!(biased[0]["truth"][0].as_f64(), Some(150.0));
     assert_eq!(biased[1]["truth"][3].as_f64(), Some(-200.0));
     let md = std::fs::read_to_string(out.join("experiment.md")).unwrap();
-    for col in ["pos RMSE", "vel RMSE", "maneuver latency", "held by one track", "false tracks", "GOSPA", "error / CRLB"] {
+    for col in [
+        "pos RMSE",
+        "vel RMSE",
+        "maneuver latency",
+        "held by one track",
+        "false tracks",
+        "GOSPA",
+        "error / CRLB",
+    ] {
         assert!(md.contains(col), "{col}");
     }
     // Deterministic: a second run gives the same document.

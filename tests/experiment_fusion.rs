@@ -32,7 +32,11 @@ fn one_system_track_per_target_from_three_sensors() {
     .unwrap();
     assert_eq!(fs.ci_failures, 0);
     let summary = combined_summary(&fs);
-    assert_eq!(summary.counts.plots as usize, sc.plots.len(), "every plot through one source tracker");
+    assert_eq!(
+        summary.counts.plots as usize,
+        sc.plots.len(),
+        "every plot through one source tracker"
+    );
     // Which system tracks each target's plots ended up in.
     let truth = sc.truth_of();
     let mut per_target: BTreeMap<usize, BTreeSet<u64>> = BTreeMap::new();
@@ -42,7 +46,10 @@ fn one_system_track_per_target_from_three_sensors() {
     for r in &sink.tracks {
         let ti = truth[&r.plot_id].expect("no clutter generated");
         per_target.entry(ti).or_default().insert(r.track_id);
-        sensors_per_track.entry(r.track_id).or_default().insert(r.sensor);
+        sensors_per_track
+            .entry(r.track_id)
+            .or_default()
+            .insert(r.sensor);
         let (p, _, _) = targets[ti].state((r.time_ns - T0_NS) as f64 * 1e-9);
         let d = nalgebra::Vector2::new(r.x_m, r.y_m) - p;
         sq += d.norm_squared();
@@ -53,7 +60,11 @@ fn one_system_track_per_target_from_three_sensors() {
     for (t, ids) in &per_target {
         assert_eq!(ids.len(), 1, "target {t} split over system tracks {ids:?}");
         let id = ids.iter().next().unwrap();
-        assert_eq!(sensors_per_track[id].len(), 3, "target {t} fused from every sensor");
+        assert_eq!(
+            sensors_per_track[id].len(),
+            3,
+            "target {t} fused from every sensor"
+        );
     }
     // Position noise of one plot is about 50 m radially and 0.08 deg * range
     // (up to ~140 m at 100 km) across: fused tracks must be better than a

@@ -146,7 +146,9 @@ fn compare_biases(
     let mut errs: [Vec<f64>; 4] = Default::default();
     let mut bnds: [Vec<f64>; 4] = Default::default();
     for s in sensors {
-        let Some(e) = est.sensors.iter().find(|e| e.id == s.id) else { continue };
+        let Some(e) = est.sensors.iter().find(|e| e.id == s.id) else {
+            continue;
+        };
         let sp = spec(&s.id);
         let t_clock = sp.map_or(0.0, |sp| {
             let (sum, n) = group_mean.get(&e.group).copied().unwrap_or((0.0, 0));
@@ -158,7 +160,12 @@ fn compare_biases(
             sp.map_or(0.0, |p| p.azimuth_bias_deg),
             t_clock,
         ];
-        let estimate = [e.range_offset_m, e.range_gain_ppm, e.azimuth_bias_deg, e.time_offset_ms];
+        let estimate = [
+            e.range_offset_m,
+            e.range_gain_ppm,
+            e.azimuth_bias_deg,
+            e.time_offset_ms,
+        ];
         let b = crlb.iter().find(|b| b.id == s.id);
         let crlb_sigma = [
             b.and_then(|b| b.range_offset_sigma_m),
@@ -192,7 +199,12 @@ fn compare_biases(
         }
     };
     BiasComparison {
-        params: ["range_offset_m", "range_gain_ppm", "azimuth_bias_deg", "time_offset_ms"],
+        params: [
+            "range_offset_m",
+            "range_gain_ppm",
+            "azimuth_bias_deg",
+            "time_offset_ms",
+        ],
         range_offset_m: pe(0),
         range_gain_ppm: pe(1),
         azimuth_bias_deg: pe(2),
@@ -226,12 +238,22 @@ fn run_variant(
             )?;
             radalign::fusion::combined_summary(&fs)
         }
-        Arch::CentralNoControl => {
-            replay(store.plots(all)?, &sensors, &config.tracker, &mut NoFeedback, &mut sink)?
-        }
+        Arch::CentralNoControl => replay(
+            store.plots(all)?,
+            &sensors,
+            &config.tracker,
+            &mut NoFeedback,
+            &mut sink,
+        )?,
         Arch::CentralControl => {
             let mut bc = BiasControl::new(&sensors, BiasConfig::default(), true, None)?;
-            let s = replay(store.plots(all)?, &sensors, &config.tracker, &mut bc, &mut sink)?;
+            let s = replay(
+                store.plots(all)?,
+                &sensors,
+                &config.tracker,
+                &mut bc,
+                &mut sink,
+            )?;
             let result = bc.finish();
             result.write_run_files(run_dir)?;
             bias = Some(result.json.clone());
@@ -358,7 +380,11 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             plane_centre_deg: Some(centre),
             ..EvalConfig::default()
         };
-        for arch in [Arch::CentralNoControl, Arch::CentralControl, Arch::TrackFusion] {
+        for arch in [
+            Arch::CentralNoControl,
+            Arch::CentralControl,
+            Arch::TrackFusion,
+        ] {
             let run_dir = base.join(arch.name());
             let est = run_variant(&store, &config, arch, &run_dir)
                 .with_context(|| format!("{label}/{}", arch.name()))?;

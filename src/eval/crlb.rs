@@ -76,7 +76,7 @@ pub fn information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<f
         let mut c = DMatrix::<f64>::zeros(4, m);
         let mut d = DMatrix::<f64>::zeros(m, m);
         for o in seg {
-            if !(o.weight > 0.0) {
+            if o.weight.is_nan() || o.weight <= 0.0 {
                 continue;
             }
             let w = Matrix2::new(
@@ -181,7 +181,11 @@ pub fn bounds(j: &DMatrix<f64>, ids: &[String]) -> Vec<[Option<f64>; PARAMS]> {
         if g.is_empty() {
             continue;
         }
-        let pos: Vec<f64> = g.iter().map(|&i| j[(ck(i), ck(i))]).filter(|v| *v > 0.0).collect();
+        let pos: Vec<f64> = g
+            .iter()
+            .map(|&i| j[(ck(i), ck(i))])
+            .filter(|v| *v > 0.0)
+            .collect();
         if !pos.is_empty() {
             let mean = pos.iter().sum::<f64>() / pos.len() as f64;
             for &i in &g {
@@ -208,8 +212,8 @@ pub fn bounds(j: &DMatrix<f64>, ids: &[String]) -> Vec<[Option<f64>; PARAMS]> {
     };
     let smax = s.iter().cloned().fold(0.0, f64::max);
     let cut = 1e-9 * smax;
-    for i in 0..n {
-        for q in 0..PARAMS {
+    for (i, row) in out.iter_mut().enumerate() {
+        for (q, slot) in row.iter_mut().enumerate() {
             let idx = i * PARAMS + q;
             // P e_idx: the parameter's direction in the gauge-fixed space.
             let pe: Vec<f64> = (0..np).map(|r| p[(r, idx)]).collect();
@@ -219,17 +223,17 @@ pub fn bounds(j: &DMatrix<f64>, ids: &[String]) -> Vec<[Option<f64>; PARAMS]> {
             }
             let mut null2 = 0.0;
             let mut var = 0.0;
-            for k in 0..s.len() {
+            for (k, &sk) in s.iter().enumerate() {
                 let proj: f64 = (0..np).map(|r| v[(r, k)] * pe[r]).sum();
-                if s[k] > cut {
+                if sk > cut {
                     let pu: f64 = (0..np).map(|r| u[(r, k)] * pe[r]).sum();
-                    var += proj * pu / s[k];
+                    var += proj * pu / sk;
                 } else {
                     null2 += proj * proj;
                 }
             }
             if null2 <= 1e-6 * pe2 && var.is_finite() && var >= 0.0 {
-                out[i][q] = Some(var.sqrt() * scale[idx]);
+                *slot = Some(var.sqrt() * scale[idx]);
             }
         }
     }
@@ -391,8 +395,14 @@ mod tests {
     #[test]
     fn two_sensor_pair_is_not_separable() {
         let v = Vector2::zeros();
-        let segs: Vec<Vec<Observation>> =
-            (0..10).map(|_| vec![obs(0, 0.0, 1e5, v, 0.0), obs(1, std::f64::consts::FRAC_PI_2, 1e5, v, 0.0)]).collect();
+        let segs: Vec<Vec<Observation>> = (0..10)
+            .map(|_| {
+                vec![
+                    obs(0, 0.0, 1e5, v, 0.0),
+                    obs(1, std::f64::consts::FRAC_PI_2, 1e5, v, 0.0),
+                ]
+            })
+            .collect();
         let j = information(&segs, 2);
         let ids = vec!["A".to_string(), "B".to_string()];
         let b = bounds(&j, &ids);
@@ -410,7 +420,12 @@ mod tests {
         let v = Vector2::zeros();
         let n = 25;
         let segs: Vec<Vec<Observation>> = (0..n)
-            .map(|_| vec![obs(0, std::f64::consts::PI, 1e5, v, 0.0), obs(1, 0.0, 1e5, v, 0.0)])
+            .map(|_| {
+                vec![
+                    obs(0, std::f64::consts::PI, 1e5, v, 0.0),
+                    obs(1, 0.0, 1e5, v, 0.0),
+                ]
+            })
             .collect();
         let j = information(&segs, 2);
         let s2 = 50.0f64 * 50.0;
@@ -429,7 +444,11 @@ mod tests {
     /// around and moving in several directions, so every bias of every
     /// sensor is observable.
     fn diverse(n_seg: usize) -> Vec<Vec<Observation>> {
-        let sites = [Vector2::new(0.0, 0.0), Vector2::new(120e3, 0.0), Vector2::new(60e3, 100e3)];
+        let sites = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(120e3, 0.0),
+            Vector2::new(60e3, 100e3),
+        ];
         let mut segs = Vec::new();
         for k in 0..n_seg {
             let ang = k as f64 * 2.399;
@@ -461,14 +480,19 @@ mod tests {
             g[(i * PARAMS + CLOCK, 0)] = 1.0;
         }
         let jg = &j * &g;
-        let scale = (0..3).map(|i| j[(i * PARAMS + CLOCK, i * PARAMS + CLOCK)]).fold(0.0, f64::max);
+        let scale = (0..3)
+            .map(|i| j[(i * PARAMS + CLOCK, i * PARAMS + CLOCK)])
+            .fold(0.0, f64::max);
         // Up to rounding of the whole matrix (its entries span many units).
         assert!(jg.norm() < 1e-8 * j.norm(), "{} vs {}", jg.norm(), j.norm());
         let ids: Vec<String> = ["A", "B", "C"].iter().map(|s| s.to_string()).collect();
         let b = bounds(&j, &ids);
         for (i, row) in b.iter().enumerate() {
             for (q, v) in row.iter().enumerate() {
-                assert!(v.is_some_and(|x| x > 0.0 && x.is_finite()), "sensor {i} param {q}: {b:?}");
+                assert!(
+                    v.is_some_and(|x| x > 0.0 && x.is_finite()),
+                    "sensor {i} param {q}: {b:?}"
+                );
             }
         }
         // Shifting the clock of every plot by the same amount is a

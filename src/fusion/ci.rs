@@ -147,8 +147,14 @@ mod tests {
         for (k, rho) in [-0.9, 0.0, 0.5, 0.9, 0.99].into_iter().enumerate() {
             let mut rng = ChaCha8Rng::seed_from_u64(7 + k as u64);
             // The fused weights do not depend on the errors.
-            let a = Estimate { x: Vector4::zeros(), p: pa };
-            let b = Estimate { x: Vector4::zeros(), p: pb };
+            let a = Estimate {
+                x: Vector4::zeros(),
+                p: pa,
+            };
+            let b = Estimate {
+                x: Vector4::zeros(),
+                p: pb,
+            };
             let (f, w) = covariance_intersection(&a, &b).unwrap();
             let ia = pa.cholesky().unwrap().inverse();
             let ib = pb.cholesky().unwrap().inverse();
@@ -168,7 +174,10 @@ mod tests {
             let diff = f.p - s;
             let eig = diff.symmetric_eigen().eigenvalues;
             let tol = 4.0 * (2.0 / n as f64).sqrt() * s.diagonal().max();
-            assert!(eig.min() > -tol, "rho {rho}: eigenvalues {eig:?}, tol {tol}");
+            assert!(
+                eig.min() > -tol,
+                "rho {rho}: eigenvalues {eig:?}, tol {tol}"
+            );
         }
     }
 }

@@ -15,7 +15,9 @@ use std::collections::BTreeMap;
 use nalgebra::{Matrix4, Vector2, Vector4};
 
 use crate::model::{NoFeedback, Plot, Sensor};
-use crate::track::{replay, MemorySink, ReplaySink, ReplaySummary, TrackError, TrackRow, TrackerConfig};
+use crate::track::{
+    replay, MemorySink, ReplaySink, ReplaySummary, TrackError, TrackRow, TrackerConfig,
+};
 use ci::{covariance_intersection, Estimate};
 
 /// Fusion constants.
