@@ -52,6 +52,8 @@ struct SystemTrack {
     alt_rate_mps: f64,
     mode3a: Option<u16>,
     mode_s: Option<u32>,
+    /// Time of the last update from each sensor.
+    last_by_sensor: Vec<Option<i64>>,
 }
 
 fn source_estimate(r: &TrackRow) -> Estimate<4> {
@@ -135,20 +137,28 @@ where
             .get(&key)
             .and_then(|id| tracks.iter().position(|t| t.id == *id));
         let idx = linked.or_else(|| {
-            // Nearest gated, code-compatible system track not yet fed by
-            // this sensor at this very time.
-            let mut best: Option<(f64, usize)> = None;
+            // Gated, code-compatible system tracks that no other live source
+            // track of this sensor feeds (fed by it within the last scan and
+            // a half); a matching Mode S / Mode 3/A code wins over distance.
+            let busy_ns = (sensors[r.sensor as usize].scan_period_s * 1.5e9) as i64;
+            let mut best: Option<((bool, f64), usize)> = None;
             for (k, t) in tracks.iter().enumerate() {
                 if conflicts(t, r) {
                     continue;
                 }
+                if t.last_by_sensor[r.sensor as usize].is_some_and(|l| r.time_ns - l < busy_ns) {
+                    continue;
+                }
+                let code_match = matches!((t.mode_s, r.mode_s), (Some(a), Some(b)) if a == b)
+                    || matches!((t.mode3a, r.mode3a), (Some(a), Some(b)) if a == b);
                 let pr = predict(t, r.time_ns, fcfg.q);
                 let d = Vector2::new(src.x[0] - pr.x[0], src.x[1] - pr.x[1]);
                 let s = pr.p.fixed_view::<2, 2>(0, 0) + src.p.fixed_view::<2, 2>(0, 0);
                 let Some(ch) = s.cholesky() else { continue };
                 let d2 = d.dot(&ch.solve(&d));
-                if d2 <= fcfg.gate_chi2 && best.is_none_or(|(b, _)| d2 < b) {
-                    best = Some((d2, k));
+                let rank = (!code_match, d2);
+                if d2 <= fcfg.gate_chi2 && best.is_none_or(|(b, _)| rank < b) {
+                    best = Some((rank, k));
                 }
             }
             best.map(|(_, k)| k)
@@ -181,11 +191,13 @@ where
                     alt_rate_mps: r.alt_rate_mps,
                     mode3a: r.mode3a,
                     mode_s: r.mode_s,
+                    last_by_sensor: vec![None; sensors.len()],
                 });
                 next_id += 1;
                 tracks.len() - 1
             }
         };
+        tracks[k].last_by_sensor[r.sensor as usize] = Some(r.time_ns);
         let t = &tracks[k];
         link.insert(key, t.id);
         let (lat, lon) = geometry
