@@ -131,3 +131,26 @@ fn experiment_table_has_every_variant_and_metric() {
     let out2 = dir.path().join("out2");
     assert_eq!(run(&sc, &out2), json);
 }
+
+/// The committed experiment scenario (and the tiny one) follow the
+/// scenario schema.
+#[test]
+fn experiment_scenarios_validate() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let schema: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{root}/schemas/scenario.schema.json")).unwrap(),
+    )
+    .unwrap();
+    let v = jsonschema::validator_for(&schema).unwrap();
+    let committed: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{root}/samples/scenarios/experiment.json")).unwrap(),
+    )
+    .unwrap();
+    for (name, doc) in [
+        ("experiment.json", committed),
+        ("tiny", serde_json::from_str(SCENARIO).unwrap()),
+    ] {
+        let errors: Vec<String> = v.iter_errors(&doc).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{name}: {errors:?}");
+    }
+}
