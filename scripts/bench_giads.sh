@@ -42,6 +42,12 @@ stage() {
 
 stage simulate "$bin" simulate --scenario samples/scenarios/giads.json --out "$out/sim" --duration-s "$secs"
 stage ingest "$bin" ingest --json --store "$out/store" "$out/sim/recording.mcap"
+# The task asks for the replay with bias control; use the replay's switch
+# when it has one (main's `radalign replay` had none when this was written).
+if [ -z "$replay_args" ] && "$bin" replay --help | grep -q -- '--bias-control'; then
+    replay_args="--bias-control"
+fi
+echo "replay options: ${replay_args:-(none: bias control off)}"
 # shellcheck disable=SC2086
 stage replay "$bin" replay --store "$out/store" --out "$out/run" $replay_args
 

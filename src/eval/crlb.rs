@@ -440,6 +440,47 @@ mod tests {
         assert!((sum_info - 4.0 / var_sum).abs() < 1e-9 * sum_info);
     }
 
+    /// Closed form through `bounds`: two sensors whose range offset, gain
+    /// and azimuth bias have independent information j_q (bound
+    /// 1/sqrt(j_q)), and whose clocks are seen only through their
+    /// difference d = t0 - t1 with information a: x^T J x = a (t0 - t1)^2,
+    /// so var(d) = 1/a; in the zero-sum gauge t0 = d/2 = -t1, hence
+    /// sigma(t0) = sigma(t1) = 1 / (2 sqrt(a)).
+    #[test]
+    fn closed_form_bounds_with_clock_gauge() {
+        let diag = [4.0, 0.25, 1e6, 0.0];
+        let a = 9.0;
+        let mut j = DMatrix::<f64>::zeros(2 * PARAMS, 2 * PARAMS);
+        for i in 0..2 {
+            for q in 0..CLOCK {
+                j[(i * PARAMS + q, i * PARAMS + q)] = diag[q] * (i + 1) as f64;
+            }
+        }
+        let (c0, c1) = (CLOCK, PARAMS + CLOCK);
+        j[(c0, c0)] = a;
+        j[(c1, c1)] = a;
+        j[(c0, c1)] = -a;
+        j[(c1, c0)] = -a;
+        let ids = vec!["A".to_string(), "B".to_string()];
+        let b = bounds(&j, &ids);
+        for i in 0..2 {
+            for q in 0..CLOCK {
+                let expect = 1.0 / (diag[q] * (i + 1) as f64).sqrt();
+                let got = b[i][q].unwrap();
+                assert!(
+                    (got - expect).abs() < 1e-9 * expect,
+                    "{i} {q}: {got} vs {expect}"
+                );
+            }
+            let got = b[i][CLOCK].unwrap();
+            let expect = 1.0 / (2.0 * a.sqrt());
+            assert!(
+                (got - expect).abs() < 1e-9 * expect,
+                "clock {i}: {got} vs {expect}"
+            );
+        }
+    }
+
     /// A diverse geometry: three sensors on a triangle, targets spread
     /// around and moving in several directions, so every bias of every
     /// sensor is observable.
