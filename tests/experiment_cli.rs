@@ -127,6 +127,35 @@ fn experiment_table_has_every_variant_and_metric() {
     ] {
         assert!(md.contains(col), "{col}");
     }
+    // The CLI's track-fusion replay writes a run folder `evaluate` reads,
+    // with the same tracks as the experiment's library call.
+    let cli_run = dir.path().join("cli_fusion");
+    let bin = env!("CARGO_BIN_EXE_radalign");
+    let o = Command::new(bin)
+        .args(["replay", "--architecture", "track-fusion", "--store"])
+        .arg(out.join("biased/store"))
+        .arg("--out")
+        .arg(&cli_run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(cli_run.join("tracks.parquet")).unwrap(),
+        std::fs::read(out.join("biased/track_fusion/tracks.parquet")).unwrap()
+    );
+    let o = Command::new(bin)
+        .args(["evaluate", "--run"])
+        .arg(&cli_run)
+        .arg("--truth")
+        .arg(out.join("biased/sim/truth_tracks.parquet"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ev: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        ev["confirmed_tracks"],
+        variants[5]["metrics"]["confirmed_tracks"]
+    );
     // Deterministic: a second run gives the same document.
     let out2 = dir.path().join("out2");
     assert_eq!(run(&sc, &out2), json);
