@@ -143,6 +143,16 @@ fn experiment_table_has_every_variant_and_metric() {
         std::fs::read(cli_run.join("tracks.parquet")).unwrap(),
         std::fs::read(out.join("biased/track_fusion/tracks.parquet")).unwrap()
     );
+    let rj = |p: &Path| -> serde_json::Value {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p.join("run.json")).unwrap()).unwrap();
+        v
+    };
+    assert_eq!(
+        rj(&cli_run),
+        rj(&out.join("biased/track_fusion")),
+        "same run.json from the CLI and the experiment"
+    );
     let o = Command::new(bin)
         .args(["evaluate", "--run"])
         .arg(&cli_run)

@@ -262,7 +262,11 @@ fn run_variant(
     };
     let info = RunInfo {
         store_manifest_sha256: store.manifest_sha256(),
-        config: serde_json::json!({"tracker": config.tracker, "architecture": arch.name()}),
+        // The value `radalign replay --architecture` takes.
+        config: serde_json::json!({
+            "tracker": config.tracker,
+            "architecture": if arch == Arch::TrackFusion { "track-fusion" } else { "centralized" },
+        }),
         bias_control: arch == Arch::CentralControl,
         input: serde_json::to_value(store.input_counts())?,
     };
