@@ -14,10 +14,14 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The nightly audit: ingest, replay with bias control and report in one go.
+    Audit(cli::audit::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
     /// Simulate, replay (centralized with/without bias control, track fusion) and evaluate a scenario with and without biases.
     Experiment(cli::experiment::Args),
+    /// Generate a recording and its ground truth from a scenario file.
+    Simulate(cli::simulate::Args),
     /// Ingest MCAP plot recordings into a Parquet plot store.
     Ingest(cli::ingest::Args),
     /// Replay a plot store through the centralized tracker into a run folder.
@@ -26,20 +30,19 @@ enum Command {
     Report(cli::report::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
     Diff(cli::diff::Args),
-    /// Generate a recording and its ground truth from a scenario file.
-    Simulate(cli::simulate::Args),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
+        Command::Audit(a) => cli::audit::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Experiment(a) => cli::experiment::run(a),
+        Command::Simulate(a) => cli::simulate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Diff(a) => cli::diff::run(a),
-        Command::Simulate(a) => cli::simulate::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),

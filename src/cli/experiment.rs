@@ -10,14 +10,16 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use radalign::bias::{BiasConfig, BiasControl};
+use radalign::bias::BiasControl;
 use radalign::eval::crlb::{scenario_bounds, CrlbConfig, SensorBound};
 use radalign::eval::{evaluate_files, EvalConfig, EvalReport};
 use radalign::ingest::{ingest, IngestOptions};
 use radalign::model::{NoFeedback, Sensor};
 use radalign::sim::{self, Scenario};
 use radalign::store::{StoreReader, TimeRange};
-use radalign::track::{replay, write_run_json, ParquetSink, ReplayConfig, RunInfo, TrackError};
+use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackError};
+
+use super::replay::ReplayConfig;
 use serde::Serialize;
 
 #[derive(clap::Args)]
@@ -246,7 +248,7 @@ fn run_variant(
             &mut sink,
         )?,
         Arch::CentralControl => {
-            let mut bc = BiasControl::new(&sensors, BiasConfig::default(), true, None)?;
+            let mut bc = BiasControl::new(&sensors, config.bias.clone(), true, None)?;
             let s = replay(
                 store.plots(all)?,
                 &sensors,

@@ -3,8 +3,10 @@
 //! parallel). Nothing here touches the store.
 
 use super::source::Records;
-use crate::model::{self, schema_name, Plot, PlotBatchMsg, PlotMsg, Sensor};
+use crate::model::{self, schema_name, Plot, PlotMsg, Sensor};
 use mcap::records::{op, Record};
+use serde::Deserialize;
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 
 /// What a channel carries, as far as radalign cares.
@@ -95,7 +97,8 @@ impl Channels {
             let (opcode, body) = recs.get(i);
             match mcap::parse_record(opcode, body) {
                 Ok(Record::Schema { header, .. }) => {
-                    self.schemas.insert(header.id, (header.name, header.encoding));
+                    self.schemas
+                        .insert(header.id, (header.name, header.encoding));
                 }
                 Ok(Record::Channel(c)) => {
                     self.channels.insert(
@@ -128,7 +131,9 @@ impl Channels {
                     });
                     *next_index += 1;
                 }
-                Err(e) => bad_records.push((i, format!("unreadable record (opcode {opcode:#04x}): {e}"))),
+                Err(e) => {
+                    bad_records.push((i, format!("unreadable record (opcode {opcode:#04x}): {e}")))
+                }
             }
         }
         out
@@ -146,6 +151,73 @@ pub const WINDOW_NS: i64 = 86_400_000_000_000;
 /// Plot times must lie in [1970-01-01, 2200-01-01).
 pub const MAX_TIME_NS: i64 = 7_258_118_400_000_000_000;
 
+/// A validated sensor id held inline (ids are at most 32 ASCII bytes), so
+/// that decoding a message does not allocate for it.
+#[derive(Clone, Copy)]
+pub(crate) struct SensorId {
+    len: u8,
+    buf: [u8; 32],
+}
+
+impl SensorId {
+    /// An error unless `id` passes `model::validate_sensor_id`.
+    fn new(id: &str) -> Result<SensorId, String> {
+        model::validate_sensor_id(id).map_err(|e| e.to_string())?;
+        let mut buf = [0u8; 32];
+        buf[..id.len()].copy_from_slice(id.as_bytes());
+        Ok(SensorId {
+            len: id.len() as u8,
+            buf,
+        })
+    }
+    pub fn as_str(&self) -> &str {
+        std::str::from_utf8(&self.buf[..self.len as usize]).expect("validated ASCII")
+    }
+}
+
+impl std::fmt::Debug for SensorId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+impl PartialEq<&str> for SensorId {
+    fn eq(&self, o: &&str) -> bool {
+        self.as_str() == *o
+    }
+}
+
+/// The plots of one message: one (`radalign.Plot`) or many (a batch),
+/// each validated or with the reason it is not.
+#[derive(Debug)]
+pub(crate) enum Plots {
+    One(Result<Plot, String>),
+    Many(Vec<Result<Plot, String>>),
+}
+
+impl Plots {
+    pub fn len(&self) -> usize {
+        match self {
+            Plots::One(_) => 1,
+            Plots::Many(v) => v.len(),
+        }
+    }
+}
+
+impl IntoIterator for Plots {
+    type Item = Result<Plot, String>;
+    type IntoIter = std::iter::Chain<
+        std::option::IntoIter<Result<Plot, String>>,
+        std::vec::IntoIter<Result<Plot, String>>,
+    >;
+    fn into_iter(self) -> Self::IntoIter {
+        match self {
+            Plots::One(p) => Some(p).into_iter().chain(Vec::new()),
+            Plots::Many(v) => None.into_iter().chain(v),
+        }
+    }
+}
+
 /// A decoded message.
 #[derive(Debug)]
 pub(crate) enum Decoded {
@@ -154,8 +226,8 @@ pub(crate) enum Decoded {
     Sensor(Sensor),
     /// One sensor's plots; the `sensor` field of each `Plot` is not yet set.
     Plots {
-        sensor: String,
-        plots: Vec<Result<Plot, String>>,
+        sensor: SensorId,
+        plots: Plots,
     },
 }
 
@@ -177,9 +249,61 @@ fn check_time(p: &PlotMsg, log_time: u64) -> Result<(), String> {
     Ok(())
 }
 
-fn plot_of(p: &PlotMsg, sensor: &str, log_time: u64) -> Result<Plot, String> {
-    check_time(p, log_time)?;
-    model::plot_from_msg(p, sensor, 0).map_err(|e| e.to_string())
+/// `model::PlotMsg` with borrowed strings: the same fields and defaults,
+/// without three allocations per plot.
+#[derive(Debug, Deserialize)]
+struct PlotWire<'a> {
+    #[serde(default, borrow)]
+    sensor: Option<Cow<'a, str>>,
+    time_ns: i64,
+    range_m: f64,
+    azimuth_deg: f64,
+    #[serde(default)]
+    height_m: Option<f64>,
+    #[serde(default)]
+    elevation_deg: Option<f64>,
+    #[serde(default, borrow)]
+    mode3a: Option<Cow<'a, str>>,
+    #[serde(default, borrow)]
+    mode_s: Option<Cow<'a, str>>,
+}
+
+/// `model::PlotBatchMsg`, borrowed.
+#[derive(Debug, Deserialize)]
+struct BatchWire<'a> {
+    #[serde(borrow)]
+    sensor: Cow<'a, str>,
+    #[serde(borrow)]
+    plots: Vec<PlotWire<'a>>,
+}
+
+/// Validates with `model::plot_from_msg` (numbers, then codes, in its order).
+fn plot_of(w: &PlotWire, sensor: &str, log_time: u64) -> Result<Plot, String> {
+    let m = PlotMsg {
+        sensor: None,
+        time_ns: w.time_ns,
+        range_m: w.range_m,
+        azimuth_deg: w.azimuth_deg,
+        height_m: w.height_m,
+        elevation_deg: w.elevation_deg,
+        mode3a: None,
+        mode_s: None,
+    };
+    check_time(&m, log_time)?;
+    let mut p = model::plot_from_msg(&m, sensor, 0).map_err(|e| e.to_string())?;
+    p.mode3a = w
+        .mode3a
+        .as_deref()
+        .map(model::parse_mode3a)
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    p.mode_s = w
+        .mode_s
+        .as_deref()
+        .map(model::parse_mode_s)
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    Ok(p)
 }
 
 /// Decodes one message (pure: safe to run in parallel).
@@ -198,28 +322,29 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                 Err(e) => Decoded::Bad(format!("invalid sensor: {e}")),
             },
         },
-        Kind::Plot => match serde_json::from_slice::<PlotMsg>(data) {
+        Kind::Plot => match serde_json::from_slice::<PlotWire>(data) {
             Err(e) => Decoded::Bad(format!("invalid radalign.Plot JSON: {e}")),
             Ok(p) => {
-                let Some(sensor) = p.sensor.clone() else {
+                let Some(sensor) = p.sensor.as_deref() else {
                     return Decoded::Bad("radalign.Plot without a sensor field".into());
                 };
-                if let Err(e) = model::validate_sensor_id(&sensor) {
-                    return Decoded::Bad(e.to_string());
-                }
-                let plot = plot_of(&p, &sensor, log_time);
+                let id = match SensorId::new(sensor) {
+                    Ok(id) => id,
+                    Err(e) => return Decoded::Bad(e),
+                };
                 Decoded::Plots {
-                    sensor,
-                    plots: vec![plot],
+                    sensor: id,
+                    plots: Plots::One(plot_of(&p, sensor, log_time)),
                 }
             }
         },
-        Kind::Batch => match serde_json::from_slice::<PlotBatchMsg>(data) {
+        Kind::Batch => match serde_json::from_slice::<BatchWire>(data) {
             Err(e) => Decoded::Bad(format!("invalid radalign.PlotBatch JSON: {e}")),
             Ok(b) => {
-                if let Err(e) = model::validate_sensor_id(&b.sensor) {
-                    return Decoded::Bad(e.to_string());
-                }
+                let id = match SensorId::new(&b.sensor) {
+                    Ok(id) => id,
+                    Err(e) => return Decoded::Bad(e),
+                };
                 let plots = b
                     .plots
                     .iter()
@@ -232,10 +357,125 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                     })
                     .collect();
                 Decoded::Plots {
-                    sensor: b.sensor,
-                    plots,
+                    sensor: id,
+                    plots: Plots::Many(plots),
                 }
             }
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(t: i64) -> PlotMsg {
+        PlotMsg {
+            sensor: Some("R1".into()),
+            time_ns: t,
+            range_m: 10.0,
+            azimuth_deg: 1.0,
+            height_m: None,
+            elevation_deg: None,
+            mode3a: None,
+            mode_s: None,
+        }
+    }
+
+    #[test]
+    fn time_window_edges() {
+        let lt = 1_767_225_600_000_000_000u64;
+        let l = lt as i64;
+        assert!(check_time(&msg(l + WINDOW_NS), lt).is_ok());
+        assert!(check_time(&msg(l - WINDOW_NS), lt).is_ok());
+        assert!(check_time(&msg(l + WINDOW_NS + 1), lt).is_err());
+        assert!(check_time(&msg(l - WINDOW_NS - 1), lt).is_err());
+        // Without log times only the absolute window applies.
+        assert!(check_time(&msg(0), 0).is_ok());
+        assert!(check_time(&msg(MAX_TIME_NS - 1), 0).is_ok());
+        assert!(check_time(&msg(MAX_TIME_NS), 0).is_err());
+        assert!(check_time(&msg(-1), 0).is_err());
+        // A log time beyond i64 must not wrap.
+        assert!(check_time(&msg(l), u64::MAX).is_err());
+    }
+
+    #[test]
+    fn batch_plots_must_match_the_batch_sensor() {
+        let body = |json: &str| {
+            let mut b = vec![0u8; 22];
+            b.extend_from_slice(json.as_bytes());
+            b
+        };
+        let d = decode(
+            &Ok(Kind::Batch),
+            &body(
+                r#"{"sensor":"R1","plots":[{"time_ns":5,"range_m":1.0,"azimuth_deg":2.0},{"sensor":"R2","time_ns":6,"range_m":1.0,"azimuth_deg":2.0},{"time_ns":7,"range_m":-1.0,"azimuth_deg":2.0}]}"#,
+            ),
+            0,
+        );
+        let Decoded::Plots { sensor, plots } = d else {
+            panic!("{d:?}")
+        };
+        assert_eq!(sensor, "R1");
+        let plots: Vec<_> = plots.into_iter().collect();
+        assert!(plots[0].is_ok());
+        assert!(plots[1].as_ref().unwrap_err().contains("names sensor"));
+        assert!(plots[2].as_ref().unwrap_err().contains("range_m"));
+        let d = decode(&Ok(Kind::Batch), &body(r#"{"sensor":"a b","plots":[]}"#), 0);
+        assert!(matches!(d, Decoded::Bad(r) if r.contains("sensor id")));
+        assert!(matches!(
+            decode(&Ok(Kind::Other), &body("garbage"), 0),
+            Decoded::Skipped
+        ));
+        // A record too short to hold a message header has no payload.
+        assert!(matches!(
+            decode(&Ok(Kind::Plot), &[1, 2, 3], 0),
+            Decoded::Bad(_)
+        ));
+    }
+
+    proptest::proptest! {
+        /// The borrowed wire form decodes and validates exactly as
+        /// `model::PlotMsg` + `model::plot_from_msg` would.
+        #[test]
+        fn wire_path_equals_model_path(
+            t in -10i64..2_000_000_000_000_000_000,
+            r in -10.0f64..1e6,
+            a in -1.0f64..400.0,
+            h in proptest::option::of(-2000.0f64..40_000.0),
+            e in proptest::option::of(-100.0f64..100.0),
+            m3a in proptest::option::of("[0-9]{3,5}"),
+            ms in proptest::option::of("[0-9A-Ga-g]{5,7}"),
+            escaped in proptest::bool::ANY,
+        ) {
+            let id = "R1";
+            let p = PlotMsg {
+                sensor: Some(id.into()),
+                time_ns: t,
+                range_m: r,
+                azimuth_deg: a,
+                height_m: h,
+                elevation_deg: e,
+                mode3a: m3a,
+                mode_s: ms,
+            };
+            let mut json = serde_json::to_string(&p).unwrap();
+            if escaped {
+                // An escaped id must decode to the same string.
+                json = json.replacen("\"R1\"", "\"\\u00521\"", 1);
+            }
+            let mut body = vec![0u8; 22];
+            body.extend_from_slice(json.as_bytes());
+            let want = check_time(&p, 0).and_then(|()| model::plot_from_msg(&p, id, 0).map_err(|e| e.to_string()));
+            match decode(&Ok(Kind::Plot), &body, 0) {
+                Decoded::Plots { sensor, plots } => {
+                    proptest::prop_assert_eq!(sensor.as_str(), id);
+                    let plots: Vec<_> = plots.into_iter().collect();
+                    proptest::prop_assert_eq!(plots.len(), 1);
+                    proptest::prop_assert_eq!(&plots[0], &want);
+                }
+                d => proptest::prop_assert!(false, "{:?}", d),
+            }
+        }
     }
 }

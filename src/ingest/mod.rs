@@ -32,7 +32,9 @@ mod spill;
 use crate::model::Sensor;
 use crate::store::layout;
 use crate::store::manifest::{FileEntry, InputCounts, Manifest, PartEntry, QuarantineEntry};
-use crate::store::parts::{PartWriter, PendingFile, PlotRow, QuarantineRow, QuarantineWriter, RAW_LIMIT};
+use crate::store::parts::{
+    PartWriter, PendingFile, PlotRow, QuarantineRow, QuarantineWriter, RAW_LIMIT,
+};
 use crate::store::{StoreError, StoreReader, TimeRange};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -116,8 +118,8 @@ pub struct FileSummary {
     pub warnings: Vec<String>,
 }
 
-/// What a run did. Deterministic: no wall-clock, no absolute paths beyond
-/// the file names as given.
+/// What a run did. Deterministic: no wall-clock, no paths (files are
+/// named by their base names).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct IngestSummary {
     pub files: Vec<FileSummary>,
@@ -255,7 +257,11 @@ impl Drop for Guard {
 fn acquire_lock(store: &Path) -> Result<PathBuf, IngestError> {
     let lock = store.join(layout::LOCK);
     for _ in 0..2 {
-        match std::fs::OpenOptions::new().write(true).create_new(true).open(&lock) {
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&lock)
+        {
             Ok(mut f) => {
                 write!(f, "{}", std::process::id()).map_err(io_err(&lock))?;
                 return Ok(lock);
@@ -321,6 +327,10 @@ fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
     Ok(())
 }
 
+/// A unit after phase A: chunk ordinal, records or why not, and the raw
+/// head of a corrupt chunk.
+type DecodedUnit = (Option<u64>, Result<Records, String>, Vec<u8>);
+
 /// Run-wide state of the decode phase.
 struct Run<'a> {
     opts: &'a IngestOptions,
@@ -363,177 +373,70 @@ impl Run<'_> {
     }
 
     /// Reads one file through all four phases, batch by batch.
-    fn ingest_file(&mut self, fi: usize, path: &Path, bar: Option<&indicatif::ProgressBar>) -> Result<(), IngestError> {
+    /// Reads one file: a reader thread parses the container while this
+    /// thread decodes the previous batch.
+    fn ingest_file(
+        &mut self,
+        fi: usize,
+        path: &Path,
+        bar: Option<&indicatif::ProgressBar>,
+    ) -> Result<(), IngestError> {
         let f = File::open(path).map_err(io_err(path))?;
         let mut outer = OuterReader::new(f, self.opts.record_length_limit);
         let mut channels = decode::Channels::default();
         let mut next_index = 0u64;
         let name = self.file_names[fi].clone();
-        let limit = self.opts.record_length_limit;
-        let mut last_bytes = 0u64;
-        loop {
-            let units = outer.next_batch(self.opts.batch_bytes).map_err(|e| match e {
-                OpenError::Io(source) => IngestError::Io {
-                    path: path.to_path_buf(),
-                    source,
-                },
-                OpenError::NotMcap(reason) => IngestError::BadInput {
-                    path: path.to_path_buf(),
-                    reason,
-                },
-            })?;
-            if let Some(b) = bar {
-                b.inc(outer.bytes_read - last_bytes);
-                last_bytes = outer.bytes_read;
-            }
-            if units.is_empty() {
-                break;
-            }
-            // Phase A (parallel): decompress chunks.
-            let decoded: Vec<(Option<u64>, Result<Records, String>, Vec<u8>)> = units
-                .into_par_iter()
-                .map(|u| match u {
-                    Unit::Loose(r) => (None, Ok(r), Vec::new()),
-                    Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
-                        Ok(r) => (Some(index), Ok(r), Vec::new()),
-                        Err(e) => {
-                            let head = body[..body.len().min(RAW_LIMIT)].to_vec();
-                            (Some(index), Err(e), head)
-                        }
-                    },
-                })
-                .collect();
-            // Phase B (sequential): channels and message numbering.
-            let mut work = Vec::with_capacity(decoded.len());
-            for (chunk, recs, head) in &decoded {
-                match recs {
-                    Err(reason) => {
-                        self.counts[fi].quarantined_chunks += 1;
-                        self.q(QuarantineRow {
-                            file: &name,
-                            message_index: None,
-                            chunk_index: *chunk,
-                            channel: None,
-                            kind: "chunk",
-                            reason: &format!("corrupt chunk: {reason}"),
-                            plots: 0,
-                            raw: head,
-                        })?;
-                        work.push(Vec::new());
-                    }
-                    Ok(recs) => {
-                        let mut bad = Vec::new();
-                        let msgs = channels.resolve(recs, &mut next_index, &mut bad);
-                        for (i, reason) in bad {
-                            self.q(QuarantineRow {
-                                file: &name,
-                                message_index: None,
-                                chunk_index: *chunk,
-                                channel: None,
-                                kind: "record",
-                                reason: &reason,
-                                plots: 0,
-                                raw: recs.get(i).1,
-                            })?;
-                        }
-                        work.push(msgs);
+        let batch_bytes = self.opts.batch_bytes;
+        let to_err = |e: OpenError| match e {
+            OpenError::Io(source) => IngestError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            OpenError::NotMcap(reason) => IngestError::BadInput {
+                path: path.to_path_buf(),
+                reason,
+            },
+        };
+        // One batch in flight bounds the memory the overlap costs.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Result<Vec<Unit>, OpenError>, u64)>(1);
+        let end = std::thread::scope(|scope| -> Result<Option<End>, IngestError> {
+            let reader = scope.spawn(move || {
+                loop {
+                    let r = outer.next_batch(batch_bytes);
+                    let last = !matches!(&r, Ok(u) if !u.is_empty());
+                    if tx.send((r, outer.bytes_read)).is_err() || last {
+                        break;
                     }
                 }
-            }
-            // Phase C (parallel): JSON decoding and field validation.
-            let results: Vec<Vec<decode::Decoded>> = decoded
-                .par_iter()
-                .zip(work.par_iter())
-                .map(|((_, recs, _), msgs)| match recs {
-                    Err(_) => Vec::new(),
-                    Ok(recs) => msgs
-                        .iter()
-                        .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
-                        .collect(),
-                })
-                .collect();
-            // Phase D (sequential): accounting, quarantine, spill.
-            for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
-                let Ok(recs) = recs else { continue };
-                for (m, d) in msgs.iter().zip(res) {
-                    self.counts[fi].messages += 1;
-                    let body = recs.get(m.span).1;
-                    let payload = decode::payload(body);
-                    let topic = channels.topic(m.channel);
-                    match d {
-                        decode::Decoded::Skipped => self.counts[fi].skipped += 1,
-                        decode::Decoded::Bad(reason) => {
-                            self.counts[fi].quarantined_messages += 1;
-                            self.q(QuarantineRow {
-                                file: &name,
-                                message_index: Some(m.index),
-                                chunk_index: *chunk,
-                                channel: topic,
-                                kind: "message",
-                                reason: &reason,
-                                plots: 0,
-                                raw: payload,
-                            })?;
-                        }
-                        decode::Decoded::Sensor(s) => {
-                            self.counts[fi].sensor_messages += 1;
-                            self.describe(fi, s);
-                        }
-                        decode::Decoded::Plots { sensor, plots } => {
-                            self.counts[fi].plot_messages += 1;
-                            self.counts[fi].plots += plots.len() as u64;
-                            let sid = self.intern(&sensor);
-                            let mut raw_ref = None;
-                            for (pi, p) in plots.into_iter().enumerate() {
-                                match p {
-                                    Err(reason) => {
-                                        self.counts[fi].quarantined_plots += 1;
-                                        self.q(QuarantineRow {
-                                            file: &name,
-                                            message_index: Some(m.index),
-                                            chunk_index: *chunk,
-                                            channel: topic,
-                                            kind: "plot",
-                                            reason: &format!("plot {pi}: {reason}"),
-                                            plots: 1,
-                                            raw: payload,
-                                        })?;
-                                    }
-                                    Ok(p) => {
-                                        if raw_ref.is_none() && !self.known_id[sid as usize] {
-                                            raw_ref = Some(self.keep_raw(payload)?);
-                                        }
-                                        let sp = SpillPlot {
-                                            sensor: sid,
-                                            time_ns: p.time_ns,
-                                            range_m: p.range_m,
-                                            azimuth_deg: p.azimuth_deg,
-                                            height_m: p.height_m,
-                                            elevation_deg: p.elevation_deg,
-                                            mode3a: p.mode3a,
-                                            mode_s: p.mode_s,
-                                            plot_id: p.plot_id,
-                                            file: fi as u32,
-                                            message_index: m.index,
-                                            plot_index: pi as u32,
-                                            raw: raw_ref,
-                                        };
-                                        let day = layout::day_of_time_ns(p.time_ns);
-                                        let e = self.partitions.entry((sid, day)).or_insert((i64::MAX, i64::MIN));
-                                        e.0 = e.0.min(p.time_ns);
-                                        e.1 = e.1.max(p.time_ns);
-                                        self.spiller
-                                            .push(sp, &self.names)
-                                            .map_err(io_err(&self.scratch))?;
-                                    }
-                                }
-                            }
-                        }
+                outer.end
+            });
+            let mut last_bytes = 0u64;
+            let mut result = Ok(());
+            for (units, bytes) in rx.iter() {
+                if let Some(b) = bar {
+                    b.inc(bytes - last_bytes);
+                }
+                last_bytes = bytes;
+                let units = match units {
+                    Ok(u) if u.is_empty() => break,
+                    Ok(u) => u,
+                    Err(e) => {
+                        result = Err(to_err(e));
+                        break;
                     }
+                };
+                if let Err(e) = self.process_batch(fi, &name, &mut channels, &mut next_index, units)
+                {
+                    result = Err(e);
+                    break;
                 }
             }
-        }
-        match outer.end.clone() {
+            // Dropping the receiver stops the reader early on an error.
+            drop(rx);
+            let end = reader.join().expect("reader thread panicked");
+            result.map(|()| end)
+        })?;
+        match end {
             Some(End::Complete) | None => {}
             Some(End::Truncated) => self.warnings[fi].push(
                 "truncated: the file ends inside a record or before its footer; every complete record was read".into(),
@@ -556,6 +459,165 @@ impl Run<'_> {
         let qc = self.counts[fi].quarantined_chunks;
         if qc > 0 {
             self.warnings[fi].push(format!("{qc} corrupt chunk(s) quarantined"));
+        }
+        Ok(())
+    }
+
+    /// Phases A-D of one batch of units.
+    fn process_batch(
+        &mut self,
+        fi: usize,
+        name: &str,
+        channels: &mut decode::Channels,
+        next_index: &mut u64,
+        units: Vec<Unit>,
+    ) -> Result<(), IngestError> {
+        let limit = self.opts.record_length_limit;
+        // Phase A (parallel): decompress chunks.
+        let decoded: Vec<DecodedUnit> = units
+            .into_par_iter()
+            .map(|u| match u {
+                Unit::Loose(r) => (None, Ok(r), Vec::new()),
+                Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
+                    Ok(r) => (Some(index), Ok(r), Vec::new()),
+                    Err(e) => {
+                        let head = body[..body.len().min(RAW_LIMIT)].to_vec();
+                        (Some(index), Err(e), head)
+                    }
+                },
+            })
+            .collect();
+        // Phase B (sequential): channels and message numbering.
+        let mut work = Vec::with_capacity(decoded.len());
+        for (chunk, recs, head) in &decoded {
+            match recs {
+                Err(reason) => {
+                    self.counts[fi].quarantined_chunks += 1;
+                    self.q(QuarantineRow {
+                        file: name,
+                        message_index: None,
+                        chunk_index: *chunk,
+                        channel: None,
+                        kind: "chunk",
+                        reason: &format!("corrupt chunk: {reason}"),
+                        plots: 0,
+                        raw: head,
+                    })?;
+                    work.push(Vec::new());
+                }
+                Ok(recs) => {
+                    let mut bad = Vec::new();
+                    let msgs = channels.resolve(recs, next_index, &mut bad);
+                    for (i, reason) in bad {
+                        self.q(QuarantineRow {
+                            file: name,
+                            message_index: None,
+                            chunk_index: *chunk,
+                            channel: None,
+                            kind: "record",
+                            reason: &reason,
+                            plots: 0,
+                            raw: recs.get(i).1,
+                        })?;
+                    }
+                    work.push(msgs);
+                }
+            }
+        }
+        // Phase C (parallel): JSON decoding and field validation.
+        let results: Vec<Vec<decode::Decoded>> = decoded
+            .par_iter()
+            .zip(work.par_iter())
+            .map(|((_, recs, _), msgs)| match recs {
+                Err(_) => Vec::new(),
+                Ok(recs) => msgs
+                    .iter()
+                    .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
+                    .collect(),
+            })
+            .collect();
+        // Phase D (sequential): accounting, quarantine, spill.
+        for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
+            let Ok(recs) = recs else { continue };
+            for (m, d) in msgs.iter().zip(res) {
+                self.counts[fi].messages += 1;
+                let body = recs.get(m.span).1;
+                let payload = decode::payload(body);
+                let topic = channels.topic(m.channel);
+                match d {
+                    decode::Decoded::Skipped => self.counts[fi].skipped += 1,
+                    decode::Decoded::Bad(reason) => {
+                        self.counts[fi].quarantined_messages += 1;
+                        self.q(QuarantineRow {
+                            file: name,
+                            message_index: Some(m.index),
+                            chunk_index: *chunk,
+                            channel: topic,
+                            kind: "message",
+                            reason: &reason,
+                            plots: 0,
+                            raw: payload,
+                        })?;
+                    }
+                    decode::Decoded::Sensor(s) => {
+                        self.counts[fi].sensor_messages += 1;
+                        self.describe(fi, s);
+                    }
+                    decode::Decoded::Plots { sensor, plots } => {
+                        self.counts[fi].plot_messages += 1;
+                        self.counts[fi].plots += plots.len() as u64;
+                        let sid = self.intern(sensor.as_str());
+                        let mut raw_ref = None;
+                        for (pi, p) in plots.into_iter().enumerate() {
+                            match p {
+                                Err(reason) => {
+                                    self.counts[fi].quarantined_plots += 1;
+                                    self.q(QuarantineRow {
+                                        file: name,
+                                        message_index: Some(m.index),
+                                        chunk_index: *chunk,
+                                        channel: topic,
+                                        kind: "plot",
+                                        reason: &format!("plot {pi}: {reason}"),
+                                        plots: 1,
+                                        raw: payload,
+                                    })?;
+                                }
+                                Ok(p) => {
+                                    if raw_ref.is_none() && !self.known_id[sid as usize] {
+                                        raw_ref = Some(self.keep_raw(payload)?);
+                                    }
+                                    let sp = SpillPlot {
+                                        sensor: sid,
+                                        time_ns: p.time_ns,
+                                        range_m: p.range_m,
+                                        azimuth_deg: p.azimuth_deg,
+                                        height_m: p.height_m,
+                                        elevation_deg: p.elevation_deg,
+                                        mode3a: p.mode3a,
+                                        mode_s: p.mode_s,
+                                        plot_id: p.plot_id,
+                                        file: fi as u32,
+                                        message_index: m.index,
+                                        plot_index: pi as u32,
+                                        raw: raw_ref,
+                                    };
+                                    let day = layout::day_of_time_ns(p.time_ns);
+                                    let e = self
+                                        .partitions
+                                        .entry((sid, day))
+                                        .or_insert((i64::MAX, i64::MIN));
+                                    e.0 = e.0.min(p.time_ns);
+                                    e.1 = e.1.max(p.time_ns);
+                                    self.spiller
+                                        .push(sp, &self.names)
+                                        .map_err(io_err(&self.scratch))?;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
         }
         Ok(())
     }
@@ -599,7 +661,9 @@ fn existing_keys(
     let parts: Vec<&PartEntry> = manifest
         .parts
         .iter()
-        .filter(|p| p.date == date && p.sensor == sensor && p.max_time_ns >= lo && p.min_time_ns <= hi)
+        .filter(|p| {
+            p.date == date && p.sensor == sensor && p.max_time_ns >= lo && p.min_time_ns <= hi
+        })
         .collect();
     let mut keys = Vec::new();
     if parts.is_empty() {
@@ -630,7 +694,11 @@ fn existing_keys(
 }
 
 /// Ingests `inputs` into the store at `store` (created if missing).
-pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<IngestSummary, IngestError> {
+pub fn ingest(
+    inputs: &[PathBuf],
+    store: &Path,
+    opts: &IngestOptions,
+) -> Result<IngestSummary, IngestError> {
     let files = expand_inputs(inputs)?;
     let overrides = match &opts.sensors_file {
         Some(p) => load_sensors_file(p)?,
@@ -657,7 +725,13 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
     let mut todo = Vec::new();
     for f in &files {
         let (sha, bytes) = sha256_file(f)?;
-        let name = f.to_string_lossy().into_owned();
+        // The base name, not the path: the store (and every report that
+        // cites its manifest hash) must not depend on where the recording
+        // lay; the content hash identifies the file.
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| f.to_string_lossy().into_owned());
         let status = if seen.insert(sha.clone()) {
             todo.push((summaries.len(), f.clone(), bytes));
             FileStatus::Ingested
@@ -695,7 +769,11 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
         .map_or(0, |n| n + 1);
     let q_rel = layout::quarantine_rel_path(q_number);
     let quarantine = QuarantineWriter::create(&layout::resolve(store, &q_rel))?;
-    let base: BTreeMap<String, Sensor> = manifest.sensors.iter().map(|s| (s.id.clone(), s.clone())).collect();
+    let base: BTreeMap<String, Sensor> = manifest
+        .sensors
+        .iter()
+        .map(|s| (s.id.clone(), s.clone()))
+        .collect();
     let mut known: BTreeSet<String> = base.keys().cloned().collect();
     known.extend(overrides.iter().map(|s| s.id.clone()));
     let mut run = Run {
@@ -714,7 +792,10 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
         partitions: BTreeMap::new(),
         counts: vec![InputCounts::default(); todo.len()],
         warnings: vec![Vec::new(); todo.len()],
-        file_names: todo.iter().map(|(i, _, _)| summaries[*i].file.clone()).collect(),
+        file_names: todo
+            .iter()
+            .map(|(i, _, _)| summaries[*i].file.clone())
+            .collect(),
         scratch: scratch.clone(),
     };
     let bar = (opts.progress && !todo.is_empty()).then(|| {
@@ -798,7 +879,9 @@ pub fn ingest(inputs: &[PathBuf], store: &Path, opts: &IngestOptions) -> Result<
             let mut buf = Vec::new();
             if let Some((off, len)) = p.raw {
                 buf.resize(len as usize, 0);
-                raw_in.seek(SeekFrom::Start(off)).map_err(io_err(&raw_path))?;
+                raw_in
+                    .seek(SeekFrom::Start(off))
+                    .map_err(io_err(&raw_path))?;
                 raw_in.read_exact(&mut buf).map_err(io_err(&raw_path))?;
             }
             quarantine.push(&QuarantineRow {
@@ -896,7 +979,11 @@ struct SensorOut {
 }
 
 /// Merges, deduplicates and writes one sensor's plots, date by date.
-fn write_sensor(ctx: &WriteCtx, spilled: &spill::Spilled, sensor: u32) -> Result<SensorOut, IngestError> {
+fn write_sensor(
+    ctx: &WriteCtx,
+    spilled: &spill::Spilled,
+    sensor: u32,
+) -> Result<SensorOut, IngestError> {
     let mut out = SensorOut {
         pending: Vec::new(),
         parts: Vec::new(),
@@ -932,7 +1019,15 @@ fn write_sensor_into(
             }
             let date = layout::date_of_day(day);
             let (lo, hi) = ctx.partitions[&(sensor, day)];
-            let existing = existing_keys(ctx.store, ctx.manifest, ctx.sensors, &date, sensor_id, lo, hi)?;
+            let existing = existing_keys(
+                ctx.store,
+                ctx.manifest,
+                ctx.sensors,
+                &date,
+                sensor_id,
+                lo,
+                hi,
+            )?;
             let next_number = ctx
                 .manifest
                 .parts
@@ -956,8 +1051,7 @@ fn write_sensor_into(
         let c = cur.as_mut().expect("partition set");
         let fi = p.file as usize;
         let dup = c.last.is_some_and(|l| l.same_plot(&p))
-            || c
-                .existing
+            || c.existing
                 .binary_search(&(p.time_ns, p.range_m.to_bits(), p.azimuth_deg.to_bits()))
                 .is_ok();
         c.last = Some(p);
@@ -989,7 +1083,11 @@ struct Partition {
 
 impl Partition {
     fn push(&mut self, p: &SpillPlot, file: &str, out: &mut SensorOut) -> Result<(), IngestError> {
-        if self.writer.as_ref().is_some_and(|w| w.rows() >= self.part_rows) {
+        if self
+            .writer
+            .as_ref()
+            .is_some_and(|w| w.rows() >= self.part_rows)
+        {
             self.close(out)?;
         }
         if self.writer.is_none() {

@@ -123,14 +123,6 @@ impl Default for TrackerConfig {
     }
 }
 
-/// The replay's configuration file (`radalign replay --config FILE`):
-/// `{"tracker": {...}}`, every field optional.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ReplayConfig {
-    pub tracker: TrackerConfig,
-}
-
 /// Why a configuration cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("tracker config field {field} is {value}, must be {rule}")]
@@ -215,7 +207,10 @@ impl TrackerConfig {
         pos("default_altitude_sigma_m", self.default_altitude_sigma_m)?;
         pos("mode_c_sigma_m", self.mode_c_sigma_m)?;
         pos("q_altitude", self.q_altitude)?;
-        for (f, v) in [("mode_s_bonus", self.mode_s_bonus), ("mode3a_bonus", self.mode3a_bonus)] {
+        for (f, v) in [
+            ("mode_s_bonus", self.mode_s_bonus),
+            ("mode3a_bonus", self.mode3a_bonus),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError {
                     field: f,
@@ -224,7 +219,10 @@ impl TrackerConfig {
                 });
             }
         }
-        pos("batch_window_scan_fraction", self.batch_window_scan_fraction)?;
+        pos(
+            "batch_window_scan_fraction",
+            self.batch_window_scan_fraction,
+        )?;
         pos("batch_window_max_s", self.batch_window_max_s)?;
         if !(self.read_ahead_s.is_finite() && self.read_ahead_s >= 0.0) {
             return Err(ConfigError {

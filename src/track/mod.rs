@@ -16,7 +16,7 @@ pub mod run;
 pub mod sink;
 pub mod tracker;
 
-pub use config::{ConfigError, ReplayConfig, TrackerConfig};
+pub use config::{ConfigError, TrackerConfig};
 pub use parquet_sink::ParquetSink;
 pub use replay::{replay, ReplaySummary};
 pub use run::{write_run_json, RunInfo};
@@ -36,7 +36,9 @@ pub enum TrackError {
     Sensor { id: String, reason: String },
     #[error("reading plots: {0}")]
     Input(Box<dyn std::error::Error + Send + Sync>),
-    #[error("plot {plot_id:016x} names sensor index {sensor} but only {sensors} sensors are described")]
+    #[error(
+        "plot {plot_id:016x} names sensor index {sensor} but only {sensors} sensors are described"
+    )]
     UnknownSensor {
         plot_id: u64,
         sensor: SensorIdx,
