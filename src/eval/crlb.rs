@@ -463,16 +463,16 @@ mod tests {
         j[(c1, c0)] = -a;
         let ids = vec!["A".to_string(), "B".to_string()];
         let b = bounds(&j, &ids);
-        for i in 0..2 {
+        for (i, row) in b.iter().enumerate() {
             for q in 0..CLOCK {
                 let expect = 1.0 / (diag[q] * (i + 1) as f64).sqrt();
-                let got = b[i][q].unwrap();
+                let got = row[q].unwrap();
                 assert!(
                     (got - expect).abs() < 1e-9 * expect,
                     "{i} {q}: {got} vs {expect}"
                 );
             }
-            let got = b[i][CLOCK].unwrap();
+            let got = row[CLOCK].unwrap();
             let expect = 1.0 / (2.0 * a.sqrt());
             assert!(
                 (got - expect).abs() < 1e-9 * expect,
