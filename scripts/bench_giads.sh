@@ -8,8 +8,8 @@
 #   scripts/bench_giads.sh [--hours N] [--out DIR] [--no-build] [--replay-args "..."]
 #
 # --hours 1 (default) is the throughput run, --hours 24 the memory run.
-# --replay-args passes extra options to `radalign replay` (for instance the
-# bias-control switch once the replay command has one).
+# --replay-args passes extra options to `radalign replay` (for instance
+# --no-bias to time the tracker alone).
 set -euo pipefail
 hours=1
 out=out/bench_giads
@@ -42,12 +42,14 @@ stage() {
 
 stage simulate "$bin" simulate --scenario samples/scenarios/giads.json --out "$out/sim" --duration-s "$secs"
 stage ingest "$bin" ingest --json --store "$out/store" "$out/sim/recording.mcap"
-# The task asks for the replay with bias control; use the replay's switch
-# when it has one (main's `radalign replay` had none when this was written).
-if [ -z "$replay_args" ] && "$bin" replay --help | grep -q -- '--bias-control'; then
-    replay_args="--bias-control"
+# The replay runs with bias control (the replay's default since it has a
+# --no-bias switch; older binaries had none and replayed without it).
+if "$bin" replay --help | grep -q -- '--no-bias'; then
+    default_bias="bias control on"
+else
+    default_bias="bias control off"
 fi
-echo "replay options: ${replay_args:-(none: bias control off)}"
+echo "replay options: ${replay_args:-(none)}; default: $default_bias"
 # shellcheck disable=SC2086
 stage replay "$bin" replay --store "$out/store" --out "$out/run" $replay_args
 
