@@ -28,6 +28,8 @@ enum Command {
     Diff(cli::diff::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Simulate, replay (centralized with/without bias control, track fusion) and evaluate a scenario with and without biases.
+    Experiment(cli::experiment::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -35,6 +37,7 @@ fn main() -> std::process::ExitCode {
     let result: anyhow::Result<i32> = match cli.command {
         Command::Audit(a) => cli::audit::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
+        Command::Experiment(a) => cli::experiment::run(a),
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),

@@ -82,6 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         no_bias: false,
         no_feedback: args.no_bias_control,
         time_reference: args.time_reference,
+        architecture: "centralized".into(),
     })?;
     if code != 0 {
         return Ok(code);

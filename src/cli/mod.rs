@@ -4,6 +4,7 @@
 pub mod audit;
 pub mod diff;
 pub mod evaluate;
+pub mod experiment;
 pub mod ingest;
 pub mod replay;
 pub mod report;
