@@ -26,6 +26,7 @@ pub struct RunInfo {
 /// The `run.json` document.
 pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> Value {
     let c = &summary.counts;
+    let centre = super::tracker::plane_centre(sensors);
     let outcomes: serde_json::Map<String, Value> = OUTCOMES
         .iter()
         .zip(c.outcomes.iter())
@@ -62,6 +63,7 @@ pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> 
             "batches": summary.batches,
         },
         "sensors": per_sensor,
+        "system_plane": {"lat_deg": centre.0, "lon_deg": centre.1},
         "time_range_ns": summary.time_range_ns.map(|(a, b)| json!([a, b])).unwrap_or(Value::Null),
     })
 }

@@ -40,14 +40,22 @@ pub struct Geometry {
     pub sensors: Vec<SensorInfo>,
 }
 
+/// Centre (lat, lon deg) of the system plane: the centroid of the sensor
+/// sites (arithmetic mean of latitudes and of longitudes: networks do not
+/// straddle the antimeridian).
+pub fn plane_centre(sensors: &[Sensor]) -> (f64, f64) {
+    let n = sensors.len().max(1) as f64;
+    let lat = sensors.iter().map(|s| s.lat_deg).sum::<f64>() / n;
+    let lon = sensors.iter().map(|s| s.lon_deg).sum::<f64>() / n;
+    (lat, lon)
+}
+
 impl Geometry {
     /// The system plane is centred on the centroid of the sensor sites
     /// (arithmetic mean of latitudes and of longitudes: networks do not
     /// straddle the antimeridian).
     pub fn new(sensors: &[Sensor], cfg: &TrackerConfig) -> Self {
-        let n = sensors.len().max(1) as f64;
-        let lat = sensors.iter().map(|s| s.lat_deg).sum::<f64>() / n;
-        let lon = sensors.iter().map(|s| s.lon_deg).sum::<f64>() / n;
+        let (lat, lon) = plane_centre(sensors);
         let plane = SystemPlane::new(lat, lon);
         let infos = sensors
             .iter()
