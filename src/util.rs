@@ -74,6 +74,13 @@ where
     result
 }
 
+/// Length of a month (1-12) of the proleptic Gregorian calendar.
+pub fn days_in_month(y: i64, m: i64) -> i64 {
+    const DAYS: [i64; 12] = [31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    DAYS[(m.clamp(1, 12) - 1) as usize] + i64::from(m == 2 && leap)
+}
+
 /// Days since 1970-01-01 of a proleptic Gregorian date (Howard Hinnant's
 /// algorithm).
 pub fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
@@ -104,13 +111,10 @@ pub fn parse_utc_ns(s: &str) -> Option<i64> {
     }
     let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
     let (h, mi, se) = (num(11..13)?, num(14..16)?, num(17..19)?);
-    let dim = [31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
-    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
     if !(1970..=2200).contains(&y) || !(1..=12).contains(&mo) {
         return None;
     }
-    let mdays = dim[(mo - 1) as usize] + i64::from(mo == 2 && leap);
-    if d < 1 || d > mdays || h > 23 || mi > 59 || se > 59 {
+    if d < 1 || d > days_in_month(y, mo) || h > 23 || mi > 59 || se > 59 {
         return None;
     }
     let mut frac_ns = 0i64;

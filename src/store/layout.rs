@@ -85,21 +85,7 @@ mod tests {
         let mut d = 1;
         for day in 0..40_000 {
             assert_eq!(date_of_day(day), format!("{y:04}-{m:02}-{d:02}"));
-            let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
-            let len = [
-                31,
-                if leap { 29 } else { 28 },
-                31,
-                30,
-                31,
-                30,
-                31,
-                31,
-                30,
-                31,
-                30,
-                31,
-            ][m - 1];
+            let len = crate::util::days_in_month(y as i64, m as i64) as usize;
             d += 1;
             if d > len {
                 d = 1;

@@ -40,22 +40,11 @@ impl std::str::FromStr for UtcDate {
             }
         };
         let (y, m, d) = (num(0..4)? as i32, num(5..7)?, num(8..10)?);
-        let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
-        let days_in = [
-            31,
-            if leap { 29 } else { 28 },
-            31,
-            30,
-            31,
-            30,
-            31,
-            31,
-            30,
-            31,
-            30,
-            31,
-        ];
-        if !(1..=12).contains(&m) || d == 0 || d > days_in[m as usize - 1] || y < 1970 {
+        if !(1..=12).contains(&m)
+            || d == 0
+            || d as i64 > crate::util::days_in_month(y as i64, m as i64)
+            || y < 1970
+        {
             return Err(bad());
         }
         Ok(UtcDate {
