@@ -1,7 +1,9 @@
 //! `radalign audit INPUT... --out DIR`: the nightly job in one command
 //! (CONTRACT section 3): ingest into `DIR/store`, replay with bias control
 //! into `DIR/run`, report into `DIR`. Only sequencing lives here; each stage
-//! is the same code as its own subcommand.
+//! is the same code as its own subcommand. ASTERIX inputs take the same
+//! options as `ingest` (`--asterix-map`, `--date`, `--asterix-edition`,
+//! `--input-format`).
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -12,7 +14,8 @@ use super::{ingest, replay, report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// MCAP recordings, or folders searched for *.mcap.
+    /// MCAP recordings or ASTERIX files (as `ingest` takes them), or
+    /// folders searched for *.mcap, *.ast, *.asterix, *.pcap, *.pcapng.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
     /// Output folder: report.json, report.html, report.md, corrections.json,
@@ -22,6 +25,8 @@ pub struct Args {
     /// JSON list of sensor descriptions; wins over the recordings.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
+    #[command(flatten)]
+    pub asterix: ingest::AsterixArgs,
     /// Replay configuration `{"tracker": {...}, "bias": {...}}`.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -66,6 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         inputs: args.inputs,
         store: store.clone(),
         sensors: args.sensors,
+        asterix: args.asterix,
         json: false,
     })?;
     if code != 0 {

@@ -63,6 +63,8 @@ pub struct IngestOptions {
     pub batch_bytes: usize,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Which inputs are ASTERIX, and what reading them needs.
+    pub asterix: asterix::store_input::AsterixIngestOptions,
 }
 
 impl Default for IngestOptions {
@@ -74,6 +76,7 @@ impl Default for IngestOptions {
             part_rows: 1 << 20,
             batch_bytes: 16 << 20,
             progress: false,
+            asterix: Default::default(),
         }
     }
 }
@@ -165,8 +168,9 @@ impl IngestSummary {
     }
 }
 
-/// Files named by `inputs` (folders: every `*.mcap` below, sorted), with
-/// the names the manifest records.
+/// Files named by `inputs` (folders: every `*.mcap` and ASTERIX file
+/// (`*.ast`, `*.pcap`, ...) below, sorted), with the names the manifest
+/// records.
 fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, IngestError> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), IngestError> {
         let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -178,7 +182,10 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, IngestError> {
         for p in entries {
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if p.extension().is_some_and(|e| e == "mcap") {
+            } else if p
+                .extension()
+                .is_some_and(|e| e == "mcap" || asterix::store_input::is_asterix_extension(e))
+            {
                 out.push(p);
             }
         }
@@ -381,6 +388,9 @@ impl Run<'_> {
         path: &Path,
         bar: Option<&indicatif::ProgressBar>,
     ) -> Result<(), IngestError> {
+        if asterix::store_input::is_asterix_input(path, self.opts.asterix.input_format)? {
+            return self.ingest_asterix(fi, path, bar);
+        }
         let f = File::open(path).map_err(io_err(path))?;
         let mut outer = OuterReader::new(f, self.opts.record_length_limit);
         let mut channels = decode::Channels::default();
@@ -602,16 +612,7 @@ impl Run<'_> {
                                         plot_index: pi as u32,
                                         raw: raw_ref,
                                     };
-                                    let day = layout::day_of_time_ns(p.time_ns);
-                                    let e = self
-                                        .partitions
-                                        .entry((sid, day))
-                                        .or_insert((i64::MAX, i64::MIN));
-                                    e.0 = e.0.min(p.time_ns);
-                                    e.1 = e.1.max(p.time_ns);
-                                    self.spiller
-                                        .push(sp, &self.names)
-                                        .map_err(io_err(&self.scratch))?;
+                                    self.spill(sp)?;
                                 }
                             }
                         }
@@ -620,6 +621,21 @@ impl Run<'_> {
             }
         }
         Ok(())
+    }
+
+    /// An accepted plot: into its (sensor, day) partition's time range and
+    /// the spill.
+    fn spill(&mut self, sp: SpillPlot) -> Result<(), IngestError> {
+        let day = layout::day_of_time_ns(sp.time_ns);
+        let e = self
+            .partitions
+            .entry((sp.sensor, day))
+            .or_insert((i64::MAX, i64::MIN));
+        e.0 = e.0.min(sp.time_ns);
+        e.1 = e.1.max(sp.time_ns);
+        self.spiller
+            .push(sp, &self.names)
+            .map_err(io_err(&self.scratch))
     }
 
     fn describe(&mut self, fi: usize, s: Sensor) {

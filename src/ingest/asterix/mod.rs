@@ -2,8 +2,7 @@
 //! messages, in raw, pcap, pcapng or MCAP (`radalign.Asterix`) files, to
 //! the same validated `model::Plot`s and scan-period facts the MCAP path
 //! gives; and the way back (plots -> CAT048/CAT034 recordings) for the
-//! simulator. It writes no store and owns no CLI; the ingest and simulate
-//! commands call it. See docs/asterix.md.
+//! simulator. It owns no CLI; the ingest and simulate commands call it. See docs/asterix.md.
 //!
 //! - `codec`: bytes <-> records (blocks, FSPEC, length rules); no I/O.
 //! - `capture`: pcap / pcapng / Ethernet-IP-UDP; no ASTERIX.
@@ -13,6 +12,9 @@
 //! - `convert`: CAT048 record <-> plot (units, validity).
 //! - `stage`: a whole file -> plots, scan periods, quarantine.
 //! - `encoder`: plots -> datagrams.
+//! - `store_input`: which ingest inputs are ASTERIX, and one such file
+//!   into the ingest run (the only part that knows the store).
+//! - `transcode`: a JSON MCAP recording -> an ASTERIX one (simulate).
 
 pub mod capture;
 pub mod codec;
@@ -21,7 +23,9 @@ pub mod encoder;
 pub mod framing;
 pub mod sensors;
 pub mod stage;
+pub mod store_input;
 pub mod time;
+pub mod transcode;
 
 pub use codec::cat034::Cat034Record;
 pub use codec::cat048::Cat048Record;

@@ -48,6 +48,9 @@ pub enum QuarantineKind {
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Quarantined {
+    /// Ordinal of the payload (datagram, MCAP message, raw file) in the
+    /// file, counting from 0; `None` for faults of the framing itself.
+    pub payload: Option<u64>,
     /// Where: "byte N" in raw and capture files, "MCAP message N, byte M"
     /// in MCAP (whose messages may be compressed).
     pub location: String,
@@ -81,6 +84,9 @@ pub struct AsterixInput {
     pub framing: Framing,
     /// In file order.
     pub plots: Vec<Plot>,
+    /// Where each plot came from: (payload ordinal, record ordinal within
+    /// the payload), parallel to `plots`.
+    pub plot_origins: Vec<(u64, u32)>,
     pub scan_periods: Vec<ScanPeriodFact>,
     pub quarantine: Vec<Quarantined>,
     pub counts: AsterixCounts,
@@ -132,6 +138,7 @@ pub fn decode_asterix(
         out: AsterixInput {
             framing: reader.framing(),
             plots: Vec::new(),
+            plot_origins: Vec::new(),
             scan_periods: Vec::new(),
             quarantine: Vec::new(),
             counts: AsterixCounts::default(),
@@ -141,6 +148,7 @@ pub fn decode_asterix(
     let file_len = reader.bytes().len() as u64;
     reader.for_each(|ev| match ev {
         FramingEvent::Payload(p) => {
+            let ordinal = st.out.counts.payloads;
             st.out.counts.payloads += 1;
             let loc = |off: usize| {
                 if mcap {
@@ -157,13 +165,14 @@ pub fn decode_asterix(
                 |d| damage.push(d),
             );
             st.out.counts.blocks += c.blocks as u64;
-            for (off, r) in records {
-                st.record(&r, p.capture_time_ns, &loc(off));
+            for (ri, (off, r)) in records.into_iter().enumerate() {
+                st.record(&r, p.capture_time_ns, &loc(off), (ordinal, ri as u32));
             }
             for d in damage {
                 st.out.counts.damaged_spans += 1;
                 st.out.counts.damaged_bytes += d.bytes as u64;
                 st.out.quarantine.push(Quarantined {
+                    payload: Some(ordinal),
                     location: loc(d.offset),
                     kind: QuarantineKind::Bytes {
                         len: d.bytes as u64,
@@ -188,6 +197,7 @@ pub fn decode_asterix(
             st.out.counts.damaged_spans += 1;
             st.out.counts.damaged_bytes += len;
             st.out.quarantine.push(Quarantined {
+                payload: None,
                 location: if mcap {
                     format!("MCAP message {offset}")
                 } else {
@@ -212,9 +222,10 @@ struct State<'o, 'a> {
 }
 
 impl State<'_, '_> {
-    fn quarantine(&mut self, category: u8, location: &str, reason: String) {
+    fn quarantine(&mut self, category: u8, location: &str, payload: u64, reason: String) {
         self.out.counts.quarantined_records += 1;
         self.out.quarantine.push(Quarantined {
+            payload: Some(payload),
             location: location.to_string(),
             kind: QuarantineKind::Record { category },
             reason,
@@ -245,7 +256,7 @@ impl State<'_, '_> {
             .map_err(|e: TimeError| e.to_string())
     }
 
-    fn record(&mut self, r: &Record, capture: Option<i64>, location: &str) {
+    fn record(&mut self, r: &Record, capture: Option<i64>, location: &str, origin: (u64, u32)) {
         match r {
             Record::Cat048(rec) => {
                 self.out.counts.cat048_records += 1;
@@ -259,8 +270,9 @@ impl State<'_, '_> {
                     Ok(p) => {
                         self.out.counts.plots += 1;
                         self.out.plots.push(p);
+                        self.out.plot_origins.push(origin);
                     }
-                    Err(reason) => self.quarantine(48, location, reason),
+                    Err(reason) => self.quarantine(48, location, origin.0, reason),
                 }
             }
             Record::Cat034(rec) => {
@@ -289,7 +301,7 @@ impl State<'_, '_> {
                         self.out.counts.scan_periods += 1;
                         self.out.scan_periods.push(f);
                     }
-                    Err(reason) => self.quarantine(34, location, reason),
+                    Err(reason) => self.quarantine(34, location, origin.0, reason),
                 }
             }
         }

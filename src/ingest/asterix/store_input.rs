@@ -1,0 +1,366 @@
+//! ASTERIX files into the plot store: which inputs are ASTERIX, and the
+//! ingest run's handling of one such file (the stage's plots into the same
+//! spill, dedup and partitions as MCAP JSON plots; its quarantine into the
+//! store's quarantine; its tallies into `InputCounts`). Owns no decoding
+//! (`stage`) and no store format (`store`).
+//!
+//! Counting rule (docs/asterix.md): an ASTERIX "message" is one record,
+//! one skipped frame, or one damaged span. A CAT048 record is a plot
+//! message with one plot; a CAT034 record with a rotation period is a
+//! sensor message; other CAT034 records (sector crossings, ...) and frames
+//! or MCAP messages that carry no ASTERIX are skipped; damaged spans and
+//! CAT034 records that cannot be used are quarantined messages.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use mcap::records::op;
+
+use super::framing::{detect_framing, Framing, SCHEMA_NAME};
+use super::sensors::SacSicMap;
+use super::stage::{median_scan_periods, QuarantineKind};
+use super::time::UtcDate;
+use super::{read_asterix_file, AsterixInputError, AsterixOptions};
+use crate::ingest::spill::SpillPlot;
+use crate::ingest::{io_err, source, IngestError, Run, MAX_TIME_NS};
+use crate::model::schema_name;
+use crate::store::parts::QuarantineRow;
+
+/// How ingest decides whether an input is ASTERIX.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InputFormat {
+    /// pcap / pcapng captures (by their magic), `.ast` / `.asterix` files,
+    /// and MCAP files with a `radalign.Asterix` channel are ASTERIX; other
+    /// MCAP files are JSON plots.
+    #[default]
+    Auto,
+    /// Every input is an MCAP file of JSON plots.
+    Mcap,
+    /// Every input is ASTERIX, its framing told by its first bytes (MCAP,
+    /// pcap, pcapng; anything else is raw data blocks).
+    Asterix,
+}
+
+impl std::str::FromStr for InputFormat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(InputFormat::Auto),
+            "mcap" => Ok(InputFormat::Mcap),
+            "asterix" => Ok(InputFormat::Asterix),
+            _ => Err(format!("unknown input format {s:?} (auto, mcap, asterix)")),
+        }
+    }
+}
+
+/// The ASTERIX part of `IngestOptions`.
+#[derive(Debug, Clone, Default)]
+pub struct AsterixIngestOptions {
+    pub input_format: InputFormat,
+    /// SAC/SIC -> sensor id (`--asterix-map`); required once an input is
+    /// ASTERIX.
+    pub map: Option<SacSicMap>,
+    /// UTC date of the first record of raw files (`--date`).
+    pub date: Option<UtcDate>,
+    /// Editions the feed is stated to be in (`--asterix-edition`).
+    pub editions: Vec<(u8, String)>,
+}
+
+/// File name extensions of ASTERIX inputs (folders are searched for these
+/// besides `*.mcap`).
+pub const ASTERIX_EXTENSIONS: &[&str] = &["ast", "asterix", "pcap", "pcapng"];
+
+pub fn is_asterix_extension(ext: &std::ffi::OsStr) -> bool {
+    let e = ext.to_string_lossy().to_ascii_lowercase();
+    ASTERIX_EXTENSIONS.contains(&e.as_str())
+}
+
+/// Whether `path` is read by the ASTERIX stage. A file named `.pcap` or
+/// `.pcapng` that is no capture is an error rather than a guess.
+pub fn is_asterix_input(path: &Path, format: InputFormat) -> Result<bool, IngestError> {
+    match format {
+        InputFormat::Mcap => return Ok(false),
+        InputFormat::Asterix => return Ok(true),
+        InputFormat::Auto => {}
+    }
+    let framing = detect_framing(path).map_err(io_err(path))?;
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    match framing {
+        Framing::Pcap | Framing::Pcapng => Ok(true),
+        Framing::Mcap => mcap_carries_asterix(path),
+        Framing::Raw if ext == "pcap" || ext == "pcapng" => Err(IngestError::BadInput {
+            path: path.to_path_buf(),
+            reason: format!("named .{ext} but not a pcap or pcapng capture (no capture magic)"),
+        }),
+        Framing::Raw => Ok(ext == "ast" || ext == "asterix"),
+    }
+}
+
+/// Whether an MCAP file carries ASTERIX: its summary lists a
+/// `radalign.Asterix` schema; without a summary (a cut file), the schema
+/// of its first message of `radalign.Asterix`, `radalign.Plot` or
+/// `radalign.PlotBatch` decides.
+fn mcap_carries_asterix(path: &Path) -> Result<bool, IngestError> {
+    if let Some(names) = summary_schema_names(path).map_err(io_err(path))? {
+        return Ok(names.iter().any(|n| n == SCHEMA_NAME));
+    }
+    let f = std::fs::File::open(path).map_err(io_err(path))?;
+    let limit = 256 << 20;
+    let mut outer = source::OuterReader::new(f, limit);
+    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
+    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
+    loop {
+        let units = match outer.next_batch(1 << 20) {
+            Ok(u) if u.is_empty() => return Ok(false),
+            Ok(u) => u,
+            Err(source::OpenError::Io(e)) => return Err(io_err(path)(e)),
+            // Not readable as MCAP: the JSON path says why.
+            Err(source::OpenError::NotMcap(_)) => return Ok(false),
+        };
+        for u in units {
+            let recs = match u {
+                source::Unit::Loose(r) => r,
+                source::Unit::Chunk { body, .. } => match source::decode_chunk(&body, limit) {
+                    Ok(r) => r,
+                    Err(_) => continue,
+                },
+            };
+            for i in 0..recs.len() {
+                let (opcode, body) = recs.get(i);
+                match mcap::parse_record(opcode, body) {
+                    Ok(mcap::records::Record::Schema { header, .. }) => {
+                        schemas.insert(header.id, header.name);
+                    }
+                    Ok(mcap::records::Record::Channel(c)) => {
+                        channels.insert(c.id, c.schema_id);
+                    }
+                    Ok(mcap::records::Record::Message { header, .. }) => {
+                        let name = channels
+                            .get(&header.channel_id)
+                            .and_then(|s| schemas.get(s))
+                            .map(String::as_str);
+                        match name {
+                            Some(SCHEMA_NAME) => return Ok(true),
+                            Some(schema_name::PLOT | schema_name::PLOT_BATCH) => return Ok(false),
+                            _ => {}
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+/// The schema names of an MCAP file's summary section, or `None` if the
+/// file has no footer or no summary.
+fn summary_schema_names(path: &Path) -> std::io::Result<Option<Vec<String>>> {
+    use std::io::{Read, Seek, SeekFrom};
+    // Footer record (opcode, length 20, summary start, summary offset
+    // start, CRC) and the closing magic.
+    const TAIL: u64 = 1 + 8 + 20 + 8;
+    let mut f = std::fs::File::open(path)?;
+    let len = f.metadata()?.len();
+    if len < TAIL + 8 {
+        return Ok(None);
+    }
+    let mut tail = [0u8; TAIL as usize];
+    f.seek(SeekFrom::Start(len - TAIL))?;
+    f.read_exact(&mut tail)?;
+    if tail[0] != op::FOOTER || &tail[29..] != b"\x89MCAP0\r\n" {
+        return Ok(None);
+    }
+    let start = u64::from_le_bytes(tail[9..17].try_into().expect("8 bytes"));
+    let end = len - TAIL;
+    if start == 0 || start >= end || end - start > 1 << 30 {
+        return Ok(None);
+    }
+    let mut summary = vec![0u8; (end - start) as usize];
+    f.seek(SeekFrom::Start(start))?;
+    f.read_exact(&mut summary)?;
+    let mut names = Vec::new();
+    let mut at = 0usize;
+    while at + 9 <= summary.len() {
+        let opcode = summary[at];
+        let n = u64::from_le_bytes(summary[at + 1..at + 9].try_into().expect("8 bytes"));
+        let Some(body) = usize::try_from(n)
+            .ok()
+            .and_then(|n| summary.get(at + 9..at + 9 + n))
+        else {
+            return Ok(None);
+        };
+        if opcode == op::SCHEMA {
+            if let Ok(mcap::records::Record::Schema { header, .. }) =
+                mcap::parse_record(opcode, body)
+            {
+                names.push(header.name);
+            }
+        }
+        at += 9 + body.len();
+    }
+    Ok(Some(names))
+}
+
+impl Run<'_> {
+    /// Reads one ASTERIX file into the run: plots to the spill, damage
+    /// and unusable records to the quarantine, tallies to the file's counts.
+    pub(in crate::ingest) fn ingest_asterix(
+        &mut self,
+        fi: usize,
+        path: &Path,
+        bar: Option<&indicatif::ProgressBar>,
+    ) -> Result<(), IngestError> {
+        let opts = self.opts;
+        let ax = &opts.asterix;
+        let bad = |reason: String| IngestError::BadInput {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let map = ax.map.as_ref().ok_or_else(|| {
+            bad("ASTERIX input names radars only by SAC/SIC: give the map to sensor ids (--asterix-map FILE)".into())
+        })?;
+        // Every mapped id is accepted here; whether a sensor is described
+        // is decided at the end of the run, as for MCAP plots.
+        let ids: Vec<String> = map.entries().into_iter().map(|e| e.id).collect();
+        let stage_opts = AsterixOptions {
+            map,
+            sensor_ids: &ids,
+            date: ax.date,
+            editions: &ax.editions,
+        };
+        let input = read_asterix_file(path, &stage_opts).map_err(|e| match e {
+            AsterixInputError::Io { source, .. } => io_err(path)(source),
+            AsterixInputError::Edition(e) => bad(e.to_string()),
+            AsterixInputError::NeedDate { .. } => bad(
+                "raw ASTERIX has no capture timestamps; give the UTC date of its first record (--date YYYY-MM-DD)".into(),
+            ),
+        })?;
+        if let Some(b) = bar {
+            b.inc(std::fs::metadata(path).map(|m| m.len()).unwrap_or(0));
+        }
+        let name = self.file_names[fi].clone();
+        let c = input.counts;
+        let q_records = |cat: u8| {
+            input
+                .quarantine
+                .iter()
+                .filter(|q| q.kind == QuarantineKind::Record { category: cat })
+                .count() as u64
+        };
+        let (q048, q034) = (q_records(48), q_records(34));
+        {
+            let n = &mut self.counts[fi];
+            n.messages += c.cat048_records + c.cat034_records + c.skipped + c.damaged_spans;
+            n.plot_messages += c.cat048_records;
+            n.plots += c.cat048_records;
+            n.quarantined_plots += q048;
+            n.sensor_messages += c.scan_periods;
+            n.skipped += c.skipped + c.other_cat034;
+            n.quarantined_messages += q034 + c.damaged_spans;
+        }
+        for q in &input.quarantine {
+            let (kind, plots, reason) = match q.kind {
+                QuarantineKind::Record { category } => (
+                    if category == 48 { "plot" } else { "message" },
+                    (category == 48) as u32,
+                    format!("{}: CAT{category:03} record: {}", q.location, q.reason),
+                ),
+                QuarantineKind::Bytes { len } if len > 0 => (
+                    "message",
+                    0,
+                    format!("{}: {len} byte(s) not decoded: {}", q.location, q.reason),
+                ),
+                QuarantineKind::Bytes { .. } => {
+                    ("message", 0, format!("{}: {}", q.location, q.reason))
+                }
+            };
+            self.q(QuarantineRow {
+                file: &name,
+                message_index: q.payload,
+                chunk_index: None,
+                channel: None,
+                kind,
+                reason: &reason,
+                plots,
+                raw: &[],
+            })?;
+        }
+        for (p, &(payload, record)) in input.plots.iter().zip(&input.plot_origins) {
+            if !(0..MAX_TIME_NS).contains(&p.time_ns) {
+                self.counts[fi].quarantined_plots += 1;
+                self.q(QuarantineRow {
+                    file: &name,
+                    message_index: Some(payload),
+                    chunk_index: None,
+                    channel: None,
+                    kind: "plot",
+                    reason: &format!(
+                        "payload {payload}, record {record}: time_ns {} outside the plausible window [1970-01-01, 2200-01-01)",
+                        p.time_ns
+                    ),
+                    plots: 1,
+                    raw: &[],
+                })?;
+                continue;
+            }
+            let sensor = self.intern(&ids[p.sensor as usize]);
+            self.spill(SpillPlot {
+                sensor,
+                time_ns: p.time_ns,
+                range_m: p.range_m,
+                azimuth_deg: p.azimuth_deg,
+                height_m: p.height_m,
+                elevation_deg: p.elevation_deg,
+                mode3a: p.mode3a,
+                mode_s: p.mode_s,
+                plot_id: p.plot_id,
+                file: fi as u32,
+                message_index: payload,
+                plot_index: record,
+                raw: None,
+            })?;
+        }
+        if input.framing == Framing::Mcap && c.skipped > 0 {
+            self.warnings[fi].push(format!(
+                "{} MCAP message(s) of schemas other than {SCHEMA_NAME} skipped: a file with {SCHEMA_NAME} channels is read as ASTERIX only (describe its sensors with --sensors)",
+                c.skipped
+            ));
+        }
+        self.check_scan_periods(fi, &input.scan_periods)?;
+        Ok(())
+    }
+
+    /// Warns where CAT034's antenna rotation period disagrees with the
+    /// sensor description in force (which is what the replay uses).
+    fn check_scan_periods(
+        &mut self,
+        fi: usize,
+        facts: &[super::ScanPeriodFact],
+    ) -> Result<(), IngestError> {
+        let mut described: BTreeMap<String, f64> = self
+            .base
+            .iter()
+            .chain(self.recorded.iter())
+            .map(|(id, s)| (id.clone(), s.scan_period_s))
+            .collect();
+        if let Some(p) = &self.opts.sensors_file {
+            for s in crate::ingest::load_sensors_file(p)? {
+                described.insert(s.id, s.scan_period_s);
+            }
+        }
+        for (id, stated) in median_scan_periods(facts) {
+            if let Some(&d) = described.get(&id) {
+                // I034/041 has a 1/128 s LSB.
+                if (stated - d).abs() > 1.0 / 128.0 + 0.01 * d {
+                    self.warnings[fi].push(format!(
+                        "sensor {id}: CAT034 I034/041 states a scan period of {stated:.3} s, its description {d:.3} s (the description is used)"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
