@@ -213,10 +213,7 @@ fn audit_from_asterix_matches_the_mcap_audit() {
                 "azimuth_bias_deg",
                 E_AZIMUTH_DEG + (V_MAX * E_TIME_S / R_MIN_M).to_degrees(),
             ),
-            (
-                "time_offset_ms",
-                (E_TIME_S + pos_bound / V_MIN) * 1e3,
-            ),
+            ("time_offset_ms", (E_TIME_S + pos_bound / V_MIN) * 1e3),
         ];
         for (k, t) in tol {
             let (a, b) = (f(m, k), f(p, k));
@@ -227,10 +224,10 @@ fn audit_from_asterix_matches_the_mcap_audit() {
             );
         }
         // Associated plots: the tracker may pair a handful differently.
-        let (am, ap) = (
-            f(m, "associated_plots"),
-            f(p, "associated_plots"),
+        let (am, ap) = (f(m, "associated_plots"), f(p, "associated_plots"));
+        assert!(
+            (am - ap).abs() <= 0.01 * am,
+            "{id}: associated {am} vs {ap}"
         );
-        assert!((am - ap).abs() <= 0.01 * am, "{id}: associated {am} vs {ap}");
     }
 }

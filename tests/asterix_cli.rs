@@ -97,11 +97,17 @@ fn options_and_their_errors() {
     ];
 
     let e = fails(&base);
-    assert!(e.contains("recording.ast") && e.contains("--asterix-map"), "{e}");
+    assert!(
+        e.contains("recording.ast") && e.contains("--asterix-map"),
+        "{e}"
+    );
     let mut a = base.to_vec();
     a.extend(["--asterix-map", s(&map)]);
     let e = fails(&a);
-    assert!(e.contains("recording.ast") && e.contains("--date YYYY-MM-DD"), "{e}");
+    assert!(
+        e.contains("recording.ast") && e.contains("--date YYYY-MM-DD"),
+        "{e}"
+    );
     let mut b = a.clone();
     b.extend(["--date", "2026-02-30"]);
     let e = fails(&b);
@@ -211,8 +217,8 @@ fn damaged_capture_is_quarantined_and_counted() {
     assert!(c["quarantined_messages"].as_u64().unwrap() >= 2, "{c}");
     assert!(sum["quarantine_rows"].as_u64().unwrap() >= 2);
     // The manifest holds the same balanced counts.
-    let m: Value = serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap())
-        .unwrap();
+    let m: Value =
+        serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap()).unwrap();
     balanced(&m["files"][0]["counts"]);
     assert_eq!(m["files"][0]["counts"], *c);
 
@@ -279,8 +285,8 @@ fn unmapped_and_undescribed_radars_are_quarantined() {
         full["counts"]["stored"].as_u64().unwrap()
     );
     // The store holds R1-R3 only.
-    let m: Value = serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap())
-        .unwrap();
+    let m: Value =
+        serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap()).unwrap();
     let mut sensors: Vec<&str> = m["parts"]
         .as_array()
         .unwrap()

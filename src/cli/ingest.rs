@@ -46,10 +46,7 @@ impl AsterixArgs {
             None => None,
         };
         let date = match &self.date {
-            Some(d) => Some(
-                d.parse::<UtcDate>()
-                    .with_context(|| "--date".to_string())?,
-            ),
+            Some(d) => Some(d.parse::<UtcDate>().with_context(|| "--date".to_string())?),
             None => None,
         };
         let editions = self

@@ -110,10 +110,9 @@ fn write_asterix(out: &Path, framing: Framing, name: &str) -> anyhow::Result<()>
     );
     if framing == Framing::Raw {
         if let Some(d) = t.datagrams.first() {
-            let date =
-                radalign::store::layout::date_of_day(radalign::store::layout::day_of_time_ns(
-                    d.time_ns,
-                ));
+            let date = radalign::store::layout::date_of_day(
+                radalign::store::layout::day_of_time_ns(d.time_ns),
+            );
             eprintln!("simulate: {name} has no capture times: ingest it with --date {date}");
         }
     }

@@ -53,7 +53,8 @@ pub enum TranscodeError {
 /// received at their messages' log times, a north marker per sensor every
 /// scan period. Deterministic: same bytes in, same datagrams out.
 pub fn transcode_mcap(bytes: &[u8]) -> Result<Transcoded, TranscodeError> {
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| TranscodeError::Mcap(e.to_string()))?;
+    let stream =
+        mcap::MessageStream::new(bytes).map_err(|e| TranscodeError::Mcap(e.to_string()))?;
     let mut sensors: BTreeMap<String, Sensor> = BTreeMap::new();
     // (sensor id, plot, reception time) in recording order.
     let mut msgs: Vec<(String, PlotMsg, i64, u64)> = Vec::new();
@@ -80,7 +81,10 @@ pub fn transcode_mcap(bytes: &[u8]) -> Result<Transcoded, TranscodeError> {
             }
             schema_name::PLOT => {
                 let p: PlotMsg = serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
-                let id = p.sensor.clone().ok_or_else(|| bad("no sensor field".into()))?;
+                let id = p
+                    .sensor
+                    .clone()
+                    .ok_or_else(|| bad("no sensor field".into()))?;
                 msgs.push((id, p, log_time, index));
             }
             schema_name::PLOT_BATCH => {
@@ -109,18 +113,19 @@ pub fn transcode_mcap(bytes: &[u8]) -> Result<Transcoded, TranscodeError> {
     };
     let mut plots = Vec::with_capacity(msgs.len());
     for (id, msg, rx, index) in msgs {
-        let idx = ids.binary_search(&id.as_str()).map_err(|_| TranscodeError::Message {
-            index,
-            schema: schema_name::PLOT.into(),
-            reason: format!("plot of sensor {id}, which no radalign.Sensor describes"),
-        })?;
-        let plot = model::plot_from_msg(&msg, &id, idx as u16).map_err(|e| {
-            TranscodeError::Message {
+        let idx = ids
+            .binary_search(&id.as_str())
+            .map_err(|_| TranscodeError::Message {
+                index,
+                schema: schema_name::PLOT.into(),
+                reason: format!("plot of sensor {id}, which no radalign.Sensor describes"),
+            })?;
+        let plot =
+            model::plot_from_msg(&msg, &id, idx as u16).map_err(|e| TranscodeError::Message {
                 index,
                 schema: schema_name::PLOT.into(),
                 reason: format!("plot of {id} at {}: {e}", msg.time_ns),
-            }
-        })?;
+            })?;
         let (sac, sic) = map.code(&id).expect("every described sensor is mapped");
         if let Err(e) = cat048_from_plot(sac, sic, &plot) {
             out.not_encodable += 1;
