@@ -364,3 +364,84 @@ impl Run<'_> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::asterix::framing::{encode_recording, Datagram};
+
+    fn grams() -> Vec<Datagram> {
+        (0..3000)
+            .map(|i| Datagram {
+                time_ns: 1_000_000 * i,
+                topic: "/asterix/R1".into(),
+                bytes: vec![48, 0, 3],
+            })
+            .collect()
+    }
+
+    fn classify(dir: &Path, name: &str, bytes: &[u8], f: InputFormat) -> Result<bool, String> {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        is_asterix_input(&p, f).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn which_inputs_are_asterix() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let g = grams();
+        let mcap = encode_recording(Framing::Mcap, &g).unwrap();
+        let auto = InputFormat::Auto;
+        assert_eq!(
+            summary_schema_names(&{
+                let p = d.join("s.mcap");
+                std::fs::write(&p, &mcap).unwrap();
+                p
+            })
+            .unwrap(),
+            Some(vec![SCHEMA_NAME.to_string()])
+        );
+        assert_eq!(classify(d, "a.mcap", &mcap, auto), Ok(true));
+        // Cut: no footer, so the first message decides.
+        let cut = &mcap[..mcap.len() * 2 / 3];
+        assert_eq!(classify(d, "cut.mcap", cut, auto), Ok(true));
+        let pcap = encode_recording(Framing::Pcap, &g).unwrap();
+        assert_eq!(classify(d, "x.bin", &pcap, auto), Ok(true));
+        let raw = encode_recording(Framing::Raw, &g).unwrap();
+        assert_eq!(classify(d, "x.AST", &raw, auto), Ok(true));
+        assert_eq!(classify(d, "x.bin", &raw, auto), Ok(false));
+        assert_eq!(classify(d, "x.bin", &raw, InputFormat::Asterix), Ok(true));
+        assert_eq!(classify(d, "x.ast", &raw, InputFormat::Mcap), Ok(false));
+        let e = classify(d, "x.pcapng", &raw, auto).unwrap_err();
+        assert!(e.contains("x.pcapng") && e.contains("not a pcap"), "{e}");
+        // A JSON recording (the simulator's schemas, no radalign.Asterix).
+        let mut w = mcap::WriteOptions::new()
+            .create(std::io::Cursor::new(Vec::new()))
+            .unwrap();
+        let s = w
+            .add_schema(schema_name::PLOT, "jsonschema", b"{}")
+            .unwrap();
+        let c = w
+            .add_channel(s, "/radar/R1/plots", "json", &BTreeMap::new())
+            .unwrap();
+        let h = mcap::records::MessageHeader {
+            channel_id: c,
+            sequence: 1,
+            log_time: 5,
+            publish_time: 5,
+        };
+        w.write_to_known_channel(&h, b"{}").unwrap();
+        w.finish().unwrap();
+        let json = w.into_inner().into_inner();
+        assert_eq!(classify(d, "j.mcap", &json, auto), Ok(false));
+        assert_eq!(
+            classify(d, "j2.mcap", &json[..json.len() - 20], auto),
+            Ok(false)
+        );
+        assert_eq!("asterix".parse(), Ok(InputFormat::Asterix));
+        assert!("json".parse::<InputFormat>().is_err());
+        assert!(is_asterix_extension(std::ffi::OsStr::new("PCAPNG")));
+        assert!(!is_asterix_extension(std::ffi::OsStr::new("mcap")));
+    }
+}
