@@ -296,3 +296,100 @@ fn unmapped_and_undescribed_radars_are_quarantined() {
     sensors.dedup();
     assert_eq!(sensors, ["R1", "R2", "R3"]);
 }
+
+/// An MCAP file with `radalign.Sensor` descriptions next to its
+/// `radalign.Asterix` channel: the descriptions are used (no --sensors
+/// needed), a bad one quarantined, a JSON plot message skipped with a
+/// warning.
+#[test]
+fn asterix_mcap_with_sensor_descriptions() {
+    use radalign::ingest::asterix::framing::{AsterixReader, FramingEvent, SCHEMA_NAME};
+    use std::collections::BTreeMap;
+
+    let dir = tempfile::tempdir().unwrap();
+    let d = sim(&dir.path().join("sim"), "asterix-mcap");
+    let map = d.join("asterix_map.json");
+    let full = ingest(
+        &[&d.join("recording.mcap")],
+        &dir.path().join("full"),
+        &[
+            "--sensors",
+            s(&d.join("sensors.json")),
+            "--asterix-map",
+            s(&map),
+        ],
+    );
+    let mut payloads = Vec::new();
+    AsterixReader::open(&d.join("recording.mcap"))
+        .unwrap()
+        .for_each(|e| {
+            if let FramingEvent::Payload(p) = e {
+                payloads.push((p.capture_time_ns.unwrap(), p.bytes.into_owned()));
+            }
+        });
+    let sensors: Vec<Value> =
+        serde_json::from_slice(&std::fs::read(d.join("sensors.json")).unwrap()).unwrap();
+
+    let mut w = mcap::WriteOptions::new()
+        .create(std::io::Cursor::new(Vec::new()))
+        .unwrap();
+    let meta = BTreeMap::new();
+    let ss = w
+        .add_schema("radalign.Sensor", "jsonschema", b"{}")
+        .unwrap();
+    let sc = w.add_channel(ss, "/sensors", "json", &meta).unwrap();
+    let ps = w.add_schema("radalign.Plot", "jsonschema", b"{}").unwrap();
+    let pc = w.add_channel(ps, "/radar/R1/plots", "json", &meta).unwrap();
+    let a = w.add_schema(SCHEMA_NAME, "asterix", b"ASTERIX").unwrap();
+    let ac = w.add_channel(a, "/asterix", "asterix", &meta).unwrap();
+    let t0 = payloads[0].0 as u64;
+    let mut seq = 0;
+    let mut put = |w: &mut mcap::Writer<_>, ch: u16, t: u64, data: &[u8]| {
+        seq += 1;
+        let h = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: seq,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&h, data).unwrap();
+    };
+    for s in &sensors {
+        put(&mut w, sc, t0, &serde_json::to_vec(s).unwrap());
+    }
+    put(&mut w, sc, t0, br#"{"id": "R9", "lat_deg": 500}"#);
+    put(
+        &mut w,
+        pc,
+        t0,
+        br#"{"sensor": "R1", "time_ns": 1, "range_m": 5, "azimuth_deg": 1}"#,
+    );
+    for (t, b) in &payloads {
+        put(&mut w, ac, *t as u64, b);
+    }
+    w.finish().unwrap();
+    let rec = dir.path().join("mixed.mcap");
+    std::fs::write(&rec, w.into_inner().into_inner()).unwrap();
+
+    let store = dir.path().join("store");
+    let sum = ingest(&[&rec], &store, &["--asterix-map", s(&map)]);
+    let c = &sum["counts"];
+    balanced(c);
+    assert_eq!(c["stored"], full["counts"]["stored"]);
+    assert_eq!(c["quarantined_plots"], 0);
+    assert_eq!(c["quarantined_messages"], 1, "{c}");
+    assert_eq!(c["skipped"], 1, "{c}");
+    assert_eq!(
+        c["sensor_messages"].as_u64().unwrap(),
+        full["counts"]["sensor_messages"].as_u64().unwrap() + 5
+    );
+    assert_eq!(sum["sensors"], 5);
+    let w = sum["files"][0]["warnings"].as_array().unwrap();
+    assert!(
+        w.iter().any(|w| w
+            .as_str()
+            .unwrap()
+            .contains("radalign.Plot / radalign.PlotBatch")),
+        "{w:?}"
+    );
+}

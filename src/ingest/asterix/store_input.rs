@@ -324,13 +324,75 @@ impl Run<'_> {
             })?;
         }
         if input.framing == Framing::Mcap && c.skipped > 0 {
-            self.warnings[fi].push(format!(
-                "{} MCAP message(s) of schemas other than {SCHEMA_NAME} skipped: a file with {SCHEMA_NAME} channels is read as ASTERIX only (describe its sensors with --sensors)",
-                c.skipped
-            ));
+            let (described, plots_skipped) = self.mcap_sensors(fi, path, &name)?;
+            let other = c.skipped - described;
+            if plots_skipped > 0 {
+                self.warnings[fi].push(format!(
+                    "{plots_skipped} radalign.Plot / radalign.PlotBatch message(s) skipped: a file with {SCHEMA_NAME} channels is read as ASTERIX (and its radalign.Sensor descriptions); {other} message(s) skipped in all"
+                ));
+            }
         }
         self.check_scan_periods(fi, &input.scan_periods)?;
         Ok(())
+    }
+
+    /// The `radalign.Sensor` messages of an ASTERIX MCAP file (which the
+    /// stage skipped): descriptions as in a JSON recording, bad ones
+    /// quarantined; both move from `skipped` to their own count. Returns
+    /// (sensor messages, plot messages skipped).
+    fn mcap_sensors(
+        &mut self,
+        fi: usize,
+        path: &Path,
+        name: &str,
+    ) -> Result<(u64, u64), IngestError> {
+        let bytes = std::fs::read(path).map_err(io_err(path))?;
+        let Ok(stream) = mcap::MessageStream::new(&bytes) else {
+            return Ok((0, 0));
+        };
+        let (mut sensors, mut plots) = (0u64, 0u64);
+        // A damaged end was reported by the stage already.
+        for (index, m) in stream
+            .enumerate()
+            .map_while(|(i, m)| m.ok().map(|m| (i, m)))
+        {
+            let schema = m.channel.schema.as_ref().map(|s| s.name.as_str());
+            match schema {
+                Some(schema_name::PLOT | schema_name::PLOT_BATCH) => plots += 1,
+                Some(schema_name::SENSOR) => {
+                    sensors += 1;
+                    self.counts[fi].skipped -= 1;
+                    let parsed = serde_json::from_slice::<crate::model::Sensor>(&m.data)
+                        .map_err(|e| format!("invalid radalign.Sensor JSON: {e}"))
+                        .and_then(|s| {
+                            s.validate()
+                                .map(|()| s)
+                                .map_err(|e| format!("invalid sensor: {e}"))
+                        });
+                    match parsed {
+                        Ok(s) => {
+                            self.counts[fi].sensor_messages += 1;
+                            self.describe(fi, s);
+                        }
+                        Err(reason) => {
+                            self.counts[fi].quarantined_messages += 1;
+                            self.q(QuarantineRow {
+                                file: name,
+                                message_index: Some(index as u64),
+                                chunk_index: None,
+                                channel: Some(&m.channel.topic),
+                                kind: "message",
+                                reason: &format!("MCAP message {index}: {reason}"),
+                                plots: 0,
+                                raw: &m.data[..m.data.len().min(crate::store::parts::RAW_LIMIT)],
+                            })?;
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok((sensors, plots))
     }
 
     /// Warns where CAT034's antenna rotation period disagrees with the
