@@ -14,8 +14,13 @@
 //! A time error also displaces the plot along the track by v * e_t (v at
 //! most 300 m/s in these scenarios: 1.17 m), and a height error changes the
 //! slant-to-ground projection by at most e_h (sin of the elevation <= 1).
-//! A bias estimate is a weighted mean of per-plot residuals, so rounding
-//! moves it by at most the per-plot bound in its own unit:
+//! For a fixed association, each bias estimate is to first order a linear
+//! combination of per-plot residuals whose weights sum to one; were it a
+//! weighted mean (all weights positive), rounding would move it by at most
+//! the per-plot bound in its own unit. That is the bound used (the joint
+//! least-squares weights are not all positive, and the tracker may
+//! associate a few plots differently, so it is the bound of the mean, not
+//! a strict one):
 //!   range offset: e_r + v e_t + e_h = 8.60 m;
 //!   range gain: that position bound over the mean range of the sensor's
 //!     plots, taken as half its max_range_m (125 km): 69 ppm;
@@ -25,9 +30,8 @@
 //!     slowest traffic; the offset is read from along-track
 //!     displacements): 89.9 ms; also no more than half the sensor's
 //!     scan period, which is far above that.
-//! These are worst-case bounds and do not depend on the noise; observed
-//! differences are one to two orders smaller (the rounding errors average
-//! out). A unit mistake in the codec (NM, the azimuth LSB, the time LSB)
+//! They do not depend on the noise; the observed differences are at least 24
+//! times smaller (the rounding errors average out; printed by the test). A unit mistake in the codec (NM, the azimuth LSB, the time LSB)
 //! moves the estimates by tens of metres, hundreds of ppm or tens of
 //! milliseconds and fails the comparison.
 
@@ -217,6 +221,10 @@ fn audit_from_asterix_matches_the_mcap_audit() {
         ];
         for (k, t) in tol {
             let (a, b) = (f(m, k), f(p, k));
+            eprintln!(
+                "{id} {k}: |difference| {:.3e}, bound {t:.3e}",
+                (a - b).abs()
+            );
             assert!(
                 (a - b).abs() <= t,
                 "{id} {k}: MCAP {a}, ASTERIX {b}, difference {} > {t}",
