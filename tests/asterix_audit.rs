@@ -30,10 +30,11 @@
 //!     slowest traffic; the offset is read from along-track
 //!     displacements): 89.9 ms; also no more than half the sensor's
 //!     scan period, which is far above that.
-//! They do not depend on the noise; the observed differences are at least 24
-//! times smaller (the rounding errors average out; printed by the test). A unit mistake in the codec (NM, the azimuth LSB, the time LSB)
-//! moves the estimates by tens of metres, hundreds of ppm or tens of
-//! milliseconds and fails the comparison.
+//! They do not depend on the noise; the observed differences are at least
+//! 24 times smaller (the rounding errors average out; printed by the
+//! test). A unit mistake in the codec (1 m per NM, the azimuth or height
+//! LSB) moves the range estimates by tens of metres or hundreds of ppm and
+//! fails the comparison; a time LSB mistake moves every plot by minutes.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
