@@ -32,9 +32,10 @@
 //!     scan period, which is far above that.
 //! They do not depend on the noise; the observed differences are at least
 //! 24 times smaller (the rounding errors average out; printed by the
-//! test). A unit mistake in the codec (1 m per NM, the azimuth or height
-//! LSB) moves the range estimates by tens of metres or hundreds of ppm and
-//! fails the comparison; a time LSB mistake moves every plot by minutes.
+//! test). A mistake in a unit constant of the codec fails it: 1853 m per
+//! NM instead of 1852 is 540 ppm of range gain, a wrong time LSB moves
+//! plots by minutes, a wrong azimuth origin or sense shifts the azimuth
+//! bias by degrees.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
