@@ -118,11 +118,39 @@ pub fn read_asterix_file(
     decode_asterix(&reader, &path.display().to_string(), opts)
 }
 
+/// Where plots go as they are decoded: (plot, (payload ordinal, record
+/// ordinal in the payload)).
+pub type PlotSink<'s> = &'s mut dyn FnMut(Plot, (u64, u32));
+
+/// Like `read_asterix_file`, but each plot goes to `sink` as it is
+/// decoded instead of into `plots` / `plot_origins` (which stay empty), so
+/// that a long file's plots need not be held at once.
+pub fn read_asterix_file_into(
+    path: &Path,
+    opts: &AsterixOptions<'_>,
+    sink: PlotSink<'_>,
+) -> Result<AsterixInput, AsterixInputError> {
+    let reader = AsterixReader::open(path).map_err(|source| AsterixInputError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    decode_impl(&reader, &path.display().to_string(), opts, Some(sink))
+}
+
 /// Decodes a file already in memory; `origin` names it in errors.
 pub fn decode_asterix(
     reader: &AsterixReader,
     origin: &str,
     opts: &AsterixOptions<'_>,
+) -> Result<AsterixInput, AsterixInputError> {
+    decode_impl(reader, origin, opts, None)
+}
+
+fn decode_impl(
+    reader: &AsterixReader,
+    origin: &str,
+    opts: &AsterixOptions<'_>,
+    sink: Option<PlotSink<'_>>,
 ) -> Result<AsterixInput, AsterixInputError> {
     for (category, edition) in opts.editions {
         super::check_edition(*category, edition)?;
@@ -134,6 +162,7 @@ pub fn decode_asterix(
     }
     let mut st = State {
         opts,
+        sink,
         resolver: TimeResolver::new(opts.date),
         out: AsterixInput {
             framing: reader.framing(),
@@ -215,13 +244,14 @@ pub fn decode_asterix(
     Ok(st.out)
 }
 
-struct State<'o, 'a> {
+struct State<'o, 'a, 's> {
     opts: &'o AsterixOptions<'a>,
+    sink: Option<PlotSink<'s>>,
     resolver: TimeResolver,
     out: AsterixInput,
 }
 
-impl State<'_, '_> {
+impl State<'_, '_, '_> {
     fn quarantine(&mut self, category: u8, location: &str, payload: u64, reason: String) {
         self.out.counts.quarantined_records += 1;
         self.out.quarantine.push(Quarantined {
@@ -269,8 +299,13 @@ impl State<'_, '_> {
                 match result {
                     Ok(p) => {
                         self.out.counts.plots += 1;
-                        self.out.plots.push(p);
-                        self.out.plot_origins.push(origin);
+                        match &mut self.sink {
+                            Some(sink) => sink(p, origin),
+                            None => {
+                                self.out.plots.push(p);
+                                self.out.plot_origins.push(origin);
+                            }
+                        }
                     }
                     Err(reason) => self.quarantine(48, location, origin.0, reason),
                 }

@@ -18,12 +18,14 @@ use mcap::records::op;
 
 use super::framing::{detect_framing, Framing, SCHEMA_NAME};
 use super::sensors::SacSicMap;
+use super::stage::read_asterix_file_into;
 use super::stage::{median_scan_periods, QuarantineKind};
 use super::time::UtcDate;
-use super::{read_asterix_file, AsterixInputError, AsterixOptions};
+use super::{AsterixInputError, AsterixOptions};
 use crate::ingest::spill::SpillPlot;
 use crate::ingest::{io_err, source, IngestError, Run, MAX_TIME_NS};
 use crate::model::schema_name;
+use crate::model::Plot;
 use crate::store::parts::QuarantineRow;
 
 /// How ingest decides whether an input is ASTERIX.
@@ -231,17 +233,30 @@ impl Run<'_> {
             date: ax.date,
             editions: &ax.editions,
         };
-        let input = read_asterix_file(path, &stage_opts).map_err(|e| match e {
+        let name = self.file_names[fi].clone();
+        // Plots go to the spill as they are decoded; the first error stops
+        // taking them and is returned once the stage is done.
+        let mut failed: Option<IngestError> = None;
+        let mut sink = |p: Plot, (payload, record): (u64, u32)| {
+            if failed.is_none() {
+                if let Err(e) = self.asterix_plot(fi, &name, &ids, p, payload, record) {
+                    failed = Some(e);
+                }
+            }
+        };
+        let input = read_asterix_file_into(path, &stage_opts, &mut sink).map_err(|e| match e {
             AsterixInputError::Io { source, .. } => io_err(path)(source),
             AsterixInputError::Edition(e) => bad(e.to_string()),
             AsterixInputError::NeedDate { .. } => bad(
                 "raw ASTERIX has no capture timestamps; give the UTC date of its first record (--date YYYY-MM-DD)".into(),
             ),
         })?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
         if let Some(b) = bar {
             b.inc(std::fs::metadata(path).map(|m| m.len()).unwrap_or(0));
         }
-        let name = self.file_names[fi].clone();
         let c = input.counts;
         let q_records = |cat: u8| {
             input
@@ -288,41 +303,6 @@ impl Run<'_> {
                 raw: &[],
             })?;
         }
-        for (p, &(payload, record)) in input.plots.iter().zip(&input.plot_origins) {
-            if !(0..MAX_TIME_NS).contains(&p.time_ns) {
-                self.counts[fi].quarantined_plots += 1;
-                self.q(QuarantineRow {
-                    file: &name,
-                    message_index: Some(payload),
-                    chunk_index: None,
-                    channel: None,
-                    kind: "plot",
-                    reason: &format!(
-                        "payload {payload}, record {record}: time_ns {} outside the plausible window [1970-01-01, 2200-01-01)",
-                        p.time_ns
-                    ),
-                    plots: 1,
-                    raw: &[],
-                })?;
-                continue;
-            }
-            let sensor = self.intern(&ids[p.sensor as usize]);
-            self.spill(SpillPlot {
-                sensor,
-                time_ns: p.time_ns,
-                range_m: p.range_m,
-                azimuth_deg: p.azimuth_deg,
-                height_m: p.height_m,
-                elevation_deg: p.elevation_deg,
-                mode3a: p.mode3a,
-                mode_s: p.mode_s,
-                plot_id: p.plot_id,
-                file: fi as u32,
-                message_index: payload,
-                plot_index: record,
-                raw: None,
-            })?;
-        }
         if input.framing == Framing::Mcap && c.skipped > 0 {
             let (described, plots_skipped) = self.mcap_sensors(fi, path, &name)?;
             let other = c.skipped - described;
@@ -334,6 +314,50 @@ impl Run<'_> {
         }
         self.check_scan_periods(fi, &input.scan_periods)?;
         Ok(())
+    }
+
+    /// One decoded plot: the plausible time window, then the spill.
+    fn asterix_plot(
+        &mut self,
+        fi: usize,
+        name: &str,
+        ids: &[String],
+        p: Plot,
+        payload: u64,
+        record: u32,
+    ) -> Result<(), IngestError> {
+        if !(0..MAX_TIME_NS).contains(&p.time_ns) {
+            self.counts[fi].quarantined_plots += 1;
+            return self.q(QuarantineRow {
+                file: name,
+                message_index: Some(payload),
+                chunk_index: None,
+                channel: None,
+                kind: "plot",
+                reason: &format!(
+                    "payload {payload}, record {record}: time_ns {} outside the plausible window [1970-01-01, 2200-01-01)",
+                    p.time_ns
+                ),
+                plots: 1,
+                raw: &[],
+            });
+        }
+        let sensor = self.intern(&ids[p.sensor as usize]);
+        self.spill(SpillPlot {
+            sensor,
+            time_ns: p.time_ns,
+            range_m: p.range_m,
+            azimuth_deg: p.azimuth_deg,
+            height_m: p.height_m,
+            elevation_deg: p.elevation_deg,
+            mode3a: p.mode3a,
+            mode_s: p.mode_s,
+            plot_id: p.plot_id,
+            file: fi as u32,
+            message_index: payload,
+            plot_index: record,
+            raw: None,
+        })
     }
 
     /// The `radalign.Sensor` messages of an ASTERIX MCAP file (which the
