@@ -2,8 +2,9 @@
 //! every message accounted for (see `store::InputCounts` for the counting
 //! rule). This module owns the pipeline (read, decode in parallel, spill
 //! sorted runs, merge, dedup, commit); the on-disk format belongs to
-//! `store`, the MCAP record reading to `source`. It must not touch any
-//! other stage.
+//! `store`, the MCAP record reading to `source`; ASTERIX files are
+//! dispatched to `asterix::store_input`, which feeds the same run. It must
+//! not touch any other stage.
 //!
 //! Rules:
 //! - Plausible time window: a plot's `time_ns` must lie in
