@@ -119,6 +119,17 @@ fn options_and_their_errors() {
         e.contains("CAT048 edition 1.15 is not supported: radalign reads editions 1.21 to 1.32"),
         "{e}"
     );
+    let scen = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples/scenarios/experiment.json");
+    let e = fails(&[
+        "simulate",
+        "--scenario",
+        s(&scen),
+        "--out",
+        s(&dir.path().join("x")),
+        "--format",
+        "asterix-xml",
+    ]);
+    assert!(e.contains("--format") && e.contains("asterix-pcap"), "{e}");
     let mut b = a.clone();
     b.extend(["--date", "2026-03-02", "--input-format", "json"]);
     let e = fails(&b);

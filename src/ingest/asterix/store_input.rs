@@ -102,12 +102,15 @@ pub fn is_asterix_input(path: &Path, format: InputFormat) -> Result<bool, Ingest
 }
 
 /// Whether an MCAP file carries ASTERIX: its summary lists a
-/// `radalign.Asterix` schema; without a summary (a cut file), the schema
-/// of its first message of `radalign.Asterix`, `radalign.Plot` or
+/// `radalign.Asterix` schema; without a summary listing schemas (a cut
+/// file, say), the schema of its first message of `radalign.Asterix`, `radalign.Plot` or
 /// `radalign.PlotBatch` decides.
 fn mcap_carries_asterix(path: &Path) -> Result<bool, IngestError> {
+    // A summary may leave the schemas out; then it says nothing.
     if let Some(names) = summary_schema_names(path).map_err(io_err(path))? {
-        return Ok(names.iter().any(|n| n == SCHEMA_NAME));
+        if !names.is_empty() {
+            return Ok(names.iter().any(|n| n == SCHEMA_NAME));
+        }
     }
     let f = std::fs::File::open(path).map_err(io_err(path))?;
     let limit = 256 << 20;
