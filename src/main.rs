@@ -18,7 +18,7 @@ enum Command {
     Audit(cli::audit::Args),
     /// Generate a recording and its ground truth from a scenario file.
     Simulate(cli::simulate::Args),
-    /// Ingest MCAP plot recordings into a Parquet plot store.
+    /// Ingest MCAP plot recordings and ASTERIX files (raw, pcap, pcapng, MCAP) into a Parquet plot store.
     Ingest(cli::ingest::Args),
     /// Replay a plot store through the centralized tracker into a run folder.
     Replay(cli::replay::Args),
