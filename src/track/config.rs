@@ -39,16 +39,39 @@ pub struct TrackerConfig {
     /// count (it also bounds the spatial index search radius). Default 40 s.
     pub max_coast_s: f64,
     /// Process noise (white acceleration spectral density, m^2/s^3) of the
-    /// near-constant-velocity model. Default 0.5.
+    /// near-constant-velocity model (IMM model 0). Default 0.5: airliners in
+    /// cruise hold speed and heading to a few tenths of a m/s^2.
     pub q_cv: f64,
-    /// Process noise of the manoeuvre model. Default 400 (a 3 deg/s turn at 220 m/s is 11.5 m/s^2).
+    /// White acceleration spectral density of the coordinated-turn model
+    /// (IMM model 1, state x, y, vx, vy and turn rate), m^2/s^3: speed
+    /// changes and roll-in/roll-out that the turn-rate state does not
+    /// absorb. Default 1 (twice the CV model's).
+    pub q_turn: f64,
+    /// Turn-rate random walk of the coordinated-turn model: standard
+    /// deviation of the turn-rate change per square root of a second
+    /// (deg/s/sqrt(s)). Default 0.3: over a 4 s scan the turn rate may move
+    /// by 0.6 deg/s (1 sigma); with 50 m plots every 4 s a 1.5-3 deg/s
+    /// roll-in raises the turn mode within three scans (unit tests in
+    /// `filter`) while the straight-leg estimate stays nearly as tight as
+    /// the CV model's.
+    pub turn_rate_noise_deg_s: f64,
+    /// Turn-rate standard deviation of a new track (deg/s). Default 2
+    /// (civil traffic turns at up to the 3 deg/s standard rate).
+    pub init_turn_rate_sigma_deg_s: f64,
+    /// Acceleration spectral density (m^2/s^3) the conservative pre-gate
+    /// and the spatial index allow for between updates, on top of the
+    /// tracks' covariance: it bounds the coordinated-turn model's departure
+    /// from a straight-line extrapolation (a 3 deg/s turn at 220 m/s is
+    /// 11.5 m/s^2). Not used in the filter. Default 400.
     pub q_maneuver: f64,
-    /// IMM Markov switching probabilities per second: CV -> manoeuvre and
-    /// manoeuvre -> CV. Defaults 0.01 and 0.05 per second.
+    /// IMM Markov switching probabilities per second: CV -> turn and
+    /// turn -> CV. Defaults 0.005 and 0.05 per second (straight legs last
+    /// minutes, turns tens of seconds; on a straight leg the turn model's
+    /// share settles near 0.005 / (0.005 + 0.05) = 0.09).
     pub p_cv_to_maneuver_per_s: f64,
     pub p_maneuver_to_cv_per_s: f64,
-    /// Manoeuvre flag: probability of the manoeuvre model above this.
-    /// Default 0.5.
+    /// Manoeuvre flag: probability of the coordinated-turn model above
+    /// this. Default 0.5.
     pub maneuver_threshold: f64,
     /// Initial velocity standard deviation per axis for a new track (m/s).
     /// Default 150.
@@ -107,8 +130,11 @@ impl Default for TrackerConfig {
             delete_misses: 3,
             max_coast_s: 40.0,
             q_cv: 0.5,
+            q_turn: 1.0,
+            turn_rate_noise_deg_s: 0.3,
+            init_turn_rate_sigma_deg_s: 2.0,
             q_maneuver: 400.0,
-            p_cv_to_maneuver_per_s: 0.01,
+            p_cv_to_maneuver_per_s: 0.005,
             p_maneuver_to_cv_per_s: 0.05,
             maneuver_threshold: 0.5,
             init_velocity_sigma_mps: 150.0,
@@ -213,6 +239,12 @@ impl TrackerConfig {
         }
         pos("max_coast_s", self.max_coast_s)?;
         pos("q_cv", self.q_cv)?;
+        pos("q_turn", self.q_turn)?;
+        pos("turn_rate_noise_deg_s", self.turn_rate_noise_deg_s)?;
+        pos(
+            "init_turn_rate_sigma_deg_s",
+            self.init_turn_rate_sigma_deg_s,
+        )?;
         pos("q_maneuver", self.q_maneuver)?;
         prob("p_cv_to_maneuver_per_s", self.p_cv_to_maneuver_per_s)?;
         prob("p_maneuver_to_cv_per_s", self.p_maneuver_to_cv_per_s)?;

@@ -1,24 +1,64 @@
-//! Kalman filtering kernels: the two-model IMM on the horizontal plane state
-//! (x, y, vx, vy) and the separate altitude filter on Mode C. Pure
-//! arithmetic on nalgebra fixed-size matrices; the measurement linearisation
-//! (geo) is done by the caller and handed in as `Linearized`. Must not know
-//! about plots, sensors, tracks' lifecycle or output.
+//! Kalman filtering kernels: the two-model IMM on the horizontal plane and
+//! the separate altitude filter on Mode C. Model 0 is near-constant
+//! velocity on (x, y, vx, vy); model 1 is the coordinated turn with the turn
+//! rate as a fifth state (x, y, vx, vy, omega), EKF-linearised about its
+//! own mixed estimate. Pure arithmetic on nalgebra fixed-size matrices; the
+//! measurement linearisation (geo) is done by the caller and handed in as
+//! `Linearized`. Must not know about plots, sensors, tracks' lifecycle or
+//! output.
+//!
+//! Mixing across the two state dimensions follows Granstrom, Willett and
+//! Bar-Shalom, "Systematic approach to IMM mixing for unequal dimension
+//! states" (IEEE T-AES 51(4), 2015): mixing into the turn model, the CV
+//! estimate is augmented with the turn model's own turn-rate mean and
+//! variance (padding with zero would drag the turn rate to zero at every
+//! step a CV-dominated track takes, and delay the turn's detection); mixing
+//! into the CV model, the turn rate is dropped.
 
 // The IMM formulas index the models' arrays by model number.
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::{Matrix2, Matrix4, SMatrix, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix4, Matrix5, SMatrix, SVector, Vector2, Vector4, Vector5};
 
-/// Model 0: near-constant velocity; model 1: manoeuvre (high process noise).
+use super::config::TrackerConfig;
+
+/// Model 0: near-constant velocity; model 1: coordinated turn.
 pub const N_MODELS: usize = 2;
+/// Index of the near-constant-velocity model in `mu`.
+pub const MODEL_CV: usize = 0;
+/// Index of the coordinated-turn model in `mu` (the manoeuvre flag's).
+pub const MODEL_CT: usize = 1;
 
 /// The IMM's numerical parameters, taken from `TrackerConfig`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImmParams {
-    pub q: [f64; N_MODELS],
-    /// Switching probabilities per second: 0 -> 1 and 1 -> 0.
+    /// White-acceleration spectral density of the CV model (m^2/s^3).
+    pub q_cv: f64,
+    /// White-acceleration spectral density of the CT model (m^2/s^3): speed
+    /// changes and turn-rate errors the turn rate state does not absorb.
+    pub q_ct: f64,
+    /// Spectral density of the CT model's turn-rate random walk (rad^2/s^3).
+    pub q_turn_rate: f64,
+    /// Turn-rate variance of a new track (rad^2/s^2).
+    pub turn_rate_var0: f64,
+    /// Switching probabilities per second: CV -> CT and CT -> CV.
     pub p01_per_s: f64,
     pub p10_per_s: f64,
+}
+
+impl ImmParams {
+    pub fn from_config(cfg: &TrackerConfig) -> Self {
+        let w = cfg.turn_rate_noise_deg_s.to_radians();
+        let w0 = cfg.init_turn_rate_sigma_deg_s.to_radians();
+        ImmParams {
+            q_cv: cfg.q_cv,
+            q_ct: cfg.q_turn,
+            q_turn_rate: w * w,
+            turn_rate_var0: w0 * w0,
+            p01_per_s: cfg.p_cv_to_maneuver_per_s,
+            p10_per_s: cfg.p_maneuver_to_cv_per_s,
+        }
+    }
 }
 
 /// The transition matrix F and process noise Q of the white-acceleration
@@ -27,6 +67,10 @@ pub fn cv_transition(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     let mut f = Matrix4::identity();
     f[(0, 2)] = dt;
     f[(1, 3)] = dt;
+    (f, cv_noise(dt, q))
+}
+
+fn cv_noise(dt: f64, q: f64) -> Matrix4<f64> {
     let dt2 = dt * dt;
     let (a, b, c) = (q * dt2 * dt / 3.0, q * dt2 / 2.0, q * dt);
     let mut qm = Matrix4::zeros();
@@ -38,7 +82,68 @@ pub fn cv_transition(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     qm[(3, 1)] = b;
     qm[(2, 2)] = c;
     qm[(3, 3)] = c;
-    (f, qm)
+    qm
+}
+
+/// sin(w t) / w, (1 - cos(w t)) / w and their derivatives in w, with the
+/// series below |w t| = 1e-3 (where the closed forms lose digits).
+fn ct_coefficients(w: f64, t: f64) -> (f64, f64, f64, f64) {
+    let wt = w * t;
+    if wt.abs() < 1e-3 {
+        let t2 = t * t;
+        let t3 = t2 * t;
+        let a = t - w * w * t3 / 6.0;
+        let b = w * t2 / 2.0 - w * w * w * t2 * t2 / 24.0;
+        let da = -w * t3 / 3.0;
+        let db = t2 / 2.0 - w * w * t2 * t2 / 8.0;
+        (a, b, da, db)
+    } else {
+        let (s, c) = wt.sin_cos();
+        let a = s / w;
+        let b = (1.0 - c) / w;
+        let da = (t * c * w - s) / (w * w);
+        let db = (t * s * w - (1.0 - c)) / (w * w);
+        (a, b, da, db)
+    }
+}
+
+/// The coordinated-turn motion over `dt` seconds from `x` = (x, y, vx, vy,
+/// omega; omega counter-clockwise positive): the predicted state, the
+/// Jacobian of the motion at `x` and the process noise (white acceleration
+/// `q` on the kinematic states, turn-rate random walk `q_w`).
+pub fn ct_transition(
+    x: &Vector5<f64>,
+    dt: f64,
+    q: f64,
+    q_w: f64,
+) -> (Vector5<f64>, Matrix5<f64>, Matrix5<f64>) {
+    let (vx, vy, w) = (x[2], x[3], x[4]);
+    let (a, b, da, db) = ct_coefficients(w, dt);
+    let (s, c) = (w * dt).sin_cos();
+    let xn = Vector5::new(
+        x[0] + a * vx - b * vy,
+        x[1] + b * vx + a * vy,
+        c * vx - s * vy,
+        s * vx + c * vy,
+        w,
+    );
+    let mut f = Matrix5::identity();
+    f[(0, 2)] = a;
+    f[(0, 3)] = -b;
+    f[(1, 2)] = b;
+    f[(1, 3)] = a;
+    f[(2, 2)] = c;
+    f[(2, 3)] = -s;
+    f[(3, 2)] = s;
+    f[(3, 3)] = c;
+    f[(0, 4)] = da * vx - db * vy;
+    f[(1, 4)] = db * vx + da * vy;
+    f[(2, 4)] = -dt * (s * vx + c * vy);
+    f[(3, 4)] = dt * (c * vx - s * vy);
+    let mut qm = Matrix5::zeros();
+    qm.fixed_view_mut::<4, 4>(0, 0).copy_from(&cv_noise(dt, q));
+    qm[(4, 4)] = q_w * dt;
+    (xn, f, qm)
 }
 
 /// The Markov switching matrix over `dt` seconds, row i = from model i.
@@ -51,22 +156,27 @@ pub fn switching(params: &ImmParams, dt: f64) -> [[f64; 2]; 2] {
     [[1.0 - p01, p01], [p10, 1.0 - p10]]
 }
 
-/// IMM state: per-model means and covariances plus mode probabilities.
+/// IMM state: each model's mean and covariance plus the mode probabilities.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Imm {
-    pub x: [Vector4<f64>; N_MODELS],
-    pub p: [Matrix4<f64>; N_MODELS],
+    pub x_cv: Vector4<f64>,
+    pub p_cv: Matrix4<f64>,
+    pub x_ct: Vector5<f64>,
+    pub p_ct: Matrix5<f64>,
+    /// Mode probabilities, indexed by `MODEL_CV` and `MODEL_CT`.
     pub mu: [f64; N_MODELS],
 }
 
 /// An IMM prediction to some time, before any measurement.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prediction {
-    pub x: [Vector4<f64>; N_MODELS],
-    pub p: [Matrix4<f64>; N_MODELS],
+    pub x_cv: Vector4<f64>,
+    pub p_cv: Matrix4<f64>,
+    pub x_ct: Vector5<f64>,
+    pub p_ct: Matrix5<f64>,
     /// Predicted mode probabilities.
     pub c: [f64; N_MODELS],
-    /// Moment-matched combination.
+    /// Moment-matched combination of the kinematic states (x, y, vx, vy).
     pub xc: Vector4<f64>,
     pub pc: Matrix4<f64>,
 }
@@ -80,28 +190,30 @@ pub struct Linearized {
     pub r: Matrix2<f64>,
 }
 
-fn h4(h: &Matrix2<f64>) -> SMatrix<f64, 2, 4> {
-    let mut m = SMatrix::<f64, 2, 4>::zeros();
-    m.fixed_view_mut::<2, 2>(0, 0).copy_from(h);
-    m
-}
-
-fn symmetrize(p: &mut Matrix4<f64>) {
+fn symmetrize<const N: usize>(p: &mut SMatrix<f64, N, N>) {
     let t = p.transpose();
     *p = (*p + t) * 0.5;
 }
 
-/// Combines per-model means and covariances with weights `w` (sum 1).
-pub fn combine(
-    x: &[Vector4<f64>; N_MODELS],
-    p: &[Matrix4<f64>; N_MODELS],
+fn head4(x: &Vector5<f64>) -> Vector4<f64> {
+    x.fixed_rows::<4>(0).into_owned()
+}
+
+fn head44(p: &Matrix5<f64>) -> Matrix4<f64> {
+    p.fixed_view::<4, 4>(0, 0).into_owned()
+}
+
+/// Combines means and covariances of one dimension with weights `w` (sum 1).
+fn mix<const N: usize>(
+    x: &[SVector<f64, N>; N_MODELS],
+    p: &[SMatrix<f64, N, N>; N_MODELS],
     w: &[f64; N_MODELS],
-) -> (Vector4<f64>, Matrix4<f64>) {
-    let mut xc = Vector4::zeros();
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    let mut xc = SVector::<f64, N>::zeros();
     for j in 0..N_MODELS {
         xc += x[j] * w[j];
     }
-    let mut pc = Matrix4::zeros();
+    let mut pc = SMatrix::<f64, N, N>::zeros();
     for j in 0..N_MODELS {
         let d = x[j] - xc;
         pc += (p[j] + d * d.transpose()) * w[j];
@@ -109,18 +221,76 @@ pub fn combine(
     (xc, pc)
 }
 
+/// Combines per-model kinematic means and covariances with weights `w`
+/// (sum 1).
+pub fn combine(
+    x: &[Vector4<f64>; N_MODELS],
+    p: &[Matrix4<f64>; N_MODELS],
+    w: &[f64; N_MODELS],
+) -> (Vector4<f64>, Matrix4<f64>) {
+    mix(x, p, w)
+}
+
+/// The Kalman update of one model (Joseph form) with the combined
+/// innovation shifted by the model's own position offset from the combined
+/// prediction; returns the state, covariance and log-likelihood.
+fn model_update<const N: usize>(
+    x: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+    xc_pos: &Vector2<f64>,
+    m: &Linearized,
+) -> Option<(SVector<f64, N>, SMatrix<f64, N, N>, f64)> {
+    let mut h = SMatrix::<f64, 2, N>::zeros();
+    h.fixed_view_mut::<2, 2>(0, 0).copy_from(&m.h);
+    let dpos = Vector2::new(x[0] - xc_pos[0], x[1] - xc_pos[1]);
+    let nu = m.nu - m.h * dpos;
+    let ph = p * h.transpose();
+    let s = h * ph + m.r;
+    let det = s.determinant();
+    if !(det.is_finite() && det > 0.0) {
+        return None;
+    }
+    let s_inv = s.try_inverse()?;
+    let k = ph * s_inv;
+    let xn = x + k * nu;
+    let ikh = SMatrix::<f64, N, N>::identity() - k * h;
+    let mut pn = ikh * p * ikh.transpose() + k * m.r * k.transpose();
+    symmetrize(&mut pn);
+    let d2 = (nu.transpose() * s_inv * nu)[(0, 0)];
+    Some((xn, pn, -0.5 * d2 - 0.5 * det.ln()))
+}
+
 impl Imm {
-    /// A new filter with the same state in every model.
-    pub fn new(x: Vector4<f64>, p: Matrix4<f64>, mu: [f64; N_MODELS]) -> Self {
+    /// A new filter with the same kinematic state in both models; the turn
+    /// model starts at zero turn rate with the configured variance.
+    pub fn new(x: Vector4<f64>, p: Matrix4<f64>, mu: [f64; N_MODELS], params: &ImmParams) -> Self {
+        let mut x_ct = Vector5::zeros();
+        x_ct.fixed_rows_mut::<4>(0).copy_from(&x);
+        let mut p_ct = Matrix5::zeros();
+        p_ct.fixed_view_mut::<4, 4>(0, 0).copy_from(&p);
+        p_ct[(4, 4)] = params.turn_rate_var0;
         Imm {
-            x: [x; N_MODELS],
-            p: [p; N_MODELS],
+            x_cv: x,
+            p_cv: p,
+            x_ct,
+            p_ct,
             mu,
         }
     }
 
+    /// Combined kinematic estimate (x, y, vx, vy) and its covariance.
     pub fn combined(&self) -> (Vector4<f64>, Matrix4<f64>) {
-        combine(&self.x, &self.p, &self.mu)
+        combine(
+            &[self.x_cv, head4(&self.x_ct)],
+            &[self.p_cv, head44(&self.p_ct)],
+            &self.mu,
+        )
+    }
+
+    /// The turn model's turn rate (rad/s, counter-clockwise positive) and
+    /// its standard deviation.
+    pub fn turn_rate(&self) -> (f64, f64) {
+        (self.x_ct[4], self.p_ct[(4, 4)].max(0.0).sqrt())
     }
 
     /// Mixing and per-model prediction over `dt` seconds (dt <= 0 mixes
@@ -134,9 +304,7 @@ impl Imm {
                 c[j] += pi[i][j] * self.mu[i];
             }
         }
-        let mut x = [Vector4::zeros(); N_MODELS];
-        let mut p = [Matrix4::zeros(); N_MODELS];
-        for j in 0..N_MODELS {
+        let weights = |j: usize| {
             let mut w = [0.0; N_MODELS];
             for i in 0..N_MODELS {
                 w[i] = if c[j] > 0.0 {
@@ -145,15 +313,40 @@ impl Imm {
                     self.mu[i]
                 };
             }
-            let (x0, p0) = combine(&self.x, &self.p, &w);
-            let (f, q) = cv_transition(dt, params.q[j]);
-            x[j] = f * x0;
-            let mut pj = f * p0 * f.transpose() + q;
-            symmetrize(&mut pj);
-            p[j] = pj;
+            w
+        };
+        // Into CV: the turn model's kinematic part, its turn rate dropped.
+        let (x0_cv, p0_cv) = mix(
+            &[self.x_cv, head4(&self.x_ct)],
+            &[self.p_cv, head44(&self.p_ct)],
+            &weights(MODEL_CV),
+        );
+        // Into CT: the CV estimate augmented with the turn model's own turn
+        // rate and variance (no cross-covariance: CV has no opinion on it).
+        let mut aug_x = self.x_ct;
+        aug_x.fixed_rows_mut::<4>(0).copy_from(&self.x_cv);
+        let mut aug_p = Matrix5::zeros();
+        aug_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.p_cv);
+        aug_p[(4, 4)] = self.p_ct[(4, 4)];
+        let (x0_ct, p0_ct) = mix(&[aug_x, self.x_ct], &[aug_p, self.p_ct], &weights(MODEL_CT));
+
+        let (f, q) = cv_transition(dt, params.q_cv);
+        let x_cv = f * x0_cv;
+        let mut p_cv = f * p0_cv * f.transpose() + q;
+        symmetrize(&mut p_cv);
+        let (x_ct, f, q) = ct_transition(&x0_ct, dt, params.q_ct, params.q_turn_rate);
+        let mut p_ct = f * p0_ct * f.transpose() + q;
+        symmetrize(&mut p_ct);
+        let (xc, pc) = combine(&[x_cv, head4(&x_ct)], &[p_cv, head44(&p_ct)], &c);
+        Prediction {
+            x_cv,
+            p_cv,
+            x_ct,
+            p_ct,
+            c,
+            xc,
+            pc,
         }
-        let (xc, pc) = combine(&x, &p, &c);
-        Prediction { x, p, c, xc, pc }
     }
 
     /// Measurement update of every model from a prediction; returns the
@@ -162,31 +355,11 @@ impl Imm {
     /// models, the usual IMM-EKF shortcut). `None` if an innovation
     /// covariance is not positive definite.
     pub fn update(pred: &Prediction, m: &Linearized) -> Option<Imm> {
-        let h = h4(&m.h);
-        let mut x = pred.x;
-        let mut p = pred.p;
-        let mut ll = [0.0; N_MODELS];
-        for j in 0..N_MODELS {
-            let dpos = Vector2::new(pred.x[j][0] - pred.xc[0], pred.x[j][1] - pred.xc[1]);
-            let nu = m.nu - m.h * dpos;
-            let ph = pred.p[j] * h.transpose();
-            let s = h * ph + m.r;
-            let det = s.determinant();
-            if !(det.is_finite() && det > 0.0) {
-                return None;
-            }
-            let s_inv = s.try_inverse()?;
-            let k = ph * s_inv;
-            x[j] = pred.x[j] + k * nu;
-            // Joseph form keeps P symmetric positive definite.
-            let ikh = Matrix4::identity() - k * h;
-            let mut pj = ikh * pred.p[j] * ikh.transpose() + k * m.r * k.transpose();
-            symmetrize(&mut pj);
-            p[j] = pj;
-            let d2 = (nu.transpose() * s_inv * nu)[(0, 0)];
-            ll[j] = -0.5 * d2 - 0.5 * det.ln();
-        }
-        let lmax = ll.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let xc_pos = Vector2::new(pred.xc[0], pred.xc[1]);
+        let (x_cv, p_cv, l0) = model_update(&pred.x_cv, &pred.p_cv, &xc_pos, m)?;
+        let (x_ct, p_ct, l1) = model_update(&pred.x_ct, &pred.p_ct, &xc_pos, m)?;
+        let ll = [l0, l1];
+        let lmax = l0.max(l1);
         let mut mu = [0.0; N_MODELS];
         let mut sum = 0.0;
         for j in 0..N_MODELS {
@@ -199,7 +372,13 @@ impl Imm {
         for v in &mut mu {
             *v /= sum;
         }
-        Some(Imm { x, p, mu })
+        Some(Imm {
+            x_cv,
+            p_cv,
+            x_ct,
+            p_ct,
+            mu,
+        })
     }
 }
 
@@ -282,11 +461,86 @@ mod tests {
     use rand_distr::{Distribution, Normal};
 
     fn params() -> ImmParams {
+        ImmParams::from_config(&TrackerConfig::default())
+    }
+
+    /// The CV model alone: a switching matrix that never leaves CV and all
+    /// the probability on it make the IMM a plain Kalman filter.
+    fn cv_only() -> ImmParams {
         ImmParams {
-            q: [0.5, 100.0],
-            p01_per_s: 0.01,
-            p10_per_s: 0.05,
+            p01_per_s: 0.0,
+            p10_per_s: 1.0,
+            ..params()
         }
+    }
+
+    const SIGMA: f64 = 50.0;
+    const DT: f64 = 4.0;
+
+    fn start(z: Vector2<f64>, params: &ImmParams, mu: [f64; 2]) -> Imm {
+        let mut p = Matrix4::zeros();
+        p[(0, 0)] = SIGMA * SIGMA;
+        p[(1, 1)] = SIGMA * SIGMA;
+        p[(2, 2)] = 150.0 * 150.0;
+        p[(3, 3)] = 150.0 * 150.0;
+        Imm::new(Vector4::new(z[0], z[1], 0.0, 0.0), p, mu, params)
+    }
+
+    fn step(f: &Imm, z: Vector2<f64>, params: &ImmParams) -> Imm {
+        let pred = f.predict(DT, params);
+        let m = Linearized {
+            nu: z - Vector2::new(pred.xc[0], pred.xc[1]),
+            h: Matrix2::identity(),
+            r: Matrix2::identity() * (SIGMA * SIGMA),
+        };
+        Imm::update(&pred, &m).unwrap()
+    }
+
+    /// Chi-square quantile (Wilson-Hilferty; relative error below 1e-3 for
+    /// the hundreds of degrees of freedom used here).
+    fn chi2_quantile(k: f64, z: f64) -> f64 {
+        let a = 2.0 / (9.0 * k);
+        k * (1.0 - a + z * a.sqrt()).powi(3)
+    }
+
+    #[test]
+    fn ct_transition_matches_the_circle_and_its_jacobian() {
+        let w = 3f64.to_radians();
+        let x = Vector5::new(100.0, -50.0, 200.0, 30.0, w);
+        let t = 7.0;
+        let (xn, f, _) = ct_transition(&x, t, 0.0, 0.0);
+        // Exact circular motion: the velocity rotated by w t, the position
+        // moved along the arc.
+        let (s, c) = (w * t).sin_cos();
+        assert!((xn[2] - (c * 200.0 - s * 30.0)).abs() < 1e-9);
+        assert!((xn[3] - (s * 200.0 + c * 30.0)).abs() < 1e-9);
+        let speed = (200f64.powi(2) + 30f64.powi(2)).sqrt();
+        let chord = ((xn[0] - 100.0).powi(2) + (xn[1] + 50.0).powi(2)).sqrt();
+        assert!((chord - 2.0 * speed / w * (w * t / 2.0).sin()).abs() < 1e-6);
+        // Jacobian against central differences, on both sides of the
+        // series switch-over.
+        for w in [3f64.to_radians(), 1e-5, 0.0] {
+            let x = Vector5::new(100.0, -50.0, 200.0, 30.0, w);
+            let (_, f, _) = ct_transition(&x, t, 0.0, 0.0);
+            for k in 0..5 {
+                let h = if k == 4 { 1e-6 } else { 1e-3 };
+                let mut a = x;
+                let mut b = x;
+                a[k] += h;
+                b[k] -= h;
+                let d = (ct_transition(&a, t, 0.0, 0.0).0 - ct_transition(&b, t, 0.0, 0.0).0)
+                    / (2.0 * h);
+                for r in 0..5 {
+                    assert!(
+                        (d[r] - f[(r, k)]).abs() < 1e-4 * (1.0 + f[(r, k)].abs()),
+                        "w {w} d{r}/d{k}: {} vs {}",
+                        d[r],
+                        f[(r, k)]
+                    );
+                }
+            }
+        }
+        let _ = f;
     }
 
     #[test]
@@ -300,128 +554,274 @@ mod tests {
         assert_eq!(switching(&params(), 0.0), [[1.0, 0.0], [0.0, 1.0]]);
     }
 
-    /// Linear position measurements of a straight target: the normalised
-    /// estimation error squared averages to the state dimension.
-    /// Mean NEES (combined state vs truth) over `runs` independent runs of
-    /// a target whose truth follows the CV model with process noise
-    /// `q_truth`, position measured with 50 m noise every 4 s.
-    fn mean_nees(params: &ImmParams, q_truth: f64, runs: usize) -> (f64, usize) {
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let sigma = 50.0;
-        let noise = Normal::new(0.0, sigma).unwrap();
-        let unit = Normal::new(0.0, 1.0).unwrap();
-        let r = Matrix2::identity() * (sigma * sigma);
-        let dt = 4.0;
-        let (f_true, q_true) = cv_transition(dt, q_truth);
-        let lq = q_true.cholesky().unwrap().l();
-        let steps = 40;
-        let mut nees_sum = 0.0;
-        let mut n = 0usize;
-        for _ in 0..runs {
-            let mut truth = Vector4::new(1000.0, 2000.0, 200.0, -120.0);
-            let z0 = Vector2::new(truth[0], truth[1])
-                + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
-            let mut pinit = Matrix4::zeros();
-            pinit[(0, 0)] = sigma * sigma;
-            pinit[(1, 1)] = sigma * sigma;
-            pinit[(2, 2)] = 150.0 * 150.0;
-            pinit[(3, 3)] = 150.0 * 150.0;
-            let mut f = Imm::new(Vector4::new(z0[0], z0[1], 0.0, 0.0), pinit, [0.5, 0.5]);
-            for k in 1..=steps {
-                let w = Vector4::from_fn(|_, _| unit.sample(&mut rng));
-                truth = f_true * truth + lq * w;
-                let z = Vector2::new(truth[0], truth[1])
-                    + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
-                let pred = f.predict(dt, params);
-                let nu = z - Vector2::new(pred.xc[0], pred.xc[1]);
-                let m = Linearized {
-                    nu,
-                    h: Matrix2::identity(),
-                    r,
-                };
-                f = Imm::update(&pred, &m).unwrap();
-                if k >= 10 {
-                    let (xc, pc) = f.combined();
-                    let e = truth - xc;
-                    nees_sum += (e.transpose() * pc.try_inverse().unwrap() * e)[(0, 0)];
-                    n += 1;
-                }
-            }
-        }
-        (nees_sum / n as f64, n)
+    #[test]
+    fn mixing_keeps_the_overall_mean() {
+        let p = params();
+        let mut f = start(Vector2::new(0.0, 0.0), &p, [0.6, 0.4]);
+        f.x_ct[0] += 300.0;
+        f.x_ct[3] += 20.0;
+        f.x_ct[4] = 0.03;
+        let (before, _) = f.combined();
+        // No motion: mixing and combining give back the combined mean.
+        let pred = f.predict(0.0, &p);
+        assert!((pred.xc - before).norm() < 1e-9);
+        // The turn model keeps its own turn rate through mixing.
+        assert!((pred.x_ct[4] - 0.03).abs() < 1e-12);
     }
 
-    /// The single CV model on a CV truth: mean NEES is chi-square(4)/1
-    /// averaged; with n samples correlated along each run (about 31 per run,
-    /// treat each run as one independent sample of the run mean) the 99.9 %
-    /// band of the overall mean is 4 +- 3.3 * sqrt(8 / runs).
+    /// Truth of one run: `steps` states every `DT` seconds, by the CV model
+    /// (turn rate `None`) or the CT model at a constant turn rate, each with
+    /// the filter's own acceleration noise for that model (the turn rate
+    /// itself held constant: a random walk at the filter's turn-rate noise
+    /// would reach implausible rates within minutes).
+    fn truth_run(
+        rng: &mut ChaCha8Rng,
+        p: &ImmParams,
+        w: Option<f64>,
+        steps: usize,
+    ) -> Vec<Vector4<f64>> {
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let mut out = Vec::with_capacity(steps + 1);
+        let mut x = Vector5::new(1000.0, 2000.0, 200.0, -120.0, w.unwrap_or(0.0));
+        out.push(head4(&x));
+        for _ in 0..steps {
+            let (xn, qm) = match w {
+                None => {
+                    let (f, q) = cv_transition(DT, p.q_cv);
+                    let mut xn = x;
+                    xn.fixed_rows_mut::<4>(0).copy_from(&(f * head4(&x)));
+                    let mut qm = Matrix5::zeros();
+                    qm.fixed_view_mut::<4, 4>(0, 0).copy_from(&q);
+                    (xn, qm)
+                }
+                Some(_) => {
+                    let (xn, _, mut q) = ct_transition(&x, DT, p.q_ct, 0.0);
+                    q[(4, 4)] = 1.0;
+                    (xn, q)
+                }
+            };
+            let mut qm = qm;
+            qm[(4, 4)] = 1.0;
+            let l = qm.cholesky().unwrap().l();
+            let mut noise = l * Vector5::from_fn(|_, _| unit.sample(rng));
+            noise[4] = 0.0;
+            x = xn + noise;
+            out.push(head4(&x));
+        }
+        out
+    }
+
+    /// Run-averaged NEES of the combined state at each step: (values from
+    /// step `burn` on, runs).
+    fn nees_by_step(w: Option<f64>, runs: usize, steps: usize, burn: usize) -> Vec<f64> {
+        nees_by_step_with(&params(), w, runs, steps, burn)
+    }
+
+    fn nees_by_step_with(
+        p: &ImmParams,
+        w: Option<f64>,
+        runs: usize,
+        steps: usize,
+        burn: usize,
+    ) -> Vec<f64> {
+        let p = *p;
+        let mut rng = ChaCha8Rng::seed_from_u64(11 + w.is_some() as u64);
+        let noise = Normal::new(0.0, SIGMA).unwrap();
+        let mut sums = vec![0.0; steps + 1];
+        for _ in 0..runs {
+            let truth = truth_run(&mut rng, &p, w, steps);
+            let mut meas = |k: usize| {
+                Vector2::new(truth[k][0], truth[k][1])
+                    + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng))
+            };
+            let mut f = start(meas(0), &p, [0.5, 0.5]);
+            for k in 1..=steps {
+                f = step(&f, meas(k), &p);
+                let (xc, pc) = f.combined();
+                let e = truth[k] - xc;
+                sums[k] += (e.transpose() * pc.try_inverse().unwrap() * e)[(0, 0)];
+            }
+        }
+        sums[burn..].iter().map(|s| s / runs as f64).collect()
+    }
+
+    /// The run-averaged NEES of a consistent 4-state estimate at one step,
+    /// over `runs` independent runs, is chi-square(4 runs) / runs: its
+    /// two-sided 99 % band, and how many of `n` steps may fall outside one
+    /// side of it by chance (the 99.9 % point of the binomial(n, 0.005)
+    /// count, normal approximation, plus one).
+    fn nees_band(runs: usize, n: usize) -> (f64, f64, usize) {
+        let k = 4.0 * runs as f64;
+        let lo = chi2_quantile(k, -2.576) / runs as f64;
+        let hi = chi2_quantile(k, 2.576) / runs as f64;
+        let n = n as f64;
+        let allowed = (0.005 * n + 3.1 * (0.005 * 0.995 * n).sqrt() + 1.0).floor() as usize;
+        (lo, hi, allowed)
+    }
+
+    const RUNS: usize = 100;
+    const STEPS: usize = 60;
+    const BURN: usize = 8;
+
+    /// The harness itself: the CV model alone on CV motion is a matched
+    /// linear Kalman filter, so its NEES must sit in the two-sided band.
     #[test]
-    fn nees_is_consistent_cv_only() {
-        let cv_only = ImmParams {
-            q: [0.5, 0.5],
-            p01_per_s: 0.0,
-            p10_per_s: 1.0,
-        };
-        let runs = 200;
-        let (mean, _) = mean_nees(&cv_only, 0.5, runs);
-        let half = 3.3 * (8.0 / runs as f64).sqrt();
+    fn nees_harness_cv_filter_alone_is_consistent() {
+        let v = nees_by_step_with(&cv_only(), None, RUNS, STEPS, BURN);
+        let (lo, hi, allowed) = nees_band(RUNS, v.len());
+        let low = v.iter().filter(|&&x| x < lo).count();
+        let high = v.iter().filter(|&&x| x > hi).count();
         assert!(
-            (mean - 4.0).abs() < half,
-            "mean NEES {mean} outside 4 +- {half}"
+            low <= allowed && high <= allowed,
+            "{low} low, {high} high of {} (allowed {allowed}) outside [{lo:.2}, {hi:.2}]: {v:.2?}",
+            v.len()
         );
     }
 
-    /// The IMM on a CV truth: the manoeuvre model only adds covariance, so
-    /// the IMM may be conservative but must stay within the same band's
-    /// upper limit and not fall below half the dimension.
-    #[test]
-    fn nees_is_consistent_imm() {
-        let runs = 200;
-        let (mean, _) = mean_nees(&params(), 0.5, runs);
-        let half = 3.3 * (8.0 / runs as f64).sqrt();
-        assert!(mean < 4.0 + half && mean > 2.0, "IMM mean NEES {mean}");
-        eprintln!("IMM mean NEES {mean}");
+    /// The IMM on motion of either of its models. Never over-confident: the
+    /// upper side of the band holds as for a matched filter (the gates and
+    /// the bias statistics rely on the covariance not being too small).
+    /// The lower side cannot hold exactly: the combined covariance of a
+    /// mixture carries the other model's wider spread even when the motion
+    /// is exactly one model's, so an IMM is conservative on model-matched
+    /// motion by construction (about 15-20 % here). It must stay within a
+    /// quarter of the dimension of the matched value on average.
+    fn assert_nees_consistent(w: Option<f64>) {
+        let v = nees_by_step(w, RUNS, STEPS, BURN);
+        let (_, hi, allowed) = nees_band(RUNS, v.len());
+        let high = v.iter().filter(|&&x| x > hi).count();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        assert!(
+            high <= allowed,
+            "turn {w:?}: {high} of {} steps above {hi:.2} (allowed {allowed}); mean {mean:.2}; {v:.2?}",
+            v.len()
+        );
+        assert!(
+            mean > 3.0,
+            "turn {w:?}: mean NEES {mean:.2}: far too conservative"
+        );
     }
 
     #[test]
-    fn maneuver_mode_rises_in_a_turn() {
-        let sigma = 30.0;
-        let r = Matrix2::identity() * (sigma * sigma);
-        let mut pinit = Matrix4::identity() * 900.0;
-        pinit[(2, 2)] = 1e4;
-        pinit[(3, 3)] = 1e4;
-        let mut f = Imm::new(Vector4::new(0.0, 0.0, 200.0, 0.0), pinit, [0.9, 0.1]);
-        let omega = 3f64.to_radians();
-        let speed = 200.0;
-        let mut max_mu1 = 0.0f64;
-        for k in 1..=60 {
-            let t = 2.0 * k as f64;
-            // Straight for 60 s, then a standard-rate turn.
-            let truth = if t <= 60.0 {
-                Vector2::new(speed * t, 0.0)
-            } else {
-                let tt = t - 60.0;
-                let rad = speed / omega;
-                Vector2::new(
-                    speed * 60.0 + rad * (omega * tt).sin(),
-                    rad * (1.0 - (omega * tt).cos()),
-                )
-            };
-            let pred = f.predict(2.0, &params());
-            let m = Linearized {
-                nu: truth - Vector2::new(pred.xc[0], pred.xc[1]),
-                h: Matrix2::identity(),
-                r,
-            };
-            f = Imm::update(&pred, &m).unwrap();
-            if t == 58.0 {
-                assert!(f.mu[1] < 0.5, "straight leg flagged: {:?}", f.mu);
-            }
-            if t > 60.0 {
-                max_mu1 = max_mu1.max(f.mu[1]);
-            }
+    fn nees_is_consistent_on_cv_motion() {
+        assert_nees_consistent(None);
+    }
+
+    #[test]
+    fn nees_is_consistent_on_ct_motion() {
+        for deg_s in [1.5, 3.0] {
+            assert_nees_consistent(Some(f64::to_radians(deg_s)));
         }
-        assert!(max_mu1 > 0.5, "turn not flagged: {max_mu1}");
+    }
+
+    /// Straight for `straight` updates, then a constant-rate turn (`w`
+    /// rad/s, clockwise) at 220 m/s for `turn` updates, measured every DT.
+    fn turn_truth(straight: usize, turn: usize, w: f64) -> Vec<Vector2<f64>> {
+        let speed = 220.0;
+        let t_turn = straight as f64 * DT;
+        (0..=straight + turn)
+            .map(|k| {
+                let t = k as f64 * DT;
+                if t <= t_turn {
+                    Vector2::new(speed * t, 0.0)
+                } else {
+                    let tt = t - t_turn;
+                    let rad = speed / w;
+                    Vector2::new(
+                        speed * t_turn + rad * (w * tt).sin(),
+                        -rad * (1.0 - (w * tt).cos()),
+                    )
+                }
+            })
+            .collect()
+    }
+
+    /// (position RMSE during the turn, updates after the turn's start until
+    /// the turn mode passes 0.5 (None if never), straight-leg updates
+    /// flagged) per run.
+    fn turn_runs(
+        p: &ImmParams,
+        mu0: [f64; 2],
+        w: f64,
+        runs: usize,
+    ) -> Vec<(f64, Option<usize>, usize)> {
+        let (straight, turn) = (20, 15);
+        let truth = turn_truth(straight, turn, w);
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let noise = Normal::new(0.0, SIGMA).unwrap();
+        (0..runs)
+            .map(|_| {
+                let mut meas = |k: usize| {
+                    truth[k] + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng))
+                };
+                let mut f = start(meas(0), p, mu0);
+                let (mut sq, mut n) = (0.0, 0);
+                let mut detect = None;
+                let mut false_flags = 0;
+                for k in 1..truth.len() {
+                    f = step(&f, meas(k), p);
+                    let flagged = f.mu[MODEL_CT] > 0.5;
+                    if k > straight {
+                        let (xc, _) = f.combined();
+                        sq += (Vector2::new(xc[0], xc[1]) - truth[k]).norm_squared();
+                        n += 1;
+                        if flagged && detect.is_none() {
+                            detect = Some(k - straight);
+                        }
+                    } else if k > 5 && flagged {
+                        false_flags += 1;
+                    }
+                }
+                ((sq / n as f64).sqrt(), detect, false_flags)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn imm_follows_a_turn_better_than_cv_alone() {
+        for deg_s in [1.5, 3.0] {
+            let w = f64::to_radians(deg_s);
+            let runs = 100;
+            let imm = turn_runs(&params(), [0.5, 0.5], w, runs);
+            let cv = turn_runs(&cv_only(), [1.0, 0.0], w, runs);
+            let rms = |v: &[(f64, Option<usize>, usize)]| {
+                (v.iter().map(|r| r.0 * r.0).sum::<f64>() / v.len() as f64).sqrt()
+            };
+            let (a, b) = (rms(&imm), rms(&cv));
+            eprintln!("{deg_s} deg/s turn: IMM RMSE {a:.1} m, CV alone {b:.1} m");
+            // The turn model follows the arc with about the plot noise; the
+            // CV filter lags by several plot sigmas.
+            assert!(a < 0.5 * b, "IMM {a:.1} m vs CV alone {b:.1} m");
+            assert!(a < SIGMA * 1.5, "IMM turn RMSE {a:.1} m");
+        }
+    }
+
+    /// The manoeuvre flag (turn-mode probability above 0.5) is raised
+    /// within four updates of the turn's start in at least 95 % of runs,
+    /// and on the straight leg on under 5 % of the updates.
+    #[test]
+    fn turn_mode_switches_within_a_few_updates() {
+        for deg_s in [1.5, 3.0] {
+            let runs = 200;
+            let v = turn_runs(&params(), [0.5, 0.5], f64::to_radians(deg_s), runs);
+            let quick = v
+                .iter()
+                .filter(|r| matches!(r.1, Some(k) if k <= 4))
+                .count();
+            let false_flags: usize = v.iter().map(|r| r.2).sum();
+            let straight_updates = runs * (20 - 5);
+            let mut lat: Vec<usize> = v.iter().filter_map(|r| r.1).collect();
+            lat.sort_unstable();
+            eprintln!(
+                "{deg_s} deg/s: {quick}/{runs} within 4 updates, median {:?}, false flags {false_flags}/{straight_updates}",
+                lat.get(lat.len() / 2)
+            );
+            assert!(quick as f64 >= 0.95 * runs as f64, "{quick} of {runs}");
+            assert!(
+                (false_flags as f64) < 0.05 * straight_updates as f64,
+                "{false_flags} of {straight_updates} straight updates flagged"
+            );
+        }
     }
 
     #[test]

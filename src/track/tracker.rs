@@ -258,11 +258,7 @@ impl Tracker {
         let geo = Geometry::new(sensors, cfg);
         let n = sensors.len();
         Tracker {
-            params: ImmParams {
-                q: [cfg.q_cv, cfg.q_maneuver],
-                p01_per_s: cfg.p_cv_to_maneuver_per_s,
-                p10_per_s: cfg.p_maneuver_to_cv_per_s,
-            },
+            params: ImmParams::from_config(cfg),
             cfg: cfg.clone(),
             geo,
             tracks: BTreeMap::new(),
@@ -777,7 +773,12 @@ impl Tracker {
         let sv = cfg.init_velocity_sigma_mps * cfg.init_velocity_sigma_mps;
         p[(2, 2)] = sv;
         p[(3, 3)] = sv;
-        let imm = Imm::new(Vector4::new(xy[0], xy[1], 0.0, 0.0), p, [0.5, 0.5]);
+        let imm = Imm::new(
+            Vector4::new(xy[0], xy[1], 0.0, 0.0),
+            p,
+            [0.5, 0.5],
+            &self.params,
+        );
         let id = self.next_id;
         self.next_id += 1;
         let confirmed = if has_secondary(&cp.plot) {
