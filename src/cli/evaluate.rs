@@ -1,9 +1,11 @@
-//! `radalign evaluate`: truth metrics of a replay run.
+//! `radalign evaluate`: truth metrics of a replay run. The manoeuvre flag's
+//! threshold is the tracker's (from `run.json`), the sensors' coverage the
+//! simulator's (from the `truth.json` next to the truth tracks).
 
 use std::path::PathBuf;
 
 use anyhow::Context;
-use radalign::eval::{evaluate_files, EvalConfig};
+use radalign::eval::{coverage, evaluate_files, EvalConfig};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -22,6 +24,14 @@ pub struct Args {
     /// GOSPA cut-off and assignment gate (m).
     #[arg(long, default_value_t = 2000.0)]
     cutoff_m: f64,
+    /// The simulator's truth.json (sensors, for coverage and the plot noise
+    /// bound); default: truth.json next to --truth, if there.
+    #[arg(long)]
+    truth_json: Option<PathBuf>,
+    /// Add the per-target breakdown (sensors covering it, tracks holding
+    /// it, its RMSE against the best sensor's plot noise).
+    #[arg(long)]
+    per_target: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
@@ -33,11 +43,32 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let centre = run
         .get("system_plane")
         .and_then(|p| Some((p.get("lat_deg")?.as_f64()?, p.get("lon_deg")?.as_f64()?)));
+    let defaults = EvalConfig::default();
+    // The manoeuvre flag is the tracker's: its threshold from the run.
+    let maneuver_threshold = run
+        .pointer("/config/tracker/maneuver_threshold")
+        .and_then(|v| v.as_f64())
+        .unwrap_or(defaults.maneuver_threshold);
+    let truth_json = match args.truth_json {
+        Some(p) => Some(p),
+        None => args
+            .truth
+            .parent()
+            .map(|d| d.join(radalign::sim::TRUTH_FILE))
+            .filter(|p| p.exists()),
+    };
+    let sensors = match &truth_json {
+        Some(p) => coverage::load_sensors(p)?,
+        None => Vec::new(),
+    };
     let config = EvalConfig {
         epoch_s: args.epoch_s,
         cutoff_m: args.cutoff_m,
         plane_centre_deg: centre,
-        ..EvalConfig::default()
+        maneuver_threshold,
+        sensors,
+        per_target: args.per_target,
+        ..defaults
     };
     let report = evaluate_files(&args.run.join("tracks.parquet"), &args.truth, &config)?;
     let mut json = serde_json::to_string_pretty(&report)?;

@@ -24,6 +24,9 @@ pub struct TruthSample {
     pub vel_east_mps: f64,
     pub vel_north_mps: f64,
     pub turning: bool,
+    /// Whether the target replies to secondary radars (has a Mode 3/A code
+    /// or a Mode S address).
+    pub transponder: bool,
 }
 
 /// One track update as the replay wrote it.
@@ -100,6 +103,8 @@ pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalEr
         "vel_east_mps",
         "vel_north_mps",
         "turning",
+        "mode3a",
+        "mode_s",
     ];
     let mut out: BTreeMap<u32, Vec<TruthSample>> = BTreeMap::new();
     for b in open(path, &cols)? {
@@ -121,6 +126,7 @@ pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalEr
             f64s(&b, "vel_east_mps", path)?,
             f64s(&b, "vel_north_mps", path)?,
         );
+        let (m3a, ms) = (col(&b, "mode3a", path)?, col(&b, "mode_s", path)?);
         for i in 0..b.num_rows() {
             out.entry(id.value(i)).or_default().push(TruthSample {
                 time_ns: t.value(i),
@@ -130,6 +136,7 @@ pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalEr
                 vel_east_mps: ve[i],
                 vel_north_mps: vn[i],
                 turning: turning.value(i),
+                transponder: m3a.is_valid(i) || ms.is_valid(i),
             });
         }
     }

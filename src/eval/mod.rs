@@ -1,9 +1,13 @@
 //! Truth metrics: compares the replay's track updates with the simulator's
 //! ground truth (position and velocity RMSE, GOSPA, completeness, false
-//! tracks, continuity, maneuver detection latency). Reads only the two
-//! Parquet files through `load`; never touches the tracker or the store.
+//! tracks, continuity, maneuver detection latency) and, given the
+//! simulated sensors (`coverage`), which sensors covered each target and
+//! the plot noise of the best of them, per target on request. Reads only
+//! the two Parquet files through `load` and the truth's sensor list; never
+//! touches the tracker or the store.
 
 pub mod assign;
+pub mod coverage;
 pub mod crlb;
 pub mod load;
 
@@ -42,6 +46,15 @@ pub struct EvalConfig {
     /// System plane centre of the run (to compare velocities); without it
     /// the velocity RMSE is not computed.
     pub plane_centre_deg: Option<(f64, f64)>,
+    /// The simulated sensors (from `truth.json`); without them the coverage
+    /// figures (multi-sensor continuity, plot noise bound) are not computed.
+    #[serde(skip)]
+    pub sensors: Vec<coverage::CoverageSensor>,
+    /// A sensor "sees" a target when it covers it on at least this many
+    /// epochs. Default 3 (15 s at the default spacing: two scans or more).
+    pub seen_epochs: usize,
+    /// Report the per-target breakdown. Default false.
+    pub per_target: bool,
 }
 
 impl Default for EvalConfig {
@@ -53,6 +66,9 @@ impl Default for EvalConfig {
             maneuver_threshold: 0.5,
             held_fraction: 0.9,
             plane_centre_deg: None,
+            sensors: Vec::new(),
+            seen_epochs: 3,
+            per_target: false,
         }
     }
 }
@@ -77,6 +93,28 @@ pub struct Continuity {
     pub held_by_one_fraction: f64,
     pub breaks: usize,
     pub id_swaps: usize,
+    /// Targets seen by two or more sensors (needs the sensors), and how many
+    /// of them one track held.
+    pub multi_sensor_targets: Option<usize>,
+    pub multi_sensor_held_by_one_track: Option<usize>,
+    pub multi_sensor_held_fraction: Option<f64>,
+}
+
+/// One target's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TargetBreakdown {
+    pub target_id: u32,
+    pub epochs: usize,
+    pub assigned_epochs: usize,
+    /// Sensors that covered it on at least `seen_epochs` epochs, with the
+    /// epoch counts.
+    pub sensors: BTreeMap<String, usize>,
+    /// Track id -> epochs it was assigned to the target.
+    pub tracks: BTreeMap<u64, usize>,
+    pub held_by_one_track: bool,
+    pub position_rmse_m: Option<f64>,
+    /// RMS over the same updates of the best covering sensor's plot noise.
+    pub plot_noise_rms_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,6 +133,9 @@ pub struct EvalReport {
     pub confirmed_tracks: usize,
     /// Over every distinct confirmed-track update assigned to a target.
     pub position_rmse_m: Option<f64>,
+    /// Over the same updates: RMS of the single-plot horizontal noise of
+    /// the best sensor covering the target then (needs the sensors).
+    pub plot_noise_rms_m: Option<f64>,
     pub velocity_rmse_mps: Option<f64>,
     pub assigned_updates: usize,
     pub gospa: Gospa,
@@ -104,8 +145,28 @@ pub struct EvalReport {
     pub false_track_fraction: f64,
     /// Confirmed tracks assigned in fewer than half of their epochs.
     pub false_tracks: usize,
+    /// `false_tracks` over the confirmed tracks alive on any epoch.
+    pub false_confirmed_fraction: f64,
     pub continuity: Continuity,
     pub maneuvers: Maneuvers,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_target: Option<Vec<TargetBreakdown>>,
+    /// With the per-target breakdown: the false tracks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub false_track_list: Option<Vec<FalseTrack>>,
+}
+
+/// A confirmed track assigned to a target on fewer than half of its epochs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FalseTrack {
+    pub track_id: u64,
+    pub epochs: usize,
+    pub assigned_epochs: usize,
+    pub updates: usize,
+    pub first_time_ns: i64,
+    pub last_time_ns: i64,
+    pub first_lat_deg: f64,
+    pub first_lon_deg: f64,
 }
 
 /// Assignment cost added per second since a track's last update (m/s).
@@ -142,6 +203,7 @@ fn truth_at(samples: &[TruthSample], t: i64) -> Option<TruthSample> {
         vel_east_mps: lerp(a.vel_east_mps, b.vel_east_mps),
         vel_north_mps: lerp(a.vel_north_mps, b.vel_north_mps),
         turning: if w < 0.5 { a.turning } else { b.turning },
+        transponder: a.transponder,
     })
 }
 
@@ -238,6 +300,17 @@ pub fn evaluate(
     }
     // Target -> (epoch time, track) assignments, for the maneuver latency.
     let mut assigned_at: BTreeMap<u32, Vec<(i64, u64)>> = BTreeMap::new();
+    // Target -> epochs covered per sensor; (pos sq, noise sq, n) per target.
+    let mut covered: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    let mut per_target_err: BTreeMap<u32, (f64, f64, usize)> = BTreeMap::new();
+    let (mut noise_sq, mut noise_n) = (0.0, 0usize);
+    let best_noise = |s: &TruthSample| {
+        config
+            .sensors
+            .iter()
+            .filter_map(|c| c.plot_noise_m(s))
+            .fold(None, |m: Option<f64>, n| Some(m.map_or(n, |m| m.min(n))))
+    };
 
     if let (Some(t0), Some(t1)) = (t0, t1) {
         let mut t = t0;
@@ -247,6 +320,18 @@ pub fn evaluate(
                 .iter()
                 .filter_map(|id| truth_at(&truth[id], t).map(|s| (*id, s)))
                 .collect();
+            if !config.sensors.is_empty() {
+                for (id, s) in &alive_truth {
+                    let e = covered
+                        .entry(*id)
+                        .or_insert_with(|| vec![0; config.sensors.len()]);
+                    for (k, c) in config.sensors.iter().enumerate() {
+                        if c.plot_noise_m(s).is_some() {
+                            e[k] += 1;
+                        }
+                    }
+                }
+            }
             let alive_tracks: Vec<(u64, usize, TrackSample)> = track_ids
                 .iter()
                 .filter_map(|id| {
@@ -296,6 +381,16 @@ pub fn evaluate(
                 if used_updates.insert((trk, k)) {
                     let d = pure_dist(i, j);
                     pos_sq += d * d;
+                    let e = per_target_err.entry(alive_truth[i].0).or_default();
+                    e.0 += d * d;
+                    e.2 += 1;
+                    if let Some(n) =
+                        truth_at(&truth[&alive_truth[i].0], ts.time_ns).and_then(|s| best_noise(&s))
+                    {
+                        noise_sq += n * n;
+                        noise_n += 1;
+                        e.1 += n * n;
+                    }
                     if let Some(plane) = &plane {
                         if let Some(tr) = truth_at(&truth[&alive_truth[i].0], ts.time_ns) {
                             let jac = plane.plane_jacobian_from_enu(tr.lat_deg, tr.lon_deg);
@@ -341,9 +436,49 @@ pub fn evaluate(
         held_by_one_fraction: 0.0,
         breaks: 0,
         id_swaps: 0,
+        multi_sensor_targets: None,
+        multi_sensor_held_by_one_track: None,
+        multi_sensor_held_fraction: None,
     };
-    for seq in per_target.values() {
+    let seen_by = |id: u32| -> BTreeMap<String, usize> {
+        covered
+            .get(&id)
+            .map(|v| {
+                v.iter()
+                    .enumerate()
+                    .filter(|(_, &n)| n >= config.seen_epochs)
+                    .map(|(k, &n)| (config.sensors[k].id.clone(), n))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let (mut multi, mut multi_held) = (0usize, 0usize);
+    let mut breakdown: Vec<TargetBreakdown> = Vec::new();
+    for (&tid, seq) in &per_target {
+        let sensors = seen_by(tid);
+        let is_multi = sensors.len() >= 2;
+        multi += is_multi as usize;
+        let mut tracks_of: BTreeMap<u64, usize> = BTreeMap::new();
+        for id in seq.iter().flatten() {
+            *tracks_of.entry(*id).or_default() += 1;
+        }
+        let err = per_target_err.get(&tid);
+        let mut entry = TargetBreakdown {
+            target_id: tid,
+            epochs: seq.len(),
+            assigned_epochs: seq.iter().filter(|s| s.is_some()).count(),
+            sensors,
+            tracks: tracks_of,
+            held_by_one_track: false,
+            position_rmse_m: err.filter(|e| e.2 > 0).map(|e| (e.0 / e.2 as f64).sqrt()),
+            plot_noise_rms_m: err
+                .filter(|e| e.2 > 0 && !config.sensors.is_empty())
+                .map(|e| (e.1 / e.2 as f64).sqrt()),
+        };
         let Some(first) = seq.iter().position(|s| s.is_some()) else {
+            if config.per_target {
+                breakdown.push(entry);
+            }
             continue;
         };
         cont.targets_tracked += 1;
@@ -372,10 +507,21 @@ pub fn evaluate(
         let best = counts.values().copied().max().unwrap_or(0);
         if best as f64 >= config.held_fraction * tail.len() as f64 {
             cont.held_by_one_track += 1;
+            entry.held_by_one_track = true;
+            multi_held += is_multi as usize;
+        }
+        if config.per_target {
+            breakdown.push(entry);
         }
     }
     if cont.targets > 0 {
         cont.held_by_one_fraction = cont.held_by_one_track as f64 / cont.targets as f64;
+    }
+    if !config.sensors.is_empty() {
+        cont.multi_sensor_targets = Some(multi);
+        cont.multi_sensor_held_by_one_track = Some(multi_held);
+        cont.multi_sensor_held_fraction =
+            (multi > 0).then(|| multi_held as f64 / multi as f64);
     }
 
     // Maneuver latency: first update at or after the onset, of the track
@@ -432,6 +578,7 @@ pub fn evaluate(
         truth_targets: truth.len(),
         confirmed_tracks,
         position_rmse_m: (n_upd > 0).then(|| (pos_sq / n_upd as f64).sqrt()),
+        plot_noise_rms_m: (noise_n > 0).then(|| (noise_sq / noise_n as f64).sqrt()),
         velocity_rmse_mps: (vel_n > 0).then(|| (vel_sq / vel_n as f64).sqrt()),
         assigned_updates: n_upd,
         gospa: Gospa {
@@ -453,8 +600,33 @@ pub fn evaluate(
             0.0
         },
         false_tracks,
+        false_confirmed_fraction: if per_track_epochs.is_empty() {
+            0.0
+        } else {
+            false_tracks as f64 / per_track_epochs.len() as f64
+        },
         continuity: cont,
         maneuvers,
+        per_target: config.per_target.then_some(breakdown),
+        false_track_list: config.per_target.then(|| {
+            per_track_epochs
+                .iter()
+                .filter(|(_, (n, hit))| 2 * hit < *n)
+                .map(|(id, (n, hit))| {
+                    let v = &tracks[id];
+                    FalseTrack {
+                        track_id: *id,
+                        epochs: *n,
+                        assigned_epochs: *hit,
+                        updates: v.len(),
+                        first_time_ns: v[0].time_ns,
+                        last_time_ns: v[v.len() - 1].time_ns,
+                        first_lat_deg: v[0].lat_deg,
+                        first_lon_deg: v[0].lon_deg,
+                    }
+                })
+                .collect()
+        }),
     }
 }
 
@@ -477,6 +649,7 @@ mod tests {
                 vel_east_mps: 200.0,
                 vel_north_mps: 0.0,
                 turning: turning(k),
+                transponder: true,
             })
             .collect()
     }

@@ -253,6 +253,14 @@ fn codes_conflict(tr: &Track, p: &Plot) -> bool {
     }
 }
 
+/// Codes of two tracks that cannot belong to one aircraft.
+fn codes_conflict_tracks(a: &Track, b: &Track) -> bool {
+    match (a.mode_s, b.mode_s) {
+        (Some(x), Some(y)) => x != y,
+        _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
+    }
+}
+
 impl Tracker {
     pub fn new(sensors: &[Sensor], cfg: &TrackerConfig) -> Self {
         let geo = Geometry::new(sensors, cfg);
@@ -580,7 +588,7 @@ impl Tracker {
             Err(k) => tr.sensors.insert(k, (cp.plot.sensor, cp.time_ns)),
         }
         tr.secondary |= has_secondary(&cp.plot);
-        let newly_confirmed = !tr.confirmed
+        let would_confirm = !tr.confirmed
             && if tr.secondary {
                 tr.hits >= m_need || (tr.hits >= m_multi && tr.sensors.len() >= 2)
             } else {
@@ -588,6 +596,12 @@ impl Tracker {
             }
             // Clutter strung together often moves faster than aircraft.
             && xc_speed(&tr.imm) <= max_speed;
+        // A tentative track on top of a confirmed one that could be the same
+        // aircraft is its shadow (plots gated out of the confirmed track at a
+        // manoeuvre's onset, say): it stays tentative, and dies unless the
+        // confirmed track does.
+        let newly_confirmed = would_confirm && !self.shadows_confirmed(id, cp.time_ns);
+        let tr = self.tracks.get_mut(&id).expect("assigned track is live");
         if newly_confirmed {
             tr.confirmed = true;
         }
@@ -648,6 +662,41 @@ impl Tracker {
             tr.pending_resid.push(resid);
         }
         Ok(true)
+    }
+
+    /// Whether tentative track `id` duplicates a live confirmed track at
+    /// `now_ns`: codes that do not conflict and a position difference
+    /// within the association gate (`gate_chi2`, on the sum of both
+    /// position covariances and the gate's systematic range allowance in
+    /// each axis: a confirmed track lagging in a turn is what lets the
+    /// shadow start).
+    fn shadows_confirmed(&mut self, id: u64, now_ns: i64) -> bool {
+        let Some(a) = self.tracks.get(&id) else {
+            return false;
+        };
+        let (xa, pa) = a.imm.combined();
+        let pa = pos_cov(&pa);
+        let r = (self.cfg.gate_chi2 * lambda_max(&pa)).sqrt() * 2.0 + 2000.0;
+        let mut cands = std::mem::take(&mut self.cands);
+        self.grid.query(xa[0], xa[1], r, &mut cands);
+        let found = cands.iter().any(|&b_id| {
+            let Some(b) = self.tracks.get(&b_id) else {
+                return false;
+            };
+            if b_id == id || !b.confirmed || codes_conflict_tracks(a, b) {
+                return false;
+            }
+            let dt = (now_ns - b.time_ns) as f64 * 1e-9;
+            let pred = b.imm.predict(dt, &self.params);
+            let d = Vector2::new(xa[0] - pred.xc[0], xa[1] - pred.xc[1]);
+            let slack = Matrix2::identity() * (self.gate_sys[0] * self.gate_sys[0]);
+            match (pa + pos_cov(&pred.pc) + slack).try_inverse() {
+                Some(inv) => (d.transpose() * inv * d)[(0, 0)] < self.cfg.gate_chi2,
+                None => false,
+            }
+        });
+        self.cands = cands;
+        found
     }
 
     /// Writes a track's held-back rows: as they are (`as_clutter` None) or
@@ -953,11 +1002,7 @@ impl Tracker {
                 if !b.confirmed || found.contains_key(&b_id) {
                     continue;
                 }
-                let conflict = match (a.mode_s, b.mode_s) {
-                    (Some(x), Some(y)) => x != y,
-                    _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
-                };
-                if conflict {
+                if codes_conflict_tracks(a, b) {
                     continue;
                 }
                 let (_, xb, pb) = &snapshot[k];
