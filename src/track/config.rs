@@ -106,6 +106,15 @@ pub struct TrackerConfig {
     pub read_ahead_s: f64,
     /// Spatial index cell size (m). Default 20000.
     pub grid_cell_m: f64,
+    /// A plot outside every gate that carries the identity of a confirmed
+    /// track (same Mode S address; or same Mode 3/A code, neither having a
+    /// conflicting Mode S) predicted within this distance (m) does not
+    /// start a new track: it is that aircraft's, gated out at a
+    /// manoeuvre's onset or in a near-overhead pass, and a new track would
+    /// shadow the confirmed one and steal its plots. Default 2000 (a
+    /// 3 deg/s turn at 250 m/s leaves the straight-line prediction by
+    /// about 2 km after 17 s).
+    pub identity_gate_m: f64,
     /// Duplicate test: two confirmed tracks whose position difference has a
     /// normalised distance squared below `merge_chi2` (and whose codes do not
     /// conflict) on `merge_checks` consecutive one-second checks are merged
@@ -150,6 +159,7 @@ impl Default for TrackerConfig {
             batch_window_max_s: 0.5,
             read_ahead_s: 2.0,
             grid_cell_m: 20_000.0,
+            identity_gate_m: 2000.0,
             merge_chi2: 9.21,
             merge_checks: 3,
             row_group_rows: 65_536,
@@ -287,6 +297,7 @@ impl TrackerConfig {
             });
         }
         pos("grid_cell_m", self.grid_cell_m)?;
+        pos("identity_gate_m", self.identity_gate_m)?;
         pos("merge_chi2", self.merge_chi2)?;
         if self.row_group_rows == 0 {
             return Err(ConfigError {

@@ -699,6 +699,52 @@ impl Tracker {
         found
     }
 
+    /// A live confirmed track carrying the plot's identity (its Mode S
+    /// address; or, when the plot has none, its Mode 3/A code without a
+    /// Mode S conflict) whose prediction lies within `identity_gate_m` of
+    /// the plot; returns the normalised distance squared to the nearest
+    /// (distance over the gate, squared), for the association row.
+    fn identity_match(&mut self, cp: &CorrectedPlot) -> Option<f64> {
+        let p = &cp.plot;
+        if p.mode_s.is_none() && p.mode3a.is_none() {
+            return None;
+        }
+        let info = &self.geo.sensors[p.sensor as usize];
+        let alt = p.height_m.unwrap_or(self.cfg.default_altitude_m);
+        let alt = Self::feasible_alt(info, cp.range_m, alt);
+        let (xy, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt);
+        if !(xy[0].is_finite() && xy[1].is_finite()) {
+            return None;
+        }
+        let gate = self.cfg.identity_gate_m;
+        let mut cands = std::mem::take(&mut self.cands);
+        self.grid.query(xy[0], xy[1], gate, &mut cands);
+        let mut best: Option<f64> = None;
+        for &id in &cands {
+            let Some(tr) = self.tracks.get(&id) else {
+                continue;
+            };
+            let same = match (tr.mode_s, p.mode_s) {
+                (Some(a), Some(b)) => a == b,
+                (_, Some(_)) => false,
+                (_, None) => matches!((tr.mode3a, p.mode3a), (Some(a), Some(b)) if a == b),
+            };
+            if !tr.confirmed || !same {
+                continue;
+            }
+            let dt = ((cp.time_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
+            let d = ((tr.xc[0] + tr.xc[2] * dt - xy[0]).powi(2)
+                + (tr.xc[1] + tr.xc[3] * dt - xy[1]).powi(2))
+            .sqrt();
+            if d <= gate {
+                let d2 = (d / gate).powi(2);
+                best = Some(best.map_or(d2, |b: f64| b.min(d2)));
+            }
+        }
+        self.cands = cands;
+        best
+    }
+
     /// Writes a track's held-back rows: as they are (`as_clutter` None) or
     /// as clutter without a track (residuals dropped).
     fn flush_pending(
@@ -774,6 +820,24 @@ impl Tracker {
         outcome: Outcome,
         out: &mut Outputs<'_>,
     ) -> Result<(), SinkError> {
+        if outcome == Outcome::Initiated {
+            if let Some(d) = self.identity_match(cp) {
+                // The plot of a confirmed track's aircraft that fell outside
+                // its gate (a manoeuvre's onset, a near-overhead pass): a new
+                // track would only shadow it and take its plots.
+                return self.emit_assoc(
+                    AssociationRow {
+                        plot_id: cp.plot.plot_id,
+                        sensor: cp.plot.sensor,
+                        time_ns: cp.time_ns,
+                        track_id: None,
+                        outcome: Outcome::GatedOut,
+                        distance2: Some(d),
+                    },
+                    out,
+                );
+            }
+        }
         let cfg = &self.cfg;
         let info = &self.geo.sensors[cp.plot.sensor as usize];
         let (alt, alt_m, var_h) = match cp.plot.height_m {
