@@ -238,10 +238,15 @@ fn duplicate_tracks_are_merged() {
     let sensors = vec![three_sensors()[0].clone()];
     let sc = one_target(sensors.clone(), 8);
     let mut plots: Vec<Plot> = sc.plots.iter().map(|g| g.plot).collect();
-    // A split first plot: a second report 80 m further out in the same batch.
+    // A split first plot: a second report 80 m further out in the same batch,
+    // without the codes (a split carrying the first plot's identity is
+    // turned away as a gated-out plot of that track instead: see
+    // `identity_gate_m`).
     let mut split = plots[0];
     split.range_m += 80.0;
     split.plot_id ^= 0x5555;
+    split.mode_s = None;
+    split.mode3a = None;
     plots.insert(1, split);
     // Every plot confirms at once, so both halves become confirmed tracks.
     let cfg = TrackerConfig {
