@@ -61,7 +61,14 @@ fn pipeline(name: &str, dir: &Path) -> (Value, Value) {
         &s(&store),
         &s(&sim.join("recording.mcap")),
     ]);
-    radalign(&["replay", "--store", &s(&store), "--out", &s(&run), "--no-bias"]);
+    radalign(&[
+        "replay",
+        "--store",
+        &s(&store),
+        "--out",
+        &s(&run),
+        "--no-bias",
+    ]);
     let eval = dir.join("eval.json");
     radalign(&[
         "evaluate",
@@ -105,7 +112,11 @@ fn assert_acceptance(e: &Value, false_allowance: f64) {
         .iter()
         .filter(|t| t["sensors"].as_object().unwrap().len() >= 2)
         .collect();
-    assert!(multi.len() >= 40, "only {} multi-sensor targets", multi.len());
+    assert!(
+        multi.len() >= 40,
+        "only {} multi-sensor targets",
+        multi.len()
+    );
     let scored: Vec<&Value> = multi
         .iter()
         .copied()

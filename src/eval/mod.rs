@@ -520,8 +520,7 @@ pub fn evaluate(
     if !config.sensors.is_empty() {
         cont.multi_sensor_targets = Some(multi);
         cont.multi_sensor_held_by_one_track = Some(multi_held);
-        cont.multi_sensor_held_fraction =
-            (multi > 0).then(|| multi_held as f64 / multi as f64);
+        cont.multi_sensor_held_fraction = (multi > 0).then(|| multi_held as f64 / multi as f64);
     }
 
     // Maneuver latency: first update at or after the onset, of the track
