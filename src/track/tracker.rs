@@ -1066,7 +1066,11 @@ impl Tracker {
                 if !b.confirmed || found.contains_key(&b_id) {
                     continue;
                 }
-                if codes_conflict_tracks(a, b) {
+                let conflict = match (a.mode_s, b.mode_s) {
+                    (Some(x), Some(y)) => x != y,
+                    _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
+                };
+                if conflict {
                     continue;
                 }
                 let (_, xb, pb) = &snapshot[k];
