@@ -419,3 +419,30 @@ fn bad_input_is_an_error() {
     let e = replay(sc.plot_stream(), &sensors, &bad, &mut NoFeedback, &mut sink).unwrap_err();
     assert!(matches!(e, TrackError::Config(_)));
 }
+
+#[test]
+fn gated_out_plot_with_a_confirmed_tracks_identity_starts_no_track() {
+    let sensors = vec![three_sensors()[0].clone()];
+    let sc = one_target(sensors.clone(), 9);
+    let mut plots: Vec<Plot> = sc.plots.iter().map(|g| g.plot).collect();
+    // One plot 800 m long in range (the gate's range sigma is about 160 m
+    // with the systematic allowance, so it is out), its Mode S kept.
+    let k = 20;
+    plots[k].range_m += 800.0;
+    let odd = plots[k].plot_id;
+    let (sink, s, _) = run_plots(&plots, &sensors, &TrackerConfig::default());
+    assert_eq!(s.counts.tracks, 1, "{:?}", s.counts);
+    let row = sink.associations.iter().find(|a| a.plot_id == odd).unwrap();
+    assert_eq!(row.outcome, Outcome::GatedOut);
+    assert_eq!(row.track_id, None);
+    // Without the identity rule (a gate too small to matter) the plot
+    // starts a second, tentative track.
+    let cfg = TrackerConfig {
+        identity_gate_m: 1.0,
+        ..Default::default()
+    };
+    let (sink, s, _) = run_plots(&plots, &sensors, &cfg);
+    assert_eq!(s.counts.tracks, 2, "{:?}", s.counts);
+    let row = sink.associations.iter().find(|a| a.plot_id == odd).unwrap();
+    assert_ne!(row.track_id, Some(1));
+}
