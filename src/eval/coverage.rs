@@ -13,7 +13,7 @@ use super::load::TruthSample;
 use super::EvalError;
 use crate::geo::{ecef_from_geodetic, Geodetic};
 use crate::sim::radar::{gaussian_radius, in_coverage};
-use crate::sim::scenario::Scenario;
+use crate::sim::scenario::{Scenario, SensorSpec};
 
 /// One sensor as the coverage test needs it.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +33,26 @@ pub struct CoverageSensor {
 }
 
 impl CoverageSensor {
+    pub fn from_spec(s: &SensorSpec) -> Self {
+        let site = Geodetic {
+            lat_deg: s.lat_deg,
+            lon_deg: s.lon_deg,
+            alt_m: s.alt_m,
+        };
+        CoverageSensor {
+            id: s.id.clone(),
+            site_ecef: ecef_from_geodetic(&site),
+            site,
+            r_earth_m: gaussian_radius(s.lat_deg),
+            min_range_m: s.min_range_m,
+            max_range_m: s.max_range_m,
+            min_elevation_deg: s.min_elevation_deg,
+            sigma_range_m: s.sigma_range_m,
+            sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
+            kind: s.kind,
+        }
+    }
+
     /// The 1-sigma horizontal position noise (m) of one plot of this sensor
     /// of the target at `s`, if the sensor covers it: the range noise and
     /// the cross-range noise (slant range times azimuth noise) combined,
@@ -75,29 +95,7 @@ pub fn load_sensors(truth_json: &Path) -> Result<Vec<CoverageSensor>, EvalError>
         .get("scenario")
         .ok_or_else(|| err("no \"scenario\" object".into()))?;
     let sc: Scenario = serde_json::from_value(sc.clone()).map_err(|e| err(e.to_string()))?;
-    Ok(sc
-        .sensors
-        .iter()
-        .map(|s| {
-            let site = Geodetic {
-                lat_deg: s.lat_deg,
-                lon_deg: s.lon_deg,
-                alt_m: s.alt_m,
-            };
-            CoverageSensor {
-                id: s.id.clone(),
-                site_ecef: ecef_from_geodetic(&site),
-                site,
-                r_earth_m: gaussian_radius(s.lat_deg),
-                min_range_m: s.min_range_m,
-                max_range_m: s.max_range_m,
-                min_elevation_deg: s.min_elevation_deg,
-                sigma_range_m: s.sigma_range_m,
-                sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
-                kind: s.kind,
-            }
-        })
-        .collect())
+    Ok(sc.sensors.iter().map(CoverageSensor::from_spec).collect())
 }
 
 #[cfg(test)]

@@ -707,6 +707,56 @@ mod tests {
         assert!(r.false_track_fraction > 0.4);
     }
 
+    fn coverage_sensor(
+        id: &str,
+        lat: f64,
+        lon: f64,
+        max_range_km: f64,
+    ) -> coverage::CoverageSensor {
+        let spec: crate::sim::scenario::SensorSpec = serde_json::from_value(serde_json::json!({
+            "id": id, "lat_deg": lat, "lon_deg": lon, "alt_m": 100.0, "kind": "ssr",
+            "sigma_range_m": 40.0, "sigma_azimuth_deg": 0.06, "scan_period_s": 5.0,
+            "max_range_m": max_range_km * 1000.0
+        }))
+        .unwrap();
+        coverage::CoverageSensor::from_spec(&spec)
+    }
+
+    /// Two targets, one inside both sensors' coverage and one inside only
+    /// the first's; the multi-sensor continuity counts only the first, and
+    /// the plot noise bound is the nearer sensor's.
+    #[test]
+    fn coverage_figures_count_multi_sensor_targets() {
+        let a = truth_line(0.0, 300, |_| false);
+        let b = truth_line(2.0, 300, |_| false);
+        let truth = BTreeMap::from([(1u32, a.clone()), (2u32, b.clone())]);
+        // Target 2 is held by nobody, target 1 by one track.
+        let tracks = BTreeMap::from([(7u64, follow(&a, 30.0, 0..300))]);
+        let config = EvalConfig {
+            sensors: vec![
+                coverage_sensor("N", 50.5, 10.5, 400.0),
+                coverage_sensor("S", 49.8, 10.4, 60.0),
+            ],
+            per_target: true,
+            ..Default::default()
+        };
+        let r = evaluate(&truth, &tracks, &config);
+        assert_eq!(r.continuity.multi_sensor_targets, Some(1));
+        assert_eq!(r.continuity.multi_sensor_held_by_one_track, Some(1));
+        assert_eq!(r.continuity.multi_sensor_held_fraction, Some(1.0));
+        let per = r.per_target.unwrap();
+        assert_eq!(per[0].sensors.len(), 2);
+        assert_eq!(per[1].sensors.len(), 1);
+        assert!(!per[1].held_by_one_track);
+        // The bound: the best sensor's sqrt(sigma_r^2 + (r sigma_az)^2),
+        // between the two sensors' values at the track's ranges (S is
+        // 22-45 km away, N 55-70 km).
+        let noise = r.plot_noise_rms_m.unwrap();
+        let at = |km: f64| (40f64.powi(2) + (km * 1000.0 * 0.06f64.to_radians()).powi(2)).sqrt();
+        assert!(noise > at(20.0) && noise < at(60.0), "{noise}");
+        assert!((r.position_rmse_m.unwrap() - 30.0).abs() < 0.5);
+    }
+
     #[test]
     fn maneuver_latency_is_first_flagged_update() {
         let a = truth_line(0.0, 400, |k| (100..200).contains(&k));
