@@ -253,16 +253,20 @@ fn codes_conflict(tr: &Track, p: &Plot) -> bool {
     }
 }
 
+/// Codes of two tracks that cannot belong to one aircraft.
+fn codes_conflict_tracks(a: &Track, b: &Track) -> bool {
+    match (a.mode_s, b.mode_s) {
+        (Some(x), Some(y)) => x != y,
+        _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
+    }
+}
+
 impl Tracker {
     pub fn new(sensors: &[Sensor], cfg: &TrackerConfig) -> Self {
         let geo = Geometry::new(sensors, cfg);
         let n = sensors.len();
         Tracker {
-            params: ImmParams {
-                q: [cfg.q_cv, cfg.q_maneuver],
-                p01_per_s: cfg.p_cv_to_maneuver_per_s,
-                p10_per_s: cfg.p_maneuver_to_cv_per_s,
-            },
+            params: ImmParams::from_config(cfg),
             cfg: cfg.clone(),
             geo,
             tracks: BTreeMap::new(),
@@ -584,7 +588,7 @@ impl Tracker {
             Err(k) => tr.sensors.insert(k, (cp.plot.sensor, cp.time_ns)),
         }
         tr.secondary |= has_secondary(&cp.plot);
-        let newly_confirmed = !tr.confirmed
+        let would_confirm = !tr.confirmed
             && if tr.secondary {
                 tr.hits >= m_need || (tr.hits >= m_multi && tr.sensors.len() >= 2)
             } else {
@@ -592,6 +596,12 @@ impl Tracker {
             }
             // Clutter strung together often moves faster than aircraft.
             && xc_speed(&tr.imm) <= max_speed;
+        // A tentative track on top of a confirmed one that could be the same
+        // aircraft is its shadow (plots gated out of the confirmed track at a
+        // manoeuvre's onset, say): it stays tentative, and dies unless the
+        // confirmed track does.
+        let newly_confirmed = would_confirm && !self.shadows_confirmed(id, cp.time_ns);
+        let tr = self.tracks.get_mut(&id).expect("assigned track is live");
         if newly_confirmed {
             tr.confirmed = true;
         }
@@ -652,6 +662,87 @@ impl Tracker {
             tr.pending_resid.push(resid);
         }
         Ok(true)
+    }
+
+    /// Whether tentative track `id` duplicates a live confirmed track at
+    /// `now_ns`: codes that do not conflict and a position difference
+    /// within the association gate (`gate_chi2`, on the sum of both
+    /// position covariances and the gate's systematic range allowance in
+    /// each axis: a confirmed track lagging in a turn is what lets the
+    /// shadow start).
+    fn shadows_confirmed(&mut self, id: u64, now_ns: i64) -> bool {
+        let Some(a) = self.tracks.get(&id) else {
+            return false;
+        };
+        let (xa, pa) = a.imm.combined();
+        let pa = pos_cov(&pa);
+        let r = (self.cfg.gate_chi2 * lambda_max(&pa)).sqrt() * 2.0 + 2000.0;
+        let mut cands = std::mem::take(&mut self.cands);
+        self.grid.query(xa[0], xa[1], r, &mut cands);
+        let found = cands.iter().any(|&b_id| {
+            let Some(b) = self.tracks.get(&b_id) else {
+                return false;
+            };
+            if b_id == id || !b.confirmed || codes_conflict_tracks(a, b) {
+                return false;
+            }
+            let dt = (now_ns - b.time_ns) as f64 * 1e-9;
+            let pred = b.imm.predict(dt, &self.params);
+            let d = Vector2::new(xa[0] - pred.xc[0], xa[1] - pred.xc[1]);
+            let slack = Matrix2::identity() * (self.gate_sys[0] * self.gate_sys[0]);
+            match (pa + pos_cov(&pred.pc) + slack).try_inverse() {
+                Some(inv) => (d.transpose() * inv * d)[(0, 0)] < self.cfg.gate_chi2,
+                None => false,
+            }
+        });
+        self.cands = cands;
+        found
+    }
+
+    /// A live confirmed track carrying the plot's identity (its Mode S
+    /// address; or, when the plot has none, its Mode 3/A code without a
+    /// Mode S conflict) whose prediction lies within `identity_gate_m` of
+    /// the plot; returns the normalised distance squared to the nearest
+    /// (distance over the gate, squared), for the association row.
+    fn identity_match(&mut self, cp: &CorrectedPlot) -> Option<f64> {
+        let p = &cp.plot;
+        if p.mode_s.is_none() && p.mode3a.is_none() {
+            return None;
+        }
+        let info = &self.geo.sensors[p.sensor as usize];
+        let alt = p.height_m.unwrap_or(self.cfg.default_altitude_m);
+        let alt = Self::feasible_alt(info, cp.range_m, alt);
+        let (xy, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt);
+        if !(xy[0].is_finite() && xy[1].is_finite()) {
+            return None;
+        }
+        let gate = self.cfg.identity_gate_m;
+        let mut cands = std::mem::take(&mut self.cands);
+        self.grid.query(xy[0], xy[1], gate, &mut cands);
+        let mut best: Option<f64> = None;
+        for &id in &cands {
+            let Some(tr) = self.tracks.get(&id) else {
+                continue;
+            };
+            let same = match (tr.mode_s, p.mode_s) {
+                (Some(a), Some(b)) => a == b,
+                (_, Some(_)) => false,
+                (_, None) => matches!((tr.mode3a, p.mode3a), (Some(a), Some(b)) if a == b),
+            };
+            if !tr.confirmed || !same {
+                continue;
+            }
+            let dt = ((cp.time_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
+            let d = ((tr.xc[0] + tr.xc[2] * dt - xy[0]).powi(2)
+                + (tr.xc[1] + tr.xc[3] * dt - xy[1]).powi(2))
+            .sqrt();
+            if d <= gate {
+                let d2 = (d / gate).powi(2);
+                best = Some(best.map_or(d2, |b: f64| b.min(d2)));
+            }
+        }
+        self.cands = cands;
+        best
     }
 
     /// Writes a track's held-back rows: as they are (`as_clutter` None) or
@@ -729,6 +820,24 @@ impl Tracker {
         outcome: Outcome,
         out: &mut Outputs<'_>,
     ) -> Result<(), SinkError> {
+        if outcome == Outcome::Initiated {
+            if let Some(d) = self.identity_match(cp) {
+                // The plot of a confirmed track's aircraft that fell outside
+                // its gate (a manoeuvre's onset, a near-overhead pass): a new
+                // track would only shadow it and take its plots.
+                return self.emit_assoc(
+                    AssociationRow {
+                        plot_id: cp.plot.plot_id,
+                        sensor: cp.plot.sensor,
+                        time_ns: cp.time_ns,
+                        track_id: None,
+                        outcome: Outcome::GatedOut,
+                        distance2: Some(d),
+                    },
+                    out,
+                );
+            }
+        }
         let cfg = &self.cfg;
         let info = &self.geo.sensors[cp.plot.sensor as usize];
         let (alt, alt_m, var_h) = match cp.plot.height_m {
@@ -777,7 +886,12 @@ impl Tracker {
         let sv = cfg.init_velocity_sigma_mps * cfg.init_velocity_sigma_mps;
         p[(2, 2)] = sv;
         p[(3, 3)] = sv;
-        let imm = Imm::new(Vector4::new(xy[0], xy[1], 0.0, 0.0), p, [0.5, 0.5]);
+        let imm = Imm::new(
+            Vector4::new(xy[0], xy[1], 0.0, 0.0),
+            p,
+            [0.5, 0.5],
+            &self.params,
+        );
         let id = self.next_id;
         self.next_id += 1;
         let confirmed = if has_secondary(&cp.plot) {
