@@ -83,7 +83,7 @@ fn bench(c: &mut Criterion) {
     let meas = network(n, 42);
     let rules = SplitRules {
         weak_link_ratio: 0.1,
-        min_relative_connectivity: 0.05,
+        min_relative_connectivity: 0.2,
     };
     let t0 = std::time::Instant::now();
     let (groups, sol) = solve_network(n, &meas, None, &rules, 160).unwrap();

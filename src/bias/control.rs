@@ -94,12 +94,15 @@ pub struct BiasConfig {
     pub min_common_tracks: u64,
     /// ... and this much decayed weight, s^-2 (default 1).
     pub min_pair_weight: f64,
-    /// An edge lighter than this fraction of the median edge weight whose
-    /// removal splits the group is a weak link (default 0.1).
+    /// A sensor or cluster whose pair weights to the rest of its group sum
+    /// to less than this fraction of the group's median sensor strength
+    /// (sum of a sensor's pair weights) is loosely coupled and split off by
+    /// weak links: its clock would be known more than 1/sqrt(0.1) = 3.2
+    /// times worse than a typical sensor's (default 0.1).
     pub weak_link_ratio: f64,
-    /// A group whose algebraic connectivity is below this fraction of its
-    /// median edge weight is cut along its Fiedler vector, if that cut
-    /// weighs less than one median edge (default 0.05).
+    /// The Fiedler sweep cut is searched only in groups whose algebraic
+    /// connectivity is below this fraction of the median sensor strength;
+    /// 2 * weak_link_ratio misses no weak cut (default 0.2).
     pub min_relative_connectivity: f64,
     /// Groups larger than this are solved through a grounded Cholesky
     /// instead of a dense eigen-decomposition (default 160).
@@ -139,7 +142,7 @@ impl Default for BiasConfig {
             min_common_tracks: 3,
             min_pair_weight: 1.0,
             weak_link_ratio: 0.1,
-            min_relative_connectivity: 0.05,
+            min_relative_connectivity: 0.2,
             dense_solver_max: graph::DENSE_EIGEN_MAX,
             finish_iterations: 300,
         }

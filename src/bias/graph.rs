@@ -172,28 +172,28 @@ pub fn laplacian(nodes: &[usize], edges: &[Edge], keep: &dyn Fn(usize) -> bool) 
 }
 
 /// Second smallest eigenvalue of a connected group's Laplacian and its
-/// eigenvector (sign fixed: first non-negligible entry positive). Dense
-/// eigen for small groups, else Lanczos on the pseudo-inverse through the
-/// grounded Cholesky factor (the Fiedler pair is the pseudo-inverse's
-/// dominant pair). `None` for a single node.
-pub fn fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
-    let n = l.nrows();
-    if n < 2 {
+/// eigenvector (sign fixed: first non-negligible entry positive), for `m`
+/// nodes and `edges` in local indices. Dense eigen for groups of at most
+/// `dense_max` nodes, else Lanczos on the pseudo-inverse through the sparse
+/// grounded factor (the Fiedler pair is the pseudo-inverse's dominant
+/// pair), falling back to the dense eigen if that fails. `None` for a
+/// single node.
+pub fn fiedler(m: usize, edges: &[Edge], dense_max: usize) -> Option<(f64, Vec<f64>)> {
+    if m < 2 {
         return None;
     }
-    let (lambda, mut v) = if n <= DENSE_EIGEN_MAX {
-        let (vals, u) = linalg::sym_eigen(l)?;
-        (
-            vals[1].max(0.0),
-            (0..n).map(|i| u[(i, 1)]).collect::<Vec<_>>(),
-        )
+    let dense = |edges: &[Edge]| -> Option<(f64, Vec<f64>)> {
+        let nodes: Vec<usize> = (0..m).collect();
+        let l = laplacian(&nodes, edges, &|_| true);
+        let (vals, u) = linalg::sym_eigen(&l)?;
+        Some((vals[1].max(0.0), (0..m).map(|i| u[(i, 1)]).collect()))
+    };
+    let (lambda, mut v) = if m <= dense_max {
+        dense(edges)?
     } else {
-        match lanczos_fiedler(l) {
+        match lanczos_fiedler(m, edges) {
             Some(r) => r,
-            None => {
-                let (vals, u) = linalg::sym_eigen(l)?;
-                (vals[1].max(0.0), (0..n).map(|i| u[(i, 1)]).collect())
-            }
+            None => dense(edges)?,
         }
     };
     if let Some(&first) = v.iter().find(|x| x.abs() > 1e-9) {
@@ -204,29 +204,38 @@ pub fn fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
     Some((lambda, v))
 }
 
-/// Grounded factor: Cholesky of `l` without its row and column `g`.
-pub fn grounded_cholesky(l: &Mat<f64>, g: usize) -> Option<Mat<f64>> {
-    let n = l.nrows();
-    let idx: Vec<usize> = (0..n).filter(|&i| i != g).collect();
-    let red = Mat::from_fn(n - 1, n - 1, |i, j| l[(idx[i], idx[j])]);
-    let f = linalg::cholesky(&red)?;
-    // A pivot tiny against the diagonal scale means the group is not
-    // connected in floating point: let the caller use the rank-revealing path.
-    let dmax = (0..n - 1).map(|i| red[(i, i)]).fold(0.0, f64::max);
-    let ok = (0..n - 1).all(|i| f[(i, i)] * f[(i, i)] > 1e-13 * dmax);
-    ok.then_some(f)
+/// Relative pivot below which a grounded Laplacian counts as singular (the
+/// group is not connected in floating point): the caller then takes the
+/// rank-revealing dense path.
+pub const GROUNDED_PIVOT_TOL: f64 = 1e-13;
+
+/// Sparse `L D L^T` of the Laplacian of `m` nodes over `edges` (local
+/// indices) without row and column `g` (grounded at `g`); reduced index of
+/// node `i` is `i` below `g`, `i - 1` above. `None` when a pivot is tiny.
+pub fn grounded_ldl(m: usize, edges: &[Edge], g: usize) -> Option<linalg::SparseLdl> {
+    let red = |i: usize| if i < g { i } else { i - 1 };
+    let mut diag = vec![0.0; m - 1];
+    let mut off = Vec::with_capacity(edges.len());
+    for e in edges {
+        if e.a != g {
+            diag[red(e.a)] += e.w;
+        }
+        if e.b != g {
+            diag[red(e.b)] += e.w;
+        }
+        if e.a != g && e.b != g && e.a != e.b {
+            off.push((red(e.a), red(e.b), -e.w));
+        }
+    }
+    linalg::SparseLdl::factor(&diag, &off, GROUNDED_PIVOT_TOL)
 }
 
-fn lanczos_fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
-    let n = l.nrows();
-    let f = grounded_cholesky(l, 0)?;
+fn lanczos_fiedler(n: usize, edges: &[Edge]) -> Option<(f64, Vec<f64>)> {
+    let f = grounded_ldl(n, edges, 0)?;
     // y = L^+ x for x orthogonal to 1: solve grounded, then centre.
     let apply = |x: &[f64]| -> Vec<f64> {
-        let mut b = Mat::from_fn(n - 1, 1, |i, _| x[i + 1]);
-        linalg::cholesky_solve(&f, &mut b);
-        let mut y: Vec<f64> = std::iter::once(0.0)
-            .chain((0..n - 1).map(|i| b[(i, 0)]))
-            .collect();
+        let b = f.solve(&x[1..]);
+        let mut y: Vec<f64> = std::iter::once(0.0).chain(b).collect();
         let mean = y.iter().sum::<f64>() / n as f64;
         y.iter_mut().for_each(|v| *v -= mean);
         y
@@ -306,15 +315,25 @@ fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
 }
 
-/// Settings of the weak-link detection.
+/// Settings of the weak-link detection. Both are fractions of the group's
+/// median sensor strength (a sensor's strength is the sum of its pair
+/// weights in the group: the information that fixes its clock relative to
+/// the others, its offset's variance being about 1 / strength). Absolute
+/// pair weights grow with the number of common plots, so only such
+/// relative measures can tell a small overlap zone from a large one.
 #[derive(Debug, Clone, Copy)]
 pub struct SplitRules {
-    /// An edge lighter than this fraction of the group's median edge weight
-    /// is light; light edges whose removal splits the group are weak links.
+    /// A part of a group (a sensor or a cluster) whose links to the rest
+    /// weigh less than this fraction of the median strength is loosely
+    /// coupled and split off: its common clock offset relative to the rest
+    /// would be known more than `1 / sqrt(ratio)` times worse than a
+    /// typical sensor's offset.
     pub weak_link_ratio: f64,
-    /// A group whose algebraic connectivity is below this fraction of its
-    /// median edge weight is cut along its Fiedler vector (best ratio cut)
-    /// when that cut weighs less than one median edge.
+    /// The Fiedler sweep cut is searched only when the algebraic
+    /// connectivity is below this fraction of the median strength. A weak
+    /// cut (weight `c < ratio * s`) bounds `lambda2 <= c m / (|S| |S'|) <=
+    /// 2 c`, so any value `>= 2 * weak_link_ratio` misses none; smaller
+    /// values only skip the sweep on well-knit groups.
     pub min_relative_connectivity: f64,
 }
 
@@ -350,13 +369,17 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Splits the graph into groups: connected components, then within each the
-/// weak bridges and low-connectivity Fiedler cuts, recursively. Groups come
-/// ordered by their smallest node; every node is in exactly one group.
+/// loosely coupled parts (a sensor or cluster whose links to the rest weigh
+/// less than `weak_link_ratio` times the group's median sensor strength),
+/// found among the pieces left when the edges lighter than that are
+/// removed and along the Fiedler vector, recursively. Groups come ordered
+/// by their smallest node; every node is in exactly one group.
 pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> {
     let adj = adjacency(n, edges);
     let mut cut = vec![false; edges.len()];
     let mut done: Vec<(Vec<usize>, f64)> = Vec::new();
     let mut todo: Vec<Vec<usize>> = vec![(0..n).collect()];
+    let mut local = vec![usize::MAX; n];
     while let Some(nodes) = todo.pop() {
         let comps = {
             let cut_ref = &cut;
@@ -371,105 +394,76 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             done.push((members, 0.0));
             continue;
         }
-        let mut inset = vec![false; n];
-        members.iter().for_each(|&u| inset[u] = true);
-        let inner: Vec<usize> = (0..edges.len())
-            .filter(|&k| !cut[k] && inset[edges[k].a] && inset[edges[k].b])
-            .collect();
-        let typical = median(inner.iter().map(|&k| edges[k].w).collect());
-        // Light links: without the edges lighter than weak_link_ratio times
-        // the typical edge, does the group fall apart? Then the light edges
-        // between the pieces are weak links (this covers light bridges and
-        // sensors or clusters hanging on several light edges).
-        let light = |k: usize| edges[k].w < rules.weak_link_ratio * typical;
-        let pieces = {
-            let cut_ref = &cut;
-            components_of(&members, &adj, &|k| !cut_ref[k] && !light(k))
-        };
-        if pieces.len() > 1 {
-            let mut piece = vec![usize::MAX; n];
-            for (p, c) in pieces.iter().enumerate() {
-                c.iter().for_each(|&u| piece[u] = p);
-            }
-            for &k in &inner {
-                if piece[edges[k].a] != piece[edges[k].b] {
-                    cut[k] = true;
-                }
-            }
-            todo.push(members);
-            continue;
-        }
-        let l = {
-            let cut_ref = &cut;
-            laplacian(&members, edges, &|k| !cut_ref[k])
-        };
-        let Some((lambda2, v)) = fiedler(&l) else {
-            done.push((members, 0.0));
-            continue;
-        };
-        if lambda2 >= rules.min_relative_connectivity * typical {
-            done.push((members, lambda2));
-            continue;
-        }
-        // Small algebraic connectivity: look for the cut along the Fiedler
-        // vector; it is a weak link only if less than one typical edge's
-        // weight holds the two sides together (a big mesh has a small
-        // lambda2 too, but no weak cut).
-        // Sweep cut along the Fiedler vector: the prefix of minimum ratio
-        // cut `cut * m / (|S| |S'|)`, the quantity lambda2 relaxes
-        // (conductance would never cut off a pendant sensor).
         let m = members.len();
-        let mut order: Vec<usize> = (0..m).collect();
-        order.sort_by(|&i, &j| v[i].total_cmp(&v[j]).then(i.cmp(&j)));
-        let mut local = vec![usize::MAX; n];
         members.iter().enumerate().for_each(|(i, &u)| local[u] = i);
-        let mut in_s = vec![false; m];
-        let mut cut_w = 0.0;
-        let mut best = (f64::INFINITY, 0usize);
-        for (p, &i) in order.iter().enumerate().take(m - 1) {
-            in_s[i] = true;
-            for &(vn, k) in &adj[members[i]] {
-                if cut[k] || local[vn] == usize::MAX || !inset[vn] {
-                    continue;
+        let mut inner: Vec<usize> = members
+            .iter()
+            .flat_map(|&u| adj[u].iter().map(|&(_, k)| k))
+            .filter(|&k| !cut[k] && local[edges[k].a] != usize::MAX && local[edges[k].b] != usize::MAX)
+            .collect();
+        inner.sort_unstable();
+        inner.dedup();
+        let ledges: Vec<Edge> = inner
+            .iter()
+            .map(|&k| Edge {
+                a: local[edges[k].a],
+                b: local[edges[k].b],
+                w: edges[k].w,
+            })
+            .collect();
+        let mut strength = vec![0.0; m];
+        for e in &ledges {
+            strength[e.a] += e.w;
+            strength[e.b] += e.w;
+        }
+        let s_med = median(strength);
+        let thr = rules.weak_link_ratio * s_med;
+        // Cuts the edges leaving every part of the partition `side` (values
+        // in 0..parts) that is linked to the rest by less than `thr`.
+        let mut cut_weak = |side: &[usize], parts: usize| -> bool {
+            let mut c = vec![0.0; parts];
+            for e in &ledges {
+                let (p, q) = (side[e.a], side[e.b]);
+                if p != q {
+                    c[p] += e.w;
+                    c[q] += e.w;
                 }
-                let j = local[vn];
-                if in_s[j] {
-                    cut_w -= edges[k].w;
-                } else {
-                    cut_w += edges[k].w;
+            }
+            let mut any = false;
+            for (&k, e) in inner.iter().zip(&ledges) {
+                let (p, q) = (side[e.a], side[e.b]);
+                if p != q && (c[p] < thr || c[q] < thr) {
+                    cut[k] = true;
+                    any = true;
                 }
             }
-            let size = (p + 1) as f64;
-            let phi = cut_w * m as f64 / (size * (m as f64 - size));
-            if phi < best.0 {
-                best = (phi, p);
-            }
-        }
-        let best_cut = {
-            let mut s = vec![false; m];
-            order.iter().take(best.1 + 1).for_each(|&i| s[i] = true);
-            inner
-                .iter()
-                .filter(|&&k| s[local[edges[k].a]] != s[local[edges[k].b]])
-                .map(|&k| edges[k].w)
-                .sum::<f64>()
+            any
         };
-        if best_cut >= typical {
-            done.push((members, lambda2));
-            continue;
+        // First candidates: the pieces left without the edges that are
+        // lighter than the threshold on their own (a part linked by less
+        // than the threshold is linked by such edges only).
+        let light_pieces = components_of(&members, &adj, &|k| !(edges[k].w < thr));
+        let mut side = vec![0; m];
+        for (p, c) in light_pieces.iter().enumerate() {
+            c.iter().for_each(|&u| side[local[u]] = p);
         }
-        let side: Vec<bool> = {
-            let mut s = vec![false; m];
-            order.iter().take(best.1 + 1).for_each(|&i| s[i] = true);
-            s
-        };
-        for &k in &inner {
-            let (i, j) = (local[edges[k].a], local[edges[k].b]);
-            if side[i] != side[j] {
-                cut[k] = true;
+        let split = light_pieces.len() > 1 && cut_weak(&side, light_pieces.len());
+        // Else the best ratio cut along the Fiedler vector (a cluster held
+        // by several light edges that are, piece by piece, not weak).
+        let lambda2 = if split {
+            None
+        } else {
+            match fiedler(m, &ledges, DENSE_EIGEN_MAX) {
+                None => Some(0.0),
+                Some((l2, _)) if l2 >= rules.min_relative_connectivity * s_med => Some(l2),
+                Some((l2, v)) => (!cut_weak(&sweep_cut(m, &ledges, &v), 2)).then_some(l2),
             }
+        };
+        members.iter().for_each(|&u| local[u] = usize::MAX);
+        match lambda2 {
+            Some(l2) => done.push((members, l2)),
+            None => todo.push(members),
         }
-        todo.push(members);
     }
     let mut groups: Vec<Group> = done
         .into_iter()
@@ -490,6 +484,41 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
     groups
 }
 
+/// The prefix of the nodes sorted by the Fiedler vector `v` with the
+/// minimum ratio cut `cut * m / (|S| |S'|)`, the quantity lambda2 relaxes
+/// (conductance would never cut off a pendant sensor); `side[i]` is 1 in
+/// the prefix, 0 outside.
+fn sweep_cut(m: usize, ledges: &[Edge], v: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&i, &j| v[i].total_cmp(&v[j]).then(i.cmp(&j)));
+    let mut ladj = vec![Vec::new(); m];
+    for e in ledges {
+        ladj[e.a].push((e.b, e.w));
+        ladj[e.b].push((e.a, e.w));
+    }
+    let mut in_s = vec![false; m];
+    let mut cut_w = 0.0;
+    let mut best = (f64::INFINITY, 0usize);
+    for (p, &i) in order.iter().enumerate().take(m - 1) {
+        in_s[i] = true;
+        for &(j, w) in &ladj[i] {
+            if in_s[j] {
+                cut_w -= w;
+            } else {
+                cut_w += w;
+            }
+        }
+        let size = (p + 1) as f64;
+        let phi = cut_w * m as f64 / (size * (m as f64 - size));
+        if phi < best.0 {
+            best = (phi, p);
+        }
+    }
+    let mut side = vec![0; m];
+    order.iter().take(best.1 + 1).for_each(|&i| side[i] = 1);
+    side
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -502,7 +531,7 @@ mod tests {
     fn rules() -> SplitRules {
         SplitRules {
             weak_link_ratio: 0.1,
-            min_relative_connectivity: 0.05,
+            min_relative_connectivity: 0.2,
         }
     }
 
@@ -598,7 +627,7 @@ mod tests {
         }
         let nodes: Vec<usize> = (0..n).collect();
         let l = laplacian(&nodes, &edges, &|_| true);
-        let (lam, v) = fiedler(&l).unwrap();
+        let (lam, v) = fiedler(n, &edges, DENSE_EIGEN_MAX).unwrap();
         let (vals, _) = linalg::sym_eigen(&l).unwrap();
         assert!(
             (lam - vals[1]).abs() < 1e-8 * vals[1].max(1.0),

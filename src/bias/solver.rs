@@ -99,8 +99,6 @@ pub fn solve_group(
             w: meas[k].w,
         })
         .collect();
-    let nodes: Vec<usize> = (0..m).collect();
-    let l = graph::laplacian(&nodes, &edges, &|_| true);
     let mut b = vec![0.0; m];
     for &k in &idx {
         let e = &meas[k];
@@ -109,73 +107,55 @@ pub fn solve_group(
     }
     let ref_local = reference.filter(|&r| inside(r)).map(|r| local[r]);
 
-    let chol = if m > dense_max && m > 1 {
+    let ldl = if m > dense_max && m > 1 {
         let g = ref_local.unwrap_or(0);
-        graph::grounded_cholesky(&l, g).map(|f| (g, f))
+        graph::grounded_ldl(m, &edges, g).map(|f| (g, f))
     } else {
         None
     };
     // What the standard errors need from L^+: its diagonal, and the
     // effective resistance of each edge.
-    let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Resistance, usize) = match chol {
+    let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Resistance, usize) = match ldl {
         Some((g, f)) => {
-            let others: Vec<usize> = (0..m).filter(|&i| i != g).collect();
-            let mut rhs = Mat::from_fn(m - 1, 1, |i, _| b[others[i]]);
-            linalg::cholesky_solve(&f, &mut rhs);
-            let mut t = vec![0.0; m];
-            for (i, &o) in others.iter().enumerate() {
-                t[o] = rhs[(i, 0)];
-            }
-            // X0 = grounded inverse padded by zeros = Z^T Z with
-            // Z = L^-1 (columns of the grounded nodes); L^+ = P X0 P.
-            let z = linalg::lower_inverse(&f);
-            let k = m - 1;
-            let mut col_of = vec![usize::MAX; m];
-            for (i, &o) in others.iter().enumerate() {
-                col_of[o] = i;
-            }
-            let zs = z.as_ref();
-            // X0 row sums: X0 1 = Z^T (Z 1).
-            let z1: Vec<f64> = (0..k).map(|r| (0..=r).map(|c| zs[(r, c)]).sum()).collect();
-            let x0_row: Vec<f64> = (0..m)
-                .map(|i| match col_of[i] {
-                    usize::MAX => 0.0,
-                    c => (c..k).map(|r| zs[(r, c)] * z1[r]).sum(),
-                })
-                .collect();
+            // Reduced index of node i: i below the ground, i - 1 above.
+            let red = move |i: usize| if i < g { Some(i) } else if i == g { None } else { Some(i - 1) };
+            let rb: Vec<f64> = (0..m).filter(|&i| i != g).map(|i| b[i]).collect();
+            let x = f.solve(&rb);
+            let t: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| x[r])).collect();
+            // X0 = the grounded inverse padded by zeros at the ground, known
+            // on the factor's pattern (its diagonal and every edge) by the
+            // selected inversion; L^+ = P X0 P with P = I - 1 1^T / m, whose
+            // diagonal needs X0's row sums X0 1 (one more solve) too.
+            let z = f.selected_inverse();
+            let ones = vec![1.0; m - 1];
+            let r1 = f.solve(&ones);
+            let x0_row: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| r1[r])).collect();
             let tot: f64 = x0_row.iter().sum();
             let mf = m as f64;
-            let x0_diag: Vec<f64> = (0..m)
-                .map(|i| match col_of[i] {
-                    usize::MAX => 0.0,
-                    c => (c..k).map(|r| zs[(r, c)].powi(2)).sum(),
+            let pdiag = (0..m)
+                .map(|i| {
+                    let x0 = red(i).map_or(0.0, |r| z.diag(r));
+                    x0 - 2.0 * x0_row[i] / mf + tot / (mf * mf)
                 })
                 .collect();
-            let pdiag = (0..m)
-                .map(|i| x0_diag[i] - 2.0 * x0_row[i] / mf + tot / (mf * mf))
-                .collect();
             let reff = move |i: usize, j: usize| -> f64 {
-                // ||Z (e_i - e_j)||^2, grounding-invariant.
-                let (ci, cj) = (col_of[i], col_of[j]);
-                let mut s = 0.0;
-                for r in 0..k {
-                    let a = if ci != usize::MAX && r >= ci {
-                        z[(r, ci)]
-                    } else {
-                        0.0
-                    };
-                    let bb = if cj != usize::MAX && r >= cj {
-                        z[(r, cj)]
-                    } else {
-                        0.0
-                    };
-                    s += (a - bb) * (a - bb);
+                // (e_i - e_j)^T X0 (e_i - e_j), grounding-invariant; the
+                // pair is an edge or involves the ground, so every entry is
+                // on the pattern.
+                match (red(i), red(j)) {
+                    (None, None) => 0.0,
+                    (Some(a), None) | (None, Some(a)) => z.diag(a),
+                    (Some(a), Some(c)) => {
+                        let x = z.get(a, c).expect("an edge is on the factor's pattern");
+                        z.diag(a) + z.diag(c) - 2.0 * x
+                    }
                 }
-                s
             };
             (t, pdiag, Box::new(reff), m - 1)
         }
         None => {
+            let nodes: Vec<usize> = (0..m).collect();
+            let l = graph::laplacian(&nodes, &edges, &|_| true);
             let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
             let lmax = vals.iter().cloned().fold(0.0, f64::max);
             let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
