@@ -642,6 +642,71 @@ mod tests {
         assert!((rq - vals[1]).abs() < 1e-6 * vals[1].max(1.0));
     }
 
+    /// The pair weights of the committed sample's audit (report.json):
+    /// five well-overlapping radars and R6 with a small overlap zone. R6's
+    /// links (146 + 16 + 179) are each of the order of a light edge but
+    /// sum to 4 % of the median sensor strength (8200).
+    fn sample_like() -> Vec<Edge> {
+        vec![
+            e(0, 1, 3242.0),
+            e(0, 2, 1715.0),
+            e(0, 3, 3725.0),
+            e(0, 4, 3450.0),
+            e(0, 5, 146.0),
+            e(1, 2, 1996.0),
+            e(1, 3, 1833.0),
+            e(1, 4, 2410.0),
+            e(2, 3, 1518.0),
+            e(2, 4, 883.0),
+            e(2, 5, 16.0),
+            e(3, 4, 1197.0),
+            e(3, 5, 179.0),
+        ]
+    }
+
+    #[test]
+    fn small_overlap_radar_is_loosely_coupled() {
+        let g = split_groups(6, &sample_like(), &rules());
+        assert_eq!(g.len(), 2, "{g:?}");
+        assert_eq!(g[0].members, vec![0, 1, 2, 3, 4]);
+        assert_eq!(g[1].members, vec![5]);
+        assert_eq!(g[1].weak_links, vec![4, 10, 12]);
+        // Five times R6's overlap (a radar seeing a fifth of a typical
+        // pair's common traffic with each of its neighbours) is no weak link.
+        let mut edges = sample_like();
+        for k in [4, 10, 12] {
+            edges[k].w *= 5.0;
+        }
+        let g = split_groups(6, &edges, &rules());
+        assert_eq!(g.len(), 1);
+        assert!(!g[0].loosely_coupled());
+        // Weights scale with the recording length: the verdict does not.
+        let mut edges = sample_like();
+        edges.iter_mut().for_each(|e| e.w *= 37.0);
+        assert_eq!(split_groups(6, &edges, &rules()).len(), 2);
+    }
+
+    #[test]
+    fn weak_cluster_on_several_light_edges() {
+        // Two triangles of weight 10 joined by three edges of 0.5: each edge
+        // is light, the cut (1.5) is below 0.1 * 20.
+        let mut edges = vec![];
+        for (a, b) in [(0, 1), (1, 2), (0, 2), (3, 4), (4, 5), (3, 5)] {
+            edges.push(e(a, b, 10.0));
+        }
+        for (a, b) in [(0, 3), (1, 4), (2, 5)] {
+            edges.push(e(a, b, 0.5));
+        }
+        let g = split_groups(6, &edges, &rules());
+        assert_eq!(g.len(), 2);
+        assert_eq!(g[0].weak_links, vec![6, 7, 8]);
+        // Joined by three edges of 1.5 (each light, 4.5 in all): no split.
+        for k in 6..9 {
+            edges[k].w = 1.5;
+        }
+        assert_eq!(split_groups(6, &edges, &rules()).len(), 1);
+    }
+
     fn brute_bridges(n: usize, edges: &[Edge]) -> Vec<usize> {
         let base = components(n, edges).len();
         (0..edges.len())
@@ -692,6 +757,25 @@ mod tests {
             let (br, cuts) = bridges_and_cuts(&nodes, &adj, &|_| true);
             prop_assert_eq!(br, brute_bridges(n, &edges));
             prop_assert_eq!(cuts, brute_cuts(n, &edges));
+        }
+
+        #[test]
+        fn fiedler_matches_dense_eigen(n in 3usize..40, raw in prop::collection::vec((0usize..40, 0usize..40, -2.0f64..1.0), 0..80)) {
+            // A ring keeps the graph connected; random chords over three
+            // orders of magnitude of weight.
+            let mut edges: Vec<Edge> = (0..n).map(|i| e(i.min((i + 1) % n), i.max((i + 1) % n), 1.0)).collect();
+            edges.extend(raw.into_iter().map(|(a, b, lw)| (a % n, b % n, lw)).filter(|(a, b, _)| a != b).map(|(a, b, lw)| e(a.min(b), a.max(b), 10f64.powf(lw))));
+            let nodes: Vec<usize> = (0..n).collect();
+            let l = laplacian(&nodes, &edges, &|_| true);
+            let (vals, _) = linalg::sym_eigen(&l).unwrap();
+            let (lam, v) = fiedler(n, &edges, 0).unwrap();
+            prop_assert!((lam - vals[1]).abs() < 1e-8 * vals[n - 1], "{} vs {}", lam, vals[1]);
+            // The vector is an eigenvector of lambda2: residual against the
+            // gap to the next eigenvalue.
+            let lv: Vec<f64> = (0..n).map(|i| (0..n).map(|j| l[(i, j)] * v[j]).sum()).collect();
+            let res: f64 = lv.iter().zip(&v).map(|(a, b)| (a - lam * b).powi(2)).sum::<f64>().sqrt();
+            prop_assert!(res < 1e-4 * vals[n - 1], "residual {}", res);
+            prop_assert!(v.iter().sum::<f64>().abs() < 1e-8);
         }
 
         #[test]
