@@ -96,10 +96,7 @@ fn sample_small_overlap_radar_is_loosely_coupled() {
         assert!(l.as_array().unwrap().iter().any(|s| s == "R6"), "{l}");
     }
     // The well-overlapped five stay together, their only weak links R6's.
-    let main = gs
-        .iter()
-        .find(|g| sensors_of(g).contains(&"R1"))
-        .unwrap();
+    let main = gs.iter().find(|g| sensors_of(g).contains(&"R1")).unwrap();
     assert_eq!(sensors_of(main), vec!["R1", "R2", "R3", "R4", "R5"]);
     assert_eq!(gs.len(), 2);
     let r6 = sensor(&report, "R6");

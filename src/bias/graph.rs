@@ -289,7 +289,9 @@ fn lanczos_fiedler(n: usize, edges: &[Edge]) -> Option<(f64, Vec<f64>)> {
         let converged = (theta - prev_theta).abs() <= 1e-11 * theta.abs()
             || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs();
         prev_theta = theta;
-        if converged || b <= 1e-14 * theta.abs() || k + 1 == k_max {
+        // Not converged within k_max steps (unless the Krylov space is the
+        // whole complement of 1): the caller falls back to the dense eigen.
+        if converged || b <= 1e-14 * theta.abs() || k + 2 == n {
             if theta.is_nan() || theta <= 0.0 {
                 return None;
             }
@@ -399,7 +401,9 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
         let mut inner: Vec<usize> = members
             .iter()
             .flat_map(|&u| adj[u].iter().map(|&(_, k)| k))
-            .filter(|&k| !cut[k] && local[edges[k].a] != usize::MAX && local[edges[k].b] != usize::MAX)
+            .filter(|&k| {
+                !cut[k] && local[edges[k].a] != usize::MAX && local[edges[k].b] != usize::MAX
+            })
             .collect();
         inner.sort_unstable();
         inner.dedup();
@@ -442,7 +446,7 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
         // First candidates: the pieces left without the edges that are
         // lighter than the threshold on their own (a part linked by less
         // than the threshold is linked by such edges only).
-        let light_pieces = components_of(&members, &adj, &|k| !(edges[k].w < thr));
+        let light_pieces = components_of(&members, &adj, &|k| edges[k].w >= thr);
         let mut side = vec![0; m];
         for (p, c) in light_pieces.iter().enumerate() {
             c.iter().for_each(|&u| side[local[u]] = p);

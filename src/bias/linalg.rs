@@ -194,11 +194,7 @@ impl SparseLdl {
     /// `rel_pivot` times the largest diagonal entry: the matrix is singular
     /// in floating point (or not positive definite), and the caller must use
     /// a rank-revealing dense path.
-    pub fn factor(
-        diag: &[f64],
-        off: &[(usize, usize, f64)],
-        rel_pivot: f64,
-    ) -> Option<SparseLdl> {
+    pub fn factor(diag: &[f64], off: &[(usize, usize, f64)], rel_pivot: f64) -> Option<SparseLdl> {
         let n = diag.len();
         let (perm, cols) = min_degree_order(n, off);
         let mut iperm = vec![0; n];
@@ -236,7 +232,7 @@ impl SparseLdl {
         // so every updated entry exists).
         for k in 0..n {
             let dk = d[k];
-            if !(dk > rel_pivot * dmax) || !dk.is_finite() {
+            if dk.is_nan() || dk <= rel_pivot * dmax || !dk.is_finite() {
                 return None;
             }
             let (s, e) = (ptr[k], ptr[k + 1]);

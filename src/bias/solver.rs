@@ -118,7 +118,15 @@ pub fn solve_group(
     let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Resistance, usize) = match ldl {
         Some((g, f)) => {
             // Reduced index of node i: i below the ground, i - 1 above.
-            let red = move |i: usize| if i < g { Some(i) } else if i == g { None } else { Some(i - 1) };
+            let red = move |i: usize| {
+                if i < g {
+                    Some(i)
+                } else if i == g {
+                    None
+                } else {
+                    Some(i - 1)
+                }
+            };
             let rb: Vec<f64> = (0..m).filter(|&i| i != g).map(|i| b[i]).collect();
             let x = f.solve(&rb);
             let t: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| x[r])).collect();
