@@ -241,73 +241,97 @@ fn lanczos_fiedler(n: usize, edges: &[Edge]) -> Option<(f64, Vec<f64>)> {
         y
     };
     let k_max = (n - 1).min(80);
-    let mut q: Vec<Vec<f64>> = Vec::new();
-    // Deterministic start vector with no special symmetry.
-    let mut x: Vec<f64> = (0..n)
-        .map(|i| ((i as f64 * 0.618_033_988_75).fract() - 0.5) + 1e-3 * i as f64)
-        .collect();
-    let mean = x.iter().sum::<f64>() / n as f64;
-    x.iter_mut().for_each(|v| *v -= mean);
-    let nx = norm(&x);
-    x.iter_mut().for_each(|v| *v /= nx);
+    // Deterministic pseudo-random vectors (SplitMix64): no symmetry of the
+    // graph can make them orthogonal to the Fiedler vector, as a regular
+    // sequence can; orthogonal to 1 and to `q`, normalised.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+    let mut fresh = |q: &[Vec<f64>]| -> Option<Vec<f64>> {
+        let mut x: Vec<f64> = (0..n)
+            .map(|_| {
+                state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = state;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                z ^= z >> 31;
+                (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        orthogonalise(&mut x, q);
+        let nx = norm(&x);
+        (nx > 1e-8).then(|| x.iter().map(|v| v / nx).collect())
+    };
+    let mut q: Vec<Vec<f64>> = vec![fresh(&[])?];
     let mut alpha = Vec::new();
     let mut beta: Vec<f64> = Vec::new();
     let mut prev_theta = f64::NAN;
-    q.push(x);
     for k in 0..k_max {
         let mut w = apply(&q[k]);
         let a = dot(&w, &q[k]);
         alpha.push(a);
-        // Full re-orthogonalisation (twice) keeps the Ritz values clean.
-        for _ in 0..2 {
-            for qi in &q {
-                let c = dot(&w, qi);
-                w.iter_mut().zip(qi).for_each(|(wv, qv)| *wv -= c * qv);
-            }
-        }
+        orthogonalise(&mut w, &q);
         let b = norm(&w);
         let m = alpha.len();
-        // The Ritz pair of the tridiagonal is checked every few steps only.
-        if m % 4 != 0 && b > 1e-14 * a.abs() && k + 1 < k_max {
+        let full = m + 1 == n;
+        // An invariant subspace: its Ritz values are exact but it may miss
+        // the Fiedler vector; go on with a fresh direction (beta = 0).
+        let breakdown = b <= 1e-12 * a.abs();
+        if full || m % 4 == 0 || k + 1 == k_max {
+            let t = Mat::from_fn(m, m, |i, j| {
+                if i == j {
+                    alpha[i]
+                } else if i + 1 == j {
+                    beta[i]
+                } else if j + 1 == i {
+                    beta[j]
+                } else {
+                    0.0
+                }
+            });
+            let (vals, u) = linalg::sym_eigen(&t)?;
+            let theta = vals[m - 1];
+            let converged = !breakdown
+                && ((theta - prev_theta).abs() <= 1e-11 * theta.abs()
+                    || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs());
+            prev_theta = theta;
+            if full || converged {
+                if theta.is_nan() || theta <= 0.0 {
+                    return None;
+                }
+                let mut v = vec![0.0; n];
+                for (j, qj) in q.iter().enumerate() {
+                    let c = u[(j, m - 1)];
+                    v.iter_mut().zip(qj).for_each(|(vv, qv)| *vv += c * qv);
+                }
+                let nv = norm(&v);
+                v.iter_mut().for_each(|x| *x /= nv);
+                return Some((1.0 / theta, v));
+            }
+        }
+        if breakdown {
+            beta.push(0.0);
+            q.push(fresh(&q)?);
+        } else {
             beta.push(b);
             q.push(w.iter().map(|x| x / b).collect());
-            continue;
         }
-        let t = Mat::from_fn(m, m, |i, j| {
-            if i == j {
-                alpha[i]
-            } else if i + 1 == j {
-                beta[i]
-            } else if j + 1 == i {
-                beta[j]
-            } else {
-                0.0
-            }
-        });
-        let (vals, u) = linalg::sym_eigen(&t)?;
-        let theta = vals[m - 1];
-        let converged = (theta - prev_theta).abs() <= 1e-11 * theta.abs()
-            || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs();
-        prev_theta = theta;
-        // Not converged within k_max steps (unless the Krylov space is the
-        // whole complement of 1): the caller falls back to the dense eigen.
-        if converged || b <= 1e-14 * theta.abs() || k + 2 == n {
-            if theta.is_nan() || theta <= 0.0 {
-                return None;
-            }
-            let mut v = vec![0.0; n];
-            for (j, qj) in q.iter().enumerate() {
-                let c = u[(j, m - 1)];
-                v.iter_mut().zip(qj).for_each(|(vv, qv)| *vv += c * qv);
-            }
-            let nv = norm(&v);
-            v.iter_mut().for_each(|x| *x /= nv);
-            return Some((1.0 / theta, v));
-        }
-        beta.push(b);
-        q.push(w.iter().map(|x| x / b).collect());
     }
+    // Not converged within k_max steps: the caller uses the dense eigen.
     None
+}
+
+/// Removes from `w` its components along 1 and along the orthonormal `q`,
+/// twice (full re-orthogonalisation keeps the Ritz values clean; the
+/// operator is L^+ only on the complement of 1).
+fn orthogonalise(w: &mut [f64], q: &[Vec<f64>]) {
+    let n = w.len() as f64;
+    for _ in 0..2 {
+        let mean = w.iter().sum::<f64>() / n;
+        w.iter_mut().for_each(|v| *v -= mean);
+        for qi in q {
+            let c = dot(w, qi);
+            w.iter_mut().zip(qi).for_each(|(wv, qv)| *wv -= c * qv);
+        }
+    }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
