@@ -1,10 +1,11 @@
 //! The sensor overlap graph: connected components, bridges and articulation
 //! points (Tarjan), the algebraic connectivity and Fiedler vector of a
-//! weighted Laplacian, and the splitting of a component into loosely coupled
-//! sub-configurations (light links that hold parts together, small
-//! algebraic connectivity relative to the typical edge weight with a weak
-//! Fiedler cut). Pure graph code: knows nothing of sensors,
-//! times or files.
+//! weighted Laplacian (dense eigen, or Lanczos on the sparse grounded
+//! factor), and the splitting of a component into loosely coupled
+//! sub-configurations (a sensor or cluster whose links to the rest weigh
+//! little against the group's median sensor strength, found among the
+//! pieces left without light edges and along the Fiedler vector). Pure
+//! graph code: knows nothing of sensors, times or files.
 
 use super::linalg;
 use faer::Mat;
@@ -18,7 +19,7 @@ pub struct Edge {
 }
 
 /// Groups above this size get their Fiedler pair from Lanczos on the
-/// grounded Cholesky factor instead of a dense eigen-decomposition.
+/// sparse grounded factor instead of a dense eigen-decomposition.
 pub const DENSE_EIGEN_MAX: usize = 160;
 
 /// Adjacency lists: for each node, (neighbour, edge index), in edge order.

@@ -1,10 +1,12 @@
 //! The time-offset solve: `min sum_e w_e (t_a - t_b - d_e)^2` per group,
-//! rank-revealing (dense symmetric eigen-decomposition for small groups, a
-//! grounded Cholesky with a pivot check for large ones, falling back to the
-//! eigen path), zero sum per group or a pinned reference sensor, standard
-//! errors from the Laplacian's pseudo-inverse scaled by the residual
-//! variance of the fit, effective resistances and edge leverages. Knows
-//! nothing of sensors or clocks beyond node indices.
+//! rank-revealing (dense symmetric eigen-decomposition for small groups; a
+//! sparse grounded `L D L^T` with a pivot check for large ones, falling
+//! back to the eigen path when a pivot vanishes), zero sum per group or a
+//! pinned reference sensor, standard errors from the Laplacian's
+//! pseudo-inverse scaled by the residual variance of the fit (for large
+//! groups from the selected inverse of the grounded factor, `L^+ = P X0 P`
+//! with `P = I - 1 1^T / m`), effective resistances and edge leverages.
+//! Knows nothing of sensors or clocks beyond node indices.
 
 use super::graph::{self, Edge};
 use super::linalg;
@@ -71,7 +73,7 @@ fn check(n: usize, meas: &[PairMeasurement]) -> Result<(), SolveError> {
 /// zero-sum or reference offsets to mean anything; a disconnected set gets
 /// the minimum-norm solution, zero-sum per component). `reference` is a
 /// node index inside `members`. Groups larger than `dense_max` use the
-/// grounded Cholesky path.
+/// sparse grounded factor.
 pub fn solve_group(
     members: &[usize],
     meas: &[PairMeasurement],
@@ -183,7 +185,7 @@ pub fn solve_group(
         }
     };
     // The minimum-norm solution is already zero-sum per component; the
-    // Cholesky one is grounded: centre it (only valid connected, which the
+    // sparse one is grounded: centre it (only valid connected, which the
     // pivot check ensured).
     if let Some(r) = ref_local {
         let tr = t[r];
