@@ -111,6 +111,28 @@ fn bench(c: &mut Criterion) {
         groups.iter().filter(|g| g.loosely_coupled()).count(),
         sol.iter().filter(|s| s.is_some()).count()
     );
+    let mut sizes: Vec<(usize, usize)> = groups
+        .iter()
+        .map(|g| (g.members.len(), g.members[0]))
+        .collect();
+    sizes.sort_unstable();
+    eprintln!("group (size, first sensor): {sizes:?}");
+    for g in groups
+        .iter()
+        .filter(|g| g.members.len() > 1 && g.members.len() < 20)
+    {
+        let inner: Vec<(usize, usize, f64)> = meas
+            .iter()
+            .filter(|m| g.members.contains(&m.a) && g.members.contains(&m.b))
+            .map(|m| (m.a, m.b, m.w.round()))
+            .collect();
+        let weak: Vec<(usize, usize, f64)> = g
+            .weak_links
+            .iter()
+            .map(|&k| (meas[k].a, meas[k].b, meas[k].w.round()))
+            .collect();
+        eprintln!("  {:?}: edges {inner:?}, weak links {weak:?}", g.members);
+    }
     c.bench_function("solve_network_1000", |b| {
         b.iter(|| solve_network(n, &meas, None, &rules, 160).unwrap())
     });

@@ -468,15 +468,21 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             }
             any
         };
-        // First candidates: the pieces left without the edges that are
-        // lighter than the threshold on their own (a part linked by less
-        // than the threshold is linked by such edges only).
-        let light_pieces = components_of(&members, &adj, &|k| edges[k].w >= thr);
-        let mut side = vec![0; m];
-        for (p, c) in light_pieces.iter().enumerate() {
-            c.iter().for_each(|&u| side[local[u]] = p);
+        // First candidates: the pieces left without the edges up to a level
+        // t, for the levels t (below the threshold) at which the group falls
+        // apart, lightest first: the maximum spanning tree's edges. A part
+        // linked by less than the threshold is linked by such edges only;
+        // taking the lightest level first keeps a weakly attached cluster
+        // whole, its inner links judged later against its own strengths.
+        let mut split = false;
+        for t in spanning_levels(m, &ledges, thr) {
+            let side = pieces_above(m, &ledges, t);
+            let parts = side.iter().max().map_or(0, |&p| p + 1);
+            if parts > 1 && cut_weak(&side, parts) {
+                split = true;
+                break;
+            }
         }
-        let split = light_pieces.len() > 1 && cut_weak(&side, light_pieces.len());
         // Else the best ratio cut along the Fiedler vector (a cluster held
         // by several light edges that are, piece by piece, not weak).
         let lambda2 = if split {
@@ -511,6 +517,69 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
         .collect();
     groups.sort_by_key(|g| g.members[0]);
     groups
+}
+
+/// The weights below `thr` of a maximum spanning forest's edges (Kruskal,
+/// heaviest first, ties by index), ascending and deduplicated: the levels
+/// at which removing the edges up to the level splits the graph further.
+fn spanning_levels(m: usize, ledges: &[Edge], thr: f64) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..ledges.len()).collect();
+    order.sort_by(|&i, &j| ledges[j].w.total_cmp(&ledges[i].w).then(i.cmp(&j)));
+    let mut dsu = Dsu::new(m);
+    let mut levels: Vec<f64> = order
+        .into_iter()
+        .filter(|&k| dsu.union(ledges[k].a, ledges[k].b) && ledges[k].w < thr)
+        .map(|k| ledges[k].w)
+        .collect();
+    levels.sort_by(f64::total_cmp);
+    levels.dedup();
+    levels
+}
+
+/// Piece index of every node over the edges heavier than `t`, pieces
+/// numbered by their smallest node.
+fn pieces_above(m: usize, ledges: &[Edge], t: f64) -> Vec<usize> {
+    let mut dsu = Dsu::new(m);
+    for e in ledges.iter().filter(|e| e.w > t) {
+        dsu.union(e.a, e.b);
+    }
+    let mut id = vec![usize::MAX; m];
+    let mut next = 0;
+    (0..m)
+        .map(|i| {
+            let r = dsu.find(i);
+            if id[r] == usize::MAX {
+                id[r] = next;
+                next += 1;
+            }
+            id[r]
+        })
+        .collect()
+}
+
+/// Union-find with path halving.
+struct Dsu(Vec<usize>);
+
+impl Dsu {
+    fn new(n: usize) -> Dsu {
+        Dsu((0..n).collect())
+    }
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.0[x] != x {
+            self.0[x] = self.0[self.0[x]];
+            x = self.0[x];
+        }
+        x
+    }
+    /// Joins the sets of `a` and `b`; false if they were one already.
+    fn union(&mut self, a: usize, b: usize) -> bool {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return false;
+        }
+        self.0[ra.max(rb)] = ra.min(rb);
+        true
+    }
 }
 
 /// The prefix of the nodes sorted by the Fiedler vector `v` with the
@@ -734,6 +803,29 @@ mod tests {
             edges[k].w = 1.5;
         }
         assert_eq!(split_groups(6, &edges, &rules()).len(), 1);
+    }
+
+    #[test]
+    fn weakly_attached_cluster_stays_whole() {
+        // K9 of weight 100 (strength 800), and a cluster of two triangles
+        // (weight 10) joined by an edge of 3, hanging on the K9 by 0.5. The
+        // cluster's inner link is light against the K9 (0.1 * 800) but not
+        // against the cluster's own strengths (~20): one cluster group.
+        let mut edges = vec![];
+        for a in 0..9 {
+            for b in a + 1..9 {
+                edges.push(e(a, b, 100.0));
+            }
+        }
+        for (a, b) in [(9, 10), (10, 11), (9, 11), (12, 13), (13, 14), (12, 14)] {
+            edges.push(e(a, b, 10.0));
+        }
+        edges.push(e(11, 12, 3.0));
+        edges.push(e(0, 9, 0.5));
+        let g = split_groups(15, &edges, &rules());
+        assert_eq!(g.len(), 2, "{g:?}");
+        assert_eq!(g[1].members, (9..15).collect::<Vec<_>>());
+        assert_eq!(g[1].weak_links, vec![edges.len() - 1]);
     }
 
     fn brute_bridges(n: usize, edges: &[Edge]) -> Vec<usize> {
