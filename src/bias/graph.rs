@@ -1,10 +1,11 @@
 //! The sensor overlap graph: connected components, bridges and articulation
 //! points (Tarjan), the algebraic connectivity and Fiedler vector of a
-//! weighted Laplacian, and the splitting of a component into loosely coupled
-//! sub-configurations (light links that hold parts together, small
-//! algebraic connectivity relative to the typical edge weight with a weak
-//! Fiedler cut). Pure graph code: knows nothing of sensors,
-//! times or files.
+//! weighted Laplacian (dense eigen, or Lanczos on the sparse grounded
+//! factor), and the splitting of a component into loosely coupled
+//! sub-configurations (a sensor or cluster whose links to the rest weigh
+//! little against the group's median sensor strength, found among the
+//! pieces left without light edges and along the Fiedler vector). Pure
+//! graph code: knows nothing of sensors, times or files.
 
 use super::linalg;
 use faer::Mat;
@@ -18,7 +19,7 @@ pub struct Edge {
 }
 
 /// Groups above this size get their Fiedler pair from Lanczos on the
-/// grounded Cholesky factor instead of a dense eigen-decomposition.
+/// sparse grounded factor instead of a dense eigen-decomposition.
 pub const DENSE_EIGEN_MAX: usize = 160;
 
 /// Adjacency lists: for each node, (neighbour, edge index), in edge order.
@@ -172,28 +173,28 @@ pub fn laplacian(nodes: &[usize], edges: &[Edge], keep: &dyn Fn(usize) -> bool) 
 }
 
 /// Second smallest eigenvalue of a connected group's Laplacian and its
-/// eigenvector (sign fixed: first non-negligible entry positive). Dense
-/// eigen for small groups, else Lanczos on the pseudo-inverse through the
-/// grounded Cholesky factor (the Fiedler pair is the pseudo-inverse's
-/// dominant pair). `None` for a single node.
-pub fn fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
-    let n = l.nrows();
-    if n < 2 {
+/// eigenvector (sign fixed: first non-negligible entry positive), for `m`
+/// nodes and `edges` in local indices. Dense eigen for groups of at most
+/// `dense_max` nodes, else Lanczos on the pseudo-inverse through the sparse
+/// grounded factor (the Fiedler pair is the pseudo-inverse's dominant
+/// pair), falling back to the dense eigen if that fails. `None` for a
+/// single node.
+pub fn fiedler(m: usize, edges: &[Edge], dense_max: usize) -> Option<(f64, Vec<f64>)> {
+    if m < 2 {
         return None;
     }
-    let (lambda, mut v) = if n <= DENSE_EIGEN_MAX {
-        let (vals, u) = linalg::sym_eigen(l)?;
-        (
-            vals[1].max(0.0),
-            (0..n).map(|i| u[(i, 1)]).collect::<Vec<_>>(),
-        )
+    let dense = |edges: &[Edge]| -> Option<(f64, Vec<f64>)> {
+        let nodes: Vec<usize> = (0..m).collect();
+        let l = laplacian(&nodes, edges, &|_| true);
+        let (vals, u) = linalg::sym_eigen(&l)?;
+        Some((vals[1].max(0.0), (0..m).map(|i| u[(i, 1)]).collect()))
+    };
+    let (lambda, mut v) = if m <= dense_max {
+        dense(edges)?
     } else {
-        match lanczos_fiedler(l) {
+        match lanczos_fiedler(m, edges) {
             Some(r) => r,
-            None => {
-                let (vals, u) = linalg::sym_eigen(l)?;
-                (vals[1].max(0.0), (0..n).map(|i| u[(i, 1)]).collect())
-            }
+            None => dense(edges)?,
         }
     };
     if let Some(&first) = v.iter().find(|x| x.abs() > 1e-9) {
@@ -204,99 +205,134 @@ pub fn fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
     Some((lambda, v))
 }
 
-/// Grounded factor: Cholesky of `l` without its row and column `g`.
-pub fn grounded_cholesky(l: &Mat<f64>, g: usize) -> Option<Mat<f64>> {
-    let n = l.nrows();
-    let idx: Vec<usize> = (0..n).filter(|&i| i != g).collect();
-    let red = Mat::from_fn(n - 1, n - 1, |i, j| l[(idx[i], idx[j])]);
-    let f = linalg::cholesky(&red)?;
-    // A pivot tiny against the diagonal scale means the group is not
-    // connected in floating point: let the caller use the rank-revealing path.
-    let dmax = (0..n - 1).map(|i| red[(i, i)]).fold(0.0, f64::max);
-    let ok = (0..n - 1).all(|i| f[(i, i)] * f[(i, i)] > 1e-13 * dmax);
-    ok.then_some(f)
+/// Relative pivot below which a grounded Laplacian counts as singular (the
+/// group is not connected in floating point): the caller then takes the
+/// rank-revealing dense path.
+pub const GROUNDED_PIVOT_TOL: f64 = 1e-13;
+
+/// Sparse `L D L^T` of the Laplacian of `m` nodes over `edges` (local
+/// indices) without row and column `g` (grounded at `g`); reduced index of
+/// node `i` is `i` below `g`, `i - 1` above. `None` when a pivot is tiny.
+pub fn grounded_ldl(m: usize, edges: &[Edge], g: usize) -> Option<linalg::SparseLdl> {
+    let red = |i: usize| if i < g { i } else { i - 1 };
+    let mut diag = vec![0.0; m - 1];
+    let mut off = Vec::with_capacity(edges.len());
+    for e in edges {
+        if e.a != g {
+            diag[red(e.a)] += e.w;
+        }
+        if e.b != g {
+            diag[red(e.b)] += e.w;
+        }
+        if e.a != g && e.b != g && e.a != e.b {
+            off.push((red(e.a), red(e.b), -e.w));
+        }
+    }
+    linalg::SparseLdl::factor(&diag, &off, GROUNDED_PIVOT_TOL)
 }
 
-fn lanczos_fiedler(l: &Mat<f64>) -> Option<(f64, Vec<f64>)> {
-    let n = l.nrows();
-    let f = grounded_cholesky(l, 0)?;
+fn lanczos_fiedler(n: usize, edges: &[Edge]) -> Option<(f64, Vec<f64>)> {
+    let f = grounded_ldl(n, edges, 0)?;
     // y = L^+ x for x orthogonal to 1: solve grounded, then centre.
     let apply = |x: &[f64]| -> Vec<f64> {
-        let mut b = Mat::from_fn(n - 1, 1, |i, _| x[i + 1]);
-        linalg::cholesky_solve(&f, &mut b);
-        let mut y: Vec<f64> = std::iter::once(0.0)
-            .chain((0..n - 1).map(|i| b[(i, 0)]))
-            .collect();
+        let b = f.solve(&x[1..]);
+        let mut y: Vec<f64> = std::iter::once(0.0).chain(b).collect();
         let mean = y.iter().sum::<f64>() / n as f64;
         y.iter_mut().for_each(|v| *v -= mean);
         y
     };
     let k_max = (n - 1).min(80);
-    let mut q: Vec<Vec<f64>> = Vec::new();
-    // Deterministic start vector with no special symmetry.
-    let mut x: Vec<f64> = (0..n)
-        .map(|i| ((i as f64 * 0.618_033_988_75).fract() - 0.5) + 1e-3 * i as f64)
-        .collect();
-    let mean = x.iter().sum::<f64>() / n as f64;
-    x.iter_mut().for_each(|v| *v -= mean);
-    let nx = norm(&x);
-    x.iter_mut().for_each(|v| *v /= nx);
+    // Deterministic pseudo-random vectors (SplitMix64): no symmetry of the
+    // graph can make them orthogonal to the Fiedler vector, as a regular
+    // sequence can; orthogonal to 1 and to `q`, normalised.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+    let mut fresh = |q: &[Vec<f64>]| -> Option<Vec<f64>> {
+        let mut x: Vec<f64> = (0..n)
+            .map(|_| {
+                state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = state;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                z ^= z >> 31;
+                (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        orthogonalise(&mut x, q);
+        let nx = norm(&x);
+        (nx > 1e-8).then(|| x.iter().map(|v| v / nx).collect())
+    };
+    let mut q: Vec<Vec<f64>> = vec![fresh(&[])?];
     let mut alpha = Vec::new();
     let mut beta: Vec<f64> = Vec::new();
     let mut prev_theta = f64::NAN;
-    q.push(x);
     for k in 0..k_max {
         let mut w = apply(&q[k]);
         let a = dot(&w, &q[k]);
         alpha.push(a);
-        // Full re-orthogonalisation (twice) keeps the Ritz values clean.
-        for _ in 0..2 {
-            for qi in &q {
-                let c = dot(&w, qi);
-                w.iter_mut().zip(qi).for_each(|(wv, qv)| *wv -= c * qv);
-            }
-        }
+        orthogonalise(&mut w, &q);
         let b = norm(&w);
         let m = alpha.len();
-        // The Ritz pair of the tridiagonal is checked every few steps only.
-        if m % 4 != 0 && b > 1e-14 * a.abs() && k + 1 < k_max {
+        let full = m + 1 == n;
+        // An invariant subspace: its Ritz values are exact but it may miss
+        // the Fiedler vector; go on with a fresh direction (beta = 0).
+        let breakdown = b <= 1e-12 * a.abs();
+        if full || m % 4 == 0 || k + 1 == k_max {
+            let t = Mat::from_fn(m, m, |i, j| {
+                if i == j {
+                    alpha[i]
+                } else if i + 1 == j {
+                    beta[i]
+                } else if j + 1 == i {
+                    beta[j]
+                } else {
+                    0.0
+                }
+            });
+            let (vals, u) = linalg::sym_eigen(&t)?;
+            let theta = vals[m - 1];
+            let converged = !breakdown
+                && ((theta - prev_theta).abs() <= 1e-11 * theta.abs()
+                    || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs());
+            prev_theta = theta;
+            if full || converged {
+                if theta.is_nan() || theta <= 0.0 {
+                    return None;
+                }
+                let mut v = vec![0.0; n];
+                for (j, qj) in q.iter().enumerate() {
+                    let c = u[(j, m - 1)];
+                    v.iter_mut().zip(qj).for_each(|(vv, qv)| *vv += c * qv);
+                }
+                let nv = norm(&v);
+                v.iter_mut().for_each(|x| *x /= nv);
+                return Some((1.0 / theta, v));
+            }
+        }
+        if breakdown {
+            beta.push(0.0);
+            q.push(fresh(&q)?);
+        } else {
             beta.push(b);
             q.push(w.iter().map(|x| x / b).collect());
-            continue;
         }
-        let t = Mat::from_fn(m, m, |i, j| {
-            if i == j {
-                alpha[i]
-            } else if i + 1 == j {
-                beta[i]
-            } else if j + 1 == i {
-                beta[j]
-            } else {
-                0.0
-            }
-        });
-        let (vals, u) = linalg::sym_eigen(&t)?;
-        let theta = vals[m - 1];
-        let converged = (theta - prev_theta).abs() <= 1e-11 * theta.abs()
-            || b * u[(m - 1, m - 1)].abs() <= 1e-9 * theta.abs();
-        prev_theta = theta;
-        if converged || b <= 1e-14 * theta.abs() || k + 1 == k_max {
-            if theta.is_nan() || theta <= 0.0 {
-                return None;
-            }
-            let mut v = vec![0.0; n];
-            for (j, qj) in q.iter().enumerate() {
-                let c = u[(j, m - 1)];
-                v.iter_mut().zip(qj).for_each(|(vv, qv)| *vv += c * qv);
-            }
-            let nv = norm(&v);
-            v.iter_mut().for_each(|x| *x /= nv);
-            return Some((1.0 / theta, v));
-        }
-        beta.push(b);
-        q.push(w.iter().map(|x| x / b).collect());
     }
+    // Not converged within k_max steps: the caller uses the dense eigen.
     None
+}
+
+/// Removes from `w` its components along 1 and along the orthonormal `q`,
+/// twice (full re-orthogonalisation keeps the Ritz values clean; the
+/// operator is L^+ only on the complement of 1).
+fn orthogonalise(w: &mut [f64], q: &[Vec<f64>]) {
+    let n = w.len() as f64;
+    for _ in 0..2 {
+        let mean = w.iter().sum::<f64>() / n;
+        w.iter_mut().for_each(|v| *v -= mean);
+        for qi in q {
+            let c = dot(w, qi);
+            w.iter_mut().zip(qi).for_each(|(wv, qv)| *wv -= c * qv);
+        }
+    }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -306,15 +342,25 @@ fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
 }
 
-/// Settings of the weak-link detection.
+/// Settings of the weak-link detection. Both are fractions of the group's
+/// median sensor strength (a sensor's strength is the sum of its pair
+/// weights in the group: the information that fixes its clock relative to
+/// the others, its offset's variance being about 1 / strength). Absolute
+/// pair weights grow with the number of common plots, so only such
+/// relative measures can tell a small overlap zone from a large one.
 #[derive(Debug, Clone, Copy)]
 pub struct SplitRules {
-    /// An edge lighter than this fraction of the group's median edge weight
-    /// is light; light edges whose removal splits the group are weak links.
+    /// A part of a group (a sensor or a cluster) whose links to the rest
+    /// weigh less than this fraction of the median strength is loosely
+    /// coupled and split off: its common clock offset relative to the rest
+    /// would be known more than `1 / sqrt(ratio)` times worse than a
+    /// typical sensor's offset.
     pub weak_link_ratio: f64,
-    /// A group whose algebraic connectivity is below this fraction of its
-    /// median edge weight is cut along its Fiedler vector (best ratio cut)
-    /// when that cut weighs less than one median edge.
+    /// The Fiedler sweep cut is searched only when the algebraic
+    /// connectivity is below this fraction of the median strength. A weak
+    /// cut (weight `c < ratio * s`) bounds `lambda2 <= c m / (|S| |S'|) <=
+    /// 2 c`, so any value `>= 2 * weak_link_ratio` misses none; smaller
+    /// values only skip the sweep on well-knit groups.
     pub min_relative_connectivity: f64,
 }
 
@@ -350,13 +396,17 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Splits the graph into groups: connected components, then within each the
-/// weak bridges and low-connectivity Fiedler cuts, recursively. Groups come
-/// ordered by their smallest node; every node is in exactly one group.
+/// loosely coupled parts (a sensor or cluster whose links to the rest weigh
+/// less than `weak_link_ratio` times the group's median sensor strength),
+/// found among the pieces left when the edges lighter than that are
+/// removed and along the Fiedler vector, recursively. Groups come ordered
+/// by their smallest node; every node is in exactly one group.
 pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> {
     let adj = adjacency(n, edges);
     let mut cut = vec![false; edges.len()];
     let mut done: Vec<(Vec<usize>, f64)> = Vec::new();
     let mut todo: Vec<Vec<usize>> = vec![(0..n).collect()];
+    let mut local = vec![usize::MAX; n];
     while let Some(nodes) = todo.pop() {
         let comps = {
             let cut_ref = &cut;
@@ -371,105 +421,84 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             done.push((members, 0.0));
             continue;
         }
-        let mut inset = vec![false; n];
-        members.iter().for_each(|&u| inset[u] = true);
-        let inner: Vec<usize> = (0..edges.len())
-            .filter(|&k| !cut[k] && inset[edges[k].a] && inset[edges[k].b])
-            .collect();
-        let typical = median(inner.iter().map(|&k| edges[k].w).collect());
-        // Light links: without the edges lighter than weak_link_ratio times
-        // the typical edge, does the group fall apart? Then the light edges
-        // between the pieces are weak links (this covers light bridges and
-        // sensors or clusters hanging on several light edges).
-        let light = |k: usize| edges[k].w < rules.weak_link_ratio * typical;
-        let pieces = {
-            let cut_ref = &cut;
-            components_of(&members, &adj, &|k| !cut_ref[k] && !light(k))
-        };
-        if pieces.len() > 1 {
-            let mut piece = vec![usize::MAX; n];
-            for (p, c) in pieces.iter().enumerate() {
-                c.iter().for_each(|&u| piece[u] = p);
-            }
-            for &k in &inner {
-                if piece[edges[k].a] != piece[edges[k].b] {
-                    cut[k] = true;
-                }
-            }
-            todo.push(members);
-            continue;
-        }
-        let l = {
-            let cut_ref = &cut;
-            laplacian(&members, edges, &|k| !cut_ref[k])
-        };
-        let Some((lambda2, v)) = fiedler(&l) else {
-            done.push((members, 0.0));
-            continue;
-        };
-        if lambda2 >= rules.min_relative_connectivity * typical {
-            done.push((members, lambda2));
-            continue;
-        }
-        // Small algebraic connectivity: look for the cut along the Fiedler
-        // vector; it is a weak link only if less than one typical edge's
-        // weight holds the two sides together (a big mesh has a small
-        // lambda2 too, but no weak cut).
-        // Sweep cut along the Fiedler vector: the prefix of minimum ratio
-        // cut `cut * m / (|S| |S'|)`, the quantity lambda2 relaxes
-        // (conductance would never cut off a pendant sensor).
         let m = members.len();
-        let mut order: Vec<usize> = (0..m).collect();
-        order.sort_by(|&i, &j| v[i].total_cmp(&v[j]).then(i.cmp(&j)));
-        let mut local = vec![usize::MAX; n];
         members.iter().enumerate().for_each(|(i, &u)| local[u] = i);
-        let mut in_s = vec![false; m];
-        let mut cut_w = 0.0;
-        let mut best = (f64::INFINITY, 0usize);
-        for (p, &i) in order.iter().enumerate().take(m - 1) {
-            in_s[i] = true;
-            for &(vn, k) in &adj[members[i]] {
-                if cut[k] || local[vn] == usize::MAX || !inset[vn] {
-                    continue;
+        let mut inner: Vec<usize> = members
+            .iter()
+            .flat_map(|&u| adj[u].iter().map(|&(_, k)| k))
+            .filter(|&k| {
+                !cut[k] && local[edges[k].a] != usize::MAX && local[edges[k].b] != usize::MAX
+            })
+            .collect();
+        inner.sort_unstable();
+        inner.dedup();
+        let ledges: Vec<Edge> = inner
+            .iter()
+            .map(|&k| Edge {
+                a: local[edges[k].a],
+                b: local[edges[k].b],
+                w: edges[k].w,
+            })
+            .collect();
+        let mut strength = vec![0.0; m];
+        for e in &ledges {
+            strength[e.a] += e.w;
+            strength[e.b] += e.w;
+        }
+        let s_med = median(strength);
+        let thr = rules.weak_link_ratio * s_med;
+        // Cuts the edges leaving every part of the partition `side` (values
+        // in 0..parts) that is linked to the rest by less than `thr`.
+        let mut cut_weak = |side: &[usize], parts: usize| -> bool {
+            let mut c = vec![0.0; parts];
+            for e in &ledges {
+                let (p, q) = (side[e.a], side[e.b]);
+                if p != q {
+                    c[p] += e.w;
+                    c[q] += e.w;
                 }
-                let j = local[vn];
-                if in_s[j] {
-                    cut_w -= edges[k].w;
-                } else {
-                    cut_w += edges[k].w;
+            }
+            let mut any = false;
+            for (&k, e) in inner.iter().zip(&ledges) {
+                let (p, q) = (side[e.a], side[e.b]);
+                if p != q && (c[p] < thr || c[q] < thr) {
+                    cut[k] = true;
+                    any = true;
                 }
             }
-            let size = (p + 1) as f64;
-            let phi = cut_w * m as f64 / (size * (m as f64 - size));
-            if phi < best.0 {
-                best = (phi, p);
+            any
+        };
+        // First candidates: the pieces left without the edges up to a level
+        // t, for the levels t (below the threshold) at which the group falls
+        // apart, lightest first: the maximum spanning tree's edges. A part
+        // linked by less than the threshold is linked by such edges only;
+        // taking the lightest level first keeps a weakly attached cluster
+        // whole, its inner links judged later against its own strengths.
+        let mut split = false;
+        for t in spanning_levels(m, &ledges, thr) {
+            let side = pieces_above(m, &ledges, t);
+            let parts = side.iter().max().map_or(0, |&p| p + 1);
+            if parts > 1 && cut_weak(&side, parts) {
+                split = true;
+                break;
             }
         }
-        let best_cut = {
-            let mut s = vec![false; m];
-            order.iter().take(best.1 + 1).for_each(|&i| s[i] = true);
-            inner
-                .iter()
-                .filter(|&&k| s[local[edges[k].a]] != s[local[edges[k].b]])
-                .map(|&k| edges[k].w)
-                .sum::<f64>()
-        };
-        if best_cut >= typical {
-            done.push((members, lambda2));
-            continue;
-        }
-        let side: Vec<bool> = {
-            let mut s = vec![false; m];
-            order.iter().take(best.1 + 1).for_each(|&i| s[i] = true);
-            s
-        };
-        for &k in &inner {
-            let (i, j) = (local[edges[k].a], local[edges[k].b]);
-            if side[i] != side[j] {
-                cut[k] = true;
+        // Else the best ratio cut along the Fiedler vector (a cluster held
+        // by several light edges that are, piece by piece, not weak).
+        let lambda2 = if split {
+            None
+        } else {
+            match fiedler(m, &ledges, DENSE_EIGEN_MAX) {
+                None => Some(0.0),
+                Some((l2, _)) if l2 >= rules.min_relative_connectivity * s_med => Some(l2),
+                Some((l2, v)) => (!cut_weak(&sweep_cut(m, &ledges, &v), 2)).then_some(l2),
             }
+        };
+        members.iter().for_each(|&u| local[u] = usize::MAX);
+        match lambda2 {
+            Some(l2) => done.push((members, l2)),
+            None => todo.push(members),
         }
-        todo.push(members);
     }
     let mut groups: Vec<Group> = done
         .into_iter()
@@ -490,6 +519,104 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
     groups
 }
 
+/// The weights below `thr` of a maximum spanning forest's edges (Kruskal,
+/// heaviest first, ties by index), ascending and deduplicated: the levels
+/// at which removing the edges up to the level splits the graph further.
+fn spanning_levels(m: usize, ledges: &[Edge], thr: f64) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..ledges.len()).collect();
+    order.sort_by(|&i, &j| ledges[j].w.total_cmp(&ledges[i].w).then(i.cmp(&j)));
+    let mut dsu = Dsu::new(m);
+    let mut levels: Vec<f64> = order
+        .into_iter()
+        .filter(|&k| dsu.union(ledges[k].a, ledges[k].b) && ledges[k].w < thr)
+        .map(|k| ledges[k].w)
+        .collect();
+    levels.sort_by(f64::total_cmp);
+    levels.dedup();
+    levels
+}
+
+/// Piece index of every node over the edges heavier than `t`, pieces
+/// numbered by their smallest node.
+fn pieces_above(m: usize, ledges: &[Edge], t: f64) -> Vec<usize> {
+    let mut dsu = Dsu::new(m);
+    for e in ledges.iter().filter(|e| e.w > t) {
+        dsu.union(e.a, e.b);
+    }
+    let mut id = vec![usize::MAX; m];
+    let mut next = 0;
+    (0..m)
+        .map(|i| {
+            let r = dsu.find(i);
+            if id[r] == usize::MAX {
+                id[r] = next;
+                next += 1;
+            }
+            id[r]
+        })
+        .collect()
+}
+
+/// Union-find with path halving.
+struct Dsu(Vec<usize>);
+
+impl Dsu {
+    fn new(n: usize) -> Dsu {
+        Dsu((0..n).collect())
+    }
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.0[x] != x {
+            self.0[x] = self.0[self.0[x]];
+            x = self.0[x];
+        }
+        x
+    }
+    /// Joins the sets of `a` and `b`; false if they were one already.
+    fn union(&mut self, a: usize, b: usize) -> bool {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return false;
+        }
+        self.0[ra.max(rb)] = ra.min(rb);
+        true
+    }
+}
+
+/// The prefix of the nodes sorted by the Fiedler vector `v` with the
+/// minimum ratio cut `cut * m / (|S| |S'|)`, the quantity lambda2 relaxes
+/// (conductance would never cut off a pendant sensor); `side[i]` is 1 in
+/// the prefix, 0 outside.
+fn sweep_cut(m: usize, ledges: &[Edge], v: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&i, &j| v[i].total_cmp(&v[j]).then(i.cmp(&j)));
+    let mut ladj = vec![Vec::new(); m];
+    for e in ledges {
+        ladj[e.a].push((e.b, e.w));
+        ladj[e.b].push((e.a, e.w));
+    }
+    let mut in_s = vec![false; m];
+    let mut cut_w = 0.0;
+    let mut best = (f64::INFINITY, 0usize);
+    for (p, &i) in order.iter().enumerate().take(m - 1) {
+        in_s[i] = true;
+        for &(j, w) in &ladj[i] {
+            if in_s[j] {
+                cut_w -= w;
+            } else {
+                cut_w += w;
+            }
+        }
+        let size = (p + 1) as f64;
+        let phi = cut_w * m as f64 / (size * (m as f64 - size));
+        if phi < best.0 {
+            best = (phi, p);
+        }
+    }
+    let mut side = vec![0; m];
+    order.iter().take(best.1 + 1).for_each(|&i| side[i] = 1);
+    side
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -502,7 +629,7 @@ mod tests {
     fn rules() -> SplitRules {
         SplitRules {
             weak_link_ratio: 0.1,
-            min_relative_connectivity: 0.05,
+            min_relative_connectivity: 0.2,
         }
     }
 
@@ -598,7 +725,7 @@ mod tests {
         }
         let nodes: Vec<usize> = (0..n).collect();
         let l = laplacian(&nodes, &edges, &|_| true);
-        let (lam, v) = fiedler(&l).unwrap();
+        let (lam, v) = fiedler(n, &edges, DENSE_EIGEN_MAX).unwrap();
         let (vals, _) = linalg::sym_eigen(&l).unwrap();
         assert!(
             (lam - vals[1]).abs() < 1e-8 * vals[1].max(1.0),
@@ -611,6 +738,94 @@ mod tests {
             .collect();
         let rq = dot(&lv, &v) / dot(&v, &v);
         assert!((rq - vals[1]).abs() < 1e-6 * vals[1].max(1.0));
+    }
+
+    /// The pair weights of the committed sample's audit (report.json):
+    /// five well-overlapping radars and R6 with a small overlap zone. R6's
+    /// links (146 + 16 + 179) are each of the order of a light edge but
+    /// sum to 4 % of the median sensor strength (8200).
+    fn sample_like() -> Vec<Edge> {
+        vec![
+            e(0, 1, 3242.0),
+            e(0, 2, 1715.0),
+            e(0, 3, 3725.0),
+            e(0, 4, 3450.0),
+            e(0, 5, 146.0),
+            e(1, 2, 1996.0),
+            e(1, 3, 1833.0),
+            e(1, 4, 2410.0),
+            e(2, 3, 1518.0),
+            e(2, 4, 883.0),
+            e(2, 5, 16.0),
+            e(3, 4, 1197.0),
+            e(3, 5, 179.0),
+        ]
+    }
+
+    #[test]
+    fn small_overlap_radar_is_loosely_coupled() {
+        let g = split_groups(6, &sample_like(), &rules());
+        assert_eq!(g.len(), 2, "{g:?}");
+        assert_eq!(g[0].members, vec![0, 1, 2, 3, 4]);
+        assert_eq!(g[1].members, vec![5]);
+        assert_eq!(g[1].weak_links, vec![4, 10, 12]);
+        // Five times R6's overlap (a radar seeing a fifth of a typical
+        // pair's common traffic with each of its neighbours) is no weak link.
+        let mut edges = sample_like();
+        for k in [4, 10, 12] {
+            edges[k].w *= 5.0;
+        }
+        let g = split_groups(6, &edges, &rules());
+        assert_eq!(g.len(), 1);
+        assert!(!g[0].loosely_coupled());
+        // Weights scale with the recording length: the verdict does not.
+        let mut edges = sample_like();
+        edges.iter_mut().for_each(|e| e.w *= 37.0);
+        assert_eq!(split_groups(6, &edges, &rules()).len(), 2);
+    }
+
+    #[test]
+    fn weak_cluster_on_several_light_edges() {
+        // Two triangles of weight 10 joined by three edges of 0.5: each edge
+        // is light, the cut (1.5) is below 0.1 * 20.
+        let mut edges = vec![];
+        for (a, b) in [(0, 1), (1, 2), (0, 2), (3, 4), (4, 5), (3, 5)] {
+            edges.push(e(a, b, 10.0));
+        }
+        for (a, b) in [(0, 3), (1, 4), (2, 5)] {
+            edges.push(e(a, b, 0.5));
+        }
+        let g = split_groups(6, &edges, &rules());
+        assert_eq!(g.len(), 2);
+        assert_eq!(g[0].weak_links, vec![6, 7, 8]);
+        // Joined by three edges of 1.5 (each light, 4.5 in all): no split.
+        for k in 6..9 {
+            edges[k].w = 1.5;
+        }
+        assert_eq!(split_groups(6, &edges, &rules()).len(), 1);
+    }
+
+    #[test]
+    fn weakly_attached_cluster_stays_whole() {
+        // K9 of weight 100 (strength 800), and a cluster of two triangles
+        // (weight 10) joined by an edge of 3, hanging on the K9 by 0.5. The
+        // cluster's inner link is light against the K9 (0.1 * 800) but not
+        // against the cluster's own strengths (~20): one cluster group.
+        let mut edges = vec![];
+        for a in 0..9 {
+            for b in a + 1..9 {
+                edges.push(e(a, b, 100.0));
+            }
+        }
+        for (a, b) in [(9, 10), (10, 11), (9, 11), (12, 13), (13, 14), (12, 14)] {
+            edges.push(e(a, b, 10.0));
+        }
+        edges.push(e(11, 12, 3.0));
+        edges.push(e(0, 9, 0.5));
+        let g = split_groups(15, &edges, &rules());
+        assert_eq!(g.len(), 2, "{g:?}");
+        assert_eq!(g[1].members, (9..15).collect::<Vec<_>>());
+        assert_eq!(g[1].weak_links, vec![edges.len() - 1]);
     }
 
     fn brute_bridges(n: usize, edges: &[Edge]) -> Vec<usize> {
@@ -663,6 +878,25 @@ mod tests {
             let (br, cuts) = bridges_and_cuts(&nodes, &adj, &|_| true);
             prop_assert_eq!(br, brute_bridges(n, &edges));
             prop_assert_eq!(cuts, brute_cuts(n, &edges));
+        }
+
+        #[test]
+        fn fiedler_matches_dense_eigen(n in 3usize..40, raw in prop::collection::vec((0usize..40, 0usize..40, -2.0f64..1.0), 0..80)) {
+            // A ring keeps the graph connected; random chords over three
+            // orders of magnitude of weight.
+            let mut edges: Vec<Edge> = (0..n).map(|i| e(i.min((i + 1) % n), i.max((i + 1) % n), 1.0)).collect();
+            edges.extend(raw.into_iter().map(|(a, b, lw)| (a % n, b % n, lw)).filter(|(a, b, _)| a != b).map(|(a, b, lw)| e(a.min(b), a.max(b), 10f64.powf(lw))));
+            let nodes: Vec<usize> = (0..n).collect();
+            let l = laplacian(&nodes, &edges, &|_| true);
+            let (vals, _) = linalg::sym_eigen(&l).unwrap();
+            let (lam, v) = fiedler(n, &edges, 0).unwrap();
+            prop_assert!((lam - vals[1]).abs() < 1e-8 * vals[n - 1], "{} vs {}", lam, vals[1]);
+            // The vector is an eigenvector of lambda2: residual against the
+            // gap to the next eigenvalue.
+            let lv: Vec<f64> = (0..n).map(|i| (0..n).map(|j| l[(i, j)] * v[j]).sum()).collect();
+            let res: f64 = lv.iter().zip(&v).map(|(a, b)| (a - lam * b).powi(2)).sum::<f64>().sqrt();
+            prop_assert!(res < 1e-4 * vals[n - 1], "residual {}", res);
+            prop_assert!(v.iter().sum::<f64>().abs() < 1e-8);
         }
 
         #[test]
