@@ -162,6 +162,7 @@ fn bench_observe(c: &mut Criterion) {
                 cov: [2500.0, 100.0, 100.0, 9000.0],
                 track_xy: pred,
                 velocity: [150.0, 120.0],
+                dxy_dheight: [0.0, 0.0],
                 maneuvering: false,
                 confirmed: true,
             }

@@ -319,6 +319,12 @@ pub struct Observation {
     /// Track position and velocity in the system plane (m, m/s).
     pub track_xy: [f64; 2],
     pub velocity: [f64; 2],
+    /// How the plot's plane position moves per metre of the height its
+    /// projection used (m/m, system plane), when that height is barometric
+    /// (the plot's Mode C or the track's); zero when it is a default guess.
+    /// Lets the bias control keep a Mode C height error out of the range
+    /// estimates.
+    pub dxy_dheight: [f64; 2],
     /// The IMM says the target is turning or accelerating: keep it out of
     /// the time statistics.
     pub maneuvering: bool,

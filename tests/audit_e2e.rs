@@ -137,16 +137,22 @@ fn sample_audit_reproduces_committed_reports() {
 fn acceptance_biases_are_recovered() {
     let dir = tempfile::tempdir().unwrap();
     let (report, truth) = simulate_and_audit("acceptance.json", dir.path());
+    check_all_four(&report, &truth);
+}
+
+/// Every sensor correctable and within the bounds: range offset
+/// 10 m, gain 50 ppm, azimuth 0.01 deg, relative clock 20 ms.
+fn check_all_four(report: &Value, truth: &Value) {
     let sensors = report["sensors"].as_array().unwrap();
     assert_eq!(sensors.len(), 5);
     for s in sensors {
         let id = s["id"].as_str().unwrap();
         assert_eq!(s["correctable"], true, "{id} should be correctable");
-        let t = truth_of(&truth, id);
+        let t = truth_of(truth, id);
         let e_off = num(s, "range_offset_m") - num(t, "range_offset_m");
         let e_gain = num(s, "range_gain_ppm") - num(t, "range_gain_ppm");
         let e_az = num(s, "azimuth_bias_deg") - num(t, "azimuth_bias_deg");
-        let e_t = num(s, "time_offset_ms") - relative_truth_time(&report, &truth, id);
+        let e_t = num(s, "time_offset_ms") - relative_truth_time(report, truth, id);
         assert!(e_off.abs() <= 10.0, "{id} range offset error {e_off} m");
         assert!(e_gain.abs() <= 50.0, "{id} range gain error {e_gain} ppm");
         assert!(e_az.abs() <= 0.01, "{id} azimuth error {e_az} deg");
@@ -156,21 +162,16 @@ fn acceptance_biases_are_recovered() {
 }
 
 /// With Mode C 40 +- 25 m below the true height (a realistic regional
-/// pressure field), the slant-to-ground conversion leaks into the range
-/// estimates (DESIGN-NOTES: h dh / ground range); azimuth and clock
-/// estimates must still hold the bounds.
+/// pressure field), the slant-to-ground conversion moves plots radially by
+/// about tan(elevation) dh (DESIGN-NOTES: h dh / ground range). The bias
+/// control estimates that height error per sensor as a nuisance of the
+/// range fit, so all four estimates must still hold the bounds
+/// (before the nuisance, offsets came out 5-11 m and gains 9-59 ppm off).
 #[test]
-fn baro_offset_leaves_azimuth_and_clock_estimates_intact() {
+fn baro_offset_does_not_bias_the_estimates() {
     let dir = tempfile::tempdir().unwrap();
     let (report, truth) = simulate_and_audit("acceptance_baro.json", dir.path());
-    for s in report["sensors"].as_array().unwrap() {
-        let id = s["id"].as_str().unwrap();
-        let t = truth_of(&truth, id);
-        let e_az = num(s, "azimuth_bias_deg") - num(t, "azimuth_bias_deg");
-        let e_t = num(s, "time_offset_ms") - relative_truth_time(&report, &truth, id);
-        assert!(e_az.abs() <= 0.01, "{id} azimuth error {e_az} deg");
-        assert!(e_t.abs() <= 20.0, "{id} time offset error {e_t} ms");
-    }
+    check_all_four(&report, &truth);
 }
 
 #[test]

@@ -293,6 +293,7 @@ fn run_with(
             cov,
             track_xy: pred,
             velocity: tgt.v,
+            dxy_dheight: [0.0, 0.0],
             maneuvering: false,
             confirmed: true,
         });

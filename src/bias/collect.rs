@@ -15,22 +15,42 @@ use super::lowpass::{decay, LowPass};
 use crate::model::{Observation, PlotCorrection, SensorIdx};
 use std::collections::{BTreeMap, BTreeSet};
 
-/// Number of correction parameters per sensor: range offset (m), range
-/// gain (ppm), azimuth bias (rad), minus the clock offset (s). A plot's
-/// correction moves it in the plane by `sum_k P_k coef_k` with the
-/// coefficient vectors `u_r`, `1e-6 r u_r`, `r u_c`, `v`.
-pub const NPAR: usize = 4;
+/// Number of parameters per sensor: range offset (m), range gain (ppm),
+/// azimuth bias (rad), Mode C height error (m, a nuisance: estimated, never
+/// applied to plots), minus the clock offset (s). A sensor's biases move
+/// its plots in the plane by `sum_k P_k coef_k` with the coefficient vectors
+/// `u_r`, `1e-6 r u_r`, `r u_c`, `d(xy)/d(height)`, `v`.
+pub const NPAR: usize = 5;
+/// The spatial parameters are the first `NSPATIAL`.
+pub const NSPATIAL: usize = 4;
+/// Index of the Mode C height nuisance.
+pub const HEIGHT: usize = 3;
+/// Index of (minus) the clock offset.
+pub const TIME: usize = 4;
+/// Layout of the per (track, sensor) deviation filter: deviation (2), the
+/// coefficient vectors (2 each), the covariance (3).
+const ZCOV: usize = 2 + 2 * NPAR;
+const ZN: usize = ZCOV + 3;
 
 /// A sensor's correction as the parameter vector of the coefficients.
-pub fn param_vector(dr: f64, gain_ppm: f64, az_rad: f64, time_s: f64) -> [f64; NPAR] {
-    [dr, gain_ppm, az_rad, -time_s]
+pub fn param_vector(
+    dr: f64,
+    gain_ppm: f64,
+    az_rad: f64,
+    height_m: f64,
+    time_s: f64,
+) -> [f64; NPAR] {
+    [dr, gain_ppm, az_rad, height_m, -time_s]
 }
 
+/// What a correction in force did to a plot (the height nuisance is never
+/// applied: the tracker uses Mode C as reported).
 pub fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
     param_vector(
         c.range_offset_m,
         c.range_gain_ppm,
         c.azimuth_bias_rad,
+        0.0,
         c.time_offset_ns as f64 * 1e-9,
     )
 }
@@ -43,6 +63,7 @@ pub struct CollectRules {
     pub tau_long_s: f64,
     pub range_bin_m: f64,
     pub azimuth_bin_deg: f64,
+    pub height_bin_m: f64,
     pub max_state_age_s: f64,
     pub min_state_count: f64,
     pub min_speed_mps: f64,
@@ -54,14 +75,14 @@ pub struct CollectRules {
 /// One sensor's state on one track.
 #[derive(Debug, Clone, Default)]
 pub struct SensorTrackState {
-    /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2), v(2),
-    /// cov_xx, cov_xy, cov_yy]`
+    /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2),
+    /// dxy/dh(2), v(2), cov_xx, cov_xy, cov_yy]`
     /// where z = predicted - plot with the applied correction added back.
-    pub z: LowPass<13>,
-    /// Information-weighted low-pass of `[dt_raw, a_dr, a_gain, a_az]`: the
-    /// along-track time deviation and the coefficients that map spatial
+    pub z: LowPass<ZN>,
+    /// Information-weighted low-pass of `[dt_raw, a_dr, a_gain, a_az, a_h]`:
+    /// the along-track time deviation and the coefficients that map spatial
     /// corrections into it.
-    pub dt: LowPass<4>,
+    pub dt: LowPass<{ 1 + NSPATIAL }>,
     /// Track-specific residual after the corrections in force (plot minus
     /// the other sensors' mean, radial and cross-range, m).
     pub resid: LowPass<2>,
@@ -156,14 +177,44 @@ impl Cell {
         self.last_ns = self.last_ns.max(t_ns);
     }
 
+    /// Adds `other` decayed to `t_ns` into this cell (itself decayed to
+    /// `t_ns`): the sums are linear, so a merged cell is exact.
+    pub fn merge_at(&mut self, other: &Cell, t_ns: i64, tau_s: f64) {
+        self.decay_to(t_ns, tau_s);
+        let e = other.decay_at(t_ns, tau_s);
+        let mut o = other.clone();
+        o.radial.scale(e);
+        o.cross.scale(e);
+        for (dst, src) in [(&mut self.radial, &o.radial), (&mut self.cross, &o.cross)] {
+            dst.w += src.w;
+            dst.y += src.y;
+            dst.wr += src.wr;
+            for k in 0..NPAR {
+                dst.own[k] += src.own[k];
+            }
+            for (j, v) in &src.cross {
+                let d = dst.cross.entry(*j).or_insert([0.0; NPAR]);
+                for k in 0..NPAR {
+                    d[k] += v[k];
+                }
+            }
+        }
+        self.n += other.n * e;
+        self.count += other.count;
+    }
+
     /// The decay factor a fit at `t_ns` applies to this cell's weights.
     pub fn decay_at(&self, t_ns: i64, tau_s: f64) -> f64 {
         decay(self.last_ns, t_ns, tau_s)
     }
 }
 
-/// Cell key: (range bin, azimuth bin).
-pub type CellKey = (u32, u32);
+/// Cell key: (range bin, azimuth bin, height band). The height band (0:
+/// no barometric height; k >= 1: height above the site in
+/// `[(k - 1) h_bin, k h_bin)`) gives the fit the flight-level diversity at
+/// one range that separates a Mode C height error (radial deviation
+/// growing like tan(elevation)) from a range offset.
+pub type CellKey = (u32, u32, u32);
 
 /// Time-difference statistic of a sensor pair (lo < hi): decaying sums of
 /// the weight, the weighted difference `dt_lo - dt_hi` and the weighted
@@ -172,8 +223,8 @@ pub type CellKey = (u32, u32);
 pub struct PairAcc {
     pub w: f64,
     pub wd: f64,
-    pub a_lo: [f64; 3],
-    pub a_hi: [f64; 3],
+    pub a_lo: [f64; NSPATIAL],
+    pub a_hi: [f64; NSPATIAL],
     pub common_tracks: u64,
     pub samples: u64,
     pub last_ns: i64,
@@ -204,7 +255,7 @@ impl PairAcc {
         }
         let pl = &params[lo as usize];
         let ph = &params[hi as usize];
-        let s = self.wd + dot3(&self.a_lo, pl) - dot3(&self.a_hi, ph);
+        let s = self.wd + dot_spatial(&self.a_lo, pl) - dot_spatial(&self.a_hi, ph);
         s / self.w
     }
 }
@@ -292,8 +343,8 @@ pub struct Collector {
 fn dot(a: &[f64; NPAR], b: &[f64; NPAR]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
-fn dot3(a: &[f64; 3], b: &[f64; NPAR]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+fn dot_spatial(a: &[f64; NSPATIAL], b: &[f64; NPAR]) -> f64 {
+    (0..NSPATIAL).map(|k| a[k] * b[k]).sum()
 }
 fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
@@ -319,6 +370,8 @@ fn finite_obs(o: &Observation) -> bool {
         o.track_xy[1],
         o.velocity[0],
         o.velocity[1],
+        o.dxy_dheight[0],
+        o.dxy_dheight[1],
     ];
     v.iter().chain(o.cov.iter()).all(|x| x.is_finite())
         && o.plot_range_m > 0.0
@@ -388,10 +441,13 @@ impl Collector {
         let ur = rot(phi, ur_loc);
         let uc = rot(phi, uc_loc);
         let v = o.velocity;
+        // The height coefficient is already in the plane (the tracker's
+        // exact derivative of the projection).
         let coefs = [
             ur,
             [1e-6 * r * ur[0], 1e-6 * r * ur[1]],
             [r * uc[0], r * uc[1]],
+            o.dxy_dheight,
             v,
         ];
         let pa = applied_vector(applied);
@@ -406,32 +462,28 @@ impl Collector {
         // same time, so a slowly varying track error cancels.
         {
             let st = track.sensors.entry(s).or_default();
-            let mut zs = [0.0; 13];
+            let mut zs = [0.0; ZN];
             zs[0] = z[0];
             zs[1] = z[1];
             for k in 0..NPAR {
                 zs[2 + 2 * k] = coefs[k][0];
                 zs[3 + 2 * k] = coefs[k][1];
             }
-            zs[10] = o.cov[0];
-            zs[11] = 0.5 * (o.cov[1] + o.cov[2]);
-            zs[12] = o.cov[3];
+            zs[ZCOV] = o.cov[0];
+            zs[ZCOV + 1] = 0.5 * (o.cov[1] + o.cov[2]);
+            zs[ZCOV + 2] = o.cov[3];
             st.z.add(t, &zs, 1.0, rules.tau_track_s);
             st.phi = phi;
         }
         let own_z = track.sensors[&s].z.x;
         let own_n = track.sensors[&s].z.g;
         let z_f = [own_z[0], own_z[1]];
-        let coefs_f = [
-            [own_z[2], own_z[3]],
-            [own_z[4], own_z[5]],
-            [own_z[6], own_z[7]],
-            [own_z[8], own_z[9]],
-        ];
+        let coefs_f: [[f64; 2]; NPAR] =
+            std::array::from_fn(|k| [own_z[2 + 2 * k], own_z[3 + 2 * k]]);
 
         // Partners: the other sensors' fresh states on this track.
         let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
-        let partners: Vec<(SensorIdx, f64, [f64; 13])> = track
+        let partners: Vec<(SensorIdx, f64, [f64; ZN])> = track
             .sensors
             .iter()
             .filter(|(&j, st)| {
@@ -455,9 +507,17 @@ impl Collector {
                 let rb = (r / rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
                 let az = a.rem_euclid(std::f64::consts::TAU).to_degrees();
                 let nb = (360.0 / rules.azimuth_bin_deg).ceil().max(1.0);
+                // tan(elevation) r is about the height above the site.
+                let hs = dot2(o.dxy_dheight, o.dxy_dheight).sqrt() * r;
+                let hb = if hs > 0.0 {
+                    1 + (hs / rules.height_bin_m).floor().clamp(0.0, 1e6) as u32
+                } else {
+                    0
+                };
                 (
                     rb,
                     (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32,
+                    hb,
                 )
             };
             // Current residual for the track-specific state.
@@ -477,7 +537,7 @@ impl Collector {
                 let mut var = quad(&o.cov, u) / own_n.max(1.0);
                 for (_, g, x) in &partners {
                     let f = g / gsum;
-                    let cj = [x[10], x[11], x[11], x[12]];
+                    let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
                     var += f * f * quad(&cj, u) / g.max(1.0);
                 }
                 let w = 1.0 / (var * (2.0 * own_n - 1.0).max(1.0));
@@ -534,19 +594,17 @@ impl Collector {
             if geom >= rules.min_geometry && var > 0.0 {
                 let w = geom / var;
                 let dt_raw = dot2(z, v) / v2;
-                let a_s = [
-                    dot2(coefs[0], v) / v2,
-                    dot2(coefs[1], v) / v2,
-                    dot2(coefs[2], v) / v2,
-                ];
+                let mut sample = [dt_raw; 1 + NSPATIAL];
+                for k in 0..NSPATIAL {
+                    sample[1 + k] = dot2(coefs[k], v) / v2;
+                }
                 let own_dt = {
                     let st = track.sensors.entry(s).or_default();
-                    st.dt
-                        .add(t, &[dt_raw, a_s[0], a_s[1], a_s[2]], w, rules.tau_track_s);
+                    st.dt.add(t, &sample, w, rules.tau_track_s);
                     (st.dt.x, st.dt.g)
                 };
                 let (own_dt, own_dt_g) = own_dt;
-                let time_partners: Vec<(SensorIdx, f64, [f64; 4])> = track
+                let time_partners: Vec<(SensorIdx, f64, [f64; 1 + NSPATIAL])> = track
                     .sensors
                     .iter()
                     .filter(|(&j, st)| j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns)
@@ -561,8 +619,8 @@ impl Collector {
                     let g_own = own_dt_g.max(w);
                     let wp = 1.0 / ((1.0 / g_own + 1.0 / gj) * (2.0 * own_n - 1.0).max(1.0));
                     let (lo, hi) = if s < j { (s, j) } else { (j, s) };
-                    let a_own = [own_dt[1], own_dt[2], own_dt[3]];
-                    let a_j = [xj[1], xj[2], xj[3]];
+                    let a_own: [f64; NSPATIAL] = std::array::from_fn(|k| own_dt[1 + k]);
+                    let a_j: [f64; NSPATIAL] = std::array::from_fn(|k| xj[1 + k]);
                     let (d, alo, ahi) = if s == lo {
                         (own_dt[0] - xj[0], a_own, a_j)
                     } else {
@@ -574,7 +632,7 @@ impl Collector {
                         pair.decay_to(t, mem.tau_s);
                         pair.w += wp;
                         pair.wd += wp * d;
-                        for k in 0..3 {
+                        for k in 0..NSPATIAL {
                             pair.a_lo[k] += wp * alo[k];
                             pair.a_hi[k] += wp * ahi[k];
                         }
@@ -616,6 +674,7 @@ mod tests {
             tau_long_s: 3600.0,
             range_bin_m: 20_000.0,
             azimuth_bin_deg: 15.0,
+            height_bin_m: 3000.0,
             max_state_age_s: 30.0,
             min_state_count: 1.0,
             min_speed_mps: 30.0,
@@ -642,6 +701,7 @@ mod tests {
             cov: [2500.0, 0.0, 0.0, 2500.0],
             track_xy: pred,
             velocity: [200.0, 0.0],
+            dxy_dheight: [0.0, 0.0],
             maneuvering: false,
             confirmed: true,
         }

@@ -17,7 +17,7 @@
 //! at the pace the statistics forget the old value: to within a fraction
 //! `q` of the step after about `tau_s * ln(1/q)` (`settling_time_s` below).
 
-use super::collect::{CollectRules, Collector, Memory, NPAR};
+use super::collect::{CollectRules, Collector, Memory, NPAR, TIME};
 use super::graph::{self, Group, SplitRules};
 use super::result::BiasResult;
 use super::solver::{self, PairMeasurement};
@@ -55,6 +55,8 @@ pub struct BiasConfig {
     pub range_bin_m: f64,
     /// Azimuth bin of the coverage cells, deg (default 15).
     pub azimuth_bin_deg: f64,
+    /// Height band of the coverage cells, m above the site (default 3000).
+    pub height_bin_m: f64,
     /// Another sensor's state on a track older than this is not used as a
     /// reference, s (default 30).
     pub max_state_age_s: f64,
@@ -89,6 +91,13 @@ pub struct BiasConfig {
     pub max_range_gain_ppm: f64,
     pub max_azimuth_bias_deg: f64,
     pub max_time_offset_ms: f64,
+    pub max_height_offset_m: f64,
+    /// Estimate a Mode C height error per sensor as a nuisance parameter of
+    /// the radial fit (default true). The error of a barometric height
+    /// moves a plot radially by about `tan(elevation) dh`, which a range
+    /// offset and gain alone would absorb as bias (DESIGN-NOTES); it is
+    /// never applied to the plots.
+    pub estimate_height: bool,
     /// A pair enters the overlap graph with at least this many common
     /// tracks (default 3) ...
     pub min_common_tracks: u64,
@@ -121,6 +130,7 @@ impl Default for BiasConfig {
             history_interval_s: 5.0,
             range_bin_m: 20_000.0,
             azimuth_bin_deg: 15.0,
+            height_bin_m: 3000.0,
             max_state_age_s: 30.0,
             min_state_count: 1.5,
             min_speed_mps: 30.0,
@@ -136,6 +146,8 @@ impl Default for BiasConfig {
             max_range_gain_ppm: 5000.0,
             max_azimuth_bias_deg: 3.0,
             max_time_offset_ms: 10_000.0,
+            max_height_offset_m: 1000.0,
+            estimate_height: true,
             min_common_tracks: 3,
             min_pair_weight: 1.0,
             weak_link_ratio: 0.1,
@@ -180,11 +192,13 @@ impl BiasConfig {
             ("history_interval_s", self.history_interval_s),
             ("range_bin_m", self.range_bin_m),
             ("azimuth_bin_deg", self.azimuth_bin_deg),
+            ("height_bin_m", self.height_bin_m),
             ("max_state_age_s", self.max_state_age_s),
             ("max_range_offset_m", self.max_range_offset_m),
             ("max_range_gain_ppm", self.max_range_gain_ppm),
             ("max_azimuth_bias_deg", self.max_azimuth_bias_deg),
             ("max_time_offset_ms", self.max_time_offset_ms),
+            ("max_height_offset_m", self.max_height_offset_m),
             ("weak_link_ratio", self.weak_link_ratio),
             ("min_relative_connectivity", self.min_relative_connectivity),
         ];
@@ -246,6 +260,7 @@ impl BiasConfig {
             tau_long_s: self.tau_final_s,
             range_bin_m: self.range_bin_m,
             azimuth_bin_deg: self.azimuth_bin_deg,
+            height_bin_m: self.height_bin_m,
             max_state_age_s: self.max_state_age_s,
             min_state_count: self.min_state_count,
             min_speed_mps: self.min_speed_mps,
@@ -261,6 +276,7 @@ impl BiasConfig {
             min_cells: self.min_cells,
             min_cell_count: self.min_cell_count,
             min_range_span_m: self.min_range_span_m,
+            estimate_height: self.estimate_height,
         }
     }
 
@@ -320,6 +336,7 @@ fn empty_fit() -> SpatialFit {
         range_offset_m: None,
         range_gain_ppm: None,
         azimuth_bias_rad: None,
+        height_offset_m: None,
         cells: 0,
         weight: 0.0,
     }
@@ -401,7 +418,7 @@ impl BiasControl {
             k[0].then_some(p[0]),
             k[1].then_some(p[1]),
             k[2].then_some(p[2].to_degrees()),
-            k[3].then_some(-p[3] * 1e3),
+            k[TIME].then_some(-p[TIME] * 1e3),
         ]
     }
 
@@ -452,8 +469,8 @@ impl BiasControl {
         let lim = self.cfg.max_time_offset_ms * 1e-3;
         for (i, s) in sol.iter().enumerate() {
             if let Some((off, _)) = s {
-                self.params[i][3] = -off.clamp(-lim, lim);
-                self.known[i][3] = true;
+                self.params[i][TIME] = -off.clamp(-lim, lim);
+                self.known[i][TIME] = true;
             }
         }
         self.time = TimeState { groups, keys, sol };
@@ -472,12 +489,18 @@ impl BiasControl {
             self.cfg.max_range_offset_m,
             self.cfg.max_range_gain_ppm,
             self.cfg.max_azimuth_bias_deg.to_radians(),
+            self.cfg.max_height_offset_m,
         ];
-        let unit = [0.01, 0.01, 1e-7];
+        let unit = [0.01, 0.01, 1e-7, 0.01];
         let mut step: f64 = 0.0;
         for (i, f) in fits.iter().enumerate() {
-            let deltas = [f.range_offset_m, f.range_gain_ppm, f.azimuth_bias_rad];
-            for k in 0..3 {
+            let deltas = [
+                f.range_offset_m,
+                f.range_gain_ppm,
+                f.azimuth_bias_rad,
+                f.height_offset_m,
+            ];
+            for k in 0..4 {
                 if let Some((d, _)) = deltas[k] {
                     let new = (self.params[i][k] + beta * d).clamp(-lim[k], lim[k]);
                     step = step.max((new - self.params[i][k]).abs() / unit[k]);
@@ -507,8 +530,8 @@ impl BiasControl {
                     range_offset_m: p[0],
                     range_gain_ppm: p[1],
                     azimuth_bias_rad: p[2],
-                    time_offset_ns: if self.known[i][3] {
-                        (-p[3] * 1e9).round() as i64
+                    time_offset_ns: if self.known[i][TIME] {
+                        (-p[TIME] * 1e9).round() as i64
                     } else {
                         0
                     },

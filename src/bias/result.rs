@@ -4,7 +4,7 @@
 //! Signs follow CONTRACT section 2: every estimate is the sensor's
 //! systematic error, what maintenance must subtract.
 
-use super::collect::{Collector, NPAR};
+use super::collect::{Collector, HEIGHT, NPAR};
 use super::control::{BiasConfig, BiasError, HistoryRow};
 use super::graph::Group;
 use super::spatial::{self, ResidualCell, SpatialFit};
@@ -44,6 +44,12 @@ pub struct SensorEstimate {
     pub azimuth_bias_sigma_deg: Option<f64>,
     pub time_offset_ms: Option<f64>,
     pub time_offset_sigma_ms: Option<f64>,
+    /// Mode C height error of the targets this sensor sees (barometric
+    /// minus true height, m; a nuisance of the range fit, never applied):
+    /// mostly the regional pressure field near the site, common to every
+    /// sensor there. Null where the data do not separate it.
+    pub height_offset_m: Option<f64>,
+    pub height_offset_sigma_m: Option<f64>,
     pub group: String,
     pub correctable: bool,
     pub samples: u64,
@@ -146,6 +152,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
         let (ro, ros) = est(fit.range_offset_m, par[0], 1.0);
         let (rg, rgs) = est(fit.range_gain_ppm, par[1], 1.0);
         let (az, azs) = est(fit.azimuth_bias_rad, par[2], 180.0 / std::f64::consts::PI);
+        let (ho, hos) = est(fit.height_offset_m, par[HEIGHT], 1.0);
         let (to, tos) = match p.time_sol[i] {
             Some((o, s)) => match (finite(o * 1e3), finite(s * 1e3)) {
                 (Some(a), Some(b)) => (Some(a), Some(b)),
@@ -179,6 +186,8 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             azimuth_bias_sigma_deg: azs,
             time_offset_ms: to,
             time_offset_sigma_ms: tos,
+            height_offset_m: ho,
+            height_offset_sigma_m: hos,
             group: group_id(group_of[i]),
             correctable: reason.is_none(),
             samples,
@@ -234,6 +243,8 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             &p.params,
             cfg.range_bin_m,
             cfg.azimuth_bin_deg,
+            t,
+            mem.tau_s,
         ) {
             if c.mean_range_residual_m.is_finite() && c.mean_azimuth_residual_deg.is_finite() {
                 cells.push(c);

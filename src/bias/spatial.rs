@@ -7,7 +7,7 @@
 //! of being made up). Also the per-cell residual table. Reads the
 //! collector's cells; owns no state.
 
-use super::collect::{Cell, CellKey, NPAR};
+use super::collect::{Cell, CellKey, HEIGHT, NPAR};
 use super::linalg;
 use crate::model::SensorIdx;
 use faer::Mat;
@@ -100,6 +100,8 @@ pub struct SpatialFit {
     pub range_offset_m: Option<(f64, f64)>,
     pub range_gain_ppm: Option<(f64, f64)>,
     pub azimuth_bias_rad: Option<(f64, f64)>,
+    /// The Mode C height error (nuisance), m.
+    pub height_offset_m: Option<(f64, f64)>,
     pub cells: usize,
     /// Decayed sample count over the cells used.
     pub weight: f64,
@@ -113,6 +115,7 @@ pub struct FitRules {
     /// Cells with fewer decayed samples are left out.
     pub min_cell_count: f64,
     pub min_range_span_m: f64,
+    pub estimate_height: bool,
 }
 
 /// Fits one sensor's cells at time `t_ns` against the parameter vectors
@@ -136,7 +139,7 @@ pub fn fit_sensor(
         weight += cell.n * e;
         let xr = cell.radial.regressors();
         let yr = cell.radial.current_mean(sensor, params);
-        radial_rows.push((vec![xr[0], xr[1]], yr, cell.radial.w * e));
+        radial_rows.push((vec![xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
         let xc = cell.cross.regressors();
         let yc = cell.cross.current_mean(sensor, params);
         cross_rows.push((vec![xc[2]], yc, cell.cross.w * e));
@@ -149,31 +152,47 @@ pub fn fit_sensor(
         range_offset_m: None,
         range_gain_ppm: None,
         azimuth_bias_rad: None,
+        height_offset_m: None,
         cells: ncells,
         weight,
     };
     if ncells < rules.min_cells.max(1) {
         return fit;
     }
+    // Radial models from the richest down: the first the cells support
+    // with full rank wins. Columns: offset, gain, height nuisance.
     let gain_ok = rmax - rmin >= rules.min_range_span_m && ncells >= 3;
-    if gain_ok {
-        if let Some(w) = wls(&radial_rows, 2, 1e-8) {
-            if w.rank == 2 {
-                fit.range_offset_m = Some((w.beta[0], w.sigma[0]));
-                fit.range_gain_ppm = Some((w.beta[1], w.sigma[1]));
-            }
-        }
+    let mut models: Vec<&[usize]> = Vec::new();
+    if gain_ok && rules.estimate_height {
+        models.push(&[0, 1, 2]);
     }
-    if fit.range_offset_m.is_none() {
+    if gain_ok {
+        models.push(&[0, 1]);
+    }
+    if rules.estimate_height {
+        models.push(&[0, 2]);
+    }
+    models.push(&[0]);
+    for cols in models {
         let rows: Vec<_> = radial_rows
             .iter()
-            .map(|(x, y, w)| (vec![x[0]], *y, *w))
+            .map(|(x, y, w)| (cols.iter().map(|&c| x[c]).collect::<Vec<_>>(), *y, *w))
             .collect();
-        if let Some(w) = wls(&rows, 1, 1e-8) {
-            if w.rank == 1 {
-                fit.range_offset_m = Some((w.beta[0], w.sigma[0]));
+        let Some(w) = wls(&rows, cols.len(), 1e-8) else {
+            continue;
+        };
+        if w.rank < cols.len() {
+            continue;
+        }
+        for (k, &c) in cols.iter().enumerate() {
+            let v = Some((w.beta[k], w.sigma[k]));
+            match c {
+                0 => fit.range_offset_m = v,
+                1 => fit.range_gain_ppm = v,
+                _ => fit.height_offset_m = v,
             }
         }
+        break;
     }
     if let Some(w) = wls(&cross_rows, 1, 1e-8) {
         if w.rank == 1 {
@@ -205,8 +224,18 @@ pub fn residual_cells(
     params: &[[f64; NPAR]],
     range_bin_m: f64,
     azimuth_bin_deg: f64,
+    t_ns: i64,
+    tau_s: f64,
 ) -> Vec<ResidualCell> {
-    cells
+    // Height bands are the fit's business: the table is per range and
+    // azimuth cell.
+    let mut merged: BTreeMap<(u32, u32), Cell> = BTreeMap::new();
+    for (&(rb, ab, _), c) in cells {
+        if c.count > 0 {
+            merged.entry((rb, ab)).or_default().merge_at(c, t_ns, tau_s);
+        }
+    }
+    merged
         .iter()
         .filter(|(_, c)| c.count > 0 && c.radial.w > 0.0)
         .map(|(&(rb, ab), c)| {

@@ -101,6 +101,11 @@ pub struct BiasSensor {
     pub azimuth_bias_sigma_deg: Option<f64>,
     pub time_offset_ms: Option<f64>,
     pub time_offset_sigma_ms: Option<f64>,
+    /// The Mode C height error nuisance (bias.json only, not reported).
+    #[serde(default)]
+    pub height_offset_m: Option<f64>,
+    #[serde(default)]
+    pub height_offset_sigma_m: Option<f64>,
     pub group: Option<String>,
     pub correctable: bool,
     #[serde(default)]

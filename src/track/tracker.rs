@@ -548,9 +548,9 @@ impl Tracker {
             let tr = &self.tracks[&id];
             self.misses(tr, cp.time_ns, &pred_xy)
         };
-        let (plot_xy, jp) = info
-            .geom
-            .plane_from_polar(cp.range_m, cp.azimuth_rad, ev.alt_m);
+        let (plot_xy, jp, dxy_dh) =
+            info.geom
+                .plane_from_polar_with_height(cp.range_m, cp.azimuth_rad, ev.alt_m);
         let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
         let dx = pred_xy - plot_xy;
         let maneuvering = imm.mu[1] > cfg.maneuver_threshold;
@@ -597,6 +597,11 @@ impl Tracker {
         }
         let confirmed = tr.confirmed;
         let (xc, _) = tr.imm.combined();
+        let baro = if tr.alt.measured {
+            dxy_dh
+        } else {
+            Vector2::zeros()
+        };
 
         out.feedback.observe(&Observation {
             track_id: id,
@@ -610,6 +615,7 @@ impl Tracker {
             cov: [s_dev[(0, 0)], s_dev[(0, 1)], s_dev[(1, 0)], s_dev[(1, 1)]],
             track_xy: [xc[0], xc[1]],
             velocity: [xc[2], xc[3]],
+            dxy_dheight: [baro[0], baro[1]],
             maneuvering,
             confirmed,
         });
