@@ -383,6 +383,14 @@ pub trait BiasFeedback {
     /// Called by the replay in time order at least once per second of
     /// plot time; the bias control updates its estimates here.
     fn tick(&mut self, time_ns: i64);
+    /// The track-and-sensor specific residual correction for a plot of
+    /// `sensor` that updates track `track_id` (the paper's "sensor and track
+    /// specific bias values"): radial and cross-range metres to subtract
+    /// from the plot, on top of `correction(sensor)`. The tracker applies it
+    /// to the filter update only, never to the `Observation` it reports.
+    fn track_correction(&self, _track_id: u64, _sensor: SensorIdx) -> Option<[f64; 2]> {
+        None
+    }
 }
 
 /// Replay without bias control.

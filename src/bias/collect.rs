@@ -84,8 +84,12 @@ pub struct SensorTrackState {
     /// corrections into it.
     pub dt: LowPass<{ 1 + NSPATIAL }>,
     /// Track-specific residual after the corrections in force (plot minus
-    /// the other sensors' mean, radial and cross-range, m).
-    pub resid: LowPass<2>,
+    /// the other sensors' mean, radial and cross-range, m), and the
+    /// per-sample noise variance of each component (m^2): the residual's
+    /// own variance is about that over the decayed count.
+    pub resid: LowPass<4>,
+    /// Number of partner sensors in the last residual sample.
+    pub partners: usize,
     /// Plane rotation from the sensor's local north to plane north here.
     pub phi: f64,
 }
@@ -574,9 +578,20 @@ impl Collector {
                 }
             }
             let st = track.sensors.entry(s).or_default();
+            st.partners = partners.len();
+            let var_sample = |u: [f64; 2]| {
+                let mut v = quad(&o.cov, u);
+                for (_, g, x) in &partners {
+                    let f = g / gsum;
+                    let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
+                    v += f * f * quad(&cj, u);
+                }
+                v
+            };
+            let (vr, vc) = (var_sample(ur), var_sample(uc));
             st.resid.add(
                 t,
-                &[dot2(ur, y_cur), dot2(uc, y_cur)],
+                &[dot2(ur, y_cur), dot2(uc, y_cur), vr, vc],
                 1.0,
                 rules.tau_track_s,
             );

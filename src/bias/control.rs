@@ -113,6 +113,18 @@ pub struct BiasConfig {
     /// Groups larger than this are solved through a grounded Cholesky
     /// instead of a dense eigen-decomposition (default 160).
     pub dense_solver_max: usize,
+    /// Gain (0..=1) of the track-and-sensor specific corrections fed to the
+    /// tracker: that fraction of a plot's low-passed deviation from the
+    /// mean of all sensors on its track is subtracted in the filter update
+    /// (default 0: off). They never enter the statistics, so they cannot
+    /// destabilise the loop; but on the experiment scenario they cost
+    /// tracking accuracy (20 min: position RMSE 79.7 m with gain 1 against
+    /// 71.3 m without; bias-free 55.9 against 54.8 m): the residual of a
+    /// 30 s track filter is mostly plot noise, which they add back.
+    pub track_correction_gain: f64,
+    /// A track-specific correction needs this decayed sample count of the
+    /// residual filter (default 3).
+    pub track_correction_min_count: f64,
     /// Iterations of the estimate update on the final statistics at the
     /// end of the replay (default 300).
     pub finish_iterations: usize,
@@ -154,6 +166,8 @@ impl Default for BiasConfig {
             min_relative_connectivity: 0.05,
             dense_solver_max: graph::DENSE_EIGEN_MAX,
             finish_iterations: 300,
+            track_correction_gain: 0.0,
+            track_correction_min_count: 3.0,
         }
     }
 }
@@ -236,6 +250,21 @@ impl BiasConfig {
                 rule: "in (0, 1)",
             });
         }
+        if !(0.0..=1.0).contains(&self.track_correction_gain) {
+            return Err(BiasError::BadConfig {
+                field: "track_correction_gain",
+                value: self.track_correction_gain.to_string(),
+                rule: "in [0, 1]",
+            });
+        }
+        if !(self.track_correction_min_count >= 0.0 && self.track_correction_min_count.is_finite())
+        {
+            return Err(BiasError::BadConfig {
+                field: "track_correction_min_count",
+                value: self.track_correction_min_count.to_string(),
+                rule: "finite and >= 0",
+            });
+        }
         if !(self.noise_inflation >= 1.0 && self.noise_inflation.is_finite()) {
             return Err(BiasError::BadConfig {
                 field: "noise_inflation",
@@ -270,7 +299,7 @@ impl BiasConfig {
         }
     }
 
-    fn fit_rules(&self, tau_s: f64) -> FitRules {
+    pub(crate) fn fit_rules(&self, tau_s: f64) -> FitRules {
         FitRules {
             tau_s,
             min_cells: self.min_cells,
@@ -322,6 +351,8 @@ pub struct BiasControl {
     /// Whether each estimate has ever been supported by the data.
     known: Vec<[bool; NPAR]>,
     applied: Vec<PlotCorrection>,
+    /// Whether each sensor's own correction is in force.
+    correcting: Vec<bool>,
     fits: Vec<SpatialFit>,
     time: TimeState,
     history: Vec<HistoryRow>,
@@ -380,6 +411,7 @@ impl BiasControl {
             params: vec![[0.0; NPAR]; n],
             known: vec![[false; NPAR]; n],
             applied: vec![init; n],
+            correcting: vec![false; n],
             fits: vec![empty_fit(); n],
             time: TimeState {
                 sol: vec![None; n],
@@ -405,7 +437,34 @@ impl BiasControl {
     /// replay can only use this through `BiasControl` itself.
     pub fn track_residual(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
         let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
-        (st.resid.g > 0.0).then_some(st.resid.x)
+        (st.resid.g > 0.0).then_some([st.resid.x[0], st.resid.x[1]])
+    }
+
+    /// The correction `track_correction` hands the tracker: the fraction
+    /// `gain (n - 1) / n` of the track residual (n sensors on the track:
+    /// the deviation from the mean of all of them, the issue's
+    /// `d_i - d_mean`), only while the sensor's own correction is in force.
+    fn track_specific(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
+        let g = self.cfg.track_correction_gain;
+        if !self.feedback || g <= 0.0 || !*self.correcting.get(sensor as usize)? {
+            return None;
+        }
+        let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
+        if st.resid.g < self.cfg.track_correction_min_count || st.partners == 0 {
+            return None;
+        }
+        let n = st.partners as f64 + 1.0;
+        let f = g * (n - 1.0) / n;
+        // Wiener shrinkage: a residual no larger than its own noise is
+        // mostly noise, and subtracting it would only add that noise to
+        // every later plot of the track.
+        let shrink = |x: f64, var_sample: f64| {
+            let var = var_sample / st.resid.g;
+            x * x / (x * x + var)
+        };
+        let x = st.resid.x;
+        let c = [f * x[0] * shrink(x[0], x[2]), f * x[1] * shrink(x[1], x[3])];
+        c.iter().all(|x| x.is_finite()).then_some(c)
     }
 
     /// Current estimate of a sensor: (range offset m, gain ppm, azimuth deg,
@@ -522,6 +581,7 @@ impl BiasControl {
 
     fn refresh_applied(&mut self, t: i64) {
         for i in 0..self.ids.len() {
+            self.correcting[i] = self.feedback && self.correctable_now(i, t);
             self.applied[i] = if !self.feedback {
                 PlotCorrection::NONE
             } else if self.correctable_now(i, t) {
@@ -658,6 +718,10 @@ impl BiasFeedback for BiasControl {
 
     fn track_ended(&mut self, track_id: u64) {
         self.col.track_ended(track_id);
+    }
+
+    fn track_correction(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
+        self.track_specific(track_id, sensor)
     }
 
     fn tick(&mut self, time_ns: i64) {

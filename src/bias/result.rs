@@ -131,9 +131,32 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
     }
     let group_id = |g: usize| format!("G{}", g + 1);
 
+    // Standard errors with the partners' uncertainty propagated (the
+    // per-sensor fits treat the other sensors' estimates as exact).
+    let joint = spatial::propagated_sigmas(&mem.cells, &p.fits, t, &cfg.fit_rules(mem.tau_s));
+    let fits: Vec<SpatialFit> = p
+        .fits
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let mut f = f.clone();
+            if let Some(j) = joint.as_ref().map(|j| j[i]) {
+                let set = |v: &mut Option<(f64, f64)>, s: Option<f64>| {
+                    if let (Some(x), Some(s)) = (v.as_mut(), s) {
+                        x.1 = x.1.max(s);
+                    }
+                };
+                set(&mut f.range_offset_m, j[0]);
+                set(&mut f.range_gain_ppm, j[1]);
+                set(&mut f.azimuth_bias_rad, j[2]);
+                set(&mut f.height_offset_m, j[3]);
+            }
+            f
+        })
+        .collect();
     let mut sensors = Vec::with_capacity(n);
     for i in 0..n {
-        let fit = &p.fits[i];
+        let fit = &fits[i];
         let weight = mem.spatial_weight(i, t);
         let samples = col.counts[i].spatial_samples;
         let enough = weight >= cfg.min_weight;

@@ -202,6 +202,167 @@ pub fn fit_sensor(
     fit
 }
 
+/// Largest network (sensors x spatial parameters) whose standard errors
+/// are propagated jointly; larger ones keep the per-sensor ones.
+pub const MAX_JOINT_PARAMS: usize = 2000;
+
+/// Standard errors of the converged spatial estimates with the partners'
+/// uncertainty propagated. A sensor's fit is relative to the other
+/// sensors' current estimates (the residuals are plot minus the partners'
+/// corrected mean), so at the fixed point of the iteration
+/// `p_i = H_i (y_i + C_i p)`, i.e. `p = (I - K)^-1 g` with
+/// `K_ij = H_i C_ij`; the per-sensor fit's covariance `S_i` is that of
+/// `g_i` only. Propagated: `cov(p) = (I - K)^-1 diag(S_i) (I - K)^-T`.
+/// Returns per sensor the sigmas of (offset, gain, azimuth rad, height) for
+/// the parameters `fits` estimated, or `None` if the network is too large
+/// or `I - K` is singular.
+pub fn propagated_sigmas(
+    cells: &[BTreeMap<CellKey, Cell>],
+    fits: &[SpatialFit],
+    t_ns: i64,
+    rules: &FitRules,
+) -> Option<Vec<[Option<f64>; 4]>> {
+    use nalgebra::{DMatrix, DVector};
+    let n = fits.len();
+    let np = 4 * n;
+    if np == 0 || np > MAX_JOINT_PARAMS {
+        return None;
+    }
+    // Global parameter index of (sensor, spatial k): k = 0 offset, 1 gain,
+    // 2 azimuth, 3 height (the collector's order, HEIGHT = 3).
+    let gi = |i: usize, k: usize| 4 * i + k;
+    let mut kmat = DMatrix::<f64>::zeros(np, np);
+    let mut sdiag = DMatrix::<f64>::zeros(np, np);
+    for i in 0..n {
+        let f = &fits[i];
+        let radial_cols: Vec<usize> = [
+            (0, f.range_offset_m),
+            (1, f.range_gain_ppm),
+            (HEIGHT, f.height_offset_m),
+        ]
+        .iter()
+        .filter(|(_, v)| v.is_some())
+        .map(|(k, _)| *k)
+        .collect();
+        // (component, columns, sigma^2 scale from the fit) per sub-fit.
+        let mut subfits: Vec<(bool, Vec<usize>)> = Vec::new();
+        if !radial_cols.is_empty() {
+            subfits.push((true, radial_cols));
+        }
+        if f.azimuth_bias_rad.is_some() {
+            subfits.push((false, vec![2]));
+        }
+        for (radial, cols) in subfits {
+            let used: Vec<&Cell> = cells[i]
+                .values()
+                .filter(|c| c.n * c.decay_at(t_ns, rules.tau_s) >= rules.min_cell_count)
+                .collect();
+            let m = used.len();
+            let q = cols.len();
+            if m <= q {
+                continue;
+            }
+            let mut a = DMatrix::<f64>::zeros(m, q);
+            let mut w = DVector::<f64>::zeros(m);
+            for (r, c) in used.iter().enumerate() {
+                let comp = if radial { &c.radial } else { &c.cross };
+                let x = comp.regressors();
+                for (k, &col) in cols.iter().enumerate() {
+                    a[(r, k)] = x[col];
+                }
+                w[r] = comp.w * c.decay_at(t_ns, rules.tau_s);
+            }
+            let atw = {
+                let mut t = a.transpose();
+                for r in 0..m {
+                    for k in 0..q {
+                        t[(k, r)] *= w[r];
+                    }
+                }
+                t
+            };
+            let Some(ninv) = (&atw * &a).try_inverse() else {
+                continue;
+            };
+            // The fit's own covariance: its reported sigmas squared scale
+            // the information matrix's inverse (residual variance).
+            let sig: Vec<f64> = cols
+                .iter()
+                .map(|&col| match col {
+                    0 => f.range_offset_m.map_or(0.0, |v| v.1),
+                    1 => f.range_gain_ppm.map_or(0.0, |v| v.1),
+                    2 => f.azimuth_bias_rad.map_or(0.0, |v| v.1),
+                    _ => f.height_offset_m.map_or(0.0, |v| v.1),
+                })
+                .collect();
+            let s2 = if ninv[(0, 0)] > 0.0 {
+                sig[0] * sig[0] / ninv[(0, 0)]
+            } else {
+                continue;
+            };
+            let h = &ninv * &atw; // q x m
+            for k1 in 0..q {
+                for k2 in 0..q {
+                    sdiag[(gi(i, cols[k1]), gi(i, cols[k2]))] = s2 * ninv[(k1, k2)];
+                }
+            }
+            // C: the partners' coefficient means per cell.
+            let partners: std::collections::BTreeSet<SensorIdx> = used
+                .iter()
+                .flat_map(|c| {
+                    let comp = if radial { &c.radial } else { &c.cross };
+                    comp.cross.keys().copied().collect::<Vec<_>>()
+                })
+                .collect();
+            for j in partners {
+                let ju = j as usize;
+                if ju >= n || ju == i {
+                    continue;
+                }
+                let mut cj = DMatrix::<f64>::zeros(m, 4);
+                for (r, c) in used.iter().enumerate() {
+                    let comp = if radial { &c.radial } else { &c.cross };
+                    if let (Some(v), true) = (comp.cross.get(&j), comp.w > 0.0) {
+                        for k in 0..4 {
+                            cj[(r, k)] = v[k] / comp.w;
+                        }
+                    }
+                }
+                let kij = &h * cj; // q x 4
+                for (k1, &col) in cols.iter().enumerate() {
+                    for k in 0..4 {
+                        kmat[(gi(i, col), gi(ju, k))] += kij[(k1, k)];
+                    }
+                }
+            }
+        }
+    }
+    // Parameters nobody estimated stay out: keep their rows/columns as
+    // identity so the system stays regular.
+    let active: Vec<bool> = (0..np).map(|g| sdiag[(g, g)] > 0.0).collect();
+    let mut imk = DMatrix::<f64>::identity(np, np);
+    for r in 0..np {
+        for c in 0..np {
+            if active[r] && active[c] {
+                imk[(r, c)] -= kmat[(r, c)];
+            }
+        }
+    }
+    let lu = imk.lu();
+    let x = lu.solve(&sdiag)?; // (I-K)^-1 S
+    let cov = lu.solve(&x.transpose())?; // (I-K)^-1 ((I-K)^-1 S)^T
+    let out = (0..n)
+        .map(|i| {
+            std::array::from_fn(|k| {
+                let g = gi(i, k);
+                let v = cov[(g, g)];
+                (active[g] && v.is_finite() && v > 0.0).then(|| v.sqrt())
+            })
+        })
+        .collect();
+    Some(out)
+}
+
 /// One row of `residual_cells.parquet`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResidualCell {

@@ -538,7 +538,14 @@ impl Tracker {
         ev: &PairEval,
         out: &mut Outputs<'_>,
     ) -> Result<bool, SinkError> {
-        let Some(imm) = Imm::update(&ev.pred, &ev.lin) else {
+        let lin = match out.feedback.track_correction(id, cp.plot.sensor) {
+            Some([dr, dc]) => Linearized {
+                nu: ev.lin.nu - Vector2::new(dr, dc / cp.range_m),
+                ..ev.lin
+            },
+            None => ev.lin,
+        };
+        let Some(imm) = Imm::update(&ev.pred, &lin) else {
             return Ok(false);
         };
         let cfg = &self.cfg;
