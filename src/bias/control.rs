@@ -25,6 +25,10 @@ use super::spatial::{self, FitRules, SpatialFit};
 use crate::model::{BiasFeedback, Observation, PlotCorrection, Sensor, SensorIdx};
 use serde::{Deserialize, Serialize};
 
+/// Largest network whose clock standard errors get the spatial estimates'
+/// uncertainty propagated (4 re-solves per sensor at the end of a replay).
+pub const MAX_PROPAGATED_SENSORS: usize = 64;
+
 /// Every constant of the bias control. Defaults in `Default`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -489,8 +493,14 @@ impl BiasControl {
         }
     }
 
-    fn solve_time(&mut self, t: i64, long: bool) {
-        let n = self.ids.len();
+    /// The pair time differences re-referenced to the spatial estimates
+    /// `params`, and their pair keys.
+    fn pair_measurements(
+        &self,
+        t: i64,
+        long: bool,
+        params: &[[f64; NPAR]],
+    ) -> (Vec<PairMeasurement>, Vec<(SensorIdx, SensorIdx)>) {
         let mut meas = Vec::new();
         let mut keys = Vec::new();
         let mem = self.memory(long);
@@ -501,7 +511,7 @@ impl BiasControl {
             {
                 continue;
             }
-            let d = p.current_difference(lo, hi, &self.params);
+            let d = p.current_difference(lo, hi, params);
             if d.is_finite() {
                 meas.push(PairMeasurement {
                     a: lo as usize,
@@ -512,6 +522,68 @@ impl BiasControl {
                 keys.push((lo, hi));
             }
         }
+        (meas, keys)
+    }
+
+    /// Variance (s^2) each sensor's clock estimate inherits from the
+    /// spatial estimates: the along-track time differences are
+    /// re-referenced to them, so a range offset error moves every pair of
+    /// that sensor the same way, which the pair misfit (and so the
+    /// Laplacian's standard error) cannot see. Propagated by re-solving
+    /// with each spatial estimate moved by its standard error (independent
+    /// errors assumed); only for networks up to `MAX_PROPAGATED_SENSORS`.
+    fn time_variance_from_spatial(&self, t: i64, long: bool) -> Option<Vec<f64>> {
+        let n = self.ids.len();
+        if n > MAX_PROPAGATED_SENSORS {
+            return None;
+        }
+        let reference = self.time_reference.map(|r| r as usize);
+        let solve = |params: &[[f64; NPAR]]| {
+            let (meas, _) = self.pair_measurements(t, long, params);
+            solver::solve_network(
+                n,
+                &meas,
+                reference,
+                &self.cfg.split_rules(),
+                self.cfg.dense_solver_max,
+            )
+            .ok()
+            .map(|(_, sol)| sol)
+        };
+        let base = solve(&self.params)?;
+        let mut var = vec![0.0; n];
+        for i in 0..n {
+            let f = &self.fits[i];
+            let sig = [
+                f.range_offset_m,
+                f.range_gain_ppm,
+                f.azimuth_bias_rad,
+                f.height_offset_m,
+            ];
+            for (k, s) in sig.iter().enumerate() {
+                let Some((_, sk)) = s else { continue };
+                if !(sk.is_finite() && *sk > 0.0) {
+                    continue;
+                }
+                let mut p = self.params.clone();
+                p[i][k] += sk;
+                let Some(sol) = solve(&p) else { continue };
+                for m in 0..n {
+                    if let (Some((a, _)), Some((b, _))) = (base[m], sol[m]) {
+                        var[m] += (b - a) * (b - a);
+                    }
+                }
+            }
+        }
+        Some(var)
+    }
+
+    fn solve_time(&mut self, t: i64, long: bool) {
+        let n = self.ids.len();
+        let (meas, keys) = {
+            let params = self.params.clone();
+            self.pair_measurements(t, long, &params)
+        };
         let reference = self.time_reference.map(|r| r as usize);
         let (groups, sol) = match solver::solve_network(
             n,
@@ -678,6 +750,13 @@ impl BiasControl {
         long.converge(t, true);
         let use_long = !Self::step_detected(&self, &long, self.cfg.step_detection_sigmas);
         let mut chosen = if use_long { long } else { self };
+        if let Some(extra) = chosen.time_variance_from_spatial(t, use_long) {
+            for (s, v) in chosen.time.sol.iter_mut().zip(extra) {
+                if let Some((_, sig)) = s.as_mut() {
+                    *sig = (*sig * *sig + v).sqrt();
+                }
+            }
+        }
         chosen.refresh_applied(t);
         // The final estimates replace an update's row at the same time.
         chosen.history.retain(|h| h.time_ns != t);
