@@ -878,6 +878,56 @@ mod tests {
         }
     }
 
+    /// A plot of sensor 0 sitting 30 m beyond the track, sensor 1 on it:
+    /// the track-specific correction pulls sensor 0's plots towards the
+    /// mean of the two (at most half the deviation, less by the Wiener
+    /// shrinkage), radially only; off (the default) it gives nothing.
+    #[test]
+    fn track_correction_pulls_towards_the_sensor_mean() {
+        let sensors = [sensor("A"), sensor("B")];
+        let cfg = BiasConfig {
+            track_correction_gain: 1.0,
+            ..BiasConfig::default()
+        };
+        let mut ctl = BiasControl::new(&sensors, cfg, true, None).unwrap();
+        let mut off = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
+        ctl.correcting = vec![true; 2];
+        off.correcting = vec![true; 2];
+        let (r, a) = (80_000.0f64, 40f64.to_radians());
+        let ur = [a.sin(), a.cos()];
+        for k in 0..40 {
+            let s = (k % 2) as SensorIdx;
+            let extra = if s == 0 { 30.0 } else { 0.0 };
+            let pred = [r * ur[0], r * ur[1]];
+            let rp = r + extra;
+            let o = Observation {
+                track_id: 9,
+                sensor: s,
+                time_ns: k as i64 * 2_000_000_000,
+                plot_range_m: rp,
+                plot_azimuth_rad: a,
+                predicted_range_m: r,
+                predicted_azimuth_rad: a,
+                dx: [-extra * ur[0], -extra * ur[1]],
+                cov: [2500.0, 0.0, 0.0, 2500.0],
+                track_xy: pred,
+                velocity: [150.0, 0.0],
+                dxy_dheight: [0.0, 0.0],
+                maneuvering: false,
+                confirmed: true,
+            };
+            ctl.observe(&o);
+            off.observe(&o);
+        }
+        let c = ctl.track_correction(9, 0).expect("correction");
+        assert!(c[0] > 5.0 && c[0] <= 15.0, "radial {}", c[0]);
+        assert!(c[1].abs() < 1e-6, "cross {}", c[1]);
+        let c1 = ctl.track_correction(9, 1).expect("correction");
+        assert!(c1[0] < -5.0 && c1[0] >= -15.0, "partner radial {}", c1[0]);
+        assert_eq!(off.track_correction(9, 0), None);
+        assert_eq!(ctl.track_correction(10, 0), None);
+    }
+
     #[test]
     fn no_data_means_no_correction_and_null_estimates() {
         let sensors = [sensor("A"), sensor("B")];
