@@ -102,6 +102,10 @@ pub struct BiasConfig {
     /// offset and gain alone would absorb as bias (DESIGN-NOTES); it is
     /// never applied to the plots.
     pub estimate_height: bool,
+    /// The height nuisance is left out of a sensor's fit when it would
+    /// multiply the range offset's standard error by more than this
+    /// (default 2, a variance inflation of 4).
+    pub max_height_inflation: f64,
     /// A pair enters the overlap graph with at least this many common
     /// tracks (default 3) ...
     pub min_common_tracks: u64,
@@ -164,6 +168,7 @@ impl Default for BiasConfig {
             max_time_offset_ms: 10_000.0,
             max_height_offset_m: 1000.0,
             estimate_height: true,
+            max_height_inflation: 2.0,
             min_common_tracks: 3,
             min_pair_weight: 1.0,
             weak_link_ratio: 0.1,
@@ -217,6 +222,7 @@ impl BiasConfig {
             ("max_azimuth_bias_deg", self.max_azimuth_bias_deg),
             ("max_time_offset_ms", self.max_time_offset_ms),
             ("max_height_offset_m", self.max_height_offset_m),
+            ("max_height_inflation", self.max_height_inflation),
             ("weak_link_ratio", self.weak_link_ratio),
             ("min_relative_connectivity", self.min_relative_connectivity),
         ];
@@ -310,6 +316,7 @@ impl BiasConfig {
             min_cell_count: self.min_cell_count,
             min_range_span_m: self.min_range_span_m,
             estimate_height: self.estimate_height,
+            max_height_inflation: self.max_height_inflation,
         }
     }
 

@@ -116,6 +116,7 @@ pub struct FitRules {
     pub min_cell_count: f64,
     pub min_range_span_m: f64,
     pub estimate_height: bool,
+    pub max_height_inflation: f64,
 }
 
 /// Fits one sensor's cells at time `t_ns` against the parameter vectors
@@ -173,16 +174,28 @@ pub fn fit_sensor(
         models.push(&[0, 2]);
     }
     models.push(&[0]);
-    for cols in models {
+    let fit_cols = |cols: &[usize]| {
         let rows: Vec<_> = radial_rows
             .iter()
             .map(|(x, y, w)| (cols.iter().map(|&c| x[c]).collect::<Vec<_>>(), *y, *w))
             .collect();
-        let Some(w) = wls(&rows, cols.len(), 1e-8) else {
+        wls(&rows, cols.len(), 1e-8).filter(|w| w.rank == cols.len())
+    };
+    for cols in models {
+        let Some(w) = fit_cols(cols) else {
             continue;
         };
-        if w.rank < cols.len() {
-            continue;
+        // Collinearity guard: the height column must not inflate the
+        // range offset's standard error beyond `max_height_inflation` (few
+        // flight levels over a short range span make tan(elevation) look
+        // like an offset, and the nuisance then only adds noise).
+        if cols.contains(&2) {
+            let without: Vec<usize> = cols.iter().copied().filter(|&c| c != 2).collect();
+            if let Some(w0) = fit_cols(&without) {
+                if !(w.sigma[0] <= rules.max_height_inflation * w0.sigma[0]) {
+                    continue;
+                }
+            }
         }
         for (k, &c) in cols.iter().enumerate() {
             let v = Some((w.beta[k], w.sigma[k]));
