@@ -192,7 +192,7 @@ pub fn fit_sensor(
         if cols.contains(&2) {
             let without: Vec<usize> = cols.iter().copied().filter(|&c| c != 2).collect();
             if let Some(w0) = fit_cols(&without) {
-                if !(w.sigma[0] <= rules.max_height_inflation * w0.sigma[0]) {
+                if w.sigma[0].is_nan() || w.sigma[0] > rules.max_height_inflation * w0.sigma[0] {
                     continue;
                 }
             }
