@@ -319,6 +319,12 @@ pub struct Observation {
     /// Track position and velocity in the system plane (m, m/s).
     pub track_xy: [f64; 2],
     pub velocity: [f64; 2],
+    /// How the plot's plane position moves per metre of the height its
+    /// projection used (m/m, system plane), when that height is barometric
+    /// (the plot's Mode C or the track's); zero when it is a default guess.
+    /// Lets the bias control keep a Mode C height error out of the range
+    /// estimates.
+    pub dxy_dheight: [f64; 2],
     /// The IMM says the target is turning or accelerating: keep it out of
     /// the time statistics.
     pub maneuvering: bool,
@@ -377,6 +383,14 @@ pub trait BiasFeedback {
     /// Called by the replay in time order at least once per second of
     /// plot time; the bias control updates its estimates here.
     fn tick(&mut self, time_ns: i64);
+    /// The track-and-sensor specific residual correction for a plot of
+    /// `sensor` that updates track `track_id` (the paper's "sensor and track
+    /// specific bias values"): radial and cross-range metres to subtract
+    /// from the plot, on top of `correction(sensor)`. The tracker applies it
+    /// to the filter update only, never to the `Observation` it reports.
+    fn track_correction(&self, _track_id: u64, _sensor: SensorIdx) -> Option<[f64; 2]> {
+        None
+    }
 }
 
 /// Replay without bias control.

@@ -17,13 +17,17 @@
 //! at the pace the statistics forget the old value: to within a fraction
 //! `q` of the step after about `tau_s * ln(1/q)` (`settling_time_s` below).
 
-use super::collect::{CollectRules, Collector, Memory, NPAR};
+use super::collect::{CollectRules, Collector, Memory, NPAR, TIME};
 use super::graph::{self, Group, SplitRules};
 use super::result::BiasResult;
 use super::solver::{self, PairMeasurement};
 use super::spatial::{self, FitRules, SpatialFit};
 use crate::model::{BiasFeedback, Observation, PlotCorrection, Sensor, SensorIdx};
 use serde::{Deserialize, Serialize};
+
+/// Largest network whose clock standard errors get the spatial estimates'
+/// uncertainty propagated (4 re-solves per sensor at the end of a replay).
+pub const MAX_PROPAGATED_SENSORS: usize = 64;
 
 /// Every constant of the bias control. Defaults in `Default`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,6 +59,8 @@ pub struct BiasConfig {
     pub range_bin_m: f64,
     /// Azimuth bin of the coverage cells, deg (default 15).
     pub azimuth_bin_deg: f64,
+    /// Height band of the coverage cells, m above the site (default 3000).
+    pub height_bin_m: f64,
     /// Another sensor's state on a track older than this is not used as a
     /// reference, s (default 30).
     pub max_state_age_s: f64,
@@ -89,6 +95,17 @@ pub struct BiasConfig {
     pub max_range_gain_ppm: f64,
     pub max_azimuth_bias_deg: f64,
     pub max_time_offset_ms: f64,
+    pub max_height_offset_m: f64,
+    /// Estimate a Mode C height error per sensor as a nuisance parameter of
+    /// the radial fit (default true). The error of a barometric height
+    /// moves a plot radially by about `tan(elevation) dh`, which a range
+    /// offset and gain alone would absorb as bias (DESIGN-NOTES); it is
+    /// never applied to the plots.
+    pub estimate_height: bool,
+    /// The height nuisance is left out of a sensor's fit when it would
+    /// multiply the range offset's standard error by more than this
+    /// (default 2, a variance inflation of 4).
+    pub max_height_inflation: f64,
     /// A pair enters the overlap graph with at least this many common
     /// tracks (default 3) ...
     pub min_common_tracks: u64,
@@ -107,6 +124,18 @@ pub struct BiasConfig {
     /// Groups larger than this are solved through a grounded Cholesky
     /// instead of a dense eigen-decomposition (default 160).
     pub dense_solver_max: usize,
+    /// Gain (0..=1) of the track-and-sensor specific corrections fed to the
+    /// tracker: that fraction of a plot's low-passed deviation from the
+    /// mean of all sensors on its track is subtracted in the filter update
+    /// (default 0: off). They never enter the statistics, so they cannot
+    /// destabilise the loop; but on the experiment scenario they cost
+    /// tracking accuracy (20 min: position RMSE 79.7 m with gain 1 against
+    /// 71.3 m without; bias-free 55.9 against 54.8 m): the residual of a
+    /// 30 s track filter is mostly plot noise, which they add back.
+    pub track_correction_gain: f64,
+    /// A track-specific correction needs this decayed sample count of the
+    /// residual filter (default 3).
+    pub track_correction_min_count: f64,
     /// Iterations of the estimate update on the final statistics at the
     /// end of the replay (default 300).
     pub finish_iterations: usize,
@@ -124,6 +153,7 @@ impl Default for BiasConfig {
             history_interval_s: 5.0,
             range_bin_m: 20_000.0,
             azimuth_bin_deg: 15.0,
+            height_bin_m: 3000.0,
             max_state_age_s: 30.0,
             min_state_count: 1.5,
             min_speed_mps: 30.0,
@@ -139,12 +169,17 @@ impl Default for BiasConfig {
             max_range_gain_ppm: 5000.0,
             max_azimuth_bias_deg: 3.0,
             max_time_offset_ms: 10_000.0,
+            max_height_offset_m: 1000.0,
+            estimate_height: true,
+            max_height_inflation: 2.0,
             min_common_tracks: 3,
             min_pair_weight: 1.0,
             weak_link_ratio: 0.1,
             min_relative_connectivity: 0.2,
             dense_solver_max: graph::DENSE_EIGEN_MAX,
             finish_iterations: 300,
+            track_correction_gain: 0.0,
+            track_correction_min_count: 3.0,
         }
     }
 }
@@ -183,11 +218,14 @@ impl BiasConfig {
             ("history_interval_s", self.history_interval_s),
             ("range_bin_m", self.range_bin_m),
             ("azimuth_bin_deg", self.azimuth_bin_deg),
+            ("height_bin_m", self.height_bin_m),
             ("max_state_age_s", self.max_state_age_s),
             ("max_range_offset_m", self.max_range_offset_m),
             ("max_range_gain_ppm", self.max_range_gain_ppm),
             ("max_azimuth_bias_deg", self.max_azimuth_bias_deg),
             ("max_time_offset_ms", self.max_time_offset_ms),
+            ("max_height_offset_m", self.max_height_offset_m),
+            ("max_height_inflation", self.max_height_inflation),
             ("weak_link_ratio", self.weak_link_ratio),
             ("min_relative_connectivity", self.min_relative_connectivity),
         ];
@@ -225,6 +263,21 @@ impl BiasConfig {
                 rule: "in (0, 1)",
             });
         }
+        if !(0.0..=1.0).contains(&self.track_correction_gain) {
+            return Err(BiasError::BadConfig {
+                field: "track_correction_gain",
+                value: self.track_correction_gain.to_string(),
+                rule: "in [0, 1]",
+            });
+        }
+        if !(self.track_correction_min_count >= 0.0 && self.track_correction_min_count.is_finite())
+        {
+            return Err(BiasError::BadConfig {
+                field: "track_correction_min_count",
+                value: self.track_correction_min_count.to_string(),
+                rule: "finite and >= 0",
+            });
+        }
         if !(self.noise_inflation >= 1.0 && self.noise_inflation.is_finite()) {
             return Err(BiasError::BadConfig {
                 field: "noise_inflation",
@@ -249,6 +302,7 @@ impl BiasConfig {
             tau_long_s: self.tau_final_s,
             range_bin_m: self.range_bin_m,
             azimuth_bin_deg: self.azimuth_bin_deg,
+            height_bin_m: self.height_bin_m,
             max_state_age_s: self.max_state_age_s,
             min_state_count: self.min_state_count,
             min_speed_mps: self.min_speed_mps,
@@ -258,12 +312,14 @@ impl BiasConfig {
         }
     }
 
-    fn fit_rules(&self, tau_s: f64) -> FitRules {
+    pub(crate) fn fit_rules(&self, tau_s: f64) -> FitRules {
         FitRules {
             tau_s,
             min_cells: self.min_cells,
             min_cell_count: self.min_cell_count,
             min_range_span_m: self.min_range_span_m,
+            estimate_height: self.estimate_height,
+            max_height_inflation: self.max_height_inflation,
         }
     }
 
@@ -309,6 +365,8 @@ pub struct BiasControl {
     /// Whether each estimate has ever been supported by the data.
     known: Vec<[bool; NPAR]>,
     applied: Vec<PlotCorrection>,
+    /// Whether each sensor's own correction is in force.
+    correcting: Vec<bool>,
     fits: Vec<SpatialFit>,
     time: TimeState,
     history: Vec<HistoryRow>,
@@ -323,6 +381,7 @@ fn empty_fit() -> SpatialFit {
         range_offset_m: None,
         range_gain_ppm: None,
         azimuth_bias_rad: None,
+        height_offset_m: None,
         cells: 0,
         weight: 0.0,
     }
@@ -366,6 +425,7 @@ impl BiasControl {
             params: vec![[0.0; NPAR]; n],
             known: vec![[false; NPAR]; n],
             applied: vec![init; n],
+            correcting: vec![false; n],
             fits: vec![empty_fit(); n],
             time: TimeState {
                 sol: vec![None; n],
@@ -391,7 +451,34 @@ impl BiasControl {
     /// replay can only use this through `BiasControl` itself.
     pub fn track_residual(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
         let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
-        (st.resid.g > 0.0).then_some(st.resid.x)
+        (st.resid.g > 0.0).then_some([st.resid.x[0], st.resid.x[1]])
+    }
+
+    /// The correction `track_correction` hands the tracker: the fraction
+    /// `gain (n - 1) / n` of the track residual (n sensors on the track:
+    /// the deviation from the mean of all of them, the issue's
+    /// `d_i - d_mean`), only while the sensor's own correction is in force.
+    fn track_specific(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
+        let g = self.cfg.track_correction_gain;
+        if !self.feedback || g <= 0.0 || !*self.correcting.get(sensor as usize)? {
+            return None;
+        }
+        let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
+        if st.resid.g < self.cfg.track_correction_min_count || st.partners == 0 {
+            return None;
+        }
+        let n = st.partners as f64 + 1.0;
+        let f = g * (n - 1.0) / n;
+        // Wiener shrinkage: a residual no larger than its own noise is
+        // mostly noise, and subtracting it would only add that noise to
+        // every later plot of the track.
+        let shrink = |x: f64, var_sample: f64| {
+            let var = var_sample / st.resid.g;
+            x * x / (x * x + var)
+        };
+        let x = st.resid.x;
+        let c = [f * x[0] * shrink(x[0], x[2]), f * x[1] * shrink(x[1], x[3])];
+        c.iter().all(|x| x.is_finite()).then_some(c)
     }
 
     /// Current estimate of a sensor: (range offset m, gain ppm, azimuth deg,
@@ -404,7 +491,7 @@ impl BiasControl {
             k[0].then_some(p[0]),
             k[1].then_some(p[1]),
             k[2].then_some(p[2].to_degrees()),
-            k[3].then_some(-p[3] * 1e3),
+            k[TIME].then_some(-p[TIME] * 1e3),
         ]
     }
 
@@ -416,8 +503,14 @@ impl BiasControl {
         }
     }
 
-    fn solve_time(&mut self, t: i64, long: bool) {
-        let n = self.ids.len();
+    /// The pair time differences re-referenced to the spatial estimates
+    /// `params`, and their pair keys.
+    fn pair_measurements(
+        &self,
+        t: i64,
+        long: bool,
+        params: &[[f64; NPAR]],
+    ) -> (Vec<PairMeasurement>, Vec<(SensorIdx, SensorIdx)>) {
         let mut meas = Vec::new();
         let mut keys = Vec::new();
         let mem = self.memory(long);
@@ -428,7 +521,7 @@ impl BiasControl {
             {
                 continue;
             }
-            let d = p.current_difference(lo, hi, &self.params);
+            let d = p.current_difference(lo, hi, params);
             if d.is_finite() {
                 meas.push(PairMeasurement {
                     a: lo as usize,
@@ -439,6 +532,68 @@ impl BiasControl {
                 keys.push((lo, hi));
             }
         }
+        (meas, keys)
+    }
+
+    /// Variance (s^2) each sensor's clock estimate inherits from the
+    /// spatial estimates: the along-track time differences are
+    /// re-referenced to them, so a range offset error moves every pair of
+    /// that sensor the same way, which the pair misfit (and so the
+    /// Laplacian's standard error) cannot see. Propagated by re-solving
+    /// with each spatial estimate moved by its standard error (independent
+    /// errors assumed); only for networks up to `MAX_PROPAGATED_SENSORS`.
+    fn time_variance_from_spatial(&self, t: i64, long: bool) -> Option<Vec<f64>> {
+        let n = self.ids.len();
+        if n > MAX_PROPAGATED_SENSORS {
+            return None;
+        }
+        let reference = self.time_reference.map(|r| r as usize);
+        let solve = |params: &[[f64; NPAR]]| {
+            let (meas, _) = self.pair_measurements(t, long, params);
+            solver::solve_network(
+                n,
+                &meas,
+                reference,
+                &self.cfg.split_rules(),
+                self.cfg.dense_solver_max,
+            )
+            .ok()
+            .map(|(_, sol)| sol)
+        };
+        let base = solve(&self.params)?;
+        let mut var = vec![0.0; n];
+        for i in 0..n {
+            let f = &self.fits[i];
+            let sig = [
+                f.range_offset_m,
+                f.range_gain_ppm,
+                f.azimuth_bias_rad,
+                f.height_offset_m,
+            ];
+            for (k, s) in sig.iter().enumerate() {
+                let Some((_, sk)) = s else { continue };
+                if !(sk.is_finite() && *sk > 0.0) {
+                    continue;
+                }
+                let mut p = self.params.clone();
+                p[i][k] += sk;
+                let Some(sol) = solve(&p) else { continue };
+                for m in 0..n {
+                    if let (Some((a, _)), Some((b, _))) = (base[m], sol[m]) {
+                        var[m] += (b - a) * (b - a);
+                    }
+                }
+            }
+        }
+        Some(var)
+    }
+
+    fn solve_time(&mut self, t: i64, long: bool) {
+        let n = self.ids.len();
+        let (meas, keys) = {
+            let params = self.params.clone();
+            self.pair_measurements(t, long, &params)
+        };
         let reference = self.time_reference.map(|r| r as usize);
         let (groups, sol) = match solver::solve_network(
             n,
@@ -455,8 +610,8 @@ impl BiasControl {
         let lim = self.cfg.max_time_offset_ms * 1e-3;
         for (i, s) in sol.iter().enumerate() {
             if let Some((off, _)) = s {
-                self.params[i][3] = -off.clamp(-lim, lim);
-                self.known[i][3] = true;
+                self.params[i][TIME] = -off.clamp(-lim, lim);
+                self.known[i][TIME] = true;
             }
         }
         self.time = TimeState { groups, keys, sol };
@@ -475,12 +630,18 @@ impl BiasControl {
             self.cfg.max_range_offset_m,
             self.cfg.max_range_gain_ppm,
             self.cfg.max_azimuth_bias_deg.to_radians(),
+            self.cfg.max_height_offset_m,
         ];
-        let unit = [0.01, 0.01, 1e-7];
+        let unit = [0.01, 0.01, 1e-7, 0.01];
         let mut step: f64 = 0.0;
         for (i, f) in fits.iter().enumerate() {
-            let deltas = [f.range_offset_m, f.range_gain_ppm, f.azimuth_bias_rad];
-            for k in 0..3 {
+            let deltas = [
+                f.range_offset_m,
+                f.range_gain_ppm,
+                f.azimuth_bias_rad,
+                f.height_offset_m,
+            ];
+            for k in 0..4 {
                 if let Some((d, _)) = deltas[k] {
                     let new = (self.params[i][k] + beta * d).clamp(-lim[k], lim[k]);
                     step = step.max((new - self.params[i][k]).abs() / unit[k]);
@@ -502,6 +663,7 @@ impl BiasControl {
 
     fn refresh_applied(&mut self, t: i64) {
         for i in 0..self.ids.len() {
+            self.correcting[i] = self.feedback && self.correctable_now(i, t);
             self.applied[i] = if !self.feedback {
                 PlotCorrection::NONE
             } else if self.correctable_now(i, t) {
@@ -510,8 +672,8 @@ impl BiasControl {
                     range_offset_m: p[0],
                     range_gain_ppm: p[1],
                     azimuth_bias_rad: p[2],
-                    time_offset_ns: if self.known[i][3] {
-                        (-p[3] * 1e9).round() as i64
+                    time_offset_ns: if self.known[i][TIME] {
+                        (-p[TIME] * 1e9).round() as i64
                     } else {
                         0
                     },
@@ -598,6 +760,13 @@ impl BiasControl {
         long.converge(t, true);
         let use_long = !Self::step_detected(&self, &long, self.cfg.step_detection_sigmas);
         let mut chosen = if use_long { long } else { self };
+        if let Some(extra) = chosen.time_variance_from_spatial(t, use_long) {
+            for (s, v) in chosen.time.sol.iter_mut().zip(extra) {
+                if let Some((_, sig)) = s.as_mut() {
+                    *sig = (*sig * *sig + v).sqrt();
+                }
+            }
+        }
         chosen.refresh_applied(t);
         // The final estimates replace an update's row at the same time.
         chosen.history.retain(|h| h.time_ns != t);
@@ -638,6 +807,10 @@ impl BiasFeedback for BiasControl {
 
     fn track_ended(&mut self, track_id: u64) {
         self.col.track_ended(track_id);
+    }
+
+    fn track_correction(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
+        self.track_specific(track_id, sensor)
     }
 
     fn tick(&mut self, time_ns: i64) {
@@ -713,6 +886,56 @@ mod tests {
             assert!(bad.validate().is_err());
             assert!(BiasControl::new(&[sensor("R1")], bad, true, None).is_err());
         }
+    }
+
+    /// A plot of sensor 0 sitting 30 m beyond the track, sensor 1 on it:
+    /// the track-specific correction pulls sensor 0's plots towards the
+    /// mean of the two (at most half the deviation, less by the Wiener
+    /// shrinkage), radially only; off (the default) it gives nothing.
+    #[test]
+    fn track_correction_pulls_towards_the_sensor_mean() {
+        let sensors = [sensor("A"), sensor("B")];
+        let cfg = BiasConfig {
+            track_correction_gain: 1.0,
+            ..BiasConfig::default()
+        };
+        let mut ctl = BiasControl::new(&sensors, cfg, true, None).unwrap();
+        let mut off = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
+        ctl.correcting = vec![true; 2];
+        off.correcting = vec![true; 2];
+        let (r, a) = (80_000.0f64, 40f64.to_radians());
+        let ur = [a.sin(), a.cos()];
+        for k in 0..40 {
+            let s = (k % 2) as SensorIdx;
+            let extra = if s == 0 { 30.0 } else { 0.0 };
+            let pred = [r * ur[0], r * ur[1]];
+            let rp = r + extra;
+            let o = Observation {
+                track_id: 9,
+                sensor: s,
+                time_ns: k as i64 * 2_000_000_000,
+                plot_range_m: rp,
+                plot_azimuth_rad: a,
+                predicted_range_m: r,
+                predicted_azimuth_rad: a,
+                dx: [-extra * ur[0], -extra * ur[1]],
+                cov: [2500.0, 0.0, 0.0, 2500.0],
+                track_xy: pred,
+                velocity: [150.0, 0.0],
+                dxy_dheight: [0.0, 0.0],
+                maneuvering: false,
+                confirmed: true,
+            };
+            ctl.observe(&o);
+            off.observe(&o);
+        }
+        let c = ctl.track_correction(9, 0).expect("correction");
+        assert!(c[0] > 5.0 && c[0] <= 15.0, "radial {}", c[0]);
+        assert!(c[1].abs() < 1e-6, "cross {}", c[1]);
+        let c1 = ctl.track_correction(9, 1).expect("correction");
+        assert!(c1[0] < -5.0 && c1[0] >= -15.0, "partner radial {}", c1[0]);
+        assert_eq!(off.track_correction(9, 0), None);
+        assert_eq!(ctl.track_correction(10, 0), None);
     }
 
     #[test]

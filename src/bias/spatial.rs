@@ -7,7 +7,7 @@
 //! of being made up). Also the per-cell residual table. Reads the
 //! collector's cells; owns no state.
 
-use super::collect::{Cell, CellKey, NPAR};
+use super::collect::{Cell, CellKey, HEIGHT, NPAR};
 use super::linalg;
 use crate::model::SensorIdx;
 use faer::Mat;
@@ -100,6 +100,8 @@ pub struct SpatialFit {
     pub range_offset_m: Option<(f64, f64)>,
     pub range_gain_ppm: Option<(f64, f64)>,
     pub azimuth_bias_rad: Option<(f64, f64)>,
+    /// The Mode C height error (nuisance), m.
+    pub height_offset_m: Option<(f64, f64)>,
     pub cells: usize,
     /// Decayed sample count over the cells used.
     pub weight: f64,
@@ -113,6 +115,8 @@ pub struct FitRules {
     /// Cells with fewer decayed samples are left out.
     pub min_cell_count: f64,
     pub min_range_span_m: f64,
+    pub estimate_height: bool,
+    pub max_height_inflation: f64,
 }
 
 /// Fits one sensor's cells at time `t_ns` against the parameter vectors
@@ -136,7 +140,7 @@ pub fn fit_sensor(
         weight += cell.n * e;
         let xr = cell.radial.regressors();
         let yr = cell.radial.current_mean(sensor, params);
-        radial_rows.push((vec![xr[0], xr[1]], yr, cell.radial.w * e));
+        radial_rows.push((vec![xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
         let xc = cell.cross.regressors();
         let yc = cell.cross.current_mean(sensor, params);
         cross_rows.push((vec![xc[2]], yc, cell.cross.w * e));
@@ -149,31 +153,59 @@ pub fn fit_sensor(
         range_offset_m: None,
         range_gain_ppm: None,
         azimuth_bias_rad: None,
+        height_offset_m: None,
         cells: ncells,
         weight,
     };
     if ncells < rules.min_cells.max(1) {
         return fit;
     }
+    // Radial models from the richest down: the first the cells support
+    // with full rank wins. Columns: offset, gain, height nuisance.
     let gain_ok = rmax - rmin >= rules.min_range_span_m && ncells >= 3;
-    if gain_ok {
-        if let Some(w) = wls(&radial_rows, 2, 1e-8) {
-            if w.rank == 2 {
-                fit.range_offset_m = Some((w.beta[0], w.sigma[0]));
-                fit.range_gain_ppm = Some((w.beta[1], w.sigma[1]));
-            }
-        }
+    let mut models: Vec<&[usize]> = Vec::new();
+    if gain_ok && rules.estimate_height {
+        models.push(&[0, 1, 2]);
     }
-    if fit.range_offset_m.is_none() {
+    if gain_ok {
+        models.push(&[0, 1]);
+    }
+    if rules.estimate_height {
+        models.push(&[0, 2]);
+    }
+    models.push(&[0]);
+    let fit_cols = |cols: &[usize]| {
         let rows: Vec<_> = radial_rows
             .iter()
-            .map(|(x, y, w)| (vec![x[0]], *y, *w))
+            .map(|(x, y, w)| (cols.iter().map(|&c| x[c]).collect::<Vec<_>>(), *y, *w))
             .collect();
-        if let Some(w) = wls(&rows, 1, 1e-8) {
-            if w.rank == 1 {
-                fit.range_offset_m = Some((w.beta[0], w.sigma[0]));
+        wls(&rows, cols.len(), 1e-8).filter(|w| w.rank == cols.len())
+    };
+    for cols in models {
+        let Some(w) = fit_cols(cols) else {
+            continue;
+        };
+        // Collinearity guard: the height column must not inflate the
+        // range offset's standard error beyond `max_height_inflation` (few
+        // flight levels over a short range span make tan(elevation) look
+        // like an offset, and the nuisance then only adds noise).
+        if cols.contains(&2) {
+            let without: Vec<usize> = cols.iter().copied().filter(|&c| c != 2).collect();
+            if let Some(w0) = fit_cols(&without) {
+                if w.sigma[0].is_nan() || w.sigma[0] > rules.max_height_inflation * w0.sigma[0] {
+                    continue;
+                }
             }
         }
+        for (k, &c) in cols.iter().enumerate() {
+            let v = Some((w.beta[k], w.sigma[k]));
+            match c {
+                0 => fit.range_offset_m = v,
+                1 => fit.range_gain_ppm = v,
+                _ => fit.height_offset_m = v,
+            }
+        }
+        break;
     }
     if let Some(w) = wls(&cross_rows, 1, 1e-8) {
         if w.rank == 1 {
@@ -181,6 +213,167 @@ pub fn fit_sensor(
         }
     }
     fit
+}
+
+/// Largest network (sensors x spatial parameters) whose standard errors
+/// are propagated jointly; larger ones keep the per-sensor ones.
+pub const MAX_JOINT_PARAMS: usize = 2000;
+
+/// Standard errors of the converged spatial estimates with the partners'
+/// uncertainty propagated. A sensor's fit is relative to the other
+/// sensors' current estimates (the residuals are plot minus the partners'
+/// corrected mean), so at the fixed point of the iteration
+/// `p_i = H_i (y_i + C_i p)`, i.e. `p = (I - K)^-1 g` with
+/// `K_ij = H_i C_ij`; the per-sensor fit's covariance `S_i` is that of
+/// `g_i` only. Propagated: `cov(p) = (I - K)^-1 diag(S_i) (I - K)^-T`.
+/// Returns per sensor the sigmas of (offset, gain, azimuth rad, height) for
+/// the parameters `fits` estimated, or `None` if the network is too large
+/// or `I - K` is singular.
+pub fn propagated_sigmas(
+    cells: &[BTreeMap<CellKey, Cell>],
+    fits: &[SpatialFit],
+    t_ns: i64,
+    rules: &FitRules,
+) -> Option<Vec<[Option<f64>; 4]>> {
+    use nalgebra::{DMatrix, DVector};
+    let n = fits.len();
+    let np = 4 * n;
+    if np == 0 || np > MAX_JOINT_PARAMS {
+        return None;
+    }
+    // Global parameter index of (sensor, spatial k): k = 0 offset, 1 gain,
+    // 2 azimuth, 3 height (the collector's order, HEIGHT = 3).
+    let gi = |i: usize, k: usize| 4 * i + k;
+    let mut kmat = DMatrix::<f64>::zeros(np, np);
+    let mut sdiag = DMatrix::<f64>::zeros(np, np);
+    for i in 0..n {
+        let f = &fits[i];
+        let radial_cols: Vec<usize> = [
+            (0, f.range_offset_m),
+            (1, f.range_gain_ppm),
+            (HEIGHT, f.height_offset_m),
+        ]
+        .iter()
+        .filter(|(_, v)| v.is_some())
+        .map(|(k, _)| *k)
+        .collect();
+        // (component, columns, sigma^2 scale from the fit) per sub-fit.
+        let mut subfits: Vec<(bool, Vec<usize>)> = Vec::new();
+        if !radial_cols.is_empty() {
+            subfits.push((true, radial_cols));
+        }
+        if f.azimuth_bias_rad.is_some() {
+            subfits.push((false, vec![2]));
+        }
+        for (radial, cols) in subfits {
+            let used: Vec<&Cell> = cells[i]
+                .values()
+                .filter(|c| c.n * c.decay_at(t_ns, rules.tau_s) >= rules.min_cell_count)
+                .collect();
+            let m = used.len();
+            let q = cols.len();
+            if m <= q {
+                continue;
+            }
+            let mut a = DMatrix::<f64>::zeros(m, q);
+            let mut w = DVector::<f64>::zeros(m);
+            for (r, c) in used.iter().enumerate() {
+                let comp = if radial { &c.radial } else { &c.cross };
+                let x = comp.regressors();
+                for (k, &col) in cols.iter().enumerate() {
+                    a[(r, k)] = x[col];
+                }
+                w[r] = comp.w * c.decay_at(t_ns, rules.tau_s);
+            }
+            let atw = {
+                let mut t = a.transpose();
+                for r in 0..m {
+                    for k in 0..q {
+                        t[(k, r)] *= w[r];
+                    }
+                }
+                t
+            };
+            let Some(ninv) = (&atw * &a).try_inverse() else {
+                continue;
+            };
+            // The fit's own covariance: its reported sigmas squared scale
+            // the information matrix's inverse (residual variance).
+            let sig: Vec<f64> = cols
+                .iter()
+                .map(|&col| match col {
+                    0 => f.range_offset_m.map_or(0.0, |v| v.1),
+                    1 => f.range_gain_ppm.map_or(0.0, |v| v.1),
+                    2 => f.azimuth_bias_rad.map_or(0.0, |v| v.1),
+                    _ => f.height_offset_m.map_or(0.0, |v| v.1),
+                })
+                .collect();
+            let s2 = if ninv[(0, 0)] > 0.0 {
+                sig[0] * sig[0] / ninv[(0, 0)]
+            } else {
+                continue;
+            };
+            let h = &ninv * &atw; // q x m
+            for k1 in 0..q {
+                for k2 in 0..q {
+                    sdiag[(gi(i, cols[k1]), gi(i, cols[k2]))] = s2 * ninv[(k1, k2)];
+                }
+            }
+            // C: the partners' coefficient means per cell.
+            let partners: std::collections::BTreeSet<SensorIdx> = used
+                .iter()
+                .flat_map(|c| {
+                    let comp = if radial { &c.radial } else { &c.cross };
+                    comp.cross.keys().copied().collect::<Vec<_>>()
+                })
+                .collect();
+            for j in partners {
+                let ju = j as usize;
+                if ju >= n || ju == i {
+                    continue;
+                }
+                let mut cj = DMatrix::<f64>::zeros(m, 4);
+                for (r, c) in used.iter().enumerate() {
+                    let comp = if radial { &c.radial } else { &c.cross };
+                    if let (Some(v), true) = (comp.cross.get(&j), comp.w > 0.0) {
+                        for k in 0..4 {
+                            cj[(r, k)] = v[k] / comp.w;
+                        }
+                    }
+                }
+                let kij = &h * cj; // q x 4
+                for (k1, &col) in cols.iter().enumerate() {
+                    for k in 0..4 {
+                        kmat[(gi(i, col), gi(ju, k))] += kij[(k1, k)];
+                    }
+                }
+            }
+        }
+    }
+    // Parameters nobody estimated stay out: keep their rows/columns as
+    // identity so the system stays regular.
+    let active: Vec<bool> = (0..np).map(|g| sdiag[(g, g)] > 0.0).collect();
+    let mut imk = DMatrix::<f64>::identity(np, np);
+    for r in 0..np {
+        for c in 0..np {
+            if active[r] && active[c] {
+                imk[(r, c)] -= kmat[(r, c)];
+            }
+        }
+    }
+    let lu = imk.lu();
+    let x = lu.solve(&sdiag)?; // (I-K)^-1 S
+    let cov = lu.solve(&x.transpose())?; // (I-K)^-1 ((I-K)^-1 S)^T
+    let out = (0..n)
+        .map(|i| {
+            std::array::from_fn(|k| {
+                let g = gi(i, k);
+                let v = cov[(g, g)];
+                (active[g] && v.is_finite() && v > 0.0).then(|| v.sqrt())
+            })
+        })
+        .collect();
+    Some(out)
 }
 
 /// One row of `residual_cells.parquet`.
@@ -205,8 +398,18 @@ pub fn residual_cells(
     params: &[[f64; NPAR]],
     range_bin_m: f64,
     azimuth_bin_deg: f64,
+    t_ns: i64,
+    tau_s: f64,
 ) -> Vec<ResidualCell> {
-    cells
+    // Height bands are the fit's business: the table is per range and
+    // azimuth cell.
+    let mut merged: BTreeMap<(u32, u32), Cell> = BTreeMap::new();
+    for (&(rb, ab, _), c) in cells {
+        if c.count > 0 {
+            merged.entry((rb, ab)).or_default().merge_at(c, t_ns, tau_s);
+        }
+    }
+    merged
         .iter()
         .filter(|(_, c)| c.count > 0 && c.radial.w > 0.0)
         .map(|(&(rb, ab), c)| {
