@@ -37,6 +37,29 @@ pub fn assign(
     if edges.is_empty() {
         return result;
     }
+    // Most sensor batches hold one plot: its optimum is its cheapest edge
+    // when that is unique (a tie goes through the general solver, so the
+    // tie-break stays the solver's).
+    let plot0 = edges[0].plot;
+    if edges.iter().all(|e| e.plot == plot0) {
+        let mut best = 0;
+        let mut tie = false;
+        for (k, e) in edges.iter().enumerate().skip(1) {
+            if e.cost < edges[best].cost {
+                best = k;
+                tie = false;
+            } else if e.cost == edges[best].cost {
+                tie = true;
+            }
+        }
+        tie |= edges.iter().any(|e| e.cost.is_nan());
+        if !tie {
+            if edges[best].cost < miss_cost {
+                result[plot0] = Some(best);
+            }
+            return result;
+        }
+    }
     let n = n_plots + n_tracks;
     let mut parent: Vec<usize> = (0..n).collect();
     for e in edges {
@@ -181,7 +204,37 @@ mod tests {
         rec(0, n_plots, &mut vec![false; n_tracks], edges, miss)
     }
 
+    /// The general path (clusters and lsap) on its own.
+    fn general(n_plots: usize, edges: &[Edge], miss: f64) -> Vec<Option<usize>> {
+        let mut result = vec![None; n_plots];
+        let all: Vec<usize> = (0..edges.len()).collect();
+        solve_cluster(edges, &all, miss, &mut result);
+        result
+    }
+
     proptest! {
+        /// The one-plot shortcut gives what the solver gives, ties and
+        /// duplicate pairs included (costs on a coarse grid to make ties).
+        #[test]
+        fn one_plot_shortcut_matches_solver(
+            raw in proptest::collection::vec((0usize..4, 0u32..8), 1..8)
+        ) {
+            let edges: Vec<Edge> = raw
+                .into_iter()
+                .map(|(t, c)| e(0, t, f64::from(c) * 2.5))
+                .collect();
+            let miss = 13.8;
+            let fast = assign(1, 4, &edges, miss);
+            let slow = general(1, &edges, miss);
+            // Same plot outcome and, when assigned, the same track at the
+            // same cost (equal-cost duplicates may differ only in index).
+            prop_assert_eq!(fast[0].is_some(), slow[0].is_some());
+            if let (Some(a), Some(b)) = (fast[0], slow[0]) {
+                prop_assert_eq!(edges[a].cost, edges[b].cost);
+                prop_assert_eq!(edges[a].track, edges[b].track);
+            }
+        }
+
         #[test]
         fn matches_brute_force(
             raw in proptest::collection::vec((0usize..4, 0usize..4, 0.0f64..20.0), 0..12)

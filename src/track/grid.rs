@@ -5,12 +5,43 @@
 //! iterated, so its order cannot reach any output. Must not know filters.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiply-rotate hash of the cell key (the FxHash step): the default
+/// SipHash showed in the profile, and the keys are small integers from our
+/// own arithmetic, not adversarial input.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CellHasher(u64);
+
+const SEED: u64 = 0x51_7c_c1_b7_27_22_0a_95;
+
+impl CellHasher {
+    fn add(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(SEED);
+    }
+}
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.add(u64::from(b));
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.add(u64::from(v as u32));
+    }
+}
+
+type CellMap = HashMap<(i32, i32), Vec<u64>, BuildHasherDefault<CellHasher>>;
 
 /// Track ids binned by square cells of `cell_m` metres.
 #[derive(Debug, Clone)]
 pub struct Grid {
     cell_m: f64,
-    cells: HashMap<(i32, i32), Vec<u64>>,
+    cells: CellMap,
 }
 
 fn cell_of(v: f64, cell: f64) -> i32 {
@@ -37,20 +68,20 @@ impl Grid {
     pub fn new(cell_m: f64) -> Self {
         Grid {
             cell_m,
-            cells: HashMap::new(),
+            cells: CellMap::default(),
         }
     }
 
-    /// Empties every cell, keeping the allocations.
+    /// Empties every cell, keeping the allocations of the cells used since
+    /// the last clear; cells that stayed empty that long are dropped, so
+    /// memory follows the traffic, not its history (dropping them all, as
+    /// before, re-allocated every cell's list every second).
     pub fn clear(&mut self) {
-        for v in self.cells.values_mut() {
+        self.cells.retain(|_, v| {
+            let used = !v.is_empty();
             v.clear();
-        }
-        // Cells empty for a whole rebuild are dropped so memory follows the
-        // traffic, not its history.
-        if self.cells.len() > 4096 {
-            self.cells.clear();
-        }
+            used
+        });
     }
 
     /// Registers `id` in every cell a disc (centre, radius) overlaps

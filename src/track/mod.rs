@@ -14,6 +14,7 @@ pub mod parquet_sink;
 pub mod replay;
 pub mod run;
 pub mod sink;
+pub mod table;
 pub mod tracker;
 
 pub use config::{ConfigError, TrackerConfig};

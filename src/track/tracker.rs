@@ -14,6 +14,7 @@ use super::assign::{assign, Edge};
 use super::config::TrackerConfig;
 use super::filter::{gate_distance, AltFilter, Imm, ImmParams, Linearized, Prediction};
 use super::grid::Grid;
+use super::table::IdTable;
 use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
 use crate::geo::{local_earth_radius, Geodetic, SensorGeometry, SystemPlane};
 use crate::model::{BiasFeedback, Observation, Plot, Sensor, SensorIdx};
@@ -184,16 +185,41 @@ struct PairEval {
     predicted_azimuth_rad: f64,
 }
 
+/// `process_batch`'s working vectors, reused from batch to batch.
+#[derive(Debug, Default)]
+struct BatchScratch {
+    /// Track ids of the assignment's columns, in first-seen order.
+    cols: Vec<u64>,
+    edges: Vec<Edge>,
+    /// The evaluation behind each edge (same index).
+    evals: Vec<PairEval>,
+    best_confirmed: Vec<Option<f64>>,
+    conflict: Vec<bool>,
+}
+
+impl BatchScratch {
+    fn clear(&mut self, n_plots: usize) {
+        self.cols.clear();
+        self.edges.clear();
+        self.evals.clear();
+        self.best_confirmed.clear();
+        self.best_confirmed.resize(n_plots, None);
+        self.conflict.clear();
+        self.conflict.resize(n_plots, false);
+    }
+}
+
 /// The tracker state: live tracks in id (= creation) order.
 pub struct Tracker {
     cfg: TrackerConfig,
     params: ImmParams,
     pub geo: Geometry,
-    tracks: BTreeMap<u64, Track>,
+    tracks: IdTable<Track>,
     next_id: u64,
     grid: Grid,
     pub counts: Counts,
     cands: Vec<u64>,
+    scratch: BatchScratch,
     /// Systematic range (m) and azimuth (rad) allowance of the gate.
     gate_sys: [f64; 2],
 }
@@ -265,7 +291,7 @@ impl Tracker {
             },
             cfg: cfg.clone(),
             geo,
-            tracks: BTreeMap::new(),
+            tracks: IdTable::new(),
             next_id: 1,
             grid: Grid::new(cfg.grid_cell_m),
             counts: Counts {
@@ -274,6 +300,7 @@ impl Tracker {
                 ..Default::default()
             },
             cands: Vec::new(),
+            scratch: BatchScratch::default(),
             gate_sys: [
                 cfg.gate_systematic_range_m,
                 cfg.gate_systematic_azimuth_deg.to_radians(),
@@ -373,11 +400,17 @@ impl Tracker {
     ) -> Result<(), SinkError> {
         let gate = self.cfg.gate_chi2;
         let sqrt_gate = gate.sqrt();
-        let mut cols: Vec<u64> = Vec::new();
-        let mut edges: Vec<Edge> = Vec::new();
-        let mut evals: Vec<PairEval> = Vec::new();
-        let mut best_confirmed: Vec<Option<f64>> = vec![None; batch.len()];
-        let mut conflict = vec![false; batch.len()];
+        // Buffers kept between batches: a batch is usually one plot, and
+        // fresh vectors per batch showed as malloc/free in the profile.
+        let mut sc = std::mem::take(&mut self.scratch);
+        sc.clear(batch.len());
+        let BatchScratch {
+            cols,
+            edges,
+            evals,
+            best_confirmed,
+            conflict,
+        } = &mut sc;
         let mut cands = std::mem::take(&mut self.cands);
         for (i, cp) in batch.iter().enumerate() {
             let info = &self.geo.sensors[cp.plot.sensor as usize];
@@ -451,7 +484,7 @@ impl Tracker {
             }
         }
         self.cands = cands;
-        let assignment = assign(batch.len(), cols.len(), &edges, gate);
+        let assignment = assign(batch.len(), cols.len(), edges, gate);
         for (i, cp) in batch.iter().enumerate() {
             self.count_plot(cp.plot.sensor);
             match assignment[i] {
@@ -484,6 +517,7 @@ impl Tracker {
                 },
             }
         }
+        self.scratch = sc;
         Ok(())
     }
 
@@ -931,11 +965,8 @@ impl Tracker {
     ) -> Result<(), SinkError> {
         let mut found: BTreeMap<u64, u64> = BTreeMap::new(); // younger -> older
         let mut cands = std::mem::take(&mut self.cands);
-        let by_id: BTreeMap<u64, usize> = snapshot
-            .iter()
-            .enumerate()
-            .map(|(k, (id, _, _))| (*id, k))
-            .collect();
+        // The snapshot is in ascending id order.
+        let by_id = |id: u64| snapshot.binary_search_by_key(&id, |(i, _, _)| *i).ok();
         for (a_id, xa, pa) in snapshot {
             let Some(a) = self.tracks.get(a_id) else {
                 continue;
@@ -946,7 +977,7 @@ impl Tracker {
             let r = (self.cfg.merge_chi2 * lambda_max(&pos_cov(pa))).sqrt() * 2.0 + 100.0;
             self.grid.query(xa[0], xa[1], r, &mut cands);
             for &b_id in cands.iter().filter(|&&b| b > *a_id) {
-                let (Some(b), Some(&k)) = (self.tracks.get(&b_id), by_id.get(&b_id)) else {
+                let (Some(b), Some(k)) = (self.tracks.get(&b_id), by_id(b_id)) else {
                     continue;
                 };
                 if !b.confirmed || found.contains_key(&b_id) {
