@@ -7,9 +7,10 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
-/// A multiply-rotate hash of the cell key (the FxHash step): the default
-/// SipHash showed in the profile, and the keys are small integers from our
-/// own arithmetic, not adversarial input.
+/// A multiply-rotate hash of small integer keys (the FxHash step), for the
+/// grid's cells and the track table's ids: the default SipHash showed in
+/// the profile, and the keys come from our own arithmetic, not from
+/// adversarial input. Maps hashed with it are never iterated.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CellHasher(u64);
 
@@ -32,6 +33,9 @@ impl Hasher for CellHasher {
     }
     fn write_i32(&mut self, v: i32) {
         self.add(u64::from(v as u32));
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.add(v);
     }
 }
 

@@ -11,6 +11,7 @@ pub mod config;
 pub mod filter;
 pub mod grid;
 pub mod parquet_sink;
+pub mod readahead;
 pub mod replay;
 pub mod run;
 pub mod sink;

@@ -4,10 +4,8 @@
 //! the tracker, the bias-control ticks and the sink. Must not know how the
 //! store or the output files are laid out.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use super::config::TrackerConfig;
+use super::readahead::ReadAhead;
 use super::sink::ReplaySink;
 use super::tracker::{CorrectedPlot, Counts, Outputs, Tracker};
 use super::TrackError;
@@ -34,37 +32,6 @@ impl ReplaySummary {
         } else {
             self.counts.associated_plots as f64 / self.counts.plots as f64
         }
-    }
-}
-
-/// A plot waiting in the read-ahead heap, ordered by (corrected time,
-/// sensor, plot id, arrival) only.
-struct Pending(CorrectedPlot, u64);
-
-impl Pending {
-    fn key(&self) -> (i64, u16, u64, u64) {
-        (
-            self.0.time_ns,
-            self.0.plot.sensor,
-            self.0.plot.plot_id,
-            self.1,
-        )
-    }
-}
-impl PartialEq for Pending {
-    fn eq(&self, o: &Self) -> bool {
-        self.key() == o.key()
-    }
-}
-impl Eq for Pending {}
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Pending {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.key().cmp(&o.key())
     }
 }
 
@@ -181,7 +148,7 @@ where
     };
     let margin_ns = (config.read_ahead_s * 1e9) as i64;
     let mut max_corr_ns: i64 = 0;
-    let mut heap: BinaryHeap<Reverse<Pending>> = BinaryHeap::new();
+    let mut pending = ReadAhead::new();
     for (arrival, item) in plots.enumerate() {
         let p = item.map_err(|e| TrackError::Input(Box::new(e)))?;
         if p.sensor as usize >= sensors.len() {
@@ -214,17 +181,16 @@ where
             sigma_range_m: s.sigma_range_m * infl,
             sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians() * infl,
         };
-        heap.push(Reverse(Pending(cp, arrival as u64)));
+        pending.push(cp, arrival as u64);
         // Anything not yet read has a corrected time of at least this.
         let safe = p
             .time_ns
             .saturating_sub(max_corr_ns.saturating_add(margin_ns));
-        while heap.peek().is_some_and(|Reverse(x)| x.0.time_ns < safe) {
-            let Reverse(Pending(cp, _)) = heap.pop().expect("peeked");
+        while let Some(cp) = pending.pop_before(safe) {
             d.feed(cp)?;
         }
     }
-    while let Some(Reverse(Pending(cp, _))) = heap.pop() {
+    while let Some(cp) = pending.pop() {
         d.feed(cp)?;
     }
     d.flush_batch()?;

@@ -5,9 +5,17 @@
 //! parallel slot array with tombstones, compacted when half dead: lookups
 //! are a binary search over contiguous u64s and iteration walks memory in
 //! order (the profile showed the map's node searches as the tracker's
-//! largest self cost). Knows nothing of tracks; must not reorder them.
+//! largest self cost). Lookups go through a hash index id -> position (a
+//! binary search over ~20 k ids was next in the profile); the index is
+//! never iterated. Knows nothing of tracks; must not reorder them.
 
+use std::collections::HashMap;
+use std::hash::BuildHasherDefault;
 use std::ops::Index;
+
+use super::grid::CellHasher;
+
+type PosIndex = HashMap<u64, usize, BuildHasherDefault<CellHasher>>;
 
 /// Values keyed by u64 ids, iterated in ascending id order.
 #[derive(Debug, Clone)]
@@ -15,6 +23,8 @@ pub struct IdTable<V> {
     /// Sorted ascending; may hold ids whose slot is a tombstone.
     ids: Vec<u64>,
     slots: Vec<Option<V>>,
+    /// Position in `ids` / `slots` of every live id.
+    index: PosIndex,
     live: usize,
 }
 
@@ -29,6 +39,7 @@ impl<V> IdTable<V> {
         IdTable {
             ids: Vec::new(),
             slots: Vec::new(),
+            index: PosIndex::default(),
             live: 0,
         }
     }
@@ -43,9 +54,16 @@ impl<V> IdTable<V> {
     }
 
     fn pos(&self, id: u64) -> Option<usize> {
-        // New ids are the largest: the common case of a recent track is
-        // found near the end just as fast by the binary search.
-        self.ids.binary_search(&id).ok()
+        self.index.get(&id).copied()
+    }
+
+    fn reindex(&mut self) {
+        self.index.clear();
+        for (k, (id, s)) in self.ids.iter().zip(&self.slots).enumerate() {
+            if s.is_some() {
+                self.index.insert(*id, k);
+            }
+        }
     }
 
     pub fn get(&self, id: &u64) -> Option<&V> {
@@ -66,30 +84,38 @@ impl<V> IdTable<V> {
     /// Inserts or replaces; returns the previous value. Appending a new
     /// largest id is O(1); any other new id is inserted in place.
     pub fn insert(&mut self, id: u64, value: V) -> Option<V> {
+        if let Some(k) = self.pos(id) {
+            return self.slots[k].replace(value);
+        }
+        self.live += 1;
+        if self.ids.last().is_none_or(|&last| last < id) {
+            self.index.insert(id, self.ids.len());
+            self.ids.push(id);
+            self.slots.push(Some(value));
+            return None;
+        }
         match self.ids.binary_search(&id) {
             Ok(k) => {
-                let old = self.slots[k].replace(value);
-                if old.is_none() {
-                    self.live += 1;
-                }
-                old
+                // A tombstone of the same id comes back to life.
+                self.slots[k] = Some(value);
+                self.index.insert(id, k);
             }
             Err(k) => {
+                // Out of order (the tracker never does this): positions
+                // after `k` shift.
                 self.ids.insert(k, id);
                 self.slots.insert(k, Some(value));
-                self.live += 1;
-                None
+                self.reindex();
             }
         }
+        None
     }
 
     pub fn remove(&mut self, id: &u64) -> Option<V> {
-        let k = self.pos(*id)?;
+        let k = self.index.remove(id)?;
         let old = self.slots[k].take();
-        if old.is_some() {
-            self.live -= 1;
-            self.maybe_compact();
-        }
+        self.live -= 1;
+        self.maybe_compact();
         old
     }
 
@@ -110,6 +136,7 @@ impl<V> IdTable<V> {
         }
         self.ids.truncate(w);
         self.slots.truncate(w);
+        self.reindex();
     }
 
     /// Live ids, ascending.

@@ -901,8 +901,8 @@ impl Tracker {
             .collect();
         let max_coast_ns = (self.cfg.max_coast_s * 1e9) as i64;
         let mut doomed = Vec::new();
-        for (id, x, p) in &snapshot {
-            let tr = &self.tracks[id];
+        // The snapshot is in the table's order: walk both together.
+        for ((id, x, p), tr) in snapshot.iter().zip(self.tracks.values()) {
             let xy = Vector2::new(x[0], x[1]);
             let (m, any) = self.misses(tr, now_ns, &xy);
             let sp = lambda_max(&pos_cov(p)).sqrt();
