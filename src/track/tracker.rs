@@ -977,12 +977,15 @@ impl Tracker {
             let r = (self.cfg.merge_chi2 * lambda_max(&pos_cov(pa))).sqrt() * 2.0 + 100.0;
             self.grid.query(xa[0], xa[1], r, &mut cands);
             for &b_id in cands.iter().filter(|&&b| b > *a_id) {
-                let (Some(b), Some(k)) = (self.tracks.get(&b_id), by_id(b_id)) else {
+                let Some(b) = self.tracks.get(&b_id) else {
                     continue;
                 };
                 if !b.confirmed || found.contains_key(&b_id) {
                     continue;
                 }
+                let Some(k) = by_id(b_id) else {
+                    continue;
+                };
                 let conflict = match (a.mode_s, b.mode_s) {
                     (Some(x), Some(y)) => x != y,
                     _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
