@@ -14,8 +14,8 @@ use super::assign::{assign, Edge};
 use super::config::TrackerConfig;
 use super::filter::{gate_distance, AltFilter, Imm, ImmParams, Linearized, Prediction};
 use super::grid::Grid;
-use super::table::IdTable;
 use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
+use super::table::IdTable;
 use crate::geo::{local_earth_radius, Geodetic, SensorGeometry, SystemPlane};
 use crate::model::{BiasFeedback, Observation, Plot, Sensor, SensorIdx};
 
