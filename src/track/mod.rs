@@ -11,9 +11,11 @@ pub mod config;
 pub mod filter;
 pub mod grid;
 pub mod parquet_sink;
+pub mod readahead;
 pub mod replay;
 pub mod run;
 pub mod sink;
+pub mod table;
 pub mod tracker;
 
 pub use config::{ConfigError, TrackerConfig};
