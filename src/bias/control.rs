@@ -19,6 +19,7 @@
 
 use super::collect::{CollectRules, Collector, Memory, NPAR, TIME};
 use super::graph::{self, Group, SplitRules};
+use super::prior::{BiasPrior, SensorPrior};
 use super::result::BiasResult;
 use super::solver::{self, PairMeasurement};
 use super::spatial::{self, FitRules, SpatialFit};
@@ -198,6 +199,8 @@ pub enum BiasError {
     TooManySensors(usize),
     #[error("writing {path}: {reason}")]
     Write { path: String, reason: String },
+    #[error("bias prior has {found} sensors, the store {expected}")]
+    PriorSize { found: usize, expected: usize },
 }
 
 impl BiasConfig {
@@ -374,6 +377,10 @@ pub struct BiasControl {
     next_update_ns: i64,
     next_history_ns: i64,
     updates: u64,
+    /// Warm-start estimates per sensor (`with_prior`), empty without.
+    prior: Vec<Option<SensorPrior>>,
+    /// Plot time the prior refers to: the first tick.
+    prior_t0_ns: Option<i64>,
 }
 
 fn empty_fit() -> SpatialFit {
@@ -436,8 +443,84 @@ impl BiasControl {
             next_update_ns: i64::MIN,
             next_history_ns: i64::MIN,
             updates: 0,
+            prior: Vec::new(),
+            prior_t0_ns: None,
             cfg: config,
         })
+    }
+
+    /// Warm start: every sensor with a prior starts with its estimates
+    /// (range offset, gain, azimuth, clock) in force from the first plot,
+    /// as if the statistics already held them. The prior then counts as
+    /// one more measurement of each parameter with information
+    /// `exp(-(t - t0) / tau_s) / (sigma^2 tau_final_s / tau_s)`: its
+    /// standard error is read as that of the long memory (the report's) and
+    /// scaled to one short memory's worth of data, and it is forgotten at
+    /// the rate the statistics forget old data. A wrong prior is therefore
+    /// corrected like a bias step at the start of the recording (within
+    /// `settling_time_s`), through the same damped iteration, without
+    /// oscillation; the height nuisance is always estimated afresh.
+    pub fn with_prior(mut self, prior: &BiasPrior) -> Result<Self, BiasError> {
+        let n = self.ids.len();
+        if prior.sensors.len() != n {
+            return Err(BiasError::PriorSize {
+                found: prior.sensors.len(),
+                expected: n,
+            });
+        }
+        let lim = self.limits();
+        for (i, p) in prior.sensors.iter().enumerate() {
+            let Some(p) = p else { continue };
+            for k in [0, 1, 2, TIME] {
+                if let Some((v, _)) = p.params[k] {
+                    self.params[i][k] = v.clamp(-lim[k], lim[k]);
+                    self.known[i][k] = true;
+                }
+            }
+        }
+        self.prior = prior.sensors.clone();
+        for i in 0..n {
+            if self.feedback && self.prior[i].is_some() {
+                self.correcting[i] = true;
+                self.applied[i] = self.estimate_correction(i);
+            }
+        }
+        Ok(self)
+    }
+
+    /// Clamps of the applied estimates in parameter units.
+    fn limits(&self) -> [f64; NPAR] {
+        let mut lim = [0.0; NPAR];
+        lim[0] = self.cfg.max_range_offset_m;
+        lim[1] = self.cfg.max_range_gain_ppm;
+        lim[2] = self.cfg.max_azimuth_bias_deg.to_radians();
+        lim[super::collect::HEIGHT] = self.cfg.max_height_offset_m;
+        lim[TIME] = self.cfg.max_time_offset_ms * 1e-3;
+        lim
+    }
+
+    /// The prior of parameter `k` of sensor `i` at plot time `t`: (value,
+    /// information 1/sigma^2), see `with_prior`.
+    fn prior_at(&self, i: usize, k: usize, t: i64) -> Option<(f64, f64)> {
+        let (v, s) = self.prior.get(i)?.as_ref()?.params[k]?;
+        let t0 = self.prior_t0_ns.unwrap_or(t);
+        let age_s = (t.saturating_sub(t0)).max(0) as f64 * 1e-9;
+        let scale = (self.cfg.tau_final_s / self.cfg.tau_s).max(1.0);
+        let info = (-age_s / self.cfg.tau_s).exp() / (s * s * scale);
+        (info.is_finite() && info > 0.0).then_some((v, info))
+    }
+
+    /// Combines a data estimate `est` (standard error `sigma`) with the
+    /// prior of parameter `k`: the information-weighted mean and its
+    /// standard error; the data alone without a prior.
+    fn with_prior_info(&self, i: usize, k: usize, t: i64, est: f64, sigma: f64) -> (f64, f64) {
+        match self.prior_at(i, k, t) {
+            Some((v, wp)) if sigma.is_finite() && sigma > 0.0 => {
+                let wd = 1.0 / (sigma * sigma);
+                ((wp * v + wd * est) / (wp + wd), (wp + wd).sqrt().recip())
+            }
+            _ => (est, sigma),
+        }
     }
 
     pub fn config(&self) -> &BiasConfig {
@@ -608,8 +691,12 @@ impl BiasControl {
             Err(_) => return,
         };
         let lim = self.cfg.max_time_offset_ms * 1e-3;
-        for (i, s) in sol.iter().enumerate() {
-            if let Some((off, _)) = s {
+        let mut sol = sol;
+        for (i, s) in sol.iter_mut().enumerate() {
+            if let Some((off, sig)) = s.as_mut() {
+                // The prior holds minus the offset, as `params` does.
+                let (p, ps) = self.with_prior_info(i, TIME, t, -*off, *sig);
+                (*off, *sig) = (-p, ps);
                 self.params[i][TIME] = -off.clamp(-lim, lim);
                 self.known[i][TIME] = true;
             }
@@ -623,9 +710,24 @@ impl BiasControl {
         let n = self.ids.len();
         let mem = self.memory(long);
         let rules = self.cfg.fit_rules(mem.tau_s);
-        let fits: Vec<SpatialFit> = (0..n)
+        let mut fits: Vec<SpatialFit> = (0..n)
             .map(|i| spatial::fit_sensor(i as SensorIdx, &mem.cells[i], &self.params, t, &rules))
             .collect();
+        // With a prior the step aims at the information-weighted mean of
+        // the data's estimate (params + delta) and the prior.
+        for (i, f) in fits.iter_mut().enumerate() {
+            let slots = [
+                &mut f.range_offset_m,
+                &mut f.range_gain_ppm,
+                &mut f.azimuth_bias_rad,
+            ];
+            for (k, slot) in slots.into_iter().enumerate() {
+                if let Some((d, s)) = slot.as_mut() {
+                    let (e, es) = self.with_prior_info(i, k, t, self.params[i][k] + *d, *s);
+                    (*d, *s) = (e - self.params[i][k], es);
+                }
+            }
+        }
         let lim = [
             self.cfg.max_range_offset_m,
             self.cfg.max_range_gain_ppm,
@@ -656,9 +758,30 @@ impl BiasControl {
 
     fn correctable_now(&self, i: usize, t: i64) -> bool {
         let f = &self.fits[i];
+        // A sensor with a prior is corrected from the first plot: the prior
+        // stands for the statistics not yet collected.
+        if self.prior.get(i).is_some_and(Option::is_some) {
+            return true;
+        }
         self.col.spatial_weight(i, t) >= self.cfg.min_weight
             && f.range_offset_m.is_some()
             && f.azimuth_bias_rad.is_some()
+    }
+
+    /// The correction of the current estimates of sensor `i`.
+    fn estimate_correction(&self, i: usize) -> PlotCorrection {
+        let p = self.params[i];
+        PlotCorrection {
+            range_offset_m: p[0],
+            range_gain_ppm: p[1],
+            azimuth_bias_rad: p[2],
+            time_offset_ns: if self.known[i][TIME] {
+                (-p[TIME] * 1e9).round() as i64
+            } else {
+                0
+            },
+            noise_inflation: 1.0,
+        }
     }
 
     fn refresh_applied(&mut self, t: i64) {
@@ -667,18 +790,7 @@ impl BiasControl {
             self.applied[i] = if !self.feedback {
                 PlotCorrection::NONE
             } else if self.correctable_now(i, t) {
-                let p = self.params[i];
-                PlotCorrection {
-                    range_offset_m: p[0],
-                    range_gain_ppm: p[1],
-                    azimuth_bias_rad: p[2],
-                    time_offset_ns: if self.known[i][TIME] {
-                        (-p[TIME] * 1e9).round() as i64
-                    } else {
-                        0
-                    },
-                    noise_inflation: 1.0,
-                }
+                self.estimate_correction(i)
             } else {
                 PlotCorrection {
                     noise_inflation: self.cfg.noise_inflation,
@@ -818,6 +930,7 @@ impl BiasFeedback for BiasControl {
         self.now_ns = Some(now);
         let step = (self.cfg.update_interval_s * 1e9) as i64;
         if self.next_update_ns == i64::MIN {
+            self.prior_t0_ns = Some(now);
             self.next_update_ns = now + step;
             self.next_history_ns = now + step;
             return;

@@ -15,6 +15,7 @@ pub mod control;
 pub mod graph;
 pub mod linalg;
 pub mod lowpass;
+pub mod prior;
 pub mod result;
 pub mod solver;
 pub mod spatial;

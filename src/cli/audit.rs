@@ -40,6 +40,15 @@ pub struct Args {
     /// Recommend corrections only for sensors with at least this weight.
     #[arg(long, default_value_t = radalign::report::corrections::DEFAULT_MIN_WEIGHT)]
     pub min_weight: f64,
+    /// Warm start of the bias control from an earlier bias.json (e.g. last
+    /// night's DIR/run/bias.json), passed to `replay --bias-prior`.
+    #[arg(long)]
+    pub bias_prior: Option<PathBuf>,
+    /// Replay twice: first cold into `DIR/run_pass1`, then into `DIR/run`
+    /// warm-started from the first pass's bias.json (twice the replay
+    /// time; removes the start-up error of the statistics).
+    #[arg(long, conflicts_with = "bias_prior")]
+    pub two_pass: bool,
 }
 
 /// The work folders are radalign's own: a fresh audit starts them anew so
@@ -63,8 +72,12 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let store = args.out.join("store");
     let run_dir = args.out.join("run");
+    let pass1_dir = args.out.join("run_pass1");
     fresh_dir(&store)?;
     fresh_dir(&run_dir)?;
+    if args.two_pass {
+        fresh_dir(&pass1_dir)?;
+    }
 
     stage(1, "ingest");
     let code = ingest::run(ingest::Args {
@@ -79,17 +92,30 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     }
 
     stage(2, "replay");
-    let code = replay::run(replay::Args {
-        store: store.clone(),
-        out: run_dir.clone(),
-        config: args.config,
-        from: None,
-        to: None,
-        no_bias: false,
-        no_feedback: args.no_bias_control,
-        time_reference: args.time_reference,
-        architecture: "centralized".into(),
-    })?;
+    let replay_into = |out: &Path, bias_prior: Option<PathBuf>| {
+        replay::run(replay::Args {
+            store: store.clone(),
+            out: out.to_path_buf(),
+            config: args.config.clone(),
+            from: None,
+            to: None,
+            no_bias: false,
+            no_feedback: args.no_bias_control,
+            time_reference: args.time_reference.clone(),
+            bias_prior,
+            architecture: "centralized".into(),
+        })
+    };
+    let prior = if args.two_pass {
+        let code = replay_into(&pass1_dir, None)?;
+        if code != 0 {
+            return Ok(code);
+        }
+        Some(pass1_dir.join("bias.json"))
+    } else {
+        args.bias_prior.clone()
+    };
+    let code = replay_into(&run_dir, prior)?;
     if code != 0 {
         return Ok(code);
     }

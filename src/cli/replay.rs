@@ -1,4 +1,5 @@
-//! `radalign replay --store DIR --out RUN [--config FILE] [--from T] [--to T]`:
+//! `radalign replay --store DIR --out RUN [--config FILE] [--from T] [--to T]
+//! [--bias-prior BIAS.json]`:
 //! replays a store through the tracker into a run folder (tracks,
 //! associations, residuals Parquet, then run.json). Argument handling and
 //! wiring only; the work is `radalign::track`.
@@ -52,6 +53,11 @@ pub struct Args {
     /// have zero sum per group).
     #[arg(long, conflicts_with = "no_bias")]
     pub time_reference: Option<String>,
+    /// Warm start: a bias.json of an earlier replay (e.g. last night's
+    /// RUN/bias.json); its estimates are in force from the first plot and
+    /// the data take over at the rate of the bias memory `tau_s`.
+    #[arg(long, conflicts_with = "no_bias")]
+    pub bias_prior: Option<PathBuf>,
     /// `centralized` (one tracker on all plots) or `track-fusion` (one
     /// tracker per sensor, source tracks fused by covariance intersection;
     /// no bias control).
@@ -138,18 +144,31 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         );
         return Ok(0);
     }
+    let prior = match &args.bias_prior {
+        Some(path) if !args.no_bias => {
+            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+            let prior = radalign::bias::prior::load(path, &ids)?;
+            for w in &prior.warnings {
+                eprintln!("warning: {w}");
+            }
+            Some(prior)
+        }
+        _ => None,
+    };
     let mut bias = if args.no_bias {
         None
     } else {
-        Some(
-            BiasControl::new(
-                &sensors,
-                config.bias.clone(),
-                !args.no_feedback,
-                args.time_reference.clone(),
-            )
-            .context("bias control")?,
+        let control = BiasControl::new(
+            &sensors,
+            config.bias.clone(),
+            !args.no_feedback,
+            args.time_reference.clone(),
         )
+        .context("bias control")?;
+        Some(match &prior {
+            Some(p) => control.with_prior(p).context("bias control")?,
+            None => control,
+        })
     };
     let mut none = NoFeedback;
     let feedback: &mut dyn BiasFeedback = match bias.as_mut() {
@@ -169,6 +188,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     } else {
         config_json["bias_feedback"] = serde_json::Value::Bool(!args.no_feedback);
         config_json["time_reference"] = serde_json::to_value(&args.time_reference)?;
+        // Only with the option, so that runs without it keep their bytes.
+        if let Some(p) = &prior {
+            config_json["bias_prior"] = serde_json::json!({"file": p.file_name, "sha256": p.sha256});
+        }
     }
     let info = RunInfo {
         store_manifest_sha256: store.manifest_sha256(),
