@@ -128,8 +128,18 @@ pub fn parse(bytes: &[u8], shown: &str, ids: &[String]) -> Result<BiasPrior, Pri
             }
         };
         let mut params = [None; super::collect::NPAR];
-        params[0] = pair("range_offset_m", s.range_offset_m, s.range_offset_sigma_m, 1.0)?;
-        params[1] = pair("range_gain_ppm", s.range_gain_ppm, s.range_gain_sigma_ppm, 1.0)?;
+        params[0] = pair(
+            "range_offset_m",
+            s.range_offset_m,
+            s.range_offset_sigma_m,
+            1.0,
+        )?;
+        params[1] = pair(
+            "range_gain_ppm",
+            s.range_gain_ppm,
+            s.range_gain_sigma_ppm,
+            1.0,
+        )?;
         params[2] = pair(
             "azimuth_bias_deg",
             s.azimuth_bias_deg,
@@ -138,7 +148,12 @@ pub fn parse(bytes: &[u8], shown: &str, ids: &[String]) -> Result<BiasPrior, Pri
         )?;
         // The height error is a nuisance re-estimated from the data; the
         // clock parameter is minus the offset, in s.
-        params[TIME] = pair("time_offset_ms", s.time_offset_ms, s.time_offset_sigma_ms, -1e-3)?;
+        params[TIME] = pair(
+            "time_offset_ms",
+            s.time_offset_ms,
+            s.time_offset_sigma_ms,
+            -1e-3,
+        )?;
         let Some(i) = ids.iter().position(|x| *x == s.id) else {
             warnings.push(format!(
                 "bias prior {shown}: sensor {:?} is not in the store, ignored",
@@ -210,13 +225,18 @@ mod tests {
     }
 
     fn err_of(bytes: &[u8]) -> String {
-        parse(bytes, "night/bias.json", &ids()).unwrap_err().to_string()
+        parse(bytes, "night/bias.json", &ids())
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
     fn bad_files_are_errors_naming_file_and_reason() {
         let e = err_of(b"{not json");
-        assert!(e.contains("night/bias.json") && e.contains("malformed JSON"), "{e}");
+        assert!(
+            e.contains("night/bias.json") && e.contains("malformed JSON"),
+            "{e}"
+        );
         let e = err_of(b"[1, 2]");
         assert!(e.contains("night/bias.json") && e.contains("format"), "{e}");
         let e = err_of(br#"{"format": "radalign.run/1"}"#);
@@ -229,7 +249,10 @@ mod tests {
         let mut s = sensor("R1");
         s["range_offset_sigma_m"] = 0.0.into();
         let e = err_of(&doc(vec![s]));
-        assert!(e.contains("range_offset_m") && e.contains("error > 0"), "{e}");
+        assert!(
+            e.contains("range_offset_m") && e.contains("error > 0"),
+            "{e}"
+        );
         let mut s = sensor("R1");
         s["time_offset_sigma_ms"] = serde_json::Value::Null;
         let e = err_of(&doc(vec![s]));
@@ -237,6 +260,9 @@ mod tests {
         let e = load(Path::new("/nonexistent/bias.json"), &ids())
             .unwrap_err()
             .to_string();
-        assert!(e.contains("/nonexistent/bias.json") && e.contains("cannot read"), "{e}");
+        assert!(
+            e.contains("/nonexistent/bias.json") && e.contains("cannot read"),
+            "{e}"
+        );
     }
 }

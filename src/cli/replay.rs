@@ -190,7 +190,8 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         config_json["time_reference"] = serde_json::to_value(&args.time_reference)?;
         // Only with the option, so that runs without it keep their bytes.
         if let Some(p) = &prior {
-            config_json["bias_prior"] = serde_json::json!({"file": p.file_name, "sha256": p.sha256});
+            config_json["bias_prior"] =
+                serde_json::json!({"file": p.file_name, "sha256": p.sha256});
         }
     }
     let info = RunInfo {
