@@ -722,6 +722,10 @@ impl BiasControl {
                 &mut f.azimuth_bias_rad,
             ];
             for (k, slot) in slots.into_iter().enumerate() {
+                // Without a prior the data's step is kept bit for bit.
+                if self.prior_at(i, k, t).is_none() {
+                    continue;
+                }
                 if let Some((d, s)) = slot.as_mut() {
                     let (e, es) = self.with_prior_info(i, k, t, self.params[i][k] + *d, *s);
                     (*d, *s) = (e - self.params[i][k], es);
