@@ -148,8 +148,9 @@ fn three_rmses() -> ((f64, f64, f64), (f64, f64)) {
 /// against 234 m; the raw biases are 60-250 m and 0.08-0.28 deg), and once
 /// settled (after the first two minutes) come within the 10 % of
 /// the bias-free replay (measured: 54.5 m against 52.8 m). Over the whole
-/// 20 min run it does not (71 m against 54 m, +32 %): the excess squared
-/// error is all in the start-up (about the same in a 60 min run, +14 %).
+/// 20 min run it does not (measured now 68.8 m against 49.1 m, +40 %): the
+/// excess squared error is all in the start-up; the warm start below
+/// (`--bias-prior`) removes it.
 #[test]
 fn bias_control_tracks_within_ten_percent_of_bias_free_once_settled() {
     let ((with, without, reference), (with_late, free_late)) = three_rmses();

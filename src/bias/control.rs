@@ -972,6 +972,61 @@ mod tests {
     }
 
     #[test]
+    fn prior_is_in_force_from_the_first_plot_and_forgotten_at_tau() {
+        use crate::bias::prior::{BiasPrior, SensorPrior};
+        let sensors = [sensor("A"), sensor("B")];
+        let mut params = [None; NPAR];
+        params[0] = Some((120.0, 2.0));
+        params[2] = Some((0.002, 1e-5));
+        params[TIME] = Some((-0.15, 0.005));
+        let prior = BiasPrior {
+            file_name: "bias.json".into(),
+            sha256: String::new(),
+            sensors: vec![Some(SensorPrior { params }), None],
+            warnings: vec![],
+        };
+        let ctl = BiasControl::new(&sensors, BiasConfig::default(), true, None)
+            .unwrap()
+            .with_prior(&prior)
+            .unwrap();
+        let c = ctl.correction(0);
+        assert_eq!(c.range_offset_m, 120.0);
+        assert_eq!(c.azimuth_bias_rad, 0.002);
+        assert_eq!(c.time_offset_ns, 150_000_000);
+        assert_eq!(c.noise_inflation, 1.0);
+        // No prior: cold, as without the option.
+        assert_eq!(ctl.correction(1).range_offset_m, 0.0);
+        assert!(ctl.correction(1).noise_inflation > 1.0);
+        // Information: the long memory's sigma scaled to one short memory,
+        // decaying with tau_s.
+        let mut ctl = ctl;
+        ctl.tick(0);
+        let cfg = BiasConfig::default();
+        let (v, w0) = ctl.prior_at(0, 0, 0).unwrap();
+        assert_eq!(v, 120.0);
+        let scale = cfg.tau_final_s / cfg.tau_s;
+        assert!((w0 - 1.0 / (4.0 * scale)).abs() < 1e-12);
+        let t = (cfg.tau_s * 1e9) as i64;
+        let (_, w1) = ctl.prior_at(0, 0, t).unwrap();
+        assert!((w1 / w0 - (-1.0f64).exp()).abs() < 1e-12);
+        // Equal information: the mean, with sigma / sqrt(2).
+        let s = (1.0 / w0).sqrt();
+        let (e, es) = ctl.with_prior_info(0, 0, 0, 100.0, s);
+        assert!((e - 110.0).abs() < 1e-9 && (es - s / 2f64.sqrt()).abs() < 1e-9);
+        // Without a prior the data pass unchanged; a wrong-sized prior is
+        // refused.
+        assert_eq!(ctl.with_prior_info(1, 0, 0, 100.0, s), (100.0, s));
+        let short = BiasPrior {
+            sensors: vec![None],
+            ..prior
+        };
+        assert!(BiasControl::new(&sensors, cfg, true, None)
+            .unwrap()
+            .with_prior(&short)
+            .is_err());
+    }
+
+    #[test]
     fn config_is_validated_and_round_trips() {
         let c = BiasConfig::default();
         c.validate().unwrap();

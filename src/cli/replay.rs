@@ -100,6 +100,23 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let store = StoreReader::open(&args.store)
         .with_context(|| format!("opening store {}", args.store.display()))?;
     let sensors = store.sensors().to_vec();
+    // Checked before anything is written: a bad prior leaves no run folder.
+    if args.bias_prior.is_some() && args.architecture == "track-fusion" {
+        anyhow::bail!(
+            "--bias-prior needs the centralized architecture (track fusion has no bias control)"
+        );
+    }
+    let prior = match &args.bias_prior {
+        Some(path) if !args.no_bias => {
+            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+            let prior = radalign::bias::prior::load(path, &ids)?;
+            for w in &prior.warnings {
+                eprintln!("warning: {w}");
+            }
+            Some(prior)
+        }
+        _ => None,
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating run folder {}", args.out.display()))?;
     let plots = store
@@ -144,17 +161,6 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         );
         return Ok(0);
     }
-    let prior = match &args.bias_prior {
-        Some(path) if !args.no_bias => {
-            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
-            let prior = radalign::bias::prior::load(path, &ids)?;
-            for w in &prior.warnings {
-                eprintln!("warning: {w}");
-            }
-            Some(prior)
-        }
-        _ => None,
-    };
     let mut bias = if args.no_bias {
         None
     } else {
