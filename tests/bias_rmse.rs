@@ -298,11 +298,61 @@ fn warm_start_from_a_prior_removes_the_start_up_error() {
     assert!(pass2 <= 1.1 * free, "pass 2 {pass2} m, bias-free {free} m");
     assert!(pass2 < pass1, "pass 2 {pass2} m, pass 1 {pass1} m");
 
+    // Through the binary: a bad file is an error naming it, before any run
+    // folder is written; an unknown sensor id a warning.
+    let bad = d.join("garbage_bias.json");
+    std::fs::write(&bad, b"{\"format\": \"radalign.bias/1\", \"sensors\": [").unwrap();
+    let out = Command::new(bin())
+        .args([
+            "replay",
+            "--store",
+            p(&store_b),
+            "--out",
+            p(&d.join("bad_run")),
+        ])
+        .args(["--bias-prior", p(&bad)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("garbage_bias.json") && err.contains("malformed JSON"),
+        "{err}"
+    );
+    assert!(!d.join("bad_run").exists());
+    let mut extra = read_json(&prior);
+    let mut ghost = extra["sensors"][0].clone();
+    ghost["id"] = Value::from("ZZ9");
+    extra["sensors"].as_array_mut().unwrap().push(ghost);
+    let extra_path = d.join("extra_bias.json");
+    std::fs::write(&extra_path, serde_json::to_vec(&extra).unwrap()).unwrap();
+    let out = Command::new(bin())
+        .args([
+            "replay",
+            "--store",
+            p(&store_b),
+            "--out",
+            p(&d.join("extra_run")),
+        ])
+        .args(["--bias-prior", p(&extra_path)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("warning") && err.contains("ZZ9"), "{err}");
+
     // run.json records the prior.
     let run = read_json(&d.join("pass2/run.json"));
     let rec = &run["config"]["bias_prior"];
     assert_eq!(rec["file"], "bias.json");
-    assert_eq!(rec["sha256"].as_str().unwrap().len(), 64, "{rec}");
+    let digest: String = {
+        use sha2::Digest;
+        sha2::Sha256::digest(std::fs::read(&prior).unwrap())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    };
+    assert_eq!(rec["sha256"].as_str().unwrap(), digest, "{rec}");
     assert!(read_json(&d.join("pass1/run.json"))["config"]
         .get("bias_prior")
         .is_none());
