@@ -423,3 +423,25 @@ fn warm_start_from_a_prior_removes_the_start_up_error() {
     }
     assert!(compared > 10, "{compared} settled history rows compared");
 }
+
+/// `audit --two-pass`: the first pass's bias.json is the second pass's
+/// prior, recorded in the final run.json; the report is of the second pass.
+#[test]
+fn audit_two_pass_warm_starts_the_second_replay() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("audit");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let rec = root.join("samples/sample/recording.mcap");
+    run(&["audit", p(&rec), "--out", p(&out), "--two-pass"]);
+    let pass1 = std::fs::read(out.join("run_pass1/bias.json")).unwrap();
+    let digest: String = {
+        use sha2::Digest;
+        sha2::Sha256::digest(&pass1)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    };
+    let run_json = read_json(&out.join("run/run.json"));
+    assert_eq!(run_json["config"]["bias_prior"]["sha256"], digest.as_str());
+    assert!(out.join("report.json").exists());
+}
