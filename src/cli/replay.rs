@@ -1,4 +1,5 @@
-//! `radalign replay --store DIR --out RUN [--config FILE] [--from T] [--to T]`:
+//! `radalign replay --store DIR --out RUN [--config FILE] [--from T] [--to T]
+//! [--bias-prior BIAS.json]`:
 //! replays a store through the tracker into a run folder (tracks,
 //! associations, residuals Parquet, then run.json). Argument handling and
 //! wiring only; the work is `radalign::track`.
@@ -52,6 +53,11 @@ pub struct Args {
     /// have zero sum per group).
     #[arg(long, conflicts_with = "no_bias")]
     pub time_reference: Option<String>,
+    /// Warm start: a bias.json of an earlier replay (e.g. last night's
+    /// RUN/bias.json); its estimates are in force from the first plot and
+    /// the data take over at the rate of the bias memory `tau_s`.
+    #[arg(long, conflicts_with = "no_bias")]
+    pub bias_prior: Option<PathBuf>,
     /// `centralized` (one tracker on all plots) or `track-fusion` (one
     /// tracker per sensor, source tracks fused by covariance intersection;
     /// no bias control).
@@ -94,6 +100,23 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let store = StoreReader::open(&args.store)
         .with_context(|| format!("opening store {}", args.store.display()))?;
     let sensors = store.sensors().to_vec();
+    // Checked before anything is written: a bad prior leaves no run folder.
+    if args.bias_prior.is_some() && args.architecture == "track-fusion" {
+        anyhow::bail!(
+            "--bias-prior needs the centralized architecture (track fusion has no bias control)"
+        );
+    }
+    let prior = match &args.bias_prior {
+        Some(path) if !args.no_bias => {
+            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+            let prior = radalign::bias::prior::load(path, &ids)?;
+            for w in &prior.warnings {
+                eprintln!("warning: {w}");
+            }
+            Some(prior)
+        }
+        _ => None,
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating run folder {}", args.out.display()))?;
     let plots = store
@@ -141,15 +164,17 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let mut bias = if args.no_bias {
         None
     } else {
-        Some(
-            BiasControl::new(
-                &sensors,
-                config.bias.clone(),
-                !args.no_feedback,
-                args.time_reference.clone(),
-            )
-            .context("bias control")?,
+        let control = BiasControl::new(
+            &sensors,
+            config.bias.clone(),
+            !args.no_feedback,
+            args.time_reference.clone(),
         )
+        .context("bias control")?;
+        Some(match &prior {
+            Some(p) => control.with_prior(p).context("bias control")?,
+            None => control,
+        })
     };
     let mut none = NoFeedback;
     let feedback: &mut dyn BiasFeedback = match bias.as_mut() {
@@ -169,6 +194,11 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     } else {
         config_json["bias_feedback"] = serde_json::Value::Bool(!args.no_feedback);
         config_json["time_reference"] = serde_json::to_value(&args.time_reference)?;
+        // Only with the option, so that runs without it keep their bytes.
+        if let Some(p) = &prior {
+            config_json["bias_prior"] =
+                serde_json::json!({"file": p.file_name, "sha256": p.sha256});
+        }
     }
     let info = RunInfo {
         store_manifest_sha256: store.manifest_sha256(),
