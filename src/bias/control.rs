@@ -81,6 +81,15 @@ pub struct BiasConfig {
     /// A sensor whose decayed spatial sample count is below this gets no
     /// correction and inflated noise, and null estimates (default 100).
     pub min_weight: f64,
+    /// ... and, to be corrected, its range offset, gain (where estimated)
+    /// and azimuth estimates must be known at least this well (1 sigma):
+    /// a correction with a standard error of kilometres (a few hundred
+    /// samples on a short stretch of track in the first seconds of a large
+    /// network) would do more harm than the bias. Defaults 30 m, 300 ppm,
+    /// 0.03 deg: a tenth of the largest biases the tool is specified for.
+    pub max_correction_sigma_range_m: f64,
+    pub max_correction_sigma_gain_ppm: f64,
+    pub max_correction_sigma_azimuth_deg: f64,
     /// Minimum number of coverage cells for a spatial fit (default 3).
     pub min_cells: usize,
     /// Cells with fewer decayed samples are left out of the fit (default 3).
@@ -162,6 +171,9 @@ impl Default for BiasConfig {
             spatial_skip_maneuvering: true,
             use_tentative: false,
             min_weight: 100.0,
+            max_correction_sigma_range_m: 30.0,
+            max_correction_sigma_gain_ppm: 300.0,
+            max_correction_sigma_azimuth_deg: 0.03,
             min_cells: 3,
             min_cell_count: 3.0,
             min_range_span_m: 40_000.0,
@@ -229,6 +241,18 @@ impl BiasConfig {
             ("max_time_offset_ms", self.max_time_offset_ms),
             ("max_height_offset_m", self.max_height_offset_m),
             ("max_height_inflation", self.max_height_inflation),
+            (
+                "max_correction_sigma_range_m",
+                self.max_correction_sigma_range_m,
+            ),
+            (
+                "max_correction_sigma_gain_ppm",
+                self.max_correction_sigma_gain_ppm,
+            ),
+            (
+                "max_correction_sigma_azimuth_deg",
+                self.max_correction_sigma_azimuth_deg,
+            ),
             ("weak_link_ratio", self.weak_link_ratio),
             ("min_relative_connectivity", self.min_relative_connectivity),
         ];
@@ -767,9 +791,15 @@ impl BiasControl {
         if self.prior.get(i).is_some_and(Option::is_some) {
             return true;
         }
+        let known = |v: Option<(f64, f64)>, max: f64| v.is_some_and(|(_, s)| s <= max);
         self.col.spatial_weight(i, t) >= self.cfg.min_weight
-            && f.range_offset_m.is_some()
-            && f.azimuth_bias_rad.is_some()
+            && known(f.range_offset_m, self.cfg.max_correction_sigma_range_m)
+            && known(
+                f.azimuth_bias_rad,
+                self.cfg.max_correction_sigma_azimuth_deg.to_radians(),
+            )
+            && f.range_gain_ppm
+                .is_none_or(|(_, s)| s <= self.cfg.max_correction_sigma_gain_ppm)
     }
 
     /// The correction of the current estimates of sensor `i`.

@@ -165,11 +165,23 @@ where
         } else {
             1.0
         };
-        let range_m = c.range(p.range_m);
+        // A plot closer to the site than the range correction (an aircraft
+        // overflying the radar, or an estimate still far off) would get a
+        // negative range: it keeps its reported range, which is the better
+        // position for it, instead of stopping the replay.
+        let corrected = c.range(p.range_m);
+        let range_m = if corrected.is_finite() && corrected > 0.0 {
+            corrected
+        } else {
+            p.range_m
+        };
         if !(range_m.is_finite() && range_m > 0.0) {
             return Err(TrackError::Correction {
                 plot_id: p.plot_id,
-                reason: format!("corrected range {range_m} m is not positive"),
+                reason: format!(
+                    "sensor {}: reported range {} m is not positive",
+                    s.id, p.range_m
+                ),
             });
         }
         max_corr_ns = max_corr_ns.max(c.time_offset_ns.saturating_abs());
