@@ -1141,6 +1141,38 @@ mod tests {
     }
 
     #[test]
+    fn estimates_known_only_to_kilometres_are_not_applied() {
+        let sensors = [sensor("A")];
+        let cfg = BiasConfig {
+            min_weight: 0.0,
+            ..BiasConfig::default()
+        };
+        let mut ctl = BiasControl::new(&sensors, cfg.clone(), true, None).unwrap();
+        let fit = |range_sigma: f64, gain: Option<(f64, f64)>, az_sigma_deg: f64| SpatialFit {
+            range_offset_m: Some((150.0, range_sigma)),
+            range_gain_ppm: gain,
+            azimuth_bias_rad: Some((0.002, az_sigma_deg.to_radians())),
+            ..empty_fit()
+        };
+        // The GIADS case: a few hundred samples after 20 s, sigma 4 km.
+        ctl.fits[0] = fit(4016.0, Some((-37341.0, 20618.0)), 0.23);
+        assert!(!ctl.correctable_now(0, 0));
+        ctl.fits[0] = fit(
+            2.0,
+            Some((200.0, 2.0 * cfg.max_correction_sigma_gain_ppm)),
+            0.001,
+        );
+        assert!(!ctl.correctable_now(0, 0), "gain too uncertain");
+        ctl.fits[0] = fit(2.0, None, 2.0 * cfg.max_correction_sigma_azimuth_deg);
+        assert!(!ctl.correctable_now(0, 0), "azimuth too uncertain");
+        // Known well enough; a gain that is not estimated does not block.
+        ctl.fits[0] = fit(cfg.max_correction_sigma_range_m, None, 0.001);
+        assert!(ctl.correctable_now(0, 0));
+        ctl.fits[0] = fit(2.0, Some((200.0, 10.0)), 0.001);
+        assert!(ctl.correctable_now(0, 0));
+    }
+
+    #[test]
     fn no_data_means_no_correction_and_null_estimates() {
         let sensors = [sensor("A"), sensor("B")];
         let mut ctl = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
