@@ -85,8 +85,11 @@ pub struct BiasConfig {
     /// and azimuth estimates must be known at least this well (1 sigma):
     /// a correction with a standard error of kilometres (a few hundred
     /// samples on a short stretch of track in the first seconds of a large
-    /// network) would do more harm than the bias. Defaults 30 m, 300 ppm,
-    /// 0.03 deg: a tenth of the largest biases the tool is specified for.
+    /// network) would do more harm than the bias. Defaults 100 m, 1000 ppm,
+    /// 0.1 deg: a third of the largest biases the tool is specified for,
+    /// loose enough that the first minutes are corrected as soon as the
+    /// estimates mean anything (tighter gates cost the 20 min experiment
+    /// 76 m instead of 67 m RMSE while the biases stay uncorrected).
     pub max_correction_sigma_range_m: f64,
     pub max_correction_sigma_gain_ppm: f64,
     pub max_correction_sigma_azimuth_deg: f64,
@@ -171,9 +174,9 @@ impl Default for BiasConfig {
             spatial_skip_maneuvering: true,
             use_tentative: false,
             min_weight: 100.0,
-            max_correction_sigma_range_m: 30.0,
-            max_correction_sigma_gain_ppm: 300.0,
-            max_correction_sigma_azimuth_deg: 0.03,
+            max_correction_sigma_range_m: 100.0,
+            max_correction_sigma_gain_ppm: 1000.0,
+            max_correction_sigma_azimuth_deg: 0.1,
             min_cells: 3,
             min_cell_count: 3.0,
             min_range_span_m: 40_000.0,
