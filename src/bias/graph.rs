@@ -917,5 +917,73 @@ mod tests {
                 prop_assert!(comps.iter().any(|c| grp.members.iter().all(|m| c.contains(m))));
             }
         }
+
+        #[test]
+        fn lanczos_groups_independent_of_sensor_order(
+            big in (DENSE_EIGEN_MAX + 5)..(DENSE_EIGEN_MAX + 30),
+            ws in prop::collection::vec(0.0f64..1.0, 64),
+            seed in any::<u64>(),
+        ) {
+            // A ring with chords above the dense limit (its Fiedler pair
+            // comes from Lanczos, whose start vector follows node indices),
+            // a triangle held by two light edges and a light pendant.
+            let w = |k: usize| 1.0 + 9.0 * ws[k % ws.len()];
+            let mut raw = vec![];
+            for i in 0..big {
+                raw.push((i, (i + 1) % big, w(i)));
+                if i % 7 == 0 {
+                    raw.push((i, (i + big / 3) % big, w(i + 1)));
+                }
+            }
+            let (t, p) = (big, big + 3);
+            raw.extend([(t, t + 1, w(3)), (t + 1, t + 2, w(5)), (t, t + 2, w(7))]);
+            raw.extend([(4, t, 1e-3 * w(9)), (big / 2, t + 1, 1e-3 * w(11)), (9, p, 2e-3)]);
+            let n = p + 1;
+            let mut perm: Vec<usize> = (0..n).collect();
+            let mut s = seed;
+            for i in (1..n).rev() {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                perm.swap(i, (s >> 33) as usize % (i + 1));
+            }
+            let mk = |f: &dyn Fn(usize) -> usize| -> Vec<Edge> {
+                raw.iter().map(|&(a, b, w)| e(f(a).min(f(b)), f(a).max(f(b)), w)).collect()
+            };
+            let ea = mk(&|u| u);
+            let eb = mk(&|u| perm[u]);
+            let mut inv = vec![0; n];
+            perm.iter().enumerate().for_each(|(i, &q)| inv[q] = i);
+            let summary = |g: Vec<Group>, edges: &[Edge], back: &dyn Fn(usize) -> usize| {
+                let mut out: Vec<(Vec<usize>, Vec<(usize, usize)>, f64)> = g
+                    .into_iter()
+                    .map(|g| {
+                        let mut m: Vec<usize> = g.members.iter().map(|&u| back(u)).collect();
+                        m.sort_unstable();
+                        let mut wl: Vec<(usize, usize)> = g
+                            .weak_links
+                            .iter()
+                            .map(|&k| {
+                                let (a, b) = (back(edges[k].a), back(edges[k].b));
+                                (a.min(b), a.max(b))
+                            })
+                            .collect();
+                        wl.sort_unstable();
+                        (m, wl, g.algebraic_connectivity)
+                    })
+                    .collect();
+                out.sort_by(|x, y| x.0.cmp(&y.0));
+                out
+            };
+            let a = summary(split_groups(n, &ea, &rules()), &ea, &|u| u);
+            let b = summary(split_groups(n, &eb, &rules()), &eb, &|u| inv[u]);
+            prop_assert_eq!(a.len(), 3);
+            prop_assert_eq!(a.len(), b.len());
+            for (x, y) in a.iter().zip(&b) {
+                prop_assert_eq!(&x.0, &y.0);
+                prop_assert_eq!(&x.1, &y.1);
+                // Lanczos stops when 1 / lambda2 moves by less than 1e-11
+                // relative over four steps.
+                prop_assert!((x.2 - y.2).abs() <= 1e-9 * x.2, "lambda2 {} vs {}", x.2, y.2);
+            }
+        }
     }
 }

@@ -382,6 +382,77 @@ mod tests {
             .collect()
     }
 
+    /// A network of several parts: dense clusters (weights 1..10 times a
+    /// per-cluster scale over four orders of magnitude), joined in a chain
+    /// by light bridges of one or more edges (1e-4..1e-2 of the cluster
+    /// weight: far below `weak_link_ratio`, so no verdict sits on a
+    /// threshold), some chains broken (separate components), plus isolated
+    /// sensors and light pendant sensors (singular parts: single-node
+    /// groups). Returns (n, measurements).
+    fn network_strategy() -> impl Strategy<Value = (usize, Vec<PairMeasurement>)> {
+        let cluster = (
+            1usize..6,
+            -2.0f64..2.0,
+            prop::collection::vec((0.0f64..1.0, -2.0f64..2.0), 15),
+        );
+        let bridge = (
+            any::<bool>(),
+            1usize..4,
+            prop::collection::vec((-4.0f64..-2.0, -2.0f64..2.0, 0usize..100, 0usize..100), 3),
+        );
+        (
+            prop::collection::vec((cluster, bridge), 1..5),
+            0usize..3,
+            prop::collection::vec((-4.0f64..-2.0, -2.0f64..2.0, 0usize..100), 0..3),
+        )
+            .prop_map(|(parts, isolated, pendants)| {
+                let mut meas = Vec::new();
+                let mut start = Vec::new();
+                let mut n = 0;
+                for ((size, lscale, ws), _) in &parts {
+                    start.push((n, *size, 10f64.powf(*lscale)));
+                    let mut k = 0;
+                    for a in 0..*size {
+                        for b in a + 1..*size {
+                            let (lw, d) = ws[k % ws.len()];
+                            k += 1;
+                            meas.push(pm(n + a, n + b, 10f64.powf(*lscale) * (1.0 + 9.0 * lw), d));
+                        }
+                    }
+                    n += size;
+                }
+                for (p, (_, (linked, count, bs))) in parts.iter().enumerate().skip(1) {
+                    if !linked {
+                        continue;
+                    }
+                    let (s0, m0, w0) = start[p - 1];
+                    let (s1, m1, w1) = start[p];
+                    for &(lr, d, i, j) in bs.iter().take(*count) {
+                        meas.push(pm(s0 + i % m0, s1 + j % m1, w0.min(w1) * 10f64.powf(lr), d));
+                    }
+                }
+                for &(lr, d, i) in &pendants {
+                    let (s0, m0, w0) = start[i % start.len()];
+                    meas.push(pm(s0 + i % m0, n, w0 * 10f64.powf(lr), d));
+                    n += 1;
+                }
+                (n + isolated, meas)
+            })
+    }
+
+    /// A seeded Fisher-Yates permutation of 0..n.
+    fn permutation(n: usize, seed: u64) -> Vec<usize> {
+        let mut perm: Vec<usize> = (0..n).collect();
+        let mut s = seed;
+        for i in (1..n).rev() {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            perm.swap(i, (s >> 33) as usize % (i + 1));
+        }
+        perm
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
@@ -444,6 +515,77 @@ mod tests {
                     (Some(x), Some(y)) => {
                         prop_assert!((x.0 - y.0).abs() < 1e-7 * (1.0 + x.0.abs()));
                         prop_assert!((x.1 - y.1).abs() < 1e-6 * (1.0 + x.1.abs()));
+                    }
+                    _ => prop_assert!(false, "support differs at {i}"),
+                }
+            }
+        }
+
+        #[test]
+        fn network_split_independent_of_sensor_order(
+            (n, meas) in network_strategy(),
+            seed in any::<u64>(),
+            ref_pick in prop::option::of(0usize..1000),
+            dense_max in prop::sample::select(vec![0usize, 1000]),
+        ) {
+            // Sensor i becomes perm[i]; the measurements come in reverse
+            // order with their ends swapped (d negated).
+            let perm = permutation(n, seed);
+            let mut pmeas: Vec<PairMeasurement> = meas.iter().map(|m| pm(perm[m.b], perm[m.a], m.w, -m.d)).collect();
+            pmeas.reverse();
+            let reference = ref_pick.map(|r| r % n);
+            let rules = graph::SplitRules { weak_link_ratio: 0.1, min_relative_connectivity: 0.2 };
+            let (ga, sa) = solve_network(n, &meas, reference, &rules, dense_max).unwrap();
+            let (gb, sb) = solve_network(n, &pmeas, reference.map(|r| perm[r]), &rules, dense_max).unwrap();
+            // Groups keyed by their member set in original ids.
+            type Key = Vec<usize>;
+            let pair = |a: usize, b: usize| (a.min(b), a.max(b));
+            let summary = |groups: &[graph::Group], ms: &[PairMeasurement], back: &dyn Fn(usize) -> usize| {
+                let mut out: Vec<(Key, bool, Vec<(usize, usize)>, f64, f64)> = groups
+                    .iter()
+                    .map(|g| {
+                        let mut members: Vec<usize> = g.members.iter().map(|&u| back(u)).collect();
+                        members.sort_unstable();
+                        let mut weak: Vec<(usize, usize)> = g.weak_links.iter().map(|&k| pair(back(ms[k].a), back(ms[k].b))).collect();
+                        weak.sort_unstable();
+                        let total: f64 = ms
+                            .iter()
+                            .filter(|m| g.members.contains(&m.a) && g.members.contains(&m.b))
+                            .map(|m| m.w)
+                            .sum();
+                        (members, g.loosely_coupled(), weak, g.algebraic_connectivity, total)
+                    })
+                    .collect();
+                out.sort_by(|x, y| x.0.cmp(&y.0));
+                out
+            };
+            let mut inv = vec![0; n];
+            perm.iter().enumerate().for_each(|(i, &p)| inv[p] = i);
+            let a = summary(&ga, &meas, &|u| u);
+            let b = summary(&gb, &pmeas, &|u| inv[u]);
+            prop_assert_eq!(a.len(), b.len(), "groups {:?} vs {:?}", &a, &b);
+            for (x, y) in a.iter().zip(&b) {
+                prop_assert_eq!(&x.0, &y.0, "groups {:?} vs {:?}", &a, &b);
+                prop_assert_eq!(x.1, y.1);
+                // Parallel edges map to the same unordered pair: compared
+                // as multisets.
+                prop_assert_eq!(&x.2, &y.2);
+                // An eigenvalue's round-off is a few eps times the matrix
+                // norm, at most twice the group's total weight.
+                let tol = 1e-9 * x.4;
+                prop_assert!((x.3 - y.3).abs() <= tol, "lambda2 {} vs {}", x.3, y.3);
+            }
+            // Offsets and sigmas: the round-off of a solve is eps times the
+            // condition number, here at most the cluster weight spread (10)
+            // times the size squared over the light-link ratio inside a
+            // group (no light link survives in one): well under 1e-9.
+            let scale = meas.iter().map(|m| m.d.abs()).fold(1.0, f64::max);
+            for i in 0..n {
+                match (sa[i], sb[perm[i]]) {
+                    (None, None) => {}
+                    (Some(x), Some(y)) => {
+                        prop_assert!((x.0 - y.0).abs() <= 1e-9 * scale, "offset of {i}: {} vs {}", x.0, y.0);
+                        prop_assert!((x.1 - y.1).abs() <= 1e-9 * (scale + x.1.abs()), "sigma of {i}: {} vs {}", x.1, y.1);
                     }
                     _ => prop_assert!(false, "support differs at {i}"),
                 }
