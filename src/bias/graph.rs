@@ -952,8 +952,10 @@ mod tests {
             let eb = mk(&|u| perm[u]);
             let mut inv = vec![0; n];
             perm.iter().enumerate().for_each(|(i, &q)| inv[q] = i);
+            // (members, weak links, lambda2).
+            type Summary = (Vec<usize>, Vec<(usize, usize)>, f64);
             let summary = |g: Vec<Group>, edges: &[Edge], back: &dyn Fn(usize) -> usize| {
-                let mut out: Vec<(Vec<usize>, Vec<(usize, usize)>, f64)> = g
+                let mut out: Vec<Summary> = g
                     .into_iter()
                     .map(|g| {
                         let mut m: Vec<usize> = g.members.iter().map(|&u| back(u)).collect();

@@ -538,10 +538,11 @@ mod tests {
             let (ga, sa) = solve_network(n, &meas, reference, &rules, dense_max).unwrap();
             let (gb, sb) = solve_network(n, &pmeas, reference.map(|r| perm[r]), &rules, dense_max).unwrap();
             // Groups keyed by their member set in original ids.
-            type Key = Vec<usize>;
+            // (members, loosely coupled, weak links, lambda2, total weight).
+            type Summary = (Vec<usize>, bool, Vec<(usize, usize)>, f64, f64);
             let pair = |a: usize, b: usize| (a.min(b), a.max(b));
             let summary = |groups: &[graph::Group], ms: &[PairMeasurement], back: &dyn Fn(usize) -> usize| {
-                let mut out: Vec<(Key, bool, Vec<(usize, usize)>, f64, f64)> = groups
+                let mut out: Vec<Summary> = groups
                     .iter()
                     .map(|g| {
                         let mut members: Vec<usize> = g.members.iter().map(|&u| back(u)).collect();
