@@ -521,6 +521,12 @@ mod tests {
             }
         }
 
+    }
+
+    proptest! {
+        // Cheap (small graphs): many cases, to catch rare ties.
+        #![proptest_config(ProptestConfig::with_cases(1024))]
+
         #[test]
         fn network_split_independent_of_sensor_order(
             (n, meas) in network_strategy(),
@@ -573,20 +579,28 @@ mod tests {
                 prop_assert_eq!(&x.2, &y.2);
                 // An eigenvalue's round-off is a few eps times the matrix
                 // norm, at most twice the group's total weight.
-                let tol = 1e-9 * x.4;
+                let tol = 64.0 * x.0.len() as f64 * f64::EPSILON * 2.0 * x.4;
                 prop_assert!((x.3 - y.3).abs() <= tol, "lambda2 {} vs {}", x.3, y.3);
             }
-            // Offsets and sigmas: the round-off of a solve is eps times the
-            // condition number, here at most the cluster weight spread (10)
-            // times the size squared over the light-link ratio inside a
-            // group (no light link survives in one): well under 1e-9.
+            // Offsets and sigmas: the round-off of a solve is a few eps
+            // times the group's condition number lambda_max / lambda2, and
+            // lambda_max <= 2 * total weight. Light sensors may outnumber
+            // heavy ones and set the median strength, so a group can keep
+            // links 1e4 lighter than others: the condition number, not a
+            // fixed 1e-9, sets the tolerance.
+            let mut tol = vec![0.0; n];
+            for x in &a {
+                let kappa = if x.3 > 0.0 { (2.0 * x.4 / x.3).max(1.0) } else { 1.0 };
+                let t = 64.0 * x.0.len() as f64 * f64::EPSILON * kappa;
+                x.0.iter().for_each(|&u| tol[u] = t);
+            }
             let scale = meas.iter().map(|m| m.d.abs()).fold(1.0, f64::max);
             for i in 0..n {
                 match (sa[i], sb[perm[i]]) {
                     (None, None) => {}
                     (Some(x), Some(y)) => {
-                        prop_assert!((x.0 - y.0).abs() <= 1e-9 * scale, "offset of {i}: {} vs {}", x.0, y.0);
-                        prop_assert!((x.1 - y.1).abs() <= 1e-9 * (scale + x.1.abs()), "sigma of {i}: {} vs {}", x.1, y.1);
+                        prop_assert!((x.0 - y.0).abs() <= tol[i] * scale, "offset of {i}: {} vs {}, tol {}", x.0, y.0, tol[i]);
+                        prop_assert!((x.1 - y.1).abs() <= tol[i] * (scale + x.1.abs()), "sigma of {i}: {} vs {}, tol {}", x.1, y.1, tol[i]);
                     }
                     _ => prop_assert!(false, "support differs at {i}"),
                 }
