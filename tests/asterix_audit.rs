@@ -37,10 +37,12 @@
 //! plots by minutes, a wrong azimuth origin or sense shifts the azimuth
 //! bias by degrees.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use serde_json::Value;
+
+mod common;
+use common::{json, root, run};
 
 const SCENARIO: &str = "experiment.json";
 const DURATION_S: &str = "600";
@@ -54,31 +56,6 @@ const E_HEIGHT_M: f64 = 12.5 * 0.3048;
 const V_MAX: f64 = 300.0;
 const V_MIN: f64 = 100.0;
 const R_MIN_M: f64 = 20_000.0;
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_radalign")
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn run(args: &[&str]) -> String {
-    let out = Command::new(bin())
-        .args(args)
-        .output()
-        .expect("run radalign");
-    assert!(
-        out.status.success(),
-        "radalign {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).expect("read")).expect("json")
-}
 
 fn simulate(dir: &Path, format: &str) -> String {
     let scen = root().join("samples/scenarios").join(SCENARIO);

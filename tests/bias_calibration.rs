@@ -5,26 +5,12 @@
 //! clock sigmas are about 2.5 times optimistic (README "Accuracy"), so they
 //! are not checked here.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
 use serde_json::Value;
 
-fn run(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_radalign"))
-        .args(args)
-        .output()
-        .expect("run radalign");
-    assert!(
-        out.status.success(),
-        "radalign {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).expect("read")).expect("json")
-}
+mod common;
+use common::{json, run};
 
 #[test]
 fn spatial_standard_errors_are_calibrated() {

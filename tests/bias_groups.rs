@@ -4,26 +4,12 @@
 //! loosely coupled, disconnected radar groups are separate groups, and a
 //! well-overlapped network flags nothing.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn run(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_radalign"))
-        .args(args)
-        .output()
-        .expect("run radalign");
-    assert!(
-        out.status.success(),
-        "radalign {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+mod common;
+use common::{root, run};
 
 fn audit(mcap: &Path, out: &Path) -> Value {
     run(&[

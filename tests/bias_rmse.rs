@@ -10,27 +10,14 @@ use std::process::Command;
 use radalign::eval::{evaluate, load, EvalConfig};
 use serde_json::Value;
 
+mod common;
+use common::{bin, run};
+
 /// Start-up excluded from the settled comparison, s: the first two minutes,
 /// while the uncorrected biases still split the tracks and the statistics
 /// build up (measured position RMSE there: 159 m against 65 m bias-free;
 /// from 120 s on within 2-6 % in every 2 min window).
 const STARTUP_S: i64 = 120;
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_radalign")
-}
-
-fn run(args: &[&str]) {
-    let out = Command::new(bin())
-        .args(args)
-        .output()
-        .expect("run radalign");
-    assert!(
-        out.status.success(),
-        "radalign {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
 
 fn p(x: &Path) -> &str {
     x.to_str().unwrap()
