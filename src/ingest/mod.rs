@@ -598,21 +598,9 @@ impl Run<'_> {
                                     if raw_ref.is_none() && !self.known_id[sid as usize] {
                                         raw_ref = Some(self.keep_raw(payload)?);
                                     }
-                                    let sp = SpillPlot {
-                                        sensor: sid,
-                                        time_ns: p.time_ns,
-                                        range_m: p.range_m,
-                                        azimuth_deg: p.azimuth_deg,
-                                        height_m: p.height_m,
-                                        elevation_deg: p.elevation_deg,
-                                        mode3a: p.mode3a,
-                                        mode_s: p.mode_s,
-                                        plot_id: p.plot_id,
-                                        file: fi as u32,
-                                        message_index: m.index,
-                                        plot_index: pi as u32,
-                                        raw: raw_ref,
-                                    };
+                                    let sp = SpillPlot::of(
+                                        &p, sid, fi as u32, m.index, pi as u32, raw_ref,
+                                    );
                                     self.spill(sp)?;
                                 }
                             }

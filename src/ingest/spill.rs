@@ -36,6 +36,32 @@ pub(crate) struct SpillPlot {
 const REC_LEN: usize = 4 + 1 + 8 * 5 + 2 + 4 + 8 + 4 + 8 + 4 + 8 + 4;
 
 impl SpillPlot {
+    /// A decoded plot with its interned sensor and provenance.
+    pub fn of(
+        p: &crate::model::Plot,
+        sensor: u32,
+        file: u32,
+        message_index: u64,
+        plot_index: u32,
+        raw: Option<(u64, u32)>,
+    ) -> SpillPlot {
+        SpillPlot {
+            sensor,
+            time_ns: p.time_ns,
+            range_m: p.range_m,
+            azimuth_deg: p.azimuth_deg,
+            height_m: p.height_m,
+            elevation_deg: p.elevation_deg,
+            mode3a: p.mode3a,
+            mode_s: p.mode_s,
+            plot_id: p.plot_id,
+            file,
+            message_index,
+            plot_index,
+            raw,
+        }
+    }
+
     fn encode(&self, out: &mut [u8; REC_LEN]) {
         let mut flags = 0u8;
         let mut w = 0usize;

@@ -346,21 +346,7 @@ impl Run<'_> {
             });
         }
         let sensor = self.intern(&ids[p.sensor as usize]);
-        self.spill(SpillPlot {
-            sensor,
-            time_ns: p.time_ns,
-            range_m: p.range_m,
-            azimuth_deg: p.azimuth_deg,
-            height_m: p.height_m,
-            elevation_deg: p.elevation_deg,
-            mode3a: p.mode3a,
-            mode_s: p.mode_s,
-            plot_id: p.plot_id,
-            file: fi as u32,
-            message_index: payload,
-            plot_index: record,
-            raw: None,
-        })
+        self.spill(SpillPlot::of(&p, sensor, fi as u32, payload, record, None))
     }
 
     /// The `radalign.Sensor` messages of an ASTERIX MCAP file (which the
