@@ -23,6 +23,16 @@ fn p(x: &Path) -> &str {
     x.to_str().unwrap()
 }
 
+/// A replay with `--bias-prior`, its outcome left to the caller (the
+/// prior may be meant to fail).
+fn replay_with_prior(store: &Path, out: &Path, prior: &Path) -> std::process::Output {
+    Command::new(bin())
+        .args(["replay", "--store", p(store), "--out", p(out)])
+        .args(["--bias-prior", p(prior)])
+        .output()
+        .unwrap()
+}
+
 /// Simulates `scenario` into `dir` and ingests it; returns the store and the
 /// truth tracks.
 fn sim_and_ingest(scenario: &Path, dir: &Path) -> (PathBuf, PathBuf) {
@@ -289,17 +299,7 @@ fn warm_start_from_a_prior_removes_the_start_up_error() {
     // folder is written; an unknown sensor id a warning.
     let bad = d.join("garbage_bias.json");
     std::fs::write(&bad, b"{\"format\": \"radalign.bias/1\", \"sensors\": [").unwrap();
-    let out = Command::new(bin())
-        .args([
-            "replay",
-            "--store",
-            p(&store_b),
-            "--out",
-            p(&d.join("bad_run")),
-        ])
-        .args(["--bias-prior", p(&bad)])
-        .output()
-        .unwrap();
+    let out = replay_with_prior(&store_b, &d.join("bad_run"), &bad);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");
     assert!(
@@ -313,17 +313,7 @@ fn warm_start_from_a_prior_removes_the_start_up_error() {
     extra["sensors"].as_array_mut().unwrap().push(ghost);
     let extra_path = d.join("extra_bias.json");
     std::fs::write(&extra_path, serde_json::to_vec(&extra).unwrap()).unwrap();
-    let out = Command::new(bin())
-        .args([
-            "replay",
-            "--store",
-            p(&store_b),
-            "--out",
-            p(&d.join("extra_run")),
-        ])
-        .args(["--bias-prior", p(&extra_path)])
-        .output()
-        .unwrap();
+    let out = replay_with_prior(&store_b, &d.join("extra_run"), &extra_path);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("warning") && err.contains("ZZ9"), "{err}");

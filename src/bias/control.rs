@@ -554,16 +554,6 @@ impl BiasControl {
         &self.cfg
     }
 
-    /// The track-and-sensor specific residual (radial, cross-range, m;
-    /// plot minus the other sensors' mean after the corrections in force):
-    /// the spatially varying part the per-sensor estimates do not absorb.
-    /// `model::PlotCorrection` carries per-sensor values only, so the
-    /// replay can only use this through `BiasControl` itself.
-    pub fn track_residual(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
-        let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
-        (st.resid.g > 0.0).then_some([st.resid.x[0], st.resid.x[1]])
-    }
-
     /// The correction `track_correction` hands the tracker: the fraction
     /// `gain (n - 1) / n` of the track residual (n sensors on the track:
     /// the deviation from the mean of all of them, the issue's
