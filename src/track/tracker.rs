@@ -499,17 +499,7 @@ impl Tracker {
                     }
                 }
                 None => match best_confirmed[i] {
-                    Some(d2) => self.emit_assoc(
-                        AssociationRow {
-                            plot_id: cp.plot.plot_id,
-                            sensor: cp.plot.sensor,
-                            time_ns: cp.time_ns,
-                            track_id: None,
-                            outcome: Outcome::GatedOut,
-                            distance2: Some(d2),
-                        },
-                        out,
-                    )?,
+                    Some(d2) => self.emit_untracked(cp, Outcome::GatedOut, Some(d2), out)?,
                     None => {
                         let o = if conflict[i] {
                             Outcome::Conflict
@@ -537,6 +527,28 @@ impl Tracker {
             self.counts.per_sensor_associated[row.sensor as usize] += 1;
         }
         out.sink.association(&row)
+    }
+
+    /// A plot that goes to no track: its row, with the distance to the
+    /// nearest gated track where there is one.
+    fn emit_untracked(
+        &mut self,
+        cp: &CorrectedPlot,
+        outcome: Outcome,
+        distance2: Option<f64>,
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
+        self.emit_assoc(
+            AssociationRow {
+                plot_id: cp.plot.plot_id,
+                sensor: cp.plot.sensor,
+                time_ns: cp.time_ns,
+                track_id: None,
+                outcome,
+                distance2,
+            },
+            out,
+        )
     }
 
     /// Missed expected detections since the track's last update, summed over
@@ -872,17 +884,7 @@ impl Tracker {
                 // The plot of a confirmed track's aircraft that fell outside
                 // its gate (a manoeuvre's onset, a near-overhead pass): a new
                 // track would only shadow it and take its plots.
-                return self.emit_assoc(
-                    AssociationRow {
-                        plot_id: cp.plot.plot_id,
-                        sensor: cp.plot.sensor,
-                        time_ns: cp.time_ns,
-                        track_id: None,
-                        outcome: Outcome::GatedOut,
-                        distance2: Some(d),
-                    },
-                    out,
-                );
+                return self.emit_untracked(cp, Outcome::GatedOut, Some(d), out);
             }
         }
         let cfg = &self.cfg;
@@ -912,19 +914,14 @@ impl Tracker {
         if !(xy[0].is_finite() && xy[1].is_finite() && sigma <= cfg.max_position_sigma_m) {
             // Too vague to start anything (a primary plot right over the
             // sensor, say): it stays clutter.
-            return self.emit_assoc(
-                AssociationRow {
-                    plot_id: cp.plot.plot_id,
-                    sensor: cp.plot.sensor,
-                    time_ns: cp.time_ns,
-                    track_id: None,
-                    outcome: if outcome == Outcome::Conflict {
-                        Outcome::Conflict
-                    } else {
-                        Outcome::Clutter
-                    },
-                    distance2: None,
+            return self.emit_untracked(
+                cp,
+                if outcome == Outcome::Conflict {
+                    Outcome::Conflict
+                } else {
+                    Outcome::Clutter
                 },
+                None,
                 out,
             );
         }
