@@ -4,7 +4,8 @@
 //!
 //! `collect` (data collection) -> `spatial` (per-sensor fit) and `graph` +
 //! `solver` (clock offsets) -> `control` (the feedback loop, `BiasFeedback`)
-//! -> `result` (bias.json and the two Parquet files).
+//! -> `result` (bias.json and the two Parquet files); `pipelined` runs the
+//! control on its own thread beside the replay.
 
 // Numeric kernels index several parallel arrays by one loop variable;
 // iterator chains would hide the formulas.
@@ -15,6 +16,7 @@ pub mod control;
 pub mod graph;
 pub mod linalg;
 pub mod lowpass;
+pub mod pipelined;
 pub mod prior;
 pub mod result;
 pub mod solver;

@@ -7,8 +7,9 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use radalign::bias::pipelined::Pipelined;
 use radalign::bias::{BiasConfig, BiasControl};
-use radalign::model::{BiasFeedback, NoFeedback};
+use radalign::model::NoFeedback;
 use radalign::store::{StoreReader, TimeRange};
 use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackerConfig};
 use serde::{Deserialize, Serialize};
@@ -161,7 +162,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         );
         return Ok(0);
     }
-    let mut bias = if args.no_bias {
+    let bias = if args.no_bias {
         None
     } else {
         let control = BiasControl::new(
@@ -176,13 +177,26 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             None => control,
         })
     };
-    let mut none = NoFeedback;
-    let feedback: &mut dyn BiasFeedback = match bias.as_mut() {
-        Some(b) => b,
-        None => &mut none,
+    // The bias control runs on its own thread (same results, see
+    // `bias::pipelined`) unless it applies track-specific corrections.
+    let track_corrections = config.bias.track_correction_gain > 0.0 && !args.no_feedback;
+    let (summary, bias) = match bias {
+        None => (
+            replay(plots, &sensors, &config.tracker, &mut NoFeedback, &mut sink),
+            None,
+        ),
+        Some(b) => match Pipelined::new(b, sensors.len(), track_corrections) {
+            Ok(mut p) => {
+                let s = replay(plots, &sensors, &config.tracker, &mut p, &mut sink);
+                (s, Some(p.into_inner()))
+            }
+            Err(mut b) => {
+                let s = replay(plots, &sensors, &config.tracker, &mut b, &mut sink);
+                (s, Some(b))
+            }
+        },
     };
-    let summary = replay(plots, &sensors, &config.tracker, feedback, &mut sink)
-        .with_context(|| format!("replaying {}", args.store.display()))?;
+    let summary = summary.with_context(|| format!("replaying {}", args.store.display()))?;
     if let Some(b) = bias {
         b.finish()
             .write_run_files(&args.out)
