@@ -8,7 +8,6 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
-use rayon::prelude::*;
 
 use super::assign::{assign, Edge};
 use super::config::TrackerConfig;
@@ -217,6 +216,13 @@ pub struct Tracker {
     tracks: IdTable<Track>,
     next_id: u64,
     grid: Grid,
+    /// Confirmed tracks only, for the duplicate check (rebuilt with it).
+    merge_grid: Grid,
+    /// Scratch list of live ids.
+    ids: Vec<u64>,
+    /// Seconds each index entry must cover: to the next maintenance plus a
+    /// batch that starts before it.
+    index_horizon_s: f64,
     pub counts: Counts,
     cands: Vec<u64>,
     scratch: BatchScratch,
@@ -298,6 +304,9 @@ impl Tracker {
             tracks: IdTable::new(),
             next_id: 1,
             grid: Grid::new(cfg.grid_cell_m),
+            merge_grid: Grid::new(cfg.grid_cell_m),
+            ids: Vec::new(),
+            index_horizon_s: 1.0 + cfg.batch_window_max_s,
             counts: Counts {
                 per_sensor_plots: vec![0; n],
                 per_sensor_associated: vec![0; n],
@@ -943,7 +952,6 @@ impl Tracker {
         } else {
             cfg.confirm_m_primary <= 1
         };
-        let disc = self.disc_for(&imm, 1.0);
         let (xc, sig_pos, sig_vel) = summary_of(&imm);
         self.tracks.insert(
             id,
@@ -968,7 +976,8 @@ impl Tracker {
                 pending_resid: Vec::new(),
             },
         );
-        self.grid.insert_disc(id, xy[0], xy[1], disc);
+        // Until the next maintenance rebuilds the index (under a second).
+        self.index_track(id, cp.time_ns, self.index_horizon_s);
         self.counts.tracks += 1;
         if confirmed {
             self.counts.confirmed_tracks += 1;
@@ -995,42 +1004,62 @@ impl Tracker {
         Ok(())
     }
 
-    /// Radius of the disc a track must be registered under so that every
-    /// plot that could fall in its gate during the next `horizon_s` seconds
-    /// finds it: drift over the horizon plus twice the gate extent of its
-    /// position uncertainty (the plot's own extent is added at query time).
-    fn disc_for(&self, imm: &Imm, horizon_s: f64) -> f64 {
-        let pred = imm.predict(horizon_s, &self.params);
-        let (x0, _) = imm.combined();
-        let drift = ((pred.xc[0] - x0[0]).powi(2) + (pred.xc[1] - x0[1]).powi(2)).sqrt();
-        drift + 2.0 * (self.cfg.gate_chi2 * lambda_max(&pos_cov(&pred.pc))).sqrt() + 100.0
+    /// Bound on the position sigma (m) of `tr`'s prediction `dt_s` ahead:
+    /// the same subadditive bound the association pre-gate uses (sqrt of the
+    /// largest eigenvalue now, plus velocity sigma times dt, plus the
+    /// manoeuvre noise's growth).
+    fn sigma_bound(&self, tr: &Track, dt_s: f64) -> f64 {
+        tr.sig_pos + tr.sig_vel * dt_s + (self.cfg.q_maneuver * dt_s * dt_s * dt_s / 3.0).sqrt()
+    }
+
+    /// Registers `tr` in the spatial index for plots up to `horizon_s`
+    /// after `from_ns`: a disc that covers the association pre-gate's track
+    /// part (centre on the straight-line extrapolation, radius from
+    /// `sigma_bound`) at every time in that window; the plot's own extent
+    /// is added at query time. A plot the pre-gate passes therefore always
+    /// finds the track, without predicting it.
+    fn index_track(&mut self, id: u64, from_ns: i64, horizon_s: f64) {
+        let Some(tr) = self.tracks.get(&id) else {
+            return;
+        };
+        let dt0 = ((from_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
+        let mid = dt0 + 0.5 * horizon_s;
+        let end = dt0 + horizon_s;
+        let speed = (tr.xc[2] * tr.xc[2] + tr.xc[3] * tr.xc[3]).sqrt();
+        let r = 0.5 * speed * horizon_s
+            + self.cfg.gate_chi2.sqrt() * self.sigma_bound(tr, end)
+            // The pre-gate's fixed allowance and a metre for rounding.
+            + 51.0;
+        let (x, y) = (tr.xc[0] + tr.xc[2] * mid, tr.xc[1] + tr.xc[3] * mid);
+        self.grid.insert_disc(id, x, y, r);
     }
 
     /// Once a second of plot time: deletes tracks that missed too many
     /// expected detections (or coasted too long), rebuilds the spatial index
-    /// at the tracks' predicted positions, and merges duplicates.
+    /// for the next second, and merges duplicates.
+    ///
+    /// Nothing here needs a full IMM prediction of every track (which was
+    /// most of the replay's filter arithmetic: ~6 k live tracks predicted
+    /// every second against ~1 k plots): coverage is judged at the
+    /// straight-line extrapolation, vagueness through the pre-gate's sigma
+    /// bound (predicting only when the bound exceeds the limit), the index
+    /// from that bound, and duplicates are predicted only for pairs close
+    /// enough to be one.
     pub fn maintain(&mut self, now_ns: i64, out: &mut Outputs<'_>) -> Result<(), SinkError> {
-        // Predictions to now, in parallel, collected in id order.
-        let params = self.params;
-        let snapshot: Vec<(u64, Vector4<f64>, Matrix4<f64>)> = self
-            .tracks
-            .values()
-            .collect::<Vec<_>>()
-            .par_iter()
-            .map(|tr| {
-                let dt = (now_ns - tr.time_ns) as f64 * 1e-9;
-                let p = tr.imm.predict(dt, &params);
-                (tr.id, p.xc, p.pc)
-            })
-            .collect();
         let max_coast_ns = (self.cfg.max_coast_s * 1e9) as i64;
+        let max_sigma = self.cfg.max_position_sigma_m;
         let mut doomed = Vec::new();
-        // The snapshot is in the table's order: walk both together.
-        for ((id, x, p), tr) in snapshot.iter().zip(self.tracks.values()) {
-            let xy = Vector2::new(x[0], x[1]);
+        for tr in self.tracks.values() {
+            let dt = ((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
+            let xy = Vector2::new(tr.xc[0] + tr.xc[2] * dt, tr.xc[1] + tr.xc[3] * dt);
             let (m, any) = self.misses(tr, now_ns, &xy);
-            let sp = lambda_max(&pos_cov(p)).sqrt();
-            let vague = sp.is_nan() || sp > self.cfg.max_position_sigma_m;
+            let bound = self.sigma_bound(tr, dt);
+            // A NaN bound also takes the exact path.
+            let vague = (bound > max_sigma || bound.is_nan()) && {
+                let p = tr.imm.predict(dt, &self.params);
+                let sp = lambda_max(&pos_cov(&p.pc)).sqrt();
+                sp.is_nan() || sp > max_sigma
+            };
             let dead = now_ns - tr.time_ns > max_coast_ns
                 || vague
                 || !any
@@ -1045,86 +1074,86 @@ impl Tracker {
                     tr.hits + tr.missed_before + m >= n
                 };
             if dead {
-                doomed.push(*id);
+                doomed.push(tr.id);
             }
         }
         for id in doomed {
             self.delete(id, false, out)?;
         }
-        // Rebuild the index from the predictions: each disc, centred half a
-        // second ahead, covers the drift over the next second plus twice the
-        // gate extent of the position uncertainty then (bounded through the
-        // subadditive sqrt of the largest eigenvalue).
-        let horizon = 1.0;
-        let sqrt_gate = self.cfg.gate_chi2.sqrt();
-        let q_grow = (self.cfg.q_maneuver * horizon * horizon * horizon / 3.0).sqrt();
-        let discs: Vec<(u64, f64, f64, f64)> = snapshot
-            .iter()
-            .filter(|(id, _, _)| self.tracks.contains_key(id))
-            .map(|(id, x, p)| {
-                let speed = (x[2] * x[2] + x[3] * x[3]).sqrt();
-                let sig = lambda_max(&pos_cov(p)).sqrt()
-                    + horizon * lambda_max(&vel_cov(p)).sqrt()
-                    + q_grow;
-                let r = 0.5 * speed * horizon + 2.0 * sqrt_gate * sig + 100.0;
-                (
-                    *id,
-                    x[0] + 0.5 * horizon * x[2],
-                    x[1] + 0.5 * horizon * x[3],
-                    r,
-                )
-            })
-            .collect();
         self.grid.clear();
-        for &(id, x, y, r) in &discs {
-            self.grid.insert_disc(id, x, y, r);
+        let mut ids = std::mem::take(&mut self.ids);
+        ids.clear();
+        ids.extend(self.tracks.keys().copied());
+        for &id in &ids {
+            self.index_track(id, now_ns, self.index_horizon_s);
         }
-        self.merge_duplicates(&snapshot, out)
+        self.ids = ids;
+        self.merge_duplicates(now_ns, out)
     }
 
-    fn merge_duplicates(
-        &mut self,
-        snapshot: &[(u64, Vector4<f64>, Matrix4<f64>)],
-        out: &mut Outputs<'_>,
-    ) -> Result<(), SinkError> {
+    /// Marks confirmed tracks whose predictions at `now_ns` are within
+    /// `merge_chi2` of an older confirmed track (codes not conflicting), and
+    /// merges those that were so on `merge_checks` checks in a row. Pairs
+    /// are found through an index of the confirmed tracks' straight-line
+    /// positions, each with a reach that bounds how far its prediction can
+    /// be from there and still pass: the marginal position distance never
+    /// exceeds the joint one, so |d_pos| < sqrt(chi2) (sigma_a + sigma_b),
+    /// and the IMM mean departs from the straight line by at most
+    /// speed x turn rate x dt^2 / 2 (turn rates up to `MERGE_TURN_RATE`).
+    fn merge_duplicates(&mut self, now_ns: i64, out: &mut Outputs<'_>) -> Result<(), SinkError> {
+        /// rad/s: 6 deg/s, twice a standard-rate turn.
+        const MERGE_TURN_RATE: f64 = 0.105;
+        let chi = self.cfg.merge_chi2.sqrt();
+        // Confirmed tracks in id order: (id, straight-line position, reach).
+        let mut conf: Vec<(u64, Vector2<f64>, f64)> = Vec::new();
+        for tr in self.tracks.values().filter(|t| t.confirmed) {
+            let dt = ((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
+            let xy = Vector2::new(tr.xc[0] + tr.xc[2] * dt, tr.xc[1] + tr.xc[3] * dt);
+            let speed = (tr.xc[2] * tr.xc[2] + tr.xc[3] * tr.xc[3]).sqrt();
+            let reach =
+                chi * self.sigma_bound(tr, dt) + 0.5 * speed * MERGE_TURN_RATE * dt * dt + 100.0;
+            conf.push((tr.id, xy, reach));
+        }
+        self.merge_grid.clear();
+        for &(id, xy, r) in &conf {
+            self.merge_grid.insert_disc(id, xy[0], xy[1], r);
+        }
+        // Exact predictions, made once per track and only for close pairs.
+        let mut predicted: Vec<Option<(Vector4<f64>, Matrix4<f64>)>> = vec![None; conf.len()];
+        let params = self.params;
+        let predict = |tr: &Track| {
+            let p = tr.imm.predict((now_ns - tr.time_ns) as f64 * 1e-9, &params);
+            (p.xc, p.pc)
+        };
         let mut found: BTreeMap<u64, u64> = BTreeMap::new(); // younger -> older
         let mut cands = std::mem::take(&mut self.cands);
-        // The snapshot is in ascending id order.
-        let by_id = |id: u64| snapshot.binary_search_by_key(&id, |(i, _, _)| *i).ok();
-        for (a_id, xa, pa) in snapshot {
-            let Some(a) = self.tracks.get(a_id) else {
-                continue;
-            };
-            if !a.confirmed {
-                continue;
-            }
-            let r = (self.cfg.merge_chi2 * lambda_max(&pos_cov(pa))).sqrt() * 2.0 + 100.0;
-            self.grid.query(xa[0], xa[1], r, &mut cands);
-            for &b_id in cands.iter().filter(|&&b| b > *a_id) {
-                let Some(b) = self.tracks.get(&b_id) else {
-                    continue;
-                };
-                if !b.confirmed || found.contains_key(&b_id) {
+        for (ia, &(a_id, pa_lin, ra)) in conf.iter().enumerate() {
+            let a = &self.tracks[&a_id];
+            self.merge_grid.query(pa_lin[0], pa_lin[1], ra, &mut cands);
+            for &b_id in cands.iter().filter(|&&b| b > a_id) {
+                if found.contains_key(&b_id) {
                     continue;
                 }
-                let Some(k) = by_id(b_id) else {
-                    continue;
-                };
-                let conflict = match (a.mode_s, b.mode_s) {
-                    (Some(x), Some(y)) => x != y,
-                    _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
-                };
-                if conflict {
+                let b = &self.tracks[&b_id];
+                if codes_conflict_tracks(a, b) {
                     continue;
                 }
-                let (_, xb, pb) = &snapshot[k];
+                let ib = conf
+                    .binary_search_by_key(&b_id, |c| c.0)
+                    .expect("indexed tracks are confirmed and live");
+                let (_, pb_lin, rb) = conf[ib];
+                if (pa_lin - pb_lin).norm() >= ra + rb {
+                    continue;
+                }
+                let (xa, pa) = *predicted[ia].get_or_insert_with(|| predict(a));
+                let (xb, pb) = *predicted[ib].get_or_insert_with(|| predict(b));
                 let d = xa - xb;
                 let Some(inv) = (pa + pb).try_inverse() else {
                     continue;
                 };
                 let d2 = (d.transpose() * inv * d)[(0, 0)];
                 if d2 < self.cfg.merge_chi2 {
-                    found.insert(b_id, *a_id);
+                    found.insert(b_id, a_id);
                 }
             }
         }
