@@ -220,15 +220,20 @@ pub struct Tracker {
     merge_grid: Grid,
     /// Scratch list of live ids.
     ids: Vec<u64>,
-    /// Seconds each index entry must cover: to the next maintenance plus a
-    /// batch that starts before it.
-    index_horizon_s: f64,
+    /// A batch that starts before an index rebuild may run this long past it.
+    batch_slack_s: f64,
+    /// When the spatial index is next rebuilt (ns; `i64::MIN`: at the next
+    /// maintenance).
+    next_index_ns: i64,
     pub counts: Counts,
     cands: Vec<u64>,
     scratch: BatchScratch,
     /// Systematic range (m) and azimuth (rad) allowance of the gate.
     gate_sys: [f64; 2],
 }
+
+/// Seconds between rebuilds of the spatial index.
+const INDEX_REBUILD_S: f64 = 4.0;
 
 fn wrap_pi(a: f64) -> f64 {
     let w = a.rem_euclid(std::f64::consts::TAU);
@@ -306,7 +311,8 @@ impl Tracker {
             grid: Grid::new(cfg.grid_cell_m),
             merge_grid: Grid::new(cfg.grid_cell_m),
             ids: Vec::new(),
-            index_horizon_s: 1.0 + cfg.batch_window_max_s,
+            batch_slack_s: cfg.batch_window_max_s,
+            next_index_ns: i64::MIN,
             counts: Counts {
                 per_sensor_plots: vec![0; n],
                 per_sensor_associated: vec![0; n],
@@ -729,6 +735,9 @@ impl Tracker {
             tr.pending_assoc.push(assoc);
             tr.pending_resid.push(resid);
         }
+        // Its entry from before the update stays until the rebuild: a
+        // superset, which the pre-gate filters.
+        self.index_until_rebuild(id, cp.time_ns);
         Ok(true)
     }
 
@@ -976,8 +985,7 @@ impl Tracker {
                 pending_resid: Vec::new(),
             },
         );
-        // Until the next maintenance rebuilds the index (under a second).
-        self.index_track(id, cp.time_ns, self.index_horizon_s);
+        self.index_until_rebuild(id, cp.time_ns);
         self.counts.tracks += 1;
         if confirmed {
             self.counts.confirmed_tracks += 1;
@@ -1034,6 +1042,13 @@ impl Tracker {
         self.grid.insert_disc(id, x, y, r);
     }
 
+    /// Indexes a track just started or updated at `t_ns` until the next
+    /// rebuild of the index.
+    fn index_until_rebuild(&mut self, id: u64, t_ns: i64) {
+        let left = (self.next_index_ns - t_ns).max(0) as f64 * 1e-9;
+        self.index_track(id, t_ns, left + self.batch_slack_s);
+    }
+
     /// Once a second of plot time: deletes tracks that missed too many
     /// expected detections (or coasted too long), rebuilds the spatial index
     /// for the next second, and merges duplicates.
@@ -1080,14 +1095,22 @@ impl Tracker {
         for id in doomed {
             self.delete(id, false, out)?;
         }
-        self.grid.clear();
-        let mut ids = std::mem::take(&mut self.ids);
-        ids.clear();
-        ids.extend(self.tracks.keys().copied());
-        for &id in &ids {
-            self.index_track(id, now_ns, self.index_horizon_s);
+        if now_ns >= self.next_index_ns {
+            // Every INDEX_REBUILD_S: entries then cover that long, and a
+            // track started or updated in between adds its own entry
+            // (`index_until_rebuild`). Rebuilding every second was a tenth
+            // of the replay's time.
+            self.next_index_ns = now_ns + (INDEX_REBUILD_S * 1e9) as i64;
+            self.grid.clear();
+            let mut ids = std::mem::take(&mut self.ids);
+            ids.clear();
+            ids.extend(self.tracks.keys().copied());
+            let horizon = INDEX_REBUILD_S + self.batch_slack_s;
+            for &id in &ids {
+                self.index_track(id, now_ns, horizon);
+            }
+            self.ids = ids;
         }
-        self.ids = ids;
         self.merge_duplicates(now_ns, out)
     }
 
