@@ -10,6 +10,7 @@ use anyhow::Context;
 use radalign::bias::pipelined::Pipelined;
 use radalign::bias::{BiasConfig, BiasControl};
 use radalign::model::NoFeedback;
+use radalign::store::prefetch::Prefetched;
 use radalign::store::{StoreReader, TimeRange};
 use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackerConfig};
 use serde::{Deserialize, Serialize};
@@ -180,6 +181,9 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     // The bias control runs on its own thread (same results, see
     // `bias::pipelined`) unless it applies track-specific corrections.
     let track_corrections = config.bias.track_correction_gain > 0.0 && !args.no_feedback;
+    // The store is decoded on a thread of its own (same stream, see
+    // `store::prefetch`).
+    let plots = Prefetched::new(plots);
     let (summary, bias) = match bias {
         None => (
             replay(plots, &sensors, &config.tracker, &mut NoFeedback, &mut sink),

@@ -16,6 +16,7 @@
 pub mod layout;
 pub mod manifest;
 pub mod parts;
+pub mod prefetch;
 pub mod reader;
 
 pub use layout::{date_of_day, day_of_time_ns};
