@@ -8,7 +8,7 @@
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -18,8 +18,9 @@ use arrow_array::{
 };
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
-use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::properties::WriterProperties;
+use parquet::basic::{Compression, Encoding, ZstdLevel};
+use parquet::file::properties::{WriterProperties, WriterPropertiesBuilder};
+use parquet::schema::types::ColumnPath;
 
 use super::sink::{AssociationRow, ReplaySink, ResidualRow, SinkError, TrackRow};
 use crate::util::temp_path_for;
@@ -38,6 +39,9 @@ struct TableWriter<R: Send + 'static> {
     cap: usize,
     buf: Vec<R>,
     tx: Option<SyncSender<Vec<R>>>,
+    /// Encoded row buffers handed back by the thread, reused so the tracker
+    /// does not fault in a fresh multi-megabyte buffer per row group.
+    spare: Receiver<Vec<R>>,
     handle: Option<JoinHandle<Result<(), String>>>,
 }
 
@@ -60,10 +64,7 @@ impl<R: Send + 'static> TableWriter<R> {
         let path = dir.join(name);
         let tmp = temp_path_for(&path);
         let file = File::create(&tmp).map_err(|e| err(name, e))?;
-        let props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(
-                ZstdLevel::try_new(1).expect("valid level"),
-            ))
+        let props = column_props(WriterProperties::builder(), &schema)
             .set_max_row_group_row_count(Some(cap))
             .build();
         let mut writer = ArrowWriter::try_new(BufWriter::new(file), schema, Some(props))
@@ -71,13 +72,18 @@ impl<R: Send + 'static> TableWriter<R> {
         // Two row groups in flight at most: bounded memory, and the tracker
         // blocks rather than outruns the encoder.
         let (tx, rx) = sync_channel::<Vec<R>>(2);
+        let (back, spare) = sync_channel::<Vec<R>>(SPARE_BUFFERS);
         let handle = std::thread::Builder::new()
             .name(format!("radalign-{name}"))
             .spawn(move || -> Result<(), String> {
-                for rows in rx {
+                for mut rows in rx {
                     let batch = encode(&rows, &sensors).map_err(|e| e.to_string())?;
                     writer.write(&batch).map_err(|e| e.to_string())?;
                     writer.flush().map_err(|e| e.to_string())?;
+                    rows.clear();
+                    // A full return channel (or a finished sink) just drops
+                    // the buffer: reuse is an optimisation, never a wait.
+                    let _ = back.try_send(rows);
                 }
                 let inner = writer.into_inner().map_err(|e| e.to_string())?;
                 let f = inner.into_inner().map_err(|e| e.to_string())?;
@@ -91,6 +97,7 @@ impl<R: Send + 'static> TableWriter<R> {
             cap,
             buf: Vec::with_capacity(cap),
             tx: Some(tx),
+            spare,
             handle: Some(handle),
         })
     }
@@ -104,7 +111,11 @@ impl<R: Send + 'static> TableWriter<R> {
     }
 
     fn send(&mut self) -> Result<(), SinkError> {
-        let rows = std::mem::replace(&mut self.buf, Vec::with_capacity(self.cap));
+        let next = self
+            .spare
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(self.cap));
+        let rows = std::mem::replace(&mut self.buf, next);
         let tx = self
             .tx
             .as_ref()
@@ -148,6 +159,50 @@ impl<R: Send + 'static> Drop for TableWriter<R> {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// Row buffers that may wait for reuse: the two in flight plus the one
+/// being encoded.
+const SPARE_BUFFERS: usize = 3;
+
+/// Level 1: after the per-column encodings below, higher levels buy little
+/// size for much CPU.
+fn zstd() -> Compression {
+    Compression::ZSTD(ZstdLevel::try_new(1).expect("zstd level 1 is valid"))
+}
+
+/// How each column of a replay table is stored. Chosen by measuring every
+/// encoding per column on a 15 min GIADS replay (docs/profile-replay.md):
+/// dictionaries only where values repeat within a row group (sensor and
+/// outcome strings, track ids, Mode 3/A and Mode S codes); elsewhere a
+/// dictionary grows to its size limit, falls back to plain and costs several
+/// times the CPU of the encodings below. Readers see the same logical
+/// schema; only the physical encoding differs.
+fn column_props(mut b: WriterPropertiesBuilder, schema: &Schema) -> WriterPropertiesBuilder {
+    b = b.set_compression(zstd()).set_dictionary_enabled(false);
+    for f in schema.fields() {
+        let name = f.name().as_str();
+        let col = ColumnPath::from(name);
+        b = match (name, f.data_type()) {
+            (_, DataType::Utf8) | ("track_id" | "mode3a" | "mode_s", _) => {
+                b.set_column_dictionary_enabled(col, true)
+            }
+            // Near-monotone: deltas fit in a few bits, nothing left for zstd.
+            ("time_ns", _) => b
+                .set_column_encoding(col.clone(), Encoding::DELTA_BINARY_PACKED)
+                .set_column_compression(col, Compression::UNCOMPRESSED),
+            // A hash: incompressible, zstd would only spend CPU on it.
+            ("plot_id", _) => b.set_column_compression(col, Compression::UNCOMPRESSED),
+            // Altitudes repeat exact values (Mode C steps, level flight):
+            // zstd finds the repeats in the plain layout, not in split bytes.
+            ("alt_m" | "alt_rate_mps", _) => b,
+            // Sign/exponent bytes of the other floats cluster: split streams
+            // compress better and faster than plain ones.
+            (_, DataType::Float64) => b.set_column_encoding(col, Encoding::BYTE_STREAM_SPLIT),
+            _ => b,
+        };
+    }
+    b
 }
 
 fn f64_col<R>(rows: &[R], f: impl Fn(&R) -> f64) -> ArrayRef {
@@ -381,5 +436,337 @@ impl ReplaySink for ParquetSink {
         self.tracks.finish()?;
         self.associations.finish()?;
         self.residuals.finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::sink::Outcome;
+    use arrow_array::Array;
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use proptest::prelude::*;
+    use proptest::strategy::ValueTree;
+
+    const SENSORS: [&str; 3] = ["R01", "R02", "PSR-7"];
+
+    fn read(path: &Path) -> Vec<RecordBatch> {
+        ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap())
+            .unwrap()
+            .build()
+            .unwrap()
+            .map(|b| b.unwrap())
+            .collect()
+    }
+
+    /// Floats compared by bits: the encodings must keep -0.0 and NaN payloads.
+    fn f64s(b: &[RecordBatch], name: &str) -> Vec<u64> {
+        b.iter()
+            .flat_map(|b| {
+                let c = b.column_by_name(name).unwrap();
+                let a = c.as_any().downcast_ref::<Float64Array>().unwrap();
+                (0..a.len())
+                    .map(|i| {
+                        if a.is_null(i) {
+                            1
+                        } else {
+                            a.value(i).to_bits()
+                        }
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+    fn u64s(b: &[RecordBatch], name: &str) -> Vec<Option<u64>> {
+        b.iter()
+            .flat_map(|b| {
+                let a = b.column_by_name(name).unwrap();
+                let a = a.as_any().downcast_ref::<UInt64Array>().unwrap();
+                a.iter().collect::<Vec<_>>()
+            })
+            .collect()
+    }
+    fn i64s(b: &[RecordBatch], name: &str) -> Vec<i64> {
+        b.iter()
+            .flat_map(|b| {
+                let a = b.column_by_name(name).unwrap();
+                let a = a.as_any().downcast_ref::<Int64Array>().unwrap();
+                a.values().to_vec()
+            })
+            .collect()
+    }
+    fn strs(b: &[RecordBatch], name: &str) -> Vec<String> {
+        b.iter()
+            .flat_map(|b| {
+                let a = b.column_by_name(name).unwrap();
+                let a = a.as_any().downcast_ref::<StringArray>().unwrap();
+                a.iter().map(|s| s.unwrap().to_string()).collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    fn float() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => -1e7f64..1e7,
+            1 => Just(-0.0),
+            1 => Just(f64::NAN),
+            1 => Just(f64::INFINITY),
+            1 => (0u64..1000).prop_map(|i| i as f64 * 7.62),
+        ]
+    }
+
+    fn residual() -> impl Strategy<Value = ResidualRow> {
+        (
+            any::<u64>(),
+            0u64..50,
+            0u16..3,
+            any::<i64>(),
+            proptest::collection::vec(float(), 9),
+            any::<bool>(),
+        )
+            .prop_map(
+                |(plot_id, track_id, sensor, time_ns, f, maneuvering)| ResidualRow {
+                    plot_id,
+                    track_id,
+                    sensor,
+                    time_ns,
+                    dx_m: f[0],
+                    dy_m: f[1],
+                    d_range_m: f[2],
+                    d_azimuth_deg: f[3],
+                    s_xx: f[4],
+                    s_xy: f[5],
+                    s_yy: f[6],
+                    range_m: f[7],
+                    azimuth_deg: f[8],
+                    maneuvering,
+                },
+            )
+    }
+
+    fn association() -> impl Strategy<Value = AssociationRow> {
+        (
+            any::<u64>(),
+            0u16..3,
+            any::<i64>(),
+            proptest::option::of(0u64..50),
+            0usize..5,
+            proptest::option::of(float()),
+        )
+            .prop_map(|(plot_id, sensor, time_ns, track_id, o, distance2)| {
+                AssociationRow {
+                    plot_id,
+                    sensor,
+                    time_ns,
+                    track_id,
+                    outcome: [
+                        Outcome::Associated,
+                        Outcome::Initiated,
+                        Outcome::GatedOut,
+                        Outcome::Clutter,
+                        Outcome::Conflict,
+                    ][o],
+                    distance2,
+                }
+            })
+    }
+
+    fn track() -> impl Strategy<Value = TrackRow> {
+        (
+            (
+                any::<u64>(),
+                any::<i64>(),
+                0u16..3,
+                any::<u64>(),
+                any::<bool>(),
+            ),
+            proptest::collection::vec(float(), 15),
+            proptest::option::of(0u16..0o10000),
+            proptest::option::of(0u32..0x100_0000),
+        )
+            .prop_map(
+                |((track_id, time_ns, sensor, plot_id, confirmed), f, mode3a, mode_s)| TrackRow {
+                    track_id,
+                    time_ns,
+                    x_m: f[0],
+                    y_m: f[1],
+                    vx_mps: f[2],
+                    vy_mps: f[3],
+                    alt_m: f[4],
+                    alt_rate_mps: f[5],
+                    p_xx: f[6],
+                    p_xy: f[7],
+                    p_yy: f[8],
+                    p_vxvx: f[9],
+                    p_vyvy: f[10],
+                    mode_cv: f[11],
+                    mode_turn: f[12],
+                    sensor,
+                    plot_id,
+                    confirmed,
+                    lat_deg: f[13],
+                    lon_deg: f[14],
+                    mode3a,
+                    mode_s,
+                },
+            )
+    }
+
+    fn write(
+        dir: &Path,
+        group: usize,
+        t: &[TrackRow],
+        a: &[AssociationRow],
+        r: &[ResidualRow],
+    ) -> Result<(), SinkError> {
+        let ids = SENSORS.iter().map(|s| s.to_string()).collect();
+        let mut sink = ParquetSink::create(dir, ids, group)?;
+        // Interleaved as the tracker does, so the three threads overlap.
+        for i in 0..t.len().max(a.len()).max(r.len()) {
+            if let Some(x) = t.get(i) {
+                sink.track(x)?;
+            }
+            if let Some(x) = a.get(i) {
+                sink.association(x)?;
+            }
+            if let Some(x) = r.get(i) {
+                sink.residual(x)?;
+            }
+        }
+        sink.finish()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Every value comes back bit for bit whatever the row-group size
+        /// (buffers are recycled across row groups) and the encodings.
+        #[test]
+        fn round_trip(
+            t in proptest::collection::vec(track(), 0..40),
+            a in proptest::collection::vec(association(), 0..40),
+            r in proptest::collection::vec(residual(), 0..40),
+            group in 1usize..9,
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            write(dir.path(), group, &t, &a, &r).unwrap();
+            let sensor = |s: u16| SENSORS[s as usize].to_string();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+
+            let b = read(&dir.path().join(TRACKS_FILE));
+            prop_assert_eq!(u64s(&b, "track_id"), t.iter().map(|x| Some(x.track_id)).collect::<Vec<_>>());
+            prop_assert_eq!(i64s(&b, "time_ns"), t.iter().map(|x| x.time_ns).collect::<Vec<_>>());
+            prop_assert_eq!(u64s(&b, "plot_id"), t.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
+            prop_assert_eq!(strs(&b, "sensor"), t.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
+            let cols: [(&str, fn(&TrackRow) -> f64); 15] = [
+                ("x_m", |x| x.x_m), ("y_m", |x| x.y_m), ("vx_mps", |x| x.vx_mps),
+                ("vy_mps", |x| x.vy_mps), ("alt_m", |x| x.alt_m),
+                ("alt_rate_mps", |x| x.alt_rate_mps), ("p_xx", |x| x.p_xx),
+                ("p_xy", |x| x.p_xy), ("p_yy", |x| x.p_yy), ("p_vxvx", |x| x.p_vxvx),
+                ("p_vyvy", |x| x.p_vyvy), ("mode_cv", |x| x.mode_cv),
+                ("mode_turn", |x| x.mode_turn), ("lat_deg", |x| x.lat_deg),
+                ("lon_deg", |x| x.lon_deg),
+            ];
+            for (name, f) in cols {
+                prop_assert_eq!(f64s(&b, name), bits(&t.iter().map(f).collect::<Vec<_>>()), "{}", name);
+            }
+            let m3: Vec<Option<u16>> = b.iter().flat_map(|b| b.column_by_name("mode3a").unwrap()
+                .as_any().downcast_ref::<UInt16Array>().unwrap().iter().collect::<Vec<_>>()).collect();
+            prop_assert_eq!(m3, t.iter().map(|x| x.mode3a).collect::<Vec<_>>());
+            let ms: Vec<Option<u32>> = b.iter().flat_map(|b| b.column_by_name("mode_s").unwrap()
+                .as_any().downcast_ref::<UInt32Array>().unwrap().iter().collect::<Vec<_>>()).collect();
+            prop_assert_eq!(ms, t.iter().map(|x| x.mode_s).collect::<Vec<_>>());
+            let conf: Vec<Option<bool>> = b.iter().flat_map(|b| b.column_by_name("confirmed").unwrap()
+                .as_any().downcast_ref::<BooleanArray>().unwrap().iter().collect::<Vec<_>>()).collect();
+            prop_assert_eq!(conf, t.iter().map(|x| Some(x.confirmed)).collect::<Vec<_>>());
+
+            let b = read(&dir.path().join(ASSOCIATIONS_FILE));
+            prop_assert_eq!(u64s(&b, "plot_id"), a.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
+            prop_assert_eq!(strs(&b, "sensor"), a.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
+            prop_assert_eq!(i64s(&b, "time_ns"), a.iter().map(|x| x.time_ns).collect::<Vec<_>>());
+            prop_assert_eq!(u64s(&b, "track_id"), a.iter().map(|x| x.track_id).collect::<Vec<_>>());
+            prop_assert_eq!(strs(&b, "outcome"), a.iter().map(|x| x.outcome.as_str().to_string()).collect::<Vec<_>>());
+            prop_assert_eq!(f64s(&b, "distance2"),
+                a.iter().map(|x| x.distance2.map_or(1, f64::to_bits)).collect::<Vec<_>>());
+
+            let b = read(&dir.path().join(RESIDUALS_FILE));
+            prop_assert_eq!(u64s(&b, "plot_id"), r.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
+            prop_assert_eq!(u64s(&b, "track_id"), r.iter().map(|x| Some(x.track_id)).collect::<Vec<_>>());
+            prop_assert_eq!(strs(&b, "sensor"), r.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
+            prop_assert_eq!(i64s(&b, "time_ns"), r.iter().map(|x| x.time_ns).collect::<Vec<_>>());
+            let cols: [(&str, fn(&ResidualRow) -> f64); 9] = [
+                ("dx_m", |x| x.dx_m), ("dy_m", |x| x.dy_m), ("d_range_m", |x| x.d_range_m),
+                ("d_azimuth_deg", |x| x.d_azimuth_deg), ("s_xx", |x| x.s_xx),
+                ("s_xy", |x| x.s_xy), ("s_yy", |x| x.s_yy), ("range_m", |x| x.range_m),
+                ("azimuth_deg", |x| x.azimuth_deg),
+            ];
+            for (name, f) in cols {
+                prop_assert_eq!(f64s(&b, name), bits(&r.iter().map(f).collect::<Vec<_>>()), "{}", name);
+            }
+            let man: Vec<Option<bool>> = b.iter().flat_map(|b| b.column_by_name("maneuvering").unwrap()
+                .as_any().downcast_ref::<BooleanArray>().unwrap().iter().collect::<Vec<_>>()).collect();
+            prop_assert_eq!(man, r.iter().map(|x| Some(x.maneuvering)).collect::<Vec<_>>());
+        }
+    }
+
+    /// The per-column storage chosen in `column_props` is what lands in the
+    /// file, and the Arrow schema readers see is the documented one.
+    #[test]
+    fn encodings_and_schema() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut runner = proptest::test_runner::TestRunner::deterministic();
+        let t: Vec<TrackRow> = (0..20)
+            .map(|_| track().new_tree(&mut runner).unwrap().current())
+            .collect();
+        let a: Vec<AssociationRow> = (0..20)
+            .map(|_| association().new_tree(&mut runner).unwrap().current())
+            .collect();
+        let r: Vec<ResidualRow> = (0..20)
+            .map(|_| residual().new_tree(&mut runner).unwrap().current())
+            .collect();
+        write(dir.path(), 8, &t, &a, &r).unwrap();
+        for (file, schema) in [
+            (TRACKS_FILE, tracks_schema()),
+            (ASSOCIATIONS_FILE, associations_schema()),
+            (RESIDUALS_FILE, residuals_schema()),
+        ] {
+            let path = dir.path().join(file);
+            let b = ParquetRecordBatchReaderBuilder::try_new(File::open(&path).unwrap()).unwrap();
+            assert_eq!(b.schema().fields(), schema.fields(), "{file}");
+            let meta = SerializedFileReader::new(File::open(&path).unwrap())
+                .unwrap()
+                .metadata()
+                .clone();
+            assert_eq!(meta.num_row_groups(), 3, "{file}: 20 rows in groups of 8");
+            for c in meta.row_group(0).columns() {
+                let name = c.column_path().string();
+                let enc = c.encodings().collect::<Vec<_>>();
+                let has = |e: Encoding| enc.contains(&e);
+                let dict = has(Encoding::RLE_DICTIONARY);
+                match name.as_str() {
+                    "sensor" | "outcome" | "track_id" | "mode3a" | "mode_s" => {
+                        assert!(dict, "{file}.{name}: {enc:?}")
+                    }
+                    "time_ns" => {
+                        assert!(has(Encoding::DELTA_BINARY_PACKED) && !dict, "{file}.{name}");
+                        assert_eq!(c.compression(), Compression::UNCOMPRESSED, "{file}.{name}");
+                    }
+                    "plot_id" => {
+                        assert!(!dict, "{file}.{name}: {enc:?}");
+                        assert_eq!(c.compression(), Compression::UNCOMPRESSED, "{file}.{name}");
+                    }
+                    "alt_m" | "alt_rate_mps" | "confirmed" | "maneuvering" => {
+                        assert!(!dict && has(Encoding::PLAIN), "{file}.{name}: {enc:?}")
+                    }
+                    _ => assert!(
+                        has(Encoding::BYTE_STREAM_SPLIT) && !dict,
+                        "{file}.{name}: {enc:?}"
+                    ),
+                }
+                if !matches!(name.as_str(), "time_ns" | "plot_id") {
+                    assert_eq!(c.compression(), zstd(), "{file}.{name}");
+                }
+            }
+        }
     }
 }
