@@ -451,6 +451,9 @@ mod tests {
 
     const SENSORS: [&str; 3] = ["R01", "R02", "PSR-7"];
 
+    /// A float column's name and how to read it from a row.
+    type FloatCol<R> = (&'static str, fn(&R) -> f64);
+
     fn read(path: &Path) -> Vec<RecordBatch> {
         ParquetRecordBatchReaderBuilder::try_new(File::open(path).unwrap())
             .unwrap()
@@ -658,7 +661,7 @@ mod tests {
             prop_assert_eq!(i64s(&b, "time_ns"), t.iter().map(|x| x.time_ns).collect::<Vec<_>>());
             prop_assert_eq!(u64s(&b, "plot_id"), t.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
             prop_assert_eq!(strs(&b, "sensor"), t.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
-            let cols: [(&str, fn(&TrackRow) -> f64); 15] = [
+            let cols: [FloatCol<TrackRow>; 15] = [
                 ("x_m", |x| x.x_m), ("y_m", |x| x.y_m), ("vx_mps", |x| x.vx_mps),
                 ("vy_mps", |x| x.vy_mps), ("alt_m", |x| x.alt_m),
                 ("alt_rate_mps", |x| x.alt_rate_mps), ("p_xx", |x| x.p_xx),
@@ -694,7 +697,7 @@ mod tests {
             prop_assert_eq!(u64s(&b, "track_id"), r.iter().map(|x| Some(x.track_id)).collect::<Vec<_>>());
             prop_assert_eq!(strs(&b, "sensor"), r.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
             prop_assert_eq!(i64s(&b, "time_ns"), r.iter().map(|x| x.time_ns).collect::<Vec<_>>());
-            let cols: [(&str, fn(&ResidualRow) -> f64); 9] = [
+            let cols: [FloatCol<ResidualRow>; 9] = [
                 ("dx_m", |x| x.dx_m), ("dy_m", |x| x.dy_m), ("d_range_m", |x| x.d_range_m),
                 ("d_azimuth_deg", |x| x.d_azimuth_deg), ("s_xx", |x| x.s_xx),
                 ("s_xy", |x| x.s_xy), ("s_yy", |x| x.s_yy), ("range_m", |x| x.range_m),
