@@ -5,7 +5,8 @@
 //! `Outputs` (sink + bias feedback). Must not read stores or files, nor
 //! order the input (that is `replay`).
 
-use std::collections::BTreeMap;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
 
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 
@@ -141,7 +142,6 @@ pub struct Outputs<'a> {
 
 #[derive(Debug, Clone)]
 struct Track {
-    id: u64,
     imm: Imm,
     /// Combined estimate of `imm` and the square roots of the largest
     /// eigenvalues of its position and velocity covariance blocks: a cheap
@@ -165,12 +165,41 @@ struct Track {
     sensors: Vec<(SensorIdx, i64)>,
     mode3a: Option<u16>,
     mode_s: Option<u32>,
-    /// Older track this one duplicates, and on how many checks in a row.
-    dup: Option<(u64, u32)>,
+    /// The earliest maintenance tick at which it could be deleted (its
+    /// entry in `Tracker::checks`; older entries of it are stale).
+    check_ns: i64,
     /// A tentative track's rows wait here until it is confirmed (then they
     /// are written) or deleted (then its plots were clutter).
     pending_assoc: Vec<AssociationRow>,
     pending_resid: Vec<ResidualRow>,
+}
+
+/// What the once-a-second duplicate check needs of a confirmed track, kept
+/// apart from `Track` so that the check walks a few kB, not every track.
+#[derive(Debug, Clone)]
+struct ConfirmedSummary {
+    xc: Vector4<f64>,
+    sig_pos: f64,
+    sig_vel: f64,
+    time_ns: i64,
+    mode3a: Option<u16>,
+    mode_s: Option<u32>,
+    /// Older track this one duplicates, and on how many checks in a row.
+    dup: Option<(u64, u32)>,
+}
+
+impl ConfirmedSummary {
+    fn of(tr: &Track, dup: Option<(u64, u32)>) -> Self {
+        ConfirmedSummary {
+            xc: tr.xc,
+            sig_pos: tr.sig_pos,
+            sig_vel: tr.sig_vel,
+            time_ns: tr.time_ns,
+            mode3a: tr.mode3a,
+            mode_s: tr.mode_s,
+            dup,
+        }
+    }
 }
 
 /// A plot-track pairing evaluated at the plot time.
@@ -220,6 +249,10 @@ pub struct Tracker {
     merge_grid: Grid,
     /// Scratch list of live ids.
     ids: Vec<u64>,
+    /// The confirmed tracks' summaries, in id order.
+    confirmed: BTreeMap<u64, ConfirmedSummary>,
+    /// (tick, track id): when each track's deletion must next be checked.
+    checks: BinaryHeap<Reverse<(i64, u64)>>,
     /// A batch that starts before an index rebuild may run this long past it.
     batch_slack_s: f64,
     /// When the spatial index is next rebuilt (ns; `i64::MIN`: at the next
@@ -231,6 +264,11 @@ pub struct Tracker {
     /// Systematic range (m) and azimuth (rad) allowance of the gate.
     gate_sys: [f64; 2],
 }
+
+/// `Track::check_ns` of a track started or updated since the last
+/// maintenance: checked at the next one, whatever its time (a batch that
+/// straddles a tick puts plots after it).
+const CHECK_NEXT_TICK: i64 = i64::MIN;
 
 /// Seconds between rebuilds of the spatial index.
 const INDEX_REBUILD_S: f64 = 4.0;
@@ -311,6 +349,8 @@ impl Tracker {
             grid: Grid::new(cfg.grid_cell_m),
             merge_grid: Grid::new(cfg.grid_cell_m),
             ids: Vec::new(),
+            confirmed: BTreeMap::new(),
+            checks: BinaryHeap::new(),
             batch_slack_s: cfg.batch_window_max_s,
             next_index_ns: i64::MIN,
             counts: Counts {
@@ -648,6 +688,9 @@ impl Tracker {
         tr.missed_before += prev_misses;
         tr.hits += 1;
         tr.time_ns = tr.time_ns.max(cp.time_ns);
+        // Checked again at the next maintenance.
+        tr.check_ns = CHECK_NEXT_TICK;
+        self.checks.push(Reverse((CHECK_NEXT_TICK, id)));
         match tr
             .sensors
             .binary_search_by_key(&cp.plot.sensor, |&(s, _)| s)
@@ -674,6 +717,12 @@ impl Tracker {
             tr.confirmed = true;
         }
         let confirmed = tr.confirmed;
+        if confirmed {
+            let dup = self.confirmed.get(&id).and_then(|c| c.dup);
+            let tr = &self.tracks[&id];
+            self.confirmed.insert(id, ConfirmedSummary::of(tr, dup));
+        }
+        let tr = &self.tracks[&id];
         let (xc, _) = tr.imm.combined();
         let baro = if tr.alt.measured {
             dxy_dh
@@ -965,7 +1014,6 @@ impl Tracker {
         self.tracks.insert(
             id,
             Track {
-                id,
                 imm,
                 xc,
                 sig_pos,
@@ -980,15 +1028,18 @@ impl Tracker {
                 sensors: vec![(cp.plot.sensor, cp.time_ns)],
                 mode3a: cp.plot.mode3a,
                 mode_s: cp.plot.mode_s,
-                dup: None,
+                check_ns: CHECK_NEXT_TICK,
                 pending_assoc: Vec::new(),
                 pending_resid: Vec::new(),
             },
         );
         self.index_until_rebuild(id, cp.time_ns);
+        self.checks.push(Reverse((CHECK_NEXT_TICK, id)));
         self.counts.tracks += 1;
         if confirmed {
             self.counts.confirmed_tracks += 1;
+            let summary = ConfirmedSummary::of(&self.tracks[&id], None);
+            self.confirmed.insert(id, summary);
         }
         let row = self.track_row(id, cp);
         out.sink.track(&row)?;
@@ -1049,6 +1100,66 @@ impl Tracker {
         self.index_track(id, t_ns, left + self.batch_slack_s);
     }
 
+    /// A lower bound of the first maintenance tick after `now_ns` at which
+    /// `tr`, not updated meanwhile, could be deleted: every deletion
+    /// condition is a step function of time (coasting limit, each sensor's
+    /// expiry and miss count) except coverage, which can change no sooner
+    /// than the straight line reaches a sensor's range limit, and vagueness,
+    /// whose sigma bound grows monotonically. Event times are taken a
+    /// millisecond early against rounding; a check that finds nothing just
+    /// schedules the next.
+    fn next_check(&self, tr: &Track, now_ns: i64, xy: &Vector2<f64>, over_bound: bool) -> i64 {
+        const EARLY_NS: f64 = 1e6;
+        let soon = now_ns.saturating_add(1);
+        if over_bound {
+            // Vague unless the exact prediction says otherwise: every tick.
+            return soon;
+        }
+        let t0 = tr.time_ns as f64;
+        let max_coast = self.cfg.max_coast_s;
+        let mut next = t0 + max_coast * 1e9;
+        let k = self.cfg.delete_misses as f64;
+        let speed = (tr.xc[2] * tr.xc[2] + tr.xc[3] * tr.xc[3]).sqrt();
+        for &(s, last) in &tr.sensors {
+            let info = &self.geo.sensors[s as usize];
+            let scan = info.scan_period_s;
+            let expiry = last as f64 + (k + 0.5) * scan * 1e9;
+            if (now_ns - last) as f64 * 1e-9 > (k + 0.5) * scan {
+                continue; // expired for good (without an update)
+            }
+            next = next.min(expiry);
+            if let Some(maxr) = info.max_range_m {
+                let d = (xy - info.geom.site_xy).norm();
+                if speed > 0.0 {
+                    next = next.min(now_ns as f64 + (d - maxr).abs() / speed * 1e9);
+                }
+            }
+            let u = (now_ns - tr.time_ns) as f64 * 1e-9 / scan - 0.5;
+            let step = (u.floor() + 1.0).max(1.0);
+            next = next.min(t0 + (step + 0.5) * scan * 1e9);
+        }
+        // Vagueness: the first dt at which the bound passes the limit.
+        let limit = self.cfg.max_position_sigma_m;
+        if self.sigma_bound(tr, max_coast) > limit {
+            let (mut lo, mut hi) = (((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0), max_coast);
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                if self.sigma_bound(tr, mid) > limit {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            next = next.min(t0 + lo * 1e9);
+        }
+        let next = next - EARLY_NS;
+        if next.is_finite() && next > now_ns as f64 {
+            (next as i64).max(soon)
+        } else {
+            soon
+        }
+    }
+
     /// Once a second of plot time: deletes tracks that missed too many
     /// expected detections (or coasted too long), rebuilds the spatial index
     /// for the next second, and merges duplicates.
@@ -1063,8 +1174,24 @@ impl Tracker {
     pub fn maintain(&mut self, now_ns: i64, out: &mut Outputs<'_>) -> Result<(), SinkError> {
         let max_coast_ns = (self.cfg.max_coast_s * 1e9) as i64;
         let max_sigma = self.cfg.max_position_sigma_m;
+        // Only the tracks whose deletion could be due (see `next_check`),
+        // in id order as a pass over all of them would take them.
+        let mut due = std::mem::take(&mut self.ids);
+        due.clear();
+        while let Some(&Reverse((t, id))) = self.checks.peek() {
+            if t > now_ns {
+                break;
+            }
+            self.checks.pop();
+            if self.tracks.get(&id).is_some_and(|tr| tr.check_ns == t) {
+                due.push(id);
+            }
+        }
+        due.sort_unstable();
+        due.dedup();
         let mut doomed = Vec::new();
-        for tr in self.tracks.values() {
+        for &id in &due {
+            let tr = &self.tracks[&id];
             let dt = ((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
             let xy = Vector2::new(tr.xc[0] + tr.xc[2] * dt, tr.xc[1] + tr.xc[3] * dt);
             let (m, any) = self.misses(tr, now_ns, &xy);
@@ -1089,9 +1216,14 @@ impl Tracker {
                     tr.hits + tr.missed_before + m >= n
                 };
             if dead {
-                doomed.push(tr.id);
+                doomed.push(id);
+            } else {
+                let next = self.next_check(tr, now_ns, &xy, bound > max_sigma);
+                self.tracks.get_mut(&id).expect("live").check_ns = next;
+                self.checks.push(Reverse((next, id)));
             }
         }
+        self.ids = due;
         for id in doomed {
             self.delete(id, false, out)?;
         }
@@ -1129,13 +1261,15 @@ impl Tracker {
         let chi = self.cfg.merge_chi2.sqrt();
         // Confirmed tracks in id order: (id, straight-line position, reach).
         let mut conf: Vec<(u64, Vector2<f64>, f64)> = Vec::new();
-        for tr in self.tracks.values().filter(|t| t.confirmed) {
-            let dt = ((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
-            let xy = Vector2::new(tr.xc[0] + tr.xc[2] * dt, tr.xc[1] + tr.xc[3] * dt);
-            let speed = (tr.xc[2] * tr.xc[2] + tr.xc[3] * tr.xc[3]).sqrt();
-            let reach =
-                chi * self.sigma_bound(tr, dt) + 0.5 * speed * MERGE_TURN_RATE * dt * dt + 100.0;
-            conf.push((tr.id, xy, reach));
+        let q = self.cfg.q_maneuver;
+        for (&id, c) in &self.confirmed {
+            let dt = ((now_ns - c.time_ns) as f64 * 1e-9).max(0.0);
+            let xy = Vector2::new(c.xc[0] + c.xc[2] * dt, c.xc[1] + c.xc[3] * dt);
+            let speed = (c.xc[2] * c.xc[2] + c.xc[3] * c.xc[3]).sqrt();
+            // `sigma_bound` of the summary.
+            let sigma = c.sig_pos + c.sig_vel * dt + (q * dt * dt * dt / 3.0).sqrt();
+            let reach = chi * sigma + 0.5 * speed * MERGE_TURN_RATE * dt * dt + 100.0;
+            conf.push((id, xy, reach));
         }
         self.merge_grid.clear();
         for &(id, xy, r) in &conf {
@@ -1151,14 +1285,18 @@ impl Tracker {
         let mut found: BTreeMap<u64, u64> = BTreeMap::new(); // younger -> older
         let mut cands = std::mem::take(&mut self.cands);
         for (ia, &(a_id, pa_lin, ra)) in conf.iter().enumerate() {
-            let a = &self.tracks[&a_id];
+            let a = &self.confirmed[&a_id];
             self.merge_grid.query(pa_lin[0], pa_lin[1], ra, &mut cands);
             for &b_id in cands.iter().filter(|&&b| b > a_id) {
                 if found.contains_key(&b_id) {
                     continue;
                 }
-                let b = &self.tracks[&b_id];
-                if codes_conflict_tracks(a, b) {
+                let b = &self.confirmed[&b_id];
+                let conflict = match (a.mode_s, b.mode_s) {
+                    (Some(x), Some(y)) => x != y,
+                    _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
+                };
+                if conflict {
                     continue;
                 }
                 let ib = conf
@@ -1168,8 +1306,8 @@ impl Tracker {
                 if (pa_lin - pb_lin).norm() >= ra + rb {
                     continue;
                 }
-                let (xa, pa) = *predicted[ia].get_or_insert_with(|| predict(a));
-                let (xb, pb) = *predicted[ib].get_or_insert_with(|| predict(b));
+                let (xa, pa) = *predicted[ia].get_or_insert_with(|| predict(&self.tracks[&a_id]));
+                let (xb, pb) = *predicted[ib].get_or_insert_with(|| predict(&self.tracks[&b_id]));
                 let d = xa - xb;
                 let Some(inv) = (pa + pb).try_inverse() else {
                     continue;
@@ -1182,9 +1320,8 @@ impl Tracker {
         }
         self.cands = cands;
         let mut merged = Vec::new();
-        let ids: Vec<u64> = self.tracks.keys().copied().collect();
-        for id in ids {
-            let tr = self.tracks.get_mut(&id).expect("live");
+        // Only confirmed tracks are ever found (or marked) as duplicates.
+        for (&id, tr) in self.confirmed.iter_mut() {
             match found.get(&id) {
                 Some(&older) => {
                     let n = match tr.dup {
@@ -1212,6 +1349,7 @@ impl Tracker {
         };
         self.flush_pending(id, if confirmed { None } else { Some(()) }, out)?;
         self.tracks.remove(&id);
+        self.confirmed.remove(&id);
         if merged {
             self.counts.merged_tracks += 1;
         } else {
@@ -1228,6 +1366,7 @@ impl Tracker {
         for id in ids {
             self.flush_pending(id, None, out)?;
             self.tracks.remove(&id);
+            self.confirmed.remove(&id);
             out.feedback.track_ended(id);
         }
         Ok(())
