@@ -70,9 +70,15 @@ pub fn cv_transition(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     (f, cv_noise(dt, q))
 }
 
-fn cv_noise(dt: f64, q: f64) -> Matrix4<f64> {
+/// The distinct entries of `cv_noise`: q dt^3 / 3, q dt^2 / 2, q dt.
+#[inline]
+fn cv_noise_terms(dt: f64, q: f64) -> (f64, f64, f64) {
     let dt2 = dt * dt;
-    let (a, b, c) = (q * dt2 * dt / 3.0, q * dt2 / 2.0, q * dt);
+    (q * dt2 * dt / 3.0, q * dt2 / 2.0, q * dt)
+}
+
+fn cv_noise(dt: f64, q: f64) -> Matrix4<f64> {
+    let (a, b, c) = cv_noise_terms(dt, q);
     let mut qm = Matrix4::zeros();
     qm[(0, 0)] = a;
     qm[(1, 1)] = a;
@@ -86,8 +92,10 @@ fn cv_noise(dt: f64, q: f64) -> Matrix4<f64> {
 }
 
 /// sin(w t) / w, (1 - cos(w t)) / w and their derivatives in w, with the
-/// series below |w t| = 1e-3 (where the closed forms lose digits).
-fn ct_coefficients(w: f64, t: f64) -> (f64, f64, f64, f64) {
+/// series below |w t| = 1e-3 (where the closed forms lose digits); `(s, c)`
+/// is sin_cos(w t), computed once by the caller (it needs it as well).
+#[inline]
+fn ct_coefficients(w: f64, t: f64, s: f64, c: f64) -> (f64, f64, f64, f64) {
     let wt = w * t;
     if wt.abs() < 1e-3 {
         let t2 = t * t;
@@ -98,13 +106,54 @@ fn ct_coefficients(w: f64, t: f64) -> (f64, f64, f64, f64) {
         let db = t2 / 2.0 - w * w * t2 * t2 / 8.0;
         (a, b, da, db)
     } else {
-        let (s, c) = wt.sin_cos();
         let a = s / w;
         let b = (1.0 - c) / w;
         let da = (t * c * w - s) / (w * w);
         let db = (t * s * w - (1.0 - c)) / (w * w);
         (a, b, da, db)
     }
+}
+
+/// The non-trivial entries of the coordinated-turn Jacobian F over one
+/// step (the rest is the identity): F = [[1, 0, a, -b, f04], [0, 1, b, a,
+/// f14], [0, 0, c, -s, f24], [0, 0, s, c, f34], [0, 0, 0, 0, 1]].
+#[derive(Debug, Clone, Copy)]
+struct CtJacobian {
+    a: f64,
+    b: f64,
+    c: f64,
+    s: f64,
+    f04: f64,
+    f14: f64,
+    f24: f64,
+    f34: f64,
+}
+
+/// The coordinated-turn motion of `x` over `dt`: predicted state and the
+/// Jacobian's entries.
+#[inline]
+fn ct_motion(x: &Vector5<f64>, dt: f64) -> (Vector5<f64>, CtJacobian) {
+    let (vx, vy, w) = (x[2], x[3], x[4]);
+    let (s, c) = (w * dt).sin_cos();
+    let (a, b, da, db) = ct_coefficients(w, dt, s, c);
+    let xn = Vector5::new(
+        x[0] + a * vx - b * vy,
+        x[1] + b * vx + a * vy,
+        c * vx - s * vy,
+        s * vx + c * vy,
+        w,
+    );
+    let jac = CtJacobian {
+        a,
+        b,
+        c,
+        s,
+        f04: da * vx - db * vy,
+        f14: db * vx + da * vy,
+        f24: -dt * (s * vx + c * vy),
+        f34: dt * (c * vx - s * vy),
+    };
+    (xn, jac)
 }
 
 /// The coordinated-turn motion over `dt` seconds from `x` = (x, y, vx, vy,
@@ -117,29 +166,20 @@ pub fn ct_transition(
     q: f64,
     q_w: f64,
 ) -> (Vector5<f64>, Matrix5<f64>, Matrix5<f64>) {
-    let (vx, vy, w) = (x[2], x[3], x[4]);
-    let (a, b, da, db) = ct_coefficients(w, dt);
-    let (s, c) = (w * dt).sin_cos();
-    let xn = Vector5::new(
-        x[0] + a * vx - b * vy,
-        x[1] + b * vx + a * vy,
-        c * vx - s * vy,
-        s * vx + c * vy,
-        w,
-    );
+    let (xn, j) = ct_motion(x, dt);
     let mut f = Matrix5::identity();
-    f[(0, 2)] = a;
-    f[(0, 3)] = -b;
-    f[(1, 2)] = b;
-    f[(1, 3)] = a;
-    f[(2, 2)] = c;
-    f[(2, 3)] = -s;
-    f[(3, 2)] = s;
-    f[(3, 3)] = c;
-    f[(0, 4)] = da * vx - db * vy;
-    f[(1, 4)] = db * vx + da * vy;
-    f[(2, 4)] = -dt * (s * vx + c * vy);
-    f[(3, 4)] = dt * (c * vx - s * vy);
+    f[(0, 2)] = j.a;
+    f[(0, 3)] = -j.b;
+    f[(1, 2)] = j.b;
+    f[(1, 3)] = j.a;
+    f[(2, 2)] = j.c;
+    f[(2, 3)] = -j.s;
+    f[(3, 2)] = j.s;
+    f[(3, 3)] = j.c;
+    f[(0, 4)] = j.f04;
+    f[(1, 4)] = j.f14;
+    f[(2, 4)] = j.f24;
+    f[(3, 4)] = j.f34;
     let mut qm = Matrix5::zeros();
     qm.fixed_view_mut::<4, 4>(0, 0).copy_from(&cv_noise(dt, q));
     qm[(4, 4)] = q_w * dt;
@@ -181,6 +221,16 @@ pub struct Prediction {
     pub pc: Matrix4<f64>,
 }
 
+/// The mixing step's result: predicted mode probabilities and each model's
+/// mixed initial condition.
+struct Mixed {
+    c: [f64; N_MODELS],
+    x0_cv: Vector4<f64>,
+    p0_cv: Matrix4<f64>,
+    x0_ct: Vector5<f64>,
+    p0_ct: Matrix5<f64>,
+}
+
 /// A measurement linearised at the combined prediction: innovation
 /// `nu = z - h(xc)`, Jacobian `h = dz/d(x, y)` and noise covariance `r`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -190,9 +240,17 @@ pub struct Linearized {
     pub r: Matrix2<f64>,
 }
 
+/// (P + P^T) / 2 in place, entry by entry (the same values as the dense
+/// expression: each pair is averaged once and mirrored).
+#[inline]
 fn symmetrize<const N: usize>(p: &mut SMatrix<f64, N, N>) {
-    let t = p.transpose();
-    *p = (*p + t) * 0.5;
+    for j in 0..N {
+        for i in 0..=j {
+            let v = (p[(i, j)] + p[(j, i)]) * 0.5;
+            p[(i, j)] = v;
+            p[(j, i)] = v;
+        }
+    }
 }
 
 fn head4(x: &Vector5<f64>) -> Vector4<f64> {
@@ -203,22 +261,161 @@ fn head44(p: &Matrix5<f64>) -> Matrix4<f64> {
     p.fixed_view::<4, 4>(0, 0).into_owned()
 }
 
-/// Combines means and covariances of one dimension with weights `w` (sum 1).
+/// Combines means and covariances of one dimension with weights `w` (sum
+/// 1): `sum_j w_j x_j` and `sum_j w_j (P_j + d_j d_j^T)`, with exactly the
+/// operations, in exactly the order, of the dense nalgebra expression
+/// (bit-identical to it), unrolled and without temporaries. Every entry is
+/// computed: the inputs need not be exactly symmetric (a new track's
+/// covariance `J R J^T` is not, to rounding).
+#[inline]
 fn mix<const N: usize>(
     x: &[SVector<f64, N>; N_MODELS],
     p: &[SMatrix<f64, N, N>; N_MODELS],
     w: &[f64; N_MODELS],
 ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
     let mut xc = SVector::<f64, N>::zeros();
-    for j in 0..N_MODELS {
-        xc += x[j] * w[j];
+    for i in 0..N {
+        // The leading `0.0 +` is the accumulator's start (it turns a -0.0
+        // into +0.0, as the dense sum does).
+        xc[i] = 0.0 + x[0][i] * w[0] + x[1][i] * w[1];
     }
+    let d0 = x[0] - xc;
+    let d1 = x[1] - xc;
     let mut pc = SMatrix::<f64, N, N>::zeros();
-    for j in 0..N_MODELS {
-        let d = x[j] - xc;
-        pc += (p[j] + d * d.transpose()) * w[j];
+    for j in 0..N {
+        for i in 0..N {
+            pc[(i, j)] =
+                0.0 + (p[0][(i, j)] + d0[i] * d0[j]) * w[0] + (p[1][(i, j)] + d1[i] * d1[j]) * w[1];
+        }
     }
     (xc, pc)
+}
+
+/// The CV prediction of a mean: F x with F's zero and unit entries
+/// skipped (the same sums as the dense product).
+#[inline]
+fn cv_predict_state(x: &Vector4<f64>, dt: f64) -> Vector4<f64> {
+    Vector4::new(x[0] + dt * x[2], x[1] + dt * x[3], x[2], x[3])
+}
+
+/// The CV prediction of a covariance: F P F^T + Q, symmetrized. F's zero
+/// and unit entries are skipped; the remaining terms are summed in the
+/// dense product's order (k ascending), so the result is bit-identical to
+/// `symmetrize(F * P * F^T + Q)` for finite input (up to the sign of an
+/// exact zero).
+#[inline]
+fn cv_predict_cov(p: &Matrix4<f64>, dt: f64, q: f64) -> Matrix4<f64> {
+    // M = F P: rows 0 and 1 pick up dt times the velocity rows.
+    let mut m = *p;
+    for j in 0..4 {
+        m[(0, j)] = p[(0, j)] + dt * p[(2, j)];
+        m[(1, j)] = p[(1, j)] + dt * p[(3, j)];
+    }
+    // N = M F^T: columns 0 and 1 likewise.
+    let mut n = m;
+    for i in 0..4 {
+        n[(i, 0)] = m[(i, 0)] + dt * m[(i, 2)];
+        n[(i, 1)] = m[(i, 1)] + dt * m[(i, 3)];
+    }
+    let (qa, qb, qc) = cv_noise_terms(dt, q);
+    n[(0, 0)] += qa;
+    n[(1, 1)] += qa;
+    n[(0, 2)] += qb;
+    n[(2, 0)] += qb;
+    n[(1, 3)] += qb;
+    n[(3, 1)] += qb;
+    n[(2, 2)] += qc;
+    n[(3, 3)] += qc;
+    symmetrize(&mut n);
+    n
+}
+
+/// Rows `0..R` of M = F P for the CT Jacobian F (`R` = 5 for the whole
+/// product, 4 when only the kinematic block of F P F^T is wanted). Same
+/// terms and order as the dense product, zero and unit entries skipped.
+#[inline]
+fn ct_f_times<const R: usize>(j: &CtJacobian, p: &Matrix5<f64>) -> SMatrix<f64, R, 5> {
+    let (a, nb, b, c, ns, s) = (j.a, -j.b, j.b, j.c, -j.s, j.s);
+    let mut m = SMatrix::<f64, R, 5>::zeros();
+    for k in 0..5 {
+        let (p0, p1, p2, p3, p4) = (p[(0, k)], p[(1, k)], p[(2, k)], p[(3, k)], p[(4, k)]);
+        m[(0, k)] = ((p0 + a * p2) + nb * p3) + j.f04 * p4;
+        m[(1, k)] = ((p1 + b * p2) + a * p3) + j.f14 * p4;
+        m[(2, k)] = (c * p2 + ns * p3) + j.f24 * p4;
+        m[(3, k)] = (s * p2 + c * p3) + j.f34 * p4;
+        if R > 4 {
+            m[(4, k)] = p4;
+        }
+    }
+    m
+}
+
+/// Entry (i, 0..4) of M F^T for one row `mi` of M = F P: the kinematic
+/// columns of the CT sandwich.
+#[inline]
+fn ct_times_ft(j: &CtJacobian, mi: [f64; 5]) -> [f64; 4] {
+    let (a, nb, b, c, ns, s) = (j.a, -j.b, j.b, j.c, -j.s, j.s);
+    let [m0, m1, m2, m3, m4] = mi;
+    [
+        ((m0 + a * m2) + nb * m3) + j.f04 * m4,
+        ((m1 + b * m2) + a * m3) + j.f14 * m4,
+        (c * m2 + ns * m3) + j.f24 * m4,
+        (s * m2 + c * m3) + j.f34 * m4,
+    ]
+}
+
+/// The CT prediction of a covariance: F P F^T + Q, symmetrized, F the
+/// Jacobian `j` over `dt`; bit-identical to the dense expression in the way
+/// `cv_predict_cov` is.
+#[inline]
+fn ct_predict_cov(p: &Matrix5<f64>, j: &CtJacobian, dt: f64, q: f64, q_w: f64) -> Matrix5<f64> {
+    let m = ct_f_times::<5>(j, p);
+    let mut n = Matrix5::zeros();
+    for i in 0..5 {
+        let row = [m[(i, 0)], m[(i, 1)], m[(i, 2)], m[(i, 3)], m[(i, 4)]];
+        let k = ct_times_ft(j, row);
+        for c in 0..4 {
+            n[(i, c)] = k[c];
+        }
+        n[(i, 4)] = row[4];
+    }
+    add_cv_noise(&mut n, dt, q);
+    n[(4, 4)] += q_w * dt;
+    symmetrize(&mut n);
+    n
+}
+
+/// The kinematic 4x4 block of `ct_predict_cov` alone (the turn-rate row and
+/// column skipped): what the combined estimate needs.
+#[inline]
+fn ct_predict_cov_kinematic(p: &Matrix5<f64>, j: &CtJacobian, dt: f64, q: f64) -> Matrix4<f64> {
+    let m = ct_f_times::<4>(j, p);
+    let mut n = Matrix4::zeros();
+    for i in 0..4 {
+        let row = [m[(i, 0)], m[(i, 1)], m[(i, 2)], m[(i, 3)], m[(i, 4)]];
+        let k = ct_times_ft(j, row);
+        for c in 0..4 {
+            n[(i, c)] = k[c];
+        }
+    }
+    add_cv_noise(&mut n, dt, q);
+    symmetrize(&mut n);
+    n
+}
+
+/// Adds the white-acceleration noise of `cv_noise` to the kinematic block
+/// of `n` (its non-zero entries only).
+#[inline]
+fn add_cv_noise<const N: usize>(n: &mut SMatrix<f64, N, N>, dt: f64, q: f64) {
+    let (qa, qb, qc) = cv_noise_terms(dt, q);
+    n[(0, 0)] += qa;
+    n[(1, 1)] += qa;
+    n[(0, 2)] += qb;
+    n[(2, 0)] += qb;
+    n[(1, 3)] += qb;
+    n[(3, 1)] += qb;
+    n[(2, 2)] += qc;
+    n[(3, 3)] += qc;
 }
 
 /// Combines per-model kinematic means and covariances with weights `w`
@@ -293,10 +490,10 @@ impl Imm {
         (self.x_ct[4], self.p_ct[(4, 4)].max(0.0).sqrt())
     }
 
-    /// Mixing and per-model prediction over `dt` seconds (dt <= 0 mixes
-    /// without moving: the tracker never predicts backwards).
-    pub fn predict(&self, dt: f64, params: &ImmParams) -> Prediction {
-        let dt = dt.max(0.0);
+    /// The IMM mixing step for a step of `dt >= 0` seconds: predicted mode
+    /// probabilities and each model's mixed initial condition.
+    #[inline]
+    fn mixed(&self, dt: f64, params: &ImmParams) -> Mixed {
         let pi = switching(params, dt);
         let mut c = [0.0; N_MODELS];
         for j in 0..N_MODELS {
@@ -329,24 +526,48 @@ impl Imm {
         aug_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.p_cv);
         aug_p[(4, 4)] = self.p_ct[(4, 4)];
         let (x0_ct, p0_ct) = mix(&[aug_x, self.x_ct], &[aug_p, self.p_ct], &weights(MODEL_CT));
+        Mixed {
+            c,
+            x0_cv,
+            p0_cv,
+            x0_ct,
+            p0_ct,
+        }
+    }
 
-        let (f, q) = cv_transition(dt, params.q_cv);
-        let x_cv = f * x0_cv;
-        let mut p_cv = f * p0_cv * f.transpose() + q;
-        symmetrize(&mut p_cv);
-        let (x_ct, f, q) = ct_transition(&x0_ct, dt, params.q_ct, params.q_turn_rate);
-        let mut p_ct = f * p0_ct * f.transpose() + q;
-        symmetrize(&mut p_ct);
-        let (xc, pc) = combine(&[x_cv, head4(&x_ct)], &[p_cv, head44(&p_ct)], &c);
+    /// Mixing and per-model prediction over `dt` seconds (dt <= 0 mixes
+    /// without moving: the tracker never predicts backwards).
+    pub fn predict(&self, dt: f64, params: &ImmParams) -> Prediction {
+        let dt = dt.max(0.0);
+        let m = self.mixed(dt, params);
+        let x_cv = cv_predict_state(&m.x0_cv, dt);
+        let p_cv = cv_predict_cov(&m.p0_cv, dt, params.q_cv);
+        let (x_ct, jac) = ct_motion(&m.x0_ct, dt);
+        let p_ct = ct_predict_cov(&m.p0_ct, &jac, dt, params.q_ct, params.q_turn_rate);
+        let (xc, pc) = combine(&[x_cv, head4(&x_ct)], &[p_cv, head44(&p_ct)], &m.c);
         Prediction {
             x_cv,
             p_cv,
             x_ct,
             p_ct,
-            c,
+            c: m.c,
             xc,
             pc,
         }
+    }
+
+    /// `predict(dt, params)`'s combined estimate `(xc, pc)` alone, bit for
+    /// bit, without the per-model results (the turn model's turn-rate row
+    /// and column are not propagated): for callers that only look at where
+    /// a track is expected, such as the once-a-second maintenance.
+    pub fn predict_combined(&self, dt: f64, params: &ImmParams) -> (Vector4<f64>, Matrix4<f64>) {
+        let dt = dt.max(0.0);
+        let m = self.mixed(dt, params);
+        let x_cv = cv_predict_state(&m.x0_cv, dt);
+        let p_cv = cv_predict_cov(&m.p0_cv, dt, params.q_cv);
+        let (x_ct, jac) = ct_motion(&m.x0_ct, dt);
+        let p_ct = ct_predict_cov_kinematic(&m.p0_ct, &jac, dt, params.q_ct);
+        combine(&[x_cv, head4(&x_ct)], &[p_cv, p_ct], &m.c)
     }
 
     /// Measurement update of every model from a prediction; returns the
@@ -456,6 +677,7 @@ impl AltFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
@@ -821,6 +1043,222 @@ mod tests {
                 (false_flags as f64) < 0.05 * straight_updates as f64,
                 "{false_flags} of {straight_updates} straight updates flagged"
             );
+        }
+    }
+
+    /// The straightforward dense prediction the kernels replaced: nalgebra
+    /// products of the full F, P and Q, kept as the reference.
+    mod reference {
+        use super::super::*;
+
+        fn symmetrize<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+            let t = p.transpose();
+            *p = (*p + t) * 0.5;
+        }
+
+        fn mix<const N: usize>(
+            x: &[SVector<f64, N>; N_MODELS],
+            p: &[SMatrix<f64, N, N>; N_MODELS],
+            w: &[f64; N_MODELS],
+        ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+            let mut xc = SVector::<f64, N>::zeros();
+            for j in 0..N_MODELS {
+                xc += x[j] * w[j];
+            }
+            let mut pc = SMatrix::<f64, N, N>::zeros();
+            for j in 0..N_MODELS {
+                let d = x[j] - xc;
+                pc += (p[j] + d * d.transpose()) * w[j];
+            }
+            (xc, pc)
+        }
+
+        fn ct_transition(
+            x: &Vector5<f64>,
+            dt: f64,
+            q: f64,
+            q_w: f64,
+        ) -> (Vector5<f64>, Matrix5<f64>, Matrix5<f64>) {
+            let (vx, vy, w) = (x[2], x[3], x[4]);
+            let wt = w * dt;
+            let (a, b, da, db) = if wt.abs() < 1e-3 {
+                let t2 = dt * dt;
+                let t3 = t2 * dt;
+                (
+                    dt - w * w * t3 / 6.0,
+                    w * t2 / 2.0 - w * w * w * t2 * t2 / 24.0,
+                    -w * t3 / 3.0,
+                    t2 / 2.0 - w * w * t2 * t2 / 8.0,
+                )
+            } else {
+                let (s, c) = wt.sin_cos();
+                (
+                    s / w,
+                    (1.0 - c) / w,
+                    (dt * c * w - s) / (w * w),
+                    (dt * s * w - (1.0 - c)) / (w * w),
+                )
+            };
+            let (s, c) = (w * dt).sin_cos();
+            let xn = Vector5::new(
+                x[0] + a * vx - b * vy,
+                x[1] + b * vx + a * vy,
+                c * vx - s * vy,
+                s * vx + c * vy,
+                w,
+            );
+            let mut f = Matrix5::identity();
+            f[(0, 2)] = a;
+            f[(0, 3)] = -b;
+            f[(1, 2)] = b;
+            f[(1, 3)] = a;
+            f[(2, 2)] = c;
+            f[(2, 3)] = -s;
+            f[(3, 2)] = s;
+            f[(3, 3)] = c;
+            f[(0, 4)] = da * vx - db * vy;
+            f[(1, 4)] = db * vx + da * vy;
+            f[(2, 4)] = -dt * (s * vx + c * vy);
+            f[(3, 4)] = dt * (c * vx - s * vy);
+            let mut qm = Matrix5::zeros();
+            qm.fixed_view_mut::<4, 4>(0, 0).copy_from(&cv_noise(dt, q));
+            qm[(4, 4)] = q_w * dt;
+            (xn, f, qm)
+        }
+
+        pub fn predict(imm: &Imm, dt: f64, params: &ImmParams) -> Prediction {
+            let dt = dt.max(0.0);
+            let pi = switching(params, dt);
+            let mut c = [0.0; N_MODELS];
+            for j in 0..N_MODELS {
+                for i in 0..N_MODELS {
+                    c[j] += pi[i][j] * imm.mu[i];
+                }
+            }
+            let weights = |j: usize| {
+                let mut w = [0.0; N_MODELS];
+                for i in 0..N_MODELS {
+                    w[i] = if c[j] > 0.0 {
+                        pi[i][j] * imm.mu[i] / c[j]
+                    } else {
+                        imm.mu[i]
+                    };
+                }
+                w
+            };
+            let (x0_cv, p0_cv) = mix(
+                &[imm.x_cv, head4(&imm.x_ct)],
+                &[imm.p_cv, head44(&imm.p_ct)],
+                &weights(MODEL_CV),
+            );
+            let mut aug_x = imm.x_ct;
+            aug_x.fixed_rows_mut::<4>(0).copy_from(&imm.x_cv);
+            let mut aug_p = Matrix5::zeros();
+            aug_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&imm.p_cv);
+            aug_p[(4, 4)] = imm.p_ct[(4, 4)];
+            let (x0_ct, p0_ct) = mix(&[aug_x, imm.x_ct], &[aug_p, imm.p_ct], &weights(MODEL_CT));
+            let mut f = Matrix4::identity();
+            f[(0, 2)] = dt;
+            f[(1, 3)] = dt;
+            let q = cv_noise(dt, params.q_cv);
+            let x_cv = f * x0_cv;
+            let mut p_cv = f * p0_cv * f.transpose() + q;
+            symmetrize(&mut p_cv);
+            let (x_ct, f, q) = ct_transition(&x0_ct, dt, params.q_ct, params.q_turn_rate);
+            let mut p_ct = f * p0_ct * f.transpose() + q;
+            symmetrize(&mut p_ct);
+            let (xc, pc) = mix(&[x_cv, head4(&x_ct)], &[p_cv, head44(&p_ct)], &c);
+            Prediction {
+                x_cv,
+                p_cv,
+                x_ct,
+                p_ct,
+                c,
+                xc,
+                pc,
+            }
+        }
+    }
+
+    /// A covariance built the way the tracker builds them (a dense `A D
+    /// A^T`, symmetric only to rounding), optionally with the zero
+    /// position-velocity blocks of a new track.
+    fn dense_cov<const N: usize>(a: &[f64], d: &[f64], new_track: bool) -> SMatrix<f64, N, N> {
+        let am = SMatrix::<f64, N, N>::from_fn(|i, j| {
+            if new_track && (i < 2) != (j < 2) {
+                0.0
+            } else {
+                a[i * N + j] + if i == j { 1.5 } else { 0.0 }
+            }
+        });
+        let dm = SMatrix::<f64, N, N>::from_fn(|i, j| if i == j { d[i] } else { 0.0 });
+        am * dm * am.transpose()
+    }
+
+    fn arb_imm() -> impl Strategy<Value = Imm> {
+        (
+            proptest::collection::vec(-1.0e5f64..1.0e5, 9),
+            proptest::collection::vec(-1.0f64..1.0, 41),
+            proptest::collection::vec(1.0f64..1.0e4, 9),
+            -0.2f64..0.2,
+            prop_oneof![Just(0.0), Just(1.0), 0.0f64..1.0],
+            any::<bool>(),
+        )
+            .prop_map(|(x, a, d, w, mu0, new_track)| {
+                let mut x_ct = Vector5::new(x[4], x[5], x[6] * 3e-3, x[7] * 3e-3, w);
+                if new_track {
+                    x_ct[4] = 0.0;
+                }
+                let mut p_ct: Matrix5<f64> = dense_cov(&a[16..41], &d[4..9], new_track);
+                p_ct[(4, 4)] = d[8] * 1e-8;
+                Imm {
+                    x_cv: Vector4::new(x[0], x[1], x[2] * 3e-3, x[3] * 3e-3),
+                    p_cv: dense_cov(&a[0..16], &d[0..4], new_track),
+                    x_ct,
+                    p_ct,
+                    mu: [mu0, 1.0 - mu0],
+                }
+            })
+    }
+
+    fn same<const R: usize, const C: usize>(
+        what: &str,
+        a: &SMatrix<f64, R, C>,
+        b: &SMatrix<f64, R, C>,
+    ) -> Result<(), TestCaseError> {
+        for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
+            // Bit-identical values (== also equates +0.0 and -0.0).
+            prop_assert!(x == y, "{what}[{i}]: {x:e} vs {y:e} (diff {:e})", x - y);
+        }
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+
+        /// The unrolled prediction agrees with the dense reference exactly,
+        /// over random states, covariances (symmetric to rounding only, and
+        /// a new track's zero blocks), mode probabilities (including 0 and
+        /// 1), turn rates on both sides of the series switch-over and dt in
+        /// [0, 60] s.
+        #[test]
+        fn predict_matches_the_dense_reference(
+            imm in arb_imm(),
+            dt in prop_oneof![Just(0.0), 0.0f64..60.0, 0.0f64..0.01],
+        ) {
+            let p = params();
+            let got = imm.predict(dt, &p);
+            let want = reference::predict(&imm, dt, &p);
+            prop_assert_eq!(got.c, want.c);
+            same("x_cv", &got.x_cv, &want.x_cv)?;
+            same("p_cv", &got.p_cv, &want.p_cv)?;
+            same("x_ct", &got.x_ct, &want.x_ct)?;
+            same("p_ct", &got.p_ct, &want.p_ct)?;
+            same("xc", &got.xc, &want.xc)?;
+            same("pc", &got.pc, &want.pc)?;
+            let (xc, pc) = imm.predict_combined(dt, &p);
+            same("combined xc", &xc, &want.xc)?;
+            same("combined pc", &pc, &want.pc)?;
         }
     }
 
