@@ -29,7 +29,10 @@ pub const MODEL_CV: usize = 0;
 /// Index of the coordinated-turn model in `mu` (the manoeuvre flag's).
 pub const MODEL_CT: usize = 1;
 
-/// The IMM's numerical parameters, taken from `TrackerConfig`.
+/// The IMM's numerical parameters, taken from `TrackerConfig`. The
+/// switching probabilities are private: the logarithms the per-step
+/// switching matrix needs are derived from them once, here, and must not go
+/// stale (set them with `with_switching`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImmParams {
     /// White-acceleration spectral density of the CV model (m^2/s^3).
@@ -42,8 +45,11 @@ pub struct ImmParams {
     /// Turn-rate variance of a new track (rad^2/s^2).
     pub turn_rate_var0: f64,
     /// Switching probabilities per second: CV -> CT and CT -> CV.
-    pub p01_per_s: f64,
-    pub p10_per_s: f64,
+    p01_per_s: f64,
+    p10_per_s: f64,
+    /// ln(1 - p01_per_s) and ln(1 - p10_per_s): the probability of staying
+    /// in a model over dt seconds is exp(dt ln(1 - p)).
+    ln_keep: [f64; N_MODELS],
 }
 
 impl ImmParams {
@@ -55,9 +61,32 @@ impl ImmParams {
             q_ct: cfg.q_turn,
             q_turn_rate: w * w,
             turn_rate_var0: w0 * w0,
-            p01_per_s: cfg.p_cv_to_maneuver_per_s,
-            p10_per_s: cfg.p_maneuver_to_cv_per_s,
+            p01_per_s: 0.0,
+            p10_per_s: 0.0,
+            ln_keep: [0.0; N_MODELS],
         }
+        .with_switching(cfg.p_cv_to_maneuver_per_s, cfg.p_maneuver_to_cv_per_s)
+    }
+
+    /// The same parameters with other switching probabilities per second
+    /// (CV -> CT, CT -> CV).
+    pub fn with_switching(self, p01_per_s: f64, p10_per_s: f64) -> Self {
+        ImmParams {
+            p01_per_s,
+            p10_per_s,
+            ln_keep: [(-p01_per_s).ln_1p(), (-p10_per_s).ln_1p()],
+            ..self
+        }
+    }
+
+    /// Switching probability per second CV -> CT.
+    pub fn p01_per_s(&self) -> f64 {
+        self.p01_per_s
+    }
+
+    /// Switching probability per second CT -> CV.
+    pub fn p10_per_s(&self) -> f64 {
+        self.p10_per_s
     }
 }
 
@@ -187,12 +216,18 @@ pub fn ct_transition(
 }
 
 /// The Markov switching matrix over `dt` seconds, row i = from model i.
+#[inline]
 pub fn switching(params: &ImmParams, dt: f64) -> [[f64; 2]; 2] {
-    // A per-second probability compounded over dt; a zero-length step
-    // does not switch, and a long gap tends to the stationary mix.
+    // A per-second probability compounded over dt, 1 - (1 - p)^dt, from
+    // the precomputed logarithm: one expm1 per model instead of a pow. A
+    // zero-length step does not switch (also for p = 1, where 0 * ln 0
+    // would be NaN), and a long gap tends to the stationary mix.
     let dt = dt.max(0.0);
-    let p01 = 1.0 - (1.0 - params.p01_per_s).powf(dt);
-    let p10 = 1.0 - (1.0 - params.p10_per_s).powf(dt);
+    if dt == 0.0 {
+        return [[1.0, 0.0], [0.0, 1.0]];
+    }
+    let p01 = -(dt * params.ln_keep[MODEL_CV]).exp_m1();
+    let p10 = -(dt * params.ln_keep[MODEL_CT]).exp_m1();
     [[1.0 - p01, p01], [p10, 1.0 - p10]]
 }
 
@@ -689,11 +724,7 @@ mod tests {
     /// The CV model alone: a switching matrix that never leaves CV and all
     /// the probability on it make the IMM a plain Kalman filter.
     fn cv_only() -> ImmParams {
-        ImmParams {
-            p01_per_s: 0.0,
-            p10_per_s: 1.0,
-            ..params()
-        }
+        params().with_switching(0.0, 1.0)
     }
 
     const SIGMA: f64 = 50.0;
@@ -774,6 +805,25 @@ mod tests {
             }
         }
         assert_eq!(switching(&params(), 0.0), [[1.0, 0.0], [0.0, 1.0]]);
+    }
+
+    proptest! {
+        /// The switching matrix from the precomputed logarithms agrees with
+        /// the direct 1 - (1 - p)^dt to rounding: the relative error of
+        /// exp(dt ln(1 - p)) is a few ulp of dt |ln(1 - p)| (below 10 here),
+        /// so 1e-13 of the stay probability, and the switch probability,
+        /// computed with expm1, is the more accurate of the two.
+        #[test]
+        fn switching_matches_the_direct_power(p01 in 0.0f64..0.5, p10 in 0.0f64..1.0,
+                                              dt in prop_oneof![Just(0.0), 0.0f64..60.0, 0.0f64..1e-3]) {
+            let pi = switching(&params().with_switching(p01, p10), dt);
+            for (i, p) in [p01, p10].into_iter().enumerate() {
+                let keep = (1.0 - p).powf(dt);
+                let switch = 1.0 - keep;
+                prop_assert!((pi[i][i] - keep).abs() <= 1e-13 * keep + 1e-16, "{i}: {} vs {keep}", pi[i][i]);
+                prop_assert!((pi[i][1 - i] - switch).abs() <= 1e-12 * switch + 2e-16, "{i}: {} vs {switch}", pi[i][1 - i]);
+            }
+        }
     }
 
     #[test]
@@ -1126,9 +1176,23 @@ mod tests {
             (xn, f, qm)
         }
 
-        pub fn predict(imm: &Imm, dt: f64, params: &ImmParams) -> Prediction {
+        /// The switching matrix as first written: a pow per model.
+        fn switching_pow(params: &ImmParams, dt: f64) -> [[f64; 2]; 2] {
             let dt = dt.max(0.0);
-            let pi = switching(params, dt);
+            let p01 = 1.0 - (1.0 - params.p01_per_s).powf(dt);
+            let p10 = 1.0 - (1.0 - params.p10_per_s).powf(dt);
+            [[1.0 - p01, p01], [p10, 1.0 - p10]]
+        }
+
+        /// The dense prediction, with the switching matrix of the module
+        /// (`pow` false) or the original pow form.
+        pub fn predict(imm: &Imm, dt: f64, params: &ImmParams, pow: bool) -> Prediction {
+            let dt = dt.max(0.0);
+            let pi = if pow {
+                switching_pow(params, dt)
+            } else {
+                switching(params, dt)
+            };
             let mut c = [0.0; N_MODELS];
             for j in 0..N_MODELS {
                 for i in 0..N_MODELS {
@@ -1248,7 +1312,7 @@ mod tests {
         ) {
             let p = params();
             let got = imm.predict(dt, &p);
-            let want = reference::predict(&imm, dt, &p);
+            let want = reference::predict(&imm, dt, &p, false);
             prop_assert_eq!(got.c, want.c);
             same("x_cv", &got.x_cv, &want.x_cv)?;
             same("p_cv", &got.p_cv, &want.p_cv)?;
@@ -1260,6 +1324,50 @@ mod tests {
             same("combined xc", &xc, &want.xc)?;
             same("combined pc", &pc, &want.pc)?;
         }
+
+        /// Against the original code as a whole (the switching matrix from
+        /// pow rather than the precomputed logarithms): equal to rounding.
+        /// The original's 1 - (1 - p)^dt carries an absolute error of an
+        /// ulp of 1 in a small switching probability, which the mixing
+        /// multiplies by the spread between the models' estimates; so the
+        /// bound is 1e-12 of each entry plus 1e-12 of the scale of what is
+        /// mixed (the largest state entry for means, the largest covariance
+        /// entry plus the squared spread for covariances).
+        #[test]
+        fn predict_matches_the_original_to_rounding(
+            imm in arb_imm(),
+            dt in prop_oneof![Just(0.0), 0.0f64..60.0, 0.0f64..0.01],
+        ) {
+            let p = params();
+            let got = imm.predict(dt, &p);
+            let want = reference::predict(&imm, dt, &p, true);
+            let xs = imm.x_cv.amax().max(imm.x_ct.amax());
+            let spread = (imm.x_cv - head4(&imm.x_ct)).amax();
+            let ps = imm.p_cv.amax().max(imm.p_ct.amax()) + spread * spread;
+            close("c", &Vector2::from(got.c), &Vector2::from(want.c), 1.0)?;
+            close("x_cv", &got.x_cv, &want.x_cv, xs)?;
+            close("p_cv", &got.p_cv, &want.p_cv, ps)?;
+            close("x_ct", &got.x_ct, &want.x_ct, xs)?;
+            close("p_ct", &got.p_ct, &want.p_ct, ps)?;
+            close("xc", &got.xc, &want.xc, xs)?;
+            close("pc", &got.pc, &want.pc, ps)?;
+        }
+    }
+
+    fn close<const R: usize, const C: usize>(
+        what: &str,
+        a: &SMatrix<f64, R, C>,
+        b: &SMatrix<f64, R, C>,
+        scale: f64,
+    ) -> Result<(), TestCaseError> {
+        for (i, (x, y)) in a.iter().zip(b.iter()).enumerate() {
+            let tol = 1e-12 * (y.abs() + scale);
+            prop_assert!(
+                (x - y).abs() <= tol,
+                "{what}[{i}]: {x:e} vs {y:e} (scale {scale:e})"
+            );
+        }
+        Ok(())
     }
 
     #[test]
