@@ -242,7 +242,7 @@ impl SystemPlane {
             return (sin_chi.signum(), 0.0);
         }
         let s0 = target.tanh();
-        let mut s = (target + self.e * (self.e * s0).atanh()).tanh();
+        let mut s = (target + self.e * atanh_small(self.e * s0)).tanh();
         for _ in 0..6 {
             let g = isometric(self.e, s) - target;
             let d = (1.0 - s * s) * (1.0 - self.e2 * s * s) / (1.0 - self.e2);
@@ -295,7 +295,24 @@ impl SystemPlane {
 /// Isometric latitude of an ellipsoid of eccentricity `e`.
 #[inline]
 fn isometric(e: f64, sin_phi: f64) -> f64 {
-    sin_phi.atanh() - e * (e * sin_phi).atanh()
+    sin_phi.atanh() - e * atanh_small(e * sin_phi)
+}
+
+/// atanh(u) for the small |u| <= e of the ellipsoid term (e = 0.082 for
+/// WGS-84): the Maclaurin series through u^19 / 19 (truncation below
+/// u^20 / 21 < 5e-23 relative at |u| = 0.1), a few multiplications instead
+/// of a logarithm; atanh itself beyond 0.1.
+#[inline]
+fn atanh_small(u: f64) -> f64 {
+    if u.abs() > 0.1 {
+        return u.atanh();
+    }
+    let u2 = u * u;
+    let mut acc = 1.0 / 19.0;
+    for k in [17.0, 15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0, 1.0] {
+        acc = 1.0 / k + u2 * acc;
+    }
+    u * acc
 }
 
 #[cfg(test)]
@@ -419,6 +436,16 @@ mod tests {
                 - plane_of_offset(&p, g.lat_deg, g.lon_deg, 0.0, -h)) / (2.0 * h);
             let fd = Matrix2::from_columns(&[de, dn]);
             prop_assert!((fd - j).norm() < 1e-6 * j.norm(), "{fd:?} vs {j:?}");
+        }
+    }
+
+    proptest! {
+        /// The series agrees with the logarithmic atanh to a few ulp over
+        /// the whole range it is used on (and is atanh itself beyond).
+        #[test]
+        fn atanh_small_matches_atanh(u in -0.12f64..0.12) {
+            let (a, b) = (atanh_small(u), u.atanh());
+            prop_assert!((a - b).abs() <= 4.0 * f64::EPSILON * b.abs(), "{u}: {a:e} vs {b:e}");
         }
     }
 

@@ -29,10 +29,11 @@ pub struct SensorGeometry {
     /// The site in the system plane.
     pub site_xy: Vector2<f64>,
     plane: SystemPlane,
-    /// Radii of curvature at the site, for the sphere start of the
-    /// elevation iteration.
-    site_m: f64,
-    site_n: f64,
+    /// Reciprocal radii of curvature at the site (1 / M, 1 / N), for the
+    /// sphere start of the elevation iteration (Euler's curvature in the
+    /// plot's azimuth).
+    inv_site_m: f64,
+    inv_site_n: f64,
 }
 
 /// A target with its local horizontal frame.
@@ -55,8 +56,8 @@ impl SensorGeometry {
             enu: EnuFrame::new(site),
             site_xy: plane.plane_from_geodetic(site.lat_deg, site.lon_deg),
             plane: plane.clone(),
-            site_m: meridian_radius(lat),
-            site_n: prime_vertical_radius(lat),
+            inv_site_m: meridian_radius(lat).recip(),
+            inv_site_n: prime_vertical_radius(lat).recip(),
         }
     }
 
@@ -144,7 +145,7 @@ impl SensorGeometry {
         target_alt_m: f64,
     ) -> (Vector2<f64>, Matrix2<f64>, Vector2<f64>) {
         let (sa, ca) = azimuth_rad.sin_cos();
-        let r_az = 1.0 / (ca * ca / self.site_m + sa * sa / self.site_n);
+        let r_az = 1.0 / (ca * ca * self.inv_site_m + sa * sa * self.inv_site_n);
         let mut el = elevation_from_slant_and_height(range_m, self.site.alt_m, target_alt_m, r_az);
         let half_pi = std::f64::consts::FRAC_PI_2;
         let rot_t = self.enu.rot.transpose();
