@@ -7,6 +7,13 @@
 //! `Linearized`. Must not know about plots, sensors, tracks' lifecycle or
 //! output.
 //!
+//! The prediction is the tracker's hottest arithmetic (every live track once
+//! a second, every candidate pairing), so its kernels are unrolled: F's
+//! zero and unit entries are skipped, but the remaining terms are summed in
+//! the order of the dense nalgebra products, which keeps the results
+//! bit-identical to `symmetrize(F P F^T + Q)` (the test module keeps that
+//! dense form as the reference and compares exactly).
+//!
 //! Mixing across the two state dimensions follows Granstrom, Willett and
 //! Bar-Shalom, "Systematic approach to IMM mixing for unequal dimension
 //! states" (IEEE T-AES 51(4), 2015): mixing into the turn model, the CV
