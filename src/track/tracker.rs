@@ -1096,7 +1096,13 @@ impl Tracker {
     /// Indexes a track just started or updated at `t_ns` until the next
     /// rebuild of the index.
     fn index_until_rebuild(&mut self, id: u64, t_ns: i64) {
-        let left = (self.next_index_ns - t_ns).max(0) as f64 * 1e-9;
+        let left = if self.next_index_ns == i64::MIN {
+            // Before the first maintenance, which comes within a second of
+            // the first plot.
+            1.0
+        } else {
+            self.next_index_ns.saturating_sub(t_ns).max(0) as f64 * 1e-9
+        };
         self.index_track(id, t_ns, left + self.batch_slack_s);
     }
 
