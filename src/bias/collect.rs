@@ -13,7 +13,9 @@
 
 use super::lowpass::{decay, LowPass};
 use crate::model::{Observation, PlotCorrection, SensorIdx};
-use std::collections::{BTreeMap, BTreeSet};
+use crate::track::grid::CellHasher;
+use std::collections::{BTreeMap, HashMap};
+use std::hash::BuildHasherDefault;
 
 /// Number of parameters per sensor: range offset (m), range gain (ppm),
 /// azimuth bias (rad), Mode C height error (m, a nuisance: estimated, never
@@ -94,11 +96,116 @@ pub struct SensorTrackState {
     pub phi: f64,
 }
 
+/// The sensors' states on one track, in ascending sensor order (the order
+/// the partner sums are taken in). A track sees a handful of sensors: a
+/// sorted pair of short arrays beats a map's node walk on every plot.
+#[derive(Debug, Clone, Default)]
+pub struct SensorStates {
+    ids: Vec<SensorIdx>,
+    states: Vec<SensorTrackState>,
+}
+
+impl SensorStates {
+    pub fn get(&self, s: SensorIdx) -> Option<&SensorTrackState> {
+        self.ids.binary_search(&s).ok().map(|k| &self.states[k])
+    }
+
+    /// Position of sensor `s`, inserted with a default state if new.
+    fn slot(&mut self, s: SensorIdx) -> usize {
+        match self.ids.binary_search(&s) {
+            Ok(k) => k,
+            Err(k) => {
+                self.ids.insert(k, s);
+                self.states.insert(k, SensorTrackState::default());
+                k
+            }
+        }
+    }
+
+    /// (sensor, state) in ascending sensor order.
+    pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &SensorTrackState)> + '_ {
+        self.ids.iter().copied().zip(&self.states)
+    }
+
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct TrackState {
-    pub sensors: BTreeMap<SensorIdx, SensorTrackState>,
-    pub pairs_seen: BTreeSet<(SensorIdx, SensorIdx)>,
+    pub sensors: SensorStates,
+    /// Sensor pairs (lo < hi) that have had a time sample on this track,
+    /// sorted.
+    pairs_seen: Vec<(SensorIdx, SensorIdx)>,
     pub last_ns: i64,
+}
+
+impl TrackState {
+    /// Records the pair; true the first time.
+    fn first_pair(&mut self, key: (SensorIdx, SensorIdx)) -> bool {
+        match self.pairs_seen.binary_search(&key) {
+            Ok(_) => false,
+            Err(k) => {
+                self.pairs_seen.insert(k, key);
+                true
+            }
+        }
+    }
+}
+
+/// Per partner sensor sums of one cell component, in ascending sensor
+/// order (the order `current_mean` adds them in, as the map it replaces
+/// did): parallel sorted arrays, so the per-observation decay and the
+/// per-update means walk contiguous memory.
+#[derive(Debug, Clone, Default)]
+pub struct CrossSums {
+    ids: Vec<SensorIdx>,
+    vals: Vec<[f64; NPAR]>,
+}
+
+impl CrossSums {
+    /// (partner, sums) in ascending partner order.
+    pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &[f64; NPAR])> + '_ {
+        self.ids.iter().copied().zip(&self.vals)
+    }
+
+    pub fn keys(&self) -> impl Iterator<Item = SensorIdx> + '_ {
+        self.ids.iter().copied()
+    }
+
+    pub fn get(&self, j: SensorIdx) -> Option<&[f64; NPAR]> {
+        self.ids.binary_search(&j).ok().map(|k| &self.vals[k])
+    }
+
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
+    /// Position of partner `j`, searched from `from` on (callers add
+    /// partners in ascending order), inserted as zeros if new.
+    fn slot_from(&mut self, j: SensorIdx, from: usize) -> usize {
+        let k = from + self.ids[from..].partition_point(|&x| x < j);
+        if k == self.ids.len() || self.ids[k] != j {
+            self.ids.insert(k, j);
+            self.vals.insert(k, [0.0; NPAR]);
+        }
+        k
+    }
+
+    fn scale(&mut self, e: f64) {
+        for c in &mut self.vals {
+            c.iter_mut().for_each(|x| *x *= e);
+        }
+    }
 }
 
 /// Decaying weighted sums of one residual component (radial or cross) in a
@@ -110,7 +217,7 @@ pub struct CompAcc {
     pub y: f64,
     pub wr: f64,
     pub own: [f64; NPAR],
-    pub cross: BTreeMap<SensorIdx, [f64; NPAR]>,
+    pub cross: CrossSums,
 }
 
 impl CompAcc {
@@ -119,9 +226,7 @@ impl CompAcc {
         self.y *= e;
         self.wr *= e;
         self.own.iter_mut().for_each(|x| *x *= e);
-        for c in self.cross.values_mut() {
-            c.iter_mut().for_each(|x| *x *= e);
-        }
+        self.cross.scale(e);
     }
 
     /// Weighted mean of the residual re-referenced to the parameter vectors
@@ -132,7 +237,7 @@ impl CompAcc {
         }
         let p = &params[own as usize];
         let mut s = self.y - dot(&self.own, p);
-        for (&j, c) in &self.cross {
+        for (j, c) in self.cross.iter() {
             s += dot(c, &params[j as usize]);
         }
         s / self.w
@@ -196,11 +301,14 @@ impl Cell {
             for k in 0..NPAR {
                 dst.own[k] += src.own[k];
             }
-            for (j, v) in &src.cross {
-                let d = dst.cross.entry(*j).or_insert([0.0; NPAR]);
+            let mut from = 0;
+            for (j, v) in src.cross.iter() {
+                let at = dst.cross.slot_from(j, from);
+                let d = &mut dst.cross.vals[at];
                 for k in 0..NPAR {
                     d[k] += v[k];
                 }
+                from = at + 1;
             }
         }
         self.n += other.n * e;
@@ -264,9 +372,10 @@ impl PairAcc {
     }
 }
 
-/// One residual component's contribution of one sample to a cell.
+/// One residual component's contribution of one sample to a cell
+/// (`cross` in ascending partner order).
 #[derive(Debug, Clone, Default)]
-pub struct CompSample {
+struct CompSample {
     pub w: f64,
     pub y: f64,
     pub wr: f64,
@@ -282,11 +391,14 @@ impl CompAcc {
         for k in 0..NPAR {
             self.own[k] += c.own[k];
         }
+        let mut from = 0;
         for (j, v) in &c.cross {
-            let e = self.cross.entry(*j).or_insert([0.0; NPAR]);
+            let at = self.cross.slot_from(*j, from);
+            let e = &mut self.cross.vals[at];
             for k in 0..NPAR {
                 e[k] += v[k];
             }
+            from = at + 1;
         }
     }
 }
@@ -329,12 +441,27 @@ pub struct SensorCounts {
     pub tentative: u64,
 }
 
+/// Buffers `observe` reuses, so an observation allocates nothing once
+/// they have grown: (partner, decayed weight, state) of the spatial and the
+/// time partners, and the two components' samples.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    partners: Vec<(SensorIdx, f64, [f64; ZN])>,
+    time_partners: Vec<(SensorIdx, f64, [f64; 1 + NSPATIAL])>,
+    comps: [CompSample; 2],
+}
+
+/// Track states by track id. Hashed, never iterated in any order that
+/// reaches an output (only `retain` walks it, and its effect does not
+/// depend on the order).
+pub type TrackStates = HashMap<u64, TrackState, BuildHasherDefault<CellHasher>>;
+
 /// All collected statistics.
 #[derive(Debug, Clone)]
 pub struct Collector {
     pub rules: CollectRules,
     pub n_sensors: usize,
-    pub tracks: BTreeMap<u64, TrackState>,
+    pub tracks: TrackStates,
     /// Statistics with the loop's memory `tau_s`.
     pub short: Memory,
     /// The same with the long memory of the final estimates.
@@ -342,6 +469,7 @@ pub struct Collector {
     pub counts: Vec<SensorCounts>,
     /// Observations naming a sensor index outside the table.
     pub unknown_sensor: u64,
+    scratch: Scratch,
 }
 
 fn dot(a: &[f64; NPAR], b: &[f64; NPAR]) -> f64 {
@@ -353,10 +481,14 @@ fn dot_spatial(a: &[f64; NSPATIAL], b: &[f64; NPAR]) -> f64 {
 fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
-fn rot(phi: f64, v: [f64; 2]) -> [f64; 2] {
-    // Counter-clockwise rotation of an (east, north) vector.
-    let (s, c) = phi.sin_cos();
+/// Counter-clockwise rotation of an (east, north) vector by the angle whose
+/// sine and cosine are `(s, c)`.
+fn rot_sc((s, c): (f64, f64), v: [f64; 2]) -> [f64; 2] {
     [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+}
+#[cfg(test)]
+fn rot(phi: f64, v: [f64; 2]) -> [f64; 2] {
+    rot_sc(phi.sin_cos(), v)
 }
 fn quad(cov: &[f64; 4], u: [f64; 2]) -> f64 {
     u[0] * (cov[0] * u[0] + cov[1] * u[1]) + u[1] * (cov[2] * u[0] + cov[3] * u[1])
@@ -389,11 +521,12 @@ impl Collector {
         Collector {
             rules,
             n_sensors,
-            tracks: BTreeMap::new(),
+            tracks: TrackStates::default(),
             short: Memory::new(n_sensors, rules.tau_s),
             long: Memory::new(n_sensors, rules.tau_long_s),
             counts: vec![SensorCounts::default(); n_sensors],
             unknown_sensor: 0,
+            scratch: Scratch::default(),
         }
     }
 
@@ -420,6 +553,7 @@ impl Collector {
         let a = o.plot_azimuth_rad;
         let t = o.time_ns;
         let rules = self.rules;
+        let scratch = &mut self.scratch;
 
         // Local radial / cross directions of the plot, and the rotation
         // into the plane from this very observation: dx and the polar
@@ -433,7 +567,7 @@ impl Collector {
         let e_loc = [pr_ * pa_.sin() - r * a.sin(), pr_ * pa_.cos() - r * a.cos()];
         let track = self.tracks.entry(o.track_id).or_default();
         track.last_ns = track.last_ns.max(t);
-        let prev_phi = track.sensors.get(&s).map(|st| st.phi);
+        let prev_phi = track.sensors.get(s).map(|st| st.phi);
         let ne = dot2(e_loc, e_loc).sqrt();
         let nd = dot2(o.dx, o.dx).sqrt();
         let phi = if ne > 1e-3 && nd > 1e-3 && (nd / ne - 1.0).abs() < 0.2 {
@@ -442,8 +576,9 @@ impl Collector {
         } else {
             prev_phi.unwrap_or(0.0)
         };
-        let ur = rot(phi, ur_loc);
-        let uc = rot(phi, uc_loc);
+        let sc = phi.sin_cos();
+        let ur = rot_sc(sc, ur_loc);
+        let uc = rot_sc(sc, uc_loc);
         let v = o.velocity;
         // The height coefficient is already in the plane (the tracker's
         // exact derivative of the projection).
@@ -463,9 +598,11 @@ impl Collector {
 
         // The own state is updated first and compared, filtered, with the
         // partners' filtered states: both then lag the track by about the
-        // same time, so a slowly varying track error cancels.
-        {
-            let st = track.sensors.entry(s).or_default();
+        // same time, so a slowly varying track error cancels. `own` stays
+        // valid: no sensor is inserted on the track after this.
+        let own = track.sensors.slot(s);
+        let (own_z, own_n) = {
+            let st = &mut track.sensors.states[own];
             let mut zs = [0.0; ZN];
             zs[0] = z[0];
             zs[1] = z[1];
@@ -478,31 +615,34 @@ impl Collector {
             zs[ZCOV + 2] = o.cov[3];
             st.z.add(t, &zs, 1.0, rules.tau_track_s);
             st.phi = phi;
-        }
-        let own_z = track.sensors[&s].z.x;
-        let own_n = track.sensors[&s].z.g;
+            (st.z.x, st.z.g)
+        };
         let z_f = [own_z[0], own_z[1]];
         let coefs_f: [[f64; 2]; NPAR] =
             std::array::from_fn(|k| [own_z[2 + 2 * k], own_z[3 + 2 * k]]);
 
         // Partners: the other sensors' fresh states on this track.
         let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
-        let partners: Vec<(SensorIdx, f64, [f64; ZN])> = track
-            .sensors
-            .iter()
-            .filter(|(&j, st)| {
-                j != s
-                    && st.z.g > 0.0
-                    && t - st.z.last_ns <= max_age_ns
-                    && st.z.weight_at(t, rules.tau_track_s) >= rules.min_state_count
-            })
-            .map(|(&j, st)| (j, st.z.weight_at(t, rules.tau_track_s), st.z.x))
-            .collect();
+        let partners = &mut scratch.partners;
+        partners.clear();
+        partners.extend(
+            track
+                .sensors
+                .iter()
+                .filter(|&(j, st)| {
+                    j != s
+                        && st.z.g > 0.0
+                        && t - st.z.last_ns <= max_age_ns
+                        && st.z.weight_at(t, rules.tau_track_s) >= rules.min_state_count
+                })
+                .map(|(j, st)| (j, st.z.weight_at(t, rules.tau_track_s), st.z.x)),
+        );
+        let partners = &scratch.partners[..];
         let skip_spatial = o.maneuvering && rules.spatial_skip_maneuvering;
         if !partners.is_empty() && !skip_spatial {
             let gsum: f64 = partners.iter().map(|p| p.1).sum();
             let mut m_o = [0.0; 2];
-            for (_, g, x) in &partners {
+            for (_, g, x) in partners {
                 m_o[0] += g / gsum * x[0];
                 m_o[1] += g / gsum * x[1];
             }
@@ -531,15 +671,14 @@ impl Collector {
                 y_cur[0] -= pi * coefs_f[k][0];
                 y_cur[1] -= pi * coefs_f[k][1];
             }
-            let mut comps: [CompSample; 2] = Default::default();
-            let [c_rad, c_cross] = &mut comps;
+            let [c_rad, c_cross] = &mut scratch.comps;
             for (u, cs) in [(ur, c_rad), (uc, c_cross)] {
                 // Variance of the filtered difference (own filter plus the
                 // partners' mean), and consecutive samples share most of it:
                 // an AR(1) of about own_n samples, so each sample carries
                 // 1 / (2 own_n) of the information.
                 let mut var = quad(&o.cov, u) / own_n.max(1.0);
-                for (_, g, x) in &partners {
+                for (_, g, x) in partners {
                     let f = g / gsum;
                     let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
                     var += f * f * quad(&cj, u) / g.max(1.0);
@@ -551,7 +690,8 @@ impl Collector {
                 for k in 0..NPAR {
                     cs.own[k] = w * dot2(u, coefs_f[k]);
                 }
-                for (j, g, x) in &partners {
+                cs.cross.clear();
+                for (j, g, x) in partners {
                     let f = g / gsum;
                     let mut c = [0.0; NPAR];
                     for k in 0..NPAR {
@@ -566,10 +706,10 @@ impl Collector {
                 cell.decay_to(t, mem.tau_s);
                 cell.n += 1.0;
                 cell.count += 1;
-                cell.radial.add(&comps[0]);
-                cell.cross.add(&comps[1]);
+                cell.radial.add(&scratch.comps[0]);
+                cell.cross.add(&scratch.comps[1]);
             }
-            for (j, g, x) in &partners {
+            for (j, g, x) in partners {
                 let f = g / gsum;
                 let pj = &params[*j as usize];
                 for k in 0..NPAR {
@@ -577,11 +717,11 @@ impl Collector {
                     y_cur[1] += f * pj[k] * x[3 + 2 * k];
                 }
             }
-            let st = track.sensors.entry(s).or_default();
+            let st = &mut track.sensors.states[own];
             st.partners = partners.len();
             let var_sample = |u: [f64; 2]| {
                 let mut v = quad(&o.cov, u);
-                for (_, g, x) in &partners {
+                for (_, g, x) in partners {
                     let f = g / gsum;
                     let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
                     v += f * f * quad(&cj, u);
@@ -613,19 +753,23 @@ impl Collector {
                 for k in 0..NSPATIAL {
                     sample[1 + k] = dot2(coefs[k], v) / v2;
                 }
-                let own_dt = {
-                    let st = track.sensors.entry(s).or_default();
+                let (own_dt, own_dt_g) = {
+                    let st = &mut track.sensors.states[own];
                     st.dt.add(t, &sample, w, rules.tau_track_s);
                     (st.dt.x, st.dt.g)
                 };
-                let (own_dt, own_dt_g) = own_dt;
-                let time_partners: Vec<(SensorIdx, f64, [f64; 1 + NSPATIAL])> = track
-                    .sensors
-                    .iter()
-                    .filter(|(&j, st)| j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns)
-                    .map(|(&j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x))
-                    .collect();
-                for (j, gj, xj) in time_partners {
+                let time_partners = &mut scratch.time_partners;
+                time_partners.clear();
+                time_partners.extend(
+                    track
+                        .sensors
+                        .iter()
+                        .filter(|&(j, st)| {
+                            j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns
+                        })
+                        .map(|(j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x)),
+                );
+                for &(j, gj, xj) in time_partners.iter() {
                     if gj.is_nan() || gj <= 0.0 {
                         continue;
                     }
@@ -641,7 +785,7 @@ impl Collector {
                     } else {
                         (xj[0] - own_dt[0], a_j, a_own)
                     };
-                    let first = track.pairs_seen.insert((lo, hi));
+                    let first = track.first_pair((lo, hi));
                     for mem in [&mut self.short, &mut self.long] {
                         let pair = mem.pairs.entry((lo, hi)).or_default();
                         pair.decay_to(t, mem.tau_s);
@@ -731,7 +875,7 @@ mod tests {
             // The plane is the local frame turned by phi0 (convergence).
             o.dx = rot(phi0, o.dx);
             c.observe(&o, &PlotCorrection::NONE, &p);
-            let st = &c.tracks[&7].sensors[&0];
+            let st = &c.tracks[&7].sensors.get(0).unwrap();
             assert!((st.phi - phi0).abs() < 1e-9, "{} vs {phi0}", st.phi);
         }
     }
@@ -767,8 +911,8 @@ mod tests {
             &corr,
             &p,
         );
-        let z1 = c1.tracks[&7].sensors[&0].z.x;
-        let z2 = c2.tracks[&7].sensors[&0].z.x;
+        let z1 = c1.tracks[&7].sensors.get(0).unwrap().z.x;
+        let z2 = c2.tracks[&7].sensors.get(0).unwrap().z.x;
         assert!((z1[0] - z2[0]).abs() < 1e-6 && (z1[1] - z2[1]).abs() < 1e-6);
     }
 

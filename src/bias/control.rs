@@ -563,7 +563,7 @@ impl BiasControl {
         if !self.feedback || g <= 0.0 || !*self.correcting.get(sensor as usize)? {
             return None;
         }
-        let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
+        let st = self.col.tracks.get(&track_id)?.sensors.get(sensor)?;
         if st.resid.g < self.cfg.track_correction_min_count || st.partners == 0 {
             return None;
         }
@@ -785,14 +785,15 @@ impl BiasControl {
             return true;
         }
         let known = |v: Option<(f64, f64)>, max: f64| v.is_some_and(|(_, s)| s <= max);
-        self.col.spatial_weight(i, t) >= self.cfg.min_weight
-            && known(f.range_offset_m, self.cfg.max_correction_sigma_range_m)
+        // The sigma tests first: the weight walks every cell of the sensor.
+        known(f.range_offset_m, self.cfg.max_correction_sigma_range_m)
             && known(
                 f.azimuth_bias_rad,
                 self.cfg.max_correction_sigma_azimuth_deg.to_radians(),
             )
             && f.range_gain_ppm
                 .is_none_or(|(_, s)| s <= self.cfg.max_correction_sigma_gain_ppm)
+            && self.col.spatial_weight(i, t) >= self.cfg.min_weight
     }
 
     /// The correction of the current estimates of sensor `i`.
@@ -813,10 +814,11 @@ impl BiasControl {
 
     fn refresh_applied(&mut self, t: i64) {
         for i in 0..self.ids.len() {
-            self.correcting[i] = self.feedback && self.correctable_now(i, t);
+            let correcting = self.feedback && self.correctable_now(i, t);
+            self.correcting[i] = correcting;
             self.applied[i] = if !self.feedback {
                 PlotCorrection::NONE
-            } else if self.correctable_now(i, t) {
+            } else if correcting {
                 self.estimate_correction(i)
             } else {
                 PlotCorrection {

@@ -28,8 +28,8 @@ pub struct Wls {
 /// Solves `min sum w (x . beta - y)^2` by SVD of the column-scaled,
 /// row-weighted design. Columns whose singular direction is below
 /// `rel_tol` are left out (rank-revealing); `None` if there are no rows.
-pub fn wls(rows: &[(Vec<f64>, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
-    let rows: Vec<&(Vec<f64>, f64, f64)> = rows
+pub fn wls<X: AsRef<[f64]>>(rows: &[(X, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
+    let rows: Vec<&(X, f64, f64)> = rows
         .iter()
         .filter(|r| r.2 > 0.0 && r.2.is_finite())
         .collect();
@@ -37,7 +37,7 @@ pub fn wls(rows: &[(Vec<f64>, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls>
     if m == 0 || p == 0 {
         return None;
     }
-    let mut a = Mat::<f64>::from_fn(m, p, |i, j| rows[i].0[j] * rows[i].2.sqrt());
+    let mut a = Mat::<f64>::from_fn(m, p, |i, j| rows[i].0.as_ref()[j] * rows[i].2.sqrt());
     let b: Vec<f64> = rows.iter().map(|r| r.1 * r.2.sqrt()).collect();
     let scale: Vec<f64> = (0..p)
         .map(|j| {
@@ -119,6 +119,19 @@ pub struct FitRules {
     pub max_height_inflation: f64,
 }
 
+/// A design row of at most three regressors, without a heap allocation.
+#[derive(Debug, Clone, Copy)]
+struct Row3 {
+    x: [f64; 3],
+    n: usize,
+}
+
+impl AsRef<[f64]> for Row3 {
+    fn as_ref(&self) -> &[f64] {
+        &self.x[..self.n]
+    }
+}
+
 /// Fits one sensor's cells at time `t_ns` against the parameter vectors
 /// `params` (all sensors).
 pub fn fit_sensor(
@@ -140,10 +153,10 @@ pub fn fit_sensor(
         weight += cell.n * e;
         let xr = cell.radial.regressors();
         let yr = cell.radial.current_mean(sensor, params);
-        radial_rows.push((vec![xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
+        radial_rows.push(([xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
         let xc = cell.cross.regressors();
         let yc = cell.cross.current_mean(sensor, params);
-        cross_rows.push((vec![xc[2]], yc, cell.cross.w * e));
+        cross_rows.push(([xc[2]], yc, cell.cross.w * e));
         let rm = cell.radial.mean_range();
         rmin = rmin.min(rm);
         rmax = rmax.max(rm);
@@ -177,7 +190,16 @@ pub fn fit_sensor(
     let fit_cols = |cols: &[usize]| {
         let rows: Vec<_> = radial_rows
             .iter()
-            .map(|(x, y, w)| (cols.iter().map(|&c| x[c]).collect::<Vec<_>>(), *y, *w))
+            .map(|(x, y, w)| {
+                let mut row = Row3 {
+                    x: [0.0; 3],
+                    n: cols.len(),
+                };
+                for (d, &c) in row.x.iter_mut().zip(cols) {
+                    *d = x[c];
+                }
+                (row, *y, *w)
+            })
             .collect();
         wls(&rows, cols.len(), 1e-8).filter(|w| w.rank == cols.len())
     };
@@ -324,7 +346,7 @@ pub fn propagated_sigmas(
                 .iter()
                 .flat_map(|c| {
                     let comp = if radial { &c.radial } else { &c.cross };
-                    comp.cross.keys().copied().collect::<Vec<_>>()
+                    comp.cross.keys().collect::<Vec<_>>()
                 })
                 .collect();
             for j in partners {
@@ -335,7 +357,7 @@ pub fn propagated_sigmas(
                 let mut cj = DMatrix::<f64>::zeros(m, 4);
                 for (r, c) in used.iter().enumerate() {
                     let comp = if radial { &c.radial } else { &c.cross };
-                    if let (Some(v), true) = (comp.cross.get(&j), comp.w > 0.0) {
+                    if let (Some(v), true) = (comp.cross.get(j), comp.w > 0.0) {
                         for k in 0..4 {
                             cj[(r, k)] = v[k] / comp.w;
                         }
