@@ -160,49 +160,51 @@ impl TrackState {
 
 /// Per partner sensor sums of one cell component, in ascending sensor
 /// order (the order `current_mean` adds them in, as the map it replaces
-/// did): parallel sorted arrays, so the per-observation decay and the
-/// per-update means walk contiguous memory.
+/// did): one sorted array, so the per-observation decay and the per-update
+/// means walk one contiguous block.
 #[derive(Debug, Clone, Default)]
 pub struct CrossSums {
-    ids: Vec<SensorIdx>,
-    vals: Vec<[f64; NPAR]>,
+    entries: Vec<(SensorIdx, [f64; NPAR])>,
 }
 
 impl CrossSums {
     /// (partner, sums) in ascending partner order.
     pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &[f64; NPAR])> + '_ {
-        self.ids.iter().copied().zip(&self.vals)
+        self.entries.iter().map(|(j, v)| (*j, v))
     }
 
     pub fn keys(&self) -> impl Iterator<Item = SensorIdx> + '_ {
-        self.ids.iter().copied()
+        self.entries.iter().map(|e| e.0)
     }
 
     pub fn get(&self, j: SensorIdx) -> Option<&[f64; NPAR]> {
-        self.ids.binary_search(&j).ok().map(|k| &self.vals[k])
+        self.entries
+            .binary_search_by_key(&j, |e| e.0)
+            .ok()
+            .map(|k| &self.entries[k].1)
     }
 
     pub fn len(&self) -> usize {
-        self.ids.len()
+        self.entries.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.ids.is_empty()
+        self.entries.is_empty()
     }
 
-    /// Position of partner `j`, searched from `from` on (callers add
-    /// partners in ascending order), inserted as zeros if new.
-    fn slot_from(&mut self, j: SensorIdx, from: usize) -> usize {
-        let k = from + self.ids[from..].partition_point(|&x| x < j);
-        if k == self.ids.len() || self.ids[k] != j {
-            self.ids.insert(k, j);
-            self.vals.insert(k, [0.0; NPAR]);
+    /// The sums of partner `j`, searched from position `from` on (callers
+    /// add partners in ascending order), inserted as zeros if new; and the
+    /// position to search the next partner from.
+    fn slot_from(&mut self, j: SensorIdx, from: usize) -> (&mut [f64; NPAR], usize) {
+        let k = from + self.entries[from..].partition_point(|e| e.0 < j);
+        if k == self.entries.len() || self.entries[k].0 != j {
+            self.entries.insert(k, (j, [0.0; NPAR]));
         }
-        k
+        (&mut self.entries[k].1, k + 1)
     }
 
     fn scale(&mut self, e: f64) {
-        for c in &mut self.vals {
+        for (_, c) in &mut self.entries {
             c.iter_mut().for_each(|x| *x *= e);
         }
     }
@@ -303,12 +305,11 @@ impl Cell {
             }
             let mut from = 0;
             for (j, v) in src.cross.iter() {
-                let at = dst.cross.slot_from(j, from);
-                let d = &mut dst.cross.vals[at];
+                let (d, next) = dst.cross.slot_from(j, from);
                 for k in 0..NPAR {
                     d[k] += v[k];
                 }
-                from = at + 1;
+                from = next;
             }
         }
         self.n += other.n * e;
@@ -327,6 +328,81 @@ impl Cell {
 /// one range that separates a Mode C height error (radial deviation
 /// growing like tan(elevation)) from a range offset.
 pub type CellKey = (u32, u32, u32);
+
+/// Hasher of cell keys (three small integers from our own arithmetic, not
+/// adversarial input). Maps hashed with it are never iterated.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct KeyHasher(u64);
+
+impl std::hash::Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u32(u32::from(b));
+        }
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.0 = (self.0.rotate_left(21) ^ u64::from(v)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
+/// One sensor's cells by key, iterated in ascending key order (as the
+/// `BTreeMap` it replaces: the fit's row order depends on it). Cells live
+/// in a slab in insertion order, found through a hash index; `order` holds
+/// the slab positions sorted by key. A plot's cell is found without a tree
+/// walk, and new cells (rare after the first minutes) shift only indices.
+#[derive(Debug, Clone, Default)]
+pub struct CellMap {
+    cells: Vec<Cell>,
+    keys: Vec<CellKey>,
+    order: Vec<u32>,
+    index: HashMap<CellKey, u32, BuildHasherDefault<KeyHasher>>,
+}
+
+impl CellMap {
+    /// The cell of `key`, created empty if new.
+    pub fn entry_or_default(&mut self, key: CellKey) -> &mut Cell {
+        let slot = match self.index.get(&key) {
+            Some(&k) => k as usize,
+            None => {
+                let k = self.cells.len();
+                let at = self.order.partition_point(|&o| self.keys[o as usize] < key);
+                self.cells.push(Cell::default());
+                self.keys.push(key);
+                self.order.insert(at, k as u32);
+                self.index.insert(key, k as u32);
+                k
+            }
+        };
+        &mut self.cells[slot]
+    }
+
+    pub fn get(&self, key: &CellKey) -> Option<&Cell> {
+        self.index.get(key).map(|&k| &self.cells[k as usize])
+    }
+
+    /// (key, cell) in ascending key order.
+    pub fn iter(&self) -> impl Iterator<Item = (&CellKey, &Cell)> + '_ {
+        self.order
+            .iter()
+            .map(|&k| (&self.keys[k as usize], &self.cells[k as usize]))
+    }
+
+    /// Cells in ascending key order.
+    pub fn values(&self) -> impl Iterator<Item = &Cell> + '_ {
+        self.order.iter().map(|&k| &self.cells[k as usize])
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
 
 /// Time-difference statistic of a sensor pair (lo < hi): decaying sums of
 /// the weight, the weighted difference `dt_lo - dt_hi` and the weighted
@@ -393,12 +469,11 @@ impl CompAcc {
         }
         let mut from = 0;
         for (j, v) in &c.cross {
-            let at = self.cross.slot_from(*j, from);
-            let e = &mut self.cross.vals[at];
+            let (e, next) = self.cross.slot_from(*j, from);
             for k in 0..NPAR {
                 e[k] += v[k];
             }
-            from = at + 1;
+            from = next;
         }
     }
 }
@@ -407,7 +482,7 @@ impl CompAcc {
 #[derive(Debug, Clone)]
 pub struct Memory {
     pub tau_s: f64,
-    pub cells: Vec<BTreeMap<CellKey, Cell>>,
+    pub cells: Vec<CellMap>,
     pub pairs: BTreeMap<(SensorIdx, SensorIdx), PairAcc>,
 }
 
@@ -415,7 +490,7 @@ impl Memory {
     fn new(n: usize, tau_s: f64) -> Self {
         Memory {
             tau_s,
-            cells: vec![BTreeMap::new(); n],
+            cells: vec![CellMap::default(); n],
             pairs: BTreeMap::new(),
         }
     }
@@ -702,7 +777,7 @@ impl Collector {
                 }
             }
             for mem in [&mut self.short, &mut self.long] {
-                let cell = mem.cells[si].entry(key).or_default();
+                let cell = mem.cells[si].entry_or_default(key);
                 cell.decay_to(t, mem.tau_s);
                 cell.n += 1.0;
                 cell.count += 1;

@@ -408,6 +408,11 @@ pub struct BiasControl {
     prior: Vec<Option<SensorPrior>>,
     /// Plot time the prior refers to: the first tick.
     prior_t0_ns: Option<i64>,
+    /// Each sensor's short-memory spatial weight (`Collector::
+    /// spatial_weight`) at the time in `weights_at`, taken by the last
+    /// short-memory fit; `None` once an observation has changed the cells.
+    weights: Vec<f64>,
+    weights_at: Option<i64>,
 }
 
 fn empty_fit() -> SpatialFit {
@@ -472,6 +477,8 @@ impl BiasControl {
             updates: 0,
             prior: Vec::new(),
             prior_t0_ns: None,
+            weights: vec![0.0; n],
+            weights_at: None,
             cfg: config,
         })
     }
@@ -727,9 +734,23 @@ impl BiasControl {
         let n = self.ids.len();
         let mem = self.memory(long);
         let rules = self.cfg.fit_rules(mem.tau_s);
-        let mut fits: Vec<SpatialFit> = (0..n)
-            .map(|i| spatial::fit_sensor(i as SensorIdx, &mem.cells[i], &self.params, t, &rules))
-            .collect();
+        let mut fits: Vec<SpatialFit> = Vec::with_capacity(n);
+        let mut weights = Vec::with_capacity(n);
+        for i in 0..n {
+            let (f, w) = spatial::fit_sensor_weighed(
+                i as SensorIdx,
+                &mem.cells[i],
+                &self.params,
+                t,
+                &rules,
+            );
+            fits.push(f);
+            weights.push(w);
+        }
+        if !long {
+            self.weights = weights;
+            self.weights_at = Some(t);
+        }
         // With a prior the step aims at the information-weighted mean of
         // the data's estimate (params + delta) and the prior.
         for (i, f) in fits.iter_mut().enumerate() {
@@ -793,7 +814,17 @@ impl BiasControl {
             )
             && f.range_gain_ppm
                 .is_none_or(|(_, s)| s <= self.cfg.max_correction_sigma_gain_ppm)
-            && self.col.spatial_weight(i, t) >= self.cfg.min_weight
+            && self.spatial_weight(i, t) >= self.cfg.min_weight
+    }
+
+    /// `Collector::spatial_weight`, from the last short-memory fit when it
+    /// was taken at `t` on the cells as they are.
+    fn spatial_weight(&self, i: usize, t: i64) -> f64 {
+        if self.weights_at == Some(t) {
+            self.weights[i]
+        } else {
+            self.col.spatial_weight(i, t)
+        }
     }
 
     /// The correction of the current estimates of sensor `i`.
@@ -942,6 +973,7 @@ impl BiasFeedback for BiasControl {
     }
 
     fn observe(&mut self, obs: &Observation) {
+        self.weights_at = None;
         let applied = self.correction(obs.sensor);
         self.col.observe(obs, &applied, &self.params);
     }

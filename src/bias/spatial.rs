@@ -7,7 +7,7 @@
 //! of being made up). Also the per-cell residual table. Reads the
 //! collector's cells; owns no state.
 
-use super::collect::{Cell, CellKey, HEIGHT, NPAR};
+use super::collect::{Cell, CellMap, HEIGHT, NPAR};
 use super::linalg;
 use crate::model::SensorIdx;
 use faer::Mat;
@@ -136,21 +136,39 @@ impl AsRef<[f64]> for Row3 {
 /// `params` (all sensors).
 pub fn fit_sensor(
     sensor: SensorIdx,
-    cells: &BTreeMap<CellKey, Cell>,
+    cells: &CellMap,
     params: &[[f64; NPAR]],
     t_ns: i64,
     rules: &FitRules,
 ) -> SpatialFit {
+    fit_sensor_weighed(sensor, cells, params, t_ns, rules).0
+}
+
+/// `fit_sensor`, and the decayed sample count of all the cells at `t_ns`
+/// (bit for bit `Memory::spatial_weight` when `rules.tau_s` is the
+/// memory's: the same terms summed in the same order), which the fit walks
+/// the cells for anyway.
+pub fn fit_sensor_weighed(
+    sensor: SensorIdx,
+    cells: &CellMap,
+    params: &[[f64; NPAR]],
+    t_ns: i64,
+    rules: &FitRules,
+) -> (SpatialFit, f64) {
     let mut radial_rows = Vec::new();
     let mut cross_rows = Vec::new();
     let mut weight = 0.0;
+    // `Iterator::sum` of f64 starts from -0.0.
+    let mut total = -0.0;
     let (mut rmin, mut rmax) = (f64::INFINITY, f64::NEG_INFINITY);
     for cell in cells.values() {
         let e = cell.decay_at(t_ns, rules.tau_s);
-        if cell.n * e < rules.min_cell_count {
+        let ne = cell.n * e;
+        total += ne;
+        if ne < rules.min_cell_count {
             continue;
         }
-        weight += cell.n * e;
+        weight += ne;
         let xr = cell.radial.regressors();
         let yr = cell.radial.current_mean(sensor, params);
         radial_rows.push(([xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
@@ -171,7 +189,7 @@ pub fn fit_sensor(
         weight,
     };
     if ncells < rules.min_cells.max(1) {
-        return fit;
+        return (fit, total);
     }
     // Radial models from the richest down: the first the cells support
     // with full rank wins. Columns: offset, gain, height nuisance.
@@ -234,7 +252,7 @@ pub fn fit_sensor(
             fit.azimuth_bias_rad = Some((w.beta[0], w.sigma[0]));
         }
     }
-    fit
+    (fit, total)
 }
 
 /// Largest network (sensors x spatial parameters) whose standard errors
@@ -252,7 +270,7 @@ pub const MAX_JOINT_PARAMS: usize = 2000;
 /// the parameters `fits` estimated, or `None` if the network is too large
 /// or `I - K` is singular.
 pub fn propagated_sigmas(
-    cells: &[BTreeMap<CellKey, Cell>],
+    cells: &[CellMap],
     fits: &[SpatialFit],
     t_ns: i64,
     rules: &FitRules,
@@ -416,7 +434,7 @@ pub struct ResidualCell {
 /// plot is still too far).
 pub fn residual_cells(
     sensor: SensorIdx,
-    cells: &BTreeMap<CellKey, Cell>,
+    cells: &CellMap,
     params: &[[f64; NPAR]],
     range_bin_m: f64,
     azimuth_bin_deg: f64,
@@ -426,7 +444,7 @@ pub fn residual_cells(
     // Height bands are the fit's business: the table is per range and
     // azimuth cell.
     let mut merged: BTreeMap<(u32, u32), Cell> = BTreeMap::new();
-    for (&(rb, ab, _), c) in cells {
+    for (&(rb, ab, _), c) in cells.iter() {
         if c.count > 0 {
             merged.entry((rb, ab)).or_default().merge_at(c, t_ns, tau_s);
         }
