@@ -991,6 +991,60 @@ mod tests {
         assert!((z1[0] - z2[0]).abs() < 1e-6 && (z1[1] - z2[1]).abs() < 1e-6);
     }
 
+    proptest::proptest! {
+        /// The cell map finds, creates and iterates cells exactly as the
+        /// BTreeMap it replaced: same cells, ascending key order.
+        #[test]
+        fn cell_map_behaves_like_btreemap(
+            keys in proptest::collection::vec((0u32..6, 0u32..6, 0u32..3), 0..200)
+        ) {
+            let mut m = CellMap::default();
+            let mut b: BTreeMap<CellKey, u64> = BTreeMap::new();
+            for k in keys {
+                m.entry_or_default(k).count += 1;
+                *b.entry(k).or_default() += 1;
+            }
+            let got: Vec<(CellKey, u64)> = m.iter().map(|(k, c)| (*k, c.count)).collect();
+            let want: Vec<(CellKey, u64)> = b.iter().map(|(k, c)| (*k, *c)).collect();
+            proptest::prop_assert_eq!(got, want);
+            proptest::prop_assert_eq!(m.len(), b.len());
+            for (k, c) in &b {
+                proptest::prop_assert_eq!(m.get(k).map(|x| x.count), Some(*c));
+            }
+        }
+
+        /// Partner sums: the same entries, values and order as per-key
+        /// map entries given the same ascending-partner samples.
+        #[test]
+        fn cross_sums_behave_like_btreemap(
+            samples in proptest::collection::vec(
+                proptest::collection::btree_map(0u16..12, -5.0f64..5.0, 0..6), 0..40)
+        ) {
+            let mut acc = CompAcc::default();
+            let mut b: BTreeMap<SensorIdx, [f64; NPAR]> = BTreeMap::new();
+            for smp in samples {
+                let c = CompSample {
+                    cross: smp.iter().map(|(&j, &v)| (j, [v; NPAR])).collect(),
+                    ..CompSample::default()
+                };
+                acc.add(&c);
+                acc.scale(0.9);
+                for (j, v) in &c.cross {
+                    let e = b.entry(*j).or_insert([0.0; NPAR]);
+                    for k in 0..NPAR {
+                        e[k] += v[k];
+                    }
+                }
+                for e in b.values_mut() {
+                    e.iter_mut().for_each(|x| *x *= 0.9);
+                }
+            }
+            let got: Vec<(SensorIdx, [f64; NPAR])> = acc.cross.iter().map(|(j, v)| (j, *v)).collect();
+            let want: Vec<(SensorIdx, [f64; NPAR])> = b.into_iter().collect();
+            proptest::prop_assert_eq!(got, want);
+        }
+    }
+
     #[test]
     fn bad_observations_are_counted() {
         let mut c = Collector::new(1, rules());

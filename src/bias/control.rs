@@ -737,13 +737,8 @@ impl BiasControl {
         let mut fits: Vec<SpatialFit> = Vec::with_capacity(n);
         let mut weights = Vec::with_capacity(n);
         for i in 0..n {
-            let (f, w) = spatial::fit_sensor_weighed(
-                i as SensorIdx,
-                &mem.cells[i],
-                &self.params,
-                t,
-                &rules,
-            );
+            let (f, w) =
+                spatial::fit_sensor_weighed(i as SensorIdx, &mem.cells[i], &self.params, t, &rules);
             fits.push(f);
             weights.push(w);
         }
@@ -1165,6 +1160,69 @@ mod tests {
         assert!(c1[0] < -5.0 && c1[0] >= -15.0, "partner radial {}", c1[0]);
         assert_eq!(off.track_correction(9, 0), None);
         assert_eq!(ctl.track_correction(10, 0), None);
+    }
+
+    /// The weights the fit hands `correctable_now` are bit for bit the
+    /// collector's, and an observation invalidates them.
+    #[test]
+    fn cached_spatial_weights_equal_the_collectors() {
+        let sensors = [sensor("A"), sensor("B")];
+        let mut ctl = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
+        for k in 0..60 {
+            for s in 0..2u16 {
+                let az = (k % 7) as f64 * 20f64.to_radians();
+                let r = 40_000.0 + 9_000.0 * (k % 5) as f64;
+                let o = Observation {
+                    track_id: 1 + (k % 3) as u64,
+                    sensor: s,
+                    time_ns: k as i64 * 1_000_000_000 + s as i64,
+                    plot_range_m: r + 20.0 * s as f64,
+                    plot_azimuth_rad: az,
+                    predicted_range_m: r,
+                    predicted_azimuth_rad: az,
+                    dx: [-20.0 * s as f64 * az.sin(), -20.0 * s as f64 * az.cos()],
+                    cov: [2500.0, 0.0, 0.0, 2500.0],
+                    track_xy: [r * az.sin(), r * az.cos()],
+                    velocity: [150.0, 0.0],
+                    dxy_dheight: [0.0, 0.0],
+                    maneuvering: false,
+                    confirmed: true,
+                };
+                ctl.observe(&o);
+            }
+        }
+        let t = 61_000_000_000;
+        ctl.fit_spatial(t, 0.5, false);
+        assert_eq!(ctl.weights_at, Some(t));
+        for i in 0..2 {
+            let w = ctl.col.spatial_weight(i, t);
+            assert!(w > 0.0);
+            assert_eq!(ctl.spatial_weight(i, t).to_bits(), w.to_bits());
+        }
+        // Another time or a new observation: computed afresh.
+        assert_eq!(
+            ctl.spatial_weight(0, t + 1),
+            ctl.col.spatial_weight(0, t + 1)
+        );
+        ctl.fit_spatial(t, 0.5, true);
+        assert_eq!(ctl.weights_at, Some(t), "the long memory leaves them");
+        ctl.observe(&Observation {
+            track_id: 9,
+            sensor: 0,
+            time_ns: t,
+            plot_range_m: 50_000.0,
+            plot_azimuth_rad: 0.3,
+            predicted_range_m: 50_000.0,
+            predicted_azimuth_rad: 0.3,
+            dx: [0.0, 0.0],
+            cov: [2500.0, 0.0, 0.0, 2500.0],
+            track_xy: [0.0, 50_000.0],
+            velocity: [150.0, 0.0],
+            dxy_dheight: [0.0, 0.0],
+            maneuvering: false,
+            confirmed: true,
+        });
+        assert_eq!(ctl.weights_at, None);
     }
 
     #[test]
