@@ -700,18 +700,15 @@ impl Collector {
         let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
         let partners = &mut scratch.partners;
         partners.clear();
-        partners.extend(
-            track
-                .sensors
-                .iter()
-                .filter(|&(j, st)| {
-                    j != s
-                        && st.z.g > 0.0
-                        && t - st.z.last_ns <= max_age_ns
-                        && st.z.weight_at(t, rules.tau_track_s) >= rules.min_state_count
-                })
-                .map(|(j, st)| (j, st.z.weight_at(t, rules.tau_track_s), st.z.x)),
-        );
+        partners.extend(track.sensors.iter().filter_map(|(j, st)| {
+            let fresh = j != s && st.z.g > 0.0 && t - st.z.last_ns <= max_age_ns;
+            if !fresh {
+                return None;
+            }
+            // The decayed weight once (it was tested, then taken again).
+            let g = st.z.weight_at(t, rules.tau_track_s);
+            (g >= rules.min_state_count).then_some((j, g, st.z.x))
+        }));
         let partners = &scratch.partners[..];
         let skip_spatial = o.maneuvering && rules.spatial_skip_maneuvering;
         if !partners.is_empty() && !skip_spatial {
