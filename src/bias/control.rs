@@ -1162,6 +1162,13 @@ mod tests {
         assert_eq!(ctl.track_correction(10, 0), None);
     }
 
+    /// The integrator runs the control on its own thread.
+    #[test]
+    fn bias_control_is_send_and_static() {
+        fn check<T: Send + 'static>() {}
+        check::<BiasControl>();
+    }
+
     /// The weights the fit hands `correctable_now` are bit for bit the
     /// collector's, and an observation invalidates them.
     #[test]
