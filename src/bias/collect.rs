@@ -13,7 +13,9 @@
 
 use super::lowpass::{decay, LowPass};
 use crate::model::{Observation, PlotCorrection, SensorIdx};
-use std::collections::{BTreeMap, BTreeSet};
+use crate::track::grid::CellHasher;
+use std::collections::{BTreeMap, HashMap};
+use std::hash::BuildHasherDefault;
 
 /// Number of parameters per sensor: range offset (m), range gain (ppm),
 /// azimuth bias (rad), Mode C height error (m, a nuisance: estimated, never
@@ -94,11 +96,118 @@ pub struct SensorTrackState {
     pub phi: f64,
 }
 
+/// The sensors' states on one track, in ascending sensor order (the order
+/// the partner sums are taken in). A track sees a handful of sensors: a
+/// sorted pair of short arrays beats a map's node walk on every plot.
+#[derive(Debug, Clone, Default)]
+pub struct SensorStates {
+    ids: Vec<SensorIdx>,
+    states: Vec<SensorTrackState>,
+}
+
+impl SensorStates {
+    pub fn get(&self, s: SensorIdx) -> Option<&SensorTrackState> {
+        self.ids.binary_search(&s).ok().map(|k| &self.states[k])
+    }
+
+    /// Position of sensor `s`, inserted with a default state if new.
+    fn slot(&mut self, s: SensorIdx) -> usize {
+        match self.ids.binary_search(&s) {
+            Ok(k) => k,
+            Err(k) => {
+                self.ids.insert(k, s);
+                self.states.insert(k, SensorTrackState::default());
+                k
+            }
+        }
+    }
+
+    /// (sensor, state) in ascending sensor order.
+    pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &SensorTrackState)> + '_ {
+        self.ids.iter().copied().zip(&self.states)
+    }
+
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct TrackState {
-    pub sensors: BTreeMap<SensorIdx, SensorTrackState>,
-    pub pairs_seen: BTreeSet<(SensorIdx, SensorIdx)>,
+    pub sensors: SensorStates,
+    /// Sensor pairs (lo < hi) that have had a time sample on this track,
+    /// sorted.
+    pairs_seen: Vec<(SensorIdx, SensorIdx)>,
     pub last_ns: i64,
+}
+
+impl TrackState {
+    /// Records the pair; true the first time.
+    fn first_pair(&mut self, key: (SensorIdx, SensorIdx)) -> bool {
+        match self.pairs_seen.binary_search(&key) {
+            Ok(_) => false,
+            Err(k) => {
+                self.pairs_seen.insert(k, key);
+                true
+            }
+        }
+    }
+}
+
+/// Per partner sensor sums of one cell component, in ascending sensor
+/// order (the order `current_mean` adds them in, as the map it replaces
+/// did): one sorted array, so the per-observation decay and the per-update
+/// means walk one contiguous block.
+#[derive(Debug, Clone, Default)]
+pub struct CrossSums {
+    entries: Vec<(SensorIdx, [f64; NPAR])>,
+}
+
+impl CrossSums {
+    /// (partner, sums) in ascending partner order.
+    pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &[f64; NPAR])> + '_ {
+        self.entries.iter().map(|(j, v)| (*j, v))
+    }
+
+    pub fn keys(&self) -> impl Iterator<Item = SensorIdx> + '_ {
+        self.entries.iter().map(|e| e.0)
+    }
+
+    pub fn get(&self, j: SensorIdx) -> Option<&[f64; NPAR]> {
+        self.entries
+            .binary_search_by_key(&j, |e| e.0)
+            .ok()
+            .map(|k| &self.entries[k].1)
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The sums of partner `j`, searched from position `from` on (callers
+    /// add partners in ascending order), inserted as zeros if new; and the
+    /// position to search the next partner from.
+    fn slot_from(&mut self, j: SensorIdx, from: usize) -> (&mut [f64; NPAR], usize) {
+        let k = from + self.entries[from..].partition_point(|e| e.0 < j);
+        if k == self.entries.len() || self.entries[k].0 != j {
+            self.entries.insert(k, (j, [0.0; NPAR]));
+        }
+        (&mut self.entries[k].1, k + 1)
+    }
+
+    fn scale(&mut self, e: f64) {
+        for (_, c) in &mut self.entries {
+            c.iter_mut().for_each(|x| *x *= e);
+        }
+    }
 }
 
 /// Decaying weighted sums of one residual component (radial or cross) in a
@@ -110,7 +219,7 @@ pub struct CompAcc {
     pub y: f64,
     pub wr: f64,
     pub own: [f64; NPAR],
-    pub cross: BTreeMap<SensorIdx, [f64; NPAR]>,
+    pub cross: CrossSums,
 }
 
 impl CompAcc {
@@ -119,9 +228,7 @@ impl CompAcc {
         self.y *= e;
         self.wr *= e;
         self.own.iter_mut().for_each(|x| *x *= e);
-        for c in self.cross.values_mut() {
-            c.iter_mut().for_each(|x| *x *= e);
-        }
+        self.cross.scale(e);
     }
 
     /// Weighted mean of the residual re-referenced to the parameter vectors
@@ -132,7 +239,7 @@ impl CompAcc {
         }
         let p = &params[own as usize];
         let mut s = self.y - dot(&self.own, p);
-        for (&j, c) in &self.cross {
+        for (j, c) in self.cross.iter() {
             s += dot(c, &params[j as usize]);
         }
         s / self.w
@@ -196,11 +303,13 @@ impl Cell {
             for k in 0..NPAR {
                 dst.own[k] += src.own[k];
             }
-            for (j, v) in &src.cross {
-                let d = dst.cross.entry(*j).or_insert([0.0; NPAR]);
+            let mut from = 0;
+            for (j, v) in src.cross.iter() {
+                let (d, next) = dst.cross.slot_from(j, from);
                 for k in 0..NPAR {
                     d[k] += v[k];
                 }
+                from = next;
             }
         }
         self.n += other.n * e;
@@ -219,6 +328,81 @@ impl Cell {
 /// one range that separates a Mode C height error (radial deviation
 /// growing like tan(elevation)) from a range offset.
 pub type CellKey = (u32, u32, u32);
+
+/// Hasher of cell keys (three small integers from our own arithmetic, not
+/// adversarial input). Maps hashed with it are never iterated.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct KeyHasher(u64);
+
+impl std::hash::Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u32(u32::from(b));
+        }
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.0 = (self.0.rotate_left(21) ^ u64::from(v)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
+/// One sensor's cells by key, iterated in ascending key order (as the
+/// `BTreeMap` it replaces: the fit's row order depends on it). Cells live
+/// in a slab in insertion order, found through a hash index; `order` holds
+/// the slab positions sorted by key. A plot's cell is found without a tree
+/// walk, and new cells (rare after the first minutes) shift only indices.
+#[derive(Debug, Clone, Default)]
+pub struct CellMap {
+    cells: Vec<Cell>,
+    keys: Vec<CellKey>,
+    order: Vec<u32>,
+    index: HashMap<CellKey, u32, BuildHasherDefault<KeyHasher>>,
+}
+
+impl CellMap {
+    /// The cell of `key`, created empty if new.
+    pub fn entry_or_default(&mut self, key: CellKey) -> &mut Cell {
+        let slot = match self.index.get(&key) {
+            Some(&k) => k as usize,
+            None => {
+                let k = self.cells.len();
+                let at = self.order.partition_point(|&o| self.keys[o as usize] < key);
+                self.cells.push(Cell::default());
+                self.keys.push(key);
+                self.order.insert(at, k as u32);
+                self.index.insert(key, k as u32);
+                k
+            }
+        };
+        &mut self.cells[slot]
+    }
+
+    pub fn get(&self, key: &CellKey) -> Option<&Cell> {
+        self.index.get(key).map(|&k| &self.cells[k as usize])
+    }
+
+    /// (key, cell) in ascending key order.
+    pub fn iter(&self) -> impl Iterator<Item = (&CellKey, &Cell)> + '_ {
+        self.order
+            .iter()
+            .map(|&k| (&self.keys[k as usize], &self.cells[k as usize]))
+    }
+
+    /// Cells in ascending key order.
+    pub fn values(&self) -> impl Iterator<Item = &Cell> + '_ {
+        self.order.iter().map(|&k| &self.cells[k as usize])
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
 
 /// Time-difference statistic of a sensor pair (lo < hi): decaying sums of
 /// the weight, the weighted difference `dt_lo - dt_hi` and the weighted
@@ -264,9 +448,10 @@ impl PairAcc {
     }
 }
 
-/// One residual component's contribution of one sample to a cell.
+/// One residual component's contribution of one sample to a cell
+/// (`cross` in ascending partner order).
 #[derive(Debug, Clone, Default)]
-pub struct CompSample {
+struct CompSample {
     pub w: f64,
     pub y: f64,
     pub wr: f64,
@@ -282,11 +467,13 @@ impl CompAcc {
         for k in 0..NPAR {
             self.own[k] += c.own[k];
         }
+        let mut from = 0;
         for (j, v) in &c.cross {
-            let e = self.cross.entry(*j).or_insert([0.0; NPAR]);
+            let (e, next) = self.cross.slot_from(*j, from);
             for k in 0..NPAR {
                 e[k] += v[k];
             }
+            from = next;
         }
     }
 }
@@ -295,7 +482,7 @@ impl CompAcc {
 #[derive(Debug, Clone)]
 pub struct Memory {
     pub tau_s: f64,
-    pub cells: Vec<BTreeMap<CellKey, Cell>>,
+    pub cells: Vec<CellMap>,
     pub pairs: BTreeMap<(SensorIdx, SensorIdx), PairAcc>,
 }
 
@@ -303,7 +490,7 @@ impl Memory {
     fn new(n: usize, tau_s: f64) -> Self {
         Memory {
             tau_s,
-            cells: vec![BTreeMap::new(); n],
+            cells: vec![CellMap::default(); n],
             pairs: BTreeMap::new(),
         }
     }
@@ -329,12 +516,27 @@ pub struct SensorCounts {
     pub tentative: u64,
 }
 
+/// Buffers `observe` reuses, so an observation allocates nothing once
+/// they have grown: (partner, decayed weight, state) of the spatial and the
+/// time partners, and the two components' samples.
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    partners: Vec<(SensorIdx, f64, [f64; ZN])>,
+    time_partners: Vec<(SensorIdx, f64, [f64; 1 + NSPATIAL])>,
+    comps: [CompSample; 2],
+}
+
+/// Track states by track id. Hashed, never iterated in any order that
+/// reaches an output (only `retain` walks it, and its effect does not
+/// depend on the order).
+pub type TrackStates = HashMap<u64, TrackState, BuildHasherDefault<CellHasher>>;
+
 /// All collected statistics.
 #[derive(Debug, Clone)]
 pub struct Collector {
     pub rules: CollectRules,
     pub n_sensors: usize,
-    pub tracks: BTreeMap<u64, TrackState>,
+    pub tracks: TrackStates,
     /// Statistics with the loop's memory `tau_s`.
     pub short: Memory,
     /// The same with the long memory of the final estimates.
@@ -342,6 +544,7 @@ pub struct Collector {
     pub counts: Vec<SensorCounts>,
     /// Observations naming a sensor index outside the table.
     pub unknown_sensor: u64,
+    scratch: Scratch,
 }
 
 fn dot(a: &[f64; NPAR], b: &[f64; NPAR]) -> f64 {
@@ -353,10 +556,14 @@ fn dot_spatial(a: &[f64; NSPATIAL], b: &[f64; NPAR]) -> f64 {
 fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
-fn rot(phi: f64, v: [f64; 2]) -> [f64; 2] {
-    // Counter-clockwise rotation of an (east, north) vector.
-    let (s, c) = phi.sin_cos();
+/// Counter-clockwise rotation of an (east, north) vector by the angle whose
+/// sine and cosine are `(s, c)`.
+fn rot_sc((s, c): (f64, f64), v: [f64; 2]) -> [f64; 2] {
     [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+}
+#[cfg(test)]
+fn rot(phi: f64, v: [f64; 2]) -> [f64; 2] {
+    rot_sc(phi.sin_cos(), v)
 }
 fn quad(cov: &[f64; 4], u: [f64; 2]) -> f64 {
     u[0] * (cov[0] * u[0] + cov[1] * u[1]) + u[1] * (cov[2] * u[0] + cov[3] * u[1])
@@ -389,11 +596,12 @@ impl Collector {
         Collector {
             rules,
             n_sensors,
-            tracks: BTreeMap::new(),
+            tracks: TrackStates::default(),
             short: Memory::new(n_sensors, rules.tau_s),
             long: Memory::new(n_sensors, rules.tau_long_s),
             counts: vec![SensorCounts::default(); n_sensors],
             unknown_sensor: 0,
+            scratch: Scratch::default(),
         }
     }
 
@@ -420,6 +628,7 @@ impl Collector {
         let a = o.plot_azimuth_rad;
         let t = o.time_ns;
         let rules = self.rules;
+        let scratch = &mut self.scratch;
 
         // Local radial / cross directions of the plot, and the rotation
         // into the plane from this very observation: dx and the polar
@@ -433,7 +642,7 @@ impl Collector {
         let e_loc = [pr_ * pa_.sin() - r * a.sin(), pr_ * pa_.cos() - r * a.cos()];
         let track = self.tracks.entry(o.track_id).or_default();
         track.last_ns = track.last_ns.max(t);
-        let prev_phi = track.sensors.get(&s).map(|st| st.phi);
+        let prev_phi = track.sensors.get(s).map(|st| st.phi);
         let ne = dot2(e_loc, e_loc).sqrt();
         let nd = dot2(o.dx, o.dx).sqrt();
         let phi = if ne > 1e-3 && nd > 1e-3 && (nd / ne - 1.0).abs() < 0.2 {
@@ -442,8 +651,9 @@ impl Collector {
         } else {
             prev_phi.unwrap_or(0.0)
         };
-        let ur = rot(phi, ur_loc);
-        let uc = rot(phi, uc_loc);
+        let sc = phi.sin_cos();
+        let ur = rot_sc(sc, ur_loc);
+        let uc = rot_sc(sc, uc_loc);
         let v = o.velocity;
         // The height coefficient is already in the plane (the tracker's
         // exact derivative of the projection).
@@ -463,9 +673,11 @@ impl Collector {
 
         // The own state is updated first and compared, filtered, with the
         // partners' filtered states: both then lag the track by about the
-        // same time, so a slowly varying track error cancels.
-        {
-            let st = track.sensors.entry(s).or_default();
+        // same time, so a slowly varying track error cancels. `own` stays
+        // valid: no sensor is inserted on the track after this.
+        let own = track.sensors.slot(s);
+        let (own_z, own_n) = {
+            let st = &mut track.sensors.states[own];
             let mut zs = [0.0; ZN];
             zs[0] = z[0];
             zs[1] = z[1];
@@ -478,31 +690,31 @@ impl Collector {
             zs[ZCOV + 2] = o.cov[3];
             st.z.add(t, &zs, 1.0, rules.tau_track_s);
             st.phi = phi;
-        }
-        let own_z = track.sensors[&s].z.x;
-        let own_n = track.sensors[&s].z.g;
+            (st.z.x, st.z.g)
+        };
         let z_f = [own_z[0], own_z[1]];
         let coefs_f: [[f64; 2]; NPAR] =
             std::array::from_fn(|k| [own_z[2 + 2 * k], own_z[3 + 2 * k]]);
 
         // Partners: the other sensors' fresh states on this track.
         let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
-        let partners: Vec<(SensorIdx, f64, [f64; ZN])> = track
-            .sensors
-            .iter()
-            .filter(|(&j, st)| {
-                j != s
-                    && st.z.g > 0.0
-                    && t - st.z.last_ns <= max_age_ns
-                    && st.z.weight_at(t, rules.tau_track_s) >= rules.min_state_count
-            })
-            .map(|(&j, st)| (j, st.z.weight_at(t, rules.tau_track_s), st.z.x))
-            .collect();
+        let partners = &mut scratch.partners;
+        partners.clear();
+        partners.extend(track.sensors.iter().filter_map(|(j, st)| {
+            let fresh = j != s && st.z.g > 0.0 && t - st.z.last_ns <= max_age_ns;
+            if !fresh {
+                return None;
+            }
+            // The decayed weight once (it was tested, then taken again).
+            let g = st.z.weight_at(t, rules.tau_track_s);
+            (g >= rules.min_state_count).then_some((j, g, st.z.x))
+        }));
+        let partners = &scratch.partners[..];
         let skip_spatial = o.maneuvering && rules.spatial_skip_maneuvering;
         if !partners.is_empty() && !skip_spatial {
             let gsum: f64 = partners.iter().map(|p| p.1).sum();
             let mut m_o = [0.0; 2];
-            for (_, g, x) in &partners {
+            for (_, g, x) in partners {
                 m_o[0] += g / gsum * x[0];
                 m_o[1] += g / gsum * x[1];
             }
@@ -531,15 +743,14 @@ impl Collector {
                 y_cur[0] -= pi * coefs_f[k][0];
                 y_cur[1] -= pi * coefs_f[k][1];
             }
-            let mut comps: [CompSample; 2] = Default::default();
-            let [c_rad, c_cross] = &mut comps;
+            let [c_rad, c_cross] = &mut scratch.comps;
             for (u, cs) in [(ur, c_rad), (uc, c_cross)] {
                 // Variance of the filtered difference (own filter plus the
                 // partners' mean), and consecutive samples share most of it:
                 // an AR(1) of about own_n samples, so each sample carries
                 // 1 / (2 own_n) of the information.
                 let mut var = quad(&o.cov, u) / own_n.max(1.0);
-                for (_, g, x) in &partners {
+                for (_, g, x) in partners {
                     let f = g / gsum;
                     let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
                     var += f * f * quad(&cj, u) / g.max(1.0);
@@ -551,7 +762,8 @@ impl Collector {
                 for k in 0..NPAR {
                     cs.own[k] = w * dot2(u, coefs_f[k]);
                 }
-                for (j, g, x) in &partners {
+                cs.cross.clear();
+                for (j, g, x) in partners {
                     let f = g / gsum;
                     let mut c = [0.0; NPAR];
                     for k in 0..NPAR {
@@ -562,14 +774,14 @@ impl Collector {
                 }
             }
             for mem in [&mut self.short, &mut self.long] {
-                let cell = mem.cells[si].entry(key).or_default();
+                let cell = mem.cells[si].entry_or_default(key);
                 cell.decay_to(t, mem.tau_s);
                 cell.n += 1.0;
                 cell.count += 1;
-                cell.radial.add(&comps[0]);
-                cell.cross.add(&comps[1]);
+                cell.radial.add(&scratch.comps[0]);
+                cell.cross.add(&scratch.comps[1]);
             }
-            for (j, g, x) in &partners {
+            for (j, g, x) in partners {
                 let f = g / gsum;
                 let pj = &params[*j as usize];
                 for k in 0..NPAR {
@@ -577,11 +789,11 @@ impl Collector {
                     y_cur[1] += f * pj[k] * x[3 + 2 * k];
                 }
             }
-            let st = track.sensors.entry(s).or_default();
+            let st = &mut track.sensors.states[own];
             st.partners = partners.len();
             let var_sample = |u: [f64; 2]| {
                 let mut v = quad(&o.cov, u);
-                for (_, g, x) in &partners {
+                for (_, g, x) in partners {
                     let f = g / gsum;
                     let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
                     v += f * f * quad(&cj, u);
@@ -613,19 +825,23 @@ impl Collector {
                 for k in 0..NSPATIAL {
                     sample[1 + k] = dot2(coefs[k], v) / v2;
                 }
-                let own_dt = {
-                    let st = track.sensors.entry(s).or_default();
+                let (own_dt, own_dt_g) = {
+                    let st = &mut track.sensors.states[own];
                     st.dt.add(t, &sample, w, rules.tau_track_s);
                     (st.dt.x, st.dt.g)
                 };
-                let (own_dt, own_dt_g) = own_dt;
-                let time_partners: Vec<(SensorIdx, f64, [f64; 1 + NSPATIAL])> = track
-                    .sensors
-                    .iter()
-                    .filter(|(&j, st)| j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns)
-                    .map(|(&j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x))
-                    .collect();
-                for (j, gj, xj) in time_partners {
+                let time_partners = &mut scratch.time_partners;
+                time_partners.clear();
+                time_partners.extend(
+                    track
+                        .sensors
+                        .iter()
+                        .filter(|&(j, st)| {
+                            j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns
+                        })
+                        .map(|(j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x)),
+                );
+                for &(j, gj, xj) in time_partners.iter() {
                     if gj.is_nan() || gj <= 0.0 {
                         continue;
                     }
@@ -641,7 +857,7 @@ impl Collector {
                     } else {
                         (xj[0] - own_dt[0], a_j, a_own)
                     };
-                    let first = track.pairs_seen.insert((lo, hi));
+                    let first = track.first_pair((lo, hi));
                     for mem in [&mut self.short, &mut self.long] {
                         let pair = mem.pairs.entry((lo, hi)).or_default();
                         pair.decay_to(t, mem.tau_s);
@@ -731,7 +947,7 @@ mod tests {
             // The plane is the local frame turned by phi0 (convergence).
             o.dx = rot(phi0, o.dx);
             c.observe(&o, &PlotCorrection::NONE, &p);
-            let st = &c.tracks[&7].sensors[&0];
+            let st = &c.tracks[&7].sensors.get(0).unwrap();
             assert!((st.phi - phi0).abs() < 1e-9, "{} vs {phi0}", st.phi);
         }
     }
@@ -767,9 +983,63 @@ mod tests {
             &corr,
             &p,
         );
-        let z1 = c1.tracks[&7].sensors[&0].z.x;
-        let z2 = c2.tracks[&7].sensors[&0].z.x;
+        let z1 = c1.tracks[&7].sensors.get(0).unwrap().z.x;
+        let z2 = c2.tracks[&7].sensors.get(0).unwrap().z.x;
         assert!((z1[0] - z2[0]).abs() < 1e-6 && (z1[1] - z2[1]).abs() < 1e-6);
+    }
+
+    proptest::proptest! {
+        /// The cell map finds, creates and iterates cells exactly as the
+        /// BTreeMap it replaced: same cells, ascending key order.
+        #[test]
+        fn cell_map_behaves_like_btreemap(
+            keys in proptest::collection::vec((0u32..6, 0u32..6, 0u32..3), 0..200)
+        ) {
+            let mut m = CellMap::default();
+            let mut b: BTreeMap<CellKey, u64> = BTreeMap::new();
+            for k in keys {
+                m.entry_or_default(k).count += 1;
+                *b.entry(k).or_default() += 1;
+            }
+            let got: Vec<(CellKey, u64)> = m.iter().map(|(k, c)| (*k, c.count)).collect();
+            let want: Vec<(CellKey, u64)> = b.iter().map(|(k, c)| (*k, *c)).collect();
+            proptest::prop_assert_eq!(got, want);
+            proptest::prop_assert_eq!(m.len(), b.len());
+            for (k, c) in &b {
+                proptest::prop_assert_eq!(m.get(k).map(|x| x.count), Some(*c));
+            }
+        }
+
+        /// Partner sums: the same entries, values and order as per-key
+        /// map entries given the same ascending-partner samples.
+        #[test]
+        fn cross_sums_behave_like_btreemap(
+            samples in proptest::collection::vec(
+                proptest::collection::btree_map(0u16..12, -5.0f64..5.0, 0..6), 0..40)
+        ) {
+            let mut acc = CompAcc::default();
+            let mut b: BTreeMap<SensorIdx, [f64; NPAR]> = BTreeMap::new();
+            for smp in samples {
+                let c = CompSample {
+                    cross: smp.iter().map(|(&j, &v)| (j, [v; NPAR])).collect(),
+                    ..CompSample::default()
+                };
+                acc.add(&c);
+                acc.scale(0.9);
+                for (j, v) in &c.cross {
+                    let e = b.entry(*j).or_insert([0.0; NPAR]);
+                    for k in 0..NPAR {
+                        e[k] += v[k];
+                    }
+                }
+                for e in b.values_mut() {
+                    e.iter_mut().for_each(|x| *x *= 0.9);
+                }
+            }
+            let got: Vec<(SensorIdx, [f64; NPAR])> = acc.cross.iter().map(|(j, v)| (j, *v)).collect();
+            let want: Vec<(SensorIdx, [f64; NPAR])> = b.into_iter().collect();
+            proptest::prop_assert_eq!(got, want);
+        }
     }
 
     #[test]

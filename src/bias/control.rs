@@ -408,6 +408,11 @@ pub struct BiasControl {
     prior: Vec<Option<SensorPrior>>,
     /// Plot time the prior refers to: the first tick.
     prior_t0_ns: Option<i64>,
+    /// Each sensor's short-memory spatial weight (`Collector::
+    /// spatial_weight`) at the time in `weights_at`, taken by the last
+    /// short-memory fit; `None` once an observation has changed the cells.
+    weights: Vec<f64>,
+    weights_at: Option<i64>,
 }
 
 fn empty_fit() -> SpatialFit {
@@ -472,6 +477,8 @@ impl BiasControl {
             updates: 0,
             prior: Vec::new(),
             prior_t0_ns: None,
+            weights: vec![0.0; n],
+            weights_at: None,
             cfg: config,
         })
     }
@@ -563,7 +570,7 @@ impl BiasControl {
         if !self.feedback || g <= 0.0 || !*self.correcting.get(sensor as usize)? {
             return None;
         }
-        let st = self.col.tracks.get(&track_id)?.sensors.get(&sensor)?;
+        let st = self.col.tracks.get(&track_id)?.sensors.get(sensor)?;
         if st.resid.g < self.cfg.track_correction_min_count || st.partners == 0 {
             return None;
         }
@@ -727,9 +734,18 @@ impl BiasControl {
         let n = self.ids.len();
         let mem = self.memory(long);
         let rules = self.cfg.fit_rules(mem.tau_s);
-        let mut fits: Vec<SpatialFit> = (0..n)
-            .map(|i| spatial::fit_sensor(i as SensorIdx, &mem.cells[i], &self.params, t, &rules))
-            .collect();
+        let mut fits: Vec<SpatialFit> = Vec::with_capacity(n);
+        let mut weights = Vec::with_capacity(n);
+        for i in 0..n {
+            let (f, w) =
+                spatial::fit_sensor_weighed(i as SensorIdx, &mem.cells[i], &self.params, t, &rules);
+            fits.push(f);
+            weights.push(w);
+        }
+        if !long {
+            self.weights = weights;
+            self.weights_at = Some(t);
+        }
         // With a prior the step aims at the information-weighted mean of
         // the data's estimate (params + delta) and the prior.
         for (i, f) in fits.iter_mut().enumerate() {
@@ -785,14 +801,25 @@ impl BiasControl {
             return true;
         }
         let known = |v: Option<(f64, f64)>, max: f64| v.is_some_and(|(_, s)| s <= max);
-        self.col.spatial_weight(i, t) >= self.cfg.min_weight
-            && known(f.range_offset_m, self.cfg.max_correction_sigma_range_m)
+        // The sigma tests first: the weight walks every cell of the sensor.
+        known(f.range_offset_m, self.cfg.max_correction_sigma_range_m)
             && known(
                 f.azimuth_bias_rad,
                 self.cfg.max_correction_sigma_azimuth_deg.to_radians(),
             )
             && f.range_gain_ppm
                 .is_none_or(|(_, s)| s <= self.cfg.max_correction_sigma_gain_ppm)
+            && self.spatial_weight(i, t) >= self.cfg.min_weight
+    }
+
+    /// `Collector::spatial_weight`, from the last short-memory fit when it
+    /// was taken at `t` on the cells as they are.
+    fn spatial_weight(&self, i: usize, t: i64) -> f64 {
+        if self.weights_at == Some(t) {
+            self.weights[i]
+        } else {
+            self.col.spatial_weight(i, t)
+        }
     }
 
     /// The correction of the current estimates of sensor `i`.
@@ -813,10 +840,11 @@ impl BiasControl {
 
     fn refresh_applied(&mut self, t: i64) {
         for i in 0..self.ids.len() {
-            self.correcting[i] = self.feedback && self.correctable_now(i, t);
+            let correcting = self.feedback && self.correctable_now(i, t);
+            self.correcting[i] = correcting;
             self.applied[i] = if !self.feedback {
                 PlotCorrection::NONE
-            } else if self.correctable_now(i, t) {
+            } else if correcting {
                 self.estimate_correction(i)
             } else {
                 PlotCorrection {
@@ -940,6 +968,7 @@ impl BiasFeedback for BiasControl {
     }
 
     fn observe(&mut self, obs: &Observation) {
+        self.weights_at = None;
         let applied = self.correction(obs.sensor);
         self.col.observe(obs, &applied, &self.params);
     }
@@ -1131,6 +1160,76 @@ mod tests {
         assert!(c1[0] < -5.0 && c1[0] >= -15.0, "partner radial {}", c1[0]);
         assert_eq!(off.track_correction(9, 0), None);
         assert_eq!(ctl.track_correction(10, 0), None);
+    }
+
+    /// The integrator runs the control on its own thread.
+    #[test]
+    fn bias_control_is_send_and_static() {
+        fn check<T: Send + 'static>() {}
+        check::<BiasControl>();
+    }
+
+    /// The weights the fit hands `correctable_now` are bit for bit the
+    /// collector's, and an observation invalidates them.
+    #[test]
+    fn cached_spatial_weights_equal_the_collectors() {
+        let sensors = [sensor("A"), sensor("B")];
+        let mut ctl = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
+        for k in 0..60 {
+            for s in 0..2u16 {
+                let az = (k % 7) as f64 * 20f64.to_radians();
+                let r = 40_000.0 + 9_000.0 * (k % 5) as f64;
+                let o = Observation {
+                    track_id: 1 + (k % 3) as u64,
+                    sensor: s,
+                    time_ns: k as i64 * 1_000_000_000 + s as i64,
+                    plot_range_m: r + 20.0 * s as f64,
+                    plot_azimuth_rad: az,
+                    predicted_range_m: r,
+                    predicted_azimuth_rad: az,
+                    dx: [-20.0 * s as f64 * az.sin(), -20.0 * s as f64 * az.cos()],
+                    cov: [2500.0, 0.0, 0.0, 2500.0],
+                    track_xy: [r * az.sin(), r * az.cos()],
+                    velocity: [150.0, 0.0],
+                    dxy_dheight: [0.0, 0.0],
+                    maneuvering: false,
+                    confirmed: true,
+                };
+                ctl.observe(&o);
+            }
+        }
+        let t = 61_000_000_000;
+        ctl.fit_spatial(t, 0.5, false);
+        assert_eq!(ctl.weights_at, Some(t));
+        for i in 0..2 {
+            let w = ctl.col.spatial_weight(i, t);
+            assert!(w > 0.0);
+            assert_eq!(ctl.spatial_weight(i, t).to_bits(), w.to_bits());
+        }
+        // Another time or a new observation: computed afresh.
+        assert_eq!(
+            ctl.spatial_weight(0, t + 1),
+            ctl.col.spatial_weight(0, t + 1)
+        );
+        ctl.fit_spatial(t, 0.5, true);
+        assert_eq!(ctl.weights_at, Some(t), "the long memory leaves them");
+        ctl.observe(&Observation {
+            track_id: 9,
+            sensor: 0,
+            time_ns: t,
+            plot_range_m: 50_000.0,
+            plot_azimuth_rad: 0.3,
+            predicted_range_m: 50_000.0,
+            predicted_azimuth_rad: 0.3,
+            dx: [0.0, 0.0],
+            cov: [2500.0, 0.0, 0.0, 2500.0],
+            track_xy: [0.0, 50_000.0],
+            velocity: [150.0, 0.0],
+            dxy_dheight: [0.0, 0.0],
+            maneuvering: false,
+            confirmed: true,
+        });
+        assert_eq!(ctl.weights_at, None);
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! of being made up). Also the per-cell residual table. Reads the
 //! collector's cells; owns no state.
 
-use super::collect::{Cell, CellKey, HEIGHT, NPAR};
+use super::collect::{Cell, CellMap, HEIGHT, NPAR};
 use super::linalg;
 use crate::model::SensorIdx;
 use faer::Mat;
@@ -28,8 +28,8 @@ pub struct Wls {
 /// Solves `min sum w (x . beta - y)^2` by SVD of the column-scaled,
 /// row-weighted design. Columns whose singular direction is below
 /// `rel_tol` are left out (rank-revealing); `None` if there are no rows.
-pub fn wls(rows: &[(Vec<f64>, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
-    let rows: Vec<&(Vec<f64>, f64, f64)> = rows
+pub fn wls<X: AsRef<[f64]>>(rows: &[(X, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
+    let rows: Vec<&(X, f64, f64)> = rows
         .iter()
         .filter(|r| r.2 > 0.0 && r.2.is_finite())
         .collect();
@@ -37,7 +37,7 @@ pub fn wls(rows: &[(Vec<f64>, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls>
     if m == 0 || p == 0 {
         return None;
     }
-    let mut a = Mat::<f64>::from_fn(m, p, |i, j| rows[i].0[j] * rows[i].2.sqrt());
+    let mut a = Mat::<f64>::from_fn(m, p, |i, j| rows[i].0.as_ref()[j] * rows[i].2.sqrt());
     let b: Vec<f64> = rows.iter().map(|r| r.1 * r.2.sqrt()).collect();
     let scale: Vec<f64> = (0..p)
         .map(|j| {
@@ -119,31 +119,62 @@ pub struct FitRules {
     pub max_height_inflation: f64,
 }
 
+/// A design row of at most three regressors, without a heap allocation.
+#[derive(Debug, Clone, Copy)]
+struct Row3 {
+    x: [f64; 3],
+    n: usize,
+}
+
+impl AsRef<[f64]> for Row3 {
+    fn as_ref(&self) -> &[f64] {
+        &self.x[..self.n]
+    }
+}
+
 /// Fits one sensor's cells at time `t_ns` against the parameter vectors
 /// `params` (all sensors).
 pub fn fit_sensor(
     sensor: SensorIdx,
-    cells: &BTreeMap<CellKey, Cell>,
+    cells: &CellMap,
     params: &[[f64; NPAR]],
     t_ns: i64,
     rules: &FitRules,
 ) -> SpatialFit {
+    fit_sensor_weighed(sensor, cells, params, t_ns, rules).0
+}
+
+/// `fit_sensor`, and the decayed sample count of all the cells at `t_ns`
+/// (bit for bit `Memory::spatial_weight` when `rules.tau_s` is the
+/// memory's: the same terms summed in the same order), which the fit walks
+/// the cells for anyway.
+pub fn fit_sensor_weighed(
+    sensor: SensorIdx,
+    cells: &CellMap,
+    params: &[[f64; NPAR]],
+    t_ns: i64,
+    rules: &FitRules,
+) -> (SpatialFit, f64) {
     let mut radial_rows = Vec::new();
     let mut cross_rows = Vec::new();
     let mut weight = 0.0;
+    // `Iterator::sum` of f64 starts from -0.0.
+    let mut total = -0.0;
     let (mut rmin, mut rmax) = (f64::INFINITY, f64::NEG_INFINITY);
     for cell in cells.values() {
         let e = cell.decay_at(t_ns, rules.tau_s);
-        if cell.n * e < rules.min_cell_count {
+        let ne = cell.n * e;
+        total += ne;
+        if ne < rules.min_cell_count {
             continue;
         }
-        weight += cell.n * e;
+        weight += ne;
         let xr = cell.radial.regressors();
         let yr = cell.radial.current_mean(sensor, params);
-        radial_rows.push((vec![xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
+        radial_rows.push(([xr[0], xr[1], xr[HEIGHT]], yr, cell.radial.w * e));
         let xc = cell.cross.regressors();
         let yc = cell.cross.current_mean(sensor, params);
-        cross_rows.push((vec![xc[2]], yc, cell.cross.w * e));
+        cross_rows.push(([xc[2]], yc, cell.cross.w * e));
         let rm = cell.radial.mean_range();
         rmin = rmin.min(rm);
         rmax = rmax.max(rm);
@@ -158,7 +189,7 @@ pub fn fit_sensor(
         weight,
     };
     if ncells < rules.min_cells.max(1) {
-        return fit;
+        return (fit, total);
     }
     // Radial models from the richest down: the first the cells support
     // with full rank wins. Columns: offset, gain, height nuisance.
@@ -177,7 +208,16 @@ pub fn fit_sensor(
     let fit_cols = |cols: &[usize]| {
         let rows: Vec<_> = radial_rows
             .iter()
-            .map(|(x, y, w)| (cols.iter().map(|&c| x[c]).collect::<Vec<_>>(), *y, *w))
+            .map(|(x, y, w)| {
+                let mut row = Row3 {
+                    x: [0.0; 3],
+                    n: cols.len(),
+                };
+                for (d, &c) in row.x.iter_mut().zip(cols) {
+                    *d = x[c];
+                }
+                (row, *y, *w)
+            })
             .collect();
         wls(&rows, cols.len(), 1e-8).filter(|w| w.rank == cols.len())
     };
@@ -212,7 +252,7 @@ pub fn fit_sensor(
             fit.azimuth_bias_rad = Some((w.beta[0], w.sigma[0]));
         }
     }
-    fit
+    (fit, total)
 }
 
 /// Largest network (sensors x spatial parameters) whose standard errors
@@ -230,7 +270,7 @@ pub const MAX_JOINT_PARAMS: usize = 2000;
 /// the parameters `fits` estimated, or `None` if the network is too large
 /// or `I - K` is singular.
 pub fn propagated_sigmas(
-    cells: &[BTreeMap<CellKey, Cell>],
+    cells: &[CellMap],
     fits: &[SpatialFit],
     t_ns: i64,
     rules: &FitRules,
@@ -324,7 +364,7 @@ pub fn propagated_sigmas(
                 .iter()
                 .flat_map(|c| {
                     let comp = if radial { &c.radial } else { &c.cross };
-                    comp.cross.keys().copied().collect::<Vec<_>>()
+                    comp.cross.keys().collect::<Vec<_>>()
                 })
                 .collect();
             for j in partners {
@@ -335,7 +375,7 @@ pub fn propagated_sigmas(
                 let mut cj = DMatrix::<f64>::zeros(m, 4);
                 for (r, c) in used.iter().enumerate() {
                     let comp = if radial { &c.radial } else { &c.cross };
-                    if let (Some(v), true) = (comp.cross.get(&j), comp.w > 0.0) {
+                    if let (Some(v), true) = (comp.cross.get(j), comp.w > 0.0) {
                         for k in 0..4 {
                             cj[(r, k)] = v[k] / comp.w;
                         }
@@ -394,7 +434,7 @@ pub struct ResidualCell {
 /// plot is still too far).
 pub fn residual_cells(
     sensor: SensorIdx,
-    cells: &BTreeMap<CellKey, Cell>,
+    cells: &CellMap,
     params: &[[f64; NPAR]],
     range_bin_m: f64,
     azimuth_bin_deg: f64,
@@ -404,7 +444,7 @@ pub fn residual_cells(
     // Height bands are the fit's business: the table is per range and
     // azimuth cell.
     let mut merged: BTreeMap<(u32, u32), Cell> = BTreeMap::new();
-    for (&(rb, ab, _), c) in cells {
+    for (&(rb, ab, _), c) in cells.iter() {
         if c.count > 0 {
             merged.entry((rb, ab)).or_default().merge_at(c, t_ns, tau_s);
         }
