@@ -5,6 +5,7 @@
 //! `Outputs` (sink + bias feedback). Must not read stores or files, nor
 //! order the input (that is `replay`).
 
+use std::cell::RefCell;
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 
@@ -202,6 +203,22 @@ impl ConfirmedSummary {
     }
 }
 
+/// The last few plot projections (sensor, range, azimuth, height ->
+/// plane position, Jacobian, height derivative), keyed by the exact input
+/// bits: a plot is projected for the index query, then again at the same
+/// height for its update, its new track or its identity check, and the
+/// ellipsoid iteration was a fifth of the tracker's time.
+#[derive(Debug, Default)]
+struct ProjectionMemo {
+    entries: [Option<([u64; 4], Projection)>; PROJECTION_MEMO],
+    next: usize,
+}
+
+type Projection = (Vector2<f64>, Matrix2<f64>, Vector2<f64>);
+
+/// Plots per batch are ~1; a few entries cover the larger batches.
+const PROJECTION_MEMO: usize = 8;
+
 /// A plot-track pairing evaluated at the plot time.
 #[derive(Debug, Clone)]
 struct PairEval {
@@ -249,6 +266,7 @@ pub struct Tracker {
     merge_grid: Grid,
     /// Scratch list of live ids.
     ids: Vec<u64>,
+    proj_memo: RefCell<ProjectionMemo>,
     /// The confirmed tracks' summaries, in id order.
     confirmed: BTreeMap<u64, ConfirmedSummary>,
     /// (tick, track id): when each track's deletion must next be checked.
@@ -349,6 +367,7 @@ impl Tracker {
             grid: Grid::new(cfg.grid_cell_m),
             merge_grid: Grid::new(cfg.grid_cell_m),
             ids: Vec::new(),
+            proj_memo: RefCell::new(ProjectionMemo::default()),
             confirmed: BTreeMap::new(),
             checks: BinaryHeap::new(),
             batch_slack_s: cfg.batch_window_max_s,
@@ -396,6 +415,27 @@ impl Tracker {
             0.0,
             cp.sigma_azimuth_rad * cp.sigma_azimuth_rad,
         )
+    }
+
+    /// `plane_from_polar_with_height` of a plot of `sensor`, memoised.
+    fn project(&self, sensor: SensorIdx, range_m: f64, azimuth_rad: f64, alt_m: f64) -> Projection {
+        let key = [
+            sensor as u64,
+            range_m.to_bits(),
+            azimuth_rad.to_bits(),
+            alt_m.to_bits(),
+        ];
+        let mut memo = self.proj_memo.borrow_mut();
+        if let Some((_, p)) = memo.entries.iter().flatten().find(|(k, _)| *k == key) {
+            return *p;
+        }
+        let p = self.geo.sensors[sensor as usize]
+            .geom
+            .plane_from_polar_with_height(range_m, azimuth_rad, alt_m);
+        let slot = memo.next;
+        memo.entries[slot] = Some((key, p));
+        memo.next = (slot + 1) % PROJECTION_MEMO;
+        p
     }
 
     fn evaluate(&self, tr: &Track, cp: &CorrectedPlot) -> PairEval {
@@ -481,7 +521,7 @@ impl Tracker {
                 ),
             };
             let alt0 = Self::feasible_alt(info, cp.range_m, alt0);
-            let (xy0, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt0);
+            let (xy0, _, _) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt0);
             let k = Self::drange_dheight(info, cp.range_m, alt0).abs();
             let extent = sqrt_gate
                 * (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad)
@@ -654,15 +694,13 @@ impl Tracker {
             return Ok(false);
         };
         let cfg = &self.cfg;
-        let info = &self.geo.sensors[cp.plot.sensor as usize];
         let pred_xy = Vector2::new(ev.pred.xc[0], ev.pred.xc[1]);
         let (prev_misses, _) = {
             let tr = &self.tracks[&id];
             self.misses(tr, cp.time_ns, &pred_xy)
         };
         let (plot_xy, jp, dxy_dh) =
-            info.geom
-                .plane_from_polar_with_height(cp.range_m, cp.azimuth_rad, ev.alt_m);
+            self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, ev.alt_m);
         let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
         let dx = pred_xy - plot_xy;
         let maneuvering = imm.mu[1] > cfg.maneuver_threshold;
@@ -838,7 +876,7 @@ impl Tracker {
         let info = &self.geo.sensors[p.sensor as usize];
         let alt = p.height_m.unwrap_or(self.cfg.default_altitude_m);
         let alt = Self::feasible_alt(info, cp.range_m, alt);
-        let (xy, _) = info.geom.plane_from_polar(cp.range_m, cp.azimuth_rad, alt);
+        let (xy, _, _) = self.project(p.sensor, cp.range_m, cp.azimuth_rad, alt);
         if !(xy[0].is_finite() && xy[1].is_finite()) {
             return None;
         }
@@ -972,9 +1010,7 @@ impl Tracker {
             ),
         };
         let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
-        let (xy, j) = info
-            .geom
-            .plane_from_polar(cp.range_m, cp.azimuth_rad, alt_m);
+        let (xy, j, _) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt_m);
         let r = Self::meas_cov(info, cp, alt_m, var_h);
         let pp = j * r * j.transpose();
         let sigma = lambda_max(&pp).sqrt();
