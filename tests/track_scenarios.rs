@@ -408,3 +408,47 @@ fn time_corrected_plots_are_fed_in_corrected_order() {
     assert_eq!(ended.len(), n);
     assert_eq!(n as u64, summary.counts.tracks);
 }
+
+#[test]
+fn scheduled_maintenance_gives_the_reference_results() {
+    // The tracker skips deletion checks until a condition can change, keeps
+    // index entries for 4 s and looks for duplicates through bounds; the
+    // reference checks every track every second. Clutter (many short-lived
+    // tentative tracks), targets leaving the 250 km coverage, a turn, a gap
+    // in the plots (tracks coasting to deletion) and a duplicate-prone pair
+    // exercise every condition; every row must come out the same.
+    let mut targets = straight_targets();
+    for t in &mut targets {
+        t.t_end_s = 500.0;
+    }
+    let mut turning = Target::straight((-120_000.0, 0.0), 90.0, 220.0, 500.0);
+    turning.turn = Some((100.0, 160.0, 0.05));
+    targets.push(turning);
+    let outbound = Target::straight((0.0, 150_000.0), 0.0, 250.0, 500.0);
+    targets.push(outbound);
+    let opt = GenOptions {
+        duration_s: 500.0,
+        clutter_per_scan: 60,
+        seed: 11,
+        ..Default::default()
+    };
+    let mut sc = generate(three_sensors(), targets, &opt);
+    // A 60 s gap: everything coasts and dies.
+    let (g0, g1) = (T0_NS + 300_000_000_000, T0_NS + 360_000_000_000);
+    sc.plots
+        .retain(|g| g.plot.time_ns < g0 || g.plot.time_ns >= g1);
+    let (fast, s_fast) = run(&sc, &TrackerConfig::default());
+    let reference = TrackerConfig {
+        reference_maintenance: true,
+        ..TrackerConfig::default()
+    };
+    let (slow, s_slow) = run(&sc, &reference);
+    assert_eq!(s_fast, s_slow);
+    assert!(s_fast.counts.deleted_tracks > 100, "{:?}", s_fast.counts);
+    assert_eq!(fast.associations, slow.associations);
+    assert_eq!(fast.residuals, slow.residuals);
+    assert_eq!(fast.tracks.len(), slow.tracks.len());
+    for (a, b) in fast.tracks.iter().zip(&slow.tracks) {
+        assert_eq!(a, b);
+    }
+}

@@ -123,6 +123,14 @@ pub struct TrackerConfig {
     pub merge_checks: u32,
     /// Rows per Parquet row group. Default 65536.
     pub row_group_rows: usize,
+    /// The reference maintenance for tests: every live track checked for
+    /// deletion at every tick and the spatial index rebuilt every second,
+    /// instead of the scheduled checks and the 4 s index. The results must
+    /// be the same (`tests/track_scenarios.rs` compares them); only the
+    /// cost differs. Not a config-file field, never serialized. Default
+    /// false.
+    #[serde(skip)]
+    pub reference_maintenance: bool,
 }
 
 impl Default for TrackerConfig {
@@ -163,6 +171,7 @@ impl Default for TrackerConfig {
             merge_chi2: 9.21,
             merge_checks: 3,
             row_group_rows: 65_536,
+            reference_maintenance: false,
         }
     }
 }

@@ -1220,6 +1220,9 @@ impl Tracker {
         // in id order as a pass over all of them would take them.
         let mut due = std::mem::take(&mut self.ids);
         due.clear();
+        if self.cfg.reference_maintenance {
+            due.extend(self.tracks.keys().copied());
+        }
         while let Some(&Reverse((t, id))) = self.checks.peek() {
             if t > now_ns {
                 break;
@@ -1274,12 +1277,17 @@ impl Tracker {
             // track started or updated in between adds its own entry
             // (`index_until_rebuild`). Rebuilding every second was a tenth
             // of the replay's time.
-            self.next_index_ns = now_ns + (INDEX_REBUILD_S * 1e9) as i64;
+            let every_s = if self.cfg.reference_maintenance {
+                1.0
+            } else {
+                INDEX_REBUILD_S
+            };
+            self.next_index_ns = now_ns + (every_s * 1e9) as i64;
             self.grid.clear();
             let mut ids = std::mem::take(&mut self.ids);
             ids.clear();
             ids.extend(self.tracks.keys().copied());
-            let horizon = INDEX_REBUILD_S + self.batch_slack_s;
+            let horizon = every_s + self.batch_slack_s;
             for &id in &ids {
                 self.index_track(id, now_ns, horizon);
             }
