@@ -297,20 +297,7 @@ impl Cell {
         o.radial.scale(e);
         o.cross.scale(e);
         for (dst, src) in [(&mut self.radial, &o.radial), (&mut self.cross, &o.cross)] {
-            dst.w += src.w;
-            dst.y += src.y;
-            dst.wr += src.wr;
-            for k in 0..NPAR {
-                dst.own[k] += src.own[k];
-            }
-            let mut from = 0;
-            for (j, v) in src.cross.iter() {
-                let (d, next) = dst.cross.slot_from(j, from);
-                for k in 0..NPAR {
-                    d[k] += v[k];
-                }
-                from = next;
-            }
+            dst.add_sums(src.w, src.y, src.wr, &src.own, src.cross.iter());
         }
         self.n += other.n * e;
         self.count += other.count;
@@ -461,15 +448,29 @@ struct CompSample {
 
 impl CompAcc {
     fn add(&mut self, c: &CompSample) {
-        self.w += c.w;
-        self.y += c.y;
-        self.wr += c.wr;
+        let cross = c.cross.iter().map(|(j, v)| (*j, v));
+        self.add_sums(c.w, c.y, c.wr, &c.own, cross);
+    }
+
+    /// Adds sums term by term; `cross` in ascending partner order (each
+    /// partner's slot is searched from the previous one's).
+    fn add_sums<'a>(
+        &mut self,
+        w: f64,
+        y: f64,
+        wr: f64,
+        own: &[f64; NPAR],
+        cross: impl Iterator<Item = (SensorIdx, &'a [f64; NPAR])>,
+    ) {
+        self.w += w;
+        self.y += y;
+        self.wr += wr;
         for k in 0..NPAR {
-            self.own[k] += c.own[k];
+            self.own[k] += own[k];
         }
         let mut from = 0;
-        for (j, v) in &c.cross {
-            let (e, next) = self.cross.slot_from(*j, from);
+        for (j, v) in cross {
+            let (e, next) = self.cross.slot_from(j, from);
             for k in 0..NPAR {
                 e[k] += v[k];
             }
