@@ -326,10 +326,39 @@ fn summary_of(imm: &Imm) -> (Vector4<f64>, f64, f64) {
     )
 }
 
+/// Speed (m/s) of a combined state (x, y, vx, vy).
+fn speed_of(xc: &Vector4<f64>) -> f64 {
+    (xc[2] * xc[2] + xc[3] * xc[3]).sqrt()
+}
+
+/// A combined state's position `dt_s` ahead on a straight line.
+fn line_at(xc: &Vector4<f64>, dt_s: f64) -> Vector2<f64> {
+    Vector2::new(xc[0] + xc[2] * dt_s, xc[1] + xc[3] * dt_s)
+}
+
+/// Bound on the position sigma (m) of a prediction `dt_s` ahead of a state
+/// whose position and velocity sigma bounds are `sig_pos`, `sig_vel`: the
+/// association pre-gate's bound (sqrt of the largest eigenvalue is
+/// subadditive), plus the manoeuvre noise's growth.
+fn sigma_bound(sig_pos: f64, sig_vel: f64, q_maneuver: f64, dt_s: f64) -> f64 {
+    sig_pos + sig_vel * dt_s + (q_maneuver * dt_s * dt_s * dt_s / 3.0).sqrt()
+}
+
+/// Scan periods since the last update, less half a scan: its floor (when
+/// positive) is the number of misses a sensor counts (`Tracker::misses`).
+fn miss_phase(now_ns: i64, updated_ns: i64, scan_s: f64) -> f64 {
+    (now_ns - updated_ns) as f64 * 1e-9 / scan_s - 0.5
+}
+
+/// Whether a sensor last seeing the track at `last_ns` has missed more
+/// than `k` scans of `scan_s` by `now_ns`: then it no longer expects it.
+fn lapsed(now_ns: i64, last_ns: i64, scan_s: f64, k: f64) -> bool {
+    (now_ns - last_ns) as f64 * 1e-9 > (k + 0.5) * scan_s
+}
+
 /// Speed of the combined estimate (m/s).
 fn xc_speed(imm: &Imm) -> f64 {
-    let (x, _) = imm.combined();
-    (x[2] * x[2] + x[3] * x[3]).sqrt()
+    speed_of(&imm.combined().0)
 }
 
 /// Whether a plot carries transponder data (codes or Mode C).
@@ -340,17 +369,19 @@ fn has_secondary(p: &Plot) -> bool {
 /// Codes that cannot belong to one aircraft. Mode S decides when both
 /// carry it (a squawk may change, an address does not); otherwise Mode 3/A.
 fn codes_conflict(tr: &Track, p: &Plot) -> bool {
-    match (tr.mode_s, p.mode_s) {
-        (Some(a), Some(b)) => a != b,
-        _ => matches!((tr.mode3a, p.mode3a), (Some(a), Some(b)) if a != b),
-    }
+    codes_differ((tr.mode_s, tr.mode3a), (p.mode_s, p.mode3a))
 }
 
 /// Codes of two tracks that cannot belong to one aircraft.
 fn codes_conflict_tracks(a: &Track, b: &Track) -> bool {
-    match (a.mode_s, b.mode_s) {
+    codes_differ((a.mode_s, a.mode3a), (b.mode_s, b.mode3a))
+}
+
+/// (Mode S, Mode 3/A) pairs that cannot belong to one aircraft.
+fn codes_differ(a: (Option<u32>, Option<u16>), b: (Option<u32>, Option<u16>)) -> bool {
+    match (a.0, b.0) {
         (Some(x), Some(y)) => x != y,
-        _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
+        _ => matches!((a.1, b.1), (Some(x), Some(y)) if x != y),
     }
 }
 
@@ -536,16 +567,12 @@ impl Tracker {
                 // from the plot against a bound of the gate's extent
                 // (sqrt of the largest eigenvalue is subadditive).
                 let dt = ((cp.time_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
-                let px = tr.xc[0] + tr.xc[2] * dt - xy0[0];
-                let py = tr.xc[1] + tr.xc[3] * dt - xy0[1];
+                let d = line_at(&tr.xc, dt) - xy0;
                 let reach = sqrt_gate
-                    * (tr.sig_pos
-                        + tr.sig_vel * dt
-                        + (self.cfg.q_maneuver * dt * dt * dt / 3.0).sqrt()
-                        + plot_sigma)
+                    * (sigma_bound(tr.sig_pos, tr.sig_vel, self.cfg.q_maneuver, dt) + plot_sigma)
                     + k * sig_h
                     + 50.0;
-                if px * px + py * py > reach * reach {
+                if d[0] * d[0] + d[1] * d[1] > reach * reach {
                     continue;
                 }
                 let ev = self.evaluate(tr, cp);
@@ -659,7 +686,7 @@ impl Tracker {
         for &(s, last) in &tr.sensors {
             let info = &self.geo.sensors[s as usize];
             let scan = info.scan_period_s;
-            if (now_ns - last) as f64 * 1e-9 > (k + 0.5) * scan {
+            if lapsed(now_ns, last, scan, k) {
                 continue;
             }
             if let Some(maxr) = info.max_range_m {
@@ -668,7 +695,7 @@ impl Tracker {
                 }
             }
             any = true;
-            let m = ((now_ns - tr.time_ns) as f64 * 1e-9 / scan - 0.5).floor();
+            let m = miss_phase(now_ns, tr.time_ns, scan).floor();
             total += m.max(0.0) as u32;
         }
         (total, any)
@@ -726,9 +753,12 @@ impl Tracker {
         tr.missed_before += prev_misses;
         tr.hits += 1;
         tr.time_ns = tr.time_ns.max(cp.time_ns);
-        // Checked again at the next maintenance.
-        tr.check_ns = CHECK_NEXT_TICK;
-        self.checks.push(Reverse((CHECK_NEXT_TICK, id)));
+        // Checked again at the next maintenance (one entry however many
+        // updates come before it).
+        if tr.check_ns != CHECK_NEXT_TICK {
+            tr.check_ns = CHECK_NEXT_TICK;
+            self.checks.push(Reverse((CHECK_NEXT_TICK, id)));
+        }
         match tr
             .sensors
             .binary_search_by_key(&cp.plot.sensor, |&(s, _)| s)
@@ -897,9 +927,7 @@ impl Tracker {
                 continue;
             }
             let dt = ((cp.time_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
-            let d = ((tr.xc[0] + tr.xc[2] * dt - xy[0]).powi(2)
-                + (tr.xc[1] + tr.xc[3] * dt - xy[1]).powi(2))
-            .sqrt();
+            let d = (line_at(&tr.xc, dt) - xy).norm();
             if d <= gate {
                 let d2 = (d / gate).powi(2);
                 best = Some(best.map_or(d2, |b: f64| b.min(d2)));
@@ -1099,12 +1127,9 @@ impl Tracker {
         Ok(())
     }
 
-    /// Bound on the position sigma (m) of `tr`'s prediction `dt_s` ahead:
-    /// the same subadditive bound the association pre-gate uses (sqrt of the
-    /// largest eigenvalue now, plus velocity sigma times dt, plus the
-    /// manoeuvre noise's growth).
+    /// `sigma_bound` of `tr`'s prediction `dt_s` ahead.
     fn sigma_bound(&self, tr: &Track, dt_s: f64) -> f64 {
-        tr.sig_pos + tr.sig_vel * dt_s + (self.cfg.q_maneuver * dt_s * dt_s * dt_s / 3.0).sqrt()
+        sigma_bound(tr.sig_pos, tr.sig_vel, self.cfg.q_maneuver, dt_s)
     }
 
     /// Registers `tr` in the spatial index for plots up to `horizon_s`
@@ -1120,13 +1145,12 @@ impl Tracker {
         let dt0 = ((from_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
         let mid = dt0 + 0.5 * horizon_s;
         let end = dt0 + horizon_s;
-        let speed = (tr.xc[2] * tr.xc[2] + tr.xc[3] * tr.xc[3]).sqrt();
-        let r = 0.5 * speed * horizon_s
+        let r = 0.5 * speed_of(&tr.xc) * horizon_s
             + self.cfg.gate_chi2.sqrt() * self.sigma_bound(tr, end)
             // The pre-gate's fixed allowance and a metre for rounding.
             + 51.0;
-        let (x, y) = (tr.xc[0] + tr.xc[2] * mid, tr.xc[1] + tr.xc[3] * mid);
-        self.grid.insert_disc(id, x, y, r);
+        let c = line_at(&tr.xc, mid);
+        self.grid.insert_disc(id, c[0], c[1], r);
     }
 
     /// Indexes a track just started or updated at `t_ns` until the next
@@ -1161,13 +1185,13 @@ impl Tracker {
         let max_coast = self.cfg.max_coast_s;
         let mut next = t0 + max_coast * 1e9;
         let k = self.cfg.delete_misses as f64;
-        let speed = (tr.xc[2] * tr.xc[2] + tr.xc[3] * tr.xc[3]).sqrt();
+        let speed = speed_of(&tr.xc);
         for &(s, last) in &tr.sensors {
             let info = &self.geo.sensors[s as usize];
             let scan = info.scan_period_s;
             let expiry = last as f64 + (k + 0.5) * scan * 1e9;
-            if (now_ns - last) as f64 * 1e-9 > (k + 0.5) * scan {
-                continue; // expired for good (without an update)
+            if lapsed(now_ns, last, scan, k) {
+                continue; // for good (without an update)
             }
             next = next.min(expiry);
             if let Some(maxr) = info.max_range_m {
@@ -1176,8 +1200,7 @@ impl Tracker {
                     next = next.min(now_ns as f64 + (d - maxr).abs() / speed * 1e9);
                 }
             }
-            let u = (now_ns - tr.time_ns) as f64 * 1e-9 / scan - 0.5;
-            let step = (u.floor() + 1.0).max(1.0);
+            let step = (miss_phase(now_ns, tr.time_ns, scan).floor() + 1.0).max(1.0);
             next = next.min(t0 + (step + 0.5) * scan * 1e9);
         }
         // Vagueness: the first dt at which the bound passes the limit.
@@ -1238,7 +1261,7 @@ impl Tracker {
         for &id in &due {
             let tr = &self.tracks[&id];
             let dt = ((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
-            let xy = Vector2::new(tr.xc[0] + tr.xc[2] * dt, tr.xc[1] + tr.xc[3] * dt);
+            let xy = line_at(&tr.xc, dt);
             let (m, any) = self.misses(tr, now_ns, &xy);
             let bound = self.sigma_bound(tr, dt);
             // A NaN bound also takes the exact path.
@@ -1314,12 +1337,10 @@ impl Tracker {
         let q = self.cfg.q_maneuver;
         for (&id, c) in &self.confirmed {
             let dt = ((now_ns - c.time_ns) as f64 * 1e-9).max(0.0);
-            let xy = Vector2::new(c.xc[0] + c.xc[2] * dt, c.xc[1] + c.xc[3] * dt);
-            let speed = (c.xc[2] * c.xc[2] + c.xc[3] * c.xc[3]).sqrt();
-            // `sigma_bound` of the summary.
-            let sigma = c.sig_pos + c.sig_vel * dt + (q * dt * dt * dt / 3.0).sqrt();
-            let reach = chi * sigma + 0.5 * speed * MERGE_TURN_RATE * dt * dt + 100.0;
-            conf.push((id, xy, reach));
+            let reach = chi * sigma_bound(c.sig_pos, c.sig_vel, q, dt)
+                + 0.5 * speed_of(&c.xc) * MERGE_TURN_RATE * dt * dt
+                + 100.0;
+            conf.push((id, line_at(&c.xc, dt), reach));
         }
         self.merge_grid.clear();
         for &(id, xy, r) in &conf {
@@ -1342,11 +1363,7 @@ impl Tracker {
                     continue;
                 }
                 let b = &self.confirmed[&b_id];
-                let conflict = match (a.mode_s, b.mode_s) {
-                    (Some(x), Some(y)) => x != y,
-                    _ => matches!((a.mode3a, b.mode3a), (Some(x), Some(y)) if x != y),
-                };
-                if conflict {
+                if codes_differ((a.mode_s, a.mode3a), (b.mode_s, b.mode3a)) {
                     continue;
                 }
                 let ib = conf
