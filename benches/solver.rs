@@ -187,6 +187,7 @@ fn bench_observe(c: &mut Criterion) {
                 dxy_dheight: [0.0, 0.0],
                 maneuvering: false,
                 confirmed: true,
+                reported: Default::default(),
             }
         })
         .collect();

@@ -2,7 +2,8 @@
 //!
 //! The modules follow the pipeline, each owning one stage and its data type;
 //! data flows one way: `model` <- `geo` <- `sim` / `ingest` -> `store` ->
-//! `track` + `bias` -> `report`, with `eval` reading truth and tracker output.
+//! `track` + `bias` -> `registration` -> `report`, with `eval` reading truth
+//! and tracker output.
 
 pub mod bias;
 pub mod eval;
@@ -10,6 +11,7 @@ pub mod fusion;
 pub mod geo;
 pub mod ingest;
 pub mod model;
+pub mod registration;
 pub mod report;
 pub mod sim;
 pub mod store;

@@ -331,6 +331,30 @@ pub struct Observation {
     /// Tentative tracks' deviations are mostly noise and clutter: the bias
     /// control may ignore them.
     pub confirmed: bool,
+    /// The plot as the sensor reported it, before any correction, and the
+    /// height its projection used: the whole-night registration models the
+    /// raw measurement itself, so that its estimate does not depend on the
+    /// corrections the online control had in force.
+    pub reported: ReportedPlot,
+}
+
+/// A plot's reported measurement and the height the tracker projected it
+/// at (see [`Observation::reported`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReportedPlot {
+    /// Reported (uncorrected) time, ns since the epoch.
+    pub time_ns: i64,
+    /// Reported slant range (m) and azimuth (rad).
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    /// The plot's own Mode C height (m), if it has one.
+    pub mode_c_m: Option<f64>,
+    /// The height the projection used (m): the Mode C height, else the
+    /// track's height estimate, else the default cruise height.
+    pub alt_m: f64,
+    /// Whether `alt_m` comes from a barometric measurement (the plot's or
+    /// the track's Mode C) rather than the default guess.
+    pub alt_measured: bool,
 }
 
 /// The corrections the bias control asks the replay to apply to a sensor's

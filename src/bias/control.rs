@@ -1149,6 +1149,7 @@ mod tests {
                 dxy_dheight: [0.0, 0.0],
                 maneuvering: false,
                 confirmed: true,
+                reported: Default::default(),
             };
             ctl.observe(&o);
             off.observe(&o);
@@ -1194,6 +1195,7 @@ mod tests {
                     dxy_dheight: [0.0, 0.0],
                     maneuvering: false,
                     confirmed: true,
+                reported: Default::default(),
                 };
                 ctl.observe(&o);
             }
@@ -1228,6 +1230,7 @@ mod tests {
             dxy_dheight: [0.0, 0.0],
             maneuvering: false,
             confirmed: true,
+                reported: Default::default(),
         });
         assert_eq!(ctl.weights_at, None);
     }

@@ -10,6 +10,7 @@ use anyhow::Context;
 use radalign::bias::pipelined::Pipelined;
 use radalign::bias::{BiasConfig, BiasControl};
 use radalign::model::NoFeedback;
+use radalign::registration::{self, Collector, RegistrationConfig, WithRegistration};
 use radalign::store::prefetch::Prefetched;
 use radalign::store::{StoreReader, TimeRange};
 use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackerConfig};
@@ -23,6 +24,7 @@ use serde::{Deserialize, Serialize};
 pub struct ReplayConfig {
     pub tracker: TrackerConfig,
     pub bias: BiasConfig,
+    pub registration: RegistrationConfig,
 }
 
 #[derive(clap::Args)]
@@ -91,6 +93,12 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         .validate()
         .map_err(anyhow::Error::from)
         .and_then(|()| config.bias.validate().map_err(anyhow::Error::from))
+        .and_then(|()| {
+            config
+                .registration
+                .validate()
+                .map_err(|e| anyhow::anyhow!(e))
+        })
         .with_context(|| {
             format!(
                 "config {}",
@@ -173,10 +181,18 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             args.time_reference.clone(),
         )
         .context("bias control")?;
-        Some(match &prior {
+        let control = match &prior {
             Some(p) => control.with_prior(p).context("bias control")?,
             None => control,
-        })
+        };
+        // The whole-night registration sees the same observations beside
+        // the control (on its thread when it is pipelined).
+        let collector = Collector::new(
+            &sensors,
+            radalign::track::tracker::plane_centre(&sensors),
+            config.registration.clone(),
+        );
+        Some(WithRegistration::new(control, collector))
     };
     // The bias control runs on its own thread (same results, see
     // `bias::pipelined`) unless it applies track-specific corrections.
@@ -201,10 +217,37 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         },
     };
     let summary = summary.with_context(|| format!("replaying {}", args.store.display()))?;
-    if let Some(b) = bias {
-        b.finish()
+    let reg_path = args.out.join(registration::REGISTRATION_FILE);
+    // A registration.json of an earlier run in this folder must not survive
+    // a run that writes none.
+    match std::fs::remove_file(&reg_path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e).with_context(|| format!("removing {}", reg_path.display())),
+    }
+    if let Some(WithRegistration { inner, collector }) = bias {
+        let result = inner.finish();
+        result
             .write_run_files(&args.out)
             .with_context(|| format!("writing bias files in {}", args.out.display()))?;
+        if config.registration.enabled {
+            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+            let groups = registration::gauge_groups(&result.json.groups, &ids);
+            let reference = args
+                .time_reference
+                .as_ref()
+                .and_then(|r| ids.iter().position(|i| i == r))
+                .map(|i| i as radalign::model::SensorIdx);
+            let reg = registration::solve(
+                &collector.finish(),
+                &ids,
+                &groups,
+                reference,
+                &config.registration,
+            );
+            reg.write(&args.out)
+                .with_context(|| format!("writing registration in {}", args.out.display()))?;
+        }
     }
     let mut config_json = serde_json::to_value(&config)?;
     if args.no_bias {

@@ -18,7 +18,7 @@ use super::grid::Grid;
 use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
 use super::table::IdTable;
 use crate::geo::{local_earth_radius, Geodetic, SensorGeometry, SystemPlane};
-use crate::model::{BiasFeedback, Observation, Plot, Sensor, SensorIdx};
+use crate::model::{BiasFeedback, Observation, Plot, ReportedPlot, Sensor, SensorIdx};
 
 /// One sensor as the tracker uses it.
 #[derive(Debug, Clone)]
@@ -813,6 +813,14 @@ impl Tracker {
             dxy_dheight: [baro[0], baro[1]],
             maneuvering,
             confirmed,
+            reported: ReportedPlot {
+                time_ns: cp.plot.time_ns,
+                range_m: cp.plot.range_m,
+                azimuth_rad: cp.plot.azimuth_deg.to_radians(),
+                mode_c_m: cp.plot.height_m,
+                alt_m: ev.alt_m,
+                alt_measured: cp.plot.height_m.is_some() || tr.alt.measured,
+            },
         });
         let row = self.track_row(id, cp);
         out.sink.track(&row)?;

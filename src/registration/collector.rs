@@ -1,0 +1,218 @@
+//! Cuts the replay's associations into track segments and sums their
+//! reduced normal equations per time bin. Memory holds only the open
+//! segments of live tracks and one `P x P` system per bin (P = 5 per
+//! sensor), independent of the number of plots. Must not know the
+//! measurement model (`segment`) or how the sums are solved (`solve`).
+
+use std::collections::{BTreeMap, HashMap};
+
+use super::config::RegistrationConfig;
+use super::segment::{reduce, Dropped, SegPlot, SensorModel};
+use super::NPAR;
+use crate::geo::{Geodetic, SensorGeometry, SystemPlane};
+use crate::model::{Observation, PlotCorrection, Sensor, SensorIdx};
+
+/// The sums of one time bin.
+#[derive(Debug, Clone)]
+pub struct Bin {
+    /// Row-major `P x P`.
+    pub n: Vec<f64>,
+    pub g: Vec<f64>,
+    pub c: f64,
+    pub dof: f64,
+    pub segments: u64,
+    /// Plots used per sensor.
+    pub plots: Vec<u64>,
+}
+
+impl Bin {
+    fn new(p: usize, sensors: usize) -> Self {
+        Bin {
+            n: vec![0.0; p * p],
+            g: vec![0.0; p],
+            c: 0.0,
+            dof: 0.0,
+            segments: 0,
+            plots: vec![0; sensors],
+        }
+    }
+}
+
+/// Counts of what happened to the segments.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SegmentCounts {
+    pub used: u64,
+    pub single_sensor: u64,
+    pub misfit: u64,
+    pub degenerate: u64,
+    /// Plots given zero weight inside used segments.
+    pub rejected_plots: u64,
+    /// Plots the tracker flagged as manoeuvring (left out).
+    pub maneuvering_plots: u64,
+}
+
+/// Everything collected, handed to the solver.
+#[derive(Debug, Clone)]
+pub struct Collected {
+    pub sensors: usize,
+    pub bin_ns: i64,
+    /// Bin index (time / bin_ns) -> sums, ascending.
+    pub bins: BTreeMap<i64, Bin>,
+    pub counts: SegmentCounts,
+}
+
+/// The segment collector; fed through [`super::WithRegistration`].
+pub struct Collector {
+    cfg: RegistrationConfig,
+    models: Vec<SensorModel>,
+    open: HashMap<u64, Vec<SegPlot>>,
+    bins: BTreeMap<i64, Bin>,
+    bin_ns: i64,
+    counts: SegmentCounts,
+}
+
+impl Collector {
+    pub fn new(sensors: &[Sensor], plane_centre: (f64, f64), cfg: RegistrationConfig) -> Self {
+        let plane = SystemPlane::new(plane_centre.0, plane_centre.1);
+        let models = sensors
+            .iter()
+            .map(|s| SensorModel {
+                geom: SensorGeometry::new(
+                    Geodetic {
+                        lat_deg: s.lat_deg,
+                        lon_deg: s.lon_deg,
+                        alt_m: s.alt_m,
+                    },
+                    &plane,
+                ),
+                sigma_range_m: s.sigma_range_m,
+                sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
+                site_alt_m: s.alt_m,
+            })
+            .collect();
+        let bin_ns = (cfg.bin_s * 1e9).round().max(1.0) as i64;
+        Collector {
+            cfg,
+            models,
+            open: HashMap::new(),
+            bins: BTreeMap::new(),
+            bin_ns,
+            counts: SegmentCounts::default(),
+        }
+    }
+
+    /// One associated plot with the correction that was in force for it.
+    pub fn observe(&mut self, o: &Observation, corr: &PlotCorrection) {
+        if !self.cfg.enabled || !o.confirmed {
+            return;
+        }
+        if o.maneuvering {
+            self.counts.maneuvering_plots += 1;
+            self.close(o.track_id);
+            return;
+        }
+        let r = &o.reported;
+        if !(r.range_m.is_finite() && r.range_m > 0.0 && r.azimuth_rad.is_finite()) {
+            return;
+        }
+        let plot = SegPlot {
+            sensor: o.sensor,
+            time_ns: r.time_ns,
+            range_m: r.range_m,
+            azimuth_rad: r.azimuth_rad,
+            mode_c_m: r.mode_c_m,
+            alt_m: r.alt_m,
+            alt_measured: r.alt_measured,
+            corr: [
+                corr.range_offset_m,
+                corr.range_gain_ppm,
+                corr.azimuth_bias_rad,
+                corr.time_offset_ns as f64 * 1e-9,
+            ],
+        };
+        let max_span = (self.cfg.segment_max_s * 1e9) as i64;
+        let max_gap = (self.cfg.segment_max_gap_s * 1e9) as i64;
+        let cut = match self.open.get(&o.track_id) {
+            Some(seg) if !seg.is_empty() => {
+                let first = seg[0].time_ns;
+                let last = seg[seg.len() - 1].time_ns;
+                r.time_ns - first > max_span || r.time_ns - last > max_gap
+            }
+            _ => false,
+        };
+        if cut {
+            self.close(o.track_id);
+        }
+        self.open.entry(o.track_id).or_default().push(plot);
+    }
+
+    /// The track is gone: its open segment is complete.
+    pub fn track_ended(&mut self, track_id: u64) {
+        self.close(track_id);
+    }
+
+    fn close(&mut self, track_id: u64) {
+        let Some(seg) = self.open.remove(&track_id) else {
+            return;
+        };
+        if seg.is_empty() {
+            return;
+        }
+        match reduce(&seg, &self.models, &self.cfg) {
+            Ok(red) => {
+                self.counts.used += 1;
+                self.counts.rejected_plots += red.rejected;
+                let s = self.models.len();
+                let p = NPAR * s;
+                let bin = self
+                    .bins
+                    .entry(red.time_ns.div_euclid(self.bin_ns))
+                    .or_insert_with(|| Bin::new(p, s));
+                let m = red.sensors.len();
+                let nb = NPAR * m;
+                let gidx: Vec<usize> = red
+                    .sensors
+                    .iter()
+                    .flat_map(|&si| (0..NPAR).map(move |k| NPAR * si as usize + k))
+                    .collect();
+                for i in 0..nb {
+                    bin.g[gidx[i]] += red.g[i];
+                    let row = gidx[i] * p;
+                    for j in 0..nb {
+                        bin.n[row + gidx[j]] += red.n[i * nb + j];
+                    }
+                }
+                bin.c += red.c;
+                bin.dof += red.dof;
+                bin.segments += 1;
+                for (k, &si) in red.sensors.iter().enumerate() {
+                    bin.plots[si as usize] += red.used[k];
+                }
+            }
+            Err(Dropped::SingleSensor) => self.counts.single_sensor += 1,
+            Err(Dropped::Misfit) => self.counts.misfit += 1,
+            Err(Dropped::Degenerate) => self.counts.degenerate += 1,
+        }
+    }
+
+    /// Closes every open segment (in track-id order) and hands the sums
+    /// over.
+    pub fn finish(mut self) -> Collected {
+        let mut ids: Vec<u64> = self.open.keys().copied().collect();
+        ids.sort_unstable();
+        for id in ids {
+            self.close(id);
+        }
+        Collected {
+            sensors: self.models.len(),
+            bin_ns: self.bin_ns,
+            bins: self.bins,
+            counts: self.counts,
+        }
+    }
+}
+
+/// Index of a sensor's parameter in the `P` vector.
+pub fn index(sensor: SensorIdx, param: usize) -> usize {
+    NPAR * sensor as usize + param
+}

@@ -1,0 +1,527 @@
+//! One track segment's contribution to the whole-night registration: the
+//! segment's plots, a smooth trajectory fitted to them with robust weights,
+//! and the segment's normal equations with the trajectory eliminated (its
+//! Schur complement), so that only the sensors x parameters block is kept.
+//! Owns the measurement model; must not know how segments are cut from the
+//! replay or how the reduced systems are summed.
+//!
+//! The model is written on the raw reported measurement, in the sensor's
+//! polar coordinates, where the four contract biases enter linearly
+//! (CONTRACT section 2):
+//!
+//! - range = (1 + k) rho(x(t - dt), H) + dr
+//! - azimuth = alpha(x(t - dt), H) + dtheta
+//!
+//! with `x` the segment's quadratic trajectory in the system plane and `H`
+//! the target's height: the plot's Mode C minus the sensor's height
+//! nuisance `dh` (barometric minus true), or, for a plot without Mode C,
+//! the height the tracker used plus a segment height offset (a trajectory
+//! parameter with a prior). The trajectory and the polar mapping are
+//! linearised at a fit made with the corrections the online control had in
+//! force; the biases themselves enter exactly, so the estimate does not
+//! depend on how good those corrections were beyond second order.
+
+use nalgebra::{Matrix2, Matrix6, SMatrix, SVector, Vector2, Vector6};
+
+use super::config::RegistrationConfig;
+use super::NPAR;
+use crate::geo::SensorGeometry;
+use crate::model::SensorIdx;
+
+/// Trajectory parameters: position, velocity, acceleration (x, y
+/// interleaved) and the segment height offset.
+const NTRAJ: usize = 7;
+
+/// One plot of a segment, as reported, with the correction in force when
+/// it was associated (the linearisation point).
+#[derive(Debug, Clone, Copy)]
+pub struct SegPlot {
+    pub sensor: SensorIdx,
+    /// Reported time (ns).
+    pub time_ns: i64,
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    pub mode_c_m: Option<f64>,
+    /// Height the tracker projected the plot at (m).
+    pub alt_m: f64,
+    pub alt_measured: bool,
+    /// Correction in force: range offset (m), gain (ppm), azimuth (rad),
+    /// time offset (s).
+    pub corr: [f64; 4],
+}
+
+/// What a sensor contributes, needed to evaluate its plots.
+#[derive(Debug, Clone)]
+pub struct SensorModel {
+    pub geom: SensorGeometry,
+    pub sigma_range_m: f64,
+    pub sigma_azimuth_rad: f64,
+    pub site_alt_m: f64,
+}
+
+/// Why a segment gave nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dropped {
+    /// Fewer than two sensors with enough plots: the trajectory absorbs
+    /// everything a single sensor says about its biases.
+    SingleSensor,
+    /// The robust fit still does not describe the plots (a manoeuvre the
+    /// quadratic cannot follow, a misassociated track).
+    Misfit,
+    /// A plot projected to a non-finite position or the system was singular.
+    Degenerate,
+}
+
+/// A segment's reduced normal equations in the biases of the sensors it
+/// involves (`sensors`, ascending; parameters `NPAR` per sensor in the
+/// order of `super::Param`).
+#[derive(Debug, Clone)]
+pub struct Reduced {
+    pub time_ns: i64,
+    pub sensors: Vec<SensorIdx>,
+    /// Row-major `(NPAR m) x (NPAR m)`.
+    pub n: Vec<f64>,
+    pub g: Vec<f64>,
+    /// Weighted sum of squares of the absolute pseudo-measurements after the
+    /// trajectory's elimination: with `n` and `g`, the residual sum of
+    /// squares at any bias vector.
+    pub c: f64,
+    /// Degrees of freedom of the residual (plot equations minus trajectory
+    /// parameters).
+    pub dof: f64,
+    /// Plots used per involved sensor (weight > 0), same order as `sensors`.
+    pub used: Vec<u64>,
+    /// Plots the robust fit gave zero weight.
+    pub rejected: u64,
+}
+
+fn huber(d: f64, k: f64, reject: f64) -> f64 {
+    if !d.is_finite() || d > reject {
+        0.0
+    } else if d <= k {
+        1.0
+    } else {
+        k / d
+    }
+}
+
+fn feasible_alt(site_alt_m: f64, range_m: f64, alt_m: f64) -> f64 {
+    let reach = 0.9 * range_m;
+    alt_m.clamp(site_alt_m - reach, site_alt_m + reach)
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut x = a.rem_euclid(t);
+    if x > std::f64::consts::PI {
+        x -= t;
+    }
+    x
+}
+
+/// Basis of the quadratic trajectory at time `tau` (s): position row for x
+/// and y.
+fn phi(tau: f64) -> SMatrix<f64, 2, 6> {
+    let q = 0.5 * tau * tau;
+    SMatrix::<f64, 2, 6>::from_row_slice(&[
+        1.0, 0.0, tau, 0.0, q, 0.0, //
+        0.0, 1.0, 0.0, tau, 0.0, q,
+    ])
+}
+
+struct Prepared {
+    tau: f64,
+    xy: Vector2<f64>,
+    w_plane: Matrix2<f64>,
+    h0: f64,
+    weight: f64,
+}
+
+/// Reduces one segment (plots in any order, at least two sensors).
+pub fn reduce(
+    plots: &[SegPlot],
+    sensors: &[SensorModel],
+    cfg: &RegistrationConfig,
+) -> Result<Reduced, Dropped> {
+    let n = plots.len();
+    if n < 2 * cfg.min_plots_per_sensor as usize {
+        return Err(Dropped::SingleSensor);
+    }
+    let t_ref = plots[n / 2].time_ns;
+    // Plane positions with the corrections in force, for the robust fit.
+    let mut prep = Vec::with_capacity(n);
+    for p in plots {
+        let sm = &sensors[p.sensor as usize];
+        let [dr0, k0, th0, dt0] = p.corr;
+        let r_c = (p.range_m - dr0) / (1.0 + k0 * 1e-6);
+        let a_c = p.azimuth_rad - th0;
+        let h0 = feasible_alt(sm.site_alt_m, r_c, p.mode_c_m.unwrap_or(p.alt_m));
+        let (xy, j, dxy_dh) = sm.geom.plane_from_polar_with_height(r_c, a_c, h0);
+        let var_h = height_variance(p, cfg);
+        let rp = Matrix2::new(
+            sm.sigma_range_m * sm.sigma_range_m,
+            0.0,
+            0.0,
+            sm.sigma_azimuth_rad * sm.sigma_azimuth_rad,
+        );
+        let cov = j * rp * j.transpose() + dxy_dh * dxy_dh.transpose() * var_h;
+        let Some(w_plane) = cov.try_inverse() else {
+            return Err(Dropped::Degenerate);
+        };
+        if !(xy[0].is_finite() && xy[1].is_finite() && w_plane.iter().all(|v| v.is_finite())) {
+            return Err(Dropped::Degenerate);
+        }
+        let tau = (p.time_ns - t_ref) as f64 * 1e-9 - dt0;
+        prep.push(Prepared {
+            tau,
+            xy,
+            w_plane,
+            h0,
+            weight: 1.0,
+        });
+    }
+    // Iteratively reweighted fit of the quadratic (Huber weights on the
+    // Mahalanobis distance, gross outliers rejected).
+    let mut theta = Vector6::<f64>::zeros();
+    for it in 0..5 {
+        let mut m = Matrix6::<f64>::zeros();
+        let mut b = Vector6::<f64>::zeros();
+        for q in &prep {
+            if q.weight == 0.0 {
+                continue;
+            }
+            let f = phi(q.tau);
+            let fw = f.transpose() * q.w_plane * q.weight;
+            m += fw * f;
+            b += fw * q.xy;
+        }
+        let Some(ch) = m.cholesky() else {
+            return Err(Dropped::Degenerate);
+        };
+        theta = ch.solve(&b);
+        if it == 4 {
+            break;
+        }
+        for q in prep.iter_mut() {
+            let e = q.xy - phi(q.tau) * theta;
+            let d = (e.transpose() * q.w_plane * e)[(0, 0)].max(0.0).sqrt();
+            q.weight = huber(d, cfg.huber_k, cfg.reject_sigmas);
+        }
+    }
+    // Per-sensor plot counts after the robust weights; sensors with too few
+    // plots leave the segment.
+    let mut slots: Vec<SensorIdx> = plots.iter().map(|p| p.sensor).collect();
+    slots.sort_unstable();
+    slots.dedup();
+    let mut counts = vec![0u64; slots.len()];
+    for (p, q) in plots.iter().zip(&prep) {
+        if q.weight > 0.0 {
+            counts[slots.binary_search(&p.sensor).unwrap()] += 1;
+        }
+    }
+    let keep: Vec<bool> = counts
+        .iter()
+        .map(|&c| c >= cfg.min_plots_per_sensor as u64)
+        .collect();
+    if keep.iter().filter(|&&k| k).count() < 2 {
+        return Err(Dropped::SingleSensor);
+    }
+    let sensors_kept: Vec<SensorIdx> = slots
+        .iter()
+        .zip(&keep)
+        .filter(|(_, &k)| k)
+        .map(|(&s, _)| s)
+        .collect();
+    let mut rejected = 0u64;
+    let mut chi2 = 0.0;
+    let mut used_n = 0usize;
+    for (p, q) in plots.iter().zip(prep.iter_mut()) {
+        if q.weight == 0.0 {
+            rejected += 1;
+            continue;
+        }
+        if sensors_kept.binary_search(&p.sensor).is_err() {
+            q.weight = 0.0;
+            continue;
+        }
+        let e = q.xy - phi(q.tau) * theta;
+        chi2 += (e.transpose() * q.w_plane * e)[(0, 0)] * q.weight;
+        used_n += 1;
+    }
+    let dof_fit = 2.0 * used_n as f64 - 6.0;
+    if dof_fit <= 0.0 || chi2 / dof_fit > cfg.max_segment_chi2 {
+        return Err(Dropped::Misfit);
+    }
+
+    // The linearised polar model at the fitted trajectory.
+    let m = sensors_kept.len();
+    let dim = NTRAJ + NPAR * m;
+    let mut mat = vec![0.0; dim * dim];
+    let mut rhs = vec![0.0; dim];
+    let mut c = 0.0;
+    let mut used = vec![0u64; m];
+    let mut hs_info = 0.0f64;
+    let mut has_free_height = false;
+    let deg = std::f64::consts::PI / 180.0;
+    for (p, q) in plots.iter().zip(&prep) {
+        if q.weight == 0.0 {
+            continue;
+        }
+        let slot = sensors_kept.binary_search(&p.sensor).unwrap();
+        used[slot] += 1;
+        let sm = &sensors[p.sensor as usize];
+        let [dr0, k0, th0, dt0] = p.corr;
+        let f = phi(q.tau);
+        let xy = f * theta;
+        let v = Vector2::new(theta[2] + theta[4] * q.tau, theta[3] + theta[5] * q.tau);
+        let (polar, h, g_up) = sm.geom.polar_from_plane_with_height(&xy, q.h0);
+        let rho = polar.range_m;
+        let scale = 1.0 + k0 * 1e-6;
+        let y = Vector2::new(
+            p.range_m - (scale * rho + dr0),
+            wrap_pi(p.azimuth_rad - (polar.azimuth_rad + th0)),
+        );
+        let mode_c = p.mode_c_m.is_some();
+        let var_c = if mode_c {
+            cfg.mode_c_sigma_m * cfg.mode_c_sigma_m
+        } else {
+            cfg.height_variation_sigma_m * cfg.height_variation_sigma_m
+        };
+        let r = Matrix2::new(
+            sm.sigma_range_m * sm.sigma_range_m,
+            0.0,
+            0.0,
+            sm.sigma_azimuth_rad * sm.sigma_azimuth_rad,
+        ) + g_up * g_up.transpose() * var_c;
+        let Some(w) = r.try_inverse() else {
+            return Err(Dropped::Degenerate);
+        };
+        let w = w * q.weight;
+        // Jacobian rows: trajectory (7) then this sensor's NPAR biases.
+        let hf = h * f * scale;
+        let mut a = SMatrix::<f64, 2, { NTRAJ + NPAR }>::zeros();
+        for col in 0..6 {
+            a[(0, col)] = hf[(0, col)];
+            a[(1, col)] = hf[(1, col)];
+        }
+        if !mode_c {
+            a[(0, 6)] = g_up[0];
+            a[(1, 6)] = g_up[1];
+            has_free_height = true;
+            let s = if p.alt_measured {
+                cfg.height_track_sigma_m
+            } else {
+                cfg.height_default_sigma_m
+            };
+            hs_info = hs_info.max(1.0 / (s * s));
+        }
+        let hv = h * v * 1e-3;
+        let b_cols: [[f64; 2]; NPAR] = [
+            [1.0, 0.0],
+            [rho * 1e-6, 0.0],
+            [0.0, 1e-3 * deg],
+            [-hv[0], -hv[1]],
+            if mode_c {
+                [-g_up[0], -g_up[1]]
+            } else {
+                [0.0, 0.0]
+            },
+        ];
+        for (k, col) in b_cols.iter().enumerate() {
+            a[(0, NTRAJ + k)] = col[0];
+            a[(1, NTRAJ + k)] = col[1];
+        }
+        let b0 = [dr0, k0, th0 / deg * 1e3, dt0 * 1e3, 0.0];
+        let mut y_abs = y;
+        for k in 0..NPAR {
+            y_abs[0] += b_cols[k][0] * b0[k];
+            y_abs[1] += b_cols[k][1] * b0[k];
+        }
+        if !(y_abs[0].is_finite() && y_abs[1].is_finite() && a.iter().all(|v| v.is_finite())) {
+            return Err(Dropped::Degenerate);
+        }
+        let aw = a.transpose() * w;
+        let local = aw * a;
+        let lrhs = aw * y_abs;
+        c += (y_abs.transpose() * w * y_abs)[(0, 0)];
+        // Scatter: local index -> global index in the segment system.
+        let base = NTRAJ + NPAR * slot;
+        let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
+        for i in 0..NTRAJ + NPAR {
+            let gi = map(i);
+            rhs[gi] += lrhs[i];
+            for j in 0..NTRAJ + NPAR {
+                mat[gi * dim + map(j)] += local[(i, j)];
+            }
+        }
+    }
+    // Segment height offset: prior (or pinned when every plot has Mode C).
+    mat[6 * dim + 6] += if has_free_height { hs_info } else { 1.0 };
+
+    // Eliminate the trajectory: N = Mbb - Mba Maa^-1 Mab.
+    let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| mat[i * dim + j]);
+    let Some(ch) = maa.cholesky() else {
+        return Err(Dropped::Degenerate);
+    };
+    let nb = dim - NTRAJ;
+    let ra = SVector::<f64, NTRAJ>::from_fn(|i, _| rhs[i]);
+    let x_a = ch.solve(&ra);
+    // Maa^-1 Mab, column by column.
+    let mut sol = vec![SVector::<f64, NTRAJ>::zeros(); nb];
+    for (j, s) in sol.iter_mut().enumerate() {
+        let col = SVector::<f64, NTRAJ>::from_fn(|i, _| mat[i * dim + NTRAJ + j]);
+        *s = ch.solve(&col);
+    }
+    let mut nred = vec![0.0; nb * nb];
+    let mut g = vec![0.0; nb];
+    for i in 0..nb {
+        let row_a = SVector::<f64, NTRAJ>::from_fn(|k, _| mat[(NTRAJ + i) * dim + k]);
+        g[i] = rhs[NTRAJ + i] - row_a.dot(&x_a);
+        for j in 0..nb {
+            nred[i * nb + j] = mat[(NTRAJ + i) * dim + NTRAJ + j] - row_a.dot(&sol[j]);
+        }
+    }
+    // Exact symmetry (the two triangles are computed in different orders).
+    for i in 0..nb {
+        for j in 0..i {
+            let v = 0.5 * (nred[i * nb + j] + nred[j * nb + i]);
+            nred[i * nb + j] = v;
+            nred[j * nb + i] = v;
+        }
+    }
+    let c_red = c - ra.dot(&x_a);
+    let dof = 2.0 * used_n as f64 - 6.0 - if has_free_height { 1.0 } else { 0.0 };
+    Ok(Reduced {
+        time_ns: t_ref,
+        sensors: sensors_kept,
+        n: nred,
+        g,
+        c: c_red,
+        dof,
+        used,
+        rejected,
+    })
+}
+
+fn height_variance(p: &SegPlot, cfg: &RegistrationConfig) -> f64 {
+    let s = if p.mode_c_m.is_some() {
+        cfg.mode_c_sigma_m
+    } else if p.alt_measured {
+        cfg.height_track_sigma_m
+    } else {
+        cfg.height_default_sigma_m
+    };
+    s * s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geo::{Geodetic, SystemPlane};
+
+    fn models() -> Vec<SensorModel> {
+        let plane = SystemPlane::new(50.0, 9.0);
+        [(50.0, 8.0), (50.5, 10.0), (49.6, 9.5)]
+            .iter()
+            .map(|&(lat, lon)| SensorModel {
+                geom: SensorGeometry::new(
+                    Geodetic {
+                        lat_deg: lat,
+                        lon_deg: lon,
+                        alt_m: 100.0,
+                    },
+                    &plane,
+                ),
+                sigma_range_m: 50.0,
+                sigma_azimuth_rad: 0.07f64.to_radians(),
+                site_alt_m: 100.0,
+            })
+            .collect()
+    }
+
+    /// Noise-free plots of a straight flight with known biases: the reduced
+    /// system's solution (with one clock pinned) is the truth.
+    #[test]
+    fn noise_free_segment_is_consistent_with_truth() {
+        let sm = models();
+        let cfg = RegistrationConfig::default();
+        let bias = [
+            [60.0, 200.0, 100.0, 150.0],
+            [-40.0, -100.0, -50.0, -80.0],
+            [20.0, 50.0, 80.0, 30.0],
+        ];
+        let t0 = 1_700_000_000_000_000_000i64;
+        let mut plots = Vec::new();
+        for k in 0..40 {
+            for (s, m) in sm.iter().enumerate() {
+                let t_true = 3.0 * k as f64 + 0.7 * s as f64;
+                let xy = Vector2::new(-20_000.0 + 220.0 * t_true, 5_000.0 + 60.0 * t_true);
+                let (pol, _, _) = m.geom.polar_from_plane_with_height(&xy, 9000.0);
+                let b = bias[s];
+                plots.push(SegPlot {
+                    sensor: s as SensorIdx,
+                    time_ns: t0 + ((t_true + b[3] * 1e-3) * 1e9) as i64,
+                    range_m: (1.0 + b[1] * 1e-6) * pol.range_m + b[0],
+                    azimuth_rad: pol.azimuth_rad + (b[2] * 1e-3_f64).to_radians(),
+                    mode_c_m: Some(9000.0),
+                    alt_m: 9000.0,
+                    alt_measured: true,
+                    // Linearised near, not at, the truth.
+                    corr: [
+                        b[0] + 15.0,
+                        b[1] - 20.0,
+                        (b[2] * 1e-3_f64 + 0.002).to_radians(),
+                        (b[3] + 25.0) * 1e-3,
+                    ],
+                });
+            }
+        }
+        let red = reduce(&plots, &sm, &cfg).expect("segment reduces");
+        assert_eq!(red.sensors, vec![0, 1, 2]);
+        // Residual of the truth: N b - g must vanish in every direction the
+        // segment observes.
+        let truth: Vec<f64> = bias
+            .iter()
+            .flat_map(|b| [b[0], b[1], b[2], b[3], 0.0])
+            .collect();
+        let nb = truth.len();
+        let mut worst: f64 = 0.0;
+        let mut scale: f64 = 0.0;
+        for i in 0..nb {
+            let nbi: f64 = (0..nb).map(|j| red.n[i * nb + j] * truth[j]).sum();
+            let mag: f64 = (0..nb).map(|j| (red.n[i * nb + j] * truth[j]).abs()).sum();
+            worst = worst.max((nbi - red.g[i]).abs());
+            scale = scale.max(mag);
+        }
+        // Only the linearisation's second-order terms remain.
+        assert!(worst <= 1e-4 * scale, "worst {worst} scale {scale}");
+        // The truth's residual sum of squares is (almost) zero.
+        let quad: f64 = (0..nb)
+            .map(|i| truth[i] * (0..nb).map(|j| red.n[i * nb + j] * truth[j]).sum::<f64>())
+            .sum();
+        let gb: f64 = (0..nb).map(|i| red.g[i] * truth[i]).sum();
+        let rss = red.c - 2.0 * gb + quad;
+        assert!(rss.abs() < 1e-3 * red.c.max(1.0), "rss {rss} c {}", red.c);
+    }
+
+    #[test]
+    fn one_sensor_gives_nothing() {
+        let sm = models();
+        let plots: Vec<SegPlot> = (0..20)
+            .map(|k| SegPlot {
+                sensor: 0,
+                time_ns: k * 4_000_000_000,
+                range_m: 100_000.0 + 800.0 * k as f64,
+                azimuth_rad: 1.0,
+                mode_c_m: Some(9000.0),
+                alt_m: 9000.0,
+                alt_measured: true,
+                corr: [0.0; 4],
+            })
+            .collect();
+        assert_eq!(
+            reduce(&plots, &sm, &RegistrationConfig::default()).unwrap_err(),
+            Dropped::SingleSensor
+        );
+    }
+}

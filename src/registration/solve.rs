@@ -1,0 +1,707 @@
+//! Solves the summed reduced system of the whole night: all sensors' range
+//! offset, gain, azimuth bias, clock offset and Mode C height nuisance at
+//! once, the clock gauge per group, standard errors from the reduced
+//! information inflated by the residual variance and checked against a
+//! robust (sandwich) estimate over the time bins, and bias steps found by a
+//! change-point scan over the bins. Owns no measurement model and no file
+//! format.
+
+use faer::Mat;
+
+use super::collector::{index, Collected};
+use super::config::RegistrationConfig;
+use super::file::{BiasStepOut, RegistrationJson, SegmentsOut, SensorRegistration};
+use super::{Param, NPAR, REGISTRATION_METHOD};
+use crate::bias::linalg::{cholesky, cholesky_inverse, cholesky_solve};
+use crate::model::SensorIdx;
+
+/// A group of the clock gauge (from the bias control's overlap graph).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GaugeGroup {
+    pub id: String,
+    pub sensors: Vec<SensorIdx>,
+    pub loosely_coupled: bool,
+}
+
+/// Weak priors that keep parameters without data finite (they then come
+/// out with a standard error of the prior and are reported null): m, ppm,
+/// mdeg, ms, m.
+const PRIOR_SIGMA: [f64; NPAR] = [1e4, 1e4, 1e4, 1e6, 2e3];
+/// A height nuisance left out is pinned at zero this tightly (m).
+const PINNED_SIGMA: f64 = 1e-3;
+/// Sensors need this many plots in used segments on each side of a step.
+const STEP_MIN_PLOTS: u64 = 100;
+
+/// A step parameter: `param` of the `P` vector changes by the extra
+/// unknown from bin key `from_bin` on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Extra {
+    param: usize,
+    from_bin: i64,
+}
+
+struct Solution {
+    /// Base parameters then the extras.
+    x: Vec<f64>,
+    /// Inverse of the regularised information (same order).
+    cov: Mat<f64>,
+}
+
+struct Problem<'a> {
+    col: &'a Collected,
+    p: usize,
+    /// Summed data information and score (no priors).
+    n: Vec<f64>,
+    g: Vec<f64>,
+    c: f64,
+    dof: f64,
+    plots: Vec<u64>,
+    pinned_height: Vec<bool>,
+    /// Clock components (sensors linked by clock information).
+    components: Vec<Vec<usize>>,
+}
+
+impl<'a> Problem<'a> {
+    fn new(col: &'a Collected, cfg: &RegistrationConfig) -> Self {
+        let s = col.sensors;
+        let p = NPAR * s;
+        let mut n = vec![0.0; p * p];
+        let mut g = vec![0.0; p];
+        let (mut c, mut dof) = (0.0, 0.0);
+        let mut plots = vec![0u64; s];
+        for b in col.bins.values() {
+            for (a, v) in n.iter_mut().zip(&b.n) {
+                *a += v;
+            }
+            for (a, v) in g.iter_mut().zip(&b.g) {
+                *a += v;
+            }
+            c += b.c;
+            dof += b.dof;
+            for (a, v) in plots.iter_mut().zip(&b.plots) {
+                *a += v;
+            }
+        }
+        let h = Param::Height as usize;
+        let pinned_height = (0..s)
+            .map(|i| {
+                let d = n[index(i as SensorIdx, h) * p + index(i as SensorIdx, h)];
+                !cfg.estimate_height || d <= 0.0
+            })
+            .collect();
+        // Union-find over clock couplings.
+        let mut parent: Vec<usize> = (0..s).collect();
+        fn find(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let t = Param::Time as usize;
+        for i in 0..s {
+            for j in (i + 1)..s {
+                let v = n[index(i as SensorIdx, t) * p + index(j as SensorIdx, t)];
+                if v != 0.0 {
+                    let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                    if a != b {
+                        parent[a.max(b)] = a.min(b);
+                    }
+                }
+            }
+        }
+        let mut components: Vec<Vec<usize>> = Vec::new();
+        let mut root_of = vec![usize::MAX; s];
+        for i in 0..s {
+            let r = find(&mut parent, i);
+            if root_of[r] == usize::MAX {
+                root_of[r] = components.len();
+                components.push(Vec::new());
+            }
+            components[root_of[r]].push(i);
+        }
+        Problem {
+            col,
+            p,
+            n,
+            g,
+            c,
+            dof,
+            plots,
+            pinned_height,
+            components,
+        }
+    }
+
+    /// Data information between extra `e`'s parameter and base parameter
+    /// `j`: the sums over the bins from the extra's start.
+    fn suffix_row(&self, from_bin: i64, row: usize) -> (Vec<f64>, f64) {
+        let mut r = vec![0.0; self.p];
+        let mut gs = 0.0;
+        for (_, b) in self.col.bins.range(from_bin..) {
+            let base = row * self.p;
+            for (a, v) in r.iter_mut().zip(&b.n[base..base + self.p]) {
+                *a += v;
+            }
+            gs += b.g[row];
+        }
+        (r, gs)
+    }
+
+    /// The information matrix (data only) and score of base + extras.
+    fn data_system(&self, extras: &[Extra]) -> (Vec<f64>, Vec<f64>) {
+        let p = self.p;
+        let d = p + extras.len();
+        let mut a = vec![0.0; d * d];
+        let mut rhs = vec![0.0; d];
+        for i in 0..p {
+            a[i * d..i * d + p].copy_from_slice(&self.n[i * p..(i + 1) * p]);
+            rhs[i] = self.g[i];
+        }
+        for (e, ex) in extras.iter().enumerate() {
+            let (row, gs) = self.suffix_row(ex.from_bin, ex.param);
+            let k = p + e;
+            for j in 0..p {
+                a[k * d + j] = row[j];
+                a[j * d + k] = row[j];
+            }
+            rhs[k] = gs;
+            for (f, fx) in extras.iter().enumerate() {
+                let (row2, _) = self.suffix_row(ex.from_bin.max(fx.from_bin), ex.param);
+                a[k * d + p + f] = row2[fx.param];
+            }
+        }
+        (a, rhs)
+    }
+
+    fn solve(&self, extras: &[Extra]) -> Option<Solution> {
+        let p = self.p;
+        let d = p + extras.len();
+        let (mut a, rhs) = self.data_system(extras);
+        for i in 0..self.col.sensors {
+            for k in 0..NPAR {
+                let j = index(i as SensorIdx, k);
+                let s = if k == Param::Height as usize && self.pinned_height[i] {
+                    PINNED_SIGMA
+                } else {
+                    PRIOR_SIGMA[k]
+                };
+                a[j * d + j] += 1.0 / (s * s);
+            }
+        }
+        // Each clock component's common shift is not observable: pin it
+        // with a penalty on the component's sum, scaled like its data.
+        let t = Param::Time as usize;
+        for comp in &self.components {
+            let idx: Vec<usize> = comp.iter().map(|&i| index(i as SensorIdx, t)).collect();
+            let lam = idx.iter().map(|&j| self.n[j * p + j]).sum::<f64>() / idx.len() as f64;
+            let lam = if lam > 0.0 { lam } else { 1.0 };
+            for &i in &idx {
+                for &j in &idx {
+                    a[i * d + j] += lam / idx.len() as f64;
+                }
+            }
+        }
+        let m = Mat::from_fn(d, d, |i, j| a[i * d + j]);
+        let l = cholesky(&m)?;
+        let mut b = Mat::from_fn(d, 1, |i, _| rhs[i]);
+        cholesky_solve(&l, &mut b);
+        let x: Vec<f64> = (0..d).map(|i| b[(i, 0)]).collect();
+        if !x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        Some(Solution {
+            x,
+            cov: cholesky_inverse(&l),
+        })
+    }
+
+    /// Bias vector in force in bin `key`.
+    fn effective(&self, sol: &Solution, extras: &[Extra], key: i64) -> Vec<f64> {
+        let mut beta = sol.x[..self.p].to_vec();
+        for (e, ex) in extras.iter().enumerate() {
+            if key >= ex.from_bin {
+                beta[ex.param] += sol.x[self.p + e];
+            }
+        }
+        beta
+    }
+
+    /// Per-bin residual scores `g_k - N_k beta_k`.
+    fn scores(&self, sol: &Solution, extras: &[Extra]) -> Vec<(i64, Vec<f64>)> {
+        let p = self.p;
+        self.col
+            .bins
+            .iter()
+            .map(|(&key, b)| {
+                let beta = self.effective(sol, extras, key);
+                let r = (0..p)
+                    .map(|i| {
+                        let row = &b.n[i * p..(i + 1) * p];
+                        b.g[i] - row.iter().zip(&beta).map(|(a, v)| a * v).sum::<f64>()
+                    })
+                    .collect();
+                (key, r)
+            })
+            .collect()
+    }
+
+    /// Residual sum of squares at the solution (data only).
+    fn chi2(&self, sol: &Solution, extras: &[Extra]) -> f64 {
+        let (a, rhs) = self.data_system(extras);
+        let d = rhs.len();
+        let x = &sol.x;
+        let mut quad = 0.0;
+        for i in 0..d {
+            quad += x[i] * (0..d).map(|j| a[i * d + j] * x[j]).sum::<f64>();
+        }
+        let gx: f64 = rhs.iter().zip(x).map(|(a, b)| a * b).sum();
+        (self.c - 2.0 * gx + quad).max(0.0)
+    }
+}
+
+/// Gauge transform of the clock entries: zero sum per group, or relative
+/// to the reference sensor in its group. Returns, per sensor, the weights
+/// `w` with `t_gauge(i) = sum_j w[j] t(j)`, or `None` where the clock is not
+/// reported (no group with another sensor).
+fn clock_gauge(
+    s: usize,
+    groups: &[GaugeGroup],
+    reference: Option<SensorIdx>,
+) -> Vec<Option<Vec<(usize, f64)>>> {
+    let mut out = vec![None; s];
+    for g in groups {
+        if g.sensors.len() < 2 {
+            continue;
+        }
+        let has_ref = reference.filter(|r| g.sensors.contains(r));
+        for &i in &g.sensors {
+            let w: Vec<(usize, f64)> = match has_ref {
+                Some(r) => {
+                    if i == r {
+                        vec![(i as usize, 0.0)]
+                    } else {
+                        vec![(i as usize, 1.0), (r as usize, -1.0)]
+                    }
+                }
+                None => {
+                    let n = g.sensors.len() as f64;
+                    g.sensors
+                        .iter()
+                        .map(|&j| (j as usize, if j == i { 1.0 - 1.0 / n } else { -1.0 / n }))
+                        .collect()
+                }
+            };
+            out[i as usize] = Some(w);
+        }
+    }
+    out
+}
+
+/// A reported quantity: a linear combination of the solution.
+type Combo = Vec<(usize, f64)>;
+
+fn value(x: &[f64], c: &Combo) -> f64 {
+    c.iter().map(|&(i, w)| w * x[i]).sum()
+}
+
+fn variance(cov: &Mat<f64>, c: &Combo) -> f64 {
+    let mut v = 0.0;
+    for &(i, wi) in c {
+        for &(j, wj) in c {
+            v += wi * wj * cov[(i, j)];
+        }
+    }
+    v.max(0.0)
+}
+
+/// Runs the whole solve. `ids` are the sensor ids (store order), `groups`
+/// the clock gauge groups, `reference` the time reference.
+pub fn solve(
+    col: &Collected,
+    ids: &[String],
+    groups: &[GaugeGroup],
+    reference: Option<SensorIdx>,
+    cfg: &RegistrationConfig,
+) -> RegistrationJson {
+    let mut prob = Problem::new(col, cfg);
+    let s = col.sensors;
+    let p = prob.p;
+    let mut sol = prob.solve(&[]);
+    // The height nuisance stays only where it does not blur the range
+    // offset beyond the allowed inflation.
+    if let Some(so) = &sol {
+        let mut changed = false;
+        for i in 0..s {
+            if prob.pinned_height[i] {
+                continue;
+            }
+            let (r, h) = (
+                index(i as SensorIdx, Param::RangeOffset as usize),
+                index(i as SensorIdx, Param::Height as usize),
+            );
+            let (vr, vh, vrh) = (so.cov[(r, r)], so.cov[(h, h)], so.cov[(r, h)]);
+            let cond = (vr - vrh * vrh / vh).max(0.0);
+            if vr > cfg.max_height_inflation.powi(2) * cond {
+                prob.pinned_height[i] = true;
+                changed = true;
+            }
+        }
+        if changed {
+            sol = prob.solve(&[]);
+        }
+    }
+    let mut extras: Vec<Extra> = Vec::new();
+    let mut s2 = 1.0;
+    if let Some(so) = &sol {
+        let dof = prob.dof - active_params(&prob) as f64;
+        if dof > 0.0 {
+            s2 = (prob.chi2(so, &extras) / dof).max(1.0);
+        }
+    }
+    // Greedy change-point search: the most significant step first, then
+    // the rest given it.
+    if let Some(mut so) = sol.take() {
+        for _ in 0..(2 * s) {
+            let Some(best) = best_step(&prob, &so, &extras, s2, cfg) else {
+                break;
+            };
+            let mut trial = extras.clone();
+            trial.push(best);
+            match prob.solve(&trial) {
+                Some(ns) => {
+                    extras = trial;
+                    so = ns;
+                }
+                None => break,
+            }
+        }
+        sol = Some(so);
+    }
+    let chi2 = sol.as_ref().map_or(0.0, |so| prob.chi2(so, &extras));
+    let dof = prob.dof - active_params(&prob) as f64 - extras.len() as f64;
+    if dof > 0.0 {
+        s2 = (chi2 / dof).max(1.0);
+    }
+    let gauge = clock_gauge(s, groups, reference);
+    let group_of: Vec<Option<&GaugeGroup>> = (0..s)
+        .map(|i| groups.iter().find(|g| g.sensors.contains(&(i as SensorIdx))))
+        .collect();
+
+    // Reported combinations (end state: base plus every step).
+    let end_combo = |i: usize, k: usize| -> Option<Combo> {
+        let mut c: Combo = if k == Param::Time as usize {
+            gauge[i]
+                .as_ref()?
+                .iter()
+                .map(|&(j, w)| (index(j as SensorIdx, k), w))
+                .collect()
+        } else {
+            vec![(index(i as SensorIdx, k), 1.0)]
+        };
+        let base: Vec<(usize, f64)> = c.clone();
+        for (e, ex) in extras.iter().enumerate() {
+            for &(j, w) in &base {
+                if ex.param == j {
+                    c.push((p + e, w));
+                }
+            }
+        }
+        Some(c)
+    };
+    let start_combo = |i: usize, k: usize| -> Option<Combo> {
+        if k == Param::Time as usize {
+            Some(
+                gauge[i]
+                    .as_ref()?
+                    .iter()
+                    .map(|&(j, w)| (index(j as SensorIdx, k), w))
+                    .collect(),
+            )
+        } else {
+            Some(vec![(index(i as SensorIdx, k), 1.0)])
+        }
+    };
+    // Robust variance of a combination: the spread of its influence over
+    // the time bins.
+    let scores = sol
+        .as_ref()
+        .map(|so| prob.scores(so, &extras))
+        .unwrap_or_default();
+    let sandwich = |so: &Solution, c: &Combo| -> f64 {
+        let kb = scores.len();
+        if kb < 2 {
+            return 0.0;
+        }
+        let d = p + extras.len();
+        // Row of cov for the combination.
+        let row: Vec<f64> = (0..d)
+            .map(|j| c.iter().map(|&(i, w)| w * so.cov[(i, j)]).sum())
+            .collect();
+        let mut v = 0.0;
+        for (key, r) in &scores {
+            let mut u: f64 = row[..p].iter().zip(r).map(|(a, b)| a * b).sum();
+            for (e, ex) in extras.iter().enumerate() {
+                if *key >= ex.from_bin {
+                    u += row[p + e] * r[ex.param];
+                }
+            }
+            v += u * u;
+        }
+        v * kb as f64 / (kb - 1) as f64
+    };
+    let sigma_of = |so: &Solution, c: &Combo| -> f64 {
+        (s2 * variance(&so.cov, c)).max(sandwich(so, c)).sqrt()
+    };
+    let limits = [
+        cfg.max_sigma_range_m,
+        cfg.max_sigma_gain_ppm,
+        cfg.max_sigma_azimuth_deg * 1e3,
+        cfg.max_sigma_time_ms,
+        f64::INFINITY,
+    ];
+    // Units of the reported values: m, ppm, deg, ms, m.
+    let unit = [1.0, 1.0, 1e-3, 1.0, 1.0];
+    let mut sensors_out = Vec::with_capacity(s);
+    for i in 0..s {
+        let mut vals: [Option<(f64, f64)>; NPAR] = [None; NPAR];
+        let mut reason: Option<String> = None;
+        if let Some(so) = &sol {
+            if prob.plots[i] > 0 {
+                for k in 0..NPAR {
+                    if k == Param::Height as usize && prob.pinned_height[i] {
+                        continue;
+                    }
+                    let Some(c) = end_combo(i, k) else {
+                        continue;
+                    };
+                    let sd = sigma_of(so, &c);
+                    if sd.is_finite() && sd <= limits[k] {
+                        vals[k] = Some((value(&so.x, &c) * unit[k], sd * unit[k]));
+                    }
+                }
+            }
+        }
+        let spatial_ok = vals[..3].iter().all(|v| v.is_some());
+        if prob.plots[i] == 0 {
+            reason = Some("no overlap".into());
+        } else if !spatial_ok {
+            reason = Some("too little overlap".into());
+        } else if vals[Param::Time as usize].is_none() {
+            reason = Some(match group_of[i] {
+                Some(g) if g.loosely_coupled => "clock: loosely coupled".into(),
+                _ => "clock: no partner".into(),
+            });
+        }
+        let get = |k: usize| vals[k].map(|v| v.0);
+        let sig = |k: usize| vals[k].map(|v| v.1);
+        sensors_out.push(SensorRegistration {
+            id: ids[i].clone(),
+            range_offset_m: get(0),
+            range_offset_sigma_m: sig(0),
+            range_gain_ppm: get(1),
+            range_gain_sigma_ppm: sig(1),
+            azimuth_bias_deg: get(2),
+            azimuth_bias_sigma_deg: sig(2),
+            time_offset_ms: get(3),
+            time_offset_sigma_ms: sig(3),
+            height_offset_m: get(4),
+            height_offset_sigma_m: sig(4),
+            group: group_of[i].map(|g| g.id.clone()),
+            correctable: spatial_ok,
+            plots: prob.plots[i],
+            reason,
+        });
+    }
+    let mut steps = Vec::new();
+    if let Some(so) = &sol {
+        for (e, ex) in extras.iter().enumerate() {
+            let (i, k) = (ex.param / NPAR, ex.param % NPAR);
+            let (Some(cs), Some(ce)) = (start_combo(i, k), end_combo(i, k)) else {
+                continue;
+            };
+            let delta_sd = (s2 * so.cov[(p + e, p + e)]).sqrt();
+            let time_ns = ex.from_bin * col.bin_ns;
+            steps.push(BiasStepOut {
+                sensor: ids[i].clone(),
+                parameter: Param::ALL[k].name().to_string(),
+                time_ns,
+                time: crate::util::format_utc_ns(time_ns),
+                before: value(&so.x, &cs) * unit[k],
+                before_sigma: sigma_of(so, &cs) * unit[k],
+                after: value(&so.x, &ce) * unit[k],
+                after_sigma: sigma_of(so, &ce) * unit[k],
+                significance: (so.x[p + e] / delta_sd).abs(),
+            });
+        }
+    }
+    steps.sort_by(|a, b| {
+        (a.sensor.as_str(), a.time_ns, a.parameter.as_str()).cmp(&(
+            b.sensor.as_str(),
+            b.time_ns,
+            b.parameter.as_str(),
+        ))
+    });
+    let c = &col.counts;
+    RegistrationJson {
+        format: super::file::REGISTRATION_FORMAT.into(),
+        method: REGISTRATION_METHOD.into(),
+        time_gauge: match reference {
+            Some(r) => format!("relative to {} within its group; zero sum per other group", ids[r as usize]),
+            None => "zero sum per group".into(),
+        },
+        time_reference: reference.map(|r| ids[r as usize].clone()),
+        sensors: sensors_out,
+        steps,
+        chi2_per_dof: if dof > 0.0 { chi2 / dof } else { 0.0 },
+        degrees_of_freedom: dof.max(0.0),
+        bins: col.bins.len() as u64,
+        bin_s: col.bin_ns as f64 * 1e-9,
+        segments: SegmentsOut {
+            used: c.used,
+            single_sensor: c.single_sensor,
+            misfit: c.misfit,
+            degenerate: c.degenerate,
+            rejected_plots: c.rejected_plots,
+            maneuvering_plots: c.maneuvering_plots,
+        },
+    }
+}
+
+fn active_params(prob: &Problem) -> usize {
+    (0..prob.col.sensors)
+        .filter(|&i| prob.plots[i] > 0)
+        .map(|i| if prob.pinned_height[i] { NPAR - 1 } else { NPAR })
+        .sum()
+}
+
+/// The most significant step not yet in the model, if any passes the
+/// thresholds.
+fn best_step(
+    prob: &Problem,
+    sol: &Solution,
+    extras: &[Extra],
+    s2: f64,
+    cfg: &RegistrationConfig,
+) -> Option<Extra> {
+    let p = prob.p;
+    let d = p + extras.len();
+    let keys: Vec<i64> = prob.col.bins.keys().copied().collect();
+    if keys.len() < 3 {
+        return None;
+    }
+    let bin_ns = prob.col.bin_ns;
+    let side = (cfg.step_min_side_s * 1e9 / bin_ns as f64).ceil() as i64;
+    let scores = prob.scores(sol, extras);
+    let min_size = [
+        cfg.step_min_range_m,
+        cfg.step_min_gain_ppm,
+        cfg.step_min_azimuth_deg * 1e3,
+        cfg.step_min_time_ms,
+    ];
+    // Plots per sensor up to (not including) each bin.
+    let s = prob.col.sensors;
+    let total = &prob.plots;
+    let mut before = vec![0u64; s];
+    let (first, last) = (keys[0], keys[keys.len() - 1]);
+    // Suffix sums, built from the end.
+    let mut suffix_n = vec![0.0; p * p];
+    let mut suffix_r = vec![0.0; p];
+    let mut per_bin_before: Vec<Vec<u64>> = Vec::with_capacity(keys.len());
+    for b in prob.col.bins.values() {
+        per_bin_before.push(before.clone());
+        for (a, v) in before.iter_mut().zip(&b.plots) {
+            *a += v;
+        }
+    }
+    let extra_rows: Vec<Vec<Vec<f64>>> = extras
+        .iter()
+        .map(|ex| {
+            // For each extra, its suffix N rows for every base param: the
+            // column a_e of a candidate needs N summed from max(k, k_e).
+            let mut acc = vec![vec![0.0; p]; 1];
+            let (row, _) = prob.suffix_row(ex.from_bin, ex.param);
+            acc[0] = row;
+            acc
+        })
+        .collect();
+    let mut best: Option<(f64, Extra)> = None;
+    let bins: Vec<(&i64, &super::collector::Bin)> = prob.col.bins.iter().collect();
+    for (bi, (key, b)) in bins.iter().enumerate().rev() {
+        let key = **key;
+        for (a, v) in suffix_n.iter_mut().zip(&b.n) {
+            *a += v;
+        }
+        for (a, v) in suffix_r.iter_mut().zip(&scores[bi].1) {
+            *a += v;
+        }
+        if key - first < side || last + 1 - key < side {
+            continue;
+        }
+        for i in 0..s {
+            let (nb, na) = (per_bin_before[bi][i], total[i] - per_bin_before[bi][i]);
+            if nb < STEP_MIN_PLOTS || na < STEP_MIN_PLOTS {
+                continue;
+            }
+            for k in 0..4 {
+                let j = index(i as SensorIdx, k);
+                if extras.iter().any(|e| e.param == j) {
+                    continue;
+                }
+                if k == Param::Time as usize
+                    && prob
+                        .components
+                        .iter()
+                        .any(|c| c.len() < 2 && c.contains(&i))
+                {
+                    continue;
+                }
+                // Candidate column a (base + extras), diagonal dd, score e.
+                let mut a = vec![0.0; d];
+                for q in 0..p {
+                    a[q] = suffix_n[q * p + j];
+                }
+                for (e, ex) in extras.iter().enumerate() {
+                    a[p + e] = if key >= ex.from_bin {
+                        suffix_n[ex.param * p + j]
+                    } else {
+                        extra_rows[e][0][j]
+                    };
+                }
+                let dd = suffix_n[j * p + j];
+                let ev = suffix_r[j];
+                let mut quad = 0.0;
+                for q in 0..d {
+                    if a[q] == 0.0 {
+                        continue;
+                    }
+                    let mut acc = 0.0;
+                    for r in 0..d {
+                        acc += sol.cov[(q, r)] * a[r];
+                    }
+                    quad += a[q] * acc;
+                }
+                let schur = dd - quad;
+                if !(schur > 0.0) {
+                    continue;
+                }
+                let delta = ev / schur;
+                let var = s2 / schur;
+                let t = delta * delta / var;
+                if t < cfg.step_sigmas * cfg.step_sigmas || delta.abs() < min_size[k] {
+                    continue;
+                }
+                if best.is_none_or(|(bt, _)| t > bt) {
+                    best = Some((
+                        t,
+                        Extra {
+                            param: j,
+                            from_bin: key,
+                        },
+                    ));
+                }
+            }
+        }
+    }
+    best.map(|(_, e)| e)
+}
