@@ -3,9 +3,10 @@
 //! ingests both, replays each with the centralized tracker without and with
 //! bias control and with the track-fusion baseline, evaluates every run
 //! against the truth, compares the bias estimates with the truth and with
-//! the Cramer-Rao bound, and writes DIR/experiment.json and
+//! the Cramer-Rao bound (both the online control's and the whole-night
+//! registration's), and writes DIR/experiment.json and
 //! DIR/experiment.md. Library calls only; the work lives in `sim`,
-//! `ingest`, `track`, `bias`, `fusion` and `eval`.
+//! `ingest`, `track`, `bias`, `registration`, `fusion` and `eval`.
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +16,7 @@ use radalign::eval::crlb::{scenario_bounds, CrlbConfig, SensorBound};
 use radalign::eval::{evaluate_files, EvalConfig, EvalReport};
 use radalign::ingest::{ingest, IngestOptions};
 use radalign::model::{NoFeedback, Sensor};
+use radalign::registration::{self, Collector, RegistrationJson, WithRegistration};
 use radalign::sim::{self, Scenario};
 use radalign::store::{StoreReader, TimeRange};
 use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackError};
@@ -94,6 +96,8 @@ struct VariantResult {
     run_dir: String,
     metrics: EvalReport,
     bias: Option<BiasComparison>,
+    /// The whole-night registration's estimates of the same run.
+    registration: Option<BiasComparison>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -127,18 +131,58 @@ fn rms(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
 }
 
+/// One estimator's estimates of a sensor: range offset, gain, azimuth
+/// bias, time offset (contract units) and the clock group.
+struct EstimateRow {
+    id: String,
+    values: [Option<f64>; 4],
+    group: String,
+}
+
+fn online_rows(b: &radalign::bias::result::BiasJson) -> Vec<EstimateRow> {
+    b.sensors
+        .iter()
+        .map(|e| EstimateRow {
+            id: e.id.clone(),
+            values: [
+                e.range_offset_m,
+                e.range_gain_ppm,
+                e.azimuth_bias_deg,
+                e.time_offset_ms,
+            ],
+            group: e.group.clone(),
+        })
+        .collect()
+}
+
+fn registration_rows(r: &RegistrationJson) -> Vec<EstimateRow> {
+    r.sensors
+        .iter()
+        .map(|e| EstimateRow {
+            id: e.id.clone(),
+            values: [
+                e.range_offset_m,
+                e.range_gain_ppm,
+                e.azimuth_bias_deg,
+                e.time_offset_ms,
+            ],
+            group: e.group.clone().unwrap_or_default(),
+        })
+        .collect()
+}
+
 fn compare_biases(
     scenario: &Scenario,
     sensors: &[Sensor],
-    est: &radalign::bias::result::BiasJson,
+    est: &[EstimateRow],
     crlb: &[SensorBound],
 ) -> BiasComparison {
     let spec = |id: &str| scenario.sensors.iter().find(|s| s.id == id);
     // Truth clocks made zero-sum within each estimator group, the gauge in
     // which the estimates are reported.
     let mut group_mean = std::collections::BTreeMap::<String, (f64, usize)>::new();
-    for e in &est.sensors {
-        if let (Some(_), Some(sp)) = (e.time_offset_ms, spec(&e.id)) {
+    for e in est {
+        if let (Some(_), Some(sp)) = (e.values[3], spec(&e.id)) {
             let g = group_mean.entry(e.group.clone()).or_insert((0.0, 0));
             g.0 += sp.time_offset_ms;
             g.1 += 1;
@@ -148,7 +192,7 @@ fn compare_biases(
     let mut errs: [Vec<f64>; 4] = Default::default();
     let mut bnds: [Vec<f64>; 4] = Default::default();
     for s in sensors {
-        let Some(e) = est.sensors.iter().find(|e| e.id == s.id) else {
+        let Some(e) = est.iter().find(|e| e.id == s.id) else {
             continue;
         };
         let sp = spec(&s.id);
@@ -162,12 +206,7 @@ fn compare_biases(
             sp.map_or(0.0, |p| p.azimuth_bias_deg),
             t_clock,
         ];
-        let estimate = [
-            e.range_offset_m,
-            e.range_gain_ppm,
-            e.azimuth_bias_deg,
-            e.time_offset_ms,
-        ];
+        let estimate = e.values;
         let b = crlb.iter().find(|b| b.id == s.id);
         let crlb_sigma = [
             b.and_then(|b| b.range_offset_sigma_m),
@@ -222,7 +261,7 @@ fn run_variant(
     config: &ReplayConfig,
     arch: Arch,
     run_dir: &Path,
-) -> anyhow::Result<Option<radalign::bias::result::BiasJson>> {
+) -> anyhow::Result<Option<(radalign::bias::result::BiasJson, RegistrationJson)>> {
     mkdir(run_dir)?;
     let sensors = store.sensors().to_vec();
     let ids = sensors.iter().map(|s| s.id.clone()).collect();
@@ -248,17 +287,34 @@ fn run_variant(
             &mut sink,
         )?,
         Arch::CentralControl => {
-            let mut bc = BiasControl::new(&sensors, config.bias.clone(), true, None)?;
+            let bc = BiasControl::new(&sensors, config.bias.clone(), true, None)?;
+            let collector = Collector::new(
+                &sensors,
+                radalign::track::tracker::plane_centre(&sensors),
+                config.registration.clone(),
+            );
+            let mut fb = WithRegistration::new(bc, collector);
             let s = replay(
                 store.plots(all)?,
                 &sensors,
                 &config.tracker,
-                &mut bc,
+                &mut fb,
                 &mut sink,
             )?;
-            let result = bc.finish();
+            let WithRegistration { inner, collector } = fb;
+            let result = inner.finish();
             result.write_run_files(run_dir)?;
-            bias = Some(result.json.clone());
+            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+            let groups = registration::gauge_groups(&result.json.groups, &ids);
+            let reg = registration::solve(
+                &collector.finish(),
+                &ids,
+                &groups,
+                None,
+                &config.registration,
+            );
+            reg.write(run_dir)?;
+            bias = Some((result.json.clone(), reg));
             s
         }
     };
@@ -303,10 +359,19 @@ fn markdown(e: &Experiment) -> String {
             m.gospa.mean_m,
         ));
     }
-    for v in &e.variants {
-        let Some(b) = &v.bias else { continue };
+    let tables = e.variants.iter().flat_map(|v| {
+        [
+            v.bias.as_ref().map(|b| (v, "online bias control", b)),
+            v.registration
+                .as_ref()
+                .map(|b| (v, "whole-night registration", b)),
+        ]
+        .into_iter()
+        .flatten()
+    });
+    for (v, estimator, b) in tables {
         s.push_str(&format!(
-            "\n## Bias estimates: {} ({} biases)\n\n",
+            "\n## Bias estimates: {}, {estimator} ({} biases)\n\n",
             v.architecture,
             if v.biases { "with" } else { "without" }
         ));
@@ -405,7 +470,12 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
                 reference: !biased && arch == Arch::CentralNoControl,
                 run_dir: format!("{label}/{}", arch.name()),
                 metrics,
-                bias: est.map(|e| compare_biases(&sc, &sensors, &e, &crlb)),
+                bias: est
+                    .as_ref()
+                    .map(|(e, _)| compare_biases(&sc, &sensors, &online_rows(e), &crlb)),
+                registration: est.as_ref().map(|(_, r)| {
+                    compare_biases(&sc, &sensors, &registration_rows(r), &crlb)
+                }),
             });
         }
         // The geometry and noise are the same with and without biases; the

@@ -39,7 +39,17 @@ pub struct Observation {
     /// Expected number of plots this observation stands for (detection
     /// probability, or 1 for an actual plot).
     pub weight: f64,
+    /// d(slant range m, azimuth rad)/d(target height m) at a fixed plane
+    /// position: the lever of a Mode C height error.
+    pub g_up: Vector2<f64>,
+    /// The plot carries a Mode C height (a secondary sensor and a target
+    /// with a transponder), so a per-sensor Mode C height error enters it.
+    pub mode_c: bool,
 }
+
+/// Parameters per sensor inside [`information`]: the four biases and the
+/// Mode C height error (barometric minus true, m).
+const FULL: usize = PARAMS + 1;
 
 /// Bias Jacobian of one plot (2 x PARAMS): d(range, azimuth rad) / d(range
 /// offset m, gain ppm, azimuth deg, clock ms). A clock offset `dt` makes the
@@ -62,8 +72,50 @@ fn bias_jacobian(o: &Observation) -> Matrix2x4<f64> {
 /// sensor-major) from `segments`, each a list of plots sharing one unknown
 /// constant-velocity trajectory (position at the segment start, velocity):
 /// J = sum_seg (D - C^T A^+ C) with A, C, D the nuisance, cross and bias
-/// blocks of that segment's information.
+/// blocks of that segment's information. The Mode C height errors are
+/// ignored (taken as known to be zero).
 pub fn information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<f64> {
+    information_with_height(segments, n_sensors, false)
+}
+
+/// [`information`], optionally with a Mode C height error per sensor as a
+/// further nuisance (eliminated from the whole-network information, since
+/// it is common to all of a sensor's segments): the bound of an estimator
+/// that must find the barometric error itself.
+pub fn information_with_height(
+    segments: &[Vec<Observation>],
+    n_sensors: usize,
+    height_nuisance: bool,
+) -> DMatrix<f64> {
+    let full = full_information(segments, n_sensors);
+    let np = n_sensors * PARAMS;
+    let keep: Vec<usize> = (0..n_sensors)
+        .flat_map(|i| (0..PARAMS).map(move |q| i * FULL + q))
+        .collect();
+    let jb = DMatrix::from_fn(np, np, |r, c| full[(keep[r], keep[c])]);
+    if !height_nuisance {
+        return jb;
+    }
+    let hs: Vec<usize> = (0..n_sensors)
+        .map(|i| i * FULL + PARAMS)
+        .filter(|&h| full[(h, h)] > 0.0)
+        .collect();
+    if hs.is_empty() {
+        return jb;
+    }
+    let nh = hs.len();
+    let jhh = DMatrix::from_fn(nh, nh, |r, c| full[(hs[r], hs[c])]);
+    let jbh = DMatrix::from_fn(np, nh, |r, c| full[(keep[r], hs[c])]);
+    let Some(inv) = jhh.clone().cholesky().map(|c| c.inverse()) else {
+        return jb;
+    };
+    let j = jb - &jbh * inv * jbh.transpose();
+    let jt = j.transpose();
+    (j + jt) * 0.5
+}
+
+fn full_information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<f64> {
+    const PARAMS: usize = FULL;
     let np = n_sensors * PARAMS;
     let mut j = DMatrix::<f64>::zeros(np, np);
     for seg in segments {
@@ -88,7 +140,12 @@ pub fn information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<f
             let mut g = Matrix2x4::<f64>::zeros();
             g.fixed_view_mut::<2, 2>(0, 0).copy_from(&o.h);
             g.fixed_view_mut::<2, 2>(0, 2).copy_from(&(o.h * o.dt_s));
-            let b = bias_jacobian(o);
+            let mut b = SMatrix::<f64, 2, FULL>::zeros();
+            b.fixed_view_mut::<2, 4>(0, 0).copy_from(&bias_jacobian(o));
+            if o.mode_c {
+                b[(0, FULL - 1)] = -o.g_up[0];
+                b[(1, FULL - 1)] = -o.g_up[1];
+            }
             a += g.transpose() * w * g;
             let gb = g.transpose() * w * b;
             let bb = b.transpose() * w * b;
@@ -249,6 +306,9 @@ pub struct CrlbConfig {
     pub segment_s: f64,
     /// Detection probability assumed for every covered target. Default 1.
     pub pd: f64,
+    /// Count a Mode C height error per sensor as an unknown (the bias
+    /// control and the registration estimate it). Default true.
+    pub height_nuisance: bool,
 }
 
 impl Default for CrlbConfig {
@@ -256,6 +316,7 @@ impl Default for CrlbConfig {
         CrlbConfig {
             segment_s: 60.0,
             pd: 1.0,
+            height_nuisance: true,
         }
     }
 }
@@ -307,7 +368,7 @@ pub fn segments_from_truth(
             let jac = plane.plane_jacobian_from_enu(t.lat_deg, t.lon_deg);
             let vel = jac * Vector2::new(t.vel_east_mps, t.vel_north_mps);
             for (i, (s, g)) in sensors.iter().zip(&geos).enumerate() {
-                let (pol, h) = g.polar_from_plane(&xy, t.alt_m);
+                let (pol, h, g_up) = g.polar_from_plane_with_height(&xy, t.alt_m);
                 if !(pol.range_m.is_finite() && h.iter().all(|x| x.is_finite())) {
                     continue;
                 }
@@ -330,6 +391,8 @@ pub fn segments_from_truth(
                     sigma_range_m: s.sigma_range_m,
                     sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
                     weight: cfg.pd,
+                    g_up,
+                    mode_c: s.kind.has_secondary() && t.transponder,
                 });
             }
         }
@@ -348,7 +411,7 @@ pub fn scenario_bounds(
     cfg: &CrlbConfig,
 ) -> Vec<SensorBound> {
     let segs = segments_from_truth(truth, sensors, plane, cfg);
-    let j = information(&segs, sensors.len());
+    let j = information_with_height(&segs, sensors.len(), cfg.height_nuisance);
     let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
     bounds(&j, &ids)
         .into_iter()
@@ -380,6 +443,8 @@ mod tests {
             sigma_range_m: 50.0,
             sigma_azimuth_rad: 0.001,
             weight: 1.0,
+            g_up: Vector2::zeros(),
+            mode_c: false,
         }
     }
 

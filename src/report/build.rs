@@ -6,9 +6,10 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use super::model::{
-    GroupReport, InputSummary, PairReport, Report, SensorReport, Tool, TrackingReport,
-    REPORT_FORMAT,
+    GroupReport, InputSummary, OnlineEstimate, PairReport, RegistrationReport, Report,
+    SensorReport, Tool, TrackingReport, REPORT_FORMAT,
 };
+use crate::registration::RegistrationJson;
 use super::run::{counts_of, BiasJson, RunJson};
 use super::ReportError;
 use crate::model::{Sensor, SensorKind};
@@ -28,6 +29,7 @@ fn kind_name(k: SensorKind) -> &'static str {
 pub fn assemble(
     run: &RunJson,
     bias: Option<&BiasJson>,
+    registration: Option<&RegistrationJson>,
     bias_file: &str,
     sites: &[Sensor],
 ) -> Result<Report, ReportError> {
@@ -64,6 +66,10 @@ pub fn assemble(
                 } else {
                     "no bias control output".to_string()
                 }),
+                estimator: None,
+                height_offset_m: None,
+                height_offset_sigma_m: None,
+                online: None,
             },
         );
     }
@@ -93,6 +99,12 @@ pub fn assemble(
             s.samples = b.samples;
             s.weight = b.weight;
             s.reason = b.reason.clone();
+            s.estimator = Some("online".into());
+            s.height_offset_m = b.height_offset_m;
+            s.height_offset_sigma_m = b.height_offset_sigma_m;
+        }
+        if let Some(reg) = registration {
+            apply_registration(&mut sensors, reg, &err)?;
         }
 
         let mut group_ids = BTreeSet::new();
@@ -232,7 +244,62 @@ pub fn assemble(
             name: run.tool.name.clone(),
             version: run.tool.version.clone(),
         }),
+        registration: registration.filter(|_| bias.is_some()).map(|r| RegistrationReport {
+            method: r.method.clone(),
+            time_gauge: r.time_gauge.clone(),
+            chi2_per_dof: r.chi2_per_dof,
+            degrees_of_freedom: r.degrees_of_freedom,
+            segments: r.segments.clone(),
+            steps: r.steps.clone(),
+        }),
     };
     report.validate(bias_file)?;
     Ok(report)
+}
+
+/// The registration's estimates become the sensors' contract fields; the
+/// online control's move to `online`. The groups stay the control's (the
+/// registration solves its clocks in them).
+fn apply_registration(
+    sensors: &mut BTreeMap<String, SensorReport>,
+    reg: &RegistrationJson,
+    err: &dyn Fn(String) -> ReportError,
+) -> Result<(), ReportError> {
+    let mut seen = BTreeSet::new();
+    for r in &reg.sensors {
+        if !seen.insert(r.id.as_str()) {
+            return Err(err(format!("registration lists sensor {:?} twice", r.id)));
+        }
+        let s = sensors.get_mut(&r.id).ok_or_else(|| {
+            err(format!(
+                "registration sensor {:?} is not among run.json's sensors",
+                r.id
+            ))
+        })?;
+        s.online = Some(OnlineEstimate {
+            range_offset_m: s.range_offset_m,
+            range_offset_sigma_m: s.range_offset_sigma_m,
+            range_gain_ppm: s.range_gain_ppm,
+            range_gain_sigma_ppm: s.range_gain_sigma_ppm,
+            azimuth_bias_deg: s.azimuth_bias_deg,
+            azimuth_bias_sigma_deg: s.azimuth_bias_sigma_deg,
+            time_offset_ms: s.time_offset_ms,
+            time_offset_sigma_ms: s.time_offset_sigma_ms,
+            correctable: s.correctable,
+        });
+        s.range_offset_m = r.range_offset_m;
+        s.range_offset_sigma_m = r.range_offset_sigma_m;
+        s.range_gain_ppm = r.range_gain_ppm;
+        s.range_gain_sigma_ppm = r.range_gain_sigma_ppm;
+        s.azimuth_bias_deg = r.azimuth_bias_deg;
+        s.azimuth_bias_sigma_deg = r.azimuth_bias_sigma_deg;
+        s.time_offset_ms = r.time_offset_ms;
+        s.time_offset_sigma_ms = r.time_offset_sigma_ms;
+        s.height_offset_m = r.height_offset_m;
+        s.height_offset_sigma_m = r.height_offset_sigma_m;
+        s.correctable = r.correctable;
+        s.reason = r.reason.clone();
+        s.estimator = Some("registration".into());
+    }
+    Ok(())
 }

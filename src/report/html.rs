@@ -128,6 +128,79 @@ fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
     );
 }
 
+/// The whole-night registration beside the online control's final values,
+/// and the bias steps it found.
+fn registration(out: &mut String, r: &Report) {
+    let Some(reg) = &r.registration else {
+        return;
+    };
+    out.push_str("<h2>Whole-night registration and online control</h2>\n");
+    let _ = writeln!(
+        out,
+        "<p class=\"cap\" style=\"max-width:1100px\">The sensor table gives the whole-night registration ({}): all sensors estimated jointly from every track segment of the recording, clocks {}; residual chi-square per degree of freedom {:.2} ({} segments used, {} with one sensor only, {} dropped as misfits, {} plots rejected as outliers). Below, the online bias control's final values beside it; difference = registration - online.</p>",
+        esc(&reg.method),
+        esc(&reg.time_gauge),
+        reg.chi2_per_dof,
+        reg.segments.used,
+        reg.segments.single_sensor,
+        reg.segments.misfit,
+        reg.segments.rejected_plots,
+    );
+    out.push_str("<table><tr><th class=\"l\">sensor</th>");
+    for e in Estimate::ALL {
+        let _ = write!(
+            out,
+            "<th>{0} registration</th><th>{0} online</th><th>difference</th>",
+            esc(&format!("{} ({})", e.label(), e.unit()))
+        );
+    }
+    out.push_str("<th>Mode C height error (m)</th></tr>\n");
+    for s in &r.sensors {
+        let _ = write!(out, "<tr><td class=\"l\"><b>{}</b></td>", esc(&s.id));
+        let online = s.online.as_ref().map(|o| o.estimates());
+        for (k, (e, v, sg)) in s.estimates().into_iter().enumerate() {
+            let (ov, os) = online.map_or((None, None), |o| (o[k].1, o[k].2));
+            let diff = match (v, ov) {
+                (Some(a), Some(b)) => format!("{:+.*}", e.decimals(), a - b),
+                _ => "—".into(),
+            };
+            let _ = write!(
+                out,
+                "<td>{}</td><td>{}</td><td>{}</td>",
+                esc(&estimate_text(e, v, sg)),
+                esc(&estimate_text(e, ov, os)),
+                esc(&diff)
+            );
+        }
+        let h = match (s.height_offset_m, s.height_offset_sigma_m) {
+            (Some(h), Some(sg)) => format!("{h:.0} ± {sg:.0}"),
+            _ => "—".into(),
+        };
+        let _ = writeln!(out, "<td>{}</td></tr>", esc(&h));
+    }
+    out.push_str("</table>\n");
+    if reg.steps.is_empty() {
+        out.push_str("<p>No bias changed within the recording (no step found).</p>\n");
+    } else {
+        out.push_str("<h3>Bias steps within the recording</h3>\n<table><tr><th class=\"l\">sensor</th><th class=\"l\">parameter</th><th class=\"l\">from (UTC)</th><th>before</th><th>after</th><th>significance (sigma)</th></tr>\n");
+        for st in &reg.steps {
+            let _ = writeln!(
+                out,
+                "<tr><td class=\"l\"><b>{}</b></td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{:.4} ± {:.4}</td><td>{:.4} ± {:.4}</td><td>{:.1}</td></tr>",
+                esc(&st.sensor),
+                esc(&st.parameter),
+                esc(&utc(st.time_ns)),
+                st.before,
+                st.before_sigma,
+                st.after,
+                st.after_sigma,
+                st.significance
+            );
+        }
+        out.push_str("</table>\n<p class=\"cap\">A sensor's values in the sensor table are those after its last step (the state at the end of the recording).</p>\n");
+    }
+}
+
 fn figure(out: &mut String, svg: &str, caption: &str) {
     let _ = writeln!(
         out,
@@ -389,6 +462,8 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
     );
     out.push_str("<h2>Sensors</h2>\n");
     sensors_table(&mut out, r, corr);
+
+    registration(&mut out, r);
 
     out.push_str("<h2>Convergence of the estimates</h2>\n<div class=\"grid\">");
     let t0 = r

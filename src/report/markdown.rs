@@ -106,6 +106,34 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
     if !loose.is_empty() {
         let _ = writeln!(out, "Loosely coupled groups: {}.\n", loose.join("; "));
     }
+    if let Some(reg) = &r.registration {
+        let _ = writeln!(
+            out,
+            "Estimates: whole-night registration ({}; clocks {}; chi-square per degree of freedom {:.2}); the online control's final values are in report.json (`online`) and report.html.\n",
+            md_esc_inline(&reg.method),
+            md_esc_inline(&reg.time_gauge),
+            reg.chi2_per_dof
+        );
+        if reg.steps.is_empty() {
+            out.push_str("No bias step within the recording.\n\n");
+        } else {
+            out.push_str("Bias steps within the recording (values above are after the step):\n\n| sensor | parameter | from (UTC) | before | after |\n|---|---|---|---:|---:|\n");
+            for st in &reg.steps {
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} | {:.4} ± {:.4} | {:.4} ± {:.4} |",
+                    md_esc(&st.sensor),
+                    md_esc(&st.parameter),
+                    utc(st.time_ns),
+                    st.before,
+                    st.before_sigma,
+                    st.after,
+                    st.after_sigma
+                );
+            }
+            out.push('\n');
+        }
+    }
     let _ = writeln!(
         out,
         "Values are each sensor's systematic error (estimate ± standard error); maintenance subtracts them. {}",

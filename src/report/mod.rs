@@ -131,9 +131,16 @@ pub fn build_report(
     } else {
         Some(run::read_bias_json(run_dir)?)
     };
+    let registration = if bias.is_some() {
+        crate::registration::RegistrationJson::read(run_dir)
+            .map_err(|e| ReportError::invalid(crate::registration::REGISTRATION_FILE, e.to_string()))?
+    } else {
+        None
+    };
     let report = build::assemble(
         &run,
         bias.as_ref(),
+        registration.as_ref(),
         &bias_path.display().to_string(),
         sensors,
     )?;

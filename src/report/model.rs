@@ -83,6 +83,76 @@ pub struct SensorReport {
     pub weight: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// Which estimator the contract fields above carry: `registration`
+    /// (the whole-night batch estimate) or `online` (the bias control's
+    /// final values, where the run has no registration).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<String>,
+    /// Mode C height error of the targets the sensor sees (barometric minus
+    /// true, m), a nuisance of the estimate: never a correction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_offset_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_offset_sigma_m: Option<f64>,
+    /// The online bias control's final values beside the registration's,
+    /// when both exist.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub online: Option<OnlineEstimate>,
+}
+
+/// The online bias control's final estimates of a sensor (its bias.json
+/// line), shown beside the whole-night registration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OnlineEstimate {
+    pub range_offset_m: Option<f64>,
+    pub range_offset_sigma_m: Option<f64>,
+    pub range_gain_ppm: Option<f64>,
+    pub range_gain_sigma_ppm: Option<f64>,
+    pub azimuth_bias_deg: Option<f64>,
+    pub azimuth_bias_sigma_deg: Option<f64>,
+    pub time_offset_ms: Option<f64>,
+    pub time_offset_sigma_ms: Option<f64>,
+    pub correctable: bool,
+}
+
+impl OnlineEstimate {
+    /// The four estimates as (name, value, sigma), in contract order.
+    pub fn estimates(&self) -> [(Estimate, Option<f64>, Option<f64>); 4] {
+        [
+            (
+                Estimate::RangeOffset,
+                self.range_offset_m,
+                self.range_offset_sigma_m,
+            ),
+            (
+                Estimate::RangeGain,
+                self.range_gain_ppm,
+                self.range_gain_sigma_ppm,
+            ),
+            (
+                Estimate::AzimuthBias,
+                self.azimuth_bias_deg,
+                self.azimuth_bias_sigma_deg,
+            ),
+            (
+                Estimate::TimeOffset,
+                self.time_offset_ms,
+                self.time_offset_sigma_ms,
+            ),
+        ]
+    }
+}
+
+/// The whole-night registration's summary in the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegistrationReport {
+    pub method: String,
+    pub time_gauge: String,
+    pub chi2_per_dof: f64,
+    pub degrees_of_freedom: f64,
+    pub segments: crate::registration::SegmentsOut,
+    /// Biases that changed within the recording (empty: none found).
+    pub steps: Vec<crate::registration::BiasStepOut>,
 }
 
 impl SensorReport {
@@ -229,6 +299,10 @@ pub struct Report {
     /// The program that ran the replay (run.json's tool), when it is known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub run_tool: Option<Tool>,
+    /// The whole-night registration, when the run has one: the sensors'
+    /// contract fields are then its estimates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub registration: Option<RegistrationReport>,
 }
 
 /// Parses a `radalign.<kind>/N` format string: the version, or an error
