@@ -296,7 +296,7 @@ fn run_with(
             dxy_dheight: [0.0, 0.0],
             maneuvering: false,
             confirmed: true,
-                reported: Default::default(),
+            reported: Default::default(),
         });
     }
     ctl.tick((w.duration_s * 1e9) as i64);

@@ -146,10 +146,9 @@ fn check_steps(name: &str, report: &Value, truth: &Value) -> Vec<String> {
             sensor: st["sensor"].as_str().unwrap_or("?"),
             key: st["parameter"].as_str().unwrap_or("?"),
             time_ns: st["time_ns"].as_i64(),
-            change: match (st["before"].as_f64(), st["after"].as_f64()) {
-                (Some(b), Some(a)) => Some(a - b),
-                _ => None,
-            },
+            // The sensor's own change against the others (for a clock its
+            // jump; after - before is its zero-sum share).
+            change: st["change"].as_f64(),
         };
         let num = |f: &str| {
             st[f]
@@ -173,7 +172,14 @@ fn check_steps(name: &str, report: &Value, truth: &Value) -> Vec<String> {
         if param_by_key(g.key).is_none() {
             fails.push(format!("step {k}: unknown parameter {:?}", g.key));
         }
-        for f in ["before", "after", "before_sigma", "after_sigma"] {
+        for f in [
+            "before",
+            "after",
+            "before_sigma",
+            "after_sigma",
+            "change",
+            "change_sigma",
+        ] {
             if st[f].as_f64().is_none() {
                 fails.push(format!("step {k}: {f} is not a number"));
             }

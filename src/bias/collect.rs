@@ -936,7 +936,7 @@ mod tests {
             dxy_dheight: [0.0, 0.0],
             maneuvering: false,
             confirmed: true,
-                reported: Default::default(),
+            reported: Default::default(),
         }
     }
 

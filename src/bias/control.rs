@@ -1195,7 +1195,7 @@ mod tests {
                     dxy_dheight: [0.0, 0.0],
                     maneuvering: false,
                     confirmed: true,
-                reported: Default::default(),
+                    reported: Default::default(),
                 };
                 ctl.observe(&o);
             }
@@ -1230,7 +1230,7 @@ mod tests {
             dxy_dheight: [0.0, 0.0],
             maneuvering: false,
             confirmed: true,
-                reported: Default::default(),
+            reported: Default::default(),
         });
         assert_eq!(ctl.weights_at, None);
     }

@@ -261,7 +261,7 @@ mod tests {
             dxy_dheight: [0.0; 2],
             maneuvering: false,
             confirmed: true,
-                reported: Default::default(),
+            reported: Default::default(),
         }
     }
 

@@ -473,9 +473,9 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
                 bias: est
                     .as_ref()
                     .map(|(e, _)| compare_biases(&sc, &sensors, &online_rows(e), &crlb)),
-                registration: est.as_ref().map(|(_, r)| {
-                    compare_biases(&sc, &sensors, &registration_rows(r), &crlb)
-                }),
+                registration: est
+                    .as_ref()
+                    .map(|(_, r)| compare_biases(&sc, &sensors, &registration_rows(r), &crlb)),
             });
         }
         // The geometry and noise are the same with and without biases; the

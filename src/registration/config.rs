@@ -45,8 +45,10 @@ pub struct RegistrationConfig {
     /// The height nuisance is dropped from a sensor where it multiplies
     /// the range offset's standard error by more than this.
     pub max_height_inflation: f64,
-    /// A bias step is reported when its size exceeds this many standard
-    /// errors and the practical minimum of its parameter.
+    /// A bias step of a sensor is found when the joint change of its biases
+    /// at one time exceeds this significance (square root of its
+    /// chi-square); its parameters are those whose own change exceeds half
+    /// of it in standard errors and the practical minimum.
     pub step_sigmas: f64,
     /// Data needed on each side of a step (s).
     pub step_min_side_s: f64,
@@ -73,7 +75,7 @@ impl Default for RegistrationConfig {
             huber_k: 2.5,
             reject_sigmas: 6.0,
             max_segment_chi2: 6.0,
-            bin_s: 120.0,
+            bin_s: 60.0,
             mode_c_sigma_m: 15.0,
             height_variation_sigma_m: 60.0,
             height_track_sigma_m: 300.0,

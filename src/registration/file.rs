@@ -50,6 +50,11 @@ pub struct BiasStepOut {
     pub before_sigma: f64,
     pub after: f64,
     pub after_sigma: f64,
+    /// The sensor's own change, relative to the other sensors (for a
+    /// clock: its jump; `after - before` is that jump's share in the
+    /// zero-sum gauge).
+    pub change: f64,
+    pub change_sigma: f64,
     /// Size over its standard error.
     pub significance: f64,
 }

@@ -367,7 +367,7 @@ pub fn solve(
                 break;
             };
             let mut trial = extras.clone();
-            trial.push(best);
+            trial.extend(best);
             match prob.solve(&trial) {
                 Some(ns) => {
                     extras = trial;
@@ -385,7 +385,11 @@ pub fn solve(
     }
     let gauge = clock_gauge(s, groups, reference);
     let group_of: Vec<Option<&GaugeGroup>> = (0..s)
-        .map(|i| groups.iter().find(|g| g.sensors.contains(&(i as SensorIdx))))
+        .map(|i| {
+            groups
+                .iter()
+                .find(|g| g.sensors.contains(&(i as SensorIdx)))
+        })
         .collect();
 
     // Reported combinations (end state: base plus every step).
@@ -531,6 +535,8 @@ pub fn solve(
                 before_sigma: sigma_of(so, &cs) * unit[k],
                 after: value(&so.x, &ce) * unit[k],
                 after_sigma: sigma_of(so, &ce) * unit[k],
+                change: so.x[p + e] * unit[k],
+                change_sigma: delta_sd * unit[k],
                 significance: (so.x[p + e] / delta_sd).abs(),
             });
         }
@@ -547,7 +553,10 @@ pub fn solve(
         format: super::file::REGISTRATION_FORMAT.into(),
         method: REGISTRATION_METHOD.into(),
         time_gauge: match reference {
-            Some(r) => format!("relative to {} within its group; zero sum per other group", ids[r as usize]),
+            Some(r) => format!(
+                "relative to {} within its group; zero sum per other group",
+                ids[r as usize]
+            ),
             None => "zero sum per group".into(),
         },
         time_reference: reference.map(|r| ids[r as usize].clone()),
@@ -571,19 +580,29 @@ pub fn solve(
 fn active_params(prob: &Problem) -> usize {
     (0..prob.col.sensors)
         .filter(|&i| prob.plots[i] > 0)
-        .map(|i| if prob.pinned_height[i] { NPAR - 1 } else { NPAR })
+        .map(|i| {
+            if prob.pinned_height[i] {
+                NPAR - 1
+            } else {
+                NPAR
+            }
+        })
         .sum()
 }
 
-/// The most significant step not yet in the model, if any passes the
-/// thresholds.
+/// The most significant bias step not yet in the model: a sensor and a
+/// bin boundary at which its four biases change jointly (a maintenance
+/// changes several at once), tested with the joint chi-square; the step's
+/// parameters are those whose own change is significant and large enough
+/// to matter. Steps of one sensor are at least `step_min_side_s` apart, so
+/// a step inside a bin is found once, at the nearer boundary.
 fn best_step(
     prob: &Problem,
     sol: &Solution,
     extras: &[Extra],
     s2: f64,
     cfg: &RegistrationConfig,
-) -> Option<Extra> {
+) -> Option<Vec<Extra>> {
     let p = prob.p;
     let d = p + extras.len();
     let keys: Vec<i64> = prob.col.bins.keys().copied().collect();
@@ -599,14 +618,10 @@ fn best_step(
         cfg.step_min_azimuth_deg * 1e3,
         cfg.step_min_time_ms,
     ];
-    // Plots per sensor up to (not including) each bin.
     let s = prob.col.sensors;
     let total = &prob.plots;
-    let mut before = vec![0u64; s];
     let (first, last) = (keys[0], keys[keys.len() - 1]);
-    // Suffix sums, built from the end.
-    let mut suffix_n = vec![0.0; p * p];
-    let mut suffix_r = vec![0.0; p];
+    let mut before = vec![0u64; s];
     let mut per_bin_before: Vec<Vec<u64>> = Vec::with_capacity(keys.len());
     for b in prob.col.bins.values() {
         per_bin_before.push(before.clone());
@@ -614,22 +629,19 @@ fn best_step(
             *a += v;
         }
     }
-    let extra_rows: Vec<Vec<Vec<f64>>> = extras
+    // Each extra's information row from its own start: a candidate's
+    // column against extra e needs N summed from max(k, k_e).
+    let extra_rows: Vec<Vec<f64>> = extras
         .iter()
-        .map(|ex| {
-            // For each extra, its suffix N rows for every base param: the
-            // column a_e of a candidate needs N summed from max(k, k_e).
-            let mut acc = vec![vec![0.0; p]; 1];
-            let (row, _) = prob.suffix_row(ex.from_bin, ex.param);
-            acc[0] = row;
-            acc
-        })
+        .map(|ex| prob.suffix_row(ex.from_bin, ex.param).0)
         .collect();
-    let mut best: Option<(f64, Extra)> = None;
-    let bins: Vec<(&i64, &super::collector::Bin)> = prob.col.bins.iter().collect();
-    for (bi, (key, b)) in bins.iter().enumerate().rev() {
-        let key = **key;
-        for (a, v) in suffix_n.iter_mut().zip(&b.n) {
+    let mut suffix_n = vec![0.0; p * p];
+    let mut suffix_r = vec![0.0; p];
+    let mut best: Option<(f64, Vec<Extra>)> = None;
+    let bins: Vec<&super::collector::Bin> = prob.col.bins.values().collect();
+    for bi in (0..bins.len()).rev() {
+        let key = keys[bi];
+        for (a, v) in suffix_n.iter_mut().zip(&bins[bi].n) {
             *a += v;
         }
         for (a, v) in suffix_r.iter_mut().zip(&scores[bi].1) {
@@ -643,63 +655,85 @@ fn best_step(
             if nb < STEP_MIN_PLOTS || na < STEP_MIN_PLOTS {
                 continue;
             }
-            for k in 0..4 {
-                let j = index(i as SensorIdx, k);
-                if extras.iter().any(|e| e.param == j) {
-                    continue;
-                }
-                if k == Param::Time as usize
-                    && prob
-                        .components
-                        .iter()
-                        .any(|c| c.len() < 2 && c.contains(&i))
-                {
-                    continue;
-                }
-                // Candidate column a (base + extras), diagonal dd, score e.
-                let mut a = vec![0.0; d];
-                for q in 0..p {
-                    a[q] = suffix_n[q * p + j];
-                }
-                for (e, ex) in extras.iter().enumerate() {
-                    a[p + e] = if key >= ex.from_bin {
-                        suffix_n[ex.param * p + j]
-                    } else {
-                        extra_rows[e][0][j]
-                    };
-                }
-                let dd = suffix_n[j * p + j];
-                let ev = suffix_r[j];
-                let mut quad = 0.0;
-                for q in 0..d {
-                    if a[q] == 0.0 {
-                        continue;
+            let near = extras
+                .iter()
+                .any(|e| e.param / NPAR == i && (e.from_bin - key).abs() < side);
+            if near {
+                continue;
+            }
+            let clock_ok = !prob
+                .components
+                .iter()
+                .any(|c| c.len() < 2 && c.contains(&i));
+            let params: Vec<usize> = (0..4)
+                .filter(|&k| k != Param::Time as usize || clock_ok)
+                .collect();
+            let q = params.len();
+            // Candidate columns (base + extras) of the sensor's parameters.
+            let cols: Vec<Vec<f64>> = params
+                .iter()
+                .map(|&k| {
+                    let j = index(i as SensorIdx, k);
+                    let mut a = vec![0.0; d];
+                    for r in 0..p {
+                        a[r] = suffix_n[r * p + j];
                     }
-                    let mut acc = 0.0;
-                    for r in 0..d {
-                        acc += sol.cov[(q, r)] * a[r];
+                    for (e, ex) in extras.iter().enumerate() {
+                        a[p + e] = if key >= ex.from_bin {
+                            suffix_n[ex.param * p + j]
+                        } else {
+                            extra_rows[e][j]
+                        };
                     }
-                    quad += a[q] * acc;
+                    a
+                })
+                .collect();
+            // C a for each column.
+            let ca: Vec<Vec<f64>> = cols
+                .iter()
+                .map(|a| {
+                    (0..d)
+                        .map(|r| (0..d).map(|c| sol.cov[(r, c)] * a[c]).sum())
+                        .collect()
+                })
+                .collect();
+            let mut schur = nalgebra::DMatrix::<f64>::zeros(q, q);
+            let mut e = nalgebra::DVector::<f64>::zeros(q);
+            for (x, &kx) in params.iter().enumerate() {
+                let jx = index(i as SensorIdx, kx);
+                e[x] = suffix_r[jx];
+                for (y, &ky) in params.iter().enumerate() {
+                    let jy = index(i as SensorIdx, ky);
+                    let quad: f64 = cols[x].iter().zip(&ca[y]).map(|(a, b)| a * b).sum();
+                    schur[(x, y)] = suffix_n[jx * p + jy] - quad;
                 }
-                let schur = dd - quad;
-                if !(schur > 0.0) {
-                    continue;
-                }
-                let delta = ev / schur;
-                let var = s2 / schur;
-                let t = delta * delta / var;
-                if t < cfg.step_sigmas * cfg.step_sigmas || delta.abs() < min_size[k] {
-                    continue;
-                }
-                if best.is_none_or(|(bt, _)| t > bt) {
-                    best = Some((
-                        t,
-                        Extra {
-                            param: j,
-                            from_bin: key,
-                        },
-                    ));
-                }
+            }
+            let Some(ch) = schur.clone().cholesky() else {
+                continue;
+            };
+            let delta = ch.solve(&e);
+            let stat = e.dot(&delta) / s2;
+            if stat < cfg.step_sigmas * cfg.step_sigmas {
+                continue;
+            }
+            let cov = ch.inverse() * s2;
+            let chosen: Vec<Extra> = params
+                .iter()
+                .enumerate()
+                .filter(|&(x, &k)| {
+                    let z = delta[x].abs() / cov[(x, x)].max(0.0).sqrt();
+                    z >= 0.5 * cfg.step_sigmas && delta[x].abs() >= min_size[k]
+                })
+                .map(|(_, &k)| Extra {
+                    param: index(i as SensorIdx, k),
+                    from_bin: key,
+                })
+                .collect();
+            if chosen.is_empty() {
+                continue;
+            }
+            if best.as_ref().is_none_or(|(bt, _)| stat > *bt) {
+                best = Some((stat, chosen));
             }
         }
     }

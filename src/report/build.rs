@@ -9,10 +9,10 @@ use super::model::{
     GroupReport, InputSummary, OnlineEstimate, PairReport, RegistrationReport, Report,
     SensorReport, Tool, TrackingReport, REPORT_FORMAT,
 };
-use crate::registration::RegistrationJson;
 use super::run::{counts_of, BiasJson, RunJson};
 use super::ReportError;
 use crate::model::{Sensor, SensorKind};
+use crate::registration::RegistrationJson;
 
 fn kind_name(k: SensorKind) -> &'static str {
     match k {
@@ -244,14 +244,16 @@ pub fn assemble(
             name: run.tool.name.clone(),
             version: run.tool.version.clone(),
         }),
-        registration: registration.filter(|_| bias.is_some()).map(|r| RegistrationReport {
-            method: r.method.clone(),
-            time_gauge: r.time_gauge.clone(),
-            chi2_per_dof: r.chi2_per_dof,
-            degrees_of_freedom: r.degrees_of_freedom,
-            segments: r.segments.clone(),
-            steps: r.steps.clone(),
-        }),
+        registration: registration
+            .filter(|_| bias.is_some())
+            .map(|r| RegistrationReport {
+                method: r.method.clone(),
+                time_gauge: r.time_gauge.clone(),
+                chi2_per_dof: r.chi2_per_dof,
+                degrees_of_freedom: r.degrees_of_freedom,
+                segments: r.segments.clone(),
+                steps: r.steps.clone(),
+            }),
     };
     report.validate(bias_file)?;
     Ok(report)

@@ -132,8 +132,9 @@ pub fn build_report(
         Some(run::read_bias_json(run_dir)?)
     };
     let registration = if bias.is_some() {
-        crate::registration::RegistrationJson::read(run_dir)
-            .map_err(|e| ReportError::invalid(crate::registration::REGISTRATION_FILE, e.to_string()))?
+        crate::registration::RegistrationJson::read(run_dir).map_err(|e| {
+            ReportError::invalid(crate::registration::REGISTRATION_FILE, e.to_string())
+        })?
     } else {
         None
     };
