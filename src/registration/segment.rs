@@ -253,110 +253,151 @@ pub fn reduce(
         return Err(Dropped::Misfit);
     }
 
-    // The linearised polar model at the fitted trajectory.
+    // The linearised polar model at the fitted trajectory, relinearised
+    // (Gauss-Newton on the trajectory and the segment height offset at the
+    // biases in force) while the height offset moves: a height-less plot's
+    // slant range is far from linear in a height error of kilometres.
     let m = sensors_kept.len();
     let dim = NTRAJ + NPAR * m;
-    let mut mat = vec![0.0; dim * dim];
-    let mut rhs = vec![0.0; dim];
-    let mut c = 0.0;
-    let mut used = vec![0u64; m];
-    let mut hs_info = 0.0f64;
-    let mut has_free_height = false;
     let deg = std::f64::consts::PI / 180.0;
-    for (p, q) in plots.iter().zip(&prep) {
-        if q.weight == 0.0 {
-            continue;
-        }
-        let slot = sensors_kept.binary_search(&p.sensor).unwrap();
-        used[slot] += 1;
-        let sm = &sensors[p.sensor as usize];
-        let [dr0, k0, th0, dt0] = p.corr;
-        let f = phi(q.tau);
-        let xy = f * theta;
-        let v = Vector2::new(theta[2] + theta[4] * q.tau, theta[3] + theta[5] * q.tau);
-        let (polar, h, g_up) = sm.geom.polar_from_plane_with_height(&xy, q.h0);
-        let rho = polar.range_m;
-        let scale = 1.0 + k0 * 1e-6;
-        let y = Vector2::new(
-            p.range_m - (scale * rho + dr0),
-            wrap_pi(p.azimuth_rad - (polar.azimuth_rad + th0)),
-        );
-        let mode_c = p.mode_c_m.is_some();
-        let var_c = if mode_c {
-            cfg.mode_c_sigma_m * cfg.mode_c_sigma_m
-        } else {
-            cfg.height_variation_sigma_m * cfg.height_variation_sigma_m
-        };
-        let r = Matrix2::new(
-            sm.sigma_range_m * sm.sigma_range_m,
-            0.0,
-            0.0,
-            sm.sigma_azimuth_rad * sm.sigma_azimuth_rad,
-        ) + g_up * g_up.transpose() * var_c;
-        let Some(w) = r.try_inverse() else {
-            return Err(Dropped::Degenerate);
-        };
-        let w = w * q.weight;
-        // Jacobian rows: trajectory (7) then this sensor's NPAR biases.
-        let hf = h * f * scale;
-        let mut a = SMatrix::<f64, 2, { NTRAJ + NPAR }>::zeros();
-        for col in 0..6 {
-            a[(0, col)] = hf[(0, col)];
-            a[(1, col)] = hf[(1, col)];
-        }
-        if !mode_c {
-            a[(0, 6)] = g_up[0];
-            a[(1, 6)] = g_up[1];
-            has_free_height = true;
-            let s = if p.alt_measured {
-                cfg.height_track_sigma_m
+    let mut h_shift = 0.0f64;
+    let mut iteration = 0;
+    let (mat, rhs, c, used, has_free_height) = loop {
+        iteration += 1;
+        let mut mat = vec![0.0; dim * dim];
+        let mut rhs = vec![0.0; dim];
+        // Trajectory rows of the right-hand side at the biases in force.
+        let mut rhs_rel = [0.0; NTRAJ];
+        let mut c = 0.0;
+        let mut used = vec![0u64; m];
+        let mut hs_info = 0.0f64;
+        let mut has_free_height = false;
+        for (p, q) in plots.iter().zip(&prep) {
+            if q.weight == 0.0 {
+                continue;
+            }
+            let slot = sensors_kept.binary_search(&p.sensor).unwrap();
+            used[slot] += 1;
+            let sm = &sensors[p.sensor as usize];
+            let [dr0, k0, th0, dt0] = p.corr;
+            let f = phi(q.tau);
+            let xy = f * theta;
+            let v = Vector2::new(theta[2] + theta[4] * q.tau, theta[3] + theta[5] * q.tau);
+            let h_now = if p.mode_c_m.is_some() {
+                q.h0
             } else {
-                cfg.height_default_sigma_m
+                feasible_alt(sm.site_alt_m, p.range_m, q.h0 + h_shift)
             };
-            hs_info = hs_info.max(1.0 / (s * s));
-        }
-        let hv = h * v * 1e-3;
-        let b_cols: [[f64; 2]; NPAR] = [
-            [1.0, 0.0],
-            [rho * 1e-6, 0.0],
-            [0.0, 1e-3 * deg],
-            [-hv[0], -hv[1]],
-            if mode_c {
-                [-g_up[0], -g_up[1]]
+            let (polar, h, g_up) = sm.geom.polar_from_plane_with_height(&xy, h_now);
+            let rho = polar.range_m;
+            let scale = 1.0 + k0 * 1e-6;
+            let y = Vector2::new(
+                p.range_m - (scale * rho + dr0),
+                wrap_pi(p.azimuth_rad - (polar.azimuth_rad + th0)),
+            );
+            let mode_c = p.mode_c_m.is_some();
+            let var_c = if mode_c {
+                cfg.mode_c_sigma_m * cfg.mode_c_sigma_m
             } else {
-                [0.0, 0.0]
-            },
-        ];
-        for (k, col) in b_cols.iter().enumerate() {
-            a[(0, NTRAJ + k)] = col[0];
-            a[(1, NTRAJ + k)] = col[1];
-        }
-        let b0 = [dr0, k0, th0 / deg * 1e3, dt0 * 1e3, 0.0];
-        let mut y_abs = y;
-        for k in 0..NPAR {
-            y_abs[0] += b_cols[k][0] * b0[k];
-            y_abs[1] += b_cols[k][1] * b0[k];
-        }
-        if !(y_abs[0].is_finite() && y_abs[1].is_finite() && a.iter().all(|v| v.is_finite())) {
-            return Err(Dropped::Degenerate);
-        }
-        let aw = a.transpose() * w;
-        let local = aw * a;
-        let lrhs = aw * y_abs;
-        c += (y_abs.transpose() * w * y_abs)[(0, 0)];
-        // Scatter: local index -> global index in the segment system.
-        let base = NTRAJ + NPAR * slot;
-        let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
-        for i in 0..NTRAJ + NPAR {
-            let gi = map(i);
-            rhs[gi] += lrhs[i];
-            for j in 0..NTRAJ + NPAR {
-                mat[gi * dim + map(j)] += local[(i, j)];
+                cfg.height_variation_sigma_m * cfg.height_variation_sigma_m
+            };
+            let r = Matrix2::new(
+                sm.sigma_range_m * sm.sigma_range_m,
+                0.0,
+                0.0,
+                sm.sigma_azimuth_rad * sm.sigma_azimuth_rad,
+            ) + g_up * g_up.transpose() * var_c;
+            let Some(w) = r.try_inverse() else {
+                return Err(Dropped::Degenerate);
+            };
+            let w = w * q.weight;
+            // Jacobian rows: trajectory (7) then this sensor's NPAR biases.
+            let hf = h * f * scale;
+            let mut a = SMatrix::<f64, 2, { NTRAJ + NPAR }>::zeros();
+            for col in 0..6 {
+                a[(0, col)] = hf[(0, col)];
+                a[(1, col)] = hf[(1, col)];
+            }
+            if !mode_c {
+                a[(0, 6)] = g_up[0];
+                a[(1, 6)] = g_up[1];
+                has_free_height = true;
+                let s = if p.alt_measured {
+                    cfg.height_track_sigma_m
+                } else {
+                    cfg.height_default_sigma_m
+                };
+                hs_info = hs_info.max(1.0 / (s * s));
+            }
+            let hv = h * v * 1e-3;
+            let b_cols: [[f64; 2]; NPAR] = [
+                [1.0, 0.0],
+                [rho * 1e-6, 0.0],
+                [0.0, 1e-3 * deg],
+                [-hv[0], -hv[1]],
+                if mode_c {
+                    [-g_up[0], -g_up[1]]
+                } else {
+                    [0.0, 0.0]
+                },
+            ];
+            for (k, col) in b_cols.iter().enumerate() {
+                a[(0, NTRAJ + k)] = col[0];
+                a[(1, NTRAJ + k)] = col[1];
+            }
+            let b0 = [dr0, k0, th0 / deg * 1e3, dt0 * 1e3, 0.0];
+            let mut y_abs = y;
+            for k in 0..NPAR {
+                y_abs[0] += b_cols[k][0] * b0[k];
+                y_abs[1] += b_cols[k][1] * b0[k];
+            }
+            if !(y_abs[0].is_finite() && y_abs[1].is_finite() && a.iter().all(|v| v.is_finite())) {
+                return Err(Dropped::Degenerate);
+            }
+            let aw = a.transpose() * w;
+            let local = aw * a;
+            let lrhs = aw * y_abs;
+            let lrel = aw * y;
+            for i in 0..NTRAJ {
+                rhs_rel[i] += lrel[i];
+            }
+            c += (y_abs.transpose() * w * y_abs)[(0, 0)];
+            // Scatter: local index -> global index in the segment system.
+            let base = NTRAJ + NPAR * slot;
+            let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
+            for i in 0..NTRAJ + NPAR {
+                let gi = map(i);
+                rhs[gi] += lrhs[i];
+                for j in 0..NTRAJ + NPAR {
+                    mat[gi * dim + map(j)] += local[(i, j)];
+                }
             }
         }
-    }
-    // Segment height offset: prior (or pinned when every plot has Mode C).
-    mat[6 * dim + 6] += if has_free_height { hs_info } else { 1.0 };
+        // Segment height offset: prior on the whole offset (or pinned when
+        // every plot has Mode C).
+        if has_free_height {
+            mat[6 * dim + 6] += hs_info;
+            rhs[6] -= hs_info * h_shift;
+            rhs_rel[6] -= hs_info * h_shift;
+        } else {
+            mat[6 * dim + 6] += 1.0;
+        }
+        if !has_free_height || iteration >= 4 {
+            break (mat, rhs, c, used, has_free_height);
+        }
+        let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| mat[i * dim + j]);
+        let Some(ch) = maa.cholesky() else {
+            return Err(Dropped::Degenerate);
+        };
+        let step = ch.solve(&SVector::<f64, NTRAJ>::from_column_slice(&rhs_rel));
+        for i in 0..6 {
+            theta[i] += step[i];
+        }
+        h_shift += step[6];
+        if step[6].abs() < 10.0 {
+            break (mat, rhs, c, used, has_free_height);
+        }
+    };
 
     // Eliminate the trajectory: N = Mbb - Mba Maa^-1 Mab.
     let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| mat[i * dim + j]);
