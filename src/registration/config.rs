@@ -35,7 +35,9 @@ pub struct RegistrationConfig {
     /// the tracker used plus the segment's height offset.
     pub height_variation_sigma_m: f64,
     /// Prior sigma (m) of a segment's height offset when the tracker's
-    /// height comes from Mode C (of other sensors' plots).
+    /// height comes from Mode C (of other sensors' plots): the track's
+    /// height filter about the Mode C, whose barometric error is carried by
+    /// the Mode C sensors' height nuisance.
     pub height_track_sigma_m: f64,
     /// Prior sigma (m) of a segment's height offset when the tracker used
     /// its default cruise height.
@@ -78,7 +80,7 @@ impl Default for RegistrationConfig {
             bin_s: 60.0,
             mode_c_sigma_m: 15.0,
             height_variation_sigma_m: 60.0,
-            height_track_sigma_m: 300.0,
+            height_track_sigma_m: 100.0,
             height_default_sigma_m: 3000.0,
             estimate_height: true,
             max_height_inflation: 2.0,

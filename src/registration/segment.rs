@@ -24,7 +24,7 @@
 use nalgebra::{Matrix2, Matrix6, SMatrix, SVector, Vector2, Vector6};
 
 use super::config::RegistrationConfig;
-use super::NPAR;
+use super::{Param, NPAR};
 use crate::geo::SensorGeometry;
 use crate::model::SensorIdx;
 
@@ -262,6 +262,15 @@ pub fn reduce(
     let deg = std::f64::consts::PI / 180.0;
     let mut h_shift = 0.0f64;
     let mut iteration = 0;
+    // Slots of the sensors whose Mode C plots are in the segment.
+    let mode_c_slots: Vec<usize> = (0..m)
+        .filter(|&j| {
+            plots
+                .iter()
+                .zip(&prep)
+                .any(|(p, q)| q.weight > 0.0 && p.mode_c_m.is_some() && p.sensor == sensors_kept[j])
+        })
+        .collect();
     let (mat, rhs, c, used, has_free_height) = loop {
         iteration += 1;
         let mut mat = vec![0.0; dim * dim];
@@ -354,6 +363,43 @@ pub fn reduce(
             if !(y_abs[0].is_finite() && y_abs[1].is_finite() && a.iter().all(|v| v.is_finite())) {
                 return Err(Dropped::Degenerate);
             }
+            c += (y_abs.transpose() * w * y_abs)[(0, 0)];
+            let base = NTRAJ + NPAR * slot;
+            if !mode_c && p.alt_measured && !mode_c_slots.is_empty() {
+                // The tracker's height of a height-less plot is the target's
+                // Mode C, which carries the barometric error that the Mode C
+                // sensors of this segment estimate: H = alt - mean(dh_j).
+                // The row spans other sensors' columns: dense.
+                let mut full = nalgebra::DMatrix::<f64>::zeros(2, dim);
+                for col in 0..NTRAJ {
+                    full[(0, col)] = a[(0, col)];
+                    full[(1, col)] = a[(1, col)];
+                }
+                for k in 0..NPAR {
+                    full[(0, base + k)] = a[(0, NTRAJ + k)];
+                    full[(1, base + k)] = a[(1, NTRAJ + k)];
+                }
+                let share = 1.0 / mode_c_slots.len() as f64;
+                for &j in &mode_c_slots {
+                    let col = NTRAJ + NPAR * j + Param::Height as usize;
+                    full[(0, col)] -= g_up[0] * share;
+                    full[(1, col)] -= g_up[1] * share;
+                }
+                let fw = full.transpose() * w;
+                let local = &fw * &full;
+                let lrhs = &fw * y_abs;
+                let lrel = &fw * y;
+                for i in 0..NTRAJ {
+                    rhs_rel[i] += lrel[i];
+                }
+                for i in 0..dim {
+                    rhs[i] += lrhs[i];
+                    for j in 0..dim {
+                        mat[i * dim + j] += local[(i, j)];
+                    }
+                }
+                continue;
+            }
             let aw = a.transpose() * w;
             let local = aw * a;
             let lrhs = aw * y_abs;
@@ -361,9 +407,7 @@ pub fn reduce(
             for i in 0..NTRAJ {
                 rhs_rel[i] += lrel[i];
             }
-            c += (y_abs.transpose() * w * y_abs)[(0, 0)];
             // Scatter: local index -> global index in the segment system.
-            let base = NTRAJ + NPAR * slot;
             let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
             for i in 0..NTRAJ + NPAR {
                 let gi = map(i);
