@@ -108,9 +108,10 @@ fn sample_audit_reproduces_committed_reports() {
     assert!(errors.is_empty(), "report.json invalid: {errors:?}");
 }
 
-/// Issue acceptance: 5 overlapping radars, 1 h, SSR/Mode S/combined/PSR,
-/// biases of every kind. The standard errors the report gives are ~1-2 m,
-/// ~5-17 ppm, ~2-3 ms here; the bounds are the issue's.
+/// Acceptance: 5 overlapping radars, 1 h, SSR/Mode S/combined/PSR, biases
+/// of every kind. The report's values are the whole-night registration's;
+/// its standard errors are ~0.9-2.6 m, ~4-23 ppm, ~0.0002-0.0007 deg and
+/// ~1.5-3 ms here, so the bounds are at least 2 sigma for every radar.
 #[test]
 fn acceptance_biases_are_recovered() {
     let dir = tempfile::tempdir().unwrap();
@@ -118,8 +119,10 @@ fn acceptance_biases_are_recovered() {
     check_all_four(&report, &truth);
 }
 
-/// Every sensor correctable and within the issue's bounds: range offset
-/// 10 m, gain 50 ppm, azimuth 0.01 deg, relative clock 20 ms.
+/// Every sensor correctable and within the registration's bounds: range
+/// offset 5 m, gain 20 ppm (R3, the 3-D PSR whose plots carry no Mode C,
+/// has a gain sigma of 23 ppm: 50 ppm, about 2 sigma, for it), azimuth
+/// 0.003 deg, relative clock 10 ms; and within 4 of its own sigma.
 fn check_all_four(report: &Value, truth: &Value) {
     let sensors = report["sensors"].as_array().unwrap();
     assert_eq!(sensors.len(), 5);
@@ -131,10 +134,26 @@ fn check_all_four(report: &Value, truth: &Value) {
         let e_gain = num(s, "range_gain_ppm") - num(t, "range_gain_ppm");
         let e_az = num(s, "azimuth_bias_deg") - num(t, "azimuth_bias_deg");
         let e_t = num(s, "time_offset_ms") - relative_truth_time(report, truth, id);
-        assert!(e_off.abs() <= 10.0, "{id} range offset error {e_off} m");
-        assert!(e_gain.abs() <= 50.0, "{id} range gain error {e_gain} ppm");
-        assert!(e_az.abs() <= 0.01, "{id} azimuth error {e_az} deg");
-        assert!(e_t.abs() <= 20.0, "{id} time offset error {e_t} ms");
+        let gain_bound = if id == "R3" { 50.0 } else { 20.0 };
+        assert!(e_off.abs() <= 5.0, "{id} range offset error {e_off} m");
+        assert!(
+            e_gain.abs() <= gain_bound,
+            "{id} range gain error {e_gain} ppm"
+        );
+        assert!(e_az.abs() <= 0.003, "{id} azimuth error {e_az} deg");
+        assert!(e_t.abs() <= 10.0, "{id} time offset error {e_t} ms");
+        for (e, k) in [
+            (e_off, "range_offset_sigma_m"),
+            (e_gain, "range_gain_sigma_ppm"),
+            (e_az, "azimuth_bias_sigma_deg"),
+            (e_t, "time_offset_sigma_ms"),
+        ] {
+            let sigma = num(s, k);
+            assert!(
+                e.abs() <= 4.0 * sigma,
+                "{id}: error {e} beyond 4 x {k} {sigma}"
+            );
+        }
     }
     assert_eq!(report["groups"].as_array().unwrap().len(), 1);
 }
@@ -142,9 +161,8 @@ fn check_all_four(report: &Value, truth: &Value) {
 /// With Mode C 40 +- 25 m below the true height (a realistic regional
 /// pressure field), the slant-to-ground conversion moves plots radially by
 /// about tan(elevation) dh (DESIGN-NOTES: h dh / ground range). The bias
-/// control estimates that height error per sensor as a nuisance of the
-/// range fit, so all four estimates must still hold the issue's bounds
-/// (before the nuisance, offsets came out 5-11 m and gains 9-59 ppm off).
+/// control and the registration estimate that height error per sensor as
+/// a nuisance, so all four estimates must still hold the bounds.
 #[test]
 fn baro_offset_does_not_bias_the_estimates() {
     let dir = tempfile::tempdir().unwrap();

@@ -490,11 +490,12 @@ pub fn solve(
         if prob.plots[i] == 0 {
             reason = Some("no overlap".into());
         } else if !spatial_ok {
-            reason = Some("too little overlap".into());
+            reason = Some("too few samples".into());
         } else if vals[Param::Time as usize].is_none() {
+            // The bias control's vocabulary (bias.json `reason`).
             reason = Some(match group_of[i] {
-                Some(g) if g.loosely_coupled => "clock: loosely coupled".into(),
-                _ => "clock: no partner".into(),
+                Some(g) if g.loosely_coupled => "loosely coupled".into(),
+                _ => "no overlap".into(),
             });
         }
         let get = |k: usize| vals[k].map(|v| v.0);
