@@ -146,6 +146,7 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
             "associations.parquet",
             "bias.json",
             "bias_history.parquet",
+            "registration.json",
             "residual_cells.parquet",
             "residuals.parquet",
             "run.json",
