@@ -338,6 +338,20 @@ pub struct Observation {
     pub reported: ReportedPlot,
 }
 
+/// A sensor's four contract biases (CONTRACT section 2 signs and units)
+/// with their standard errors; `None` where the data do not support one.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct BiasValues {
+    pub range_offset_m: Option<f64>,
+    pub range_offset_sigma_m: Option<f64>,
+    pub range_gain_ppm: Option<f64>,
+    pub range_gain_sigma_ppm: Option<f64>,
+    pub azimuth_bias_deg: Option<f64>,
+    pub azimuth_bias_sigma_deg: Option<f64>,
+    pub time_offset_ms: Option<f64>,
+    pub time_offset_sigma_ms: Option<f64>,
+}
+
 /// A plot's reported measurement and the height the tracker projected it
 /// at (see [`Observation::reported`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -6,6 +6,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::model::BiasValues;
+
 pub const REGISTRATION_FORMAT: &str = "radalign.registration/1";
 pub const REGISTRATION_FILE: &str = "registration.json";
 
@@ -14,14 +16,8 @@ pub const REGISTRATION_FILE: &str = "registration.json";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorRegistration {
     pub id: String,
-    pub range_offset_m: Option<f64>,
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
+    #[serde(flatten)]
+    pub values: BiasValues,
     /// Mode C height error of the targets the sensor sees (barometric minus
     /// true, m): a nuisance, never applied; null where not estimated.
     pub height_offset_m: Option<f64>,

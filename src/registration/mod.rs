@@ -292,11 +292,12 @@ mod tests {
         let mean_t = truth.iter().map(|b| b[3]).sum::<f64>() / truth.len() as f64;
         for (s, b) in reg.sensors.iter().zip(truth) {
             assert!(s.correctable, "{}: {:?}", s.id, s.reason);
+            let v = &s.values;
             let checks = [
-                (s.range_offset_m, s.range_offset_sigma_m, b[0]),
-                (s.range_gain_ppm, s.range_gain_sigma_ppm, b[1]),
-                (s.azimuth_bias_deg, s.azimuth_bias_sigma_deg, b[2]),
-                (s.time_offset_ms, s.time_offset_sigma_ms, b[3] - mean_t),
+                (v.range_offset_m, v.range_offset_sigma_m, b[0]),
+                (v.range_gain_ppm, v.range_gain_sigma_ppm, b[1]),
+                (v.azimuth_bias_deg, v.azimuth_bias_sigma_deg, b[2]),
+                (v.time_offset_ms, v.time_offset_sigma_ms, b[3] - mean_t),
             ];
             for (k, (v, sg, t)) in checks.into_iter().enumerate() {
                 let (v, sg) = (v.unwrap(), sg.unwrap());
@@ -328,8 +329,8 @@ mod tests {
             reg.chi2_per_dof
         );
         for s in &reg.sensors {
-            assert!(s.range_offset_sigma_m.unwrap() < 5.0, "{s:?}");
-            assert!(s.time_offset_sigma_ms.unwrap() < 10.0, "{s:?}");
+            assert!(s.values.range_offset_sigma_m.unwrap() < 5.0, "{s:?}");
+            assert!(s.values.time_offset_sigma_ms.unwrap() < 10.0, "{s:?}");
         }
         assert!(reg.steps.is_empty(), "{:?}", reg.steps);
     }

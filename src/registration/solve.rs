@@ -13,7 +13,7 @@ use super::config::RegistrationConfig;
 use super::file::{BiasStepOut, RegistrationJson, SegmentsOut, SensorRegistration};
 use super::{Param, NPAR, REGISTRATION_METHOD};
 use crate::bias::linalg::{cholesky, cholesky_inverse, cholesky_solve};
-use crate::model::SensorIdx;
+use crate::model::{BiasValues, SensorIdx};
 
 /// A group of the clock gauge (from the bias control's overlap graph).
 #[derive(Debug, Clone, PartialEq)]
@@ -502,14 +502,16 @@ pub fn solve(
         let sig = |k: usize| vals[k].map(|v| v.1);
         sensors_out.push(SensorRegistration {
             id: ids[i].clone(),
-            range_offset_m: get(0),
-            range_offset_sigma_m: sig(0),
-            range_gain_ppm: get(1),
-            range_gain_sigma_ppm: sig(1),
-            azimuth_bias_deg: get(2),
-            azimuth_bias_sigma_deg: sig(2),
-            time_offset_ms: get(3),
-            time_offset_sigma_ms: sig(3),
+            values: BiasValues {
+                range_offset_m: get(0),
+                range_offset_sigma_m: sig(0),
+                range_gain_ppm: get(1),
+                range_gain_sigma_ppm: sig(1),
+                azimuth_bias_deg: get(2),
+                azimuth_bias_sigma_deg: sig(2),
+                time_offset_ms: get(3),
+                time_offset_sigma_ms: sig(3),
+            },
             height_offset_m: get(4),
             height_offset_sigma_m: sig(4),
             group: group_of[i].map(|g| g.id.clone()),

@@ -279,24 +279,10 @@ fn apply_registration(
             ))
         })?;
         s.online = Some(OnlineEstimate {
-            range_offset_m: s.range_offset_m,
-            range_offset_sigma_m: s.range_offset_sigma_m,
-            range_gain_ppm: s.range_gain_ppm,
-            range_gain_sigma_ppm: s.range_gain_sigma_ppm,
-            azimuth_bias_deg: s.azimuth_bias_deg,
-            azimuth_bias_sigma_deg: s.azimuth_bias_sigma_deg,
-            time_offset_ms: s.time_offset_ms,
-            time_offset_sigma_ms: s.time_offset_sigma_ms,
+            values: s.values(),
             correctable: s.correctable,
         });
-        s.range_offset_m = r.range_offset_m;
-        s.range_offset_sigma_m = r.range_offset_sigma_m;
-        s.range_gain_ppm = r.range_gain_ppm;
-        s.range_gain_sigma_ppm = r.range_gain_sigma_ppm;
-        s.azimuth_bias_deg = r.azimuth_bias_deg;
-        s.azimuth_bias_sigma_deg = r.azimuth_bias_sigma_deg;
-        s.time_offset_ms = r.time_offset_ms;
-        s.time_offset_sigma_ms = r.time_offset_sigma_ms;
+        s.set_values(&r.values);
         s.height_offset_m = r.height_offset_m;
         s.height_offset_sigma_m = r.height_offset_sigma_m;
         s.correctable = r.correctable;

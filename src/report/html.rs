@@ -157,7 +157,10 @@ fn registration(out: &mut String, r: &Report) {
     out.push_str("<th>Mode C height error (m)</th></tr>\n");
     for s in &r.sensors {
         let _ = write!(out, "<tr><td class=\"l\"><b>{}</b></td>", esc(&s.id));
-        let online = s.online.as_ref().map(|o| o.estimates());
+        let online = s
+            .online
+            .as_ref()
+            .map(|o| super::model::estimates_of(&o.values));
         for (k, (e, v, sg)) in s.estimates().into_iter().enumerate() {
             let (ov, os) = online.map_or((None, None), |o| (o[k].1, o[k].2));
             let diff = match (v, ov) {

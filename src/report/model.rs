@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::ReportError;
+use crate::model::BiasValues;
 
 /// The report format this build writes and the newest it reads.
 pub const REPORT_FORMAT: &str = "radalign.report/1";
@@ -104,43 +105,35 @@ pub struct SensorReport {
 /// line), shown beside the whole-night registration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OnlineEstimate {
-    pub range_offset_m: Option<f64>,
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
+    #[serde(flatten)]
+    pub values: BiasValues,
     pub correctable: bool,
 }
 
-impl OnlineEstimate {
-    /// The four estimates as (name, value, sigma), in contract order.
-    pub fn estimates(&self) -> [(Estimate, Option<f64>, Option<f64>); 4] {
-        [
-            (
-                Estimate::RangeOffset,
-                self.range_offset_m,
-                self.range_offset_sigma_m,
-            ),
-            (
-                Estimate::RangeGain,
-                self.range_gain_ppm,
-                self.range_gain_sigma_ppm,
-            ),
-            (
-                Estimate::AzimuthBias,
-                self.azimuth_bias_deg,
-                self.azimuth_bias_sigma_deg,
-            ),
-            (
-                Estimate::TimeOffset,
-                self.time_offset_ms,
-                self.time_offset_sigma_ms,
-            ),
-        ]
-    }
+/// The four estimates as (name, value, sigma), in contract order.
+pub fn estimates_of(v: &BiasValues) -> [(Estimate, Option<f64>, Option<f64>); 4] {
+    [
+        (
+            Estimate::RangeOffset,
+            v.range_offset_m,
+            v.range_offset_sigma_m,
+        ),
+        (
+            Estimate::RangeGain,
+            v.range_gain_ppm,
+            v.range_gain_sigma_ppm,
+        ),
+        (
+            Estimate::AzimuthBias,
+            v.azimuth_bias_deg,
+            v.azimuth_bias_sigma_deg,
+        ),
+        (
+            Estimate::TimeOffset,
+            v.time_offset_ms,
+            v.time_offset_sigma_ms,
+        ),
+    ]
 }
 
 /// The whole-night registration's summary in the report.
@@ -158,28 +151,33 @@ pub struct RegistrationReport {
 impl SensorReport {
     /// The four estimates as (name, value, sigma), in contract order.
     pub fn estimates(&self) -> [(Estimate, Option<f64>, Option<f64>); 4] {
-        [
-            (
-                Estimate::RangeOffset,
-                self.range_offset_m,
-                self.range_offset_sigma_m,
-            ),
-            (
-                Estimate::RangeGain,
-                self.range_gain_ppm,
-                self.range_gain_sigma_ppm,
-            ),
-            (
-                Estimate::AzimuthBias,
-                self.azimuth_bias_deg,
-                self.azimuth_bias_sigma_deg,
-            ),
-            (
-                Estimate::TimeOffset,
-                self.time_offset_ms,
-                self.time_offset_sigma_ms,
-            ),
-        ]
+        estimates_of(&self.values())
+    }
+
+    /// The contract fields as one value.
+    pub fn values(&self) -> BiasValues {
+        BiasValues {
+            range_offset_m: self.range_offset_m,
+            range_offset_sigma_m: self.range_offset_sigma_m,
+            range_gain_ppm: self.range_gain_ppm,
+            range_gain_sigma_ppm: self.range_gain_sigma_ppm,
+            azimuth_bias_deg: self.azimuth_bias_deg,
+            azimuth_bias_sigma_deg: self.azimuth_bias_sigma_deg,
+            time_offset_ms: self.time_offset_ms,
+            time_offset_sigma_ms: self.time_offset_sigma_ms,
+        }
+    }
+
+    /// Sets the contract fields.
+    pub fn set_values(&mut self, v: &BiasValues) {
+        self.range_offset_m = v.range_offset_m;
+        self.range_offset_sigma_m = v.range_offset_sigma_m;
+        self.range_gain_ppm = v.range_gain_ppm;
+        self.range_gain_sigma_ppm = v.range_gain_sigma_ppm;
+        self.azimuth_bias_deg = v.azimuth_bias_deg;
+        self.azimuth_bias_sigma_deg = v.azimuth_bias_sigma_deg;
+        self.time_offset_ms = v.time_offset_ms;
+        self.time_offset_sigma_ms = v.time_offset_sigma_ms;
     }
 }
 
