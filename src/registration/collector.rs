@@ -1,10 +1,12 @@
 //! Cuts the replay's associations into track segments and sums their
-//! reduced normal equations per time bin. Memory holds only the open
+//! reduced normal equations per time bin (on a thread of its own). Memory holds only the open
 //! segments of live tracks and one `P x P` system per bin (P = 5 per
 //! sensor), independent of the number of plots. Must not know the
 //! measurement model (`segment`) or how the sums are solved (`solve`).
 
 use std::collections::{BTreeMap, HashMap};
+use std::sync::mpsc::{self, SyncSender};
+use std::thread::{self, JoinHandle};
 
 use super::config::RegistrationConfig;
 use super::segment::{reduce, Dropped, SegPlot, SensorModel};
@@ -61,14 +63,71 @@ pub struct Collected {
     pub counts: SegmentCounts,
 }
 
-/// The segment collector; fed through [`super::WithRegistration`].
-pub struct Collector {
+/// Reduces closed segments and sums them into the time bins.
+struct Reducer {
     cfg: RegistrationConfig,
     models: Vec<SensorModel>,
-    open: HashMap<u64, Vec<SegPlot>>,
     bins: BTreeMap<i64, Bin>,
     bin_ns: i64,
     counts: SegmentCounts,
+}
+
+impl Reducer {
+    fn add(&mut self, seg: &[SegPlot]) {
+        match reduce(seg, &self.models, &self.cfg) {
+            Ok(red) => {
+                self.counts.used += 1;
+                self.counts.rejected_plots += red.rejected;
+                let s = self.models.len();
+                let p = NPAR * s;
+                let bin = self
+                    .bins
+                    .entry(red.time_ns.div_euclid(self.bin_ns))
+                    .or_insert_with(|| Bin::new(p, s));
+                let m = red.sensors.len();
+                let nb = NPAR * m;
+                let gidx: Vec<usize> = red
+                    .sensors
+                    .iter()
+                    .flat_map(|&si| (0..NPAR).map(move |k| NPAR * si as usize + k))
+                    .collect();
+                for i in 0..nb {
+                    bin.g[gidx[i]] += red.g[i];
+                    let row = gidx[i] * p;
+                    for j in 0..nb {
+                        bin.n[row + gidx[j]] += red.n[i * nb + j];
+                    }
+                }
+                bin.c += red.c;
+                bin.dof += red.dof;
+                bin.segments += 1;
+                for (k, &si) in red.sensors.iter().enumerate() {
+                    bin.plots[si as usize] += red.used[k];
+                }
+            }
+            Err(Dropped::SingleSensor) => self.counts.single_sensor += 1,
+            Err(Dropped::Misfit) => self.counts.misfit += 1,
+            Err(Dropped::Degenerate) => self.counts.degenerate += 1,
+        }
+    }
+}
+
+/// Closed segments per message to the reducing thread: the channel then
+/// costs nothing per segment.
+const SEGMENTS_PER_MESSAGE: usize = 64;
+
+/// The segment collector; fed through [`super::WithRegistration`]. Closed
+/// segments are reduced on a thread of its own, in the order they close
+/// (one consumer: the sums are the same as reduced inline), so that the
+/// bias control's thread, which the replay waits for at every tick, only
+/// collects.
+pub struct Collector {
+    cfg: RegistrationConfig,
+    open: HashMap<u64, Vec<SegPlot>>,
+    maneuvering_plots: u64,
+    batch: Vec<Vec<SegPlot>>,
+    tx: Option<SyncSender<Vec<Vec<SegPlot>>>>,
+    handle: Option<JoinHandle<Reducer>>,
 }
 
 impl Collector {
@@ -91,13 +150,33 @@ impl Collector {
             })
             .collect();
         let bin_ns = (cfg.bin_s * 1e9).round().max(1.0) as i64;
-        Collector {
-            cfg,
+        let mut reducer = Reducer {
+            cfg: cfg.clone(),
             models,
-            open: HashMap::new(),
             bins: BTreeMap::new(),
             bin_ns,
             counts: SegmentCounts::default(),
+        };
+        // Bounded: the collector can run a few messages ahead at most.
+        let (tx, rx) = mpsc::sync_channel::<Vec<Vec<SegPlot>>>(16);
+        let handle = thread::Builder::new()
+            .name("registration".into())
+            .spawn(move || {
+                for batch in rx {
+                    for seg in &batch {
+                        reducer.add(seg);
+                    }
+                }
+                reducer
+            })
+            .expect("spawning the registration thread");
+        Collector {
+            cfg,
+            open: HashMap::new(),
+            maneuvering_plots: 0,
+            batch: Vec::with_capacity(SEGMENTS_PER_MESSAGE),
+            tx: Some(tx),
+            handle: Some(handle),
         }
     }
 
@@ -107,7 +186,7 @@ impl Collector {
             return;
         }
         if o.maneuvering {
-            self.counts.maneuvering_plots += 1;
+            self.maneuvering_plots += 1;
             self.close(o.track_id);
             return;
         }
@@ -158,56 +237,43 @@ impl Collector {
         if seg.is_empty() {
             return;
         }
-        match reduce(&seg, &self.models, &self.cfg) {
-            Ok(red) => {
-                self.counts.used += 1;
-                self.counts.rejected_plots += red.rejected;
-                let s = self.models.len();
-                let p = NPAR * s;
-                let bin = self
-                    .bins
-                    .entry(red.time_ns.div_euclid(self.bin_ns))
-                    .or_insert_with(|| Bin::new(p, s));
-                let m = red.sensors.len();
-                let nb = NPAR * m;
-                let gidx: Vec<usize> = red
-                    .sensors
-                    .iter()
-                    .flat_map(|&si| (0..NPAR).map(move |k| NPAR * si as usize + k))
-                    .collect();
-                for i in 0..nb {
-                    bin.g[gidx[i]] += red.g[i];
-                    let row = gidx[i] * p;
-                    for j in 0..nb {
-                        bin.n[row + gidx[j]] += red.n[i * nb + j];
-                    }
-                }
-                bin.c += red.c;
-                bin.dof += red.dof;
-                bin.segments += 1;
-                for (k, &si) in red.sensors.iter().enumerate() {
-                    bin.plots[si as usize] += red.used[k];
-                }
-            }
-            Err(Dropped::SingleSensor) => self.counts.single_sensor += 1,
-            Err(Dropped::Misfit) => self.counts.misfit += 1,
-            Err(Dropped::Degenerate) => self.counts.degenerate += 1,
+        self.batch.push(seg);
+        if self.batch.len() >= SEGMENTS_PER_MESSAGE {
+            self.send();
         }
     }
 
-    /// Closes every open segment (in track-id order) and hands the sums
-    /// over.
+    fn send(&mut self) {
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(SEGMENTS_PER_MESSAGE));
+        if let Some(tx) = &self.tx {
+            // A send fails only when the thread has died; `finish` then
+            // reports its panic.
+            let _ = tx.send(batch);
+        }
+    }
+
+    /// Closes every open segment (in track-id order), waits for the
+    /// reducing thread and hands the sums over. A panic on that thread is
+    /// resumed here.
     pub fn finish(mut self) -> Collected {
         let mut ids: Vec<u64> = self.open.keys().copied().collect();
         ids.sort_unstable();
         for id in ids {
             self.close(id);
         }
+        self.send();
+        self.tx = None;
+        let reducer = match self.handle.take().expect("finished once").join() {
+            Ok(r) => r,
+            Err(e) => std::panic::resume_unwind(e),
+        };
+        let mut counts = reducer.counts;
+        counts.maneuvering_plots = self.maneuvering_plots;
         Collected {
-            sensors: self.models.len(),
-            bin_ns: self.bin_ns,
-            bins: self.bins,
-            counts: self.counts,
+            sensors: reducer.models.len(),
+            bin_ns: reducer.bin_ns,
+            bins: reducer.bins,
+            counts,
         }
     }
 }

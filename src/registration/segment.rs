@@ -271,6 +271,9 @@ pub fn reduce(
                 .any(|(p, q)| q.weight > 0.0 && p.mode_c_m.is_some() && p.sensor == sensors_kept[j])
         })
         .collect();
+    // Scratch of the sparse rows: (column, Jacobian) and W times it.
+    let mut cols: Vec<(usize, [f64; 2])> = Vec::with_capacity(NTRAJ + NPAR + m);
+    let mut weighted: Vec<[f64; 2]> = Vec::with_capacity(NTRAJ + NPAR + m);
     let (mat, rhs, c, used, has_free_height) = loop {
         iteration += 1;
         let mut mat = vec![0.0; dim * dim];
@@ -365,37 +368,44 @@ pub fn reduce(
             }
             c += (y_abs.transpose() * w * y_abs)[(0, 0)];
             let base = NTRAJ + NPAR * slot;
+            let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
             if !mode_c && p.alt_measured && !mode_c_slots.is_empty() {
                 // The tracker's height of a height-less plot is the target's
                 // Mode C, which carries the barometric error that the Mode C
                 // sensors of this segment estimate: H = alt - mean(dh_j).
-                // The row spans other sensors' columns: dense.
-                let mut full = nalgebra::DMatrix::<f64>::zeros(2, dim);
-                for col in 0..NTRAJ {
-                    full[(0, col)] = a[(0, col)];
-                    full[(1, col)] = a[(1, col)];
-                }
-                for k in 0..NPAR {
-                    full[(0, base + k)] = a[(0, NTRAJ + k)];
-                    full[(1, base + k)] = a[(1, NTRAJ + k)];
+                // The row reaches other sensors' columns: sparse columns.
+                cols.clear();
+                for i in 0..NTRAJ + NPAR {
+                    cols.push((map(i), [a[(0, i)], a[(1, i)]]));
                 }
                 let share = 1.0 / mode_c_slots.len() as f64;
                 for &j in &mode_c_slots {
                     let col = NTRAJ + NPAR * j + Param::Height as usize;
-                    full[(0, col)] -= g_up[0] * share;
-                    full[(1, col)] -= g_up[1] * share;
+                    let d = [-g_up[0] * share, -g_up[1] * share];
+                    match cols.iter_mut().find(|(c, _)| *c == col) {
+                        Some((_, v)) => {
+                            v[0] += d[0];
+                            v[1] += d[1];
+                        }
+                        None => cols.push((col, d)),
+                    }
                 }
-                let fw = full.transpose() * w;
-                let local = &fw * &full;
-                let lrhs = &fw * y_abs;
-                let lrel = &fw * y;
-                for i in 0..NTRAJ {
-                    rhs_rel[i] += lrel[i];
-                }
-                for i in 0..dim {
-                    rhs[i] += lrhs[i];
-                    for j in 0..dim {
-                        mat[i * dim + j] += local[(i, j)];
+                weighted.clear();
+                weighted.extend(cols.iter().map(|&(_, v)| {
+                    [
+                        w[(0, 0)] * v[0] + w[(1, 0)] * v[1],
+                        w[(0, 1)] * v[0] + w[(1, 1)] * v[1],
+                    ]
+                }));
+                for (k, &(ci, _)) in cols.iter().enumerate() {
+                    let wk = weighted[k];
+                    rhs[ci] += wk[0] * y_abs[0] + wk[1] * y_abs[1];
+                    if ci < NTRAJ {
+                        rhs_rel[ci] += wk[0] * y[0] + wk[1] * y[1];
+                    }
+                    let row = ci * dim;
+                    for &(cj, vj) in cols.iter() {
+                        mat[row + cj] += wk[0] * vj[0] + wk[1] * vj[1];
                     }
                 }
                 continue;
@@ -408,7 +418,6 @@ pub fn reduce(
                 rhs_rel[i] += lrel[i];
             }
             // Scatter: local index -> global index in the segment system.
-            let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
             for i in 0..NTRAJ + NPAR {
                 let gi = map(i);
                 rhs[gi] += lrhs[i];
