@@ -527,7 +527,8 @@ pub fn solve(
             let (Some(cs), Some(ce)) = (start_combo(i, k), end_combo(i, k)) else {
                 continue;
             };
-            let delta_sd = (s2 * so.cov[(p + e, p + e)]).sqrt();
+            let change: Combo = vec![(p + e, 1.0)];
+            let delta_sd = sigma_of(so, &change);
             let time_ns = ex.from_bin * col.bin_ns;
             steps.push(BiasStepOut {
                 sensor: ids[i].clone(),
