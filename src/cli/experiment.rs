@@ -288,11 +288,7 @@ fn run_variant(
         )?,
         Arch::CentralControl => {
             let bc = BiasControl::new(&sensors, config.bias.clone(), true, None)?;
-            let collector = Collector::new(
-                &sensors,
-                radalign::track::tracker::plane_centre(&sensors),
-                config.registration.clone(),
-            );
+            let collector = Collector::new(&sensors, config.registration.clone());
             let mut fb = WithRegistration::new(bc, collector);
             let s = replay(
                 store.plots(all)?,
@@ -305,11 +301,10 @@ fn run_variant(
             let result = inner.finish();
             result.write_run_files(run_dir)?;
             let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
-            let groups = registration::gauge_groups(&result.json.groups, &ids);
-            let reg = registration::solve(
-                &collector.finish(),
+            let reg = registration::estimate(
+                collector,
+                &result.json.groups,
                 &ids,
-                &groups,
                 None,
                 &config.registration,
             );

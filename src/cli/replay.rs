@@ -187,11 +187,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         };
         // The whole-night registration sees the same observations beside
         // the control (on its thread when it is pipelined).
-        let collector = Collector::new(
-            &sensors,
-            radalign::track::tracker::plane_centre(&sensors),
-            config.registration.clone(),
-        );
+        let collector = Collector::new(&sensors, config.registration.clone());
         Some(WithRegistration::new(control, collector))
     };
     // The bias control runs on its own thread (same results, see
@@ -232,16 +228,15 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             .with_context(|| format!("writing bias files in {}", args.out.display()))?;
         if config.registration.enabled {
             let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
-            let groups = registration::gauge_groups(&result.json.groups, &ids);
             let reference = args
                 .time_reference
                 .as_ref()
                 .and_then(|r| ids.iter().position(|i| i == r))
                 .map(|i| i as radalign::model::SensorIdx);
-            let reg = registration::solve(
-                &collector.finish(),
+            let reg = registration::estimate(
+                collector,
+                &result.json.groups,
                 &ids,
-                &groups,
                 reference,
                 &config.registration,
             );

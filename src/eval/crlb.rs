@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bias::linalg;
 use crate::eval::load::TruthSample;
-use crate::geo::{Geodetic, SensorGeometry, SystemPlane};
+use crate::geo::{SensorGeometry, SystemPlane};
 use crate::model::Sensor;
 
 /// Bias parameters per sensor, in this order and these units: range offset
@@ -333,16 +333,7 @@ pub fn segments_from_truth(
 ) -> Vec<Vec<Observation>> {
     let geos: Vec<SensorGeometry> = sensors
         .iter()
-        .map(|s| {
-            SensorGeometry::new(
-                Geodetic {
-                    lat_deg: s.lat_deg,
-                    lon_deg: s.lon_deg,
-                    alt_m: s.alt_m,
-                },
-                plane,
-            )
-        })
+        .map(|s| SensorGeometry::of_sensor(s, plane))
         .collect();
     let mut out = Vec::new();
     for samples in truth.values() {

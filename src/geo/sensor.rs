@@ -62,6 +62,18 @@ impl SensorGeometry {
     }
 
     /// The system plane this geometry projects into.
+    /// The geometry of a described sensor (its antenna site).
+    pub fn of_sensor(sensor: &crate::model::Sensor, plane: &SystemPlane) -> Self {
+        Self::new(
+            Geodetic {
+                lat_deg: sensor.lat_deg,
+                lon_deg: sensor.lon_deg,
+                alt_m: sensor.alt_m,
+            },
+            plane,
+        )
+    }
+
     pub fn plane(&self) -> &SystemPlane {
         &self.plane
     }

@@ -11,7 +11,7 @@ use std::thread::{self, JoinHandle};
 use super::config::RegistrationConfig;
 use super::segment::{reduce, Dropped, SegPlot, SensorModel};
 use super::NPAR;
-use crate::geo::{Geodetic, SensorGeometry, SystemPlane};
+use crate::geo::{SensorGeometry, SystemPlane};
 use crate::model::{Observation, PlotCorrection, Sensor, SensorIdx};
 
 /// The sums of one time bin.
@@ -131,19 +131,15 @@ pub struct Collector {
 }
 
 impl Collector {
-    pub fn new(sensors: &[Sensor], plane_centre: (f64, f64), cfg: RegistrationConfig) -> Self {
-        let plane = SystemPlane::new(plane_centre.0, plane_centre.1);
+    /// Any system plane serves the model; the tracker's (centred on the
+    /// sites) keeps the projection's scale error smallest.
+    pub fn new(sensors: &[Sensor], cfg: RegistrationConfig) -> Self {
+        let (lat, lon) = crate::track::tracker::plane_centre(sensors);
+        let plane = SystemPlane::new(lat, lon);
         let models = sensors
             .iter()
             .map(|s| SensorModel {
-                geom: SensorGeometry::new(
-                    Geodetic {
-                        lat_deg: s.lat_deg,
-                        lon_deg: s.lon_deg,
-                        alt_m: s.alt_m,
-                    },
-                    &plane,
-                ),
+                geom: SensorGeometry::of_sensor(s, &plane),
                 sigma_range_m: s.sigma_range_m,
                 sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
                 site_alt_m: s.alt_m,

@@ -108,6 +108,24 @@ impl<F: BiasFeedback> BiasFeedback for WithRegistration<F> {
     }
 }
 
+/// The whole-night estimate from a finished collector, in the clock gauge
+/// of the bias control's `groups` (`ids`: the sensor ids, store order).
+pub fn estimate(
+    collector: Collector,
+    groups: &[crate::bias::GroupOut],
+    ids: &[String],
+    reference: Option<SensorIdx>,
+    cfg: &RegistrationConfig,
+) -> RegistrationJson {
+    solve(
+        &collector.finish(),
+        ids,
+        &gauge_groups(groups, ids),
+        reference,
+        cfg,
+    )
+}
+
 /// The gauge groups of a bias.json's groups (ids resolved against `ids`).
 pub fn gauge_groups(groups: &[crate::bias::GroupOut], ids: &[String]) -> Vec<GaugeGroup> {
     groups
@@ -127,7 +145,7 @@ pub fn gauge_groups(groups: &[crate::bias::GroupOut], ids: &[String]) -> Vec<Gau
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geo::{Geodetic, SensorGeometry, SystemPlane};
+    use crate::geo::{SensorGeometry, SystemPlane};
     use crate::model::{ReportedPlot, Sensor, SensorKind};
     use crate::track::tracker::plane_centre;
     use nalgebra::Vector2;
@@ -177,16 +195,7 @@ mod tests {
         let plane = SystemPlane::new(centre.0, centre.1);
         let geoms: Vec<SensorGeometry> = ss
             .iter()
-            .map(|s| {
-                SensorGeometry::new(
-                    Geodetic {
-                        lat_deg: s.lat_deg,
-                        lon_deg: s.lon_deg,
-                        alt_m: s.alt_m,
-                    },
-                    &plane,
-                )
-            })
+            .map(|s| SensorGeometry::of_sensor(s, &plane))
             .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let t0 = 1_768_000_000_000_000_000i64;
@@ -261,7 +270,7 @@ mod tests {
             }
         }
         events.sort_by_key(|e| (e.0, e.1.sensor, e.1.track_id));
-        let mut col = Collector::new(&ss, centre, RegistrationConfig::default());
+        let mut col = Collector::new(&ss, RegistrationConfig::default());
         for (_, o, c) in &events {
             col.observe(o, c);
         }

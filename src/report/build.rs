@@ -86,14 +86,7 @@ pub fn assemble(
             let s = sensors
                 .get_mut(&b.id)
                 .ok_or_else(|| err(format!("sensor {:?} is not among run.json's sensors", b.id)))?;
-            s.range_offset_m = b.range_offset_m;
-            s.range_offset_sigma_m = b.range_offset_sigma_m;
-            s.range_gain_ppm = b.range_gain_ppm;
-            s.range_gain_sigma_ppm = b.range_gain_sigma_ppm;
-            s.azimuth_bias_deg = b.azimuth_bias_deg;
-            s.azimuth_bias_sigma_deg = b.azimuth_bias_sigma_deg;
-            s.time_offset_ms = b.time_offset_ms;
-            s.time_offset_sigma_ms = b.time_offset_sigma_ms;
+            s.set_values(&b.values());
             s.group = b.group.clone();
             s.correctable = b.correctable;
             s.samples = b.samples;

@@ -89,6 +89,8 @@ pub struct RunJson {
     pub time_range_ns: Option<[i64; 2]>,
 }
 
+// Not `BiasValues` flattened: serde cannot combine flatten with
+// deny_unknown_fields.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BiasSensor {
@@ -114,6 +116,22 @@ pub struct BiasSensor {
     pub weight: Option<f64>,
     #[serde(default)]
     pub reason: Option<String>,
+}
+
+impl BiasSensor {
+    /// The four estimates with their sigmas.
+    pub fn values(&self) -> crate::model::BiasValues {
+        crate::model::BiasValues {
+            range_offset_m: self.range_offset_m,
+            range_offset_sigma_m: self.range_offset_sigma_m,
+            range_gain_ppm: self.range_gain_ppm,
+            range_gain_sigma_ppm: self.range_gain_sigma_ppm,
+            azimuth_bias_deg: self.azimuth_bias_deg,
+            azimuth_bias_sigma_deg: self.azimuth_bias_sigma_deg,
+            time_offset_ms: self.time_offset_ms,
+            time_offset_sigma_ms: self.time_offset_sigma_ms,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]

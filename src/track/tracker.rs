@@ -17,7 +17,7 @@ use super::filter::{gate_distance, AltFilter, Imm, ImmParams, Linearized, Predic
 use super::grid::Grid;
 use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
 use super::table::IdTable;
-use crate::geo::{local_earth_radius, Geodetic, SensorGeometry, SystemPlane};
+use crate::geo::{local_earth_radius, SensorGeometry, SystemPlane};
 use crate::model::{BiasFeedback, Observation, Plot, ReportedPlot, Sensor, SensorIdx};
 
 /// One sensor as the tracker uses it.
@@ -62,15 +62,10 @@ impl Geometry {
         let infos = sensors
             .iter()
             .map(|s| {
-                let site = Geodetic {
-                    lat_deg: s.lat_deg,
-                    lon_deg: s.lon_deg,
-                    alt_m: s.alt_m,
-                };
                 let window_s =
                     (s.scan_period_s * cfg.batch_window_scan_fraction).min(cfg.batch_window_max_s);
                 SensorInfo {
-                    geom: SensorGeometry::new(site, &plane),
+                    geom: SensorGeometry::of_sensor(s, &plane),
                     sigma_range_m: s.sigma_range_m,
                     sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
                     scan_period_s: s.scan_period_s,

@@ -6,7 +6,7 @@
 #![allow(dead_code)]
 
 use nalgebra::Vector2;
-use radalign::geo::{Geodetic, SensorGeometry, SystemPlane};
+use radalign::geo::{SensorGeometry, SystemPlane};
 use radalign::model::{plot_id_of, Plot, Sensor, SensorKind};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -156,16 +156,7 @@ pub fn generate(sensors: Vec<Sensor>, targets: Vec<Target>, opt: &GenOptions) ->
     let plane = plane_for(&sensors);
     let geoms: Vec<SensorGeometry> = sensors
         .iter()
-        .map(|s| {
-            SensorGeometry::new(
-                Geodetic {
-                    lat_deg: s.lat_deg,
-                    lon_deg: s.lon_deg,
-                    alt_m: s.alt_m,
-                },
-                &plane,
-            )
-        })
+        .map(|s| SensorGeometry::of_sensor(s, &plane))
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(opt.seed);
     let mut plots = Vec::new();
