@@ -28,6 +28,8 @@ enum Command {
     Diff(cli::diff::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
+    /// Print the configuration's defaults or schema, or check a config file.
+    Config(cli::config::Args),
     /// Simulate, replay (centralized with/without bias control, track fusion) and evaluate a scenario with and without biases.
     Experiment(cli::experiment::Args),
 }
@@ -36,6 +38,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<i32> = match cli.command {
         Command::Audit(a) => cli::audit::run(a),
+        Command::Config(a) => cli::config::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Experiment(a) => cli::experiment::run(a),
         Command::Simulate(a) => cli::simulate::run(a),
@@ -47,8 +50,51 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
         Err(e) => {
-            eprintln!("radalign: error: {e:#}");
+            eprintln!("radalign: error: {}", error_text(&e));
             std::process::ExitCode::from(2)
         }
+    }
+}
+
+/// The error and its causes, each printed once: library errors already
+/// carry their cause in their own message (`{path}: {source}`), so a cause
+/// whose text the message so far ends with is not repeated.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_text;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("{path}: {source}")]
+    struct Wrapped {
+        path: String,
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn a_cause_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(Wrapped {
+            path: "a.mcap".into(),
+            source: io,
+        });
+        assert_eq!(error_text(&e), "a.mcap: no such file");
+        let e = e.context("ingesting");
+        assert_eq!(error_text(&e), "ingesting: a.mcap: no such file");
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_text(&plain), "outer: inner");
     }
 }

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 pub const MAX_PROPAGATED_SENSORS: usize = 64;
 
 /// Every constant of the bias control. Defaults in `Default`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct BiasConfig {
     /// Memory of the per (track, sensor) deviation filters, s (default 30:

@@ -12,11 +12,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use radalign::bias::BiasControl;
-use radalign::eval::crlb::{scenario_bounds, CrlbConfig, SensorBound};
+use radalign::eval::crlb::{scenario_bounds, CrlbConfig, Detection, SensorBound};
+use radalign::eval::load::TruthSample;
 use radalign::eval::{evaluate_files, EvalConfig, EvalReport};
 use radalign::ingest::{ingest, IngestOptions};
 use radalign::model::{NoFeedback, Sensor};
 use radalign::registration::{self, Collector, RegistrationJson, WithRegistration};
+use radalign::sim::radar::{gaussian_radius, in_coverage};
+use radalign::sim::scenario::SensorSpec;
 use radalign::sim::{self, Scenario};
 use radalign::store::{StoreReader, TimeRange};
 use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackError};
@@ -431,16 +434,24 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             sensors.iter().map(|s| s.lat_deg).sum::<f64>() / n,
             sensors.iter().map(|s| s.lon_deg).sum::<f64>() / n,
         );
-        let pd = sc.sensors.iter().map(|s| s.pd).sum::<f64>() / sc.sensors.len().max(1) as f64;
         let truth = radalign::eval::load::load_truth(&truth_path)?;
+        let specs: Vec<&SensorSpec> = sensors
+            .iter()
+            .map(|s| {
+                sc.sensors
+                    .iter()
+                    .find(|spec| spec.id == s.id)
+                    .with_context(|| format!("sensor {} of the store is not in the scenario", s.id))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let detect =
+            |i: usize, t: &TruthSample, slant_m: f64| scenario_detection(specs[i], t, slant_m);
         let crlb = scenario_bounds(
             &truth,
             &sensors,
             &geometry.plane,
-            &CrlbConfig {
-                pd,
-                ..CrlbConfig::default()
-            },
+            &CrlbConfig::default(),
+            &detect,
         );
         let eval_cfg = EvalConfig {
             plane_centre_deg: Some(centre),
@@ -496,4 +507,32 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     radalign::util::write_atomic(&args.out.join("experiment.md"), md.as_bytes())?;
     print!("{md}");
     Ok(0)
+}
+
+/// The simulator's own detection model for the bound: its coverage (range
+/// limits, radio horizon and lowest elevation on the 4/3 Earth), which
+/// targets a sensor can see at all and its detection probabilities, so the
+/// bound counts the plots the scenario can produce and no others.
+fn scenario_detection(spec: &SensorSpec, t: &TruthSample, slant_m: f64) -> Detection {
+    use radalign::model::SensorKind;
+    let covered = in_coverage(
+        slant_m,
+        spec.alt_m,
+        t.alt_m,
+        gaussian_radius(spec.lat_deg),
+        spec.min_range_m,
+        spec.max_range_m,
+        spec.min_elevation_deg,
+    );
+    let (expected, mode_c) = match (spec.kind, t.transponder) {
+        _ if !covered => (0.0, false),
+        (SensorKind::Psr, _) => (spec.pd, false),
+        (SensorKind::Ssr | SensorKind::Mssr, true) => (spec.pd, true),
+        (SensorKind::Ssr | SensorKind::Mssr, false) => (0.0, false),
+        // A combined head's plot: either channel detects; it is counted with
+        // Mode C (the secondary channel's probability is the larger one).
+        (SensorKind::Cmb, true) => (1.0 - (1.0 - spec.pd) * (1.0 - spec.pd_primary), true),
+        (SensorKind::Cmb, false) => (spec.pd_primary, false),
+    };
+    Detection { expected, mode_c }
 }

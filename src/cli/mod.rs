@@ -2,6 +2,7 @@
 //! `run(args) -> anyhow::Result<i32>` returning the exit status.
 
 pub mod audit;
+pub mod config;
 pub mod diff;
 pub mod evaluate;
 pub mod experiment;

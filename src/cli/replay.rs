@@ -8,24 +8,14 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use radalign::bias::pipelined::Pipelined;
-use radalign::bias::{BiasConfig, BiasControl};
+use radalign::bias::BiasControl;
 use radalign::model::NoFeedback;
-use radalign::registration::{self, Collector, RegistrationConfig, WithRegistration};
+use radalign::registration::{self, Collector, WithRegistration};
 use radalign::store::prefetch::Prefetched;
 use radalign::store::{StoreReader, TimeRange};
-use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackerConfig};
-use serde::{Deserialize, Serialize};
+use radalign::track::{replay, write_run_json, ParquetSink, RunInfo};
 
-/// The configuration file (`--config FILE`): `{"tracker": {...}, "bias":
-/// {...}}`, every field optional (defaults documented on `TrackerConfig`
-/// and `BiasConfig`); unknown fields are refused.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ReplayConfig {
-    pub tracker: TrackerConfig,
-    pub bias: BiasConfig,
-    pub registration: RegistrationConfig,
-}
+pub use super::config::ReplayConfig;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -80,33 +70,7 @@ pub fn parse_time(s: &str) -> Result<i64, String> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
-    let config: ReplayConfig = match &args.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading config {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("config {}", p.display()))?
-        }
-        None => ReplayConfig::default(),
-    };
-    config
-        .tracker
-        .validate()
-        .map_err(anyhow::Error::from)
-        .and_then(|()| config.bias.validate().map_err(anyhow::Error::from))
-        .and_then(|()| {
-            config
-                .registration
-                .validate()
-                .map_err(|e| anyhow::anyhow!(e))
-        })
-        .with_context(|| {
-            format!(
-                "config {}",
-                args.config
-                    .as_ref()
-                    .map_or("(defaults)".into(), |p| p.display().to_string())
-            )
-        })?;
+    let config = ReplayConfig::load(args.config.as_deref())?;
     let store = StoreReader::open(&args.store)
         .with_context(|| format!("opening store {}", args.store.display()))?;
     let sensors = store.sensors().to_vec();

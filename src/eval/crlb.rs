@@ -304,8 +304,6 @@ pub struct CrlbConfig {
     /// Longest constant-velocity segment (s): the nuisance is one start
     /// position and velocity per segment. Default 60.
     pub segment_s: f64,
-    /// Detection probability assumed for every covered target. Default 1.
-    pub pd: f64,
     /// Count a Mode C height error per sensor as an unknown (the bias
     /// control and the registration estimate it). Default true.
     pub height_nuisance: bool,
@@ -315,21 +313,54 @@ impl Default for CrlbConfig {
     fn default() -> Self {
         CrlbConfig {
             segment_s: 60.0,
-            pd: 1.0,
             height_nuisance: true,
+        }
+    }
+}
+
+/// What one sensor sees of a target at one truth sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// Expected number of plots per antenna pass (the detection
+    /// probability; 0 out of coverage or for a sensor that cannot see the
+    /// target, such as a secondary radar and a target without transponder).
+    pub expected: f64,
+    /// The plot carries a Mode C height.
+    pub mode_c: bool,
+}
+
+/// The detection model a bound is taken for: sensor index, truth sample and
+/// the target's slant range (m) from that sensor.
+pub type DetectionModel<'a> = dyn Fn(usize, &TruthSample, f64) -> Detection + 'a;
+
+/// A detection model from the sensor table alone: probability `pd` inside
+/// the sensor's maximum range, Mode C from secondary sensors on targets
+/// with a transponder. A scenario's own coverage (horizon, elevation, range
+/// limits, per-sensor probabilities) gives a tighter and truer bound.
+pub fn uniform_detection(
+    sensors: &[Sensor],
+    pd: f64,
+) -> impl Fn(usize, &TruthSample, f64) -> Detection + '_ {
+    move |i, t, slant_m| {
+        let s = &sensors[i];
+        let covered = s.max_range_m.is_none_or(|mr| slant_m <= mr);
+        Detection {
+            expected: if covered { pd } else { 0.0 },
+            mode_c: s.kind.has_secondary() && t.transponder,
         }
     }
 }
 
 /// Segments from truth: every target's samples (1 Hz) cut at turns and
 /// every `segment_s`; each sensor contributes a plot once per scan period
-/// (at the sample nearest its antenna's pass: phase set by the azimuth)
-/// when the target is inside its range limits.
+/// (at the sample nearest its antenna's pass: phase set by the azimuth),
+/// weighted by what `detect` expects of it there.
 pub fn segments_from_truth(
     truth: &std::collections::BTreeMap<u32, Vec<TruthSample>>,
     sensors: &[Sensor],
     plane: &SystemPlane,
     cfg: &CrlbConfig,
+    detect: &DetectionModel<'_>,
 ) -> Vec<Vec<Observation>> {
     let geos: Vec<SensorGeometry> = sensors
         .iter()
@@ -363,9 +394,6 @@ pub fn segments_from_truth(
                 if !(pol.range_m.is_finite() && h.iter().all(|x| x.is_finite())) {
                     continue;
                 }
-                if s.max_range_m.is_some_and(|mr| pol.range_m > mr) {
-                    continue;
-                }
                 // The antenna passes azimuth a at (k + a / 2 pi) * period.
                 let phase = pol.azimuth_rad / std::f64::consts::TAU;
                 let scan = ((t.time_ns as f64 * 1e-9) / s.scan_period_s - phase).floor() as i64;
@@ -373,6 +401,10 @@ pub fn segments_from_truth(
                     continue;
                 }
                 last_scan[i] = Some(scan);
+                let det = detect(i, t, pol.range_m);
+                if det.expected <= 0.0 {
+                    continue;
+                }
                 seg.push(Observation {
                     sensor: i,
                     h,
@@ -381,9 +413,9 @@ pub fn segments_from_truth(
                     dt_s,
                     sigma_range_m: s.sigma_range_m,
                     sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
-                    weight: cfg.pd,
+                    weight: det.expected,
                     g_up,
-                    mode_c: s.kind.has_secondary() && t.transponder,
+                    mode_c: det.mode_c,
                 });
             }
         }
@@ -400,8 +432,9 @@ pub fn scenario_bounds(
     sensors: &[Sensor],
     plane: &SystemPlane,
     cfg: &CrlbConfig,
+    detect: &DetectionModel<'_>,
 ) -> Vec<SensorBound> {
-    let segs = segments_from_truth(truth, sensors, plane, cfg);
+    let segs = segments_from_truth(truth, sensors, plane, cfg, detect);
     let j = information_with_height(&segs, sensors.len(), cfg.height_nuisance);
     let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
     bounds(&j, &ids)

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 /// Settings of the batch registration; every field optional in the config
 /// file, unknown fields refused.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RegistrationConfig {
     /// Run the whole-night registration beside the bias control.
@@ -17,6 +17,11 @@ pub struct RegistrationConfig {
     /// A sensor takes part in a segment with at least this many plots.
     pub min_plots_per_sensor: u32,
     /// Huber threshold of the robust trajectory fit (Mahalanobis distance).
+    /// The weights are taken at the corrections in force, so a residual
+    /// holds the online control's remaining error as well as noise: a low
+    /// threshold down-weights the plots of the sensors it has wrong most
+    /// and shrinks their estimate (a good 2-D plot lies beyond 2.5 in 4.4 %
+    /// of cases, beyond 4 in 0.03 %).
     pub huber_k: f64,
     /// Plots farther than this (Mahalanobis) from the robust fit get no
     /// weight (misassociations).
@@ -74,7 +79,7 @@ impl Default for RegistrationConfig {
             segment_max_s: 120.0,
             segment_max_gap_s: 30.0,
             min_plots_per_sensor: 3,
-            huber_k: 2.5,
+            huber_k: 4.0,
             reject_sigmas: 6.0,
             max_segment_chi2: 6.0,
             bin_s: 60.0,

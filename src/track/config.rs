@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// The tracker and replay configuration in force. Each field's doc comment
 /// states its default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackerConfig {
     /// Chi-square gate on the 2-D (range, azimuth) innovation. Default 13.82
