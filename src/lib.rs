@@ -3,7 +3,7 @@
 //! The modules follow the pipeline, each owning one stage and its data type;
 //! data flows one way: `model` <- `geo` <- `sim` / `ingest` -> `store` ->
 //! `track` + `bias` -> `registration` -> `report`, with `eval` reading truth
-//! and tracker output.
+//! and tracker output; `pipeline` wires one replay from typed options.
 
 pub mod bias;
 pub mod eval;
@@ -11,6 +11,7 @@ pub mod fusion;
 pub mod geo;
 pub mod ingest;
 pub mod model;
+pub mod pipeline;
 pub mod registration;
 pub mod report;
 pub mod sim;

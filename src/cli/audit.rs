@@ -10,6 +10,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use radalign::pipeline::{Architecture, BiasOptions, ReplayOptions};
+use radalign::store::TimeRange;
+
 use super::{ingest, replay, report};
 
 #[derive(clap::Args)]
@@ -92,32 +95,29 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     }
 
     stage(2, "replay");
-    let replay_into = |out: &Path, bias_prior: Option<PathBuf>| {
-        replay::run(replay::Args {
-            store: store.clone(),
-            out: out.to_path_buf(),
-            config: args.config.clone(),
-            from: None,
-            to: None,
-            no_bias: false,
-            no_feedback: args.no_bias_control,
-            time_reference: args.time_reference.clone(),
-            bias_prior,
-            architecture: "centralized".into(),
-        })
+    let config = super::config::load(args.config.as_deref())?;
+    let store_reader = replay::open_store(&store)?;
+    let replay_into = |out: &Path, prior: Option<&Path>| -> anyhow::Result<()> {
+        let opts = ReplayOptions {
+            config: config.clone(),
+            range: TimeRange::default(),
+            architecture: Architecture::Centralized,
+            bias: Some(BiasOptions {
+                feedback: !args.no_bias_control,
+                time_reference: args.time_reference.clone(),
+                prior: prior
+                    .map(|p| replay::load_prior(p, &store_reader))
+                    .transpose()?,
+            }),
+        };
+        replay::replay_into(&store_reader, &store, out, &opts)?;
+        Ok(())
     };
-    let prior = if args.two_pass {
-        let code = replay_into(&pass1_dir, None)?;
-        if code != 0 {
-            return Ok(code);
-        }
-        Some(pass1_dir.join("bias.json"))
+    if args.two_pass {
+        replay_into(&pass1_dir, None)?;
+        replay_into(&run_dir, Some(&pass1_dir.join("bias.json")))?;
     } else {
-        args.bias_prior.clone()
-    };
-    let code = replay_into(&run_dir, prior)?;
-    if code != 0 {
-        return Ok(code);
+        replay_into(&run_dir, args.bias_prior.as_deref())?;
     }
 
     stage(3, "report");

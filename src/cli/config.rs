@@ -2,56 +2,30 @@
 //! and `radalign config`, which prints its defaults, its JSON schema
 //! (`schemas/config.schema.json`) or checks a file. Owns loading and
 //! validating the file; the settings themselves and their defaults belong
-//! to the stages (`TrackerConfig`, `BiasConfig`, `RegistrationConfig`).
+//! to the stages (`TrackerConfig`, `BiasConfig`, `RegistrationConfig`),
+//! gathered in `pipeline::ReplayConfig`.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use radalign::bias::BiasConfig;
-use radalign::registration::RegistrationConfig;
-use radalign::track::TrackerConfig;
-use serde::{Deserialize, Serialize};
+pub use radalign::pipeline::ReplayConfig;
 
-/// The configuration file: `{"tracker": {...}, "bias": {...},
-/// "registration": {...}}`, every section and field optional (omitted
-/// ones take their defaults, `radalign config --defaults`); unknown fields
-/// are refused.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(default, deny_unknown_fields)]
-pub struct ReplayConfig {
-    /// The tracker and the replay (gates, filters, lifecycle, read-ahead).
-    pub tracker: TrackerConfig,
-    /// The online bias control (Konle's low-pass statistics and feedback).
-    pub bias: BiasConfig,
-    /// The whole-night registration.
-    pub registration: RegistrationConfig,
-}
-
-impl ReplayConfig {
-    /// Reads and validates a configuration file, or the defaults when
-    /// there is none; errors name the file and the field.
-    pub fn load(path: Option<&Path>) -> anyhow::Result<ReplayConfig> {
-        let name = path.map_or("(defaults)".into(), |p| p.display().to_string());
-        let config: ReplayConfig = match path {
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading config {}", p.display()))?;
-                serde_json::from_str(&text).with_context(|| format!("config {name}"))?
-            }
-            None => ReplayConfig::default(),
-        };
-        config
-            .validate()
-            .with_context(|| format!("config {name}"))?;
-        Ok(config)
-    }
-
-    /// Every section's range checks.
-    pub fn validate(&self) -> anyhow::Result<()> {
-        self.tracker.validate()?;
-        self.bias.validate()?;
-        self.registration.validate().map_err(|e| anyhow::anyhow!(e))
-    }
+/// Reads and validates a configuration file, or the defaults when there is
+/// none; errors name the file and the field.
+pub fn load(path: Option<&Path>) -> anyhow::Result<ReplayConfig> {
+    let name = path.map_or("(defaults)".into(), |p| p.display().to_string());
+    let config: ReplayConfig = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading config {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("config {name}"))?
+        }
+        None => ReplayConfig::default(),
+    };
+    config
+        .validate()
+        .with_context(|| format!("config {name}"))?;
+    Ok(config)
 }
 
 /// The JSON schema of the configuration file, as committed in
@@ -82,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     } else if args.schema {
         print!("{}", schema_text());
     } else if let Some(p) = &args.check {
-        ReplayConfig::load(Some(p))?;
+        load(Some(p))?;
         println!("{}: valid", p.display());
     }
     Ok(0)
@@ -115,10 +89,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.json");
         std::fs::write(&p, r#"{"registration": {"huber": 3}}"#).unwrap();
-        let e = format!("{:#}", ReplayConfig::load(Some(&p)).unwrap_err());
+        let e = format!("{:#}", load(Some(&p)).unwrap_err());
         assert!(e.contains("c.json") && e.contains("huber"), "{e}");
         std::fs::write(&p, r#"{"registration": {"huber_k": 9}}"#).unwrap();
-        let e = format!("{:#}", ReplayConfig::load(Some(&p)).unwrap_err());
+        let e = format!("{:#}", load(Some(&p)).unwrap_err());
         assert!(e.contains("reject_sigmas"), "{e}");
     }
 }

@@ -11,20 +11,19 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use radalign::bias::BiasControl;
 use radalign::eval::crlb::{scenario_bounds, CrlbConfig, Detection, SensorBound};
 use radalign::eval::load::TruthSample;
 use radalign::eval::{evaluate_files, EvalConfig, EvalReport};
 use radalign::ingest::{ingest, IngestOptions};
-use radalign::model::{NoFeedback, Sensor};
-use radalign::registration::{self, Collector, RegistrationJson, WithRegistration};
+use radalign::model::Sensor;
+use radalign::pipeline::{run_replay, Architecture, BiasOptions, ReplayOptions};
+use radalign::registration::RegistrationJson;
 use radalign::sim::radar::{gaussian_radius, in_coverage};
 use radalign::sim::scenario::SensorSpec;
 use radalign::sim::{self, Scenario};
 use radalign::store::{StoreReader, TimeRange};
-use radalign::track::{replay, write_run_json, ParquetSink, RunInfo, TrackError};
 
-use super::replay::ReplayConfig;
+use super::config::ReplayConfig;
 use serde::Serialize;
 
 #[derive(clap::Args)]
@@ -257,77 +256,28 @@ fn compare_biases(
     }
 }
 
-/// Replays `store` with one architecture into `run_dir`; returns the bias
-/// estimates when bias control ran.
+/// Replays `store` with one variant into `run_dir` (the same pipeline as
+/// `radalign replay`); returns the bias estimates when bias control ran.
 fn run_variant(
     store: &StoreReader,
     config: &ReplayConfig,
     arch: Arch,
     run_dir: &Path,
 ) -> anyhow::Result<Option<(radalign::bias::result::BiasJson, RegistrationJson)>> {
-    mkdir(run_dir)?;
-    let sensors = store.sensors().to_vec();
-    let ids = sensors.iter().map(|s| s.id.clone()).collect();
-    let mut sink = ParquetSink::create(run_dir, ids, config.tracker.row_group_rows)?;
-    let all = TimeRange::default();
-    let mut bias = None;
-    let summary = match arch {
-        Arch::TrackFusion => {
-            let fs = radalign::fusion::fuse(
-                |_| store.plots(all).map_err(|e| TrackError::Input(Box::new(e))),
-                &sensors,
-                &config.tracker,
-                &radalign::fusion::FusionConfig::default(),
-                &mut sink,
-            )?;
-            radalign::fusion::combined_summary(&fs)
-        }
-        Arch::CentralNoControl => replay(
-            store.plots(all)?,
-            &sensors,
-            &config.tracker,
-            &mut NoFeedback,
-            &mut sink,
-        )?,
-        Arch::CentralControl => {
-            let bc = BiasControl::new(&sensors, config.bias.clone(), true, None)?;
-            let collector = Collector::new(&sensors, config.registration.clone());
-            let mut fb = WithRegistration::new(bc, collector);
-            let s = replay(
-                store.plots(all)?,
-                &sensors,
-                &config.tracker,
-                &mut fb,
-                &mut sink,
-            )?;
-            let WithRegistration { inner, collector } = fb;
-            let result = inner.finish();
-            result.write_run_files(run_dir)?;
-            let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
-            let reg = registration::estimate(
-                collector,
-                &result.json.groups,
-                &ids,
-                None,
-                &config.registration,
-            );
-            reg.write(run_dir)?;
-            bias = Some((result.json.clone(), reg));
-            s
-        }
-    };
-    let info = RunInfo {
-        store_manifest_sha256: store.manifest_sha256(),
-        // The value `radalign replay --architecture` takes.
-        config: serde_json::json!({
-            "tracker": config.tracker,
-            "architecture": if arch == Arch::TrackFusion { "track-fusion" } else { "centralized" },
+    let opts = ReplayOptions {
+        config: config.clone(),
+        range: TimeRange::default(),
+        architecture: match arch {
+            Arch::TrackFusion => Architecture::TrackFusion,
+            _ => Architecture::Centralized,
+        },
+        bias: (arch == Arch::CentralControl).then(|| BiasOptions {
+            feedback: true,
+            ..BiasOptions::default()
         }),
-        bias_control: arch == Arch::CentralControl,
-        input: serde_json::to_value(store.input_counts())?,
     };
-    write_run_json(run_dir, &info, &sensors, &summary)?;
-    Ok(bias)
+    let outcome = run_replay(store, run_dir, &opts)?;
+    Ok(outcome.bias.zip(outcome.registration))
 }
 
 fn fmt(x: Option<f64>, prec: usize) -> String {
@@ -429,11 +379,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         n_sensors = sensors.len();
         let truth_path = sim_dir.join(sim::TRUTH_TRACKS_FILE);
         let geometry = radalign::track::tracker::Geometry::new(&sensors, &config.tracker);
-        let n = sensors.len().max(1) as f64;
-        let centre = (
-            sensors.iter().map(|s| s.lat_deg).sum::<f64>() / n,
-            sensors.iter().map(|s| s.lon_deg).sum::<f64>() / n,
-        );
+        let centre = radalign::track::tracker::plane_centre(&sensors);
         let truth = radalign::eval::load::load_truth(&truth_path)?;
         let specs: Vec<&SensorSpec> = sensors
             .iter()

@@ -60,6 +60,12 @@ pub struct Collected {
     pub bin_ns: i64,
     /// Bin index (time / bin_ns) -> sums, ascending.
     pub bins: BTreeMap<i64, Bin>,
+    /// Side of the square plane cells the height-error sensitivities are
+    /// summed in (m).
+    pub cell_m: f64,
+    /// Cell (column, row) -> summed sensitivity of the score to a Mode C
+    /// height error there (`P`), ascending.
+    pub height_cells: BTreeMap<(i64, i64), Vec<f64>>,
     pub counts: SegmentCounts,
 }
 
@@ -69,6 +75,8 @@ struct Reducer {
     models: Vec<SensorModel>,
     bins: BTreeMap<i64, Bin>,
     bin_ns: i64,
+    cell_m: f64,
+    height_cells: BTreeMap<(i64, i64), Vec<f64>>,
     counts: SegmentCounts,
 }
 
@@ -100,6 +108,16 @@ impl Reducer {
                 }
                 bin.c += red.c;
                 bin.dof += red.dof;
+                if red.q.iter().any(|&v| v != 0.0) {
+                    let key = (
+                        (red.xy[0] / self.cell_m).floor() as i64,
+                        (red.xy[1] / self.cell_m).floor() as i64,
+                    );
+                    let cell = self.height_cells.entry(key).or_insert_with(|| vec![0.0; p]);
+                    for i in 0..nb {
+                        cell[gidx[i]] += red.q[i];
+                    }
+                }
                 bin.segments += 1;
                 for (k, &si) in red.sensors.iter().enumerate() {
                     bin.plots[si as usize] += red.used[k];
@@ -151,6 +169,8 @@ impl Collector {
             models,
             bins: BTreeMap::new(),
             bin_ns,
+            cell_m: cfg.height_field_cell_km * 1e3,
+            height_cells: BTreeMap::new(),
             counts: SegmentCounts::default(),
         };
         // Bounded: the collector can run a few messages ahead at most.
@@ -269,6 +289,8 @@ impl Collector {
             sensors: reducer.models.len(),
             bin_ns: reducer.bin_ns,
             bins: reducer.bins,
+            cell_m: reducer.cell_m,
+            height_cells: reducer.height_cells,
             counts,
         }
     }

@@ -52,6 +52,18 @@ pub struct RegistrationConfig {
     /// The height nuisance is dropped from a sensor where it multiplies
     /// the range offset's standard error by more than this.
     pub max_height_inflation: f64,
+    /// Standard deviation (m) of the Mode C height error's regional field
+    /// about each sensor's height nuisance, whose effect on the biases is
+    /// added to their standard errors (a consider covariance: the field is
+    /// not estimated, its uncertainty is carried). `null`: estimated from
+    /// the spread of the sensors' height nuisances, the field as the
+    /// sensors see it at the scale of their coverage.
+    pub height_field_sigma_m: Option<f64>,
+    /// Correlation length (km) of that field (Gaussian covariance).
+    pub height_field_length_km: f64,
+    /// Side (km) of the plane cells the field's sensitivities are summed
+    /// in; well below the correlation length.
+    pub height_field_cell_km: f64,
     /// A bias step of a sensor is found when the joint change of its biases
     /// at one time exceeds this significance (square root of its
     /// chi-square); its parameters are those whose own change exceeds half
@@ -89,6 +101,9 @@ impl Default for RegistrationConfig {
             height_default_sigma_m: 3000.0,
             estimate_height: true,
             max_height_inflation: 2.0,
+            height_field_sigma_m: None,
+            height_field_length_km: 200.0,
+            height_field_cell_km: 50.0,
             step_sigmas: 8.0,
             step_min_side_s: 600.0,
             step_min_range_m: 15.0,
@@ -118,6 +133,8 @@ impl RegistrationConfig {
             ("height_track_sigma_m", self.height_track_sigma_m),
             ("height_default_sigma_m", self.height_default_sigma_m),
             ("max_height_inflation", self.max_height_inflation),
+            ("height_field_length_km", self.height_field_length_km),
+            ("height_field_cell_km", self.height_field_cell_km),
             ("step_sigmas", self.step_sigmas),
             ("step_min_side_s", self.step_min_side_s),
             ("step_min_range_m", self.step_min_range_m),
@@ -133,6 +150,13 @@ impl RegistrationConfig {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!(
                     "registration config: {name} is {v}, must be finite and > 0"
+                ));
+            }
+        }
+        if let Some(v) = self.height_field_sigma_m {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "registration config: height_field_sigma_m is {v}, must be finite and >= 0"
                 ));
             }
         }

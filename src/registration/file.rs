@@ -84,6 +84,11 @@ pub struct RegistrationJson {
     /// Time bins (the blocks of the robust standard errors).
     pub bins: u64,
     pub bin_s: f64,
+    /// Standard deviation (m) of the regional Mode C height field about
+    /// the sensors' height nuisances whose effect is in the standard errors
+    /// (estimated, or the configured value), and its correlation length.
+    pub height_field_sigma_m: f64,
+    pub height_field_length_km: f64,
     pub segments: SegmentsOut,
 }
 

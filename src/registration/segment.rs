@@ -91,6 +91,14 @@ pub struct Reduced {
     pub dof: f64,
     /// Plots used per involved sensor (weight > 0), same order as `sensors`.
     pub used: Vec<u64>,
+    /// Sensitivity of the reduced score `g` to a Mode C height error of
+    /// 1 m common to the segment's heights from Mode C (its Mode C plots,
+    /// and its height-less plots at a Mode C track height), after the
+    /// trajectory's elimination: what a regional pressure field that the
+    /// per-sensor height nuisance does not hold does to the biases.
+    pub q: Vec<f64>,
+    /// The segment's plane position at `time_ns` (m).
+    pub xy: [f64; 2],
     /// Plots the robust fit gave zero weight.
     pub rejected: u64,
 }
@@ -274,10 +282,12 @@ pub fn reduce(
     // Scratch of the sparse rows: (column, Jacobian) and W times it.
     let mut cols: Vec<(usize, [f64; 2])> = Vec::with_capacity(NTRAJ + NPAR + m);
     let mut weighted: Vec<[f64; 2]> = Vec::with_capacity(NTRAJ + NPAR + m);
-    let (mat, rhs, c, used, has_free_height) = loop {
+    let (mat, rhs, cross, c, used, has_free_height) = loop {
         iteration += 1;
         let mut mat = vec![0.0; dim * dim];
         let mut rhs = vec![0.0; dim];
+        // Cross terms with a height error of the Mode C heights.
+        let mut cross = vec![0.0; dim];
         // Trajectory rows of the right-hand side at the biases in force.
         let mut rhs_rel = [0.0; NTRAJ];
         let mut c = 0.0;
@@ -400,6 +410,7 @@ pub fn reduce(
                 for (k, &(ci, _)) in cols.iter().enumerate() {
                     let wk = weighted[k];
                     rhs[ci] += wk[0] * y_abs[0] + wk[1] * y_abs[1];
+                    cross[ci] -= wk[0] * g_up[0] + wk[1] * g_up[1];
                     if ci < NTRAJ {
                         rhs_rel[ci] += wk[0] * y[0] + wk[1] * y[1];
                     }
@@ -414,6 +425,11 @@ pub fn reduce(
             let local = aw * a;
             let lrhs = aw * y_abs;
             let lrel = aw * y;
+            let lcross = if mode_c || p.alt_measured {
+                -(aw * g_up)
+            } else {
+                SVector::<f64, { NTRAJ + NPAR }>::zeros()
+            };
             for i in 0..NTRAJ {
                 rhs_rel[i] += lrel[i];
             }
@@ -421,6 +437,7 @@ pub fn reduce(
             for i in 0..NTRAJ + NPAR {
                 let gi = map(i);
                 rhs[gi] += lrhs[i];
+                cross[gi] += lcross[i];
                 for j in 0..NTRAJ + NPAR {
                     mat[gi * dim + map(j)] += local[(i, j)];
                 }
@@ -436,7 +453,7 @@ pub fn reduce(
             mat[6 * dim + 6] += 1.0;
         }
         if !has_free_height || iteration >= 4 {
-            break (mat, rhs, c, used, has_free_height);
+            break (mat, rhs, cross, c, used, has_free_height);
         }
         let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| mat[i * dim + j]);
         let Some(ch) = maa.cholesky() else {
@@ -448,7 +465,7 @@ pub fn reduce(
         }
         h_shift += step[6];
         if step[6].abs() < 10.0 {
-            break (mat, rhs, c, used, has_free_height);
+            break (mat, rhs, cross, c, used, has_free_height);
         }
     };
 
@@ -466,11 +483,14 @@ pub fn reduce(
         let col = SVector::<f64, NTRAJ>::from_fn(|i, _| mat[i * dim + NTRAJ + j]);
         *s = ch.solve(&col);
     }
+    let x_e = ch.solve(&SVector::<f64, NTRAJ>::from_fn(|i, _| cross[i]));
     let mut nred = vec![0.0; nb * nb];
     let mut g = vec![0.0; nb];
+    let mut q = vec![0.0; nb];
     for i in 0..nb {
         let row_a = SVector::<f64, NTRAJ>::from_fn(|k, _| mat[(NTRAJ + i) * dim + k]);
         g[i] = rhs[NTRAJ + i] - row_a.dot(&x_a);
+        q[i] = cross[NTRAJ + i] - row_a.dot(&x_e);
         for j in 0..nb {
             nred[i * nb + j] = mat[(NTRAJ + i) * dim + NTRAJ + j] - row_a.dot(&sol[j]);
         }
@@ -494,6 +514,8 @@ pub fn reduce(
         dof,
         used,
         rejected,
+        q,
+        xy: [theta[0], theta[1]],
     })
 }
 

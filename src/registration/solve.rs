@@ -454,7 +454,17 @@ pub fn solve(
         }
         v * kb as f64 / (kb - 1) as f64
     };
+    let field = sol
+        .as_ref()
+        .map(|so| HeightField::new(&prob, so, s2, cfg))
+        .unwrap_or_default();
+    // The reported standard errors: the larger of the model's and the
+    // robust one, plus what the unmodelled regional height field can do.
     let sigma_of = |so: &Solution, c: &Combo| -> f64 {
+        ((s2 * variance(&so.cov, c)).max(sandwich(so, c)) + field.variance(so, c, p)).sqrt()
+    };
+    // A change within the night: the static field cancels.
+    let change_sigma_of = |so: &Solution, c: &Combo| -> f64 {
         (s2 * variance(&so.cov, c)).max(sandwich(so, c)).sqrt()
     };
     let limits = [
@@ -528,7 +538,7 @@ pub fn solve(
                 continue;
             };
             let change: Combo = vec![(p + e, 1.0)];
-            let delta_sd = sigma_of(so, &change);
+            let delta_sd = change_sigma_of(so, &change);
             let time_ns = ex.from_bin * col.bin_ns;
             steps.push(BiasStepOut {
                 sensor: ids[i].clone(),
@@ -570,6 +580,8 @@ pub fn solve(
         degrees_of_freedom: dof.max(0.0),
         bins: col.bins.len() as u64,
         bin_s: col.bin_ns as f64 * 1e-9,
+        height_field_sigma_m: field.sigma_m,
+        height_field_length_km: cfg.height_field_length_km,
         segments: SegmentsOut {
             used: c.used,
             single_sensor: c.single_sensor,
@@ -579,6 +591,106 @@ pub fn solve(
             maneuvering_plots: c.maneuvering_plots,
         },
     }
+}
+
+/// The consider covariance of the Mode C height error's regional field:
+/// the biases' sensitivity to a height error in each plane cell (summed
+/// from the segments, through the solved system's inverse) and a Gaussian
+/// covariance of the field between cells. The per-sensor height nuisance
+/// takes each sensor's mean, so only the field about it remains.
+#[derive(Default)]
+struct HeightField {
+    /// Per cell: the summed score sensitivity (`P`).
+    q: Vec<Vec<f64>>,
+    /// Per cell: (other cell, field covariance m^2), itself included.
+    neighbours: Vec<Vec<(usize, f64)>>,
+    /// Standard deviation (m) in force, and whether it was estimated.
+    sigma_m: f64,
+}
+
+impl HeightField {
+    fn new(prob: &Problem, so: &Solution, s2: f64, cfg: &RegistrationConfig) -> HeightField {
+        let sigma_m = cfg
+            .height_field_sigma_m
+            .unwrap_or_else(|| estimated_field_sigma(prob, so, s2));
+        let cells = &prob.col.height_cells;
+        if sigma_m <= 0.0 || cells.is_empty() {
+            return HeightField::default();
+        }
+        let cell = prob.col.cell_m;
+        let len = cfg.height_field_length_km * 1e3;
+        let centres: Vec<(f64, f64)> = cells
+            .keys()
+            .map(|&(cx, cy)| ((cx as f64 + 0.5) * cell, (cy as f64 + 0.5) * cell))
+            .collect();
+        let var = sigma_m * sigma_m;
+        // Beyond 4 correlation lengths the covariance is below 3.4e-4 of the
+        // variance.
+        let reach2 = (4.0 * len) * (4.0 * len);
+        let neighbours = centres
+            .iter()
+            .map(|&(xa, ya)| {
+                centres
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(b, &(xb, yb))| {
+                        let d2 = (xa - xb) * (xa - xb) + (ya - yb) * (ya - yb);
+                        (d2 <= reach2).then(|| (b, var * (-0.5 * d2 / (len * len)).exp()))
+                    })
+                    .collect()
+            })
+            .collect();
+        HeightField {
+            q: cells.values().cloned().collect(),
+            neighbours,
+            sigma_m,
+        }
+    }
+
+    fn variance(&self, so: &Solution, c: &Combo, p: usize) -> f64 {
+        if self.q.is_empty() {
+            return 0.0;
+        }
+        let row: Vec<f64> = (0..p)
+            .map(|j| c.iter().map(|&(i, w)| w * so.cov[(i, j)]).sum())
+            .collect();
+        let u: Vec<f64> = self
+            .q
+            .iter()
+            .map(|q| row.iter().zip(q).map(|(a, b)| a * b).sum())
+            .collect();
+        let mut v = 0.0;
+        for (a, nb) in self.neighbours.iter().enumerate() {
+            let mut acc = 0.0;
+            for &(b, k) in nb {
+                acc += k * u[b];
+            }
+            v += u[a] * acc;
+        }
+        v.max(0.0)
+    }
+}
+
+/// The field's spread as the sensors see it: the variance of the
+/// estimated height nuisances across sensors less their own variance
+/// (0 with fewer than three).
+fn estimated_field_sigma(prob: &Problem, so: &Solution, s2: f64) -> f64 {
+    let h = Param::Height as usize;
+    let est: Vec<(f64, f64)> = (0..prob.col.sensors)
+        .filter(|&i| prob.plots[i] > 0 && !prob.pinned_height[i])
+        .map(|i| {
+            let j = index(i as SensorIdx, h);
+            (so.x[j], s2 * so.cov[(j, j)])
+        })
+        .collect();
+    let n = est.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mean = est.iter().map(|e| e.0).sum::<f64>() / n as f64;
+    let spread = est.iter().map(|e| (e.0 - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let own = est.iter().map(|e| e.1).sum::<f64>() / n as f64;
+    (spread - own).max(0.0).sqrt()
 }
 
 fn active_params(prob: &Problem) -> usize {

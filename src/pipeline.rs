@@ -1,0 +1,296 @@
+//! One replay, wired: the store's plots (decoded on a thread of their
+//! own), the tracker or the track-fusion baseline, the bias control (on its
+//! thread) with the whole-night registration beside it, the Parquet sinks
+//! and the run folder's files, from typed options. `replay`, `audit` and
+//! `experiment` all run a replay through [`run_replay`]; they only map
+//! their arguments to [`ReplayOptions`]. Owns the order of the stages and
+//! the configuration record of `run.json`; the stages' logic and the files'
+//! formats stay with their modules.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::bias::pipelined::Pipelined;
+use crate::bias::prior::BiasPrior;
+use crate::bias::{BiasConfig, BiasControl, BiasError, BiasJson};
+use crate::model::{NoFeedback, SensorIdx};
+use crate::registration::{
+    self, Collector, RegistrationConfig, RegistrationFileError, RegistrationJson, WithRegistration,
+};
+use crate::store::prefetch::Prefetched;
+use crate::store::{StoreError, StoreReader, TimeRange};
+use crate::track::{
+    replay, write_run_json, ParquetSink, ReplaySummary, RunInfo, TrackError, TrackerConfig,
+};
+
+/// The replay's configuration (the `--config` file): `{"tracker": {...},
+/// "bias": {...}, "registration": {...}}`, every section and field optional
+/// (omitted ones take their defaults, `radalign config --defaults`);
+/// unknown fields are refused.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// The tracker and the replay (gates, filters, lifecycle, read-ahead).
+    pub tracker: TrackerConfig,
+    /// The online bias control (Konle's low-pass statistics and feedback).
+    pub bias: BiasConfig,
+    /// The whole-night registration.
+    pub registration: RegistrationConfig,
+}
+
+impl ReplayConfig {
+    /// Every section's range checks.
+    pub fn validate(&self) -> Result<(), PipelineError> {
+        self.tracker
+            .validate()
+            .map_err(|e| PipelineError::Config(e.to_string()))?;
+        self.bias
+            .validate()
+            .map_err(|e| PipelineError::Config(e.to_string()))?;
+        self.registration.validate().map_err(PipelineError::Config)
+    }
+}
+
+/// How the plots are tracked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Architecture {
+    /// One tracker on every sensor's plots (with or without bias control).
+    Centralized,
+    /// One tracker per sensor, source tracks fused by covariance
+    /// intersection; no bias control.
+    TrackFusion,
+}
+
+impl Architecture {
+    /// The name `run.json` and `replay --architecture` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Architecture::Centralized => "centralized",
+            Architecture::TrackFusion => "track-fusion",
+        }
+    }
+}
+
+/// The bias control of a centralized replay.
+#[derive(Debug, Clone, Default)]
+pub struct BiasOptions {
+    /// Feed the corrections back into the plots (off: estimate only).
+    pub feedback: bool,
+    /// Sensor id whose clock is the time reference.
+    pub time_reference: Option<String>,
+    /// Warm start from an earlier run's bias.json.
+    pub prior: Option<BiasPrior>,
+}
+
+/// Everything a replay runs with.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    pub config: ReplayConfig,
+    pub range: TimeRange,
+    pub architecture: Architecture,
+    /// `None`: no bias control (no bias files, no corrections).
+    pub bias: Option<BiasOptions>,
+}
+
+/// What a replay produced beside its files.
+#[derive(Debug)]
+pub struct ReplayOutcome {
+    pub summary: ReplaySummary,
+    /// The online control's final estimates (bias.json), with bias control.
+    pub bias: Option<BiasJson>,
+    /// The whole-night registration (registration.json), with bias control
+    /// and the registration enabled.
+    pub registration: Option<RegistrationJson>,
+    /// Source updates and system tracks of a track-fusion replay.
+    pub fusion: Option<(u64, u64)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("{0}")]
+    Options(String),
+    #[error("{0}")]
+    Config(String),
+    #[error("run folder {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Track(#[from] TrackError),
+    #[error(transparent)]
+    Bias(#[from] BiasError),
+    #[error(transparent)]
+    Registration(#[from] RegistrationFileError),
+    #[error(transparent)]
+    Sink(#[from] crate::track::SinkError),
+    #[error("run.json: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {
+    move |source| PipelineError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Replays `store` into the run folder `out` (created if missing): the
+/// Parquet tables, with bias control bias.json and its tables and
+/// registration.json, and run.json last.
+pub fn run_replay(
+    store: &StoreReader,
+    out: &Path,
+    opts: &ReplayOptions,
+) -> Result<ReplayOutcome, PipelineError> {
+    let config = &opts.config;
+    config.validate()?;
+    let sensors = store.sensors().to_vec();
+    let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+    if opts.architecture == Architecture::TrackFusion && opts.bias.is_some() {
+        return Err(PipelineError::Options(
+            "track fusion has no bias control: replay it with bias control off".into(),
+        ));
+    }
+    // The bias control refuses an unknown reference; the registration
+    // states its clocks in the same gauge.
+    let reference: Option<SensorIdx> = opts
+        .bias
+        .as_ref()
+        .and_then(|b| b.time_reference.as_ref())
+        .and_then(|r| ids.iter().position(|i| i == r))
+        .map(|i| i as SensorIdx);
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    let plots = store.plots(opts.range)?;
+    let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.row_group_rows)?;
+    if opts.architecture == Architecture::TrackFusion {
+        drop(plots);
+        let range = opts.range;
+        let fs = crate::fusion::fuse(
+            |_| {
+                store
+                    .plots(range)
+                    .map_err(|e| TrackError::Input(Box::new(e)))
+            },
+            &sensors,
+            &config.tracker,
+            &crate::fusion::FusionConfig::default(),
+            &mut sink,
+        )?;
+        let summary = crate::fusion::combined_summary(&fs);
+        let info = RunInfo {
+            store_manifest_sha256: store.manifest_sha256(),
+            config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
+            bias_control: false,
+            input: serde_json::to_value(store.input_counts())?,
+        };
+        write_run_json(out, &info, &sensors, &summary).map_err(io_err(out))?;
+        return Ok(ReplayOutcome {
+            summary,
+            bias: None,
+            registration: None,
+            fusion: Some((fs.source_updates, fs.system_tracks)),
+        });
+    }
+    let bias = match &opts.bias {
+        None => None,
+        Some(b) => {
+            let control = BiasControl::new(
+                &sensors,
+                config.bias.clone(),
+                b.feedback,
+                b.time_reference.clone(),
+            )?;
+            let control = match &b.prior {
+                Some(p) => control.with_prior(p)?,
+                None => control,
+            };
+            // The whole-night registration sees the same observations
+            // beside the control (on its thread when it is pipelined).
+            let collector = Collector::new(&sensors, config.registration.clone());
+            Some(WithRegistration::new(control, collector))
+        }
+    };
+    // The bias control runs on its own thread (same results, see
+    // `bias::pipelined`) unless it applies track-specific corrections.
+    let track_corrections =
+        config.bias.track_correction_gain > 0.0 && opts.bias.as_ref().is_some_and(|b| b.feedback);
+    // The store is decoded on a thread of its own (same stream, see
+    // `store::prefetch`).
+    let plots = Prefetched::new(plots);
+    let (summary, bias) = match bias {
+        None => (
+            replay(plots, &sensors, &config.tracker, &mut NoFeedback, &mut sink),
+            None,
+        ),
+        Some(b) => match Pipelined::new(b, sensors.len(), track_corrections) {
+            Ok(mut p) => {
+                let s = replay(plots, &sensors, &config.tracker, &mut p, &mut sink);
+                (s, Some(p.into_inner()))
+            }
+            Err(mut b) => {
+                let s = replay(plots, &sensors, &config.tracker, &mut b, &mut sink);
+                (s, Some(b))
+            }
+        },
+    };
+    let summary = summary?;
+    let reg_path = out.join(registration::REGISTRATION_FILE);
+    // A registration.json of an earlier run in this folder must not survive
+    // a run that writes none.
+    match std::fs::remove_file(&reg_path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&reg_path)(e)),
+    }
+    let mut outcome = ReplayOutcome {
+        summary,
+        bias: None,
+        registration: None,
+        fusion: None,
+    };
+    if let Some(WithRegistration { inner, collector }) = bias {
+        let result = inner.finish();
+        result.write_run_files(out)?;
+        if config.registration.enabled {
+            let reg = registration::estimate(
+                collector,
+                &result.json.groups,
+                &ids,
+                reference,
+                &config.registration,
+            );
+            reg.write(out)?;
+            outcome.registration = Some(reg);
+        }
+        outcome.bias = Some(result.json);
+    }
+    let info = RunInfo {
+        store_manifest_sha256: store.manifest_sha256(),
+        config: config_record(opts)?,
+        bias_control: opts.bias.is_some(),
+        input: serde_json::to_value(store.input_counts())?,
+    };
+    write_run_json(out, &info, &sensors, &outcome.summary).map_err(io_err(out))?;
+    Ok(outcome)
+}
+
+/// run.json's `config`: the configuration in force and the bias options.
+fn config_record(opts: &ReplayOptions) -> Result<serde_json::Value, serde_json::Error> {
+    let mut record = serde_json::to_value(&opts.config)?;
+    match &opts.bias {
+        None => record["bias"] = serde_json::Value::Null,
+        Some(b) => {
+            record["bias_feedback"] = serde_json::Value::Bool(b.feedback);
+            record["time_reference"] = serde_json::to_value(&b.time_reference)?;
+            // Only with a prior, so that runs without one keep their bytes.
+            if let Some(p) = &b.prior {
+                record["bias_prior"] = serde_json::json!({"file": p.file_name, "sha256": p.sha256});
+            }
+        }
+    }
+    Ok(record)
+}
