@@ -1,4 +1,5 @@
-//! Small shared helpers: atomic file output, a stable hash and UTC date
+//! Small shared helpers: atomic file output, a stable hash, the integer-key
+//! hasher of the hot maps and UTC date
 //! arithmetic. No stage logic lives here.
 
 use std::fs;
@@ -152,6 +153,39 @@ pub fn parse_utc_ns(s: &str) -> Option<i64> {
     }
     let secs = days_from_civil(y, mo, d) * 86_400 + h * 3600 + mi * 60 + se;
     Some(secs * 1_000_000_000 + frac_ns)
+}
+
+/// A multiply-rotate hash of small integer keys (the FxHash step), for the
+/// tracker's grid cells and track table and the bias control's track
+/// states: the default SipHash showed in
+/// the profile, and the keys come from our own arithmetic, not from
+/// adversarial input. Maps hashed with it are never iterated.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IntHasher(u64);
+
+const SEED: u64 = 0x51_7c_c1_b7_27_22_0a_95;
+
+impl IntHasher {
+    fn add(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(SEED);
+    }
+}
+
+impl std::hash::Hasher for IntHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.add(u64::from(b));
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.add(u64::from(v as u32));
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.add(v);
+    }
 }
 
 #[cfg(test)]

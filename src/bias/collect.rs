@@ -13,7 +13,7 @@
 
 use super::lowpass::{decay, LowPass};
 use crate::model::{Observation, PlotCorrection, SensorIdx};
-use crate::track::grid::CellHasher;
+use crate::util::IntHasher;
 use std::collections::{BTreeMap, HashMap};
 use std::hash::BuildHasherDefault;
 
@@ -530,7 +530,7 @@ struct Scratch {
 /// Track states by track id. Hashed, never iterated in any order that
 /// reaches an output (only `retain` walks it, and its effect does not
 /// depend on the order).
-pub type TrackStates = HashMap<u64, TrackState, BuildHasherDefault<CellHasher>>;
+pub type TrackStates = HashMap<u64, TrackState, BuildHasherDefault<IntHasher>>;
 
 /// All collected statistics.
 #[derive(Debug, Clone)]

@@ -12,6 +12,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod collect;
+pub mod config;
 pub mod control;
 pub mod graph;
 pub mod linalg;
@@ -22,5 +23,7 @@ pub mod result;
 pub mod solver;
 pub mod spatial;
 
-pub use control::{BiasConfig, BiasControl, BiasError, HistoryRow};
+pub use config::{BiasConfig, BiasError};
+pub use control::BiasControl;
+pub use result::HistoryRow;
 pub use result::{BiasJson, BiasResult, GroupOut, PairOut, SensorEstimate};

@@ -5,7 +5,7 @@
 //! systematic error, what maintenance must subtract.
 
 use super::collect::{Collector, HEIGHT, NPAR};
-use super::control::{BiasConfig, BiasError, HistoryRow};
+use super::config::{BiasConfig, BiasError};
 use super::graph::Group;
 use super::spatial::{self, ResidualCell, SpatialFit};
 use crate::model::SensorIdx;
@@ -14,6 +14,17 @@ use arrow_schema::{DataType, Field, Schema};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
+
+/// One row of bias_history.parquet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistoryRow {
+    pub time_ns: i64,
+    pub sensor: SensorIdx,
+    pub range_offset_m: Option<f64>,
+    pub range_gain_ppm: Option<f64>,
+    pub azimuth_bias_deg: Option<f64>,
+    pub time_offset_ms: Option<f64>,
+}
 
 /// What the control hands over at the end.
 pub(crate) struct Parts {

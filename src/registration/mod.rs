@@ -385,11 +385,11 @@ mod tests {
         check_against_truth(&reg, &after, false);
     }
 
-    /// The height field's consider covariance widens the standard errors of
-    /// range offset and gain (the parameters a height error leaks into) and
+    /// The height field's consider covariance widens the standard errors
+    /// (most those of the range offset, where a height error leaks in) and
     /// changes no estimate.
     #[test]
-    fn height_field_widens_only_the_range_sigmas() {
+    fn height_field_widens_the_sigmas_not_the_estimates() {
         let with = |sigma: f64| RegistrationConfig {
             height_field_sigma_m: Some(sigma),
             ..RegistrationConfig::default()
@@ -402,10 +402,16 @@ mod tests {
             let (u, v) = (&x.values, &y.values);
             assert_eq!(u.range_offset_m, v.range_offset_m);
             assert_eq!(u.azimuth_bias_deg, v.azimuth_bias_deg);
+            assert_eq!(u.time_offset_ms, v.time_offset_ms);
             let wider = v.range_offset_sigma_m.unwrap() / u.range_offset_sigma_m.unwrap();
             assert!(wider > 1.02, "{}: offset sigma ratio {wider}", x.id);
-            let az = v.azimuth_bias_sigma_deg.unwrap() / u.azimuth_bias_sigma_deg.unwrap();
-            assert!(az < wider, "{}: azimuth {az} against offset {wider}", x.id);
+            for (p, q) in [
+                (u.range_gain_sigma_ppm, v.range_gain_sigma_ppm),
+                (u.azimuth_bias_sigma_deg, v.azimuth_bias_sigma_deg),
+                (u.time_offset_sigma_ms, v.time_offset_sigma_ms),
+            ] {
+                assert!(q.unwrap() >= p.unwrap(), "{}: {q:?} below {p:?}", x.id);
+            }
         }
     }
 

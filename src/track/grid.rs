@@ -5,41 +5,11 @@
 //! iterated, so its order cannot reach any output. Must not know filters.
 
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
+use std::hash::BuildHasherDefault;
 
-/// A multiply-rotate hash of small integer keys (the FxHash step), for the
-/// grid's cells and the track table's ids: the default SipHash showed in
-/// the profile, and the keys come from our own arithmetic, not from
-/// adversarial input. Maps hashed with it are never iterated.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct CellHasher(u64);
+use crate::util::IntHasher;
 
-const SEED: u64 = 0x51_7c_c1_b7_27_22_0a_95;
-
-impl CellHasher {
-    fn add(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(SEED);
-    }
-}
-
-impl Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.add(u64::from(b));
-        }
-    }
-    fn write_i32(&mut self, v: i32) {
-        self.add(u64::from(v as u32));
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.add(v);
-    }
-}
-
-type CellMap = HashMap<(i32, i32), Vec<u64>, BuildHasherDefault<CellHasher>>;
+type CellMap = HashMap<(i32, i32), Vec<u64>, BuildHasherDefault<IntHasher>>;
 
 /// Track ids binned by square cells of `cell_m` metres.
 #[derive(Debug, Clone)]

@@ -13,9 +13,9 @@ use std::collections::HashMap;
 use std::hash::BuildHasherDefault;
 use std::ops::Index;
 
-use super::grid::CellHasher;
+use crate::util::IntHasher;
 
-type PosIndex = HashMap<u64, usize, BuildHasherDefault<CellHasher>>;
+type PosIndex = HashMap<u64, usize, BuildHasherDefault<IntHasher>>;
 
 /// Values keyed by u64 ids, iterated in ascending id order.
 #[derive(Debug, Clone)]
