@@ -470,6 +470,9 @@ fn scenario_detection(spec: &SensorSpec, t: &TruthSample, slant_m: f64) -> Detec
         spec.max_range_m,
         spec.min_elevation_deg,
     );
+    // A target without transponder has no Mode C for any sensor; only a
+    // 3-D radar's elevation measures its height.
+    let height_unknown = !t.transponder && spec.dimension < 3;
     let (expected, mode_c) = match (spec.kind, t.transponder) {
         _ if !covered => (0.0, false),
         (SensorKind::Psr, _) => (spec.pd, false),
@@ -480,5 +483,9 @@ fn scenario_detection(spec: &SensorSpec, t: &TruthSample, slant_m: f64) -> Detec
         (SensorKind::Cmb, true) => (1.0 - (1.0 - spec.pd) * (1.0 - spec.pd_primary), true),
         (SensorKind::Cmb, false) => (spec.pd_primary, false),
     };
-    Detection { expected, mode_c }
+    Detection {
+        expected,
+        mode_c,
+        height_unknown,
+    }
 }

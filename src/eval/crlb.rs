@@ -45,6 +45,10 @@ pub struct Observation {
     /// The plot carries a Mode C height (a secondary sensor and a target
     /// with a transponder), so a per-sensor Mode C height error enters it.
     pub mode_c: bool,
+    /// Nothing gives this plot's height (a 2-D primary plot of a target
+    /// without transponder): the segment's height is a further nuisance
+    /// with the prior `CrlbConfig::unknown_height_sigma_m`.
+    pub height_unknown: bool,
 }
 
 /// Parameters per sensor inside [`information`]: the four biases and the
@@ -77,6 +81,10 @@ fn bias_jacobian(o: &Observation) -> Matrix2x4<f64> {
 pub fn information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<f64> {
     information_with_height(segments, n_sensors, false)
 }
+
+/// Prior sigma (m) of a segment's height where no plot measures it: the
+/// spread of cruise heights, as the estimators' default-height prior.
+pub const UNKNOWN_HEIGHT_SIGMA_M: f64 = 3000.0;
 
 /// [`information`], optionally with a Mode C height error per sensor as a
 /// further nuisance (eliminated from the whole-network information, since
@@ -124,8 +132,11 @@ fn full_information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<
         sensors.dedup();
         let m = sensors.len() * PARAMS;
         let slot = |s: usize| sensors.binary_search(&s).expect("listed") * PARAMS;
-        let mut a = SMatrix::<f64, 4, 4>::zeros();
-        let mut c = DMatrix::<f64>::zeros(4, m);
+        // Nuisance: start position, velocity and the segment's height
+        // (only felt by plots whose height nothing measures).
+        let mut a = SMatrix::<f64, 5, 5>::zeros();
+        a[(4, 4)] = 1.0 / (UNKNOWN_HEIGHT_SIGMA_M * UNKNOWN_HEIGHT_SIGMA_M);
+        let mut c = DMatrix::<f64>::zeros(5, m);
         let mut d = DMatrix::<f64>::zeros(m, m);
         for o in seg {
             if o.weight.is_nan() || o.weight <= 0.0 {
@@ -137,9 +148,13 @@ fn full_information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<
                 0.0,
                 o.weight / (o.sigma_azimuth_rad * o.sigma_azimuth_rad),
             );
-            let mut g = Matrix2x4::<f64>::zeros();
+            let mut g = SMatrix::<f64, 2, 5>::zeros();
             g.fixed_view_mut::<2, 2>(0, 0).copy_from(&o.h);
             g.fixed_view_mut::<2, 2>(0, 2).copy_from(&(o.h * o.dt_s));
+            if o.height_unknown {
+                g[(0, 4)] = o.g_up[0];
+                g[(1, 4)] = o.g_up[1];
+            }
             let mut b = SMatrix::<f64, 2, FULL>::zeros();
             b.fixed_view_mut::<2, 4>(0, 0).copy_from(&bias_jacobian(o));
             if o.mode_c {
@@ -150,7 +165,7 @@ fn full_information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<
             let gb = g.transpose() * w * b;
             let bb = b.transpose() * w * b;
             let k = slot(o.sensor);
-            for r in 0..4 {
+            for r in 0..5 {
                 for q in 0..PARAMS {
                     c[(r, k + q)] += gb[(r, q)];
                 }
@@ -162,7 +177,7 @@ fn full_information(segments: &[Vec<Observation>], n_sensors: usize) -> DMatrix<
             }
         }
         let a_pinv = match a.pseudo_inverse(1e-12 * a.norm().max(f64::MIN_POSITIVE)) {
-            Ok(p) => DMatrix::from_iterator(4, 4, p.iter().cloned()),
+            Ok(p) => DMatrix::from_iterator(5, 5, p.iter().cloned()),
             Err(_) => continue,
         };
         let schur = &d - c.transpose() * a_pinv * &c;
@@ -327,6 +342,8 @@ pub struct Detection {
     pub expected: f64,
     /// The plot carries a Mode C height.
     pub mode_c: bool,
+    /// Nothing measures the plot's height (see [`Observation`]).
+    pub height_unknown: bool,
 }
 
 /// The detection model a bound is taken for: sensor index, truth sample and
@@ -347,6 +364,7 @@ pub fn uniform_detection(
         Detection {
             expected: if covered { pd } else { 0.0 },
             mode_c: s.kind.has_secondary() && t.transponder,
+            height_unknown: !t.transponder && s.dimension < 3,
         }
     }
 }
@@ -416,6 +434,7 @@ pub fn segments_from_truth(
                     weight: det.expected,
                     g_up,
                     mode_c: det.mode_c,
+                    height_unknown: det.height_unknown,
                 });
             }
         }
@@ -469,6 +488,7 @@ mod tests {
             weight: 1.0,
             g_up: Vector2::zeros(),
             mode_c: false,
+            height_unknown: false,
         }
     }
 

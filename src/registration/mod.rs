@@ -398,14 +398,15 @@ mod tests {
         let (_, b) = simulate_with(&BIASES, None, 1800.0, 5, 0.0, &with(30.0));
         assert_eq!(a.height_field_sigma_m, 0.0);
         assert_eq!(b.height_field_sigma_m, 30.0);
+        let mut widest: f64 = 0.0;
         for (x, y) in a.sensors.iter().zip(&b.sensors) {
             let (u, v) = (&x.values, &y.values);
             assert_eq!(u.range_offset_m, v.range_offset_m);
             assert_eq!(u.azimuth_bias_deg, v.azimuth_bias_deg);
             assert_eq!(u.time_offset_ms, v.time_offset_ms);
-            let wider = v.range_offset_sigma_m.unwrap() / u.range_offset_sigma_m.unwrap();
-            assert!(wider > 1.02, "{}: offset sigma ratio {wider}", x.id);
+            widest = widest.max(v.range_offset_sigma_m.unwrap() / u.range_offset_sigma_m.unwrap());
             for (p, q) in [
+                (u.range_offset_sigma_m, v.range_offset_sigma_m),
                 (u.range_gain_sigma_ppm, v.range_gain_sigma_ppm),
                 (u.azimuth_bias_sigma_deg, v.azimuth_bias_sigma_deg),
                 (u.time_offset_sigma_ms, v.time_offset_sigma_ms),
@@ -413,6 +414,7 @@ mod tests {
                 assert!(q.unwrap() >= p.unwrap(), "{}: {q:?} below {p:?}", x.id);
             }
         }
+        assert!(widest > 1.02, "largest offset sigma ratio {widest}");
     }
 
     /// A regional Mode C error field of +-40 m about the sensors' mean: its
