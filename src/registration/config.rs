@@ -14,13 +14,6 @@ pub struct RegistrationConfig {
     pub segment_max_s: f64,
     /// A gap in a track's plots longer than this (s) starts a new segment.
     pub segment_max_gap_s: f64,
-    /// Plots seen above this elevation (deg; from the plot's height over the
-    /// site and its slant range) are left out: near the sensor a plot's
-    /// slant range is dominated by its height, whose errors (Mode C
-    /// quantisation and pressure field, or a track height for a primary
-    /// plot) then leak into range offset, gain and the height nuisance of
-    /// every sensor alike.
-    pub max_elevation_deg: f64,
     /// A sensor takes part in a segment with at least this many plots.
     pub min_plots_per_sensor: u32,
     /// Huber threshold of the robust trajectory fit (Mahalanobis distance).
@@ -97,7 +90,6 @@ impl Default for RegistrationConfig {
             enabled: true,
             segment_max_s: 120.0,
             segment_max_gap_s: 30.0,
-            max_elevation_deg: 30.0,
             min_plots_per_sensor: 3,
             huber_k: 4.0,
             reject_sigmas: 6.0,
@@ -142,7 +134,6 @@ impl RegistrationConfig {
             ("height_default_sigma_m", self.height_default_sigma_m),
             ("max_height_inflation", self.max_height_inflation),
             ("height_field_length_km", self.height_field_length_km),
-            ("max_elevation_deg", self.max_elevation_deg),
             ("height_field_cell_km", self.height_field_cell_km),
             ("step_sigmas", self.step_sigmas),
             ("step_min_side_s", self.step_min_side_s),

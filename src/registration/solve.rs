@@ -589,7 +589,6 @@ pub fn solve(
             degenerate: c.degenerate,
             rejected_plots: c.rejected_plots,
             maneuvering_plots: c.maneuvering_plots,
-            high_elevation_plots: c.high_elevation_plots,
         },
     }
 }
