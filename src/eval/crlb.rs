@@ -350,25 +350,6 @@ pub struct Detection {
 /// the target's slant range (m) from that sensor.
 pub type DetectionModel<'a> = dyn Fn(usize, &TruthSample, f64) -> Detection + 'a;
 
-/// A detection model from the sensor table alone: probability `pd` inside
-/// the sensor's maximum range, Mode C from secondary sensors on targets
-/// with a transponder. A scenario's own coverage (horizon, elevation, range
-/// limits, per-sensor probabilities) gives a tighter and truer bound.
-pub fn uniform_detection(
-    sensors: &[Sensor],
-    pd: f64,
-) -> impl Fn(usize, &TruthSample, f64) -> Detection + '_ {
-    move |i, t, slant_m| {
-        let s = &sensors[i];
-        let covered = s.max_range_m.is_none_or(|mr| slant_m <= mr);
-        Detection {
-            expected: if covered { pd } else { 0.0 },
-            mode_c: s.kind.has_secondary() && t.transponder,
-            height_unknown: !t.transponder && s.dimension < 3,
-        }
-    }
-}
-
 /// Segments from truth: every target's samples (1 Hz) cut at turns and
 /// every `segment_s`; each sensor contributes a plot once per scan period
 /// (at the sample nearest its antenna's pass: phase set by the azimuth),

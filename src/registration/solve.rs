@@ -305,6 +305,14 @@ fn value(x: &[f64], c: &Combo) -> f64 {
     c.iter().map(|&(i, w)| w * x[i]).sum()
 }
 
+/// The combination's row of the covariance: `sum_i w_i cov[i, j]` for the
+/// first `n` columns.
+fn cov_row(cov: &Mat<f64>, c: &Combo, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|j| c.iter().map(|&(i, w)| w * cov[(i, j)]).sum())
+        .collect()
+}
+
 fn variance(cov: &Mat<f64>, c: &Combo) -> f64 {
     let mut v = 0.0;
     for &(i, wi) in c {
@@ -437,11 +445,7 @@ pub fn solve(
         if kb < 2 {
             return 0.0;
         }
-        let d = p + extras.len();
-        // Row of cov for the combination.
-        let row: Vec<f64> = (0..d)
-            .map(|j| c.iter().map(|&(i, w)| w * so.cov[(i, j)]).sum())
-            .collect();
+        let row = cov_row(&so.cov, c, p + extras.len());
         let mut v = 0.0;
         for (key, r) in &scores {
             let mut u: f64 = row[..p].iter().zip(r).map(|(a, b)| a * b).sum();
@@ -604,7 +608,7 @@ struct HeightField {
     q: Vec<Vec<f64>>,
     /// Per cell: (other cell, field covariance m^2), itself included.
     neighbours: Vec<Vec<(usize, f64)>>,
-    /// Standard deviation (m) in force, and whether it was estimated.
+    /// Standard deviation (m) of the field in force (0: none carried).
     sigma_m: f64,
 }
 
@@ -651,9 +655,7 @@ impl HeightField {
         if self.q.is_empty() {
             return 0.0;
         }
-        let row: Vec<f64> = (0..p)
-            .map(|j| c.iter().map(|&(i, w)| w * so.cov[(i, j)]).sum())
-            .collect();
+        let row = cov_row(&so.cov, c, p);
         let u: Vec<f64> = self
             .q
             .iter()

@@ -140,14 +140,7 @@ impl Tracker {
         }
         let row = self.track_row(id, cp);
         out.sink.track(&row)?;
-        let assoc = AssociationRow {
-            plot_id: cp.plot.plot_id,
-            sensor: cp.plot.sensor,
-            time_ns: cp.time_ns,
-            track_id: Some(id),
-            outcome,
-            distance2: None,
-        };
+        let assoc = cp.association(Some(id), outcome, None);
         if confirmed {
             self.emit_assoc(assoc, out)?;
         } else {

@@ -103,6 +103,25 @@ pub struct CorrectedPlot {
     pub sigma_azimuth_rad: f64,
 }
 
+impl CorrectedPlot {
+    /// The plot's associations.parquet row (at its corrected time).
+    fn association(
+        &self,
+        track_id: Option<u64>,
+        outcome: Outcome,
+        distance2: Option<f64>,
+    ) -> AssociationRow {
+        AssociationRow {
+            plot_id: self.plot.plot_id,
+            sensor: self.plot.sensor,
+            time_ns: self.time_ns,
+            track_id,
+            outcome,
+            distance2,
+        }
+    }
+}
+
 /// Per-sensor and overall counts of the plots' final outcomes.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Counts {

@@ -32,17 +32,7 @@ impl Tracker {
         distance2: Option<f64>,
         out: &mut Outputs<'_>,
     ) -> Result<(), SinkError> {
-        self.emit_assoc(
-            AssociationRow {
-                plot_id: cp.plot.plot_id,
-                sensor: cp.plot.sensor,
-                time_ns: cp.time_ns,
-                track_id: None,
-                outcome,
-                distance2,
-            },
-            out,
-        )
+        self.emit_assoc(cp.association(None, outcome, distance2), out)
     }
 
     /// Missed expected detections since the track's last update, summed over
@@ -196,14 +186,7 @@ impl Tracker {
         });
         let row = self.track_row(id, cp);
         out.sink.track(&row)?;
-        let assoc = AssociationRow {
-            plot_id: cp.plot.plot_id,
-            sensor: cp.plot.sensor,
-            time_ns: cp.time_ns,
-            track_id: Some(id),
-            outcome: Outcome::Associated,
-            distance2: Some(ev.d2),
-        };
+        let assoc = cp.association(Some(id), Outcome::Associated, Some(ev.d2));
         let resid = ResidualRow {
             plot_id: cp.plot.plot_id,
             track_id: id,
