@@ -11,9 +11,12 @@ mod common;
 use common::{json, root, run};
 
 fn simulate_and_audit(scenario: &str, dir: &Path) -> (Value, Value) {
+    simulate_and_audit_file(&root().join("samples/scenarios").join(scenario), dir)
+}
+
+fn simulate_and_audit_file(scen: &Path, dir: &Path) -> (Value, Value) {
     let sim = dir.join("sim");
     let audit = dir.join("audit");
-    let scen = root().join("samples/scenarios").join(scenario);
     run(&[
         "simulate",
         "--scenario",
@@ -168,6 +171,55 @@ fn baro_offset_does_not_bias_the_estimates() {
     let dir = tempfile::tempdir().unwrap();
     let (report, truth) = simulate_and_audit("acceptance_baro.json", dir.path());
     check_all_four(&report, &truth);
+}
+
+/// The sample's network with every bias zero: no parameter of any sensor
+/// is to be applied (the estimates are noise: not significant, or below
+/// the maintenance threshold), and the clocks, without a time reference,
+/// are relative. The biased sample itself has its large biases applied.
+#[test]
+fn nothing_is_applied_where_nothing_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scen = json(&root().join("samples/scenarios/sample.json"));
+    for s in scen["sensors"].as_array_mut().unwrap() {
+        for k in [
+            "range_offset_m",
+            "range_gain_ppm",
+            "azimuth_bias_deg",
+            "time_offset_ms",
+        ] {
+            s[k] = 0.0.into();
+        }
+    }
+    let path = dir.path().join("unbiased.json");
+    std::fs::write(&path, serde_json::to_vec(&scen).unwrap()).unwrap();
+    simulate_and_audit_file(&path, dir.path());
+    let corr = json(&dir.path().join("audit/corrections.json"));
+    for s in corr["sensors"].as_array().unwrap() {
+        let id = s["id"].as_str().unwrap();
+        assert_eq!(s["apply_count"], 0, "{id}: {s}");
+        assert_eq!(s["recommended"], false, "{id}");
+        assert!(
+            ["relative", "hold: loosely coupled", "hold: no overlap"]
+                .contains(&s["time_offset_action"].as_str().unwrap()),
+            "{id}: {}",
+            s["time_offset_action"]
+        );
+    }
+    let md = std::fs::read_to_string(dir.path().join("audit/report.md")).unwrap();
+    assert!(md.contains("**0 of 6 sensors** have corrections to apply (0 parameters)"));
+
+    let committed = json(&root().join("reports/sample/corrections.json"));
+    let r1 = &committed["sensors"][0];
+    assert_eq!(r1["id"], "R1");
+    for k in [
+        "range_offset_action",
+        "range_gain_action",
+        "azimuth_bias_action",
+    ] {
+        assert_eq!(r1[k], "apply", "R1 {k}");
+    }
+    assert_eq!(r1["time_offset_action"], "relative");
 }
 
 #[test]

@@ -108,7 +108,7 @@ fn min_weight_decides_recommendation() {
     assert_eq!(rec, [true, true, false, false, false]);
     assert_eq!(c["min_weight"], 200.0);
     let csv = std::fs::read_to_string(out.join("corrections.csv")).unwrap();
-    assert!(csv.contains("R3,G1,true,false,weight 190.2 below --min-weight 200"));
+    assert!(csv.contains("R3,G1,true,false,weight 190.2 below min_weight 200"));
     assert!(csv
         .lines()
         .next()

@@ -165,14 +165,18 @@ fn corrections_schema_requires_its_fields() {
         .keys()
         .cloned()
         .collect::<Vec<_>>();
-    assert_eq!(fields.len(), 21);
+    assert_eq!(fields.len(), 26);
     for f in &fields {
         let mut x = c.clone();
         x["sensors"][0].as_object_mut().unwrap().remove(f);
         assert!(!v.is_valid(&x), "accepts a sensor without {f}");
     }
-    // recommended without being correctable is a contradiction
+    // recommended with nothing to apply is a contradiction, and so is an
+    // action outside the rule's vocabulary
     let mut x = c.clone();
     x["sensors"][4]["recommended"] = true.into();
+    assert!(!v.is_valid(&x));
+    let mut x = c.clone();
+    x["sensors"][0]["range_offset_action"] = "maybe".into();
     assert!(!v.is_valid(&x));
 }

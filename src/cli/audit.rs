@@ -40,9 +40,8 @@ pub struct Args {
     /// (open loop, for comparison).
     #[arg(long)]
     pub no_bias_control: bool,
-    /// Recommend corrections only for sensors with at least this weight.
-    #[arg(long, default_value_t = radalign::report::corrections::DEFAULT_MIN_WEIGHT)]
-    pub min_weight: f64,
+    #[command(flatten)]
+    pub apply: report::ApplyArgs,
     /// Warm start of the bias control from an earlier bias.json (e.g. last
     /// night's DIR/run/bias.json), passed to `replay --bias-prior`.
     #[arg(long)]
@@ -125,6 +124,6 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         run: run_dir,
         out: args.out,
         sensors: Some(store),
-        min_weight: args.min_weight,
+        apply: args.apply,
     })
 }

@@ -1,4 +1,4 @@
-//! `radalign report --run RUN --out DIR [--sensors FILE] [--min-weight W]`:
+//! `radalign report --run RUN --out DIR [--sensors FILE] [apply rule]`:
 //! turns a finished run folder into report.json, report.html, report.md,
 //! corrections.json and corrections.csv. Argument handling only; the work
 //! is `radalign::report`.
@@ -6,7 +6,46 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use radalign::report::corrections::ApplyRule;
 use radalign::report::{self, run, ReportOptions};
+
+/// The rule that decides, per parameter, whether a correction is to be
+/// applied (defaults: `radalign::report::corrections::ApplyRule`).
+#[derive(clap::Args, Clone)]
+pub struct ApplyArgs {
+    /// Hold a sensor whose bias-control weight is below this.
+    #[arg(long, default_value_t = ApplyRule::default().min_weight)]
+    pub min_weight: f64,
+    /// Apply an estimate only beyond this many standard errors.
+    #[arg(long, default_value_t = ApplyRule::default().significance_sigmas)]
+    pub significance: f64,
+    /// Smallest range offset worth entering (m; default one 1/256 NM).
+    #[arg(long, default_value_t = ApplyRule::default().min_range_offset_m)]
+    pub min_range_offset_m: f64,
+    /// Smallest range gain worth entering (ppm).
+    #[arg(long, default_value_t = ApplyRule::default().min_range_gain_ppm)]
+    pub min_range_gain_ppm: f64,
+    /// Smallest azimuth bias worth entering (deg; default one 14-bit ACP).
+    #[arg(long, default_value_t = ApplyRule::default().min_azimuth_bias_deg)]
+    pub min_azimuth_bias_deg: f64,
+    /// Smallest clock offset worth entering (ms; clocks only with a time
+    /// reference).
+    #[arg(long, default_value_t = ApplyRule::default().min_time_offset_ms)]
+    pub min_time_offset_ms: f64,
+}
+
+impl ApplyArgs {
+    pub fn rule(&self) -> ApplyRule {
+        ApplyRule {
+            significance_sigmas: self.significance,
+            min_range_offset_m: self.min_range_offset_m,
+            min_range_gain_ppm: self.min_range_gain_ppm,
+            min_azimuth_bias_deg: self.min_azimuth_bias_deg,
+            min_time_offset_ms: self.min_time_offset_ms,
+            min_weight: self.min_weight,
+        }
+    }
+}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -20,10 +59,8 @@ pub struct Args {
     /// folder holding sensors.json. Default: the store run.json records.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
-    /// Recommend a correctable sensor's corrections only when its
-    /// bias-control weight is at least this.
-    #[arg(long, default_value_t = report::corrections::DEFAULT_MIN_WEIGHT)]
-    pub min_weight: f64,
+    #[command(flatten)]
+    pub apply: ApplyArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
@@ -40,13 +77,14 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let sensors = run::load_sensors(&sensors_path)?;
     let data = report::build_report(&args.run, &sensors)?;
     let opts = ReportOptions {
-        min_weight: args.min_weight,
+        rule: args.apply.rule(),
     };
     report::write_reports(&data, &args.out, &opts)?;
-    let corr = report::corrections::corrections(&data.report, opts.min_weight);
+    let corr = report::corrections::corrections(&data.report, &opts.rule);
     let rec = corr.sensors.iter().filter(|c| c.recommended).count();
+    let params: u32 = corr.sensors.iter().map(|c| c.apply_count).sum();
     eprintln!(
-        "radalign report: {} sensors, {rec} with corrections to apply; wrote {}",
+        "radalign report: {} sensors, {rec} with corrections to apply ({params} parameters); wrote {}",
         data.report.sensors.len(),
         args.out.display()
     );

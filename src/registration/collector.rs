@@ -51,6 +51,8 @@ pub struct SegmentCounts {
     pub rejected_plots: u64,
     /// Plots the tracker flagged as manoeuvring (left out).
     pub maneuvering_plots: u64,
+    /// Plots above `max_elevation_deg` (left out).
+    pub high_elevation_plots: u64,
 }
 
 /// Everything collected, handed to the solver.
@@ -143,6 +145,11 @@ pub struct Collector {
     cfg: RegistrationConfig,
     open: HashMap<u64, Vec<SegPlot>>,
     maneuvering_plots: u64,
+    high_elevation_plots: u64,
+    /// Site heights (m), for the elevation limit.
+    site_alt_m: Vec<f64>,
+    /// Sine of `max_elevation_deg`.
+    sin_max_elevation: f64,
     batch: Vec<Vec<SegPlot>>,
     tx: Option<SyncSender<Vec<Vec<SegPlot>>>>,
     handle: Option<JoinHandle<Reducer>>,
@@ -152,6 +159,7 @@ impl Collector {
     /// Any system plane serves the model; the tracker's (centred on the
     /// sites) keeps the projection's scale error smallest.
     pub fn new(sensors: &[Sensor], cfg: RegistrationConfig) -> Self {
+        let sin_max_elevation = cfg.max_elevation_deg.to_radians().sin();
         let (lat, lon) = crate::track::tracker::plane_centre(sensors);
         let plane = SystemPlane::new(lat, lon);
         let models = sensors
@@ -190,6 +198,9 @@ impl Collector {
             cfg,
             open: HashMap::new(),
             maneuvering_plots: 0,
+            high_elevation_plots: 0,
+            site_alt_m: sensors.iter().map(|s| s.alt_m).collect(),
+            sin_max_elevation,
             batch: Vec::with_capacity(SEGMENTS_PER_MESSAGE),
             tx: Some(tx),
             handle: Some(handle),
@@ -208,6 +219,11 @@ impl Collector {
         }
         let r = &o.reported;
         if !(r.range_m.is_finite() && r.range_m > 0.0 && r.azimuth_rad.is_finite()) {
+            return;
+        }
+        let height = r.mode_c_m.unwrap_or(r.alt_m) - self.site_alt_m[o.sensor as usize];
+        if height > self.sin_max_elevation * r.range_m {
+            self.high_elevation_plots += 1;
             return;
         }
         let plot = SegPlot {
@@ -285,6 +301,7 @@ impl Collector {
         };
         let mut counts = reducer.counts;
         counts.maneuvering_plots = self.maneuvering_plots;
+        counts.high_elevation_plots = self.high_elevation_plots;
         Collected {
             sensors: reducer.models.len(),
             bin_ns: reducer.bin_ns,

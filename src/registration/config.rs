@@ -14,6 +14,13 @@ pub struct RegistrationConfig {
     pub segment_max_s: f64,
     /// A gap in a track's plots longer than this (s) starts a new segment.
     pub segment_max_gap_s: f64,
+    /// Plots seen above this elevation (deg; from the plot's height over the
+    /// site and its slant range) are left out: near the sensor a plot's
+    /// slant range is dominated by its height, whose errors (Mode C
+    /// quantisation and pressure field, or a track height for a primary
+    /// plot) then leak into range offset, gain and the height nuisance of
+    /// every sensor alike.
+    pub max_elevation_deg: f64,
     /// A sensor takes part in a segment with at least this many plots.
     pub min_plots_per_sensor: u32,
     /// Huber threshold of the robust trajectory fit (Mahalanobis distance).
@@ -49,15 +56,17 @@ pub struct RegistrationConfig {
     pub height_default_sigma_m: f64,
     /// Estimate a Mode C height error per sensor (nuisance, never applied).
     pub estimate_height: bool,
-    /// The height nuisance is dropped from a sensor where it multiplies
-    /// the range offset's standard error by more than this.
+    /// A sensor's height nuisance is tied to the free sensors' mean (with
+    /// the height field's sigma) where, left free, it multiplies the range
+    /// offset's standard error by more than this.
     pub max_height_inflation: f64,
     /// Standard deviation (m) of the Mode C height error's regional field
     /// about each sensor's height nuisance, whose effect on the biases is
     /// added to their standard errors (a consider covariance: the field is
-    /// not estimated, its uncertainty is carried). `null`: estimated from
-    /// the spread of the sensors' height nuisances, the field as the
-    /// sensors see it at the scale of their coverage.
+    /// not estimated, its uncertainty is carried), and the spread with
+    /// which a loosely held height nuisance is tied to the others. `null`:
+    /// estimated from the spread of the sensors' freely fitted height
+    /// nuisances, the field as the sensors see it at their coverage's scale.
     pub height_field_sigma_m: Option<f64>,
     /// Correlation length (km) of that field (Gaussian covariance).
     pub height_field_length_km: f64,
@@ -90,6 +99,7 @@ impl Default for RegistrationConfig {
             enabled: true,
             segment_max_s: 120.0,
             segment_max_gap_s: 30.0,
+            max_elevation_deg: 30.0,
             min_plots_per_sensor: 3,
             huber_k: 4.0,
             reject_sigmas: 6.0,
@@ -134,6 +144,7 @@ impl RegistrationConfig {
             ("height_default_sigma_m", self.height_default_sigma_m),
             ("max_height_inflation", self.max_height_inflation),
             ("height_field_length_km", self.height_field_length_km),
+            ("max_elevation_deg", self.max_elevation_deg),
             ("height_field_cell_km", self.height_field_cell_km),
             ("step_sigmas", self.step_sigmas),
             ("step_min_side_s", self.step_min_side_s),

@@ -64,6 +64,9 @@ pub struct SegmentsOut {
     pub degenerate: u64,
     pub rejected_plots: u64,
     pub maneuvering_plots: u64,
+    /// Plots above the elevation limit (left out).
+    #[serde(default)]
+    pub high_elevation_plots: u64,
 }
 
 /// registration.json as a whole.

@@ -390,8 +390,11 @@ mod tests {
     /// changes no estimate.
     #[test]
     fn height_field_widens_the_sigmas_not_the_estimates() {
+        // No height nuisance tied to the others': the field's sigma is
+        // then the tie's too, and would move the estimates.
         let with = |sigma: f64| RegistrationConfig {
             height_field_sigma_m: Some(sigma),
+            max_height_inflation: f64::INFINITY,
             ..RegistrationConfig::default()
         };
         let (_, a) = simulate_with(&BIASES, None, 1800.0, 5, 0.0, &with(0.0));

@@ -27,7 +27,8 @@ pub struct GaugeGroup {
 /// out with a standard error of the prior and are reported null): m, ppm,
 /// mdeg, ms, m.
 const PRIOR_SIGMA: [f64; NPAR] = [1e4, 1e4, 1e4, 1e6, 2e3];
-/// A height nuisance left out is pinned at zero this tightly (m).
+/// A height nuisance left out is pinned at zero this tightly (m); a tied
+/// one is held to the free sensors' mean at least this tightly.
 const PINNED_SIGMA: f64 = 1e-3;
 /// Sensors need this many plots in used segments on each side of a step.
 const STEP_MIN_PLOTS: u64 = 100;
@@ -56,7 +57,15 @@ struct Problem<'a> {
     c: f64,
     dof: f64,
     plots: Vec<u64>,
+    /// Sensors without a height nuisance (none estimated, or no height
+    /// information at all): pinned at zero.
     pinned_height: Vec<bool>,
+    /// Sensors whose own data hold their height nuisance too loosely: tied
+    /// to the free sensors' mean with `tie_sigma_m`, the spread of the
+    /// Mode C error between sensors, so their range offset neither takes
+    /// up a height error nor hides its uncertainty.
+    tied_height: Vec<bool>,
+    tie_sigma_m: f64,
     /// Clock components (sensors linked by clock information).
     components: Vec<Vec<usize>>,
 }
@@ -129,6 +138,8 @@ impl<'a> Problem<'a> {
             dof,
             plots,
             pinned_height,
+            tied_height: vec![false; s],
+            tie_sigma_m: PINNED_SIGMA,
             components,
         }
     }
@@ -189,6 +200,28 @@ impl<'a> Problem<'a> {
                 a[j * d + j] += 1.0 / (s * s);
             }
         }
+        let h = Param::Height as usize;
+        let free: Vec<usize> = (0..self.col.sensors)
+            .filter(|&i| self.free_height(i))
+            .map(|i| index(i as SensorIdx, h))
+            .collect();
+        let tie_w = 1.0 / (self.tie_sigma_m * self.tie_sigma_m);
+        for i in (0..self.col.sensors).filter(|&i| self.tied_height[i]) {
+            let j = index(i as SensorIdx, h);
+            if free.is_empty() {
+                a[j * d + j] += 1.0 / (PINNED_SIGMA * PINNED_SIGMA);
+                continue;
+            }
+            // (x_j - mean of the free)^2 / tie^2, expanded.
+            let w = 1.0 / free.len() as f64;
+            let mut terms: Vec<(usize, f64)> = vec![(j, 1.0)];
+            terms.extend(free.iter().map(|&f| (f, -w)));
+            for &(u, cu) in &terms {
+                for &(v, cv) in &terms {
+                    a[u * d + v] += tie_w * cu * cv;
+                }
+            }
+        }
         // Each clock component's common shift is not observable: pin it
         // with a penalty on the component's sum, scaled like its data.
         let t = Param::Time as usize;
@@ -214,6 +247,11 @@ impl<'a> Problem<'a> {
             x,
             cov: cholesky_inverse(&l),
         })
+    }
+
+    /// The sensor's height nuisance is estimated from its own data.
+    fn free_height(&self, i: usize) -> bool {
+        self.plots[i] > 0 && !self.pinned_height[i] && !self.tied_height[i]
     }
 
     /// Bias vector in force in bin `key`.
@@ -336,12 +374,27 @@ pub fn solve(
     let s = col.sensors;
     let p = prob.p;
     let mut sol = prob.solve(&[]);
-    // The height nuisance stays only where it does not blur the range
-    // offset beyond the allowed inflation.
+    // The Mode C error's spread between sensors, measured while every
+    // height nuisance is still free (each with its own variance, however
+    // loose, so the moment estimate stays unbiased).
+    let field_sigma_m = cfg.height_field_sigma_m.unwrap_or_else(|| {
+        sol.as_ref().map_or(0.0, |so| {
+            let dof = prob.dof - active_params(&prob) as f64;
+            let s2 = if dof > 0.0 {
+                (prob.chi2(so, &[]) / dof).max(1.0)
+            } else {
+                1.0
+            };
+            estimated_field_sigma(&prob, so, s2)
+        })
+    });
+    // The height nuisance stays free only where it does not blur the range
+    // offset beyond the allowed inflation; elsewhere it is tied to the free
+    // sensors' mean with that spread.
     if let Some(so) = &sol {
         let mut changed = false;
         for i in 0..s {
-            if prob.pinned_height[i] {
+            if !prob.free_height(i) {
                 continue;
             }
             let (r, h) = (
@@ -351,11 +404,12 @@ pub fn solve(
             let (vr, vh, vrh) = (so.cov[(r, r)], so.cov[(h, h)], so.cov[(r, h)]);
             let cond = (vr - vrh * vrh / vh).max(0.0);
             if vr > cfg.max_height_inflation.powi(2) * cond {
-                prob.pinned_height[i] = true;
+                prob.tied_height[i] = true;
                 changed = true;
             }
         }
         if changed {
+            prob.tie_sigma_m = field_sigma_m.max(PINNED_SIGMA);
             sol = prob.solve(&[]);
         }
     }
@@ -460,7 +514,7 @@ pub fn solve(
     };
     let field = sol
         .as_ref()
-        .map(|so| HeightField::new(&prob, so, s2, cfg))
+        .map(|_| HeightField::new(&prob, field_sigma_m, cfg))
         .unwrap_or_default();
     // The reported standard errors: the larger of the model's and the
     // robust one, plus what the unmodelled regional height field can do.
@@ -593,6 +647,7 @@ pub fn solve(
             degenerate: c.degenerate,
             rejected_plots: c.rejected_plots,
             maneuvering_plots: c.maneuvering_plots,
+            high_elevation_plots: c.high_elevation_plots,
         },
     }
 }
@@ -613,10 +668,7 @@ struct HeightField {
 }
 
 impl HeightField {
-    fn new(prob: &Problem, so: &Solution, s2: f64, cfg: &RegistrationConfig) -> HeightField {
-        let sigma_m = cfg
-            .height_field_sigma_m
-            .unwrap_or_else(|| estimated_field_sigma(prob, so, s2));
+    fn new(prob: &Problem, sigma_m: f64, cfg: &RegistrationConfig) -> HeightField {
         let cells = &prob.col.height_cells;
         if sigma_m <= 0.0 || cells.is_empty() {
             return HeightField::default();
@@ -679,7 +731,7 @@ impl HeightField {
 fn estimated_field_sigma(prob: &Problem, so: &Solution, s2: f64) -> f64 {
     let h = Param::Height as usize;
     let est: Vec<(f64, f64)> = (0..prob.col.sensors)
-        .filter(|&i| prob.plots[i] > 0 && !prob.pinned_height[i])
+        .filter(|&i| prob.free_height(i))
         .map(|i| {
             let j = index(i as SensorIdx, h);
             (so.x[j], s2 * so.cov[(j, j)])
@@ -698,13 +750,7 @@ fn estimated_field_sigma(prob: &Problem, so: &Solution, s2: f64) -> f64 {
 fn active_params(prob: &Problem) -> usize {
     (0..prob.col.sensors)
         .filter(|&i| prob.plots[i] > 0)
-        .map(|i| {
-            if prob.pinned_height[i] {
-                NPAR - 1
-            } else {
-                NPAR
-            }
-        })
+        .map(|i| if !prob.free_height(i) { NPAR - 1 } else { NPAR })
         .sum()
 }
 

@@ -59,6 +59,7 @@ td.w{white-space:normal;max-width:380px;text-align:left}
 tr.bad td{background:#fff4f0}
 .yes{color:#176b1e;font-weight:bold}
 .no{color:#b02a1a;font-weight:bold}
+.act{color:#666;font-size:11px}
 .grid{display:flex;flex-wrap:wrap;gap:12px;align-items:flex-start}
 .fig{border:1px solid #ddd;padding:4px;width:min-content}
 .cap{font-size:12px;color:#444;margin:2px 4px;min-width:180px;max-width:560px;white-space:normal}
@@ -82,8 +83,14 @@ fn sensor_row(out: &mut String, s: &SensorReport, c: &SensorCorrection, colour: 
         s.samples.map(|v| v.to_string()).unwrap_or_else(|| "—".into()),
         s.weight.map(|v| format!("{v:.1}")).unwrap_or_else(|| "—".into()),
     );
-    for (e, v, sigma) in s.estimates() {
-        let _ = write!(out, "<td>{}</td>", esc(&estimate_text(e, v, sigma)));
+    for ((e, v, sigma), (_, action)) in s.estimates().into_iter().zip(c.actions()) {
+        let cls = if action == "apply" { "yes" } else { "act" };
+        let _ = write!(
+            out,
+            "<td>{}<br><span class=\"{cls}\">{}</span></td>",
+            esc(&estimate_text(e, v, sigma)),
+            esc(action)
+        );
     }
     let corr = if s.correctable {
         "<span class=\"yes\">yes</span>".to_string()
@@ -91,7 +98,7 @@ fn sensor_row(out: &mut String, s: &SensorReport, c: &SensorCorrection, colour: 
         "<span class=\"no\">no</span>".to_string()
     };
     let rec = if c.recommended {
-        "<span class=\"yes\">apply</span>".to_string()
+        format!("<span class=\"yes\">apply {}</span>", c.apply_count)
     } else {
         format!(
             "<span class=\"no\">hold</span> {}",
@@ -121,10 +128,10 @@ fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
     out.push_str("</table>\n");
     let _ = writeln!(
         out,
-        "<p class=\"cap\" style=\"max-width:1100px\">Estimates ± one standard error. {} {} Recommended: correctable and weight ≥ {}.</p>",
+        "<p class=\"cap\" style=\"max-width:1100px\">Estimates ± one standard error, each with its action: {}. {} {}</p>",
+        esc(&corr.apply_rule.describe()),
         esc(&corr.sign_convention),
         esc(&corr.time_offsets),
-        corr.min_weight
     );
 }
 
@@ -444,6 +451,7 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
     );
     let n = r.sensors.len();
     let rec = corr.sensors.iter().filter(|c| c.recommended).count();
+    let params: u32 = corr.sensors.iter().map(|c| c.apply_count).sum();
     let held: Vec<String> = corr
         .sensors
         .iter()
@@ -452,7 +460,7 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
         .collect();
     let _ = writeln!(
         out,
-        "<p class=\"summary\"><b>{rec} of {n}</b> sensors have corrections to apply. {}Tracking: {} tracks ({} confirmed), {:.1} % of {} plots associated.</p>",
+        "<p class=\"summary\"><b>{rec} of {n}</b> sensors have corrections to apply ({params} parameters). {}Tracking: {} tracks ({} confirmed), {:.1} % of {} plots associated.</p>",
         if held.is_empty() {
             String::new()
         } else {

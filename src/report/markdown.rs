@@ -48,9 +48,10 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
         let _ = writeln!(out, "Data {} to {} UTC.", utc(a), utc(b));
     }
     let rec = corr.sensors.iter().filter(|c| c.recommended).count();
+    let params: u32 = corr.sensors.iter().map(|c| c.apply_count).sum();
     let _ = writeln!(
         out,
-        "**{rec} of {} sensors** have corrections to apply. Tracking: {} tracks ({} confirmed), {:.1} % of {} plots associated; {} input messages, {} quarantined.\n",
+        "**{rec} of {} sensors** have corrections to apply ({params} parameters). Tracking: {} tracks ({} confirmed), {:.1} % of {} plots associated; {} input messages, {} quarantined.\n",
         r.sensors.len(),
         r.tracking.tracks,
         r.tracking.confirmed_tracks,
@@ -74,14 +75,10 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
         for (e, v, sigma) in s.estimates() {
             let _ = write!(out, " {} |", estimate_text(e, v, sigma));
         }
-        let action = if c.recommended {
-            "apply".to_string()
-        } else {
-            format!("hold: {}", md_esc(c.reason.as_deref().unwrap_or("")))
-        };
-        let _ = writeln!(out, " {action} |");
+        let _ = writeln!(out, " {} |", md_esc(&c.action_summary()));
     }
     out.push('\n');
+    let _ = writeln!(out, "Rule: {}.\n", md_esc(&corr.apply_rule.describe()));
     let loose: Vec<String> = r
         .groups
         .iter()

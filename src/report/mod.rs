@@ -99,19 +99,10 @@ pub struct RunData {
 }
 
 /// Output choices.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ReportOptions {
-    /// A correctable sensor's corrections are recommended only when its
-    /// bias-control weight is at least this.
-    pub min_weight: f64,
-}
-
-impl Default for ReportOptions {
-    fn default() -> Self {
-        ReportOptions {
-            min_weight: corrections::DEFAULT_MIN_WEIGHT,
-        }
-    }
+    /// Which parameters' corrections are recommended.
+    pub rule: corrections::ApplyRule,
 }
 
 /// Loads a run folder. `sensors` are the store's sensor descriptions (for
@@ -174,14 +165,9 @@ pub fn write_reports(
     out_dir: &Path,
     opts: &ReportOptions,
 ) -> Result<(), ReportError> {
-    if !(opts.min_weight.is_finite() && opts.min_weight >= 0.0) {
-        return Err(ReportError::invalid(
-            "options",
-            format!("min_weight {} is not a finite number >= 0", opts.min_weight),
-        ));
-    }
+    opts.rule.validate()?;
     let json = data.report.to_json_bytes()?;
-    let corr = corrections::corrections(&data.report, opts.min_weight);
+    let corr = corrections::corrections(&data.report, &opts.rule);
     let corr_json = corrections::to_json_bytes(&corr)?;
     let corr_csv = corrections::to_csv(&corr);
     let html = html::render(data, &corr)?;
@@ -338,7 +324,7 @@ mod tests {
         let mut s = sensors();
         s.retain(|x| x.id != "R4");
         let d = build_report(tmp.path(), &s).unwrap();
-        let corr = corrections::corrections(&d.report, 0.0);
+        let corr = corrections::corrections(&d.report, &corrections::ApplyRule::default());
         let html = html::render(&d, &corr).unwrap();
         assert!(html.contains("Not drawn (no site known): R4."));
     }
@@ -346,7 +332,7 @@ mod tests {
     #[test]
     fn html_escapes_input_and_is_self_contained() {
         let (_t, d) = basic();
-        let corr = corrections::corrections(&d.report, 0.0);
+        let corr = corrections::corrections(&d.report, &corrections::ApplyRule::default());
         let html = html::render(&d, &corr).unwrap();
         assert!(html.contains("Lech &lt;Sued&gt; &amp; &quot;Co&quot;"));
         assert!(!html.contains("<Sued>"));
@@ -365,7 +351,11 @@ mod tests {
     #[test]
     fn corrections_units_and_threshold() {
         let (_t, d) = basic();
-        let c = corrections::corrections(&d.report, 200.0);
+        let rule = corrections::ApplyRule {
+            min_weight: 200.0,
+            ..Default::default()
+        };
+        let c = corrections::corrections(&d.report, &rule);
         let r1 = &c.sensors[0];
         assert!(r1.recommended && r1.reason.is_none());
         assert_eq!(r1.range_offset_nm256, Some(85.3 / 7.234375));
@@ -379,7 +369,7 @@ mod tests {
             .reason
             .as_deref()
             .unwrap()
-            .contains("below --min-weight 200"));
+            .contains("below min_weight 200"));
         assert_eq!(c.sensors[3].reason.as_deref(), Some("loosely coupled"));
         assert_eq!(c.sensors[4].reason.as_deref(), Some("too few samples"));
         let csv = corrections::to_csv(&c);
@@ -391,7 +381,10 @@ mod tests {
             &d,
             Path::new("/nonexistent"),
             &ReportOptions {
-                min_weight: f64::NAN
+                rule: corrections::ApplyRule {
+                    min_weight: f64::NAN,
+                    ..Default::default()
+                }
             }
         )
         .is_err());
