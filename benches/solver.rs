@@ -156,6 +156,7 @@ fn bench_observe(c: &mut Criterion) {
             scan_period_s: 5.0,
             max_range_m: None,
             dimension: 2,
+            time_reference: false,
         })
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(7);

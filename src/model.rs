@@ -59,6 +59,10 @@ pub struct Sensor {
     pub max_range_m: Option<f64>,
     #[serde(default = "default_dimension")]
     pub dimension: u8,
+    /// This sensor's clock is the network's time reference: the audit
+    /// states every clock offset against it (`--time-reference` wins).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub time_reference: bool,
 }
 
 /// Why a sensor description or a plot is not acceptable.

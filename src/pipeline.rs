@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::bias::pipelined::Pipelined;
 use crate::bias::prior::BiasPrior;
 use crate::bias::{BiasConfig, BiasControl, BiasError, BiasJson};
-use crate::model::{NoFeedback, SensorIdx};
+use crate::model::{NoFeedback, Sensor, SensorIdx};
 use crate::registration::{
     self, Collector, RegistrationConfig, RegistrationFileError, RegistrationJson, WithRegistration,
 };
@@ -150,6 +150,7 @@ pub fn run_replay(
     config.validate()?;
     let sensors = store.sensors().to_vec();
     let ids: Vec<String> = sensors.iter().map(|s| s.id.clone()).collect();
+    let opts = &with_described_reference(opts, &sensors)?;
     if opts.architecture == Architecture::TrackFusion && opts.bias.is_some() {
         return Err(PipelineError::Options(
             "track fusion has no bias control: replay it with bias control off".into(),
@@ -276,6 +277,36 @@ pub fn run_replay(
     };
     write_run_json(out, &info, &sensors, &outcome.summary).map_err(io_err(out))?;
     Ok(outcome)
+}
+
+/// The time reference in force: the one the options name, else the sensor
+/// whose description marks it (two marked and none named is an error:
+/// which clock is right is the operator's call).
+fn with_described_reference(
+    opts: &ReplayOptions,
+    sensors: &[Sensor],
+) -> Result<ReplayOptions, PipelineError> {
+    let mut opts = opts.clone();
+    if let Some(b) = opts.bias.as_mut() {
+        if b.time_reference.is_none() {
+            let marked: Vec<&str> = sensors
+                .iter()
+                .filter(|s| s.time_reference)
+                .map(|s| s.id.as_str())
+                .collect();
+            match marked.as_slice() {
+                [] => {}
+                [one] => b.time_reference = Some(one.to_string()),
+                many => {
+                    return Err(PipelineError::Options(format!(
+                        "sensors {} are all described as time reference; name one with --time-reference",
+                        many.join(", ")
+                    )))
+                }
+            }
+        }
+    }
+    Ok(opts)
 }
 
 /// run.json's `config`: the configuration in force and the bias options.

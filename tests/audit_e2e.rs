@@ -222,6 +222,46 @@ fn nothing_is_applied_where_nothing_is_wrong() {
     assert_eq!(r1["time_offset_action"], "relative");
 }
 
+/// A sensor described as the time reference (`"time_reference": true` in
+/// its `radalign.Sensor`) makes the clocks absolute: its own offset is
+/// zero and its action `reference`; the others are offsets against its
+/// clock, within 10 ms of the truth, and applied where significant.
+#[test]
+fn a_described_time_reference_makes_clocks_actionable() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scen = json(&root().join("samples/scenarios/acceptance.json"));
+    scen["sensors"][0]["time_reference"] = true.into();
+    let reference = scen["sensors"][0]["id"].as_str().unwrap().to_string();
+    let path = dir.path().join("referenced.json");
+    std::fs::write(&path, serde_json::to_vec(&scen).unwrap()).unwrap();
+    let (report, truth) = simulate_and_audit_file(&path, dir.path());
+    assert_eq!(report["time_reference"], reference.as_str());
+    let t_ref = num(truth_of(&truth, &reference), "time_offset_ms");
+    let corr = json(&dir.path().join("audit/corrections.json"));
+    assert_eq!(corr["time_reference"], reference.as_str());
+    for (s, c) in report["sensors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(corr["sensors"].as_array().unwrap())
+    {
+        let id = s["id"].as_str().unwrap();
+        let action = c["time_offset_action"].as_str().unwrap();
+        if id == reference {
+            assert_eq!(action, "reference");
+            assert!(num(s, "time_offset_ms").abs() < 1e-6, "{s}");
+            continue;
+        }
+        let want = num(truth_of(&truth, id), "time_offset_ms") - t_ref;
+        let got = num(s, "time_offset_ms");
+        assert!((got - want).abs() <= 10.0, "{id}: {got} ms against {want}");
+        let sigma = num(s, "time_offset_sigma_ms");
+        if want.abs() > 3.0 * sigma + 30.0 {
+            assert_eq!(action, "apply", "{id}: {got} +- {sigma}");
+        }
+    }
+}
+
 #[test]
 fn disconnected_radar_groups_are_reported_separately() {
     let dir = tempfile::tempdir().unwrap();

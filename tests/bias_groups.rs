@@ -78,6 +78,14 @@ fn sample_small_overlap_radar_is_loosely_coupled() {
     assert_eq!(g6["loosely_coupled"], true);
     let links = g6["weak_links"].as_array().unwrap();
     assert!(!links.is_empty());
+    // The core it was split from names the same links and stays well
+    // connected (CONTRACT section 4).
+    let core = gs
+        .iter()
+        .find(|g| sensors_of(g).contains(&"R1"))
+        .expect("R1 in a group");
+    assert_eq!(core["loosely_coupled"], false, "{core}");
+    assert_eq!(&core["weak_links"], &g6["weak_links"]);
     for l in links {
         assert!(l.as_array().unwrap().iter().any(|s| s == "R6"), "{l}");
     }

@@ -87,6 +87,7 @@ fn sensors(radars: &[Radar]) -> Vec<Sensor> {
             scan_period_s: r.period_s,
             max_range_m: Some(MAX_RANGE),
             dimension: 2,
+            time_reference: false,
         })
         .collect()
 }

@@ -116,7 +116,15 @@ fn estimate_changes_against_tolerances() {
         let big = edited(&r, &tmp.path().join("big.json"), |v| {
             v["sensors"][0][field] = value.into();
         });
-        let o = diff(&r, &big, &["--format", "json"]);
+        // The tolerance alone: the fixture's sigmas would make these small
+        // changes insignificant (that rule is checked below).
+        let tol0 = tmp.path().join("tol0.json");
+        std::fs::write(&tol0, r#"{"significance_sigmas": 0}"#).unwrap();
+        let o = diff(
+            &r,
+            &big,
+            &["--format", "json", "--tolerances", tol0.to_str().unwrap()],
+        );
         assert_eq!(o.status.code(), Some(1), "{field}");
         let d = json(&o);
         let f = d["findings"].as_array().unwrap();
@@ -135,6 +143,32 @@ fn estimate_changes_against_tolerances() {
     let o = diff(&r, &gone, &[]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stdout).contains("estimate vanished"));
+    // Beyond the tolerance but inside the two standard errors: a +30 m
+    // change of an estimate known to 43 m is within, and the table says
+    // how many sigmas it is; significance 0 judges by the tolerance alone.
+    let loose_old = edited(&r, &tmp.path().join("loose_old.json"), |v| {
+        v["sensors"][0]["range_offset_sigma_m"] = 43.0.into();
+    });
+    let loose_new = edited(&r, &tmp.path().join("loose_new.json"), |v| {
+        v["sensors"][0]["range_offset_sigma_m"] = 43.0.into();
+        v["sensors"][0]["range_offset_m"] = (85.3 + 30.0).into();
+    });
+    let o = diff(&loose_old, &loose_new, &["--format", "json"]);
+    assert_eq!(o.status.code(), Some(0));
+    let d = json(&o);
+    let x = &d["sensors"][0]["estimates"][0];
+    assert_eq!(x["significant"], false);
+    assert!((x["change_sigma"].as_f64().unwrap() - 43.0 * 2f64.sqrt()).abs() < 1e-9);
+    let o = diff(&loose_old, &loose_new, &[]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(0.5 σ)"));
+    let tol0 = tmp.path().join("tol0.json");
+    std::fs::write(&tol0, r#"{"significance_sigmas": 0}"#).unwrap();
+    let o = diff(
+        &loose_old,
+        &loose_new,
+        &["--tolerances", tol0.to_str().unwrap()],
+    );
+    assert_eq!(o.status.code(), Some(1));
     // A tolerances file widens the limits; fields left out keep defaults.
     let big = edited(&r, &tmp.path().join("big.json"), |v| {
         v["sensors"][0]["range_offset_m"] = 95.0.into();
@@ -227,10 +261,32 @@ fn run_folders_compare_groups_links_and_associations() {
         .iter()
         .map(|x| x.as_str().unwrap())
         .collect();
-    // R2 range offset moved 8.3 m; R3 gain moved 1.5 ppm (within).
+    // R2 range offset moved 8.3 m, beyond its 5 m tolerance but not
+    // significant against the two sigmas; R3 gain moved 1.5 ppm (within).
     assert!(
-        f.iter().any(|x| x.starts_with("sensor R2 range_offset_m")),
+        !f.iter().any(|x| x.starts_with("sensor R2 range_offset_m")),
         "{f:?}"
+    );
+    let r2 = &d["sensors"][1]["estimates"][0];
+    assert_eq!(
+        (r2["beyond"].as_bool(), r2["significant"].as_bool()),
+        (Some(false), Some(false))
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let tol0 = tmp.path().join("tol0.json");
+    std::fs::write(&tol0, r#"{"significance_sigmas": 0}"#).unwrap();
+    let o0 = diff(
+        &fixture("run_basic"),
+        &fixture("run_changed"),
+        &["--format", "json", "--tolerances", tol0.to_str().unwrap()],
+    );
+    assert!(
+        json(&o0)["findings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|x| x.as_str().unwrap().starts_with("sensor R2 range_offset_m")),
+        "tolerance alone: R2 beyond"
     );
     assert!(
         !f.iter().any(|x| x.starts_with("sensor R3 range_gain_ppm")),

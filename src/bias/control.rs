@@ -674,6 +674,7 @@ mod tests {
             scan_period_s: 5.0,
             max_range_m: None,
             dimension: 2,
+            time_reference: false,
         }
     }
 

@@ -374,11 +374,17 @@ pub struct Group {
     pub algebraic_connectivity: f64,
     /// Weak links cut to form this group (edge indices, sorted).
     pub weak_links: Vec<usize>,
+    /// Split off its connected component's core (the component's largest
+    /// group, which keeps the name of the well-connected one).
+    pub split_off: bool,
 }
 
 impl Group {
+    /// Hangs on the rest of its component by weak links only (CONTRACT
+    /// section 4: the group it was split from names the same links but is
+    /// not loosely coupled).
     pub fn loosely_coupled(&self) -> bool {
-        !self.weak_links.is_empty()
+        self.split_off
     }
 }
 
@@ -512,10 +518,36 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
                 members,
                 algebraic_connectivity: lambda,
                 weak_links,
+                split_off: false,
             }
         })
         .collect();
     groups.sort_by_key(|g| g.members[0]);
+    // Per connected component the core is its one largest group; every
+    // other group of the component was split off. Where two groups tie for
+    // the most members there is no core that does not depend on the
+    // sensors' labels, and all of them are split off.
+    let all: Vec<usize> = (0..n).collect();
+    let comps = components_of(&all, &adj, &|_| true);
+    let mut comp_of = vec![0usize; n];
+    for (c, nodes) in comps.iter().enumerate() {
+        nodes.iter().for_each(|&u| comp_of[u] = c);
+    }
+    // Per component: (largest size, its group if unique).
+    let mut core: Vec<(usize, Option<usize>)> = vec![(0, None); comps.len()];
+    for (gi, g) in groups.iter().enumerate() {
+        let c = &mut core[comp_of[g.members[0]]];
+        let m = g.members.len();
+        if m > c.0 {
+            *c = (m, Some(gi));
+        } else if m == c.0 {
+            c.1 = None;
+        }
+    }
+    for gi in 0..groups.len() {
+        let c = comp_of[groups[gi].members[0]];
+        groups[gi].split_off = core[c].1 != Some(gi);
+    }
     groups
 }
 
@@ -661,7 +693,8 @@ mod tests {
         assert_eq!(g[0].members, vec![0, 1, 2]);
         assert_eq!(g[1].members, vec![3]);
         assert_eq!(g[1].weak_links, vec![3, 4]);
-        assert!(g[0].loosely_coupled() && g[1].loosely_coupled());
+        assert_eq!(g[0].weak_links, vec![3, 4]);
+        assert!(!g[0].loosely_coupled() && g[1].loosely_coupled());
     }
 
     #[test]
@@ -769,6 +802,7 @@ mod tests {
         assert_eq!(g[0].members, vec![0, 1, 2, 3, 4]);
         assert_eq!(g[1].members, vec![5]);
         assert_eq!(g[1].weak_links, vec![4, 10, 12]);
+        assert!(!g[0].loosely_coupled() && g[1].loosely_coupled());
         // Five times R6's overlap (a radar seeing a fifth of a typical
         // pair's common traffic with each of its neighbours) is no weak link.
         let mut edges = sample_like();

@@ -171,6 +171,7 @@ pub fn sensor(id: &str, lat_deg: f64, lon_deg: f64) -> Sensor {
         scan_period_s: 4.0,
         max_range_m: Some(400_000.0),
         dimension: 2,
+        time_reference: false,
     }
 }
 

@@ -178,6 +178,7 @@ mod tests {
             scan_period_s: 5.0,
             max_range_m: Some(260_000.0),
             dimension: 2,
+            time_reference: false,
         })
         .collect()
     }

@@ -20,7 +20,11 @@ pub const DIFF_FORMAT: &str = "radalign.diff/1";
 /// What counts as "within tolerance". Defaults: 5 m, 20 ppm, 0.005 deg,
 /// 5 ms per estimate; 0.01 absolute in the associated fraction; 5 % in the
 /// track and confirmed-track counts; 1 % of common plots changing their
-/// association (run folders only).
+/// association (run folders only). An estimate's change is beyond only when
+/// it also exceeds `significance_sigmas` times the two standard errors
+/// combined (`sqrt(s_old^2 + s_new^2)`, the two estimates taken as
+/// independent: right for two nights; for two versions on the same data it
+/// is lenient, and `0` judges by the tolerance alone).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Tolerances {
@@ -31,6 +35,7 @@ pub struct Tolerances {
     pub associated_fraction: f64,
     pub tracks_relative: f64,
     pub changed_associations_fraction: f64,
+    pub significance_sigmas: f64,
 }
 
 impl Default for Tolerances {
@@ -43,6 +48,7 @@ impl Default for Tolerances {
             associated_fraction: 0.01,
             tracks_relative: 0.05,
             changed_associations_fraction: 0.01,
+            significance_sigmas: 3.0,
         }
     }
 }
@@ -74,6 +80,7 @@ impl Tolerances {
                 "changed_associations_fraction",
                 t.changed_associations_fraction,
             ),
+            ("significance_sigmas", t.significance_sigmas),
         ];
         for (name, v) in all {
             if !(v.is_finite() && v >= 0.0) {
@@ -128,6 +135,13 @@ pub struct EstimateDiff {
     pub new: Option<f64>,
     pub change: Option<f64>,
     pub tolerance: f64,
+    /// The two standard errors combined, where both are known.
+    pub change_sigma: Option<f64>,
+    /// `|change| > significance_sigmas * change_sigma` (true where
+    /// `change_sigma` is unknown: the tolerance alone judges).
+    pub significant: bool,
+    /// Beyond the tolerance and significant (or an estimate appeared or
+    /// vanished).
     pub beyond: bool,
 }
 
@@ -237,25 +251,36 @@ fn sensor_diffs(
             findings.push(format!("sensor {id} {status}"));
         }
         if let (Some(o), Some(n)) = (o, n) {
-            for ((e, ov, _), (_, nv, _)) in o.estimates().into_iter().zip(n.estimates()) {
+            for ((e, ov, os), (_, nv, ns)) in o.estimates().into_iter().zip(n.estimates()) {
                 let t = tol.of(e);
                 let change = match (ov, nv) {
                     (Some(a), Some(b)) => Some(b - a),
                     _ => None,
                 };
+                let change_sigma = match (os, ns) {
+                    (Some(a), Some(b)) if change.is_some() => Some(a.hypot(b)),
+                    _ => None,
+                };
+                let significant = match (change, change_sigma) {
+                    (Some(c), Some(sd)) => c.abs() > tol.significance_sigmas * sd,
+                    _ => true,
+                };
                 let b = match (ov, nv) {
-                    (Some(_), Some(_)) => change.is_some_and(|c| c.abs() > t),
+                    (Some(_), Some(_)) => change.is_some_and(|c| c.abs() > t) && significant,
                     (None, None) => false,
                     _ => true,
                 };
                 if b {
                     findings.push(match change {
                         Some(c) => format!(
-                            "sensor {id} {}: {} -> {} {} (change {c:+.prec$}, tolerance {t})",
+                            "sensor {id} {}: {} -> {} {} (change {c:+.prec$}{}, tolerance {t})",
                             e.field(),
                             fmt_opt(ov),
                             fmt_opt(nv),
                             e.unit(),
+                            change_sigma
+                                .map(|sd| format!(" = {:.1} sigma", c.abs() / sd))
+                                .unwrap_or_default(),
                             prec = e.decimals() + 1
                         ),
                         None => format!(
@@ -274,6 +299,8 @@ fn sensor_diffs(
                     new: nv,
                     change,
                     tolerance: t,
+                    change_sigma,
+                    significant,
                     beyond: b,
                 });
             }
@@ -662,7 +689,11 @@ pub fn to_markdown(d: &Diff) -> String {
         }
         for (e, x) in Estimate::ALL.iter().zip(&s.estimates) {
             let mark = if x.beyond { " ⚠" } else { "" };
-            let _ = write!(out, " {} → {}{mark} |", cell(x.old, *e), cell(x.new, *e));
+            let z = match (x.change, x.change_sigma) {
+                (Some(c), Some(sd)) if sd > 0.0 => format!(" ({:.1} σ)", c.abs() / sd),
+                _ => String::new(),
+            };
+            let _ = write!(out, " {} → {}{z}{mark} |", cell(x.old, *e), cell(x.new, *e));
         }
         out.push('\n');
     }
@@ -687,11 +718,12 @@ pub fn to_markdown(d: &Diff) -> String {
     }
     let _ = writeln!(
         out,
-        "\nTolerances: {} m, {} ppm, {} deg, {} ms; associated fraction {}; track counts {} relative; changed associations {}.",
+        "\nTolerances: {} m, {} ppm, {} deg, {} ms, and beyond {} sigma of the two standard errors combined; associated fraction {}; track counts {} relative; changed associations {}.",
         d.tolerances.range_offset_m,
         d.tolerances.range_gain_ppm,
         d.tolerances.azimuth_bias_deg,
         d.tolerances.time_offset_ms,
+        d.tolerances.significance_sigmas,
         d.tolerances.associated_fraction,
         d.tolerances.tracks_relative,
         d.tolerances.changed_associations_fraction

@@ -267,6 +267,7 @@ impl RadarSim {
             scan_period_s: s.scan_period_s,
             max_range_m: Some(s.max_range_m),
             dimension: s.dimension,
+            time_reference: s.time_reference,
         }
     }
 

@@ -100,6 +100,9 @@ pub struct SensorSpec {
     pub kind: SensorKind,
     #[serde(default = "d_dimension")]
     pub dimension: u8,
+    /// Described as the network's time reference (`radalign.Sensor`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub time_reference: bool,
     pub sigma_range_m: f64,
     pub sigma_azimuth_deg: f64,
     /// Elevation noise of 3-D sensors.

@@ -27,6 +27,7 @@ pub fn sensor(id: &str, lat: f64, lon: f64, kind: SensorKind, scan: f64) -> Sens
         scan_period_s: scan,
         max_range_m: Some(250_000.0),
         dimension: 2,
+        time_reference: false,
     }
 }
 
