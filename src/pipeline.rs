@@ -279,6 +279,38 @@ pub fn run_replay(
     Ok(outcome)
 }
 
+/// Every file a replay writes into its run folder.
+pub const RUN_FOLDER_FILES: [&str; 8] = [
+    crate::track::run::RUN_FILE,
+    "bias.json",
+    crate::registration::REGISTRATION_FILE,
+    crate::track::parquet_sink::TRACKS_FILE,
+    crate::track::parquet_sink::ASSOCIATIONS_FILE,
+    crate::track::parquet_sink::RESIDUALS_FILE,
+    "bias_history.parquet",
+    "residual_cells.parquet",
+];
+
+/// The first entry of a run folder that no replay wrote (a foreign file,
+/// any folder or symbolic link), if any: such a folder is not radalign's
+/// to clear. A run file's temporary name (`<file>.<pid>.tmp`) is a
+/// replay's.
+pub fn foreign_run_entry(dir: &Path) -> std::io::Result<Option<PathBuf>> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
+    entries.sort_by_key(|e| e.file_name());
+    for e in entries {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let base = match name.strip_suffix(".tmp").and_then(|t| t.rsplit_once('.')) {
+            Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => b,
+            _ => name.as_str(),
+        };
+        if !(e.file_type()?.is_file() && RUN_FOLDER_FILES.contains(&base)) {
+            return Ok(Some(e.path()));
+        }
+    }
+    Ok(None)
+}
+
 /// The time reference in force: the one the options name, else the sensor
 /// whose description marks it (two marked and none named is an error:
 /// which clock is right is the operator's call).

@@ -1,6 +1,6 @@
-//! Small shared helpers: atomic file output, a stable hash, the integer-key
-//! hasher of the hot maps and UTC date
-//! arithmetic. No stage logic lives here.
+//! Small shared helpers: atomic file output, a process lock file, a stable
+//! hash, the integer-key hasher of the hot maps and UTC date arithmetic.
+//! No stage logic lives here.
 
 use std::fs;
 use std::io::{self, Write};
@@ -28,6 +28,74 @@ impl Fnv64 {
     }
     pub fn finish(&self) -> u64 {
         self.0
+    }
+}
+
+/// Why a lock file could not be taken.
+#[derive(Debug)]
+pub enum LockError {
+    /// A live process holds it (its pid as the file says).
+    Held {
+        path: PathBuf,
+        pid: String,
+    },
+    Io {
+        path: PathBuf,
+        source: io::Error,
+    },
+}
+
+/// A lock file naming the process that holds it, created exclusively and
+/// removed when dropped. A lock whose process is gone (a kill) is taken
+/// over.
+#[derive(Debug)]
+pub struct PidLock {
+    path: PathBuf,
+}
+
+impl PidLock {
+    pub fn acquire(path: &Path) -> Result<PidLock, LockError> {
+        let io_err = |source| LockError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        for _ in 0..2 {
+            match fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(path)
+            {
+                Ok(mut f) => {
+                    write!(f, "{}", std::process::id()).map_err(io_err)?;
+                    return Ok(PidLock {
+                        path: path.to_path_buf(),
+                    });
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {
+                    let pid = fs::read_to_string(path).unwrap_or_default();
+                    let pid = pid.trim().to_string();
+                    let alive = !pid.is_empty() && Path::new("/proc").join(&pid).exists();
+                    if alive {
+                        return Err(LockError::Held {
+                            path: path.to_path_buf(),
+                            pid,
+                        });
+                    }
+                    let _ = fs::remove_file(path);
+                }
+                Err(e) => return Err(io_err(e)),
+            }
+        }
+        Err(LockError::Held {
+            path: path.to_path_buf(),
+            pid: "unknown".into(),
+        })
+    }
+}
+
+impl Drop for PidLock {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
     }
 }
 

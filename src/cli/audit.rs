@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use radalign::bias::prior::BiasPrior;
 use radalign::pipeline::{Architecture, BiasOptions, ReplayOptions};
 use radalign::store::TimeRange;
 
@@ -53,12 +54,60 @@ pub struct Args {
     pub two_pass: bool,
 }
 
+/// The lock an audit holds on its `--out` folder for its whole run.
+const AUDIT_LOCK: &str = ".radalign-audit.lock";
+
+/// A work folder and what tells whether radalign wrote all of it.
+struct WorkDir<'a> {
+    path: &'a Path,
+    foreign: fn(&Path) -> std::io::Result<Option<PathBuf>>,
+}
+
 /// The work folders are radalign's own: a fresh audit starts them anew so
-/// that the report speaks of exactly the inputs given now.
-fn fresh_dir(path: &Path) -> anyhow::Result<()> {
-    if path.exists() {
-        std::fs::remove_dir_all(path)
-            .with_context(|| format!("cannot clear work folder {}", path.display()))?;
+/// that the report speaks of exactly the inputs given now. A folder that
+/// holds anything radalign did not write (a user's file, a symbolic link)
+/// is refused, never cleared.
+fn fresh_dir(w: &WorkDir) -> anyhow::Result<()> {
+    let md = match std::fs::symlink_metadata(w.path) {
+        Ok(md) => md,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e).with_context(|| format!("cannot inspect {}", w.path.display())),
+    };
+    if !md.is_dir() {
+        anyhow::bail!(
+            "work folder {} is not a folder radalign made; move it away or choose another --out",
+            w.path.display()
+        );
+    }
+    let foreign = (w.foreign)(w.path)
+        .with_context(|| format!("cannot inspect work folder {}", w.path.display()))?;
+    if let Some(f) = foreign {
+        anyhow::bail!(
+            "work folder {} holds {}, which radalign did not write: nothing cleared; move it away or choose another --out",
+            w.path.display(),
+            f.display()
+        );
+    }
+    std::fs::remove_dir_all(w.path)
+        .with_context(|| format!("cannot clear work folder {}", w.path.display()))
+}
+
+/// An input or the bias prior inside a work folder would be cleared
+/// before it is read.
+fn refuse_inside(file: &Path, what: &str, dirs: &[&WorkDir]) -> anyhow::Result<()> {
+    let Ok(f) = file.canonicalize() else {
+        return Ok(());
+    };
+    for w in dirs {
+        if let Ok(d) = w.path.canonicalize() {
+            if f.starts_with(&d) {
+                anyhow::bail!(
+                    "{what} {} lies inside the work folder {}, which the audit clears: move it or choose another --out",
+                    file.display(),
+                    w.path.display()
+                );
+            }
+        }
     }
     Ok(())
 }
@@ -72,13 +121,53 @@ fn stage(n: usize, name: &str) {
 pub fn run(args: Args) -> anyhow::Result<i32> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let _lock =
+        radalign::util::PidLock::acquire(&args.out.join(AUDIT_LOCK)).map_err(|e| match e {
+            radalign::util::LockError::Held { path, pid } => anyhow::anyhow!(
+                "{}: another audit (pid {pid}) is writing into this --out folder",
+                path.display()
+            ),
+            radalign::util::LockError::Io { path, source } => {
+                anyhow::Error::new(source).context(format!("cannot lock {}", path.display()))
+            }
+        })?;
     let store = args.out.join("store");
     let run_dir = args.out.join("run");
     let pass1_dir = args.out.join("run_pass1");
-    fresh_dir(&store)?;
-    fresh_dir(&run_dir)?;
+    let work = [
+        WorkDir {
+            path: &store,
+            foreign: radalign::store::layout::foreign_entry,
+        },
+        WorkDir {
+            path: &run_dir,
+            foreign: radalign::pipeline::foreign_run_entry,
+        },
+        WorkDir {
+            path: &pass1_dir,
+            foreign: radalign::pipeline::foreign_run_entry,
+        },
+    ];
+    let work_refs: Vec<&WorkDir> = work.iter().collect();
+    for input in &args.inputs {
+        refuse_inside(input, "input", &work_refs)?;
+    }
+    if let Some(s) = &args.sensors {
+        refuse_inside(s, "sensors file", &work_refs)?;
+    }
+    // Last night's bias.json may lie in the run folder about to be
+    // cleared: it is read now and parsed once the store names the sensors.
+    let prior_bytes = match &args.bias_prior {
+        Some(p) => Some(
+            std::fs::read(p)
+                .with_context(|| format!("cannot read the bias prior {}", p.display()))?,
+        ),
+        None => None,
+    };
+    fresh_dir(&work[0])?;
+    fresh_dir(&work[1])?;
     if args.two_pass {
-        fresh_dir(&pass1_dir)?;
+        fresh_dir(&work[2])?;
     }
 
     stage(1, "ingest");
@@ -96,7 +185,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     stage(2, "replay");
     let config = super::config::load(args.config.as_deref())?;
     let store_reader = replay::open_store(&store)?;
-    let replay_into = |out: &Path, prior: Option<&Path>| -> anyhow::Result<()> {
+    let replay_into = |out: &Path, prior: Option<BiasPrior>| -> anyhow::Result<()> {
         let opts = ReplayOptions {
             config: config.clone(),
             range: TimeRange::default(),
@@ -104,9 +193,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             bias: Some(BiasOptions {
                 feedback: !args.no_bias_control,
                 time_reference: args.time_reference.clone(),
-                prior: prior
-                    .map(|p| replay::load_prior(p, &store_reader))
-                    .transpose()?,
+                prior,
             }),
         };
         replay::replay_into(&store_reader, &store, out, &opts)?;
@@ -114,9 +201,14 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     };
     if args.two_pass {
         replay_into(&pass1_dir, None)?;
-        replay_into(&run_dir, Some(&pass1_dir.join("bias.json")))?;
+        let first = replay::load_prior(&pass1_dir.join("bias.json"), &store_reader)?;
+        replay_into(&run_dir, Some(first))?;
     } else {
-        replay_into(&run_dir, args.bias_prior.as_deref())?;
+        let prior = match (&args.bias_prior, &prior_bytes) {
+            (Some(p), Some(bytes)) => Some(replay::parse_prior(p, bytes, &store_reader)?),
+            _ => None,
+        };
+        replay_into(&run_dir, prior)?;
     }
 
     stage(3, "report");

@@ -244,7 +244,7 @@ fn load_sensors_file(path: &Path) -> Result<Vec<Sensor>, IngestError> {
 
 /// Holds the store lock and the scratch folder; releases both when dropped.
 struct Guard {
-    lock: PathBuf,
+    _lock: crate::util::PidLock,
     scratch: PathBuf,
     pending: Vec<PendingFile>,
     committed: bool,
@@ -258,43 +258,22 @@ impl Drop for Guard {
             }
         }
         let _ = std::fs::remove_dir_all(&self.scratch);
-        let _ = std::fs::remove_file(&self.lock);
     }
 }
 
-fn acquire_lock(store: &Path) -> Result<PathBuf, IngestError> {
-    let lock = store.join(layout::LOCK);
-    for _ in 0..2 {
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&lock)
-        {
-            Ok(mut f) => {
-                write!(f, "{}", std::process::id()).map_err(io_err(&lock))?;
-                return Ok(lock);
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let pid = std::fs::read_to_string(&lock).unwrap_or_default();
-                let pid = pid.trim().to_string();
-                // A lock whose process is gone is left by a kill: take it over.
-                let alive = !pid.is_empty() && Path::new("/proc").join(&pid).exists();
-                if alive {
-                    return Err(IngestError::Locked { path: lock, pid });
-                }
-                let _ = std::fs::remove_file(&lock);
-            }
-            Err(e) => return Err(io_err(&lock)(e)),
-        }
-    }
-    Err(IngestError::Locked {
-        path: lock,
-        pid: "unknown".into(),
+fn acquire_lock(store: &Path) -> Result<crate::util::PidLock, IngestError> {
+    use crate::util::{LockError, PidLock};
+    PidLock::acquire(&store.join(layout::LOCK)).map_err(|e| match e {
+        LockError::Held { path, pid } => IngestError::Locked { path, pid },
+        LockError::Io { path, source } => io_err(&path)(source),
     })
 }
 
-/// Removes what an interrupted ingest left behind: files under plots/ and
-/// quarantine/ that the manifest does not list, temp files, scratch folders.
+/// Removes what an interrupted ingest left behind: part files under
+/// plots/ and quarantine/ that the manifest does not list, temp files,
+/// scratch folders. Only entries radalign itself names are touched: a
+/// symbolic link is never followed nor removed, and a folder or file of
+/// another name is left where it is.
 fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
     let listed: BTreeSet<PathBuf> = m
         .parts
@@ -302,33 +281,41 @@ fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
         .map(|p| layout::resolve(store, &p.path))
         .chain(m.quarantine.iter().map(|q| layout::resolve(store, &q.path)))
         .collect();
-    fn walk(dir: &Path, listed: &BTreeSet<PathBuf>) -> Result<(), IngestError> {
-        let rd = match std::fs::read_dir(dir) {
-            Ok(rd) => rd,
+    // `depth`: levels of partition folders still expected above the parts.
+    fn walk(dir: &Path, depth: usize, listed: &BTreeSet<PathBuf>) -> Result<(), IngestError> {
+        match std::fs::symlink_metadata(dir) {
+            Ok(md) if md.is_dir() => {}
+            Ok(_) => return Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
             Err(e) => return Err(io_err(dir)(e)),
-        };
-        for e in rd {
-            let p = e.map_err(io_err(dir))?.path();
-            if p.is_dir() {
-                walk(&p, listed)?;
-            } else if !listed.contains(&p) {
+        }
+        for e in std::fs::read_dir(dir).map_err(io_err(dir))? {
+            let e = e.map_err(io_err(dir))?;
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            let ft = e.file_type().map_err(io_err(&p))?;
+            if depth > 0 {
+                let level = 2 - depth;
+                if ft.is_dir() && layout::is_partition_dir_name(&name, level) {
+                    walk(&p, depth - 1, listed)?;
+                }
+            } else if ft.is_file() && layout::is_part_file_name(&name) && !listed.contains(&p) {
                 std::fs::remove_file(&p).map_err(io_err(&p))?;
             }
         }
         Ok(())
     }
-    walk(&store.join(layout::PLOTS_DIR), &listed)?;
-    walk(&store.join(layout::QUARANTINE_DIR), &listed)?;
+    walk(&store.join(layout::PLOTS_DIR), 2, &listed)?;
+    walk(&store.join(layout::QUARANTINE_DIR), 0, &listed)?;
     for e in std::fs::read_dir(store).map_err(io_err(store))? {
         let e = e.map_err(io_err(store))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let p = e.path();
-        if name.starts_with(layout::SCRATCH_PREFIX) {
+        let Ok(ft) = e.file_type() else { continue };
+        let own = layout::is_store_top_entry(&name);
+        if own && ft.is_dir() && name.starts_with(layout::SCRATCH_PREFIX) {
             let _ = std::fs::remove_dir_all(&p);
-        } else if name.ends_with(".tmp")
-            && (name.starts_with(layout::MANIFEST) || name.starts_with(layout::SENSORS))
-        {
+        } else if own && ft.is_file() && name.ends_with(".tmp") {
             let _ = std::fs::remove_file(&p);
         }
     }
@@ -713,7 +700,7 @@ pub fn ingest(
     let lock = acquire_lock(store)?;
     let scratch = store.join(format!("{}{}", layout::SCRATCH_PREFIX, std::process::id()));
     let mut guard = Guard {
-        lock,
+        _lock: lock,
         scratch: scratch.clone(),
         pending: Vec::new(),
         committed: false,

@@ -62,6 +62,98 @@ pub fn part_number(rel: &str) -> Option<u32> {
         .ok()
 }
 
+/// A file name radalign writes into a part folder: `part-NNNNN.parquet`,
+/// or its temporary name (`<name>.<pid>.tmp`) while it is written.
+pub fn is_part_file_name(name: &str) -> bool {
+    let base = match name.strip_suffix(".tmp") {
+        Some(t) => match t.rsplit_once('.') {
+            Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => b,
+            _ => return false,
+        },
+        None => name,
+    };
+    !base.contains('/') && part_number(base).is_some()
+}
+
+/// A partition folder name under `plots/`: `date=...` at depth 0,
+/// `sensor=...` at depth 1.
+pub fn is_partition_dir_name(name: &str, depth: usize) -> bool {
+    let key = match depth {
+        0 => "date=",
+        1 => "sensor=",
+        _ => return false,
+    };
+    name.len() > key.len() && name.starts_with(key) && !name.contains('/')
+}
+
+/// A top-level entry of the store that radalign names.
+pub fn is_store_top_entry(name: &str) -> bool {
+    let own_tmp = |base: &str| {
+        name.strip_prefix(base)
+            .and_then(|r| r.strip_prefix('.'))
+            .and_then(|r| r.strip_suffix(".tmp"))
+            .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()))
+    };
+    [MANIFEST, SENSORS, PLOTS_DIR, QUARANTINE_DIR, LOCK].contains(&name)
+        || name.starts_with(SCRATCH_PREFIX)
+        || own_tmp(MANIFEST)
+        || own_tmp(SENSORS)
+}
+
+/// The first entry under the store folder that radalign did not write
+/// (a foreign file or folder, or any symbolic link), if any: a store that
+/// holds one is not radalign's to clear.
+pub fn foreign_entry(store: &Path) -> std::io::Result<Option<PathBuf>> {
+    fn scan(dir: &Path, depth: usize, quarantine: bool) -> std::io::Result<Option<PathBuf>> {
+        let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
+        entries.sort_by_key(|e| e.file_name());
+        for e in entries {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            let ft = e.file_type()?;
+            let leaf = quarantine || depth == 2;
+            let own = if ft.is_symlink() {
+                false
+            } else if ft.is_dir() && !leaf {
+                is_partition_dir_name(&name, depth)
+            } else if ft.is_file() && leaf {
+                is_part_file_name(&name)
+            } else {
+                false
+            };
+            if !own {
+                return Ok(Some(p));
+            }
+            if ft.is_dir() {
+                if let Some(f) = scan(&p, depth + 1, quarantine)? {
+                    return Ok(Some(f));
+                }
+            }
+        }
+        Ok(None)
+    }
+    let mut entries: Vec<_> = std::fs::read_dir(store)?.collect::<Result<_, _>>()?;
+    entries.sort_by_key(|e| e.file_name());
+    for e in entries {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ft = e.file_type()?;
+        if ft.is_symlink() || !is_store_top_entry(&name) {
+            return Ok(Some(p));
+        }
+        let found = match name.as_str() {
+            PLOTS_DIR if ft.is_dir() => scan(&p, 0, false)?,
+            QUARANTINE_DIR if ft.is_dir() => scan(&p, 0, true)?,
+            PLOTS_DIR | QUARANTINE_DIR => Some(p),
+            _ => None,
+        };
+        if found.is_some() {
+            return Ok(found);
+        }
+    }
+    Ok(None)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,157 @@
+//! The nightly job never loses data it does not own: ingest's debris
+//! cleanup follows no symbolic link and removes only files radalign names;
+//! `audit --out DIR` clears its work folders only when radalign wrote
+//! everything in them, refuses inputs that lie inside them, reads a warm
+//! start's prior before clearing, and holds a lock on DIR.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+mod common;
+use common::{bin, json, root, run};
+
+fn sample() -> PathBuf {
+    root().join("samples/sample/recording.mcap")
+}
+
+fn radalign(args: &[&str]) -> Output {
+    Command::new(bin())
+        .args(args)
+        .output()
+        .expect("run radalign")
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn refused(o: &Output, what: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "should have failed: {err}");
+    assert!(err.contains(what), "stderr does not say {what:?}: {err}");
+}
+
+/// A symlinked partition folder pointing out of the store keeps its
+/// target's files, a symlink loop does not break later ingests, and a
+/// file of a foreign name stays; real debris (an unlisted part) goes.
+#[cfg(unix)]
+#[test]
+fn ingest_cleanup_follows_no_symlink_and_keeps_foreign_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    run(&["ingest", p(&sample()), "--store", p(&store)]);
+    let outside = dir.path().join("outside");
+    std::fs::create_dir_all(&outside).unwrap();
+    std::fs::write(outside.join("part-00000.parquet"), b"precious").unwrap();
+    let plots = store.join("plots");
+    std::os::unix::fs::symlink(&outside, plots.join("date=2099-01-01")).unwrap();
+    std::os::unix::fs::symlink(&plots, plots.join("date=2099-01-02")).unwrap();
+    let day = std::fs::read_dir(&plots)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|d| !d.is_symlink())
+        .unwrap();
+    let sensor_dir = std::fs::read_dir(&day)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let debris = sensor_dir.join("part-09999.parquet");
+    std::fs::write(&debris, b"left by a kill").unwrap();
+    let notes = sensor_dir.join("notes.txt");
+    std::fs::write(&notes, b"the operator's").unwrap();
+
+    run(&["ingest", p(&sample()), "--store", p(&store)]);
+    assert_eq!(
+        std::fs::read(outside.join("part-00000.parquet")).unwrap(),
+        b"precious"
+    );
+    assert!(!debris.exists(), "unlisted part left");
+    assert!(notes.exists(), "a foreign file was removed");
+    // And once more: the loop does not make an ingest fail.
+    run(&["ingest", p(&sample()), "--store", p(&store)]);
+}
+
+/// A user's file in DIR/run (or DIR/store) makes the audit refuse before
+/// it clears anything; so does an input that lies inside a work folder.
+#[test]
+fn audit_clears_only_work_folders_radalign_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let run_dir = out.join("run");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let mine = run_dir.join("my-notes.txt");
+    std::fs::write(&mine, b"keep").unwrap();
+    let o = radalign(&["audit", p(&sample()), "--out", p(&out)]);
+    refused(&o, "which radalign did not write");
+    assert_eq!(std::fs::read(&mine).unwrap(), b"keep");
+
+    let input = run_dir.join("in.mcap");
+    std::fs::copy(sample(), &input).unwrap();
+    std::fs::remove_file(&mine).unwrap();
+    let o = radalign(&["audit", p(&input), "--out", p(&out)]);
+    refused(&o, "lies inside the work folder");
+    assert!(input.exists(), "the input was deleted");
+
+    let store = out.join("store");
+    std::fs::remove_dir_all(&run_dir).unwrap();
+    std::fs::create_dir_all(store.join("plots")).unwrap();
+    std::fs::write(store.join("plots/README"), b"keep").unwrap();
+    let o = radalign(&["audit", p(&sample()), "--out", p(&out)]);
+    refused(&o, "which radalign did not write");
+    assert!(store.join("plots/README").exists());
+}
+
+/// Two audits into one --out: the second is refused while the first
+/// holds the lock (a live pid: this test's own).
+#[test]
+fn a_second_audit_into_the_same_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    std::fs::create_dir_all(out.join("store")).unwrap();
+    std::fs::write(out.join("store/manifest.json"), b"{}").unwrap();
+    std::fs::write(
+        out.join(".radalign-audit.lock"),
+        std::process::id().to_string(),
+    )
+    .unwrap();
+    let o = radalign(&["audit", p(&sample()), "--out", p(&out)]);
+    refused(&o, "another audit");
+    assert!(out.join("store/manifest.json").exists());
+    // A lock whose process is gone is taken over.
+    std::fs::write(out.join(".radalign-audit.lock"), "999999999").unwrap();
+    std::fs::remove_dir_all(out.join("store")).unwrap();
+    let o = radalign(&["audit", p(&sample()), "--out", p(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !out.join(".radalign-audit.lock").exists(),
+        "lock left behind"
+    );
+
+    // The documented warm start from last night's run folder, into the
+    // same --out: the prior is read before the run folder is cleared.
+    let prior = out.join("run/bias.json");
+    let digest = {
+        use sha2::{Digest, Sha256};
+        Sha256::digest(std::fs::read(&prior).unwrap())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect::<String>()
+    };
+    run(&[
+        "audit",
+        p(&sample()),
+        "--out",
+        p(&out),
+        "--bias-prior",
+        p(&prior),
+    ]);
+    let run_json = json(&out.join("run/run.json"));
+    assert_eq!(
+        run_json["config"]["bias_prior"]["sha256"],
+        digest.as_str(),
+        "{}",
+        run_json["config"]
+    );
+}
