@@ -18,6 +18,7 @@ use crate::model::{NoFeedback, Sensor, SensorIdx};
 use crate::registration::{
     self, Collector, RegistrationConfig, RegistrationFileError, RegistrationJson, WithRegistration,
 };
+use crate::store::isolated::IsolatedRun;
 use crate::store::prefetch::Prefetched;
 use crate::store::{StoreError, StoreReader, TimeRange};
 use crate::track::{
@@ -37,6 +38,31 @@ pub struct ReplayConfig {
     pub bias: BiasConfig,
     /// The whole-night registration.
     pub registration: RegistrationConfig,
+    /// Which stored plots the replay leaves out.
+    pub input: InputConfig,
+}
+
+/// Plots far from the rest of their sensor's data (`store::isolated`) are
+/// left out of the replay, counted and named in run.json's warnings: a
+/// single plot a day late would let every decaying statistic fade before
+/// the night ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct InputConfig {
+    /// A sensor's plots more than this apart (s) are separate runs.
+    pub isolation_gap_s: f64,
+    /// A run of at most this many plots that is not its sensor's largest
+    /// is isolated (0: nothing is).
+    pub isolation_max_plots: u64,
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        InputConfig {
+            isolation_gap_s: 1800.0,
+            isolation_max_plots: 100,
+        }
+    }
 }
 
 impl ReplayConfig {
@@ -48,7 +74,16 @@ impl ReplayConfig {
         self.bias
             .validate()
             .map_err(|e| PipelineError::Config(e.to_string()))?;
-        self.registration.validate().map_err(PipelineError::Config)
+        self.registration
+            .validate()
+            .map_err(PipelineError::Config)?;
+        let g = self.input.isolation_gap_s;
+        if !(g.is_finite() && g > 0.0) {
+            return Err(PipelineError::Config(format!(
+                "input.isolation_gap_s is {g}, must be a finite number > 0"
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -165,7 +200,18 @@ pub fn run_replay(
         .and_then(|r| ids.iter().position(|i| i == r))
         .map(|i| i as SensorIdx);
     std::fs::create_dir_all(out).map_err(io_err(out))?;
-    let plots = store.plots(opts.range)?;
+    let isolated = crate::store::isolated::isolated_runs(
+        store,
+        opts.range,
+        (config.input.isolation_gap_s * 1e9) as i64,
+        config.input.isolation_max_plots,
+    )?;
+    let warnings = input_warnings(store, &isolated);
+    let isolated_plots: u64 = isolated.iter().map(|r| r.plots).sum();
+    let plots = store.plots(opts.range)?.filter(move |p| match p {
+        Ok(p) => !isolated.iter().any(|r| r.contains(p.sensor, p.time_ns)),
+        Err(_) => true,
+    });
     let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.row_group_rows)?;
     if opts.architecture == Architecture::TrackFusion {
         drop(plots);
@@ -186,7 +232,8 @@ pub fn run_replay(
             store_manifest_sha256: store.manifest_sha256(),
             config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
             bias_control: false,
-            input: serde_json::to_value(store.input_counts())?,
+            input: input_record(store, isolated_plots)?,
+            warnings: warnings.clone(),
         };
         write_run_json(out, &info, &sensors, &summary).map_err(io_err(out))?;
         return Ok(ReplayOutcome {
@@ -273,10 +320,51 @@ pub fn run_replay(
         store_manifest_sha256: store.manifest_sha256(),
         config: config_record(opts)?,
         bias_control: opts.bias.is_some(),
-        input: serde_json::to_value(store.input_counts())?,
+        input: input_record(store, isolated_plots)?,
+        warnings,
     };
     write_run_json(out, &info, &sensors, &outcome.summary).map_err(io_err(out))?;
     Ok(outcome)
+}
+
+/// What the morning reader must know about the input: every file's
+/// warnings from ingest (a truncated file, corrupt chunks; named by file
+/// name, never by absolute path) and each run of plots left out as
+/// isolated.
+fn input_warnings(store: &StoreReader, isolated: &[IsolatedRun]) -> Vec<String> {
+    let mut out = Vec::new();
+    for f in &store.manifest().files {
+        let name = Path::new(&f.file)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| f.file.clone());
+        for w in &f.warnings {
+            out.push(format!("{name}: {w}"));
+        }
+    }
+    let sensors = store.sensors();
+    for r in isolated {
+        out.push(format!(
+            "sensor {}: {} plot(s) from {} to {} left out, isolated from the sensor's other data",
+            sensors[r.sensor as usize].id,
+            r.plots,
+            crate::util::format_utc_ns(r.first_ns),
+            crate::util::format_utc_ns(r.last_ns),
+        ));
+    }
+    out
+}
+
+/// The store's input counts with the plots the replay left out.
+fn input_record(
+    store: &StoreReader,
+    isolated_plots: u64,
+) -> Result<serde_json::Value, serde_json::Error> {
+    let mut v = serde_json::to_value(store.input_counts())?;
+    if isolated_plots > 0 {
+        v["isolated_plots"] = isolated_plots.into();
+    }
+    Ok(v)
 }
 
 /// Every file a replay writes into its run folder.

@@ -155,3 +155,56 @@ fn a_second_audit_into_the_same_folder_is_refused() {
         run_json["config"]
     );
 }
+
+/// One stray plot a day after the sample's end (a clock jump) is left out
+/// of the replay as isolated and named in the report's warnings; the
+/// night's estimates are those of the sample alone, byte for byte.
+#[test]
+fn a_lone_late_plot_neither_decays_nor_moves_the_estimates() {
+    use radalign::ingest::fixture::{plot, Fixture, FixtureOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let committed = json(&root().join("reports/sample/report.json"));
+    let end = committed["time_range_ns"][1].as_i64().unwrap();
+    let mut f = Fixture::in_memory(FixtureOptions::default());
+    let late = end + (23 * 3600 + 59 * 60) * 1_000_000_000;
+    f.plot(&plot(Some("R1"), late, 120_000.0, 45.0), late as u64);
+    let stray = dir.path().join("stray.mcap");
+    std::fs::write(&stray, f.into_bytes()).unwrap();
+    let out = dir.path().join("o");
+    run(&["audit", p(&sample()), p(&stray), "--out", p(&out)]);
+    let report = json(&out.join("report.json"));
+    assert_eq!(report["input"]["isolated_plots"], 1);
+    let warnings = report["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("sensor R1: 1 plot(s)")),
+        "{warnings:?}"
+    );
+    assert_eq!(report["sensors"], committed["sensors"]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("part of the night is missing or was left out"));
+}
+
+/// A recording cut short is audited as far as it goes, and the report
+/// says so at its top (not only on stderr).
+#[test]
+fn a_truncated_recording_is_named_in_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(sample()).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 5]).unwrap();
+    let out = dir.path().join("o");
+    run(&["audit", p(&cut), "--out", p(&out)]);
+    let report = json(&out.join("report.json"));
+    let warnings = report["warnings"].as_array().unwrap();
+    assert!(
+        warnings.iter().any(|w| {
+            let w = w.as_str().unwrap();
+            w.starts_with("cut.mcap: ") && w.contains("truncated")
+        }),
+        "{warnings:?}"
+    );
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("class=\"warn\""));
+}

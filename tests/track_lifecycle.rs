@@ -318,6 +318,7 @@ fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
         config: serde_json::json!({ "tracker": cfg }),
         bias_control: false,
         input: serde_json::json!({ "plots": sc.plots.len() }),
+        warnings: Vec::new(),
     };
     write_run_json(dir, &info, &sc.sensors, &summary).unwrap();
 }

@@ -247,6 +247,7 @@ pub fn assemble(
                 segments: r.segments.clone(),
                 steps: r.steps.clone(),
             }),
+        warnings: run.warnings.clone(),
     };
     report.validate(bias_file)?;
     Ok(report)

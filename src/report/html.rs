@@ -60,6 +60,7 @@ tr.bad td{background:#fff4f0}
 .yes{color:#176b1e;font-weight:bold}
 .no{color:#b02a1a;font-weight:bold}
 .act{color:#666;font-size:11px}
+.warn{border:2px solid #b02a1a;background:#fff4f0;padding:4px 10px;margin:8px 0;max-width:1100px}
 .grid{display:flex;flex-wrap:wrap;gap:12px;align-items:flex-start}
 .fig{border:1px solid #ddd;padding:4px;width:min-content}
 .cap{font-size:12px;color:#444;margin:2px 4px;min-width:180px;max-width:560px;white-space:normal}
@@ -449,6 +450,15 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
             None => String::new(),
         }
     );
+    if !r.warnings.is_empty() {
+        out.push_str(
+            "<div class=\"warn\"><b>Input: part of the night is missing or was left out.</b><ul>\n",
+        );
+        for w in &r.warnings {
+            let _ = writeln!(out, "<li>{}</li>", esc(w));
+        }
+        out.push_str("</ul></div>\n");
+    }
     let n = r.sensors.len();
     let rec = corr.sensors.iter().filter(|c| c.recommended).count();
     let params: u32 = corr.sensors.iter().map(|c| c.apply_count).sum();

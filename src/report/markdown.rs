@@ -47,6 +47,13 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
     if let Some([a, b]) = r.time_range_ns {
         let _ = writeln!(out, "Data {} to {} UTC.", utc(a), utc(b));
     }
+    if !r.warnings.is_empty() {
+        out.push_str("\n**Input: part of the night is missing or was left out.**\n\n");
+        for w in &r.warnings {
+            let _ = writeln!(out, "- {}", md_esc(w));
+        }
+        out.push('\n');
+    }
     let rec = corr.sensors.iter().filter(|c| c.recommended).count();
     let params: u32 = corr.sensors.iter().map(|c| c.apply_count).sum();
     let _ = writeln!(

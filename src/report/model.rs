@@ -301,6 +301,11 @@ pub struct Report {
     /// contract fields are then its estimates.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub registration: Option<RegistrationReport>,
+    /// What went wrong with the input (truncated files, corrupt chunks,
+    /// plots left out as isolated): shown first, so that nobody reads the
+    /// estimates without knowing part of the night is missing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// Parses a `radalign.<kind>/N` format string: the version, or an error

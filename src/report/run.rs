@@ -87,6 +87,8 @@ pub struct RunJson {
     pub sensors: Vec<RunSensor>,
     #[serde(default)]
     pub time_range_ns: Option<[i64; 2]>,
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 // Not `BiasValues` flattened: serde cannot combine flatten with

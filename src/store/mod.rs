@@ -13,6 +13,7 @@
 //! store. A part on disk that it does not list is the debris of an
 //! interrupted ingest, ignored by the reader and removed by the next ingest.
 
+pub mod isolated;
 pub mod layout;
 pub mod manifest;
 pub mod parts;

@@ -21,6 +21,8 @@ pub struct RunInfo {
     pub bias_control: bool,
     /// The store's input counts (messages, plots, duplicates, ...).
     pub input: Value,
+    /// What went wrong with the input (truncated files, plots left out).
+    pub warnings: Vec<String>,
 }
 
 /// The `run.json` document.
@@ -50,6 +52,7 @@ pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> 
         "config": info.config,
         "bias_control": info.bias_control,
         "input": info.input,
+        "warnings": info.warnings,
         "tracking": {
             "plots": c.plots,
             "associated_plots": c.associated_plots,
