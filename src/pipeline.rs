@@ -235,6 +235,7 @@ pub fn run_replay(
             input: input_record(store, isolated_plots)?,
             warnings: warnings.clone(),
         };
+        crate::track::run::write_run_sensors(out, &sensors).map_err(io_err(out))?;
         write_run_json(out, &info, &sensors, &summary).map_err(io_err(out))?;
         return Ok(ReplayOutcome {
             summary,
@@ -323,6 +324,7 @@ pub fn run_replay(
         input: input_record(store, isolated_plots)?,
         warnings,
     };
+    crate::track::run::write_run_sensors(out, &sensors).map_err(io_err(out))?;
     write_run_json(out, &info, &sensors, &outcome.summary).map_err(io_err(out))?;
     Ok(outcome)
 }
@@ -368,7 +370,7 @@ fn input_record(
 }
 
 /// Every file a replay writes into its run folder.
-pub const RUN_FOLDER_FILES: [&str; 8] = [
+pub const RUN_FOLDER_FILES: [&str; 9] = [
     crate::track::run::RUN_FILE,
     "bias.json",
     crate::registration::REGISTRATION_FILE,
@@ -377,6 +379,7 @@ pub const RUN_FOLDER_FILES: [&str; 8] = [
     crate::track::parquet_sink::RESIDUALS_FILE,
     "bias_history.parquet",
     "residual_cells.parquet",
+    crate::track::run::RUN_SENSORS_FILE,
 ];
 
 /// The first entry of a run folder that no replay wrote (a foreign file,

@@ -208,3 +208,20 @@ fn a_truncated_recording_is_named_in_the_report() {
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("class=\"warn\""));
 }
+
+/// A run folder makes its own report: `report --run RUN` needs neither
+/// `--sensors` nor the store (the replay copies the descriptions in), and
+/// gives the audit's report byte for byte.
+#[test]
+fn a_run_folder_reports_without_its_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    run(&["audit", p(&sample()), "--out", p(&out)]);
+    std::fs::rename(out.join("store"), dir.path().join("elsewhere")).unwrap();
+    let again = dir.path().join("again");
+    run(&["report", "--run", p(&out.join("run")), "--out", p(&again)]);
+    assert_eq!(
+        std::fs::read(again.join("report.json")).unwrap(),
+        std::fs::read(out.join("report.json")).unwrap()
+    );
+}

@@ -56,7 +56,7 @@ pub struct Args {
     #[arg(long)]
     pub out: PathBuf,
     /// Sensor descriptions: a JSON list of radalign.Sensor, or a plot store
-    /// folder holding sensors.json. Default: the store run.json records.
+    /// folder holding sensors.json. Default: the run folder's own copy.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
     #[command(flatten)]
@@ -69,8 +69,8 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         Some(p) => p,
         None => run::sensors_path_from_run(&args.run)?.with_context(|| {
             format!(
-                "{} records no store path; pass --sensors FILE",
-                args.run.join("run.json").display()
+                "{} holds no sensors.json and its run.json records no store path; pass --sensors FILE",
+                args.run.display()
             )
         })?,
     };

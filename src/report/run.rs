@@ -253,7 +253,15 @@ pub fn read_bias_json(run_dir: &Path) -> Result<BiasJson, ReportError> {
 }
 
 /// Where the store's sensors.json is, if run.json records the store.
+pub use crate::track::run::RUN_SENSORS_FILE;
+
+/// Where a run's sensor descriptions are: its own copy, else the store
+/// run.json names.
 pub fn sensors_path_from_run(run_dir: &Path) -> Result<Option<PathBuf>, ReportError> {
+    let own = run_dir.join(RUN_SENSORS_FILE);
+    if own.is_file() {
+        return Ok(Some(own));
+    }
     let run = read_run_json(run_dir)?;
     Ok(run.store.map(|s| {
         let p = PathBuf::from(s);

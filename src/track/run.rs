@@ -11,6 +11,16 @@ use super::tracker::OUTCOMES;
 use crate::model::Sensor;
 
 pub const RUN_FILE: &str = "run.json";
+/// The sensor descriptions a replay copies into its run folder, so that
+/// the folder alone makes its report.
+pub const RUN_SENSORS_FILE: &str = "sensors.json";
+
+/// Writes `dir/sensors.json` (the store's descriptions) atomically.
+pub fn write_run_sensors(dir: &Path, sensors: &[Sensor]) -> std::io::Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(sensors).map_err(std::io::Error::other)?;
+    bytes.push(b'\n');
+    crate::util::write_atomic(&dir.join(RUN_SENSORS_FILE), &bytes)
+}
 
 /// What the caller knows about the run beyond the replay itself.
 #[derive(Debug, Clone, PartialEq)]
