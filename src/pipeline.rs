@@ -200,6 +200,16 @@ pub fn run_replay(
         .and_then(|r| ids.iter().position(|i| i == r))
         .map(|i| i as SensorIdx);
     std::fs::create_dir_all(out).map_err(io_err(out))?;
+    // A file of an earlier run in this folder must not survive beside this
+    // run's (bias.json after a `--no-bias` replay, say): all go first.
+    for name in RUN_FOLDER_FILES {
+        let p = out.join(name);
+        match std::fs::remove_file(&p) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_err(&p)(e)),
+        }
+    }
     let isolated = crate::store::isolated::isolated_runs(
         store,
         opts.range,
@@ -287,14 +297,6 @@ pub fn run_replay(
         },
     };
     let summary = summary?;
-    let reg_path = out.join(registration::REGISTRATION_FILE);
-    // A registration.json of an earlier run in this folder must not survive
-    // a run that writes none.
-    match std::fs::remove_file(&reg_path) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(io_err(&reg_path)(e)),
-    }
     let mut outcome = ReplayOutcome {
         summary,
         bias: None,

@@ -123,6 +123,56 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     })
 }
 
+/// Publishes several files in `dir` as one set: `manifest` (the file that
+/// says the set is complete) is removed first, every file is written and
+/// fsynced under its temp name, then all are renamed into place, and the
+/// manifest, from `manifest_bytes` of the final files, is written last. A
+/// crash at any point leaves no manifest beside a mixed set; readers that
+/// check it never take one for the other.
+pub fn publish_set<F>(
+    dir: &Path,
+    files: &[(&str, &[u8])],
+    manifest: &str,
+    manifest_bytes: F,
+) -> io::Result<()>
+where
+    F: FnOnce() -> Vec<u8>,
+{
+    let m = dir.join(manifest);
+    match fs::remove_file(&m) {
+        Ok(()) => {}
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e),
+    }
+    let mut staged = Vec::with_capacity(files.len());
+    let result = (|| {
+        for (name, bytes) in files {
+            let path = dir.join(name);
+            let tmp = temp_path_for(&path);
+            staged.push((tmp.clone(), path));
+            let mut f = fs::File::create(&tmp)?;
+            f.write_all(bytes)?;
+            f.sync_all()?;
+        }
+        for (tmp, path) in &staged {
+            fs::rename(tmp, path)?;
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        for (tmp, _) in &staged {
+            let _ = fs::remove_file(tmp);
+        }
+        return result;
+    }
+    write_atomic(&m, &manifest_bytes())?;
+    // The renames are durable only once the folder is.
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
 /// Runs `write` into a temp file beside `path`, then renames it into place.
 pub fn write_atomic_with<F>(path: &Path, write: F) -> io::Result<()>
 where

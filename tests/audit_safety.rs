@@ -225,3 +225,57 @@ fn a_run_folder_reports_without_its_store() {
         std::fs::read(out.join("report.json")).unwrap()
     );
 }
+
+/// The five report files are one publication: `outputs.json`, written
+/// last, names each with its SHA-256 and the run id that every file
+/// carries. An audit that fails withdraws the previous publication first,
+/// so nothing stale looks current; a replay without bias control into a
+/// used run folder leaves no bias.json of the earlier run behind.
+#[test]
+fn outputs_are_one_publication_and_never_stale() {
+    use sha2::{Digest, Sha256};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    run(&["audit", p(&sample()), "--out", p(&out)]);
+    let run_id = json(&out.join("run/run.json"))["run_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(run_id.len(), 16);
+    let m = json(&out.join("outputs.json"));
+    assert_eq!(m["format"], "radalign.outputs/1");
+    assert_eq!(m["run_id"], run_id.as_str());
+    let files = m["files"].as_array().unwrap();
+    assert_eq!(files.len(), 5);
+    for f in files {
+        let bytes = std::fs::read(out.join(f["name"].as_str().unwrap())).unwrap();
+        let h: String = Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(f["sha256"], h.as_str(), "{f}");
+        let text = String::from_utf8_lossy(&bytes);
+        assert!(text.contains(&run_id), "{} lacks the run id", f["name"]);
+    }
+    // A failing audit (its configuration is refused after the ingest).
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"input": {"isolation_gap_s": -1}}"#).unwrap();
+    let o = radalign(&["audit", p(&sample()), "--out", p(&out), "--config", p(&bad)]);
+    assert!(!o.status.success());
+    for name in ["outputs.json", "report.json", "corrections.csv"] {
+        assert!(!out.join(name).exists(), "stale {name} left");
+    }
+    // replay --no-bias into the run folder of a replay with bias control.
+    run(&["audit", p(&sample()), "--out", p(&out)]);
+    assert!(out.join("run/bias.json").exists());
+    run(&[
+        "replay",
+        "--store",
+        p(&out.join("store")),
+        "--out",
+        p(&out.join("run")),
+        "--no-bias",
+    ]);
+    assert!(!out.join("run/bias.json").exists());
+    assert!(!out.join("run/registration.json").exists());
+}

@@ -82,7 +82,9 @@ fn writes_all_outputs_deterministically() {
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(names.len(), 5, "{names:?}");
+    // the five files and outputs.json, which lists them
+    assert_eq!(names.len(), 6, "{names:?}");
+    assert!(names.contains(&"outputs.json".to_string()));
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
     assert_eq!(r["format"], "radalign.report/1");

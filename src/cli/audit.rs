@@ -164,6 +164,9 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         ),
         None => None,
     };
+    // Last night's report files go before anything else is cleared: a
+    // failed audit leaves nothing that looks current.
+    radalign::report::withdraw_outputs(&args.out)?;
     fresh_dir(&work[0])?;
     fresh_dir(&work[1])?;
     if args.two_pass {

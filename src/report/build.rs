@@ -248,6 +248,7 @@ pub fn assemble(
                 steps: r.steps.clone(),
             }),
         warnings: run.warnings.clone(),
+        run_id: run.run_id.clone(),
     };
     report.validate(bias_file)?;
     Ok(report)

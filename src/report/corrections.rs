@@ -220,6 +220,8 @@ impl SensorCorrection {
 pub struct Corrections {
     pub format: String,
     pub tool: Tool,
+    /// The run the corrections come from (as in report.json).
+    pub run_id: Option<String>,
     pub sign_convention: String,
     pub time_offsets: String,
     pub time_reference: Option<String>,
@@ -313,6 +315,7 @@ pub fn corrections(report: &Report, rule: &ApplyRule) -> Corrections {
     Corrections {
         format: CORRECTIONS_FORMAT.to_string(),
         tool: Tool::this(),
+        run_id: report.run_id.clone(),
         sign_convention: SIGN_CONVENTION.to_string(),
         time_offsets,
         time_reference: report.time_reference.clone(),
@@ -382,6 +385,9 @@ apply_count,range_offset_action,range_gain_action,azimuth_bias_action,time_offse
 pub fn to_csv(c: &Corrections) -> String {
     let mut out = String::new();
     out.push_str(&format!("# {}\n", c.format));
+    if let Some(id) = &c.run_id {
+        out.push_str(&format!("# run_id {id}\n"));
+    }
     out.push_str(&format!("# sign convention: {}\n", c.sign_convention));
     out.push_str(&format!("# {}\n", c.time_offsets));
     out.push_str(&format!(

@@ -445,9 +445,11 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
             Some([a, b]) => format!(" · data {} to {} UTC", utc(a), utc(b)),
             None => String::new(),
         },
-        match &r.store_manifest_sha256 {
-            Some(h) => format!(" · store {}", esc(h)),
-            None => String::new(),
+        match (&r.store_manifest_sha256, &r.run_id) {
+            (Some(h), Some(id)) => format!(" · store {} · run {}", esc(h), esc(id)),
+            (Some(h), None) => format!(" · store {}", esc(h)),
+            (None, Some(id)) => format!(" · run {}", esc(id)),
+            (None, None) => String::new(),
         }
     );
     if !r.warnings.is_empty() {

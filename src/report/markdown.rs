@@ -143,6 +143,9 @@ pub fn render(r: &Report, corr: &Corrections) -> String {
         "Values are each sensor's systematic error (estimate ± standard error); maintenance subtracts them. {}",
         corr.time_offsets
     );
+    if let Some(id) = &r.run_id {
+        let _ = writeln!(out, "\nRun {}.", md_esc(id));
+    }
     out
 }
 

@@ -180,9 +180,59 @@ pub fn write_reports(
         ("corrections.json", &corr_json),
         ("corrections.csv", corr_csv.as_bytes()),
     ];
-    for (name, bytes) in files {
+    let manifest = || outputs_manifest(data.report.run_id.as_deref(), &files);
+    crate::util::publish_set(out_dir, &files, OUTPUTS_FILE, manifest)
+        .map_err(|e| ReportError::io(out_dir, e))
+}
+
+/// Written last beside the report files: the run they come from and each
+/// file's SHA-256. Without it, or with a file that does not match, the
+/// files are not one publication (a failed or interrupted report).
+pub const OUTPUTS_FILE: &str = "outputs.json";
+pub const OUTPUTS_FORMAT: &str = "radalign.outputs/1";
+/// The report files one publication consists of.
+pub const PUBLISHED_FILES: [&str; 5] = [
+    "report.json",
+    "report.html",
+    "report.md",
+    "corrections.json",
+    "corrections.csv",
+];
+
+fn outputs_manifest(run_id: Option<&str>, files: &[(&str, &[u8])]) -> Vec<u8> {
+    use sha2::{Digest, Sha256};
+    let list: Vec<serde_json::Value> = files
+        .iter()
+        .map(|(name, bytes)| {
+            let h: String = Sha256::digest(bytes)
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect();
+            serde_json::json!({"name": name, "bytes": bytes.len(), "sha256": h})
+        })
+        .collect();
+    let v = serde_json::json!({
+        "format": OUTPUTS_FORMAT,
+        "tool": {"name": "radalign", "version": env!("CARGO_PKG_VERSION")},
+        "run_id": run_id,
+        "files": list,
+    });
+    let mut out = serde_json::to_vec_pretty(&v).unwrap_or_default();
+    out.push(b'\n');
+    out
+}
+
+/// Removes the previous publication from `out_dir` (its manifest first,
+/// then the files it names): an audit that then fails leaves nothing that
+/// looks current.
+pub fn withdraw_outputs(out_dir: &Path) -> Result<(), ReportError> {
+    for name in std::iter::once(OUTPUTS_FILE).chain(PUBLISHED_FILES) {
         let p = out_dir.join(name);
-        crate::util::write_atomic(&p, bytes).map_err(|e| ReportError::io(&p, e))?;
+        match std::fs::remove_file(&p) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(ReportError::io(&p, e)),
+        }
     }
     Ok(())
 }

@@ -306,6 +306,10 @@ pub struct Report {
     /// estimates without knowing part of the night is missing.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// The run the report was made from (run.json's `run_id`): every file
+    /// published with it carries the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run_id: Option<String>,
 }
 
 /// Parses a `radalign.<kind>/N` format string: the version, or an error

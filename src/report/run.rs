@@ -89,6 +89,8 @@ pub struct RunJson {
     pub time_range_ns: Option<[i64; 2]>,
     #[serde(default)]
     pub warnings: Vec<String>,
+    #[serde(default)]
+    pub run_id: Option<String>,
 }
 
 // Not `BiasValues` flattened: serde cannot combine flatten with

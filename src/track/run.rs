@@ -35,6 +35,24 @@ pub struct RunInfo {
     pub warnings: Vec<String>,
 }
 
+/// A run's identity: the store it read, the configuration and the tool
+/// version (the same inputs give the same id; replays are deterministic).
+/// Every file published from the run carries it.
+pub fn run_id(info: &RunInfo) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    h.update([0]);
+    h.update(info.store_manifest_sha256.as_bytes());
+    h.update([0]);
+    h.update(info.config.to_string().as_bytes());
+    h.update([info.bias_control as u8]);
+    h.finalize()[..8]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
 /// The `run.json` document.
 pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> Value {
     let c = &summary.counts;
@@ -57,6 +75,7 @@ pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> 
         .collect();
     json!({
         "format": "radalign.run/1",
+        "run_id": run_id(info),
         "tool": {"name": "radalign", "version": env!("CARGO_PKG_VERSION")},
         "store_manifest_sha256": info.store_manifest_sha256,
         "config": info.config,
