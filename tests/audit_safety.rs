@@ -279,3 +279,29 @@ fn outputs_are_one_publication_and_never_stale() {
     assert!(!out.join("run/bias.json").exists());
     assert!(!out.join("run/registration.json").exists());
 }
+
+/// A FIFO (which would block the ingest for ever), an empty file and a
+/// folder without recordings are refused before any work starts, naming
+/// the input; no report is written.
+#[cfg(unix)]
+#[test]
+fn inputs_that_hold_nothing_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("feed.mcap");
+    let made = Command::new("mkfifo").arg(&fifo).status();
+    let empty = dir.path().join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let folder = dir.path().join("nothing");
+    std::fs::create_dir_all(&folder).unwrap();
+    std::fs::write(folder.join("readme.txt"), b"no recording").unwrap();
+    let mut cases = vec![(empty, "empty file"), (folder, "holds no *.mcap")];
+    if made.is_ok_and(|s| s.success()) {
+        cases.push((fifo, "not a regular file"));
+    }
+    for (input, why) in cases {
+        let out = dir.path().join("o");
+        let o = radalign(&["audit", p(&input), "--out", p(&out)]);
+        refused(&o, why);
+        assert!(!out.join("report.json").exists());
+    }
+}

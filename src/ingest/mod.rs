@@ -196,9 +196,34 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, IngestError> {
     for i in inputs {
         let meta = std::fs::metadata(i).map_err(io_err(i))?;
         if meta.is_dir() {
+            let before = out.len();
             walk(i, &mut out)?;
+            if out.len() == before {
+                return Err(IngestError::BadInput {
+                    path: i.clone(),
+                    reason: "folder holds no *.mcap or ASTERIX file".into(),
+                });
+            }
         } else {
             out.push(i.clone());
+        }
+    }
+    // A FIFO or a device would block or never end; an empty file holds
+    // nothing to audit. Refused before any work starts.
+    for p in &out {
+        let meta = std::fs::metadata(p).map_err(io_err(p))?;
+        let reason = if !meta.is_file() {
+            Some("not a regular file (a pipe, socket or device)")
+        } else if meta.len() == 0 {
+            Some("empty file")
+        } else {
+            None
+        };
+        if let Some(reason) = reason {
+            return Err(IngestError::BadInput {
+                path: p.clone(),
+                reason: reason.into(),
+            });
         }
     }
     Ok(out)
