@@ -26,6 +26,8 @@ enum Command {
     Report(cli::report::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
     Diff(cli::diff::Args),
+    /// Each sensor's estimates across nights' reports, flagging changes beyond tolerance (exit 0 none, 1 flagged, 2 error).
+    Trend(cli::trend::Args),
     /// Truth metrics of a replay run against the simulator's truth.
     Evaluate(cli::evaluate::Args),
     /// Print the configuration's defaults or schema, or check a config file.
@@ -46,6 +48,7 @@ fn main() -> std::process::ExitCode {
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Diff(a) => cli::diff::run(a),
+        Command::Trend(a) => cli::trend::run(a),
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),

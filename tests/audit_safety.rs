@@ -305,3 +305,65 @@ fn inputs_that_hold_nothing_are_refused() {
         assert!(!out.join("report.json").exists());
     }
 }
+
+/// A damaged store is refused, naming the part, instead of replayed as if
+/// it were whole: a part swapped for another sensor's (its row count no
+/// longer matches the manifest), and a part with flipped bytes (wild
+/// values or an undecodable page).
+#[test]
+fn a_damaged_store_part_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    run(&["ingest", p(&sample()), "--store", p(&store)]);
+    let manifest = json(&store.join("manifest.json"));
+    let parts: Vec<(String, u64)> = manifest["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| {
+            (
+                x["path"].as_str().unwrap().to_string(),
+                x["rows"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let replay = |tag: &str| {
+        radalign(&[
+            "replay",
+            "--store",
+            p(&store),
+            "--out",
+            p(&dir.path().join(tag)),
+        ])
+    };
+    let pristine: Vec<(PathBuf, Vec<u8>)> = parts
+        .iter()
+        .map(|(rel, _)| {
+            let f = store.join(rel);
+            let b = std::fs::read(&f).unwrap();
+            (f, b)
+        })
+        .collect();
+    // Swap: the first part's file replaced by one with another row count.
+    let other = parts.iter().position(|x| x.1 != parts[0].1).unwrap();
+    std::fs::write(&pristine[0].0, &pristine[other].1).unwrap();
+    let o = replay("swapped");
+    refused(&o, "the manifest committed");
+    refused(&o, &parts[0].0);
+    std::fs::write(&pristine[0].0, &pristine[0].1).unwrap();
+    // Flipped bytes in the middle of the largest part.
+    let big = (0..parts.len()).max_by_key(|&i| parts[i].1).unwrap();
+    let mut b = pristine[big].1.clone();
+    let mid = b.len() / 2;
+    for x in &mut b[mid..mid + 64] {
+        *x ^= 0xA5;
+    }
+    std::fs::write(&pristine[big].0, &b).unwrap();
+    let o = replay("flipped");
+    assert!(!o.status.success(), "a damaged part replayed with exit 0");
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains(&parts[big].0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

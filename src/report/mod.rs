@@ -15,6 +15,7 @@ pub mod model;
 pub mod run;
 #[cfg(test)]
 pub(crate) mod testdata;
+pub mod trend;
 
 use std::path::Path;
 

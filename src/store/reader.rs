@@ -173,6 +173,8 @@ struct Cursor {
     row: usize,
     /// Column positions in the projected batch.
     cols: ColPos,
+    /// The part's time span as the manifest committed it.
+    span: (i64, i64),
 }
 
 #[derive(Clone, Copy)]
@@ -251,6 +253,18 @@ impl Cursor {
         let time_col = base[0].expect("required");
         // Row-group pruning on the time statistics.
         let meta = b.metadata().clone();
+        // A part swapped for another, or cut, no longer matches what the
+        // manifest committed.
+        let rows = meta.file_metadata().num_rows();
+        if u64::try_from(rows).ok() != Some(part.rows) {
+            return Err(StoreError::format(
+                &path,
+                format!(
+                    "part holds {rows} rows, the manifest committed {}: the store is damaged; ingest into a new store",
+                    part.rows
+                ),
+            ));
+        }
         let mut groups = Vec::new();
         for (i, rg) in meta.row_groups().iter().enumerate() {
             let keep = match rg.column(time_col).statistics() {
@@ -278,6 +292,7 @@ impl Cursor {
             batch: None,
             row: 0,
             cols,
+            span: (part.min_time_ns, part.max_time_ns),
         };
         c.advance_to_valid(range)?;
         Ok(c)
@@ -328,6 +343,38 @@ impl Cursor {
                 return Ok(());
             }
             self.row += 1;
+        }
+    }
+
+    /// The contract's value ranges and the committed time span: a damaged
+    /// part (flipped bytes decode as wild values) is an error naming the
+    /// part, never plots that look real.
+    fn check(&self, p: &Plot) -> Result<(), StoreError> {
+        let bad = if !(p.time_ns >= self.span.0 && p.time_ns <= self.span.1) {
+            Some(format!(
+                "time {} outside the part's committed span",
+                p.time_ns
+            ))
+        } else if !(p.range_m.is_finite() && p.range_m > 0.0) {
+            Some(format!("range {} m", p.range_m))
+        } else if !(p.azimuth_deg.is_finite() && (0.0..360.0).contains(&p.azimuth_deg)) {
+            Some(format!("azimuth {} deg", p.azimuth_deg))
+        } else if p.height_m.is_some_and(|h| !h.is_finite())
+            || p.elevation_deg.is_some_and(|e| !e.is_finite())
+        {
+            Some("a height or elevation that is not finite".to_string())
+        } else {
+            None
+        };
+        match bad {
+            None => Ok(()),
+            Some(what) => Err(StoreError::format(
+                &self.path,
+                format!(
+                    "plot {}: {what}: the part is damaged; ingest into a new store",
+                    p.plot_id
+                ),
+            )),
         }
     }
 
@@ -431,6 +478,7 @@ impl PlotStream {
         };
         let c = self.cursors[slot].as_mut().expect("cursor in heap is open");
         let plot = c.plot();
+        c.check(&plot)?;
         c.row += 1;
         c.advance_to_valid(&self.range)?;
         if c.batch.is_some() {
