@@ -200,16 +200,7 @@ pub fn run_replay(
         .and_then(|r| ids.iter().position(|i| i == r))
         .map(|i| i as SensorIdx);
     std::fs::create_dir_all(out).map_err(io_err(out))?;
-    // A file of an earlier run in this folder must not survive beside this
-    // run's (bias.json after a `--no-bias` replay, say): all go first.
-    for name in RUN_FOLDER_FILES {
-        let p = out.join(name);
-        match std::fs::remove_file(&p) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(io_err(&p)(e)),
-        }
-    }
+    clear_run_files(out)?;
     let isolated = crate::store::isolated::isolated_runs(
         store,
         opts.range,
@@ -393,15 +384,38 @@ pub fn foreign_run_entry(dir: &Path) -> std::io::Result<Option<PathBuf>> {
     entries.sort_by_key(|e| e.file_name());
     for e in entries {
         let name = e.file_name().to_string_lossy().into_owned();
-        let base = match name.strip_suffix(".tmp").and_then(|t| t.rsplit_once('.')) {
-            Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => b,
-            _ => name.as_str(),
-        };
+        let base = temp_base(&name).unwrap_or(&name);
         if !(e.file_type()?.is_file() && RUN_FOLDER_FILES.contains(&base)) {
             return Ok(Some(e.path()));
         }
     }
     Ok(None)
+}
+
+/// The file a temporary name (`<file>.<pid>.tmp`) stands for.
+fn temp_base(name: &str) -> Option<&str> {
+    match name.strip_suffix(".tmp").and_then(|t| t.rsplit_once('.')) {
+        Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => Some(b),
+        _ => None,
+    }
+}
+
+/// Removes the run folder's own files and a killed replay's temporary
+/// ones, so that nothing of an earlier run survives beside this one's
+/// (bias.json after a `--no-bias` replay, say). Other entries stay.
+fn clear_run_files(out: &Path) -> Result<(), PipelineError> {
+    let rd = std::fs::read_dir(out).map_err(io_err(out))?;
+    for e in rd {
+        let e = e.map_err(io_err(out))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let own = RUN_FOLDER_FILES.contains(&name.as_str())
+            || temp_base(&name).is_some_and(|b| RUN_FOLDER_FILES.contains(&b));
+        if own && e.file_type().map_err(io_err(&e.path()))?.is_file() {
+            let p = e.path();
+            std::fs::remove_file(&p).map_err(io_err(&p))?;
+        }
+    }
+    Ok(())
 }
 
 /// The time reference in force: the one the options name, else the sensor

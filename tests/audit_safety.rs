@@ -268,6 +268,8 @@ fn outputs_are_one_publication_and_never_stale() {
     // replay --no-bias into the run folder of a replay with bias control.
     run(&["audit", p(&sample()), "--out", p(&out)]);
     assert!(out.join("run/bias.json").exists());
+    let killed = out.join("run/tracks.parquet.4242.tmp");
+    std::fs::write(&killed, b"a killed replay's").unwrap();
     run(&[
         "replay",
         "--store",
@@ -278,6 +280,7 @@ fn outputs_are_one_publication_and_never_stale() {
     ]);
     assert!(!out.join("run/bias.json").exists());
     assert!(!out.join("run/registration.json").exists());
+    assert!(!killed.exists(), "a killed replay's temp file left");
 }
 
 /// A FIFO (which would block the ingest for ever), an empty file and a

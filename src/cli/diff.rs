@@ -2,7 +2,8 @@
 //! two reports (report.json files, folders holding one, or run folders).
 //! Exit 0 when everything is within tolerance, 1 when anything is beyond
 //! it, 2 on error (unreadable file, incompatible format). Default
-//! tolerances: 5 m, 20 ppm, 0.005 deg, 5 ms per estimate; 0.01 in the
+//! tolerances: 5 m, 20 ppm, 0.005 deg, 5 ms per estimate (and 3 sigma of
+//! the two standard errors combined); 0.01 in the
 //! associated fraction; 5 % in track counts; 1 % of common plots changing
 //! association (run folders only). Argument handling only.
 
@@ -25,7 +26,9 @@ pub struct Args {
     pub new: PathBuf,
     /// JSON object overriding default tolerances: range_offset_m,
     /// range_gain_ppm, azimuth_bias_deg, time_offset_ms,
-    /// associated_fraction, tracks_relative, changed_associations_fraction.
+    /// associated_fraction, tracks_relative, changed_associations_fraction,
+    /// significance_sigmas (an estimate's change must also exceed this many
+    /// standard errors of the two combined; 0: the tolerance alone).
     #[arg(long)]
     pub tolerances: Option<PathBuf>,
     /// Output on stdout.
