@@ -207,7 +207,7 @@ pub fn run_replay(
         (config.input.isolation_gap_s * 1e9) as i64,
         config.input.isolation_max_plots,
     )?;
-    let warnings = input_warnings(store, &isolated);
+    let warnings = input_warnings(store, &isolated)?;
     let isolated_plots: u64 = isolated.iter().map(|r| r.plots).sum();
     let plots = store.plots(opts.range)?.filter(move |p| match p {
         Ok(p) => !isolated.iter().any(|r| r.contains(p.sensor, p.time_ns)),
@@ -324,9 +324,14 @@ pub fn run_replay(
 
 /// What the morning reader must know about the input: every file's
 /// warnings from ingest (a truncated file, corrupt chunks; named by file
-/// name, never by absolute path) and each run of plots left out as
-/// isolated.
-fn input_warnings(store: &StoreReader, isolated: &[IsolatedRun]) -> Vec<String> {
+/// name, never by absolute path), each run of plots left out as isolated,
+/// and what was quarantined, by file and reason.
+fn input_warnings(
+    store: &StoreReader,
+    isolated: &[IsolatedRun],
+) -> Result<Vec<String>, StoreError> {
+    /// Reasons listed one by one; the rest are summed in one line.
+    const LISTED: usize = 10;
     let mut out = Vec::new();
     for f in &store.manifest().files {
         let name = Path::new(&f.file)
@@ -347,7 +352,23 @@ fn input_warnings(store: &StoreReader, isolated: &[IsolatedRun]) -> Vec<String> 
             crate::util::format_utc_ns(r.last_ns),
         ));
     }
-    out
+    let q = crate::store::quarantine::quarantine_counts(store)?;
+    for c in q.iter().take(LISTED) {
+        out.push(format!(
+            "{}: {} {}(s) quarantined ({} plot(s)): {}",
+            c.file, c.items, c.kind, c.plots, c.reason
+        ));
+    }
+    if q.len() > LISTED {
+        let rest = &q[LISTED..];
+        out.push(format!(
+            "{} more quarantine reason(s): {} item(s), {} plot(s)",
+            rest.len(),
+            rest.iter().map(|c| c.items).sum::<u64>(),
+            rest.iter().map(|c| c.plots).sum::<u64>()
+        ));
+    }
+    Ok(out)
 }
 
 /// The store's input counts with the plots the replay left out.

@@ -370,3 +370,37 @@ fn a_damaged_store_part_is_refused() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// What was quarantined is in the report, by file and reason, not only on
+/// stderr.
+#[test]
+fn quarantine_reasons_are_in_the_report() {
+    use radalign::ingest::fixture::{plot, Fixture, FixtureOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let committed = json(&root().join("reports/sample/report.json"));
+    let t = committed["time_range_ns"][0].as_i64().unwrap() + 60_000_000_000;
+    let mut f = Fixture::in_memory(FixtureOptions::default());
+    for k in 0..3 {
+        let mut bad = plot(Some("R1"), t + k, 100_000.0, 10.0);
+        bad.range_m = -5.0;
+        f.plot(&bad, (t + k) as u64);
+    }
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, f.into_bytes()).unwrap();
+    let out = dir.path().join("o");
+    run(&["audit", p(&sample()), p(&bad), "--out", p(&out)]);
+    let report = json(&out.join("report.json"));
+    let warnings: Vec<&str> = report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.starts_with("bad.mcap: 3 ") && w.contains("quarantined")),
+        "{warnings:?}"
+    );
+    assert_eq!(report["input"]["quarantined"], 3);
+}

@@ -18,6 +18,7 @@ pub mod layout;
 pub mod manifest;
 pub mod parts;
 pub mod prefetch;
+pub mod quarantine;
 pub mod reader;
 
 pub use layout::{date_of_day, day_of_time_ns};

@@ -109,6 +109,11 @@ impl StoreReader {
         &self.manifest
     }
 
+    /// The store folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
     /// Hex SHA-256 of the manifest.json bytes this reader opened.
     pub fn manifest_sha256(&self) -> String {
         self.manifest_sha256.clone()
