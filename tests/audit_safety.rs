@@ -257,10 +257,23 @@ fn outputs_are_one_publication_and_never_stale() {
         let text = String::from_utf8_lossy(&bytes);
         assert!(text.contains(&run_id), "{} lacks the run id", f["name"]);
     }
-    // A failing audit (its configuration is refused after the ingest).
+    // A bad configuration is refused before any work: last night's set
+    // stays whole.
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, r#"{"input": {"isolation_gap_s": -1}}"#).unwrap();
     let o = radalign(&["audit", p(&sample()), "--out", p(&out), "--config", p(&bad)]);
+    refused(&o, "isolation_gap_s");
+    assert!(out.join("outputs.json").exists() && out.join("store/manifest.json").exists());
+    // An audit that fails after the ingest (an unknown time reference)
+    // leaves nothing that looks current.
+    let o = radalign(&[
+        "audit",
+        p(&sample()),
+        "--out",
+        p(&out),
+        "--time-reference",
+        "R9",
+    ]);
     assert!(!o.status.success());
     for name in ["outputs.json", "report.json", "corrections.csv"] {
         assert!(!out.join(name).exists(), "stale {name} left");

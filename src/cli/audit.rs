@@ -5,7 +5,6 @@
 //! options as `ingest` (`--asterix-map`, `--date`, `--asterix-edition`,
 //! `--input-format`).
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -112,13 +111,22 @@ fn refuse_inside(file: &Path, what: &str, dirs: &[&WorkDir]) -> anyhow::Result<(
     Ok(())
 }
 
+/// A stage line on stderr with its UTC start time, also in a cron log.
 fn stage(n: usize, name: &str) {
-    if std::io::stderr().is_terminal() {
-        eprintln!("audit: [{n}/3] {name}");
-    }
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0);
+    eprintln!(
+        "audit: [{n}/3] {name} ({})",
+        radalign::util::format_utc_ns(now)
+    );
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
+    // Refused before any work: a bad configuration found after the ingest
+    // would have cost the night's ingest, and last night's report.
+    let config = super::config::load(args.config.as_deref())?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let _lock =
@@ -186,7 +194,6 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     }
 
     stage(2, "replay");
-    let config = super::config::load(args.config.as_deref())?;
     let store_reader = replay::open_store(&store)?;
     let replay_into = |out: &Path, prior: Option<BiasPrior>| -> anyhow::Result<()> {
         let opts = ReplayOptions {
