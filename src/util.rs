@@ -45,9 +45,10 @@ pub enum LockError {
     },
 }
 
-/// A lock file naming the process that holds it, created exclusively and
-/// removed when dropped. A lock whose process is gone (a kill) is taken
-/// over.
+/// A lock file naming the process that holds it (pid and its start time),
+/// created exclusively and removed when dropped. A lock whose process is
+/// gone (a kill) is taken over, and so is one whose pid now belongs to
+/// another process (another start time: a reboot, another pid namespace).
 #[derive(Debug)]
 pub struct PidLock {
     path: PathBuf,
@@ -66,15 +67,28 @@ impl PidLock {
                 .open(path)
             {
                 Ok(mut f) => {
-                    write!(f, "{}", std::process::id()).map_err(io_err)?;
+                    let me = std::process::id();
+                    match process_start(&me.to_string()) {
+                        Some(t) => write!(f, "{me} {t}"),
+                        None => write!(f, "{me}"),
+                    }
+                    .map_err(io_err)?;
                     return Ok(PidLock {
                         path: path.to_path_buf(),
                     });
                 }
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {
-                    let pid = fs::read_to_string(path).unwrap_or_default();
-                    let pid = pid.trim().to_string();
-                    let alive = !pid.is_empty() && Path::new("/proc").join(&pid).exists();
+                    let text = fs::read_to_string(path).unwrap_or_default();
+                    let mut words = text.split_whitespace();
+                    let pid = words.next().unwrap_or("").to_string();
+                    let started = words.next();
+                    let alive = !pid.is_empty()
+                        && pid.bytes().all(|c| c.is_ascii_digit())
+                        && match (started, process_start(&pid)) {
+                            (Some(a), Some(b)) => a == b,
+                            (None, _) => Path::new("/proc").join(&pid).exists(),
+                            (Some(_), None) => false,
+                        };
                     if alive {
                         return Err(LockError::Held {
                             path: path.to_path_buf(),
@@ -91,6 +105,15 @@ impl PidLock {
             pid: "unknown".into(),
         })
     }
+}
+
+/// A process's start time (clock ticks since boot, `/proc/PID/stat` field
+/// 22): with the pid it names one process.
+fn process_start(pid: &str) -> Option<String> {
+    let stat = fs::read_to_string(Path::new("/proc").join(pid).join("stat")).ok()?;
+    // The command name (field 2) may hold spaces; it ends at the last ')'.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    rest.split_whitespace().nth(19).map(str::to_string)
 }
 
 impl Drop for PidLock {
@@ -309,6 +332,28 @@ impl std::hash::Hasher for IntHasher {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pid_lock_is_held_by_a_live_process_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.lock");
+        let held = PidLock::acquire(&path).unwrap();
+        assert!(matches!(
+            PidLock::acquire(&path),
+            Err(LockError::Held { .. })
+        ));
+        drop(held);
+        assert!(!path.exists());
+        // pid 1 lives, but not the process that wrote this lock; a pid
+        // that does not exist; rubbish.
+        for stale in ["1 123456789012", "999999999", "not a pid"] {
+            fs::write(&path, stale).unwrap();
+            let l = PidLock::acquire(&path).unwrap_or_else(|e| panic!("{stale}: {e:?}"));
+            let text = fs::read_to_string(&path).unwrap();
+            assert!(text.starts_with(&std::process::id().to_string()), "{text}");
+            drop(l);
+        }
+    }
 
     #[test]
     fn fnv_is_stable() {
