@@ -72,6 +72,15 @@ pub(crate) struct OuterReader<R: Read> {
 
 const READ_BLOCK: usize = 1 << 20;
 
+/// The uncompressed size a chunk record declares (after its two u64 times),
+/// saturated to `usize`; 0 for a record too short to say.
+fn declared_uncompressed(chunk: &[u8]) -> usize {
+    chunk
+        .get(16..24)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .map_or(0, |n| usize::try_from(n).unwrap_or(usize::MAX))
+}
+
 impl<R: Read> OuterReader<R> {
     pub fn new(input: R, record_limit: usize) -> Self {
         let opts = LinearReaderOptions::default()
@@ -119,7 +128,11 @@ impl<R: Read> OuterReader<R> {
                             if self.loose.len() > 0 {
                                 units.push(Unit::Loose(std::mem::take(&mut self.loose)));
                             }
-                            bytes += data.len();
+                            // A batch is decompressed at once: its budget
+                            // counts what the chunks will take decompressed
+                            // (a bomb of tiny chunks would otherwise hold
+                            // gigabytes in flight).
+                            bytes += data.len().max(declared_uncompressed(&data));
                             units.push(Unit::Chunk {
                                 index: self.chunks,
                                 body: data.to_vec(),
@@ -199,4 +212,61 @@ pub(crate) fn decode_chunk(body: &[u8], limit: usize) -> Result<Records, String>
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
+
+    /// A batch's budget counts the chunks' decompressed sizes: with
+    /// well-compressing chunks a batch holds few of them, never much more
+    /// decompressed data than the budget plus one chunk.
+    #[test]
+    fn batches_are_bounded_by_decompressed_size() {
+        let mut f = Fixture::in_memory(FixtureOptions {
+            chunk_size: Some(64 * 1024),
+            ..FixtureOptions::default()
+        });
+        f.sensor(&sensor("R1", 50.0, 8.0), 0);
+        for i in 0..20_000i64 {
+            f.plot(
+                &plot(Some("R1"), 1_700_000_000_000_000_000 + i, 1e5, 10.0),
+                i as u64,
+            );
+        }
+        let bytes = f.into_bytes();
+        let budget = 200 * 1024;
+        let mut r = OuterReader::new(std::io::Cursor::new(bytes), 256 << 20);
+        let mut batches = 0;
+        loop {
+            let units = r.next_batch(budget).unwrap();
+            if units.is_empty() {
+                break;
+            }
+            batches += 1;
+            let (mut decompressed, mut largest) = (0usize, 0usize);
+            for u in &units {
+                if let Unit::Chunk { body, .. } = u {
+                    let d = declared_uncompressed(body);
+                    assert!(d > 2 * body.len(), "the fixture's chunks compress");
+                    decompressed += d;
+                    largest = largest.max(d);
+                }
+            }
+            assert!(
+                decompressed <= budget + largest,
+                "{decompressed} in one batch"
+            );
+        }
+        assert!(batches > 3, "{batches} batches");
+    }
+
+    #[test]
+    fn declared_size_of_short_records_is_zero() {
+        assert_eq!(declared_uncompressed(&[0u8; 10]), 0);
+        let mut c = vec![0u8; 24];
+        c[16..24].copy_from_slice(&(5u64 << 20).to_le_bytes());
+        assert_eq!(declared_uncompressed(&c), 5 << 20);
+    }
 }
