@@ -132,7 +132,7 @@ impl<R: Read> OuterReader<R> {
                             // counts what the chunks will take decompressed
                             // (a bomb of tiny chunks would otherwise hold
                             // gigabytes in flight).
-                            bytes += data.len().max(declared_uncompressed(&data));
+                            bytes += data.len().max(declared_uncompressed(data));
                             units.push(Unit::Chunk {
                                 index: self.chunks,
                                 body: data.to_vec(),
