@@ -150,6 +150,7 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
             "residual_cells.parquet",
             "residuals.parquet",
             "run.json",
+            "sensors.json",
             "tracks.parquet"
         ]
     );
@@ -170,6 +171,7 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
             "associations.parquet",
             "residuals.parquet",
             "run.json",
+            "sensors.json",
             "tracks.parquet"
         ]
     );
