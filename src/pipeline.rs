@@ -334,10 +334,7 @@ fn input_warnings(
     const LISTED: usize = 10;
     let mut out = Vec::new();
     for f in &store.manifest().files {
-        let name = Path::new(&f.file)
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| f.file.clone());
+        let name = crate::util::file_name_of(Path::new(&f.file));
         for w in &f.warnings {
             out.push(format!("{name}: {w}"));
         }
@@ -405,20 +402,12 @@ pub fn foreign_run_entry(dir: &Path) -> std::io::Result<Option<PathBuf>> {
     entries.sort_by_key(|e| e.file_name());
     for e in entries {
         let name = e.file_name().to_string_lossy().into_owned();
-        let base = temp_base(&name).unwrap_or(&name);
+        let base = crate::util::temp_target(&name).unwrap_or(&name);
         if !(e.file_type()?.is_file() && RUN_FOLDER_FILES.contains(&base)) {
             return Ok(Some(e.path()));
         }
     }
     Ok(None)
-}
-
-/// The file a temporary name (`<file>.<pid>.tmp`) stands for.
-fn temp_base(name: &str) -> Option<&str> {
-    match name.strip_suffix(".tmp").and_then(|t| t.rsplit_once('.')) {
-        Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => Some(b),
-        _ => None,
-    }
 }
 
 /// Removes the run folder's own files and a killed replay's temporary
@@ -430,7 +419,7 @@ fn clear_run_files(out: &Path) -> Result<(), PipelineError> {
         let e = e.map_err(io_err(out))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let own = RUN_FOLDER_FILES.contains(&name.as_str())
-            || temp_base(&name).is_some_and(|b| RUN_FOLDER_FILES.contains(&b));
+            || crate::util::temp_target(&name).is_some_and(|b| RUN_FOLDER_FILES.contains(&b));
         if own && e.file_type().map_err(io_err(&e.path()))?.is_file() {
             let p = e.path();
             std::fs::remove_file(&p).map_err(io_err(&p))?;

@@ -132,6 +132,36 @@ pub fn temp_path_for(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// The file name a temporary name of [`temp_path_for`] (`<name>.<pid>.tmp`)
+/// stands for; `None` for any other name.
+pub fn temp_target(name: &str) -> Option<&str> {
+    match name.strip_suffix(".tmp").and_then(|t| t.rsplit_once('.')) {
+        Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => Some(b),
+        _ => None,
+    }
+}
+
+/// The last component of `path` (lossy UTF-8), or the whole path when it
+/// has none: names a file in a report without its folder.
+pub fn file_name_of(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
+}
+
+/// Lower-case hex of `bytes` (a digest).
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Removes `path`; a file already gone is no error.
+pub fn remove_file_if_exists(path: &Path) -> io::Result<()> {
+    match fs::remove_file(path) {
+        Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
+}
+
 /// Writes `bytes` to `path` atomically: a temp file beside it, fsync, rename.
 /// A crash leaves either the old file or the complete new one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
@@ -162,11 +192,7 @@ where
     F: FnOnce() -> Vec<u8>,
 {
     let m = dir.join(manifest);
-    match fs::remove_file(&m) {
-        Ok(()) => {}
-        Err(e) if e.kind() == io::ErrorKind::NotFound => {}
-        Err(e) => return Err(e),
-    }
+    remove_file_if_exists(&m)?;
     let mut staged = Vec::with_capacity(files.len());
     let result = (|| {
         for (name, bytes) in files {

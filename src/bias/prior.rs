@@ -57,24 +57,23 @@ pub enum PriorError {
 pub fn load(path: &Path, ids: &[String]) -> Result<BiasPrior, PriorError> {
     let shown = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| PriorError::Read {
-        path: shown.clone(),
+        path: shown,
         reason: e.to_string(),
     })?;
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| shown.clone());
-    let mut prior = parse(&bytes, &shown, ids)?;
-    prior.file_name = file_name;
+    parse_file(path, &bytes, ids)
+}
+
+/// `load` on the bytes of `path` read earlier (a warm start whose prior
+/// lies in a folder about to be cleared).
+pub fn parse_file(path: &Path, bytes: &[u8], ids: &[String]) -> Result<BiasPrior, PriorError> {
+    let mut prior = parse(bytes, &path.display().to_string(), ids)?;
+    prior.file_name = crate::util::file_name_of(path);
     Ok(prior)
 }
 
 /// `load` on bytes already read; `shown` names the file in errors.
 pub fn parse(bytes: &[u8], shown: &str, ids: &[String]) -> Result<BiasPrior, PriorError> {
-    let sha256 = Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect::<String>();
+    let sha256 = crate::util::hex(&Sha256::digest(bytes));
     let value: serde_json::Value =
         serde_json::from_slice(bytes).map_err(|e| PriorError::Shape {
             path: shown.to_string(),

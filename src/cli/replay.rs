@@ -124,11 +124,7 @@ fn warn_prior(prior: &BiasPrior) {
 /// `load_prior` on bytes read earlier from `path`.
 pub fn parse_prior(path: &Path, bytes: &[u8], store: &StoreReader) -> anyhow::Result<BiasPrior> {
     let ids: Vec<String> = store.sensors().iter().map(|s| s.id.clone()).collect();
-    let mut prior = radalign::bias::prior::parse(bytes, &path.display().to_string(), &ids)?;
-    prior.file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| path.display().to_string());
+    let prior = radalign::bias::prior::parse_file(path, bytes, &ids)?;
     warn_prior(&prior);
     Ok(prior)
 }

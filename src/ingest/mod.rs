@@ -242,7 +242,7 @@ fn sha256_file(path: &Path) -> Result<(String, u64), IngestError> {
         n_total += n as u64;
         h.update(&buf[..n]);
     }
-    Ok((crate::store::reader::hex(&h.finalize()), n_total))
+    Ok((crate::util::hex(&h.finalize()), n_total))
 }
 
 fn load_sensors_file(path: &Path) -> Result<Vec<Sensor>, IngestError> {

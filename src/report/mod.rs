@@ -205,10 +205,7 @@ fn outputs_manifest(run_id: Option<&str>, files: &[(&str, &[u8])]) -> Vec<u8> {
     let list: Vec<serde_json::Value> = files
         .iter()
         .map(|(name, bytes)| {
-            let h: String = Sha256::digest(bytes)
-                .iter()
-                .map(|b| format!("{b:02x}"))
-                .collect();
+            let h = crate::util::hex(&Sha256::digest(bytes));
             serde_json::json!({"name": name, "bytes": bytes.len(), "sha256": h})
         })
         .collect();
@@ -229,11 +226,7 @@ fn outputs_manifest(run_id: Option<&str>, files: &[(&str, &[u8])]) -> Vec<u8> {
 pub fn withdraw_outputs(out_dir: &Path) -> Result<(), ReportError> {
     for name in std::iter::once(OUTPUTS_FILE).chain(PUBLISHED_FILES) {
         let p = out_dir.join(name);
-        match std::fs::remove_file(&p) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(ReportError::io(&p, e)),
-        }
+        crate::util::remove_file_if_exists(&p).map_err(|e| ReportError::io(&p, e))?;
     }
     Ok(())
 }

@@ -65,12 +65,13 @@ pub fn part_number(rel: &str) -> Option<u32> {
 /// A file name radalign writes into a part folder: `part-NNNNN.parquet`,
 /// or its temporary name (`<name>.<pid>.tmp`) while it is written.
 pub fn is_part_file_name(name: &str) -> bool {
-    let base = match name.strip_suffix(".tmp") {
-        Some(t) => match t.rsplit_once('.') {
-            Some((b, pid)) if !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()) => b,
-            _ => return false,
-        },
-        None => name,
+    let base = if name.ends_with(".tmp") {
+        match crate::util::temp_target(name) {
+            Some(b) => b,
+            None => return false,
+        }
+    } else {
+        name
     };
     !base.contains('/') && part_number(base).is_some()
 }
@@ -88,16 +89,9 @@ pub fn is_partition_dir_name(name: &str, depth: usize) -> bool {
 
 /// A top-level entry of the store that radalign names.
 pub fn is_store_top_entry(name: &str) -> bool {
-    let own_tmp = |base: &str| {
-        name.strip_prefix(base)
-            .and_then(|r| r.strip_prefix('.'))
-            .and_then(|r| r.strip_suffix(".tmp"))
-            .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|c| c.is_ascii_digit()))
-    };
     [MANIFEST, SENSORS, PLOTS_DIR, QUARANTINE_DIR, LOCK].contains(&name)
         || name.starts_with(SCRATCH_PREFIX)
-        || own_tmp(MANIFEST)
-        || own_tmp(SENSORS)
+        || crate::util::temp_target(name).is_some_and(|t| t == MANIFEST || t == SENSORS)
 }
 
 /// The first entry under the store folder that radalign did not write

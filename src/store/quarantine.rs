@@ -75,10 +75,7 @@ pub fn quarantine_counts(store: &StoreReader) -> Result<Vec<QuarantineCount>, St
             );
             let plots = col("plots").as_primitive::<UInt32Type>();
             for i in 0..batch.num_rows() {
-                let name = Path::new(file.value(i))
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| file.value(i).to_string());
+                let name = crate::util::file_name_of(Path::new(file.value(i)));
                 let key = (
                     name,
                     kind.value(i).to_string(),

@@ -84,7 +84,7 @@ impl StoreReader {
                 "no manifest: not a radalign store",
             )
         })?;
-        let manifest_sha256 = hex(&Sha256::digest(&bytes));
+        let manifest_sha256 = crate::util::hex(&Sha256::digest(&bytes));
         for p in &manifest.parts {
             if sensor_index(&manifest.sensors, &p.sensor).is_none() {
                 return Err(StoreError::format(
@@ -163,10 +163,6 @@ fn sensor_index(sensors: &[Sensor], id: &str) -> Option<SensorIdx> {
         .binary_search_by(|s| s.id.as_str().cmp(id))
         .ok()
         .map(|i| i as SensorIdx)
-}
-
-pub(crate) fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// One open part: its reader and the current batch.

@@ -47,10 +47,7 @@ pub fn run_id(info: &RunInfo) -> String {
     h.update([0]);
     h.update(info.config.to_string().as_bytes());
     h.update([info.bias_control as u8]);
-    h.finalize()[..8]
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    crate::util::hex(&h.finalize()[..8])
 }
 
 /// The `run.json` document.
