@@ -398,8 +398,7 @@ pub const RUN_FOLDER_FILES: [&str; 9] = [
 /// to clear. A run file's temporary name (`<file>.<pid>.tmp`) is a
 /// replay's.
 pub fn foreign_run_entry(dir: &Path) -> std::io::Result<Option<PathBuf>> {
-    let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
-    entries.sort_by_key(|e| e.file_name());
+    let entries = crate::util::sorted_dir_entries(dir)?;
     for e in entries {
         let name = e.file_name().to_string_lossy().into_owned();
         let base = crate::util::temp_target(&name).unwrap_or(&name);

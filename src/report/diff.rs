@@ -63,6 +63,24 @@ impl Tolerances {
         }
     }
 
+    /// The standard error of a change between two estimates taken as
+    /// independent, where both have one.
+    pub fn change_sigma(sigma_a: Option<f64>, sigma_b: Option<f64>) -> Option<f64> {
+        sigma_a.zip(sigma_b).map(|(a, b)| a.hypot(b))
+    }
+
+    /// A change is significant beyond `significance_sigmas` of its
+    /// standard error; without one, it is taken as significant (the
+    /// tolerance alone judges).
+    pub fn significant(&self, change: f64, change_sigma: Option<f64>) -> bool {
+        change_sigma.is_none_or(|sd| change.abs() > self.significance_sigmas * sd)
+    }
+
+    /// Beyond `e`'s tolerance and significant.
+    pub fn beyond(&self, e: Estimate, change: f64, change_sigma: Option<f64>) -> bool {
+        change.abs() > self.of(e) && self.significant(change, change_sigma)
+    }
+
     /// Reads a tolerances JSON file; fields left out keep their defaults.
     pub fn load(path: &Path) -> Result<Tolerances, ReportError> {
         let file = path.display().to_string();
@@ -257,18 +275,11 @@ fn sensor_diffs(
                     (Some(a), Some(b)) => Some(b - a),
                     _ => None,
                 };
-                let change_sigma = match (os, ns) {
-                    (Some(a), Some(b)) if change.is_some() => Some(a.hypot(b)),
-                    _ => None,
-                };
-                let significant = match (change, change_sigma) {
-                    (Some(c), Some(sd)) => c.abs() > tol.significance_sigmas * sd,
-                    _ => true,
-                };
-                let b = match (ov, nv) {
-                    (Some(_), Some(_)) => change.is_some_and(|c| c.abs() > t) && significant,
-                    (None, None) => false,
-                    _ => true,
+                let change_sigma = change.and(Tolerances::change_sigma(os, ns));
+                let significant = change.is_none_or(|c| tol.significant(c, change_sigma));
+                let b = match change {
+                    Some(c) => tol.beyond(e, c, change_sigma),
+                    None => ov.is_some() != nv.is_some(),
                 };
                 if b {
                     findings.push(match change {

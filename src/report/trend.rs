@@ -209,13 +209,6 @@ fn estimate_of(r: &Report, id: &str, e: Estimate) -> (Option<f64>, Option<f64>) 
         .map_or((None, None), |(_, v, s)| (v, s))
 }
 
-/// Beyond the tolerance and beyond `significance_sigmas` combined standard
-/// errors; without a standard error the tolerance alone judges.
-fn is_flagged(change: f64, change_sigma: Option<f64>, tol: &Tolerances, e: Estimate) -> bool {
-    change.abs() > tol.of(e)
-        && change_sigma.is_none_or(|sd| change.abs() > tol.significance_sigmas * sd)
-}
-
 /// The series of one sensor's parameter. A night without a value leaves a
 /// gap that the next value bridges, so that a step is not hidden by a
 /// night the sensor was missing.
@@ -238,8 +231,8 @@ fn series_of(nights: &[Night], id: &str, e: Estimate, tol: &Tolerances) -> Serie
                     let change = v - pv;
                     p.from = Some(j);
                     p.change = Some(change);
-                    p.change_sigma = ps.zip(sigma).map(|(a, b)| a.hypot(b));
-                    p.flagged = is_flagged(change, p.change_sigma, tol, e);
+                    p.change_sigma = Tolerances::change_sigma(ps, sigma);
+                    p.flagged = tol.beyond(e, change, p.change_sigma);
                 }
             }
             last = Some((i, v, sigma));

@@ -99,8 +99,7 @@ pub fn is_store_top_entry(name: &str) -> bool {
 /// holds one is not radalign's to clear.
 pub fn foreign_entry(store: &Path) -> std::io::Result<Option<PathBuf>> {
     fn scan(dir: &Path, depth: usize, quarantine: bool) -> std::io::Result<Option<PathBuf>> {
-        let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
-        entries.sort_by_key(|e| e.file_name());
+        let entries = crate::util::sorted_dir_entries(dir)?;
         for e in entries {
             let p = e.path();
             let name = e.file_name().to_string_lossy().into_owned();
@@ -126,8 +125,7 @@ pub fn foreign_entry(store: &Path) -> std::io::Result<Option<PathBuf>> {
         }
         Ok(None)
     }
-    let mut entries: Vec<_> = std::fs::read_dir(store)?.collect::<Result<_, _>>()?;
-    entries.sort_by_key(|e| e.file_name());
+    let entries = crate::util::sorted_dir_entries(store)?;
     for e in entries {
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
