@@ -17,6 +17,9 @@ pub const METRES_PER_NM: f64 = 1852.0;
 pub const METRES_PER_NM256: f64 = METRES_PER_NM / 256.0;
 /// One azimuth change pulse of a 14-bit encoder: 360/16384 degrees.
 pub const DEG_PER_ACP: f64 = 360.0 / 16384.0;
+/// The action of a parameter whose correction is to be entered.
+pub const APPLY: &str = "apply";
+
 /// Default `--min-weight`: no sensor is held for its weight alone.
 pub const DEFAULT_MIN_WEIGHT: f64 = 0.0;
 
@@ -131,7 +134,7 @@ impl ApplyRule {
         } else if x.abs() < self.threshold(e) {
             "within tolerance".into()
         } else {
-            "apply".into()
+            APPLY.into()
         }
     }
 }
@@ -193,15 +196,13 @@ impl SensorCorrection {
             (Estimate::TimeOffset, self.time_offset_action.as_str()),
         ]
     }
-}
 
-impl SensorCorrection {
     /// One line for a table: what to apply, or why nothing is.
     pub fn action_summary(&self) -> String {
         let apply: Vec<&str> = self
             .actions()
             .iter()
-            .filter(|(_, a)| *a == "apply")
+            .filter(|(_, a)| *a == APPLY)
             .map(|(e, _)| e.label())
             .collect();
         if !apply.is_empty() {
@@ -257,7 +258,7 @@ pub fn corrections(report: &Report, rule: &ApplyRule) -> Corrections {
                 .map(|(e, v, sd)| rule.action(s, e, v, sd, reference));
             let apply_count = [&a_r, &a_g, &a_a, &a_t]
                 .iter()
-                .filter(|a| a.as_str() == "apply")
+                .filter(|a| a.as_str() == APPLY)
                 .count() as u32;
             let recommended = apply_count > 0;
             let reason = if recommended {

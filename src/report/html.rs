@@ -85,7 +85,11 @@ fn sensor_row(out: &mut String, s: &SensorReport, c: &SensorCorrection, colour: 
         s.weight.map(|v| format!("{v:.1}")).unwrap_or_else(|| "—".into()),
     );
     for ((e, v, sigma), (_, action)) in s.estimates().into_iter().zip(c.actions()) {
-        let cls = if action == "apply" { "yes" } else { "act" };
+        let cls = if action == super::corrections::APPLY {
+            "yes"
+        } else {
+            "act"
+        };
         let _ = write!(
             out,
             "<td>{}<br><span class=\"{cls}\">{}</span></td>",
