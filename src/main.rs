@@ -15,6 +15,10 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// The nightly audit: ingest, replay with bias control and report in one go.
+    ///
+    /// Exit status: 0 done; 3 partial (some input files could not be read at
+    /// all, the report covers the others and names them); 2 error (nothing
+    /// published).
     Audit(cli::audit::Args),
     /// Generate a recording and its ground truth from a scenario file.
     Simulate(cli::simulate::Args),
@@ -24,6 +28,8 @@ enum Command {
     Replay(cli::replay::Args),
     /// Write report.json, report.html, report.md and corrections from a run folder.
     Report(cli::report::Args),
+    /// A run folder as an MCAP for Foxglove's Map panel or a GeoJSON for QGIS.
+    Export(cli::export::Args),
     /// Compare two reports or run folders against tolerances (exit 0 within, 1 beyond, 2 error).
     Diff(cli::diff::Args),
     /// Each sensor's estimates across nights' reports, flagging changes beyond tolerance (exit 0 none, 1 flagged, 2 error).
@@ -43,6 +49,7 @@ fn main() -> std::process::ExitCode {
         Command::Config(a) => cli::config::run(a),
         Command::Evaluate(a) => cli::evaluate::run(a),
         Command::Experiment(a) => cli::experiment::run(a),
+        Command::Export(a) => cli::export::run(a),
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Ingest(a) => cli::ingest::run(a),
         Command::Replay(a) => cli::replay::run(a),

@@ -181,7 +181,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     }
     fs::rename(&tmp, path).inspect_err(|_| {
         let _ = fs::remove_file(&tmp);
-    })
+    })?;
+    sync_parent(path);
+    Ok(())
+}
+
+/// Flushes the folder holding `path`, so that a rename into it survives a
+/// power cut. Best effort: not every file system can sync a folder.
+pub fn sync_parent(path: &Path) {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
 }
 
 /// Publishes several files in `dir` as one set: `manifest` (the file that
@@ -224,9 +238,7 @@ where
     }
     write_atomic(&m, &manifest_bytes())?;
     // The renames are durable only once the folder is.
-    if let Ok(d) = fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
+    sync_parent(&dir.join(manifest));
     Ok(())
 }
 
@@ -246,6 +258,8 @@ where
     })();
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
+    } else {
+        sync_parent(path);
     }
     result
 }

@@ -109,6 +109,36 @@ fn sample_audit_reproduces_committed_reports() {
         .map(|e| e.to_string())
         .collect();
     assert!(errors.is_empty(), "report.json invalid: {errors:?}");
+    track_picture_shows_the_correction(&std::fs::read_to_string(out.join("report.html")).unwrap());
+}
+
+/// The panel title's track count and RMS deviation (m).
+fn panel_figures(html: &str, which: &str) -> (u32, f64) {
+    let at = html
+        .find(&format!(">{which} bias control: "))
+        .unwrap_or_else(|| panic!("no {which:?} panel"));
+    let rest = &html[at + which.len() + 16..];
+    let tracks: u32 = rest.split(' ').next().unwrap().parse().unwrap();
+    let rms = rest.split("RMS deviation ").nth(1).unwrap();
+    let rms: f64 = rms.split(' ').next().unwrap().parse().unwrap();
+    (tracks, rms)
+}
+
+/// Figure 3-1: the sample's biases (tens of metres to 0.3 deg) spread a
+/// shared track's plots by several hundred metres and double tracks; with
+/// the corrections the plots close in on one track per aircraft. Plot
+/// noise alone is about 100-150 m at these ranges.
+fn track_picture_shows_the_correction(html: &str) {
+    let (n_without, rms_without) = panel_figures(html, "without");
+    let (n_with, rms_with) = panel_figures(html, "with");
+    assert!(
+        n_with >= 1 && n_with < n_without,
+        "{n_with} vs {n_without} tracks"
+    );
+    assert!(
+        rms_with < 0.5 * rms_without && rms_with < 300.0,
+        "RMS deviation {rms_with} m with, {rms_without} m without"
+    );
 }
 
 /// Acceptance: 5 overlapping radars, 1 h, SSR/Mode S/combined/PSR, biases

@@ -209,6 +209,51 @@ fn a_truncated_recording_is_named_in_the_report() {
     assert!(html.contains("class=\"warn\""));
 }
 
+/// One input that is not a recording among good ones costs that input
+/// only: the audit reports the rest, names the bad file in the report's
+/// warnings and in the quarantine, and exits 3 ("partial"); alone, the
+/// same file is an error (exit 2) and no report is written.
+#[test]
+fn a_bad_file_among_good_ones_costs_only_that_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, b"not a recording\n").unwrap();
+    let out = dir.path().join("o");
+    let o = radalign(&[
+        "audit",
+        p(&bad),
+        p(&sample()),
+        "--out",
+        p(&out),
+        "--no-comparison",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report = json(&out.join("report.json"));
+    let full = json(&root().join("reports/sample/report.json"));
+    assert_eq!(report["tracking"], full["tracking"]);
+    assert_eq!(report["input"]["plots"], full["input"]["plots"]);
+    let warnings = report["warnings"].as_array().unwrap();
+    assert!(
+        warnings.iter().any(|w| {
+            let w = w.as_str().unwrap();
+            w.starts_with("bad.mcap: not read: ") && w.contains("not an MCAP file")
+        }),
+        "{warnings:?}"
+    );
+    assert!(out.join("outputs.json").exists());
+
+    let alone = dir.path().join("alone");
+    let o = radalign(&["audit", p(&bad), "--out", p(&alone)]);
+    assert_eq!(o.status.code(), Some(2));
+    refused(&o, "bad.mcap");
+    assert!(!alone.join("report.json").exists());
+}
+
 /// A run folder makes its own report: `report --run RUN` needs neither
 /// `--sensors` nor the store (the replay copies the descriptions in), and
 /// gives the audit's report byte for byte.

@@ -512,6 +512,12 @@ impl BiasControl {
     fn record_history(&mut self, t: i64) {
         for i in 0..self.ids.len() {
             let c = self.current(i as SensorIdx);
+            let f = &self.fits[i];
+            // A sigma only beside a value: a fit without a known estimate
+            // says nothing about it.
+            let sigma = |v: Option<f64>, d: Option<(f64, f64)>, scale: f64| {
+                v.and(d).map(|(_, s)| s * scale).filter(|s| s.is_finite())
+            };
             self.history.push(HistoryRow {
                 time_ns: t,
                 sensor: i as SensorIdx,
@@ -519,6 +525,14 @@ impl BiasControl {
                 range_gain_ppm: c[1],
                 azimuth_bias_deg: c[2],
                 time_offset_ms: c[3],
+                range_offset_sigma_m: sigma(c[0], f.range_offset_m, 1.0),
+                range_gain_sigma_ppm: sigma(c[1], f.range_gain_ppm, 1.0),
+                azimuth_bias_sigma_deg: sigma(
+                    c[2],
+                    f.azimuth_bias_rad,
+                    180.0 / std::f64::consts::PI,
+                ),
+                time_offset_sigma_ms: sigma(c[3], self.time.sol[i], 1e3),
             });
         }
     }

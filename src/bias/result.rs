@@ -9,8 +9,10 @@ use super::config::{BiasConfig, BiasError};
 use super::graph::Group;
 use super::spatial::{self, ResidualCell, SpatialFit};
 use crate::model::SensorIdx;
-use arrow_array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array};
-use arrow_schema::{DataType, Field, Schema};
+use arrow_array::{
+    ArrayRef, Float64Array, RecordBatch, StringArray, TimestampNanosecondArray, UInt64Array,
+};
+use arrow_schema::{DataType, Field, Schema, TimeUnit};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
@@ -24,6 +26,12 @@ pub struct HistoryRow {
     pub range_gain_ppm: Option<f64>,
     pub azimuth_bias_deg: Option<f64>,
     pub time_offset_ms: Option<f64>,
+    /// Standard errors of the short-memory fit behind each value, in the
+    /// same units: the uncertainty of the online estimate at that time.
+    pub range_offset_sigma_m: Option<f64>,
+    pub range_gain_sigma_ppm: Option<f64>,
+    pub azimuth_bias_sigma_deg: Option<f64>,
+    pub time_offset_sigma_ms: Option<f64>,
 }
 
 /// What the control hands over at the end.
@@ -339,15 +347,26 @@ impl BiasResult {
         let path = run_dir.join("bias_history.parquet");
         let h = &self.history;
         let schema = Arc::new(Schema::new(vec![
-            Field::new("time_ns", DataType::Int64, false),
+            Field::new(
+                "time_ns",
+                DataType::Timestamp(TimeUnit::Nanosecond, Some("UTC".into())),
+                false,
+            ),
             Field::new("sensor", DataType::Utf8, false),
             Field::new("range_offset_m", DataType::Float64, true),
             Field::new("range_gain_ppm", DataType::Float64, true),
             Field::new("azimuth_bias_deg", DataType::Float64, true),
             Field::new("time_offset_ms", DataType::Float64, true),
+            Field::new("range_offset_sigma_m", DataType::Float64, true),
+            Field::new("range_gain_sigma_ppm", DataType::Float64, true),
+            Field::new("azimuth_bias_sigma_deg", DataType::Float64, true),
+            Field::new("time_offset_sigma_ms", DataType::Float64, true),
         ]));
         let cols: Vec<ArrayRef> = vec![
-            Arc::new(Int64Array::from_iter_values(h.iter().map(|r| r.time_ns))),
+            Arc::new(
+                TimestampNanosecondArray::from_iter_values(h.iter().map(|r| r.time_ns))
+                    .with_timezone("UTC"),
+            ),
             Arc::new(StringArray::from_iter_values(
                 h.iter().map(|r| self.ids[r.sensor as usize].as_str()),
             )),
@@ -357,6 +376,18 @@ impl BiasResult {
                 h.iter().map(|r| r.azimuth_bias_deg),
             )),
             Arc::new(Float64Array::from_iter(h.iter().map(|r| r.time_offset_ms))),
+            Arc::new(Float64Array::from_iter(
+                h.iter().map(|r| r.range_offset_sigma_m),
+            )),
+            Arc::new(Float64Array::from_iter(
+                h.iter().map(|r| r.range_gain_sigma_ppm),
+            )),
+            Arc::new(Float64Array::from_iter(
+                h.iter().map(|r| r.azimuth_bias_sigma_deg),
+            )),
+            Arc::new(Float64Array::from_iter(
+                h.iter().map(|r| r.time_offset_sigma_ms),
+            )),
         ];
         let batch = RecordBatch::try_new(schema, cols).map_err(|e| werr(&path, e))?;
         write_parquet(&path, batch)?;

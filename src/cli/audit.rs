@@ -46,6 +46,10 @@ pub struct Args {
     /// night's DIR/run/bias.json), passed to `replay --bias-prior`.
     #[arg(long)]
     pub bias_prior: Option<PathBuf>,
+    /// Leave out the comparison replay without bias control over the
+    /// night's last minutes (and with it the report's Figure 3-1).
+    #[arg(long)]
+    pub no_comparison: bool,
     /// Replay twice: first cold into `DIR/run_pass1`, then into `DIR/run`
     /// warm-started from the first pass's bias.json (twice the replay
     /// time; removes the start-up error of the statistics).
@@ -142,6 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     let store = args.out.join("store");
     let run_dir = args.out.join("run");
     let pass1_dir = args.out.join("run_pass1");
+    let nobias_dir = args.out.join("run_nobias");
     let work = [
         WorkDir {
             path: &store,
@@ -153,6 +158,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         },
         WorkDir {
             path: &pass1_dir,
+            foreign: radalign::pipeline::foreign_run_entry,
+        },
+        WorkDir {
+            path: &nobias_dir,
             foreign: radalign::pipeline::foreign_run_entry,
         },
     ];
@@ -180,6 +189,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     if args.two_pass {
         fresh_dir(&work[2])?;
     }
+    let comparison = !(args.no_comparison || args.no_bias_control);
+    if comparison {
+        fresh_dir(&work[3])?;
+    }
 
     stage(1, "ingest");
     let code = ingest::run(ingest::Args {
@@ -189,9 +202,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         asterix: args.asterix,
         json: false,
     })?;
-    if code != 0 {
+    if code != 0 && code != ingest::PARTIAL {
         return Ok(code);
     }
+    let ingest_code = code;
 
     stage(2, "replay");
     let store_reader = replay::open_store(&store)?;
@@ -220,12 +234,45 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         };
         replay_into(&run_dir, prior)?;
     }
+    if comparison {
+        replay_comparison(&store_reader, &store, &run_dir, &nobias_dir, &config)?;
+    }
 
     stage(3, "report");
-    report::run(report::Args {
+    let code = report::run(report::Args {
         run: run_dir,
         out: args.out,
         sensors: Some(store),
+        comparison_run: comparison.then_some(nobias_dir),
         apply: args.apply,
-    })
+    })?;
+    // A report of what could be used, but not of everything given.
+    Ok(if code == 0 { ingest_code } else { code })
+}
+
+/// The night's last minutes replayed without bias control into `out`:
+/// the left half of the report's Figure 3-1 (`report --comparison-run`).
+fn replay_comparison(
+    store_reader: &radalign::store::StoreReader,
+    store: &Path,
+    run_dir: &Path,
+    out: &Path,
+    config: &radalign::pipeline::ReplayConfig,
+) -> anyhow::Result<()> {
+    let run = radalign::report::run::read_run_json(run_dir)?;
+    let Some([t0, t1]) = run.time_range_ns else {
+        return Ok(());
+    };
+    let window_ns = (radalign::report::picture::COMPARISON_WINDOW_S * 1e9) as i64;
+    let opts = ReplayOptions {
+        config: config.clone(),
+        range: TimeRange {
+            from_ns: Some(t0.max(t1 - window_ns)),
+            to_ns: Some(t1),
+        },
+        architecture: Architecture::Centralized,
+        bias: None,
+    };
+    replay::replay_into(store_reader, store, out, &opts)?;
+    Ok(())
 }

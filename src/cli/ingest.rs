@@ -106,5 +106,16 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             summary.quarantine_rows
         );
     }
+    if summary.rejected_files() > 0 {
+        eprintln!(
+            "radalign: {} input file(s) not read; the others were ingested (exit {PARTIAL})",
+            summary.rejected_files()
+        );
+        return Ok(PARTIAL);
+    }
     Ok(0)
 }
+
+/// Exit status of `ingest` and `audit` when some input files could not be
+/// read at all but the others were used (and, for `audit`, reported).
+pub const PARTIAL: i32 = 3;

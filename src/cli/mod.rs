@@ -6,6 +6,7 @@ pub mod config;
 pub mod diff;
 pub mod evaluate;
 pub mod experiment;
+pub mod export;
 pub mod ingest;
 pub mod replay;
 pub mod report;

@@ -59,6 +59,12 @@ pub struct Args {
     /// folder holding sensors.json. Default: the run folder's own copy.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
+    /// A replay of the same store without bias control over the run's
+    /// last minutes (`replay --no-bias --from ...`; `audit` writes one to
+    /// DIR/run_nobias): the report then shows the tracks and plots of the
+    /// busiest area without and with bias control (Konle's Figure 3-1).
+    #[arg(long)]
+    pub comparison_run: Option<PathBuf>,
     #[command(flatten)]
     pub apply: ApplyArgs,
 }
@@ -75,7 +81,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         })?,
     };
     let sensors = run::load_sensors(&sensors_path)?;
-    let data = report::build_report(&args.run, &sensors)?;
+    let mut data = report::build_report(&args.run, &sensors)?;
+    if let Some(without) = &args.comparison_run {
+        data = data.with_picture(&args.run, without, &sensors)?;
+    }
     let opts = ReportOptions {
         rule: args.apply.rule(),
     };

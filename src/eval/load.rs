@@ -7,7 +7,7 @@ use std::fs::File;
 use std::path::Path;
 
 use arrow_array::cast::AsArray;
-use arrow_array::types::{Float64Type, Int64Type, UInt32Type, UInt64Type};
+use arrow_array::types::{Float64Type, Int64Type, TimestampNanosecondType, UInt32Type, UInt64Type};
 use arrow_array::{Array, RecordBatch};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
@@ -92,6 +92,19 @@ fn type_err(f: &Path, n: &str, t: &str) -> EvalError {
     }
 }
 
+/// The replay tables' `time_ns`: Timestamp(ns) with a time zone
+/// (docs/run-format.md), as ns since the Unix epoch.
+fn times<'a>(b: &'a RecordBatch, n: &str, f: &Path) -> Result<&'a [i64], EvalError> {
+    let a = col(b, n, f)?;
+    match a.data_type() {
+        arrow_schema::DataType::Timestamp(arrow_schema::TimeUnit::Nanosecond, Some(_)) => a
+            .as_primitive_opt::<TimestampNanosecondType>()
+            .map(|p| p.values().as_ref())
+            .ok_or_else(|| type_err(f, n, "timestamp(ns, UTC)")),
+        _ => Err(type_err(f, n, "timestamp(ns, UTC)")),
+    }
+}
+
 /// Truth samples grouped by target id, each sorted by time.
 pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalError> {
     let cols = [
@@ -163,9 +176,7 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
         let id = col(&b, "track_id", path)?
             .as_primitive_opt::<UInt64Type>()
             .ok_or_else(|| type_err(path, "track_id", "uint64"))?;
-        let t = col(&b, "time_ns", path)?
-            .as_primitive_opt::<Int64Type>()
-            .ok_or_else(|| type_err(path, "time_ns", "int64"))?;
+        let t = times(&b, "time_ns", path)?;
         let confirmed = col(&b, "confirmed", path)?
             .as_boolean_opt()
             .ok_or_else(|| type_err(path, "confirmed", "bool"))?;
@@ -174,7 +185,7 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
         let turn = f64s(&b, "mode_turn", path)?;
         for i in 0..b.num_rows() {
             out.entry(id.value(i)).or_default().push(TrackSample {
-                time_ns: t.value(i),
+                time_ns: t[i],
                 lat_deg: lat[i],
                 lon_deg: lon[i],
                 vx_mps: vx[i],

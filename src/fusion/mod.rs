@@ -48,8 +48,10 @@ struct SystemTrack {
     id: u64,
     time_ns: i64,
     est: Estimate<4>,
-    alt_m: f64,
-    alt_rate_mps: f64,
+    /// The last source update's height, `None` when that source track had
+    /// no Mode C.
+    alt_m: Option<f64>,
+    alt_rate_mps: Option<f64>,
     mode3a: Option<u16>,
     mode_s: Option<u32>,
     /// Time of the last update from each sensor.

@@ -111,6 +111,10 @@ pub enum FileStatus {
     Ingested,
     /// Its content hash is already in the manifest (or earlier in this run).
     AlreadyIngested,
+    /// Not read at all (not a recording radalign reads, unreadable from
+    /// its first byte) while other inputs were: quarantined with its
+    /// reason and named in the store's warnings; the rest is ingested.
+    Rejected,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -138,6 +142,14 @@ pub struct IngestSummary {
 }
 
 impl IngestSummary {
+    /// Input files not read at all (`FileStatus::Rejected`).
+    pub fn rejected_files(&self) -> usize {
+        self.files
+            .iter()
+            .filter(|f| f.status == FileStatus::Rejected)
+            .count()
+    }
+
     /// The one-line summary the CLI prints.
     pub fn line(&self) -> String {
         let c = &self.counts;
@@ -148,10 +160,11 @@ impl IngestSummary {
             .count();
         let warnings: usize = self.files.iter().map(|f| f.warnings.len()).sum();
         format!(
-            "ingested {} file(s) ({} already in store): messages {} = sensor {} + plot {} + quarantined {} + skipped {}; \
+            "ingested {} file(s) ({} already in store, {} rejected): messages {} = sensor {} + plot {} + quarantined {} + skipped {}; \
              plots {} = stored {} + duplicates {} + quarantined {}; corrupt chunks {}; warnings {}; store holds {} plots of {} sensors",
-            self.files.len() - skipped_files,
+            self.files.len() - skipped_files - self.rejected_files(),
             skipped_files,
+            self.rejected_files(),
             c.messages,
             c.sensor_messages,
             c.plot_messages,
@@ -821,8 +834,39 @@ pub fn ingest(
             indicatif::ProgressDrawTarget::stderr(),
         )
     });
+    // One bad file among several costs that file, not the night: it is
+    // quarantined with its reason and the others are ingested. A lone
+    // input that cannot be read stays an error.
+    let mut rejected = Vec::new();
     for (fi, (_, path, _)) in todo.iter().enumerate() {
-        run.ingest_file(fi, path, bar.as_ref())?;
+        match run.ingest_file(fi, path, bar.as_ref()) {
+            Err(IngestError::BadInput { reason, .. })
+                if files.len() > 1 && run.counts[fi].messages == 0 =>
+            {
+                let w = format!("not read: {reason}");
+                let name = run.file_names[fi].clone();
+                run.q(QuarantineRow {
+                    file: &name,
+                    message_index: None,
+                    chunk_index: None,
+                    channel: None,
+                    kind: "file",
+                    reason: &w,
+                    plots: 0,
+                    raw: &[],
+                })?;
+                run.warnings[fi].push(w);
+                rejected.push(fi);
+            }
+            r => r?,
+        }
+    }
+    if rejected.len() == files.len() {
+        let (_, path, _) = &todo[0];
+        return Err(IngestError::BadInput {
+            path: path.clone(),
+            reason: run.warnings[0].join("; "),
+        });
     }
     if let Some(b) = &bar {
         b.finish_and_clear();
@@ -937,6 +981,9 @@ pub fn ingest(
         total.add(c);
         summaries[*si].counts = *c;
         summaries[*si].warnings = warnings[k].clone();
+        if rejected.contains(&k) {
+            summaries[*si].status = FileStatus::Rejected;
+        }
         manifest.files.push(FileEntry {
             file: summaries[*si].file.clone(),
             sha256: summaries[*si].sha256.clone(),

@@ -55,6 +55,8 @@ th,td{border:1px solid #ccc;padding:3px 7px;text-align:right;white-space:nowrap}
 th{background:#f0f0f0}
 td.l,th.l{text-align:left}
 td.w{white-space:normal;max-width:380px;text-align:left}
+table.sensors{font-size:12px}
+table.sensors td.w{max-width:150px}
 .scroll{max-height:420px;overflow-y:auto;display:inline-block;margin-top:8px}
 tr.bad td{background:#fff4f0}
 .yes{color:#176b1e;font-weight:bold}
@@ -70,19 +72,40 @@ tr.bad td{background:#fff4f0}
 .summary{font-size:15px;margin:10px 0}
 ";
 
+/// The estimate in maintenance units (1/256 NM, ACP) where the console
+/// takes them; None where the report's unit is already the console's.
+fn maintenance_text(e: Estimate, v: Option<f64>, sigma: Option<f64>) -> Option<String> {
+    use super::corrections::{DEG_PER_ACP, METRES_PER_NM256};
+    // Two decimals of an ACP: azimuth sigmas are a few hundredths of one.
+    let (per, unit, d) = match e {
+        Estimate::RangeOffset => (METRES_PER_NM256, "NM/256", 1),
+        Estimate::AzimuthBias => (DEG_PER_ACP, "ACP", 2),
+        Estimate::RangeGain | Estimate::TimeOffset => return None,
+    };
+    let v = v?;
+    Some(match sigma {
+        Some(s) => format!("{:+.d$} ± {:.d$} {unit}", v / per, s / per),
+        None => format!("{:+.d$} {unit}", v / per),
+    })
+}
+
 fn sensor_row(out: &mut String, s: &SensorReport, c: &SensorCorrection, colour: &str) {
     let cls = if c.recommended { "" } else { " class=\"bad\"" };
+    let about: Vec<&str> = [s.name.as_deref(), s.kind.as_deref()]
+        .into_iter()
+        .flatten()
+        .filter(|t| !t.is_empty())
+        .collect();
     let _ = write!(
         out,
-        "<tr{cls}><td class=\"l\"><span class=\"swatch\" style=\"background:{colour}\"></span><b>{}</b></td><td class=\"l\">{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
+        "<tr{cls}><td class=\"w\"><span class=\"swatch\" style=\"background:{colour}\"></span><b>{}</b><br><span class=\"act\">{}</span></td><td class=\"l\">{}</td><td>{}<br><span class=\"act\">{} assoc.</span></td><td>{}<br><span class=\"act\">{} samples</span></td>",
         esc(&s.id),
-        esc(s.name.as_deref().unwrap_or("")),
-        esc(s.kind.as_deref().unwrap_or("")),
+        esc(&about.join(" · ")),
         esc(s.group.as_deref().unwrap_or("—")),
         s.plots,
         s.associated_plots,
+        s.weight.map(|v| format!("{v:.0}")).unwrap_or_else(|| "—".into()),
         s.samples.map(|v| v.to_string()).unwrap_or_else(|| "—".into()),
-        s.weight.map(|v| format!("{v:.1}")).unwrap_or_else(|| "—".into()),
     );
     for ((e, v, sigma), (_, action)) in s.estimates().into_iter().zip(c.actions()) {
         let cls = if action == super::corrections::APPLY {
@@ -90,39 +113,37 @@ fn sensor_row(out: &mut String, s: &SensorReport, c: &SensorCorrection, colour: 
         } else {
             "act"
         };
+        let console = maintenance_text(e, v, sigma)
+            .map(|t| format!("<br><span class=\"act\">{}</span>", esc(&t)))
+            .unwrap_or_default();
         let _ = write!(
             out,
-            "<td>{}<br><span class=\"{cls}\">{}</span></td>",
+            "<td>{}{console}<br><span class=\"{cls}\">{}</span></td>",
             esc(&estimate_text(e, v, sigma)),
             esc(action)
         );
     }
-    let corr = if s.correctable {
-        "<span class=\"yes\">yes</span>".to_string()
-    } else {
-        "<span class=\"no\">no</span>".to_string()
-    };
-    let rec = if c.recommended {
-        format!("<span class=\"yes\">apply {}</span>", c.apply_count)
-    } else {
-        format!(
-            "<span class=\"no\">hold</span> {}",
+    let rec = match (s.correctable, c.recommended) {
+        (_, true) => format!("<span class=\"yes\">apply {}</span>", c.apply_count),
+        (true, false) => format!(
+            "<span class=\"no\">hold</span><br><span class=\"act\">{}</span>",
             esc(c.reason.as_deref().unwrap_or(""))
-        )
+        ),
+        (false, false) => format!(
+            "<span class=\"no\">not correctable</span><br><span class=\"act\">{}</span>",
+            esc(c.reason.as_deref().unwrap_or(""))
+        ),
     };
-    let _ = writeln!(
-        out,
-        "<td class=\"l\">{corr}</td><td class=\"l\">{rec}</td></tr>"
-    );
+    let _ = writeln!(out, "<td class=\"w\">{rec}</td></tr>");
 }
 
 fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
     let colours = charts::sensor_colours(r);
-    out.push_str("<table><tr><th class=\"l\">sensor</th><th class=\"l\">name</th><th class=\"l\">kind</th><th class=\"l\">group</th><th>plots</th><th>associated</th><th>samples</th><th>weight</th>");
+    out.push_str("<table class=\"sensors\"><tr><th class=\"l\">sensor</th><th class=\"l\">group</th><th>plots</th><th title=\"decayed sample count of the spatial fit (effective number of deviation samples)\">weight</th>");
     for e in Estimate::ALL {
         let _ = write!(out, "<th>{} ({})</th>", e.label(), e.unit());
     }
-    out.push_str("<th class=\"l\">correctable</th><th class=\"l\">recommendation</th></tr>\n");
+    out.push_str("<th class=\"l\">recommendation</th></tr>\n");
     for (s, c) in r.sensors.iter().zip(&corr.sensors) {
         let colour = colours
             .get(s.id.as_str())
@@ -133,7 +154,7 @@ fn sensors_table(out: &mut String, r: &Report, corr: &Corrections) {
     out.push_str("</table>\n");
     let _ = writeln!(
         out,
-        "<p class=\"cap\" style=\"max-width:1100px\">Estimates ± one standard error, each with its action: {}. {} {}</p>",
+        "<p class=\"cap\" style=\"max-width:1100px\">Estimates ± one standard error, in console units below (1/256 NM, azimuth change pulses of 360/16384 deg), each with its action: {}. Weight: the effective (decayed) number of deviation samples of the sensor's fit. {} {}</p>",
         esc(&corr.apply_rule.describe()),
         esc(&corr.sign_convention),
         esc(&corr.time_offsets),
@@ -158,11 +179,11 @@ fn registration(out: &mut String, r: &Report) {
         reg.segments.misfit,
         reg.segments.rejected_plots,
     );
-    out.push_str("<table><tr><th class=\"l\">sensor</th>");
+    out.push_str("<table class=\"sensors\"><tr><th class=\"l\">sensor</th>");
     for e in Estimate::ALL {
         let _ = write!(
             out,
-            "<th>{0} registration</th><th>{0} online</th><th>difference</th>",
+            "<th>{}<br><span class=\"act\">registration / online / difference</span></th>",
             esc(&format!("{} ({})", e.label(), e.unit()))
         );
     }
@@ -181,7 +202,7 @@ fn registration(out: &mut String, r: &Report) {
             };
             let _ = write!(
                 out,
-                "<td>{}</td><td>{}</td><td>{}</td>",
+                "<td>{}<br><span class=\"act\">online {}</span><br><span class=\"act\">difference {}</span></td>",
                 esc(&estimate_text(e, v, sg)),
                 esc(&estimate_text(e, ov, os)),
                 esc(&diff)
@@ -216,6 +237,31 @@ fn registration(out: &mut String, r: &Report) {
     }
 }
 
+/// Figure 3-1 of Konle's paper, when the run has a comparison replay.
+fn track_picture(out: &mut String, data: &RunData) -> Result<(), ReportError> {
+    let Some(p) = &data.picture else {
+        return Ok(());
+    };
+    out.push_str("<h2>Tracks and plots without and with bias control</h2>\n");
+    let markers: Vec<String> = charts::picture_sensors(p)
+        .iter()
+        .enumerate()
+        .map(|(k, id)| format!("{id} {}", charts::marker_name(k)))
+        .collect();
+    let caption = format!(
+        "The busiest {:.0} x {:.0} km area with tracks of several sensors (centre {:.3}°, {:.3}°), {} to {} UTC: confirmed tracks (lines) and the plots correlated to them, coloured by track; marker by sensor ({}). Left: the same store replayed without bias control over the last minutes of the night (from a cold start, raw plots). Right: this run, plots as corrected by the bias control. RMS deviation: predicted track minus plot. After Konle, Figure 3-1.",
+        p.side_m / 1e3,
+        p.side_m / 1e3,
+        p.centre_lat_deg,
+        p.centre_lon_deg,
+        utc(p.span_ns[0]),
+        utc(p.span_ns[1]),
+        markers.join(", ")
+    );
+    figure(out, &charts::track_picture(p)?, &caption);
+    Ok(())
+}
+
 fn figure(out: &mut String, svg: &str, caption: &str) {
     let _ = writeln!(
         out,
@@ -244,7 +290,8 @@ fn robust_scale(cells: &[ResidualCell], kind: ResidualKind) -> f64 {
     charts::nice_scale(v[i])
 }
 
-fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
+fn network(out: &mut String, data: &RunData) -> Result<(), ReportError> {
+    let r = &data.report;
     out.push_str("<div class=\"grid\">");
     let unsited: Vec<&str> = r
         .sensors
@@ -252,12 +299,12 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
         .filter(|s| s.lat_deg.is_none() || s.lon_deg.is_none())
         .map(|s| s.id.as_str())
         .collect();
-    match charts::site_map(r)? {
+    match charts::site_map(r, &data.coverage_m)? {
         Some(svg) => figure(
             out,
             &svg,
             &format!(
-                "Sensor sites, coloured by group (grey: no group). Lines: overlap, width by weight (number); red dashed: weak link.{}",
+                "Sensor sites and coverage (max_range_m of the sensor description), coloured by group (grey: no group). Grey lines: overlap, width by pair weight (effective number of time-difference samples; written on the line when there are few pairs); red dashed: a weak link, split off from its group. Lines bend around sites they would cross.{}",
                 if unsited.is_empty() {
                     String::new()
                 } else {
@@ -280,9 +327,18 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
             .get(g.id.as_str())
             .map(|&c| charts::css(c))
             .unwrap_or_default();
+        // A weak link joins a loosely coupled group to the rest: listed
+        // under the group that was split off, not under the core too.
+        let loose_of = |id: &str| {
+            r.sensor(id)
+                .and_then(|s| s.group.as_deref())
+                .and_then(|gid| r.groups.iter().find(|x| x.id == gid))
+                .is_some_and(|x| x.loosely_coupled)
+        };
         let links: Vec<String> = g
             .weak_links
             .iter()
+            .filter(|[a, b]| g.loosely_coupled || !(loose_of(a) || loose_of(b)))
             .map(|[a, b]| format!("{a}–{b}"))
             .collect();
         let _ = writeln!(
@@ -296,7 +352,7 @@ fn network(out: &mut String, r: &Report) -> Result<(), ReportError> {
         );
     }
     out.push_str("</table>\n");
-    out.push_str("<div class=\"scroll\"><table><tr><th class=\"l\">pair</th><th>weight</th><th>tracks</th><th>Δt (ms)</th></tr>\n");
+    out.push_str("<div class=\"scroll\"><table><tr><th class=\"l\">pair</th><th title=\"effective (decayed) number of time-difference samples\">weight (samples)</th><th>tracks</th><th>Δt (ms)</th></tr>\n");
     for p in &r.pairs {
         let _ = writeln!(
             out,
@@ -491,34 +547,39 @@ pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError>
     sensors_table(&mut out, r, corr);
 
     registration(&mut out, r);
+    track_picture(&mut out, data)?;
 
-    out.push_str("<h2>Convergence of the estimates</h2>\n<div class=\"grid\">");
+    out.push_str("<h2>Convergence of the estimates</h2>\n");
     let t0 = r
         .time_range_ns
         .map(|t| t[0])
         .or_else(|| data.history.iter().map(|h| h.time_ns).min())
         .unwrap_or(0);
+    let t1 = r
+        .time_range_ns
+        .map(|t| t[1])
+        .or_else(|| data.history.iter().map(|h| h.time_ns).max())
+        .unwrap_or(t0);
+    let axis = charts::TimeAxis::new(t0, t1);
+    let _ = writeln!(
+        out,
+        "<p class=\"cap\" style=\"max-width:1100px\">The online bias control's estimate of each sensor over the run ({}), with its ±1 sigma band; dashed: the reported value (title). Each panel is scaled to the settled part of the run (after its first quarter): larger start-up values run along the panel's edge.</p>",
+        esc(&axis.description())
+    );
     let mut any = false;
     for e in Estimate::ALL {
-        if let Some(svg) = charts::history_chart(r, &data.history, e, t0)? {
+        if let Some(svg) = charts::history_panels(r, &data.history, e, &axis)? {
             any = true;
-            figure(
-                &mut out,
-                &svg,
-                &format!(
-                    "{} per sensor over the run; dashed: final estimate.",
-                    e.label()
-                ),
-            );
+            let _ = writeln!(out, "<h3>{} ({})</h3>", esc(e.label()), esc(e.unit()));
+            let _ = writeln!(out, "<div class=\"fig\">{svg}</div>");
         }
     }
     if !any {
-        out.push_str("<p>No estimate history in this run.</p>");
+        out.push_str("<p>No estimate history in this run.</p>\n");
     }
-    out.push_str("</div>\n");
 
     out.push_str("<h2>Network: overlap, groups, clock differences</h2>\n");
-    network(&mut out, r)?;
+    network(&mut out, data)?;
     out.push_str("<h2>Residual maps</h2>\n");
     residuals(&mut out, data)?;
     out.push_str("<h2>Tracking and input</h2>\n");

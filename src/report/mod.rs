@@ -9,14 +9,17 @@ pub mod charts;
 pub mod columns;
 pub mod corrections;
 pub mod diff;
+pub mod export;
 pub mod html;
 pub mod markdown;
 pub mod model;
+pub mod picture;
 pub mod run;
 #[cfg(test)]
 pub(crate) mod testdata;
 pub mod trend;
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 pub use model::{Report, REPORT_FORMAT};
@@ -97,6 +100,25 @@ pub struct RunData {
     pub history: Vec<HistoryRow>,
     /// Sorted by (sensor, range_min_m, azimuth_min_deg).
     pub cells: Vec<ResidualCell>,
+    /// Instrumented range of each sensor whose description gives one
+    /// (`max_range_m`), for the site map's coverage circles.
+    pub coverage_m: BTreeMap<String, f64>,
+    /// Figure 3-1 (`with_picture`), absent without a comparison run.
+    pub picture: Option<picture::TrackPicture>,
+}
+
+impl RunData {
+    /// Adds Figure 3-1 from `without`, a replay of the run's last window
+    /// without bias control (`audit` makes one).
+    pub fn with_picture(
+        mut self,
+        run_dir: &Path,
+        without: &Path,
+        sensors: &[crate::model::Sensor],
+    ) -> Result<Self, ReportError> {
+        self.picture = picture::load(run_dir, without, sensors)?;
+        Ok(self)
+    }
 }
 
 /// Output choices.
@@ -150,10 +172,16 @@ pub fn build_report(
     } else {
         run::read_cells(&cells_path, &known)?
     };
+    let coverage_m = sensors
+        .iter()
+        .filter_map(|s| Some((s.id.clone(), s.max_range_m?)))
+        .collect();
     Ok(RunData {
         report,
         history,
         cells,
+        coverage_m,
+        picture: None,
     })
 }
 
@@ -174,6 +202,7 @@ pub fn write_reports(
     let html = html::render(data, &corr)?;
     let md = markdown::render(&data.report, &corr);
     std::fs::create_dir_all(out_dir).map_err(|e| ReportError::io(out_dir, e))?;
+    withdraw_outputs(out_dir)?;
     let files: [(&str, &[u8]); 5] = [
         ("report.json", &json),
         ("report.html", html.as_bytes()),
@@ -224,9 +253,25 @@ fn outputs_manifest(run_id: Option<&str>, files: &[(&str, &[u8])]) -> Vec<u8> {
 /// then the files it names): an audit that then fails leaves nothing that
 /// looks current.
 pub fn withdraw_outputs(out_dir: &Path) -> Result<(), ReportError> {
+    let ours = |name: &str| name == OUTPUTS_FILE || PUBLISHED_FILES.contains(&name);
     for name in std::iter::once(OUTPUTS_FILE).chain(PUBLISHED_FILES) {
         let p = out_dir.join(name);
         crate::util::remove_file_if_exists(&p).map_err(|e| ReportError::io(&p, e))?;
+    }
+    // A publication killed between its writes leaves temporary files of
+    // these names: debris of this folder's own outputs, nothing else.
+    let entries = match crate::util::sorted_dir_entries(out_dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(ReportError::io(out_dir, e)),
+    };
+    for e in entries {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let is_file = e.file_type().is_ok_and(|t| t.is_file());
+        if is_file && crate::util::temp_target(&name).is_some_and(ours) {
+            crate::util::remove_file_if_exists(&e.path())
+                .map_err(|err| ReportError::io(&e.path(), err))?;
+        }
     }
     Ok(())
 }
@@ -504,9 +549,26 @@ mod tests {
         }
     }
 
+    fn sigma_columns(n: usize) -> Vec<(&'static str, arrow_array::ArrayRef)> {
+        [
+            "range_offset_sigma_m",
+            "range_gain_sigma_ppm",
+            "azimuth_bias_sigma_deg",
+            "time_offset_sigma_ms",
+        ]
+        .into_iter()
+        .map(|c| {
+            (
+                c,
+                Arc::new(arrow_array::Float64Array::from(vec![1.0; n])) as arrow_array::ArrayRef,
+            )
+        })
+        .collect()
+    }
+
     #[test]
     fn non_finite_parquet_values_are_rejected() {
-        use arrow_array::{ArrayRef, Float64Array, Int64Array, StringArray};
+        use arrow_array::{ArrayRef, Float64Array, StringArray, TimestampNanosecondArray};
         let tmp = tempfile::tempdir().unwrap();
         make_run(tmp.path(), "run_basic");
         write_batch(
@@ -514,7 +576,8 @@ mod tests {
             vec![
                 (
                     "time_ns",
-                    Arc::new(Int64Array::from(vec![1i64, 2])) as ArrayRef,
+                    Arc::new(TimestampNanosecondArray::from(vec![1i64, 2]).with_timezone("UTC"))
+                        as ArrayRef,
                 ),
                 ("sensor", Arc::new(StringArray::from(vec!["R1", "R1"]))),
                 (
@@ -533,7 +596,10 @@ mod tests {
                     "time_offset_ms",
                     Arc::new(Float64Array::from(vec![0.0, 0.0])),
                 ),
-            ],
+            ]
+            .into_iter()
+            .chain(sigma_columns(2))
+            .collect(),
         );
         let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
         assert!(
@@ -555,10 +621,13 @@ mod tests {
                 ("range_gain_ppm", Arc::new(Float64Array::from(vec![1.0]))),
                 ("azimuth_bias_deg", Arc::new(Float64Array::from(vec![0.0]))),
                 ("time_offset_ms", Arc::new(Float64Array::from(vec![0.0]))),
-            ],
+            ]
+            .into_iter()
+            .chain(sigma_columns(1))
+            .collect(),
         );
         let e = build_report(tmp.path(), &[]).unwrap_err().to_string();
-        assert!(e.contains("time_ns") && e.contains("integer"), "{e}");
+        assert!(e.contains("time_ns") && e.contains("timestamp"), "{e}");
     }
 
     #[test]

@@ -178,6 +178,10 @@ pub struct HistoryRow {
     pub range_gain_ppm: Option<f64>,
     pub azimuth_bias_deg: Option<f64>,
     pub time_offset_ms: Option<f64>,
+    pub range_offset_sigma_m: Option<f64>,
+    pub range_gain_sigma_ppm: Option<f64>,
+    pub azimuth_bias_sigma_deg: Option<f64>,
+    pub time_offset_sigma_ms: Option<f64>,
 }
 
 /// Mean residual of one sensor in one coverage cell (residual_cells.parquet).
@@ -308,6 +312,10 @@ pub fn read_history(
         let rg = b.col("range_gain_ppm")?;
         let az = b.col("azimuth_bias_deg")?;
         let to = b.col("time_offset_ms")?;
+        let ros = b.col("range_offset_sigma_m")?;
+        let rgs = b.col("range_gain_sigma_ppm")?;
+        let azs = b.col("azimuth_bias_sigma_deg")?;
+        let tos = b.col("time_offset_sigma_ms")?;
         for r in 0..b.rows() {
             let id = sensor.str(r)?;
             if !known(id) {
@@ -317,12 +325,16 @@ pub fn read_history(
                 ));
             }
             rows.push(HistoryRow {
-                time_ns: time.i64(r)?,
+                time_ns: time.time_ns(r)?,
                 sensor: id.to_string(),
                 range_offset_m: ro.opt_f64(r)?,
                 range_gain_ppm: rg.opt_f64(r)?,
                 azimuth_bias_deg: az.opt_f64(r)?,
                 time_offset_ms: to.opt_f64(r)?,
+                range_offset_sigma_m: ros.opt_f64(r)?,
+                range_gain_sigma_ppm: rgs.opt_f64(r)?,
+                azimuth_bias_sigma_deg: azs.opt_f64(r)?,
+                time_offset_sigma_ms: tos.opt_f64(r)?,
             });
         }
         Ok(())

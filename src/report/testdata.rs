@@ -7,7 +7,9 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array};
+use arrow_array::{
+    ArrayRef, Float64Array, RecordBatch, StringArray, TimestampNanosecondArray, UInt64Array,
+};
 use arrow_schema::{Field, Schema};
 use parquet::arrow::ArrowWriter;
 
@@ -76,6 +78,7 @@ fn finals(variant: &str) -> [[Option<f64>; 4]; 5] {
 pub fn write_history(path: &Path, variant: &str) {
     let (mut t, mut s) = (Vec::new(), Vec::new());
     let mut cols: [Vec<Option<f64>>; 4] = Default::default();
+    let mut sigmas: [Vec<Option<f64>>; 4] = Default::default();
     let finals = finals(variant);
     let scales = [6.0, 25.0, 0.01, 4.0];
     for (i, id) in SENSORS.iter().enumerate() {
@@ -91,19 +94,29 @@ pub fn write_history(path: &Path, variant: &str) {
                         scales[j] * (minutes / 17.0 + i as f64 + j as f64).sin() * settle.sqrt();
                     f * (1.0 - settle) + wobble
                 }));
+                // Standard errors shrink as the run goes on.
+                sigmas[j].push(finals[i][j].map(|_| scales[j] * (0.2 + settle)));
             }
         }
     }
     let [ro, rg, az, to] = cols;
+    let [ros, rgs, azs, tos] = sigmas;
     write_batch(
         path,
         vec![
-            ("time_ns", Arc::new(Int64Array::from(t)) as ArrayRef),
+            (
+                "time_ns",
+                Arc::new(TimestampNanosecondArray::from(t).with_timezone("UTC")) as ArrayRef,
+            ),
             ("sensor", Arc::new(StringArray::from(s))),
             ("range_offset_m", Arc::new(Float64Array::from(ro))),
             ("range_gain_ppm", Arc::new(Float64Array::from(rg))),
             ("azimuth_bias_deg", Arc::new(Float64Array::from(az))),
             ("time_offset_ms", Arc::new(Float64Array::from(to))),
+            ("range_offset_sigma_m", Arc::new(Float64Array::from(ros))),
+            ("range_gain_sigma_ppm", Arc::new(Float64Array::from(rgs))),
+            ("azimuth_bias_sigma_deg", Arc::new(Float64Array::from(azs))),
+            ("time_offset_sigma_ms", Arc::new(Float64Array::from(tos))),
         ],
     );
 }
@@ -232,7 +245,11 @@ pub fn write_associations(path: &Path, variant: &str) {
         vec![
             ("plot_id", Arc::new(UInt64Array::from(pid)) as ArrayRef),
             ("sensor", Arc::new(StringArray::from(s))),
-            ("time_ns", Arc::new(Int64Array::from(t))),
+            // As the replay writes it (docs/run-format.md).
+            (
+                "time_ns",
+                Arc::new(arrow_array::TimestampNanosecondArray::from(t).with_timezone("UTC")),
+            ),
             ("track_id", Arc::new(UInt64Array::from(tid))),
             ("outcome", Arc::new(StringArray::from(o))),
             ("distance2", Arc::new(Float64Array::from(d2))),

@@ -194,7 +194,9 @@ pub struct PendingFile {
 impl PendingFile {
     /// Renames the temporary file into place.
     pub fn commit(&self) -> Result<(), StoreError> {
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| StoreError::io(&self.path, e))
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| StoreError::io(&self.path, e))?;
+        crate::util::sync_parent(&self.path);
+        Ok(())
     }
     /// Removes the temporary file (an aborted ingest).
     pub fn discard(&self) {

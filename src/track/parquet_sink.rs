@@ -12,11 +12,12 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
+use arrow_array::builder::StringBuilder;
 use arrow_array::{
-    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt16Array,
-    UInt32Array, UInt64Array,
+    ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, TimestampNanosecondArray,
+    UInt64Array,
 };
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_schema::{DataType, Field, Schema, SchemaRef, TimeUnit};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, Encoding, ZstdLevel};
 use parquet::file::properties::{WriterProperties, WriterPropertiesBuilder};
@@ -147,7 +148,9 @@ impl<R: Send + 'static> TableWriter<R> {
             self.send()?;
         }
         self.join()?;
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| err(self.name, e))
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| err(self.name, e))?;
+        crate::util::sync_parent(&self.path);
+        Ok(())
     }
 }
 
@@ -174,7 +177,7 @@ fn zstd() -> Compression {
 /// How each column of a replay table is stored. Chosen by measuring every
 /// encoding per column on a 15 min GIADS replay (docs/profile-replay.md):
 /// dictionaries only where values repeat within a row group (sensor and
-/// outcome strings, track ids, Mode 3/A and Mode S codes); elsewhere a
+/// outcome strings, track ids, Mode 3/A and Mode S code strings); elsewhere a
 /// dictionary grows to its size limit, falls back to plain and costs several
 /// times the CPU of the encodings below. Readers see the same logical
 /// schema; only the physical encoding differs.
@@ -188,6 +191,7 @@ fn column_props(mut b: WriterPropertiesBuilder, schema: &Schema) -> WriterProper
                 b.set_column_dictionary_enabled(col, true)
             }
             // Near-monotone: deltas fit in a few bits, nothing left for zstd.
+            // A timestamp's physical type is INT64, which this encoding takes.
             ("time_ns", _) => b
                 .set_column_encoding(col.clone(), Encoding::DELTA_BINARY_PACKED)
                 .set_column_compression(col, Compression::UNCOMPRESSED),
@@ -211,8 +215,42 @@ fn f64_col<R>(rows: &[R], f: impl Fn(&R) -> f64) -> ArrayRef {
 fn u64_col<R>(rows: &[R], f: impl Fn(&R) -> u64) -> ArrayRef {
     Arc::new(UInt64Array::from_iter_values(rows.iter().map(f)))
 }
-fn i64_col<R>(rows: &[R], f: impl Fn(&R) -> i64) -> ArrayRef {
-    Arc::new(Int64Array::from_iter_values(rows.iter().map(f)))
+fn opt_f64_col<R>(rows: &[R], f: impl Fn(&R) -> Option<f64>) -> ArrayRef {
+    Arc::new(Float64Array::from_iter(rows.iter().map(f)))
+}
+/// The time zone of every `time_ns` column: instants, ns since the epoch.
+pub const TIME_ZONE: &str = "UTC";
+/// `time_ns`: Arrow Timestamp(ns, "UTC"), in Parquet TIMESTAMP(NANOS,
+/// isAdjustedToUTC = true) on a physical INT64.
+pub fn time_type() -> DataType {
+    DataType::Timestamp(TimeUnit::Nanosecond, Some(TIME_ZONE.into()))
+}
+fn time_col<R>(rows: &[R], f: impl Fn(&R) -> i64) -> ArrayRef {
+    Arc::new(
+        TimestampNanosecondArray::from_iter_values(rows.iter().map(f)).with_timezone(TIME_ZONE),
+    )
+}
+/// Codes as CONTRACT.md section 1 writes them (`model::format_mode3a`,
+/// `model::format_mode_s`): Mode 3/A as four octal digits, Mode S as six
+/// upper-case hex digits; written into one buffer, no string per row.
+fn code_col<R>(rows: &[R], f: impl Fn(&R) -> Option<u32>, hex: bool) -> ArrayRef {
+    use std::fmt::Write;
+    let width = if hex { 6 } else { 4 };
+    let mut b = StringBuilder::with_capacity(rows.len(), rows.len() * width);
+    for r in rows {
+        match f(r) {
+            Some(c) if hex => {
+                let _ = write!(b, "{:06X}", c & 0xFF_FFFF);
+                b.append_value("");
+            }
+            Some(c) => {
+                let _ = write!(b, "{:04o}", c & 0o7777);
+                b.append_value("");
+            }
+            None => b.append_null(),
+        }
+    }
+    Arc::new(b.finish())
 }
 fn sensor_col<R>(rows: &[R], sensors: &[String], f: impl Fn(&R) -> u16) -> ArrayRef {
     Arc::new(StringArray::from_iter_values(
@@ -232,14 +270,14 @@ fn nullable(name: &str, t: DataType) -> Field {
 
 pub fn tracks_schema() -> SchemaRef {
     use DataType::*;
-    let mut f = vec![field("track_id", UInt64), field("time_ns", Int64)];
+    let mut f = vec![field("track_id", UInt64), field("time_ns", time_type())];
+    for n in ["x_m", "y_m", "vx_mps", "vy_mps"] {
+        f.push(field(n, Float64));
+    }
+    // Null while the track has no Mode C height (never the default guess).
+    f.push(nullable("alt_m", Float64));
+    f.push(nullable("alt_rate_mps", Float64));
     for n in [
-        "x_m",
-        "y_m",
-        "vx_mps",
-        "vy_mps",
-        "alt_m",
-        "alt_rate_mps",
         "p_xx",
         "p_xy",
         "p_yy",
@@ -255,8 +293,8 @@ pub fn tracks_schema() -> SchemaRef {
     f.push(field("confirmed", Boolean));
     f.push(field("lat_deg", Float64));
     f.push(field("lon_deg", Float64));
-    f.push(nullable("mode3a", UInt16));
-    f.push(nullable("mode_s", UInt32));
+    f.push(nullable("mode3a", Utf8));
+    f.push(nullable("mode_s", Utf8));
     Arc::new(Schema::new(f))
 }
 
@@ -266,13 +304,13 @@ fn encode_tracks(
 ) -> Result<RecordBatch, arrow_schema::ArrowError> {
     let cols: Vec<ArrayRef> = vec![
         u64_col(rows, |r| r.track_id),
-        i64_col(rows, |r| r.time_ns),
+        time_col(rows, |r| r.time_ns),
         f64_col(rows, |r| r.x_m),
         f64_col(rows, |r| r.y_m),
         f64_col(rows, |r| r.vx_mps),
         f64_col(rows, |r| r.vy_mps),
-        f64_col(rows, |r| r.alt_m),
-        f64_col(rows, |r| r.alt_rate_mps),
+        opt_f64_col(rows, |r| r.alt_m),
+        opt_f64_col(rows, |r| r.alt_rate_mps),
         f64_col(rows, |r| r.p_xx),
         f64_col(rows, |r| r.p_xy),
         f64_col(rows, |r| r.p_yy),
@@ -285,12 +323,8 @@ fn encode_tracks(
         bool_col(rows, |r| r.confirmed),
         f64_col(rows, |r| r.lat_deg),
         f64_col(rows, |r| r.lon_deg),
-        Arc::new(UInt16Array::from(
-            rows.iter().map(|r| r.mode3a).collect::<Vec<_>>(),
-        )),
-        Arc::new(UInt32Array::from(
-            rows.iter().map(|r| r.mode_s).collect::<Vec<_>>(),
-        )),
+        code_col(rows, |r| r.mode3a.map(u32::from), false),
+        code_col(rows, |r| r.mode_s, true),
     ];
     RecordBatch::try_new(tracks_schema(), cols)
 }
@@ -300,7 +334,7 @@ pub fn associations_schema() -> SchemaRef {
     Arc::new(Schema::new(vec![
         field("plot_id", UInt64),
         field("sensor", Utf8),
-        field("time_ns", Int64),
+        field("time_ns", time_type()),
         nullable("track_id", UInt64),
         field("outcome", Utf8),
         nullable("distance2", Float64),
@@ -314,7 +348,7 @@ fn encode_associations(
     let cols: Vec<ArrayRef> = vec![
         u64_col(rows, |r| r.plot_id),
         sensor_col(rows, sensors, |r| r.sensor),
-        i64_col(rows, |r| r.time_ns),
+        time_col(rows, |r| r.time_ns),
         Arc::new(UInt64Array::from(
             rows.iter().map(|r| r.track_id).collect::<Vec<_>>(),
         )),
@@ -334,7 +368,7 @@ pub fn residuals_schema() -> SchemaRef {
         field("plot_id", UInt64),
         field("track_id", UInt64),
         field("sensor", Utf8),
-        field("time_ns", Int64),
+        field("time_ns", time_type()),
     ];
     for n in [
         "dx_m",
@@ -361,7 +395,7 @@ fn encode_residuals(
         u64_col(rows, |r| r.plot_id),
         u64_col(rows, |r| r.track_id),
         sensor_col(rows, sensors, |r| r.sensor),
-        i64_col(rows, |r| r.time_ns),
+        time_col(rows, |r| r.time_ns),
         f64_col(rows, |r| r.dx_m),
         f64_col(rows, |r| r.dy_m),
         f64_col(rows, |r| r.d_range_m),
@@ -490,12 +524,25 @@ mod tests {
             })
             .collect()
     }
-    fn i64s(b: &[RecordBatch], name: &str) -> Vec<i64> {
+    fn times(b: &[RecordBatch], name: &str) -> Vec<i64> {
         b.iter()
             .flat_map(|b| {
                 let a = b.column_by_name(name).unwrap();
-                let a = a.as_any().downcast_ref::<Int64Array>().unwrap();
+                assert_eq!(a.data_type(), &time_type(), "{name}");
+                let a = a
+                    .as_any()
+                    .downcast_ref::<TimestampNanosecondArray>()
+                    .unwrap();
                 a.values().to_vec()
+            })
+            .collect()
+    }
+    fn opt_strs(b: &[RecordBatch], name: &str) -> Vec<Option<String>> {
+        b.iter()
+            .flat_map(|b| {
+                let a = b.column_by_name(name).unwrap();
+                let a = a.as_any().downcast_ref::<StringArray>().unwrap();
+                a.iter().map(|s| s.map(str::to_string)).collect::<Vec<_>>()
             })
             .collect()
     }
@@ -585,33 +632,36 @@ mod tests {
                 any::<bool>(),
             ),
             proptest::collection::vec(float(), 15),
+            any::<bool>(),
             proptest::option::of(0u16..0o10000),
             proptest::option::of(0u32..0x100_0000),
         )
             .prop_map(
-                |((track_id, time_ns, sensor, plot_id, confirmed), f, mode3a, mode_s)| TrackRow {
-                    track_id,
-                    time_ns,
-                    x_m: f[0],
-                    y_m: f[1],
-                    vx_mps: f[2],
-                    vy_mps: f[3],
-                    alt_m: f[4],
-                    alt_rate_mps: f[5],
-                    p_xx: f[6],
-                    p_xy: f[7],
-                    p_yy: f[8],
-                    p_vxvx: f[9],
-                    p_vyvy: f[10],
-                    mode_cv: f[11],
-                    mode_turn: f[12],
-                    sensor,
-                    plot_id,
-                    confirmed,
-                    lat_deg: f[13],
-                    lon_deg: f[14],
-                    mode3a,
-                    mode_s,
+                |((track_id, time_ns, sensor, plot_id, confirmed), f, height, mode3a, mode_s)| {
+                    TrackRow {
+                        track_id,
+                        time_ns,
+                        x_m: f[0],
+                        y_m: f[1],
+                        vx_mps: f[2],
+                        vy_mps: f[3],
+                        alt_m: height.then_some(f[4]),
+                        alt_rate_mps: height.then_some(f[5]),
+                        p_xx: f[6],
+                        p_xy: f[7],
+                        p_yy: f[8],
+                        p_vxvx: f[9],
+                        p_vyvy: f[10],
+                        mode_cv: f[11],
+                        mode_turn: f[12],
+                        sensor,
+                        plot_id,
+                        confirmed,
+                        lat_deg: f[13],
+                        lon_deg: f[14],
+                        mode3a,
+                        mode_s,
+                    }
                 },
             )
     }
@@ -658,13 +708,16 @@ mod tests {
 
             let b = read(&dir.path().join(TRACKS_FILE));
             prop_assert_eq!(u64s(&b, "track_id"), t.iter().map(|x| Some(x.track_id)).collect::<Vec<_>>());
-            prop_assert_eq!(i64s(&b, "time_ns"), t.iter().map(|x| x.time_ns).collect::<Vec<_>>());
+            prop_assert_eq!(times(&b, "time_ns"), t.iter().map(|x| x.time_ns).collect::<Vec<_>>());
             prop_assert_eq!(u64s(&b, "plot_id"), t.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
             prop_assert_eq!(strs(&b, "sensor"), t.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
-            let cols: [FloatCol<TrackRow>; 15] = [
+            prop_assert_eq!(f64s(&b, "alt_m"),
+                t.iter().map(|x| x.alt_m.map_or(1, f64::to_bits)).collect::<Vec<_>>());
+            prop_assert_eq!(f64s(&b, "alt_rate_mps"),
+                t.iter().map(|x| x.alt_rate_mps.map_or(1, f64::to_bits)).collect::<Vec<_>>());
+            let cols: [FloatCol<TrackRow>; 13] = [
                 ("x_m", |x| x.x_m), ("y_m", |x| x.y_m), ("vx_mps", |x| x.vx_mps),
-                ("vy_mps", |x| x.vy_mps), ("alt_m", |x| x.alt_m),
-                ("alt_rate_mps", |x| x.alt_rate_mps), ("p_xx", |x| x.p_xx),
+                ("vy_mps", |x| x.vy_mps), ("p_xx", |x| x.p_xx),
                 ("p_xy", |x| x.p_xy), ("p_yy", |x| x.p_yy), ("p_vxvx", |x| x.p_vxvx),
                 ("p_vyvy", |x| x.p_vyvy), ("mode_cv", |x| x.mode_cv),
                 ("mode_turn", |x| x.mode_turn), ("lat_deg", |x| x.lat_deg),
@@ -673,12 +726,17 @@ mod tests {
             for (name, f) in cols {
                 prop_assert_eq!(f64s(&b, name), bits(&t.iter().map(f).collect::<Vec<_>>()), "{}", name);
             }
-            let m3: Vec<Option<u16>> = b.iter().flat_map(|b| b.column_by_name("mode3a").unwrap()
-                .as_any().downcast_ref::<UInt16Array>().unwrap().iter().collect::<Vec<_>>()).collect();
-            prop_assert_eq!(m3, t.iter().map(|x| x.mode3a).collect::<Vec<_>>());
-            let ms: Vec<Option<u32>> = b.iter().flat_map(|b| b.column_by_name("mode_s").unwrap()
-                .as_any().downcast_ref::<UInt32Array>().unwrap().iter().collect::<Vec<_>>()).collect();
-            prop_assert_eq!(ms, t.iter().map(|x| x.mode_s).collect::<Vec<_>>());
+            // The codes as the contract writes them, and back to the same code.
+            prop_assert_eq!(opt_strs(&b, "mode3a"),
+                t.iter().map(|x| x.mode3a.map(crate::model::format_mode3a)).collect::<Vec<_>>());
+            prop_assert_eq!(opt_strs(&b, "mode_s"),
+                t.iter().map(|x| x.mode_s.map(crate::model::format_mode_s)).collect::<Vec<_>>());
+            for (s, x) in opt_strs(&b, "mode3a").iter().zip(&t) {
+                prop_assert_eq!(s.as_deref().map(|s| crate::model::parse_mode3a(s).unwrap()), x.mode3a);
+            }
+            for (s, x) in opt_strs(&b, "mode_s").iter().zip(&t) {
+                prop_assert_eq!(s.as_deref().map(|s| crate::model::parse_mode_s(s).unwrap()), x.mode_s);
+            }
             let conf: Vec<Option<bool>> = b.iter().flat_map(|b| b.column_by_name("confirmed").unwrap()
                 .as_any().downcast_ref::<BooleanArray>().unwrap().iter().collect::<Vec<_>>()).collect();
             prop_assert_eq!(conf, t.iter().map(|x| Some(x.confirmed)).collect::<Vec<_>>());
@@ -686,7 +744,7 @@ mod tests {
             let b = read(&dir.path().join(ASSOCIATIONS_FILE));
             prop_assert_eq!(u64s(&b, "plot_id"), a.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
             prop_assert_eq!(strs(&b, "sensor"), a.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
-            prop_assert_eq!(i64s(&b, "time_ns"), a.iter().map(|x| x.time_ns).collect::<Vec<_>>());
+            prop_assert_eq!(times(&b, "time_ns"), a.iter().map(|x| x.time_ns).collect::<Vec<_>>());
             prop_assert_eq!(u64s(&b, "track_id"), a.iter().map(|x| x.track_id).collect::<Vec<_>>());
             prop_assert_eq!(strs(&b, "outcome"), a.iter().map(|x| x.outcome.as_str().to_string()).collect::<Vec<_>>());
             prop_assert_eq!(f64s(&b, "distance2"),
@@ -696,7 +754,7 @@ mod tests {
             prop_assert_eq!(u64s(&b, "plot_id"), r.iter().map(|x| Some(x.plot_id)).collect::<Vec<_>>());
             prop_assert_eq!(u64s(&b, "track_id"), r.iter().map(|x| Some(x.track_id)).collect::<Vec<_>>());
             prop_assert_eq!(strs(&b, "sensor"), r.iter().map(|x| sensor(x.sensor)).collect::<Vec<_>>());
-            prop_assert_eq!(i64s(&b, "time_ns"), r.iter().map(|x| x.time_ns).collect::<Vec<_>>());
+            prop_assert_eq!(times(&b, "time_ns"), r.iter().map(|x| x.time_ns).collect::<Vec<_>>());
             let cols: [FloatCol<ResidualRow>; 9] = [
                 ("dx_m", |x| x.dx_m), ("dy_m", |x| x.dy_m), ("d_range_m", |x| x.d_range_m),
                 ("d_azimuth_deg", |x| x.d_azimuth_deg), ("s_xx", |x| x.s_xx),
@@ -771,5 +829,110 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// What an analyst's tool sees: `time_ns` a UTC nanosecond timestamp in
+    /// the Parquet schema itself (not only in the embedded Arrow schema),
+    /// `alt_m` null for a track without a Mode C height, codes as text.
+    #[test]
+    fn analyst_types_and_null_height() {
+        use parquet::basic::{LogicalType, TimeUnit as PqUnit};
+        let dir = tempfile::tempdir().unwrap();
+        let row = |id: u64, alt: Option<f64>, m3: Option<u16>, ms: Option<u32>| TrackRow {
+            track_id: id,
+            time_ns: 1_767_225_600_123_456_789 + id as i64,
+            x_m: 1.0,
+            y_m: 2.0,
+            vx_mps: 3.0,
+            vy_mps: 4.0,
+            alt_m: alt,
+            alt_rate_mps: alt.map(|_| -2.5),
+            p_xx: 1.0,
+            p_xy: 0.0,
+            p_yy: 1.0,
+            p_vxvx: 1.0,
+            p_vyvy: 1.0,
+            mode_cv: 0.9,
+            mode_turn: 0.1,
+            sensor: 0,
+            plot_id: id * 7,
+            confirmed: true,
+            lat_deg: 50.0,
+            lon_deg: 8.0,
+            mode3a: m3,
+            mode_s: ms,
+        };
+        let t = [
+            row(1, Some(10_668.0), Some(0o1234), Some(0x3C4A5F)),
+            row(2, None, None, None),
+            row(3, Some(300.0), Some(0o0007), Some(0x00_0A0B)),
+        ];
+        let a = [AssociationRow {
+            plot_id: 7,
+            sensor: 2,
+            time_ns: 5,
+            track_id: None,
+            outcome: Outcome::Clutter,
+            distance2: None,
+        }];
+        write(dir.path(), 2, &t, &a, &[]).unwrap();
+        for file in [TRACKS_FILE, ASSOCIATIONS_FILE, RESIDUALS_FILE] {
+            let path = dir.path().join(file);
+            let b = ParquetRecordBatchReaderBuilder::try_new(File::open(&path).unwrap()).unwrap();
+            let f = b.schema().field_with_name("time_ns").unwrap().clone();
+            assert_eq!(
+                f.data_type(),
+                &DataType::Timestamp(TimeUnit::Nanosecond, Some("UTC".into())),
+                "{file}"
+            );
+            assert!(!f.is_nullable(), "{file}");
+            let col = b
+                .parquet_schema()
+                .columns()
+                .iter()
+                .find(|c| c.name() == "time_ns")
+                .unwrap()
+                .clone();
+            assert_eq!(col.physical_type(), parquet::basic::Type::INT64, "{file}");
+            assert_eq!(
+                col.logical_type_ref(),
+                Some(&LogicalType::timestamp(true, PqUnit::NANOS)),
+                "{file}"
+            );
+        }
+        let b = read(&dir.path().join(TRACKS_FILE));
+        assert_eq!(
+            times(&b, "time_ns"),
+            t.iter().map(|r| r.time_ns).collect::<Vec<_>>()
+        );
+        let alt: Vec<Option<f64>> = b
+            .iter()
+            .flat_map(|b| {
+                let a = b.column_by_name("alt_m").unwrap();
+                let a = a.as_any().downcast_ref::<Float64Array>().unwrap();
+                a.iter().collect::<Vec<_>>()
+            })
+            .collect();
+        assert_eq!(alt, [Some(10_668.0), None, Some(300.0)]);
+        assert_eq!(
+            f64s(&b, "alt_rate_mps")[1],
+            1,
+            "the rate is null with the height"
+        );
+        let s = |v: &[Option<&str>]| v.iter().map(|x| x.map(str::to_string)).collect::<Vec<_>>();
+        assert_eq!(
+            opt_strs(&b, "mode3a"),
+            s(&[Some("1234"), None, Some("0007")])
+        );
+        assert_eq!(
+            opt_strs(&b, "mode_s"),
+            s(&[Some("3C4A5F"), None, Some("000A0B")])
+        );
+        let schema = tracks_schema();
+        for n in ["alt_m", "alt_rate_mps", "mode3a", "mode_s"] {
+            assert!(schema.field_with_name(n).unwrap().is_nullable(), "{n}");
+        }
+        let b = read(&dir.path().join(ASSOCIATIONS_FILE));
+        assert_eq!(times(&b, "time_ns"), [5]);
     }
 }

@@ -41,13 +41,18 @@ impl Outcome {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackRow {
     pub track_id: u64,
+    /// ns since the Unix epoch, UTC (after clock correction).
     pub time_ns: i64,
     pub x_m: f64,
     pub y_m: f64,
     pub vx_mps: f64,
     pub vy_mps: f64,
-    pub alt_m: f64,
-    pub alt_rate_mps: f64,
+    /// The track's height (m) and climb rate (m/s) from its Mode C filter;
+    /// `None` while the track has had no Mode C height (the filter then
+    /// holds only the configured default cruise height, which is not
+    /// written).
+    pub alt_m: Option<f64>,
+    pub alt_rate_mps: Option<f64>,
     pub p_xx: f64,
     pub p_xy: f64,
     pub p_yy: f64,
@@ -60,7 +65,9 @@ pub struct TrackRow {
     pub confirmed: bool,
     pub lat_deg: f64,
     pub lon_deg: f64,
+    /// The 12-bit Mode 3/A code (written as four octal digits).
     pub mode3a: Option<u16>,
+    /// The 24-bit Mode S address (written as six hex digits).
     pub mode_s: Option<u32>,
 }
 

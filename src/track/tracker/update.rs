@@ -226,6 +226,9 @@ impl Tracker {
         let (xc, pc) = tr.imm.combined();
         let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
         let (alt, _) = tr.alt.predict(adt, self.cfg.q_altitude);
+        // Without any Mode C the filter holds the default cruise height: a
+        // guess the projection needs, not a value to write.
+        let known = tr.alt.measured;
         let (lat, lon) = self
             .geo
             .plane
@@ -237,8 +240,8 @@ impl Tracker {
             y_m: xc[1],
             vx_mps: xc[2],
             vy_mps: xc[3],
-            alt_m: alt[0],
-            alt_rate_mps: alt[1],
+            alt_m: known.then_some(alt[0]),
+            alt_rate_mps: known.then_some(alt[1]),
             p_xx: pc[(0, 0)],
             p_xy: pc[(0, 1)],
             p_yy: pc[(1, 1)],

@@ -8,9 +8,16 @@ use std::collections::BTreeMap;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::model::{Estimate, Report};
-use super::run::{HistoryRow, ResidualCell};
+use super::model::Report;
+use super::run::ResidualCell;
 use super::ReportError;
+
+mod history;
+mod picture;
+mod sites;
+pub use history::{history_panels, TimeAxis};
+pub use picture::{marker_name, picture_sensors, track_picture};
+pub use sites::site_map;
 
 /// Tableau-10 then its light companions (Tableau-20 order): distinguishable
 /// and fixed, so the same sensor has the same colour in every figure.
@@ -154,15 +161,6 @@ pub fn coarsen(cells: &[&ResidualCell], max: usize) -> Vec<ResidualCell> {
         .collect()
 }
 
-fn history_value(r: &HistoryRow, e: Estimate) -> Option<f64> {
-    match e {
-        Estimate::RangeOffset => r.range_offset_m,
-        Estimate::RangeGain => r.range_gain_ppm,
-        Estimate::AzimuthBias => r.azimuth_bias_deg,
-        Estimate::TimeOffset => r.time_offset_ms,
-    }
-}
-
 /// Index of each sensor id in the report, for its colour.
 pub fn sensor_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
     report
@@ -173,107 +171,13 @@ pub fn sensor_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
         .collect()
 }
 
-/// One estimate of every sensor over time (hours since `t0_ns`), each
-/// sensor's final value as a dotted line. None when no sensor has a value.
-pub fn history_chart(
-    report: &Report,
-    history: &[HistoryRow],
-    e: Estimate,
-    t0_ns: i64,
-) -> Result<Option<String>, ReportError> {
-    let colours = sensor_colours(report);
-    let mut series: BTreeMap<&str, Vec<(f64, f64)>> = BTreeMap::new();
-    for r in history {
-        if let Some(v) = history_value(r, e) {
-            let h = (r.time_ns - t0_ns) as f64 / 3.6e12;
-            series.entry(r.sensor.as_str()).or_default().push((h, v));
-        }
+/// Decimals for tick labels of an axis spanning `span`: enough to tell
+/// neighbouring ticks (about five per axis) apart, no more.
+pub fn axis_decimals(span: f64) -> usize {
+    if !(span.is_finite() && span > 0.0) {
+        return 0;
     }
-    if series.is_empty() {
-        return Ok(None);
-    }
-    for pts in series.values_mut() {
-        *pts = thin(pts, MAX_LINE_POINTS);
-    }
-    let pts = series.values().flatten();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    for s in &report.sensors {
-        if let Some((_, Some(v), _)) = s.estimates().iter().find(|x| x.0 == e) {
-            if series.contains_key(s.id.as_str()) {
-                y0 = y0.min(*v);
-                y1 = y1.max(*v);
-            }
-        }
-    }
-    let x0 = x0.min(0.0);
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    let pad = ((y1 - y0) * 0.08).max(1e-9 + (y1.abs().max(y0.abs())) * 0.01);
-    let (y0, y1) = (y0 - pad, y1 + pad);
-
-    let mut buf = String::new();
-    {
-        // Tall enough for the legend inside the plot: one line per sensor.
-        let height = (90 + 15 * series.len() as u32).max(260);
-        let root = SVGBackend::with_string(&mut buf, (560, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(err("history chart"))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{} ({})", e.label(), e.unit()), ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(34)
-            .y_label_area_size(62)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err("history chart"))?;
-        let dec = e.decimals();
-        chart
-            .configure_mesh()
-            .x_desc("hours since start")
-            .x_labels(8)
-            .y_labels(6)
-            .y_label_formatter(&|v| format!("{v:.dec$}"))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(err("history chart"))?;
-        for (id, pts) in &series {
-            let c = colours.get(id).copied().unwrap_or(BLACK);
-            chart
-                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
-                .map_err(err("history chart"))?
-                .label(id.to_string())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
-                });
-            if let Some(s) = report.sensor(id) {
-                if let Some((_, Some(v), _)) = s.estimates().iter().find(|x| x.0 == e) {
-                    chart
-                        .draw_series(DashedLineSeries::new(
-                            [(x0, *v), (x1, *v)],
-                            4,
-                            4,
-                            c.stroke_width(1),
-                        ))
-                        .map_err(err("history chart"))?;
-                }
-            }
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(err("history chart"))?;
-        root.present().map_err(err("history chart"))?;
-    }
-    Ok(Some(buf))
+    (-(span / 5.0).log10()).ceil().clamp(0.0, 6.0) as usize
 }
 
 /// The pairwise clock-difference matrix t_row - t_col (ms) as a heat map;
@@ -290,7 +194,10 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
         }
     }
     let scale = nice_scale(dt.values().fold(0.0f64, |m, v| m.max(v.abs())));
-    let cell = (420 / n).clamp(28, 64) as i32;
+    // 20 sensors still fit 1000 px; the numbers shrink with the cells.
+    let cell = (600 / n).clamp(30, 64) as i32;
+    let value_px = (cell as f64 * 0.36).clamp(9.0, 13.0);
+    let id_px = (cell as f64 * 0.4).clamp(10.0, 13.0);
     let left = 70;
     let top = 40;
     let w = left + cell * n as i32 + 20;
@@ -299,9 +206,11 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
     {
         let root = SVGBackend::with_string(&mut buf, (w as u32, h as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(err("time matrix"))?;
-        let font = ("sans-serif", 13).into_font();
+        let font = ("sans-serif", id_px).into_font();
         let centre = TextStyle::from(font.clone()).pos(Pos::new(HPos::Center, VPos::Center));
         let right = TextStyle::from(font.clone()).pos(Pos::new(HPos::Right, VPos::Center));
+        let value = TextStyle::from(("sans-serif", value_px).into_font())
+            .pos(Pos::new(HPos::Center, VPos::Center));
         root.draw(&Text::new(
             "row minus column, ms",
             (left, 14),
@@ -344,6 +253,8 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
                 ))
                 .map_err(err("time matrix"))?;
                 let label = match v {
+                    // Whole milliseconds from 10 ms on: the digits fit the cell.
+                    Some(v) if v.abs() >= 9.95 => format!("{v:+.0}"),
                     Some(v) => format!("{v:+.1}"),
                     None if r == c => String::new(),
                     None => "-".to_string(),
@@ -352,7 +263,7 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
                     root.draw(&Text::new(
                         label,
                         (x + cell / 2, y + cell / 2),
-                        centre.clone(),
+                        value.clone(),
                     ))
                     .map_err(err("time matrix"))?;
                 }
@@ -390,38 +301,6 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
     Ok(buf)
 }
 
-/// Sites on a local east/north plane (km) around their mean position.
-fn site_plane(report: &Report) -> Vec<(&str, f64, f64)> {
-    let sites: Vec<(&str, f64, f64)> = report
-        .sensors
-        .iter()
-        .filter_map(|s| Some((s.id.as_str(), s.lat_deg?, s.lon_deg?)))
-        .collect();
-    if sites.is_empty() {
-        return Vec::new();
-    }
-    let lat0 = sites.iter().map(|s| s.1).sum::<f64>() / sites.len() as f64;
-    let lon0 = sites.iter().map(|s| s.2).sum::<f64>() / sites.len() as f64;
-    // Equirectangular is plenty for a sketch of sites a few hundred km apart.
-    let km_per_deg = 6371.0088 * std::f64::consts::PI / 180.0;
-    sites
-        .into_iter()
-        .map(|(id, lat, lon)| {
-            let mut dlon = lon - lon0;
-            if dlon > 180.0 {
-                dlon -= 360.0;
-            } else if dlon < -180.0 {
-                dlon += 360.0;
-            }
-            (
-                id,
-                dlon * km_per_deg * lat0.to_radians().cos(),
-                (lat - lat0) * km_per_deg,
-            )
-        })
-        .collect()
-}
-
 /// Colour of each group, by its index in the report's sorted group list.
 pub fn group_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
     report
@@ -430,117 +309,6 @@ pub fn group_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
         .enumerate()
         .map(|(i, g)| (g.id.as_str(), palette(i)))
         .collect()
-}
-
-/// The sensor sites with their overlap edges (stroke by weight), sites
-/// coloured by group, weak links dashed red. None without any site.
-pub fn site_map(report: &Report) -> Result<Option<String>, ReportError> {
-    let sites = site_plane(report);
-    if sites.is_empty() {
-        return Ok(None);
-    }
-    let pos: BTreeMap<&str, (f64, f64)> = sites.iter().map(|&(id, x, y)| (id, (x, y))).collect();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(_, x, y) in &sites {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    // Square extent so distances look like distances.
-    let half = ((x1 - x0).max(y1 - y0) / 2.0 * 1.2).max(10.0);
-    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let weak: Vec<(&str, &str)> = report
-        .groups
-        .iter()
-        .flat_map(|g| g.weak_links.iter().map(|[a, b]| (a.as_str(), b.as_str())))
-        .collect();
-    let wmax = report.pairs.iter().fold(0.0f64, |m, p| m.max(p.weight));
-    let gcol = group_colours(report);
-    let mut buf = String::new();
-    {
-        let root = SVGBackend::with_string(&mut buf, (440, 440)).into_drawing_area();
-        root.fill(&WHITE).map_err(err("site map"))?;
-        let mut chart = ChartBuilder::on(&root)
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(44)
-            .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))
-            .map_err(err("site map"))?;
-        chart
-            .configure_mesh()
-            .x_desc("east, km")
-            .y_desc("north, km")
-            .light_line_style(RGBColor(240, 240, 240))
-            .draw()
-            .map_err(err("site map"))?;
-        for p in &report.pairs {
-            let (Some(&a), Some(&b)) = (pos.get(p.a.as_str()), pos.get(p.b.as_str())) else {
-                continue;
-            };
-            let is_weak = weak.contains(&(p.a.as_str(), p.b.as_str()));
-            let width = if wmax > 0.0 {
-                1 + (7.0 * p.weight / wmax).round() as u32
-            } else {
-                1
-            };
-            if is_weak {
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        [a, b],
-                        8,
-                        6,
-                        RGBColor(214, 39, 40).stroke_width(width.max(2)),
-                    ))
-                    .map_err(err("site map"))?;
-            } else {
-                chart
-                    .draw_series(LineSeries::new(
-                        [a, b],
-                        RGBColor(90, 90, 90).stroke_width(width),
-                    ))
-                    .map_err(err("site map"))?;
-            }
-            let mid = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
-            let w = if p.weight < 10.0 {
-                format!("{:.1}", p.weight)
-            } else {
-                format!("{:.0}", p.weight)
-            };
-            let label = if is_weak { format!("weak {w}") } else { w };
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    label,
-                    mid,
-                    ("sans-serif", 11).into_font().color(&RGBColor(60, 60, 60)),
-                )))
-                .map_err(err("site map"))?;
-        }
-        for s in &report.sensors {
-            let Some(&(x, y)) = pos.get(s.id.as_str()) else {
-                continue;
-            };
-            let c = s
-                .group
-                .as_deref()
-                .and_then(|g| gcol.get(g).copied())
-                .unwrap_or(RGBColor(160, 160, 160));
-            let label = ("sans-serif", 14)
-                .into_font()
-                .style(FontStyle::Bold)
-                .into_text_style(&root)
-                .pos(Pos::new(HPos::Left, VPos::Bottom));
-            let site = EmptyElement::at((x, y))
-                + Circle::new((0, 0), 7, c.filled())
-                + Circle::new((0, 0), 7, BLACK.stroke_width(1))
-                + Text::new(s.id.clone(), (8, -6), label);
-            chart
-                .draw_series(std::iter::once(site))
-                .map_err(err("site map"))?;
-        }
-        root.present().map_err(err("site map"))?;
-    }
-    Ok(Some(buf))
 }
 
 /// Side of one polar residual map, pixels: three sensors fit a row.
