@@ -380,3 +380,77 @@ fn truncated_mcap_keeps_complete_chunks() {
         "{last:?}"
     );
 }
+
+/// One damaged length field in the middle of a pcap, pcapng or raw file
+/// costs that record or block, not the rest of the file: the reader
+/// resynchronises on the next valid one and quarantines the skipped bytes.
+#[test]
+fn one_bad_length_field_costs_one_datagram() {
+    let (grams, plots) = datagrams();
+    // At most this many plots ride in one datagram.
+    let per_gram = grams
+        .iter()
+        .map(|g| {
+            let mut n = 0;
+            radalign::ingest::asterix::codec::decode_stream(&g.bytes, |_, _| n += 1, |_| {});
+            n
+        })
+        .max()
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (m, ids) = (map(), ids());
+    for framing in [Framing::Pcap, Framing::Pcapng, Framing::Raw] {
+        let path = dir.path().join(format!("rec.{}", framing.name()));
+        write_recording(&path, framing, &grams).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        // The length field of a record or block near the middle.
+        let field = match framing {
+            Framing::Raw => {
+                let mut pos = 0;
+                while pos < bytes.len() / 2 {
+                    pos += u16::from_be_bytes([bytes[pos + 1], bytes[pos + 2]]) as usize;
+                }
+                bytes[pos + 1..pos + 3].copy_from_slice(&0xFFF0u16.to_be_bytes());
+                pos
+            }
+            _ => {
+                let offsets: Vec<u64> = capture::CaptureReader::new(&bytes)
+                    .unwrap()
+                    .map(|f| f.unwrap().offset)
+                    .collect();
+                let at = offsets[offsets.len() / 2] as usize;
+                let len_at = if framing == Framing::Pcap {
+                    at + 8
+                } else {
+                    at + 4
+                };
+                bytes[len_at..len_at + 4].copy_from_slice(&0x00FF_FFF0u32.to_le_bytes());
+                at
+            }
+        };
+        assert!(field > 0);
+        std::fs::write(&path, &bytes).unwrap();
+        let date = (framing == Framing::Raw).then(|| "2024-05-01".parse().unwrap());
+        let got = read_asterix_file(&path, &opts(&m, &ids, date)).unwrap();
+        let lost = plots.len() - got.plots.len();
+        assert!(
+            // (none when the damaged datagram held only a north marker)
+            lost <= per_gram,
+            "{framing:?}: {lost} of {} plots lost (one datagram holds at most {per_gram})",
+            plots.len()
+        );
+        let reasons: Vec<&str> = got.quarantine.iter().map(|q| q.reason.as_str()).collect();
+        assert!(
+            !got.quarantine.is_empty(),
+            "{framing:?}: the skipped bytes are quarantined"
+        );
+        if framing != Framing::Raw {
+            assert!(
+                reasons
+                    .iter()
+                    .any(|r| r.contains("bytes skipped to the next valid record")),
+                "{framing:?}: {reasons:?}"
+            );
+        }
+    }
+}

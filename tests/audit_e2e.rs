@@ -114,8 +114,9 @@ fn sample_audit_reproduces_committed_reports() {
 
 /// The panel title's track count and RMS deviation (m).
 fn panel_figures(html: &str, which: &str) -> (u32, f64) {
+    // The SVG writes a text element's content on a line of its own.
     let at = html
-        .find(&format!(">{which} bias control: "))
+        .find(&format!("\n{which} bias control: "))
         .unwrap_or_else(|| panic!("no {which:?} panel"));
     let rest = &html[at + which.len() + 16..];
     let tracks: u32 = rest.split(' ').next().unwrap().parse().unwrap();

@@ -368,9 +368,9 @@ fn inputs_that_hold_nothing_are_refused() {
 }
 
 /// A damaged store is refused, naming the part, instead of replayed as if
-/// it were whole: a part swapped for another sensor's (its row count no
-/// longer matches the manifest), and a part with flipped bytes (wild
-/// values or an undecodable page).
+/// it were whole: a part swapped for another sensor's, a part with flipped
+/// bytes (even one bit: each part's SHA-256 is in the manifest), and, at
+/// the next ingest, a part that was deleted.
 #[test]
 fn a_damaged_store_part_is_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -427,6 +427,22 @@ fn a_damaged_store_part_is_refused() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    // One flipped bit, which would decode to a plausible value: the
+    // checksum the manifest committed catches it.
+    let mut b = pristine[big].1.clone();
+    b[mid] ^= 0x01;
+    std::fs::write(&pristine[big].0, &b).unwrap();
+    let o = replay("one_bit");
+    refused(&o, "SHA-256");
+    refused(&o, &parts[big].0);
+    std::fs::write(&pristine[big].0, &pristine[big].1).unwrap();
+    assert!(replay("restored").status.success());
+    // A deleted part: a re-ingest must not call the recording "already in
+    // store" and leave the hole; it refuses, naming the part.
+    std::fs::remove_file(&pristine[0].0).unwrap();
+    let o = radalign(&["ingest", p(&sample()), "--store", p(&store)]);
+    refused(&o, "missing");
+    refused(&o, &parts[0].0);
 }
 
 /// What was quarantined is in the report, by file and reason, not only on

@@ -631,9 +631,17 @@ fn run_files_are_written_and_deterministic() {
                 "range_offset_m",
                 "range_gain_ppm",
                 "azimuth_bias_deg",
-                "time_offset_ms"
+                "time_offset_ms",
+                "range_offset_sigma_m",
+                "range_gain_sigma_ppm",
+                "azimuth_bias_sigma_deg",
+                "time_offset_sigma_ms"
             ]
         );
+        assert!(matches!(
+            hs.field(0).data_type(),
+            arrow_schema::DataType::Timestamp(arrow_schema::TimeUnit::Nanosecond, Some(z)) if &**z == "UTC"
+        ));
         let (cs, crows) = read("residual_cells.parquet");
         assert_eq!(crows, res.cells.len());
         assert!(crows > 0);

@@ -218,7 +218,7 @@ fn check_bounds(bias: &Value, scen: &Value, what: &str) -> f64 {
 
 /// Per history time, (range offset m, azimuth deg) of `sensor`.
 fn history_of(run_dir: &Path, sensor: &str) -> Vec<(i64, f64, f64)> {
-    use arrow_array::{Array, Float64Array, Int64Array, StringArray};
+    use arrow_array::{Array, Float64Array, StringArray, TimestampNanosecondArray};
     let f = std::fs::File::open(run_dir.join("bias_history.parquet")).unwrap();
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
         .unwrap()
@@ -229,7 +229,10 @@ fn history_of(run_dir: &Path, sensor: &str) -> Vec<(i64, f64, f64)> {
         let b = b.unwrap();
         let col = |n: &str| b.column_by_name(n).unwrap().clone();
         let t = col("time_ns");
-        let t = t.as_any().downcast_ref::<Int64Array>().unwrap();
+        let t = t
+            .as_any()
+            .downcast_ref::<TimestampNanosecondArray>()
+            .unwrap();
         let s = col("sensor");
         let s = s.as_any().downcast_ref::<StringArray>().unwrap();
         let r = col("range_offset_m");

@@ -39,7 +39,6 @@ use crate::store::parts::{
 use crate::store::{StoreError, StoreReader, TimeRange};
 use rayon::prelude::*;
 use serde::Serialize;
-use sha2::{Digest, Sha256};
 use source::{End, OpenError, OuterReader, Records, Unit};
 use spill::{SpillPlot, Spiller};
 use std::collections::{BTreeMap, BTreeSet};
@@ -243,19 +242,7 @@ fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, IngestError> {
 }
 
 fn sha256_file(path: &Path) -> Result<(String, u64), IngestError> {
-    let mut f = File::open(path).map_err(io_err(path))?;
-    let mut h = Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    let mut n_total = 0u64;
-    loop {
-        let n = f.read(&mut buf).map_err(io_err(path))?;
-        if n == 0 {
-            break;
-        }
-        n_total += n as u64;
-        h.update(&buf[..n]);
-    }
-    Ok((crate::util::hex(&h.finalize()), n_total))
+    crate::util::sha256_file(path).map_err(io_err(path))
 }
 
 fn load_sensors_file(path: &Path) -> Result<Vec<Sensor>, IngestError> {
@@ -748,6 +735,18 @@ pub fn ingest(
         None => (Manifest::default(), false),
     };
     clean_debris(store, &manifest)?;
+    // A part the manifest lists but the folder lacks would be "already in
+    // store" for ever: refused, never silently left out.
+    if let Some(p) = manifest
+        .parts
+        .iter()
+        .find(|p| !layout::resolve(store, &p.path).is_file())
+    {
+        return Err(IngestError::BadInput {
+            path: layout::resolve(store, &p.path),
+            reason: "a part the store's manifest lists is missing: the store is damaged; ingest into a new store".into(),
+        });
+    }
 
     // Which files are new (by content hash).
     let mut seen: BTreeSet<String> = manifest.files.iter().map(|f| f.sha256.clone()).collect();
@@ -1177,6 +1176,7 @@ impl Partition {
     fn close(&mut self, out: &mut SensorOut) -> Result<(), IngestError> {
         if let Some(w) = self.writer.take() {
             let (pf, rows, min, max) = w.finish()?;
+            let (sha256, _) = sha256_file(&pf.tmp)?;
             out.pending.push(pf);
             out.parts.push(PartEntry {
                 path: layout::part_rel_path(&self.date, &self.sensor_id, self.next_number),
@@ -1185,6 +1185,7 @@ impl Partition {
                 rows,
                 min_time_ns: min,
                 max_time_ns: max,
+                sha256: Some(sha256),
             });
             self.next_number += 1;
         }

@@ -82,6 +82,11 @@ pub struct PartEntry {
     pub rows: u64,
     pub min_time_ns: i64,
     pub max_time_ns: i64,
+    /// SHA-256 of the part file as committed; the reader refuses a part
+    /// that no longer matches (absent in stores written before it was
+    /// recorded, whose parts are then checked by row count only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
 }
 
 /// One quarantine part.

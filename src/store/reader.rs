@@ -203,6 +203,15 @@ impl Cursor {
         columns: PlotColumns,
     ) -> Result<Cursor, StoreError> {
         let path = layout::resolve(dir, &part.path);
+        if let Some(want) = &part.sha256 {
+            let (got, _) = crate::util::sha256_file(&path).map_err(|e| StoreError::io(&path, e))?;
+            if &got != want {
+                return Err(StoreError::format(
+                    &path,
+                    "the part's SHA-256 differs from the one the manifest committed: the store is damaged; ingest into a new store".to_string(),
+                ));
+            }
+        }
         let f = std::fs::File::open(&path).map_err(|e| StoreError::io(&path, e))?;
         let b = ParquetRecordBatchReaderBuilder::try_new(f)
             .map_err(|e| StoreError::parquet(&path, e))?;

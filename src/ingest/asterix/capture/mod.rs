@@ -32,7 +32,16 @@ pub enum CaptureError {
     SnapTruncated,
     #[error("IP fragment: reassembly is not supported")]
     Fragmented,
+    #[error("bad record length: {skipped} bytes skipped to the next valid record")]
+    Resynchronised { skipped: usize },
 }
+
+/// The largest packet record a capture can hold (pcap's maximum snapshot
+/// length): a longer one is a damaged length field, not a packet.
+const MAX_SNAP: usize = 262_144;
+
+/// pcapng block types a resynchronisation may land on.
+const PCAPNG_BLOCKS: [u32; 7] = [0x0A0D_0D0A, 1, 2, 3, 4, 5, 6];
 
 /// One captured frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,6 +111,9 @@ pub struct CaptureReader<'a> {
     pos: usize,
     done: bool,
     kind: Kind,
+    /// Seconds of the last good pcap record: a resynchronisation must land
+    /// on a record within a day of it.
+    last_sec: Option<i64>,
 }
 
 enum Kind {
@@ -148,6 +160,7 @@ impl<'a> CaptureReader<'a> {
                     pos: 24,
                     done: false,
                     kind: Kind::Pcap { e, nanos, linktype },
+                    last_sec: None,
                 })
             }
             Some(CaptureFormat::Pcapng) => Ok(CaptureReader {
@@ -158,6 +171,7 @@ impl<'a> CaptureReader<'a> {
                     e: Endian(false),
                     ifaces: Vec::new(),
                 },
+                last_sec: None,
             }),
             None => Err(CaptureError::BadMagic(magic)),
         }
@@ -189,11 +203,15 @@ impl<'a> CaptureReader<'a> {
         let frac = e.u32(&rest[4..]) as i64;
         let incl = e.u32(&rest[8..]) as usize;
         let orig = e.u32(&rest[12..]);
-        if rest.len() - 16 < incl {
-            return self.fatal(CaptureError::TruncatedRecord);
+        if rest.len() - 16 < incl || incl > MAX_SNAP {
+            return match self.resync(|r, p| r.pcap_record_end(p, e, nanos)) {
+                Some(fault) => Some(Err(fault)),
+                None => self.fatal(CaptureError::TruncatedRecord),
+            };
         }
         let offset = self.pos as u64;
         self.pos += 16 + incl;
+        self.last_sec = Some(sec);
         let time_ns = sec * 1_000_000_000 + if nanos { frac } else { frac * 1000 };
         Some(Ok(Frame {
             offset,
@@ -230,6 +248,9 @@ impl<'a> CaptureReader<'a> {
             let bl = blen as usize;
             if bl < 12 || !bl.is_multiple_of(4) || bl > rest.len() || e.u32(&rest[bl - 4..]) != blen
             {
+                if let Some(fault) = self.resync(|r, p| r.pcapng_block_end(p, e)) {
+                    return Some(Err(fault));
+                }
                 if bl > rest.len() && bl.is_multiple_of(4) && bl >= 12 {
                     return self.fatal(CaptureError::TruncatedRecord);
                 }
@@ -364,6 +385,66 @@ fn to_ns(ts: u64, iface: Iface) -> i64 {
     ns.clamp(i64::MIN as i128, i64::MAX as i128) as i64
 }
 
+impl CaptureReader<'_> {
+    /// After a damaged length at `pos`: the first later offset at which
+    /// `end_of` finds a record whose successor is valid too (or the end of
+    /// the file), so that one bad field costs one record, not the rest of
+    /// the file. Moves there and returns the fault that says so.
+    fn resync(&mut self, end_of: impl Fn(&Self, usize) -> Option<usize>) -> Option<CaptureFault> {
+        let chained = |p: usize| {
+            end_of(self, p)
+                .is_some_and(|next| next == self.buf.len() || end_of(self, next).is_some())
+        };
+        let at = (self.pos + 1..self.buf.len()).find(|&p| chained(p))?;
+        let fault = CaptureFault {
+            offset: self.pos as u64,
+            error: CaptureError::Resynchronised {
+                skipped: at - self.pos,
+            },
+            fatal: false,
+        };
+        self.pos = at;
+        Some(fault)
+    }
+
+    /// The end of a plausible pcap record header at `p`: a sub-second part
+    /// in range, lengths a capture can hold, within a day of the last good
+    /// record.
+    fn pcap_record_end(&self, p: usize, e: Endian, nanos: bool) -> Option<usize> {
+        let h = self.buf.get(p..p + 16)?;
+        let sec = e.u32(h) as i64;
+        let frac = e.u32(&h[4..]) as i64;
+        let incl = e.u32(&h[8..]) as usize;
+        let orig = e.u32(&h[12..]) as usize;
+        let frac_ok = frac < if nanos { 1_000_000_000 } else { 1_000_000 };
+        let near = self.last_sec.is_none_or(|s| (sec - s).abs() <= 86_400);
+        let end = p + 16 + incl;
+        (frac_ok
+            && near
+            && incl <= MAX_SNAP
+            && orig >= incl
+            && orig <= MAX_SNAP
+            && end <= self.buf.len())
+        .then_some(end)
+    }
+
+    /// The end of a plausible pcapng block at `p` (4-byte aligned from the
+    /// damaged one): a known type, a length repeated at its end.
+    fn pcapng_block_end(&self, p: usize, e: Endian) -> Option<usize> {
+        if !(p - self.pos).is_multiple_of(4) {
+            return None;
+        }
+        let h = self.buf.get(p..p + 12)?;
+        let bl = e.u32(&h[4..]) as usize;
+        if !PCAPNG_BLOCKS.contains(&e.u32(h)) || bl < 12 || !bl.is_multiple_of(4) {
+            return None;
+        }
+        let end = p.checked_add(bl)?;
+        let tail = self.buf.get(end - 4..end)?;
+        (e.u32(tail) as usize == bl).then_some(end)
+    }
+}
+
 impl<'a> Iterator for CaptureReader<'a> {
     type Item = Result<Frame<'a>, CaptureFault>;
 
@@ -480,6 +561,80 @@ mod tests {
         let ng = write_pcapng(it(), 8600);
         assert_eq!(sniff(&ng), Some(CaptureFormat::Pcapng));
         assert_eq!(payloads(CaptureReader::new(&ng).unwrap()), want);
+    }
+
+    /// Ten datagrams, four seconds apart.
+    fn ten(pcapng: bool) -> Vec<u8> {
+        let data: Vec<(i64, Vec<u8>)> = (0..10)
+            .map(|i| {
+                (
+                    1_700_000_000_000_000_000 + i * 4_000_000_000,
+                    vec![48, 0, 4, i as u8],
+                )
+            })
+            .collect();
+        let it = || data.iter().map(|(t, p)| (*t, p.as_slice()));
+        if pcapng {
+            write_pcapng(it(), 8600)
+        } else {
+            write_pcap(it(), 8600)
+        }
+    }
+
+    /// `ten` with the length field of the fourth record damaged.
+    fn damaged(pcapng: bool, bad_len: u32) -> (Vec<u8>, usize) {
+        let mut f = ten(pcapng);
+        let frames: Vec<u64> = CaptureReader::new(&f)
+            .unwrap()
+            .map(|x| x.unwrap().offset)
+            .collect();
+        let at = frames[3] as usize;
+        // pcap: incl_len at +8; pcapng: block total length at +4.
+        let field = if pcapng { at + 4 } else { at + 8 };
+        f[field..field + 4].copy_from_slice(&bad_len.to_le_bytes());
+        (f, at)
+    }
+
+    #[test]
+    fn one_bad_length_costs_one_record() {
+        for pcapng in [false, true] {
+            for bad in [0xFFFF_FFF0u32, 9_000_000, 13] {
+                let (f, at) = damaged(pcapng, bad);
+                let items: Vec<_> = CaptureReader::new(&f).unwrap().collect();
+                // A too-short length still frames a (broken) packet; the
+                // damage then shows at the record after it.
+                let good = items
+                    .iter()
+                    .filter_map(|x| x.as_ref().ok())
+                    .filter(|fr| {
+                        matches!(udp_payload(fr.linktype, fr.data), Ok(Packet::Udp { .. }))
+                    })
+                    .count();
+                let faults: Vec<&CaptureFault> =
+                    items.iter().filter_map(|x| x.as_ref().err()).collect();
+                let what = format!("pcapng {pcapng}, length {bad}: {faults:?}");
+                assert_eq!(good, 9, "{what}");
+                assert_eq!(faults.len(), 1, "{what}");
+                assert!(!faults[0].fatal, "{what}");
+                assert!(faults[0].offset >= at as u64, "{what}");
+                assert!(matches!(
+                    faults[0].error,
+                    CaptureError::Resynchronised { .. }
+                ));
+            }
+        }
+    }
+
+    #[test]
+    fn a_file_cut_inside_a_record_still_ends_there() {
+        let f = ten(false);
+        let cut = &f[..f.len() - 10];
+        let items: Vec<_> = CaptureReader::new(cut).unwrap().collect();
+        let last = items.last().unwrap().as_ref().unwrap_err();
+        assert!(
+            last.fatal && last.error == CaptureError::TruncatedRecord,
+            "{last:?}"
+        );
     }
 
     /// A hand-built big-endian pcapng with microsecond default resolution,

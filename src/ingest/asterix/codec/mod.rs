@@ -191,13 +191,22 @@ pub fn decode_stream(
         let h = match block_header(&bytes[pos..]) {
             Ok(h) => h,
             Err(error) => {
+                // One bad LEN loses the framing, not the rest of the data:
+                // decoding goes on at the next place where blocks chain.
+                let next = resync_point(bytes, pos);
                 counts.damaged += 1;
                 on_damage(Damage {
                     offset: pos,
-                    bytes: bytes.len() - pos,
+                    bytes: next.unwrap_or(bytes.len()) - pos,
                     error,
                 });
-                break;
+                match next {
+                    Some(q) => {
+                        pos = q;
+                        continue;
+                    }
+                    None => break,
+                }
             }
         };
         counts.blocks += 1;
@@ -222,6 +231,24 @@ pub fn decode_stream(
         pos += h.len;
     }
     counts
+}
+
+/// Categories a resynchronisation may land on: the ones radalign decodes.
+const RESYNC_CATEGORIES: [u8; 2] = [34, 48];
+
+/// The first offset after `pos` where a block of a decoded category starts
+/// and is followed by another such block or by the end of `bytes`: two
+/// chained headers make a false landing in record data unlikely.
+fn resync_point(bytes: &[u8], pos: usize) -> Option<usize> {
+    let block_end = |q: usize| {
+        block_header(&bytes[q..])
+            .ok()
+            .filter(|h| RESYNC_CATEGORIES.contains(&h.category))
+            .map(|h| q + h.len)
+    };
+    (pos + 1..bytes.len()).find(|&q| {
+        block_end(q).is_some_and(|next| next == bytes.len() || block_end(next).is_some())
+    })
 }
 
 /// Packs encoded records into data blocks of one category, starting a new
@@ -370,6 +397,33 @@ mod tests {
             msg.contains("CAT048 record 1") && msg.contains("truncated"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn one_bad_len_costs_one_block() {
+        let blocks: Vec<Vec<u8>> = (0..6)
+            .map(|i| encode_cat048(&[rec(i), rec(i + 10)]))
+            .collect();
+        let mut bytes: Vec<u8> = blocks.concat();
+        // LEN of the third block set past the end of the stream.
+        let third = blocks[0].len() + blocks[1].len();
+        bytes[third + 1..third + 3].copy_from_slice(&0xFFFFu16.to_be_bytes());
+        let mut got = Vec::new();
+        let mut damage = Vec::new();
+        let c = decode_stream(&bytes, |_, r| got.push(r), |d| damage.push(d));
+        // Five of six blocks' records survive; the damage is the one block.
+        assert_eq!(got.len(), 10, "{damage:?}");
+        assert_eq!(c.damaged, 1);
+        assert_eq!(
+            (damage[0].offset, damage[0].bytes),
+            (third, blocks[2].len())
+        );
+        // LEN too small: the same.
+        let mut bytes: Vec<u8> = blocks.concat();
+        bytes[third + 1..third + 3].copy_from_slice(&1u16.to_be_bytes());
+        let mut n = 0;
+        decode_stream(&bytes, |_, _| n += 1, |_| {});
+        assert_eq!(n, 10);
     }
 
     #[test]
