@@ -126,6 +126,8 @@ pub struct ReplayOptions {
     pub architecture: Architecture,
     /// `None`: no bias control (no bias files, no corrections).
     pub bias: Option<BiasOptions>,
+    /// Progress of the plots replayed, on stderr.
+    pub progress: crate::util::ProgressMode,
 }
 
 /// What a replay produced beside its files.
@@ -209,10 +211,23 @@ pub fn run_replay(
     )?;
     let warnings = input_warnings(store, &isolated)?;
     let isolated_plots: u64 = isolated.iter().map(|r| r.plots).sum();
-    let plots = store.plots(opts.range)?.filter(move |p| match p {
-        Ok(p) => !isolated.iter().any(|r| r.contains(p.sensor, p.time_ns)),
-        Err(_) => true,
-    });
+    // The parts overlapping the range bound the plots to come.
+    let expected: u64 = store
+        .manifest()
+        .parts
+        .iter()
+        .filter(|p| opts.range.overlaps(p.min_time_ns, p.max_time_ns))
+        .map(|p| p.rows)
+        .sum();
+    let mut progress =
+        crate::util::ProgressReporter::new("replay", "plots", expected, opts.progress);
+    let plots = store
+        .plots(opts.range)?
+        .inspect(move |_| progress.tick())
+        .filter(move |p| match p {
+            Ok(p) => !isolated.iter().any(|r| r.contains(p.sensor, p.time_ns)),
+            Err(_) => true,
+        });
     let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.row_group_rows)?;
     if opts.architecture == Architecture::TrackFusion {
         drop(plots);

@@ -462,3 +462,107 @@ mod tests {
         assert_eq!(parse_utc_ns("2026-01-15T08:00:00.Z"), None);
     }
 }
+
+/// How a long stage reports its progress on stderr.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ProgressMode {
+    /// Nothing (tests, `--quiet`, `--json`).
+    #[default]
+    Off,
+    /// A live bar when stderr is a terminal; otherwise one line at every
+    /// tenth of the work, so that a cron log shows how far a stage got.
+    Auto,
+}
+
+/// Counts items of a stage of known size and reports rate and time left.
+pub struct ProgressReporter {
+    what: &'static str,
+    unit: &'static str,
+    total: u64,
+    done: u64,
+    next_line: u64,
+    start: std::time::Instant,
+    bar: Option<indicatif::ProgressBar>,
+    lines: bool,
+}
+
+impl ProgressReporter {
+    /// Items between two updates: a counter, not a clock read, per item.
+    const STEP: u64 = 4096;
+
+    pub fn new(what: &'static str, unit: &'static str, total: u64, mode: ProgressMode) -> Self {
+        use std::io::IsTerminal;
+        let on = mode == ProgressMode::Auto && total > 0;
+        let terminal = std::io::stderr().is_terminal();
+        let bar = (on && terminal).then(|| {
+            let b = indicatif::ProgressBar::with_draw_target(
+                Some(total),
+                indicatif::ProgressDrawTarget::stderr(),
+            );
+            b.set_message(what);
+            b
+        });
+        ProgressReporter {
+            what,
+            unit,
+            total,
+            done: 0,
+            next_line: total / 10,
+            start: std::time::Instant::now(),
+            bar,
+            lines: on && !terminal,
+        }
+    }
+
+    /// One more item done.
+    pub fn tick(&mut self) {
+        self.done += 1;
+        if self.done.is_multiple_of(Self::STEP) {
+            self.update();
+        }
+    }
+
+    fn update(&mut self) {
+        if let Some(b) = &self.bar {
+            b.set_position(self.done.min(self.total));
+        }
+        if self.lines && self.done >= self.next_line && self.done < self.total {
+            eprintln!("{}", self.line());
+            self.next_line += (self.total / 10).max(1);
+        }
+    }
+
+    /// "replay: 40 % (1.19 M of 2.98 M plots, 95 k plots/s, 19 s to go)".
+    pub fn line(&self) -> String {
+        let secs = self.start.elapsed().as_secs_f64().max(1e-3);
+        let rate = self.done as f64 / secs;
+        let left = self.total.saturating_sub(self.done) as f64 / rate.max(1e-9);
+        let m = |n: f64| {
+            if n >= 1e6 {
+                format!("{:.2} M", n / 1e6)
+            } else if n >= 1e3 {
+                format!("{:.0} k", n / 1e3)
+            } else {
+                format!("{n:.0}")
+            }
+        };
+        format!(
+            "{}: {:.0} % ({} of {} {u}, {} {u}/s, {:.0} s to go)",
+            self.what,
+            100.0 * self.done as f64 / self.total.max(1) as f64,
+            m(self.done as f64),
+            m(self.total as f64),
+            m(rate),
+            left,
+            u = self.unit,
+        )
+    }
+}
+
+impl Drop for ProgressReporter {
+    fn drop(&mut self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}

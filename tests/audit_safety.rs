@@ -478,3 +478,67 @@ fn quarantine_reasons_are_in_the_report() {
     );
     assert_eq!(report["input"]["quarantined"], 3);
 }
+
+/// What a cron job sees: by default stage lines with UTC times and the
+/// replay's progress at every tenth also when stderr is not a terminal;
+/// `--quiet` leaves stderr empty on a clean night; `--json` prints one
+/// summary on stdout whose numbers are the report's.
+#[test]
+fn the_cron_log_quiet_and_json_modes() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = radalign(&[
+        "audit",
+        p(&sample()),
+        "--out",
+        p(&dir.path().join("a")),
+        "--no-comparison",
+    ]);
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    for needle in [
+        "audit: [1/3] ingest (20",
+        "audit: [2/3] replay",
+        "replay: ",
+        " % (",
+        "plots/s",
+        "audit: [3/3] report",
+    ] {
+        assert!(err.contains(needle), "no {needle:?} in {err}");
+    }
+    let o = radalign(&[
+        "audit",
+        p(&sample()),
+        "--out",
+        p(&dir.path().join("q")),
+        "--no-comparison",
+        "--quiet",
+    ]);
+    assert!(o.status.success());
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let out = dir.path().join("j");
+    let o = radalign(&[
+        "audit",
+        p(&sample()),
+        "--out",
+        p(&out),
+        "--no-comparison",
+        "--json",
+    ]);
+    assert!(o.status.success());
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON document");
+    let report = json(&out.join("report.json"));
+    assert_eq!(s["status"], 0);
+    assert_eq!(s["report"]["run_id"], report["run_id"]);
+    assert_eq!(s["report"]["sensors"], 6);
+    assert_eq!(s["tracking"]["plots"], report["tracking"]["plots"]);
+    assert_eq!(s["ingest"]["counts"]["plots"], report["input"]["plots"]);
+}

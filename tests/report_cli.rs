@@ -181,3 +181,29 @@ fn bad_inputs_exit_2_naming_the_file() {
         "min_weight",
     );
 }
+
+/// `--json`: the summary on stdout agrees with the files; `--quiet`: no
+/// summary line on stderr.
+#[test]
+fn json_summary_and_quiet() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("j");
+    let o = run_report(&fixture("run_basic"), &out, &["--json", "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let corr: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("corrections.json")).unwrap()).unwrap();
+    let sensors = corr["sensors"].as_array().unwrap();
+    assert_eq!(s["sensors"], sensors.len());
+    let applied: u64 = sensors
+        .iter()
+        .map(|c| c["apply_count"].as_u64().unwrap())
+        .sum();
+    assert_eq!(s["parameters_to_apply"], applied);
+    assert_eq!(s["files"].as_array().unwrap().len(), 6);
+}

@@ -12,6 +12,7 @@ use anyhow::Context;
 use radalign::bias::prior::BiasPrior;
 use radalign::pipeline::{Architecture, BiasOptions, ReplayOptions};
 use radalign::store::TimeRange;
+use radalign::util::ProgressMode;
 
 use super::{ingest, replay, report};
 
@@ -55,6 +56,23 @@ pub struct Args {
     /// time; removes the start-up error of the statistics).
     #[arg(long, conflicts_with = "bias_prior")]
     pub two_pass: bool,
+    /// Only warnings and errors on stderr: no stage lines, progress or
+    /// summaries.
+    #[arg(long)]
+    pub quiet: bool,
+    /// One JSON summary on stdout at the end (exit status, run id, input
+    /// counts, tracking, recommendations, warnings); stderr as `--quiet`.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `--json`'s summary.
+#[derive(serde::Serialize)]
+struct AuditSummary {
+    status: i32,
+    ingest: radalign::ingest::IngestSummary,
+    tracking: serde_json::Value,
+    report: report::ReportSummary,
 }
 
 /// The lock an audit holds on its `--out` folder for its whole run.
@@ -116,7 +134,10 @@ fn refuse_inside(file: &Path, what: &str, dirs: &[&WorkDir]) -> anyhow::Result<(
 }
 
 /// A stage line on stderr with its UTC start time, also in a cron log.
-fn stage(n: usize, name: &str) {
+fn stage(quiet: bool, n: usize, name: &str) {
+    if quiet {
+        return;
+    }
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)
@@ -128,6 +149,12 @@ fn stage(n: usize, name: &str) {
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
+    let quiet = args.quiet || args.json;
+    let progress = if quiet {
+        ProgressMode::Off
+    } else {
+        ProgressMode::Auto
+    };
     // Refused before any work: a bad configuration found after the ingest
     // would have cost the night's ingest, and last night's report.
     let config = super::config::load(args.config.as_deref())?;
@@ -194,20 +221,30 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         fresh_dir(&work[3])?;
     }
 
-    stage(1, "ingest");
-    let code = ingest::run(ingest::Args {
-        inputs: args.inputs,
-        store: store.clone(),
-        sensors: args.sensors,
-        asterix: args.asterix,
-        json: false,
-    })?;
+    stage(quiet, 1, "ingest");
+    let (code, ingested) = ingest::run_summary(
+        ingest::Args {
+            inputs: args.inputs,
+            store: store.clone(),
+            sensors: args.sensors,
+            asterix: args.asterix,
+            json: false,
+        },
+        if quiet {
+            ingest::Output::Quiet
+        } else {
+            ingest::Output::Normal
+        },
+    )?;
+    if !quiet {
+        println!("{}", ingested.line());
+    }
     if code != 0 && code != ingest::PARTIAL {
         return Ok(code);
     }
     let ingest_code = code;
 
-    stage(2, "replay");
+    stage(quiet, 2, "replay");
     let store_reader = replay::open_store(&store)?;
     let replay_into = |out: &Path, prior: Option<BiasPrior>| -> anyhow::Result<()> {
         let opts = ReplayOptions {
@@ -219,8 +256,9 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
                 time_reference: args.time_reference.clone(),
                 prior,
             }),
+            progress,
         };
-        replay::replay_into(&store_reader, &store, out, &opts)?;
+        replay::replay_into(&store_reader, &store, out, &opts, quiet)?;
         Ok(())
     };
     if args.two_pass {
@@ -235,19 +273,44 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         replay_into(&run_dir, prior)?;
     }
     if comparison {
-        replay_comparison(&store_reader, &store, &run_dir, &nobias_dir, &config)?;
+        replay_comparison(&store_reader, &store, &run_dir, &nobias_dir, &config, quiet)?;
     }
 
-    stage(3, "report");
-    let code = report::run(report::Args {
-        run: run_dir,
-        out: args.out,
+    stage(quiet, 3, "report");
+    let summary = report::run_summary(report::Args {
+        run: run_dir.clone(),
+        out: args.out.clone(),
         sensors: Some(store),
         comparison_run: comparison.then_some(nobias_dir),
         apply: args.apply,
+        quiet,
+        json: false,
     })?;
+    if !quiet {
+        eprintln!(
+            "radalign report: {} sensors, {} with corrections to apply ({} parameters); wrote {}",
+            summary.sensors,
+            summary.sensors_to_correct,
+            summary.parameters_to_apply,
+            args.out.display()
+        );
+    }
     // A report of what could be used, but not of everything given.
-    Ok(if code == 0 { ingest_code } else { code })
+    let status = ingest_code;
+    if args.json {
+        let run: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(run_dir.join("run.json"))
+                .with_context(|| format!("reading {}", run_dir.join("run.json").display()))?,
+        )?;
+        let s = AuditSummary {
+            status,
+            ingest: ingested,
+            tracking: run["tracking"].clone(),
+            report: summary,
+        };
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    }
+    Ok(status)
 }
 
 /// The night's last minutes replayed without bias control into `out`:
@@ -258,6 +321,7 @@ fn replay_comparison(
     run_dir: &Path,
     out: &Path,
     config: &radalign::pipeline::ReplayConfig,
+    quiet: bool,
 ) -> anyhow::Result<()> {
     let run = radalign::report::run::read_run_json(run_dir)?;
     let Some([t0, t1]) = run.time_range_ns else {
@@ -272,7 +336,12 @@ fn replay_comparison(
         },
         architecture: Architecture::Centralized,
         bias: None,
+        progress: if quiet {
+            ProgressMode::Off
+        } else {
+            ProgressMode::Auto
+        },
     };
-    replay::replay_into(store_reader, store, out, &opts)?;
+    replay::replay_into(store_reader, store, out, &opts, quiet)?;
     Ok(())
 }

@@ -275,6 +275,7 @@ fn run_variant(
             feedback: true,
             ..BiasOptions::default()
         }),
+        progress: radalign::util::ProgressMode::Off,
     };
     let outcome = run_replay(store, run_dir, &opts)?;
     Ok(outcome.bias.zip(outcome.registration))

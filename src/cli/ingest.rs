@@ -6,7 +6,7 @@
 use anyhow::Context;
 use radalign::ingest::asterix::store_input::{AsterixIngestOptions, InputFormat};
 use radalign::ingest::asterix::{parse_edition_arg, SacSicMap, UtcDate};
-use radalign::ingest::{ingest, IngestOptions};
+use radalign::ingest::{ingest, IngestOptions, IngestSummary};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -83,18 +83,35 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
-    let opts = IngestOptions {
-        sensors_file: args.sensors,
-        progress: std::io::stderr().is_terminal(),
-        asterix: args.asterix.options()?,
-        ..IngestOptions::default()
-    };
-    let summary = ingest(&args.inputs, &args.store, &opts)?;
-    if args.json {
+    let json = args.json;
+    let (code, summary) = run_summary(args, Output::Normal)?;
+    if json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!("{}", summary.line());
     }
+    Ok(code)
+}
+
+/// What `run_summary` prints on stderr.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// Progress bar on a terminal, warnings and counts.
+    Normal,
+    /// Warnings only (`audit --quiet` / `--json`).
+    Quiet,
+}
+
+/// The ingest without its stdout summary: the exit status (0, or
+/// `PARTIAL`) and the summary, for `run` and `audit` to print as asked.
+pub fn run_summary(args: Args, output: Output) -> anyhow::Result<(i32, IngestSummary)> {
+    let opts = IngestOptions {
+        sensors_file: args.sensors,
+        progress: output == Output::Normal && std::io::stderr().is_terminal(),
+        asterix: args.asterix.options()?,
+        ..IngestOptions::default()
+    };
+    let summary = ingest(&args.inputs, &args.store, &opts)?;
     for f in &summary.files {
         for w in &f.warnings {
             eprintln!("radalign: warning: {}: {w}", f.file);
@@ -111,9 +128,9 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             "radalign: {} input file(s) not read; the others were ingested (exit {PARTIAL})",
             summary.rejected_files()
         );
-        return Ok(PARTIAL);
+        return Ok((PARTIAL, summary));
     }
-    Ok(0)
+    Ok((0, summary))
 }
 
 /// Exit status of `ingest` and `audit` when some input files could not be

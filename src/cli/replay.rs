@@ -10,6 +10,7 @@ use anyhow::Context;
 use radalign::bias::prior::BiasPrior;
 use radalign::pipeline::{run_replay, Architecture, BiasOptions, ReplayOptions, ReplayOutcome};
 use radalign::store::{StoreReader, TimeRange};
+use radalign::util::ProgressMode;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -51,6 +52,13 @@ pub struct Args {
     /// no bias control).
     #[arg(long, default_value = "centralized", value_parser = ["centralized", "track-fusion"])]
     pub architecture: String,
+    /// No progress and no summary line on stderr (warnings and errors
+    /// still).
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the run's summary (run.json) on stdout; no progress.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// A time argument: integer ns since the epoch, or UTC
@@ -96,8 +104,18 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         },
         architecture,
         bias,
+        progress: if args.quiet || args.json {
+            ProgressMode::Off
+        } else {
+            ProgressMode::Auto
+        },
     };
-    replay_into(&store, &args.store, &args.out, &opts)?;
+    replay_into(&store, &args.store, &args.out, &opts, args.quiet)?;
+    if args.json {
+        let run = std::fs::read_to_string(args.out.join("run.json"))
+            .with_context(|| format!("reading {}", args.out.join("run.json").display()))?;
+        print!("{run}");
+    }
     Ok(0)
 }
 
@@ -135,9 +153,13 @@ pub fn replay_into(
     store_dir: &Path,
     out: &Path,
     opts: &ReplayOptions,
+    quiet: bool,
 ) -> anyhow::Result<ReplayOutcome> {
     let outcome = run_replay(store, out, opts)
         .with_context(|| format!("replaying {} into {}", store_dir.display(), out.display()))?;
+    if quiet {
+        return Ok(outcome);
+    }
     let s = &outcome.summary;
     match outcome.fusion {
         Some((updates, tracks)) => {

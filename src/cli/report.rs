@@ -67,9 +67,47 @@ pub struct Args {
     pub comparison_run: Option<PathBuf>,
     #[command(flatten)]
     pub apply: ApplyArgs,
+    /// No summary line on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What a report run published, for `--json` (here and in `audit`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReportSummary {
+    pub run_id: Option<String>,
+    pub sensors: usize,
+    /// Sensors with at least one parameter to apply.
+    pub sensors_to_correct: usize,
+    pub parameters_to_apply: u32,
+    pub warnings: Vec<String>,
+    pub files: Vec<String>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
+    let (quiet, json) = (args.quiet, args.json);
+    let out = args.out.clone();
+    let s = run_summary(args)?;
+    if !quiet {
+        eprintln!(
+            "radalign report: {} sensors, {} with corrections to apply ({} parameters); wrote {}",
+            s.sensors,
+            s.sensors_to_correct,
+            s.parameters_to_apply,
+            out.display()
+        );
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    }
+    Ok(0)
+}
+
+/// The report files written, and what they say in numbers.
+pub fn run_summary(args: Args) -> anyhow::Result<ReportSummary> {
     let sensors_path = match args.sensors {
         Some(p) if p.is_dir() => p.join("sensors.json"),
         Some(p) => p,
@@ -90,12 +128,16 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     };
     report::write_reports(&data, &args.out, &opts)?;
     let corr = report::corrections::corrections(&data.report, &opts.rule);
-    let rec = corr.sensors.iter().filter(|c| c.recommended).count();
-    let params: u32 = corr.sensors.iter().map(|c| c.apply_count).sum();
-    eprintln!(
-        "radalign report: {} sensors, {rec} with corrections to apply ({params} parameters); wrote {}",
-        data.report.sensors.len(),
-        args.out.display()
-    );
-    Ok(0)
+    Ok(ReportSummary {
+        run_id: data.report.run_id.clone(),
+        sensors: data.report.sensors.len(),
+        sensors_to_correct: corr.sensors.iter().filter(|c| c.recommended).count(),
+        parameters_to_apply: corr.sensors.iter().map(|c| c.apply_count).sum(),
+        warnings: data.report.warnings.clone(),
+        files: report::PUBLISHED_FILES
+            .iter()
+            .chain(std::iter::once(&report::OUTPUTS_FILE))
+            .map(|f| f.to_string())
+            .collect(),
+    })
 }

@@ -38,7 +38,7 @@ impl TimeRange {
         self.from_ns.is_none_or(|f| t >= f) && self.to_ns.is_none_or(|e| t < e)
     }
     /// Whether `[min, max]` (inclusive) can hold a time in the range.
-    fn overlaps(&self, min: i64, max: i64) -> bool {
+    pub fn overlaps(&self, min: i64, max: i64) -> bool {
         self.from_ns.is_none_or(|f| max >= f) && self.to_ns.is_none_or(|e| min < e)
     }
 }
