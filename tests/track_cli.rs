@@ -236,3 +236,25 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
         "{err}"
     );
 }
+
+/// An empty time range is refused before anything is opened or written.
+#[test]
+fn replay_refuses_a_from_after_its_to() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = radalign(&[
+        "replay",
+        "--store",
+        dir.path().join("no-store").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--from",
+        "2026-01-15T08:10:00Z",
+        "--to",
+        "2026-01-15T08:00:00Z",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--from must be before --to"), "{err}");
+    assert!(!out.exists());
+}

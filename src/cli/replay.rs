@@ -72,6 +72,11 @@ pub fn parse_time(s: &str) -> Result<i64, String> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<i32> {
+    if let (Some(f), Some(t)) = (args.from, args.to) {
+        if f >= t {
+            anyhow::bail!("--from must be before --to (an empty time range replays nothing)");
+        }
+    }
     let config = super::config::load(args.config.as_deref())?;
     let store = open_store(&args.store)?;
     let architecture = match args.architecture.as_str() {
