@@ -17,7 +17,7 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::Value;
 
 mod common;
-use common::{bin, root, run};
+use common::{bin, python_check, root, run};
 
 const SCENARIO: &str = "track_ssr.json";
 const DURATION_S: &str = "240";
@@ -432,8 +432,6 @@ fn bad_input_is_an_error_naming_the_path() {
     assert_eq!(o.status.code(), Some(2));
 }
 
-const SCRIPT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_export.py");
-
 #[test]
 fn independent_python_readers_accept_both_files() {
     if std::env::var("RADALIGN_SKIP_PYTHON").as_deref() == Ok("1") {
@@ -446,24 +444,10 @@ fn independent_python_readers_accept_both_files() {
     export_ok(&run_dir, "mcap", &mcap);
     export_ok(&run_dir, "geojson", &geojson);
     let confirmed: u64 = confirmed_updates(&run_dir).values().sum();
-    let out = Command::new("python3")
-        .arg(SCRIPT)
-        .arg(&mcap)
-        .arg(&geojson)
-        .arg(confirmed.to_string())
-        .output()
-        .expect("python3 must be installed (or set RADALIGN_SKIP_PYTHON=1)");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
+    let confirmed = confirmed.to_string();
+    python_check(
+        "check_export.py",
+        &[mcap.as_os_str(), geojson.as_os_str(), confirmed.as_ref()],
+        "install the PyPI packages mcap, jsonschema and geojson (.ci/run pins them)",
     );
-    assert_ne!(
-        out.status.code(),
-        Some(3),
-        "install the PyPI packages mcap, jsonschema and geojson (.ci/run pins them), \
-         or set RADALIGN_SKIP_PYTHON=1: {text}"
-    );
-    assert!(out.status.success(), "check_export.py failed: {text}");
-    eprintln!("{text}");
 }

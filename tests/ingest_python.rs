@@ -4,7 +4,8 @@
 
 use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, IngestOptions};
-use std::process::Command;
+mod common;
+use common::python_check;
 
 const T0: i64 = 1_767_225_600_000_000_000;
 
@@ -46,23 +47,10 @@ fn duckdb_or_pyarrow_reads_the_store() {
     )
     .unwrap();
     assert_eq!(s.counts.stored, n);
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_store.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&store)
-        .arg(n.to_string())
-        .output()
-        .expect("python3 must be installed (or set RADALIGN_SKIP_PYTHON=1)");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
+    let n = n.to_string();
+    python_check(
+        "check_store.py",
+        &[store.as_os_str(), n.as_ref()],
+        "install duckdb or pyarrow (pip install duckdb)",
     );
-    assert_ne!(
-        out.status.code(),
-        Some(3),
-        "install duckdb or pyarrow (pip install duckdb), or set RADALIGN_SKIP_PYTHON=1: {text}"
-    );
-    assert!(out.status.success(), "check_store.py failed: {text}");
-    eprintln!("{text}");
 }

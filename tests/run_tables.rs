@@ -4,11 +4,12 @@
 //! with DuckDB / pyarrow (tests/python/check_run_tables.py; fails when
 //! neither module is installed, unless RADALIGN_SKIP_PYTHON=1).
 
+mod common;
 mod track_support;
 
 use std::collections::BTreeMap;
-use std::process::Command;
 
+use common::python_check;
 use radalign::model::NoFeedback;
 use radalign::report::columns::for_each_batch;
 use radalign::track::{replay, ParquetSink, TrackerConfig};
@@ -93,26 +94,10 @@ fn heights_codes_and_times_as_an_analyst_reads_them() {
         return;
     }
     let first = sc.plots.iter().map(|g| g.plot.time_ns).min().unwrap();
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/python/check_run_tables.py"
+    let first = first.to_string();
+    python_check(
+        "check_run_tables.py",
+        &[dir.path().as_os_str(), first.as_ref()],
+        "install duckdb or pyarrow (pip install duckdb)",
     );
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(dir.path())
-        .arg(first.to_string())
-        .output()
-        .expect("python3 must be installed (or set RADALIGN_SKIP_PYTHON=1)");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_ne!(
-        out.status.code(),
-        Some(3),
-        "install duckdb or pyarrow (pip install duckdb), or set RADALIGN_SKIP_PYTHON=1: {text}"
-    );
-    assert!(out.status.success(), "check_run_tables.py failed: {text}");
-    eprintln!("{text}");
 }

@@ -1,8 +1,10 @@
 //! Helpers the end-to-end tests share: the real binary, the repository
-//! root, running the binary with a readable failure, and reading JSON.
+//! root, running the binary with a readable failure, reading JSON, and
+//! running an independent Python checker.
 //! Each test crate uses only some of them.
 #![allow(dead_code)]
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -33,4 +35,29 @@ pub fn run(args: &[&str]) -> String {
 
 pub fn json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).expect("read")).expect("json")
+}
+
+/// Runs `tests/python/SCRIPT ARGS...`, an independent reader's check of
+/// radalign's files, and fails the test with its output unless it passes.
+/// The scripts exit 3 when their modules are missing: `install` says what
+/// to install then.
+pub fn python_check(script: &str, args: &[&OsStr], install: &str) {
+    let path = root().join("tests/python").join(script);
+    let out = Command::new("python3")
+        .arg(&path)
+        .args(args)
+        .output()
+        .expect("python3 must be installed (or set RADALIGN_SKIP_PYTHON=1)");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_ne!(
+        out.status.code(),
+        Some(3),
+        "{install}, or set RADALIGN_SKIP_PYTHON=1: {text}"
+    );
+    assert!(out.status.success(), "{script} failed: {text}");
+    eprintln!("{text}");
 }
