@@ -189,9 +189,76 @@ pub fn geodesic_inverse(a: &Geodetic, b: &Geodetic) -> (f64, f64) {
     geodesic_inverse_checked(a, b).unwrap_or((f64::NAN, f64::NAN))
 }
 
+/// `lon_deg` moved by whole turns to lie within 180 degrees of `near_deg`,
+/// so that rings, extents and differences do not jump across the
+/// antimeridian. Unchanged (bit for bit) when already within.
+pub fn lon_near(lon_deg: f64, near_deg: f64) -> f64 {
+    let mut l = lon_deg;
+    while l - near_deg > 180.0 {
+        l -= 360.0;
+    }
+    while l - near_deg < -180.0 {
+        l += 360.0;
+    }
+    l
+}
+
+/// The geodesic circle of `radius_m` around a point as `vertices` points
+/// `(lat_deg, lon_deg)` plus the first again (closed), counter-clockwise
+/// on a map (azimuth 0, then decreasing), longitudes continuous around the
+/// centre's (`lon_near`).
+pub fn geodesic_circle(
+    lat_deg: f64,
+    lon_deg: f64,
+    radius_m: f64,
+    vertices: usize,
+) -> Vec<(f64, f64)> {
+    let centre = Geodetic {
+        lat_deg,
+        lon_deg,
+        alt_m: 0.0,
+    };
+    let mut ring: Vec<(f64, f64)> = (0..vertices)
+        .map(|k| {
+            let az = -(k as f64) * std::f64::consts::TAU / vertices as f64;
+            let (p, _) = geodesic_step(&centre, az, radius_m);
+            (p.lat_deg, lon_near(p.lon_deg, lon_deg))
+        })
+        .collect();
+    if let Some(&first) = ring.first() {
+        ring.push(first);
+    }
+    ring
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn circles_are_closed_counter_clockwise_and_on_their_radius() {
+        let ring = geodesic_circle(45.0, 179.0, 300_000.0, 36);
+        assert_eq!(ring.len(), 37);
+        assert_eq!(ring[0], ring[36]);
+        let c = Geodetic {
+            lat_deg: 45.0,
+            lon_deg: 179.0,
+            alt_m: 0.0,
+        };
+        for &(lat, lon) in &ring {
+            assert!((lon - 179.0).abs() < 180.0, "{lon}");
+            let p = Geodetic {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: 0.0,
+            };
+            assert!((geodesic_inverse(&c, &p).0 - 300_000.0).abs() < 1.0);
+        }
+        // North first, then west: counter-clockwise.
+        assert!(ring[0].0 > 45.0 && ring[9].1 < 179.0, "{:?}", ring[9]);
+        assert_eq!(lon_near(-179.0, 179.0), 181.0);
+        assert_eq!(lon_near(10.25, 8.0), 10.25);
+    }
     use proptest::prelude::*;
 
     #[test]

@@ -23,7 +23,9 @@ pub use ellipsoid::{
     ecef_from_geodetic, geodetic_from_ecef, meridian_radius, prime_vertical_radius, EnuFrame,
     Geodetic, WGS84_A, WGS84_B, WGS84_E2, WGS84_F,
 };
-pub use geodesic::{geodesic_inverse, geodesic_inverse_checked, geodesic_step};
+pub use geodesic::{
+    geodesic_circle, geodesic_inverse, geodesic_inverse_checked, geodesic_step, lon_near,
+};
 pub use plane::SystemPlane;
 pub use polar::{
     elevation_from_slant_and_height, enu_from_polar, ground_range_from_slant, local_earth_radius,

@@ -12,7 +12,7 @@ use std::path::Path;
 use super::columns::for_each_batch;
 use super::run::read_run_json;
 use super::ReportError;
-use crate::geo::{geodesic_step, ground_range_from_slant, local_earth_radius, Geodetic};
+use crate::geo::{geodesic_step, ground_range_from_slant, local_earth_radius, lon_near, Geodetic};
 use crate::model::Sensor;
 
 /// Length of the comparison replay without bias control that `audit`
@@ -170,12 +170,7 @@ fn read_side(
 /// the area is 50 km wide).
 fn local(lat: f64, lon: f64, c_lat: f64, c_lon: f64) -> (f64, f64) {
     let r = local_earth_radius(c_lat);
-    let mut dlon = lon - c_lon;
-    if dlon > 180.0 {
-        dlon -= 360.0;
-    } else if dlon < -180.0 {
-        dlon += 360.0;
-    }
+    let dlon = lon_near(lon, c_lon) - c_lon;
     (
         dlon.to_radians() * r * c_lat.to_radians().cos(),
         (lat - c_lat).to_radians() * r,

@@ -11,7 +11,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::element::DashedPathElement;
 
 use super::{err, group_colours};
-use crate::geo::{geodesic_step, Geodetic};
+use crate::geo::{geodesic_circle, lon_near};
 use crate::report::model::Report;
 use crate::report::ReportError;
 
@@ -31,32 +31,14 @@ struct Site<'a> {
     range_m: Option<f64>,
 }
 
-/// The coverage circle as (lon, lat) points, every 4 degrees of bearing.
+/// The coverage circle as (lon, lat) points, every 4 degrees of bearing
+/// (clockwise from north; the drawing does not care which way round).
 fn coverage_ring(lat: f64, lon: f64, range_m: f64) -> Vec<(f64, f64)> {
-    let start = Geodetic {
-        lat_deg: lat,
-        lon_deg: lon,
-        alt_m: 0.0,
-    };
-    (0..=90)
-        .map(|k| {
-            let (g, _) = geodesic_step(&start, (k as f64 * 4.0).to_radians(), range_m);
-            (unwrap_lon(g.lon_deg, lon), g.lat_deg)
-        })
+    geodesic_circle(lat, lon, range_m, 90)
+        .into_iter()
+        .rev()
+        .map(|(lat, lon)| (lon, lat))
         .collect()
-}
-
-/// `lon` moved by whole turns next to `near`, so rings and extents do not
-/// jump across the antimeridian.
-fn unwrap_lon(lon: f64, near: f64) -> f64 {
-    let mut l = lon;
-    while l - near > 180.0 {
-        l -= 360.0;
-    }
-    while l - near < -180.0 {
-        l += 360.0;
-    }
-    l
 }
 
 /// Distance from `p` to the segment `a`-`b`, pixels.
@@ -209,7 +191,7 @@ pub fn site_map(
     }
     let lon0 = sites[0].lon;
     for s in &mut sites {
-        s.lon = unwrap_lon(s.lon, lon0);
+        s.lon = lon_near(s.lon, lon0);
     }
     let rings: Vec<Option<Vec<(f64, f64)>>> = sites
         .iter()
@@ -261,7 +243,7 @@ pub fn site_map(
             .configure_mesh()
             .x_labels(6)
             .y_labels(6)
-            .x_label_formatter(&|v| degrees(unwrap_lon(*v, 0.0), 'E', 'W'))
+            .x_label_formatter(&|v| degrees(lon_near(*v, 0.0), 'E', 'W'))
             .y_label_formatter(&|v| degrees(*v, 'N', 'S'))
             .label_style(("sans-serif", 11))
             .light_line_style(RGBColor(242, 242, 242))
@@ -387,6 +369,7 @@ pub fn site_map(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geo::Geodetic;
 
     #[test]
     fn edges_bend_around_a_site_in_the_way() {

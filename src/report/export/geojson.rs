@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::{Night, Site, TrackPath};
-use crate::geo::{geodesic_step, Geodetic};
+use crate::geo::geodesic_circle;
 use crate::model::{format_mode3a, format_mode_s, SensorKind};
 use crate::report::ReportError;
 use crate::util::format_utc_ns;
@@ -177,27 +177,10 @@ fn path_geometry(p: &TrackPath) -> Geometry {
 /// stay continuous across the antimeridian (they may pass 180) rather than
 /// splitting the polygon.
 pub(super) fn coverage_ring(lat_deg: f64, lon_deg: f64, radius_m: f64) -> Vec<[f64; 2]> {
-    let centre = Geodetic {
-        lat_deg,
-        lon_deg,
-        alt_m: 0.0,
-    };
-    let mut ring: Vec<[f64; 2]> = (0..CIRCLE_VERTICES)
-        .map(|k| {
-            // Decreasing azimuth (north, west, south, east) runs
-            // counter-clockwise on a map.
-            let az = -(k as f64) * std::f64::consts::TAU / CIRCLE_VERTICES as f64;
-            let (p, _) = geodesic_step(&centre, az, radius_m);
-            let lon = lon_deg + wrap_180(p.lon_deg - lon_deg);
-            position(p.lat_deg, lon)
-        })
-        .collect();
-    ring.push(ring[0]);
-    ring
-}
-
-fn wrap_180(deg: f64) -> f64 {
-    (deg + 180.0).rem_euclid(360.0) - 180.0
+    geodesic_circle(lat_deg, lon_deg, radius_m, CIRCLE_VERTICES)
+        .into_iter()
+        .map(|(lat, lon)| position(lat, lon))
+        .collect()
 }
 
 /// [lon, lat] at 7 decimals.
@@ -211,7 +194,7 @@ mod tests {
     use super::super::tests::fix;
     use super::super::track_paths;
     use super::*;
-    use crate::geo::geodesic_inverse;
+    use crate::geo::{geodesic_inverse, Geodetic};
 
     /// Twice the signed area (shoelace): positive counter-clockwise.
     fn signed_area2(ring: &[[f64; 2]]) -> f64 {
