@@ -229,6 +229,12 @@ pub(crate) enum Decoded {
         sensor: SensorId,
         plots: Plots,
     },
+    /// A valid batch of `plots` plots too large to hold decoded: decode it
+    /// again with `decode_batch` where its plots are consumed.
+    Streamed {
+        sensor: SensorId,
+        plots: usize,
+    },
 }
 
 fn check_time(p: &PlotMsg, log_time: u64) -> Result<(), String> {
@@ -268,13 +274,133 @@ struct PlotWire<'a> {
     mode_s: Option<Cow<'a, str>>,
 }
 
-/// `model::PlotBatchMsg`, borrowed.
-#[derive(Debug, Deserialize)]
-struct BatchWire<'a> {
-    #[serde(borrow)]
-    sensor: Cow<'a, str>,
-    #[serde(borrow)]
-    plots: Vec<PlotWire<'a>>,
+/// `model::PlotBatchMsg`, decoded in one pass: once the batch's sensor is
+/// known, each plot is validated as it is read and handed to a sink, so a
+/// batch is never held in its wire form. A batch whose `plots` come before
+/// its `sensor` (legal JSON, never written by radalign) takes a two-pass
+/// path with the same results.
+struct BatchSeed<'k> {
+    log_time: u64,
+    sink: &'k mut dyn FnMut(Result<Plot, String>),
+}
+
+#[derive(Deserialize)]
+#[serde(field_identifier, rename_all = "lowercase")]
+enum BatchField {
+    Sensor,
+    Plots,
+    #[serde(other)]
+    Other,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for BatchSeed<'_> {
+    type Value = String;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<String, D::Error> {
+        d.deserialize_map(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for BatchSeed<'_> {
+    type Value = String;
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("struct PlotBatchMsg")
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<String, A::Error> {
+        use serde::de::Error;
+        let mut sensor: Option<String> = None;
+        let mut seen_plots = false;
+        let mut early: Option<Vec<PlotWire<'de>>> = None;
+        while let Some(key) = map.next_key::<BatchField>()? {
+            match key {
+                BatchField::Sensor if sensor.is_some() => {
+                    return Err(A::Error::duplicate_field("sensor"))
+                }
+                BatchField::Plots if seen_plots => return Err(A::Error::duplicate_field("plots")),
+                BatchField::Sensor => sensor = Some(map.next_value::<Cow<str>>()?.into_owned()),
+                BatchField::Plots => {
+                    seen_plots = true;
+                    match &sensor {
+                        Some(s) => map.next_value_seed(PlotsSeed {
+                            sensor: s,
+                            log_time: self.log_time,
+                            sink: &mut *self.sink,
+                        })?,
+                        None => early = Some(map.next_value()?),
+                    }
+                }
+                BatchField::Other => {
+                    map.next_value::<serde::de::IgnoredAny>()?;
+                }
+            }
+        }
+        let sensor = sensor.ok_or_else(|| A::Error::missing_field("sensor"))?;
+        if !seen_plots {
+            return Err(A::Error::missing_field("plots"));
+        }
+        for w in early.iter().flatten() {
+            (self.sink)(batch_plot(w, &sensor, self.log_time));
+        }
+        Ok(sensor)
+    }
+}
+
+/// The `plots` array of a batch whose sensor is known.
+struct PlotsSeed<'s, 'k> {
+    sensor: &'s str,
+    log_time: u64,
+    sink: &'k mut dyn FnMut(Result<Plot, String>),
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for PlotsSeed<'_, '_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_seq(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for PlotsSeed<'_, '_> {
+    type Value = ();
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a sequence of plots")
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        while let Some(w) = seq.next_element::<PlotWire<'de>>()? {
+            (self.sink)(batch_plot(&w, self.sensor, self.log_time));
+        }
+        Ok(())
+    }
+}
+
+/// Decodes a `radalign.PlotBatch` payload, handing each plot (validated, or
+/// the reason it is not) to `sink` in order. On `Err` the whole message is
+/// bad, and `sink` may have seen some of its plots: a caller that acts on
+/// them runs a first pass with a sink that only counts.
+pub(crate) fn decode_batch(
+    data: &[u8],
+    log_time: u64,
+    sink: &mut dyn FnMut(Result<Plot, String>),
+) -> Result<SensorId, String> {
+    let mut de = serde_json::Deserializer::from_slice(data);
+    let sensor = serde::de::DeserializeSeed::deserialize(BatchSeed { log_time, sink }, &mut de)
+        .and_then(|s| de.end().map(|()| s))
+        .map_err(|e| format!("invalid radalign.PlotBatch JSON: {e}"))?;
+    SensorId::new(&sensor)
+}
+
+/// Batches larger than this are not decoded in the parallel phase (their
+/// plots would all be held at once): the parallel phase only validates and
+/// counts them, and the sequential phase decodes them again straight into
+/// the store's spill.
+pub(crate) const STREAMED_BATCH_BYTES: usize = 4 << 20;
+
+/// One plot of a batch: it may repeat the batch's sensor, not name another.
+fn batch_plot(w: &PlotWire, sensor: &str, log_time: u64) -> Result<Plot, String> {
+    match &w.sensor {
+        Some(s) if *s != sensor => Err(format!(
+            "plot in a batch of sensor {sensor:?} names sensor {s:?}"
+        )),
+        _ => plot_of(w, sensor, log_time),
+    }
 }
 
 /// Validates with `model::plot_from_msg` (numbers, then codes, in its order).
@@ -338,30 +464,23 @@ pub(crate) fn decode(kind: &Result<Kind, String>, body: &[u8], log_time: u64) ->
                 }
             }
         },
-        Kind::Batch => match serde_json::from_slice::<BatchWire>(data) {
-            Err(e) => Decoded::Bad(format!("invalid radalign.PlotBatch JSON: {e}")),
-            Ok(b) => {
-                let id = match SensorId::new(&b.sensor) {
-                    Ok(id) => id,
-                    Err(e) => return Decoded::Bad(e),
-                };
-                let plots = b
-                    .plots
-                    .iter()
-                    .map(|p| match &p.sensor {
-                        Some(s) if *s != b.sensor => Err(format!(
-                            "plot in a batch of sensor {:?} names sensor {s:?}",
-                            b.sensor
-                        )),
-                        _ => plot_of(p, &b.sensor, log_time),
-                    })
-                    .collect();
-                Decoded::Plots {
-                    sensor: id,
-                    plots: Plots::Many(plots),
-                }
+        Kind::Batch if data.len() > STREAMED_BATCH_BYTES => {
+            let mut plots = 0usize;
+            match decode_batch(data, log_time, &mut |_| plots += 1) {
+                Ok(sensor) => Decoded::Streamed { sensor, plots },
+                Err(e) => Decoded::Bad(e),
             }
-        },
+        }
+        Kind::Batch => {
+            let mut plots = Vec::new();
+            match decode_batch(data, log_time, &mut |p| plots.push(p)) {
+                Ok(sensor) => Decoded::Plots {
+                    sensor,
+                    plots: Plots::Many(plots),
+                },
+                Err(e) => Decoded::Bad(e),
+            }
+        }
     }
 }
 
@@ -397,6 +516,57 @@ mod tests {
         assert!(check_time(&msg(-1), 0).is_err());
         // A log time beyond i64 must not wrap.
         assert!(check_time(&msg(l), u64::MAX).is_err());
+    }
+
+    #[test]
+    fn batch_field_order_and_malformed_batches() {
+        let body = |json: &str| {
+            let mut b = vec![0u8; 22];
+            b.extend_from_slice(json.as_bytes());
+            b
+        };
+        let plots = r#"[{"time_ns":5,"range_m":1.0,"azimuth_deg":2.0,"mode3a":"1234"},{"sensor":"R2","time_ns":6,"range_m":1.0,"azimuth_deg":2.0},{"time_ns":7,"range_m":1.0,"azimuth_deg":400.0}]"#;
+        let show = |d: Decoded| format!("{d:?}");
+        // The one-pass path (sensor first) and the two-pass path agree,
+        // unknown fields are ignored either way.
+        let first = decode(
+            &Ok(Kind::Batch),
+            &body(&format!(
+                r#"{{"sensor":"R1","x":[1,{{}}],"plots":{plots}}}"#
+            )),
+            0,
+        );
+        let last = decode(
+            &Ok(Kind::Batch),
+            &body(&format!(r#"{{"plots":{plots},"x":null,"sensor":"R1"}}"#)),
+            0,
+        );
+        assert!(matches!(first, Decoded::Plots { .. }), "{first:?}");
+        assert_eq!(show(first), show(last));
+        for (json, why) in [
+            (r#"{"plots":[]}"#.to_string(), "missing field `sensor`"),
+            (r#"{"sensor":"R1"}"#.to_string(), "missing field `plots`"),
+            (
+                r#"{"sensor":"R1","sensor":"R2","plots":[]}"#.to_string(),
+                "duplicate field `sensor`",
+            ),
+            (
+                format!(r#"{{"sensor":"R1","plots":{plots},"plots":[]}}"#),
+                "duplicate field `plots`",
+            ),
+            (r#"{"sensor":"R1","plots":[]} x"#.to_string(), "trailing"),
+            (
+                r#"{"sensor":"R1","plots":[{"time_ns":1}]}"#.to_string(),
+                "range_m",
+            ),
+            (r#"["R1",[]]"#.to_string(), "invalid type"),
+        ] {
+            let d = decode(&Ok(Kind::Batch), &body(&json), 0);
+            assert!(
+                matches!(&d, Decoded::Bad(r) if r.starts_with("invalid radalign.PlotBatch JSON") && r.contains(why)),
+                "{json}: {d:?}"
+            );
+        }
     }
 
     #[test]

@@ -351,6 +351,18 @@ fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
 /// head of a corrupt chunk.
 type DecodedUnit = (Option<u64>, Result<Records, String>, Vec<u8>);
 
+/// Where a message's plots come from, for their quarantine rows and spill
+/// records.
+struct MessageAt<'a> {
+    fi: usize,
+    file: &'a str,
+    index: u64,
+    chunk: Option<u64>,
+    topic: Option<&'a str>,
+    payload: &'a [u8],
+    sensor: u32,
+}
+
 /// Run-wide state of the decode phase.
 struct Run<'a> {
     opts: &'a IngestOptions,
@@ -589,39 +601,83 @@ impl Run<'_> {
                     decode::Decoded::Plots { sensor, plots } => {
                         self.counts[fi].plot_messages += 1;
                         self.counts[fi].plots += plots.len() as u64;
-                        let sid = self.intern(sensor.as_str());
+                        let at = MessageAt {
+                            fi,
+                            file: name,
+                            index: m.index,
+                            chunk: *chunk,
+                            topic,
+                            payload,
+                            sensor: self.intern(sensor.as_str()),
+                        };
                         let mut raw_ref = None;
                         for (pi, p) in plots.into_iter().enumerate() {
-                            match p {
-                                Err(reason) => {
-                                    self.counts[fi].quarantined_plots += 1;
-                                    self.q(QuarantineRow {
-                                        file: name,
-                                        message_index: Some(m.index),
-                                        chunk_index: *chunk,
-                                        channel: topic,
-                                        kind: "plot",
-                                        reason: &format!("plot {pi}: {reason}"),
-                                        plots: 1,
-                                        raw: payload,
-                                    })?;
-                                }
-                                Ok(p) => {
-                                    if raw_ref.is_none() && !self.known_id[sid as usize] {
-                                        raw_ref = Some(self.keep_raw(payload)?);
-                                    }
-                                    let sp = SpillPlot::of(
-                                        &p, sid, fi as u32, m.index, pi as u32, raw_ref,
-                                    );
-                                    self.spill(sp)?;
-                                }
-                            }
+                            self.take_plot(&at, pi, p, &mut raw_ref)?;
                         }
+                    }
+                    decode::Decoded::Streamed { sensor, plots } => {
+                        self.counts[fi].plot_messages += 1;
+                        self.counts[fi].plots += plots as u64;
+                        let at = MessageAt {
+                            fi,
+                            file: name,
+                            index: m.index,
+                            chunk: *chunk,
+                            topic,
+                            payload,
+                            sensor: self.intern(sensor.as_str()),
+                        };
+                        let (mut raw_ref, mut pi, mut failed) = (None, 0usize, None);
+                        // The parallel phase validated the whole message:
+                        // this pass cannot fail on the JSON, only on I/O.
+                        let again = decode::decode_batch(payload, m.log_time, &mut |p| {
+                            if failed.is_none() {
+                                failed = self.take_plot(&at, pi, p, &mut raw_ref).err();
+                            }
+                            pi += 1;
+                        });
+                        if let Some(e) = failed {
+                            return Err(e);
+                        }
+                        debug_assert!(again.is_ok() && pi == plots);
                     }
                 }
             }
         }
         Ok(())
+    }
+
+    /// Plot `pi` of a message: quarantined with its reason, or spilled (the
+    /// first accepted plot of an undescribed sensor keeps the raw message).
+    fn take_plot(
+        &mut self,
+        at: &MessageAt,
+        pi: usize,
+        p: Result<crate::model::Plot, String>,
+        raw_ref: &mut Option<(u64, u32)>,
+    ) -> Result<(), IngestError> {
+        match p {
+            Err(reason) => {
+                self.counts[at.fi].quarantined_plots += 1;
+                self.q(QuarantineRow {
+                    file: at.file,
+                    message_index: Some(at.index),
+                    chunk_index: at.chunk,
+                    channel: at.topic,
+                    kind: "plot",
+                    reason: &format!("plot {pi}: {reason}"),
+                    plots: 1,
+                    raw: at.payload,
+                })
+            }
+            Ok(p) => {
+                if raw_ref.is_none() && !self.known_id[at.sensor as usize] {
+                    *raw_ref = Some(self.keep_raw(at.payload)?);
+                }
+                let sp = SpillPlot::of(&p, at.sensor, at.fi as u32, at.index, pi as u32, *raw_ref);
+                self.spill(sp)
+            }
+        }
     }
 
     /// An accepted plot: into its (sensor, day) partition's time range and

@@ -1,8 +1,8 @@
 //! Record-level MCAP reading with recovery, on the mcap crate's sans-io
 //! `LinearReader`. The outer pass hands chunk records over whole (not
 //! decompressed) so that chunks can be decoded in parallel and a corrupt
-//! chunk costs only itself; `decode_chunk` then runs a second, bounded
-//! `LinearReader` over one chunk. Every length read from the file is
+//! chunk costs only itself; `decode_chunk` then decompresses one chunk,
+//! streamed into a buffer that grows with its output, and splits it. Every length read from the file is
 //! checked against a limit before anything is allocated for it.
 
 use mcap::records::op;
@@ -109,8 +109,12 @@ impl<R: Read> OuterReader<R> {
                 break;
             };
             match event {
-                Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let buf = self.reader.insert(need.max(READ_BLOCK));
+                Ok(LinearReadEvent::ReadRequest(_)) => {
+                    // Read in blocks whatever the record claims: the buffer
+                    // grows with the data that arrive, not with a length
+                    // field (a truncated file claiming 250 MiB costs its
+                    // own size).
+                    let buf = self.reader.insert(READ_BLOCK);
                     let n = loop {
                         match self.input.read(buf) {
                             Ok(n) => break n,
@@ -165,53 +169,134 @@ impl<R: Read> OuterReader<R> {
     }
 }
 
-/// Decompresses one chunk (checking its CRC before yielding anything) and
-/// splits it into records. `limit` bounds the decompressed size and every
-/// record length inside.
+/// Decompresses one chunk (checking its length and CRC before yielding
+/// anything) and splits it into records. `limit` bounds the decompressed
+/// size, so every record inside is bounded too.
+///
+/// The decompression is streamed into a buffer that grows with the output:
+/// a header that claims a large uncompressed size over a few bytes of data
+/// costs those few bytes, not the claim (the mcap crate's reader reserves
+/// the declared size up front).
 pub(crate) fn decode_chunk(body: &[u8], limit: usize) -> Result<Records, String> {
-    let opts = LinearReaderOptions::default()
-        .with_skip_start_magic(true)
-        .with_skip_end_magic(true)
-        .with_prevalidate_chunk_crcs(true)
-        .with_record_length_limit(limit);
-    let mut reader = LinearReader::new_with_options(opts);
-    // The record as it was in the file: opcode, length, body.
-    let mut head = [0u8; 9];
-    head[0] = op::CHUNK;
-    head[1..].copy_from_slice(&(body.len() as u64).to_le_bytes());
-    let total = head.len() + body.len();
-    let mut fed = 0usize;
-    let mut out = Records::default();
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                let n = need.min(total - fed);
-                let dst = reader.insert(n);
-                let mut w = 0;
-                while w < n {
-                    let at = fed + w;
-                    let src = if at < head.len() {
-                        &head[at..]
-                    } else {
-                        &body[at - head.len()..]
-                    };
-                    let k = src.len().min(n - w);
-                    dst[w..w + k].copy_from_slice(&src[..k]);
-                    w += k;
-                }
-                reader.notify_read(n);
-                fed += n;
-            }
-            Ok(LinearReadEvent::Record { opcode, data }) => {
-                if matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
-                    out.push(opcode, data);
-                }
-            }
-            Err(McapError::UnexpectedEof) => return Err("chunk ends inside a record".into()),
-            Err(e) => return Err(e.to_string()),
+    let head = ChunkHead::parse(body)?;
+    if head.uncompressed > limit as u64 {
+        return Err(format!(
+            "chunk declares {} bytes uncompressed, over the limit of {limit}",
+            head.uncompressed
+        ));
+    }
+    let declared = head.uncompressed as usize;
+    let data = match head.compression {
+        "" => head.data.to_vec(),
+        "zstd" => inflate(
+            zstd::stream::read::Decoder::with_buffer(head.data).map_err(|e| e.to_string())?,
+            declared,
+            head.data.len(),
+        )?,
+        "lz4" => inflate(
+            lz4::Decoder::new(head.data).map_err(|e| e.to_string())?,
+            declared,
+            head.data.len(),
+        )?,
+        other => return Err(format!("unsupported chunk compression {other:?}")),
+    };
+    if data.len() != declared {
+        return Err(format!(
+            "chunk holds {} bytes uncompressed, its header declares {declared}",
+            data.len()
+        ));
+    }
+    if head.crc != 0 {
+        let calculated = crc32fast::hash(&data);
+        if calculated != head.crc {
+            return Err(format!(
+                "chunk crc mismatch: saved {:#010x}, calculated {calculated:#010x}",
+                head.crc
+            ));
         }
     }
+    split_records(data)
+}
+
+/// The fixed part of a chunk record's body, borrowed.
+struct ChunkHead<'a> {
+    uncompressed: u64,
+    crc: u32,
+    compression: &'a str,
+    data: &'a [u8],
+}
+
+impl<'a> ChunkHead<'a> {
+    fn parse(body: &'a [u8]) -> Result<ChunkHead<'a>, String> {
+        let short = || "chunk record too short for its header".to_string();
+        let u64_at = |at: usize| -> Result<u64, String> {
+            body.get(at..at + 8)
+                .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+                .ok_or_else(short)
+        };
+        let uncompressed = u64_at(16)?;
+        let crc = body
+            .get(24..28)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+            .ok_or_else(short)?;
+        let name_len = body
+            .get(28..32)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize)
+            .ok_or_else(short)?;
+        let name_end = 32usize.checked_add(name_len).ok_or_else(short)?;
+        let compression = std::str::from_utf8(body.get(32..name_end).ok_or_else(short)?)
+            .map_err(|_| "chunk compression name is not UTF-8".to_string())?;
+        let compressed = u64_at(name_end)?;
+        let data = &body[name_end + 8..];
+        if compressed != data.len() as u64 {
+            return Err(format!(
+                "chunk declares {compressed} compressed bytes, its record holds {}",
+                data.len()
+            ));
+        }
+        Ok(ChunkHead {
+            uncompressed,
+            crc,
+            compression,
+            data,
+        })
+    }
+}
+
+/// Reads a decompressor to its end, at most `declared + 1` bytes (one more
+/// than declared shows a lying header without inflating a bomb further).
+fn inflate(r: impl Read, declared: usize, compressed: usize) -> Result<Vec<u8>, String> {
+    // A first guess that real chunks rarely outgrow and a bomb cannot abuse.
+    let mut out = Vec::with_capacity(declared.min(compressed.saturating_mul(8)).min(1 << 24));
+    r.take(declared as u64 + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("chunk does not decompress: {e}"))?;
     Ok(out)
+}
+
+/// Splits a chunk's uncompressed records (opcode, u64 length, body),
+/// keeping the schema, channel and message records. The records stay in
+/// the decompressed buffer (a large chunk is not held twice).
+fn split_records(data: Vec<u8>) -> Result<Records, String> {
+    let mut spans = Vec::new();
+    let mut at = 0usize;
+    while at < data.len() {
+        let Some(h) = data.get(at..at + 9) else {
+            return Err("chunk ends inside a record".into());
+        };
+        let len = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
+        let start = at + 9;
+        let end = usize::try_from(len)
+            .ok()
+            .and_then(|l| start.checked_add(l))
+            .filter(|&e| e <= data.len())
+            .ok_or_else(|| "chunk ends inside a record".to_string())?;
+        if matches!(h[0], op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+            spans.push((h[0], start, end - start));
+        }
+        at = end;
+    }
+    Ok(Records { data, spans })
 }
 
 #[cfg(test)]
@@ -260,6 +345,70 @@ mod tests {
             );
         }
         assert!(batches > 3, "{batches} batches");
+    }
+
+    /// The records of every chunk, as this module splits them, equal the
+    /// mcap crate's own reading, for each compression; a header whose sizes
+    /// do not match its data is refused before anything is inflated past it.
+    #[test]
+    fn chunks_decode_as_the_mcap_crate_reads_them() {
+        use mcap::Compression;
+        for compression in [None, Some(Compression::Zstd), Some(Compression::Lz4)] {
+            let mut f = Fixture::in_memory(FixtureOptions {
+                chunk_size: Some(8 * 1024),
+                compression,
+                ..FixtureOptions::default()
+            });
+            f.sensor(&sensor("R1", 50.0, 8.0), 0);
+            for i in 0..2000i64 {
+                f.plot(
+                    &plot(Some("R1"), 1_700_000_000_000_000_000 + i, 1e5, 10.0),
+                    i as u64,
+                );
+            }
+            let bytes = f.into_bytes();
+            let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+            let mut r = OuterReader::new(std::io::Cursor::new(&bytes), 1 << 20);
+            let mut chunk = 0usize;
+            loop {
+                let units = r.next_batch(1 << 20).unwrap();
+                if units.is_empty() {
+                    break;
+                }
+                for u in units {
+                    let Unit::Chunk { body, .. } = u else {
+                        continue;
+                    };
+                    let recs = decode_chunk(&body, 1 << 20).unwrap();
+                    let theirs: Vec<Vec<u8>> = summary
+                        .stream_chunk(&bytes, &summary.chunk_indexes[chunk])
+                        .unwrap()
+                        .map(|m| m.unwrap().data.into_owned())
+                        .collect();
+                    let ours: Vec<Vec<u8>> = (0..recs.len())
+                        .filter(|&i| recs.get(i).0 == op::MESSAGE)
+                        .map(|i| recs.get(i).1[22..].to_vec())
+                        .collect();
+                    assert_eq!(ours, theirs, "{compression:?} chunk {chunk}");
+                    if chunk == 0 {
+                        let mut lying = body.clone();
+                        let claim = declared_uncompressed(&body) as u64 + 1;
+                        lying[16..24].copy_from_slice(&claim.to_le_bytes());
+                        let e = decode_chunk(&lying, 1 << 20).err().unwrap();
+                        assert!(e.contains("header declares"), "{e}");
+                        lying[16..24].copy_from_slice(&(2u64 << 20).to_le_bytes());
+                        let e = decode_chunk(&lying, 1 << 20).err().unwrap();
+                        assert!(e.contains("over the limit"), "{e}");
+                        let e = decode_chunk(&body[..body.len() - 1], 1 << 20)
+                            .err()
+                            .unwrap();
+                        assert!(e.contains("compressed bytes"), "{e}");
+                    }
+                    chunk += 1;
+                }
+            }
+            assert_eq!(chunk, summary.chunk_indexes.len());
+        }
     }
 
     #[test]
