@@ -13,6 +13,8 @@ const T0: i64 = 1_700_000_000_000_000_000;
 
 /// Runs `radalign ingest INPUT --store STORE`; returns the exit code and
 /// the child's peak RSS in MiB.
+// The child is reaped by `wait4` below, which also gives its rusage.
+#[allow(clippy::zombie_processes)]
 fn ingest_peak(input: &Path, store: &Path) -> (i32, f64) {
     let child = Command::new(common::bin())
         .args(["ingest", "--store"])
