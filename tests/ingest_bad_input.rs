@@ -484,3 +484,61 @@ fn not_an_mcap_file_is_an_error_naming_it() {
     // The failed run left no manifest behind.
     assert!(!store.join("manifest.json").exists());
 }
+
+/// A recording's plots dated one per day over 3000 days (a 63 KB file made
+/// thousands of part files): the days outside the recording's span are
+/// quarantined with their reason, the span is stored, counts balance; a
+/// second recording period in the same file with more than a handful of
+/// plots is kept.
+#[test]
+fn plots_far_outside_the_recording_do_not_fan_out() {
+    const DAY: i64 = 86_400_000_000_000;
+    let mut f = Fixture::in_memory(FixtureOptions::default());
+    f.sensor(&sensor("R1", 50.0, 8.0), T0 as u64);
+    let mut at = |t: i64| f.plot(&plot(Some("R1"), t, 5000.0, 10.0), 0);
+    // The recording: 500 plots over two days across midnight.
+    for i in 0..500 {
+        at(T0 - DAY / 2 + i * (DAY / 500));
+    }
+    // A second period ten days later, 200 plots: kept.
+    for i in 0..200 {
+        at(T0 + 10 * DAY + i * 1_000_000_000);
+    }
+    // 3000 strays, one a day from three years before.
+    for d in 0..3000 {
+        at(T0 - (3000 - d) * DAY - 5 * DAY);
+    }
+    let bytes = f.into_bytes();
+    let dir = tempfile::tempdir().unwrap();
+    let input = write(dir.path(), "strays.mcap", &bytes);
+    let store = dir.path().join("store");
+    let s = ingest(&[input], &store, &IngestOptions::default()).unwrap();
+    let c = s.counts;
+    assert_eq!(c.plots, 3700);
+    assert_eq!(c.stored, 700, "{c:?}");
+    assert_eq!(c.quarantined_plots, 3000);
+    assert!(c.balanced(), "{c:?}");
+    let m = StoreReader::open(&store).unwrap();
+    let dates: std::collections::BTreeSet<&str> =
+        m.manifest().parts.iter().map(|p| p.date.as_str()).collect();
+    assert_eq!(
+        dates.into_iter().collect::<Vec<_>>(),
+        ["2025-12-31", "2026-01-01", "2026-01-11"]
+    );
+    let q = quarantine(&store);
+    assert_eq!(q.len(), 3000);
+    assert!(
+        q.iter().all(|r| r.kind == "plot"
+            && r.plots == 1
+            && r.reason
+                .contains("outside its recording's span 2025-12-31 to 2026-01-01")),
+        "{:?}",
+        q[0]
+    );
+    let w = &s.files[0].warnings;
+    assert!(
+        w.iter()
+            .any(|w| w.starts_with("3000 plot(s) on 3000 day(s) outside")),
+        "{w:?}"
+    );
+}

@@ -381,6 +381,8 @@ struct Run<'a> {
     quarantine: QuarantineWriter,
     /// Per (sensor, day): min and max time of accepted plots.
     partitions: BTreeMap<(u32, i64), (i64, i64)>,
+    /// Per (input file, day): accepted plots, for `stray_days`.
+    file_days: BTreeMap<(u32, i64), u64>,
     counts: Vec<InputCounts>,
     warnings: Vec<Vec<String>>,
     file_names: Vec<String>,
@@ -690,6 +692,7 @@ impl Run<'_> {
             .or_insert((i64::MAX, i64::MIN));
         e.0 = e.0.min(sp.time_ns);
         e.1 = e.1.max(sp.time_ns);
+        *self.file_days.entry((sp.file, day)).or_default() += 1;
         self.spiller
             .push(sp, &self.names)
             .map_err(io_err(&self.scratch))
@@ -875,6 +878,7 @@ pub fn ingest(
         raw_len: 0,
         quarantine,
         partitions: BTreeMap::new(),
+        file_days: BTreeMap::new(),
         counts: vec![InputCounts::default(); todo.len()],
         warnings: vec![Vec::new(); todo.len()],
         file_names: todo
@@ -941,11 +945,16 @@ pub fn ingest(
         names,
         mut quarantine,
         partitions,
+        file_days,
         mut counts,
-        warnings,
+        mut warnings,
         file_names,
         ..
     } = run;
+    let stray = stray_days(&file_days);
+    for (fi, w) in stray_warnings(&stray, &file_days) {
+        warnings[fi].push(w);
+    }
     let spilled = spiller.finish(&names);
     let (described, undescribed): (Vec<u32>, Vec<u32>) = spilled
         .sensors()
@@ -958,6 +967,7 @@ pub fn ingest(
         sensors: &sensors,
         names: &names,
         partitions: &partitions,
+        stray: &stray,
         file_names: &file_names,
         part_rows: opts.part_rows.max(1) as u64,
         scratch: &scratch,
@@ -967,6 +977,7 @@ pub fn ingest(
         .map(|&s| write_sensor(&ctx, &spilled, s))
         .collect();
     let mut new_parts: Vec<PartEntry> = Vec::new();
+    let mut strays: Vec<SpillPlot> = Vec::new();
     let mut first_err = None;
     for o in outputs {
         match o {
@@ -977,6 +988,7 @@ pub fn ingest(
                     counts[fi].stored += st;
                     counts[fi].duplicates += du;
                 }
+                strays.extend(o.strays);
             }
             Err(e) => {
                 first_err.get_or_insert(e);
@@ -985,6 +997,29 @@ pub fn ingest(
     }
     if let Some(e) = first_err {
         return Err(e);
+    }
+    // Plots dated far outside their recording's span, in sensor order.
+    for p in &strays {
+        let fi = p.file as usize;
+        counts[fi].quarantined_plots += 1;
+        let day = layout::day_of_time_ns(p.time_ns);
+        let (first, last) = stray[&(p.file, day)];
+        quarantine.push(&QuarantineRow {
+            file: &file_names[fi],
+            message_index: Some(p.message_index),
+            chunk_index: None,
+            channel: None,
+            kind: "plot",
+            reason: &format!(
+                "plot {}: dated {}, outside its recording's span {} to {} (at most {STRAY_DAY_PLOTS} plots that day)",
+                p.plot_index,
+                layout::date_of_day(day),
+                layout::date_of_day(first),
+                layout::date_of_day(last),
+            ),
+            plots: 1,
+            raw: &[],
+        })?;
     }
     // Plots of sensors nobody described: quarantined, in sensor order.
     for &s in &undescribed {
@@ -1077,12 +1112,81 @@ pub fn ingest(
 }
 
 /// What the per-sensor writers share.
+/// Days with at most this many plots of an input, outside the span of
+/// consecutive days around its busiest day, are stray (see `stray_days`).
+const STRAY_DAY_PLOTS: u64 = 100;
+
+/// The (input file, day) pairs whose plots are quarantined rather than
+/// stored, each with its file's span (first and last day). A recording
+/// covers consecutive days; a day with a few plots far from them (a wrong
+/// date, a clock jump) would add a partition and a part file of its own, and
+/// a hostile input dating each plot on another day would make thousands.
+/// The span is the run of consecutive days with plots that holds the
+/// file's busiest day (the earliest of equals); outside it, a day of at
+/// most `STRAY_DAY_PLOTS` plots is stray, a larger one (a second recording
+/// period in the same file) is kept.
+fn stray_days(file_days: &BTreeMap<(u32, i64), u64>) -> BTreeMap<(u32, i64), (i64, i64)> {
+    let mut out = BTreeMap::new();
+    let mut files: BTreeMap<u32, Vec<(i64, u64)>> = BTreeMap::new();
+    for (&(fi, day), &n) in file_days {
+        files.entry(fi).or_default().push((day, n));
+    }
+    for (fi, days) in files {
+        // Days are in order (BTreeMap); first maximum = earliest busiest.
+        let busiest = days
+            .iter()
+            .enumerate()
+            .fold(0, |b, (i, d)| if d.1 > days[b].1 { i } else { b });
+        let (mut lo, mut hi) = (busiest, busiest);
+        while lo > 0 && days[lo - 1].0 == days[lo].0 - 1 {
+            lo -= 1;
+        }
+        while hi + 1 < days.len() && days[hi + 1].0 == days[hi].0 + 1 {
+            hi += 1;
+        }
+        let span = (days[lo].0, days[hi].0);
+        for (i, &(day, n)) in days.iter().enumerate() {
+            if (i < lo || i > hi) && n <= STRAY_DAY_PLOTS {
+                out.insert((fi, day), span);
+            }
+        }
+    }
+    out
+}
+
+/// One warning per input with stray days.
+fn stray_warnings(
+    stray: &BTreeMap<(u32, i64), (i64, i64)>,
+    file_days: &BTreeMap<(u32, i64), u64>,
+) -> Vec<(usize, String)> {
+    let mut per_file: BTreeMap<u32, (u64, u64, (i64, i64))> = BTreeMap::new();
+    for (&(fi, day), &span) in stray {
+        let e = per_file.entry(fi).or_insert((0, 0, span));
+        e.0 += file_days[&(fi, day)];
+        e.1 += 1;
+    }
+    per_file
+        .into_iter()
+        .map(|(fi, (plots, days, (first, last)))| {
+            (
+                fi as usize,
+                format!(
+                    "{plots} plot(s) on {days} day(s) outside the recording's span {} to {} quarantined",
+                    layout::date_of_day(first),
+                    layout::date_of_day(last)
+                ),
+            )
+        })
+        .collect()
+}
+
 struct WriteCtx<'a> {
     store: &'a Path,
     manifest: &'a Manifest,
     sensors: &'a [Sensor],
     names: &'a [String],
     partitions: &'a BTreeMap<(u32, i64), (i64, i64)>,
+    stray: &'a BTreeMap<(u32, i64), (i64, i64)>,
     file_names: &'a [String],
     part_rows: u64,
     scratch: &'a Path,
@@ -1095,6 +1199,8 @@ struct SensorOut {
     parts: Vec<PartEntry>,
     stored: Vec<u64>,
     duplicates: Vec<u64>,
+    /// Plots on a stray day of their file (quarantined by the caller).
+    strays: Vec<SpillPlot>,
 }
 
 /// Merges, deduplicates and writes one sensor's plots, date by date.
@@ -1108,6 +1214,7 @@ fn write_sensor(
         parts: Vec::new(),
         stored: vec![0; ctx.file_names.len()],
         duplicates: vec![0; ctx.file_names.len()],
+        strays: Vec::new(),
     };
     let r = write_sensor_into(ctx, spilled, sensor, &mut out);
     match r {
@@ -1132,6 +1239,10 @@ fn write_sensor_into(
     let mut cur: Option<Partition> = None;
     while let Some(p) = merge.next().map_err(io_err(ctx.scratch))? {
         let day = layout::day_of_time_ns(p.time_ns);
+        if ctx.stray.contains_key(&(p.file, day)) {
+            out.strays.push(p);
+            continue;
+        }
         if cur.as_ref().map(|c| c.day) != Some(day) {
             if let Some(mut c) = cur.take() {
                 c.close(out)?;
@@ -1246,5 +1357,44 @@ impl Partition {
             self.next_number += 1;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stray_days_lie_outside_the_busiest_run_of_days() {
+        let days: BTreeMap<(u32, i64), u64> = [
+            // File 0: busiest day 11 inside 10..=12; 20 (5 plots) stray,
+            // 30 (101 plots: a second period) kept, 5 stray.
+            ((0, 5), 1),
+            ((0, 10), 50),
+            ((0, 11), 900),
+            ((0, 12), 3),
+            ((0, 20), 5),
+            ((0, 30), STRAY_DAY_PLOTS + 1),
+            // File 1: all equal, the earliest wins.
+            ((1, 7), 1),
+            ((1, 9), 1),
+            ((1, 10), 1),
+        ]
+        .into_iter()
+        .collect();
+        let s = stray_days(&days);
+        let got: Vec<_> = s.iter().map(|(&k, &v)| (k, v)).collect();
+        assert_eq!(
+            got,
+            [
+                ((0, 5), (10, 12)),
+                ((0, 20), (10, 12)),
+                ((1, 9), (7, 7)),
+                ((1, 10), (7, 7)),
+            ]
+        );
+        let w = stray_warnings(&s, &days);
+        assert_eq!(w.len(), 2);
+        assert!(w[0].1.starts_with("6 plot(s) on 2 day(s)"), "{w:?}");
     }
 }
