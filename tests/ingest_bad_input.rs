@@ -542,3 +542,84 @@ fn plots_far_outside_the_recording_do_not_fan_out() {
         "{w:?}"
     );
 }
+
+/// One record the linear pass cannot read (a chunk whose length field is
+/// damaged, a chunk over the record limit) no longer costs the rest of the
+/// file: ingest resumes from the summary's chunk index, quarantines that
+/// one chunk and reads the others.
+#[test]
+fn unreadable_record_resumes_from_the_summary_chunk_index() {
+    let bytes = simple(small_chunks(Some(Compression::Zstd)), 3000);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let n_chunks = summary.chunk_indexes.len();
+    assert!(n_chunks > 6, "{n_chunks} chunks");
+    let total: u64 = (0..n_chunks).map(|i| chunk_messages(&bytes, i)).sum();
+    let k = 3;
+    let in_chunk = chunk_messages(&bytes, k);
+
+    // The length field of chunk k claims 2^40 bytes.
+    let mut damaged = bytes.clone();
+    let at = summary.chunk_indexes[k].chunk_start_offset as usize + 1;
+    damaged[at..at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    let dir = tempfile::tempdir().unwrap();
+    let input = write(dir.path(), "damaged-length.mcap", &damaged);
+    let store = dir.path().join("store");
+    let s = ingest(&[input], &store, &IngestOptions::default()).unwrap();
+    let c = s.counts;
+    assert_eq!(c.quarantined_chunks, 1, "{c:?}");
+    assert_eq!(c.messages, total - in_chunk);
+    assert!(c.balanced(), "{c:?}");
+    assert_eq!(stored(&store) as u64, total - in_chunk - 2);
+    let q = quarantine(&store);
+    let chunk_rows: Vec<_> = q.iter().filter(|r| r.kind == "chunk").collect();
+    assert_eq!(chunk_rows.len(), 1, "{q:?}");
+    assert_eq!(chunk_rows[0].chunk_index, Some(k as u64));
+    assert!(chunk_rows[0].reason.contains("indexed length"), "{q:?}");
+    let w = &s.files[0].warnings;
+    assert!(
+        w.iter()
+            .any(|w| w.contains("resumed from the summary's chunk index")
+                && w.contains(&format!("{} further chunk(s)", n_chunks - k - 1))),
+        "{w:?}"
+    );
+
+    // A chunk larger than the record limit, in the middle of the file.
+    let mut f = Fixture::in_memory(small_chunks(None));
+    f.sensor(&sensor("R1", 50.0, 8.0), T0 as u64);
+    let one = |i: i64| plot(Some("R1"), T0 + i * 1_000_000, 10_000.0 + i as f64, 1.0);
+    for i in 0..500 {
+        f.plot(&one(i), (T0 + i) as u64);
+    }
+    f.flush();
+    f.batch(
+        &radalign::model::PlotBatchMsg {
+            sensor: "R1".into(),
+            plots: (500..2500)
+                .map(|i| plot(None, T0 + i * 1_000_000, 10_000.0, 2.0))
+                .collect(),
+        },
+        T0 as u64,
+    );
+    f.flush();
+    for i in 2500..3000 {
+        f.plot(&one(i), (T0 + i) as u64);
+    }
+    let bytes = f.into_bytes();
+    let input = write(dir.path(), "oversize.mcap", &bytes);
+    let store = dir.path().join("store2");
+    let opts = IngestOptions {
+        record_length_limit: 64 * 1024,
+        ..Default::default()
+    };
+    let s = ingest(&[input], &store, &opts).unwrap();
+    let c = s.counts;
+    assert_eq!(c.quarantined_chunks, 1, "{c:?}");
+    assert_eq!(c.stored, 1000, "{c:?}");
+    assert!(c.balanced(), "{c:?}");
+    let q = quarantine(&store);
+    assert!(
+        q.iter()
+            .any(|r| r.kind == "chunk" && r.reason.contains("over the limit of 65536")),
+        "{q:?}"
+    );
+}

@@ -436,50 +436,59 @@ impl Run<'_> {
         };
         // One batch in flight bounds the memory the overlap costs.
         let (tx, rx) = std::sync::mpsc::sync_channel::<(Result<Vec<Unit>, OpenError>, u64)>(1);
-        let end = std::thread::scope(|scope| -> Result<Option<End>, IngestError> {
-            let reader = scope.spawn(move || {
-                loop {
-                    let r = outer.next_batch(batch_bytes);
-                    let last = !matches!(&r, Ok(u) if !u.is_empty());
-                    if tx.send((r, outer.bytes_read)).is_err() || last {
+        let (end, chunks_read) =
+            std::thread::scope(|scope| -> Result<(Option<End>, u64), IngestError> {
+                let reader = scope.spawn(move || {
+                    loop {
+                        let r = outer.next_batch(batch_bytes);
+                        let last = !matches!(&r, Ok(u) if !u.is_empty());
+                        if tx.send((r, outer.bytes_read)).is_err() || last {
+                            break;
+                        }
+                    }
+                    (outer.end, outer.chunks)
+                });
+                let mut last_bytes = 0u64;
+                let mut result = Ok(());
+                for (units, bytes) in rx.iter() {
+                    if let Some(b) = bar {
+                        b.inc(bytes - last_bytes);
+                    }
+                    last_bytes = bytes;
+                    let units = match units {
+                        Ok(u) if u.is_empty() => break,
+                        Ok(u) => u,
+                        Err(e) => {
+                            result = Err(to_err(e));
+                            break;
+                        }
+                    };
+                    if let Err(e) =
+                        self.process_batch(fi, &name, &mut channels, &mut next_index, units)
+                    {
+                        result = Err(e);
                         break;
                     }
                 }
-                outer.end
-            });
-            let mut last_bytes = 0u64;
-            let mut result = Ok(());
-            for (units, bytes) in rx.iter() {
-                if let Some(b) = bar {
-                    b.inc(bytes - last_bytes);
-                }
-                last_bytes = bytes;
-                let units = match units {
-                    Ok(u) if u.is_empty() => break,
-                    Ok(u) => u,
-                    Err(e) => {
-                        result = Err(to_err(e));
-                        break;
-                    }
-                };
-                if let Err(e) = self.process_batch(fi, &name, &mut channels, &mut next_index, units)
-                {
-                    result = Err(e);
-                    break;
-                }
-            }
-            // Dropping the receiver stops the reader early on an error.
-            drop(rx);
-            let end = reader.join().expect("reader thread panicked");
-            result.map(|()| end)
-        })?;
+                // Dropping the receiver stops the reader early on an error.
+                drop(rx);
+                let end = reader.join().expect("reader thread panicked");
+                result.map(|()| end)
+            })?;
         match end {
             Some(End::Complete) | None => {}
             Some(End::Truncated) => self.warnings[fi].push(
                 "truncated: the file ends inside a record or before its footer; every complete record was read".into(),
             ),
             Some(End::Broken { reason }) => {
-                let w = format!("unreadable from a record on, rest of file ignored: {reason}");
+                let w = match self.resume_from_summary(fi, path, &mut channels, &mut next_index, chunks_read)? {
+                    Ok(n) => format!(
+                        "unreadable record after chunk {chunks_read} ({reason}); resumed from the summary's chunk index: {n} further chunk(s) read, records between chunks from there on not recoverable"
+                    ),
+                    Err(why) => format!(
+                        "unreadable from a record on, rest of file ignored: {reason} (no resumption: {why})"
+                    ),
+                };
                 self.q(QuarantineRow {
                     file: &name,
                     message_index: None,
@@ -498,6 +507,69 @@ impl Run<'_> {
             self.warnings[fi].push(format!("{qc} corrupt chunk(s) quarantined"));
         }
         Ok(())
+    }
+
+    /// After a record that cannot be read, reads the chunks the summary
+    /// section indexes from the first one not yet read (`chunks_read`
+    /// chunks came before the break), with the summary's schema and channel
+    /// records first. `Ok(Err(why))`: no summary to resume from; the chunk
+    /// count read otherwise. A chunk that is not where its index says, or
+    /// is over the record limit (often the record that broke the pass), is
+    /// quarantined as a corrupt chunk.
+    fn resume_from_summary(
+        &mut self,
+        fi: usize,
+        path: &Path,
+        channels: &mut decode::Channels,
+        next_index: &mut u64,
+        chunks_read: u64,
+    ) -> Result<Result<u64, String>, IngestError> {
+        let limit = self.opts.record_length_limit;
+        let mut f = File::open(path).map_err(io_err(path))?;
+        let resume = match source::read_summary(&mut f, limit) {
+            Ok(Some(r)) => r,
+            Ok(None) => return Ok(Err("the file has no summary section".into())),
+            Err(e) => return Ok(Err(e)),
+        };
+        if resume.chunks.len() as u64 <= chunks_read {
+            return Ok(Err("the summary indexes no chunk after the break".into()));
+        }
+        let name = self.file_names[fi].clone();
+        let mut units = vec![Unit::Loose(resume.definitions)];
+        let (mut bytes, mut read) = (0usize, 0u64);
+        for (k, &(offset, length)) in resume.chunks.iter().enumerate().skip(chunks_read as usize) {
+            match source::read_chunk_at(&mut f, offset, length, limit) {
+                Ok(body) => {
+                    bytes += source::batch_cost(&body);
+                    units.push(Unit::Chunk {
+                        index: k as u64,
+                        body,
+                    });
+                    read += 1;
+                }
+                Err(reason) => {
+                    self.counts[fi].quarantined_chunks += 1;
+                    self.q(QuarantineRow {
+                        file: &name,
+                        message_index: None,
+                        chunk_index: Some(k as u64),
+                        channel: None,
+                        kind: "chunk",
+                        reason: &format!("corrupt chunk: {reason}"),
+                        plots: 0,
+                        raw: &[],
+                    })?;
+                }
+            }
+            if bytes >= self.opts.batch_bytes {
+                self.process_batch(fi, &name, channels, next_index, std::mem::take(&mut units))?;
+                bytes = 0;
+            }
+        }
+        if !units.is_empty() {
+            self.process_batch(fi, &name, channels, next_index, units)?;
+        }
+        Ok(Ok(read))
     }
 
     /// Phases A-D of one batch of units.

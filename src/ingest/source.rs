@@ -62,7 +62,8 @@ pub(crate) enum OpenError {
 pub(crate) struct OuterReader<R: Read> {
     input: R,
     reader: LinearReader,
-    chunks: u64,
+    /// Chunk records handed out so far.
+    pub chunks: u64,
     pub end: Option<End>,
     /// Top-level records since the last chunk, not yet handed out.
     loose: Records,
@@ -136,7 +137,7 @@ impl<R: Read> OuterReader<R> {
                             // counts what the chunks will take decompressed
                             // (a bomb of tiny chunks would otherwise hold
                             // gigabytes in flight).
-                            bytes += data.len().max(declared_uncompressed(data));
+                            bytes += batch_cost(data);
                             units.push(Unit::Chunk {
                                 index: self.chunks,
                                 body: data.to_vec(),
@@ -167,6 +168,119 @@ impl<R: Read> OuterReader<R> {
         }
         Ok(units)
     }
+}
+
+/// What the summary section offers to read a file on past a record that
+/// cannot be read: its schema and channel records (for channels defined
+/// only in the part that is lost) and every indexed chunk's offset and
+/// record length, in file order.
+pub(crate) struct Resume {
+    pub definitions: Records,
+    pub chunks: Vec<(u64, u64)>,
+}
+
+const FOOTER_AND_MAGIC: u64 = 1 + 8 + 8 + 8 + 4 + 8;
+
+/// Reads the footer and summary section of `f` (`Ok(None)`: the file has
+/// no summary). Lengths are checked against the file and `limit`.
+pub(crate) fn read_summary<F: Read + std::io::Seek>(
+    f: &mut F,
+    limit: usize,
+) -> Result<Option<Resume>, String> {
+    use std::io::SeekFrom;
+    let io = |e: std::io::Error| e.to_string();
+    let len = f.seek(SeekFrom::End(0)).map_err(io)?;
+    if len < FOOTER_AND_MAGIC + 8 {
+        return Ok(None);
+    }
+    let footer_at = len - FOOTER_AND_MAGIC;
+    f.seek(SeekFrom::Start(footer_at)).map_err(io)?;
+    let mut footer = [0u8; FOOTER_AND_MAGIC as usize];
+    f.read_exact(&mut footer).map_err(io)?;
+    if footer[0] != op::FOOTER || &footer[29..] != b"\x89MCAP0\r\n" {
+        return Ok(None);
+    }
+    let summary_start = u64::from_le_bytes(footer[9..17].try_into().expect("8 bytes"));
+    if summary_start == 0 {
+        return Ok(None);
+    }
+    if summary_start > footer_at || footer_at - summary_start > limit as u64 {
+        return Err(format!(
+            "summary section at {summary_start} does not fit the file or the limit"
+        ));
+    }
+    let mut data = vec![0u8; (footer_at - summary_start) as usize];
+    f.seek(SeekFrom::Start(summary_start)).map_err(io)?;
+    f.read_exact(&mut data).map_err(io)?;
+    let mut definitions = Records::default();
+    let mut chunks = Vec::new();
+    let mut at = 0usize;
+    while at < data.len() {
+        let h = data
+            .get(at..at + 9)
+            .ok_or("summary section ends inside a record")?;
+        let n = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
+        let end = usize::try_from(n)
+            .ok()
+            .and_then(|n| (at + 9).checked_add(n))
+            .filter(|&e| e <= data.len())
+            .ok_or("summary section ends inside a record")?;
+        let body = &data[at + 9..end];
+        match h[0] {
+            op::SCHEMA | op::CHANNEL => definitions.push(h[0], body),
+            op::CHUNK_INDEX => {
+                let field = |i: usize| {
+                    body.get(i * 8..i * 8 + 8)
+                        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+                        .ok_or("chunk index record too short")
+                };
+                chunks.push((field(2)?, field(3)?));
+            }
+            _ => {}
+        }
+        at = end;
+    }
+    chunks.sort_unstable();
+    Ok(Some(Resume {
+        definitions,
+        chunks,
+    }))
+}
+
+/// The body of the chunk record an index entry points at, checked to be a
+/// chunk of the indexed length within `limit`.
+pub(crate) fn read_chunk_at<F: Read + std::io::Seek>(
+    f: &mut F,
+    offset: u64,
+    length: u64,
+    limit: usize,
+) -> Result<Vec<u8>, String> {
+    let io = |e: std::io::Error| format!("indexed chunk at {offset}: {e}");
+    f.seek(std::io::SeekFrom::Start(offset)).map_err(io)?;
+    let mut h = [0u8; 9];
+    f.read_exact(&mut h).map_err(io)?;
+    let body_len = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
+    if h[0] != op::CHUNK || length != body_len.saturating_add(9) {
+        return Err(format!(
+            "no chunk record of the indexed length {length} at offset {offset}"
+        ));
+    }
+    if body_len > limit as u64 {
+        return Err(format!(
+            "chunk record of {body_len} bytes at offset {offset}, over the limit of {limit}"
+        ));
+    }
+    let mut body = Vec::new();
+    f.take(body_len).read_to_end(&mut body).map_err(io)?;
+    if body.len() as u64 != body_len {
+        return Err(format!("chunk at offset {offset} ends early"));
+    }
+    Ok(body)
+}
+
+/// The size a chunk takes in a batch's budget (see `OuterReader::next_batch`).
+pub(crate) fn batch_cost(body: &[u8]) -> usize {
+    body.len().max(declared_uncompressed(body))
 }
 
 /// Decompresses one chunk (checking its length and CRC before yielding
