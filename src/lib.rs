@@ -8,6 +8,8 @@
 pub mod bias;
 pub mod eval;
 pub mod fusion;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod geo;
 pub mod ingest;
 pub mod model;

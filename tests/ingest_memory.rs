@@ -78,6 +78,27 @@ fn length_fields_do_not_allocate_what_they_claim() {
     assert_eq!(code, 0, "the rest of the file is used");
     assert!(peak < base + 40.0, "peak {peak:.0} MiB, baseline {base:.0}");
 
+    // A schema record whose name claims 2 GiB, right after the header (the
+    // mcap crate's parser would reserve the claim; a fuzzer found it).
+    let mut hostile = small_recording();
+    let header_len = u64::from_le_bytes(hostile[9..17].try_into().unwrap()) as usize;
+    let mut schema = vec![0x03];
+    let body: Vec<u8> = [
+        &7u16.to_le_bytes()[..],
+        &0x8888_8888u32.to_le_bytes(),
+        b"name",
+    ]
+    .concat();
+    schema.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    schema.extend_from_slice(&body);
+    let at = 8 + 9 + header_len;
+    hostile.splice(at..at, schema);
+    let input = dir.path().join("hostile-schema.mcap");
+    std::fs::write(&input, &hostile).unwrap();
+    let (code, peak) = ingest_peak(&input, &dir.path().join("store-schema"));
+    assert_eq!(code, 0, "the rest of the file is used");
+    assert!(peak < base + 40.0, "peak {peak:.0} MiB, baseline {base:.0}");
+
     // A file that ends 1 KiB into a chunk record claiming 250 MiB.
     let mut cut = small_recording();
     let s = mcap::Summary::read(&cut).unwrap().unwrap();

@@ -95,7 +95,7 @@ impl Channels {
         let mut out = Vec::new();
         for i in 0..recs.len() {
             let (opcode, body) = recs.get(i);
-            match mcap::parse_record(opcode, body) {
+            match parse_record(opcode, body) {
                 Ok(Record::Schema { header, .. }) => {
                     self.schemas
                         .insert(header.id, (header.name, header.encoding));
@@ -137,6 +137,66 @@ impl Channels {
             }
         }
         out
+    }
+}
+
+/// `mcap::parse_record` behind `check_lengths`: what every reader of
+/// untrusted records in ingest calls.
+pub(crate) fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    check_lengths(opcode, body)?;
+    mcap::parse_record(opcode, body).map_err(|e| e.to_string())
+}
+
+/// Walks the length prefixes of a schema or channel record and refuses one
+/// that runs past the record: the mcap crate's parser reserves what a
+/// prefix claims before it reads (a 50-byte record claiming a 2 GiB name).
+fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), &'static str> {
+    struct Walk<'a> {
+        body: &'a [u8],
+        at: usize,
+    }
+    impl Walk<'_> {
+        fn skip(&mut self, n: usize, end: usize) -> Result<(), &'static str> {
+            if end - self.at < n {
+                return Err("a length field runs past the end of the record");
+            }
+            self.at += n;
+            Ok(())
+        }
+        fn u32(&mut self, end: usize) -> Result<usize, &'static str> {
+            let at = self.at;
+            self.skip(4, end)?;
+            Ok(u32::from_le_bytes(self.body[at..at + 4].try_into().expect("4 bytes")) as usize)
+        }
+        /// A u32 length and that many bytes (string or byte array).
+        fn prefixed(&mut self, end: usize) -> Result<(), &'static str> {
+            let n = self.u32(end)?;
+            self.skip(n, end)
+        }
+    }
+    let mut w = Walk { body, at: 0 };
+    let end = body.len();
+    match opcode {
+        op::SCHEMA => {
+            w.skip(2, end)?;
+            w.prefixed(end)?;
+            w.prefixed(end)?;
+            w.prefixed(end)
+        }
+        op::CHANNEL => {
+            w.skip(4, end)?;
+            w.prefixed(end)?;
+            w.prefixed(end)?;
+            let map_len = w.u32(end)?;
+            let map_end = w.at.checked_add(map_len).filter(|&e| e <= end);
+            let map_end = map_end.ok_or("a length field runs past the end of the record")?;
+            while w.at < map_end {
+                w.prefixed(map_end)?;
+                w.prefixed(map_end)?;
+            }
+            Ok(())
+        }
+        _ => Ok(()),
     }
 }
 
@@ -516,6 +576,43 @@ mod tests {
         assert!(check_time(&msg(-1), 0).is_err());
         // A log time beyond i64 must not wrap.
         assert!(check_time(&msg(l), u64::MAX).is_err());
+    }
+
+    #[test]
+    fn length_prefixes_are_checked_before_parsing() {
+        let schema = |name_len: u32, name: &[u8]| {
+            let mut b = 3u16.to_le_bytes().to_vec();
+            b.extend_from_slice(&name_len.to_le_bytes());
+            b.extend_from_slice(name);
+            b.extend_from_slice(&10u32.to_le_bytes());
+            b.extend_from_slice(b"jsonschema");
+            b.extend_from_slice(&2u32.to_le_bytes());
+            b.extend_from_slice(b"{}");
+            b
+        };
+        assert_eq!(check_lengths(op::SCHEMA, &schema(3, b"abc")), Ok(()));
+        assert!(mcap::parse_record(op::SCHEMA, &schema(3, b"abc")).is_ok());
+        assert!(check_lengths(op::SCHEMA, &schema(0x8888_8888, b"abc")).is_err());
+        assert!(check_lengths(op::SCHEMA, &schema(3, b"abc")[..20]).is_err());
+        let channel = |map: &[u8], map_len: u32| {
+            let mut b = [1u16.to_le_bytes(), 3u16.to_le_bytes()].concat();
+            for s in ["/t", "json"] {
+                b.extend_from_slice(&(s.len() as u32).to_le_bytes());
+                b.extend_from_slice(s.as_bytes());
+            }
+            b.extend_from_slice(&map_len.to_le_bytes());
+            b.extend_from_slice(map);
+            b
+        };
+        let entry: Vec<u8> = [&1u32.to_le_bytes()[..], b"k", &1u32.to_le_bytes(), b"v"].concat();
+        assert_eq!(check_lengths(op::CHANNEL, &channel(&entry, 10)), Ok(()));
+        assert!(mcap::parse_record(op::CHANNEL, &channel(&entry, 10)).is_ok());
+        assert!(check_lengths(op::CHANNEL, &channel(&entry, 11)).is_err());
+        assert!(
+            check_lengths(op::CHANNEL, &channel(&entry, 9)).is_err(),
+            "entry past the map"
+        );
+        assert_eq!(check_lengths(op::MESSAGE, &[]), Ok(()));
     }
 
     #[test]

@@ -25,9 +25,9 @@
 //!   does not list.
 
 pub mod asterix;
-mod decode;
+pub(crate) mod decode;
 pub mod fixture;
-mod source;
+pub(crate) mod source;
 mod spill;
 
 use crate::model::Sensor;

@@ -14,8 +14,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use mcap::records::op;
-
 use super::framing::{detect_framing, Framing, SCHEMA_NAME};
 use super::sensors::SacSicMap;
 use super::stage::read_asterix_file_into;
@@ -135,7 +133,7 @@ fn mcap_carries_asterix(path: &Path) -> Result<bool, IngestError> {
             };
             for i in 0..recs.len() {
                 let (opcode, body) = recs.get(i);
-                match mcap::parse_record(opcode, body) {
+                match crate::ingest::decode::parse_record(opcode, body) {
                     Ok(mcap::records::Record::Schema { header, .. }) => {
                         schemas.insert(header.id, header.name);
                     }
@@ -163,50 +161,21 @@ fn mcap_carries_asterix(path: &Path) -> Result<bool, IngestError> {
 /// The schema names of an MCAP file's summary section, or `None` if the
 /// file has no footer or no summary.
 fn summary_schema_names(path: &Path) -> std::io::Result<Option<Vec<String>>> {
-    use std::io::{Read, Seek, SeekFrom};
-    // Footer record (opcode, length 20, summary start, summary offset
-    // start, CRC) and the closing magic.
-    const TAIL: u64 = 1 + 8 + 20 + 8;
     let mut f = std::fs::File::open(path)?;
-    let len = f.metadata()?.len();
-    if len < TAIL + 8 {
+    let Ok(Some(summary)) = source::read_summary(&mut f, 1 << 30) else {
         return Ok(None);
-    }
-    let mut tail = [0u8; TAIL as usize];
-    f.seek(SeekFrom::Start(len - TAIL))?;
-    f.read_exact(&mut tail)?;
-    if tail[0] != op::FOOTER || &tail[29..] != b"\x89MCAP0\r\n" {
-        return Ok(None);
-    }
-    let start = u64::from_le_bytes(tail[9..17].try_into().expect("8 bytes"));
-    let end = len - TAIL;
-    if start == 0 || start >= end || end - start > 1 << 30 {
-        return Ok(None);
-    }
-    let mut summary = vec![0u8; (end - start) as usize];
-    f.seek(SeekFrom::Start(start))?;
-    f.read_exact(&mut summary)?;
-    let mut names = Vec::new();
-    let mut at = 0usize;
-    while at + 9 <= summary.len() {
-        let opcode = summary[at];
-        let n = u64::from_le_bytes(summary[at + 1..at + 9].try_into().expect("8 bytes"));
-        let Some(body) = usize::try_from(n)
-            .ok()
-            .and_then(|n| summary.get(at + 9..at + 9 + n))
-        else {
-            return Ok(None);
-        };
-        if opcode == op::SCHEMA {
-            if let Ok(mcap::records::Record::Schema { header, .. }) =
-                mcap::parse_record(opcode, body)
-            {
-                names.push(header.name);
-            }
-        }
-        at += 9 + body.len();
-    }
-    Ok(Some(names))
+    };
+    let d = &summary.definitions;
+    Ok(Some(
+        (0..d.len())
+            .filter_map(
+                |i| match crate::ingest::decode::parse_record(d.get(i).0, d.get(i).1) {
+                    Ok(mcap::records::Record::Schema { header, .. }) => Some(header.name),
+                    _ => None,
+                },
+            )
+            .collect(),
+    ))
 }
 
 impl Run<'_> {
