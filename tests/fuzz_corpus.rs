@@ -6,6 +6,7 @@
 
 mod common;
 
+use rand::{Rng, SeedableRng};
 use std::path::Path;
 
 fn replay(target: &str, run: fn(&[u8])) {
@@ -55,6 +56,103 @@ fn store_part_corpus() {
 #[test]
 fn bias_prior_corpus() {
     replay("bias_prior", radalign::fuzzing::bias_prior);
+}
+
+/// A short mutation run on stable Rust, in the test profile, so that every
+/// CI run fuzzes a little (the coverage-guided campaigns are
+/// `scripts/fuzz.sh`): each corpus file, mutated `rounds` times with a fixed
+/// seed by the mutations that found this module's bugs (length and count
+/// fields set to extremes, bytes flipped, cuts, repeated spans).
+fn mutate_all(target: &str, run: fn(&[u8]), rounds: usize) {
+    let dir = common::root().join("fuzz/corpus").join(target);
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+    for f in &files {
+        let seed = std::fs::read(f).unwrap();
+        if seed.is_empty() {
+            continue;
+        }
+        for round in 0..rounds {
+            let data = mutate(&seed, &mut rng);
+            let r = std::panic::catch_unwind(|| run(&data));
+            assert!(
+                r.is_ok(),
+                "{target}: mutant {round} of {} panics; its bytes: {:?}",
+                show(f),
+                &data[..data.len().min(256)]
+            );
+        }
+    }
+}
+
+fn mutate(seed: &[u8], rng: &mut impl Rng) -> Vec<u8> {
+    let mut d = seed.to_vec();
+    for _ in 0..rng.random_range(1..4) {
+        let at = rng.random_range(0..d.len().max(1));
+        match rng.random_range(0..6) {
+            0 => {
+                let i = at.min(d.len().saturating_sub(1));
+                if let Some(b) = d.get_mut(i) {
+                    *b ^= 1 << rng.random_range(0..8);
+                }
+            }
+            1 | 2 => {
+                let v: u64 = match rng.random_range(0..5) {
+                    0 => 0,
+                    1 => u32::MAX as u64,
+                    2 => u64::MAX,
+                    3 => 0x8888_8888,
+                    _ => rng.random_range(0..4096),
+                };
+                let width = if rng.random_bool(0.5) { 4 } else { 8 };
+                for (k, b) in v.to_le_bytes()[..width].iter().enumerate() {
+                    if let Some(x) = d.get_mut(at + k) {
+                        *x = *b;
+                    }
+                }
+            }
+            3 => d.truncate(at),
+            4 => {
+                let end = (at + rng.random_range(1..64)).min(d.len());
+                let span = d[at.min(end)..end].to_vec();
+                d.splice(at..at, span);
+            }
+            _ => {
+                let i = at.min(d.len().saturating_sub(1));
+                if let Some(b) = d.get_mut(i) {
+                    *b = rng.random();
+                }
+            }
+        }
+        if d.is_empty() {
+            break;
+        }
+    }
+    d
+}
+
+#[test]
+fn mcap_file_mutants() {
+    mutate_all("mcap_file", radalign::fuzzing::mcap_file, 200);
+}
+
+#[test]
+fn plot_json_mutants() {
+    mutate_all("plot_json", radalign::fuzzing::plot_json, 3000);
+}
+
+#[test]
+fn store_part_mutants() {
+    mutate_all("store_part", radalign::fuzzing::store_part, 1000);
+}
+
+#[test]
+fn bias_prior_mutants() {
+    mutate_all("bias_prior", radalign::fuzzing::bias_prior, 3000);
 }
 
 /// The seeds exercise what the targets are for: the MCAP seeds hold plots

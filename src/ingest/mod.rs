@@ -540,7 +540,7 @@ impl Run<'_> {
         for (k, &(offset, length)) in resume.chunks.iter().enumerate().skip(chunks_read as usize) {
             match source::read_chunk_at(&mut f, offset, length, limit) {
                 Ok(body) => {
-                    bytes += source::batch_cost(&body);
+                    bytes = bytes.saturating_add(source::batch_cost(&body));
                     units.push(Unit::Chunk {
                         index: k as u64,
                         body,

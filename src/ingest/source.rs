@@ -137,7 +137,7 @@ impl<R: Read> OuterReader<R> {
                             // counts what the chunks will take decompressed
                             // (a bomb of tiny chunks would otherwise hold
                             // gigabytes in flight).
-                            bytes += batch_cost(data);
+                            bytes = bytes.saturating_add(batch_cost(data));
                             units.push(Unit::Chunk {
                                 index: self.chunks,
                                 body: data.to_vec(),
