@@ -309,6 +309,17 @@ fn outputs_are_one_publication_and_never_stale() {
     let o = radalign(&["audit", p(&sample()), "--out", p(&out), "--config", p(&bad)]);
     refused(&o, "isolation_gap_s");
     assert!(out.join("outputs.json").exists() && out.join("store/manifest.json").exists());
+    // So is a time reference that cannot be a sensor id.
+    let o = radalign(&[
+        "audit",
+        p(&sample()),
+        "--out",
+        p(&out),
+        "--time-reference",
+        "R 1",
+    ]);
+    refused(&o, "--time-reference");
+    assert!(out.join("outputs.json").exists() && out.join("store/manifest.json").exists());
     // An audit that fails after the ingest (an unknown time reference)
     // leaves nothing that looks current.
     let o = radalign(&[

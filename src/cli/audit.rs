@@ -158,6 +158,12 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     // Refused before any work: a bad configuration found after the ingest
     // would have cost the night's ingest, and last night's report.
     let config = super::config::load(args.config.as_deref())?;
+    // Whether the sensor exists is known only once the recordings are
+    // ingested (they describe their sensors); its spelling is known now.
+    if let Some(r) = &args.time_reference {
+        radalign::model::validate_sensor_id(r)
+            .map_err(|e| anyhow::anyhow!("--time-reference {r:?}: {e}"))?;
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let _lock =
