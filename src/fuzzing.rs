@@ -208,3 +208,58 @@ fn tempfile_dir() -> std::io::Result<std::path::PathBuf> {
     .clone()
     .ok_or_else(|| std::io::Error::other("no scratch folder"))
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::store::parts::{PartWriter, PlotRow};
+
+    /// A part whose values break the contract (written by hand: ingest
+    /// never writes one) is refused by the reader, not yielded: codes over
+    /// their bit widths, heights and elevations out of range.
+    #[test]
+    fn the_store_reader_refuses_values_outside_the_contract() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = PlotRow {
+            time_ns: 1_767_225_600_000_000_001,
+            range_m: 5e4,
+            azimuth_deg: 10.0,
+            height_m: Some(3000.0),
+            elevation_deg: Some(1.0),
+            mode3a: Some(0o7777),
+            mode_s: Some(0xFF_FFFF),
+            plot_id: 1,
+            source_file: "x.mcap",
+            message_index: 0,
+            plot_index: 0,
+        };
+        let part = |row: &PlotRow| {
+            let path = dir.path().join("p.parquet");
+            let mut w = PartWriter::create(&path).unwrap();
+            w.push(row).unwrap();
+            let (pending, ..) = w.finish().unwrap();
+            pending.commit().unwrap();
+            std::fs::read(&path).unwrap()
+        };
+        assert_eq!(super::store_part_plots(&part(&good)), 1);
+        for bad in [
+            PlotRow {
+                mode3a: Some(0o10000),
+                ..good
+            },
+            PlotRow {
+                mode_s: Some(1 << 24),
+                ..good
+            },
+            PlotRow {
+                height_m: Some(40_000.0),
+                ..good
+            },
+            PlotRow {
+                elevation_deg: Some(91.0),
+                ..good
+            },
+        ] {
+            assert_eq!(super::store_part_plots(&part(&bad)), 0, "{:?}", bad.mode_s);
+        }
+    }
+}

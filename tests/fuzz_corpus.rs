@@ -60,9 +60,10 @@ fn bias_prior_corpus() {
 
 /// A short mutation run on stable Rust, in the test profile, so that every
 /// CI run fuzzes a little (the coverage-guided campaigns are
-/// `scripts/fuzz.sh`): each corpus file, mutated `rounds` times with a fixed
+/// `scripts/fuzz.sh`): corpus files, mutated with a fixed
 /// seed by the mutations that found this module's bugs (length and count
-/// fields set to extremes, bytes flipped, cuts, repeated spans).
+/// fields set to extremes, bytes flipped, cuts, repeated spans), `rounds`
+/// mutants per target.
 fn mutate_all(target: &str, run: fn(&[u8]), rounds: usize) {
     let dir = common::root().join("fuzz/corpus").join(target);
     let mut files: Vec<_> = std::fs::read_dir(&dir)
@@ -71,12 +72,15 @@ fn mutate_all(target: &str, run: fn(&[u8]), rounds: usize) {
         .collect();
     files.sort();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
-    for f in &files {
+    // The seeds first, then what the fuzzers added: `rounds` mutants in all.
+    files.sort_by_key(|f| !show(f).contains("/seed-"));
+    let per_file = rounds.div_ceil(files.len().min(rounds)).max(1);
+    for f in files.iter().take(rounds.div_ceil(per_file)) {
         let seed = std::fs::read(f).unwrap();
         if seed.is_empty() {
             continue;
         }
-        for round in 0..rounds {
+        for round in 0..per_file {
             let data = mutate(&seed, &mut rng);
             let r = std::panic::catch_unwind(|| run(&data));
             assert!(
@@ -137,22 +141,22 @@ fn mutate(seed: &[u8], rng: &mut impl Rng) -> Vec<u8> {
 
 #[test]
 fn mcap_file_mutants() {
-    mutate_all("mcap_file", radalign::fuzzing::mcap_file, 200);
+    mutate_all("mcap_file", radalign::fuzzing::mcap_file, 4000);
 }
 
 #[test]
 fn plot_json_mutants() {
-    mutate_all("plot_json", radalign::fuzzing::plot_json, 3000);
+    mutate_all("plot_json", radalign::fuzzing::plot_json, 20000);
 }
 
 #[test]
 fn store_part_mutants() {
-    mutate_all("store_part", radalign::fuzzing::store_part, 1000);
+    mutate_all("store_part", radalign::fuzzing::store_part, 4000);
 }
 
 #[test]
 fn bias_prior_mutants() {
-    mutate_all("bias_prior", radalign::fuzzing::bias_prior, 3000);
+    mutate_all("bias_prior", radalign::fuzzing::bias_prior, 10000);
 }
 
 /// The seeds exercise what the targets are for: the MCAP seeds hold plots

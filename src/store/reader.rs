@@ -165,6 +165,28 @@ fn sensor_index(sensors: &[Sensor], id: &str) -> Option<SensorIdx> {
         .map(|i| i as SensorIdx)
 }
 
+/// Runs the Parquet decoder on a part, turning a panic inside it into an
+/// error naming the part. The parquet crate still asserts on some damaged
+/// pages (a delta-encoded page with an over-long varint, found by the
+/// `store_part` fuzz target) instead of returning an error; a part whose
+/// SHA-256 matches the manifest cannot be damaged, but stores without part
+/// hashes and files damaged between the check and the read can.
+fn decoder_guard<T>(path: &Path, f: impl FnOnce() -> T) -> Result<T, StoreError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|panic| {
+        let what = panic
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| panic.downcast_ref::<&str>().copied())
+            .unwrap_or("a panic");
+        StoreError::format(
+            path,
+            format!(
+                "the Parquet decoder failed on this part ({what}): the store is damaged; ingest into a new store"
+            ),
+        )
+    })
+}
+
 /// One open part: its reader and the current batch.
 struct Cursor {
     path: PathBuf,
@@ -323,7 +345,7 @@ impl Cursor {
             if self.batch.is_none()
                 || self.row >= self.batch.as_ref().expect("batch").batch.num_rows()
             {
-                match self.reader.next() {
+                match decoder_guard(&self.path, || self.reader.next())? {
                     None => {
                         self.batch = None;
                         return Ok(());
@@ -369,10 +391,20 @@ impl Cursor {
             Some(format!("range {} m", p.range_m))
         } else if !(p.azimuth_deg.is_finite() && (0.0..360.0).contains(&p.azimuth_deg)) {
             Some(format!("azimuth {} deg", p.azimuth_deg))
-        } else if p.height_m.is_some_and(|h| !h.is_finite())
-            || p.elevation_deg.is_some_and(|e| !e.is_finite())
+        } else if p
+            .height_m
+            .is_some_and(|h| !(-1000.0..=30_000.0).contains(&h))
         {
-            Some("a height or elevation that is not finite".to_string())
+            Some(format!("height {:?} m", p.height_m))
+        } else if p
+            .elevation_deg
+            .is_some_and(|e| !(-90.0..=90.0).contains(&e))
+        {
+            Some(format!("elevation {:?} deg", p.elevation_deg))
+        } else if p.mode3a.is_some_and(|c| c >= 0o10000) {
+            Some(format!("Mode 3/A code {:?} over 12 bits", p.mode3a))
+        } else if p.mode_s.is_some_and(|a| a >= 1 << 24) {
+            Some(format!("Mode S address {:?} over 24 bits", p.mode_s))
         } else {
             None
         };
@@ -475,7 +507,10 @@ impl PlotStream {
                 break;
             }
             let (part, sensor) = self.unopened.pop().expect("last exists");
-            let c = Cursor::open(&self.dir, &part, sensor, &self.range, self.columns)?;
+            let path = layout::resolve(&self.dir, &part.path);
+            let c = decoder_guard(&path, || {
+                Cursor::open(&self.dir, &part, sensor, &self.range, self.columns)
+            })??;
             self.push_cursor(c);
         }
         Ok(())
