@@ -5,13 +5,7 @@
 
 use libfuzzer_sys::fuzz_target;
 
-#[allow(dead_code, unused_imports)]
-#[path = "../../src/ingest/asterix/codec/mod.rs"]
-mod codec;
-
-#[allow(dead_code, unused_imports)]
-#[path = "../../src/ingest/asterix/capture/mod.rs"]
-mod capture;
+use radalign_asterix::{capture, codec};
 
 fn check_round_trip(r: codec::Record) {
     match r {

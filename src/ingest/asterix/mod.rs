@@ -4,8 +4,8 @@
 //! gives; and the way back (plots -> CAT048/CAT034 recordings) for the
 //! simulator. It owns no CLI; the ingest and simulate commands call it. See docs/asterix.md.
 //!
-//! - `codec`: bytes <-> records (blocks, FSPEC, length rules); no I/O.
-//! - `capture`: pcap / pcapng / Ethernet-IP-UDP; no ASTERIX.
+//! - `codec`, `capture`: the `radalign-asterix` crate (`crates/asterix`),
+//!   bytes <-> records and pcap / pcapng / Ethernet-IP-UDP; no I/O.
 //! - `framing`: files -> payloads (capture time, data blocks), and back.
 //! - `time`: time of day -> absolute time.
 //! - `sensors`: the SAC/SIC map file.
@@ -16,8 +16,7 @@
 //!   into the ingest run (the only part that knows the store).
 //! - `transcode`: a JSON MCAP recording -> an ASTERIX one (simulate).
 
-pub mod capture;
-pub mod codec;
+pub use radalign_asterix::{capture, codec};
 pub mod convert;
 pub mod encoder;
 pub mod framing;
