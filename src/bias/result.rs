@@ -108,6 +108,10 @@ pub struct BiasJson {
 }
 
 pub const BIAS_FORMAT: &str = "radalign.bias/1";
+/// `BIAS_FORMAT` as readers check it: the prefix, then a version they
+/// accept up to.
+pub const BIAS_FORMAT_PREFIX: &str = "radalign.bias/";
+pub const BIAS_VERSION: u32 = 1;
 
 /// Final estimates plus everything the run files need.
 #[derive(Debug, Clone, PartialEq)]
@@ -421,5 +425,15 @@ impl BiasResult {
         ];
         let batch = RecordBatch::try_new(schema, cols).map_err(|e| werr(&path, e))?;
         write_parquet(&path, batch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_format_is_its_prefix_and_version() {
+        assert_eq!(BIAS_FORMAT, format!("{BIAS_FORMAT_PREFIX}{BIAS_VERSION}"));
     }
 }

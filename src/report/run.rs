@@ -16,8 +16,7 @@ use crate::model::Sensor;
 
 pub const RUN_FORMAT_PREFIX: &str = "radalign.run/";
 pub const RUN_VERSION: u32 = 1;
-pub const BIAS_FORMAT_PREFIX: &str = "radalign.bias/";
-pub const BIAS_VERSION: u32 = 1;
+pub use crate::bias::result::{BIAS_FORMAT_PREFIX, BIAS_VERSION};
 
 #[derive(Debug, Clone, Deserialize)]
 pub struct RunTool {
