@@ -10,18 +10,20 @@ use std::io::Cursor;
 
 /// A decoded plot must satisfy the contract's value ranges.
 fn check_plot(p: &Plot) {
+    use crate::model::{ELEVATION_RANGE_DEG, HEIGHT_RANGE_M, MODE3A_LIMIT, MODE_S_LIMIT};
     assert!(p.range_m.is_finite() && p.range_m > 0.0, "{p:?}");
     assert!((0.0..360.0).contains(&p.azimuth_deg), "{p:?}");
     assert!(
-        p.height_m.is_none_or(|h| (-1000.0..=30_000.0).contains(&h)),
+        p.height_m.is_none_or(|h| HEIGHT_RANGE_M.contains(&h)),
         "{p:?}"
     );
     assert!(
-        p.elevation_deg.is_none_or(|e| (-90.0..=90.0).contains(&e)),
+        p.elevation_deg
+            .is_none_or(|e| ELEVATION_RANGE_DEG.contains(&e)),
         "{p:?}"
     );
-    assert!(p.mode3a.is_none_or(|c| c < 0o10000), "{p:?}");
-    assert!(p.mode_s.is_none_or(|a| a < 1 << 24), "{p:?}");
+    assert!(p.mode3a.is_none_or(|c| c < MODE3A_LIMIT), "{p:?}");
+    assert!(p.mode_s.is_none_or(|a| a < MODE_S_LIMIT), "{p:?}");
 }
 
 /// An MCAP file through ingest's reader: the linear pass in bounded

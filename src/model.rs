@@ -255,6 +255,14 @@ pub fn plot_id_of(sensor_id: &str, time_ns: i64, range_m: f64, azimuth_deg: f64)
     h.finish()
 }
 
+/// The contract's value ranges of a plot's optional fields: what ingest
+/// accepts (`plot_from_msg`) and what the store reader insists on.
+pub const HEIGHT_RANGE_M: std::ops::RangeInclusive<f64> = -1000.0..=30_000.0;
+pub const ELEVATION_RANGE_DEG: std::ops::RangeInclusive<f64> = -90.0..=90.0;
+/// Codes are below these: 12-bit Mode 3/A, 24-bit Mode S address.
+pub const MODE3A_LIMIT: u16 = 0o10000;
+pub const MODE_S_LIMIT: u32 = 1 << 24;
+
 /// Validates a wire plot's fields (not its sensor) and converts it.
 pub fn plot_from_msg(
     msg: &PlotMsg,
@@ -272,7 +280,7 @@ pub fn plot_from_msg(
         check(
             "height_m",
             h,
-            (-1000.0..=30_000.0).contains(&h),
+            HEIGHT_RANGE_M.contains(&h),
             "in [-1000, 30000]",
         )?;
     }
@@ -280,7 +288,7 @@ pub fn plot_from_msg(
         check(
             "elevation_deg",
             e,
-            (-90.0..=90.0).contains(&e),
+            ELEVATION_RANGE_DEG.contains(&e),
             "in [-90, 90]",
         )?;
     }

@@ -653,6 +653,15 @@ impl Run<'_> {
                 let body = recs.get(m.span).1;
                 let payload = decode::payload(body);
                 let topic = channels.topic(m.channel);
+                let message_at = |sensor| MessageAt {
+                    fi,
+                    file: name,
+                    index: m.index,
+                    chunk: *chunk,
+                    topic,
+                    payload,
+                    sensor,
+                };
                 match d {
                     decode::Decoded::Skipped => self.counts[fi].skipped += 1,
                     decode::Decoded::Bad(reason) => {
@@ -675,15 +684,7 @@ impl Run<'_> {
                     decode::Decoded::Plots { sensor, plots } => {
                         self.counts[fi].plot_messages += 1;
                         self.counts[fi].plots += plots.len() as u64;
-                        let at = MessageAt {
-                            fi,
-                            file: name,
-                            index: m.index,
-                            chunk: *chunk,
-                            topic,
-                            payload,
-                            sensor: self.intern(sensor.as_str()),
-                        };
+                        let at = message_at(self.intern(sensor.as_str()));
                         let mut raw_ref = None;
                         for (pi, p) in plots.into_iter().enumerate() {
                             self.take_plot(&at, pi, p, &mut raw_ref)?;
@@ -692,15 +693,7 @@ impl Run<'_> {
                     decode::Decoded::Streamed { sensor, plots } => {
                         self.counts[fi].plot_messages += 1;
                         self.counts[fi].plots += plots as u64;
-                        let at = MessageAt {
-                            fi,
-                            file: name,
-                            index: m.index,
-                            chunk: *chunk,
-                            topic,
-                            payload,
-                            sensor: self.intern(sensor.as_str()),
-                        };
+                        let at = message_at(self.intern(sensor.as_str()));
                         let (mut raw_ref, mut pi, mut failed) = (None, 0usize, None);
                         // The parallel phase validated the whole message:
                         // this pass cannot fail on the JSON, only on I/O.

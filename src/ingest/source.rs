@@ -214,32 +214,26 @@ pub(crate) fn read_summary<F: Read + std::io::Seek>(
     f.read_exact(&mut data).map_err(io)?;
     let mut definitions = Records::default();
     let mut chunks = Vec::new();
-    let mut at = 0usize;
-    while at < data.len() {
-        let h = data
-            .get(at..at + 9)
-            .ok_or("summary section ends inside a record")?;
-        let n = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
-        let end = usize::try_from(n)
-            .ok()
-            .and_then(|n| (at + 9).checked_add(n))
-            .filter(|&e| e <= data.len())
-            .ok_or("summary section ends inside a record")?;
-        let body = &data[at + 9..end];
-        match h[0] {
-            op::SCHEMA | op::CHANNEL => definitions.push(h[0], body),
-            op::CHUNK_INDEX => {
-                let field = |i: usize| {
-                    body.get(i * 8..i * 8 + 8)
-                        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
-                        .ok_or("chunk index record too short")
-                };
-                chunks.push((field(2)?, field(3)?));
+    for_each_record(
+        &data,
+        "summary section ends inside a record",
+        |opcode, span| {
+            let body = &data[span];
+            match opcode {
+                op::SCHEMA | op::CHANNEL => definitions.push(opcode, body),
+                op::CHUNK_INDEX => {
+                    let field = |i: usize| {
+                        body.get(i * 8..i * 8 + 8)
+                            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+                            .ok_or("chunk index record too short")
+                    };
+                    chunks.push((field(2)?, field(3)?));
+                }
+                _ => {}
             }
-            _ => {}
-        }
-        at = end;
-    }
+            Ok(())
+        },
+    )?;
     chunks.sort_unstable();
     Ok(Some(Resume {
         definitions,
@@ -393,24 +387,37 @@ fn inflate(r: impl Read, declared: usize, compressed: usize) -> Result<Vec<u8>, 
 /// the decompressed buffer (a large chunk is not held twice).
 fn split_records(data: Vec<u8>) -> Result<Records, String> {
     let mut spans = Vec::new();
+    for_each_record(&data, "chunk ends inside a record", |opcode, span| {
+        if matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+            spans.push((opcode, span.start, span.len()));
+        }
+        Ok(())
+    })?;
+    Ok(Records { data, spans })
+}
+
+/// Calls `f` with each record's opcode and the span of its body in `data`,
+/// a run of records laid out as MCAP writes them (opcode, u64 length,
+/// body); `truncated` is the error when a length runs past the end.
+fn for_each_record(
+    data: &[u8],
+    truncated: &str,
+    mut f: impl FnMut(u8, std::ops::Range<usize>) -> Result<(), &'static str>,
+) -> Result<(), String> {
     let mut at = 0usize;
     while at < data.len() {
-        let Some(h) = data.get(at..at + 9) else {
-            return Err("chunk ends inside a record".into());
-        };
+        let h = data.get(at..at + 9).ok_or(truncated)?;
         let len = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
         let start = at + 9;
         let end = usize::try_from(len)
             .ok()
             .and_then(|l| start.checked_add(l))
             .filter(|&e| e <= data.len())
-            .ok_or_else(|| "chunk ends inside a record".to_string())?;
-        if matches!(h[0], op::SCHEMA | op::CHANNEL | op::MESSAGE) {
-            spans.push((h[0], start, end - start));
-        }
+            .ok_or(truncated)?;
+        f(h[0], start..end)?;
         at = end;
     }
-    Ok(Records { data, spans })
+    Ok(())
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@
 use super::layout;
 use super::manifest::{InputCounts, Manifest, PartEntry};
 use super::StoreError;
-use crate::model::{Plot, Sensor, SensorIdx};
+use crate::model::{self, Plot, Sensor, SensorIdx};
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, Int64Type, UInt16Type, UInt32Type, UInt64Type};
 use arrow_array::{Array, RecordBatch};
@@ -393,17 +393,17 @@ impl Cursor {
             Some(format!("azimuth {} deg", p.azimuth_deg))
         } else if p
             .height_m
-            .is_some_and(|h| !(-1000.0..=30_000.0).contains(&h))
+            .is_some_and(|h| !model::HEIGHT_RANGE_M.contains(&h))
         {
             Some(format!("height {:?} m", p.height_m))
         } else if p
             .elevation_deg
-            .is_some_and(|e| !(-90.0..=90.0).contains(&e))
+            .is_some_and(|e| !model::ELEVATION_RANGE_DEG.contains(&e))
         {
             Some(format!("elevation {:?} deg", p.elevation_deg))
-        } else if p.mode3a.is_some_and(|c| c >= 0o10000) {
+        } else if p.mode3a.is_some_and(|c| c >= model::MODE3A_LIMIT) {
             Some(format!("Mode 3/A code {:?} over 12 bits", p.mode3a))
-        } else if p.mode_s.is_some_and(|a| a >= 1 << 24) {
+        } else if p.mode_s.is_some_and(|a| a >= model::MODE_S_LIMIT) {
             Some(format!("Mode S address {:?} over 24 bits", p.mode_s))
         } else {
             None
