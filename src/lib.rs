@@ -16,6 +16,7 @@ pub mod model;
 pub mod pipeline;
 pub mod registration;
 pub mod report;
+pub mod run_folder;
 pub mod sim;
 pub mod store;
 pub mod track;

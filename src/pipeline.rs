@@ -18,6 +18,7 @@ use crate::model::{NoFeedback, Sensor, SensorIdx};
 use crate::registration::{
     self, Collector, RegistrationConfig, RegistrationFileError, RegistrationJson, WithRegistration,
 };
+use crate::run_folder;
 use crate::store::isolated::IsolatedRun;
 use crate::store::prefetch::Prefetched;
 use crate::store::{StoreError, StoreReader, TimeRange};
@@ -164,6 +165,8 @@ pub enum PipelineError {
     Registration(#[from] RegistrationFileError),
     #[error(transparent)]
     Sink(#[from] crate::track::SinkError),
+    #[error(transparent)]
+    RunFile(#[from] crate::run_folder::FileError),
     #[error("run.json: {0}")]
     Json(#[from] serde_json::Error),
 }
@@ -251,8 +254,8 @@ pub fn run_replay(
             input: input_record(store, isolated_plots)?,
             warnings: warnings.clone(),
         };
-        crate::track::run::write_run_sensors(out, &sensors).map_err(io_err(out))?;
-        write_run_json(out, &info, &sensors, &summary).map_err(io_err(out))?;
+        crate::run_folder::write_run_sensors(out, &sensors)?;
+        write_run_json(out, &info, &sensors, &summary)?;
         return Ok(ReplayOutcome {
             summary,
             bias: None,
@@ -332,8 +335,8 @@ pub fn run_replay(
         input: input_record(store, isolated_plots)?,
         warnings,
     };
-    crate::track::run::write_run_sensors(out, &sensors).map_err(io_err(out))?;
-    write_run_json(out, &info, &sensors, &outcome.summary).map_err(io_err(out))?;
+    crate::run_folder::write_run_sensors(out, &sensors)?;
+    write_run_json(out, &info, &sensors, &outcome.summary)?;
     Ok(outcome)
 }
 
@@ -387,25 +390,25 @@ fn input_warnings(
 fn input_record(
     store: &StoreReader,
     isolated_plots: u64,
-) -> Result<serde_json::Value, serde_json::Error> {
+) -> Result<run_folder::RunInput, serde_json::Error> {
     let mut v = serde_json::to_value(store.input_counts())?;
     if isolated_plots > 0 {
         v["isolated_plots"] = isolated_plots.into();
     }
-    Ok(v)
+    serde_json::from_value(v)
 }
 
 /// Every file a replay writes into its run folder.
 pub const RUN_FOLDER_FILES: [&str; 9] = [
-    crate::track::run::RUN_FILE,
-    "bias.json",
-    crate::registration::REGISTRATION_FILE,
-    crate::track::parquet_sink::TRACKS_FILE,
-    crate::track::parquet_sink::ASSOCIATIONS_FILE,
-    crate::track::parquet_sink::RESIDUALS_FILE,
-    "bias_history.parquet",
-    "residual_cells.parquet",
-    crate::track::run::RUN_SENSORS_FILE,
+    run_folder::RUN_FILE,
+    run_folder::BIAS_FILE,
+    run_folder::REGISTRATION_FILE,
+    run_folder::TRACKS_FILE,
+    run_folder::ASSOCIATIONS_FILE,
+    run_folder::RESIDUALS_FILE,
+    run_folder::BIAS_HISTORY_FILE,
+    run_folder::RESIDUAL_CELLS_FILE,
+    run_folder::SENSORS_FILE,
 ];
 
 /// The first entry of a run folder that no replay wrote (a foreign file,

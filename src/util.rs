@@ -261,6 +261,25 @@ where
     Ok(())
 }
 
+/// Writes `batch` as one Parquet file of one row group, zstd level 3:
+/// the form of radalign's small tables (bias history, residual cells,
+/// trend), which are read whole.
+pub fn write_small_parquet<W: io::Write + Send>(
+    out: W,
+    batch: &arrow_array::RecordBatch,
+) -> io::Result<()> {
+    use parquet::basic::{Compression, ZstdLevel};
+    let level = ZstdLevel::try_new(3).map_err(io::Error::other)?;
+    let props = parquet::file::properties::WriterProperties::builder()
+        .set_compression(Compression::ZSTD(level))
+        .build();
+    let mut writer = parquet::arrow::ArrowWriter::try_new(out, batch.schema(), Some(props))
+        .map_err(io::Error::other)?;
+    writer.write(batch).map_err(io::Error::other)?;
+    writer.close().map_err(io::Error::other)?;
+    Ok(())
+}
+
 /// Runs `write` into a temp file beside `path`, then renames it into place.
 pub fn write_atomic_with<F>(path: &Path, write: F) -> io::Result<()>
 where

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 
 use common::python_check;
 use radalign::model::NoFeedback;
-use radalign::report::columns::for_each_batch;
+use radalign::run_folder::for_each_batch;
 use radalign::track::{replay, ParquetSink, TrackerConfig};
 use track_support::*;
 
@@ -75,7 +75,7 @@ fn heights_codes_and_times_as_an_analyst_reads_them() {
                 other => panic!("codes {other:?}"),
             }
         }
-        Ok(())
+        Ok::<(), radalign::run_folder::FileError>(())
     })
     .unwrap();
     assert!(

@@ -317,7 +317,14 @@ fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
         store_manifest_sha256: "00".repeat(32),
         config: serde_json::json!({ "tracker": cfg }),
         bias_control: false,
-        input: serde_json::json!({ "plots": sc.plots.len() }),
+        input: radalign::run_folder::RunInput {
+            messages: sc.plots.len() as u64,
+            plots: sc.plots.len() as u64,
+            duplicates: None,
+            quarantined: 0,
+            skipped: None,
+            extra: Default::default(),
+        },
         warnings: Vec::new(),
     };
     write_run_json(dir, &info, &sc.sensors, &summary).unwrap();

@@ -196,6 +196,8 @@ pub enum BiasError {
     TooManySensors(usize),
     #[error("writing {path}: {reason}")]
     Write { path: String, reason: String },
+    #[error(transparent)]
+    File(#[from] crate::run_folder::FileError),
     #[error("bias prior has {found} sensors, the store {expected}")]
     PriorSize { found: usize, expected: usize },
 }

@@ -23,7 +23,8 @@ pub mod result;
 pub mod solver;
 pub mod spatial;
 
+pub use crate::run_folder::{BiasJson, GroupOut, PairOut, SensorEstimate};
 pub use config::{BiasConfig, BiasError};
 pub use control::BiasControl;
+pub use result::BiasResult;
 pub use result::HistoryRow;
-pub use result::{BiasJson, BiasResult, GroupOut, PairOut, SensorEstimate};

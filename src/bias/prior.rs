@@ -12,7 +12,7 @@
 //! prior and starts cold as without the option.
 
 use super::collect::TIME;
-use super::result::{BiasJson, BIAS_FORMAT};
+use crate::run_folder::{BiasJson, BIAS_FORMAT};
 use sha2::{Digest, Sha256};
 use std::path::Path;
 

@@ -1,38 +1,21 @@
-//! The final bias estimates (`BiasResult`) and the three run-folder files
-//! the bias control owns (docs/run-format.md): bias.json,
-//! bias_history.parquet, residual_cells.parquet, each written atomically.
+//! The final bias estimates (`BiasResult`), assembled from the control's
+//! state into the run folder's bias files (their format is
+//! `run_folder`'s: bias.json, bias_history.parquet, residual_cells.parquet).
 //! Signs follow CONTRACT section 2: every estimate is the sensor's
 //! systematic error, what maintenance must subtract.
 
 use super::collect::{Collector, HEIGHT, NPAR};
 use super::config::{BiasConfig, BiasError};
 use super::graph::Group;
-use super::spatial::{self, ResidualCell, SpatialFit};
+use super::spatial::{self, SpatialFit};
 use crate::model::SensorIdx;
-use arrow_array::{
-    ArrayRef, Float64Array, RecordBatch, StringArray, TimestampNanosecondArray, UInt64Array,
-};
-use arrow_schema::{DataType, Field, Schema, TimeUnit};
-use serde::{Deserialize, Serialize};
+use crate::run_folder::{self, BiasJson, GroupOut, PairOut, SensorEstimate, BIAS_FORMAT};
 use std::path::Path;
-use std::sync::Arc;
 
-/// One row of bias_history.parquet.
-#[derive(Debug, Clone, PartialEq)]
-pub struct HistoryRow {
-    pub time_ns: i64,
-    pub sensor: SensorIdx,
-    pub range_offset_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    /// Standard errors of the short-memory fit behind each value, in the
-    /// same units: the uncertainty of the online estimate at that time.
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
-}
+/// One row of bias_history.parquet while the control runs.
+pub type HistoryRow = run_folder::HistoryRow<SensorIdx>;
+/// One row of residual_cells.parquet as the control computes it.
+pub type ResidualCell = run_folder::ResidualCell<SensorIdx>;
 
 /// What the control hands over at the end.
 pub(crate) struct Parts {
@@ -50,68 +33,6 @@ pub(crate) struct Parts {
     pub collector: Collector,
     pub history: Vec<HistoryRow>,
 }
-
-/// bias.json `sensors[]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SensorEstimate {
-    pub id: String,
-    pub range_offset_m: Option<f64>,
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
-    /// Mode C height error of the targets this sensor sees (barometric
-    /// minus true height, m; a nuisance of the range fit, never applied):
-    /// mostly the regional pressure field near the site, common to every
-    /// sensor there. Null where the data do not separate it.
-    pub height_offset_m: Option<f64>,
-    pub height_offset_sigma_m: Option<f64>,
-    pub group: String,
-    pub correctable: bool,
-    pub samples: u64,
-    pub weight: f64,
-    pub reason: Option<String>,
-}
-
-/// bias.json `groups[]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GroupOut {
-    pub id: String,
-    pub sensors: Vec<String>,
-    pub algebraic_connectivity: f64,
-    pub loosely_coupled: bool,
-    pub weak_links: Vec<[String; 2]>,
-}
-
-/// bias.json `pairs[]`: `time_difference_ms` is the measured
-/// `time_offset(a) - time_offset(b)`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PairOut {
-    pub a: String,
-    pub b: String,
-    pub weight: f64,
-    pub common_tracks: u64,
-    pub time_difference_ms: f64,
-}
-
-/// bias.json as a whole.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BiasJson {
-    pub format: String,
-    pub sensors: Vec<SensorEstimate>,
-    pub groups: Vec<GroupOut>,
-    pub pairs: Vec<PairOut>,
-    pub time_reference: Option<String>,
-}
-
-pub const BIAS_FORMAT: &str = "radalign.bias/1";
-/// `BIAS_FORMAT` as readers check it: the prefix, then a version they
-/// accept up to.
-pub const BIAS_FORMAT_PREFIX: &str = "radalign.bias/";
-pub const BIAS_VERSION: u32 = 1;
 
 /// Final estimates plus everything the run files need.
 #[derive(Debug, Clone, PartialEq)]
@@ -234,10 +155,10 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             time_offset_sigma_ms: tos,
             height_offset_m: ho,
             height_offset_sigma_m: hos,
-            group: group_id(group_of[i]),
+            group: Some(group_id(group_of[i])),
             correctable: reason.is_none(),
-            samples,
-            weight: finite(weight).unwrap_or(0.0),
+            samples: Some(samples),
+            weight: Some(finite(weight).unwrap_or(0.0)),
             reason: reason.map(str::to_string),
         });
     }
@@ -259,7 +180,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             GroupOut {
                 id: group_id(g),
                 sensors: grp.members.iter().map(|&m| p.ids[m].clone()).collect(),
-                algebraic_connectivity: finite(grp.algebraic_connectivity).unwrap_or(0.0),
+                algebraic_connectivity: Some(finite(grp.algebraic_connectivity).unwrap_or(0.0)),
                 loosely_coupled: grp.loosely_coupled(),
                 weak_links: weak,
             }
@@ -276,7 +197,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
                 b: p.ids[b as usize].clone(),
                 weight: finite(pa.weight_at(t, mem.tau_s))?,
                 common_tracks: pa.common_tracks,
-                time_difference_ms: finite(pa.current_difference(a, b, &p.params) * 1e3)?,
+                time_difference_ms: Some(finite(pa.current_difference(a, b, &p.params) * 1e3)?),
             })
         })
         .collect();
@@ -312,128 +233,18 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
     }
 }
 
-fn werr(path: &Path, e: impl std::fmt::Display) -> BiasError {
-    BiasError::Write {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    }
-}
-
-fn write_parquet(path: &Path, batch: RecordBatch) -> Result<(), BiasError> {
-    let props = parquet::file::properties::WriterProperties::builder()
-        .set_compression(parquet::basic::Compression::ZSTD(
-            parquet::basic::ZstdLevel::try_new(3).map_err(|e| werr(path, e))?,
-        ))
-        .build();
-    crate::util::write_atomic_with(path, |w| {
-        let mut writer = parquet::arrow::ArrowWriter::try_new(w, batch.schema(), Some(props))
-            .map_err(std::io::Error::other)?;
-        writer.write(&batch).map_err(std::io::Error::other)?;
-        writer.close().map_err(std::io::Error::other)?;
-        Ok(())
-    })
-    .map_err(|e| werr(path, e))
-}
-
 impl BiasResult {
     pub fn sensor(&self, id: &str) -> Option<&SensorEstimate> {
-        self.json.sensors.iter().find(|s| s.id == id)
+        self.json.sensor(id)
     }
 
     /// Writes bias.json, bias_history.parquet and residual_cells.parquet
     /// into `run_dir` (which must exist).
     pub fn write_run_files(&self, run_dir: &Path) -> Result<(), BiasError> {
-        let path = run_dir.join("bias.json");
-        let mut bytes = serde_json::to_vec_pretty(&self.json).map_err(|e| werr(&path, e))?;
-        bytes.push(b'\n');
-        crate::util::write_atomic(&path, &bytes).map_err(|e| werr(&path, e))?;
-
-        let path = run_dir.join("bias_history.parquet");
-        let h = &self.history;
-        let schema = Arc::new(Schema::new(vec![
-            Field::new(
-                "time_ns",
-                DataType::Timestamp(TimeUnit::Nanosecond, Some("UTC".into())),
-                false,
-            ),
-            Field::new("sensor", DataType::Utf8, false),
-            Field::new("range_offset_m", DataType::Float64, true),
-            Field::new("range_gain_ppm", DataType::Float64, true),
-            Field::new("azimuth_bias_deg", DataType::Float64, true),
-            Field::new("time_offset_ms", DataType::Float64, true),
-            Field::new("range_offset_sigma_m", DataType::Float64, true),
-            Field::new("range_gain_sigma_ppm", DataType::Float64, true),
-            Field::new("azimuth_bias_sigma_deg", DataType::Float64, true),
-            Field::new("time_offset_sigma_ms", DataType::Float64, true),
-        ]));
-        let cols: Vec<ArrayRef> = vec![
-            Arc::new(
-                TimestampNanosecondArray::from_iter_values(h.iter().map(|r| r.time_ns))
-                    .with_timezone("UTC"),
-            ),
-            Arc::new(StringArray::from_iter_values(
-                h.iter().map(|r| self.ids[r.sensor as usize].as_str()),
-            )),
-            Arc::new(Float64Array::from_iter(h.iter().map(|r| r.range_offset_m))),
-            Arc::new(Float64Array::from_iter(h.iter().map(|r| r.range_gain_ppm))),
-            Arc::new(Float64Array::from_iter(
-                h.iter().map(|r| r.azimuth_bias_deg),
-            )),
-            Arc::new(Float64Array::from_iter(h.iter().map(|r| r.time_offset_ms))),
-            Arc::new(Float64Array::from_iter(
-                h.iter().map(|r| r.range_offset_sigma_m),
-            )),
-            Arc::new(Float64Array::from_iter(
-                h.iter().map(|r| r.range_gain_sigma_ppm),
-            )),
-            Arc::new(Float64Array::from_iter(
-                h.iter().map(|r| r.azimuth_bias_sigma_deg),
-            )),
-            Arc::new(Float64Array::from_iter(
-                h.iter().map(|r| r.time_offset_sigma_ms),
-            )),
-        ];
-        let batch = RecordBatch::try_new(schema, cols).map_err(|e| werr(&path, e))?;
-        write_parquet(&path, batch)?;
-
-        let path = run_dir.join("residual_cells.parquet");
-        let c = &self.cells;
-        let schema = Arc::new(Schema::new(vec![
-            Field::new("sensor", DataType::Utf8, false),
-            Field::new("range_min_m", DataType::Float64, false),
-            Field::new("range_max_m", DataType::Float64, false),
-            Field::new("azimuth_min_deg", DataType::Float64, false),
-            Field::new("azimuth_max_deg", DataType::Float64, false),
-            Field::new("count", DataType::UInt64, false),
-            Field::new("mean_range_residual_m", DataType::Float64, false),
-            Field::new("mean_azimuth_residual_deg", DataType::Float64, false),
-        ]));
-        let f = |g: fn(&ResidualCell) -> f64| -> ArrayRef {
-            Arc::new(Float64Array::from_iter_values(c.iter().map(g)))
-        };
-        let cols: Vec<ArrayRef> = vec![
-            Arc::new(StringArray::from_iter_values(
-                c.iter().map(|r| self.ids[r.sensor as usize].as_str()),
-            )),
-            f(|r| r.range_min_m),
-            f(|r| r.range_max_m),
-            f(|r| r.azimuth_min_deg),
-            f(|r| r.azimuth_max_deg),
-            Arc::new(UInt64Array::from_iter_values(c.iter().map(|r| r.count))),
-            f(|r| r.mean_range_residual_m),
-            f(|r| r.mean_azimuth_residual_deg),
-        ];
-        let batch = RecordBatch::try_new(schema, cols).map_err(|e| werr(&path, e))?;
-        write_parquet(&path, batch)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_format_is_its_prefix_and_version() {
-        assert_eq!(BIAS_FORMAT, format!("{BIAS_FORMAT_PREFIX}{BIAS_VERSION}"));
+        let id = |&s: &SensorIdx| self.ids[s as usize].as_str();
+        run_folder::write_bias_json(run_dir, &self.json)?;
+        run_folder::write_history(run_dir, &self.history, id)?;
+        run_folder::write_cells(run_dir, &self.cells, id)?;
+        Ok(())
     }
 }

@@ -417,17 +417,7 @@ pub fn propagated_sigmas(
 }
 
 /// One row of `residual_cells.parquet`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ResidualCell {
-    pub sensor: SensorIdx,
-    pub range_min_m: f64,
-    pub range_max_m: f64,
-    pub azimuth_min_deg: f64,
-    pub azimuth_max_deg: f64,
-    pub count: u64,
-    pub mean_range_residual_m: f64,
-    pub mean_azimuth_residual_deg: f64,
-}
+pub use super::result::ResidualCell;
 
 /// The mean residual of every cell after the corrections `params`
 /// (plot minus the other sensors' mean: positive range residual = the

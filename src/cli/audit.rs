@@ -329,7 +329,7 @@ fn replay_comparison(
     config: &radalign::pipeline::ReplayConfig,
     quiet: bool,
 ) -> anyhow::Result<()> {
-    let run = radalign::report::run::read_run_json(run_dir)?;
+    let run = radalign::run_folder::read_run_json(run_dir)?;
     let Some([t0, t1]) = run.time_range_ns else {
         return Ok(());
     };

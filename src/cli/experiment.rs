@@ -141,7 +141,7 @@ struct EstimateRow {
     group: String,
 }
 
-fn online_rows(b: &radalign::bias::result::BiasJson) -> Vec<EstimateRow> {
+fn online_rows(b: &radalign::bias::BiasJson) -> Vec<EstimateRow> {
     b.sensors
         .iter()
         .map(|e| EstimateRow {
@@ -152,7 +152,7 @@ fn online_rows(b: &radalign::bias::result::BiasJson) -> Vec<EstimateRow> {
                 e.azimuth_bias_deg,
                 e.time_offset_ms,
             ],
-            group: e.group.clone(),
+            group: e.group.clone().unwrap_or_default(),
         })
         .collect()
 }
@@ -263,7 +263,7 @@ fn run_variant(
     config: &ReplayConfig,
     arch: Arch,
     run_dir: &Path,
-) -> anyhow::Result<Option<(radalign::bias::result::BiasJson, RegistrationJson)>> {
+) -> anyhow::Result<Option<(radalign::bias::BiasJson, RegistrationJson)>> {
     let opts = ReplayOptions {
         config: config.clone(),
         range: TimeRange::default(),

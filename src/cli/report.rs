@@ -7,7 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use radalign::report::corrections::ApplyRule;
-use radalign::report::{self, run, ReportOptions};
+use radalign::report::{self, ReportOptions};
+use radalign::run_folder as run;
 
 /// The rule that decides, per parameter, whether a correction is to be
 /// applied (defaults: `radalign::report::corrections::ApplyRule`).

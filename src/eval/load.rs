@@ -1,18 +1,13 @@
 //! Loading of the two inputs of the evaluation: the simulator's
 //! `truth_tracks.parquet` and the replay's `tracks.parquet`, projected to the
-//! columns the metrics need. Reads files only; computes nothing.
+//! columns the metrics need, through the run folder's checked column
+//! reader. Reads files only; computes nothing.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::Path;
 
-use arrow_array::cast::AsArray;
-use arrow_array::types::{Float64Type, Int64Type, TimestampNanosecondType, UInt32Type, UInt64Type};
-use arrow_array::{Array, RecordBatch};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::arrow::ProjectionMask;
-
 use super::EvalError;
+use crate::run_folder::{for_each_batch, FileError};
 
 /// One truth sample of one target (1 Hz in the simulator's output).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,117 +37,37 @@ pub struct TrackSample {
     pub confirmed: bool,
 }
 
-fn open(path: &Path, columns: &[&str]) -> Result<Vec<RecordBatch>, EvalError> {
-    let err = |reason: String| EvalError::Input {
-        file: path.display().to_string(),
-        reason,
-    };
-    let file = File::open(path).map_err(|e| err(e.to_string()))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| err(e.to_string()))?;
-    let schema = builder.parquet_schema();
-    let mut indices = Vec::with_capacity(columns.len());
-    for name in columns {
-        let idx = schema
-            .columns()
-            .iter()
-            .position(|c| c.name() == *name)
-            .ok_or_else(|| err(format!("missing column {name}")))?;
-        indices.push(idx);
-    }
-    let mask = ProjectionMask::leaves(schema, indices);
-    let reader = builder
-        .with_projection(mask)
-        .with_batch_size(65_536)
-        .build()
-        .map_err(|e| err(e.to_string()))?;
-    reader.map(|b| b.map_err(|e| err(e.to_string()))).collect()
-}
-
-fn col<'a>(batch: &'a RecordBatch, name: &str, file: &Path) -> Result<&'a dyn Array, EvalError> {
-    batch
-        .column_by_name(name)
-        .map(|a| a.as_ref())
-        .ok_or_else(|| EvalError::Input {
-            file: file.display().to_string(),
-            reason: format!("missing column {name}"),
-        })
-}
-
-fn f64s<'a>(b: &'a RecordBatch, n: &str, f: &Path) -> Result<&'a [f64], EvalError> {
-    let a = col(b, n, f)?;
-    a.as_primitive_opt::<Float64Type>()
-        .map(|p| p.values().as_ref())
-        .ok_or_else(|| type_err(f, n, "float64"))
-}
-
-fn type_err(f: &Path, n: &str, t: &str) -> EvalError {
-    EvalError::Input {
-        file: f.display().to_string(),
-        reason: format!("column {n} is not {t}"),
-    }
-}
-
-/// The replay tables' `time_ns`: Timestamp(ns) with a time zone
-/// (docs/run-format.md), as ns since the Unix epoch.
-fn times<'a>(b: &'a RecordBatch, n: &str, f: &Path) -> Result<&'a [i64], EvalError> {
-    let a = col(b, n, f)?;
-    match a.data_type() {
-        arrow_schema::DataType::Timestamp(arrow_schema::TimeUnit::Nanosecond, Some(_)) => a
-            .as_primitive_opt::<TimestampNanosecondType>()
-            .map(|p| p.values().as_ref())
-            .ok_or_else(|| type_err(f, n, "timestamp(ns, UTC)")),
-        _ => Err(type_err(f, n, "timestamp(ns, UTC)")),
-    }
-}
-
 /// Truth samples grouped by target id, each sorted by time.
 pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalError> {
-    let cols = [
-        "target_id",
-        "time_ns",
-        "lat_deg",
-        "lon_deg",
-        "alt_m",
-        "vel_east_mps",
-        "vel_north_mps",
-        "turning",
-        "mode3a",
-        "mode_s",
-    ];
     let mut out: BTreeMap<u32, Vec<TruthSample>> = BTreeMap::new();
-    for b in open(path, &cols)? {
-        let id = col(&b, "target_id", path)?
-            .as_primitive_opt::<UInt32Type>()
-            .ok_or_else(|| type_err(path, "target_id", "uint32"))?;
-        let t = col(&b, "time_ns", path)?
-            .as_primitive_opt::<Int64Type>()
-            .ok_or_else(|| type_err(path, "time_ns", "int64"))?;
-        let turning = col(&b, "turning", path)?
-            .as_boolean_opt()
-            .ok_or_else(|| type_err(path, "turning", "bool"))?;
-        let (lat, lon, alt) = (
-            f64s(&b, "lat_deg", path)?,
-            f64s(&b, "lon_deg", path)?,
-            f64s(&b, "alt_m", path)?,
-        );
-        let (ve, vn) = (
-            f64s(&b, "vel_east_mps", path)?,
-            f64s(&b, "vel_north_mps", path)?,
-        );
-        let (m3a, ms) = (col(&b, "mode3a", path)?, col(&b, "mode_s", path)?);
-        for i in 0..b.num_rows() {
-            out.entry(id.value(i)).or_default().push(TruthSample {
-                time_ns: t.value(i),
-                lat_deg: lat[i],
-                lon_deg: lon[i],
-                alt_m: alt[i],
-                vel_east_mps: ve[i],
-                vel_north_mps: vn[i],
+    for_each_batch(path, |b| {
+        let id = b.col("target_id")?;
+        // The simulator's truth is in integer ns, not a typed instant.
+        let t = b.col("time_ns")?;
+        let turning = b.bools("turning")?;
+        let (lat, lon, alt) = (b.col("lat_deg")?, b.col("lon_deg")?, b.col("alt_m")?);
+        let (ve, vn) = (b.col("vel_east_mps")?, b.col("vel_north_mps")?);
+        let (m3a, ms) = (b.col("mode3a")?, b.col("mode_s")?);
+        for i in 0..b.rows() {
+            let target = u32::try_from(id.u64(i)?).map_err(|_| {
+                FileError::parquet(
+                    b.file,
+                    format!("row {}: target_id beyond 32 bits", b.first_row + i),
+                )
+            })?;
+            out.entry(target).or_default().push(TruthSample {
+                time_ns: t.i64(i)?,
+                lat_deg: lat.f64(i)?,
+                lon_deg: lon.f64(i)?,
+                alt_m: alt.f64(i)?,
+                vel_east_mps: ve.f64(i)?,
+                vel_north_mps: vn.f64(i)?,
                 turning: turning.value(i),
-                transponder: m3a.is_valid(i) || ms.is_valid(i),
+                transponder: m3a.opt_mode3a(i)?.is_some() || ms.opt_mode_s(i)?.is_some(),
             });
         }
-    }
+        Ok::<(), EvalError>(())
+    })?;
     for v in out.values_mut() {
         v.sort_by_key(|s| s.time_ns);
     }
@@ -161,40 +76,27 @@ pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalEr
 
 /// Track updates grouped by track id, each sorted by time.
 pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalError> {
-    let cols = [
-        "track_id",
-        "time_ns",
-        "lat_deg",
-        "lon_deg",
-        "vx_mps",
-        "vy_mps",
-        "mode_turn",
-        "confirmed",
-    ];
     let mut out: BTreeMap<u64, Vec<TrackSample>> = BTreeMap::new();
-    for b in open(path, &cols)? {
-        let id = col(&b, "track_id", path)?
-            .as_primitive_opt::<UInt64Type>()
-            .ok_or_else(|| type_err(path, "track_id", "uint64"))?;
-        let t = times(&b, "time_ns", path)?;
-        let confirmed = col(&b, "confirmed", path)?
-            .as_boolean_opt()
-            .ok_or_else(|| type_err(path, "confirmed", "bool"))?;
-        let (lat, lon) = (f64s(&b, "lat_deg", path)?, f64s(&b, "lon_deg", path)?);
-        let (vx, vy) = (f64s(&b, "vx_mps", path)?, f64s(&b, "vy_mps", path)?);
-        let turn = f64s(&b, "mode_turn", path)?;
-        for i in 0..b.num_rows() {
-            out.entry(id.value(i)).or_default().push(TrackSample {
-                time_ns: t[i],
-                lat_deg: lat[i],
-                lon_deg: lon[i],
-                vx_mps: vx[i],
-                vy_mps: vy[i],
-                mode_turn: turn[i],
+    for_each_batch(path, |b| {
+        let id = b.col("track_id")?;
+        let t = b.col("time_ns")?;
+        let confirmed = b.bools("confirmed")?;
+        let (lat, lon) = (b.col("lat_deg")?, b.col("lon_deg")?);
+        let (vx, vy) = (b.col("vx_mps")?, b.col("vy_mps")?);
+        let turn = b.col("mode_turn")?;
+        for i in 0..b.rows() {
+            out.entry(id.u64(i)?).or_default().push(TrackSample {
+                time_ns: t.time_ns(i)?,
+                lat_deg: lat.f64(i)?,
+                lon_deg: lon.f64(i)?,
+                vx_mps: vx.f64(i)?,
+                vy_mps: vy.f64(i)?,
+                mode_turn: turn.f64(i)?,
                 confirmed: confirmed.value(i),
             });
         }
-    }
+        Ok::<(), EvalError>(())
+    })?;
     for v in out.values_mut() {
         v.sort_by_key(|s| s.time_ns);
     }

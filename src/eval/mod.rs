@@ -24,6 +24,8 @@ use load::{TrackSample, TruthSample};
 pub enum EvalError {
     #[error("{file}: {reason}")]
     Input { file: String, reason: String },
+    #[error(transparent)]
+    File(#[from] crate::run_folder::FileError),
 }
 
 /// Evaluation constants, all with documented defaults.

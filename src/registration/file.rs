@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::model::BiasValues;
 
 pub const REGISTRATION_FORMAT: &str = "radalign.registration/1";
-pub const REGISTRATION_FILE: &str = "registration.json";
+pub use crate::run_folder::REGISTRATION_FILE;
 
 /// One sensor's whole-night estimate (CONTRACT section 2 signs; the state
 /// at the end of the recording where a step was found).

@@ -9,10 +9,10 @@ use super::model::{
     GroupReport, InputSummary, OnlineEstimate, PairReport, RegistrationReport, Report,
     SensorReport, Tool, TrackingReport, REPORT_FORMAT,
 };
-use super::run::{counts_of, BiasJson, RunJson};
 use super::ReportError;
 use crate::model::{Sensor, SensorKind};
 use crate::registration::RegistrationJson;
+use crate::run_folder::{counts_of, BiasJson, RunJson};
 
 fn kind_name(k: SensorKind) -> &'static str {
     match k {

@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::columns::for_each_batch;
 use super::model::{Estimate, Report};
 use super::ReportError;
+use crate::run_folder::for_each_batch;
 
 pub const DIFF_FORMAT: &str = "radalign.diff/1";
 
@@ -502,7 +502,7 @@ pub fn read_associations(path: &Path) -> Result<Vec<Fate>, ReportError> {
             })?;
             rows.push((pid.u64(r)?, tid.opt_u64(r)?, k as u8));
         }
-        Ok(())
+        Ok::<(), ReportError>(())
     })?;
     rows.sort_unstable();
     for w in rows.windows(2) {

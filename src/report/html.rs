@@ -9,8 +9,8 @@ use std::fmt::Write as _;
 use super::charts::{self, ResidualKind};
 use super::corrections::{Corrections, SensorCorrection};
 use super::model::{Estimate, Report, SensorReport};
-use super::run::ResidualCell;
 use super::{ReportError, RunData};
+use crate::run_folder::ResidualCell;
 
 /// Escapes text for HTML element content and quoted attribute values.
 pub fn esc(s: &str) -> String {

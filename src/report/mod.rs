@@ -6,7 +6,6 @@
 
 pub mod build;
 pub mod charts;
-pub mod columns;
 pub mod corrections;
 pub mod diff;
 pub mod export;
@@ -14,7 +13,6 @@ pub mod html;
 pub mod markdown;
 pub mod model;
 pub mod picture;
-pub mod run;
 #[cfg(test)]
 pub(crate) mod testdata;
 pub mod trend;
@@ -22,66 +20,33 @@ pub mod trend;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::run_folder::{self, BIAS_FILE, BIAS_HISTORY_FILE, RESIDUAL_CELLS_FILE};
+
+pub use crate::run_folder::{FileError, HistoryRow, ResidualCell};
 pub use model::{Report, REPORT_FORMAT};
-pub use run::{HistoryRow, ResidualCell};
 
 /// Why a report could not be built, read or written. Every variant names
-/// the file concerned.
+/// the file (or the rendering) concerned.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    // The io::Error is part of the message, not a `source`, so that
-    // anyhow's chain does not print it twice.
-    #[error("{file}: {error}")]
-    Io { file: String, error: std::io::Error },
-    #[error("{file}: not valid JSON for this format: {reason}")]
-    Parse { file: String, reason: String },
-    #[error("{file}: {reason}")]
-    Invalid { file: String, reason: String },
-    #[error("{file}: unreadable Parquet: {reason}")]
-    Parquet { file: String, reason: String },
-    #[error("{file}: format {found:?} is not {expected:?}")]
-    Format {
-        file: String,
-        found: String,
-        expected: String,
-    },
-    #[error(
-        "{file}: format {found:?} is newer than this radalign reads ({supported}); \
-         use a newer radalign"
-    )]
-    NewerFormat {
-        file: String,
-        found: String,
-        supported: String,
-    },
+    #[error(transparent)]
+    File(#[from] FileError),
     #[error("rendering {what}: {reason}")]
     Render { what: String, reason: String },
 }
 
 impl ReportError {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
-        ReportError::Io {
-            file: path.display().to_string(),
-            error: source,
-        }
+        FileError::io(path, source).into()
     }
     pub fn parse(file: &str, reason: String) -> Self {
-        ReportError::Parse {
-            file: file.to_string(),
-            reason,
-        }
+        FileError::parse(file, reason).into()
     }
     pub fn invalid(file: &str, reason: String) -> Self {
-        ReportError::Invalid {
-            file: file.to_string(),
-            reason,
-        }
+        FileError::invalid(file, reason).into()
     }
     pub fn parquet(file: &str, reason: String) -> Self {
-        ReportError::Parquet {
-            file: file.to_string(),
-            reason,
-        }
+        FileError::parquet(file, reason).into()
     }
     pub fn render(what: &str, reason: impl std::fmt::Display) -> Self {
         ReportError::Render {
@@ -136,14 +101,14 @@ pub fn build_report(
     run_dir: &Path,
     sensors: &[crate::model::Sensor],
 ) -> Result<RunData, ReportError> {
-    let run = run::read_run_json(run_dir)?;
-    let bias_path = run_dir.join("bias.json");
+    let run = run_folder::read_run_json(run_dir)?;
+    let bias_path = run_dir.join(BIAS_FILE);
     let optional = run.bias_control == Some(false);
     let absent = |p: &Path| optional && !p.exists();
     let bias = if absent(&bias_path) {
         None
     } else {
-        Some(run::read_bias_json(run_dir)?)
+        Some(run_folder::read_bias_json(run_dir)?)
     };
     let registration = if bias.is_some() {
         crate::registration::RegistrationJson::read(run_dir).map_err(|e| {
@@ -160,17 +125,17 @@ pub fn build_report(
         sensors,
     )?;
     let known = |id: &str| report.sensor(id).is_some();
-    let hist_path = run_dir.join("bias_history.parquet");
+    let hist_path = run_dir.join(BIAS_HISTORY_FILE);
     let history = if absent(&hist_path) {
         Vec::new()
     } else {
-        run::read_history(&hist_path, &known)?
+        run_folder::read_history(&hist_path, &known)?
     };
-    let cells_path = run_dir.join("residual_cells.parquet");
+    let cells_path = run_dir.join(RESIDUAL_CELLS_FILE);
     let cells = if absent(&cells_path) {
         Vec::new()
     } else {
-        run::read_cells(&cells_path, &known)?
+        run_folder::read_cells(&cells_path, &known)?
     };
     let coverage_m = sensors
         .iter()
@@ -513,7 +478,10 @@ mod tests {
             make_run(tmp.path(), "run_basic");
             edit_json(&tmp.path().join(file), |v| v["format"] = fmt.into());
             let e = build_report(tmp.path(), &[]).unwrap_err();
-            assert!(matches!(e, ReportError::NewerFormat { .. }), "{e}");
+            assert!(
+                matches!(e, ReportError::File(FileError::NewerFormat { .. })),
+                "{e}"
+            );
             assert!(e.to_string().contains(fmt), "{e}");
         }
     }

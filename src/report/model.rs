@@ -1,7 +1,7 @@
 //! The `report.json` document (CONTRACT.md section 4) as serde structs, and
 //! its checks: format version, finite numbers, sort order, consistent ids.
 //! Owns the byte form of report.json; must not read run folders (see
-//! `report::run`) or render anything.
+//! `run_folder`) or render anything.
 
 use std::collections::BTreeMap;
 
@@ -312,38 +312,7 @@ pub struct Report {
     pub run_id: Option<String>,
 }
 
-/// Parses a `radalign.<kind>/N` format string: the version, or an error
-/// that says whether the document is of another kind or a newer version.
-pub fn check_format(
-    file: &str,
-    found: &str,
-    prefix: &str,
-    supported: u32,
-) -> Result<u32, ReportError> {
-    let version = found
-        .strip_prefix(prefix)
-        .and_then(|v| v.parse::<u32>().ok())
-        .ok_or_else(|| ReportError::Format {
-            file: file.to_string(),
-            found: found.to_string(),
-            expected: format!("{prefix}{supported}"),
-        })?;
-    if version > supported {
-        return Err(ReportError::NewerFormat {
-            file: file.to_string(),
-            found: found.to_string(),
-            supported: format!("{prefix}{supported}"),
-        });
-    }
-    if version == 0 {
-        return Err(ReportError::Format {
-            file: file.to_string(),
-            found: found.to_string(),
-            expected: format!("{prefix}{supported}"),
-        });
-    }
-    Ok(version)
-}
+pub use crate::run_folder::check_format;
 
 fn finite(file: &str, what: String, v: f64) -> Result<(), ReportError> {
     if v.is_finite() {
@@ -546,6 +515,7 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run_folder::FileError;
 
     #[test]
     fn format_versions() {
@@ -554,7 +524,7 @@ mod tests {
             1
         );
         let e = check_format("f", "radalign.report/2", REPORT_FORMAT_PREFIX, 1).unwrap_err();
-        assert!(matches!(e, ReportError::NewerFormat { .. }));
+        assert!(matches!(e, FileError::NewerFormat { .. }));
         assert!(e.to_string().contains("radalign.report/2"), "{e}");
         for bad in [
             "radalign.run/1",
@@ -563,7 +533,7 @@ mod tests {
             "",
         ] {
             let e = check_format("f", bad, REPORT_FORMAT_PREFIX, 1).unwrap_err();
-            assert!(matches!(e, ReportError::Format { .. }), "{bad}: {e}");
+            assert!(matches!(e, FileError::Format { .. }), "{bad}: {e}");
         }
     }
 }

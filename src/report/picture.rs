@@ -9,11 +9,11 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use super::columns::for_each_batch;
-use super::run::read_run_json;
 use super::ReportError;
 use crate::geo::{geodesic_step, ground_range_from_slant, local_earth_radius, lon_near, Geodetic};
 use crate::model::Sensor;
+use crate::run_folder::for_each_batch;
+use crate::run_folder::read_run_json;
 
 /// Length of the comparison replay without bias control that `audit`
 /// runs at the end of the night: a cold start has confirmed its tracks
@@ -117,7 +117,7 @@ fn read_tracks(
                 heights.insert(plot.u64(r)?, h);
             }
         }
-        Ok(())
+        Ok::<(), ReportError>(())
     })?;
     Ok((out, heights))
 }
@@ -161,7 +161,7 @@ fn read_side(
                 deviation_m: dx.f64(r)?.hypot(dy.f64(r)?),
             });
         }
-        Ok(())
+        Ok::<(), ReportError>(())
     })?;
     Ok(RunSide { plots, tracks })
 }

@@ -279,7 +279,7 @@ pub fn make_run(dir: &Path, name: &str) {
 }
 
 pub fn sensors() -> Vec<crate::model::Sensor> {
-    super::run::load_sensors(&fixture_dir("run_basic").join("store/sensors.json")).unwrap()
+    crate::run_folder::load_sensors(&fixture_dir("run_basic").join("store/sensors.json")).unwrap()
 }
 
 #[cfg(test)]

@@ -452,14 +452,9 @@ fn parquet_batch(t: &Trend) -> Result<RecordBatch, ReportError> {
 pub fn to_parquet(t: &Trend) -> Result<Vec<u8>, ReportError> {
     let err = render_err(TREND_PARQUET);
     let batch = parquet_batch(t)?;
-    let level = parquet::basic::ZstdLevel::try_new(3).map_err(&err)?;
-    let props = parquet::file::properties::WriterProperties::builder()
-        .set_compression(parquet::basic::Compression::ZSTD(level))
-        .build();
-    let mut w = parquet::arrow::ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props))
-        .map_err(&err)?;
-    w.write(&batch).map_err(&err)?;
-    w.into_inner().map_err(&err)
+    let mut bytes = Vec::new();
+    crate::util::write_small_parquet(&mut bytes, &batch).map_err(&err)?;
+    Ok(bytes)
 }
 
 /// Pixel size of one small chart: four fit a row beside the sensor id.

@@ -26,9 +26,7 @@ use parquet::schema::types::ColumnPath;
 use super::sink::{AssociationRow, ReplaySink, ResidualRow, SinkError, TrackRow};
 use crate::util::temp_path_for;
 
-pub const TRACKS_FILE: &str = "tracks.parquet";
-pub const ASSOCIATIONS_FILE: &str = "associations.parquet";
-pub const RESIDUALS_FILE: &str = "residuals.parquet";
+pub use crate::run_folder::{ASSOCIATIONS_FILE, RESIDUALS_FILE, TRACKS_FILE};
 
 type Encode<R> = fn(&[R], &[String]) -> Result<RecordBatch, arrow_schema::ArrowError>;
 

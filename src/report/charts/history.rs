@@ -8,8 +8,8 @@ use plotters::prelude::*;
 
 use super::{axis_decimals, err, palette, thin};
 use crate::report::model::{Estimate, Report};
-use crate::report::run::HistoryRow;
 use crate::report::ReportError;
+use crate::run_folder::HistoryRow;
 
 /// Panels per row: four fill a 1000 px page.
 pub const PANEL_COLUMNS: usize = 4;

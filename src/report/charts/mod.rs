@@ -9,8 +9,8 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::model::Report;
-use super::run::ResidualCell;
 use super::ReportError;
+use crate::run_folder::ResidualCell;
 
 mod history;
 mod picture;

@@ -11,10 +11,10 @@ use serde::Deserialize;
 
 use super::{Fix, Night, Site};
 use crate::geo::SystemPlane;
-use crate::report::columns::for_each_batch;
-use crate::report::run::{load_sensors, read_bias_json, read_run_json, sensors_path_from_run};
 use crate::report::ReportError;
-use crate::track::parquet_sink::TRACKS_FILE;
+use crate::run_folder::for_each_batch;
+use crate::run_folder::TRACKS_FILE;
+use crate::run_folder::{load_sensors, read_bias_json, read_run_json, sensors_path_from_run};
 
 /// The column of the update times: Timestamp(ns, "UTC").
 const TIME_COLUMN: &str = "time_ns";

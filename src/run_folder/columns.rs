@@ -1,4 +1,4 @@
-//! Typed, checked access to Parquet columns of a run folder: each column
+//! Typed, checked access to the Parquet columns of radalign's tables: each column
 //! is looked up by name and its Arrow type is checked, so a file written
 //! with a different layout gives an error naming file, column and row
 //! rather than a panic. Knows nothing about what the columns mean.
@@ -14,21 +14,24 @@ use arrow_array::{Array, ArrayRef, RecordBatch};
 use arrow_schema::{DataType, TimeUnit};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
-use super::ReportError;
+use super::FileError;
 
 /// Reads every record batch of a Parquet file and hands each to `each`.
-pub fn for_each_batch<F>(path: &Path, mut each: F) -> Result<(), ReportError>
+/// `each` may fail with its own error type, into which a file error
+/// converts.
+pub fn for_each_batch<F, E>(path: &Path, mut each: F) -> Result<(), E>
 where
-    F: FnMut(&Batch<'_>) -> Result<(), ReportError>,
+    F: FnMut(&Batch<'_>) -> Result<(), E>,
+    E: From<FileError>,
 {
     let file_name = path.display().to_string();
-    let f = File::open(path).map_err(|e| ReportError::io(path, e))?;
+    let f = File::open(path).map_err(|e| FileError::io(path, e))?;
     let reader = ParquetRecordBatchReaderBuilder::try_new(f)
         .and_then(|b| b.with_batch_size(8192).build())
-        .map_err(|e| ReportError::parquet(&file_name, e.to_string()))?;
+        .map_err(|e| FileError::parquet(&file_name, e.to_string()))?;
     let mut first_row = 0usize;
     for batch in reader {
-        let batch = batch.map_err(|e| ReportError::parquet(&file_name, e.to_string()))?;
+        let batch = batch.map_err(|e| FileError::parquet(&file_name, e.to_string()))?;
         let b = Batch {
             file: &file_name,
             batch: &batch,
@@ -68,22 +71,22 @@ impl<'a> Batch<'a> {
         self.batch.num_rows()
     }
 
-    fn raw(&self, name: &str) -> Result<&'a ArrayRef, ReportError> {
+    fn raw(&self, name: &str) -> Result<&'a ArrayRef, FileError> {
         self.batch
             .column_by_name(name)
-            .ok_or_else(|| ReportError::parquet(self.file, format!("no column {name:?}")))
+            .ok_or_else(|| FileError::parquet(self.file, format!("no column {name:?}")))
     }
 
     /// The Boolean column `name`, which must hold no nulls.
-    pub fn bools(&self, name: &str) -> Result<&'a arrow_array::BooleanArray, ReportError> {
+    pub fn bools(&self, name: &str) -> Result<&'a arrow_array::BooleanArray, FileError> {
         let a = self.raw(name)?;
         match a.data_type() {
             DataType::Boolean if a.null_count() == 0 => Ok(a.as_boolean()),
-            DataType::Boolean => Err(ReportError::parquet(
+            DataType::Boolean => Err(FileError::parquet(
                 self.file,
                 format!("column {name:?} holds nulls where a flag is required"),
             )),
-            other => Err(ReportError::parquet(
+            other => Err(FileError::parquet(
                 self.file,
                 format!("column {name:?} has type {other}, expected boolean"),
             )),
@@ -91,7 +94,7 @@ impl<'a> Batch<'a> {
     }
 
     /// The column `name`; its type must be one of the kinds radalign writes.
-    pub fn col(&self, name: &str) -> Result<Column<'a>, ReportError> {
+    pub fn col(&self, name: &str) -> Result<Column<'a>, FileError> {
         let a = self.raw(name)?;
         let col = match a.data_type() {
             DataType::Float64 => Col::F64(a.as_primitive::<Float64Type>()),
@@ -109,7 +112,7 @@ impl<'a> Batch<'a> {
             DataType::LargeUtf8 => Col::LargeStr(a.as_string::<i64>()),
             DataType::Utf8View => Col::StrView(a.as_string_view()),
             other => {
-                return Err(ReportError::parquet(
+                return Err(FileError::parquet(
                     self.file,
                     format!("column {name:?} has unsupported type {other}"),
                 ))
@@ -133,8 +136,8 @@ pub struct Column<'a> {
 }
 
 impl<'a> Column<'a> {
-    fn err(&self, row: usize, reason: &str) -> ReportError {
-        ReportError::parquet(
+    fn err(&self, row: usize, reason: &str) -> FileError {
+        FileError::parquet(
             self.file,
             format!(
                 "column {:?} row {}: {reason}",
@@ -160,7 +163,7 @@ impl<'a> Column<'a> {
     }
 
     /// A nullable float; NaN and infinities are errors, never values.
-    pub fn opt_f64(&self, row: usize) -> Result<Option<f64>, ReportError> {
+    pub fn opt_f64(&self, row: usize) -> Result<Option<f64>, FileError> {
         if self.is_null(row) {
             return Ok(None);
         }
@@ -175,14 +178,14 @@ impl<'a> Column<'a> {
         }
     }
 
-    pub fn f64(&self, row: usize) -> Result<f64, ReportError> {
+    pub fn f64(&self, row: usize) -> Result<f64, FileError> {
         self.opt_f64(row)?
             .ok_or_else(|| self.err(row, "null where a number is required"))
     }
 
     /// A nullable integer of any width radalign writes, as i128 so that
     /// both u64 and i64 fit and range checks stay exact.
-    fn opt_int(&self, row: usize) -> Result<Option<i128>, ReportError> {
+    fn opt_int(&self, row: usize) -> Result<Option<i128>, FileError> {
         if self.is_null(row) {
             return Ok(None);
         }
@@ -196,7 +199,7 @@ impl<'a> Column<'a> {
         }))
     }
 
-    pub fn opt_u64(&self, row: usize) -> Result<Option<u64>, ReportError> {
+    pub fn opt_u64(&self, row: usize) -> Result<Option<u64>, FileError> {
         match self.opt_int(row)? {
             None => Ok(None),
             Some(v) => u64::try_from(v)
@@ -205,12 +208,12 @@ impl<'a> Column<'a> {
         }
     }
 
-    pub fn u64(&self, row: usize) -> Result<u64, ReportError> {
+    pub fn u64(&self, row: usize) -> Result<u64, FileError> {
         self.opt_u64(row)?
             .ok_or_else(|| self.err(row, "null where an integer is required"))
     }
 
-    pub fn i64(&self, row: usize) -> Result<i64, ReportError> {
+    pub fn i64(&self, row: usize) -> Result<i64, FileError> {
         match self.opt_int(row)? {
             None => Err(self.err(row, "null where an integer is required")),
             Some(v) => i64::try_from(v)
@@ -221,7 +224,7 @@ impl<'a> Column<'a> {
     /// A nullable instant, ns since the Unix epoch, from a Timestamp(ns)
     /// column with a time zone (integers are not accepted: a `time_ns` of
     /// the replay tables is typed).
-    pub fn opt_time_ns(&self, row: usize) -> Result<Option<i64>, ReportError> {
+    pub fn opt_time_ns(&self, row: usize) -> Result<Option<i64>, FileError> {
         if self.is_null(row) {
             return Ok(None);
         }
@@ -231,7 +234,7 @@ impl<'a> Column<'a> {
         }
     }
 
-    pub fn time_ns(&self, row: usize) -> Result<i64, ReportError> {
+    pub fn time_ns(&self, row: usize) -> Result<i64, FileError> {
         self.opt_time_ns(row)?
             .ok_or_else(|| self.err(row, "null where a time is required"))
     }
@@ -239,7 +242,7 @@ impl<'a> Column<'a> {
     /// A nullable Mode 3/A code: four octal digits as text (the run
     /// tables, CONTRACT.md section 1), or an integer column of the 12-bit
     /// code (the plot store); anything else is an error.
-    pub fn opt_mode3a(&self, row: usize) -> Result<Option<u16>, ReportError> {
+    pub fn opt_mode3a(&self, row: usize) -> Result<Option<u16>, FileError> {
         self.opt_code(
             row,
             crate::model::parse_mode3a,
@@ -251,7 +254,7 @@ impl<'a> Column<'a> {
 
     /// A nullable Mode S address: six hex digits as text (the run tables),
     /// or an integer column of the 24-bit address (the plot store).
-    pub fn opt_mode_s(&self, row: usize) -> Result<Option<u32>, ReportError> {
+    pub fn opt_mode_s(&self, row: usize) -> Result<Option<u32>, FileError> {
         self.opt_code(row, crate::model::parse_mode_s, 0xFF_FFFF, "24-bit address")
     }
 
@@ -261,7 +264,7 @@ impl<'a> Column<'a> {
         parse: fn(&str) -> Result<T, E>,
         max: u32,
         what: &str,
-    ) -> Result<Option<u32>, ReportError> {
+    ) -> Result<Option<u32>, FileError> {
         if self.is_null(row) {
             return Ok(None);
         }
@@ -278,7 +281,7 @@ impl<'a> Column<'a> {
         }
     }
 
-    pub fn str(&self, row: usize) -> Result<&'a str, ReportError> {
+    pub fn str(&self, row: usize) -> Result<&'a str, FileError> {
         if self.is_null(row) {
             return Err(self.err(row, "null where a string is required"));
         }
@@ -343,7 +346,7 @@ mod tests {
             let e = b.col("naive").err().unwrap().to_string();
             assert!(e.contains("unsupported type"), "{e}");
             seen += b.rows();
-            Ok(())
+            Ok::<(), FileError>(())
         })
         .unwrap();
         assert_eq!(seen, 2);
@@ -398,7 +401,7 @@ mod tests {
                 assert!(e.contains(text) && e.contains("row 2"), "{e}");
                 assert!(get(&i, 2).is_err());
             }
-            Ok(())
+            Ok::<(), FileError>(())
         })
         .unwrap();
     }
