@@ -19,10 +19,9 @@
 //!   are counted. Plots already in the store count as duplicates too; only
 //!   existing parts of the same sensor and date whose time range overlaps
 //!   are read for that.
-//! - Crash safety: parts are written under temporary names, renamed once
-//!   all are complete, then sensors.json, then manifest.json (the commit
-//!   point), each atomically. The next ingest removes files the manifest
-//!   does not list.
+//! - Crash safety: the store's write protocol is `store::StoreWriter`'s
+//!   (lock, debris cleanup, scratch, staged parts renamed once all are
+//!   complete, then sensors.json, then manifest.json as the commit point).
 
 pub mod asterix;
 pub(crate) mod decode;
@@ -36,7 +35,7 @@ use crate::store::manifest::{FileEntry, InputCounts, Manifest, PartEntry, Quaran
 use crate::store::parts::{
     PartWriter, PendingFile, PlotRow, QuarantineRow, QuarantineWriter, RAW_LIMIT,
 };
-use crate::store::{StoreError, StoreReader, TimeRange};
+use crate::store::{StoreError, StoreReader, StoreWriter, TimeRange};
 use rayon::prelude::*;
 use serde::Serialize;
 use source::{End, OpenError, OuterReader, Records, Unit};
@@ -91,8 +90,6 @@ pub enum IngestError {
     },
     #[error("{path}: {reason}")]
     BadInput { path: PathBuf, reason: String },
-    #[error("{path}: store is locked by a running ingest (pid {pid})")]
-    Locked { path: PathBuf, pid: String },
     #[error(transparent)]
     Store(#[from] StoreError),
 }
@@ -265,86 +262,6 @@ fn load_sensors_file(path: &Path) -> Result<Vec<Sensor>, IngestError> {
         }
     }
     Ok(list)
-}
-
-/// Holds the store lock and the scratch folder; releases both when dropped.
-struct Guard {
-    _lock: crate::util::PidLock,
-    scratch: PathBuf,
-    pending: Vec<PendingFile>,
-    committed: bool,
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if !self.committed {
-            for p in &self.pending {
-                p.discard();
-            }
-        }
-        let _ = std::fs::remove_dir_all(&self.scratch);
-    }
-}
-
-fn acquire_lock(store: &Path) -> Result<crate::util::PidLock, IngestError> {
-    use crate::util::{LockError, PidLock};
-    PidLock::acquire(&store.join(layout::LOCK)).map_err(|e| match e {
-        LockError::Held { path, pid } => IngestError::Locked { path, pid },
-        LockError::Io { path, source } => io_err(&path)(source),
-    })
-}
-
-/// Removes what an interrupted ingest left behind: part files under
-/// plots/ and quarantine/ that the manifest does not list, temp files,
-/// scratch folders. Only entries radalign itself names are touched: a
-/// symbolic link is never followed nor removed, and a folder or file of
-/// another name is left where it is.
-fn clean_debris(store: &Path, m: &Manifest) -> Result<(), IngestError> {
-    let listed: BTreeSet<PathBuf> = m
-        .parts
-        .iter()
-        .map(|p| layout::resolve(store, &p.path))
-        .chain(m.quarantine.iter().map(|q| layout::resolve(store, &q.path)))
-        .collect();
-    // `depth`: levels of partition folders still expected above the parts.
-    fn walk(dir: &Path, depth: usize, listed: &BTreeSet<PathBuf>) -> Result<(), IngestError> {
-        match std::fs::symlink_metadata(dir) {
-            Ok(md) if md.is_dir() => {}
-            Ok(_) => return Ok(()),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-            Err(e) => return Err(io_err(dir)(e)),
-        }
-        for e in std::fs::read_dir(dir).map_err(io_err(dir))? {
-            let e = e.map_err(io_err(dir))?;
-            let p = e.path();
-            let name = e.file_name().to_string_lossy().into_owned();
-            let ft = e.file_type().map_err(io_err(&p))?;
-            if depth > 0 {
-                let level = 2 - depth;
-                if ft.is_dir() && layout::is_partition_dir_name(&name, level) {
-                    walk(&p, depth - 1, listed)?;
-                }
-            } else if ft.is_file() && layout::is_part_file_name(&name) && !listed.contains(&p) {
-                std::fs::remove_file(&p).map_err(io_err(&p))?;
-            }
-        }
-        Ok(())
-    }
-    walk(&store.join(layout::PLOTS_DIR), 2, &listed)?;
-    walk(&store.join(layout::QUARANTINE_DIR), 0, &listed)?;
-    for e in std::fs::read_dir(store).map_err(io_err(store))? {
-        let e = e.map_err(io_err(store))?;
-        let name = e.file_name().to_string_lossy().into_owned();
-        let p = e.path();
-        let Ok(ft) = e.file_type() else { continue };
-        let own = layout::is_store_top_entry(&name);
-        if own && ft.is_dir() && name.starts_with(layout::SCRATCH_PREFIX) {
-            let _ = std::fs::remove_dir_all(&p);
-        } else if own && ft.is_file() && name.ends_with(".tmp") {
-            let _ = std::fs::remove_file(&p);
-        }
-    }
-    Ok(())
 }
 
 /// A unit after phase A: chunk ordinal, records or why not, and the raw
@@ -845,32 +762,10 @@ pub fn ingest(
         Some(p) => load_sensors_file(p)?,
         None => Vec::new(),
     };
-    std::fs::create_dir_all(store).map_err(io_err(store))?;
-    let lock = acquire_lock(store)?;
-    let scratch = store.join(format!("{}{}", layout::SCRATCH_PREFIX, std::process::id()));
-    let mut guard = Guard {
-        _lock: lock,
-        scratch: scratch.clone(),
-        pending: Vec::new(),
-        committed: false,
-    };
-    let (mut manifest, existed) = match Manifest::load(store)? {
-        Some((m, _)) => (m, true),
-        None => (Manifest::default(), false),
-    };
-    clean_debris(store, &manifest)?;
-    // A part the manifest lists but the folder lacks would be "already in
-    // store" for ever: refused, never silently left out.
-    if let Some(p) = manifest
-        .parts
-        .iter()
-        .find(|p| !layout::resolve(store, &p.path).is_file())
-    {
-        return Err(IngestError::BadInput {
-            path: layout::resolve(store, &p.path),
-            reason: "a part the store's manifest lists is missing: the store is damaged; ingest into a new store".into(),
-        });
-    }
+    // Locked, cleaned of an interrupted ingest's debris, checked whole.
+    let mut writer = StoreWriter::open(store)?;
+    let mut manifest = writer.manifest().clone();
+    let existed = writer.existed();
 
     // Which files are new (by content hash).
     let mut seen: BTreeSet<String> = manifest.files.iter().map(|f| f.sha256.clone()).collect();
@@ -911,7 +806,7 @@ pub fn ingest(
         });
     }
 
-    std::fs::create_dir_all(&scratch).map_err(io_err(&scratch))?;
+    let scratch = writer.scratch()?.to_path_buf();
     let raw_path = scratch.join("raw.bin");
     let raw = BufWriter::new(File::create(&raw_path).map_err(io_err(&raw_path))?);
     let q_number = manifest
@@ -1047,7 +942,7 @@ pub fn ingest(
     for o in outputs {
         match o {
             Ok(o) => {
-                guard.pending.extend(o.pending);
+                o.pending.into_iter().for_each(|p| writer.stage(p));
                 new_parts.extend(o.parts);
                 for (fi, (st, du)) in o.stored.iter().zip(&o.duplicates).enumerate() {
                     counts[fi].stored += st;
@@ -1117,7 +1012,7 @@ pub fn ingest(
     }
     let (q_pending, q_rows) = quarantine.finish()?;
     let q_entry = if q_rows > 0 {
-        guard.pending.push(q_pending);
+        writer.stage(q_pending);
         Some(QuarantineEntry {
             path: q_rel,
             rows: q_rows,
@@ -1155,17 +1050,7 @@ pub fn ingest(
     manifest.sensors = sensors;
 
     // Commit: parts, then sensors.json, then the manifest.
-    for p in &guard.pending {
-        p.commit()?;
-    }
-    guard.committed = true;
-    let mut sj = serde_json::to_vec_pretty(&manifest.sensors).expect("sensors serialise");
-    sj.push(b'\n');
-    let sp = store.join(layout::SENSORS);
-    crate::util::write_atomic(&sp, &sj).map_err(io_err(&sp))?;
-    let mp = store.join(layout::MANIFEST);
-    crate::util::write_atomic(&mp, &manifest.to_bytes()).map_err(io_err(&mp))?;
-    drop(guard);
+    writer.commit(&manifest)?;
     Ok(IngestSummary {
         files: summaries,
         counts: total,

@@ -1,4 +1,5 @@
-//! The partitioned Parquet plot store: layout, manifest, part writer and the
+//! The partitioned Parquet plot store: layout, manifest, part writers, the
+//! write protocol (`StoreWriter`: lock, scratch, commit) and the
 //! time-ordered reader. It owns the on-disk format (see
 //! `schemas/store_*.json` and the README) and nothing about MCAP: decoding
 //! input is `ingest`'s job, which hands this module validated plots.
@@ -20,10 +21,12 @@ pub mod parts;
 pub mod prefetch;
 pub mod quarantine;
 pub mod reader;
+mod writer;
 
 pub use layout::{date_of_day, day_of_time_ns};
 pub use manifest::{FileEntry, InputCounts, Manifest, PartEntry, QuarantineEntry};
 pub use reader::{PlotColumns, PlotStream, StoreReader, TimeRange};
+pub use writer::StoreWriter;
 
 use std::path::PathBuf;
 
@@ -56,6 +59,8 @@ pub enum StoreError {
     },
     #[error("{path}: {reason}")]
     Format { path: PathBuf, reason: String },
+    #[error("{path}: store is locked by a running ingest (pid {pid})")]
+    Locked { path: PathBuf, pid: String },
 }
 
 impl StoreError {

@@ -178,3 +178,79 @@ fn clean_debris(store: &Path, m: &Manifest) -> Result<(), StoreError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn staged(root: &Path, name: &str) -> PendingFile {
+        let path = root.join(layout::QUARANTINE_DIR).join(name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        let tmp = path.with_extension("parquet.tmp");
+        std::fs::write(&tmp, b"part").unwrap();
+        PendingFile { tmp, path }
+    }
+
+    #[test]
+    fn a_dropped_writer_leaves_the_store_as_it_found_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = StoreWriter::open(dir.path()).unwrap();
+        assert!(!w.existed());
+        let scratch = w.scratch().unwrap().to_path_buf();
+        assert!(scratch.is_dir());
+        // A second ingest is refused while the lock is held.
+        match StoreWriter::open(dir.path()) {
+            Err(StoreError::Locked { .. }) => {}
+            other => panic!("expected Locked, got {:?}", other.err()),
+        }
+        let p = staged(dir.path(), "part-00000.parquet");
+        let tmp = p.tmp.clone();
+        w.stage(p);
+        drop(w);
+        assert!(!tmp.exists() && !scratch.exists());
+        assert!(!dir.path().join(layout::MANIFEST).exists());
+        // The lock went with it.
+        StoreWriter::open(dir.path()).unwrap();
+    }
+
+    #[test]
+    fn commit_renames_the_staged_files_then_writes_the_manifest() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut w = StoreWriter::open(dir.path()).unwrap();
+        let p = staged(dir.path(), "part-00000.parquet");
+        let path = p.path.clone();
+        w.stage(p);
+        let mut m = w.manifest().clone();
+        m.quarantine.push(crate::store::QuarantineEntry {
+            path: "quarantine/part-00000.parquet".into(),
+            rows: 1,
+        });
+        w.commit(&m).unwrap();
+        assert!(path.is_file());
+        assert!(dir.path().join(layout::SENSORS).is_file());
+        let w = StoreWriter::open(dir.path()).unwrap();
+        assert!(w.existed());
+        assert_eq!(w.manifest().quarantine.len(), 1);
+        // Listed: not debris.
+        assert!(path.is_file());
+    }
+
+    #[test]
+    fn a_listed_part_that_is_gone_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let w = StoreWriter::open(dir.path()).unwrap();
+        let mut m = w.manifest().clone();
+        m.parts.push(crate::store::PartEntry {
+            path: "plots/date=2026-01-15/sensor=R1/part-00000.parquet".into(),
+            date: "2026-01-15".into(),
+            sensor: "R1".into(),
+            rows: 1,
+            min_time_ns: 0,
+            max_time_ns: 0,
+            sha256: None,
+        });
+        w.commit(&m).unwrap();
+        let e = StoreWriter::open(dir.path()).err().unwrap();
+        assert!(e.to_string().contains("is missing"), "{e}");
+    }
+}
