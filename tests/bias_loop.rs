@@ -558,7 +558,12 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
     assert!(!res.json.pairs.iter().any(|p| p.a == "R1" && p.b == "R4"));
     // R7 overlaps A a little: flagged, split off, no clock estimate.
     let r7 = res.sensor("R7").unwrap();
-    let g7 = res.json.groups.iter().find(|g| r7.group.as_deref() == Some(g.id.as_str())).unwrap();
+    let g7 = res
+        .json
+        .groups
+        .iter()
+        .find(|g| r7.group.as_deref() == Some(g.id.as_str()))
+        .unwrap();
     assert!(g7.loosely_coupled, "{g7:?}");
     assert!(!g7.weak_links.is_empty());
     assert_eq!(r7.time_offset_ms, None);

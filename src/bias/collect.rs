@@ -126,14 +126,6 @@ impl SensorStates {
     pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &SensorTrackState)> + '_ {
         self.ids.iter().copied().zip(&self.states)
     }
-
-    pub fn len(&self) -> usize {
-        self.ids.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.ids.is_empty()
-    }
 }
 
 #[derive(Debug, Clone, Default)]
@@ -182,14 +174,6 @@ impl CrossSums {
             .binary_search_by_key(&j, |e| e.0)
             .ok()
             .map(|k| &self.entries[k].1)
-    }
-
-    pub fn len(&self) -> usize {
-        self.entries.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
     }
 
     /// The sums of partner `j`, searched from position `from` on (callers
@@ -366,6 +350,7 @@ impl CellMap {
         &mut self.cells[slot]
     }
 
+    #[cfg(test)]
     pub fn get(&self, key: &CellKey) -> Option<&Cell> {
         self.index.get(key).map(|&k| &self.cells[k as usize])
     }
@@ -382,12 +367,9 @@ impl CellMap {
         self.order.iter().map(|&k| &self.cells[k as usize])
     }
 
+    #[cfg(test)]
     pub fn len(&self) -> usize {
         self.cells.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.cells.is_empty()
     }
 }
 

@@ -71,6 +71,7 @@ pub fn svd(a: &Mat<f64>) -> Option<(Mat<f64>, Vec<f64>, Mat<f64>)> {
     Some((u, (0..k).map(|i| s[i]).collect(), v))
 }
 
+#[cfg(test)]
 /// Moore-Penrose pseudo-inverse through the SVD, dropping singular values
 /// below `rel_tol * s_max` (rank-revealing). Also returns the rank.
 pub fn pinv_svd(a: &Mat<f64>, rel_tol: f64) -> Option<(Mat<f64>, usize)> {
@@ -129,19 +130,6 @@ pub fn cholesky_solve(l: &Mat<f64>, b: &mut Mat<f64>) {
         par,
         MemStack::new(&mut buf),
     );
-}
-
-/// `L^-1` of a lower triangular factor (lower triangular again).
-pub fn lower_inverse(l: &Mat<f64>) -> Mat<f64> {
-    let n = l.nrows();
-    let mut out = Mat::<f64>::zeros(n, n);
-    faer::linalg::triangular_inverse::invert_lower_triangular(out.as_mut(), l.as_ref(), Par::Seq);
-    for j in 0..n {
-        for i in 0..j {
-            out[(i, j)] = 0.0;
-        }
-    }
-    out
 }
 
 /// `(L L^T)^-1` from the factor: the covariance of a grounded system (used

@@ -11,17 +11,17 @@
 // iterator chains would hide the formulas.
 #![allow(clippy::needless_range_loop)]
 
-pub mod collect;
-pub mod config;
-pub mod control;
+mod collect;
+mod config;
+mod control;
 pub mod graph;
-pub mod linalg;
-pub mod lowpass;
-pub mod pipelined;
+pub(crate) mod linalg;
+mod lowpass;
+pub(crate) mod pipelined;
 pub mod prior;
 pub mod result;
 pub mod solver;
-pub mod spatial;
+mod spatial;
 
 pub use crate::run_folder::{BiasJson, GroupOut, PairOut, SensorEstimate};
 pub use config::{BiasConfig, BiasError};

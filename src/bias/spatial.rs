@@ -132,18 +132,6 @@ impl AsRef<[f64]> for Row3 {
     }
 }
 
-/// Fits one sensor's cells at time `t_ns` against the parameter vectors
-/// `params` (all sensors).
-pub fn fit_sensor(
-    sensor: SensorIdx,
-    cells: &CellMap,
-    params: &[[f64; NPAR]],
-    t_ns: i64,
-    rules: &FitRules,
-) -> SpatialFit {
-    fit_sensor_weighed(sensor, cells, params, t_ns, rules).0
-}
-
 /// `fit_sensor`, and the decayed sample count of all the cells at `t_ns`
 /// (bit for bit `Memory::spatial_weight` when `rules.tau_s` is the
 /// memory's: the same terms summed in the same order), which the fit walks

@@ -4,14 +4,14 @@
 //! (docs/run-format.md) and the store's sensor descriptions; must not run
 //! the tracker or the bias control, and must not write into the run folder.
 
-pub mod build;
-pub mod charts;
+mod build;
+mod charts;
 pub mod corrections;
 pub mod diff;
 pub mod export;
-pub mod html;
-pub mod markdown;
-pub mod model;
+mod html;
+mod markdown;
+mod model;
 pub mod picture;
 #[cfg(test)]
 pub(crate) mod testdata;

@@ -11,10 +11,10 @@
 //! output order is a total order on (reception time, sensor, sequence).
 
 pub mod radar;
-pub mod record;
+mod record;
 pub mod scenario;
-pub mod traffic;
-pub mod truth;
+mod traffic;
+mod truth;
 
 use std::io;
 use std::path::{Path, PathBuf};

@@ -14,13 +14,13 @@
 //! store. A part on disk that it does not list is the debris of an
 //! interrupted ingest, ignored by the reader and removed by the next ingest.
 
-pub mod isolated;
+pub(crate) mod isolated;
 pub mod layout;
-pub mod manifest;
-pub mod parts;
-pub mod prefetch;
-pub mod quarantine;
-pub mod reader;
+pub(crate) mod manifest;
+pub(crate) mod parts;
+pub(crate) mod prefetch;
+pub(crate) mod quarantine;
+mod reader;
 mod writer;
 
 pub use layout::{date_of_day, day_of_time_ns};

@@ -25,21 +25,6 @@ pub const ROW_GROUP_ROWS: usize = 128 * 1024;
 const BATCH_ROWS: usize = 16 * 1024;
 const CREATED_BY: &str = "radalign store writer (parquet-rs)";
 
-/// Column names of a plot part, in file order.
-pub const PLOT_COLUMNS: [&str; 11] = [
-    "time_ns",
-    "range_m",
-    "azimuth_deg",
-    "height_m",
-    "elevation_deg",
-    "mode3a",
-    "mode_s",
-    "plot_id",
-    "source_file",
-    "message_index",
-    "plot_index",
-];
-
 pub fn plot_schema() -> SchemaRef {
     Arc::new(Schema::new(vec![
         Field::new("time_ns", DataType::Int64, false),
@@ -355,10 +340,6 @@ impl QuarantineWriter {
             buffered: 0,
             rows: 0,
         })
-    }
-
-    pub fn rows(&self) -> u64 {
-        self.rows
     }
 
     pub fn push(&mut self, r: &QuarantineRow) -> Result<(), StoreError> {

@@ -86,15 +86,6 @@ impl ImmParams {
         }
     }
 
-    /// Switching probability per second CV -> CT.
-    pub fn p01_per_s(&self) -> f64 {
-        self.p01_per_s
-    }
-
-    /// Switching probability per second CT -> CV.
-    pub fn p10_per_s(&self) -> f64 {
-        self.p10_per_s
-    }
 }
 
 /// The transition matrix F and process noise Q of the white-acceleration
@@ -192,6 +183,7 @@ fn ct_motion(x: &Vector5<f64>, dt: f64) -> (Vector5<f64>, CtJacobian) {
     (xn, jac)
 }
 
+#[cfg(test)]
 /// The coordinated-turn motion over `dt` seconds from `x` = (x, y, vx, vy,
 /// omega; omega counter-clockwise positive): the predicted state, the
 /// Jacobian of the motion at `x` and the process noise (white acceleration
@@ -427,24 +419,6 @@ fn ct_predict_cov(p: &Matrix5<f64>, j: &CtJacobian, dt: f64, q: f64, q_w: f64) -
     n
 }
 
-/// The kinematic 4x4 block of `ct_predict_cov` alone (the turn-rate row and
-/// column skipped): what the combined estimate needs.
-#[inline]
-fn ct_predict_cov_kinematic(p: &Matrix5<f64>, j: &CtJacobian, dt: f64, q: f64) -> Matrix4<f64> {
-    let m = ct_f_times::<4>(j, p);
-    let mut n = Matrix4::zeros();
-    for i in 0..4 {
-        let row = [m[(i, 0)], m[(i, 1)], m[(i, 2)], m[(i, 3)], m[(i, 4)]];
-        let k = ct_times_ft(j, row);
-        for c in 0..4 {
-            n[(i, c)] = k[c];
-        }
-    }
-    add_cv_noise(&mut n, dt, q);
-    symmetrize(&mut n);
-    n
-}
-
 /// Adds the white-acceleration noise of `cv_noise` to the kinematic block
 /// of `n` (its non-zero entries only).
 #[inline]
@@ -526,12 +500,6 @@ impl Imm {
         )
     }
 
-    /// The turn model's turn rate (rad/s, counter-clockwise positive) and
-    /// its standard deviation.
-    pub fn turn_rate(&self) -> (f64, f64) {
-        (self.x_ct[4], self.p_ct[(4, 4)].max(0.0).sqrt())
-    }
-
     /// The IMM mixing step for a step of `dt >= 0` seconds: predicted mode
     /// probabilities and each model's mixed initial condition.
     #[inline]
@@ -596,20 +564,6 @@ impl Imm {
             xc,
             pc,
         }
-    }
-
-    /// `predict(dt, params)`'s combined estimate `(xc, pc)` alone, bit for
-    /// bit, without the per-model results (the turn model's turn-rate row
-    /// and column are not propagated): for callers that only look at where
-    /// a track is expected, such as the once-a-second maintenance.
-    pub fn predict_combined(&self, dt: f64, params: &ImmParams) -> (Vector4<f64>, Matrix4<f64>) {
-        let dt = dt.max(0.0);
-        let m = self.mixed(dt, params);
-        let x_cv = cv_predict_state(&m.x0_cv, dt);
-        let p_cv = cv_predict_cov(&m.p0_cv, dt, params.q_cv);
-        let (x_ct, jac) = ct_motion(&m.x0_ct, dt);
-        let p_ct = ct_predict_cov_kinematic(&m.p0_ct, &jac, dt, params.q_ct);
-        combine(&[x_cv, head4(&x_ct)], &[p_cv, p_ct], &m.c)
     }
 
     /// Measurement update of every model from a prediction; returns the
@@ -1327,9 +1281,6 @@ mod tests {
             same("p_ct", &got.p_ct, &want.p_ct)?;
             same("xc", &got.xc, &want.xc)?;
             same("pc", &got.pc, &want.pc)?;
-            let (xc, pc) = imm.predict_combined(dt, &p);
-            same("combined xc", &xc, &want.xc)?;
-            same("combined pc", &pc, &want.pc)?;
         }
 
         /// Against the original code as a whole (the switching matrix from

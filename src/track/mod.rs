@@ -6,16 +6,16 @@
 //! iterator; must not reach into the store's files or the bias control's
 //! internals (only `model::BiasFeedback`).
 
-pub mod assign;
-pub mod config;
-pub mod filter;
-pub mod grid;
-pub mod parquet_sink;
-pub mod readahead;
+mod assign;
+mod config;
+pub(crate) mod filter;
+mod grid;
+mod parquet_sink;
+mod readahead;
 pub mod replay;
-pub mod run;
-pub mod sink;
-pub mod table;
+mod run;
+mod sink;
+mod table;
 pub mod tracker;
 
 pub use config::{ConfigError, TrackerConfig};

@@ -49,10 +49,6 @@ impl<V> IdTable<V> {
         self.live
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.live == 0
-    }
-
     fn pos(&self, id: u64) -> Option<usize> {
         self.index.get(&id).copied()
     }
@@ -77,6 +73,7 @@ impl<V> IdTable<V> {
         }
     }
 
+    #[cfg(test)]
     pub fn contains_key(&self, id: &u64) -> bool {
         self.get(id).is_some()
     }
@@ -148,11 +145,13 @@ impl<V> IdTable<V> {
     }
 
     /// Live values in ascending id order.
+    #[cfg(test)]
     pub fn values(&self) -> impl Iterator<Item = &V> + '_ {
         self.slots.iter().filter_map(|s| s.as_ref())
     }
 
     /// Live (id, value) pairs in ascending id order.
+    #[cfg(test)]
     pub fn iter(&self) -> impl Iterator<Item = (&u64, &V)> + '_ {
         self.ids
             .iter()

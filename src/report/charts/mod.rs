@@ -88,10 +88,6 @@ pub fn nice_scale(max_abs: f64) -> f64 {
     10.0 * p
 }
 
-/// More points than this per line add bytes, not information, at the
-/// chart's width.
-pub const MAX_LINE_POINTS: usize = 600;
-
 /// At most `max` points of `pts`, evenly spaced by index, first and last kept.
 pub fn thin(pts: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
     if pts.len() <= max || max < 2 {
