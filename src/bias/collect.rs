@@ -22,20 +22,20 @@ use std::hash::BuildHasherDefault;
 /// applied to plots), minus the clock offset (s). A sensor's biases move
 /// its plots in the plane by `sum_k P_k coef_k` with the coefficient vectors
 /// `u_r`, `1e-6 r u_r`, `r u_c`, `d(xy)/d(height)`, `v`.
-pub const NPAR: usize = 5;
+pub(super) const NPAR: usize = 5;
 /// The spatial parameters are the first `NSPATIAL`.
-pub const NSPATIAL: usize = 4;
+pub(super) const NSPATIAL: usize = 4;
 /// Index of the Mode C height nuisance.
-pub const HEIGHT: usize = 3;
+pub(super) const HEIGHT: usize = 3;
 /// Index of (minus) the clock offset.
-pub const TIME: usize = 4;
+pub(super) const TIME: usize = 4;
 /// Layout of the per (track, sensor) deviation filter: deviation (2), the
 /// coefficient vectors (2 each), the covariance (3).
 const ZCOV: usize = 2 + 2 * NPAR;
 const ZN: usize = ZCOV + 3;
 
 /// A sensor's correction as the parameter vector of the coefficients.
-pub fn param_vector(
+pub(super) fn param_vector(
     dr: f64,
     gain_ppm: f64,
     az_rad: f64,
@@ -47,7 +47,7 @@ pub fn param_vector(
 
 /// What a correction in force did to a plot (the height nuisance is never
 /// applied: the tracker uses Mode C as reported).
-pub fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
+pub(super) fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
     param_vector(
         c.range_offset_m,
         c.range_gain_ppm,
@@ -59,7 +59,7 @@ pub fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
 
 /// Settings the collector needs (a subset of `BiasConfig`).
 #[derive(Debug, Clone, Copy)]
-pub struct CollectRules {
+pub(crate) struct CollectRules {
     pub tau_track_s: f64,
     pub tau_s: f64,
     pub tau_long_s: f64,
@@ -76,7 +76,7 @@ pub struct CollectRules {
 
 /// One sensor's state on one track.
 #[derive(Debug, Clone, Default)]
-pub struct SensorTrackState {
+pub(crate) struct SensorTrackState {
     /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2),
     /// dxy/dh(2), v(2), cov_xx, cov_xy, cov_yy]`
     /// where z = predicted - plot with the applied correction added back.
@@ -100,13 +100,13 @@ pub struct SensorTrackState {
 /// the partner sums are taken in). A track sees a handful of sensors: a
 /// sorted pair of short arrays beats a map's node walk on every plot.
 #[derive(Debug, Clone, Default)]
-pub struct SensorStates {
+pub(crate) struct SensorStates {
     ids: Vec<SensorIdx>,
     states: Vec<SensorTrackState>,
 }
 
 impl SensorStates {
-    pub fn get(&self, s: SensorIdx) -> Option<&SensorTrackState> {
+    pub(crate) fn get(&self, s: SensorIdx) -> Option<&SensorTrackState> {
         self.ids.binary_search(&s).ok().map(|k| &self.states[k])
     }
 
@@ -123,13 +123,13 @@ impl SensorStates {
     }
 
     /// (sensor, state) in ascending sensor order.
-    pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &SensorTrackState)> + '_ {
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (SensorIdx, &SensorTrackState)> + '_ {
         self.ids.iter().copied().zip(&self.states)
     }
 }
 
 #[derive(Debug, Clone, Default)]
-pub struct TrackState {
+pub(crate) struct TrackState {
     pub sensors: SensorStates,
     /// Sensor pairs (lo < hi) that have had a time sample on this track,
     /// sorted.
@@ -155,21 +155,21 @@ impl TrackState {
 /// did): one sorted array, so the per-observation decay and the per-update
 /// means walk one contiguous block.
 #[derive(Debug, Clone, Default)]
-pub struct CrossSums {
+pub(crate) struct CrossSums {
     entries: Vec<(SensorIdx, [f64; NPAR])>,
 }
 
 impl CrossSums {
     /// (partner, sums) in ascending partner order.
-    pub fn iter(&self) -> impl Iterator<Item = (SensorIdx, &[f64; NPAR])> + '_ {
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (SensorIdx, &[f64; NPAR])> + '_ {
         self.entries.iter().map(|(j, v)| (*j, v))
     }
 
-    pub fn keys(&self) -> impl Iterator<Item = SensorIdx> + '_ {
+    pub(crate) fn keys(&self) -> impl Iterator<Item = SensorIdx> + '_ {
         self.entries.iter().map(|e| e.0)
     }
 
-    pub fn get(&self, j: SensorIdx) -> Option<&[f64; NPAR]> {
+    pub(crate) fn get(&self, j: SensorIdx) -> Option<&[f64; NPAR]> {
         self.entries
             .binary_search_by_key(&j, |e| e.0)
             .ok()
@@ -198,7 +198,7 @@ impl CrossSums {
 /// cell: weight, weighted raw residual, weighted own coefficients, weighted
 /// partner coefficients per partner sensor, weighted range.
 #[derive(Debug, Clone, Default)]
-pub struct CompAcc {
+pub(crate) struct CompAcc {
     pub w: f64,
     pub y: f64,
     pub wr: f64,
@@ -217,7 +217,7 @@ impl CompAcc {
 
     /// Weighted mean of the residual re-referenced to the parameter vectors
     /// `params` (indexed by sensor), for sensor `own`.
-    pub fn current_mean(&self, own: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
+    pub(crate) fn current_mean(&self, own: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
         if self.w.is_nan() || self.w <= 0.0 {
             return 0.0;
         }
@@ -230,7 +230,7 @@ impl CompAcc {
     }
 
     /// Regressors of the sensor's own bias parameters (cell means).
-    pub fn regressors(&self) -> [f64; NPAR] {
+    pub(crate) fn regressors(&self) -> [f64; NPAR] {
         let mut r = self.own;
         if self.w > 0.0 {
             r.iter_mut().for_each(|x| *x /= self.w);
@@ -238,7 +238,7 @@ impl CompAcc {
         r
     }
 
-    pub fn mean_range(&self) -> f64 {
+    pub(crate) fn mean_range(&self) -> f64 {
         if self.w > 0.0 {
             self.wr / self.w
         } else {
@@ -249,7 +249,7 @@ impl CompAcc {
 
 /// One coverage cell of one sensor.
 #[derive(Debug, Clone, Default)]
-pub struct Cell {
+pub(crate) struct Cell {
     pub radial: CompAcc,
     pub cross: CompAcc,
     /// Decayed sample count.
@@ -274,7 +274,7 @@ impl Cell {
 
     /// Adds `other` decayed to `t_ns` into this cell (itself decayed to
     /// `t_ns`): the sums are linear, so a merged cell is exact.
-    pub fn merge_at(&mut self, other: &Cell, t_ns: i64, tau_s: f64) {
+    pub(crate) fn merge_at(&mut self, other: &Cell, t_ns: i64, tau_s: f64) {
         self.decay_to(t_ns, tau_s);
         let e = other.decay_at(t_ns, tau_s);
         let mut o = other.clone();
@@ -288,7 +288,7 @@ impl Cell {
     }
 
     /// The decay factor a fit at `t_ns` applies to this cell's weights.
-    pub fn decay_at(&self, t_ns: i64, tau_s: f64) -> f64 {
+    pub(crate) fn decay_at(&self, t_ns: i64, tau_s: f64) -> f64 {
         decay(self.last_ns, t_ns, tau_s)
     }
 }
@@ -298,12 +298,12 @@ impl Cell {
 /// `[(k - 1) h_bin, k h_bin)`) gives the fit the flight-level diversity at
 /// one range that separates a Mode C height error (radial deviation
 /// growing like tan(elevation)) from a range offset.
-pub type CellKey = (u32, u32, u32);
+pub(super) type CellKey = (u32, u32, u32);
 
 /// Hasher of cell keys (three small integers from our own arithmetic, not
 /// adversarial input). Maps hashed with it are never iterated.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct KeyHasher(u64);
+pub(super) struct KeyHasher(u64);
 
 impl std::hash::Hasher for KeyHasher {
     fn finish(&self) -> u64 {
@@ -325,7 +325,7 @@ impl std::hash::Hasher for KeyHasher {
 /// the slab positions sorted by key. A plot's cell is found without a tree
 /// walk, and new cells (rare after the first minutes) shift only indices.
 #[derive(Debug, Clone, Default)]
-pub struct CellMap {
+pub(crate) struct CellMap {
     cells: Vec<Cell>,
     keys: Vec<CellKey>,
     order: Vec<u32>,
@@ -334,7 +334,7 @@ pub struct CellMap {
 
 impl CellMap {
     /// The cell of `key`, created empty if new.
-    pub fn entry_or_default(&mut self, key: CellKey) -> &mut Cell {
+    pub(crate) fn entry_or_default(&mut self, key: CellKey) -> &mut Cell {
         let slot = match self.index.get(&key) {
             Some(&k) => k as usize,
             None => {
@@ -351,24 +351,24 @@ impl CellMap {
     }
 
     #[cfg(test)]
-    pub fn get(&self, key: &CellKey) -> Option<&Cell> {
+    pub(crate) fn get(&self, key: &CellKey) -> Option<&Cell> {
         self.index.get(key).map(|&k| &self.cells[k as usize])
     }
 
     /// (key, cell) in ascending key order.
-    pub fn iter(&self) -> impl Iterator<Item = (&CellKey, &Cell)> + '_ {
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (&CellKey, &Cell)> + '_ {
         self.order
             .iter()
             .map(|&k| (&self.keys[k as usize], &self.cells[k as usize]))
     }
 
     /// Cells in ascending key order.
-    pub fn values(&self) -> impl Iterator<Item = &Cell> + '_ {
+    pub(crate) fn values(&self) -> impl Iterator<Item = &Cell> + '_ {
         self.order.iter().map(|&k| &self.cells[k as usize])
     }
 
     #[cfg(test)]
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.cells.len()
     }
 }
@@ -377,7 +377,7 @@ impl CellMap {
 /// the weight, the weighted difference `dt_lo - dt_hi` and the weighted
 /// spatial coefficients of both sensors.
 #[derive(Debug, Clone, Default)]
-pub struct PairAcc {
+pub(crate) struct PairAcc {
     pub w: f64,
     pub wd: f64,
     pub a_lo: [f64; NSPATIAL],
@@ -401,12 +401,17 @@ impl PairAcc {
         self.last_ns = self.last_ns.max(t_ns);
     }
 
-    pub fn weight_at(&self, t_ns: i64, tau_s: f64) -> f64 {
+    pub(crate) fn weight_at(&self, t_ns: i64, tau_s: f64) -> f64 {
         self.w * decay(self.last_ns, t_ns, tau_s)
     }
 
     /// `t_lo - t_hi` re-referenced to the spatial corrections `params`.
-    pub fn current_difference(&self, lo: SensorIdx, hi: SensorIdx, params: &[[f64; NPAR]]) -> f64 {
+    pub(crate) fn current_difference(
+        &self,
+        lo: SensorIdx,
+        hi: SensorIdx,
+        params: &[[f64; NPAR]],
+    ) -> f64 {
         if self.w.is_nan() || self.w <= 0.0 {
             return 0.0;
         }
@@ -463,7 +468,7 @@ impl CompAcc {
 
 /// Cells and pair statistics with one memory time.
 #[derive(Debug, Clone)]
-pub struct Memory {
+pub(crate) struct Memory {
     pub tau_s: f64,
     pub cells: Vec<CellMap>,
     pub pairs: BTreeMap<(SensorIdx, SensorIdx), PairAcc>,
@@ -479,7 +484,7 @@ impl Memory {
     }
 
     /// The decayed spatial sample count of a sensor at `t_ns`.
-    pub fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
+    pub(crate) fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
         self.cells[sensor]
             .values()
             .map(|c| c.n * c.decay_at(t_ns, self.tau_s))
@@ -489,7 +494,7 @@ impl Memory {
 
 /// Per-sensor counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct SensorCounts {
+pub(crate) struct SensorCounts {
     pub observations: u64,
     pub spatial_samples: u64,
     pub time_samples: u64,
@@ -512,11 +517,11 @@ struct Scratch {
 /// Track states by track id. Hashed, never iterated in any order that
 /// reaches an output (only `retain` walks it, and its effect does not
 /// depend on the order).
-pub type TrackStates = HashMap<u64, TrackState, BuildHasherDefault<IntHasher>>;
+pub(super) type TrackStates = HashMap<u64, TrackState, BuildHasherDefault<IntHasher>>;
 
 /// All collected statistics.
 #[derive(Debug, Clone)]
-pub struct Collector {
+pub(crate) struct Collector {
     pub rules: CollectRules,
     pub n_sensors: usize,
     pub tracks: TrackStates,
@@ -575,7 +580,7 @@ fn finite_obs(o: &Observation) -> bool {
 }
 
 impl Collector {
-    pub fn new(n_sensors: usize, rules: CollectRules) -> Self {
+    pub(crate) fn new(n_sensors: usize, rules: CollectRules) -> Self {
         Collector {
             rules,
             n_sensors,
@@ -591,7 +596,12 @@ impl Collector {
     /// One associated plot. `applied` is the correction the replay applied
     /// to this plot; `params` the current estimates of every sensor (for
     /// the track-specific residual).
-    pub fn observe(&mut self, o: &Observation, applied: &PlotCorrection, params: &[[f64; NPAR]]) {
+    pub(crate) fn observe(
+        &mut self,
+        o: &Observation,
+        applied: &PlotCorrection,
+        params: &[[f64; NPAR]],
+    ) {
         let s = o.sensor;
         if s as usize >= self.n_sensors {
             self.unknown_sensor += 1;
@@ -861,18 +871,18 @@ impl Collector {
         }
     }
 
-    pub fn track_ended(&mut self, track_id: u64) {
+    pub(crate) fn track_ended(&mut self, track_id: u64) {
         self.tracks.remove(&track_id);
     }
 
     /// Drops track states not updated since `before_ns` (tracks whose end
     /// the replay never reported).
-    pub fn prune(&mut self, before_ns: i64) {
+    pub(crate) fn prune(&mut self, before_ns: i64) {
         self.tracks.retain(|_, t| t.last_ns >= before_ns);
     }
 
     /// The decayed spatial sample count of a sensor at `t_ns`.
-    pub fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
+    pub(crate) fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
         self.short.spatial_weight(sensor, t_ns)
     }
 }

@@ -10,7 +10,7 @@ use super::spatial::FitRules;
 
 /// Largest network whose clock standard errors get the spatial estimates'
 /// uncertainty propagated (4 re-solves per sensor at the end of a replay).
-pub const MAX_PROPAGATED_SENSORS: usize = 64;
+pub(super) const MAX_PROPAGATED_SENSORS: usize = 64;
 
 /// Every constant of the bias control. Defaults in `Default`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]

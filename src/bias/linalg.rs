@@ -10,7 +10,7 @@ use faer::{Mat, Par};
 
 /// Eigen-decomposition of a symmetric matrix: eigenvalues ascending and the
 /// eigenvectors as columns. `None` if faer's iteration does not converge.
-pub fn sym_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
+pub(crate) fn sym_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
     let n = a.nrows();
     let mut u = Mat::<f64>::zeros(n, n);
     let mut s = faer::diag::Diag::<f64>::zeros(n);
@@ -42,7 +42,7 @@ pub fn sym_eigen(a: &Mat<f64>) -> Option<(Vec<f64>, Mat<f64>)> {
 }
 
 /// Thin SVD `a = U diag(s) V^T`, singular values descending.
-pub fn svd(a: &Mat<f64>) -> Option<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+pub(crate) fn svd(a: &Mat<f64>) -> Option<(Mat<f64>, Vec<f64>, Mat<f64>)> {
     let (m, n) = (a.nrows(), a.ncols());
     let k = m.min(n);
     let mut u = Mat::<f64>::zeros(m, k);
@@ -74,7 +74,7 @@ pub fn svd(a: &Mat<f64>) -> Option<(Mat<f64>, Vec<f64>, Mat<f64>)> {
 #[cfg(test)]
 /// Moore-Penrose pseudo-inverse through the SVD, dropping singular values
 /// below `rel_tol * s_max` (rank-revealing). Also returns the rank.
-pub fn pinv_svd(a: &Mat<f64>, rel_tol: f64) -> Option<(Mat<f64>, usize)> {
+pub(crate) fn pinv_svd(a: &Mat<f64>, rel_tol: f64) -> Option<(Mat<f64>, usize)> {
     let (u, s, v) = svd(a)?;
     let smax = s.iter().cloned().fold(0.0, f64::max);
     let cut = rel_tol * smax;
@@ -87,7 +87,7 @@ pub fn pinv_svd(a: &Mat<f64>, rel_tol: f64) -> Option<(Mat<f64>, usize)> {
 
 /// Lower Cholesky factor of a symmetric positive definite matrix, or `None`
 /// when a pivot is not positive (the matrix is singular or indefinite).
-pub fn cholesky(a: &Mat<f64>) -> Option<Mat<f64>> {
+pub(crate) fn cholesky(a: &Mat<f64>) -> Option<Mat<f64>> {
     let n = a.nrows();
     let mut l = a.clone();
     let par = Par::Seq;
@@ -115,7 +115,7 @@ pub fn cholesky(a: &Mat<f64>) -> Option<Mat<f64>> {
 }
 
 /// Solves `L L^T x = b` in place for every column of `b`.
-pub fn cholesky_solve(l: &Mat<f64>, b: &mut Mat<f64>) {
+pub(crate) fn cholesky_solve(l: &Mat<f64>, b: &mut Mat<f64>) {
     let par = Par::Seq;
     let req = faer::linalg::cholesky::llt::solve::solve_in_place_scratch::<f64>(
         l.nrows(),
@@ -134,7 +134,7 @@ pub fn cholesky_solve(l: &Mat<f64>, b: &mut Mat<f64>) {
 
 /// `(L L^T)^-1` from the factor: the covariance of a grounded system (used
 /// for standard errors, never to solve).
-pub fn cholesky_inverse(l: &Mat<f64>) -> Mat<f64> {
+pub(crate) fn cholesky_inverse(l: &Mat<f64>) -> Mat<f64> {
     let n = l.nrows();
     let mut out = Mat::<f64>::zeros(n, n);
     let par = Par::Seq;

@@ -10,7 +10,7 @@
 
 /// Vector low-pass of `N` quantities sharing one weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LowPass<const N: usize> {
+pub(crate) struct LowPass<const N: usize> {
     pub x: [f64; N],
     /// Decayed sum of sample weights (a sample count when w = 1).
     pub g: f64,
@@ -20,7 +20,7 @@ pub struct LowPass<const N: usize> {
 
 /// `exp(-dt/tau)` for a step from `from_ns` to `to_ns`; time running back
 /// (sensor clock corrections) does not grow the weight.
-pub fn decay(from_ns: i64, to_ns: i64, tau_s: f64) -> f64 {
+pub(super) fn decay(from_ns: i64, to_ns: i64, tau_s: f64) -> f64 {
     let dt = (to_ns - from_ns) as f64 * 1e-9;
     if dt <= 0.0 {
         1.0
@@ -41,7 +41,7 @@ impl<const N: usize> Default for LowPass<N> {
 
 impl<const N: usize> LowPass<N> {
     /// Adds sample `z` with weight `w` at `t_ns`.
-    pub fn add(&mut self, t_ns: i64, z: &[f64; N], w: f64, tau_s: f64) {
+    pub(crate) fn add(&mut self, t_ns: i64, z: &[f64; N], w: f64, tau_s: f64) {
         if !w.is_finite() || w <= 0.0 {
             return;
         }
@@ -60,7 +60,7 @@ impl<const N: usize> LowPass<N> {
     }
 
     /// The weight as seen at `t_ns` (decayed since the last sample).
-    pub fn weight_at(&self, t_ns: i64, tau_s: f64) -> f64 {
+    pub(crate) fn weight_at(&self, t_ns: i64, tau_s: f64) -> f64 {
         if self.g > 0.0 {
             self.g * decay(self.last_ns, t_ns, tau_s)
         } else {

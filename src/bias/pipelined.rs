@@ -45,7 +45,7 @@ struct Reply {
 const CHUNK: usize = 2048;
 
 /// A [`BiasFeedback`] running on its own thread; see the module doc.
-pub struct Pipelined<F: BiasFeedback + Send + 'static> {
+pub(crate) struct Pipelined<F: BiasFeedback + Send + 'static> {
     tx: Option<SyncSender<Msg>>,
     rx: Receiver<Reply>,
     queue: Vec<Call>,
@@ -74,7 +74,7 @@ impl<F: BiasFeedback + Send + 'static> Pipelined<F> {
     /// whose corrections the replay will ask for. When `track_corrections`
     /// says the feedback answers track-specific corrections, it must run
     /// inline and is handed back as `Err`.
-    pub fn new(inner: F, sensors: usize, track_corrections: bool) -> Result<Self, F> {
+    pub(crate) fn new(inner: F, sensors: usize, track_corrections: bool) -> Result<Self, F> {
         if track_corrections {
             return Err(inner);
         }
@@ -158,7 +158,7 @@ impl<F: BiasFeedback + Send + 'static> Pipelined<F> {
 
     /// Waits for the bias thread to finish every queued call and returns
     /// the feedback, as it would be after running inline.
-    pub fn into_inner(mut self) -> F {
+    pub(crate) fn into_inner(mut self) -> F {
         let q = std::mem::take(&mut self.queue);
         if !q.is_empty() {
             self.send(Msg::Calls(q));

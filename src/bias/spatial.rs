@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 
 /// Result of a weighted least-squares fit.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Wls {
+pub(super) struct Wls {
     pub beta: Vec<f64>,
     /// Standard errors (scaled by the residual variance when there are
     /// degrees of freedom).
@@ -28,7 +28,7 @@ pub struct Wls {
 /// Solves `min sum w (x . beta - y)^2` by SVD of the column-scaled,
 /// row-weighted design. Columns whose singular direction is below
 /// `rel_tol` are left out (rank-revealing); `None` if there are no rows.
-pub fn wls<X: AsRef<[f64]>>(rows: &[(X, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
+pub(super) fn wls<X: AsRef<[f64]>>(rows: &[(X, f64, f64)], p: usize, rel_tol: f64) -> Option<Wls> {
     let rows: Vec<&(X, f64, f64)> = rows
         .iter()
         .filter(|r| r.2 > 0.0 && r.2.is_finite())
@@ -96,7 +96,7 @@ pub fn wls<X: AsRef<[f64]>>(rows: &[(X, f64, f64)], p: usize, rel_tol: f64) -> O
 /// The spatial fit of one sensor: remaining biases relative to the
 /// corrections in force. `None` entries could not be estimated.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SpatialFit {
+pub(crate) struct SpatialFit {
     pub range_offset_m: Option<(f64, f64)>,
     pub range_gain_ppm: Option<(f64, f64)>,
     pub azimuth_bias_rad: Option<(f64, f64)>,
@@ -109,7 +109,7 @@ pub struct SpatialFit {
 
 /// Rules of the fit.
 #[derive(Debug, Clone, Copy)]
-pub struct FitRules {
+pub(crate) struct FitRules {
     pub tau_s: f64,
     pub min_cells: usize,
     /// Cells with fewer decayed samples are left out.
@@ -136,7 +136,7 @@ impl AsRef<[f64]> for Row3 {
 /// (bit for bit `Memory::spatial_weight` when `rules.tau_s` is the
 /// memory's: the same terms summed in the same order), which the fit walks
 /// the cells for anyway.
-pub fn fit_sensor_weighed(
+pub(super) fn fit_sensor_weighed(
     sensor: SensorIdx,
     cells: &CellMap,
     params: &[[f64; NPAR]],
@@ -245,7 +245,7 @@ pub fn fit_sensor_weighed(
 
 /// Largest network (sensors x spatial parameters) whose standard errors
 /// are propagated jointly; larger ones keep the per-sensor ones.
-pub const MAX_JOINT_PARAMS: usize = 2000;
+pub(super) const MAX_JOINT_PARAMS: usize = 2000;
 
 /// Standard errors of the converged spatial estimates with the partners'
 /// uncertainty propagated. A sensor's fit is relative to the other
@@ -257,7 +257,7 @@ pub const MAX_JOINT_PARAMS: usize = 2000;
 /// Returns per sensor the sigmas of (offset, gain, azimuth rad, height) for
 /// the parameters `fits` estimated, or `None` if the network is too large
 /// or `I - K` is singular.
-pub fn propagated_sigmas(
+pub(super) fn propagated_sigmas(
     cells: &[CellMap],
     fits: &[SpatialFit],
     t_ns: i64,
@@ -405,12 +405,12 @@ pub fn propagated_sigmas(
 }
 
 /// One row of `residual_cells.parquet`.
-pub use super::result::ResidualCell;
+pub(super) use super::result::ResidualCell;
 
 /// The mean residual of every cell after the corrections `params`
 /// (plot minus the other sensors' mean: positive range residual = the
 /// plot is still too far).
-pub fn residual_cells(
+pub(super) fn residual_cells(
     sensor: SensorIdx,
     cells: &CellMap,
     params: &[[f64; NPAR]],

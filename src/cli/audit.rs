@@ -17,7 +17,7 @@ use radalign::util::ProgressMode;
 use super::{ingest, replay, report};
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// MCAP recordings or ASTERIX files (as `ingest` takes them), or
     /// folders searched for *.mcap, *.ast, *.asterix, *.pcap, *.pcapng.
     #[arg(required = true)]
@@ -148,7 +148,7 @@ fn stage(quiet: bool, n: usize, name: &str) {
     );
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let quiet = args.quiet || args.json;
     let progress = if quiet {
         ProgressMode::Off

@@ -8,11 +8,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-pub use radalign::pipeline::ReplayConfig;
+pub(crate) use radalign::pipeline::ReplayConfig;
 
 /// Reads and validates a configuration file, or the defaults when there is
 /// none; errors name the file and the field.
-pub fn load(path: Option<&Path>) -> anyhow::Result<ReplayConfig> {
+pub(crate) fn load(path: Option<&Path>) -> anyhow::Result<ReplayConfig> {
     let name = path.map_or("(defaults)".into(), |p| p.display().to_string());
     let config: ReplayConfig = match path {
         Some(p) => {
@@ -30,14 +30,14 @@ pub fn load(path: Option<&Path>) -> anyhow::Result<ReplayConfig> {
 
 /// The JSON schema of the configuration file, as committed in
 /// `schemas/config.schema.json`.
-pub fn schema_text() -> String {
+pub(crate) fn schema_text() -> String {
     let schema = schemars::schema_for!(ReplayConfig);
     serde_json::to_string_pretty(&schema).expect("a schema serialises") + "\n"
 }
 
 #[derive(clap::Args)]
 #[group(required = true, multiple = false)]
-pub struct Args {
+pub(crate) struct Args {
     /// Print the whole configuration with its defaults (a valid config file).
     #[arg(long)]
     pub defaults: bool,
@@ -49,7 +49,7 @@ pub struct Args {
     pub check: Option<PathBuf>,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     if args.defaults {
         let text = serde_json::to_string_pretty(&ReplayConfig::default())?;
         println!("{text}");

@@ -13,13 +13,13 @@ use std::path::PathBuf;
 use radalign::report::diff::{self, Tolerances};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Format {
+pub(crate) enum Format {
     Md,
     Json,
 }
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// The old report.json, report folder or run folder.
     pub old: PathBuf,
     /// The new report.json, report folder or run folder.
@@ -36,7 +36,7 @@ pub struct Args {
     pub format: Format,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let tol = match &args.tolerances {
         Some(p) => Tolerances::load(p)?,
         None => Tolerances::default(),

@@ -8,7 +8,7 @@ use anyhow::Context;
 use radalign::eval::{coverage, evaluate_files, EvalConfig};
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// Run folder written by `radalign replay`.
     #[arg(long)]
     run: PathBuf,
@@ -34,7 +34,7 @@ pub struct Args {
     per_target: bool,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let run_json = args.run.join("run.json");
     let text = std::fs::read_to_string(&run_json)
         .with_context(|| format!("cannot read {}", run_json.display()))?;

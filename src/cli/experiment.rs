@@ -27,7 +27,7 @@ use super::config::ReplayConfig;
 use serde::Serialize;
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// Scenario file (the simulator's format).
     #[arg(long)]
     pub scenario: PathBuf,
@@ -344,7 +344,7 @@ fn markdown(e: &Experiment) -> String {
     s
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("reading scenario {}", args.scenario.display()))?;
     let scenario = Scenario::from_json(&text)

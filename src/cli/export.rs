@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use radalign::report::export::{self, ExportFormat};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
-pub enum Format {
+pub(crate) enum Format {
     /// Foxglove JSON-schema channels: every confirmed track update as a
     /// foxglove.LocationFix, sites, coverage and paths as foxglove.GeoJSON.
     Mcap,
@@ -17,7 +17,7 @@ pub enum Format {
 }
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// The run folder written by `radalign replay` (or `audit`'s DIR/run).
     #[arg(long)]
     pub run: PathBuf,
@@ -28,7 +28,7 @@ pub struct Args {
     pub out: PathBuf,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let format = match args.format {
         Format::Mcap => ExportFormat::Mcap,
         Format::Geojson => ExportFormat::GeoJson,

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 /// The ASTERIX options, shared with `audit`.
 #[derive(clap::Args, Clone, Default)]
-pub struct AsterixArgs {
+pub(crate) struct AsterixArgs {
     /// How inputs are told apart: `auto` (pcap/pcapng captures, *.ast and
     /// *.asterix files, and MCAP files with a radalign.Asterix channel are
     /// ASTERIX; other MCAP files JSON plots), `mcap` or `asterix` (every
@@ -36,7 +36,7 @@ pub struct AsterixArgs {
 
 impl AsterixArgs {
     /// Checks and loads everything before any input is read.
-    pub fn options(&self) -> anyhow::Result<AsterixIngestOptions> {
+    pub(crate) fn options(&self) -> anyhow::Result<AsterixIngestOptions> {
         let input_format: InputFormat = self
             .input_format
             .parse()
@@ -64,7 +64,7 @@ impl AsterixArgs {
 }
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// MCAP or ASTERIX files, or folders searched for *.mcap, *.ast,
     /// *.asterix, *.pcap and *.pcapng.
     #[arg(required = true)]
@@ -82,7 +82,7 @@ pub struct Args {
     pub json: bool,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let json = args.json;
     let (code, summary) = run_summary(args, Output::Normal)?;
     if json {
@@ -95,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
 
 /// What `run_summary` prints on stderr.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Output {
+pub(crate) enum Output {
     /// Progress bar on a terminal, warnings and counts.
     Normal,
     /// Warnings only (`audit --quiet` / `--json`).
@@ -104,7 +104,7 @@ pub enum Output {
 
 /// The ingest without its stdout summary: the exit status (0, or
 /// `PARTIAL`) and the summary, for `run` and `audit` to print as asked.
-pub fn run_summary(args: Args, output: Output) -> anyhow::Result<(i32, IngestSummary)> {
+pub(crate) fn run_summary(args: Args, output: Output) -> anyhow::Result<(i32, IngestSummary)> {
     let opts = IngestOptions {
         sensors_file: args.sensors,
         progress: output == Output::Normal && std::io::stderr().is_terminal(),
@@ -135,4 +135,4 @@ pub fn run_summary(args: Args, output: Output) -> anyhow::Result<(i32, IngestSum
 
 /// Exit status of `ingest` and `audit` when some input files could not be
 /// read at all but the others were used (and, for `audit`, reported).
-pub const PARTIAL: i32 = 3;
+pub(crate) const PARTIAL: i32 = 3;

@@ -13,7 +13,7 @@ use radalign::store::{StoreReader, TimeRange};
 use radalign::util::ProgressMode;
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// Store folder written by `radalign ingest`.
     #[arg(long)]
     pub store: PathBuf,
@@ -63,7 +63,7 @@ pub struct Args {
 
 /// A time argument: integer ns since the epoch, or UTC
 /// `YYYY-MM-DDTHH:MM:SS[.f]Z`.
-pub fn parse_time(s: &str) -> Result<i64, String> {
+pub(crate) fn parse_time(s: &str) -> Result<i64, String> {
     if let Ok(ns) = s.parse::<i64>() {
         return Ok(ns);
     }
@@ -71,7 +71,7 @@ pub fn parse_time(s: &str) -> Result<i64, String> {
         .ok_or_else(|| format!("{s:?} is neither ns since the epoch nor YYYY-MM-DDTHH:MM:SS[.f]Z"))
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     if let (Some(f), Some(t)) = (args.from, args.to) {
         if f >= t {
             anyhow::bail!("--from must be before --to (an empty time range replays nothing)");
@@ -125,13 +125,13 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
 }
 
 /// Opens a plot store, naming it in the error.
-pub fn open_store(dir: &Path) -> anyhow::Result<StoreReader> {
+pub(crate) fn open_store(dir: &Path) -> anyhow::Result<StoreReader> {
     StoreReader::open(dir).with_context(|| format!("opening store {}", dir.display()))
 }
 
 /// Loads a warm-start bias.json for the store's sensors, printing its
 /// warnings.
-pub fn load_prior(path: &Path, store: &StoreReader) -> anyhow::Result<BiasPrior> {
+pub(crate) fn load_prior(path: &Path, store: &StoreReader) -> anyhow::Result<BiasPrior> {
     let ids: Vec<String> = store.sensors().iter().map(|s| s.id.clone()).collect();
     let prior = radalign::bias::prior::load(path, &ids)?;
     warn_prior(&prior);
@@ -145,7 +145,11 @@ fn warn_prior(prior: &BiasPrior) {
 }
 
 /// `load_prior` on bytes read earlier from `path`.
-pub fn parse_prior(path: &Path, bytes: &[u8], store: &StoreReader) -> anyhow::Result<BiasPrior> {
+pub(crate) fn parse_prior(
+    path: &Path,
+    bytes: &[u8],
+    store: &StoreReader,
+) -> anyhow::Result<BiasPrior> {
     let ids: Vec<String> = store.sensors().iter().map(|s| s.id.clone()).collect();
     let prior = radalign::bias::prior::parse_file(path, bytes, &ids)?;
     warn_prior(&prior);
@@ -153,7 +157,7 @@ pub fn parse_prior(path: &Path, bytes: &[u8], store: &StoreReader) -> anyhow::Re
 }
 
 /// Runs the replay pipeline into `out` and prints its one-line summary.
-pub fn replay_into(
+pub(crate) fn replay_into(
     store: &StoreReader,
     store_dir: &Path,
     out: &Path,

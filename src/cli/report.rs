@@ -13,7 +13,7 @@ use radalign::run_folder as run;
 /// The rule that decides, per parameter, whether a correction is to be
 /// applied (defaults: `radalign::report::corrections::ApplyRule`).
 #[derive(clap::Args, Clone)]
-pub struct ApplyArgs {
+pub(crate) struct ApplyArgs {
     /// Hold a sensor whose bias-control weight is below this.
     #[arg(long, default_value_t = ApplyRule::default().min_weight)]
     pub min_weight: f64,
@@ -36,7 +36,7 @@ pub struct ApplyArgs {
 }
 
 impl ApplyArgs {
-    pub fn rule(&self) -> ApplyRule {
+    pub(crate) fn rule(&self) -> ApplyRule {
         ApplyRule {
             significance_sigmas: self.significance,
             min_range_offset_m: self.min_range_offset_m,
@@ -49,7 +49,7 @@ impl ApplyArgs {
 }
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// The run folder written by `radalign replay`.
     #[arg(long)]
     pub run: PathBuf,
@@ -78,7 +78,7 @@ pub struct Args {
 
 /// What a report run published, for `--json` (here and in `audit`).
 #[derive(Debug, Clone, serde::Serialize)]
-pub struct ReportSummary {
+pub(crate) struct ReportSummary {
     pub run_id: Option<String>,
     pub sensors: usize,
     /// Sensors with at least one parameter to apply.
@@ -88,7 +88,7 @@ pub struct ReportSummary {
     pub files: Vec<String>,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let (quiet, json) = (args.quiet, args.json);
     let out = args.out.clone();
     let s = run_summary(args)?;
@@ -108,7 +108,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
 }
 
 /// The report files written, and what they say in numbers.
-pub fn run_summary(args: Args) -> anyhow::Result<ReportSummary> {
+pub(crate) fn run_summary(args: Args) -> anyhow::Result<ReportSummary> {
     let sensors_path = match args.sensors {
         Some(p) if p.is_dir() => p.join("sensors.json"),
         Some(p) => p,

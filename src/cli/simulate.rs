@@ -15,7 +15,7 @@ use radalign::ingest::asterix::transcode::transcode_mcap;
 use radalign::sim::{self, Scenario};
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// Scenario file (JSON, schemas/scenario.schema.json).
     #[arg(long)]
     pub scenario: PathBuf,
@@ -50,7 +50,7 @@ fn asterix_format(format: &str) -> anyhow::Result<Option<(Framing, &'static str)
     })
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let asterix = asterix_format(&args.format)?;
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("reading scenario {}", args.scenario.display()))?;

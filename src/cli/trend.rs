@@ -12,7 +12,7 @@ use radalign::report::diff::Tolerances;
 use radalign::report::trend;
 
 #[derive(clap::Args)]
-pub struct Args {
+pub(crate) struct Args {
     /// report.json files, folders holding one, or folders whose immediate
     /// subfolders hold one (subfolders without one are skipped).
     #[arg(required = true)]
@@ -27,7 +27,7 @@ pub struct Args {
     pub tolerances: Option<PathBuf>,
 }
 
-pub fn run(args: Args) -> anyhow::Result<i32> {
+pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let tol = match &args.tolerances {
         Some(p) => Tolerances::load(p)?,
         None => Tolerances::default(),

@@ -45,7 +45,7 @@ pub(crate) struct Channels {
 }
 
 impl Channels {
-    pub fn topic(&self, id: u16) -> Option<&str> {
+    pub(crate) fn topic(&self, id: u16) -> Option<&str> {
         self.channels.get(&id).map(|c| c.topic.as_str())
     }
 
@@ -86,7 +86,7 @@ impl Channels {
     /// and lists the messages with their kind. `next_index` numbers the
     /// messages of the file. Records that do not parse become quarantined
     /// messages when they are messages, and are reported otherwise.
-    pub fn resolve(
+    pub(crate) fn resolve(
         &mut self,
         recs: &Records,
         next_index: &mut u64,
@@ -230,7 +230,7 @@ impl SensorId {
             buf,
         })
     }
-    pub fn as_str(&self) -> &str {
+    pub(crate) fn as_str(&self) -> &str {
         std::str::from_utf8(&self.buf[..self.len as usize]).expect("validated ASCII")
     }
 }
@@ -256,7 +256,7 @@ pub(crate) enum Plots {
 }
 
 impl Plots {
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         match self {
             Plots::One(_) => 1,
             Plots::Many(v) => v.len(),

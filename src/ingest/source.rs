@@ -31,11 +31,11 @@ impl Records {
         self.data.extend_from_slice(body);
         self.spans.push((opcode, start, body.len()));
     }
-    pub fn get(&self, i: usize) -> (u8, &[u8]) {
+    pub(crate) fn get(&self, i: usize) -> (u8, &[u8]) {
         let (op, s, l) = self.spans[i];
         (op, &self.data[s..s + l])
     }
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.spans.len()
     }
 }
@@ -83,7 +83,7 @@ fn declared_uncompressed(chunk: &[u8]) -> usize {
 }
 
 impl<R: Read> OuterReader<R> {
-    pub fn new(input: R, record_limit: usize) -> Self {
+    pub(crate) fn new(input: R, record_limit: usize) -> Self {
         let opts = LinearReaderOptions::default()
             .with_emit_chunks(true)
             .with_record_length_limit(record_limit);
@@ -101,7 +101,7 @@ impl<R: Read> OuterReader<R> {
     /// Next units, up to about `max_bytes` of record data; empty at the end
     /// (then `end` says how the file ended). I/O errors are returned;
     /// format errors end the file.
-    pub fn next_batch(&mut self, max_bytes: usize) -> Result<Vec<Unit>, OpenError> {
+    pub(crate) fn next_batch(&mut self, max_bytes: usize) -> Result<Vec<Unit>, OpenError> {
         let mut units = Vec::new();
         let mut bytes = 0usize;
         while self.end.is_none() && bytes < max_bytes {

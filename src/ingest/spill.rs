@@ -37,7 +37,7 @@ const REC_LEN: usize = 4 + 1 + 8 * 5 + 2 + 4 + 8 + 4 + 8 + 4 + 8 + 4;
 
 impl SpillPlot {
     /// A decoded plot with its interned sensor and provenance.
-    pub fn of(
+    pub(super) fn of(
         p: &crate::model::Plot,
         sensor: u32,
         file: u32,
@@ -144,7 +144,7 @@ impl SpillPlot {
     }
 
     /// Same sensor, time, range and azimuth: an exact duplicate.
-    pub fn same_plot(&self, o: &SpillPlot) -> bool {
+    pub(super) fn same_plot(&self, o: &SpillPlot) -> bool {
         self.sensor == o.sensor
             && self.time_ns == o.time_ns
             && self.range_m.to_bits() == o.range_m.to_bits()
@@ -206,7 +206,7 @@ fn cmp_within(a: &SpillPlot, b: &SpillPlot) -> Ordering {
 }
 
 impl Spiller {
-    pub fn new(dir: &Path, limit: usize) -> Self {
+    pub(super) fn new(dir: &Path, limit: usize) -> Self {
         Spiller {
             dir: dir.to_path_buf(),
             limit: limit.max(1),
@@ -216,7 +216,7 @@ impl Spiller {
         }
     }
 
-    pub fn push(&mut self, p: SpillPlot, names: &[String]) -> std::io::Result<()> {
+    pub(super) fn push(&mut self, p: SpillPlot, names: &[String]) -> std::io::Result<()> {
         // Spill before adding, so that an input of exactly `limit` plots
         // never touches the disk.
         if self.buffered >= self.limit {
@@ -274,7 +274,7 @@ impl Spiller {
     }
 
     /// Sorts what is left in memory; the runs can then be merged per sensor.
-    pub fn finish(mut self, names: &[String]) -> Spilled {
+    pub(super) fn finish(mut self, names: &[String]) -> Spilled {
         let rank = ranks(names);
         self.sort();
         let mut sensors: Vec<u32> = self.order(&rank);
@@ -300,12 +300,12 @@ pub(crate) struct Spilled {
 
 impl Spilled {
     /// Interned sensors that have plots, in id order.
-    pub fn sensors(&self) -> Vec<u32> {
+    pub(super) fn sensors(&self) -> Vec<u32> {
         self.sensors.clone()
     }
 
     /// The sorted stream of one sensor's plots (reads only its ranges).
-    pub fn merge_sensor(&self, sensor: u32) -> std::io::Result<Merge<'_>> {
+    pub(super) fn merge_sensor(&self, sensor: u32) -> std::io::Result<Merge<'_>> {
         let mut sources = Vec::new();
         for r in &self.runs {
             if let Some(&(a, b)) = r.ranges.get(&sensor) {
@@ -403,7 +403,7 @@ pub(crate) struct Merge<'a> {
 }
 
 impl Merge<'_> {
-    pub fn next(&mut self) -> std::io::Result<Option<SpillPlot>> {
+    pub(super) fn next(&mut self) -> std::io::Result<Option<SpillPlot>> {
         let Some(e) = self.heap.pop() else {
             return Ok(None);
         };

@@ -314,6 +314,6 @@ impl Collector {
 }
 
 /// Index of a sensor's parameter in the `P` vector.
-pub fn index(sensor: SensorIdx, param: usize) -> usize {
+pub(super) fn index(sensor: SensorIdx, param: usize) -> usize {
     NPAR * sensor as usize + param
 }

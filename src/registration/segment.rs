@@ -35,7 +35,7 @@ const NTRAJ: usize = 7;
 /// One plot of a segment, as reported, with the correction in force when
 /// it was associated (the linearisation point).
 #[derive(Debug, Clone, Copy)]
-pub struct SegPlot {
+pub(super) struct SegPlot {
     pub sensor: SensorIdx,
     /// Reported time (ns).
     pub time_ns: i64,
@@ -52,7 +52,7 @@ pub struct SegPlot {
 
 /// What a sensor contributes, needed to evaluate its plots.
 #[derive(Debug, Clone)]
-pub struct SensorModel {
+pub(super) struct SensorModel {
     pub geom: SensorGeometry,
     pub sigma_range_m: f64,
     pub sigma_azimuth_rad: f64,
@@ -61,7 +61,7 @@ pub struct SensorModel {
 
 /// Why a segment gave nothing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Dropped {
+pub(super) enum Dropped {
     /// Fewer than two sensors with enough plots: the trajectory absorbs
     /// everything a single sensor says about its biases.
     SingleSensor,
@@ -76,7 +76,7 @@ pub enum Dropped {
 /// involves (`sensors`, ascending; parameters `NPAR` per sensor in the
 /// order of `super::Param`).
 #[derive(Debug, Clone)]
-pub struct Reduced {
+pub(super) struct Reduced {
     pub time_ns: i64,
     pub sensors: Vec<SensorIdx>,
     /// Row-major `(NPAR m) x (NPAR m)`.
@@ -146,7 +146,7 @@ struct Prepared {
 }
 
 /// Reduces one segment (plots in any order, at least two sensors).
-pub fn reduce(
+pub(super) fn reduce(
     plots: &[SegPlot],
     sensors: &[SensorModel],
     cfg: &RegistrationConfig,

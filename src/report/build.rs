@@ -26,7 +26,7 @@ fn kind_name(k: SensorKind) -> &'static str {
 /// Merges the replay's and the bias control's view of the run into the
 /// report. `bias` is `None` when the run had no bias control output; every
 /// estimate is then null. `bias_file` names bias.json in errors.
-pub fn assemble(
+pub(super) fn assemble(
     run: &RunJson,
     bias: Option<&BiasJson>,
     registration: Option<&RegistrationJson>,

@@ -13,7 +13,7 @@ use super::{ReportError, RunData};
 use crate::run_folder::ResidualCell;
 
 /// Escapes text for HTML element content and quoted attribute values.
-pub fn esc(s: &str) -> String {
+pub(super) fn esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for ch in s.chars() {
         match ch {
@@ -29,14 +29,14 @@ pub fn esc(s: &str) -> String {
 }
 
 /// UTC date and time of a Unix-epoch nanosecond count, "YYYY-MM-DD hh:mm:ss".
-pub fn utc(ns: i64) -> String {
+pub(super) fn utc(ns: i64) -> String {
     let mut t = crate::util::format_utc_ns(ns);
     t.pop();
     t.replace('T', " ")
 }
 
 /// "value ± sigma" at the estimate's resolution, or a dash for null.
-pub fn estimate_text(e: Estimate, v: Option<f64>, sigma: Option<f64>) -> String {
+pub(super) fn estimate_text(e: Estimate, v: Option<f64>, sigma: Option<f64>) -> String {
     let d = e.decimals();
     match (v, sigma) {
         (Some(v), Some(s)) => format!("{v:+.d$} ± {s:.d$}"),
@@ -481,7 +481,7 @@ fn tracking(out: &mut String, r: &Report) {
 }
 
 /// The whole page.
-pub fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError> {
+pub(super) fn render(data: &RunData, corr: &Corrections) -> Result<String, ReportError> {
     let r = &data.report;
     let mut out = String::with_capacity(256 * 1024);
     let _ = write!(

@@ -9,7 +9,7 @@ use super::model::{Estimate, Report};
 
 /// Escapes characters that would break a Markdown table cell or inline
 /// markup.
-pub fn md_esc(s: &str) -> String {
+pub(super) fn md_esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for ch in s.chars() {
         match ch {
@@ -26,7 +26,7 @@ pub fn md_esc(s: &str) -> String {
 
 /// Lighter escaping for running text (list items): only what starts
 /// markup there. Underscores inside words and arrows stay readable.
-pub fn md_esc_inline(s: &str) -> String {
+pub(super) fn md_esc_inline(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for ch in s.chars() {
         match ch {
@@ -41,7 +41,7 @@ pub fn md_esc_inline(s: &str) -> String {
     out
 }
 
-pub fn render(r: &Report, corr: &Corrections) -> String {
+pub(super) fn render(r: &Report, corr: &Corrections) -> String {
     let mut out = String::new();
     out.push_str("# radalign bias report\n\n");
     if let Some([a, b]) = r.time_range_ns {

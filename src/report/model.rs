@@ -13,9 +13,9 @@ use crate::model::BiasValues;
 /// The report format this build writes and the newest it reads.
 pub const REPORT_FORMAT: &str = "radalign.report/1";
 /// Prefix shared by every version of the report format.
-pub const REPORT_FORMAT_PREFIX: &str = "radalign.report/";
+pub(super) const REPORT_FORMAT_PREFIX: &str = "radalign.report/";
 /// Version number of [`REPORT_FORMAT`].
-pub const REPORT_VERSION: u32 = 1;
+pub(super) const REPORT_VERSION: u32 = 1;
 
 /// Which program wrote the document.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -111,7 +111,7 @@ pub struct OnlineEstimate {
 }
 
 /// The four estimates as (name, value, sigma), in contract order.
-pub fn estimates_of(v: &BiasValues) -> [(Estimate, Option<f64>, Option<f64>); 4] {
+pub(super) fn estimates_of(v: &BiasValues) -> [(Estimate, Option<f64>, Option<f64>); 4] {
     [
         (
             Estimate::RangeOffset,
@@ -312,7 +312,7 @@ pub struct Report {
     pub run_id: Option<String>,
 }
 
-pub use crate::run_folder::check_format;
+pub(super) use crate::run_folder::check_format;
 
 fn finite(file: &str, what: String, v: f64) -> Result<(), ReportError> {
     if v.is_finite() {

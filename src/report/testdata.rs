@@ -14,13 +14,13 @@ use arrow_schema::{Field, Schema};
 use parquet::arrow::ArrowWriter;
 
 /// The committed fixture folder `name` (run_basic, run_changed).
-pub fn fixture_dir(name: &str) -> PathBuf {
+pub(crate) fn fixture_dir(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
         .join(name)
 }
 
-pub fn write_batch(path: &Path, columns: Vec<(&str, ArrayRef)>) {
+pub(crate) fn write_batch(path: &Path, columns: Vec<(&str, ArrayRef)>) {
     let fields: Vec<Field> = columns
         .iter()
         .map(|(n, a)| Field::new(*n, a.data_type().clone(), true))
@@ -75,7 +75,7 @@ fn finals(variant: &str) -> [[Option<f64>; 4]; 5] {
 
 /// Estimates start at zero and settle exponentially with a small, damped
 /// wobble, one update every five minutes for four hours.
-pub fn write_history(path: &Path, variant: &str) {
+pub(crate) fn write_history(path: &Path, variant: &str) {
     let (mut t, mut s) = (Vec::new(), Vec::new());
     let mut cols: [Vec<Option<f64>>; 4] = Default::default();
     let mut sigmas: [Vec<Option<f64>>; 4] = Default::default();
@@ -125,7 +125,7 @@ pub fn write_history(path: &Path, variant: &str) {
 /// blind sectors; R3 keeps an azimuth-periodic range residual (a leftover
 /// the bias model does not capture), the others near-zero noise. R5 has
 /// only a handful of cells.
-pub fn write_cells(path: &Path, variant: &str) {
+pub(crate) fn write_cells(path: &Path, variant: &str) {
     let max_km = [240.0, 220.0, 240.0, 200.0, 100.0];
     let mut cols: (Vec<String>, [Vec<f64>; 6], Vec<u64>) = Default::default();
     let damp = if variant == "run_changed" { 0.5 } else { 1.0 };
@@ -201,7 +201,7 @@ type AssocColumns = (
 /// hash so the file is not sorted by plot_id. In run_changed the tracks are
 /// renumbered (+1000), ten plots move to another track, five change
 /// outcome, and plots 398..399 are replaced by two new ones.
-pub fn write_associations(path: &Path, variant: &str) {
+pub(crate) fn write_associations(path: &Path, variant: &str) {
     let changed = variant == "run_changed";
     let mut cols: AssocColumns = Default::default();
     for p in 0..400u64 {
@@ -257,20 +257,20 @@ pub fn write_associations(path: &Path, variant: &str) {
     );
 }
 
-pub const PARQUET_FILES: [&str; 3] = [
+pub(crate) const PARQUET_FILES: [&str; 3] = [
     "bias_history.parquet",
     "residual_cells.parquet",
     "associations.parquet",
 ];
 
-pub fn write_parquet(dir: &Path, variant: &str) {
+pub(crate) fn write_parquet(dir: &Path, variant: &str) {
     write_history(&dir.join(PARQUET_FILES[0]), variant);
     write_cells(&dir.join(PARQUET_FILES[1]), variant);
     write_associations(&dir.join(PARQUET_FILES[2]), variant);
 }
 
 /// A copy of fixture `name` in `dir` (JSON copied, Parquet regenerated).
-pub fn make_run(dir: &Path, name: &str) {
+pub(crate) fn make_run(dir: &Path, name: &str) {
     let src = fixture_dir(name);
     for f in ["run.json", "bias.json"] {
         std::fs::copy(src.join(f), dir.join(f)).unwrap();
@@ -278,7 +278,7 @@ pub fn make_run(dir: &Path, name: &str) {
     write_parquet(dir, name);
 }
 
-pub fn sensors() -> Vec<crate::model::Sensor> {
+pub(crate) fn sensors() -> Vec<crate::model::Sensor> {
     crate::run_folder::load_sensors(&fixture_dir("run_basic").join("store/sensors.json")).unwrap()
 }
 

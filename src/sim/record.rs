@@ -12,11 +12,11 @@ use mcap::{Compression, WriteOptions};
 use super::radar::OutMsg;
 use crate::model::schema_name;
 
-pub const SENSOR_SCHEMA: &str = include_str!("../../schemas/sensor.schema.json");
-pub const PLOT_SCHEMA: &str = include_str!("../../schemas/plot.schema.json");
-pub const PLOT_BATCH_SCHEMA: &str = include_str!("../../schemas/plot_batch.schema.json");
+pub(super) const SENSOR_SCHEMA: &str = include_str!("../../schemas/sensor.schema.json");
+pub(super) const PLOT_SCHEMA: &str = include_str!("../../schemas/plot.schema.json");
+pub(super) const PLOT_BATCH_SCHEMA: &str = include_str!("../../schemas/plot_batch.schema.json");
 
-pub struct Recorder<W: Write + Seek> {
+pub(super) struct Recorder<W: Write + Seek> {
     w: mcap::Writer<W>,
     sensor_channel: u16,
     plot_channels: Vec<u16>,
@@ -30,7 +30,7 @@ pub struct Recorder<W: Write + Seek> {
 
 impl<W: Write + Seek> Recorder<W> {
     /// `sensors`: (id, batch mode) in sensor index order.
-    pub fn new(
+    pub(super) fn new(
         out: W,
         sensors: &[(String, bool)],
         zstd_level: u32,
@@ -97,11 +97,11 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// A `radalign.Sensor` message, written at once.
-    pub fn write_sensor(&mut self, time_ns: i64, data: &[u8]) -> mcap::McapResult<()> {
+    pub(super) fn write_sensor(&mut self, time_ns: i64, data: &[u8]) -> mcap::McapResult<()> {
         self.write(self.sensor_channel, time_ns, time_ns, data)
     }
 
-    pub fn queue(&mut self, msgs: Vec<OutMsg>) {
+    pub(super) fn queue(&mut self, msgs: Vec<OutMsg>) {
         for m in msgs {
             self.buffer
                 .insert((m.rec_ns, m.sensor, m.seq), (m.log_ns, m.data));
@@ -110,7 +110,7 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Writes every queued message received before `bound_ns`.
-    pub fn release_before(&mut self, bound_ns: i64) -> mcap::McapResult<()> {
+    pub(super) fn release_before(&mut self, bound_ns: i64) -> mcap::McapResult<()> {
         while let Some(entry) = self.buffer.first_entry() {
             let (rec_ns, sensor, _) = *entry.key();
             if rec_ns >= bound_ns {
@@ -123,7 +123,7 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
-    pub fn finish(mut self) -> mcap::McapResult<u64> {
+    pub(super) fn finish(mut self) -> mcap::McapResult<u64> {
         self.release_before(i64::MAX)?;
         self.w.finish()?;
         Ok(self.messages)

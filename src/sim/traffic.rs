@@ -53,7 +53,7 @@ fn step(pos: &Geodetic, az: f64, dist: f64) -> (Geodetic, f64) {
 /// The state `tau` seconds after `s` under controls `c` (tau may be slightly
 /// negative). A turn flies the chord of the arc along its mid heading, which
 /// is exact for a circular arc in the tangent plane.
-pub fn propagate(s: &State, c: &Controls, tau: f64) -> State {
+pub(super) fn propagate(s: &State, c: &Controls, tau: f64) -> State {
     let (pos, heading, speed) = if c.turn_rate != 0.0 {
         let half = 0.5 * c.turn_rate * tau;
         let chord = 2.0 * s.speed / c.turn_rate * half.sin();
@@ -76,7 +76,7 @@ pub fn propagate(s: &State, c: &Controls, tau: f64) -> State {
 }
 
 /// Meridional (M) and prime-vertical (N) radii of curvature.
-pub fn radii_of_curvature(lat_deg: f64) -> (f64, f64) {
+pub(super) fn radii_of_curvature(lat_deg: f64) -> (f64, f64) {
     let e2 = WGS84_F * (2.0 - WGS84_F);
     let s = lat_deg.to_radians().sin();
     let w = (1.0 - e2 * s * s).sqrt();
@@ -85,7 +85,7 @@ pub fn radii_of_curvature(lat_deg: f64) -> (f64, f64) {
 
 /// True velocity (east, north, up) at the aircraft: surface speed scaled to
 /// the aircraft's height on each radius of curvature.
-pub fn velocity_enu(s: &State, c: &Controls) -> [f64; 3] {
+pub(super) fn velocity_enu(s: &State, c: &Controls) -> [f64; 3] {
     let (m, n) = radii_of_curvature(s.pos.lat_deg);
     let h = s.pos.alt_m;
     [
@@ -96,7 +96,7 @@ pub fn velocity_enu(s: &State, c: &Controls) -> [f64; 3] {
 }
 
 /// ENU (at the point) -> ECEF rotation applied to a vector.
-pub fn ecef_vector_from_enu(lat_deg: f64, lon_deg: f64, v: &[f64; 3]) -> Vector3<f64> {
+pub(super) fn ecef_vector_from_enu(lat_deg: f64, lon_deg: f64, v: &[f64; 3]) -> Vector3<f64> {
     let (sp, cp) = lat_deg.to_radians().sin_cos();
     let (sl, cl) = lon_deg.to_radians().sin_cos();
     let east = Vector3::new(-sl, cl, 0.0);
@@ -106,7 +106,7 @@ pub fn ecef_vector_from_enu(lat_deg: f64, lon_deg: f64, v: &[f64; 3]) -> Vector3
 }
 
 /// Geometric minus barometric altitude at a place: smooth, tens of metres.
-pub fn baro_offset_m(b: &Baro, lat_deg: f64, lon_deg: f64) -> f64 {
+pub(super) fn baro_offset_m(b: &Baro, lat_deg: f64, lon_deg: f64) -> f64 {
     let k = std::f64::consts::TAU / b.wavelength_km;
     let y = lat_deg * 111.195;
     let x = lon_deg * 111.195 * lat_deg.to_radians().cos();
@@ -114,7 +114,7 @@ pub fn baro_offset_m(b: &Baro, lat_deg: f64, lon_deg: f64) -> f64 {
 }
 
 /// Mode C: pressure altitude in 100 ft steps, as metres.
-pub fn mode_c_height_m(b: &Baro, pos: &Geodetic) -> f64 {
+pub(super) fn mode_c_height_m(b: &Baro, pos: &Geodetic) -> f64 {
     let pressure_alt = pos.alt_m - baro_offset_m(b, pos.lat_deg, pos.lon_deg);
     let hundreds = (pressure_alt / (100.0 * FT)).round();
     // n * 3048 is exact, so the division gives the double nearest n * 30.48.
@@ -188,14 +188,14 @@ fn whole_seconds(x: f64) -> u32 {
 const RESERVED_CODES: [u16; 6] = [0o0000, 0o1200, 0o2000, 0o7000, 0o7500, 0o7600];
 
 /// The seeded random stream of one aircraft.
-pub fn aircraft_rng(seed: u64, id: u32) -> ChaCha8Rng {
+pub(super) fn aircraft_rng(seed: u64, id: u32) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
     r.set_stream((1u64 << 63) | u64::from(id));
     r
 }
 
 /// All aircraft in the air and the rules that create, move and remove them.
-pub struct TrafficSim {
+pub(super) struct TrafficSim {
     spec: Traffic,
     seed: u64,
     area: EnuFrame,
@@ -209,13 +209,13 @@ pub struct TrafficSim {
 
 /// Why an aircraft leaves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Leave {
+pub(super) enum Leave {
     AreaExit,
     FlightEnd,
 }
 
 impl TrafficSim {
-    pub fn new(spec: &Traffic, seed: u64) -> TrafficSim {
+    pub(super) fn new(spec: &Traffic, seed: u64) -> TrafficSim {
         let area = EnuFrame::new(Geodetic {
             lat_deg: spec.area.center_lat_deg,
             lon_deg: spec.area.center_lon_deg,
@@ -242,7 +242,7 @@ impl TrafficSim {
     }
 
     /// The id the next new aircraft will get.
-    pub fn next_id(&self) -> u32 {
+    pub(super) fn next_id(&self) -> u32 {
         self.next_id
     }
 
@@ -403,7 +403,7 @@ impl TrafficSim {
 
     /// Sets the controls for the coming second (plans that ran out are
     /// replaced first). Call before using `Aircraft::at` for that second.
-    pub fn prepare_second(&mut self) {
+    pub(super) fn prepare_second(&mut self) {
         let spec = &self.spec;
         for a in &mut self.aircraft {
             if a.horiz_left == 0 {
@@ -432,7 +432,7 @@ impl TrafficSim {
 
     /// Moves every aircraft one second on; returns those that left (with
     /// their final state) and replaces each by a newcomer.
-    pub fn advance(&mut self) -> Vec<(Aircraft, Leave)> {
+    pub(super) fn advance(&mut self) -> Vec<(Aircraft, Leave)> {
         for a in &mut self.aircraft {
             a.state = propagate(&a.state, &a.ctl, 1.0);
             a.horiz_left -= 1;

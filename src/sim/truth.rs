@@ -22,11 +22,11 @@ use super::scenario::{BiasStep, Scenario};
 use super::traffic::Aircraft;
 use crate::model::SensorKind;
 
-pub const TRUTH_FORMAT: &str = "radalign.truth/1";
+pub(super) const TRUTH_FORMAT: &str = "radalign.truth/1";
 
 /// One truth sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TruthRow {
+pub(super) struct TruthRow {
     pub target_id: u32,
     pub time_ns: i64,
     pub lat_deg: f64,
@@ -39,7 +39,7 @@ pub struct TruthRow {
 }
 
 impl TruthRow {
-    pub fn of(a: &Aircraft, time_ns: i64) -> TruthRow {
+    pub(super) fn of(a: &Aircraft, time_ns: i64) -> TruthRow {
         TruthRow {
             target_id: a.id,
             time_ns,
@@ -54,7 +54,7 @@ impl TruthRow {
     }
 }
 
-pub fn truth_schema() -> Arc<Schema> {
+pub(super) fn truth_schema() -> Arc<Schema> {
     let f = |n: &str, t: DataType, null: bool| Field::new(n, t, null);
     Arc::new(Schema::new(vec![
         f("target_id", DataType::UInt32, false),
@@ -82,7 +82,7 @@ const FLOAT_COLUMNS: [&str; 6] = [
 
 /// Streams truth rows into row groups; each group is sorted by (target,
 /// time) so every column is a smooth series and compresses well.
-pub struct TruthWriter<W: Write + Send> {
+pub(super) struct TruthWriter<W: Write + Send> {
     w: ArrowWriter<W>,
     schema: Arc<Schema>,
     rows: Vec<TruthRow>,
@@ -91,7 +91,7 @@ pub struct TruthWriter<W: Write + Send> {
 }
 
 impl<W: Write + Send> TruthWriter<W> {
-    pub fn new(out: W, group: usize, zstd_level: u32) -> parquet::errors::Result<Self> {
+    pub(super) fn new(out: W, group: usize, zstd_level: u32) -> parquet::errors::Result<Self> {
         let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(ZstdLevel::try_new(
                 zstd_level.clamp(1, 22) as i32,
@@ -114,7 +114,7 @@ impl<W: Write + Send> TruthWriter<W> {
         })
     }
 
-    pub fn push(&mut self, row: TruthRow) -> parquet::errors::Result<()> {
+    pub(super) fn push(&mut self, row: TruthRow) -> parquet::errors::Result<()> {
         self.rows.push(row);
         if self.rows.len() >= self.group {
             self.flush_group()?;
@@ -161,7 +161,7 @@ impl<W: Write + Send> TruthWriter<W> {
         Ok(())
     }
 
-    pub fn finish(mut self) -> parquet::errors::Result<u64> {
+    pub(super) fn finish(mut self) -> parquet::errors::Result<u64> {
         self.flush_group()?;
         self.w.close()?;
         Ok(self.written)
@@ -170,7 +170,7 @@ impl<W: Write + Send> TruthWriter<W> {
 
 /// One sensor in truth.json.
 #[derive(Debug, Clone, Serialize)]
-pub struct TruthSensor {
+pub(super) struct TruthSensor {
     pub id: String,
     pub lat_deg: f64,
     pub lon_deg: f64,
@@ -202,7 +202,7 @@ pub struct TruthSensor {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct TruthCounts {
+pub(super) struct TruthCounts {
     pub plots: u64,
     pub clutter: u64,
     pub messages: u64,
@@ -213,7 +213,7 @@ pub struct TruthCounts {
 
 /// The truth.json document.
 #[derive(Debug, Clone, Serialize)]
-pub struct TruthDoc {
+pub(super) struct TruthDoc {
     pub format: &'static str,
     pub scenario: Scenario,
     pub duration_s: f64,

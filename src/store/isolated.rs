@@ -11,7 +11,7 @@ use crate::model::SensorIdx;
 
 /// A run of one sensor's plots that lies apart from its other data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct IsolatedRun {
+pub(crate) struct IsolatedRun {
     pub sensor: SensorIdx,
     pub first_ns: i64,
     pub last_ns: i64,
@@ -19,7 +19,7 @@ pub struct IsolatedRun {
 }
 
 impl IsolatedRun {
-    pub fn contains(&self, sensor: SensorIdx, time_ns: i64) -> bool {
+    pub(crate) fn contains(&self, sensor: SensorIdx, time_ns: i64) -> bool {
         sensor == self.sensor && (self.first_ns..=self.last_ns).contains(&time_ns)
     }
 }
@@ -27,7 +27,7 @@ impl IsolatedRun {
 /// Per sensor the runs of plots whose consecutive times are at most
 /// `gap_ns` apart; a run of at most `max_plots` plots that is not its
 /// sensor's largest is isolated. Sorted by (sensor, first time).
-pub fn isolated_runs(
+pub(crate) fn isolated_runs(
     store: &StoreReader,
     range: TimeRange,
     gap_ns: i64,

@@ -8,7 +8,7 @@ use crate::model::Sensor;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub const FORMAT: &str = "radalign.store/1";
+pub(crate) const FORMAT: &str = "radalign.store/1";
 
 /// How the input was accounted for. Two balances always hold:
 /// `messages = sensor_messages + plot_messages + quarantined_messages + skipped`

@@ -21,11 +21,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Rows per row group of a plot part.
-pub const ROW_GROUP_ROWS: usize = 128 * 1024;
+pub(crate) const ROW_GROUP_ROWS: usize = 128 * 1024;
 const BATCH_ROWS: usize = 16 * 1024;
 const CREATED_BY: &str = "radalign store writer (parquet-rs)";
 
-pub fn plot_schema() -> SchemaRef {
+pub(crate) fn plot_schema() -> SchemaRef {
     Arc::new(Schema::new(vec![
         Field::new("time_ns", DataType::Int64, false),
         Field::new("range_m", DataType::Float64, false),
@@ -41,7 +41,7 @@ pub fn plot_schema() -> SchemaRef {
     ]))
 }
 
-pub fn quarantine_schema() -> SchemaRef {
+pub(crate) fn quarantine_schema() -> SchemaRef {
     Arc::new(Schema::new(vec![
         Field::new("file", DataType::Utf8, false),
         Field::new("message_index", DataType::UInt64, true),
@@ -90,7 +90,7 @@ fn plot_props() -> WriterProperties {
 
 /// One row of a plot part.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlotRow<'a> {
+pub(crate) struct PlotRow<'a> {
     pub time_ns: i64,
     pub range_m: f64,
     pub azimuth_deg: f64,
@@ -212,7 +212,7 @@ fn finish_file(w: ArrowWriter<File>, pending: &PendingFile) -> Result<(), StoreE
 }
 
 /// Writes one plot part; rows must come sorted by `(time_ns, plot_id)`.
-pub struct PartWriter {
+pub(crate) struct PartWriter {
     writer: ArrowWriter<File>,
     schema: SchemaRef,
     builders: PlotBuilders,
@@ -223,7 +223,7 @@ pub struct PartWriter {
 }
 
 impl PartWriter {
-    pub fn create(path: &Path) -> Result<Self, StoreError> {
+    pub(crate) fn create(path: &Path) -> Result<Self, StoreError> {
         let (f, pending) = create_tmp(path)?;
         let schema = plot_schema();
         let writer = ArrowWriter::try_new(f, schema.clone(), Some(plot_props()))
@@ -239,11 +239,11 @@ impl PartWriter {
         })
     }
 
-    pub fn rows(&self) -> u64 {
+    pub(crate) fn rows(&self) -> u64 {
         self.rows
     }
 
-    pub fn push(&mut self, r: &PlotRow) -> Result<(), StoreError> {
+    pub(crate) fn push(&mut self, r: &PlotRow) -> Result<(), StoreError> {
         self.builders.push(r);
         self.rows += 1;
         self.min_time = self.min_time.min(r.time_ns);
@@ -268,7 +268,7 @@ impl PartWriter {
     }
 
     /// Closes the file (still under its temporary name): rows, min and max time.
-    pub fn finish(mut self) -> Result<(PendingFile, u64, i64, i64), StoreError> {
+    pub(crate) fn finish(mut self) -> Result<(PendingFile, u64, i64, i64), StoreError> {
         if self.builders.len > 0 {
             self.flush_batch()?;
         }
@@ -279,7 +279,7 @@ impl PartWriter {
 
 /// One quarantined item.
 #[derive(Debug, Clone, PartialEq)]
-pub struct QuarantineRow<'a> {
+pub(crate) struct QuarantineRow<'a> {
     pub file: &'a str,
     pub message_index: Option<u64>,
     pub chunk_index: Option<u64>,
@@ -294,11 +294,11 @@ pub struct QuarantineRow<'a> {
 }
 
 /// Raw bytes kept per quarantined item.
-pub const RAW_LIMIT: usize = 4096;
+pub(crate) const RAW_LIMIT: usize = 4096;
 const QUARANTINE_BATCH: usize = 1024;
 
 /// Writes a quarantine part, streaming (a run may quarantine a lot).
-pub struct QuarantineWriter {
+pub(crate) struct QuarantineWriter {
     writer: ArrowWriter<File>,
     schema: SchemaRef,
     pending: PendingFile,
@@ -315,7 +315,7 @@ pub struct QuarantineWriter {
 }
 
 impl QuarantineWriter {
-    pub fn create(path: &Path) -> Result<Self, StoreError> {
+    pub(crate) fn create(path: &Path) -> Result<Self, StoreError> {
         let (f, pending) = create_tmp(path)?;
         let schema = quarantine_schema();
         let props = WriterProperties::builder()
@@ -342,7 +342,7 @@ impl QuarantineWriter {
         })
     }
 
-    pub fn push(&mut self, r: &QuarantineRow) -> Result<(), StoreError> {
+    pub(crate) fn push(&mut self, r: &QuarantineRow) -> Result<(), StoreError> {
         self.file.append_value(r.file);
         self.msg.append_option(r.message_index);
         self.chunk.append_option(r.chunk_index);
@@ -382,7 +382,7 @@ impl QuarantineWriter {
             .map_err(|e| StoreError::parquet(&self.pending.tmp, e))
     }
 
-    pub fn finish(mut self) -> Result<(PendingFile, u64), StoreError> {
+    pub(crate) fn finish(mut self) -> Result<(PendingFile, u64), StoreError> {
         if self.buffered > 0 {
             self.flush_batch()?;
         }

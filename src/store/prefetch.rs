@@ -12,14 +12,14 @@ const CHUNK: usize = 4096;
 const AHEAD: usize = 4;
 
 /// Items of an iterator that runs on its own thread; see the module doc.
-pub struct Prefetched<T: Send + 'static> {
+pub(crate) struct Prefetched<T: Send + 'static> {
     rx: Option<Receiver<Vec<T>>>,
     current: std::vec::IntoIter<T>,
     handle: Option<JoinHandle<()>>,
 }
 
 impl<T: Send + 'static> Prefetched<T> {
-    pub fn new<I>(inner: I) -> Self
+    pub(crate) fn new<I>(inner: I) -> Self
     where
         I: Iterator<Item = T> + Send + 'static,
     {

@@ -17,7 +17,7 @@ use super::StoreError;
 
 /// Quarantined items of one file with one reason.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct QuarantineCount {
+pub(crate) struct QuarantineCount {
     /// The input's file name (not its path).
     pub file: String,
     /// `chunk`, `record`, `message` or `plot`.
@@ -43,7 +43,7 @@ fn reason_class(reason: &str) -> &str {
 
 /// Every quarantined item summed by (file name, kind, reason), most items
 /// first, then by file, kind and reason.
-pub fn quarantine_counts(store: &StoreReader) -> Result<Vec<QuarantineCount>, StoreError> {
+pub(crate) fn quarantine_counts(store: &StoreReader) -> Result<Vec<QuarantineCount>, StoreError> {
     let mut sums: BTreeMap<(String, String, String), (u64, u64)> = BTreeMap::new();
     for q in &store.manifest().quarantine {
         let path = layout::resolve(store.dir(), &q.path);

@@ -5,7 +5,7 @@
 
 /// A gated, permitted plot-track pairing and its cost (lower is better).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Edge {
+pub(super) struct Edge {
     pub plot: usize,
     pub track: usize,
     pub cost: f64,
@@ -27,7 +27,7 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
 /// assignment; the total cost is minimal, leaving a plot unassigned costs
 /// `miss_cost` (edges costing more are never chosen). Deterministic: the
 /// result depends only on the inputs' order.
-pub fn assign(
+pub(super) fn assign(
     n_plots: usize,
     n_tracks: usize,
     edges: &[Edge],

@@ -30,18 +30,18 @@ use nalgebra::{Matrix2, Matrix4, Matrix5, SMatrix, SVector, Vector2, Vector4, Ve
 use super::config::TrackerConfig;
 
 /// Model 0: near-constant velocity; model 1: coordinated turn.
-pub const N_MODELS: usize = 2;
+pub(crate) const N_MODELS: usize = 2;
 /// Index of the near-constant-velocity model in `mu`.
-pub const MODEL_CV: usize = 0;
+pub(crate) const MODEL_CV: usize = 0;
 /// Index of the coordinated-turn model in `mu` (the manoeuvre flag's).
-pub const MODEL_CT: usize = 1;
+pub(crate) const MODEL_CT: usize = 1;
 
 /// The IMM's numerical parameters, taken from `TrackerConfig`. The
 /// switching probabilities are private: the logarithms the per-step
 /// switching matrix needs are derived from them once, here, and must not go
 /// stale (set them with `with_switching`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ImmParams {
+pub(crate) struct ImmParams {
     /// White-acceleration spectral density of the CV model (m^2/s^3).
     pub q_cv: f64,
     /// White-acceleration spectral density of the CT model (m^2/s^3): speed
@@ -60,7 +60,7 @@ pub struct ImmParams {
 }
 
 impl ImmParams {
-    pub fn from_config(cfg: &TrackerConfig) -> Self {
+    pub(crate) fn from_config(cfg: &TrackerConfig) -> Self {
         let w = cfg.turn_rate_noise_deg_s.to_radians();
         let w0 = cfg.init_turn_rate_sigma_deg_s.to_radians();
         ImmParams {
@@ -77,7 +77,7 @@ impl ImmParams {
 
     /// The same parameters with other switching probabilities per second
     /// (CV -> CT, CT -> CV).
-    pub fn with_switching(self, p01_per_s: f64, p10_per_s: f64) -> Self {
+    pub(crate) fn with_switching(self, p01_per_s: f64, p10_per_s: f64) -> Self {
         ImmParams {
             p01_per_s,
             p10_per_s,
@@ -85,12 +85,11 @@ impl ImmParams {
             ..self
         }
     }
-
 }
 
 /// The transition matrix F and process noise Q of the white-acceleration
 /// model over `dt` seconds (per-axis spectral density `q`).
-pub fn cv_transition(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
+pub(crate) fn cv_transition(dt: f64, q: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     let mut f = Matrix4::identity();
     f[(0, 2)] = dt;
     f[(1, 3)] = dt;
@@ -188,7 +187,7 @@ fn ct_motion(x: &Vector5<f64>, dt: f64) -> (Vector5<f64>, CtJacobian) {
 /// omega; omega counter-clockwise positive): the predicted state, the
 /// Jacobian of the motion at `x` and the process noise (white acceleration
 /// `q` on the kinematic states, turn-rate random walk `q_w`).
-pub fn ct_transition(
+pub(crate) fn ct_transition(
     x: &Vector5<f64>,
     dt: f64,
     q: f64,
@@ -216,7 +215,7 @@ pub fn ct_transition(
 
 /// The Markov switching matrix over `dt` seconds, row i = from model i.
 #[inline]
-pub fn switching(params: &ImmParams, dt: f64) -> [[f64; 2]; 2] {
+pub(crate) fn switching(params: &ImmParams, dt: f64) -> [[f64; 2]; 2] {
     // A per-second probability compounded over dt, 1 - (1 - p)^dt, from
     // the precomputed logarithm: one expm1 per model instead of a pow. A
     // zero-length step does not switch (also for p = 1, where 0 * ln 0
@@ -232,7 +231,7 @@ pub fn switching(params: &ImmParams, dt: f64) -> [[f64; 2]; 2] {
 
 /// IMM state: each model's mean and covariance plus the mode probabilities.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Imm {
+pub(crate) struct Imm {
     pub x_cv: Vector4<f64>,
     pub p_cv: Matrix4<f64>,
     pub x_ct: Vector5<f64>,
@@ -243,7 +242,7 @@ pub struct Imm {
 
 /// An IMM prediction to some time, before any measurement.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Prediction {
+pub(crate) struct Prediction {
     pub x_cv: Vector4<f64>,
     pub p_cv: Matrix4<f64>,
     pub x_ct: Vector5<f64>,
@@ -268,7 +267,7 @@ struct Mixed {
 /// A measurement linearised at the combined prediction: innovation
 /// `nu = z - h(xc)`, Jacobian `h = dz/d(x, y)` and noise covariance `r`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Linearized {
+pub(crate) struct Linearized {
     pub nu: Vector2<f64>,
     pub h: Matrix2<f64>,
     pub r: Matrix2<f64>,
@@ -436,7 +435,7 @@ fn add_cv_noise<const N: usize>(n: &mut SMatrix<f64, N, N>, dt: f64, q: f64) {
 
 /// Combines per-model kinematic means and covariances with weights `w`
 /// (sum 1).
-pub fn combine(
+pub(crate) fn combine(
     x: &[Vector4<f64>; N_MODELS],
     p: &[Matrix4<f64>; N_MODELS],
     w: &[f64; N_MODELS],
@@ -476,7 +475,12 @@ fn model_update<const N: usize>(
 impl Imm {
     /// A new filter with the same kinematic state in both models; the turn
     /// model starts at zero turn rate with the configured variance.
-    pub fn new(x: Vector4<f64>, p: Matrix4<f64>, mu: [f64; N_MODELS], params: &ImmParams) -> Self {
+    pub(crate) fn new(
+        x: Vector4<f64>,
+        p: Matrix4<f64>,
+        mu: [f64; N_MODELS],
+        params: &ImmParams,
+    ) -> Self {
         let mut x_ct = Vector5::zeros();
         x_ct.fixed_rows_mut::<4>(0).copy_from(&x);
         let mut p_ct = Matrix5::zeros();
@@ -492,7 +496,7 @@ impl Imm {
     }
 
     /// Combined kinematic estimate (x, y, vx, vy) and its covariance.
-    pub fn combined(&self) -> (Vector4<f64>, Matrix4<f64>) {
+    pub(crate) fn combined(&self) -> (Vector4<f64>, Matrix4<f64>) {
         combine(
             &[self.x_cv, head4(&self.x_ct)],
             &[self.p_cv, head44(&self.p_ct)],
@@ -547,7 +551,7 @@ impl Imm {
 
     /// Mixing and per-model prediction over `dt` seconds (dt <= 0 mixes
     /// without moving: the tracker never predicts backwards).
-    pub fn predict(&self, dt: f64, params: &ImmParams) -> Prediction {
+    pub(crate) fn predict(&self, dt: f64, params: &ImmParams) -> Prediction {
         let dt = dt.max(0.0);
         let m = self.mixed(dt, params);
         let x_cv = cv_predict_state(&m.x0_cv, dt);
@@ -571,7 +575,7 @@ impl Imm {
     /// by the model's own position offset (one linearisation point for all
     /// models, the usual IMM-EKF shortcut). `None` if an innovation
     /// covariance is not positive definite.
-    pub fn update(pred: &Prediction, m: &Linearized) -> Option<Imm> {
+    pub(crate) fn update(pred: &Prediction, m: &Linearized) -> Option<Imm> {
         let xc_pos = Vector2::new(pred.xc[0], pred.xc[1]);
         let (x_cv, p_cv, l0) = model_update(&pred.x_cv, &pred.p_cv, &xc_pos, m)?;
         let (x_ct, p_ct, l1) = model_update(&pred.x_ct, &pred.p_ct, &xc_pos, m)?;
@@ -601,7 +605,7 @@ impl Imm {
 
 /// Innovation covariance and normalised distance squared of a linearised
 /// measurement against the combined prediction.
-pub fn gate_distance(pred: &Prediction, m: &Linearized) -> Option<(f64, Matrix2<f64>)> {
+pub(crate) fn gate_distance(pred: &Prediction, m: &Linearized) -> Option<(f64, Matrix2<f64>)> {
     let pp = pred.pc.fixed_view::<2, 2>(0, 0).into_owned();
     let s = m.h * pp * m.h.transpose() + m.r;
     let s_inv = s.try_inverse()?;
@@ -616,7 +620,7 @@ pub fn gate_distance(pred: &Prediction, m: &Linearized) -> Option<(f64, Matrix2<
 /// Altitude filter on Mode C: state (height, climb rate). A track with no
 /// Mode C yet keeps the configured default and its large uncertainty.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AltFilter {
+pub(crate) struct AltFilter {
     pub x: Vector2<f64>,
     pub p: Matrix2<f64>,
     /// Whether any Mode C has been seen.
@@ -624,7 +628,7 @@ pub struct AltFilter {
 }
 
 impl AltFilter {
-    pub fn unknown(default_m: f64, sigma_m: f64) -> Self {
+    pub(crate) fn unknown(default_m: f64, sigma_m: f64) -> Self {
         AltFilter {
             x: Vector2::new(default_m, 0.0),
             p: Matrix2::new(sigma_m * sigma_m, 0.0, 0.0, 1.0),
@@ -633,7 +637,7 @@ impl AltFilter {
     }
 
     /// Predicted (height, variance) after `dt` seconds.
-    pub fn predict(&self, dt: f64, q: f64) -> (Vector2<f64>, Matrix2<f64>) {
+    pub(crate) fn predict(&self, dt: f64, q: f64) -> (Vector2<f64>, Matrix2<f64>) {
         if !self.measured {
             return (self.x, self.p);
         }
@@ -650,7 +654,7 @@ impl AltFilter {
 
     /// Update with one Mode C height; the first one initialises the filter
     /// (climb rate unknown: 20 m/s sigma).
-    pub fn update(&mut self, dt: f64, q: f64, height_m: f64, sigma_m: f64) {
+    pub(crate) fn update(&mut self, dt: f64, q: f64, height_m: f64, sigma_m: f64) {
         let r = sigma_m * sigma_m;
         if !self.measured {
             self.x = Vector2::new(height_m, 0.0);
@@ -1147,7 +1151,7 @@ mod tests {
 
         /// The dense prediction, with the switching matrix of the module
         /// (`pow` false) or the original pow form.
-        pub fn predict(imm: &Imm, dt: f64, params: &ImmParams, pow: bool) -> Prediction {
+        pub(super) fn predict(imm: &Imm, dt: f64, params: &ImmParams, pow: bool) -> Prediction {
             let dt = dt.max(0.0);
             let pi = if pow {
                 switching_pow(params, dt)

@@ -13,7 +13,7 @@ type CellMap = HashMap<(i32, i32), Vec<u64>, BuildHasherDefault<IntHasher>>;
 
 /// Track ids binned by square cells of `cell_m` metres.
 #[derive(Debug, Clone)]
-pub struct Grid {
+pub(super) struct Grid {
     cell_m: f64,
     cells: CellMap,
 }
@@ -39,7 +39,7 @@ fn span(v: f64, r: f64, cell: f64) -> (i32, i32) {
 }
 
 impl Grid {
-    pub fn new(cell_m: f64) -> Self {
+    pub(super) fn new(cell_m: f64) -> Self {
         Grid {
             cell_m,
             cells: CellMap::default(),
@@ -50,7 +50,7 @@ impl Grid {
     /// the last clear; cells that stayed empty that long are dropped, so
     /// memory follows the traffic, not its history (dropping them all, as
     /// before, re-allocated every cell's list every second).
-    pub fn clear(&mut self) {
+    pub(super) fn clear(&mut self) {
         self.cells.retain(|_, v| {
             let used = !v.is_empty();
             v.clear();
@@ -60,7 +60,7 @@ impl Grid {
 
     /// Registers `id` in every cell a disc (centre, radius) overlaps
     /// (its bounding square).
-    pub fn insert_disc(&mut self, id: u64, x: f64, y: f64, radius: f64) {
+    pub(super) fn insert_disc(&mut self, id: u64, x: f64, y: f64, radius: f64) {
         if !(x.is_finite() && y.is_finite()) {
             return;
         }
@@ -76,7 +76,7 @@ impl Grid {
 
     /// Appends to `out` the ids registered in cells the square (centre,
     /// half-size `radius`) overlaps; `out` is then sorted and deduplicated.
-    pub fn query(&self, x: f64, y: f64, radius: f64, out: &mut Vec<u64>) {
+    pub(super) fn query(&self, x: f64, y: f64, radius: f64, out: &mut Vec<u64>) {
         out.clear();
         if !(x.is_finite() && y.is_finite()) {
             return;

@@ -26,7 +26,7 @@ use parquet::schema::types::ColumnPath;
 use super::sink::{AssociationRow, ReplaySink, ResidualRow, SinkError, TrackRow};
 use crate::util::temp_path_for;
 
-pub use crate::run_folder::{ASSOCIATIONS_FILE, RESIDUALS_FILE, TRACKS_FILE};
+pub(super) use crate::run_folder::{ASSOCIATIONS_FILE, RESIDUALS_FILE, TRACKS_FILE};
 
 type Encode<R> = fn(&[R], &[String]) -> Result<RecordBatch, arrow_schema::ArrowError>;
 
@@ -217,10 +217,10 @@ fn opt_f64_col<R>(rows: &[R], f: impl Fn(&R) -> Option<f64>) -> ArrayRef {
     Arc::new(Float64Array::from_iter(rows.iter().map(f)))
 }
 /// The time zone of every `time_ns` column: instants, ns since the epoch.
-pub const TIME_ZONE: &str = "UTC";
+pub(super) const TIME_ZONE: &str = "UTC";
 /// `time_ns`: Arrow Timestamp(ns, "UTC"), in Parquet TIMESTAMP(NANOS,
 /// isAdjustedToUTC = true) on a physical INT64.
-pub fn time_type() -> DataType {
+pub(super) fn time_type() -> DataType {
     DataType::Timestamp(TimeUnit::Nanosecond, Some(TIME_ZONE.into()))
 }
 fn time_col<R>(rows: &[R], f: impl Fn(&R) -> i64) -> ArrayRef {
@@ -266,7 +266,7 @@ fn nullable(name: &str, t: DataType) -> Field {
     Field::new(name, t, true)
 }
 
-pub fn tracks_schema() -> SchemaRef {
+pub(super) fn tracks_schema() -> SchemaRef {
     use DataType::*;
     let mut f = vec![field("track_id", UInt64), field("time_ns", time_type())];
     for n in ["x_m", "y_m", "vx_mps", "vy_mps"] {
@@ -327,7 +327,7 @@ fn encode_tracks(
     RecordBatch::try_new(tracks_schema(), cols)
 }
 
-pub fn associations_schema() -> SchemaRef {
+pub(super) fn associations_schema() -> SchemaRef {
     use DataType::*;
     Arc::new(Schema::new(vec![
         field("plot_id", UInt64),
@@ -360,7 +360,7 @@ fn encode_associations(
     RecordBatch::try_new(associations_schema(), cols)
 }
 
-pub fn residuals_schema() -> SchemaRef {
+pub(super) fn residuals_schema() -> SchemaRef {
     use DataType::*;
     let mut f = vec![
         field("plot_id", UInt64),

@@ -20,7 +20,7 @@ fn key(cp: &CorrectedPlot, arrival: u64) -> Key {
 
 /// Waiting plots, released smallest key first.
 #[derive(Debug, Default)]
-pub struct ReadAhead {
+pub(super) struct ReadAhead {
     /// Per sensor, sorted by key.
     queues: Vec<VecDeque<(Key, CorrectedPlot)>>,
     /// Every queue's current head key is here; entries that stopped being
@@ -30,21 +30,21 @@ pub struct ReadAhead {
 }
 
 impl ReadAhead {
-    pub fn new() -> Self {
+    pub(super) fn new() -> Self {
         Self::default()
     }
 
     #[cfg(test)]
-    pub fn len(&self) -> usize {
+    pub(super) fn len(&self) -> usize {
         self.len
     }
 
     #[cfg(test)]
-    pub fn is_empty(&self) -> bool {
+    pub(super) fn is_empty(&self) -> bool {
         self.len == 0
     }
 
-    pub fn push(&mut self, cp: CorrectedPlot, arrival: u64) {
+    pub(super) fn push(&mut self, cp: CorrectedPlot, arrival: u64) {
         let k = key(&cp, arrival);
         let s = cp.plot.sensor as usize;
         if self.queues.len() <= s {
@@ -74,12 +74,12 @@ impl ReadAhead {
     }
 
     /// The smallest waiting key's plot, if its time is before `before_ns`.
-    pub fn pop_before(&mut self, before_ns: i64) -> Option<CorrectedPlot> {
+    pub(super) fn pop_before(&mut self, before_ns: i64) -> Option<CorrectedPlot> {
         self.pop_bounded(Some(before_ns))
     }
 
     /// The smallest waiting plot, whatever its time.
-    pub fn pop(&mut self) -> Option<CorrectedPlot> {
+    pub(super) fn pop(&mut self) -> Option<CorrectedPlot> {
         self.pop_bounded(None)
     }
 

@@ -36,7 +36,7 @@ impl RunInfo {
 }
 
 /// The `run.json` document.
-pub fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> RunJson {
+pub(super) fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySummary) -> RunJson {
     let c = &summary.counts;
     let centre = super::tracker::plane_centre(sensors);
     let outcomes: BTreeMap<String, u64> = OUTCOMES

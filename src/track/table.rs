@@ -19,7 +19,7 @@ type PosIndex = HashMap<u64, usize, BuildHasherDefault<IntHasher>>;
 
 /// Values keyed by u64 ids, iterated in ascending id order.
 #[derive(Debug, Clone)]
-pub struct IdTable<V> {
+pub(super) struct IdTable<V> {
     /// Sorted ascending; may hold ids whose slot is a tombstone.
     ids: Vec<u64>,
     slots: Vec<Option<V>>,
@@ -35,7 +35,7 @@ impl<V> Default for IdTable<V> {
 }
 
 impl<V> IdTable<V> {
-    pub fn new() -> Self {
+    pub(super) fn new() -> Self {
         IdTable {
             ids: Vec::new(),
             slots: Vec::new(),
@@ -45,7 +45,7 @@ impl<V> IdTable<V> {
     }
 
     /// Number of live entries.
-    pub fn len(&self) -> usize {
+    pub(super) fn len(&self) -> usize {
         self.live
     }
 
@@ -62,11 +62,11 @@ impl<V> IdTable<V> {
         }
     }
 
-    pub fn get(&self, id: &u64) -> Option<&V> {
+    pub(super) fn get(&self, id: &u64) -> Option<&V> {
         self.pos(*id).and_then(|k| self.slots[k].as_ref())
     }
 
-    pub fn get_mut(&mut self, id: &u64) -> Option<&mut V> {
+    pub(super) fn get_mut(&mut self, id: &u64) -> Option<&mut V> {
         match self.pos(*id) {
             Some(k) => self.slots[k].as_mut(),
             None => None,
@@ -74,13 +74,13 @@ impl<V> IdTable<V> {
     }
 
     #[cfg(test)]
-    pub fn contains_key(&self, id: &u64) -> bool {
+    pub(super) fn contains_key(&self, id: &u64) -> bool {
         self.get(id).is_some()
     }
 
     /// Inserts or replaces; returns the previous value. Appending a new
     /// largest id is O(1); any other new id is inserted in place.
-    pub fn insert(&mut self, id: u64, value: V) -> Option<V> {
+    pub(super) fn insert(&mut self, id: u64, value: V) -> Option<V> {
         if let Some(k) = self.pos(id) {
             return self.slots[k].replace(value);
         }
@@ -108,7 +108,7 @@ impl<V> IdTable<V> {
         None
     }
 
-    pub fn remove(&mut self, id: &u64) -> Option<V> {
+    pub(super) fn remove(&mut self, id: &u64) -> Option<V> {
         let k = self.index.remove(id)?;
         let old = self.slots[k].take();
         self.live -= 1;
@@ -137,7 +137,7 @@ impl<V> IdTable<V> {
     }
 
     /// Live ids, ascending.
-    pub fn keys(&self) -> impl Iterator<Item = &u64> + '_ {
+    pub(super) fn keys(&self) -> impl Iterator<Item = &u64> + '_ {
         self.ids
             .iter()
             .zip(&self.slots)
@@ -146,13 +146,13 @@ impl<V> IdTable<V> {
 
     /// Live values in ascending id order.
     #[cfg(test)]
-    pub fn values(&self) -> impl Iterator<Item = &V> + '_ {
+    pub(super) fn values(&self) -> impl Iterator<Item = &V> + '_ {
         self.slots.iter().filter_map(|s| s.as_ref())
     }
 
     /// Live (id, value) pairs in ascending id order.
     #[cfg(test)]
-    pub fn iter(&self) -> impl Iterator<Item = (&u64, &V)> + '_ {
+    pub(super) fn iter(&self) -> impl Iterator<Item = (&u64, &V)> + '_ {
         self.ids
             .iter()
             .zip(&self.slots)

@@ -10,17 +10,17 @@ use std::process::Command;
 
 use serde_json::Value;
 
-pub fn bin() -> &'static str {
+pub(crate) fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_radalign")
 }
 
-pub fn root() -> PathBuf {
+pub(crate) fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
 /// Runs radalign, fails the test with its stderr if it fails, and returns
 /// the stderr (progress and warnings) of a successful run.
-pub fn run(args: &[&str]) -> String {
+pub(crate) fn run(args: &[&str]) -> String {
     let out = Command::new(bin())
         .args(args)
         .output()
@@ -33,7 +33,7 @@ pub fn run(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
-pub fn json(path: &Path) -> Value {
+pub(crate) fn json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).expect("read")).expect("json")
 }
 
@@ -41,7 +41,7 @@ pub fn json(path: &Path) -> Value {
 /// radalign's files, and fails the test with its output unless it passes.
 /// The scripts exit 3 when their modules are missing: `install` says what
 /// to install then.
-pub fn python_check(script: &str, args: &[&OsStr], install: &str) {
+pub(crate) fn python_check(script: &str, args: &[&OsStr], install: &str) {
     let path = root().join("tests/python").join(script);
     let out = Command::new("python3")
         .arg(&path)

@@ -15,7 +15,7 @@ use serde_json::Value;
 /// tolerance on its error and the smallest injected change that counts as
 /// a step the report must find (about 5 sigma-equivalents).
 #[derive(Debug, Clone, Copy)]
-pub struct Param {
+pub(crate) struct Param {
     pub key: &'static str,
     pub sigma_key: &'static str,
     pub short: &'static str,
@@ -24,7 +24,7 @@ pub struct Param {
     pub step_min: f64,
 }
 
-pub const OFFSET: Param = Param {
+pub(crate) const OFFSET: Param = Param {
     key: "range_offset_m",
     sigma_key: "range_offset_sigma_m",
     short: "offset",
@@ -32,7 +32,7 @@ pub const OFFSET: Param = Param {
     tol: 5.0,
     step_min: 30.0,
 };
-pub const GAIN: Param = Param {
+pub(crate) const GAIN: Param = Param {
     key: "range_gain_ppm",
     sigma_key: "range_gain_sigma_ppm",
     short: "gain",
@@ -40,7 +40,7 @@ pub const GAIN: Param = Param {
     tol: 20.0,
     step_min: 60.0,
 };
-pub const AZIMUTH: Param = Param {
+pub(crate) const AZIMUTH: Param = Param {
     key: "azimuth_bias_deg",
     sigma_key: "azimuth_bias_sigma_deg",
     short: "azimuth",
@@ -48,7 +48,7 @@ pub const AZIMUTH: Param = Param {
     tol: 0.003,
     step_min: 0.02,
 };
-pub const CLOCK: Param = Param {
+pub(crate) const CLOCK: Param = Param {
     key: "time_offset_ms",
     sigma_key: "time_offset_sigma_ms",
     short: "clock(rel)",
@@ -56,15 +56,15 @@ pub const CLOCK: Param = Param {
     tol: 10.0,
     step_min: 40.0,
 };
-pub const PARAMS: [Param; 4] = [OFFSET, GAIN, AZIMUTH, CLOCK];
+pub(crate) const PARAMS: [Param; 4] = [OFFSET, GAIN, AZIMUTH, CLOCK];
 
-pub fn param_by_key(key: &str) -> Option<Param> {
+pub(crate) fn param_by_key(key: &str) -> Option<Param> {
     PARAMS.iter().copied().find(|p| p.key == key)
 }
 
 /// Wall-clock seconds of the two runs.
 #[derive(Debug, Clone, Copy)]
-pub struct Timing {
+pub(crate) struct Timing {
     pub simulate_s: f64,
     pub audit_s: f64,
 }
@@ -81,18 +81,18 @@ fn run(args: &[&str]) {
     );
 }
 
-pub fn json(path: &Path) -> Value {
+pub(crate) fn json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).expect("read")).expect("json")
 }
 
-pub fn preset(name: &str) -> PathBuf {
+pub(crate) fn preset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("samples/scenarios")
         .join(name)
 }
 
 /// Writes `base` (a preset) changed by `edit` to `dir/scenario.json`.
-pub fn variant(base: &str, dir: &Path, edit: impl FnOnce(&mut Value)) -> PathBuf {
+pub(crate) fn variant(base: &str, dir: &Path, edit: impl FnOnce(&mut Value)) -> PathBuf {
     let mut sc = json(&preset(base));
     edit(&mut sc);
     std::fs::create_dir_all(dir).unwrap();
@@ -103,7 +103,7 @@ pub fn variant(base: &str, dir: &Path, edit: impl FnOnce(&mut Value)) -> PathBuf
 
 /// `simulate` then `audit` into `dir/sim` and `dir/audit`; returns the
 /// report, the truth and the wall times.
-pub fn simulate_and_audit(scenario: &Path, dir: &Path) -> (Value, Value, Timing) {
+pub(crate) fn simulate_and_audit(scenario: &Path, dir: &Path) -> (Value, Value, Timing) {
     let sim = dir.join("sim");
     let audit = dir.join("audit");
     let t0 = Instant::now();
@@ -132,13 +132,13 @@ pub fn simulate_and_audit(scenario: &Path, dir: &Path) -> (Value, Value, Timing)
     )
 }
 
-pub fn sensors(report: &Value) -> &Vec<Value> {
+pub(crate) fn sensors(report: &Value) -> &Vec<Value> {
     report["sensors"]
         .as_array()
         .expect("report.json has a sensors list")
 }
 
-pub fn truth_sensor<'a>(truth: &'a Value, id: &str) -> &'a Value {
+pub(crate) fn truth_sensor<'a>(truth: &'a Value, id: &str) -> &'a Value {
     truth["sensors"]
         .as_array()
         .unwrap()
@@ -150,7 +150,7 @@ pub fn truth_sensor<'a>(truth: &'a Value, id: &str) -> &'a Value {
 /// A sensor's true bias `p` at the end of the night: the last entry of
 /// truth.json's `bias_schedule` (`[at_s, state]` pairs), which is the
 /// scenario value when the sensor has no steps.
-pub fn truth_end(truth: &Value, id: &str, p: Param) -> f64 {
+pub(crate) fn truth_end(truth: &Value, id: &str, p: Param) -> f64 {
     let t = truth_sensor(truth, id);
     let last = t["bias_schedule"]
         .as_array()
@@ -166,7 +166,7 @@ pub fn truth_end(truth: &Value, id: &str, p: Param) -> f64 {
 /// members of the sensor's report group that have a clock estimate
 /// (`group_n` of them): the report's zero-sum convention.
 #[derive(Debug, Clone)]
-pub struct Row {
+pub(crate) struct Row {
     pub sensor: String,
     pub param: Param,
     pub estimate: f64,
@@ -176,11 +176,11 @@ pub struct Row {
 }
 
 impl Row {
-    pub fn err(&self) -> f64 {
+    pub(crate) fn err(&self) -> f64 {
         self.estimate - self.truth
     }
     /// err / sigma; NaN without a usable sigma.
-    pub fn z(&self) -> f64 {
+    pub(crate) fn z(&self) -> f64 {
         match self.sigma {
             Some(s) if s > 0.0 && s.is_finite() => self.err() / s,
             _ => f64::NAN,
@@ -192,7 +192,7 @@ impl Row {
 /// at the end of the night. With `only_correctable`, sensors whose
 /// `correctable` is not true are left out. Clocks of a group with fewer
 /// than two estimates are left out (a lone relative clock says nothing).
-pub fn rows(report: &Value, truth: &Value, only_correctable: bool) -> Vec<Row> {
+pub(crate) fn rows(report: &Value, truth: &Value, only_correctable: bool) -> Vec<Row> {
     let all = sensors(report);
     let mut out = Vec::new();
     for s in all {
@@ -251,7 +251,7 @@ pub fn rows(report: &Value, truth: &Value, only_correctable: bool) -> Vec<Row> {
 }
 
 /// |x| <= tol; false for NaN (a missing sigma or value never passes).
-pub fn within(x: f64, tol: f64) -> bool {
+pub(crate) fn within(x: f64, tol: f64) -> bool {
     x.abs() <= tol
 }
 
@@ -266,7 +266,7 @@ fn fmt(v: f64, unit: &str) -> String {
 }
 
 /// Prints the rows as a table to stderr, with the tolerance verdicts.
-pub fn print_rows(title: &str, rows: &[Row]) {
+pub(crate) fn print_rows(title: &str, rows: &[Row]) {
     eprintln!("\n== {title}");
     eprintln!(
         "{:<8} {:<11} {:>10} {:>10} {:>9} {:>8} {:>7} {:>8}  verdict",

@@ -11,16 +11,16 @@ use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, UInt16Array, UI
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::Value;
 
-pub const A: f64 = 6_378_137.0;
-pub const F: f64 = 1.0 / 298.257_223_563;
+pub(crate) const A: f64 = 6_378_137.0;
+pub(crate) const F: f64 = 1.0 / 298.257_223_563;
 
-pub fn bin() -> &'static str {
+pub(crate) fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_radalign")
 }
 
 /// Runs `radalign simulate` on a scenario text; panics with its stderr on
 /// failure.
-pub fn simulate(scenario: &str, dir: &Path, extra: &[&str]) -> PathBuf {
+pub(crate) fn simulate(scenario: &str, dir: &Path, extra: &[&str]) -> PathBuf {
     std::fs::create_dir_all(dir).unwrap();
     let sc = dir.join("scenario.json");
     std::fs::write(&sc, scenario).unwrap();
@@ -43,7 +43,7 @@ pub fn simulate(scenario: &str, dir: &Path, extra: &[&str]) -> PathBuf {
 }
 
 #[derive(Debug, Clone)]
-pub struct Msg {
+pub(crate) struct Msg {
     pub topic: String,
     pub schema_name: String,
     pub schema_encoding: String,
@@ -55,7 +55,7 @@ pub struct Msg {
     pub json: Value,
 }
 
-pub fn read_mcap(path: &Path) -> Vec<Msg> {
+pub(crate) fn read_mcap(path: &Path) -> Vec<Msg> {
     let bytes = std::fs::read(path).unwrap();
     mcap::MessageStream::new(&bytes)
         .unwrap()
@@ -83,7 +83,7 @@ pub fn read_mcap(path: &Path) -> Vec<Msg> {
 
 /// A plot with its sensor, from either message kind.
 #[derive(Debug, Clone)]
-pub struct PlotRec {
+pub(crate) struct PlotRec {
     pub sensor: String,
     pub time_ns: i64,
     pub range_m: f64,
@@ -94,7 +94,7 @@ pub struct PlotRec {
     pub mode_s: Option<u32>,
 }
 
-pub fn plots_of(msgs: &[Msg]) -> Vec<PlotRec> {
+pub(crate) fn plots_of(msgs: &[Msg]) -> Vec<PlotRec> {
     let mut out = Vec::new();
     let conv = |sensor: &str, p: &Value| PlotRec {
         sensor: sensor.to_string(),
@@ -128,7 +128,7 @@ pub fn plots_of(msgs: &[Msg]) -> Vec<PlotRec> {
 }
 
 #[derive(Debug, Clone, Copy)]
-pub struct TruthRow {
+pub(crate) struct TruthRow {
     pub time_ns: i64,
     pub lat: f64,
     pub lon: f64,
@@ -140,7 +140,7 @@ pub struct TruthRow {
 }
 
 /// Truth tracks per target, sorted by time.
-pub fn read_truth_tracks(path: &Path) -> BTreeMap<u32, Vec<TruthRow>> {
+pub(crate) fn read_truth_tracks(path: &Path) -> BTreeMap<u32, Vec<TruthRow>> {
     let f = std::fs::File::open(path).unwrap();
     let reader = ParquetRecordBatchReaderBuilder::try_new(f)
         .unwrap()
@@ -206,13 +206,13 @@ pub fn read_truth_tracks(path: &Path) -> BTreeMap<u32, Vec<TruthRow>> {
     out
 }
 
-pub fn read_json(path: &Path) -> Value {
+pub(crate) fn read_json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
-pub type V3 = [f64; 3];
+pub(crate) type V3 = [f64; 3];
 
-pub fn ecef(lat: f64, lon: f64, h: f64) -> V3 {
+pub(crate) fn ecef(lat: f64, lon: f64, h: f64) -> V3 {
     let e2 = F * (2.0 - F);
     let (sp, cp) = lat.to_radians().sin_cos();
     let (sl, cl) = lon.to_radians().sin_cos();
@@ -225,7 +225,7 @@ pub fn ecef(lat: f64, lon: f64, h: f64) -> V3 {
 }
 
 /// Rows of the ECEF -> ENU rotation at a point.
-pub fn enu_basis(lat: f64, lon: f64) -> [V3; 3] {
+pub(crate) fn enu_basis(lat: f64, lon: f64) -> [V3; 3] {
     let (sp, cp) = lat.to_radians().sin_cos();
     let (sl, cl) = lon.to_radians().sin_cos();
     [
@@ -235,26 +235,26 @@ pub fn enu_basis(lat: f64, lon: f64) -> [V3; 3] {
     ]
 }
 
-pub fn dot(a: &V3, b: &V3) -> f64 {
+pub(crate) fn dot(a: &V3, b: &V3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// A sensor site for regenerating plots.
 #[derive(Debug, Clone)]
-pub struct Site {
+pub(crate) struct Site {
     pub ecef: V3,
     pub basis: [V3; 3],
 }
 
 impl Site {
-    pub fn new(lat: f64, lon: f64, alt: f64) -> Site {
+    pub(crate) fn new(lat: f64, lon: f64, alt: f64) -> Site {
         Site {
             ecef: ecef(lat, lon, alt),
             basis: enu_basis(lat, lon),
         }
     }
     /// (slant range m, azimuth deg [0, 360), elevation deg) of a point.
-    pub fn polar(&self, p: &V3) -> (f64, f64, f64) {
+    pub(crate) fn polar(&self, p: &V3) -> (f64, f64, f64) {
         let d = [
             p[0] - self.ecef[0],
             p[1] - self.ecef[1],
@@ -284,7 +284,7 @@ fn ecef_state(r: &TruthRow) -> (V3, V3) {
 
 /// Cubic Hermite interpolation of a truth track in ECEF at `t_ns`, with the
 /// interpolated altitude. None outside the track.
-pub fn truth_at(track: &[TruthRow], t_ns: i64) -> Option<(V3, f64)> {
+pub(crate) fn truth_at(track: &[TruthRow], t_ns: i64) -> Option<(V3, f64)> {
     let i = track.partition_point(|r| r.time_ns <= t_ns);
     if i == 0 {
         return None;
@@ -310,7 +310,7 @@ pub fn truth_at(track: &[TruthRow], t_ns: i64) -> Option<(V3, f64)> {
 }
 
 /// Coverage as the scenario defines it, written out independently.
-pub fn covered(
+pub(crate) fn covered(
     slant: f64,
     hs: f64,
     ht: f64,
@@ -338,7 +338,7 @@ pub fn covered(
     (in_range, above_horizon, el_ok)
 }
 
-pub fn wrap180(x: f64) -> f64 {
+pub(crate) fn wrap180(x: f64) -> f64 {
     let y = (x + 180.0).rem_euclid(360.0) - 180.0;
     if y <= -180.0 {
         y + 360.0
@@ -348,7 +348,7 @@ pub fn wrap180(x: f64) -> f64 {
 }
 
 /// Mean and sample standard deviation.
-pub fn mean_sd(x: &[f64]) -> (f64, f64) {
+pub(crate) fn mean_sd(x: &[f64]) -> (f64, f64) {
     let n = x.len() as f64;
     let m = x.iter().sum::<f64>() / n;
     let v = x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1.0);

@@ -12,9 +12,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-pub const T0_NS: i64 = 1_700_000_000_000_000_000;
+pub(crate) const T0_NS: i64 = 1_700_000_000_000_000_000;
 
-pub fn sensor(id: &str, lat: f64, lon: f64, kind: SensorKind, scan: f64) -> Sensor {
+pub(crate) fn sensor(id: &str, lat: f64, lon: f64, kind: SensorKind, scan: f64) -> Sensor {
     Sensor {
         id: id.to_string(),
         name: None,
@@ -32,7 +32,7 @@ pub fn sensor(id: &str, lat: f64, lon: f64, kind: SensorKind, scan: f64) -> Sens
 }
 
 /// Three radars about 150 km apart around (50 N, 10 E).
-pub fn three_sensors() -> Vec<Sensor> {
+pub(crate) fn three_sensors() -> Vec<Sensor> {
     vec![
         sensor("R1", 50.6, 9.4, SensorKind::Mssr, 4.0),
         sensor("R2", 50.5, 10.9, SensorKind::Cmb, 5.0),
@@ -43,7 +43,7 @@ pub fn three_sensors() -> Vec<Sensor> {
 /// A target: straight, optionally one constant-rate turn, from `t_start_s`
 /// to `t_end_s` (seconds after T0).
 #[derive(Debug, Clone)]
-pub struct Target {
+pub(crate) struct Target {
     pub p0: Vector2<f64>,
     /// Heading, rad clockwise from plane north; speed m/s.
     pub heading: f64,
@@ -57,7 +57,7 @@ pub struct Target {
 }
 
 impl Target {
-    pub fn straight(p0: (f64, f64), heading_deg: f64, speed: f64, t_end_s: f64) -> Self {
+    pub(crate) fn straight(p0: (f64, f64), heading_deg: f64, speed: f64, t_end_s: f64) -> Self {
         Target {
             p0: Vector2::new(p0.0, p0.1),
             heading: heading_deg.to_radians(),
@@ -76,7 +76,7 @@ impl Target {
     }
 
     /// Position, velocity and whether turning at `t_s` after T0.
-    pub fn state(&self, t_s: f64) -> (Vector2<f64>, Vector2<f64>, bool) {
+    pub(crate) fn state(&self, t_s: f64) -> (Vector2<f64>, Vector2<f64>, bool) {
         let t = t_s - self.t_start_s;
         let h0 = self.heading;
         match self.turn {
@@ -109,13 +109,13 @@ impl Target {
 
 /// A generated plot and where it came from.
 #[derive(Debug, Clone, Copy)]
-pub struct GenPlot {
+pub(crate) struct GenPlot {
     pub plot: Plot,
     /// Index into the targets, or None for clutter.
     pub target: Option<usize>,
 }
 
-pub struct Scenario {
+pub(crate) struct Scenario {
     pub sensors: Vec<Sensor>,
     pub targets: Vec<Target>,
     pub plots: Vec<GenPlot>,
@@ -123,7 +123,7 @@ pub struct Scenario {
     pub geoms: Vec<SensorGeometry>,
 }
 
-pub struct GenOptions {
+pub(crate) struct GenOptions {
     pub duration_s: f64,
     pub pd: f64,
     /// Clutter plots per scan per primary-capable sensor.
@@ -145,7 +145,7 @@ impl Default for GenOptions {
     }
 }
 
-pub fn plane_for(sensors: &[Sensor]) -> SystemPlane {
+pub(crate) fn plane_for(sensors: &[Sensor]) -> SystemPlane {
     let n = sensors.len() as f64;
     SystemPlane::new(
         sensors.iter().map(|s| s.lat_deg).sum::<f64>() / n,
@@ -153,7 +153,7 @@ pub fn plane_for(sensors: &[Sensor]) -> SystemPlane {
     )
 }
 
-pub fn generate(sensors: Vec<Sensor>, targets: Vec<Target>, opt: &GenOptions) -> Scenario {
+pub(crate) fn generate(sensors: Vec<Sensor>, targets: Vec<Target>, opt: &GenOptions) -> Scenario {
     let plane = plane_for(&sensors);
     let geoms: Vec<SensorGeometry> = sensors
         .iter()
@@ -262,12 +262,14 @@ pub fn generate(sensors: Vec<Sensor>, targets: Vec<Target>, opt: &GenOptions) ->
 }
 
 impl Scenario {
-    pub fn plot_stream(&self) -> impl Iterator<Item = Result<Plot, std::convert::Infallible>> + '_ {
+    pub(crate) fn plot_stream(
+        &self,
+    ) -> impl Iterator<Item = Result<Plot, std::convert::Infallible>> + '_ {
         self.plots.iter().map(|g| Ok(g.plot))
     }
 
     /// plot_id -> generating target.
-    pub fn truth_of(&self) -> std::collections::BTreeMap<u64, Option<usize>> {
+    pub(crate) fn truth_of(&self) -> std::collections::BTreeMap<u64, Option<usize>> {
         self.plots
             .iter()
             .map(|g| (g.plot.plot_id, g.target))
@@ -277,7 +279,7 @@ impl Scenario {
 
 /// A bias feedback that records what the replay tells it.
 #[derive(Debug, Default)]
-pub struct Recorder {
+pub(crate) struct Recorder {
     pub observations: Vec<radalign::model::Observation>,
     pub ended: Vec<(u64, i64)>,
     pub ticks: Vec<i64>,

@@ -12,7 +12,7 @@ use crate::report::ReportError;
 use crate::run_folder::HistoryRow;
 
 /// Panels per row: four fill a 1000 px page.
-pub const PANEL_COLUMNS: usize = 4;
+pub(super) const PANEL_COLUMNS: usize = 4;
 const PANEL_W: u32 = 240;
 const PANEL_H: u32 = 150;
 /// Points per panel line: more add bytes, not information, at 240 px.
@@ -24,7 +24,7 @@ const SETTLED_FROM: f64 = 0.25;
 /// Time on the charts' x axis: minutes from the run's start for runs up
 /// to three hours, hours beyond; labelled with the start's UTC time.
 #[derive(Debug, Clone)]
-pub struct TimeAxis {
+pub(crate) struct TimeAxis {
     pub t0_ns: i64,
     pub t1_ns: i64,
     per_unit_ns: f64,
@@ -32,7 +32,7 @@ pub struct TimeAxis {
 }
 
 impl TimeAxis {
-    pub fn new(t0_ns: i64, t1_ns: i64) -> Self {
+    pub(crate) fn new(t0_ns: i64, t1_ns: i64) -> Self {
         let span_h = (t1_ns - t0_ns) as f64 / 3.6e12;
         let (per_unit_ns, unit) = if span_h <= 3.0 {
             (6e10, "minutes")
@@ -47,16 +47,16 @@ impl TimeAxis {
         }
     }
 
-    pub fn x(&self, t_ns: i64) -> f64 {
+    pub(crate) fn x(&self, t_ns: i64) -> f64 {
         (t_ns - self.t0_ns) as f64 / self.per_unit_ns
     }
 
-    pub fn end(&self) -> f64 {
+    pub(crate) fn end(&self) -> f64 {
         self.x(self.t1_ns)
     }
 
     /// "minutes since 2026-01-15 00:00:00 UTC".
-    pub fn description(&self) -> String {
+    pub(crate) fn description(&self) -> String {
         format!(
             "{} since {} UTC",
             self.unit,
@@ -122,7 +122,7 @@ fn settled_range(
 
 /// Every sensor's estimate `e` over the run as small multiples; None when
 /// no sensor has a value.
-pub fn history_panels(
+pub(crate) fn history_panels(
     report: &Report,
     history: &[HistoryRow],
     e: Estimate,

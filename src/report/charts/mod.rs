@@ -15,9 +15,9 @@ use crate::run_folder::ResidualCell;
 mod history;
 mod picture;
 mod sites;
-pub use history::{history_panels, TimeAxis};
-pub use picture::{marker_name, picture_sensors, track_picture};
-pub use sites::site_map;
+pub(super) use history::{history_panels, TimeAxis};
+pub(super) use picture::{marker_name, picture_sensors, track_picture};
+pub(super) use sites::site_map;
 
 /// Tableau-10 then its light companions (Tableau-20 order): distinguishable
 /// and fixed, so the same sensor has the same colour in every figure.
@@ -45,17 +45,17 @@ const PALETTE: [RGBColor; 20] = [
     RGBColor(158, 218, 229),
 ];
 
-pub fn palette(i: usize) -> RGBColor {
+pub(super) fn palette(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
 /// CSS form of a palette colour, for the HTML legend and table.
-pub fn css(c: RGBColor) -> String {
+pub(super) fn css(c: RGBColor) -> String {
     format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
 }
 
 /// Diverging blue-white-red map of `v` on [-scale, scale].
-pub fn diverging(v: f64, scale: f64) -> RGBColor {
+pub(super) fn diverging(v: f64, scale: f64) -> RGBColor {
     let t = if scale > 0.0 {
         (v / scale).clamp(-1.0, 1.0)
     } else {
@@ -75,7 +75,7 @@ fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> ReportError {
 }
 
 /// A "nice" symmetric scale covering max |v|: 1, 2 or 5 times a power of ten.
-pub fn nice_scale(max_abs: f64) -> f64 {
+pub(super) fn nice_scale(max_abs: f64) -> f64 {
     if !(max_abs.is_finite() && max_abs > 0.0) {
         return 1.0;
     }
@@ -89,7 +89,7 @@ pub fn nice_scale(max_abs: f64) -> f64 {
 }
 
 /// At most `max` points of `pts`, evenly spaced by index, first and last kept.
-pub fn thin(pts: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+pub(super) fn thin(pts: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
     if pts.len() <= max || max < 2 {
         return pts.to_vec();
     }
@@ -100,13 +100,13 @@ pub fn thin(pts: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
 }
 
 /// More cells than this per map are merged into coarser display cells.
-pub const MAX_MAP_CELLS: usize = 720;
+pub(super) const MAX_MAP_CELLS: usize = 720;
 
 /// The cells of one sensor, merged into a coarser grid (count-weighted
 /// means) when there are more than `max`; unchanged otherwise. The grid
 /// steps are whole multiples of the finest cell size, so merged cells stay
 /// nested when the input grid is regular.
-pub fn coarsen(cells: &[&ResidualCell], max: usize) -> Vec<ResidualCell> {
+pub(super) fn coarsen(cells: &[&ResidualCell], max: usize) -> Vec<ResidualCell> {
     if cells.len() <= max || cells.is_empty() {
         return cells.iter().map(|c| (*c).clone()).collect();
     }
@@ -158,7 +158,7 @@ pub fn coarsen(cells: &[&ResidualCell], max: usize) -> Vec<ResidualCell> {
 }
 
 /// Index of each sensor id in the report, for its colour.
-pub fn sensor_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
+pub(super) fn sensor_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
     report
         .sensors
         .iter()
@@ -169,7 +169,7 @@ pub fn sensor_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
 
 /// Decimals for tick labels of an axis spanning `span`: enough to tell
 /// neighbouring ticks (about five per axis) apart, no more.
-pub fn axis_decimals(span: f64) -> usize {
+pub(super) fn axis_decimals(span: f64) -> usize {
     if !(span.is_finite() && span > 0.0) {
         return 0;
     }
@@ -178,7 +178,7 @@ pub fn axis_decimals(span: f64) -> usize {
 
 /// The pairwise clock-difference matrix t_row - t_col (ms) as a heat map;
 /// grey where two sensors have no overlap.
-pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
+pub(super) fn time_matrix(report: &Report) -> Result<String, ReportError> {
     let ids: Vec<&str> = report.sensors.iter().map(|s| s.id.as_str()).collect();
     let n = ids.len().max(1);
     let mut dt: BTreeMap<(usize, usize), f64> = BTreeMap::new();
@@ -298,7 +298,7 @@ pub fn time_matrix(report: &Report) -> Result<String, ReportError> {
 }
 
 /// Colour of each group, by its index in the report's sorted group list.
-pub fn group_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
+pub(super) fn group_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
     report
         .groups
         .iter()
@@ -308,26 +308,26 @@ pub fn group_colours(report: &Report) -> BTreeMap<&str, RGBColor> {
 }
 
 /// Side of one polar residual map, pixels: three sensors fit a row.
-pub const POLAR_PX: u32 = 205;
+pub(super) const POLAR_PX: u32 = 205;
 
 /// Cells with fewer residuals than this are drawn faint.
-pub const FEW_RESIDUALS: u64 = 10;
+pub(super) const FEW_RESIDUALS: u64 = 10;
 
 /// Which mean residual a polar map shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ResidualKind {
+pub(super) enum ResidualKind {
     Range,
     Azimuth,
 }
 
 impl ResidualKind {
-    pub fn value(self, c: &ResidualCell) -> f64 {
+    pub(super) fn value(self, c: &ResidualCell) -> f64 {
         match self {
             ResidualKind::Range => c.mean_range_residual_m,
             ResidualKind::Azimuth => c.mean_azimuth_residual_deg,
         }
     }
-    pub fn title(self) -> &'static str {
+    pub(super) fn title(self) -> &'static str {
         match self {
             ResidualKind::Range => "mean range residual (m)",
             ResidualKind::Azimuth => "mean azimuth residual (deg)",
@@ -337,7 +337,7 @@ impl ResidualKind {
 
 /// One sensor's coverage cells as polar wedges (north up, clockwise),
 /// coloured on [-scale, scale], with range rings every `ring_km`.
-pub fn residual_polar(
+pub(super) fn residual_polar(
     cells: &[&ResidualCell],
     kind: ResidualKind,
     scale: f64,

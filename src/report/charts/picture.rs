@@ -15,7 +15,7 @@ const PANEL_PX: u32 = 450;
 const MARKERS: usize = 6;
 
 /// The sensors of both panels, sorted: one marker each across the figure.
-pub fn picture_sensors(p: &TrackPicture) -> Vec<&str> {
+pub(crate) fn picture_sensors(p: &TrackPicture) -> Vec<&str> {
     let mut ids: Vec<&str> = p
         .with_bias_control
         .plots
@@ -29,7 +29,7 @@ pub fn picture_sensors(p: &TrackPicture) -> Vec<&str> {
 }
 
 /// The marker of sensor number `k`.
-pub fn marker_name(k: usize) -> &'static str {
+pub(crate) fn marker_name(k: usize) -> &'static str {
     ["dot", "triangle", "square", "cross", "diamond", "ring"][k % MARKERS]
 }
 
@@ -98,7 +98,7 @@ fn draw_panel<DB: DrawingBackend>(
 }
 
 /// Both panels in one SVG, the comparison (without) on the left.
-pub fn track_picture(p: &TrackPicture) -> Result<String, ReportError> {
+pub(crate) fn track_picture(p: &TrackPicture) -> Result<String, ReportError> {
     let half_km = p.side_m / 2e3;
     let sensors = picture_sensors(p);
     let mut buf = String::new();

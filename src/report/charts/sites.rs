@@ -55,7 +55,7 @@ fn segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
 
 /// The edge from `a` to `b` in pixels: straight when it clears every other
 /// site, else a quadratic curve bent to the side that clears them best.
-pub fn edge_path(a: (f64, f64), b: (f64, f64), others: &[(f64, f64)]) -> Vec<(f64, f64)> {
+pub(super) fn edge_path(a: (f64, f64), b: (f64, f64), others: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let clearance = |path: &[(f64, f64)]| {
         others
             .iter()
@@ -110,7 +110,7 @@ fn overlap(a: Rect, b: Rect) -> f64 {
 /// Label boxes for sites at `pts` (pixels) with texts of `chars`
 /// characters: each tries four corners around its site and takes the one
 /// that overlaps the labels placed so far and the sites least.
-pub fn place_labels(pts: &[(f64, f64)], chars: &[usize]) -> Vec<Rect> {
+pub(super) fn place_labels(pts: &[(f64, f64)], chars: &[usize]) -> Vec<Rect> {
     const CHAR_W: f64 = 8.5;
     const H: f64 = 14.0;
     let sites: Vec<Rect> = pts
@@ -170,7 +170,7 @@ fn degrees(v: f64, pos: char, neg: char) -> String {
 }
 
 /// The site map, or None without any site.
-pub fn site_map(
+pub(crate) fn site_map(
     report: &Report,
     coverage_m: &BTreeMap<String, f64>,
 ) -> Result<Option<String>, ReportError> {

@@ -16,7 +16,7 @@ use crate::util::format_utc_ns;
 
 /// Vertices of a coverage circle: every 2.5 degrees, so the chords of a
 /// 250 km circle stay within 60 m of it.
-pub const CIRCLE_VERTICES: usize = 144;
+pub(super) const CIRCLE_VERTICES: usize = 144;
 
 /// 1e-7 degrees is 1.1 cm: finer digits only bloat the file (RFC 7946
 /// section 11.2).

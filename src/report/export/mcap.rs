@@ -28,7 +28,7 @@ pub const GEOJSON_SCHEMA_NAME: &str = "foxglove.GeoJSON";
 /// Foxglove's `foxglove.LocationFix` JSON schema, the fields radalign
 /// fills (the optional heading, velocity, color and metadata are left
 /// out; Foxglove reads messages by schema name).
-pub const LOCATION_FIX_SCHEMA: &str = r#"{
+pub(super) const LOCATION_FIX_SCHEMA: &str = r#"{
   "title": "foxglove.LocationFix",
   "description": "A navigation satellite fix for any Global Navigation Satellite System",
   "type": "object",
@@ -73,7 +73,7 @@ pub const LOCATION_FIX_SCHEMA: &str = r#"{
 "#;
 
 /// Foxglove's `foxglove.GeoJSON` JSON schema.
-pub const GEOJSON_SCHEMA: &str = r#"{
+pub(super) const GEOJSON_SCHEMA: &str = r#"{
   "title": "foxglove.GeoJSON",
   "description": "GeoJSON data for annotating maps",
   "type": "object",
@@ -91,7 +91,7 @@ const COVARIANCE_KNOWN: u8 = 3;
 /// The vertical variance of every fix, m^2 ((10 km)^2): tracks.parquet has
 /// no height variance, and a value this large says "unknown" to a reader
 /// that weighs by it, without claiming a precision nobody estimated.
-pub const VERTICAL_VARIANCE_M2: f64 = 1e8;
+pub(super) const VERTICAL_VARIANCE_M2: f64 = 1e8;
 
 /// Writes the night's MCAP to `out` atomically.
 pub(super) fn write(night: &Night, paths: &[TrackPath], out: &Path) -> Result<(), ReportError> {
