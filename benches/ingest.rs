@@ -9,9 +9,9 @@
 //! CPU time (user + system, from /proc/self/stat): on a shared machine
 //! plots per CPU-second is the figure that does not depend on the load.
 
-use radalign::ingest::fixture::{sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, IngestOptions};
 use radalign::model::PlotMsg;
+use radalign_testkit::{sensor, Fixture, FixtureOptions};
 use std::io::BufWriter;
 use std::time::Instant;
 

@@ -161,7 +161,7 @@ fn a_second_audit_into_the_same_folder_is_refused() {
 /// night's estimates are those of the sample alone, byte for byte.
 #[test]
 fn a_lone_late_plot_neither_decays_nor_moves_the_estimates() {
-    use radalign::ingest::fixture::{plot, Fixture, FixtureOptions};
+    use radalign_testkit::{plot, Fixture, FixtureOptions};
     let dir = tempfile::tempdir().unwrap();
     let committed = json(&root().join("reports/sample/report.json"));
     let end = committed["time_range_ns"][1].as_i64().unwrap();
@@ -460,7 +460,7 @@ fn a_damaged_store_part_is_refused() {
 /// stderr.
 #[test]
 fn quarantine_reasons_are_in_the_report() {
-    use radalign::ingest::fixture::{plot, Fixture, FixtureOptions};
+    use radalign_testkit::{plot, Fixture, FixtureOptions};
     let dir = tempfile::tempdir().unwrap();
     let committed = json(&root().join("reports/sample/report.json"));
     let t = committed["time_range_ns"][0].as_i64().unwrap() + 60_000_000_000;

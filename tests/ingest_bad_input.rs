@@ -8,9 +8,9 @@ use arrow_array::types::UInt64Type;
 use arrow_array::Array;
 use mcap::Compression;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, IngestOptions};
 use radalign::store::{StoreReader, TimeRange};
+use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 use std::path::{Path, PathBuf};
 
 const T0: i64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z

@@ -2,10 +2,10 @@
 //! store, global order, counting, containers (zstd, lz4, none, no chunks,
 //! no summary), re-ingest and duplicates, determinism.
 
-use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, FileStatus, IngestOptions};
 use radalign::model::{plot_from_msg, PlotBatchMsg, PlotMsg};
 use radalign::store::{StoreReader, TimeRange};
+use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 use std::path::{Path, PathBuf};
 
 const T0: i64 = 1_767_225_600_000_000_000; // 2026-01-01T00:00:00Z

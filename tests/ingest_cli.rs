@@ -1,8 +1,8 @@
 //! The `radalign ingest` command: exit status, summary line, --json, and
 //! crash safety under SIGKILL at arbitrary points.
 
-use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::store::{StoreReader, TimeRange};
+use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;

@@ -4,8 +4,8 @@
 
 mod common;
 
-use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::model::PlotBatchMsg;
+use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 use std::path::Path;
 use std::process::{Command, Stdio};
 

@@ -2,8 +2,8 @@
 //! tests/python/check_store.py on it. Fails when neither module is
 //! installed, unless RADALIGN_SKIP_PYTHON=1.
 
-use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, IngestOptions};
+use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 mod common;
 use common::python_check;
 

@@ -5,8 +5,8 @@ use arrow_array::types::{Float64Type, Int64Type, UInt16Type, UInt32Type, UInt64T
 use arrow_array::{Array, RecordBatch};
 use arrow_schema::DataType;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use radalign::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
 use radalign::ingest::{ingest, IngestOptions};
+use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 use serde_json::{json, Value};
 use std::path::Path;
 

@@ -7,8 +7,8 @@ mod track_support;
 use std::path::Path;
 use std::process::Command;
 
-use radalign::ingest::fixture::{Fixture, FixtureOptions};
 use radalign::model::{format_mode3a, format_mode_s, PlotMsg};
+use radalign_testkit::{Fixture, FixtureOptions};
 use track_support::*;
 
 const BIN: &str = env!("CARGO_BIN_EXE_radalign");

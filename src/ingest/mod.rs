@@ -25,7 +25,6 @@
 
 pub mod asterix;
 pub(crate) mod decode;
-pub mod fixture;
 pub(crate) mod source;
 mod spill;
 

@@ -423,7 +423,7 @@ fn for_each_record(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ingest::fixture::{plot, sensor, Fixture, FixtureOptions};
+    use radalign_testkit::{plot, sensor, Fixture, FixtureOptions};
 
     /// A batch's budget counts the chunks' decompressed sizes: with
     /// well-compressing chunks a batch holds few of them, never much more

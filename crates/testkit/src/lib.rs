@@ -3,9 +3,9 @@
 //! Compression level and threads are pinned so a fixture is the same bytes
 //! on every machine.
 
-use crate::model::{schema_name, PlotBatchMsg, PlotMsg, Sensor};
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions, Writer};
+use radalign::model::{schema_name, PlotBatchMsg, PlotMsg, Sensor};
 use std::collections::BTreeMap;
 use std::io::{Cursor, Seek, Write};
 
@@ -165,7 +165,7 @@ pub fn sensor(id: &str, lat_deg: f64, lon_deg: f64) -> Sensor {
         lat_deg,
         lon_deg,
         alt_m: 100.0,
-        kind: crate::model::SensorKind::Mssr,
+        kind: radalign::model::SensorKind::Mssr,
         sigma_range_m: 50.0,
         sigma_azimuth_deg: 0.07,
         scan_period_s: 4.0,
