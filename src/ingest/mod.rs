@@ -263,6 +263,147 @@ fn load_sensors_file(path: &Path) -> Result<Vec<Sensor>, IngestError> {
     Ok(list)
 }
 
+/// The store-relative path of this ingest's quarantine part: one past the
+/// highest listed.
+fn next_quarantine_part(manifest: &Manifest) -> String {
+    let q_number = manifest
+        .quarantine
+        .iter()
+        .filter_map(|q| layout::part_number(&q.path))
+        .max()
+        .map_or(0, |n| n + 1);
+    layout::quarantine_rel_path(q_number)
+}
+
+impl<'a> Run<'a> {
+    /// The decode phase's state for the inputs `file_names`, starting from
+    /// the store's sensors and `--sensors`.
+    fn new(
+        opts: &'a IngestOptions,
+        manifest: &Manifest,
+        overrides: &[Sensor],
+        scratch: &Path,
+        raw: BufWriter<File>,
+        quarantine: QuarantineWriter,
+        file_names: Vec<String>,
+    ) -> Self {
+        let base: BTreeMap<String, Sensor> = manifest
+            .sensors
+            .iter()
+            .map(|s| (s.id.clone(), s.clone()))
+            .collect();
+        let mut known: BTreeSet<String> = base.keys().cloned().collect();
+        known.extend(overrides.iter().map(|s| s.id.clone()));
+        let n = file_names.len();
+        Run {
+            opts,
+            names: Vec::new(),
+            name_ids: BTreeMap::new(),
+            known_id: Vec::new(),
+            known,
+            recorded: BTreeMap::new(),
+            override_ids: overrides.iter().map(|s| s.id.clone()).collect(),
+            base,
+            spiller: Spiller::new(scratch, opts.spill_plots),
+            raw,
+            raw_len: 0,
+            quarantine,
+            partitions: BTreeMap::new(),
+            file_days: BTreeMap::new(),
+            counts: vec![InputCounts::default(); n],
+            warnings: vec![Vec::new(); n],
+            file_names,
+            scratch: scratch.to_path_buf(),
+            rejected: Vec::new(),
+        }
+    }
+}
+
+/// A file to ingest: its index among the summaries, its path and size.
+type NewInput = (usize, PathBuf, u64);
+
+/// Every input's summary, and the inputs whose content (by hash) the store
+/// does not hold yet.
+fn new_inputs(
+    files: &[PathBuf],
+    manifest: &Manifest,
+) -> Result<(Vec<FileSummary>, Vec<NewInput>), IngestError> {
+    let mut seen: BTreeSet<String> = manifest.files.iter().map(|f| f.sha256.clone()).collect();
+    let mut summaries = Vec::new();
+    let mut todo = Vec::new();
+    for f in files {
+        let (sha, bytes) = sha256_file(f)?;
+        // The base name, not the path: the store (and every report that
+        // cites its manifest hash) must not depend on where the recording
+        // lay; the content hash identifies the file.
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| f.to_string_lossy().into_owned());
+        let status = if seen.insert(sha.clone()) {
+            todo.push((summaries.len(), f.clone(), bytes));
+            FileStatus::Ingested
+        } else {
+            FileStatus::AlreadyIngested
+        };
+        summaries.push(FileSummary {
+            file: name,
+            sha256: sha,
+            status,
+            counts: InputCounts::default(),
+            warnings: Vec::new(),
+        });
+    }
+    Ok((summaries, todo))
+}
+
+impl Run<'_> {
+    /// Reads every new input into the spill and the quarantine.
+    fn read_inputs(
+        &mut self,
+        todo: &[NewInput],
+        n_inputs: usize,
+        bar: Option<&indicatif::ProgressBar>,
+    ) -> Result<(), IngestError> {
+        // One bad file among several costs that file, not the night: it is
+        // quarantined with its reason and the others are ingested. A lone
+        // input that cannot be read stays an error.
+        let mut rejected = Vec::new();
+        for (fi, (_, path, _)) in todo.iter().enumerate() {
+            match self.ingest_file(fi, path, bar) {
+                Err(IngestError::BadInput { reason, .. })
+                    if n_inputs > 1 && self.counts[fi].messages == 0 =>
+                {
+                    let w = format!("not read: {reason}");
+                    let name = self.file_names[fi].clone();
+                    self.q(QuarantineRow {
+                        file: &name,
+                        message_index: None,
+                        chunk_index: None,
+                        channel: None,
+                        kind: "file",
+                        reason: &w,
+                        plots: 0,
+                        raw: &[],
+                    })?;
+                    self.warnings[fi].push(w);
+                    rejected.push(fi);
+                }
+                r => r?,
+            }
+        }
+        if rejected.len() == n_inputs {
+            let (_, path, _) = &todo[0];
+            return Err(IngestError::BadInput {
+                path: path.clone(),
+                reason: self.warnings[0].join("; "),
+            });
+        }
+        self.rejected = rejected;
+        Ok(())
+    }
+}
+
 /// A unit after phase A: chunk ordinal, records or why not, and the raw
 /// head of a corrupt chunk.
 type DecodedUnit = (Option<u64>, Result<Records, String>, Vec<u8>);
@@ -303,6 +444,8 @@ struct Run<'a> {
     warnings: Vec<Vec<String>>,
     file_names: Vec<String>,
     scratch: PathBuf,
+    /// Inputs quarantined whole (not a recording at all), by index.
+    rejected: Vec<usize>,
 }
 
 impl Run<'_> {
@@ -766,33 +909,7 @@ pub fn ingest(
     let mut manifest = writer.manifest().clone();
     let existed = writer.existed();
 
-    // Which files are new (by content hash).
-    let mut seen: BTreeSet<String> = manifest.files.iter().map(|f| f.sha256.clone()).collect();
-    let mut summaries = Vec::new();
-    let mut todo = Vec::new();
-    for f in &files {
-        let (sha, bytes) = sha256_file(f)?;
-        // The base name, not the path: the store (and every report that
-        // cites its manifest hash) must not depend on where the recording
-        // lay; the content hash identifies the file.
-        let name = f
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| f.to_string_lossy().into_owned());
-        let status = if seen.insert(sha.clone()) {
-            todo.push((summaries.len(), f.clone(), bytes));
-            FileStatus::Ingested
-        } else {
-            FileStatus::AlreadyIngested
-        };
-        summaries.push(FileSummary {
-            file: name,
-            sha256: sha,
-            status,
-            counts: InputCounts::default(),
-            warnings: Vec::new(),
-        });
-    }
+    let (mut summaries, todo) = new_inputs(&files, &manifest)?;
     let store_plots = |m: &Manifest| m.parts.iter().map(|p| p.rows).sum::<u64>();
     if todo.is_empty() && existed {
         return Ok(IngestSummary {
@@ -808,84 +925,22 @@ pub fn ingest(
     let scratch = writer.scratch()?.to_path_buf();
     let raw_path = scratch.join("raw.bin");
     let raw = BufWriter::new(File::create(&raw_path).map_err(io_err(&raw_path))?);
-    let q_number = manifest
-        .quarantine
-        .iter()
-        .filter_map(|q| layout::part_number(&q.path))
-        .max()
-        .map_or(0, |n| n + 1);
-    let q_rel = layout::quarantine_rel_path(q_number);
+    let q_rel = next_quarantine_part(&manifest);
     let quarantine = QuarantineWriter::create(&layout::resolve(store, &q_rel))?;
-    let base: BTreeMap<String, Sensor> = manifest
-        .sensors
+    let file_names = todo
         .iter()
-        .map(|s| (s.id.clone(), s.clone()))
+        .map(|(i, _, _)| summaries[*i].file.clone())
         .collect();
-    let mut known: BTreeSet<String> = base.keys().cloned().collect();
-    known.extend(overrides.iter().map(|s| s.id.clone()));
-    let mut run = Run {
-        opts,
-        names: Vec::new(),
-        name_ids: BTreeMap::new(),
-        known_id: Vec::new(),
-        known,
-        recorded: BTreeMap::new(),
-        override_ids: overrides.iter().map(|s| s.id.clone()).collect(),
-        base,
-        spiller: Spiller::new(&scratch, opts.spill_plots),
-        raw,
-        raw_len: 0,
-        quarantine,
-        partitions: BTreeMap::new(),
-        file_days: BTreeMap::new(),
-        counts: vec![InputCounts::default(); todo.len()],
-        warnings: vec![Vec::new(); todo.len()],
-        file_names: todo
-            .iter()
-            .map(|(i, _, _)| summaries[*i].file.clone())
-            .collect(),
-        scratch: scratch.clone(),
-    };
+    let mut run = Run::new(
+        opts, &manifest, &overrides, &scratch, raw, quarantine, file_names,
+    );
     let bar = (opts.progress && !todo.is_empty()).then(|| {
         indicatif::ProgressBar::with_draw_target(
             Some(todo.iter().map(|t| t.2).sum()),
             indicatif::ProgressDrawTarget::stderr(),
         )
     });
-    // One bad file among several costs that file, not the night: it is
-    // quarantined with its reason and the others are ingested. A lone
-    // input that cannot be read stays an error.
-    let mut rejected = Vec::new();
-    for (fi, (_, path, _)) in todo.iter().enumerate() {
-        match run.ingest_file(fi, path, bar.as_ref()) {
-            Err(IngestError::BadInput { reason, .. })
-                if files.len() > 1 && run.counts[fi].messages == 0 =>
-            {
-                let w = format!("not read: {reason}");
-                let name = run.file_names[fi].clone();
-                run.q(QuarantineRow {
-                    file: &name,
-                    message_index: None,
-                    chunk_index: None,
-                    channel: None,
-                    kind: "file",
-                    reason: &w,
-                    plots: 0,
-                    raw: &[],
-                })?;
-                run.warnings[fi].push(w);
-                rejected.push(fi);
-            }
-            r => r?,
-        }
-    }
-    if rejected.len() == files.len() {
-        let (_, path, _) = &todo[0];
-        return Err(IngestError::BadInput {
-            path: path.clone(),
-            reason: run.warnings[0].join("; "),
-        });
-    }
+    run.read_inputs(&todo, files.len(), bar.as_ref())?;
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
@@ -908,6 +963,7 @@ pub fn ingest(
         mut counts,
         mut warnings,
         file_names,
+        rejected,
         ..
     } = run;
     let stray = stray_days(&file_days);
@@ -957,8 +1013,74 @@ pub fn ingest(
     if let Some(e) = first_err {
         return Err(e);
     }
-    // Plots dated far outside their recording's span, in sensor order.
-    for p in &strays {
+    quarantine_strays(&mut quarantine, &strays, &stray, &file_names, &mut counts)?;
+    let raw = RawPlots {
+        file: &mut raw_in,
+        path: &raw_path,
+    };
+    let names_of = SensorNames {
+        sensors: &names,
+        files: &file_names,
+    };
+    quarantine_undescribed(
+        &mut quarantine,
+        &spilled,
+        &undescribed,
+        names_of,
+        raw,
+        &scratch,
+        &mut counts,
+    )?;
+    let (q_pending, q_rows) = quarantine.finish()?;
+    let q_entry = if q_rows > 0 {
+        writer.stage(q_pending);
+        Some(QuarantineEntry {
+            path: q_rel,
+            rows: q_rows,
+        })
+    } else {
+        q_pending.discard();
+        None
+    };
+
+    // Counts and the new manifest.
+    let total = record_inputs(
+        &mut manifest,
+        &todo,
+        &mut summaries,
+        &mut counts,
+        &warnings,
+        &rejected,
+    );
+    let parts_written = new_parts.len() as u64;
+    manifest.parts.extend(new_parts);
+    manifest.parts.sort_by(|a, b| a.path.cmp(&b.path));
+    manifest.quarantine.extend(q_entry);
+    manifest.totals.add(&total);
+    manifest.sensors = sensors;
+
+    // Commit: parts, then sensors.json, then the manifest.
+    writer.commit(&manifest)?;
+    Ok(IngestSummary {
+        files: summaries,
+        counts: total,
+        parts_written,
+        quarantine_rows: q_rows,
+        sensors: manifest.sensors.len(),
+        store_plots: store_plots(&manifest),
+    })
+}
+
+/// Quarantines the plots dated on stray days (`stray_days`), one row each.
+fn quarantine_strays(
+    quarantine: &mut QuarantineWriter,
+    strays: &[SpillPlot],
+    stray: &BTreeMap<(u32, i64), (i64, i64)>,
+    file_names: &[String],
+    counts: &mut [InputCounts],
+) -> Result<(), IngestError> {
+    // In sensor order, as the writers returned them.
+    for p in strays {
         let fi = p.file as usize;
         counts[fi].quarantined_plots += 1;
         let day = layout::day_of_time_ns(p.time_ns);
@@ -980,48 +1102,74 @@ pub fn ingest(
             raw: &[],
         })?;
     }
-    // Plots of sensors nobody described: quarantined, in sensor order.
-    for &s in &undescribed {
-        let mut merge = spilled.merge_sensor(s).map_err(io_err(&scratch))?;
-        while let Some(p) = merge.next().map_err(io_err(&scratch))? {
+    Ok(())
+}
+
+/// The spill's raw-payload file, read back for quarantine rows.
+struct RawPlots<'a> {
+    file: &'a mut File,
+    path: &'a Path,
+}
+
+/// Interned sensor ids and input file names.
+#[derive(Clone, Copy)]
+struct SensorNames<'a> {
+    sensors: &'a [String],
+    files: &'a [String],
+}
+
+/// Quarantines every plot of a sensor nobody described, with its raw
+/// payload, in sensor order.
+fn quarantine_undescribed(
+    quarantine: &mut QuarantineWriter,
+    spilled: &spill::Spilled,
+    undescribed: &[u32],
+    names: SensorNames<'_>,
+    raw: RawPlots<'_>,
+    scratch: &Path,
+    counts: &mut [InputCounts],
+) -> Result<(), IngestError> {
+    for &s in undescribed {
+        let mut merge = spilled.merge_sensor(s).map_err(io_err(scratch))?;
+        while let Some(p) = merge.next().map_err(io_err(scratch))? {
             let fi = p.file as usize;
             counts[fi].quarantined_plots += 1;
             let mut buf = Vec::new();
             if let Some((off, len)) = p.raw {
                 buf.resize(len as usize, 0);
-                raw_in
+                raw.file
                     .seek(SeekFrom::Start(off))
-                    .map_err(io_err(&raw_path))?;
-                raw_in.read_exact(&mut buf).map_err(io_err(&raw_path))?;
+                    .map_err(io_err(raw.path))?;
+                raw.file.read_exact(&mut buf).map_err(io_err(raw.path))?;
             }
             quarantine.push(&QuarantineRow {
-                file: &file_names[fi],
+                file: &names.files[fi],
                 message_index: Some(p.message_index),
                 chunk_index: None,
                 channel: None,
                 kind: "plot",
                 reason: &format!(
                     "plot {}: sensor {:?} is not described by any radalign.Sensor message, the store or --sensors",
-                    p.plot_index, names[s as usize]
+                    p.plot_index, names.sensors[s as usize]
                 ),
                 plots: 1,
                 raw: &buf,
             })?;
         }
     }
-    let (q_pending, q_rows) = quarantine.finish()?;
-    let q_entry = if q_rows > 0 {
-        writer.stage(q_pending);
-        Some(QuarantineEntry {
-            path: q_rel,
-            rows: q_rows,
-        })
-    } else {
-        q_pending.discard();
-        None
-    };
+    Ok(())
+}
 
-    // Counts and the new manifest.
+/// Each new input's counts and warnings into its summary and a manifest
+/// entry; the run's total.
+fn record_inputs(
+    manifest: &mut Manifest,
+    todo: &[NewInput],
+    summaries: &mut [FileSummary],
+    counts: &mut [InputCounts],
+    warnings: &[Vec<String>],
+    rejected: &[usize],
+) -> InputCounts {
     let mut total = InputCounts::default();
     for (k, (si, _, _)) in todo.iter().enumerate() {
         let c = &mut counts[k];
@@ -1041,23 +1189,7 @@ pub fn ingest(
             warnings: warnings[k].clone(),
         });
     }
-    let parts_written = new_parts.len() as u64;
-    manifest.parts.extend(new_parts);
-    manifest.parts.sort_by(|a, b| a.path.cmp(&b.path));
-    manifest.quarantine.extend(q_entry);
-    manifest.totals.add(&total);
-    manifest.sensors = sensors;
-
-    // Commit: parts, then sensors.json, then the manifest.
-    writer.commit(&manifest)?;
-    Ok(IngestSummary {
-        files: summaries,
-        counts: total,
-        parts_written,
-        quarantine_rows: q_rows,
-        sensors: manifest.sensors.len(),
-        store_plots: store_plots(&manifest),
-    })
+    total
 }
 
 /// What the per-sensor writers share.
