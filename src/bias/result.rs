@@ -4,7 +4,7 @@
 //! Signs follow CONTRACT section 2: every estimate is the sensor's
 //! systematic error, what maintenance must subtract.
 
-use super::collect::{Collector, HEIGHT, NPAR};
+use super::collect::{Collector, Memory, HEIGHT, NPAR};
 use super::config::{BiasConfig, BiasError};
 use super::graph::Group;
 use super::spatial::{self, SpatialFit};
@@ -50,36 +50,85 @@ fn finite(x: f64) -> Option<f64> {
 pub(crate) fn assemble(p: Parts) -> BiasResult {
     let n = p.ids.len();
     let t = p.t_ns;
-    let cfg = &p.cfg;
     let col = &p.collector;
     let mem = if p.long { &col.long } else { &col.short };
-    // Group of each sensor; which sensors touch a cut link.
-    let mut group_of = vec![0usize; n];
-    for (g, grp) in p.groups.iter().enumerate() {
-        for &m in &grp.members {
-            group_of[m] = g;
-        }
-    }
-    let mut on_weak_link = vec![false; n];
-    for grp in &p.groups {
-        for &k in &grp.weak_links {
-            let (a, b) = p.edge_keys[k];
-            on_weak_link[a as usize] = true;
-            on_weak_link[b as usize] = true;
-        }
-    }
-    let mut has_pair = vec![false; n];
-    for &(a, b) in mem.pairs.keys() {
-        has_pair[a as usize] = true;
-        has_pair[b as usize] = true;
-    }
-    let group_id = |g: usize| format!("G{}", g + 1);
+    let links = Links::of(&p, mem);
+    let fits = propagated_fits(&p, mem);
+    let sensors = (0..n)
+        .map(|i| sensor_estimate(&p, mem, &fits[i], &links, i))
+        .collect();
+    let groups = group_outs(&p);
+    let pairs = pair_outs(&p, mem, t);
+    let cells = finite_residual_cells(&p, mem);
 
-    // Standard errors with the partners' uncertainty propagated (the
-    // per-sensor fits treat the other sensors' estimates as exact).
-    let joint = spatial::propagated_sigmas(&mem.cells, &p.fits, t, &cfg.fit_rules(mem.tau_s));
-    let fits: Vec<SpatialFit> = p
-        .fits
+    BiasResult {
+        json: BiasJson {
+            format: BIAS_FORMAT.to_string(),
+            sensors,
+            groups,
+            pairs,
+            time_reference: p.time_reference.map(|r| p.ids[r as usize].clone()),
+        },
+        ids: p.ids,
+        history: p.history,
+        cells,
+    }
+}
+
+/// The name a group has in the run files: numbered from 1 in the graph's
+/// order, so the same run always names its groups the same.
+fn group_id(g: usize) -> String {
+    format!("G{}", g + 1)
+}
+
+/// Per sensor, where it sits in the overlap graph: what a missing estimate's
+/// reason depends on.
+struct Links {
+    /// Index of the sensor's group.
+    group_of: Vec<usize>,
+    /// Whether the sensor touches a cut link.
+    on_weak_link: Vec<bool>,
+    /// Whether the sensor is in any pair.
+    has_pair: Vec<bool>,
+}
+
+impl Links {
+    fn of(p: &Parts, mem: &Memory) -> Links {
+        let n = p.ids.len();
+        let mut group_of = vec![0usize; n];
+        for (g, grp) in p.groups.iter().enumerate() {
+            for &m in &grp.members {
+                group_of[m] = g;
+            }
+        }
+        let mut on_weak_link = vec![false; n];
+        for grp in &p.groups {
+            for &k in &grp.weak_links {
+                let (a, b) = p.edge_keys[k];
+                on_weak_link[a as usize] = true;
+                on_weak_link[b as usize] = true;
+            }
+        }
+        let mut has_pair = vec![false; n];
+        for &(a, b) in mem.pairs.keys() {
+            has_pair[a as usize] = true;
+            has_pair[b as usize] = true;
+        }
+        Links {
+            group_of,
+            on_weak_link,
+            has_pair,
+        }
+    }
+}
+
+/// Standard errors with the partners' uncertainty propagated (the
+/// per-sensor fits treat the other sensors' estimates as exact). A joint
+/// sigma only ever widens a fit's own.
+fn propagated_fits(p: &Parts, mem: &Memory) -> Vec<SpatialFit> {
+    let joint =
+        spatial::propagated_sigmas(&mem.cells, &p.fits, p.t_ns, &p.cfg.fit_rules(mem.tau_s));
+    p.fits
         .iter()
         .enumerate()
         .map(|(i, f)| {
@@ -97,74 +146,116 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             }
             f
         })
-        .collect();
-    let mut sensors = Vec::with_capacity(n);
-    for i in 0..n {
-        let fit = &fits[i];
-        let weight = mem.spatial_weight(i, t);
-        let samples = col.counts[i].spatial_samples;
-        let enough = weight >= cfg.min_weight;
-        let par = p.params[i];
-        let est = |d: Option<(f64, f64)>, value: f64, scale: f64| -> (Option<f64>, Option<f64>) {
-            match d {
-                Some((delta, sigma)) if enough => {
-                    match (finite((value + delta) * scale), finite(sigma * scale)) {
-                        (Some(v), Some(s)) => (Some(v), Some(s)),
-                        _ => (None, None),
-                    }
-                }
-                _ => (None, None),
-            }
-        };
-        let (ro, ros) = est(fit.range_offset_m, par[0], 1.0);
-        let (rg, rgs) = est(fit.range_gain_ppm, par[1], 1.0);
-        let (az, azs) = est(fit.azimuth_bias_rad, par[2], 180.0 / std::f64::consts::PI);
-        let (ho, hos) = est(fit.height_offset_m, par[HEIGHT], 1.0);
-        let (to, tos) = match p.time_sol[i] {
-            Some((o, s)) => match (finite(o * 1e3), finite(s * 1e3)) {
-                (Some(a), Some(b)) => (Some(a), Some(b)),
-                _ => (None, None),
-            },
-            None => (None, None),
-        };
-        let spatial_ok = ro.is_some() && rg.is_some() && az.is_some();
-        let reason = if samples == 0 && !has_pair[i] {
-            Some("no overlap")
-        } else if !spatial_ok {
-            Some("too few samples")
-        } else if to.is_none() {
-            if on_weak_link[i] {
-                Some("loosely coupled")
-            } else if has_pair[i] {
-                Some("too few samples")
-            } else {
-                Some("no overlap")
-            }
-        } else {
-            None
-        };
-        sensors.push(SensorEstimate {
-            id: p.ids[i].clone(),
-            range_offset_m: ro,
-            range_offset_sigma_m: ros,
-            range_gain_ppm: rg,
-            range_gain_sigma_ppm: rgs,
-            azimuth_bias_deg: az,
-            azimuth_bias_sigma_deg: azs,
-            time_offset_ms: to,
-            time_offset_sigma_ms: tos,
-            height_offset_m: ho,
-            height_offset_sigma_m: hos,
-            group: Some(group_id(group_of[i])),
-            correctable: reason.is_none(),
-            samples: Some(samples),
-            weight: Some(finite(weight).unwrap_or(0.0)),
-            reason: reason.map(str::to_string),
-        });
-    }
+        .collect()
+}
 
-    let groups = p
-        .groups
+/// A parameter's estimate and sigma in output units, or neither: a value
+/// without its sigma (or from too little weight) must not look usable.
+fn estimate(
+    d: Option<(f64, f64)>,
+    value: f64,
+    scale: f64,
+    enough: bool,
+) -> (Option<f64>, Option<f64>) {
+    match d {
+        Some((delta, sigma)) if enough => {
+            match (finite((value + delta) * scale), finite(sigma * scale)) {
+                (Some(v), Some(s)) => (Some(v), Some(s)),
+                _ => (None, None),
+            }
+        }
+        _ => (None, None),
+    }
+}
+
+/// The clock offset in ms, or neither value, for the same reason as
+/// [`estimate`].
+fn time_estimate(sol: Option<(f64, f64)>) -> (Option<f64>, Option<f64>) {
+    match sol {
+        Some((o, s)) => match (finite(o * 1e3), finite(s * 1e3)) {
+            (Some(a), Some(b)) => (Some(a), Some(b)),
+            _ => (None, None),
+        },
+        None => (None, None),
+    }
+}
+
+/// Why a sensor is not correctable (None when it is): the first missing
+/// piece, named so that maintenance knows whether more data would help.
+fn reason(
+    samples: u64,
+    spatial_ok: bool,
+    time_ok: bool,
+    i: usize,
+    links: &Links,
+) -> Option<&'static str> {
+    if samples == 0 && !links.has_pair[i] {
+        Some("no overlap")
+    } else if !spatial_ok {
+        Some("too few samples")
+    } else if !time_ok {
+        if links.on_weak_link[i] {
+            Some("loosely coupled")
+        } else if links.has_pair[i] {
+            Some("too few samples")
+        } else {
+            Some("no overlap")
+        }
+    } else {
+        None
+    }
+}
+
+/// Sensor `i`'s line of bias.json: the control's parameters plus the fit's
+/// deltas, in CONTRACT units, with the reason when not correctable.
+fn sensor_estimate(
+    p: &Parts,
+    mem: &Memory,
+    fit: &SpatialFit,
+    links: &Links,
+    i: usize,
+) -> SensorEstimate {
+    let t = p.t_ns;
+    let weight = mem.spatial_weight(i, t);
+    let samples = p.collector.counts[i].spatial_samples;
+    let enough = weight >= p.cfg.min_weight;
+    let par = p.params[i];
+    let (ro, ros) = estimate(fit.range_offset_m, par[0], 1.0, enough);
+    let (rg, rgs) = estimate(fit.range_gain_ppm, par[1], 1.0, enough);
+    let (az, azs) = estimate(
+        fit.azimuth_bias_rad,
+        par[2],
+        180.0 / std::f64::consts::PI,
+        enough,
+    );
+    let (ho, hos) = estimate(fit.height_offset_m, par[HEIGHT], 1.0, enough);
+    let (to, tos) = time_estimate(p.time_sol[i]);
+    let spatial_ok = ro.is_some() && rg.is_some() && az.is_some();
+    let reason = reason(samples, spatial_ok, to.is_some(), i, links);
+    SensorEstimate {
+        id: p.ids[i].clone(),
+        range_offset_m: ro,
+        range_offset_sigma_m: ros,
+        range_gain_ppm: rg,
+        range_gain_sigma_ppm: rgs,
+        azimuth_bias_deg: az,
+        azimuth_bias_sigma_deg: azs,
+        time_offset_ms: to,
+        time_offset_sigma_ms: tos,
+        height_offset_m: ho,
+        height_offset_sigma_m: hos,
+        group: Some(group_id(links.group_of[i])),
+        correctable: reason.is_none(),
+        samples: Some(samples),
+        weight: Some(finite(weight).unwrap_or(0.0)),
+        reason: reason.map(str::to_string),
+    }
+}
+
+/// The groups by sensor id rather than index, weak links sorted, so the
+/// file reads without the control's internal numbering.
+fn group_outs(p: &Parts) -> Vec<GroupOut> {
+    p.groups
         .iter()
         .enumerate()
         .map(|(g, grp)| {
@@ -185,10 +276,13 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
                 weak_links: weak,
             }
         })
-        .collect();
+        .collect()
+}
 
-    let pairs = mem
-        .pairs
+/// Only pairs that had samples and whose figures are finite: JSON has no
+/// NaN, and an empty pair says nothing about either clock.
+fn pair_outs(p: &Parts, mem: &Memory, t: i64) -> Vec<PairOut> {
+    mem.pairs
         .iter()
         .filter(|(_, pa)| pa.samples > 0)
         .filter_map(|(&(a, b), pa)| {
@@ -200,17 +294,22 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
                 time_difference_ms: Some(finite(pa.current_difference(a, b, &p.params) * 1e3)?),
             })
         })
-        .collect();
+        .collect()
+}
 
+/// The residual cells, sensor by sensor, without those whose means are not
+/// finite: such a cell has no residual to show.
+fn finite_residual_cells(p: &Parts, mem: &Memory) -> Vec<ResidualCell> {
+    let cfg = &p.cfg;
     let mut cells = Vec::new();
-    for i in 0..n {
+    for i in 0..p.ids.len() {
         for c in spatial::residual_cells(
             i as SensorIdx,
             &mem.cells[i],
             &p.params,
             cfg.range_bin_m,
             cfg.azimuth_bin_deg,
-            t,
+            p.t_ns,
             mem.tau_s,
         ) {
             if c.mean_range_residual_m.is_finite() && c.mean_azimuth_residual_deg.is_finite() {
@@ -218,19 +317,7 @@ pub(crate) fn assemble(p: Parts) -> BiasResult {
             }
         }
     }
-
-    BiasResult {
-        json: BiasJson {
-            format: BIAS_FORMAT.to_string(),
-            sensors,
-            groups,
-            pairs,
-            time_reference: p.time_reference.map(|r| p.ids[r as usize].clone()),
-        },
-        ids: p.ids,
-        history: p.history,
-        cells,
-    }
+    cells
 }
 
 impl BiasResult {

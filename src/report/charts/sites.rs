@@ -8,6 +8,8 @@ use std::collections::BTreeMap;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 
 use super::{err, group_colours};
@@ -174,53 +176,15 @@ pub(crate) fn site_map(
     report: &Report,
     coverage_m: &BTreeMap<String, f64>,
 ) -> Result<Option<String>, ReportError> {
-    let mut sites: Vec<Site> = report
-        .sensors
-        .iter()
-        .filter_map(|s| {
-            Some(Site {
-                id: s.id.as_str(),
-                lat: s.lat_deg?,
-                lon: s.lon_deg?,
-                range_m: coverage_m.get(&s.id).copied(),
-            })
-        })
-        .collect();
+    let sites = sites_of(report, coverage_m);
     if sites.is_empty() {
         return Ok(None);
-    }
-    let lon0 = sites[0].lon;
-    for s in &mut sites {
-        s.lon = lon_near(s.lon, lon0);
     }
     let rings: Vec<Option<Vec<(f64, f64)>>> = sites
         .iter()
         .map(|s| s.range_m.map(|r| coverage_ring(s.lat, s.lon, r)))
         .collect();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    let all = sites
-        .iter()
-        .map(|s| (s.lon, s.lat))
-        .chain(rings.iter().flatten().flatten().copied());
-    for (x, y) in all {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    let lat0 = (y0 + y1) / 2.0;
-    let coslat = lat0.to_radians().cos().max(0.05);
-    // Equal scales east and north at the centre latitude (plate carree
-    // stretched by 1/cos): distances look like distances.
-    let half_n = ((y1 - y0) / 2.0).max((x1 - x0) / 2.0 * coslat).max(0.05) * 1.06;
-    let half_e = half_n / coslat;
-    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let weak: Vec<(&str, &str)> = report
-        .groups
-        .iter()
-        .flat_map(|g| g.weak_links.iter().map(|[a, b]| (a.as_str(), b.as_str())))
-        .collect();
-    let wmax = report.pairs.iter().fold(0.0f64, |m, p| m.max(p.weight));
+    let view = View::around(&sites, &rings);
     let gcol = group_colours(report);
     let colour_of = |id: &str| {
         report
@@ -233,40 +197,8 @@ pub(crate) fn site_map(
     {
         let root = SVGBackend::with_string(&mut buf, (SIZE, SIZE)).into_drawing_area();
         root.fill(&WHITE).map_err(err("site map"))?;
-        let mut chart = ChartBuilder::on(&root)
-            .margin(10)
-            .x_label_area_size(24)
-            .y_label_area_size(50)
-            .build_cartesian_2d((cx - half_e)..(cx + half_e), (cy - half_n)..(cy + half_n))
-            .map_err(err("site map"))?;
-        chart
-            .configure_mesh()
-            .x_labels(6)
-            .y_labels(6)
-            .x_label_formatter(&|v| degrees(lon_near(*v, 0.0), 'E', 'W'))
-            .y_label_formatter(&|v| degrees(*v, 'N', 'S'))
-            .label_style(("sans-serif", 11))
-            .light_line_style(RGBColor(242, 242, 242))
-            .bold_line_style(RGBColor(215, 215, 215))
-            .draw()
-            .map_err(err("site map"))?;
-        for (s, ring) in sites.iter().zip(&rings) {
-            if let Some(ring) = ring {
-                let c = colour_of(s.id);
-                chart
-                    .draw_series(std::iter::once(Polygon::new(
-                        ring.clone(),
-                        c.mix(0.05).filled(),
-                    )))
-                    .map_err(err("site map"))?;
-                chart
-                    .draw_series(LineSeries::new(
-                        ring.iter().copied(),
-                        c.mix(0.5).stroke_width(1),
-                    ))
-                    .map_err(err("site map"))?;
-            }
-        }
+        let mut chart = graticule(&root, &view)?;
+        draw_coverage(&mut chart, &sites, &rings, &colour_of)?;
         let px: BTreeMap<&str, (f64, f64)> = sites
             .iter()
             .map(|s| {
@@ -274,96 +206,256 @@ pub(crate) fn site_map(
                 (s.id, (x as f64, y as f64))
             })
             .collect();
-        let label_edges = report.pairs.len() <= MAX_EDGE_LABELS;
-        // Weak links last, so no overlap edge is drawn over them.
-        let mut pairs: Vec<_> = report.pairs.iter().collect();
-        pairs.sort_by_key(|p| weak.contains(&(p.a.as_str(), p.b.as_str())));
-        for p in pairs {
-            let (Some(&a), Some(&b)) = (px.get(p.a.as_str()), px.get(p.b.as_str())) else {
-                continue;
-            };
-            let others: Vec<(f64, f64)> = px
-                .iter()
-                .filter(|(id, _)| **id != p.a && **id != p.b)
-                .map(|(_, &q)| q)
-                .collect();
-            let path = edge_path(a, b, &others);
-            let ipath: Vec<(i32, i32)> = path
-                .iter()
-                .map(|&(x, y)| (x.round() as i32, y.round() as i32))
-                .collect();
-            let is_weak = weak.contains(&(p.a.as_str(), p.b.as_str()));
-            let width = if wmax > 0.0 {
-                1 + (6.0 * p.weight / wmax).round() as u32
-            } else {
-                1
-            };
-            if is_weak {
-                root.draw(&DashedPathElement::new(
-                    ipath.clone(),
-                    9,
-                    5,
-                    WEAK.stroke_width(width.max(3)),
-                ))
-                .map_err(err("site map"))?;
-            } else {
-                root.draw(&PathElement::new(
-                    ipath.clone(),
-                    RGBColor(90, 90, 90).mix(0.8).stroke_width(width),
-                ))
-                .map_err(err("site map"))?;
-            }
-            if label_edges || is_weak {
-                let mid = ipath[ipath.len() / 2];
-                let mid = if ipath.len() == 2 {
-                    ((ipath[0].0 + ipath[1].0) / 2, (ipath[0].1 + ipath[1].1) / 2)
-                } else {
-                    mid
-                };
-                let w = if p.weight < 10.0 {
-                    format!("{:.1}", p.weight)
-                } else {
-                    format!("{:.0}", p.weight)
-                };
-                let (text, colour) = if is_weak {
-                    (format!("weak {w}"), WEAK)
-                } else {
-                    (w, RGBColor(60, 60, 60))
-                };
-                root.draw(&Text::new(
-                    text,
-                    mid,
-                    ("sans-serif", 11)
-                        .into_font()
-                        .color(&colour)
-                        .pos(Pos::new(HPos::Center, VPos::Center)),
-                ))
-                .map_err(err("site map"))?;
-            }
-        }
-        let pts: Vec<(f64, f64)> = sites.iter().map(|s| px[s.id]).collect();
-        let chars: Vec<usize> = sites.iter().map(|s| s.id.chars().count()).collect();
-        let labels = place_labels(&pts, &chars);
-        for ((s, &(x, y)), rect) in sites.iter().zip(&pts).zip(&labels) {
-            let (x, y) = (x.round() as i32, y.round() as i32);
-            root.draw(&Circle::new((x, y), 7, colour_of(s.id).filled()))
-                .map_err(err("site map"))?;
-            root.draw(&Circle::new((x, y), 7, BLACK.stroke_width(1)))
-                .map_err(err("site map"))?;
-            root.draw(&Text::new(
-                s.id.to_string(),
-                (rect.0.round() as i32, rect.3.round() as i32),
-                ("sans-serif", 14)
-                    .into_font()
-                    .style(FontStyle::Bold)
-                    .into_text_style(&root)
-                    .pos(Pos::new(HPos::Left, VPos::Bottom)),
-            ))
-            .map_err(err("site map"))?;
-        }
+        draw_links(&root, report, &px)?;
+        draw_sites(&root, &sites, &px, &colour_of)?;
         root.present().map_err(err("site map"))?;
     }
     Ok(Some(buf))
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The sensors with a known site. Longitudes are taken near the first
+/// one's, so a network across the antimeridian is drawn in one piece.
+fn sites_of<'a>(report: &'a Report, coverage_m: &BTreeMap<String, f64>) -> Vec<Site<'a>> {
+    let mut sites: Vec<Site> = report
+        .sensors
+        .iter()
+        .filter_map(|s| {
+            Some(Site {
+                id: s.id.as_str(),
+                lat: s.lat_deg?,
+                lon: s.lon_deg?,
+                range_m: coverage_m.get(&s.id).copied(),
+            })
+        })
+        .collect();
+    if let Some(lon0) = sites.first().map(|s| s.lon) {
+        for s in &mut sites {
+            s.lon = lon_near(s.lon, lon0);
+        }
+    }
+    sites
+}
+
+/// The map's window, degrees: centre and half widths east and north.
+struct View {
+    cx: f64,
+    cy: f64,
+    half_e: f64,
+    half_n: f64,
+}
+
+impl View {
+    /// Around every site and coverage circle with a small margin, so no
+    /// circle is cut off at the frame.
+    fn around(sites: &[Site], rings: &[Option<Vec<(f64, f64)>>]) -> View {
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        let all = sites
+            .iter()
+            .map(|s| (s.lon, s.lat))
+            .chain(rings.iter().flatten().flatten().copied());
+        for (x, y) in all {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        let lat0 = (y0 + y1) / 2.0;
+        let coslat = lat0.to_radians().cos().max(0.05);
+        // Equal scales east and north at the centre latitude (plate carree
+        // stretched by 1/cos): distances look like distances.
+        let half_n = ((y1 - y0) / 2.0).max((x1 - x0) / 2.0 * coslat).max(0.05) * 1.06;
+        let half_e = half_n / coslat;
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        View {
+            cx,
+            cy,
+            half_e,
+            half_n,
+        }
+    }
+}
+
+/// The chart in degrees with a faint graticule, labelled E/W and N/S so
+/// the reader can place the network without a base map.
+fn graticule<'a, 'b>(root: &'a Area<'b>, v: &View) -> Result<Chart<'a, 'b>, ReportError> {
+    let mut chart = ChartBuilder::on(root)
+        .margin(10)
+        .x_label_area_size(24)
+        .y_label_area_size(50)
+        .build_cartesian_2d(
+            (v.cx - v.half_e)..(v.cx + v.half_e),
+            (v.cy - v.half_n)..(v.cy + v.half_n),
+        )
+        .map_err(err("site map"))?;
+    chart
+        .configure_mesh()
+        .x_labels(6)
+        .y_labels(6)
+        .x_label_formatter(&|v| degrees(lon_near(*v, 0.0), 'E', 'W'))
+        .y_label_formatter(&|v| degrees(*v, 'N', 'S'))
+        .label_style(("sans-serif", 11))
+        .light_line_style(RGBColor(242, 242, 242))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()
+        .map_err(err("site map"))?;
+    Ok(chart)
+}
+
+/// Coverage circles first, faintly filled in the group's colour, so that
+/// everything else is drawn over them and overlaps show as darker areas.
+fn draw_coverage(
+    chart: &mut Chart,
+    sites: &[Site],
+    rings: &[Option<Vec<(f64, f64)>>],
+    colour_of: &dyn Fn(&str) -> RGBColor,
+) -> Result<(), ReportError> {
+    for (s, ring) in sites.iter().zip(rings) {
+        if let Some(ring) = ring {
+            let c = colour_of(s.id);
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    ring.clone(),
+                    c.mix(0.05).filled(),
+                )))
+                .map_err(err("site map"))?;
+            chart
+                .draw_series(LineSeries::new(
+                    ring.iter().copied(),
+                    c.mix(0.5).stroke_width(1),
+                ))
+                .map_err(err("site map"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The pairs as edges between the sites' pixels `px`, widths by weight
+/// relative to the heaviest; weak links dashed red so they cannot be taken
+/// for overlap.
+fn draw_links(
+    root: &Area,
+    report: &Report,
+    px: &BTreeMap<&str, (f64, f64)>,
+) -> Result<(), ReportError> {
+    let weak: Vec<(&str, &str)> = report
+        .groups
+        .iter()
+        .flat_map(|g| g.weak_links.iter().map(|[a, b]| (a.as_str(), b.as_str())))
+        .collect();
+    let wmax = report.pairs.iter().fold(0.0f64, |m, p| m.max(p.weight));
+    let label_edges = report.pairs.len() <= MAX_EDGE_LABELS;
+    // Weak links last, so no overlap edge is drawn over them.
+    let mut pairs: Vec<_> = report.pairs.iter().collect();
+    pairs.sort_by_key(|p| weak.contains(&(p.a.as_str(), p.b.as_str())));
+    for p in pairs {
+        let (Some(&a), Some(&b)) = (px.get(p.a.as_str()), px.get(p.b.as_str())) else {
+            continue;
+        };
+        let others: Vec<(f64, f64)> = px
+            .iter()
+            .filter(|(id, _)| **id != p.a && **id != p.b)
+            .map(|(_, &q)| q)
+            .collect();
+        let path = edge_path(a, b, &others);
+        let ipath: Vec<(i32, i32)> = path
+            .iter()
+            .map(|&(x, y)| (x.round() as i32, y.round() as i32))
+            .collect();
+        let is_weak = weak.contains(&(p.a.as_str(), p.b.as_str()));
+        let width = if wmax > 0.0 {
+            1 + (6.0 * p.weight / wmax).round() as u32
+        } else {
+            1
+        };
+        if is_weak {
+            root.draw(&DashedPathElement::new(
+                ipath.clone(),
+                9,
+                5,
+                WEAK.stroke_width(width.max(3)),
+            ))
+            .map_err(err("site map"))?;
+        } else {
+            root.draw(&PathElement::new(
+                ipath.clone(),
+                RGBColor(90, 90, 90).mix(0.8).stroke_width(width),
+            ))
+            .map_err(err("site map"))?;
+        }
+        if label_edges || is_weak {
+            draw_edge_label(root, &ipath, p.weight, is_weak)?;
+        }
+    }
+    Ok(())
+}
+
+/// The weight at the edge's middle; a weak link's says "weak" too, since
+/// it is written even when the other edges' weights are left to the table.
+fn draw_edge_label(
+    root: &Area,
+    ipath: &[(i32, i32)],
+    weight: f64,
+    is_weak: bool,
+) -> Result<(), ReportError> {
+    let mid = ipath[ipath.len() / 2];
+    let mid = if ipath.len() == 2 {
+        ((ipath[0].0 + ipath[1].0) / 2, (ipath[0].1 + ipath[1].1) / 2)
+    } else {
+        mid
+    };
+    let w = if weight < 10.0 {
+        format!("{:.1}", weight)
+    } else {
+        format!("{:.0}", weight)
+    };
+    let (text, colour) = if is_weak {
+        (format!("weak {w}"), WEAK)
+    } else {
+        (w, RGBColor(60, 60, 60))
+    };
+    root.draw(&Text::new(
+        text,
+        mid,
+        ("sans-serif", 11)
+            .into_font()
+            .color(&colour)
+            .pos(Pos::new(HPos::Center, VPos::Center)),
+    ))
+    .map_err(err("site map"))
+}
+
+/// The sites last, over the edges, with their ids where the labels
+/// collide least.
+fn draw_sites(
+    root: &Area,
+    sites: &[Site],
+    px: &BTreeMap<&str, (f64, f64)>,
+    colour_of: &dyn Fn(&str) -> RGBColor,
+) -> Result<(), ReportError> {
+    let pts: Vec<(f64, f64)> = sites.iter().map(|s| px[s.id]).collect();
+    let chars: Vec<usize> = sites.iter().map(|s| s.id.chars().count()).collect();
+    let labels = place_labels(&pts, &chars);
+    for ((s, &(x, y)), rect) in sites.iter().zip(&pts).zip(&labels) {
+        let (x, y) = (x.round() as i32, y.round() as i32);
+        root.draw(&Circle::new((x, y), 7, colour_of(s.id).filled()))
+            .map_err(err("site map"))?;
+        root.draw(&Circle::new((x, y), 7, BLACK.stroke_width(1)))
+            .map_err(err("site map"))?;
+        root.draw(&Text::new(
+            s.id.to_string(),
+            (rect.0.round() as i32, rect.3.round() as i32),
+            ("sans-serif", 14)
+                .into_font()
+                .style(FontStyle::Bold)
+                .into_text_style(root)
+                .pos(Pos::new(HPos::Left, VPos::Bottom)),
+        ))
+        .map_err(err("site map"))?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
