@@ -137,6 +137,8 @@ fn phi(tau: f64) -> SMatrix<f64, 2, 6> {
     ])
 }
 
+/// A plot projected once with the corrections in force: the robust fit
+/// reweights these without going back to polar coordinates.
 struct Prepared {
     tau: f64,
     xy: Vector2<f64>,
@@ -156,8 +158,45 @@ pub(super) fn reduce(
         return Err(Dropped::SingleSensor);
     }
     let t_ref = plots[n / 2].time_ns;
-    // Plane positions with the corrections in force, for the robust fit.
-    let mut prep = Vec::with_capacity(n);
+    let mut prep = prepare(plots, sensors, t_ref, cfg)?;
+    let mut theta = robust_fit(&mut prep, cfg)?;
+    let sensors_kept = kept_sensors(plots, &prep, cfg)?;
+    let (rejected, used_n) = check_fit(plots, &mut prep, &sensors_kept, &theta, cfg)?;
+    let model = Linearisation {
+        plots,
+        prep: &prep,
+        sensors,
+        kept: &sensors_kept,
+        mode_c_slots: mode_c_slots(plots, &prep, &sensors_kept),
+        cfg,
+    };
+    let sys = model.relinearise(&mut theta)?;
+    let red = eliminate(&sys)?;
+    let dof = 2.0 * used_n as f64 - 6.0 - if sys.has_free_height { 1.0 } else { 0.0 };
+    Ok(Reduced {
+        time_ns: t_ref,
+        sensors: sensors_kept,
+        n: red.n,
+        g: red.g,
+        c: red.c,
+        dof,
+        used: sys.used,
+        rejected,
+        q: red.q,
+        xy: [theta[0], theta[1]],
+    })
+}
+
+/// Plane positions with the corrections in force: the robust fit needs
+/// the plots where the online control put them, each with its plane
+/// covariance (range, azimuth and height uncertainty).
+fn prepare(
+    plots: &[SegPlot],
+    sensors: &[SensorModel],
+    t_ref: i64,
+    cfg: &RegistrationConfig,
+) -> Result<Vec<Prepared>, Dropped> {
+    let mut prep = Vec::with_capacity(plots.len());
     for p in plots {
         let sm = &sensors[p.sensor as usize];
         let [dr0, k0, th0, dt0] = p.corr;
@@ -188,13 +227,19 @@ pub(super) fn reduce(
             weight: 1.0,
         });
     }
-    // Iteratively reweighted fit of the quadratic (Huber weights on the
-    // Mahalanobis distance, gross outliers rejected).
+    Ok(prep)
+}
+
+/// Iteratively reweighted fit of the quadratic (Huber weights on the
+/// Mahalanobis distance, gross outliers rejected): the trajectory the
+/// model is linearised at must not follow a few bad plots. Leaves the
+/// final weights in `prep`.
+fn robust_fit(prep: &mut [Prepared], cfg: &RegistrationConfig) -> Result<Vector6<f64>, Dropped> {
     let mut theta = Vector6::<f64>::zeros();
     for it in 0..5 {
         let mut m = Matrix6::<f64>::zeros();
         let mut b = Vector6::<f64>::zeros();
-        for q in &prep {
+        for q in prep.iter() {
             if q.weight == 0.0 {
                 continue;
             }
@@ -216,13 +261,22 @@ pub(super) fn reduce(
             q.weight = huber(d, cfg.huber_k, cfg.reject_sigmas);
         }
     }
-    // Per-sensor plot counts after the robust weights; sensors with too few
-    // plots leave the segment.
+    Ok(theta)
+}
+
+/// Per-sensor plot counts after the robust weights; sensors with too few
+/// plots leave the segment, and a segment left with one sensor says
+/// nothing about biases (the trajectory absorbs them).
+fn kept_sensors(
+    plots: &[SegPlot],
+    prep: &[Prepared],
+    cfg: &RegistrationConfig,
+) -> Result<Vec<SensorIdx>, Dropped> {
     let mut slots: Vec<SensorIdx> = plots.iter().map(|p| p.sensor).collect();
     slots.sort_unstable();
     slots.dedup();
     let mut counts = vec![0u64; slots.len()];
-    for (p, q) in plots.iter().zip(&prep) {
+    for (p, q) in plots.iter().zip(prep) {
         if q.weight > 0.0 {
             counts[slots.binary_search(&p.sensor).unwrap()] += 1;
         }
@@ -234,12 +288,25 @@ pub(super) fn reduce(
     if keep.iter().filter(|&&k| k).count() < 2 {
         return Err(Dropped::SingleSensor);
     }
-    let sensors_kept: Vec<SensorIdx> = slots
+    Ok(slots
         .iter()
         .zip(&keep)
         .filter(|(_, &k)| k)
         .map(|(&s, _)| s)
-        .collect();
+        .collect())
+}
+
+/// Gives the plots of sensors that left the segment zero weight and
+/// refuses a fit the quadratic does not describe, before any work on the
+/// polar model. Returns the plots the robust fit rejected and the plots
+/// used.
+fn check_fit(
+    plots: &[SegPlot],
+    prep: &mut [Prepared],
+    kept: &[SensorIdx],
+    theta: &Vector6<f64>,
+    cfg: &RegistrationConfig,
+) -> Result<(u64, usize), Dropped> {
     let mut rejected = 0u64;
     let mut chi2 = 0.0;
     let mut used_n = 0usize;
@@ -248,7 +315,7 @@ pub(super) fn reduce(
             rejected += 1;
             continue;
         }
-        if sensors_kept.binary_search(&p.sensor).is_err() {
+        if kept.binary_search(&p.sensor).is_err() {
             q.weight = 0.0;
             continue;
         }
@@ -260,216 +327,366 @@ pub(super) fn reduce(
     if dof_fit <= 0.0 || chi2 / dof_fit > cfg.max_segment_chi2 {
         return Err(Dropped::Misfit);
     }
+    Ok((rejected, used_n))
+}
 
-    // The linearised polar model at the fitted trajectory, relinearised
-    // (Gauss-Newton on the trajectory and the segment height offset at the
-    // biases in force) while the height offset moves: a height-less plot's
-    // slant range is far from linear in a height error of kilometres.
-    let m = sensors_kept.len();
-    let dim = NTRAJ + NPAR * m;
-    let deg = std::f64::consts::PI / 180.0;
-    let mut h_shift = 0.0f64;
-    let mut iteration = 0;
-    // Slots of the sensors whose Mode C plots are in the segment.
-    let mode_c_slots: Vec<usize> = (0..m)
+/// Slots of the sensors whose Mode C plots are in the segment: the
+/// tracker's height of a height-less plot carries their barometric error.
+fn mode_c_slots(plots: &[SegPlot], prep: &[Prepared], kept: &[SensorIdx]) -> Vec<usize> {
+    (0..kept.len())
         .filter(|&j| {
             plots
                 .iter()
-                .zip(&prep)
-                .any(|(p, q)| q.weight > 0.0 && p.mode_c_m.is_some() && p.sensor == sensors_kept[j])
+                .zip(prep)
+                .any(|(p, q)| q.weight > 0.0 && p.mode_c_m.is_some() && p.sensor == kept[j])
         })
-        .collect();
-    // Scratch of the sparse rows: (column, Jacobian) and W times it.
-    let mut cols: Vec<(usize, [f64; 2])> = Vec::with_capacity(NTRAJ + NPAR + m);
-    let mut weighted: Vec<[f64; 2]> = Vec::with_capacity(NTRAJ + NPAR + m);
-    let (mat, rhs, cross, c, used, has_free_height) = loop {
-        iteration += 1;
-        let mut mat = vec![0.0; dim * dim];
-        let mut rhs = vec![0.0; dim];
-        // Cross terms with a height error of the Mode C heights.
-        let mut cross = vec![0.0; dim];
-        // Trajectory rows of the right-hand side at the biases in force.
-        let mut rhs_rel = [0.0; NTRAJ];
-        let mut c = 0.0;
-        let mut used = vec![0u64; m];
-        let mut hs_info = 0.0f64;
-        let mut has_free_height = false;
-        for (p, q) in plots.iter().zip(&prep) {
+        .collect()
+}
+
+/// The segment's normal equations, trajectory (`NTRAJ`) then `NPAR` per
+/// kept sensor, with what the Gauss-Newton step on the trajectory and the
+/// trajectory's elimination need besides.
+struct System {
+    dim: usize,
+    /// Row-major `dim x dim`.
+    mat: Vec<f64>,
+    rhs: Vec<f64>,
+    /// Cross terms with a height error of the Mode C heights.
+    cross: Vec<f64>,
+    /// Trajectory rows of the right-hand side at the biases in force.
+    rhs_rel: [f64; NTRAJ],
+    c: f64,
+    used: Vec<u64>,
+    hs_info: f64,
+    has_free_height: bool,
+}
+
+/// One plot's linearised equations. The residual is kept twice: at the
+/// biases in force (`y`, for the trajectory's relinearisation) and
+/// absolute (`y_abs`, for the biases), so the estimate does not depend on
+/// the corrections in force.
+struct PlotRows {
+    /// Jacobian rows: trajectory (`NTRAJ`) then this sensor's `NPAR` biases.
+    a: SMatrix<f64, 2, { NTRAJ + NPAR }>,
+    /// Robust-weighted inverse covariance.
+    w: Matrix2<f64>,
+    y: Vector2<f64>,
+    y_abs: Vector2<f64>,
+    g_up: Vector2<f64>,
+    mode_c: bool,
+    /// Prior information on the segment height offset from a plot
+    /// without Mode C (`None` for a Mode C plot).
+    height_info: Option<f64>,
+}
+
+/// Scratch of the sparse rows, (column, Jacobian) and W times it, kept
+/// across plots and passes to avoid an allocation per plot.
+struct Scratch {
+    cols: Vec<(usize, [f64; 2])>,
+    weighted: Vec<[f64; 2]>,
+}
+
+/// What stays fixed while the trajectory is relinearised, so that a pass
+/// over the plots only takes the trajectory and the height offset.
+struct Linearisation<'a> {
+    plots: &'a [SegPlot],
+    prep: &'a [Prepared],
+    sensors: &'a [SensorModel],
+    kept: &'a [SensorIdx],
+    mode_c_slots: Vec<usize>,
+    cfg: &'a RegistrationConfig,
+}
+
+impl Linearisation<'_> {
+    /// The linearised polar model at the fitted trajectory, relinearised
+    /// (Gauss-Newton on the trajectory and the segment height offset at
+    /// the biases in force) while the height offset moves: a height-less
+    /// plot's slant range is far from linear in a height error of
+    /// kilometres. Updates `theta`.
+    fn relinearise(&self, theta: &mut Vector6<f64>) -> Result<System, Dropped> {
+        let m = self.kept.len();
+        let mut h_shift = 0.0f64;
+        let mut iteration = 0;
+        let mut scratch = Scratch {
+            cols: Vec::with_capacity(NTRAJ + NPAR + m),
+            weighted: Vec::with_capacity(NTRAJ + NPAR + m),
+        };
+        loop {
+            iteration += 1;
+            let sys = self.assemble(theta, h_shift, &mut scratch)?;
+            if !sys.has_free_height || iteration >= 4 {
+                return Ok(sys);
+            }
+            let dim = sys.dim;
+            let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| sys.mat[i * dim + j]);
+            let Some(ch) = maa.cholesky() else {
+                return Err(Dropped::Degenerate);
+            };
+            let step = ch.solve(&SVector::<f64, NTRAJ>::from_column_slice(&sys.rhs_rel));
+            for i in 0..6 {
+                theta[i] += step[i];
+            }
+            h_shift += step[6];
+            if step[6].abs() < 10.0 {
+                return Ok(sys);
+            }
+        }
+    }
+
+    /// One pass over the plots at trajectory `theta` and height offset
+    /// `h_shift`: each relinearisation rebuilds the whole system.
+    fn assemble(
+        &self,
+        theta: &Vector6<f64>,
+        h_shift: f64,
+        scratch: &mut Scratch,
+    ) -> Result<System, Dropped> {
+        let m = self.kept.len();
+        let dim = NTRAJ + NPAR * m;
+        let mut sys = System {
+            dim,
+            mat: vec![0.0; dim * dim],
+            rhs: vec![0.0; dim],
+            cross: vec![0.0; dim],
+            rhs_rel: [0.0; NTRAJ],
+            c: 0.0,
+            used: vec![0u64; m],
+            hs_info: 0.0,
+            has_free_height: false,
+        };
+        for (p, q) in self.plots.iter().zip(self.prep) {
             if q.weight == 0.0 {
                 continue;
             }
-            let slot = sensors_kept.binary_search(&p.sensor).unwrap();
-            used[slot] += 1;
-            let sm = &sensors[p.sensor as usize];
-            let [dr0, k0, th0, dt0] = p.corr;
-            let f = phi(q.tau);
-            let xy = f * theta;
-            let v = Vector2::new(theta[2] + theta[4] * q.tau, theta[3] + theta[5] * q.tau);
-            let h_now = if p.mode_c_m.is_some() {
-                q.h0
-            } else {
-                feasible_alt(sm.site_alt_m, p.range_m, q.h0 + h_shift)
-            };
-            let (polar, h, g_up) = sm.geom.polar_from_plane_with_height(&xy, h_now);
-            let rho = polar.range_m;
-            let scale = 1.0 + k0 * 1e-6;
-            let y = Vector2::new(
-                p.range_m - (scale * rho + dr0),
-                wrap_pi(p.azimuth_rad - (polar.azimuth_rad + th0)),
-            );
-            let mode_c = p.mode_c_m.is_some();
-            let var_c = if mode_c {
-                cfg.mode_c_sigma_m * cfg.mode_c_sigma_m
-            } else {
-                cfg.height_variation_sigma_m * cfg.height_variation_sigma_m
-            };
-            let r = Matrix2::new(
-                sm.sigma_range_m * sm.sigma_range_m,
-                0.0,
-                0.0,
-                sm.sigma_azimuth_rad * sm.sigma_azimuth_rad,
-            ) + g_up * g_up.transpose() * var_c;
-            let Some(w) = r.try_inverse() else {
-                return Err(Dropped::Degenerate);
-            };
-            let w = w * q.weight;
-            // Jacobian rows: trajectory (7) then this sensor's NPAR biases.
-            let hf = h * f * scale;
-            let mut a = SMatrix::<f64, 2, { NTRAJ + NPAR }>::zeros();
-            for col in 0..6 {
-                a[(0, col)] = hf[(0, col)];
-                a[(1, col)] = hf[(1, col)];
+            let slot = self.kept.binary_search(&p.sensor).unwrap();
+            sys.used[slot] += 1;
+            let sm = &self.sensors[p.sensor as usize];
+            let rows = linearise(p, q, sm, theta, h_shift, self.cfg)?;
+            if let Some(info) = rows.height_info {
+                sys.has_free_height = true;
+                sys.hs_info = sys.hs_info.max(info);
             }
-            if !mode_c {
-                a[(0, 6)] = g_up[0];
-                a[(1, 6)] = g_up[1];
-                has_free_height = true;
-                let s = if p.alt_measured {
-                    cfg.height_track_sigma_m
-                } else {
-                    cfg.height_default_sigma_m
-                };
-                hs_info = hs_info.max(1.0 / (s * s));
-            }
-            let hv = h * v * 1e-3;
-            let b_cols: [[f64; 2]; NPAR] = [
-                [1.0, 0.0],
-                [rho * 1e-6, 0.0],
-                [0.0, 1e-3 * deg],
-                [-hv[0], -hv[1]],
-                if mode_c {
-                    [-g_up[0], -g_up[1]]
-                } else {
-                    [0.0, 0.0]
-                },
-            ];
-            for (k, col) in b_cols.iter().enumerate() {
-                a[(0, NTRAJ + k)] = col[0];
-                a[(1, NTRAJ + k)] = col[1];
-            }
-            let b0 = [dr0, k0, th0 / deg * 1e3, dt0 * 1e3, 0.0];
-            let mut y_abs = y;
-            for k in 0..NPAR {
-                y_abs[0] += b_cols[k][0] * b0[k];
-                y_abs[1] += b_cols[k][1] * b0[k];
-            }
-            if !(y_abs[0].is_finite() && y_abs[1].is_finite() && a.iter().all(|v| v.is_finite())) {
-                return Err(Dropped::Degenerate);
-            }
-            c += (y_abs.transpose() * w * y_abs)[(0, 0)];
+            sys.c += (rows.y_abs.transpose() * rows.w * rows.y_abs)[(0, 0)];
             let base = NTRAJ + NPAR * slot;
-            let map = |i: usize| if i < NTRAJ { i } else { base + i - NTRAJ };
-            if !mode_c && p.alt_measured && !mode_c_slots.is_empty() {
-                // The tracker's height of a height-less plot is the target's
-                // Mode C, which carries the barometric error that the Mode C
-                // sensors of this segment estimate: H = alt - mean(dh_j).
-                // The row reaches other sensors' columns: sparse columns.
-                cols.clear();
-                for i in 0..NTRAJ + NPAR {
-                    cols.push((map(i), [a[(0, i)], a[(1, i)]]));
-                }
-                let share = 1.0 / mode_c_slots.len() as f64;
-                for &j in &mode_c_slots {
-                    let col = NTRAJ + NPAR * j + Param::Height as usize;
-                    let d = [-g_up[0] * share, -g_up[1] * share];
-                    match cols.iter_mut().find(|(c, _)| *c == col) {
-                        Some((_, v)) => {
-                            v[0] += d[0];
-                            v[1] += d[1];
-                        }
-                        None => cols.push((col, d)),
-                    }
-                }
-                weighted.clear();
-                weighted.extend(cols.iter().map(|&(_, v)| {
-                    [
-                        w[(0, 0)] * v[0] + w[(1, 0)] * v[1],
-                        w[(0, 1)] * v[0] + w[(1, 1)] * v[1],
-                    ]
-                }));
-                for (k, &(ci, _)) in cols.iter().enumerate() {
-                    let wk = weighted[k];
-                    rhs[ci] += wk[0] * y_abs[0] + wk[1] * y_abs[1];
-                    cross[ci] -= wk[0] * g_up[0] + wk[1] * g_up[1];
-                    if ci < NTRAJ {
-                        rhs_rel[ci] += wk[0] * y[0] + wk[1] * y[1];
-                    }
-                    let row = ci * dim;
-                    for &(cj, vj) in cols.iter() {
-                        mat[row + cj] += wk[0] * vj[0] + wk[1] * vj[1];
-                    }
-                }
-                continue;
-            }
-            let aw = a.transpose() * w;
-            let local = aw * a;
-            let lrhs = aw * y_abs;
-            let lrel = aw * y;
-            let lcross = if mode_c || p.alt_measured {
-                -(aw * g_up)
+            if !rows.mode_c && p.alt_measured && !self.mode_c_slots.is_empty() {
+                sys.add_shared_height(&rows, base, &self.mode_c_slots, scratch);
             } else {
-                SVector::<f64, { NTRAJ + NPAR }>::zeros()
-            };
-            for i in 0..NTRAJ {
-                rhs_rel[i] += lrel[i];
-            }
-            // Scatter: local index -> global index in the segment system.
-            for i in 0..NTRAJ + NPAR {
-                let gi = map(i);
-                rhs[gi] += lrhs[i];
-                cross[gi] += lcross[i];
-                for j in 0..NTRAJ + NPAR {
-                    mat[gi * dim + map(j)] += local[(i, j)];
-                }
+                sys.add_local(&rows, base, p.alt_measured);
             }
         }
         // Segment height offset: prior on the whole offset (or pinned when
         // every plot has Mode C).
-        if has_free_height {
-            mat[6 * dim + 6] += hs_info;
-            rhs[6] -= hs_info * h_shift;
-            rhs_rel[6] -= hs_info * h_shift;
+        if sys.has_free_height {
+            sys.mat[6 * dim + 6] += sys.hs_info;
+            sys.rhs[6] -= sys.hs_info * h_shift;
+            sys.rhs_rel[6] -= sys.hs_info * h_shift;
         } else {
-            mat[6 * dim + 6] += 1.0;
+            sys.mat[6 * dim + 6] += 1.0;
         }
-        if !has_free_height || iteration >= 4 {
-            break (mat, rhs, cross, c, used, has_free_height);
-        }
-        let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| mat[i * dim + j]);
-        let Some(ch) = maa.cholesky() else {
-            return Err(Dropped::Degenerate);
-        };
-        let step = ch.solve(&SVector::<f64, NTRAJ>::from_column_slice(&rhs_rel));
-        for i in 0..6 {
-            theta[i] += step[i];
-        }
-        h_shift += step[6];
-        if step[6].abs() < 10.0 {
-            break (mat, rhs, cross, c, used, has_free_height);
-        }
-    };
+        Ok(sys)
+    }
+}
 
-    // Eliminate the trajectory: N = Mbb - Mba Maa^-1 Mab.
+/// Local index (trajectory, then the plot's sensor's biases) to index in
+/// the segment system, for the sensor whose biases start at `base`.
+fn global(i: usize, base: usize) -> usize {
+    if i < NTRAJ {
+        i
+    } else {
+        base + i - NTRAJ
+    }
+}
+
+impl System {
+    /// A plot whose row reaches only its own sensor's biases: a dense
+    /// local block, scattered.
+    fn add_local(&mut self, r: &PlotRows, base: usize, alt_measured: bool) {
+        let dim = self.dim;
+        let aw = r.a.transpose() * r.w;
+        let local = aw * r.a;
+        let lrhs = aw * r.y_abs;
+        let lrel = aw * r.y;
+        let lcross = if r.mode_c || alt_measured {
+            -(aw * r.g_up)
+        } else {
+            SVector::<f64, { NTRAJ + NPAR }>::zeros()
+        };
+        for i in 0..NTRAJ {
+            self.rhs_rel[i] += lrel[i];
+        }
+        // Scatter: local index -> global index in the segment system.
+        for i in 0..NTRAJ + NPAR {
+            let gi = global(i, base);
+            self.rhs[gi] += lrhs[i];
+            self.cross[gi] += lcross[i];
+            for j in 0..NTRAJ + NPAR {
+                self.mat[gi * dim + global(j, base)] += local[(i, j)];
+            }
+        }
+    }
+
+    /// The tracker's height of a height-less plot is the target's Mode C,
+    /// which carries the barometric error that the Mode C sensors of this
+    /// segment estimate: H = alt - mean(dh_j). The row reaches other
+    /// sensors' columns: sparse columns.
+    fn add_shared_height(
+        &mut self,
+        r: &PlotRows,
+        base: usize,
+        mode_c_slots: &[usize],
+        scratch: &mut Scratch,
+    ) {
+        let dim = self.dim;
+        let (a, w, g_up) = (&r.a, &r.w, &r.g_up);
+        let cols = &mut scratch.cols;
+        cols.clear();
+        for i in 0..NTRAJ + NPAR {
+            cols.push((global(i, base), [a[(0, i)], a[(1, i)]]));
+        }
+        let share = 1.0 / mode_c_slots.len() as f64;
+        for &j in mode_c_slots {
+            let col = NTRAJ + NPAR * j + Param::Height as usize;
+            let d = [-g_up[0] * share, -g_up[1] * share];
+            match cols.iter_mut().find(|(c, _)| *c == col) {
+                Some((_, v)) => {
+                    v[0] += d[0];
+                    v[1] += d[1];
+                }
+                None => cols.push((col, d)),
+            }
+        }
+        let weighted = &mut scratch.weighted;
+        weighted.clear();
+        weighted.extend(cols.iter().map(|&(_, v)| {
+            [
+                w[(0, 0)] * v[0] + w[(1, 0)] * v[1],
+                w[(0, 1)] * v[0] + w[(1, 1)] * v[1],
+            ]
+        }));
+        for (k, &(ci, _)) in cols.iter().enumerate() {
+            let wk = weighted[k];
+            self.rhs[ci] += wk[0] * r.y_abs[0] + wk[1] * r.y_abs[1];
+            self.cross[ci] -= wk[0] * g_up[0] + wk[1] * g_up[1];
+            if ci < NTRAJ {
+                self.rhs_rel[ci] += wk[0] * r.y[0] + wk[1] * r.y[1];
+            }
+            let row = ci * dim;
+            for &(cj, vj) in cols.iter() {
+                self.mat[row + cj] += wk[0] * vj[0] + wk[1] * vj[1];
+            }
+        }
+    }
+}
+
+/// One plot's equations on the raw reported measurement at the trajectory
+/// `theta` (module doc): the biases enter exactly, the trajectory and the
+/// polar mapping linearised.
+fn linearise(
+    p: &SegPlot,
+    q: &Prepared,
+    sm: &SensorModel,
+    theta: &Vector6<f64>,
+    h_shift: f64,
+    cfg: &RegistrationConfig,
+) -> Result<PlotRows, Dropped> {
+    let deg = std::f64::consts::PI / 180.0;
+    let [dr0, k0, th0, dt0] = p.corr;
+    let f = phi(q.tau);
+    let xy = f * theta;
+    let v = Vector2::new(theta[2] + theta[4] * q.tau, theta[3] + theta[5] * q.tau);
+    let h_now = if p.mode_c_m.is_some() {
+        q.h0
+    } else {
+        feasible_alt(sm.site_alt_m, p.range_m, q.h0 + h_shift)
+    };
+    let (polar, h, g_up) = sm.geom.polar_from_plane_with_height(&xy, h_now);
+    let rho = polar.range_m;
+    let scale = 1.0 + k0 * 1e-6;
+    let y = Vector2::new(
+        p.range_m - (scale * rho + dr0),
+        wrap_pi(p.azimuth_rad - (polar.azimuth_rad + th0)),
+    );
+    let mode_c = p.mode_c_m.is_some();
+    let var_c = if mode_c {
+        cfg.mode_c_sigma_m * cfg.mode_c_sigma_m
+    } else {
+        cfg.height_variation_sigma_m * cfg.height_variation_sigma_m
+    };
+    let r = Matrix2::new(
+        sm.sigma_range_m * sm.sigma_range_m,
+        0.0,
+        0.0,
+        sm.sigma_azimuth_rad * sm.sigma_azimuth_rad,
+    ) + g_up * g_up.transpose() * var_c;
+    let Some(w) = r.try_inverse() else {
+        return Err(Dropped::Degenerate);
+    };
+    let w = w * q.weight;
+    let hf = h * f * scale;
+    let mut a = SMatrix::<f64, 2, { NTRAJ + NPAR }>::zeros();
+    for col in 0..6 {
+        a[(0, col)] = hf[(0, col)];
+        a[(1, col)] = hf[(1, col)];
+    }
+    let mut height_info = None;
+    if !mode_c {
+        a[(0, 6)] = g_up[0];
+        a[(1, 6)] = g_up[1];
+        let s = if p.alt_measured {
+            cfg.height_track_sigma_m
+        } else {
+            cfg.height_default_sigma_m
+        };
+        height_info = Some(1.0 / (s * s));
+    }
+    let hv = h * v * 1e-3;
+    let b_cols: [[f64; 2]; NPAR] = [
+        [1.0, 0.0],
+        [rho * 1e-6, 0.0],
+        [0.0, 1e-3 * deg],
+        [-hv[0], -hv[1]],
+        if mode_c {
+            [-g_up[0], -g_up[1]]
+        } else {
+            [0.0, 0.0]
+        },
+    ];
+    for (k, col) in b_cols.iter().enumerate() {
+        a[(0, NTRAJ + k)] = col[0];
+        a[(1, NTRAJ + k)] = col[1];
+    }
+    let b0 = [dr0, k0, th0 / deg * 1e3, dt0 * 1e3, 0.0];
+    let mut y_abs = y;
+    for k in 0..NPAR {
+        y_abs[0] += b_cols[k][0] * b0[k];
+        y_abs[1] += b_cols[k][1] * b0[k];
+    }
+    if !(y_abs[0].is_finite() && y_abs[1].is_finite() && a.iter().all(|v| v.is_finite())) {
+        return Err(Dropped::Degenerate);
+    }
+    Ok(PlotRows {
+        a,
+        w,
+        y,
+        y_abs,
+        g_up,
+        mode_c,
+        height_info,
+    })
+}
+
+/// The segment's contribution in the biases alone.
+struct Eliminated {
+    n: Vec<f64>,
+    g: Vec<f64>,
+    q: Vec<f64>,
+    c: f64,
+}
+
+/// Eliminate the trajectory: N = Mbb - Mba Maa^-1 Mab. The trajectory is
+/// the segment's own; only the bias block can be summed over segments.
+fn eliminate(sys: &System) -> Result<Eliminated, Dropped> {
+    let (mat, rhs, cross, dim) = (&sys.mat, &sys.rhs, &sys.cross, sys.dim);
     let maa = SMatrix::<f64, NTRAJ, NTRAJ>::from_fn(|i, j| mat[i * dim + j]);
     let Some(ch) = maa.cholesky() else {
         return Err(Dropped::Degenerate);
@@ -495,28 +712,24 @@ pub(super) fn reduce(
             nred[i * nb + j] = mat[(NTRAJ + i) * dim + NTRAJ + j] - row_a.dot(&sol[j]);
         }
     }
-    // Exact symmetry (the two triangles are computed in different orders).
-    for i in 0..nb {
-        for j in 0..i {
-            let v = 0.5 * (nred[i * nb + j] + nred[j * nb + i]);
-            nred[i * nb + j] = v;
-            nred[j * nb + i] = v;
-        }
-    }
-    let c_red = c - ra.dot(&x_a);
-    let dof = 2.0 * used_n as f64 - 6.0 - if has_free_height { 1.0 } else { 0.0 };
-    Ok(Reduced {
-        time_ns: t_ref,
-        sensors: sensors_kept,
+    symmetrise(&mut nred, nb);
+    Ok(Eliminated {
         n: nred,
         g,
-        c: c_red,
-        dof,
-        used,
-        rejected,
         q,
-        xy: [theta[0], theta[1]],
+        c: sys.c - ra.dot(&x_a),
     })
+}
+
+/// Exact symmetry (the two triangles are computed in different orders).
+fn symmetrise(n: &mut [f64], nb: usize) {
+    for i in 0..nb {
+        for j in 0..i {
+            let v = 0.5 * (n[i * nb + j] + n[j * nb + i]);
+            n[i * nb + j] = v;
+            n[j * nb + i] = v;
+        }
+    }
 }
 
 fn height_variance(p: &SegPlot, cfg: &RegistrationConfig) -> f64 {

@@ -379,247 +379,50 @@ pub fn solve(
     // loose, so the moment estimate stays unbiased).
     let field_sigma_m = cfg.height_field_sigma_m.unwrap_or_else(|| {
         sol.as_ref().map_or(0.0, |so| {
-            let dof = prob.dof - active_params(&prob) as f64;
-            let s2 = if dof > 0.0 {
-                (prob.chi2(so, &[]) / dof).max(1.0)
-            } else {
-                1.0
-            };
-            estimated_field_sigma(&prob, so, s2)
+            estimated_field_sigma(&prob, so, variance_factor(&prob, so))
         })
     });
-    // The height nuisance stays free only where it does not blur the range
-    // offset beyond the allowed inflation; elsewhere it is tied to the free
-    // sensors' mean with that spread.
     if let Some(so) = &sol {
-        let mut changed = false;
-        for i in 0..s {
-            if !prob.free_height(i) {
-                continue;
-            }
-            let (r, h) = (
-                index(i as SensorIdx, Param::RangeOffset as usize),
-                index(i as SensorIdx, Param::Height as usize),
-            );
-            let (vr, vh, vrh) = (so.cov[(r, r)], so.cov[(h, h)], so.cov[(r, h)]);
-            let cond = (vr - vrh * vrh / vh).max(0.0);
-            if vr > cfg.max_height_inflation.powi(2) * cond {
-                prob.tied_height[i] = true;
-                changed = true;
-            }
-        }
-        if changed {
+        if tie_loose_heights(&mut prob, so, cfg) {
             prob.tie_sigma_m = field_sigma_m.max(PINNED_SIGMA);
             sol = prob.solve(&[]);
         }
     }
-    let mut extras: Vec<Extra> = Vec::new();
-    let mut s2 = 1.0;
-    if let Some(so) = &sol {
-        let dof = prob.dof - active_params(&prob) as f64;
-        if dof > 0.0 {
-            s2 = (prob.chi2(so, &extras) / dof).max(1.0);
+    let mut s2 = sol.as_ref().map_or(1.0, |so| variance_factor(&prob, so));
+    let (sol, extras) = match sol {
+        Some(so) => {
+            let (so, extras) = search_steps(&prob, so, s2, cfg);
+            (Some(so), extras)
         }
-    }
-    // Greedy change-point search: the most significant step first, then
-    // the rest given it.
-    if let Some(mut so) = sol.take() {
-        for _ in 0..(2 * s) {
-            let Some(best) = best_step(&prob, &so, &extras, s2, cfg) else {
-                break;
-            };
-            let mut trial = extras.clone();
-            trial.extend(best);
-            match prob.solve(&trial) {
-                Some(ns) => {
-                    extras = trial;
-                    so = ns;
-                }
-                None => break,
-            }
-        }
-        sol = Some(so);
-    }
+        None => (None, Vec::new()),
+    };
     let chi2 = sol.as_ref().map_or(0.0, |so| prob.chi2(so, &extras));
     let dof = prob.dof - active_params(&prob) as f64 - extras.len() as f64;
     if dof > 0.0 {
         s2 = (chi2 / dof).max(1.0);
     }
     let gauge = clock_gauge(s, groups, reference);
-    let group_of: Vec<Option<&GaugeGroup>> = (0..s)
-        .map(|i| {
-            groups
-                .iter()
-                .find(|g| g.sensors.contains(&(i as SensorIdx)))
-        })
-        .collect();
-
-    // Reported combinations (end state: base plus every step).
-    let end_combo = |i: usize, k: usize| -> Option<Combo> {
-        let mut c: Combo = if k == Param::Time as usize {
-            gauge[i]
-                .as_ref()?
-                .iter()
-                .map(|&(j, w)| (index(j as SensorIdx, k), w))
-                .collect()
-        } else {
-            vec![(index(i as SensorIdx, k), 1.0)]
-        };
-        let base: Vec<(usize, f64)> = c.clone();
-        for (e, ex) in extras.iter().enumerate() {
-            for &(j, w) in &base {
-                if ex.param == j {
-                    c.push((p + e, w));
-                }
-            }
-        }
-        Some(c)
-    };
-    let start_combo = |i: usize, k: usize| -> Option<Combo> {
-        if k == Param::Time as usize {
-            Some(
-                gauge[i]
-                    .as_ref()?
-                    .iter()
-                    .map(|&(j, w)| (index(j as SensorIdx, k), w))
-                    .collect(),
-            )
-        } else {
-            Some(vec![(index(i as SensorIdx, k), 1.0)])
-        }
-    };
-    // Robust variance of a combination: the spread of its influence over
-    // the time bins.
-    let scores = sol
-        .as_ref()
-        .map(|so| prob.scores(so, &extras))
-        .unwrap_or_default();
-    let sandwich = |so: &Solution, c: &Combo| -> f64 {
-        let kb = scores.len();
-        if kb < 2 {
-            return 0.0;
-        }
-        let row = cov_row(&so.cov, c, p + extras.len());
-        let mut v = 0.0;
-        for (key, r) in &scores {
-            let mut u: f64 = row[..p].iter().zip(r).map(|(a, b)| a * b).sum();
-            for (e, ex) in extras.iter().enumerate() {
-                if *key >= ex.from_bin {
-                    u += row[p + e] * r[ex.param];
-                }
-            }
-            v += u * u;
-        }
-        v * kb as f64 / (kb - 1) as f64
-    };
     let field = sol
         .as_ref()
         .map(|_| HeightField::new(&prob, field_sigma_m, cfg))
         .unwrap_or_default();
-    // The reported standard errors: the larger of the model's and the
-    // robust one, plus what the unmodelled regional height field can do.
-    let sigma_of = |so: &Solution, c: &Combo| -> f64 {
-        ((s2 * variance(&so.cov, c)).max(sandwich(so, c)) + field.variance(so, c, p)).sqrt()
-    };
-    // A change within the night: the static field cancels.
-    let change_sigma_of = |so: &Solution, c: &Combo| -> f64 {
-        (s2 * variance(&so.cov, c)).max(sandwich(so, c)).sqrt()
-    };
-    let limits = [
-        cfg.max_sigma_range_m,
-        cfg.max_sigma_gain_ppm,
-        cfg.max_sigma_azimuth_deg * 1e3,
-        cfg.max_sigma_time_ms,
-        f64::INFINITY,
-    ];
-    // Units of the reported values: m, ppm, deg, ms, m.
-    let unit = [1.0, 1.0, 1e-3, 1.0, 1.0];
-    let mut sensors_out = Vec::with_capacity(s);
-    for i in 0..s {
-        let mut vals: [Option<(f64, f64)>; NPAR] = [None; NPAR];
-        let mut reason: Option<String> = None;
-        if let Some(so) = &sol {
-            if prob.plots[i] > 0 {
-                for k in 0..NPAR {
-                    if k == Param::Height as usize && prob.pinned_height[i] {
-                        continue;
-                    }
-                    let Some(c) = end_combo(i, k) else {
-                        continue;
-                    };
-                    let sd = sigma_of(so, &c);
-                    if sd.is_finite() && sd <= limits[k] {
-                        vals[k] = Some((value(&so.x, &c) * unit[k], sd * unit[k]));
-                    }
-                }
-            }
-        }
-        let spatial_ok = vals[..3].iter().all(|v| v.is_some());
-        if prob.plots[i] == 0 {
-            reason = Some("no overlap".into());
-        } else if !spatial_ok {
-            reason = Some("too few samples".into());
-        } else if vals[Param::Time as usize].is_none() {
-            // The bias control's vocabulary (bias.json `reason`).
-            reason = Some(match group_of[i] {
-                Some(g) if g.loosely_coupled => "loosely coupled".into(),
-                _ => "no overlap".into(),
-            });
-        }
-        let get = |k: usize| vals[k].map(|v| v.0);
-        let sig = |k: usize| vals[k].map(|v| v.1);
-        sensors_out.push(SensorRegistration {
-            id: ids[i].clone(),
-            values: BiasValues {
-                range_offset_m: get(0),
-                range_offset_sigma_m: sig(0),
-                range_gain_ppm: get(1),
-                range_gain_sigma_ppm: sig(1),
-                azimuth_bias_deg: get(2),
-                azimuth_bias_sigma_deg: sig(2),
-                time_offset_ms: get(3),
-                time_offset_sigma_ms: sig(3),
-            },
-            height_offset_m: get(4),
-            height_offset_sigma_m: sig(4),
-            group: group_of[i].map(|g| g.id.clone()),
-            correctable: spatial_ok,
-            plots: prob.plots[i],
-            reason,
-        });
-    }
-    let mut steps = Vec::new();
-    if let Some(so) = &sol {
-        for (e, ex) in extras.iter().enumerate() {
-            let (i, k) = (ex.param / NPAR, ex.param % NPAR);
-            let (Some(cs), Some(ce)) = (start_combo(i, k), end_combo(i, k)) else {
-                continue;
-            };
-            let change: Combo = vec![(p + e, 1.0)];
-            let delta_sd = change_sigma_of(so, &change);
-            let time_ns = ex.from_bin * col.bin_ns;
-            steps.push(BiasStepOut {
-                sensor: ids[i].clone(),
-                parameter: Param::ALL[k].name().to_string(),
-                time_ns,
-                time: crate::util::format_utc_ns(time_ns),
-                before: value(&so.x, &cs) * unit[k],
-                before_sigma: sigma_of(so, &cs) * unit[k],
-                after: value(&so.x, &ce) * unit[k],
-                after_sigma: sigma_of(so, &ce) * unit[k],
-                change: so.x[p + e] * unit[k],
-                change_sigma: delta_sd * unit[k],
-                significance: (so.x[p + e] / delta_sd).abs(),
-            });
-        }
-    }
-    steps.sort_by(|a, b| {
-        (a.sensor.as_str(), a.time_ns, a.parameter.as_str()).cmp(&(
-            b.sensor.as_str(),
-            b.time_ns,
-            b.parameter.as_str(),
-        ))
+    let est = sol.as_ref().map(|so| Estimates {
+        so,
+        extras: &extras,
+        p,
+        gauge: &gauge,
+        scores: prob.scores(so, &extras),
+        field: &field,
+        s2,
     });
+    let limits = sigma_limits(cfg);
+    let sensors_out = (0..s)
+        .map(|i| sensor_entry(i, &ids[i], &prob, est.as_ref(), groups, &limits))
+        .collect();
+    let steps = est
+        .as_ref()
+        .map(|e| report_steps(e, ids, col.bin_ns))
+        .unwrap_or_default();
     let c = &col.counts;
     RegistrationJson {
         format: super::file::REGISTRATION_FORMAT.into(),
@@ -650,6 +453,267 @@ pub fn solve(
             high_elevation_plots: c.high_elevation_plots,
         },
     }
+}
+
+/// The residual variance factor of the base model (at least 1): standard
+/// errors are inflated by it, and the field's spread is measured with it.
+fn variance_factor(prob: &Problem, so: &Solution) -> f64 {
+    let dof = prob.dof - active_params(prob) as f64;
+    if dof > 0.0 {
+        (prob.chi2(so, &[]) / dof).max(1.0)
+    } else {
+        1.0
+    }
+}
+
+/// The height nuisance stays free only where it does not blur the range
+/// offset beyond the allowed inflation; elsewhere it is tied to the free
+/// sensors' mean. Returns whether any was tied (the system then changed).
+fn tie_loose_heights(prob: &mut Problem, so: &Solution, cfg: &RegistrationConfig) -> bool {
+    let mut changed = false;
+    for i in 0..prob.col.sensors {
+        if !prob.free_height(i) {
+            continue;
+        }
+        let (r, h) = (
+            index(i as SensorIdx, Param::RangeOffset as usize),
+            index(i as SensorIdx, Param::Height as usize),
+        );
+        let (vr, vh, vrh) = (so.cov[(r, r)], so.cov[(h, h)], so.cov[(r, h)]);
+        let cond = (vr - vrh * vrh / vh).max(0.0);
+        if vr > cfg.max_height_inflation.powi(2) * cond {
+            prob.tied_height[i] = true;
+            changed = true;
+        }
+    }
+    changed
+}
+
+/// Greedy change-point search: the most significant step first, then the
+/// rest given it, since a step not yet modelled inflates the scan's
+/// statistics at every other boundary. Returns the solution with the steps.
+fn search_steps(
+    prob: &Problem,
+    mut so: Solution,
+    s2: f64,
+    cfg: &RegistrationConfig,
+) -> (Solution, Vec<Extra>) {
+    let mut extras: Vec<Extra> = Vec::new();
+    for _ in 0..(2 * prob.col.sensors) {
+        let Some(best) = best_step(prob, &so, &extras, s2, cfg) else {
+            break;
+        };
+        let mut trial = extras.clone();
+        trial.extend(best);
+        match prob.solve(&trial) {
+            Some(ns) => {
+                extras = trial;
+                so = ns;
+            }
+            None => break,
+        }
+    }
+    (so, extras)
+}
+
+/// Units of the reported values: m, ppm, deg, ms, m.
+const UNIT: [f64; NPAR] = [1.0, 1.0, 1e-3, 1.0, 1.0];
+
+/// Largest standard error a value is reported with, in the solve's units.
+fn sigma_limits(cfg: &RegistrationConfig) -> [f64; NPAR] {
+    [
+        cfg.max_sigma_range_m,
+        cfg.max_sigma_gain_ppm,
+        cfg.max_sigma_azimuth_deg * 1e3,
+        cfg.max_sigma_time_ms,
+        f64::INFINITY,
+    ]
+}
+
+/// The final solution with what its reported values and standard errors
+/// need, so that the sensors and the steps are reported in the same gauge
+/// with the same variance terms.
+struct Estimates<'a> {
+    so: &'a Solution,
+    extras: &'a [Extra],
+    p: usize,
+    gauge: &'a [Option<Vec<(usize, f64)>>],
+    /// Per-bin residual scores at the solution.
+    scores: Vec<(i64, Vec<f64>)>,
+    field: &'a HeightField,
+    s2: f64,
+}
+
+impl Estimates<'_> {
+    /// Reported combination before any step: clocks in their group's gauge.
+    fn start_combo(&self, i: usize, k: usize) -> Option<Combo> {
+        if k == Param::Time as usize {
+            Some(
+                self.gauge[i]
+                    .as_ref()?
+                    .iter()
+                    .map(|&(j, w)| (index(j as SensorIdx, k), w))
+                    .collect(),
+            )
+        } else {
+            Some(vec![(index(i as SensorIdx, k), 1.0)])
+        }
+    }
+
+    /// Reported combination at the end state: base plus every step.
+    fn end_combo(&self, i: usize, k: usize) -> Option<Combo> {
+        let mut c = self.start_combo(i, k)?;
+        let base: Vec<(usize, f64)> = c.clone();
+        for (e, ex) in self.extras.iter().enumerate() {
+            for &(j, w) in &base {
+                if ex.param == j {
+                    c.push((self.p + e, w));
+                }
+            }
+        }
+        Some(c)
+    }
+
+    /// Robust variance of a combination: the spread of its influence over
+    /// the time bins, which holds where the model's variance is too
+    /// optimistic.
+    fn sandwich(&self, c: &Combo) -> f64 {
+        let p = self.p;
+        let kb = self.scores.len();
+        if kb < 2 {
+            return 0.0;
+        }
+        let row = cov_row(&self.so.cov, c, p + self.extras.len());
+        let mut v = 0.0;
+        for (key, r) in &self.scores {
+            let mut u: f64 = row[..p].iter().zip(r).map(|(a, b)| a * b).sum();
+            for (e, ex) in self.extras.iter().enumerate() {
+                if *key >= ex.from_bin {
+                    u += row[p + e] * r[ex.param];
+                }
+            }
+            v += u * u;
+        }
+        v * kb as f64 / (kb - 1) as f64
+    }
+
+    /// The reported standard error: the larger of the model's and the
+    /// robust one, plus what the unmodelled regional height field can do.
+    fn sigma(&self, c: &Combo) -> f64 {
+        ((self.s2 * variance(&self.so.cov, c)).max(self.sandwich(c))
+            + self.field.variance(self.so, c, self.p))
+        .sqrt()
+    }
+
+    /// A change within the night: the static field cancels.
+    fn change_sigma(&self, c: &Combo) -> f64 {
+        (self.s2 * variance(&self.so.cov, c))
+            .max(self.sandwich(c))
+            .sqrt()
+    }
+}
+
+/// One sensor's entry: a value only where its standard error is within
+/// the limit, and the reason for what is missing in the bias control's
+/// vocabulary (bias.json `reason`), so both files read alike.
+fn sensor_entry(
+    i: usize,
+    id: &str,
+    prob: &Problem,
+    est: Option<&Estimates>,
+    groups: &[GaugeGroup],
+    limits: &[f64; NPAR],
+) -> SensorRegistration {
+    let group = groups
+        .iter()
+        .find(|g| g.sensors.contains(&(i as SensorIdx)));
+    let mut vals: [Option<(f64, f64)>; NPAR] = [None; NPAR];
+    let mut reason: Option<String> = None;
+    if let Some(est) = est {
+        if prob.plots[i] > 0 {
+            for k in 0..NPAR {
+                if k == Param::Height as usize && prob.pinned_height[i] {
+                    continue;
+                }
+                let Some(c) = est.end_combo(i, k) else {
+                    continue;
+                };
+                let sd = est.sigma(&c);
+                if sd.is_finite() && sd <= limits[k] {
+                    vals[k] = Some((value(&est.so.x, &c) * UNIT[k], sd * UNIT[k]));
+                }
+            }
+        }
+    }
+    let spatial_ok = vals[..3].iter().all(|v| v.is_some());
+    if prob.plots[i] == 0 {
+        reason = Some("no overlap".into());
+    } else if !spatial_ok {
+        reason = Some("too few samples".into());
+    } else if vals[Param::Time as usize].is_none() {
+        reason = Some(match group {
+            Some(g) if g.loosely_coupled => "loosely coupled".into(),
+            _ => "no overlap".into(),
+        });
+    }
+    let get = |k: usize| vals[k].map(|v| v.0);
+    let sig = |k: usize| vals[k].map(|v| v.1);
+    SensorRegistration {
+        id: id.to_string(),
+        values: BiasValues {
+            range_offset_m: get(0),
+            range_offset_sigma_m: sig(0),
+            range_gain_ppm: get(1),
+            range_gain_sigma_ppm: sig(1),
+            azimuth_bias_deg: get(2),
+            azimuth_bias_sigma_deg: sig(2),
+            time_offset_ms: get(3),
+            time_offset_sigma_ms: sig(3),
+        },
+        height_offset_m: get(4),
+        height_offset_sigma_m: sig(4),
+        group: group.map(|g| g.id.clone()),
+        correctable: spatial_ok,
+        plots: prob.plots[i],
+        reason,
+    }
+}
+
+/// The steps found, each with the state before and after it and its
+/// change, sorted by sensor, time and parameter so the report is stable.
+fn report_steps(est: &Estimates, ids: &[String], bin_ns: i64) -> Vec<BiasStepOut> {
+    let (so, p) = (est.so, est.p);
+    let mut steps = Vec::new();
+    for (e, ex) in est.extras.iter().enumerate() {
+        let (i, k) = (ex.param / NPAR, ex.param % NPAR);
+        let (Some(cs), Some(ce)) = (est.start_combo(i, k), est.end_combo(i, k)) else {
+            continue;
+        };
+        let change: Combo = vec![(p + e, 1.0)];
+        let delta_sd = est.change_sigma(&change);
+        let time_ns = ex.from_bin * bin_ns;
+        steps.push(BiasStepOut {
+            sensor: ids[i].clone(),
+            parameter: Param::ALL[k].name().to_string(),
+            time_ns,
+            time: crate::util::format_utc_ns(time_ns),
+            before: value(&so.x, &cs) * UNIT[k],
+            before_sigma: est.sigma(&cs) * UNIT[k],
+            after: value(&so.x, &ce) * UNIT[k],
+            after_sigma: est.sigma(&ce) * UNIT[k],
+            change: so.x[p + e] * UNIT[k],
+            change_sigma: delta_sd * UNIT[k],
+            significance: (so.x[p + e] / delta_sd).abs(),
+        });
+    }
+    steps.sort_by(|a, b| {
+        (a.sensor.as_str(), a.time_ns, a.parameter.as_str()).cmp(&(
+            b.sensor.as_str(),
+            b.time_ns,
+            b.parameter.as_str(),
+        ))
+    });
+    steps
 }
 
 /// The consider covariance of the Mode C height error's regional field:
