@@ -234,54 +234,10 @@ pub fn run_replay(
     let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.row_group_rows)?;
     if opts.architecture == Architecture::TrackFusion {
         drop(plots);
-        let range = opts.range;
-        let fs = crate::fusion::fuse(
-            |_| {
-                store
-                    .plots(range)
-                    .map_err(|e| TrackError::Input(Box::new(e)))
-            },
-            &sensors,
-            &config.tracker,
-            &crate::fusion::FusionConfig::default(),
-            &mut sink,
-        )?;
-        let summary = crate::fusion::combined_summary(&fs);
-        let info = RunInfo {
-            store_manifest_sha256: store.manifest_sha256(),
-            config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
-            bias_control: false,
-            input: input_record(store, isolated_plots)?,
-            warnings: warnings.clone(),
-        };
-        crate::run_folder::write_run_sensors(out, &sensors)?;
-        write_run_json(out, &info, &sensors, &summary)?;
-        return Ok(ReplayOutcome {
-            summary,
-            bias: None,
-            registration: None,
-            fusion: Some((fs.source_updates, fs.system_tracks)),
-        });
+        let input = input_record(store, isolated_plots)?;
+        return replay_track_fusion(store, out, opts, &sensors, &mut sink, input, warnings);
     }
-    let bias = match &opts.bias {
-        None => None,
-        Some(b) => {
-            let control = BiasControl::new(
-                &sensors,
-                config.bias.clone(),
-                b.feedback,
-                b.time_reference.clone(),
-            )?;
-            let control = match &b.prior {
-                Some(p) => control.with_prior(p)?,
-                None => control,
-            };
-            // The whole-night registration sees the same observations
-            // beside the control (on its thread when it is pipelined).
-            let collector = Collector::new(&sensors, config.registration.clone());
-            Some(WithRegistration::new(control, collector))
-        }
-    };
+    let bias = bias_control(opts, &sensors)?;
     // The bias control runs on its own thread (same results, see
     // `bias::pipelined`) unless it applies track-specific corrections.
     let track_corrections =
@@ -312,21 +268,8 @@ pub fn run_replay(
         registration: None,
         fusion: None,
     };
-    if let Some(WithRegistration { inner, collector }) = bias {
-        let result = inner.finish();
-        result.write_run_files(out)?;
-        if config.registration.enabled {
-            let reg = registration::estimate(
-                collector,
-                &result.json.groups,
-                &ids,
-                reference,
-                &config.registration,
-            );
-            reg.write(out)?;
-            outcome.registration = Some(reg);
-        }
-        outcome.bias = Some(result.json);
+    if let Some(b) = bias {
+        finish_bias(b, out, &ids, reference, &opts.config, &mut outcome)?;
     }
     let info = RunInfo {
         store_manifest_sha256: store.manifest_sha256(),
@@ -338,6 +281,104 @@ pub fn run_replay(
     crate::run_folder::write_run_sensors(out, &sensors)?;
     write_run_json(out, &info, &sensors, &outcome.summary)?;
     Ok(outcome)
+}
+
+/// The track-fusion baseline: one replay per sensor, fused; no bias
+/// control.
+fn replay_track_fusion(
+    store: &StoreReader,
+    out: &Path,
+    opts: &ReplayOptions,
+    sensors: &[Sensor],
+    sink: &mut ParquetSink,
+    input: crate::run_folder::RunInput,
+    warnings: Vec<String>,
+) -> Result<ReplayOutcome, PipelineError> {
+    let config = &opts.config;
+    let range = opts.range;
+    let fs = crate::fusion::fuse(
+        |_| {
+            store
+                .plots(range)
+                .map_err(|e| TrackError::Input(Box::new(e)))
+        },
+        sensors,
+        &config.tracker,
+        &crate::fusion::FusionConfig::default(),
+        sink,
+    )?;
+    let summary = crate::fusion::combined_summary(&fs);
+    let info = RunInfo {
+        store_manifest_sha256: store.manifest_sha256(),
+        config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
+        bias_control: false,
+        input,
+        warnings,
+    };
+    crate::run_folder::write_run_sensors(out, sensors)?;
+    write_run_json(out, &info, sensors, &summary)?;
+    Ok(ReplayOutcome {
+        summary,
+        bias: None,
+        registration: None,
+        fusion: Some((fs.source_updates, fs.system_tracks)),
+    })
+}
+
+/// The bias control (warm-started from its prior) with the whole-night
+/// registration's collector beside it, when the replay has bias control.
+fn bias_control(
+    opts: &ReplayOptions,
+    sensors: &[Sensor],
+) -> Result<Option<WithRegistration<BiasControl>>, PipelineError> {
+    let config = &opts.config;
+    Ok(match &opts.bias {
+        None => None,
+        Some(b) => {
+            let control = BiasControl::new(
+                sensors,
+                config.bias.clone(),
+                b.feedback,
+                b.time_reference.clone(),
+            )?;
+            let control = match &b.prior {
+                Some(p) => control.with_prior(p)?,
+                None => control,
+            };
+            // The whole-night registration sees the same observations
+            // beside the control (on its thread when it is pipelined).
+            let collector = Collector::new(sensors, config.registration.clone());
+            Some(WithRegistration::new(control, collector))
+        }
+    })
+}
+
+/// The bias control's final estimates and the registration's, written
+/// into the run folder and kept in the outcome.
+fn finish_bias(
+    bias: WithRegistration<BiasControl>,
+    out: &Path,
+    ids: &[String],
+    reference: Option<SensorIdx>,
+    config: &ReplayConfig,
+    outcome: &mut ReplayOutcome,
+) -> Result<(), PipelineError> {
+    let WithRegistration { inner, collector } = bias;
+    let result = inner.finish();
+    result.write_run_files(out)?;
+    if config.registration.enabled {
+        let reg = registration::estimate(
+            collector,
+            &result.json.groups,
+            ids,
+            reference,
+            &config.registration,
+        );
+        reg.write(out)?;
+        outcome.registration = Some(reg);
+    }
+    outcome.bias = Some(result.json);
+    Ok(())
 }
 
 /// What the morning reader must know about the input: every file's
