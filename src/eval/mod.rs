@@ -233,55 +233,528 @@ pub fn evaluate(
     config: &EvalConfig,
 ) -> EvalReport {
     let epoch_ns = (config.epoch_s * 1e9).round().max(1.0) as i64;
-    let max_age_ns = (config.max_age_s * 1e9).round() as i64;
-    let c = config.cutoff_m;
+    let inputs = EpochInputs {
+        truth,
+        tracks,
+        config,
+        max_age_ns: (config.max_age_s * 1e9).round() as i64,
+        frame: CandidateFrame::about_first_truth(truth),
+        plane: config
+            .plane_centre_deg
+            .map(|(lat, lon)| SystemPlane::new(lat, lon)),
+    };
+    let mut acc = Accumulators::default();
+    if let Some((t0, t1)) = truth_span(truth) {
+        let mut t = t0;
+        while t <= t1 {
+            run_epoch(&inputs, t, &mut acc);
+            t += epoch_ns;
+        }
+    }
+    let (continuity, breakdown) = continuity(&acc, config);
+    let onsets = maneuver_onsets(truth);
+    let maneuvers = maneuvers(&onsets, &acc.assigned_at, tracks, config.maneuver_threshold);
+
+    let confirmed_tracks = tracks
+        .values()
+        .filter(|v| v.iter().any(|s| s.confirmed))
+        .count();
+    let false_tracks = acc
+        .per_track_epochs
+        .values()
+        .filter(|(n, hit)| is_false_track(*n, *hit))
+        .count();
+    let n_upd = acc.errors.used.len();
+    EvalReport {
+        format: "radalign.eval/1".into(),
+        epochs: acc.epochs,
+        truth_targets: truth.len(),
+        confirmed_tracks,
+        position_rmse_m: (n_upd > 0).then(|| (acc.errors.pos_sq / n_upd as f64).sqrt()),
+        plot_noise_rms_m: rms(acc.errors.noise_sq, acc.errors.noise_n),
+        velocity_rmse_mps: rms(acc.errors.vel_sq, acc.errors.vel_n),
+        assigned_updates: n_upd,
+        gospa: acc.gospa.means(config.cutoff_m, acc.epochs),
+        completeness: ratio_or_zero(acc.counts.truth_assigned, acc.counts.truth_epochs),
+        false_track_fraction: ratio_or_zero(acc.counts.track_unassigned, acc.counts.track_epochs),
+        false_tracks,
+        false_confirmed_fraction: ratio_or_zero(false_tracks, acc.per_track_epochs.len()),
+        continuity,
+        maneuvers,
+        per_target: config.per_target.then_some(breakdown),
+        false_track_list: config
+            .per_target
+            .then(|| false_track_list(&acc.per_track_epochs, tracks)),
+    }
+}
+
+/// Radius (m) of the sphere behind the equirectangular candidate frame. A
+/// sphere is fine there: that frame only bins truths and tracks into the
+/// assignment's search grid, whose radius has a margin of kilometres
+/// (`max_age_s` at 400 m/s), while every distance that is scored comes from
+/// the WGS-84 ellipsoid (`surface_distance`). The value (the IUGG mean
+/// radius) must stay 6 371 000 exactly: the grid cells, hence which pairs
+/// are candidates, depend on it.
+const MEAN_EARTH_RADIUS_M: f64 = 6_371_000.0;
+
+/// Equirectangular metric frame about the mean of the targets' first
+/// positions; places candidates for `assign::assign` (scores never use it).
+struct CandidateFrame {
+    lat0: f64,
+    lon0: f64,
+    coslat: f64,
+}
+
+impl CandidateFrame {
+    /// Centred on the mean first truth position, so distortion is small over the scenario.
+    fn about_first_truth(truth: &BTreeMap<u32, Vec<TruthSample>>) -> Self {
+        let (lat0, lon0) = {
+            let mut n = 0.0;
+            let (mut a, mut b) = (0.0, 0.0);
+            for s in truth.values().filter_map(|v| v.first()) {
+                a += s.lat_deg;
+                b += s.lon_deg;
+                n += 1.0;
+            }
+            if n > 0.0 {
+                (a / n, b / n)
+            } else {
+                (0.0, 0.0)
+            }
+        };
+        CandidateFrame {
+            lat0,
+            lon0,
+            coslat: lat0.to_radians().cos(),
+        }
+    }
+
+    /// Planar position of a point, for the assignment's candidate grid.
+    fn candidate(&self, lat: f64, lon: f64) -> assign::Candidate {
+        assign::Candidate {
+            x: (lon - self.lon0).to_radians() * MEAN_EARTH_RADIUS_M * self.coslat,
+            y: (lat - self.lat0).to_radians() * MEAN_EARTH_RADIUS_M,
+        }
+    }
+}
+
+/// What every epoch reads and nothing changes.
+struct EpochInputs<'a> {
+    truth: &'a BTreeMap<u32, Vec<TruthSample>>,
+    tracks: &'a BTreeMap<u64, Vec<TrackSample>>,
+    config: &'a EvalConfig,
+    max_age_ns: i64,
+    frame: CandidateFrame,
+    plane: Option<SystemPlane>,
+}
+
+/// Everything the epoch loop accumulates, one field per metric family.
+#[derive(Default)]
+struct Accumulators {
+    epochs: usize,
+    /// GOSPA, over epochs.
+    gospa: GospaSums,
+    /// Completeness and the false-track fraction, over epochs.
+    counts: EpochCounts,
+    /// Position, plot-noise and velocity errors, over distinct updates.
+    errors: UpdateErrors,
+    /// Track -> (epochs alive, epochs assigned): the false tracks.
+    per_track_epochs: BTreeMap<u64, (usize, usize)>,
+    /// Target -> the track assigned at each of its epochs: continuity.
+    per_target: BTreeMap<u32, Vec<Option<u64>>>,
+    /// Target -> (epoch time, track) assignments: the maneuver latency.
+    assigned_at: BTreeMap<u32, Vec<(i64, u64)>>,
+    /// Target -> epochs covered per sensor: who sees the target.
+    covered: BTreeMap<u32, Vec<usize>>,
+}
+
+/// Per-epoch GOSPA terms, summed; the report gives their means over epochs.
+#[derive(Default)]
+struct GospaSums {
+    distance: f64,
+    localisation: f64,
+    missed: usize,
+    falses: usize,
+}
+
+impl GospaSums {
+    /// GOSPA (p = 2, alpha = 2) of one epoch from its squared localisation sum.
+    fn add_epoch(&mut self, loc: f64, missed: usize, falses: usize, c: f64) {
+        self.distance += (loc + c * c / 2.0 * (missed + falses) as f64).sqrt();
+        self.localisation += loc.sqrt();
+        self.missed += missed;
+        self.falses += falses;
+    }
+
+    /// Means over the epochs (none counts as one, so an empty run gives zeros).
+    fn means(&self, c: f64, epochs: usize) -> Gospa {
+        let ep = epochs.max(1) as f64;
+        Gospa {
+            c_m: c,
+            p: 2.0,
+            mean_m: self.distance / ep,
+            mean_localisation_m: self.localisation / ep,
+            mean_missed: self.missed as f64 / ep,
+            mean_false: self.falses as f64 / ep,
+        }
+    }
+}
+
+/// Target-epochs and confirmed track-epochs: completeness and false-track fraction.
+#[derive(Default)]
+struct EpochCounts {
+    truth_epochs: usize,
+    truth_assigned: usize,
+    track_epochs: usize,
+    track_unassigned: usize,
+}
+
+/// Squared errors over distinct assigned updates, so a coasting track's
+/// update re-assigned over several epochs counts once.
+#[derive(Default)]
+struct UpdateErrors {
+    /// (track, update index) already scored.
+    used: BTreeSet<(u64, usize)>,
+    pos_sq: f64,
+    noise_sq: f64,
+    noise_n: usize,
+    vel_sq: f64,
+    vel_n: usize,
+    /// Target -> (position sq, noise sq, updates).
+    per_target: BTreeMap<u32, (f64, f64, usize)>,
+}
+
+impl UpdateErrors {
+    /// Scores an assigned update against the truth at the update's own time, once per update.
+    fn record(&mut self, inp: &EpochInputs, target: u32, update: (u64, usize), ts: &TrackSample) {
+        if !self.used.insert(update) {
+            return;
+        }
+        let target_truth = &inp.truth[&target];
+        let d = surface_distance(target_truth, ts);
+        self.pos_sq += d * d;
+        let e = self.per_target.entry(target).or_default();
+        e.0 += d * d;
+        e.2 += 1;
+        if let Some(n) = truth_at(target_truth, ts.time_ns)
+            .and_then(|s| best_plot_noise(&inp.config.sensors, &s))
+        {
+            self.noise_sq += n * n;
+            self.noise_n += 1;
+            e.1 += n * n;
+        }
+        if let Some(plane) = &inp.plane {
+            if let Some(tr) = truth_at(target_truth, ts.time_ns) {
+                let dv = velocity_error(plane, &tr, ts);
+                self.vel_sq += dv * dv;
+                self.vel_n += 1;
+            }
+        }
+    }
+}
+
+/// First and last truth time over all targets: the epochs span them.
+fn truth_span(truth: &BTreeMap<u32, Vec<TruthSample>>) -> Option<(i64, i64)> {
     let t0 = truth
         .values()
         .filter_map(|v| v.first())
         .map(|s| s.time_ns)
-        .min();
+        .min()?;
     let t1 = truth
         .values()
         .filter_map(|v| v.last())
         .map(|s| s.time_ns)
-        .max();
-    let plane = config
-        .plane_centre_deg
-        .map(|(lat, lon)| SystemPlane::new(lat, lon));
-    let truth_ids: Vec<u32> = truth.keys().copied().collect();
-    let track_ids: Vec<u64> = tracks.keys().copied().collect();
-    // Metric frame for candidate search: equirectangular about the mean.
-    let (lat0, lon0) = {
-        let mut n = 0.0;
-        let (mut a, mut b) = (0.0, 0.0);
-        for s in truth.values().filter_map(|v| v.first()) {
-            a += s.lat_deg;
-            b += s.lon_deg;
-            n += 1.0;
-        }
-        if n > 0.0 {
-            (a / n, b / n)
-        } else {
-            (0.0, 0.0)
-        }
-    };
-    let coslat = lat0.to_radians().cos();
-    let local = |lat: f64, lon: f64| assign::Candidate {
-        x: (lon - lon0).to_radians() * 6_371_000.0 * coslat,
-        y: (lat - lat0).to_radians() * 6_371_000.0,
-    };
+        .max()?;
+    Some((t0, t1))
+}
 
-    let mut epochs = 0usize;
-    let mut gospa_sum = 0.0;
-    let mut loc_sum = 0.0;
-    let (mut missed_sum, mut false_sum) = (0usize, 0usize);
-    let (mut truth_epochs, mut truth_assigned) = (0usize, 0usize);
-    let (mut track_epochs, mut track_unassigned) = (0usize, 0usize);
-    let mut per_track_epochs: BTreeMap<u64, (usize, usize)> = BTreeMap::new();
-    let mut per_target: BTreeMap<u32, Vec<Option<u64>>> = BTreeMap::new();
-    let mut used_updates: BTreeSet<(u64, usize)> = BTreeSet::new();
-    let (mut pos_sq, mut vel_sq, mut vel_n) = (0.0, 0.0, 0usize);
-    // Maneuver onsets: (target, onset time, end time).
+/// One evaluation epoch: assigns the alive confirmed tracks to the alive
+/// targets and feeds every metric family's accumulator.
+fn run_epoch(inp: &EpochInputs, t: i64, acc: &mut Accumulators) {
+    acc.epochs += 1;
+    let alive_truth: Vec<(u32, TruthSample)> = inp
+        .truth
+        .iter()
+        .filter_map(|(id, v)| truth_at(v, t).map(|s| (*id, s)))
+        .collect();
+    if !inp.config.sensors.is_empty() {
+        count_coverage(&mut acc.covered, &alive_truth, &inp.config.sensors);
+    }
+    let alive_tracks: Vec<(u64, usize, TrackSample)> = inp
+        .tracks
+        .iter()
+        .filter_map(|(id, v)| {
+            let (k, s) = track_at(v, t)?;
+            (s.confirmed && t - s.time_ns <= inp.max_age_ns).then_some((*id, k, *s))
+        })
+        .collect();
+    let pairs = assign_epoch(inp, t, &alive_truth, &alive_tracks);
+    let mut truth_hit = vec![None; alive_truth.len()];
+    let mut track_hit = vec![false; alive_tracks.len()];
+    let mut loc = 0.0;
+    for &(i, j, d) in &pairs {
+        truth_hit[i] = Some(alive_tracks[j].0);
+        track_hit[j] = true;
+        loc += d * d;
+        let (trk, k, ts) = alive_tracks[j];
+        let target = alive_truth[i].0;
+        acc.assigned_at.entry(target).or_default().push((t, trk));
+        acc.errors.record(inp, target, (trk, k), &ts);
+    }
+    let missed = alive_truth.len() - pairs.len();
+    let falses = alive_tracks.len() - pairs.len();
+    acc.gospa
+        .add_epoch(loc, missed, falses, inp.config.cutoff_m);
+    acc.counts.truth_epochs += alive_truth.len();
+    acc.counts.truth_assigned += pairs.len();
+    acc.counts.track_epochs += alive_tracks.len();
+    acc.counts.track_unassigned += falses;
+    for (j, (id, _, _)) in alive_tracks.iter().enumerate() {
+        let e = acc.per_track_epochs.entry(*id).or_insert((0, 0));
+        e.0 += 1;
+        if track_hit[j] {
+            e.1 += 1;
+        }
+    }
+    for (i, (id, _)) in alive_truth.iter().enumerate() {
+        acc.per_target.entry(*id).or_default().push(truth_hit[i]);
+    }
+}
+
+/// Counts, per alive target, the sensors covering it this epoch: who "sees" it.
+fn count_coverage(
+    covered: &mut BTreeMap<u32, Vec<usize>>,
+    alive_truth: &[(u32, TruthSample)],
+    sensors: &[coverage::CoverageSensor],
+) {
+    for (id, s) in alive_truth {
+        let e = covered.entry(*id).or_insert_with(|| vec![0; sensors.len()]);
+        for (k, c) in sensors.iter().enumerate() {
+            if c.plot_noise_m(s).is_some() {
+                e[k] += 1;
+            }
+        }
+    }
+}
+
+/// Gated optimal assignment of one epoch (truth index, track index, cost).
+fn assign_epoch(
+    inp: &EpochInputs,
+    t: i64,
+    alive_truth: &[(u32, TruthSample)],
+    alive_tracks: &[(u64, usize, TrackSample)],
+) -> Vec<(usize, usize, f64)> {
+    let c = inp.config.cutoff_m;
+    let tc: Vec<assign::Candidate> = alive_truth
+        .iter()
+        .map(|(_, s)| inp.frame.candidate(s.lat_deg, s.lon_deg))
+        .collect();
+    let kc: Vec<assign::Candidate> = alive_tracks
+        .iter()
+        .map(|(_, _, s)| inp.frame.candidate(s.lat_deg, s.lon_deg))
+        .collect();
+    // A coasting track and the fresh track that took over are both
+    // close to the truth; the age penalty makes the fresh one win
+    // instead of a tie flipping between them epoch by epoch.
+    let dist = |i: usize, j: usize| {
+        let ts = &alive_tracks[j].2;
+        let age_s = (t - ts.time_ns) as f64 * 1e-9;
+        surface_distance(&inp.truth[&alive_truth[i].0], ts) + AGE_PENALTY_M_PER_S * age_s
+    };
+    let radius = c + inp.config.max_age_s * 400.0;
+    assign::assign(&tc, &kc, radius, c, dist)
+}
+
+/// Ellipsoid-surface distance from a track update to its target's truth at
+/// the update's time (infinite outside the target's life): the scored error.
+fn surface_distance(target_truth: &[TruthSample], ts: &TrackSample) -> f64 {
+    match truth_at(target_truth, ts.time_ns) {
+        Some(tr) => {
+            (surface_ecef(tr.lat_deg, tr.lon_deg) - surface_ecef(ts.lat_deg, ts.lon_deg)).norm()
+        }
+        None => f64::INFINITY,
+    }
+}
+
+/// Smallest plot noise of the sensors covering the truth sample: the bound
+/// the position RMSE is read against.
+fn best_plot_noise(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
+    sensors
+        .iter()
+        .filter_map(|c| c.plot_noise_m(s))
+        .fold(None, |m: Option<f64>, n| Some(m.map_or(n, |m| m.min(n))))
+}
+
+/// Velocity error of a track update (plane components) against the truth's
+/// ENU velocity mapped into the plane, divided by the plane scale to give
+/// ground m/s.
+fn velocity_error(plane: &SystemPlane, tr: &TruthSample, ts: &TrackSample) -> f64 {
+    let jac = plane.plane_jacobian_from_enu(tr.lat_deg, tr.lon_deg);
+    let vt = jac * Vector2::new(tr.vel_east_mps, tr.vel_north_mps);
+    let xy = plane.plane_from_geodetic(tr.lat_deg, tr.lon_deg);
+    let k_scale = plane.scale_at(&xy);
+    (Vector2::new(ts.vx_mps, ts.vy_mps) - vt).norm() / k_scale
+}
+
+/// Root mean square from a sum of squares over `n` (None without samples).
+fn rms(sum_sq: f64, n: usize) -> Option<f64> {
+    (n > 0).then(|| (sum_sq / n as f64).sqrt())
+}
+
+/// `num / den`, or 0 when nothing was counted.
+fn ratio_or_zero(num: usize, den: usize) -> f64 {
+    if den > 0 {
+        num as f64 / den as f64
+    } else {
+        0.0
+    }
+}
+
+/// A confirmed track assigned on fewer than half of the epochs it was alive
+/// is a false track.
+fn is_false_track(epochs: usize, assigned: usize) -> bool {
+    2 * assigned < epochs
+}
+
+/// Continuity and the per-target breakdown, from each target's run of
+/// assigned tracks over its epochs.
+fn continuity(acc: &Accumulators, config: &EvalConfig) -> (Continuity, Vec<TargetBreakdown>) {
+    let mut cont = Continuity {
+        targets: acc.per_target.len(),
+        targets_tracked: 0,
+        held_by_one_track: 0,
+        held_by_one_fraction: 0.0,
+        breaks: 0,
+        id_swaps: 0,
+        multi_sensor_targets: None,
+        multi_sensor_held_by_one_track: None,
+        multi_sensor_held_fraction: None,
+    };
+    let (mut multi, mut multi_held) = (0usize, 0usize);
+    let mut breakdown: Vec<TargetBreakdown> = Vec::new();
+    for (&tid, seq) in &acc.per_target {
+        let mut entry = target_entry(tid, seq, acc, config);
+        let is_multi = entry.sensors.len() >= 2;
+        multi += is_multi as usize;
+        if let Some(run) = track_run(seq) {
+            cont.targets_tracked += 1;
+            cont.id_swaps += run.id_swaps;
+            cont.breaks += run.breaks;
+            if run.best as f64 >= config.held_fraction * run.epochs as f64 {
+                cont.held_by_one_track += 1;
+                entry.held_by_one_track = true;
+                multi_held += is_multi as usize;
+            }
+        }
+        if config.per_target {
+            breakdown.push(entry);
+        }
+    }
+    if cont.targets > 0 {
+        cont.held_by_one_fraction = cont.held_by_one_track as f64 / cont.targets as f64;
+    }
+    if !config.sensors.is_empty() {
+        cont.multi_sensor_targets = Some(multi);
+        cont.multi_sensor_held_by_one_track = Some(multi_held);
+        cont.multi_sensor_held_fraction = (multi > 0).then(|| multi_held as f64 / multi as f64);
+    }
+    (cont, breakdown)
+}
+
+/// One target's breakdown, before the held-by-one-track verdict.
+fn target_entry(
+    tid: u32,
+    seq: &[Option<u64>],
+    acc: &Accumulators,
+    config: &EvalConfig,
+) -> TargetBreakdown {
+    let mut tracks_of: BTreeMap<u64, usize> = BTreeMap::new();
+    for id in seq.iter().flatten() {
+        *tracks_of.entry(*id).or_default() += 1;
+    }
+    let err = acc.errors.per_target.get(&tid);
+    TargetBreakdown {
+        target_id: tid,
+        epochs: seq.len(),
+        assigned_epochs: seq.iter().filter(|s| s.is_some()).count(),
+        sensors: seen_by(&acc.covered, config, tid),
+        tracks: tracks_of,
+        held_by_one_track: false,
+        position_rmse_m: err.filter(|e| e.2 > 0).map(|e| (e.0 / e.2 as f64).sqrt()),
+        plot_noise_rms_m: err
+            .filter(|e| e.2 > 0 && !config.sensors.is_empty())
+            .map(|e| (e.1 / e.2 as f64).sqrt()),
+    }
+}
+
+/// Sensors that covered the target on at least `seen_epochs` epochs, with
+/// their counts: the multi-sensor continuity is over these.
+fn seen_by(
+    covered: &BTreeMap<u32, Vec<usize>>,
+    config: &EvalConfig,
+    id: u32,
+) -> BTreeMap<String, usize> {
+    covered
+        .get(&id)
+        .map(|v| {
+            v.iter()
+                .enumerate()
+                .filter(|(_, &n)| n >= config.seen_epochs)
+                .map(|(k, &n)| (config.sensors[k].id.clone(), n))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// A target's assignments from its first assigned epoch on.
+struct TrackRun {
+    /// Assigned track changed from one assignment to the next.
+    id_swaps: usize,
+    /// The same track came back after unassigned epochs.
+    breaks: usize,
+    /// Epochs of the track assigned most often.
+    best: usize,
+    /// Epochs from the first assignment on.
+    epochs: usize,
+}
+
+/// Swaps, breaks and the best track's share of a target (None if never assigned).
+fn track_run(seq: &[Option<u64>]) -> Option<TrackRun> {
+    let first = seq.iter().position(|s| s.is_some())?;
+    let tail = &seq[first..];
+    let (mut id_swaps, mut breaks) = (0usize, 0usize);
+    let mut last: Option<u64> = None;
+    let mut gap = false;
+    let mut counts: BTreeMap<u64, usize> = BTreeMap::new();
+    for s in tail {
+        match (s, last) {
+            (Some(id), Some(prev)) => {
+                if *id != prev {
+                    id_swaps += 1;
+                } else if gap {
+                    breaks += 1;
+                }
+                gap = false;
+            }
+            (None, Some(_)) => gap = true,
+            _ => {}
+        }
+        if let Some(id) = s {
+            last = Some(*id);
+            *counts.entry(*id).or_default() += 1;
+        }
+    }
+    Some(TrackRun {
+        id_swaps,
+        breaks,
+        best: counts.values().copied().max().unwrap_or(0),
+        epochs: tail.len(),
+    })
+}
+
+/// Maneuver onsets (target, start, end) from the truth's turning flag: the
+/// latency is measured from each start.
+fn maneuver_onsets(truth: &BTreeMap<u32, Vec<TruthSample>>) -> Vec<(u32, i64, i64)> {
     let mut onsets: Vec<(u32, i64, i64)> = Vec::new();
     for (&id, v) in truth {
         let mut start: Option<i64> = None;
@@ -300,342 +773,88 @@ pub fn evaluate(
             onsets.push((id, st, l.time_ns));
         }
     }
-    // Target -> (epoch time, track) assignments, for the maneuver latency.
-    let mut assigned_at: BTreeMap<u32, Vec<(i64, u64)>> = BTreeMap::new();
-    // Target -> epochs covered per sensor; (pos sq, noise sq, n) per target.
-    let mut covered: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
-    let mut per_target_err: BTreeMap<u32, (f64, f64, usize)> = BTreeMap::new();
-    let (mut noise_sq, mut noise_n) = (0.0, 0usize);
-    let best_noise = |s: &TruthSample| {
-        config
-            .sensors
-            .iter()
-            .filter_map(|c| c.plot_noise_m(s))
-            .fold(None, |m: Option<f64>, n| Some(m.map_or(n, |m| m.min(n))))
-    };
+    onsets
+}
 
-    if let (Some(t0), Some(t1)) = (t0, t1) {
-        let mut t = t0;
-        while t <= t1 {
-            epochs += 1;
-            let alive_truth: Vec<(u32, TruthSample)> = truth_ids
-                .iter()
-                .filter_map(|id| truth_at(&truth[id], t).map(|s| (*id, s)))
-                .collect();
-            if !config.sensors.is_empty() {
-                for (id, s) in &alive_truth {
-                    let e = covered
-                        .entry(*id)
-                        .or_insert_with(|| vec![0; config.sensors.len()]);
-                    for (k, c) in config.sensors.iter().enumerate() {
-                        if c.plot_noise_m(s).is_some() {
-                            e[k] += 1;
-                        }
-                    }
-                }
-            }
-            let alive_tracks: Vec<(u64, usize, TrackSample)> = track_ids
-                .iter()
-                .filter_map(|id| {
-                    let (k, s) = track_at(&tracks[id], t)?;
-                    (s.confirmed && t - s.time_ns <= max_age_ns).then_some((*id, k, *s))
-                })
-                .collect();
-            let tc: Vec<assign::Candidate> = alive_truth
-                .iter()
-                .map(|(_, s)| local(s.lat_deg, s.lon_deg))
-                .collect();
-            let kc: Vec<assign::Candidate> = alive_tracks
-                .iter()
-                .map(|(_, _, s)| local(s.lat_deg, s.lon_deg))
-                .collect();
-            let pure_dist = |i: usize, j: usize| {
-                let (tid, _) = alive_truth[i];
-                let (_, _, ts) = alive_tracks[j];
-                match truth_at(&truth[&tid], ts.time_ns) {
-                    Some(tr) => (surface_ecef(tr.lat_deg, tr.lon_deg)
-                        - surface_ecef(ts.lat_deg, ts.lon_deg))
-                    .norm(),
-                    None => f64::INFINITY,
-                }
-            };
-            // A coasting track and the fresh track that took over are both
-            // close to the truth; the age penalty makes the fresh one win
-            // instead of a tie flipping between them epoch by epoch.
-            let dist = |i: usize, j: usize| {
-                let age_s = (t - alive_tracks[j].2.time_ns) as f64 * 1e-9;
-                pure_dist(i, j) + AGE_PENALTY_M_PER_S * age_s
-            };
-            let radius = c + config.max_age_s * 400.0;
-            let pairs = assign::assign(&tc, &kc, radius, c, dist);
-            let mut truth_hit = vec![None; alive_truth.len()];
-            let mut track_hit = vec![false; alive_tracks.len()];
-            let mut loc = 0.0;
-            for &(i, j, d) in &pairs {
-                truth_hit[i] = Some(alive_tracks[j].0);
-                track_hit[j] = true;
-                loc += d * d;
-                let (trk, k, ts) = alive_tracks[j];
-                assigned_at
-                    .entry(alive_truth[i].0)
-                    .or_default()
-                    .push((t, trk));
-                if used_updates.insert((trk, k)) {
-                    let d = pure_dist(i, j);
-                    pos_sq += d * d;
-                    let e = per_target_err.entry(alive_truth[i].0).or_default();
-                    e.0 += d * d;
-                    e.2 += 1;
-                    if let Some(n) =
-                        truth_at(&truth[&alive_truth[i].0], ts.time_ns).and_then(|s| best_noise(&s))
-                    {
-                        noise_sq += n * n;
-                        noise_n += 1;
-                        e.1 += n * n;
-                    }
-                    if let Some(plane) = &plane {
-                        if let Some(tr) = truth_at(&truth[&alive_truth[i].0], ts.time_ns) {
-                            let jac = plane.plane_jacobian_from_enu(tr.lat_deg, tr.lon_deg);
-                            let vt = jac * Vector2::new(tr.vel_east_mps, tr.vel_north_mps);
-                            let xy = plane.plane_from_geodetic(tr.lat_deg, tr.lon_deg);
-                            let k_scale = plane.scale_at(&xy);
-                            let dv = (Vector2::new(ts.vx_mps, ts.vy_mps) - vt).norm() / k_scale;
-                            vel_sq += dv * dv;
-                            vel_n += 1;
-                        }
-                    }
-                }
-            }
-            let missed = alive_truth.len() - pairs.len();
-            let falses = alive_tracks.len() - pairs.len();
-            gospa_sum += (loc + c * c / 2.0 * (missed + falses) as f64).sqrt();
-            loc_sum += loc.sqrt();
-            missed_sum += missed;
-            false_sum += falses;
-            truth_epochs += alive_truth.len();
-            truth_assigned += pairs.len();
-            track_epochs += alive_tracks.len();
-            track_unassigned += falses;
-            for (j, (id, _, _)) in alive_tracks.iter().enumerate() {
-                let e = per_track_epochs.entry(*id).or_insert((0, 0));
-                e.0 += 1;
-                if track_hit[j] {
-                    e.1 += 1;
-                }
-            }
-            for (i, (id, _)) in alive_truth.iter().enumerate() {
-                per_target.entry(*id).or_default().push(truth_hit[i]);
-            }
-            t += epoch_ns;
-        }
-    }
-
-    // Continuity: per target, its run of assigned tracks over its epochs.
-    let mut cont = Continuity {
-        targets: per_target.len(),
-        targets_tracked: 0,
-        held_by_one_track: 0,
-        held_by_one_fraction: 0.0,
-        breaks: 0,
-        id_swaps: 0,
-        multi_sensor_targets: None,
-        multi_sensor_held_by_one_track: None,
-        multi_sensor_held_fraction: None,
-    };
-    let seen_by = |id: u32| -> BTreeMap<String, usize> {
-        covered
-            .get(&id)
-            .map(|v| {
-                v.iter()
-                    .enumerate()
-                    .filter(|(_, &n)| n >= config.seen_epochs)
-                    .map(|(k, &n)| (config.sensors[k].id.clone(), n))
-                    .collect()
-            })
-            .unwrap_or_default()
-    };
-    let (mut multi, mut multi_held) = (0usize, 0usize);
-    let mut breakdown: Vec<TargetBreakdown> = Vec::new();
-    for (&tid, seq) in &per_target {
-        let sensors = seen_by(tid);
-        let is_multi = sensors.len() >= 2;
-        multi += is_multi as usize;
-        let mut tracks_of: BTreeMap<u64, usize> = BTreeMap::new();
-        for id in seq.iter().flatten() {
-            *tracks_of.entry(*id).or_default() += 1;
-        }
-        let err = per_target_err.get(&tid);
-        let mut entry = TargetBreakdown {
-            target_id: tid,
-            epochs: seq.len(),
-            assigned_epochs: seq.iter().filter(|s| s.is_some()).count(),
-            sensors,
-            tracks: tracks_of,
-            held_by_one_track: false,
-            position_rmse_m: err.filter(|e| e.2 > 0).map(|e| (e.0 / e.2 as f64).sqrt()),
-            plot_noise_rms_m: err
-                .filter(|e| e.2 > 0 && !config.sensors.is_empty())
-                .map(|e| (e.1 / e.2 as f64).sqrt()),
-        };
-        let Some(first) = seq.iter().position(|s| s.is_some()) else {
-            if config.per_target {
-                breakdown.push(entry);
-            }
-            continue;
-        };
-        cont.targets_tracked += 1;
-        let tail = &seq[first..];
-        let mut last: Option<u64> = None;
-        let mut gap = false;
-        let mut counts: BTreeMap<u64, usize> = BTreeMap::new();
-        for s in tail {
-            match (s, last) {
-                (Some(id), Some(prev)) => {
-                    if *id != prev {
-                        cont.id_swaps += 1;
-                    } else if gap {
-                        cont.breaks += 1;
-                    }
-                    gap = false;
-                }
-                (None, Some(_)) => gap = true,
-                _ => {}
-            }
-            if let Some(id) = s {
-                last = Some(*id);
-                *counts.entry(*id).or_default() += 1;
-            }
-        }
-        let best = counts.values().copied().max().unwrap_or(0);
-        if best as f64 >= config.held_fraction * tail.len() as f64 {
-            cont.held_by_one_track += 1;
-            entry.held_by_one_track = true;
-            multi_held += is_multi as usize;
-        }
-        if config.per_target {
-            breakdown.push(entry);
-        }
-    }
-    if cont.targets > 0 {
-        cont.held_by_one_fraction = cont.held_by_one_track as f64 / cont.targets as f64;
-    }
-    if !config.sensors.is_empty() {
-        cont.multi_sensor_targets = Some(multi);
-        cont.multi_sensor_held_by_one_track = Some(multi_held);
-        cont.multi_sensor_held_fraction = (multi > 0).then(|| multi_held as f64 / multi as f64);
-    }
-
-    // Maneuver latency: first update at or after the onset, of the track
-    // assigned to the target then, whose turn mode passes the threshold.
-    let mut latencies: Vec<f64> = Vec::new();
-    for &(id, start, end) in &onsets {
-        let Some(assigned) = assigned_at.get(&id) else {
-            continue;
-        };
-        let mut found = None;
-        let k0 = assigned.partition_point(|a| a.0 < start);
-        let mut seen: BTreeSet<u64> = BTreeSet::new();
-        for &(_, trk) in &assigned[k0..] {
-            if !seen.insert(trk) {
-                continue;
-            }
-            let v = &tracks[&trk];
-            let k = v.partition_point(|s| s.time_ns < start);
-            if let Some(s) = v[k..]
-                .iter()
-                .take_while(|s| s.time_ns <= end)
-                .find(|s| s.mode_turn > config.maneuver_threshold)
-            {
-                let l = (s.time_ns - start) as f64 * 1e-9;
-                found = Some(found.map_or(l, |f: f64| f.min(l)));
-            }
-        }
-        if let Some(l) = found {
-            latencies.push(l);
-        }
-    }
+/// Detections and latency statistics over the onsets.
+fn maneuvers(
+    onsets: &[(u32, i64, i64)],
+    assigned_at: &BTreeMap<u32, Vec<(i64, u64)>>,
+    tracks: &BTreeMap<u64, Vec<TrackSample>>,
+    threshold: f64,
+) -> Maneuvers {
+    let mut latencies: Vec<f64> = onsets
+        .iter()
+        .filter_map(|&onset| onset_latency(onset, assigned_at, tracks, threshold))
+        .collect();
     latencies.sort_by(f64::total_cmp);
-    let maneuvers = Maneuvers {
+    Maneuvers {
         onsets: onsets.len(),
         detected: latencies.len(),
         mean_latency_s: (!latencies.is_empty())
             .then(|| latencies.iter().sum::<f64>() / latencies.len() as f64),
         median_latency_s: (!latencies.is_empty()).then(|| latencies[latencies.len() / 2]),
-    };
-
-    let confirmed_tracks = tracks
-        .values()
-        .filter(|v| v.iter().any(|s| s.confirmed))
-        .count();
-    let false_tracks = per_track_epochs
-        .values()
-        .filter(|(n, hit)| 2 * hit < *n)
-        .count();
-    let ep = epochs.max(1) as f64;
-    let n_upd = used_updates.len();
-    EvalReport {
-        format: "radalign.eval/1".into(),
-        epochs,
-        truth_targets: truth.len(),
-        confirmed_tracks,
-        position_rmse_m: (n_upd > 0).then(|| (pos_sq / n_upd as f64).sqrt()),
-        plot_noise_rms_m: (noise_n > 0).then(|| (noise_sq / noise_n as f64).sqrt()),
-        velocity_rmse_mps: (vel_n > 0).then(|| (vel_sq / vel_n as f64).sqrt()),
-        assigned_updates: n_upd,
-        gospa: Gospa {
-            c_m: c,
-            p: 2.0,
-            mean_m: gospa_sum / ep,
-            mean_localisation_m: loc_sum / ep,
-            mean_missed: missed_sum as f64 / ep,
-            mean_false: false_sum as f64 / ep,
-        },
-        completeness: if truth_epochs > 0 {
-            truth_assigned as f64 / truth_epochs as f64
-        } else {
-            0.0
-        },
-        false_track_fraction: if track_epochs > 0 {
-            track_unassigned as f64 / track_epochs as f64
-        } else {
-            0.0
-        },
-        false_tracks,
-        false_confirmed_fraction: if per_track_epochs.is_empty() {
-            0.0
-        } else {
-            false_tracks as f64 / per_track_epochs.len() as f64
-        },
-        continuity: cont,
-        maneuvers,
-        per_target: config.per_target.then_some(breakdown),
-        false_track_list: config.per_target.then(|| {
-            per_track_epochs
-                .iter()
-                .filter(|(_, (n, hit))| 2 * hit < *n)
-                .map(|(id, (n, hit))| {
-                    let v = &tracks[id];
-                    FalseTrack {
-                        track_id: *id,
-                        epochs: *n,
-                        assigned_epochs: *hit,
-                        updates: v.len(),
-                        first_time_ns: v[0].time_ns,
-                        last_time_ns: v[v.len() - 1].time_ns,
-                        first_lat_deg: v[0].lat_deg,
-                        first_lon_deg: v[0].lon_deg,
-                    }
-                })
-                .collect()
-        }),
     }
+}
+
+/// Latency of one onset: first update at or after the onset, of a track
+/// assigned to the target then or later, whose turn mode passes the
+/// threshold before the turn ends (the earliest over those tracks).
+fn onset_latency(
+    (id, start, end): (u32, i64, i64),
+    assigned_at: &BTreeMap<u32, Vec<(i64, u64)>>,
+    tracks: &BTreeMap<u64, Vec<TrackSample>>,
+    threshold: f64,
+) -> Option<f64> {
+    let assigned = assigned_at.get(&id)?;
+    let mut found = None;
+    let k0 = assigned.partition_point(|a| a.0 < start);
+    let mut seen: BTreeSet<u64> = BTreeSet::new();
+    for &(_, trk) in &assigned[k0..] {
+        if !seen.insert(trk) {
+            continue;
+        }
+        let v = &tracks[&trk];
+        let k = v.partition_point(|s| s.time_ns < start);
+        if let Some(s) = v[k..]
+            .iter()
+            .take_while(|s| s.time_ns <= end)
+            .find(|s| s.mode_turn > threshold)
+        {
+            let l = (s.time_ns - start) as f64 * 1e-9;
+            found = Some(found.map_or(l, |f: f64| f.min(l)));
+        }
+    }
+    found
+}
+
+/// The false tracks, for the per-target breakdown.
+fn false_track_list(
+    per_track_epochs: &BTreeMap<u64, (usize, usize)>,
+    tracks: &BTreeMap<u64, Vec<TrackSample>>,
+) -> Vec<FalseTrack> {
+    per_track_epochs
+        .iter()
+        .filter(|(_, (n, hit))| is_false_track(*n, *hit))
+        .map(|(id, (n, hit))| {
+            let v = &tracks[id];
+            FalseTrack {
+                track_id: *id,
+                epochs: *n,
+                assigned_epochs: *hit,
+                updates: v.len(),
+                first_time_ns: v[0].time_ns,
+                last_time_ns: v[v.len() - 1].time_ns,
+                first_lat_deg: v[0].lat_deg,
+                first_lon_deg: v[0].lon_deg,
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const R: f64 = 6_371_000.0;
 
     /// A target flying east at 200 m/s from (50 N, 10 E + offset).
     fn truth_line(lon_off: f64, n: i64, turning: impl Fn(i64) -> bool) -> Vec<TruthSample> {
@@ -645,7 +864,8 @@ mod tests {
                 lat_deg: 50.0,
                 lon_deg: 10.0
                     + lon_off
-                    + (200.0 * k as f64 / (R * 50f64.to_radians().cos())).to_degrees(),
+                    + (200.0 * k as f64 / (MEAN_EARTH_RADIUS_M * 50f64.to_radians().cos()))
+                        .to_degrees(),
                 alt_m: 10_000.0,
                 vel_east_mps: 200.0,
                 vel_north_mps: 0.0,
@@ -666,7 +886,7 @@ mod tests {
             .step_by(4)
             .map(|s| TrackSample {
                 time_ns: s.time_ns,
-                lat_deg: s.lat_deg + (north_m / R).to_degrees(),
+                lat_deg: s.lat_deg + (north_m / MEAN_EARTH_RADIUS_M).to_degrees(),
                 lon_deg: s.lon_deg,
                 vx_mps: 200.0,
                 vy_mps: 0.0,
