@@ -166,16 +166,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let _lock =
-        radalign::util::PidLock::acquire(&args.out.join(AUDIT_LOCK)).map_err(|e| match e {
-            radalign::util::LockError::Held { path, pid } => anyhow::anyhow!(
-                "{}: another audit (pid {pid}) is writing into this --out folder",
-                path.display()
-            ),
-            radalign::util::LockError::Io { path, source } => {
-                anyhow::Error::new(source).context(format!("cannot lock {}", path.display()))
-            }
-        })?;
+    let _lock = lock_out(&args.out)?;
     let store = args.out.join("store");
     let run_dir = args.out.join("run");
     let pass1_dir = args.out.join("run_pass1");
@@ -252,32 +243,21 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
 
     stage(quiet, 2, "replay");
     let store_reader = replay::open_store(&store)?;
-    let replay_into = |out: &Path, prior: Option<BiasPrior>| -> anyhow::Result<()> {
-        let opts = ReplayOptions {
-            config: config.clone(),
-            range: TimeRange::default(),
-            architecture: Architecture::Centralized,
-            bias: Some(BiasOptions {
-                feedback: !args.no_bias_control,
-                time_reference: args.time_reference.clone(),
-                prior,
-            }),
-            progress,
-        };
-        replay::replay_into(&store_reader, &store, out, &opts, quiet)?;
-        Ok(())
+    let night = Night {
+        store_reader: &store_reader,
+        store: &store,
+        config: &config,
+        progress,
+        quiet,
+        feedback: !args.no_bias_control,
+        time_reference: args.time_reference.clone(),
     };
-    if args.two_pass {
-        replay_into(&pass1_dir, None)?;
-        let first = replay::load_prior(&pass1_dir.join("bias.json"), &store_reader)?;
-        replay_into(&run_dir, Some(first))?;
-    } else {
-        let prior = match (&args.bias_prior, &prior_bytes) {
-            (Some(p), Some(bytes)) => Some(replay::parse_prior(p, bytes, &store_reader)?),
-            _ => None,
-        };
-        replay_into(&run_dir, prior)?;
-    }
+    let prior = match (&args.bias_prior, &prior_bytes) {
+        (Some(p), Some(bytes)) => Some((p.as_path(), bytes.as_slice())),
+        _ => None,
+    };
+    let pass1 = args.two_pass.then_some(pass1_dir.as_path());
+    replay_night(&night, &run_dir, pass1, prior)?;
     if comparison {
         replay_comparison(&store_reader, &store, &run_dir, &nobias_dir, &config, quiet)?;
     }
@@ -304,19 +284,91 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     // A report of what could be used, but not of everything given.
     let status = ingest_code;
     if args.json {
-        let run: serde_json::Value = serde_json::from_slice(
-            &std::fs::read(run_dir.join("run.json"))
-                .with_context(|| format!("reading {}", run_dir.join("run.json").display()))?,
-        )?;
-        let s = AuditSummary {
-            status,
-            ingest: ingested,
-            tracking: run["tracking"].clone(),
-            report: summary,
-        };
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        print_summary(status, ingested, &run_dir, summary)?;
     }
     Ok(status)
+}
+
+/// One audit at a time per --out folder.
+fn lock_out(out: &Path) -> anyhow::Result<radalign::util::PidLock> {
+    radalign::util::PidLock::acquire(&out.join(AUDIT_LOCK)).map_err(|e| match e {
+        radalign::util::LockError::Held { path, pid } => anyhow::anyhow!(
+            "{}: another audit (pid {pid}) is writing into this --out folder",
+            path.display()
+        ),
+        radalign::util::LockError::Io { path, source } => {
+            anyhow::Error::new(source).context(format!("cannot lock {}", path.display()))
+        }
+    })
+}
+
+/// What every replay of the night shares.
+struct Night<'a> {
+    store_reader: &'a radalign::store::StoreReader,
+    store: &'a Path,
+    config: &'a radalign::pipeline::ReplayConfig,
+    progress: ProgressMode,
+    quiet: bool,
+    feedback: bool,
+    time_reference: Option<String>,
+}
+
+/// The night's replay with bias control into `run_dir`: warm-started from
+/// --bias-prior, or from a cold first pass into `pass1_dir` (--two-pass).
+fn replay_night(
+    night: &Night<'_>,
+    run_dir: &Path,
+    pass1_dir: Option<&Path>,
+    prior: Option<(&Path, &[u8])>,
+) -> anyhow::Result<()> {
+    let replay_into = |out: &Path, prior: Option<BiasPrior>| -> anyhow::Result<()> {
+        let opts = ReplayOptions {
+            config: night.config.clone(),
+            range: TimeRange::default(),
+            architecture: Architecture::Centralized,
+            bias: Some(BiasOptions {
+                feedback: night.feedback,
+                time_reference: night.time_reference.clone(),
+                prior,
+            }),
+            progress: night.progress,
+        };
+        replay::replay_into(night.store_reader, night.store, out, &opts, night.quiet)?;
+        Ok(())
+    };
+    if let Some(pass1_dir) = pass1_dir {
+        replay_into(pass1_dir, None)?;
+        let first = replay::load_prior(
+            &pass1_dir.join(radalign::run_folder::BIAS_FILE),
+            night.store_reader,
+        )?;
+        replay_into(run_dir, Some(first))?;
+    } else {
+        let prior = match prior {
+            Some((p, bytes)) => Some(replay::parse_prior(p, bytes, night.store_reader)?),
+            None => None,
+        };
+        replay_into(run_dir, prior)?;
+    }
+    Ok(())
+}
+
+/// `--json`: one summary of the whole audit on stdout.
+fn print_summary(
+    status: i32,
+    ingested: radalign::ingest::IngestSummary,
+    run_dir: &Path,
+    report: report::ReportSummary,
+) -> anyhow::Result<()> {
+    let run = radalign::run_folder::read_run_json(run_dir)?;
+    let s = AuditSummary {
+        status,
+        ingest: ingested,
+        tracking: serde_json::to_value(&run.tracking)?,
+        report,
+    };
+    println!("{}", serde_json::to_string_pretty(&s)?);
+    Ok(())
 }
 
 /// The night's last minutes replayed without bias control into `out`:
