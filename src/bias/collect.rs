@@ -272,6 +272,17 @@ impl Cell {
         self.last_ns = self.last_ns.max(t_ns);
     }
 
+    /// One plot's sample of both components, after decaying the cell to
+    /// the plot's time so old and new samples are summed at one epoch.
+    #[inline]
+    fn add_sample(&mut self, t_ns: i64, tau_s: f64, comps: &[CompSample; 2]) {
+        self.decay_to(t_ns, tau_s);
+        self.n += 1.0;
+        self.count += 1;
+        self.radial.add(&comps[0]);
+        self.cross.add(&comps[1]);
+    }
+
     /// Adds `other` decayed to `t_ns` into this cell (itself decayed to
     /// `t_ns`): the sums are linear, so a merged cell is exact.
     pub(crate) fn merge_at(&mut self, other: &Cell, t_ns: i64, tau_s: f64) {
@@ -401,6 +412,23 @@ impl PairAcc {
         self.last_ns = self.last_ns.max(t_ns);
     }
 
+    /// One time-difference sample, after decaying the sums to its time so
+    /// they are summed at one epoch; `first` counts the track as common.
+    #[inline]
+    fn add(&mut self, t_ns: i64, tau_s: f64, p: &PairSample, first: bool) {
+        self.decay_to(t_ns, tau_s);
+        self.w += p.wp;
+        self.wd += p.wp * p.d;
+        for k in 0..NSPATIAL {
+            self.a_lo[k] += p.wp * p.a_lo[k];
+            self.a_hi[k] += p.wp * p.a_hi[k];
+        }
+        self.samples += 1;
+        if first {
+            self.common_tracks += 1;
+        }
+    }
+
     pub(crate) fn weight_at(&self, t_ns: i64, tau_s: f64) -> f64 {
         self.w * decay(self.last_ns, t_ns, tau_s)
     }
@@ -509,8 +537,8 @@ pub(crate) struct SensorCounts {
 /// time partners, and the two components' samples.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    partners: Vec<(SensorIdx, f64, [f64; ZN])>,
-    time_partners: Vec<(SensorIdx, f64, [f64; 1 + NSPATIAL])>,
+    partners: Vec<Partner>,
+    time_partners: Vec<TimePartner>,
     comps: [CompSample; 2],
 }
 
@@ -602,273 +630,68 @@ impl Collector {
         applied: &PlotCorrection,
         params: &[[f64; NPAR]],
     ) {
+        let Some(si) = self.admit(o) else {
+            return;
+        };
         let s = o.sensor;
-        if s as usize >= self.n_sensors {
-            self.unknown_sensor += 1;
-            return;
-        }
-        let si = s as usize;
-        self.counts[si].observations += 1;
-        if !o.confirmed && !self.rules.use_tentative {
-            self.counts[si].tentative += 1;
-            return;
-        }
-        if !finite_obs(o) {
-            self.counts[si].rejected += 1;
-            return;
-        }
-        let r = o.plot_range_m;
-        let a = o.plot_azimuth_rad;
         let t = o.time_ns;
         let rules = self.rules;
         let scratch = &mut self.scratch;
-
-        // Local radial / cross directions of the plot, and the rotation
-        // into the plane from this very observation: dx and the polar
-        // deviation describe the same two points.
-        let ur_loc = [a.sin(), a.cos()];
-        let uc_loc = [a.cos(), -a.sin()];
-        // Exact plot-to-prediction vector in the sensor's local frame (not
-        // the linearised polar difference, which is off by d^2 / r).
-        let pa_ = o.predicted_azimuth_rad;
-        let pr_ = o.predicted_range_m;
-        let e_loc = [pr_ * pa_.sin() - r * a.sin(), pr_ * pa_.cos() - r * a.cos()];
         let track = self.tracks.entry(o.track_id).or_default();
         track.last_ns = track.last_ns.max(t);
         let prev_phi = track.sensors.get(s).map(|st| st.phi);
-        let ne = dot2(e_loc, e_loc).sqrt();
-        let nd = dot2(o.dx, o.dx).sqrt();
-        let phi = if ne > 1e-3 && nd > 1e-3 && (nd / ne - 1.0).abs() < 0.2 {
-            let cr = e_loc[0] * o.dx[1] - e_loc[1] * o.dx[0];
-            (cr).atan2(dot2(e_loc, o.dx))
-        } else {
-            prev_phi.unwrap_or(0.0)
-        };
-        let sc = phi.sin_cos();
-        let ur = rot_sc(sc, ur_loc);
-        let uc = rot_sc(sc, uc_loc);
-        let v = o.velocity;
-        // The height coefficient is already in the plane (the tracker's
-        // exact derivative of the projection).
-        let coefs = [
-            ur,
-            [1e-6 * r * ur[0], 1e-6 * r * ur[1]],
-            [r * uc[0], r * uc[1]],
-            o.dxy_dheight,
-            v,
-        ];
-        let pa = applied_vector(applied);
-        let mut z = o.dx;
-        for k in 0..NPAR {
-            z[0] -= pa[k] * coefs[k][0];
-            z[1] -= pa[k] * coefs[k][1];
-        }
+        let geo = PlotFrame::new(o, applied, prev_phi);
 
         // The own state is updated first and compared, filtered, with the
         // partners' filtered states: both then lag the track by about the
         // same time, so a slowly varying track error cancels. `own` stays
         // valid: no sensor is inserted on the track after this.
         let own = track.sensors.slot(s);
-        let (own_z, own_n) = {
-            let st = &mut track.sensors.states[own];
-            let mut zs = [0.0; ZN];
-            zs[0] = z[0];
-            zs[1] = z[1];
-            for k in 0..NPAR {
-                zs[2 + 2 * k] = coefs[k][0];
-                zs[3 + 2 * k] = coefs[k][1];
-            }
-            zs[ZCOV] = o.cov[0];
-            zs[ZCOV + 1] = 0.5 * (o.cov[1] + o.cov[2]);
-            zs[ZCOV + 2] = o.cov[3];
-            st.z.add(t, &zs, 1.0, rules.tau_track_s);
-            st.phi = phi;
-            (st.z.x, st.z.g)
+        let filt = OwnFiltered::update(&mut track.sensors.states[own], o, &geo, rules.tau_track_s);
+        let ctx = PlotCtx {
+            o,
+            rules: &rules,
+            own,
+            max_age_ns: (rules.max_state_age_s * 1e9) as i64,
+            geo,
+            filt,
         };
-        let z_f = [own_z[0], own_z[1]];
-        let coefs_f: [[f64; 2]; NPAR] =
-            std::array::from_fn(|k| [own_z[2 + 2 * k], own_z[3 + 2 * k]]);
 
-        // Partners: the other sensors' fresh states on this track.
-        let max_age_ns = (rules.max_state_age_s * 1e9) as i64;
-        let partners = &mut scratch.partners;
-        partners.clear();
-        partners.extend(track.sensors.iter().filter_map(|(j, st)| {
-            let fresh = j != s && st.z.g > 0.0 && t - st.z.last_ns <= max_age_ns;
-            if !fresh {
-                return None;
-            }
-            // The decayed weight once (it was tested, then taken again).
-            let g = st.z.weight_at(t, rules.tau_track_s);
-            (g >= rules.min_state_count).then_some((j, g, st.z.x))
-        }));
-        let partners = &scratch.partners[..];
+        collect_partners(&mut scratch.partners, &track.sensors, &ctx);
         let skip_spatial = o.maneuvering && rules.spatial_skip_maneuvering;
-        if !partners.is_empty() && !skip_spatial {
-            let gsum: f64 = partners.iter().map(|p| p.1).sum();
-            let mut m_o = [0.0; 2];
-            for (_, g, x) in partners {
-                m_o[0] += g / gsum * x[0];
-                m_o[1] += g / gsum * x[1];
-            }
-            let y_raw = [m_o[0] - z_f[0], m_o[1] - z_f[1]];
-            let key = {
-                let rb = (r / rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
-                let az = a.rem_euclid(std::f64::consts::TAU).to_degrees();
-                let nb = (360.0 / rules.azimuth_bin_deg).ceil().max(1.0);
-                // tan(elevation) r is about the height above the site.
-                let hs = dot2(o.dxy_dheight, o.dxy_dheight).sqrt() * r;
-                let hb = if hs > 0.0 {
-                    1 + (hs / rules.height_bin_m).floor().clamp(0.0, 1e6) as u32
-                } else {
-                    0
-                };
-                (
-                    rb,
-                    (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32,
-                    hb,
-                )
-            };
-            // Current residual for the track-specific state.
-            let mut y_cur = y_raw;
-            for k in 0..NPAR {
-                let pi = params[si][k];
-                y_cur[0] -= pi * coefs_f[k][0];
-                y_cur[1] -= pi * coefs_f[k][1];
-            }
-            let [c_rad, c_cross] = &mut scratch.comps;
-            for (u, cs) in [(ur, c_rad), (uc, c_cross)] {
-                // Variance of the filtered difference (own filter plus the
-                // partners' mean), and consecutive samples share most of it:
-                // an AR(1) of about own_n samples, so each sample carries
-                // 1 / (2 own_n) of the information.
-                let mut var = quad(&o.cov, u) / own_n.max(1.0);
-                for (_, g, x) in partners {
-                    let f = g / gsum;
-                    let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
-                    var += f * f * quad(&cj, u) / g.max(1.0);
-                }
-                let w = 1.0 / (var * (2.0 * own_n - 1.0).max(1.0));
-                cs.w = w;
-                cs.y = w * dot2(u, y_raw);
-                cs.wr = w * r;
-                for k in 0..NPAR {
-                    cs.own[k] = w * dot2(u, coefs_f[k]);
-                }
-                cs.cross.clear();
-                for (j, g, x) in partners {
-                    let f = g / gsum;
-                    let mut c = [0.0; NPAR];
-                    for k in 0..NPAR {
-                        let ck = [x[2 + 2 * k], x[3 + 2 * k]];
-                        c[k] = w * f * dot2(u, ck);
-                    }
-                    cs.cross.push((*j, c));
-                }
-            }
-            for mem in [&mut self.short, &mut self.long] {
-                let cell = mem.cells[si].entry_or_default(key);
-                cell.decay_to(t, mem.tau_s);
-                cell.n += 1.0;
-                cell.count += 1;
-                cell.radial.add(&scratch.comps[0]);
-                cell.cross.add(&scratch.comps[1]);
-            }
-            for (j, g, x) in partners {
-                let f = g / gsum;
-                let pj = &params[*j as usize];
-                for k in 0..NPAR {
-                    y_cur[0] += f * pj[k] * x[2 + 2 * k];
-                    y_cur[1] += f * pj[k] * x[3 + 2 * k];
-                }
-            }
+        if !scratch.partners.is_empty() && !skip_spatial {
             let st = &mut track.sensors.states[own];
-            st.partners = partners.len();
-            let var_sample = |u: [f64; 2]| {
-                let mut v = quad(&o.cov, u);
-                for (_, g, x) in partners {
-                    let f = g / gsum;
-                    let cj = [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]];
-                    v += f * f * quad(&cj, u);
-                }
-                v
-            };
-            let (vr, vc) = (var_sample(ur), var_sample(uc));
-            st.resid.add(
-                t,
-                &[dot2(ur, y_cur), dot2(uc, y_cur), vr, vc],
-                1.0,
-                rules.tau_track_s,
-            );
+            spatial_step([&mut self.short, &mut self.long], st, scratch, &ctx, params);
             self.counts[si].spatial_samples += 1;
         }
-
-        // Time statistics: along-track deviation, away from manoeuvres and
-        // radial legs.
-        let v2 = dot2(v, v);
-        let speed = v2.sqrt();
-        if !o.maneuvering && speed >= rules.min_speed_mps {
-            let vhat = [v[0] / speed, v[1] / speed];
-            let geom = 1.0 - dot2(vhat, ur).powi(2);
-            let var = quad(&o.cov, v) / (v2 * v2);
-            if geom >= rules.min_geometry && var > 0.0 {
-                let w = geom / var;
-                let dt_raw = dot2(z, v) / v2;
-                let mut sample = [dt_raw; 1 + NSPATIAL];
-                for k in 0..NSPATIAL {
-                    sample[1 + k] = dot2(coefs[k], v) / v2;
-                }
-                let (own_dt, own_dt_g) = {
-                    let st = &mut track.sensors.states[own];
-                    st.dt.add(t, &sample, w, rules.tau_track_s);
-                    (st.dt.x, st.dt.g)
-                };
-                let time_partners = &mut scratch.time_partners;
-                time_partners.clear();
-                time_partners.extend(
-                    track
-                        .sensors
-                        .iter()
-                        .filter(|&(j, st)| {
-                            j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns
-                        })
-                        .map(|(j, st)| (j, st.dt.weight_at(t, rules.tau_track_s), st.dt.x)),
-                );
-                for &(j, gj, xj) in time_partners.iter() {
-                    if gj.is_nan() || gj <= 0.0 {
-                        continue;
-                    }
-                    // Variance of the difference of the two filtered
-                    // values, spread over the ~2 n correlated samples.
-                    let g_own = own_dt_g.max(w);
-                    let wp = 1.0 / ((1.0 / g_own + 1.0 / gj) * (2.0 * own_n - 1.0).max(1.0));
-                    let (lo, hi) = if s < j { (s, j) } else { (j, s) };
-                    let a_own: [f64; NSPATIAL] = std::array::from_fn(|k| own_dt[1 + k]);
-                    let a_j: [f64; NSPATIAL] = std::array::from_fn(|k| xj[1 + k]);
-                    let (d, alo, ahi) = if s == lo {
-                        (own_dt[0] - xj[0], a_own, a_j)
-                    } else {
-                        (xj[0] - own_dt[0], a_j, a_own)
-                    };
-                    let first = track.first_pair((lo, hi));
-                    for mem in [&mut self.short, &mut self.long] {
-                        let pair = mem.pairs.entry((lo, hi)).or_default();
-                        pair.decay_to(t, mem.tau_s);
-                        pair.w += wp;
-                        pair.wd += wp * d;
-                        for k in 0..NSPATIAL {
-                            pair.a_lo[k] += wp * alo[k];
-                            pair.a_hi[k] += wp * ahi[k];
-                        }
-                        pair.samples += 1;
-                        if first {
-                            pair.common_tracks += 1;
-                        }
-                    }
-                }
-                self.counts[si].time_samples += 1;
-            }
+        let mems = [&mut self.short, &mut self.long];
+        if time_step(mems, track, &mut scratch.time_partners, &ctx) {
+            self.counts[si].time_samples += 1;
         }
+    }
+
+    /// Counts the observation, then turns away what must not reach the
+    /// statistics (unknown sensors, tentative tracks unless configured,
+    /// non-finite or degenerate values) with its own counter, so every
+    /// plot is accounted for. The sensor's index if admitted.
+    #[inline]
+    fn admit(&mut self, o: &Observation) -> Option<usize> {
+        let s = o.sensor;
+        if s as usize >= self.n_sensors {
+            self.unknown_sensor += 1;
+            return None;
+        }
+        let si = s as usize;
+        self.counts[si].observations += 1;
+        if !o.confirmed && !self.rules.use_tentative {
+            self.counts[si].tentative += 1;
+            return None;
+        }
+        if !finite_obs(o) {
+            self.counts[si].rejected += 1;
+            return None;
+        }
+        Some(si)
     }
 
     pub(crate) fn track_ended(&mut self, track_id: u64) {
@@ -884,6 +707,457 @@ impl Collector {
     /// The decayed spatial sample count of a sensor at `t_ns`.
     pub(crate) fn spatial_weight(&self, sensor: usize, t_ns: i64) -> f64 {
         self.short.spatial_weight(sensor, t_ns)
+    }
+}
+
+/// A partner's fresh spatial state on the track: (sensor, decayed weight,
+/// filtered state).
+type Partner = (SensorIdx, f64, [f64; ZN]);
+/// A partner's time state: (sensor, decayed weight, filtered state).
+type TimePartner = (SensorIdx, f64, [f64; 1 + NSPATIAL]);
+
+/// One plot's directions in the plane, its bias coefficients and its
+/// correction-invariant deviation: worked out once, read by both the
+/// spatial and the time statistics.
+struct PlotFrame {
+    phi: f64,
+    ur: [f64; 2],
+    uc: [f64; 2],
+    coefs: [[f64; 2]; NPAR],
+    z: [f64; 2],
+}
+
+impl PlotFrame {
+    #[inline]
+    fn new(o: &Observation, applied: &PlotCorrection, prev_phi: Option<f64>) -> Self {
+        let a = o.plot_azimuth_rad;
+        // The local radial / cross directions turned into the plane, since
+        // the deviations and coefficients are all plane vectors.
+        let ur_loc = [a.sin(), a.cos()];
+        let uc_loc = [a.cos(), -a.sin()];
+        let phi = plane_rotation(o, prev_phi);
+        let sc = phi.sin_cos();
+        let ur = rot_sc(sc, ur_loc);
+        let uc = rot_sc(sc, uc_loc);
+        let coefs = bias_coefficients(o, ur, uc);
+        let z = invariant_deviation(o.dx, applied, &coefs);
+        PlotFrame {
+            phi,
+            ur,
+            uc,
+            coefs,
+            z,
+        }
+    }
+}
+
+/// The rotation into the plane from this very observation: dx and the
+/// polar deviation describe the same two points. Where either is too short
+/// or they disagree in length, the angle is not trustworthy and the
+/// sensor's last one on the track holds.
+#[inline]
+fn plane_rotation(o: &Observation, prev_phi: Option<f64>) -> f64 {
+    let r = o.plot_range_m;
+    let a = o.plot_azimuth_rad;
+    // Exact plot-to-prediction vector in the sensor's local frame (not
+    // the linearised polar difference, which is off by d^2 / r).
+    let pa_ = o.predicted_azimuth_rad;
+    let pr_ = o.predicted_range_m;
+    let e_loc = [pr_ * pa_.sin() - r * a.sin(), pr_ * pa_.cos() - r * a.cos()];
+    let ne = dot2(e_loc, e_loc).sqrt();
+    let nd = dot2(o.dx, o.dx).sqrt();
+    if ne > 1e-3 && nd > 1e-3 && (nd / ne - 1.0).abs() < 0.2 {
+        let cr = e_loc[0] * o.dx[1] - e_loc[1] * o.dx[0];
+        cr.atan2(dot2(e_loc, o.dx))
+    } else {
+        prev_phi.unwrap_or(0.0)
+    }
+}
+
+/// How each bias parameter moves this plot in the plane (`NPAR` doc),
+/// filtered alongside the deviation so later corrections map exactly. The
+/// height coefficient is already in the plane (the tracker's exact
+/// derivative of the projection).
+#[inline]
+fn bias_coefficients(o: &Observation, ur: [f64; 2], uc: [f64; 2]) -> [[f64; 2]; NPAR] {
+    let r = o.plot_range_m;
+    [
+        ur,
+        [1e-6 * r * ur[0], 1e-6 * r * ur[1]],
+        [r * uc[0], r * uc[1]],
+        o.dxy_dheight,
+        o.velocity,
+    ]
+}
+
+/// The deviation with the applied correction added back, so that what is
+/// filtered does not depend on the corrections in force when it was seen.
+#[inline]
+fn invariant_deviation(
+    dx: [f64; 2],
+    applied: &PlotCorrection,
+    coefs: &[[f64; 2]; NPAR],
+) -> [f64; 2] {
+    let pa = applied_vector(applied);
+    let mut z = dx;
+    for k in 0..NPAR {
+        z[0] -= pa[k] * coefs[k][0];
+        z[1] -= pa[k] * coefs[k][1];
+    }
+    z
+}
+
+/// The own (track, sensor) state right after this plot, unpacked once for
+/// the comparison with the partners: filtered deviation, filtered
+/// coefficients and the decayed sample count.
+struct OwnFiltered {
+    z: [f64; 2],
+    coefs: [[f64; 2]; NPAR],
+    n: f64,
+}
+
+impl OwnFiltered {
+    #[inline]
+    fn update(st: &mut SensorTrackState, o: &Observation, geo: &PlotFrame, tau_s: f64) -> Self {
+        let mut zs = [0.0; ZN];
+        zs[0] = geo.z[0];
+        zs[1] = geo.z[1];
+        for k in 0..NPAR {
+            zs[2 + 2 * k] = geo.coefs[k][0];
+            zs[3 + 2 * k] = geo.coefs[k][1];
+        }
+        zs[ZCOV] = o.cov[0];
+        zs[ZCOV + 1] = 0.5 * (o.cov[1] + o.cov[2]);
+        zs[ZCOV + 2] = o.cov[3];
+        st.z.add(o.time_ns, &zs, 1.0, tau_s);
+        st.phi = geo.phi;
+        let own_z = st.z.x;
+        OwnFiltered {
+            z: [own_z[0], own_z[1]],
+            coefs: std::array::from_fn(|k| [own_z[2 + 2 * k], own_z[3 + 2 * k]]),
+            n: st.z.g,
+        }
+    }
+}
+
+/// What the spatial and time steps of one plot share, in one place so the
+/// steps take it by reference.
+struct PlotCtx<'a> {
+    o: &'a Observation,
+    rules: &'a CollectRules,
+    /// Position of the observing sensor's state on the track.
+    own: usize,
+    max_age_ns: i64,
+    geo: PlotFrame,
+    filt: OwnFiltered,
+}
+
+/// The other sensors' fresh states on this track, into the reused buffer.
+/// The decayed weight is taken once (it was tested, then taken again).
+#[inline]
+fn collect_partners(partners: &mut Vec<Partner>, sensors: &SensorStates, ctx: &PlotCtx<'_>) {
+    let (s, t, rules) = (ctx.o.sensor, ctx.o.time_ns, ctx.rules);
+    partners.clear();
+    partners.extend(sensors.iter().filter_map(|(j, st)| {
+        let fresh = j != s && st.z.g > 0.0 && t - st.z.last_ns <= ctx.max_age_ns;
+        if !fresh {
+            return None;
+        }
+        let g = st.z.weight_at(t, rules.tau_track_s);
+        (g >= rules.min_state_count).then_some((j, g, st.z.x))
+    }));
+}
+
+/// The spatial sample of one plot: the partners' weighted mean minus the
+/// own filtered deviation goes into the plot's coverage cell in both
+/// memories, and, re-referenced to the current estimates, into the
+/// track-specific residual.
+fn spatial_step(
+    mems: [&mut Memory; 2],
+    st: &mut SensorTrackState,
+    scratch: &mut Scratch,
+    ctx: &PlotCtx<'_>,
+    params: &[[f64; NPAR]],
+) {
+    let o = ctx.o;
+    let (si, t, r) = (o.sensor as usize, o.time_ns, o.plot_range_m);
+    let (ur, uc) = (ctx.geo.ur, ctx.geo.uc);
+    let partners = &scratch.partners[..];
+    let gsum: f64 = partners.iter().map(|p| p.1).sum();
+    let m_o = partner_mean(partners, gsum);
+    let z_f = ctx.filt.z;
+    let y_raw = [m_o[0] - z_f[0], m_o[1] - z_f[1]];
+    let key = cell_key(r, o.plot_azimuth_rad, o.dxy_dheight, ctx.rules);
+    let mut y_cur = own_corrected(y_raw, params, si, &ctx.filt.coefs);
+    let [c_rad, c_cross] = &mut scratch.comps;
+    for (u, cs) in [(ur, c_rad), (uc, c_cross)] {
+        component_sample(cs, u, partners, gsum, y_raw, ctx);
+    }
+    for mem in mems {
+        let cell = mem.cells[si].entry_or_default(key);
+        cell.add_sample(t, mem.tau_s, &scratch.comps);
+    }
+    add_partner_corrections(&mut y_cur, partners, gsum, params);
+    st.partners = partners.len();
+    let (vr, vc) = (
+        sample_variance(&o.cov, ur, partners, gsum),
+        sample_variance(&o.cov, uc, partners, gsum),
+    );
+    st.resid.add(
+        t,
+        &[dot2(ur, y_cur), dot2(uc, y_cur), vr, vc],
+        1.0,
+        ctx.rules.tau_track_s,
+    );
+}
+
+/// The partners' mean filtered deviation, weighted by their decayed counts
+/// so a barely filled state counts little.
+#[inline]
+fn partner_mean(partners: &[Partner], gsum: f64) -> [f64; 2] {
+    let mut m_o = [0.0; 2];
+    for (_, g, x) in partners {
+        m_o[0] += g / gsum * x[0];
+        m_o[1] += g / gsum * x[1];
+    }
+    m_o
+}
+
+/// The coverage cell of a plot: range bin, azimuth bin and height band
+/// (`CellKey`), so the fit sees the geometry that separates the biases.
+#[inline]
+fn cell_key(r: f64, a: f64, dxy_dheight: [f64; 2], rules: &CollectRules) -> CellKey {
+    let rb = (r / rules.range_bin_m).floor().clamp(0.0, u32::MAX as f64) as u32;
+    let az = a.rem_euclid(std::f64::consts::TAU).to_degrees();
+    let nb = (360.0 / rules.azimuth_bin_deg).ceil().max(1.0);
+    // tan(elevation) r is about the height above the site.
+    let hs = dot2(dxy_dheight, dxy_dheight).sqrt() * r;
+    let hb = if hs > 0.0 {
+        1 + (hs / rules.height_bin_m).floor().clamp(0.0, 1e6) as u32
+    } else {
+        0
+    };
+    (
+        rb,
+        (az / rules.azimuth_bin_deg).floor().clamp(0.0, nb - 1.0) as u32,
+        hb,
+    )
+}
+
+/// The raw residual with the own sensor's current estimates taken out:
+/// the first half of re-referencing the track-specific residual (the
+/// partners' half follows in `add_partner_corrections`).
+#[inline]
+fn own_corrected(
+    y_raw: [f64; 2],
+    params: &[[f64; NPAR]],
+    si: usize,
+    coefs_f: &[[f64; 2]; NPAR],
+) -> [f64; 2] {
+    let mut y_cur = y_raw;
+    for k in 0..NPAR {
+        let pi = params[si][k];
+        y_cur[0] -= pi * coefs_f[k][0];
+        y_cur[1] -= pi * coefs_f[k][1];
+    }
+    y_cur
+}
+
+/// The covariance a partner's state filtered, as the full 2x2 `quad` takes.
+#[inline]
+fn filtered_cov(x: &[f64; ZN]) -> [f64; 4] {
+    [x[ZCOV], x[ZCOV + 1], x[ZCOV + 1], x[ZCOV + 2]]
+}
+
+/// One component's (direction `u`) contribution of the plot to its cell,
+/// in the correction-invariant form: raw residual, own and partner
+/// coefficients, all weighted by the sample's information.
+#[inline]
+fn component_sample(
+    cs: &mut CompSample,
+    u: [f64; 2],
+    partners: &[Partner],
+    gsum: f64,
+    y_raw: [f64; 2],
+    ctx: &PlotCtx<'_>,
+) {
+    let own_n = ctx.filt.n;
+    // Variance of the filtered difference (own filter plus the partners'
+    // mean), and consecutive samples share most of it: an AR(1) of about
+    // own_n samples, so each sample carries 1 / (2 own_n) of the
+    // information.
+    let mut var = quad(&ctx.o.cov, u) / own_n.max(1.0);
+    for (_, g, x) in partners {
+        let f = g / gsum;
+        let cj = filtered_cov(x);
+        var += f * f * quad(&cj, u) / g.max(1.0);
+    }
+    let w = 1.0 / (var * (2.0 * own_n - 1.0).max(1.0));
+    cs.w = w;
+    cs.y = w * dot2(u, y_raw);
+    cs.wr = w * ctx.o.plot_range_m;
+    for k in 0..NPAR {
+        cs.own[k] = w * dot2(u, ctx.filt.coefs[k]);
+    }
+    cs.cross.clear();
+    for (j, g, x) in partners {
+        let f = g / gsum;
+        let mut c = [0.0; NPAR];
+        for k in 0..NPAR {
+            let ck = [x[2 + 2 * k], x[3 + 2 * k]];
+            c[k] = w * f * dot2(u, ck);
+        }
+        cs.cross.push((*j, c));
+    }
+}
+
+/// The partners' current estimates put back into the residual, so the
+/// track-specific residual is the one left after every correction in
+/// force.
+#[inline]
+fn add_partner_corrections(
+    y_cur: &mut [f64; 2],
+    partners: &[Partner],
+    gsum: f64,
+    params: &[[f64; NPAR]],
+) {
+    for (j, g, x) in partners {
+        let f = g / gsum;
+        let pj = &params[*j as usize];
+        for k in 0..NPAR {
+            y_cur[0] += f * pj[k] * x[2 + 2 * k];
+            y_cur[1] += f * pj[k] * x[3 + 2 * k];
+        }
+    }
+}
+
+/// Per-sample noise variance of one residual component (own plot plus the
+/// partners' weighted mean): the residual's own variance is about that
+/// over the decayed count.
+#[inline]
+fn sample_variance(cov: &[f64; 4], u: [f64; 2], partners: &[Partner], gsum: f64) -> f64 {
+    let mut v = quad(cov, u);
+    for (_, g, x) in partners {
+        let f = g / gsum;
+        let cj = filtered_cov(x);
+        v += f * f * quad(&cj, u);
+    }
+    v
+}
+
+/// The time sample of one plot: its along-track deviation is filtered in
+/// the own state and differenced with every partner's filtered one into
+/// the pair statistics of both memories. True if the plot gave a sample.
+fn time_step(
+    mut mems: [&mut Memory; 2],
+    track: &mut TrackState,
+    time_partners: &mut Vec<TimePartner>,
+    ctx: &PlotCtx<'_>,
+) -> bool {
+    let Some(w) = time_weight(ctx.o, ctx.geo.ur, ctx.rules) else {
+        return false;
+    };
+    let (s, t) = (ctx.o.sensor, ctx.o.time_ns);
+    let sample = time_sample(ctx.o.velocity, &ctx.geo);
+    let (own_dt, own_dt_g) = {
+        let st = &mut track.sensors.states[ctx.own];
+        st.dt.add(t, &sample, w, ctx.rules.tau_track_s);
+        (st.dt.x, st.dt.g)
+    };
+    collect_time_partners(time_partners, &track.sensors, ctx);
+    for &(j, gj, xj) in time_partners.iter() {
+        if gj.is_nan() || gj <= 0.0 {
+            continue;
+        }
+        let g_own = own_dt_g.max(w);
+        let (lo, hi) = if s < j { (s, j) } else { (j, s) };
+        let ps = PairSample::new(s == lo, &own_dt, g_own, &xj, gj, ctx.filt.n);
+        let first = track.first_pair((lo, hi));
+        for mem in mems.iter_mut() {
+            let pair = mem.pairs.entry((lo, hi)).or_default();
+            pair.add(t, mem.tau_s, &ps, first);
+        }
+    }
+    true
+}
+
+/// The information weight of the along-track deviation, or none where the
+/// clock offset is not observable: in a manoeuvre, too slow, or on a
+/// radial leg (where along-track and range are the same direction).
+#[inline]
+fn time_weight(o: &Observation, ur: [f64; 2], rules: &CollectRules) -> Option<f64> {
+    let v = o.velocity;
+    let v2 = dot2(v, v);
+    let speed = v2.sqrt();
+    if !o.maneuvering && speed >= rules.min_speed_mps {
+        let vhat = [v[0] / speed, v[1] / speed];
+        let geom = 1.0 - dot2(vhat, ur).powi(2);
+        let var = quad(&o.cov, v) / (v2 * v2);
+        if geom >= rules.min_geometry && var > 0.0 {
+            return Some(geom / var);
+        }
+    }
+    None
+}
+
+/// The along-track time deviation and the coefficients that map the
+/// spatial corrections into it, kept apart so the time statistics stay
+/// correction-invariant too.
+#[inline]
+fn time_sample(v: [f64; 2], geo: &PlotFrame) -> [f64; 1 + NSPATIAL] {
+    let v2 = dot2(v, v);
+    let dt_raw = dot2(geo.z, v) / v2;
+    let mut sample = [dt_raw; 1 + NSPATIAL];
+    for k in 0..NSPATIAL {
+        sample[1 + k] = dot2(geo.coefs[k], v) / v2;
+    }
+    sample
+}
+
+/// The other sensors' fresh time states on this track, into the reused
+/// buffer.
+#[inline]
+fn collect_time_partners(out: &mut Vec<TimePartner>, sensors: &SensorStates, ctx: &PlotCtx<'_>) {
+    let (s, t, max_age_ns) = (ctx.o.sensor, ctx.o.time_ns, ctx.max_age_ns);
+    out.clear();
+    out.extend(
+        sensors
+            .iter()
+            .filter(|&(j, st)| j != s && st.dt.g > 0.0 && t - st.dt.last_ns <= max_age_ns)
+            .map(|(j, st)| (j, st.dt.weight_at(t, ctx.rules.tau_track_s), st.dt.x)),
+    );
+}
+
+/// One pair's time-difference sample, oriented lo < hi as `PairAcc` keeps
+/// it.
+struct PairSample {
+    wp: f64,
+    d: f64,
+    a_lo: [f64; NSPATIAL],
+    a_hi: [f64; NSPATIAL],
+}
+
+impl PairSample {
+    #[inline]
+    fn new(
+        own_is_lo: bool,
+        own_dt: &[f64; 1 + NSPATIAL],
+        g_own: f64,
+        xj: &[f64; 1 + NSPATIAL],
+        gj: f64,
+        own_n: f64,
+    ) -> Self {
+        // Variance of the difference of the two filtered values, spread
+        // over the ~2 n correlated samples.
+        let wp = 1.0 / ((1.0 / g_own + 1.0 / gj) * (2.0 * own_n - 1.0).max(1.0));
+        let a_own: [f64; NSPATIAL] = std::array::from_fn(|k| own_dt[1 + k]);
+        let a_j: [f64; NSPATIAL] = std::array::from_fn(|k| xj[1 + k]);
+        let (d, a_lo, a_hi) = if own_is_lo {
+            (own_dt[0] - xj[0], a_own, a_j)
+        } else {
+            (xj[0] - own_dt[0], a_j, a_own)
+        };
+        PairSample { wp, d, a_lo, a_hi }
     }
 }
 

@@ -72,38 +72,65 @@ impl Tracker {
         ev: &PairEval,
         out: &mut Outputs<'_>,
     ) -> Result<bool, SinkError> {
-        let lin = match out.feedback.track_correction(id, cp.plot.sensor) {
-            Some([dr, dc]) => Linearized {
-                nu: ev.lin.nu - Vector2::new(dr, dc / cp.range_m),
-                ..ev.lin
-            },
-            None => ev.lin,
-        };
+        let lin = track_linearization(id, cp, ev, out);
         let Some(imm) = Imm::update(&ev.pred, &lin) else {
             return Ok(false);
         };
-        let cfg = &self.cfg;
         let pred_xy = Vector2::new(ev.pred.xc[0], ev.pred.xc[1]);
         let (prev_misses, _) = {
             let tr = &self.tracks[&id];
             self.misses(tr, cp.time_ns, &pred_xy)
         };
+        let dev = self.plot_deviation(cp, ev, &imm, pred_xy);
+        let would_confirm = self.absorb_plot(id, cp, imm, prev_misses);
+        let (newly_confirmed, confirmed) = self.settle_confirmation(id, cp.time_ns, would_confirm);
+        out.feedback
+            .observe(&self.bias_observation(id, cp, ev, &dev, confirmed));
+        let row = self.track_row(id, cp);
+        out.sink.track(&row)?;
+        let assoc = cp.association(Some(id), Outcome::Associated, Some(ev.d2));
+        let resid = residual_row(id, cp, ev, &dev);
+        self.emit_update_rows(id, assoc, resid, newly_confirmed, confirmed, out)?;
+        // Its entry from before the update stays until the rebuild: a
+        // superset, which the pre-gate filters.
+        self.index_until_rebuild(id, cp.time_ns);
+        Ok(true)
+    }
+
+    /// The plot against the prediction in the plane, measured before the
+    /// track moves on: what the bias feedback and the residual row report.
+    fn plot_deviation(
+        &self,
+        cp: &CorrectedPlot,
+        ev: &PairEval,
+        imm: &Imm,
+        pred_xy: Vector2<f64>,
+    ) -> PlotDeviation {
         let (plot_xy, jp, dxy_dh) =
             self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, ev.alt_m);
         let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
         let dx = pred_xy - plot_xy;
-        let maneuvering = imm.mu[1] > cfg.maneuver_threshold;
-        let (m_multi, m_primary) = (cfg.confirm_m_multi_sensor, cfg.confirm_m_primary);
-        let m_need = cfg.confirm_m;
-        let max_speed = cfg.max_speed_mps;
-        let (q_alt, sig_c) = (cfg.q_altitude, cfg.mode_c_sigma_m);
+        let maneuvering = imm.mu[1] > self.cfg.maneuver_threshold;
+        PlotDeviation {
+            dx,
+            s_dev,
+            dxy_dh,
+            maneuvering,
+        }
+    }
 
+    /// Takes the filtered state and the plot's codes, height and sensor
+    /// into the track, and books the misses and the hit; whether the track
+    /// now meets the confirmation rule (the shadow test comes after, as it
+    /// needs the updated state).
+    fn absorb_plot(&mut self, id: u64, cp: &CorrectedPlot, imm: Imm, prev_misses: u32) -> bool {
+        let cfg = &self.cfg;
         let tr = self.tracks.get_mut(&id).expect("assigned track is live");
         (tr.xc, tr.sig_pos, tr.sig_vel) = summary_of(&imm);
         tr.imm = imm;
         if let Some(h) = cp.plot.height_m {
             let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
-            tr.alt.update(adt, q_alt, h, sig_c);
+            tr.alt.update(adt, cfg.q_altitude, h, cfg.mode_c_sigma_m);
             tr.alt_time_ns = cp.time_ns;
         }
         if cp.plot.mode_s.is_some() {
@@ -129,19 +156,17 @@ impl Tracker {
             Err(k) => tr.sensors.insert(k, (cp.plot.sensor, cp.time_ns)),
         }
         tr.secondary |= has_secondary(&cp.plot);
-        let would_confirm = !tr.confirmed
-            && if tr.secondary {
-                tr.hits >= m_need || (tr.hits >= m_multi && tr.sensors.len() >= 2)
-            } else {
-                tr.hits >= m_primary
-            }
-            // Clutter strung together often moves faster than aircraft.
-            && xc_speed(&tr.imm) <= max_speed;
-        // A tentative track on top of a confirmed one that could be the same
-        // aircraft is its shadow (plots gated out of the confirmed track at a
-        // manoeuvre's onset, say): it stays tentative, and dies unless the
-        // confirmed track does.
-        let newly_confirmed = would_confirm && !self.shadows_confirmed(id, cp.time_ns);
+        meets_confirmation(tr, cfg)
+    }
+
+    /// A tentative track on top of a confirmed one that could be the same
+    /// aircraft is its shadow (plots gated out of the confirmed track at a
+    /// manoeuvre's onset, say): it stays tentative, and dies unless the
+    /// confirmed track does. A confirmed track's summary is refreshed so
+    /// the shadow and duplicate tests see its latest state. Returns
+    /// (newly confirmed, confirmed).
+    fn settle_confirmation(&mut self, id: u64, now_ns: i64, would_confirm: bool) -> (bool, bool) {
+        let newly_confirmed = would_confirm && !self.shadows_confirmed(id, now_ns);
         let tr = self.tracks.get_mut(&id).expect("assigned track is live");
         if newly_confirmed {
             tr.confirmed = true;
@@ -152,15 +177,29 @@ impl Tracker {
             let tr = &self.tracks[&id];
             self.confirmed.insert(id, ConfirmedSummary::of(tr, dup));
         }
+        (newly_confirmed, confirmed)
+    }
+
+    /// The bias control's view of the update. The height coefficient is
+    /// zero unless the track's height is measured: a default cruise height
+    /// says nothing about a Mode C error.
+    fn bias_observation(
+        &self,
+        id: u64,
+        cp: &CorrectedPlot,
+        ev: &PairEval,
+        dev: &PlotDeviation,
+        confirmed: bool,
+    ) -> Observation {
         let tr = &self.tracks[&id];
         let (xc, _) = tr.imm.combined();
         let baro = if tr.alt.measured {
-            dxy_dh
+            dev.dxy_dh
         } else {
             Vector2::zeros()
         };
-
-        out.feedback.observe(&Observation {
+        let (dx, s_dev) = (dev.dx, dev.s_dev);
+        Observation {
             track_id: id,
             sensor: cp.plot.sensor,
             time_ns: cp.time_ns,
@@ -173,7 +212,7 @@ impl Tracker {
             track_xy: [xc[0], xc[1]],
             velocity: [xc[2], xc[3]],
             dxy_dheight: [baro[0], baro[1]],
-            maneuvering,
+            maneuvering: dev.maneuvering,
             confirmed,
             reported: ReportedPlot {
                 time_ns: cp.plot.time_ns,
@@ -183,26 +222,21 @@ impl Tracker {
                 alt_m: ev.alt_m,
                 alt_measured: cp.plot.height_m.is_some() || tr.alt.measured,
             },
-        });
-        let row = self.track_row(id, cp);
-        out.sink.track(&row)?;
-        let assoc = cp.association(Some(id), Outcome::Associated, Some(ev.d2));
-        let resid = ResidualRow {
-            plot_id: cp.plot.plot_id,
-            track_id: id,
-            sensor: cp.plot.sensor,
-            time_ns: cp.time_ns,
-            dx_m: dx[0],
-            dy_m: dx[1],
-            d_range_m: -ev.lin.nu[0],
-            d_azimuth_deg: (-ev.lin.nu[1]).to_degrees(),
-            s_xx: s_dev[(0, 0)],
-            s_xy: s_dev[(0, 1)],
-            s_yy: s_dev[(1, 1)],
-            range_m: cp.range_m,
-            azimuth_deg: cp.azimuth_rad.to_degrees(),
-            maneuvering,
-        };
+        }
+    }
+
+    /// A confirmed track's rows go out now; a tentative track's are held,
+    /// so that if it never confirms they can still go out as clutter. On
+    /// confirmation the held rows go out first, keeping the rows' order.
+    fn emit_update_rows(
+        &mut self,
+        id: u64,
+        assoc: AssociationRow,
+        resid: ResidualRow,
+        newly_confirmed: bool,
+        confirmed: bool,
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
         if newly_confirmed {
             self.counts.confirmed_tracks += 1;
             self.flush_pending(id, None, out)?;
@@ -215,10 +249,7 @@ impl Tracker {
             tr.pending_assoc.push(assoc);
             tr.pending_resid.push(resid);
         }
-        // Its entry from before the update stays until the rebuild: a
-        // superset, which the pre-gate filters.
-        self.index_until_rebuild(id, cp.time_ns);
-        Ok(true)
+        Ok(())
     }
 
     pub(super) fn track_row(&self, id: u64, cp: &CorrectedPlot) -> TrackRow {
@@ -257,5 +288,70 @@ impl Tracker {
             mode3a: tr.mode3a,
             mode_s: tr.mode_s,
         }
+    }
+}
+
+/// The plot measured against the prediction in the plane.
+struct PlotDeviation {
+    /// Prediction minus plot.
+    dx: Vector2<f64>,
+    /// Covariance of `dx`: the predicted position's plus the plot's.
+    s_dev: Matrix2<f64>,
+    /// The plot's plane displacement per metre of height.
+    dxy_dh: Vector2<f64>,
+    maneuvering: bool,
+}
+
+/// The gate's linearisation with the bias control's track-specific
+/// correction taken out of the innovation, so the filter follows the
+/// aircraft and not the sensor's residual error on this track.
+fn track_linearization(
+    id: u64,
+    cp: &CorrectedPlot,
+    ev: &PairEval,
+    out: &Outputs<'_>,
+) -> Linearized {
+    match out.feedback.track_correction(id, cp.plot.sensor) {
+        Some([dr, dc]) => Linearized {
+            nu: ev.lin.nu - Vector2::new(dr, dc / cp.range_m),
+            ..ev.lin
+        },
+        None => ev.lin,
+    }
+}
+
+/// Whether a tentative track has enough hits to confirm: fewer with
+/// secondary codes seen by two sensors, more for primary-only tracks.
+fn meets_confirmation(tr: &Track, cfg: &TrackerConfig) -> bool {
+    !tr.confirmed
+        && if tr.secondary {
+            tr.hits >= cfg.confirm_m
+                || (tr.hits >= cfg.confirm_m_multi_sensor && tr.sensors.len() >= 2)
+        } else {
+            tr.hits >= cfg.confirm_m_primary
+        }
+        // Clutter strung together often moves faster than aircraft.
+        && xc_speed(&tr.imm) <= cfg.max_speed_mps
+}
+
+/// The residual row of an update (the deviation as the gate saw it,
+/// before the track-specific correction).
+fn residual_row(id: u64, cp: &CorrectedPlot, ev: &PairEval, dev: &PlotDeviation) -> ResidualRow {
+    let (dx, s_dev) = (dev.dx, dev.s_dev);
+    ResidualRow {
+        plot_id: cp.plot.plot_id,
+        track_id: id,
+        sensor: cp.plot.sensor,
+        time_ns: cp.time_ns,
+        dx_m: dx[0],
+        dy_m: dx[1],
+        d_range_m: -ev.lin.nu[0],
+        d_azimuth_deg: (-ev.lin.nu[1]).to_degrees(),
+        s_xx: s_dev[(0, 0)],
+        s_xy: s_dev[(0, 1)],
+        s_yy: s_dev[(1, 1)],
+        range_m: cp.range_m,
+        azimuth_deg: cp.azimuth_rad.to_degrees(),
+        maneuvering: dev.maneuvering,
     }
 }
