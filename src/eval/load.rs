@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::EvalError;
+use crate::run_folder::tables::tracks;
 use crate::run_folder::{for_each_batch, FileError};
 
 /// One truth sample of one target (1 Hz in the simulator's output).
@@ -78,12 +79,12 @@ pub fn load_truth(path: &Path) -> Result<BTreeMap<u32, Vec<TruthSample>>, EvalEr
 pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalError> {
     let mut out: BTreeMap<u64, Vec<TrackSample>> = BTreeMap::new();
     for_each_batch(path, |b| {
-        let id = b.col("track_id")?;
-        let t = b.col("time_ns")?;
-        let confirmed = b.bools("confirmed")?;
-        let (lat, lon) = (b.col("lat_deg")?, b.col("lon_deg")?);
-        let (vx, vy) = (b.col("vx_mps")?, b.col("vy_mps")?);
-        let turn = b.col("mode_turn")?;
+        let id = b.col(tracks::TRACK_ID)?;
+        let t = b.col(tracks::TIME_NS)?;
+        let confirmed = b.bools(tracks::CONFIRMED)?;
+        let (lat, lon) = (b.col(tracks::LAT_DEG)?, b.col(tracks::LON_DEG)?);
+        let (vx, vy) = (b.col(tracks::VX_MPS)?, b.col(tracks::VY_MPS)?);
+        let turn = b.col(tracks::MODE_TURN)?;
         for i in 0..b.rows() {
             out.entry(id.u64(i)?).or_default().push(TrackSample {
                 time_ns: t.time_ns(i)?,

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::model::{Estimate, Report};
 use super::ReportError;
 use crate::run_folder::for_each_batch;
+use crate::run_folder::tables::associations;
 
 pub const DIFF_FORMAT: &str = "radalign.diff/1";
 
@@ -489,9 +490,9 @@ type Fate = (u64, Option<u64>, u8);
 pub fn read_associations(path: &Path) -> Result<Vec<Fate>, ReportError> {
     let mut rows: Vec<Fate> = Vec::new();
     for_each_batch(path, |b| {
-        let pid = b.col("plot_id")?;
-        let tid = b.col("track_id")?;
-        let outcome = b.col("outcome")?;
+        let pid = b.col(associations::PLOT_ID)?;
+        let tid = b.col(associations::TRACK_ID)?;
+        let outcome = b.col(associations::OUTCOME)?;
         for r in 0..b.rows() {
             let o = outcome.str(r)?;
             let k = OUTCOMES.iter().position(|x| *x == o).ok_or_else(|| {

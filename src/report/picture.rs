@@ -14,6 +14,7 @@ use crate::geo::{geodesic_step, ground_range_from_slant, local_earth_radius, lon
 use crate::model::Sensor;
 use crate::run_folder::for_each_batch;
 use crate::run_folder::read_run_json;
+use crate::run_folder::tables::{residuals, tracks};
 
 /// Length of the comparison replay without bias control that `audit`
 /// runs at the end of the night: a cold start has confirmed its tracks
@@ -104,9 +105,17 @@ fn read_tracks(
     let mut out = Vec::new();
     let mut heights = BTreeMap::new();
     for_each_batch(&run.join("tracks.parquet"), |b| {
-        let (id, time, plot) = (b.col("track_id")?, b.col("time_ns")?, b.col("plot_id")?);
-        let (lat, lon, alt) = (b.col("lat_deg")?, b.col("lon_deg")?, b.col("alt_m")?);
-        let confirmed = b.bools("confirmed")?;
+        let (id, time, plot) = (
+            b.col(tracks::TRACK_ID)?,
+            b.col(tracks::TIME_NS)?,
+            b.col(tracks::PLOT_ID)?,
+        );
+        let (lat, lon, alt) = (
+            b.col(tracks::LAT_DEG)?,
+            b.col(tracks::LON_DEG)?,
+            b.col(tracks::ALT_M)?,
+        );
+        let confirmed = b.bools(tracks::CONFIRMED)?;
         for r in 0..b.rows() {
             let t = time.time_ns(r)?;
             if !in_span(t, span) || !confirmed.value(r) {
@@ -130,9 +139,17 @@ fn read_side(
     let (tracks, heights) = read_tracks(run, span)?;
     let mut plots = Vec::new();
     for_each_batch(&run.join("residuals.parquet"), |b| {
-        let (plot, track, sensor) = (b.col("plot_id")?, b.col("track_id")?, b.col("sensor")?);
-        let (time, range, az) = (b.col("time_ns")?, b.col("range_m")?, b.col("azimuth_deg")?);
-        let (dx, dy) = (b.col("dx_m")?, b.col("dy_m")?);
+        let (plot, track, sensor) = (
+            b.col(residuals::PLOT_ID)?,
+            b.col(residuals::TRACK_ID)?,
+            b.col(residuals::SENSOR)?,
+        );
+        let (time, range, az) = (
+            b.col(residuals::TIME_NS)?,
+            b.col(residuals::RANGE_M)?,
+            b.col(residuals::AZIMUTH_DEG)?,
+        );
+        let (dx, dy) = (b.col(residuals::DX_M)?, b.col(residuals::DY_M)?);
         for r in 0..b.rows() {
             if !in_span(time.time_ns(r)?, span) {
                 continue;

@@ -9,6 +9,7 @@
 mod bias_file;
 pub mod columns;
 mod run_file;
+pub mod tables;
 
 pub use bias_file::{
     read_bias_json, read_cells, read_history, write_bias_json, write_cells, write_history,

@@ -26,6 +26,7 @@ use parquet::schema::types::ColumnPath;
 use super::sink::{AssociationRow, ReplaySink, ResidualRow, SinkError, TrackRow};
 use crate::util::temp_path_for;
 
+use crate::run_folder::tables::{associations, residuals, tracks};
 pub(super) use crate::run_folder::{ASSOCIATIONS_FILE, RESIDUALS_FILE, TRACKS_FILE};
 
 type Encode<R> = fn(&[R], &[String]) -> Result<RecordBatch, arrow_schema::ArrowError>;
@@ -184,20 +185,21 @@ fn column_props(mut b: WriterPropertiesBuilder, schema: &Schema) -> WriterProper
     for f in schema.fields() {
         let name = f.name().as_str();
         let col = ColumnPath::from(name);
+        // By name: the three tables share their key columns' names.
         b = match (name, f.data_type()) {
-            (_, DataType::Utf8) | ("track_id" | "mode3a" | "mode_s", _) => {
+            (_, DataType::Utf8) | (tracks::TRACK_ID | tracks::MODE3A | tracks::MODE_S, _) => {
                 b.set_column_dictionary_enabled(col, true)
             }
             // Near-monotone: deltas fit in a few bits, nothing left for zstd.
             // A timestamp's physical type is INT64, which this encoding takes.
-            ("time_ns", _) => b
+            (tracks::TIME_NS, _) => b
                 .set_column_encoding(col.clone(), Encoding::DELTA_BINARY_PACKED)
                 .set_column_compression(col, Compression::UNCOMPRESSED),
             // A hash: incompressible, zstd would only spend CPU on it.
-            ("plot_id", _) => b.set_column_compression(col, Compression::UNCOMPRESSED),
+            (tracks::PLOT_ID, _) => b.set_column_compression(col, Compression::UNCOMPRESSED),
             // Altitudes repeat exact values (Mode C steps, level flight):
             // zstd finds the repeats in the plain layout, not in split bytes.
-            ("alt_m" | "alt_rate_mps", _) => b,
+            (tracks::ALT_M | tracks::ALT_RATE_MPS, _) => b,
             // Sign/exponent bytes of the other floats cluster: split streams
             // compress better and faster than plain ones.
             (_, DataType::Float64) => b.set_column_encoding(col, Encoding::BYTE_STREAM_SPLIT),
@@ -268,31 +270,34 @@ fn nullable(name: &str, t: DataType) -> Field {
 
 pub(super) fn tracks_schema() -> SchemaRef {
     use DataType::*;
-    let mut f = vec![field("track_id", UInt64), field("time_ns", time_type())];
-    for n in ["x_m", "y_m", "vx_mps", "vy_mps"] {
+    let mut f = vec![
+        field(tracks::TRACK_ID, UInt64),
+        field(tracks::TIME_NS, time_type()),
+    ];
+    for n in [tracks::X_M, tracks::Y_M, tracks::VX_MPS, tracks::VY_MPS] {
         f.push(field(n, Float64));
     }
     // Null while the track has no Mode C height (never the default guess).
-    f.push(nullable("alt_m", Float64));
-    f.push(nullable("alt_rate_mps", Float64));
+    f.push(nullable(tracks::ALT_M, Float64));
+    f.push(nullable(tracks::ALT_RATE_MPS, Float64));
     for n in [
-        "p_xx",
-        "p_xy",
-        "p_yy",
-        "p_vxvx",
-        "p_vyvy",
-        "mode_cv",
-        "mode_turn",
+        tracks::P_XX,
+        tracks::P_XY,
+        tracks::P_YY,
+        tracks::P_VXVX,
+        tracks::P_VYVY,
+        tracks::MODE_CV,
+        tracks::MODE_TURN,
     ] {
         f.push(field(n, Float64));
     }
-    f.push(field("sensor", Utf8));
-    f.push(field("plot_id", UInt64));
-    f.push(field("confirmed", Boolean));
-    f.push(field("lat_deg", Float64));
-    f.push(field("lon_deg", Float64));
-    f.push(nullable("mode3a", Utf8));
-    f.push(nullable("mode_s", Utf8));
+    f.push(field(tracks::SENSOR, Utf8));
+    f.push(field(tracks::PLOT_ID, UInt64));
+    f.push(field(tracks::CONFIRMED, Boolean));
+    f.push(field(tracks::LAT_DEG, Float64));
+    f.push(field(tracks::LON_DEG, Float64));
+    f.push(nullable(tracks::MODE3A, Utf8));
+    f.push(nullable(tracks::MODE_S, Utf8));
     Arc::new(Schema::new(f))
 }
 
@@ -330,12 +335,12 @@ fn encode_tracks(
 pub(super) fn associations_schema() -> SchemaRef {
     use DataType::*;
     Arc::new(Schema::new(vec![
-        field("plot_id", UInt64),
-        field("sensor", Utf8),
-        field("time_ns", time_type()),
-        nullable("track_id", UInt64),
-        field("outcome", Utf8),
-        nullable("distance2", Float64),
+        field(associations::PLOT_ID, UInt64),
+        field(associations::SENSOR, Utf8),
+        field(associations::TIME_NS, time_type()),
+        nullable(associations::TRACK_ID, UInt64),
+        field(associations::OUTCOME, Utf8),
+        nullable(associations::DISTANCE2, Float64),
     ]))
 }
 
@@ -363,25 +368,25 @@ fn encode_associations(
 pub(super) fn residuals_schema() -> SchemaRef {
     use DataType::*;
     let mut f = vec![
-        field("plot_id", UInt64),
-        field("track_id", UInt64),
-        field("sensor", Utf8),
-        field("time_ns", time_type()),
+        field(residuals::PLOT_ID, UInt64),
+        field(residuals::TRACK_ID, UInt64),
+        field(residuals::SENSOR, Utf8),
+        field(residuals::TIME_NS, time_type()),
     ];
     for n in [
-        "dx_m",
-        "dy_m",
-        "d_range_m",
-        "d_azimuth_deg",
-        "s_xx",
-        "s_xy",
-        "s_yy",
-        "range_m",
-        "azimuth_deg",
+        residuals::DX_M,
+        residuals::DY_M,
+        residuals::D_RANGE_M,
+        residuals::D_AZIMUTH_DEG,
+        residuals::S_XX,
+        residuals::S_XY,
+        residuals::S_YY,
+        residuals::RANGE_M,
+        residuals::AZIMUTH_DEG,
     ] {
         f.push(field(n, Float64));
     }
-    f.push(field("maneuvering", Boolean));
+    f.push(field(residuals::MANEUVERING, Boolean));
     Arc::new(Schema::new(f))
 }
 

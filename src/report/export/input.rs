@@ -13,11 +13,12 @@ use super::{Fix, Night, Site};
 use crate::geo::SystemPlane;
 use crate::report::ReportError;
 use crate::run_folder::for_each_batch;
+use crate::run_folder::tables::tracks;
 use crate::run_folder::TRACKS_FILE;
 use crate::run_folder::{load_sensors, read_bias_json, read_run_json, sensors_path_from_run};
 
 /// The column of the update times: Timestamp(ns, "UTC").
-const TIME_COLUMN: &str = "time_ns";
+const TIME_COLUMN: &str = tracks::TIME_NS;
 
 pub(super) fn load(run_dir: &Path) -> Result<Night, ReportError> {
     if !run_dir.is_dir() {
@@ -128,14 +129,18 @@ fn load_sites(run_dir: &Path) -> Result<Vec<Site>, ReportError> {
 fn read_confirmed(path: &Path, plane: &SystemPlane) -> Result<Vec<Fix>, ReportError> {
     let mut fixes = Vec::new();
     for_each_batch(path, |b| {
-        let confirmed = b.bools("confirmed")?;
+        let confirmed = b.bools(tracks::CONFIRMED)?;
         let time = b.col(TIME_COLUMN)?;
-        let (mode3a, mode_s) = (b.col("mode3a")?, b.col("mode_s")?);
-        let track_id = b.col("track_id")?;
-        let lat = b.col("lat_deg")?;
-        let lon = b.col("lon_deg")?;
-        let alt = b.col("alt_m")?;
-        let (pxx, pxy, pyy) = (b.col("p_xx")?, b.col("p_xy")?, b.col("p_yy")?);
+        let (mode3a, mode_s) = (b.col(tracks::MODE3A)?, b.col(tracks::MODE_S)?);
+        let track_id = b.col(tracks::TRACK_ID)?;
+        let lat = b.col(tracks::LAT_DEG)?;
+        let lon = b.col(tracks::LON_DEG)?;
+        let alt = b.col(tracks::ALT_M)?;
+        let (pxx, pxy, pyy) = (
+            b.col(tracks::P_XX)?,
+            b.col(tracks::P_XY)?,
+            b.col(tracks::P_YY)?,
+        );
         for r in 0..b.rows() {
             if !confirmed.value(r) {
                 continue;
