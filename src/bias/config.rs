@@ -194,8 +194,6 @@ pub enum BiasError {
     UnknownReference(String),
     #[error("more than 65536 sensors ({0})")]
     TooManySensors(usize),
-    #[error("writing {path}: {reason}")]
-    Write { path: String, reason: String },
     #[error(transparent)]
     File(#[from] crate::run_folder::FileError),
     #[error("bias prior has {found} sensors, the store {expected}")]

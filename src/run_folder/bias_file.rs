@@ -14,7 +14,7 @@ use arrow_array::{
 use arrow_schema::{DataType, Field, Schema, TimeUnit};
 use serde::{Deserialize, Serialize};
 
-use super::columns::for_each_batch;
+use super::columns::{for_each_batch, Batch, Column};
 use super::{
     read_versioned, write_json, FileError, BIAS_FILE, BIAS_HISTORY_FILE, RESIDUAL_CELLS_FILE,
 };
@@ -157,17 +157,29 @@ pub fn read_bias_json(run_dir: &Path) -> Result<BiasJson, FileError> {
     read_versioned(&run_dir.join(BIAS_FILE), BIAS_FORMAT_PREFIX, BIAS_VERSION)
 }
 
-fn write_err(path: &Path, e: impl std::fmt::Display) -> FileError {
-    FileError::Io {
-        file: path.display().to_string(),
-        error: std::io::Error::other(e.to_string()),
+/// The sensor id of row `r`, which must be one `known` names.
+fn known_sensor<'a>(
+    b: &Batch<'a>,
+    sensor: &Column<'a>,
+    r: usize,
+    known: &dyn Fn(&str) -> bool,
+) -> Result<&'a str, FileError> {
+    let id = sensor.str(r)?;
+    if known(id) {
+        Ok(id)
+    } else {
+        Err(FileError::parquet(
+            b.file,
+            format!("row {}: unknown sensor {id:?}", b.first_row + r),
+        ))
     }
 }
 
 fn write_table(path: &Path, schema: Schema, cols: Vec<ArrayRef>) -> Result<(), FileError> {
-    let batch = RecordBatch::try_new(Arc::new(schema), cols).map_err(|e| write_err(path, e))?;
+    let batch =
+        RecordBatch::try_new(Arc::new(schema), cols).map_err(|e| FileError::write(path, e))?;
     crate::util::write_atomic_with(path, |w| crate::util::write_small_parquet(w, &batch))
-        .map_err(|e| write_err(path, e))
+        .map_err(|e| FileError::write(path, e))
 }
 
 /// Writes `run_dir/bias_history.parquet` atomically; `id` names a row's
@@ -272,13 +284,7 @@ pub fn read_history(
         let azs = b.col("azimuth_bias_sigma_deg")?;
         let tos = b.col("time_offset_sigma_ms")?;
         for r in 0..b.rows() {
-            let id = sensor.str(r)?;
-            if !known(id) {
-                return Err(FileError::parquet(
-                    b.file,
-                    format!("row {}: unknown sensor {id:?}", b.first_row + r),
-                ));
-            }
+            let id = known_sensor(b, &sensor, r, known)?;
             rows.push(HistoryRow {
                 time_ns: time.time_ns(r)?,
                 sensor: id.to_string(),
@@ -316,13 +322,7 @@ pub fn read_cells(
         let ma = b.col("mean_azimuth_residual_deg")?;
         for r in 0..b.rows() {
             let row = b.first_row + r;
-            let id = sensor.str(r)?;
-            if !known(id) {
-                return Err(FileError::parquet(
-                    b.file,
-                    format!("row {row}: unknown sensor {id:?}"),
-                ));
-            }
+            let id = known_sensor(b, &sensor, r, known)?;
             let c = ResidualCell {
                 sensor: id.to_string(),
                 range_min_m: rmin.f64(r)?,

@@ -95,6 +95,10 @@ impl FileError {
             reason,
         }
     }
+    /// A file that could not be encoded or written (`e`: why).
+    pub fn write(path: &Path, e: impl std::fmt::Display) -> Self {
+        FileError::io(path, std::io::Error::other(e.to_string()))
+    }
     pub fn parquet(file: &str, reason: String) -> Self {
         FileError::Parquet {
             file: file.to_string(),
@@ -154,10 +158,7 @@ fn read_versioned<T: for<'de> serde::Deserialize<'de>>(
 
 /// Pretty JSON with a final newline, written atomically.
 fn write_json<T: serde::Serialize>(path: &Path, doc: &T) -> Result<(), FileError> {
-    let mut bytes = serde_json::to_vec_pretty(doc).map_err(|e| FileError::Io {
-        file: path.display().to_string(),
-        error: std::io::Error::other(e),
-    })?;
+    let mut bytes = serde_json::to_vec_pretty(doc).map_err(|e| FileError::write(path, e))?;
     bytes.push(b'\n');
     crate::util::write_atomic(path, &bytes).map_err(|e| FileError::io(path, e))
 }

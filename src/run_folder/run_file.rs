@@ -137,10 +137,7 @@ pub fn run_id(store_manifest_sha256: &str, config: &Value, bias_control: bool) -
 /// at every level (the order readers and the run id have always seen).
 pub fn write_run_json(dir: &Path, run: &RunJson) -> Result<(), FileError> {
     let path = dir.join(RUN_FILE);
-    let sorted = serde_json::to_value(run).map_err(|e| FileError::Io {
-        file: path.display().to_string(),
-        error: std::io::Error::other(e),
-    })?;
+    let sorted = serde_json::to_value(run).map_err(|e| FileError::write(&path, e))?;
     write_json(&path, &sorted)
 }
 
