@@ -36,11 +36,40 @@ pub struct ReplayConfig {
     /// The tracker and the replay (gates, filters, lifecycle, read-ahead).
     pub tracker: TrackerConfig,
     /// The online bias control (Konle's low-pass statistics and feedback).
+    #[serde(deserialize_with = "known_fields_only")]
     pub bias: BiasConfig,
     /// The whole-night registration.
     pub registration: RegistrationConfig,
     /// Which stored plots the replay leaves out.
     pub input: InputConfig,
+}
+
+/// Deserializes a section whose fields are flattened from nested Rust
+/// structs, refusing the fields its defaults do not have: serde's
+/// `deny_unknown_fields` cannot be combined with flattening, and a
+/// misspelt setting silently taking its default would be worse than an
+/// error.
+fn known_fields_only<'de, D, T>(d: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Serialize + serde::de::DeserializeOwned + Default,
+{
+    use serde::de::Error;
+    let value = serde_json::Value::deserialize(d)?;
+    if let serde_json::Value::Object(given) = &value {
+        let known = serde_json::to_value(T::default()).map_err(D::Error::custom)?;
+        if let Some(unknown) = given.keys().find(|k| known.get(k.as_str()).is_none()) {
+            let expected: Vec<&str> = known
+                .as_object()
+                .map(|m| m.keys().map(String::as_str).collect())
+                .unwrap_or_default();
+            return Err(D::Error::custom(format!(
+                "unknown field `{unknown}`, expected one of {}",
+                expected.join(", ")
+            )));
+        }
+    }
+    T::deserialize(value).map_err(D::Error::custom)
 }
 
 /// Plots far from the rest of their sensor's data (`store::isolated`) are
@@ -240,8 +269,8 @@ pub fn run_replay(
     let bias = bias_control(opts, &sensors)?;
     // The bias control runs on its own thread (same results, see
     // `bias::pipelined`) unless it applies track-specific corrections.
-    let track_corrections =
-        config.bias.track_correction_gain > 0.0 && opts.bias.as_ref().is_some_and(|b| b.feedback);
+    let track_corrections = config.bias.feedback.track_correction_gain > 0.0
+        && opts.bias.as_ref().is_some_and(|b| b.feedback);
     // The store is decoded on a thread of its own (same stream, see
     // `store::prefetch`).
     let plots = Prefetched::new(plots);
@@ -531,4 +560,31 @@ fn config_record(opts: &ReplayOptions) -> Result<serde_json::Value, serde_json::
         }
     }
     Ok(record)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_sections_are_flat_and_strict() {
+        let c: ReplayConfig =
+            serde_json::from_str(r#"{"bias": {"beta": 0.3, "min_cells": 4}}"#).unwrap();
+        assert_eq!(c.bias.feedback.beta, 0.3);
+        assert_eq!(c.bias.fit.min_cells, 4);
+        assert_eq!(c.tracker, TrackerConfig::default());
+        // The serialized config names every field flat, as the file does.
+        let v = serde_json::to_value(ReplayConfig::default()).unwrap();
+        assert!(v["bias"]["weak_link_ratio"].is_number());
+        assert!(v["bias"].get("graph").is_none());
+        for bad in [
+            r#"{"bias": {"betta": 0.3}}"#,
+            r#"{"bias": {"feedback": {"beta": 0.3}}}"#,
+        ] {
+            let e = serde_json::from_str::<ReplayConfig>(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("unknown field"), "{e}");
+        }
+    }
 }

@@ -367,10 +367,9 @@ fn check_converged(res: &BiasResult, w: &World, t_end: f64, acceptance_factor: f
 }
 
 fn test_config() -> BiasConfig {
-    BiasConfig {
-        tau_s: 400.0,
-        ..BiasConfig::default()
-    }
+    let mut cfg = BiasConfig::default();
+    cfg.memory.tau_s = 400.0;
+    cfg
 }
 
 #[test]
@@ -405,10 +404,8 @@ fn open_loop_estimates_the_same_biases() {
 #[test]
 fn step_is_tracked_without_overshoot() {
     let w = world(true, 3);
-    let cfg = BiasConfig {
-        tau_s: 200.0,
-        ..BiasConfig::default()
-    };
+    let mut cfg = BiasConfig::default();
+    cfg.memory.tau_s = 200.0;
     let q = 0.05;
     let settle = cfg.settling_time_s(q);
     let res = run(&w, cfg, true, 3);
@@ -462,10 +459,8 @@ fn step_is_tracked_without_overshoot() {
 #[ignore]
 fn print_step_trace() {
     let w = world(true, 3);
-    let cfg = BiasConfig {
-        tau_s: 200.0,
-        ..BiasConfig::default()
-    };
+    let mut cfg = BiasConfig::default();
+    cfg.memory.tau_s = 200.0;
     let res = run(&w, cfg, true, 3);
     for h in res
         .history

@@ -14,6 +14,7 @@
 use super::lowpass::{decay, LowPass};
 use crate::model::{Observation, PlotCorrection, SensorIdx};
 use crate::util::IntHasher;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::hash::BuildHasherDefault;
 
@@ -57,21 +58,54 @@ pub(super) fn applied_vector(c: &PlotCorrection) -> [f64; NPAR] {
     )
 }
 
-/// Settings the collector needs (a subset of `BiasConfig`).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct CollectRules {
+/// Which observations the collector uses and how it bins them (a section
+/// of `BiasConfig`, flattened into its `bias` object).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct CollectRules {
+    /// Memory of the per (track, sensor) deviation filters, s (default 30:
+    /// a few scans of every sensor, short enough that the track has not
+    /// turned much).
     pub tau_track_s: f64,
-    pub tau_s: f64,
-    pub tau_long_s: f64,
+    /// Range bin of the coverage cells, m (default 20000).
     pub range_bin_m: f64,
+    /// Azimuth bin of the coverage cells, deg (default 15).
     pub azimuth_bin_deg: f64,
+    /// Height band of the coverage cells, m above the site (default 3000).
     pub height_bin_m: f64,
+    /// Another sensor's state on a track older than this is not used as a
+    /// reference, s (default 30).
     pub max_state_age_s: f64,
+    /// Minimum decayed sample count of a partner state (default 1.5).
     pub min_state_count: f64,
+    /// Slower targets give no time statistics, m/s (default 30).
     pub min_speed_mps: f64,
+    /// Minimum sin^2 of the angle between track velocity and line of sight
+    /// for a time sample; the weight is multiplied by it (radial legs
+    /// confuse a clock error with a range offset). Default 0.05.
     pub min_geometry: f64,
+    /// Leave manoeuvring observations out of the spatial statistics too
+    /// (default true; they are always out of the time statistics).
     pub spatial_skip_maneuvering: bool,
+    /// Use tentative tracks' observations (default false).
     pub use_tentative: bool,
+}
+
+impl Default for CollectRules {
+    fn default() -> Self {
+        CollectRules {
+            tau_track_s: 30.0,
+            range_bin_m: 20_000.0,
+            azimuth_bin_deg: 15.0,
+            height_bin_m: 3000.0,
+            max_state_age_s: 30.0,
+            min_state_count: 1.5,
+            min_speed_mps: 30.0,
+            min_geometry: 0.05,
+            spatial_skip_maneuvering: true,
+            use_tentative: false,
+        }
+    }
 }
 
 /// One sensor's state on one track.
@@ -608,13 +642,15 @@ fn finite_obs(o: &Observation) -> bool {
 }
 
 impl Collector {
-    pub(crate) fn new(n_sensors: usize, rules: CollectRules) -> Self {
+    /// `tau_s` and `tau_long_s`: the memories of the short and long
+    /// statistics.
+    pub(crate) fn new(n_sensors: usize, rules: CollectRules, tau_s: f64, tau_long_s: f64) -> Self {
         Collector {
             rules,
             n_sensors,
             tracks: TrackStates::default(),
-            short: Memory::new(n_sensors, rules.tau_s),
-            long: Memory::new(n_sensors, rules.tau_long_s),
+            short: Memory::new(n_sensors, tau_s),
+            long: Memory::new(n_sensors, tau_long_s),
             counts: vec![SensorCounts::default(); n_sensors],
             unknown_sensor: 0,
             scratch: Scratch::default(),
@@ -1168,8 +1204,6 @@ mod tests {
     pub(crate) fn rules() -> CollectRules {
         CollectRules {
             tau_track_s: 30.0,
-            tau_s: 300.0,
-            tau_long_s: 3600.0,
             range_bin_m: 20_000.0,
             azimuth_bin_deg: 15.0,
             height_bin_m: 3000.0,
@@ -1210,7 +1244,7 @@ mod tests {
     fn rotation_is_recovered() {
         let p = vec![[0.0; NPAR]; 2];
         for phi0 in [0.0f64, 0.03, -0.05] {
-            let mut c = Collector::new(2, rules());
+            let mut c = Collector::new(2, rules(), 300.0, 3600.0);
             let mut o = obs(0, 0.0, 50_000.0, 30.0, [40.0, -10.0]);
             // The plane is the local frame turned by phi0 (convergence).
             o.dx = rot(phi0, o.dx);
@@ -1233,13 +1267,13 @@ mod tests {
         let ur = [a.sin(), a.cos()];
         // With the correction the plot sits 100 m closer, so dx grows by
         // 100 m along the line of sight.
-        let mut c1 = Collector::new(2, rules());
+        let mut c1 = Collector::new(2, rules(), 300.0, 3600.0);
         c1.observe(
             &obs(0, 0.0, 50_000.0, 30.0, [10.0, 5.0]),
             &PlotCorrection::NONE,
             &p,
         );
-        let mut c2 = Collector::new(2, rules());
+        let mut c2 = Collector::new(2, rules(), 300.0, 3600.0);
         c2.observe(
             &obs(
                 0,
@@ -1312,7 +1346,7 @@ mod tests {
 
     #[test]
     fn bad_observations_are_counted() {
-        let mut c = Collector::new(1, rules());
+        let mut c = Collector::new(1, rules(), 300.0, 3600.0);
         let p = vec![[0.0; NPAR]; 1];
         let mut o = obs(0, 0.0, 50_000.0, 30.0, [1.0, 1.0]);
         o.dx[0] = f64::NAN;

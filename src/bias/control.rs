@@ -104,14 +104,19 @@ impl BiasControl {
         };
         let init = if feedback {
             PlotCorrection {
-                noise_inflation: config.noise_inflation,
+                noise_inflation: config.correction.noise_inflation,
                 ..PlotCorrection::NONE
             }
         } else {
             PlotCorrection::NONE
         };
         Ok(BiasControl {
-            col: Collector::new(n, config.collect_rules()),
+            col: Collector::new(
+                n,
+                config.collect,
+                config.memory.tau_s,
+                config.memory.tau_final_s,
+            ),
             ids,
             feedback,
             time_reference,
@@ -179,11 +184,11 @@ impl BiasControl {
     /// Clamps of the applied estimates in parameter units.
     fn limits(&self) -> [f64; NPAR] {
         let mut lim = [0.0; NPAR];
-        lim[0] = self.cfg.max_range_offset_m;
-        lim[1] = self.cfg.max_range_gain_ppm;
-        lim[2] = self.cfg.max_azimuth_bias_deg.to_radians();
-        lim[super::collect::HEIGHT] = self.cfg.max_height_offset_m;
-        lim[TIME] = self.cfg.max_time_offset_ms * 1e-3;
+        lim[0] = self.cfg.limits.max_range_offset_m;
+        lim[1] = self.cfg.limits.max_range_gain_ppm;
+        lim[2] = self.cfg.limits.max_azimuth_bias_deg.to_radians();
+        lim[super::collect::HEIGHT] = self.cfg.limits.max_height_offset_m;
+        lim[TIME] = self.cfg.limits.max_time_offset_ms * 1e-3;
         lim
     }
 
@@ -193,8 +198,8 @@ impl BiasControl {
         let (v, s) = self.prior.get(i)?.as_ref()?.params[k]?;
         let t0 = self.prior_t0_ns.unwrap_or(t);
         let age_s = (t.saturating_sub(t0)).max(0) as f64 * 1e-9;
-        let scale = (self.cfg.tau_final_s / self.cfg.tau_s).max(1.0);
-        let info = (-age_s / self.cfg.tau_s).exp() / (s * s * scale);
+        let scale = (self.cfg.memory.tau_final_s / self.cfg.memory.tau_s).max(1.0);
+        let info = (-age_s / self.cfg.memory.tau_s).exp() / (s * s * scale);
         (info.is_finite() && info > 0.0).then_some((v, info))
     }
 
@@ -220,12 +225,12 @@ impl BiasControl {
     /// the deviation from the mean of all of them, the issue's
     /// `d_i - d_mean`), only while the sensor's own correction is in force.
     fn track_specific(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
-        let g = self.cfg.track_correction_gain;
+        let g = self.cfg.feedback.track_correction_gain;
         if !self.feedback || g <= 0.0 || !*self.correcting.get(sensor as usize)? {
             return None;
         }
         let st = self.col.tracks.get(&track_id)?.sensors.get(sensor)?;
-        if st.resid.g < self.cfg.track_correction_min_count || st.partners == 0 {
+        if st.resid.g < self.cfg.feedback.track_correction_min_count || st.partners == 0 {
             return None;
         }
         let n = st.partners as f64 + 1.0;
@@ -277,8 +282,8 @@ impl BiasControl {
         let mem = self.memory(long);
         for (&(lo, hi), p) in &mem.pairs {
             let w = p.weight_at(t, mem.tau_s);
-            if p.common_tracks < self.cfg.min_common_tracks
-                || !(w >= self.cfg.min_pair_weight && w > 0.0 && w.is_finite())
+            if p.common_tracks < self.cfg.graph.min_common_tracks
+                || !(w >= self.cfg.graph.min_pair_weight && w > 0.0 && w.is_finite())
             {
                 continue;
             }
@@ -315,8 +320,8 @@ impl BiasControl {
                 n,
                 &meas,
                 reference,
-                &self.cfg.split_rules(),
-                self.cfg.dense_solver_max,
+                &self.cfg.graph.split,
+                self.cfg.graph.dense_solver_max,
             )
             .ok()
             .map(|(_, sol)| sol)
@@ -360,15 +365,15 @@ impl BiasControl {
             n,
             &meas,
             reference,
-            &self.cfg.split_rules(),
-            self.cfg.dense_solver_max,
+            &self.cfg.graph.split,
+            self.cfg.graph.dense_solver_max,
         ) {
             Ok(x) => x,
             // Measurements are checked finite and positive above, so this
             // is a non-converging eigen-decomposition: keep the last state.
             Err(_) => return,
         };
-        let lim = self.cfg.max_time_offset_ms * 1e-3;
+        let lim = self.cfg.limits.max_time_offset_ms * 1e-3;
         let mut sol = sol;
         for (i, s) in sol.iter_mut().enumerate() {
             if let Some((off, sig)) = s.as_mut() {
@@ -387,12 +392,18 @@ impl BiasControl {
     fn fit_spatial(&mut self, t: i64, beta: f64, long: bool) -> f64 {
         let n = self.ids.len();
         let mem = self.memory(long);
-        let rules = self.cfg.fit_rules(mem.tau_s);
+        let rules = self.cfg.fit;
         let mut fits: Vec<SpatialFit> = Vec::with_capacity(n);
         let mut weights = Vec::with_capacity(n);
         for i in 0..n {
-            let (f, w) =
-                spatial::fit_sensor_weighed(i as SensorIdx, &mem.cells[i], &self.params, t, &rules);
+            let (f, w) = spatial::fit_sensor_weighed(
+                i as SensorIdx,
+                &mem.cells[i],
+                &self.params,
+                t,
+                &rules,
+                mem.tau_s,
+            );
             fits.push(f);
             weights.push(w);
         }
@@ -420,10 +431,10 @@ impl BiasControl {
             }
         }
         let lim = [
-            self.cfg.max_range_offset_m,
-            self.cfg.max_range_gain_ppm,
-            self.cfg.max_azimuth_bias_deg.to_radians(),
-            self.cfg.max_height_offset_m,
+            self.cfg.limits.max_range_offset_m,
+            self.cfg.limits.max_range_gain_ppm,
+            self.cfg.limits.max_azimuth_bias_deg.to_radians(),
+            self.cfg.limits.max_height_offset_m,
         ];
         let unit = [0.01, 0.01, 1e-7, 0.01];
         let mut step: f64 = 0.0;
@@ -456,14 +467,19 @@ impl BiasControl {
         }
         let known = |v: Option<(f64, f64)>, max: f64| v.is_some_and(|(_, s)| s <= max);
         // The sigma tests first: the weight walks every cell of the sensor.
-        known(f.range_offset_m, self.cfg.max_correction_sigma_range_m)
-            && known(
-                f.azimuth_bias_rad,
-                self.cfg.max_correction_sigma_azimuth_deg.to_radians(),
-            )
-            && f.range_gain_ppm
-                .is_none_or(|(_, s)| s <= self.cfg.max_correction_sigma_gain_ppm)
-            && self.spatial_weight(i, t) >= self.cfg.min_weight
+        known(
+            f.range_offset_m,
+            self.cfg.correction.max_correction_sigma_range_m,
+        ) && known(
+            f.azimuth_bias_rad,
+            self.cfg
+                .correction
+                .max_correction_sigma_azimuth_deg
+                .to_radians(),
+        ) && f
+            .range_gain_ppm
+            .is_none_or(|(_, s)| s <= self.cfg.correction.max_correction_sigma_gain_ppm)
+            && self.spatial_weight(i, t) >= self.cfg.correction.min_weight
     }
 
     /// `Collector::spatial_weight`, from the last short-memory fit when it
@@ -502,7 +518,7 @@ impl BiasControl {
                 self.estimate_correction(i)
             } else {
                 PlotCorrection {
-                    noise_inflation: self.cfg.noise_inflation,
+                    noise_inflation: self.cfg.correction.noise_inflation,
                     ..PlotCorrection::NONE
                 }
             };
@@ -539,18 +555,24 @@ impl BiasControl {
 
     fn update(&mut self, t: i64) {
         self.solve_time(t, false);
-        self.fit_spatial(t, self.cfg.beta, false);
+        self.fit_spatial(t, self.cfg.feedback.beta, false);
         self.refresh_applied(t);
         self.updates += 1;
-        let keep_ns = (10.0 * self.cfg.tau_track_s.max(self.cfg.max_state_age_s) * 1e9) as i64;
+        let keep_ns = (10.0
+            * self
+                .cfg
+                .collect
+                .tau_track_s
+                .max(self.cfg.collect.max_state_age_s)
+            * 1e9) as i64;
         self.col.prune(t.saturating_sub(keep_ns));
     }
 
     /// Converges the estimates on the final statistics of one memory.
     fn converge(&mut self, t: i64, long: bool) {
-        for _ in 0..self.cfg.finish_iterations {
+        for _ in 0..self.cfg.feedback.finish_iterations {
             self.solve_time(t, long);
-            if self.fit_spatial(t, self.cfg.beta, long) < 1.0 {
+            if self.fit_spatial(t, self.cfg.feedback.beta, long) < 1.0 {
                 break;
             }
         }
@@ -593,7 +615,7 @@ impl BiasControl {
         self.converge(t, false);
         let mut long = self.clone();
         long.converge(t, true);
-        let use_long = !Self::step_detected(&self, &long, self.cfg.step_detection_sigmas);
+        let use_long = !Self::step_detected(&self, &long, self.cfg.memory.step_detection_sigmas);
         let mut chosen = if use_long { long } else { self };
         if let Some(extra) = chosen.time_variance_from_spatial(t, use_long) {
             for (s, v) in chosen.time.sol.iter_mut().zip(extra) {
@@ -652,7 +674,7 @@ impl BiasFeedback for BiasControl {
     fn tick(&mut self, time_ns: i64) {
         let now = self.now_ns.map_or(time_ns, |n| n.max(time_ns));
         self.now_ns = Some(now);
-        let step = (self.cfg.update_interval_s * 1e9) as i64;
+        let step = (self.cfg.feedback.update_interval_s * 1e9) as i64;
         if self.next_update_ns == i64::MIN {
             self.prior_t0_ns = Some(now);
             self.next_update_ns = now + step;
@@ -664,7 +686,7 @@ impl BiasFeedback for BiasControl {
             self.next_update_ns = now + step;
             if now >= self.next_history_ns {
                 self.record_history(now);
-                self.next_history_ns = now + (self.cfg.history_interval_s * 1e9) as i64;
+                self.next_history_ns = now + (self.cfg.feedback.history_interval_s * 1e9) as i64;
             }
         }
     }
@@ -725,9 +747,9 @@ mod tests {
         let cfg = BiasConfig::default();
         let (v, w0) = ctl.prior_at(0, 0, 0).unwrap();
         assert_eq!(v, 120.0);
-        let scale = cfg.tau_final_s / cfg.tau_s;
+        let scale = cfg.memory.tau_final_s / cfg.memory.tau_s;
         assert!((w0 - 1.0 / (4.0 * scale)).abs() < 1e-12);
-        let t = (cfg.tau_s * 1e9) as i64;
+        let t = (cfg.memory.tau_s * 1e9) as i64;
         let (_, w1) = ctl.prior_at(0, 0, t).unwrap();
         assert!((w1 / w0 - (-1.0f64).exp()).abs() < 1e-12);
         // Equal information: the mean, with sigma / sqrt(2).
@@ -753,28 +775,23 @@ mod tests {
         c.validate().unwrap();
         let j = serde_json::to_string(&c).unwrap();
         assert_eq!(serde_json::from_str::<BiasConfig>(&j).unwrap(), c);
-        // Partial configs take the defaults; unknown keys are refused.
-        let p: BiasConfig = serde_json::from_str(r#"{"beta": 0.3}"#).unwrap();
-        assert_eq!(p.beta, 0.3);
-        assert_eq!(p.tau_s, c.tau_s);
-        assert!(serde_json::from_str::<BiasConfig>(r#"{"betta": 0.3}"#).is_err());
+        // Partial configs take the defaults, whatever section a field is in
+        // (unknown keys are refused by the config file's reader).
+        let p: BiasConfig =
+            serde_json::from_str(r#"{"beta": 0.3, "weak_link_ratio": 0.2}"#).unwrap();
+        assert_eq!(p.feedback.beta, 0.3);
+        assert_eq!(p.graph.split.weak_link_ratio, 0.2);
+        assert_eq!(p.memory.tau_s, c.memory.tau_s);
+        let with = |f: fn(&mut BiasConfig)| {
+            let mut b = c.clone();
+            f(&mut b);
+            b
+        };
         for bad in [
-            BiasConfig {
-                beta: 1.0,
-                ..c.clone()
-            },
-            BiasConfig {
-                tau_s: 0.0,
-                ..c.clone()
-            },
-            BiasConfig {
-                noise_inflation: 0.5,
-                ..c.clone()
-            },
-            BiasConfig {
-                min_weight: f64::NAN,
-                ..c.clone()
-            },
+            with(|b| b.feedback.beta = 1.0),
+            with(|b| b.memory.tau_s = 0.0),
+            with(|b| b.correction.noise_inflation = 0.5),
+            with(|b| b.correction.min_weight = f64::NAN),
         ] {
             assert!(bad.validate().is_err());
             assert!(BiasControl::new(&[sensor("R1")], bad, true, None).is_err());
@@ -788,10 +805,8 @@ mod tests {
     #[test]
     fn track_correction_pulls_towards_the_sensor_mean() {
         let sensors = [sensor("A"), sensor("B")];
-        let cfg = BiasConfig {
-            track_correction_gain: 1.0,
-            ..BiasConfig::default()
-        };
+        let mut cfg = BiasConfig::default();
+        cfg.feedback.track_correction_gain = 1.0;
         let mut ctl = BiasControl::new(&sensors, cfg, true, None).unwrap();
         let mut off = BiasControl::new(&sensors, BiasConfig::default(), true, None).unwrap();
         ctl.correcting = vec![true; 2];
@@ -907,10 +922,8 @@ mod tests {
     #[test]
     fn estimates_known_only_to_kilometres_are_not_applied() {
         let sensors = [sensor("A")];
-        let cfg = BiasConfig {
-            min_weight: 0.0,
-            ..BiasConfig::default()
-        };
+        let mut cfg = BiasConfig::default();
+        cfg.correction.min_weight = 0.0;
         let mut ctl = BiasControl::new(&sensors, cfg.clone(), true, None).unwrap();
         let fit = |range_sigma: f64, gain: Option<(f64, f64)>, az_sigma_deg: f64| SpatialFit {
             range_offset_m: Some((150.0, range_sigma)),
@@ -923,14 +936,18 @@ mod tests {
         assert!(!ctl.correctable_now(0, 0));
         ctl.fits[0] = fit(
             2.0,
-            Some((200.0, 2.0 * cfg.max_correction_sigma_gain_ppm)),
+            Some((200.0, 2.0 * cfg.correction.max_correction_sigma_gain_ppm)),
             0.001,
         );
         assert!(!ctl.correctable_now(0, 0), "gain too uncertain");
-        ctl.fits[0] = fit(2.0, None, 2.0 * cfg.max_correction_sigma_azimuth_deg);
+        ctl.fits[0] = fit(
+            2.0,
+            None,
+            2.0 * cfg.correction.max_correction_sigma_azimuth_deg,
+        );
         assert!(!ctl.correctable_now(0, 0), "azimuth too uncertain");
         // Known well enough; a gain that is not estimated does not block.
-        ctl.fits[0] = fit(cfg.max_correction_sigma_range_m, None, 0.001);
+        ctl.fits[0] = fit(cfg.correction.max_correction_sigma_range_m, None, 0.001);
         assert!(ctl.correctable_now(0, 0));
         ctl.fits[0] = fit(2.0, Some((200.0, 10.0)), 0.001);
         assert!(ctl.correctable_now(0, 0));
@@ -943,7 +960,10 @@ mod tests {
         // Below the weight threshold: no correction, inflated noise.
         let c = ctl.correction(0);
         assert_eq!(c.range_offset_m, 0.0);
-        assert_eq!(c.noise_inflation, BiasConfig::default().noise_inflation);
+        assert_eq!(
+            c.noise_inflation,
+            BiasConfig::default().correction.noise_inflation
+        );
         assert_eq!(ctl.correction(7), PlotCorrection::NONE);
         for t in 0..100 {
             ctl.tick(t * 1_000_000_000);

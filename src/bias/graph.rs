@@ -9,6 +9,7 @@
 
 use super::linalg;
 use faer::Mat;
+use serde::{Deserialize, Serialize};
 
 /// An undirected weighted edge between nodes `a < b`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -347,21 +348,32 @@ fn norm(a: &[f64]) -> f64 {
 /// weights in the group: the information that fixes its clock relative to
 /// the others, its offset's variance being about 1 / strength). Absolute
 /// pair weights grow with the number of common plots, so only such
-/// relative measures can tell a small overlap zone from a large one.
-#[derive(Debug, Clone, Copy)]
+/// relative measures can tell a small overlap zone from a large one. A
+/// section of `BiasConfig`, flattened into its `bias` object.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
 pub struct SplitRules {
     /// A part of a group (a sensor or a cluster) whose links to the rest
     /// weigh less than this fraction of the median strength is loosely
     /// coupled and split off: its common clock offset relative to the rest
     /// would be known more than `1 / sqrt(ratio)` times worse than a
-    /// typical sensor's offset.
+    /// typical sensor's offset (default 0.1: 3.2 times).
     pub weak_link_ratio: f64,
     /// The Fiedler sweep cut is searched only when the algebraic
     /// connectivity is below this fraction of the median strength. A weak
     /// cut (weight `c < ratio * s`) bounds `lambda2 <= c m / (|S| |S'|) <=
     /// 2 c`, so any value `>= 2 * weak_link_ratio` misses none; smaller
-    /// values only skip the sweep on well-knit groups.
+    /// values only skip the sweep on well-knit groups (default 0.2).
     pub min_relative_connectivity: f64,
+}
+
+impl Default for SplitRules {
+    fn default() -> Self {
+        SplitRules {
+            weak_link_ratio: 0.1,
+            min_relative_connectivity: 0.2,
+        }
+    }
 }
 
 /// One sub-configuration the time solver handles on its own.

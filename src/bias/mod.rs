@@ -24,7 +24,13 @@ pub mod solver;
 mod spatial;
 
 pub use crate::run_folder::{BiasJson, GroupOut, PairOut, SensorEstimate};
-pub use config::{BiasConfig, BiasError};
+pub use collect::CollectRules;
+pub use config::{
+    BiasConfig, BiasError, CorrectionConfig, FeedbackConfig, GraphConfig, LimitsConfig,
+    MemoryConfig,
+};
 pub use control::BiasControl;
+pub use graph::SplitRules;
 pub use result::BiasResult;
 pub use result::HistoryRow;
+pub use spatial::FitRules;

@@ -126,8 +126,7 @@ impl Links {
 /// per-sensor fits treat the other sensors' estimates as exact). A joint
 /// sigma only ever widens a fit's own.
 fn propagated_fits(p: &Parts, mem: &Memory) -> Vec<SpatialFit> {
-    let joint =
-        spatial::propagated_sigmas(&mem.cells, &p.fits, p.t_ns, &p.cfg.fit_rules(mem.tau_s));
+    let joint = spatial::propagated_sigmas(&mem.cells, &p.fits, p.t_ns, &p.cfg.fit, mem.tau_s);
     p.fits
         .iter()
         .enumerate()
@@ -218,7 +217,7 @@ fn sensor_estimate(
     let t = p.t_ns;
     let weight = mem.spatial_weight(i, t);
     let samples = p.collector.counts[i].spatial_samples;
-    let enough = weight >= p.cfg.min_weight;
+    let enough = weight >= p.cfg.correction.min_weight;
     let par = p.params[i];
     let (ro, ros) = estimate(fit.range_offset_m, par[0], 1.0, enough);
     let (rg, rgs) = estimate(fit.range_gain_ppm, par[1], 1.0, enough);
@@ -307,8 +306,8 @@ fn finite_residual_cells(p: &Parts, mem: &Memory) -> Vec<ResidualCell> {
             i as SensorIdx,
             &mem.cells[i],
             &p.params,
-            cfg.range_bin_m,
-            cfg.azimuth_bin_deg,
+            cfg.collect.range_bin_m,
+            cfg.collect.azimuth_bin_deg,
             p.t_ns,
             mem.tau_s,
         ) {

@@ -11,6 +11,7 @@ use super::collect::{Cell, CellMap, HEIGHT, NPAR};
 use super::linalg;
 use crate::model::SensorIdx;
 use faer::Mat;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Result of a weighted least-squares fit.
@@ -107,16 +108,40 @@ pub(crate) struct SpatialFit {
     pub weight: f64,
 }
 
-/// Rules of the fit.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct FitRules {
-    pub tau_s: f64,
+/// Rules of the per-sensor spatial fit (a section of `BiasConfig`,
+/// flattened into its `bias` object).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct FitRules {
+    /// Minimum number of coverage cells for a spatial fit (default 3).
     pub min_cells: usize,
-    /// Cells with fewer decayed samples are left out.
+    /// Cells with fewer decayed samples are left out of the fit (default 3).
     pub min_cell_count: f64,
+    /// Minimum range span of the cells to estimate a gain, m (default
+    /// 40000).
     pub min_range_span_m: f64,
+    /// Estimate a Mode C height error per sensor as a nuisance parameter of
+    /// the radial fit (default true). The error of a barometric height
+    /// moves a plot radially by about `tan(elevation) dh`, which a range
+    /// offset and gain alone would absorb as bias (DESIGN-NOTES); it is
+    /// never applied to the plots.
     pub estimate_height: bool,
+    /// The height nuisance is left out of a sensor's fit when it would
+    /// multiply the range offset's standard error by more than this
+    /// (default 2, a variance inflation of 4).
     pub max_height_inflation: f64,
+}
+
+impl Default for FitRules {
+    fn default() -> Self {
+        FitRules {
+            min_cells: 3,
+            min_cell_count: 3.0,
+            min_range_span_m: 40_000.0,
+            estimate_height: true,
+            max_height_inflation: 2.0,
+        }
+    }
 }
 
 /// A design row of at most three regressors, without a heap allocation.
@@ -133,7 +158,7 @@ impl AsRef<[f64]> for Row3 {
 }
 
 /// `fit_sensor`, and the decayed sample count of all the cells at `t_ns`
-/// (bit for bit `Memory::spatial_weight` when `rules.tau_s` is the
+/// (bit for bit `Memory::spatial_weight` when `tau_s` is the
 /// memory's: the same terms summed in the same order), which the fit walks
 /// the cells for anyway.
 pub(super) fn fit_sensor_weighed(
@@ -142,6 +167,7 @@ pub(super) fn fit_sensor_weighed(
     params: &[[f64; NPAR]],
     t_ns: i64,
     rules: &FitRules,
+    tau_s: f64,
 ) -> (SpatialFit, f64) {
     let mut radial_rows = Vec::new();
     let mut cross_rows = Vec::new();
@@ -150,7 +176,7 @@ pub(super) fn fit_sensor_weighed(
     let mut total = -0.0;
     let (mut rmin, mut rmax) = (f64::INFINITY, f64::NEG_INFINITY);
     for cell in cells.values() {
-        let e = cell.decay_at(t_ns, rules.tau_s);
+        let e = cell.decay_at(t_ns, tau_s);
         let ne = cell.n * e;
         total += ne;
         if ne < rules.min_cell_count {
@@ -262,6 +288,7 @@ pub(super) fn propagated_sigmas(
     fits: &[SpatialFit],
     t_ns: i64,
     rules: &FitRules,
+    tau_s: f64,
 ) -> Option<Vec<[Option<f64>; 4]>> {
     use nalgebra::{DMatrix, DVector};
     let n = fits.len();
@@ -296,7 +323,7 @@ pub(super) fn propagated_sigmas(
         for (radial, cols) in subfits {
             let used: Vec<&Cell> = cells[i]
                 .values()
-                .filter(|c| c.n * c.decay_at(t_ns, rules.tau_s) >= rules.min_cell_count)
+                .filter(|c| c.n * c.decay_at(t_ns, tau_s) >= rules.min_cell_count)
                 .collect();
             let m = used.len();
             let q = cols.len();
@@ -311,7 +338,7 @@ pub(super) fn propagated_sigmas(
                 for (k, &col) in cols.iter().enumerate() {
                     a[(r, k)] = x[col];
                 }
-                w[r] = comp.w * c.decay_at(t_ns, rules.tau_s);
+                w[r] = comp.w * c.decay_at(t_ns, tau_s);
             }
             let atw = {
                 let mut t = a.transpose();
