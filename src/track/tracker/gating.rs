@@ -115,3 +115,128 @@ impl Tracker {
         }
     }
 }
+
+/// The chi-square gate of a (track, plot) pair and its systematic margins.
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::tracker::test_support::*;
+
+    /// The test radars' range noise plus the gate's systematic range
+    /// margin (m): a lower bound of the range innovation's sigma.
+    fn range_sigma_floor(cfg: &TrackerConfig) -> f64 {
+        (50.0f64.powi(2) + cfg.gate_systematic_range_m.powi(2)).sqrt()
+    }
+
+    #[test]
+    fn plot_a_few_sigma_off_is_gated_in_and_a_far_one_starts_a_track() {
+        let cfg = TrackerConfig::default();
+        let (mut b, f) = established(cfg.clone());
+        let probe = b.plot(0, 24.5, f.at(24.5));
+        let near = b.off_prediction(1, &probe, 3.0 * range_sigma_floor(&cfg), 0.0);
+        let mut far = b.off_prediction(1, &probe, 3000.0, 0.0);
+        // No identity, so only the gate decides.
+        far.plot.mode_s = None;
+        far.plot.mode3a = None;
+        let (d_near, d_far) = (b.d2(1, &near), b.d2(1, &far));
+        // The innovation variance is at least noise plus margin: 3 sigma
+        // of those is at most 9.
+        assert!(d_near <= 9.0 && d_near < cfg.gate_chi2, "{d_near}");
+        assert!(d_far > cfg.gate_chi2, "{d_far}");
+        b.feed(&[near, far]);
+        let row = b.row(near.plot.plot_id).expect("confirmed track's row");
+        assert_eq!(row.outcome, Outcome::Associated);
+        assert_eq!(row.track_id, Some(1));
+        assert_eq!(row.distance2, Some(d_near));
+        assert_eq!(b.tracker.live_tracks(), 2);
+        assert_eq!(b.track(1).time_ns, near.time_ns);
+        let t2 = b.track(2);
+        assert!(!t2.confirmed);
+        assert_eq!(t2.pending_assoc[0].plot_id, far.plot.plot_id);
+        assert_eq!(t2.pending_assoc[0].outcome, Outcome::Initiated);
+    }
+
+    #[test]
+    fn gate_threshold_is_gate_chi2() {
+        let cfg = TrackerConfig::default();
+        let (b, f) = established(cfg.clone());
+        let probe = b.plot(0, 24.5, f.at(24.5));
+        // d2 grows with the square of a pure range offset: its variance.
+        let unit = b.off_prediction(1, &probe, 100.0, 0.0);
+        let var = 100.0f64.powi(2) / b.d2(1, &unit);
+        let edge = (cfg.gate_chi2 * var).sqrt();
+        for (scale, chi2, inside) in [
+            (0.98, cfg.gate_chi2, true),
+            (1.02, cfg.gate_chi2, false),
+            (1.02, 2.0 * cfg.gate_chi2, true),
+        ] {
+            let (mut b, _) = established(TrackerConfig {
+                gate_chi2: chi2,
+                ..cfg.clone()
+            });
+            let mut cp = b.off_prediction(1, &probe, scale * edge, 0.0);
+            cp.plot.mode_s = None;
+            cp.plot.mode3a = None;
+            b.feed(&[cp]);
+            assert_eq!(
+                b.track(1).time_ns == cp.time_ns,
+                inside,
+                "offset {scale} x edge, gate {chi2}"
+            );
+            assert_eq!(b.tracker.live_tracks(), if inside { 1 } else { 2 });
+        }
+    }
+
+    #[test]
+    fn systematic_margins_add_to_the_innovation_variance_only_in_the_gate() {
+        let no_margin = TrackerConfig {
+            gate_systematic_range_m: 0.0,
+            gate_systematic_azimuth_deg: 0.0,
+            ..TrackerConfig::default()
+        };
+        let range_only = TrackerConfig {
+            gate_systematic_range_m: 150.0,
+            ..no_margin.clone()
+        };
+        let azimuth_only = TrackerConfig {
+            gate_systematic_azimuth_deg: 0.1,
+            ..no_margin.clone()
+        };
+        let (b0, f) = established(no_margin);
+        let (br, _) = established(range_only);
+        let (ba, _) = established(azimuth_only);
+        let default = TrackerConfig::default();
+        let (bd, _) = established(default.clone());
+        assert_eq!(b0.track(1).imm, br.track(1).imm);
+        assert_eq!(b0.track(1).imm, ba.track(1).imm);
+        let probe = b0.plot(0, 24.5, f.at(24.5));
+        // A pure range (azimuth) offset's d2 is offset^2 over the Schur
+        // complement of the innovation covariance, which a diagonal margin
+        // raises by exactly its variance.
+        let dr = b0.off_prediction(1, &probe, 400.0, 0.0);
+        let var0 = 400.0f64.powi(2) / b0.d2(1, &dr);
+        let var_r = 400.0f64.powi(2) / br.d2(1, &dr);
+        assert!(
+            (var_r - var0 - 150.0f64.powi(2)).abs() < 1e-6 * var_r,
+            "{var0} -> {var_r}"
+        );
+        let da = b0.off_prediction(1, &probe, 0.0, 0.3f64.to_radians());
+        let a2 = 0.3f64.to_radians().powi(2);
+        let (vara0, vara) = (a2 / b0.d2(1, &da), a2 / ba.d2(1, &da));
+        let sys_a = 0.1f64.to_radians().powi(2);
+        assert!(
+            (vara - vara0 - sys_a).abs() < 1e-6 * vara,
+            "{vara0} -> {vara}"
+        );
+        // 400 m long: out of the noise-only gate, inside the default one.
+        assert!(b0.d2(1, &dr) > default.gate_chi2, "{}", b0.d2(1, &dr));
+        assert!(bd.d2(1, &dr) < default.gate_chi2, "{}", bd.d2(1, &dr));
+        // The update itself ignores the margins.
+        let small = b0.off_prediction(1, &probe, 60.0, 0.0);
+        let (mut b0, mut bd) = (b0, bd);
+        b0.feed(&[small]);
+        bd.feed(&[small]);
+        assert_eq!(b0.track(1).time_ns, small.time_ns);
+        assert_eq!(b0.track(1).imm, bd.track(1).imm);
+    }
+}

@@ -332,3 +332,179 @@ impl Tracker {
         Ok(())
     }
 }
+
+/// Deletion of confirmed tracks by missed detections and coasting,
+/// duplicate merging, and the end of the replay.
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::tracker::test_support::*;
+
+    const S: i64 = 1_000_000_000;
+
+    #[test]
+    fn confirmed_track_is_deleted_after_delete_misses() {
+        // Last plot at 20.5 s, 4 s scan: miss k counts at 20.5 + 4 (k + 0.5).
+        for reference_maintenance in [false, true] {
+            for (delete_misses, alive_s, dead_s) in [(3, 34.0, 35.0), (5, 42.0, 43.0)] {
+                let cfg = TrackerConfig {
+                    delete_misses,
+                    reference_maintenance,
+                    ..TrackerConfig::default()
+                };
+                let (mut b, _) = established(cfg);
+                let what = format!("{delete_misses} misses, reference {reference_maintenance}");
+                b.tick_until_s(alive_s);
+                assert!(b.is_live(1), "{what}");
+                b.tick_until_s(dead_s);
+                assert!(!b.is_live(1), "{what}");
+                assert_eq!(b.fb.ended, vec![(1, T0_NS + dead_s as i64 * S)], "{what}");
+                assert_eq!(b.tracker.counts.deleted_tracks, 1);
+                assert_eq!(b.tracker.counts.merged_tracks, 0);
+                assert!(!b.tracker.confirmed.contains_key(&1));
+            }
+        }
+    }
+
+    #[test]
+    fn misses_of_every_expecting_sensor_add_up() {
+        // Sensor 0 (4 s) sees the track last at 20.5 s, sensor 1 (6 s) at
+        // 19.5 s. From 20.5 s: sensor 0 misses at 6 and 10 s, sensor 1 at
+        // 9 s; the third miss of the two together falls at 30.5 s, where
+        // sensor 0 alone would take until 34.5 s.
+        let mut b = Bench::new(two_sensors(), TrackerConfig::default());
+        let f = Flight::cruise();
+        let mut plots: Vec<(SensorIdx, f64)> =
+            scans(0.5, 4.0, 6).into_iter().map(|t| (0, t)).collect();
+        plots.extend(scans(1.5, 6.0, 4).into_iter().map(|t| (1, t)));
+        plots.sort_by(|a, b| a.1.total_cmp(&b.1));
+        for (s, t) in plots {
+            b.fly(s, &f, &[t]);
+        }
+        assert!(b.track(1).confirmed);
+        assert_eq!(b.tracker.live_tracks(), 1);
+        b.tick_until_s(30.0);
+        assert!(b.is_live(1));
+        b.tick_until_s(31.0);
+        assert_eq!(b.fb.ended, vec![(1, T0_NS + 31 * S)]);
+    }
+
+    #[test]
+    fn track_coasting_longer_than_max_coast_is_deleted() {
+        for (max_coast_s, alive_s, dead_s) in [(20.0, 40.0, 41.0), (40.0, 60.0, 61.0)] {
+            // Misses alone would keep it for 400 s.
+            let cfg = TrackerConfig {
+                delete_misses: 100,
+                max_coast_s,
+                ..TrackerConfig::default()
+            };
+            let (mut b, _) = established(cfg);
+            b.tick_until_s(alive_s);
+            assert!(b.is_live(1), "coast limit {max_coast_s}");
+            b.tick_until_s(dead_s);
+            assert!(!b.is_live(1), "coast limit {max_coast_s}");
+            assert_eq!(b.fb.ended, vec![(1, T0_NS + dead_s as i64 * S)]);
+        }
+    }
+
+    /// Two confirmed tracks from one scan: a report with Mode C and
+    /// `split_mode_s` and, 80 m further out, the aircraft's own with
+    /// `MODE_S`.
+    fn split_pair(cfg: TrackerConfig, split_mode_s: Option<u32>) -> Bench {
+        let mut b = Bench::new(
+            one_sensor(),
+            TrackerConfig {
+                confirm_m: 1,
+                ..cfg
+            },
+        );
+        let f = Flight::cruise();
+        let own = b.plot(0, 0.5, f.at(0.5));
+        let mut split = b.moved(own, own.range_m - 80.0, own.azimuth_rad);
+        split.plot.mode_s = split_mode_s;
+        split.plot.mode3a = None;
+        b.feed(&[split, own]);
+        assert_eq!(b.tracker.live_tracks(), 2);
+        assert!(b.track(1).confirmed && b.track(2).confirmed);
+        assert_eq!(b.track(2).mode_s, Some(MODE_S));
+        b
+    }
+
+    #[test]
+    fn duplicate_is_merged_into_the_older_after_merge_checks() {
+        for merge_checks in [3, 5] {
+            let cfg = TrackerConfig {
+                merge_checks,
+                ..TrackerConfig::default()
+            };
+            let mut b = split_pair(cfg, None);
+            let last = i64::from(merge_checks);
+            b.tick_until(T0_NS + (last - 1) * S);
+            assert!(b.is_live(2), "{merge_checks} checks");
+            assert_eq!(b.tracker.confirmed[&2].dup, Some((1, merge_checks - 1)));
+            b.tick_until(T0_NS + last * S);
+            assert!(!b.is_live(2) && b.is_live(1), "{merge_checks} checks");
+            assert_eq!(b.fb.ended, vec![(2, T0_NS + last * S)]);
+            assert_eq!(b.tracker.counts.merged_tracks, 1);
+            assert_eq!(b.tracker.counts.deleted_tracks, 0);
+        }
+    }
+
+    #[test]
+    fn tracks_with_conflicting_codes_are_not_merged() {
+        let mut b = split_pair(TrackerConfig::default(), Some(0xBA_DBAD));
+        b.tick_until(T0_NS + 5 * S);
+        assert_eq!(b.tracker.live_tracks(), 2);
+        assert_eq!(b.tracker.confirmed[&2].dup, None);
+        assert_eq!(b.tracker.counts.merged_tracks, 0);
+    }
+
+    #[test]
+    fn tracks_far_apart_are_not_merged() {
+        let cfg = TrackerConfig {
+            confirm_m: 1,
+            ..TrackerConfig::default()
+        };
+        let mut b = Bench::new(one_sensor(), cfg);
+        let f = Flight::cruise();
+        let a = b.plot(0, 0.5, f.at(0.5));
+        let mut c = b.plot(0, 0.5, f.at(0.5) + Vector2::new(3000.0, 0.0));
+        c.plot.mode_s = None;
+        c.plot.mode3a = None;
+        b.feed(&[a, c]);
+        assert_eq!(b.tracker.live_tracks(), 2);
+        b.tick_until(T0_NS + 5 * S);
+        assert_eq!(b.tracker.live_tracks(), 2);
+        assert_eq!(b.tracker.counts.merged_tracks, 0);
+    }
+
+    #[test]
+    fn finish_writes_a_tentative_tracks_rows_as_they_are() {
+        let mut b = Bench::new(one_sensor(), TrackerConfig::default());
+        b.fly(0, &Flight::cruise(), &scans(0.5, 4.0, 2));
+        assert!(b.sink.associations.is_empty());
+        let mut out = Outputs {
+            sink: &mut b.sink,
+            feedback: &mut b.fb,
+        };
+        b.tracker.finish(&mut out).expect("memory sink");
+        let rows: Vec<_> = b
+            .sink
+            .associations
+            .iter()
+            .map(|a| (a.outcome, a.track_id))
+            .collect();
+        assert_eq!(
+            rows,
+            vec![
+                (Outcome::Initiated, Some(1)),
+                (Outcome::Associated, Some(1))
+            ]
+        );
+        assert_eq!(b.sink.residuals.len(), 1);
+        assert_eq!(b.tracker.live_tracks(), 0);
+        assert_eq!(b.fb.ended.len(), 1);
+        // Ended by the data, not deleted.
+        assert_eq!(b.tracker.counts.deleted_tracks, 0);
+    }
+}

@@ -24,6 +24,8 @@ mod gating;
 mod identity;
 mod initiation;
 mod lifecycle;
+#[cfg(test)]
+mod test_support;
 mod update;
 
 /// One sensor as the tracker uses it.

@@ -355,3 +355,133 @@ fn residual_row(id: u64, cp: &CorrectedPlot, ev: &PairEval, dev: &PlotDeviation)
         maneuvering: dev.maneuvering,
     }
 }
+
+/// The filter update of an assigned plot, the rows and observation it
+/// emits, the miss count, and the track-specific correction.
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::tracker::test_support::*;
+
+    /// Track 1 confirmed and its next plot, 150 m long in range.
+    fn next_plot() -> (Bench, CorrectedPlot) {
+        let (b, f) = established(TrackerConfig::default());
+        let cp = b.off_prediction(1, &b.plot(0, 24.5, f.at(24.5)), 150.0, 0.0);
+        assert!(b.d2(1, &cp) < b.tracker.cfg.gate_chi2);
+        (b, cp)
+    }
+
+    #[test]
+    fn update_moves_the_state_towards_the_plot_and_shrinks_the_covariance() {
+        let (mut b, cp) = next_plot();
+        let ev = b.tracker.evaluate(b.track(1), &cp);
+        let (plot_xy, _, _) = b.tracker.project(0, cp.range_m, cp.azimuth_rad, ev.alt_m);
+        let pred_xy = Vector2::new(ev.pred.xc[0], ev.pred.xc[1]);
+        let hits = b.track(1).hits;
+        b.feed(&[cp]);
+        let tr = b.track(1);
+        let (x, p) = tr.imm.combined();
+        let new_xy = Vector2::new(x[0], x[1]);
+        let towards = plot_xy - pred_xy;
+        let moved = new_xy - pred_xy;
+        assert!(moved.dot(&towards) > 0.0, "{moved:?} vs {towards:?}");
+        assert!(moved.norm() < towards.norm(), "not past the plot");
+        assert!((new_xy - plot_xy).norm() < towards.norm());
+        let (pp, pp_pred) = (pos_cov(&p), pos_cov(&ev.pred.pc));
+        assert!(pp.trace() < pp_pred.trace(), "{pp} vs {pp_pred}");
+        assert!(pp.determinant() < pp_pred.determinant());
+        assert!(vel_cov(&p).trace() < vel_cov(&ev.pred.pc).trace());
+        assert_eq!((tr.hits, tr.time_ns), (hits + 1, cp.time_ns));
+        assert_eq!(tr.sensors, vec![(0, cp.time_ns)]);
+    }
+
+    #[test]
+    fn confirmed_update_writes_its_rows_and_observation() {
+        let (mut b, cp) = next_plot();
+        let ev = b.tracker.evaluate(b.track(1), &cp);
+        let (assoc, resid, tracks) = (
+            b.sink.associations.len(),
+            b.sink.residuals.len(),
+            b.sink.tracks.len(),
+        );
+        b.feed(&[cp]);
+        assert_eq!(b.sink.associations.len(), assoc + 1);
+        let row = b.sink.associations.last().unwrap();
+        assert_eq!(row.plot_id, cp.plot.plot_id);
+        assert_eq!(row.outcome, Outcome::Associated);
+        assert_eq!(row.track_id, Some(1));
+        assert_eq!(row.distance2, Some(ev.d2));
+        assert_eq!(b.sink.residuals.len(), resid + 1);
+        let r = b.sink.residuals.last().unwrap();
+        assert_eq!((r.plot_id, r.track_id, r.sensor), (cp.plot.plot_id, 1, 0));
+        // Predicted minus measured: the plot is 150 m further out.
+        assert!((r.d_range_m + 150.0).abs() < 1e-6, "{}", r.d_range_m);
+        assert!(r.d_azimuth_deg.abs() < 1e-9, "{}", r.d_azimuth_deg);
+        assert_eq!(b.sink.tracks.len(), tracks + 1);
+        let t = b.sink.tracks.last().unwrap();
+        assert_eq!(
+            (t.track_id, t.plot_id, t.confirmed),
+            (1, cp.plot.plot_id, true)
+        );
+        assert_eq!(t.mode_s, Some(MODE_S));
+        assert!(t.alt_m.is_some(), "Mode C seen");
+        let obs = b.fb.observations.last().unwrap();
+        assert!(obs.confirmed);
+        assert_eq!((obs.track_id, obs.time_ns), (1, cp.time_ns));
+        assert_eq!(obs.predicted_range_m, ev.predicted_range_m);
+        assert_eq!(obs.plot_range_m, cp.range_m);
+    }
+
+    #[test]
+    fn tentative_update_holds_its_rows_and_reports_unconfirmed() {
+        let mut b = Bench::new(one_sensor(), TrackerConfig::default());
+        b.fly(0, &Flight::cruise(), &scans(0.5, 4.0, 2));
+        assert!(b.sink.associations.is_empty() && b.sink.residuals.is_empty());
+        assert_eq!(b.sink.tracks.len(), 2, "track rows are not held");
+        let tr = b.track(1);
+        assert_eq!(tr.pending_resid.len(), 1);
+        assert_eq!(tr.pending_assoc[1].outcome, Outcome::Associated);
+        assert_eq!(b.fb.observations.len(), 1);
+        assert!(!b.fb.observations[0].confirmed);
+    }
+
+    #[test]
+    fn a_miss_counts_after_one_and_a_half_scans_then_every_scan() {
+        let (b, f) = established(TrackerConfig::default());
+        let tr = b.track(1);
+        // Last update 20.5 s, 4 s scan, 3 misses to delete.
+        let at = |e: f64| {
+            let now = tr.time_ns + (e * 1e9) as i64;
+            b.tracker.misses(tr, now, &f.at(20.5 + e))
+        };
+        assert_eq!(at(5.9), (0, true));
+        assert_eq!(at(6.1), (1, true));
+        assert_eq!(at(9.9), (1, true));
+        assert_eq!(at(10.1), (2, true));
+        assert_eq!(at(13.9), (2, true));
+        // More than delete_misses scans since its detection: not expected.
+        assert_eq!(at(14.1), (0, false));
+        // Nor beyond the sensor's declared range (250 km).
+        let far = Vector2::new(300_000.0, 0.0);
+        assert_eq!(b.tracker.misses(tr, tr.time_ns, &far), (0, false));
+    }
+
+    #[test]
+    fn track_correction_steers_the_filter_but_not_the_residual() {
+        // With the plot's 150 m taken out by the correction, the filter
+        // sees a plot at the prediction.
+        let (mut corrected, cp) = next_plot();
+        let (mut plain, _) = next_plot();
+        let at_prediction = plain.off_prediction(1, &cp, 0.0, 0.0);
+        corrected.fb.track_correction = Some([150.0, 0.0]);
+        corrected.feed(&[cp]);
+        plain.feed(&[at_prediction]);
+        let (xa, _) = corrected.track(1).imm.combined();
+        let (xb, _) = plain.track(1).imm.combined();
+        assert!((xa - xb).norm() < 1e-3, "{xa} vs {xb}");
+        let r = corrected.sink.residuals.last().unwrap();
+        assert!((r.d_range_m + 150.0).abs() < 1e-6, "{}", r.d_range_m);
+        let obs = corrected.fb.observations.last().unwrap();
+        assert_eq!(obs.plot_range_m, cp.range_m);
+    }
+}
