@@ -45,10 +45,8 @@ pub struct ReplayConfig {
 }
 
 /// Deserializes a section whose fields are flattened from nested Rust
-/// structs, refusing the fields its defaults do not have: serde's
-/// `deny_unknown_fields` cannot be combined with flattening, and a
-/// misspelt setting silently taking its default would be worse than an
-/// error.
+/// structs, refusing the fields its defaults do not have
+/// (`util::unknown_member`).
 fn known_fields_only<'de, D, T>(d: D) -> Result<T, D::Error>
 where
     D: serde::Deserializer<'de>,
@@ -56,18 +54,16 @@ where
 {
     use serde::de::Error;
     let value = serde_json::Value::deserialize(d)?;
-    if let serde_json::Value::Object(given) = &value {
-        let known = serde_json::to_value(T::default()).map_err(D::Error::custom)?;
-        if let Some(unknown) = given.keys().find(|k| known.get(k.as_str()).is_none()) {
-            let expected: Vec<&str> = known
-                .as_object()
-                .map(|m| m.keys().map(String::as_str).collect())
-                .unwrap_or_default();
-            return Err(D::Error::custom(format!(
-                "unknown field `{unknown}`, expected one of {}",
-                expected.join(", ")
-            )));
-        }
+    let known = serde_json::to_value(T::default()).map_err(D::Error::custom)?;
+    if let Some(unknown) = crate::util::unknown_member(&value, &known) {
+        let expected: Vec<&str> = known
+            .as_object()
+            .map(|m| m.keys().map(String::as_str).collect())
+            .unwrap_or_default();
+        return Err(D::Error::custom(format!(
+            "unknown field `{unknown}`, expected one of {}",
+            expected.join(", ")
+        )));
     }
     T::deserialize(value).map_err(D::Error::custom)
 }

@@ -261,6 +261,22 @@ where
     Ok(())
 }
 
+/// The first member of the JSON object `given` that `template` (a
+/// serialized default of the type, naming every field) lacks. For types
+/// with flattened fields, where serde cannot `deny_unknown_fields`: a
+/// misspelt member silently taking its default would be worse than an
+/// error.
+pub fn unknown_member<'a>(
+    given: &'a serde_json::Value,
+    template: &serde_json::Value,
+) -> Option<&'a str> {
+    given
+        .as_object()?
+        .keys()
+        .map(String::as_str)
+        .find(|k| template.get(k).is_none())
+}
+
 /// Writes `batch` as one Parquet file of one row group, zstd level 3:
 /// the form of radalign's small tables (bias history, residual cells,
 /// trend), which are read whole.

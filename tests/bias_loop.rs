@@ -319,29 +319,29 @@ fn check_converged(res: &BiasResult, w: &World, t_end: f64, acceptance_factor: f
         let checks = [
             (
                 "range offset",
-                s.range_offset_m,
-                s.range_offset_sigma_m,
+                s.values.range_offset_m,
+                s.values.range_offset_sigma_m,
                 b.dr,
                 10.0,
             ),
             (
                 "gain",
-                s.range_gain_ppm,
-                s.range_gain_sigma_ppm,
+                s.values.range_gain_ppm,
+                s.values.range_gain_sigma_ppm,
                 b.gain_ppm,
                 50.0,
             ),
             (
                 "azimuth",
-                s.azimuth_bias_deg,
-                s.azimuth_bias_sigma_deg,
+                s.values.azimuth_bias_deg,
+                s.values.azimuth_bias_sigma_deg,
                 b.az_deg,
                 0.01,
             ),
             (
                 "time",
-                s.time_offset_ms,
-                s.time_offset_sigma_ms,
+                s.values.time_offset_ms,
+                s.values.time_offset_sigma_ms,
                 b.time_ms - mean_time,
                 20.0,
             ),
@@ -416,7 +416,7 @@ fn step_is_tracked_without_overshoot() {
         .history
         .iter()
         .filter(|h| h.sensor == 1)
-        .filter_map(|h| Some((h.time_ns as f64 * 1e-9, h.range_offset_m?)))
+        .filter_map(|h| Some((h.time_ns as f64 * 1e-9, h.values.range_offset_m?)))
         .collect();
     // Before the step: at the old value.
     let before = hist.iter().rev().find(|h| h.0 < t_step).unwrap().1;
@@ -474,10 +474,10 @@ fn print_step_trace() {
             .map(|x| {
                 format!(
                     "{:8.1} {:7.1} {:7.4} {:7.1}",
-                    x.range_offset_m.unwrap_or(f64::NAN),
-                    x.range_gain_ppm.unwrap_or(f64::NAN),
-                    x.azimuth_bias_deg.unwrap_or(f64::NAN),
-                    x.time_offset_ms.unwrap_or(f64::NAN)
+                    x.values.range_offset_m.unwrap_or(f64::NAN),
+                    x.values.range_gain_ppm.unwrap_or(f64::NAN),
+                    x.values.azimuth_bias_deg.unwrap_or(f64::NAN),
+                    x.values.time_offset_ms.unwrap_or(f64::NAN)
                 )
             })
             .collect();
@@ -536,11 +536,11 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
         eprintln!(
             "{} {:?} {:?} {:?} {:?} {:?}",
             s.id,
-            s.range_offset_m,
-            s.range_gain_ppm,
-            s.azimuth_bias_deg,
-            s.time_offset_ms,
-            s.time_offset_sigma_ms
+            s.values.range_offset_m,
+            s.values.range_gain_ppm,
+            s.values.azimuth_bias_deg,
+            s.values.time_offset_ms,
+            s.values.time_offset_sigma_ms
         );
     }
     let group_of = |id: &str| res.sensor(id).unwrap().group.clone();
@@ -561,7 +561,7 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
         .unwrap();
     assert!(g7.loosely_coupled, "{g7:?}");
     assert!(!g7.weak_links.is_empty());
-    assert_eq!(r7.time_offset_ms, None);
+    assert_eq!(r7.values.time_offset_ms, None);
     assert!(!r7.correctable);
     assert_eq!(r7.reason.as_deref(), Some("loosely coupled"));
     // Zero sum of the clock offsets within each solved group.
@@ -569,7 +569,7 @@ fn disconnected_groups_and_a_loosely_coupled_radar() {
         let sum: f64 = g
             .sensors
             .iter()
-            .map(|id| res.sensor(id).unwrap().time_offset_ms.unwrap())
+            .map(|id| res.sensor(id).unwrap().values.time_offset_ms.unwrap())
             .sum();
         assert!(sum.abs() < 1e-6, "{} sums to {sum}", g.id);
     }
@@ -665,13 +665,13 @@ fn time_reference_pins_one_clock() {
     let res = run_with(&w, test_config(), true, 7, Some("R2"));
     assert_eq!(res.json.time_reference.as_deref(), Some("R2"));
     let r2 = res.sensor("R2").unwrap();
-    assert_eq!(r2.time_offset_ms, Some(0.0));
-    assert_eq!(r2.time_offset_sigma_ms, Some(0.0));
+    assert_eq!(r2.values.time_offset_ms, Some(0.0));
+    assert_eq!(r2.values.time_offset_sigma_ms, Some(0.0));
     let t2 = w.radars[1].bias.time_ms;
     for (i, radar) in w.radars.iter().enumerate() {
         let s = res.sensor(&format!("R{}", i + 1)).unwrap();
-        let err = s.time_offset_ms.unwrap() - (radar.bias.time_ms - t2);
-        let sig = s.time_offset_sigma_ms.unwrap();
+        let err = s.values.time_offset_ms.unwrap() - (radar.bias.time_ms - t2);
+        let sig = s.values.time_offset_sigma_ms.unwrap();
         eprintln!("R{} time rel. R2: err {err:.2} ms sigma {sig:.2}", i + 1);
         assert!(err.abs() <= 20.0, "R{} error {err}", i + 1);
     }

@@ -24,7 +24,7 @@ use super::prior::{BiasPrior, SensorPrior};
 use super::result::{BiasResult, HistoryRow};
 use super::solver::{self, PairMeasurement};
 use super::spatial::{self, SpatialFit};
-use crate::model::{BiasFeedback, Observation, PlotCorrection, Sensor, SensorIdx};
+use crate::model::{BiasFeedback, BiasValues, Observation, PlotCorrection, Sensor, SensorIdx};
 
 #[derive(Debug, Clone, Default)]
 struct TimeState {
@@ -537,18 +537,20 @@ impl BiasControl {
             self.history.push(HistoryRow {
                 time_ns: t,
                 sensor: i as SensorIdx,
-                range_offset_m: c[0],
-                range_gain_ppm: c[1],
-                azimuth_bias_deg: c[2],
-                time_offset_ms: c[3],
-                range_offset_sigma_m: sigma(c[0], f.range_offset_m, 1.0),
-                range_gain_sigma_ppm: sigma(c[1], f.range_gain_ppm, 1.0),
-                azimuth_bias_sigma_deg: sigma(
-                    c[2],
-                    f.azimuth_bias_rad,
-                    180.0 / std::f64::consts::PI,
-                ),
-                time_offset_sigma_ms: sigma(c[3], self.time.sol[i], 1e3),
+                values: BiasValues {
+                    range_offset_m: c[0],
+                    range_offset_sigma_m: sigma(c[0], f.range_offset_m, 1.0),
+                    range_gain_ppm: c[1],
+                    range_gain_sigma_ppm: sigma(c[1], f.range_gain_ppm, 1.0),
+                    azimuth_bias_deg: c[2],
+                    azimuth_bias_sigma_deg: sigma(
+                        c[2],
+                        f.azimuth_bias_rad,
+                        180.0 / std::f64::consts::PI,
+                    ),
+                    time_offset_ms: c[3],
+                    time_offset_sigma_ms: sigma(c[3], self.time.sol[i], 1e3),
+                },
             });
         }
     }
@@ -971,8 +973,8 @@ mod tests {
         let res = ctl.finish();
         for s in &res.json.sensors {
             assert!(!s.correctable);
-            assert_eq!(s.range_offset_m, None);
-            assert_eq!(s.time_offset_ms, None);
+            assert_eq!(s.values.range_offset_m, None);
+            assert_eq!(s.values.time_offset_ms, None);
             assert_eq!(s.reason.as_deref(), Some("no overlap"));
         }
         // Without feedback nothing is ever corrected or inflated.

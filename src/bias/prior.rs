@@ -94,6 +94,10 @@ pub fn parse(bytes: &[u8], shown: &str, ids: &[String]) -> Result<BiasPrior, Pri
             })
         }
     }
+    crate::run_folder::check_bias_members(&value).map_err(|reason| PriorError::Shape {
+        path: shown.to_string(),
+        reason,
+    })?;
     let json: BiasJson = serde_json::from_value(value).map_err(|e| PriorError::Shape {
         path: shown.to_string(),
         reason: e.to_string(),
@@ -129,28 +133,28 @@ pub fn parse(bytes: &[u8], shown: &str, ids: &[String]) -> Result<BiasPrior, Pri
         let mut params = [None; super::collect::NPAR];
         params[0] = pair(
             "range_offset_m",
-            s.range_offset_m,
-            s.range_offset_sigma_m,
+            s.values.range_offset_m,
+            s.values.range_offset_sigma_m,
             1.0,
         )?;
         params[1] = pair(
             "range_gain_ppm",
-            s.range_gain_ppm,
-            s.range_gain_sigma_ppm,
+            s.values.range_gain_ppm,
+            s.values.range_gain_sigma_ppm,
             1.0,
         )?;
         params[2] = pair(
             "azimuth_bias_deg",
-            s.azimuth_bias_deg,
-            s.azimuth_bias_sigma_deg,
+            s.values.azimuth_bias_deg,
+            s.values.azimuth_bias_sigma_deg,
             std::f64::consts::PI / 180.0,
         )?;
         // The height error is a nuisance re-estimated from the data; the
         // clock parameter is minus the offset, in s.
         params[TIME] = pair(
             "time_offset_ms",
-            s.time_offset_ms,
-            s.time_offset_sigma_ms,
+            s.values.time_offset_ms,
+            s.values.time_offset_sigma_ms,
             -1e-3,
         )?;
         let Some(i) = ids.iter().position(|x| *x == s.id) else {
@@ -250,6 +254,14 @@ mod tests {
         let e = err_of(&doc(vec![s]));
         assert!(
             e.contains("range_offset_m") && e.contains("error > 0"),
+            "{e}"
+        );
+        // Members are strict although the estimates are a flattened type.
+        let mut s = sensor("R1");
+        s["range_ofset_m"] = 1.0.into();
+        let e = err_of(&doc(vec![s]));
+        assert!(
+            e.contains("sensors[0]") && e.contains("range_ofset_m"),
             "{e}"
         );
         let mut s = sensor("R1");

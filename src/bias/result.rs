@@ -8,7 +8,7 @@ use super::collect::{Collector, Memory, HEIGHT, NPAR};
 use super::config::{BiasConfig, BiasError};
 use super::graph::Group;
 use super::spatial::{self, SpatialFit};
-use crate::model::SensorIdx;
+use crate::model::{BiasValues, SensorIdx};
 use crate::run_folder::{self, BiasJson, GroupOut, PairOut, SensorEstimate, BIAS_FORMAT};
 use std::path::Path;
 
@@ -233,14 +233,16 @@ fn sensor_estimate(
     let reason = reason(samples, spatial_ok, to.is_some(), i, links);
     SensorEstimate {
         id: p.ids[i].clone(),
-        range_offset_m: ro,
-        range_offset_sigma_m: ros,
-        range_gain_ppm: rg,
-        range_gain_sigma_ppm: rgs,
-        azimuth_bias_deg: az,
-        azimuth_bias_sigma_deg: azs,
-        time_offset_ms: to,
-        time_offset_sigma_ms: tos,
+        values: BiasValues {
+            range_offset_m: ro,
+            range_offset_sigma_m: ros,
+            range_gain_ppm: rg,
+            range_gain_sigma_ppm: rgs,
+            azimuth_bias_deg: az,
+            azimuth_bias_sigma_deg: azs,
+            time_offset_ms: to,
+            time_offset_sigma_ms: tos,
+        },
         height_offset_m: ho,
         height_offset_sigma_m: hos,
         group: Some(group_id(links.group_of[i])),

@@ -147,10 +147,10 @@ fn online_rows(b: &radalign::bias::BiasJson) -> Vec<EstimateRow> {
         .map(|e| EstimateRow {
             id: e.id.clone(),
             values: [
-                e.range_offset_m,
-                e.range_gain_ppm,
-                e.azimuth_bias_deg,
-                e.time_offset_ms,
+                e.values.range_offset_m,
+                e.values.range_gain_ppm,
+                e.values.azimuth_bias_deg,
+                e.values.time_offset_ms,
             ],
             group: e.group.clone().unwrap_or_default(),
         })

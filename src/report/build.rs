@@ -10,7 +10,7 @@ use super::model::{
     SensorReport, Tool, TrackingReport, REPORT_FORMAT,
 };
 use super::ReportError;
-use crate::model::{Sensor, SensorKind};
+use crate::model::{BiasValues, Sensor, SensorKind};
 use crate::registration::RegistrationJson;
 use crate::run_folder::{counts_of, BiasJson, GroupOut, RunJson};
 
@@ -98,14 +98,7 @@ fn sensors_from_run(
                 lon_deg: site.map(|x| x.lon_deg),
                 plots: s.plots,
                 associated_plots: s.associated_plots,
-                range_offset_m: None,
-                range_offset_sigma_m: None,
-                range_gain_ppm: None,
-                range_gain_sigma_ppm: None,
-                azimuth_bias_deg: None,
-                azimuth_bias_sigma_deg: None,
-                time_offset_ms: None,
-                time_offset_sigma_ms: None,
+                values: BiasValues::default(),
                 group: None,
                 correctable: false,
                 samples: None,
@@ -140,7 +133,7 @@ fn apply_bias(
         let s = sensors
             .get_mut(&b.id)
             .ok_or_else(|| err(format!("sensor {:?} is not among run.json's sensors", b.id)))?;
-        s.set_values(&b.values());
+        s.values = b.values;
         s.group = b.group.clone();
         s.correctable = b.correctable;
         s.samples = b.samples;
@@ -368,10 +361,10 @@ fn apply_registration(
             ))
         })?;
         s.online = Some(OnlineEstimate {
-            values: s.values(),
+            values: s.values,
             correctable: s.correctable,
         });
-        s.set_values(&r.values);
+        s.values = r.values;
         s.height_offset_m = r.height_offset_m;
         s.height_offset_sigma_m = r.height_offset_sigma_m;
         s.correctable = r.correctable;

@@ -278,7 +278,7 @@ mod tests {
         assert_eq!((r.pairs[0].a.as_str(), r.pairs[0].b.as_str()), ("R1", "R2"));
         assert_eq!(r.pairs[0].time_difference_ms, Some(43.1));
         let r5 = r.sensor("R5").unwrap();
-        assert!(r5.range_offset_m.is_none() && !r5.correctable);
+        assert!(r5.values.range_offset_m.is_none() && !r5.correctable);
         assert_eq!(r5.reason.as_deref(), Some("too few samples"));
         assert_eq!(r.sensor("R3").unwrap().kind.as_deref(), Some("ssr"));
         // history sorted by sensor then time; 48 rows each
@@ -602,7 +602,7 @@ mod tests {
     fn report_validation_rejects_non_finite_and_unsorted() {
         let (_t, d) = basic();
         let mut r = d.report.clone();
-        r.sensors[0].range_gain_ppm = Some(f64::INFINITY);
+        r.sensors[0].values.range_gain_ppm = Some(f64::INFINITY);
         assert!(r
             .to_json_bytes()
             .unwrap_err()

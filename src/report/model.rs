@@ -66,14 +66,9 @@ pub struct SensorReport {
     pub lon_deg: Option<f64>,
     pub plots: u64,
     pub associated_plots: u64,
-    pub range_offset_m: Option<f64>,
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
+    /// The four contract estimates with their standard errors.
+    #[serde(flatten)]
+    pub values: BiasValues,
     /// The group that solved this sensor's time offset; null when it has
     /// no overlap with any other sensor.
     pub group: Option<String>,
@@ -151,33 +146,7 @@ pub struct RegistrationReport {
 impl SensorReport {
     /// The four estimates as (name, value, sigma), in contract order.
     pub fn estimates(&self) -> [(Estimate, Option<f64>, Option<f64>); 4] {
-        estimates_of(&self.values())
-    }
-
-    /// The contract fields as one value.
-    pub fn values(&self) -> BiasValues {
-        BiasValues {
-            range_offset_m: self.range_offset_m,
-            range_offset_sigma_m: self.range_offset_sigma_m,
-            range_gain_ppm: self.range_gain_ppm,
-            range_gain_sigma_ppm: self.range_gain_sigma_ppm,
-            azimuth_bias_deg: self.azimuth_bias_deg,
-            azimuth_bias_sigma_deg: self.azimuth_bias_sigma_deg,
-            time_offset_ms: self.time_offset_ms,
-            time_offset_sigma_ms: self.time_offset_sigma_ms,
-        }
-    }
-
-    /// Sets the contract fields.
-    pub fn set_values(&mut self, v: &BiasValues) {
-        self.range_offset_m = v.range_offset_m;
-        self.range_offset_sigma_m = v.range_offset_sigma_m;
-        self.range_gain_ppm = v.range_gain_ppm;
-        self.range_gain_sigma_ppm = v.range_gain_sigma_ppm;
-        self.azimuth_bias_deg = v.azimuth_bias_deg;
-        self.azimuth_bias_sigma_deg = v.azimuth_bias_sigma_deg;
-        self.time_offset_ms = v.time_offset_ms;
-        self.time_offset_sigma_ms = v.time_offset_sigma_ms;
+        estimates_of(&self.values)
     }
 }
 

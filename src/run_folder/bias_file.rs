@@ -26,20 +26,15 @@ pub const BIAS_FORMAT: &str = "radalign.bias/1";
 pub const BIAS_FORMAT_PREFIX: &str = "radalign.bias/";
 pub const BIAS_VERSION: u32 = 1;
 
-/// bias.json `sensors[]`. Not `BiasValues` flattened: serde cannot
-/// combine flatten with deny_unknown_fields.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// bias.json `sensors[]`. Its members are strict (an unknown one is
+/// refused by `read_bias_json`, since serde cannot combine flattening with
+/// `deny_unknown_fields`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct SensorEstimate {
     pub id: String,
-    pub range_offset_m: Option<f64>,
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
+    /// The four contract estimates with their standard errors.
+    #[serde(flatten)]
+    pub values: BiasValues,
     /// Mode C height error of the targets this sensor sees (barometric
     /// minus true height, m; a nuisance of the range fit, never applied):
     /// mostly the regional pressure field near the site, common to every
@@ -57,22 +52,6 @@ pub struct SensorEstimate {
     pub weight: Option<f64>,
     #[serde(default)]
     pub reason: Option<String>,
-}
-
-impl SensorEstimate {
-    /// The four estimates with their sigmas.
-    pub fn values(&self) -> BiasValues {
-        BiasValues {
-            range_offset_m: self.range_offset_m,
-            range_offset_sigma_m: self.range_offset_sigma_m,
-            range_gain_ppm: self.range_gain_ppm,
-            range_gain_sigma_ppm: self.range_gain_sigma_ppm,
-            azimuth_bias_deg: self.azimuth_bias_deg,
-            azimuth_bias_sigma_deg: self.azimuth_bias_sigma_deg,
-            time_offset_ms: self.time_offset_ms,
-            time_offset_sigma_ms: self.time_offset_sigma_ms,
-        }
-    }
 }
 
 /// bias.json `groups[]`.
@@ -121,16 +100,9 @@ impl BiasJson {
 pub struct HistoryRow<S = String> {
     pub time_ns: i64,
     pub sensor: S,
-    pub range_offset_m: Option<f64>,
-    pub range_gain_ppm: Option<f64>,
-    pub azimuth_bias_deg: Option<f64>,
-    pub time_offset_ms: Option<f64>,
-    /// Standard errors of the short-memory fit behind each value, in the
-    /// same units: the uncertainty of the online estimate at that time.
-    pub range_offset_sigma_m: Option<f64>,
-    pub range_gain_sigma_ppm: Option<f64>,
-    pub azimuth_bias_sigma_deg: Option<f64>,
-    pub time_offset_sigma_ms: Option<f64>,
+    /// The online estimates at that time, with the standard errors of the
+    /// short-memory fit behind each.
+    pub values: BiasValues,
 }
 
 /// Mean residual of one sensor in one coverage cell
@@ -154,7 +126,26 @@ pub fn write_bias_json(run_dir: &Path, json: &BiasJson) -> Result<(), FileError>
 
 /// Reads `run_dir/bias.json`, its format checked first.
 pub fn read_bias_json(run_dir: &Path) -> Result<BiasJson, FileError> {
-    read_versioned(&run_dir.join(BIAS_FILE), BIAS_FORMAT_PREFIX, BIAS_VERSION)
+    read_versioned(
+        &run_dir.join(BIAS_FILE),
+        BIAS_FORMAT_PREFIX,
+        BIAS_VERSION,
+        check_bias_members,
+    )
+}
+
+/// What serde cannot refuse in a bias.json document: unknown members of a
+/// sensor (whose estimates are a flattened type). Every reader of the
+/// file runs it before deserializing.
+pub fn check_bias_members(doc: &serde_json::Value) -> Result<(), String> {
+    let template = serde_json::to_value(SensorEstimate::default()).map_err(|e| e.to_string())?;
+    let sensors = doc.get("sensors").and_then(|s| s.as_array());
+    for (k, s) in sensors.into_iter().flatten().enumerate() {
+        if let Some(m) = crate::util::unknown_member(s, &template) {
+            return Err(format!("sensors[{k}]: unknown field `{m}`"));
+        }
+    }
+    Ok(())
 }
 
 /// The sensor id of row `r`, which must be one `known` names.
@@ -217,14 +208,14 @@ pub fn write_history<'a, S>(
         Arc::new(StringArray::from_iter_values(
             h.iter().map(|r| id(&r.sensor)),
         )),
-        f(|r| r.range_offset_m),
-        f(|r| r.range_gain_ppm),
-        f(|r| r.azimuth_bias_deg),
-        f(|r| r.time_offset_ms),
-        f(|r| r.range_offset_sigma_m),
-        f(|r| r.range_gain_sigma_ppm),
-        f(|r| r.azimuth_bias_sigma_deg),
-        f(|r| r.time_offset_sigma_ms),
+        f(|r| r.values.range_offset_m),
+        f(|r| r.values.range_gain_ppm),
+        f(|r| r.values.azimuth_bias_deg),
+        f(|r| r.values.time_offset_ms),
+        f(|r| r.values.range_offset_sigma_m),
+        f(|r| r.values.range_gain_sigma_ppm),
+        f(|r| r.values.azimuth_bias_sigma_deg),
+        f(|r| r.values.time_offset_sigma_ms),
     ];
     write_table(&run_dir.join(BIAS_HISTORY_FILE), schema, cols)
 }
@@ -288,14 +279,16 @@ pub fn read_history(
             rows.push(HistoryRow {
                 time_ns: time.time_ns(r)?,
                 sensor: id.to_string(),
-                range_offset_m: ro.opt_f64(r)?,
-                range_gain_ppm: rg.opt_f64(r)?,
-                azimuth_bias_deg: az.opt_f64(r)?,
-                time_offset_ms: to.opt_f64(r)?,
-                range_offset_sigma_m: ros.opt_f64(r)?,
-                range_gain_sigma_ppm: rgs.opt_f64(r)?,
-                azimuth_bias_sigma_deg: azs.opt_f64(r)?,
-                time_offset_sigma_ms: tos.opt_f64(r)?,
+                values: BiasValues {
+                    range_offset_m: ro.opt_f64(r)?,
+                    range_offset_sigma_m: ros.opt_f64(r)?,
+                    range_gain_ppm: rg.opt_f64(r)?,
+                    range_gain_sigma_ppm: rgs.opt_f64(r)?,
+                    azimuth_bias_deg: az.opt_f64(r)?,
+                    azimuth_bias_sigma_deg: azs.opt_f64(r)?,
+                    time_offset_ms: to.opt_f64(r)?,
+                    time_offset_sigma_ms: tos.opt_f64(r)?,
+                },
             });
         }
         Ok(())
@@ -377,14 +370,13 @@ mod tests {
             .map(|i| HistoryRow {
                 time_ns: 1_000 * i as i64,
                 sensor: (i % 2) as u16,
-                range_offset_m: Some(i as f64),
-                range_gain_ppm: None,
-                azimuth_bias_deg: Some(0.01),
-                time_offset_ms: None,
-                range_offset_sigma_m: Some(0.5),
-                range_gain_sigma_ppm: None,
-                azimuth_bias_sigma_deg: Some(0.001),
-                time_offset_sigma_ms: None,
+                values: BiasValues {
+                    range_offset_m: Some(i as f64),
+                    range_offset_sigma_m: Some(0.5),
+                    azimuth_bias_deg: Some(0.01),
+                    azimuth_bias_sigma_deg: Some(0.001),
+                    ..BiasValues::default()
+                },
             })
             .collect();
         write_history(dir.path(), &rows, |&s| ids[s as usize].as_str()).unwrap();
@@ -392,7 +384,7 @@ mod tests {
         assert_eq!(back.len(), 4);
         assert_eq!(back[0].sensor, "R1");
         assert_eq!(back[2].sensor, "R2");
-        assert_eq!(back[3].range_offset_m, Some(3.0));
+        assert_eq!(back[3].values.range_offset_m, Some(3.0));
         let cells = vec![ResidualCell {
             sensor: 1u16,
             range_min_m: 0.0,

@@ -12,9 +12,9 @@ mod run_file;
 pub mod tables;
 
 pub use bias_file::{
-    read_bias_json, read_cells, read_history, write_bias_json, write_cells, write_history,
-    BiasJson, GroupOut, HistoryRow, PairOut, ResidualCell, SensorEstimate, BIAS_FORMAT,
-    BIAS_FORMAT_PREFIX, BIAS_VERSION,
+    check_bias_members, read_bias_json, read_cells, read_history, write_bias_json, write_cells,
+    write_history, BiasJson, GroupOut, HistoryRow, PairOut, ResidualCell, SensorEstimate,
+    BIAS_FORMAT, BIAS_FORMAT_PREFIX, BIAS_VERSION,
 };
 pub use columns::{for_each_batch, Batch, Column};
 pub use run_file::{
@@ -138,11 +138,13 @@ pub fn check_format(
 }
 
 /// Reads a JSON document whose "format" is checked before its fields, so
-/// a newer version is refused as such.
+/// a newer version is refused as such; `check` then sees the document for
+/// what serde cannot refuse (unknown members of flattened types).
 fn read_versioned<T: for<'de> serde::Deserialize<'de>>(
     path: &Path,
     prefix: &str,
     version: u32,
+    check: impl Fn(&serde_json::Value) -> Result<(), String>,
 ) -> Result<T, FileError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| FileError::io(path, e))?;
@@ -153,6 +155,7 @@ fn read_versioned<T: for<'de> serde::Deserialize<'de>>(
         .and_then(|f| f.as_str())
         .ok_or_else(|| FileError::invalid(&file, "no \"format\" string".to_string()))?;
     check_format(&file, format, prefix, version)?;
+    check(&value).map_err(|e| FileError::parse(&file, e))?;
     serde_json::from_value(value).map_err(|e| FileError::parse(&file, e.to_string()))
 }
 

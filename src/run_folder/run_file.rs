@@ -144,7 +144,7 @@ pub fn write_run_json(dir: &Path, run: &RunJson) -> Result<(), FileError> {
 /// Reads and checks `run_dir/run.json`.
 pub fn read_run_json(run_dir: &Path) -> Result<RunJson, FileError> {
     let path = run_dir.join(RUN_FILE);
-    let run: RunJson = read_versioned(&path, RUN_FORMAT_PREFIX, RUN_VERSION)?;
+    let run: RunJson = read_versioned(&path, RUN_FORMAT_PREFIX, RUN_VERSION, |_| Ok(()))?;
     let file = path.display().to_string();
     let f = run.tracking.associated_fraction;
     if !f.is_finite() || !(0.0..=1.0).contains(&f) {

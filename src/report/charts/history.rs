@@ -70,10 +70,10 @@ type Series = Vec<(f64, f64, Option<f64>)>;
 
 fn value_of(r: &HistoryRow, e: Estimate) -> (Option<f64>, Option<f64>) {
     match e {
-        Estimate::RangeOffset => (r.range_offset_m, r.range_offset_sigma_m),
-        Estimate::RangeGain => (r.range_gain_ppm, r.range_gain_sigma_ppm),
-        Estimate::AzimuthBias => (r.azimuth_bias_deg, r.azimuth_bias_sigma_deg),
-        Estimate::TimeOffset => (r.time_offset_ms, r.time_offset_sigma_ms),
+        Estimate::RangeOffset => (r.values.range_offset_m, r.values.range_offset_sigma_m),
+        Estimate::RangeGain => (r.values.range_gain_ppm, r.values.range_gain_sigma_ppm),
+        Estimate::AzimuthBias => (r.values.azimuth_bias_deg, r.values.azimuth_bias_sigma_deg),
+        Estimate::TimeOffset => (r.values.time_offset_ms, r.values.time_offset_sigma_ms),
     }
 }
 
