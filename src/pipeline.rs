@@ -34,6 +34,7 @@ use crate::track::{
 #[serde(default, deny_unknown_fields)]
 pub struct ReplayConfig {
     /// The tracker and the replay (gates, filters, lifecycle, read-ahead).
+    #[serde(deserialize_with = "known_fields_only")]
     pub tracker: TrackerConfig,
     /// The online bias control (Konle's low-pass statistics and feedback).
     #[serde(deserialize_with = "known_fields_only")]
@@ -256,7 +257,7 @@ pub fn run_replay(
             Ok(p) => !isolated.iter().any(|r| r.contains(p.sensor, p.time_ns)),
             Err(_) => true,
         });
-    let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.row_group_rows)?;
+    let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.stream.row_group_rows)?;
     if opts.architecture == Architecture::TrackFusion {
         drop(plots);
         let input = input_record(store, isolated_plots)?;
@@ -569,6 +570,8 @@ mod tests {
         assert_eq!(c.bias.feedback.beta, 0.3);
         assert_eq!(c.bias.fit.min_cells, 4);
         assert_eq!(c.tracker, TrackerConfig::default());
+        let c: ReplayConfig = serde_json::from_str(r#"{"tracker": {"confirm_m": 2}}"#).unwrap();
+        assert_eq!(c.tracker.lifecycle.confirm_m, 2);
         // The serialized config names every field flat, as the file does.
         let v = serde_json::to_value(ReplayConfig::default()).unwrap();
         assert!(v["bias"]["weak_link_ratio"].is_number());
@@ -576,6 +579,8 @@ mod tests {
         for bad in [
             r#"{"bias": {"betta": 0.3}}"#,
             r#"{"bias": {"feedback": {"beta": 0.3}}}"#,
+            r#"{"tracker": {"confirm": 2}}"#,
+            r#"{"tracker": {"lifecycle": {"confirm_m": 2}}}"#,
         ] {
             let e = serde_json::from_str::<ReplayConfig>(bad)
                 .unwrap_err()

@@ -6,8 +6,8 @@ mod track_support;
 
 use radalign::model::{NoFeedback, Plot, Sensor};
 use radalign::track::{
-    replay, write_run_json, MemorySink, Outcome, ParquetSink, ReplaySummary, RunInfo, TrackError,
-    TrackerConfig,
+    replay, write_run_json, GateConfig, LifecycleConfig, MemorySink, Outcome, ParquetSink,
+    ReplaySummary, RunInfo, StreamConfig, TrackError, TrackerConfig,
 };
 use track_support::*;
 
@@ -93,7 +93,7 @@ fn m_of_n_confirmation() {
     let sensors = vec![three_sensors()[0].clone()];
     let sc = two_targets(sensors.clone());
     let cfg = TrackerConfig::default();
-    assert_eq!(cfg.confirm_m, 3);
+    assert_eq!(cfg.lifecycle.confirm_m, 3);
     let rows_of = |sink: &MemorySink, ids: &[u64]| -> Vec<(Outcome, Option<u64>)> {
         ids.iter()
             .map(|id| {
@@ -139,8 +139,11 @@ fn m_of_n_confirmation() {
     assert_eq!(states, vec![false, false, true]);
     // Configurable: 2 of 3.
     let cfg2 = TrackerConfig {
-        confirm_m: 2,
-        confirm_n: 3,
+        lifecycle: LifecycleConfig {
+            confirm_m: 2,
+            confirm_n: 3,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let (plots, _) = cut(&sc, 2);
@@ -201,14 +204,17 @@ fn deletion_after_missed_detections() {
     let gap = (ended_at - last_a) as f64 * 1e-9;
     // 3 misses: the first after 1.5 scans, then one per scan -> 3.5 scans,
     // seen at the next one-second maintenance tick.
-    let expect = (cfg.delete_misses as f64 + 0.5) * sensors[0].scan_period_s;
+    let expect = (cfg.lifecycle.delete_misses as f64 + 0.5) * sensors[0].scan_period_s;
     assert!(
         gap >= expect && gap <= expect + 1.5,
         "deleted {gap} s after its last plot, expected {expect}"
     );
     // Configurable: 6 misses take longer.
     let cfg6 = TrackerConfig {
-        delete_misses: 6,
+        lifecycle: LifecycleConfig {
+            delete_misses: 6,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let (_, _, fb6) = run_plots(&plots, &sensors, &cfg6);
@@ -250,8 +256,11 @@ fn duplicate_tracks_are_merged() {
     plots.insert(1, split);
     // Every plot confirms at once, so both halves become confirmed tracks.
     let cfg = TrackerConfig {
-        confirm_m: 1,
-        confirm_n: 1,
+        lifecycle: LifecycleConfig {
+            confirm_m: 1,
+            confirm_n: 1,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let (sink, s, fb) = run_plots(&plots, &sensors, &cfg);
@@ -306,11 +315,14 @@ fn conflicting_codes_forbid_pairing() {
 
 fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
     let cfg = TrackerConfig {
-        row_group_rows: 500,
+        stream: StreamConfig {
+            row_group_rows: 500,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
-    let mut sink = ParquetSink::create(dir, ids, cfg.row_group_rows).unwrap();
+    let mut sink = ParquetSink::create(dir, ids, cfg.stream.row_group_rows).unwrap();
     let mut fb = NoFeedback;
     let summary = replay(sc.plot_stream(), &sc.sensors, &cfg, &mut fb, &mut sink).unwrap();
     let info = RunInfo {
@@ -421,7 +433,10 @@ fn bad_input_is_an_error() {
     .unwrap_err();
     assert!(e.to_string().contains("disk on fire"), "{e}");
     let bad = TrackerConfig {
-        gate_chi2: -1.0,
+        gate: GateConfig {
+            gate_chi2: -1.0,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let e = replay(sc.plot_stream(), &sensors, &bad, &mut NoFeedback, &mut sink).unwrap_err();
@@ -446,7 +461,10 @@ fn gated_out_plot_with_a_confirmed_tracks_identity_starts_no_track() {
     // Without the identity rule (a gate too small to matter) the plot
     // starts a second, tentative track.
     let cfg = TrackerConfig {
-        identity_gate_m: 1.0,
+        gate: GateConfig {
+            identity_gate_m: 1.0,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let (sink, s, _) = run_plots(&plots, &sensors, &cfg);

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 
 use nalgebra::{Matrix2, Vector2};
 use radalign::model::NoFeedback;
-use radalign::track::{replay, MemorySink, Outcome, ReplaySummary, TrackerConfig};
+use radalign::track::{
+    replay, replay_exhaustive, MemorySink, Outcome, ReplaySummary, TrackerConfig,
+};
 use track_support::*;
 
 fn run(sc: &Scenario, cfg: &TrackerConfig) -> (MemorySink, ReplaySummary) {
@@ -438,11 +440,18 @@ fn scheduled_maintenance_gives_the_reference_results() {
     sc.plots
         .retain(|g| g.plot.time_ns < g0 || g.plot.time_ns >= g1);
     let (fast, s_fast) = run(&sc, &TrackerConfig::default());
-    let reference = TrackerConfig {
-        reference_maintenance: true,
-        ..TrackerConfig::default()
+    let (slow, s_slow) = {
+        let mut sink = MemorySink::default();
+        let summary = replay_exhaustive(
+            sc.plot_stream(),
+            &sc.sensors,
+            &TrackerConfig::default(),
+            &mut NoFeedback,
+            &mut sink,
+        )
+        .unwrap();
+        (sink, summary)
     };
-    let (slow, s_slow) = run(&sc, &reference);
     assert_eq!(s_fast, s_slow);
     assert!(s_fast.counts.deleted_tracks > 100, "{:?}", s_fast.counts);
     assert_eq!(fast.associations, slow.associations);

@@ -4,11 +4,37 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The tracker and replay configuration in force. Each field's doc comment
-/// states its default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(default, deny_unknown_fields)]
+/// The tracker and replay configuration in force, in sections by job.
+/// The sections are flattened: a config file's `tracker` object names the
+/// fields directly (`{"confirm_m": 2, "q_cv": 1.0}`), so the section names
+/// are Rust's only. Unknown fields are refused by the config file's reader
+/// (`pipeline::ReplayConfig`), since serde cannot combine flattening with
+/// `deny_unknown_fields`. Each field's doc comment states its default.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+#[schemars(deny_unknown_fields)]
 pub struct TrackerConfig {
+    /// Gating and association: the gates, code evidence, the identity hold-back and the spatial index.
+    #[serde(flatten)]
+    pub gate: GateConfig,
+    /// Initiation, confirmation, deletion and merging of tracks.
+    #[serde(flatten)]
+    pub lifecycle: LifecycleConfig,
+    /// The horizontal IMM filter (near-constant velocity and coordinated turn).
+    #[serde(flatten)]
+    pub filter: FilterConfig,
+    /// The altitude filter and the height of tracks without Mode C.
+    #[serde(flatten)]
+    pub altitude: AltitudeConfig,
+    /// How the replay batches and reads its plots and writes its tables.
+    #[serde(flatten)]
+    pub stream: StreamConfig,
+}
+
+/// Gating and association: the gates, code evidence, the identity hold-back and the spatial index.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct GateConfig {
     /// Chi-square gate on the 2-D (range, azimuth) innovation. Default 13.82
     /// (2 degrees of freedom, 99.9 %).
     pub gate_chi2: f64,
@@ -18,6 +44,49 @@ pub struct TrackerConfig {
     /// Defaults 150 m and 0.1 deg.
     pub gate_systematic_range_m: f64,
     pub gate_systematic_azimuth_deg: f64,
+    /// Acceleration spectral density (m^2/s^3) the conservative pre-gate
+    /// and the spatial index allow for between updates, on top of the
+    /// tracks' covariance: it bounds the coordinated-turn model's departure
+    /// from a straight-line extrapolation (a 3 deg/s turn at 220 m/s is
+    /// 11.5 m/s^2). Not used in the filter. Default 400.
+    pub q_maneuver: f64,
+    /// Association cost reduction for an equal Mode S address and for an
+    /// equal Mode 3/A code (in units of the normalised distance squared).
+    /// Defaults 20 and 6.
+    pub mode_s_bonus: f64,
+    pub mode3a_bonus: f64,
+    /// A plot outside every gate that carries the identity of a confirmed
+    /// track (same Mode S address; or same Mode 3/A code, neither having a
+    /// conflicting Mode S) predicted within this distance (m) does not
+    /// start a new track: it is that aircraft's, gated out at a
+    /// manoeuvre's onset or in a near-overhead pass, and a new track would
+    /// shadow the confirmed one and steal its plots. Default 2000 (a
+    /// 3 deg/s turn at 250 m/s leaves the straight-line prediction by
+    /// about 2 km after 17 s).
+    pub identity_gate_m: f64,
+    /// Spatial index cell size (m). Default 20000.
+    pub grid_cell_m: f64,
+}
+
+impl Default for GateConfig {
+    fn default() -> Self {
+        GateConfig {
+            gate_chi2: 13.82,
+            gate_systematic_range_m: 150.0,
+            gate_systematic_azimuth_deg: 0.1,
+            q_maneuver: 400.0,
+            mode_s_bonus: 20.0,
+            mode3a_bonus: 6.0,
+            identity_gate_m: 2000.0,
+            grid_cell_m: 20_000.0,
+        }
+    }
+}
+
+/// Initiation, confirmation, deletion and merging of tracks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct LifecycleConfig {
     /// Confirmation: `confirm_m` hits among the first `confirm_n` expected
     /// detections. Defaults 3 of 5.
     pub confirm_m: u32,
@@ -38,6 +107,42 @@ pub struct TrackerConfig {
     /// A track not updated for this long is deleted whatever the miss
     /// count (it also bounds the spatial index search radius). Default 40 s.
     pub max_coast_s: f64,
+    /// A track (or a plot starting one) whose position standard deviation
+    /// exceeds this (m) is dropped: it would gate everything. Default 15000.
+    pub max_position_sigma_m: f64,
+    /// Targets faster than this are not expected (m/s): a tentative track
+    /// estimated faster is not confirmed. Default 400.
+    pub max_speed_mps: f64,
+    /// Duplicate test: two confirmed tracks whose position difference has a
+    /// normalised distance squared below `merge_chi2` (and whose codes do not
+    /// conflict) on `merge_checks` consecutive one-second checks are merged
+    /// into the older. Defaults 9.21 and 3.
+    pub merge_chi2: f64,
+    pub merge_checks: u32,
+}
+
+impl Default for LifecycleConfig {
+    fn default() -> Self {
+        LifecycleConfig {
+            confirm_m: 3,
+            confirm_n: 5,
+            confirm_m_primary: 5,
+            confirm_n_primary: 7,
+            confirm_m_multi_sensor: 2,
+            delete_misses: 3,
+            max_coast_s: 40.0,
+            max_position_sigma_m: 15_000.0,
+            max_speed_mps: 400.0,
+            merge_chi2: 9.21,
+            merge_checks: 3,
+        }
+    }
+}
+
+/// The horizontal IMM filter (near-constant velocity and coordinated turn).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct FilterConfig {
     /// Process noise (white acceleration spectral density, m^2/s^3) of the
     /// near-constant-velocity model (IMM model 0). Default 0.5: airliners in
     /// cruise hold speed and heading to a few tenths of a m/s^2.
@@ -58,12 +163,6 @@ pub struct TrackerConfig {
     /// Turn-rate standard deviation of a new track (deg/s). Default 2
     /// (civil traffic turns at up to the 3 deg/s standard rate).
     pub init_turn_rate_sigma_deg_s: f64,
-    /// Acceleration spectral density (m^2/s^3) the conservative pre-gate
-    /// and the spatial index allow for between updates, on top of the
-    /// tracks' covariance: it bounds the coordinated-turn model's departure
-    /// from a straight-line extrapolation (a 3 deg/s turn at 220 m/s is
-    /// 11.5 m/s^2). Not used in the filter. Default 400.
-    pub q_maneuver: f64,
     /// IMM Markov switching probabilities per second: CV -> turn and
     /// turn -> CV. Defaults 0.005 and 0.05 per second (straight legs last
     /// minutes, turns tens of seconds; on a straight leg the turn model's
@@ -76,12 +175,27 @@ pub struct TrackerConfig {
     /// Initial velocity standard deviation per axis for a new track (m/s).
     /// Default 150.
     pub init_velocity_sigma_mps: f64,
-    /// A track (or a plot starting one) whose position standard deviation
-    /// exceeds this (m) is dropped: it would gate everything. Default 15000.
-    pub max_position_sigma_m: f64,
-    /// Targets faster than this are not expected (m/s): a tentative track
-    /// estimated faster is not confirmed. Default 400.
-    pub max_speed_mps: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        FilterConfig {
+            q_cv: 0.5,
+            q_turn: 1.0,
+            turn_rate_noise_deg_s: 0.3,
+            init_turn_rate_sigma_deg_s: 2.0,
+            p_cv_to_maneuver_per_s: 0.005,
+            p_maneuver_to_cv_per_s: 0.05,
+            maneuver_threshold: 0.5,
+            init_velocity_sigma_mps: 150.0,
+        }
+    }
+}
+
+/// The altitude filter and the height of tracks without Mode C.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct AltitudeConfig {
     /// Altitude assumed for a track with no Mode C yet, and its standard
     /// deviation (m). Defaults 6000 and 4000.
     pub default_altitude_m: f64,
@@ -91,11 +205,23 @@ pub struct TrackerConfig {
     pub mode_c_sigma_m: f64,
     /// Altitude filter process noise (m^2/s^3). Default 1.0.
     pub q_altitude: f64,
-    /// Association cost reduction for an equal Mode S address and for an
-    /// equal Mode 3/A code (in units of the normalised distance squared).
-    /// Defaults 20 and 6.
-    pub mode_s_bonus: f64,
-    pub mode3a_bonus: f64,
+}
+
+impl Default for AltitudeConfig {
+    fn default() -> Self {
+        AltitudeConfig {
+            default_altitude_m: 6000.0,
+            default_altitude_sigma_m: 4000.0,
+            mode_c_sigma_m: 30.0,
+            q_altitude: 1.0,
+        }
+    }
+}
+
+/// How the replay batches and reads its plots and writes its tables.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct StreamConfig {
     /// Consecutive plots of one sensor within `batch_window_scan_fraction`
     /// of its scan period (capped at `batch_window_max_s`) are associated
     /// together. Defaults 1/32 and 0.5 s.
@@ -104,74 +230,17 @@ pub struct TrackerConfig {
     /// Read-ahead beyond the largest time correction, for reception latency
     /// (s). Default 2.
     pub read_ahead_s: f64,
-    /// Spatial index cell size (m). Default 20000.
-    pub grid_cell_m: f64,
-    /// A plot outside every gate that carries the identity of a confirmed
-    /// track (same Mode S address; or same Mode 3/A code, neither having a
-    /// conflicting Mode S) predicted within this distance (m) does not
-    /// start a new track: it is that aircraft's, gated out at a
-    /// manoeuvre's onset or in a near-overhead pass, and a new track would
-    /// shadow the confirmed one and steal its plots. Default 2000 (a
-    /// 3 deg/s turn at 250 m/s leaves the straight-line prediction by
-    /// about 2 km after 17 s).
-    pub identity_gate_m: f64,
-    /// Duplicate test: two confirmed tracks whose position difference has a
-    /// normalised distance squared below `merge_chi2` (and whose codes do not
-    /// conflict) on `merge_checks` consecutive one-second checks are merged
-    /// into the older. Defaults 9.21 and 3.
-    pub merge_chi2: f64,
-    pub merge_checks: u32,
     /// Rows per Parquet row group. Default 65536.
     pub row_group_rows: usize,
-    /// The reference maintenance for tests: every live track checked for
-    /// deletion at every tick and the spatial index rebuilt every second,
-    /// instead of the scheduled checks and the 4 s index. The results must
-    /// be the same (`tests/track_scenarios.rs` compares them); only the
-    /// cost differs. Not a config-file field, never serialized. Default
-    /// false.
-    #[serde(skip)]
-    pub reference_maintenance: bool,
 }
 
-impl Default for TrackerConfig {
+impl Default for StreamConfig {
     fn default() -> Self {
-        TrackerConfig {
-            gate_chi2: 13.82,
-            gate_systematic_range_m: 150.0,
-            gate_systematic_azimuth_deg: 0.1,
-            confirm_m: 3,
-            confirm_n: 5,
-            confirm_m_primary: 5,
-            confirm_n_primary: 7,
-            confirm_m_multi_sensor: 2,
-            delete_misses: 3,
-            max_coast_s: 40.0,
-            q_cv: 0.5,
-            q_turn: 1.0,
-            turn_rate_noise_deg_s: 0.3,
-            init_turn_rate_sigma_deg_s: 2.0,
-            q_maneuver: 400.0,
-            p_cv_to_maneuver_per_s: 0.005,
-            p_maneuver_to_cv_per_s: 0.05,
-            maneuver_threshold: 0.5,
-            init_velocity_sigma_mps: 150.0,
-            max_position_sigma_m: 15_000.0,
-            max_speed_mps: 400.0,
-            default_altitude_m: 6000.0,
-            default_altitude_sigma_m: 4000.0,
-            mode_c_sigma_m: 30.0,
-            q_altitude: 1.0,
-            mode_s_bonus: 20.0,
-            mode3a_bonus: 6.0,
+        StreamConfig {
             batch_window_scan_fraction: 1.0 / 32.0,
             batch_window_max_s: 0.5,
             read_ahead_s: 2.0,
-            grid_cell_m: 20_000.0,
-            identity_gate_m: 2000.0,
-            merge_chi2: 9.21,
-            merge_checks: 3,
             row_group_rows: 65_536,
-            reference_maintenance: false,
         }
     }
 }
@@ -212,12 +281,12 @@ fn prob(field: &'static str, v: f64) -> Result<(), ConfigError> {
 impl TrackerConfig {
     /// Checks that every value is usable, so the tracker need not.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        pos("gate_chi2", self.gate_chi2)?;
+        pos("gate_chi2", self.gate.gate_chi2)?;
         for (f, v) in [
-            ("gate_systematic_range_m", self.gate_systematic_range_m),
+            ("gate_systematic_range_m", self.gate.gate_systematic_range_m),
             (
                 "gate_systematic_azimuth_deg",
-                self.gate_systematic_azimuth_deg,
+                self.gate.gate_systematic_azimuth_deg,
             ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -228,62 +297,76 @@ impl TrackerConfig {
                 });
             }
         }
-        if self.confirm_m == 0 || self.confirm_m > self.confirm_n {
+        if self.lifecycle.confirm_m == 0 || self.lifecycle.confirm_m > self.lifecycle.confirm_n {
             return Err(ConfigError {
                 field: "confirm_m",
-                value: format!("{} of {}", self.confirm_m, self.confirm_n),
+                value: format!(
+                    "{} of {}",
+                    self.lifecycle.confirm_m, self.lifecycle.confirm_n
+                ),
                 rule: "1 <= confirm_m <= confirm_n",
             });
         }
-        if self.confirm_m_primary == 0 || self.confirm_m_primary > self.confirm_n_primary {
+        if self.lifecycle.confirm_m_primary == 0
+            || self.lifecycle.confirm_m_primary > self.lifecycle.confirm_n_primary
+        {
             return Err(ConfigError {
                 field: "confirm_m_primary",
-                value: format!("{} of {}", self.confirm_m_primary, self.confirm_n_primary),
+                value: format!(
+                    "{} of {}",
+                    self.lifecycle.confirm_m_primary, self.lifecycle.confirm_n_primary
+                ),
                 rule: "1 <= confirm_m_primary <= confirm_n_primary",
             });
         }
-        if self.confirm_m_multi_sensor == 0 {
+        if self.lifecycle.confirm_m_multi_sensor == 0 {
             return Err(ConfigError {
                 field: "confirm_m_multi_sensor",
                 value: "0".into(),
                 rule: ">= 1",
             });
         }
-        if self.delete_misses == 0 {
+        if self.lifecycle.delete_misses == 0 {
             return Err(ConfigError {
                 field: "delete_misses",
                 value: "0".into(),
                 rule: ">= 1",
             });
         }
-        pos("max_coast_s", self.max_coast_s)?;
-        pos("q_cv", self.q_cv)?;
-        pos("q_turn", self.q_turn)?;
-        pos("turn_rate_noise_deg_s", self.turn_rate_noise_deg_s)?;
+        pos("max_coast_s", self.lifecycle.max_coast_s)?;
+        pos("q_cv", self.filter.q_cv)?;
+        pos("q_turn", self.filter.q_turn)?;
+        pos("turn_rate_noise_deg_s", self.filter.turn_rate_noise_deg_s)?;
         pos(
             "init_turn_rate_sigma_deg_s",
-            self.init_turn_rate_sigma_deg_s,
+            self.filter.init_turn_rate_sigma_deg_s,
         )?;
-        pos("q_maneuver", self.q_maneuver)?;
-        prob("p_cv_to_maneuver_per_s", self.p_cv_to_maneuver_per_s)?;
-        prob("p_maneuver_to_cv_per_s", self.p_maneuver_to_cv_per_s)?;
-        prob("maneuver_threshold", self.maneuver_threshold)?;
-        pos("init_velocity_sigma_mps", self.init_velocity_sigma_mps)?;
-        pos("max_speed_mps", self.max_speed_mps)?;
-        pos("max_position_sigma_m", self.max_position_sigma_m)?;
-        if !self.default_altitude_m.is_finite() {
+        pos("q_maneuver", self.gate.q_maneuver)?;
+        prob("p_cv_to_maneuver_per_s", self.filter.p_cv_to_maneuver_per_s)?;
+        prob("p_maneuver_to_cv_per_s", self.filter.p_maneuver_to_cv_per_s)?;
+        prob("maneuver_threshold", self.filter.maneuver_threshold)?;
+        pos(
+            "init_velocity_sigma_mps",
+            self.filter.init_velocity_sigma_mps,
+        )?;
+        pos("max_speed_mps", self.lifecycle.max_speed_mps)?;
+        pos("max_position_sigma_m", self.lifecycle.max_position_sigma_m)?;
+        if !self.altitude.default_altitude_m.is_finite() {
             return Err(ConfigError {
                 field: "default_altitude_m",
-                value: self.default_altitude_m.to_string(),
+                value: self.altitude.default_altitude_m.to_string(),
                 rule: "finite",
             });
         }
-        pos("default_altitude_sigma_m", self.default_altitude_sigma_m)?;
-        pos("mode_c_sigma_m", self.mode_c_sigma_m)?;
-        pos("q_altitude", self.q_altitude)?;
+        pos(
+            "default_altitude_sigma_m",
+            self.altitude.default_altitude_sigma_m,
+        )?;
+        pos("mode_c_sigma_m", self.altitude.mode_c_sigma_m)?;
+        pos("q_altitude", self.altitude.q_altitude)?;
         for (f, v) in [
-            ("mode_s_bonus", self.mode_s_bonus),
-            ("mode3a_bonus", self.mode3a_bonus),
+            ("mode_s_bonus", self.gate.mode_s_bonus),
+            ("mode3a_bonus", self.gate.mode3a_bonus),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError {
@@ -295,20 +378,20 @@ impl TrackerConfig {
         }
         pos(
             "batch_window_scan_fraction",
-            self.batch_window_scan_fraction,
+            self.stream.batch_window_scan_fraction,
         )?;
-        pos("batch_window_max_s", self.batch_window_max_s)?;
-        if !(self.read_ahead_s.is_finite() && self.read_ahead_s >= 0.0) {
+        pos("batch_window_max_s", self.stream.batch_window_max_s)?;
+        if !(self.stream.read_ahead_s.is_finite() && self.stream.read_ahead_s >= 0.0) {
             return Err(ConfigError {
                 field: "read_ahead_s",
-                value: self.read_ahead_s.to_string(),
+                value: self.stream.read_ahead_s.to_string(),
                 rule: "finite and >= 0",
             });
         }
-        pos("grid_cell_m", self.grid_cell_m)?;
-        pos("identity_gate_m", self.identity_gate_m)?;
-        pos("merge_chi2", self.merge_chi2)?;
-        if self.row_group_rows == 0 {
+        pos("grid_cell_m", self.gate.grid_cell_m)?;
+        pos("identity_gate_m", self.gate.identity_gate_m)?;
+        pos("merge_chi2", self.lifecycle.merge_chi2)?;
+        if self.stream.row_group_rows == 0 {
             return Err(ConfigError {
                 field: "row_group_rows",
                 value: "0".into(),
@@ -330,23 +413,22 @@ mod tests {
         let s = serde_json::to_string(&c).unwrap();
         let back: TrackerConfig = serde_json::from_str(&s).unwrap();
         assert_eq!(back, c);
-        let partial: TrackerConfig = serde_json::from_str(r#"{"confirm_m": 2}"#).unwrap();
-        assert_eq!(partial.confirm_m, 2);
-        assert_eq!(partial.confirm_n, c.confirm_n);
+        // Flat fields fill their sections; the rest keep their defaults.
+        let partial: TrackerConfig =
+            serde_json::from_str(r#"{"confirm_m": 2, "q_cv": 1.5}"#).unwrap();
+        assert_eq!(partial.lifecycle.confirm_m, 2);
+        assert_eq!(partial.filter.q_cv, 1.5);
+        assert_eq!(partial.lifecycle.confirm_n, c.lifecycle.confirm_n);
+        assert_eq!(partial.gate, c.gate);
     }
 
     #[test]
     fn bad_values_rejected() {
-        let c = TrackerConfig {
-            confirm_m: 6,
-            ..Default::default()
-        };
+        let mut c = TrackerConfig::default();
+        c.lifecycle.confirm_m = 6;
         assert_eq!(c.validate().unwrap_err().field, "confirm_m");
-        let c = TrackerConfig {
-            gate_chi2: f64::NAN,
-            ..Default::default()
-        };
+        let mut c = TrackerConfig::default();
+        c.gate.gate_chi2 = f64::NAN;
         assert!(c.validate().is_err());
-        assert!(serde_json::from_str::<TrackerConfig>(r#"{"nope": 1}"#).is_err());
     }
 }

@@ -61,18 +61,21 @@ pub(crate) struct ImmParams {
 
 impl ImmParams {
     pub(crate) fn from_config(cfg: &TrackerConfig) -> Self {
-        let w = cfg.turn_rate_noise_deg_s.to_radians();
-        let w0 = cfg.init_turn_rate_sigma_deg_s.to_radians();
+        let w = cfg.filter.turn_rate_noise_deg_s.to_radians();
+        let w0 = cfg.filter.init_turn_rate_sigma_deg_s.to_radians();
         ImmParams {
-            q_cv: cfg.q_cv,
-            q_ct: cfg.q_turn,
+            q_cv: cfg.filter.q_cv,
+            q_ct: cfg.filter.q_turn,
             q_turn_rate: w * w,
             turn_rate_var0: w0 * w0,
             p01_per_s: 0.0,
             p10_per_s: 0.0,
             ln_keep: [0.0; N_MODELS],
         }
-        .with_switching(cfg.p_cv_to_maneuver_per_s, cfg.p_maneuver_to_cv_per_s)
+        .with_switching(
+            cfg.filter.p_cv_to_maneuver_per_s,
+            cfg.filter.p_maneuver_to_cv_per_s,
+        )
     }
 
     /// The same parameters with other switching probabilities per second

@@ -18,9 +18,12 @@ mod sink;
 mod table;
 pub mod tracker;
 
-pub use config::{ConfigError, TrackerConfig};
+pub use config::{
+    AltitudeConfig, ConfigError, FilterConfig, GateConfig, LifecycleConfig, StreamConfig,
+    TrackerConfig,
+};
 pub use parquet_sink::ParquetSink;
-pub use replay::{replay, ReplaySummary};
+pub use replay::{replay, replay_exhaustive, ReplaySummary};
 pub use run::{write_run_json, RunInfo};
 pub use sink::{
     AssociationRow, MemorySink, NullSink, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow,

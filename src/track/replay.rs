@@ -7,7 +7,7 @@
 use super::config::TrackerConfig;
 use super::readahead::ReadAhead;
 use super::sink::ReplaySink;
-use super::tracker::{CorrectedPlot, Counts, Outputs, Tracker};
+use super::tracker::{CorrectedPlot, Counts, Maintenance, Outputs, Tracker};
 use super::TrackError;
 use crate::model::{BiasFeedback, Plot, Sensor};
 
@@ -125,6 +125,51 @@ pub fn replay<E>(
 where
     E: std::error::Error + Send + Sync + 'static,
 {
+    replay_maintained(
+        plots,
+        sensors,
+        config,
+        Maintenance::Scheduled,
+        feedback,
+        sink,
+    )
+}
+
+/// `replay` with the exhaustive maintenance (every track checked for
+/// deletion at every tick, the spatial index rebuilt every second): the
+/// same rows at a higher cost, the reference that verifies the scheduled
+/// maintenance.
+pub fn replay_exhaustive<E>(
+    plots: impl Iterator<Item = Result<Plot, E>>,
+    sensors: &[Sensor],
+    config: &TrackerConfig,
+    feedback: &mut dyn BiasFeedback,
+    sink: &mut dyn ReplaySink,
+) -> Result<ReplaySummary, TrackError>
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
+    replay_maintained(
+        plots,
+        sensors,
+        config,
+        Maintenance::Exhaustive,
+        feedback,
+        sink,
+    )
+}
+
+fn replay_maintained<E>(
+    plots: impl Iterator<Item = Result<Plot, E>>,
+    sensors: &[Sensor],
+    config: &TrackerConfig,
+    maintenance: Maintenance,
+    feedback: &mut dyn BiasFeedback,
+    sink: &mut dyn ReplaySink,
+) -> Result<ReplaySummary, TrackError>
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
     config.validate()?;
     for s in sensors {
         s.validate().map_err(|e| TrackError::Sensor {
@@ -133,7 +178,7 @@ where
         })?;
     }
     let mut d = Driver {
-        tracker: Tracker::new(sensors, config),
+        tracker: Tracker::new(sensors, config).with_maintenance(maintenance),
         out: Outputs { sink, feedback },
         batch: Vec::new(),
         next_tick_ns: None,
@@ -146,7 +191,7 @@ where
         },
         _cfg: config,
     };
-    let margin_ns = (config.read_ahead_s * 1e9) as i64;
+    let margin_ns = (config.stream.read_ahead_s * 1e9) as i64;
     let mut max_corr_ns: i64 = 0;
     let mut pending = ReadAhead::new();
     for (arrival, item) in plots.enumerate() {

@@ -68,10 +68,13 @@ impl Tracker {
         let dt_s = (cp.time_ns - tr.time_ns) as f64 * 1e-9;
         let pred = tr.imm.predict(dt_s, &self.params);
         let (alt_m, var_h) = match cp.plot.height_m {
-            Some(h) => (h, self.cfg.mode_c_sigma_m * self.cfg.mode_c_sigma_m),
+            Some(h) => (
+                h,
+                self.cfg.altitude.mode_c_sigma_m * self.cfg.altitude.mode_c_sigma_m,
+            ),
             None => {
                 let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
-                let (x, p) = tr.alt.predict(adt, self.cfg.q_altitude);
+                let (x, p) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
                 // A height-less track seen by this sensor alone lives in
                 // that sensor's projection at the default height: the
                 // height error is common to its plots, not noise.
@@ -125,7 +128,7 @@ mod tests {
     /// The test radars' range noise plus the gate's systematic range
     /// margin (m): a lower bound of the range innovation's sigma.
     fn range_sigma_floor(cfg: &TrackerConfig) -> f64 {
-        (50.0f64.powi(2) + cfg.gate_systematic_range_m.powi(2)).sqrt()
+        (50.0f64.powi(2) + cfg.gate.gate_systematic_range_m.powi(2)).sqrt()
     }
 
     #[test]
@@ -141,8 +144,8 @@ mod tests {
         let (d_near, d_far) = (b.d2(1, &near), b.d2(1, &far));
         // The innovation variance is at least noise plus margin: 3 sigma
         // of those is at most 9.
-        assert!(d_near <= 9.0 && d_near < cfg.gate_chi2, "{d_near}");
-        assert!(d_far > cfg.gate_chi2, "{d_far}");
+        assert!(d_near <= 9.0 && d_near < cfg.gate.gate_chi2, "{d_near}");
+        assert!(d_far > cfg.gate.gate_chi2, "{d_far}");
         b.feed(&[near, far]);
         let row = b.row(near.plot.plot_id).expect("confirmed track's row");
         assert_eq!(row.outcome, Outcome::Associated);
@@ -164,14 +167,17 @@ mod tests {
         // d2 grows with the square of a pure range offset: its variance.
         let unit = b.off_prediction(1, &probe, 100.0, 0.0);
         let var = 100.0f64.powi(2) / b.d2(1, &unit);
-        let edge = (cfg.gate_chi2 * var).sqrt();
+        let edge = (cfg.gate.gate_chi2 * var).sqrt();
         for (scale, chi2, inside) in [
-            (0.98, cfg.gate_chi2, true),
-            (1.02, cfg.gate_chi2, false),
-            (1.02, 2.0 * cfg.gate_chi2, true),
+            (0.98, cfg.gate.gate_chi2, true),
+            (1.02, cfg.gate.gate_chi2, false),
+            (1.02, 2.0 * cfg.gate.gate_chi2, true),
         ] {
             let (mut b, _) = established(TrackerConfig {
-                gate_chi2: chi2,
+                gate: GateConfig {
+                    gate_chi2: chi2,
+                    ..cfg.clone().gate
+                },
                 ..cfg.clone()
             });
             let mut cp = b.off_prediction(1, &probe, scale * edge, 0.0);
@@ -190,16 +196,25 @@ mod tests {
     #[test]
     fn systematic_margins_add_to_the_innovation_variance_only_in_the_gate() {
         let no_margin = TrackerConfig {
-            gate_systematic_range_m: 0.0,
-            gate_systematic_azimuth_deg: 0.0,
+            gate: GateConfig {
+                gate_systematic_range_m: 0.0,
+                gate_systematic_azimuth_deg: 0.0,
+                ..TrackerConfig::default().gate
+            },
             ..TrackerConfig::default()
         };
         let range_only = TrackerConfig {
-            gate_systematic_range_m: 150.0,
+            gate: GateConfig {
+                gate_systematic_range_m: 150.0,
+                ..no_margin.clone().gate
+            },
             ..no_margin.clone()
         };
         let azimuth_only = TrackerConfig {
-            gate_systematic_azimuth_deg: 0.1,
+            gate: GateConfig {
+                gate_systematic_azimuth_deg: 0.1,
+                ..no_margin.clone().gate
+            },
             ..no_margin.clone()
         };
         let (b0, f) = established(no_margin);
@@ -229,8 +244,8 @@ mod tests {
             "{vara0} -> {vara}"
         );
         // 400 m long: out of the noise-only gate, inside the default one.
-        assert!(b0.d2(1, &dr) > default.gate_chi2, "{}", b0.d2(1, &dr));
-        assert!(bd.d2(1, &dr) < default.gate_chi2, "{}", bd.d2(1, &dr));
+        assert!(b0.d2(1, &dr) > default.gate.gate_chi2, "{}", b0.d2(1, &dr));
+        assert!(bd.d2(1, &dr) < default.gate.gate_chi2, "{}", bd.d2(1, &dr));
         // The update itself ignores the margins.
         let small = b0.off_prediction(1, &probe, 60.0, 0.0);
         let (mut b0, mut bd) = (b0, bd);

@@ -17,7 +17,7 @@ impl Tracker {
         };
         let (xa, pa) = a.imm.combined();
         let pa = pos_cov(&pa);
-        let r = (self.cfg.gate_chi2 * lambda_max(&pa)).sqrt() * 2.0 + 2000.0;
+        let r = (self.cfg.gate.gate_chi2 * lambda_max(&pa)).sqrt() * 2.0 + 2000.0;
         let mut cands = std::mem::take(&mut self.cands);
         self.grid.query(xa[0], xa[1], r, &mut cands);
         let found = cands.iter().any(|&b_id| {
@@ -32,7 +32,7 @@ impl Tracker {
             let d = Vector2::new(xa[0] - pred.xc[0], xa[1] - pred.xc[1]);
             let slack = Matrix2::identity() * (self.gate_sys[0] * self.gate_sys[0]);
             match (pa + pos_cov(&pred.pc) + slack).try_inverse() {
-                Some(inv) => (d.transpose() * inv * d)[(0, 0)] < self.cfg.gate_chi2,
+                Some(inv) => (d.transpose() * inv * d)[(0, 0)] < self.cfg.gate.gate_chi2,
                 None => false,
             }
         });
@@ -51,13 +51,13 @@ impl Tracker {
             return None;
         }
         let info = &self.geo.sensors[p.sensor as usize];
-        let alt = p.height_m.unwrap_or(self.cfg.default_altitude_m);
+        let alt = p.height_m.unwrap_or(self.cfg.altitude.default_altitude_m);
         let alt = Self::feasible_alt(info, cp.range_m, alt);
         let (xy, _, _) = self.project(p.sensor, cp.range_m, cp.azimuth_rad, alt);
         if !(xy[0].is_finite() && xy[1].is_finite()) {
             return None;
         }
-        let gate = self.cfg.identity_gate_m;
+        let gate = self.cfg.gate.identity_gate_m;
         let mut cands = std::mem::take(&mut self.cands);
         self.grid.query(xy[0], xy[1], gate, &mut cands);
         let mut best: Option<f64> = None;
@@ -97,7 +97,10 @@ mod tests {
         let (b, f) = established(cfg);
         let probe = b.plot(0, 24.5, f.at(24.5));
         let cp = b.off_prediction(1, &probe, d_range_m, 0.0);
-        assert!(b.d2(1, &cp) > b.tracker.cfg.gate_chi2, "outside the gate");
+        assert!(
+            b.d2(1, &cp) > b.tracker.cfg.gate.gate_chi2,
+            "outside the gate"
+        );
         (b, cp)
     }
 
@@ -150,7 +153,10 @@ mod tests {
         b.feed(&[cp]);
         assert_eq!(b.tracker.live_tracks(), 2, "3 km is beyond 2 km");
         let wide = TrackerConfig {
-            identity_gate_m: 4000.0,
+            gate: GateConfig {
+                identity_gate_m: 4000.0,
+                ..TrackerConfig::default().gate
+            },
             ..TrackerConfig::default()
         };
         let (mut b, cp) = long_plot(wide, 3000.0);
@@ -163,7 +169,10 @@ mod tests {
     fn only_a_confirmed_tracks_identity_holds_a_plot_back() {
         for (confirm_m, tracks) in [(3, 2), (1, 1)] {
             let cfg = TrackerConfig {
-                confirm_m,
+                lifecycle: LifecycleConfig {
+                    confirm_m,
+                    ..TrackerConfig::default().lifecycle
+                },
                 ..TrackerConfig::default()
             };
             let mut b = Bench::new(one_sensor(), cfg);
@@ -172,7 +181,7 @@ mod tests {
             b.feed(&[first]);
             // A second report of the same scan 1 km further out.
             let split = b.moved(first, first.range_m + 1000.0, first.azimuth_rad);
-            assert!(b.d2(1, &split) > b.tracker.cfg.gate_chi2);
+            assert!(b.d2(1, &split) > b.tracker.cfg.gate.gate_chi2);
             b.feed(&[split]);
             assert_eq!(b.tracker.live_tracks(), tracks, "confirm_m {confirm_m}");
         }

@@ -57,16 +57,25 @@ impl Tracker {
         let info = &self.geo.sensors[cp.plot.sensor as usize];
         let (alt, alt_m, var_h) = match cp.plot.height_m {
             Some(h) => {
-                let mut a =
-                    AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m);
-                a.update(0.0, cfg.q_altitude, h, cfg.mode_c_sigma_m);
-                (a, h, cfg.mode_c_sigma_m * cfg.mode_c_sigma_m)
+                let mut a = AltFilter::unknown(
+                    cfg.altitude.default_altitude_m,
+                    cfg.altitude.default_altitude_sigma_m,
+                );
+                a.update(0.0, cfg.altitude.q_altitude, h, cfg.altitude.mode_c_sigma_m);
+                (
+                    a,
+                    h,
+                    cfg.altitude.mode_c_sigma_m * cfg.altitude.mode_c_sigma_m,
+                )
             }
             // Projected at the default height; the height uncertainty
             // enters when another sensor's plot is compared (`evaluate`).
             None => (
-                AltFilter::unknown(cfg.default_altitude_m, cfg.default_altitude_sigma_m),
-                cfg.default_altitude_m,
+                AltFilter::unknown(
+                    cfg.altitude.default_altitude_m,
+                    cfg.altitude.default_altitude_sigma_m,
+                ),
+                cfg.altitude.default_altitude_m,
                 0.0,
             ),
         };
@@ -75,7 +84,8 @@ impl Tracker {
         let r = Self::meas_cov(info, cp, alt_m, var_h);
         let pp = j * r * j.transpose();
         let sigma = lambda_max(&pp).sqrt();
-        if !(xy[0].is_finite() && xy[1].is_finite() && sigma <= cfg.max_position_sigma_m) {
+        if !(xy[0].is_finite() && xy[1].is_finite() && sigma <= cfg.lifecycle.max_position_sigma_m)
+        {
             // Too vague to start anything (a primary plot right over the
             // sensor, say): it stays clutter.
             return self.emit_untracked(
@@ -91,7 +101,7 @@ impl Tracker {
         }
         let mut p = Matrix4::zeros();
         p.fixed_view_mut::<2, 2>(0, 0).copy_from(&pp);
-        let sv = cfg.init_velocity_sigma_mps * cfg.init_velocity_sigma_mps;
+        let sv = cfg.filter.init_velocity_sigma_mps * cfg.filter.init_velocity_sigma_mps;
         p[(2, 2)] = sv;
         p[(3, 3)] = sv;
         let imm = Imm::new(
@@ -103,9 +113,9 @@ impl Tracker {
         let id = self.next_id;
         self.next_id += 1;
         let confirmed = if has_secondary(&cp.plot) {
-            cfg.confirm_m <= 1
+            cfg.lifecycle.confirm_m <= 1
         } else {
-            cfg.confirm_m_primary <= 1
+            cfg.lifecycle.confirm_m_primary <= 1
         };
         let (xc, sig_pos, sig_vel) = summary_of(&imm);
         self.tracks.insert(
@@ -226,7 +236,10 @@ mod tests {
         // last hit, then every scan: the second at 14.5 s.
         for (confirm_n, alive_at_15) in [(4, false), (5, true)] {
             let cfg = TrackerConfig {
-                confirm_n,
+                lifecycle: LifecycleConfig {
+                    confirm_n,
+                    ..TrackerConfig::default().lifecycle
+                },
                 ..TrackerConfig::default()
             };
             let mut b = Bench::new(one_sensor(), cfg);
@@ -296,7 +309,10 @@ mod tests {
         assert_eq!(outcomes(&b)[0], (Outcome::Initiated, Some(1)));
         // confirm_m_multi_sensor is the number of hits needed.
         let cfg = TrackerConfig {
-            confirm_m_multi_sensor: 3,
+            lifecycle: LifecycleConfig {
+                confirm_m_multi_sensor: 3,
+                ..TrackerConfig::default().lifecycle
+            },
             ..TrackerConfig::default()
         };
         let mut b = Bench::new(two_sensors(), cfg);
@@ -317,7 +333,10 @@ mod tests {
     fn track_estimated_faster_than_max_speed_is_not_confirmed() {
         let f = Flight::cruise();
         let slow = TrackerConfig {
-            max_speed_mps: 150.0,
+            lifecycle: LifecycleConfig {
+                max_speed_mps: 150.0,
+                ..TrackerConfig::default().lifecycle
+            },
             ..TrackerConfig::default()
         };
         let mut b = Bench::new(one_sensor(), slow);
@@ -338,7 +357,10 @@ mod tests {
         let f = Flight::cruise();
         for (limit, starts) in [(60.0, false), (100.0, true)] {
             let cfg = TrackerConfig {
-                max_position_sigma_m: limit,
+                lifecycle: LifecycleConfig {
+                    max_position_sigma_m: limit,
+                    ..TrackerConfig::default().lifecycle
+                },
                 ..TrackerConfig::default()
             };
             let mut b = Bench::new(one_sensor(), cfg);
@@ -354,7 +376,10 @@ mod tests {
     #[test]
     fn confirm_m_of_one_confirms_the_first_plot() {
         let cfg = TrackerConfig {
-            confirm_m: 1,
+            lifecycle: LifecycleConfig {
+                confirm_m: 1,
+                ..TrackerConfig::default().lifecycle
+            },
             ..TrackerConfig::default()
         };
         let mut b = Bench::new(one_sensor(), cfg);

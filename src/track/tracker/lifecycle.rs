@@ -7,7 +7,7 @@ use super::*;
 impl Tracker {
     /// `sigma_bound` of `tr`'s prediction `dt_s` ahead.
     pub(super) fn sigma_bound(&self, tr: &Track, dt_s: f64) -> f64 {
-        sigma_bound(tr.sig_pos, tr.sig_vel, self.cfg.q_maneuver, dt_s)
+        sigma_bound(tr.sig_pos, tr.sig_vel, self.cfg.gate.q_maneuver, dt_s)
     }
 
     /// Registers `tr` in the spatial index for plots up to `horizon_s`
@@ -24,7 +24,7 @@ impl Tracker {
         let mid = dt0 + 0.5 * horizon_s;
         let end = dt0 + horizon_s;
         let r = 0.5 * speed_of(&tr.xc) * horizon_s
-            + self.cfg.gate_chi2.sqrt() * self.sigma_bound(tr, end)
+            + self.cfg.gate.gate_chi2.sqrt() * self.sigma_bound(tr, end)
             // The pre-gate's fixed allowance and a metre for rounding.
             + 51.0;
         let c = line_at(&tr.xc, mid);
@@ -66,9 +66,9 @@ impl Tracker {
             return soon;
         }
         let t0 = tr.time_ns as f64;
-        let max_coast = self.cfg.max_coast_s;
+        let max_coast = self.cfg.lifecycle.max_coast_s;
         let mut next = t0 + max_coast * 1e9;
-        let k = self.cfg.delete_misses as f64;
+        let k = self.cfg.lifecycle.delete_misses as f64;
         let speed = speed_of(&tr.xc);
         for &(s, last) in &tr.sensors {
             let info = &self.geo.sensors[s as usize];
@@ -88,7 +88,7 @@ impl Tracker {
             next = next.min(t0 + (step + 0.5) * scan * 1e9);
         }
         // Vagueness: the first dt at which the bound passes the limit.
-        let limit = self.cfg.max_position_sigma_m;
+        let limit = self.cfg.lifecycle.max_position_sigma_m;
         if self.sigma_bound(tr, max_coast) > limit {
             let (mut lo, mut hi) = (((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0), max_coast);
             for _ in 0..40 {
@@ -121,13 +121,13 @@ impl Tracker {
     /// from that bound, and duplicates are predicted only for pairs close
     /// enough to be one.
     pub fn maintain(&mut self, now_ns: i64, out: &mut Outputs<'_>) -> Result<(), SinkError> {
-        let max_coast_ns = (self.cfg.max_coast_s * 1e9) as i64;
-        let max_sigma = self.cfg.max_position_sigma_m;
+        let max_coast_ns = (self.cfg.lifecycle.max_coast_s * 1e9) as i64;
+        let max_sigma = self.cfg.lifecycle.max_position_sigma_m;
         // Only the tracks whose deletion could be due (see `next_check`),
         // in id order as a pass over all of them would take them.
         let mut due = std::mem::take(&mut self.ids);
         due.clear();
-        if self.cfg.reference_maintenance {
+        if self.maintenance == Maintenance::Exhaustive {
             due.extend(self.tracks.keys().copied());
         }
         while let Some(&Reverse((t, id))) = self.checks.peek() {
@@ -158,12 +158,12 @@ impl Tracker {
                 || vague
                 || !any
                 || if tr.confirmed {
-                    m >= self.cfg.delete_misses
+                    m >= self.cfg.lifecycle.delete_misses
                 } else {
                     let n = if tr.secondary {
-                        self.cfg.confirm_n
+                        self.cfg.lifecycle.confirm_n
                     } else {
-                        self.cfg.confirm_n_primary
+                        self.cfg.lifecycle.confirm_n_primary
                     };
                     tr.hits + tr.missed_before + m >= n
                 };
@@ -184,7 +184,7 @@ impl Tracker {
             // track started or updated in between adds its own entry
             // (`index_until_rebuild`). Rebuilding every second was a tenth
             // of the replay's time.
-            let every_s = if self.cfg.reference_maintenance {
+            let every_s = if self.maintenance == Maintenance::Exhaustive {
                 1.0
             } else {
                 INDEX_REBUILD_S
@@ -219,10 +219,10 @@ impl Tracker {
     ) -> Result<(), SinkError> {
         /// rad/s: 6 deg/s, twice a standard-rate turn.
         const MERGE_TURN_RATE: f64 = 0.105;
-        let chi = self.cfg.merge_chi2.sqrt();
+        let chi = self.cfg.lifecycle.merge_chi2.sqrt();
         // Confirmed tracks in id order: (id, straight-line position, reach).
         let mut conf: Vec<(u64, Vector2<f64>, f64)> = Vec::new();
-        let q = self.cfg.q_maneuver;
+        let q = self.cfg.gate.q_maneuver;
         for (&id, c) in &self.confirmed {
             let dt = ((now_ns - c.time_ns) as f64 * 1e-9).max(0.0);
             let reach = chi * sigma_bound(c.sig_pos, c.sig_vel, q, dt)
@@ -268,7 +268,7 @@ impl Tracker {
                     continue;
                 };
                 let d2 = (d.transpose() * inv * d)[(0, 0)];
-                if d2 < self.cfg.merge_chi2 {
+                if d2 < self.cfg.lifecycle.merge_chi2 {
                     found.insert(b_id, a_id);
                 }
             }
@@ -284,7 +284,7 @@ impl Tracker {
                         _ => 1,
                     };
                     tr.dup = Some((older, n));
-                    if n >= self.cfg.merge_checks {
+                    if n >= self.cfg.lifecycle.merge_checks {
                         merged.push(id);
                     }
                 }
@@ -345,15 +345,12 @@ mod tests {
     #[test]
     fn confirmed_track_is_deleted_after_delete_misses() {
         // Last plot at 20.5 s, 4 s scan: miss k counts at 20.5 + 4 (k + 0.5).
-        for reference_maintenance in [false, true] {
+        for maintenance in [Maintenance::Scheduled, Maintenance::Exhaustive] {
             for (delete_misses, alive_s, dead_s) in [(3, 34.0, 35.0), (5, 42.0, 43.0)] {
-                let cfg = TrackerConfig {
-                    delete_misses,
-                    reference_maintenance,
-                    ..TrackerConfig::default()
-                };
-                let (mut b, _) = established(cfg);
-                let what = format!("{delete_misses} misses, reference {reference_maintenance}");
+                let mut cfg = TrackerConfig::default();
+                cfg.lifecycle.delete_misses = delete_misses;
+                let (mut b, _) = established_with(cfg, maintenance);
+                let what = format!("{delete_misses} misses, {maintenance:?}");
                 b.tick_until_s(alive_s);
                 assert!(b.is_live(1), "{what}");
                 b.tick_until_s(dead_s);
@@ -394,8 +391,11 @@ mod tests {
         for (max_coast_s, alive_s, dead_s) in [(20.0, 40.0, 41.0), (40.0, 60.0, 61.0)] {
             // Misses alone would keep it for 400 s.
             let cfg = TrackerConfig {
-                delete_misses: 100,
-                max_coast_s,
+                lifecycle: LifecycleConfig {
+                    delete_misses: 100,
+                    max_coast_s,
+                    ..TrackerConfig::default().lifecycle
+                },
                 ..TrackerConfig::default()
             };
             let (mut b, _) = established(cfg);
@@ -414,7 +414,10 @@ mod tests {
         let mut b = Bench::new(
             one_sensor(),
             TrackerConfig {
-                confirm_m: 1,
+                lifecycle: LifecycleConfig {
+                    confirm_m: 1,
+                    ..cfg.lifecycle
+                },
                 ..cfg
             },
         );
@@ -434,7 +437,10 @@ mod tests {
     fn duplicate_is_merged_into_the_older_after_merge_checks() {
         for merge_checks in [3, 5] {
             let cfg = TrackerConfig {
-                merge_checks,
+                lifecycle: LifecycleConfig {
+                    merge_checks,
+                    ..TrackerConfig::default().lifecycle
+                },
                 ..TrackerConfig::default()
             };
             let mut b = split_pair(cfg, None);
@@ -462,7 +468,10 @@ mod tests {
     #[test]
     fn tracks_far_apart_are_not_merged() {
         let cfg = TrackerConfig {
-            confirm_m: 1,
+            lifecycle: LifecycleConfig {
+                confirm_m: 1,
+                ..TrackerConfig::default().lifecycle
+            },
             ..TrackerConfig::default()
         };
         let mut b = Bench::new(one_sensor(), cfg);

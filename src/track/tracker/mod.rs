@@ -70,8 +70,8 @@ impl Geometry {
         let infos = sensors
             .iter()
             .map(|s| {
-                let window_s =
-                    (s.scan_period_s * cfg.batch_window_scan_fraction).min(cfg.batch_window_max_s);
+                let window_s = (s.scan_period_s * cfg.stream.batch_window_scan_fraction)
+                    .min(cfg.stream.batch_window_max_s);
                 SensorInfo {
                     geom: SensorGeometry::of_sensor(s, &plane),
                     sigma_range_m: s.sigma_range_m,
@@ -276,9 +276,23 @@ impl BatchScratch {
     }
 }
 
+/// How the tracker schedules its deletion checks and index rebuilds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Maintenance {
+    /// Each track checked when its deletion could be due, the spatial
+    /// index rebuilt every 4 s.
+    #[default]
+    Scheduled,
+    /// Every live track checked at every tick and the index rebuilt every
+    /// second: the same results at a higher cost, the reference the
+    /// scheduled maintenance is verified against.
+    Exhaustive,
+}
+
 /// The tracker state: live tracks in id (= creation) order.
 pub struct Tracker {
     cfg: TrackerConfig,
+    maintenance: Maintenance,
     params: ImmParams,
     pub geo: Geometry,
     tracks: IdTable<Track>,
@@ -408,22 +422,31 @@ fn codes_differ(a: (Option<u32>, Option<u16>), b: (Option<u32>, Option<u16>)) ->
 }
 
 impl Tracker {
+    /// The same tracker with another maintenance schedule.
+    pub(crate) fn with_maintenance(self, maintenance: Maintenance) -> Self {
+        Tracker {
+            maintenance,
+            ..self
+        }
+    }
+
     pub fn new(sensors: &[Sensor], cfg: &TrackerConfig) -> Self {
         let geo = Geometry::new(sensors, cfg);
         let n = sensors.len();
         Tracker {
             params: ImmParams::from_config(cfg),
             cfg: cfg.clone(),
+            maintenance: Maintenance::Scheduled,
             geo,
             tracks: IdTable::new(),
             next_id: 1,
-            grid: Grid::new(cfg.grid_cell_m),
-            merge_grid: Grid::new(cfg.grid_cell_m),
+            grid: Grid::new(cfg.gate.grid_cell_m),
+            merge_grid: Grid::new(cfg.gate.grid_cell_m),
             ids: Vec::new(),
             proj_memo: RefCell::new(ProjectionMemo::default()),
             confirmed: BTreeMap::new(),
             checks: BinaryHeap::new(),
-            batch_slack_s: cfg.batch_window_max_s,
+            batch_slack_s: cfg.stream.batch_window_max_s,
             next_index_ns: i64::MIN,
             counts: Counts {
                 per_sensor_plots: vec![0; n],
@@ -433,8 +456,8 @@ impl Tracker {
             cands: Vec::new(),
             scratch: BatchScratch::default(),
             gate_sys: [
-                cfg.gate_systematic_range_m,
-                cfg.gate_systematic_azimuth_deg.to_radians(),
+                cfg.gate.gate_systematic_range_m,
+                cfg.gate.gate_systematic_azimuth_deg.to_radians(),
             ],
         }
     }
@@ -451,7 +474,7 @@ impl Tracker {
         batch: &[CorrectedPlot],
         out: &mut Outputs<'_>,
     ) -> Result<(), SinkError> {
-        let gate = self.cfg.gate_chi2;
+        let gate = self.cfg.gate.gate_chi2;
         let sqrt_gate = gate.sqrt();
         // Buffers kept between batches: a batch is usually one plot, and
         // fresh vectors per batch showed as malloc/free in the profile.
@@ -468,10 +491,10 @@ impl Tracker {
         for (i, cp) in batch.iter().enumerate() {
             let info = &self.geo.sensors[cp.plot.sensor as usize];
             let (alt0, sig_h) = match cp.plot.height_m {
-                Some(h) => (h, self.cfg.mode_c_sigma_m),
+                Some(h) => (h, self.cfg.altitude.mode_c_sigma_m),
                 None => (
-                    self.cfg.default_altitude_m,
-                    self.cfg.default_altitude_sigma_m,
+                    self.cfg.altitude.default_altitude_m,
+                    self.cfg.altitude.default_altitude_sigma_m,
                 ),
             };
             let alt0 = Self::feasible_alt(info, cp.range_m, alt0);
@@ -492,7 +515,8 @@ impl Tracker {
                 let dt = ((cp.time_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
                 let d = line_at(&tr.xc, dt) - xy0;
                 let reach = sqrt_gate
-                    * (sigma_bound(tr.sig_pos, tr.sig_vel, self.cfg.q_maneuver, dt) + plot_sigma)
+                    * (sigma_bound(tr.sig_pos, tr.sig_vel, self.cfg.gate.q_maneuver, dt)
+                        + plot_sigma)
                     + k * sig_h
                     + 50.0;
                 if d[0] * d[0] + d[1] * d[1] > reach * reach {
@@ -508,10 +532,10 @@ impl Tracker {
                 }
                 let mut cost = ev.d2;
                 if matches!((tr.mode_s, cp.plot.mode_s), (Some(a), Some(b)) if a == b) {
-                    cost -= self.cfg.mode_s_bonus;
+                    cost -= self.cfg.gate.mode_s_bonus;
                 }
                 if matches!((tr.mode3a, cp.plot.mode3a), (Some(a), Some(b)) if a == b) {
-                    cost -= self.cfg.mode3a_bonus;
+                    cost -= self.cfg.gate.mode3a_bonus;
                 }
                 if tr.confirmed {
                     let b = best_confirmed[i].get_or_insert(ev.d2);

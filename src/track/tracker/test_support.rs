@@ -6,6 +6,7 @@
 use super::*;
 use crate::model::{plot_id_of, PlotCorrection, SensorKind};
 use crate::track::sink::MemorySink;
+pub(super) use crate::track::{GateConfig, LifecycleConfig};
 
 /// A whole second, so that plot times at `k + 0.5` s never meet a tick.
 pub(super) const T0_NS: i64 = 1_700_000_000_000_000_000;
@@ -263,7 +264,13 @@ pub(super) fn scans(t0_s: f64, scan_s: f64, n: usize) -> Vec<f64> {
 /// One radar and track 1, confirmed on `Flight::cruise` plots at 0.5 s,
 /// 4.5 s, ... 20.5 s; its next plot is due at 24.5 s.
 pub(super) fn established(cfg: TrackerConfig) -> (Bench, Flight) {
+    established_with(cfg, Maintenance::Scheduled)
+}
+
+/// `established` with the given maintenance schedule.
+pub(super) fn established_with(cfg: TrackerConfig, maintenance: Maintenance) -> (Bench, Flight) {
     let mut b = Bench::new(one_sensor(), cfg);
+    b.tracker = b.tracker.with_maintenance(maintenance);
     let f = Flight::cruise();
     b.fly(0, &f, &scans(0.5, 4.0, 6));
     assert!(b.track(1).confirmed, "track 1 confirmed on 6 plots");

@@ -42,7 +42,7 @@ impl Tracker {
     /// more than `delete_misses` scans since its own last detection, or
     /// whose declared range the track has left, is no longer expected.
     pub(super) fn misses(&self, tr: &Track, now_ns: i64, xy: &Vector2<f64>) -> (u32, bool) {
-        let k = self.cfg.delete_misses as f64;
+        let k = self.cfg.lifecycle.delete_misses as f64;
         let mut total = 0u32;
         let mut any = false;
         for &(s, last) in &tr.sensors {
@@ -110,7 +110,7 @@ impl Tracker {
             self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, ev.alt_m);
         let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
         let dx = pred_xy - plot_xy;
-        let maneuvering = imm.mu[1] > self.cfg.maneuver_threshold;
+        let maneuvering = imm.mu[1] > self.cfg.filter.maneuver_threshold;
         PlotDeviation {
             dx,
             s_dev,
@@ -130,7 +130,8 @@ impl Tracker {
         tr.imm = imm;
         if let Some(h) = cp.plot.height_m {
             let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
-            tr.alt.update(adt, cfg.q_altitude, h, cfg.mode_c_sigma_m);
+            tr.alt
+                .update(adt, cfg.altitude.q_altitude, h, cfg.altitude.mode_c_sigma_m);
             tr.alt_time_ns = cp.time_ns;
         }
         if cp.plot.mode_s.is_some() {
@@ -256,7 +257,7 @@ impl Tracker {
         let tr = &self.tracks[&id];
         let (xc, pc) = tr.imm.combined();
         let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
-        let (alt, _) = tr.alt.predict(adt, self.cfg.q_altitude);
+        let (alt, _) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
         // Without any Mode C the filter holds the default cruise height: a
         // guess the projection needs, not a value to write.
         let known = tr.alt.measured;
@@ -325,13 +326,13 @@ fn track_linearization(
 fn meets_confirmation(tr: &Track, cfg: &TrackerConfig) -> bool {
     !tr.confirmed
         && if tr.secondary {
-            tr.hits >= cfg.confirm_m
-                || (tr.hits >= cfg.confirm_m_multi_sensor && tr.sensors.len() >= 2)
+            tr.hits >= cfg.lifecycle.confirm_m
+                || (tr.hits >= cfg.lifecycle.confirm_m_multi_sensor && tr.sensors.len() >= 2)
         } else {
-            tr.hits >= cfg.confirm_m_primary
+            tr.hits >= cfg.lifecycle.confirm_m_primary
         }
         // Clutter strung together often moves faster than aircraft.
-        && xc_speed(&tr.imm) <= cfg.max_speed_mps
+        && xc_speed(&tr.imm) <= cfg.lifecycle.max_speed_mps
 }
 
 /// The residual row of an update (the deviation as the gate saw it,
@@ -367,7 +368,7 @@ mod tests {
     fn next_plot() -> (Bench, CorrectedPlot) {
         let (b, f) = established(TrackerConfig::default());
         let cp = b.off_prediction(1, &b.plot(0, 24.5, f.at(24.5)), 150.0, 0.0);
-        assert!(b.d2(1, &cp) < b.tracker.cfg.gate_chi2);
+        assert!(b.d2(1, &cp) < b.tracker.cfg.gate.gate_chi2);
         (b, cp)
     }
 
