@@ -104,7 +104,7 @@ pub struct FusionSummary {
 /// bias feedback; the fused system-track updates go to `sink` (finished at
 /// the end) in time order.
 pub fn fuse<E, I>(
-    mut plots_of: impl FnMut(usize) -> Result<I, TrackError>,
+    plots_of: impl FnMut(usize) -> Result<I, TrackError>,
     sensors: &[Sensor],
     config: &TrackerConfig,
     fcfg: &FusionConfig,
@@ -115,17 +115,7 @@ where
     E: std::error::Error + Send + Sync + 'static,
 {
     let geometry = crate::track::tracker::Geometry::new(sensors, config);
-    let mut rows: Vec<TrackRow> = Vec::new();
-    let mut sources = Vec::with_capacity(sensors.len());
-    for i in 0..sensors.len() {
-        let plots = plots_of(i)?.filter(|p| p.as_ref().map_or(true, |p| p.sensor as usize == i));
-        let mut mem = MemorySink::default();
-        let summary = replay(plots, sensors, config, &mut NoFeedback, &mut mem)?;
-        rows.extend(mem.tracks.into_iter().filter(|r| r.confirmed));
-        sources.push(summary);
-    }
-    // Source track ids are per replay: key them by (sensor, id).
-    rows.sort_by_key(|r| (r.time_ns, r.sensor, r.track_id, r.plot_id));
+    let (rows, sources) = source_tracks(plots_of, sensors, config)?;
     let max_age_ns = (fcfg.max_age_s * 1e9) as i64;
     let mut tracks: Vec<SystemTrack> = Vec::new();
     let mut link: BTreeMap<(u16, u64), u64> = BTreeMap::new();
@@ -138,50 +128,13 @@ where
         let linked = link
             .get(&key)
             .and_then(|id| tracks.iter().position(|t| t.id == *id));
-        let idx = linked.or_else(|| {
-            // Gated, code-compatible system tracks that no other live source
-            // track of this sensor feeds (fed by it within the last scan and
-            // a half); a matching Mode S / Mode 3/A code wins over distance.
-            let busy_ns = (sensors[r.sensor as usize].scan_period_s * 1.5e9) as i64;
-            let mut best: Option<((bool, f64), usize)> = None;
-            for (k, t) in tracks.iter().enumerate() {
-                if conflicts(t, r) {
-                    continue;
-                }
-                if t.last_by_sensor[r.sensor as usize].is_some_and(|l| r.time_ns - l < busy_ns) {
-                    continue;
-                }
-                let code_match = matches!((t.mode_s, r.mode_s), (Some(a), Some(b)) if a == b)
-                    || matches!((t.mode3a, r.mode3a), (Some(a), Some(b)) if a == b);
-                let pr = predict(t, r.time_ns, fcfg.q);
-                let d = Vector2::new(src.x[0] - pr.x[0], src.x[1] - pr.x[1]);
-                let s = pr.p.fixed_view::<2, 2>(0, 0) + src.p.fixed_view::<2, 2>(0, 0);
-                let Some(ch) = s.cholesky() else { continue };
-                let d2 = d.dot(&ch.solve(&d));
-                let rank = (!code_match, d2);
-                if d2 <= fcfg.gate_chi2 && best.is_none_or(|(b, _)| rank < b) {
-                    best = Some((rank, k));
-                }
-            }
-            best.map(|(_, k)| k)
-        });
+        let busy_ns = (sensors[r.sensor as usize].scan_period_s * 1.5e9) as i64;
+        let idx = linked.or_else(|| best_free_track(&tracks, r, &src, busy_ns, fcfg));
         let k = match idx {
             Some(k) => {
-                let pr = predict(&tracks[k], r.time_ns, fcfg.q);
-                let fused = match covariance_intersection(&pr, &src) {
-                    Some((f, _)) => f,
-                    None => {
-                        ci_failures += 1;
-                        src
-                    }
-                };
-                let t = &mut tracks[k];
-                t.est = fused;
-                t.time_ns = r.time_ns;
-                t.alt_m = r.alt_m;
-                t.alt_rate_mps = r.alt_rate_mps;
-                t.mode3a = t.mode3a.or(r.mode3a);
-                t.mode_s = t.mode_s.or(r.mode_s);
+                if !fuse_into(&mut tracks[k], r, src, fcfg) {
+                    ci_failures += 1;
+                }
                 k
             }
             None => {
@@ -202,33 +155,7 @@ where
         tracks[k].last_by_sensor[r.sensor as usize] = Some(r.time_ns);
         let t = &tracks[k];
         link.insert(key, t.id);
-        let (lat, lon) = geometry
-            .plane
-            .geodetic_from_plane(&Vector2::new(t.est.x[0], t.est.x[1]));
-        sink.track(&TrackRow {
-            track_id: t.id,
-            time_ns: r.time_ns,
-            x_m: t.est.x[0],
-            y_m: t.est.x[1],
-            vx_mps: t.est.x[2],
-            vy_mps: t.est.x[3],
-            alt_m: t.alt_m,
-            alt_rate_mps: t.alt_rate_mps,
-            p_xx: t.est.p[(0, 0)],
-            p_xy: t.est.p[(0, 1)],
-            p_yy: t.est.p[(1, 1)],
-            p_vxvx: t.est.p[(2, 2)],
-            p_vyvy: t.est.p[(3, 3)],
-            mode_cv: r.mode_cv,
-            mode_turn: r.mode_turn,
-            sensor: r.sensor,
-            plot_id: r.plot_id,
-            confirmed: true,
-            lat_deg: lat,
-            lon_deg: lon,
-            mode3a: t.mode3a,
-            mode_s: t.mode_s,
-        })?;
+        sink.track(&system_row(t, r, &geometry))?;
     }
     sink.finish()?;
     Ok(FusionSummary {
@@ -237,6 +164,116 @@ where
         system_tracks: next_id - 1,
         ci_failures,
     })
+}
+
+/// Every sensor's own replay: its confirmed source track rows in time
+/// order (source track ids are per replay, so rows are keyed by sensor and
+/// id), and each replay's summary.
+fn source_tracks<E, I>(
+    mut plots_of: impl FnMut(usize) -> Result<I, TrackError>,
+    sensors: &[Sensor],
+    config: &TrackerConfig,
+) -> Result<(Vec<TrackRow>, Vec<ReplaySummary>), TrackError>
+where
+    I: Iterator<Item = Result<Plot, E>>,
+    E: std::error::Error + Send + Sync + 'static,
+{
+    let mut rows: Vec<TrackRow> = Vec::new();
+    let mut sources = Vec::with_capacity(sensors.len());
+    for i in 0..sensors.len() {
+        let plots = plots_of(i)?.filter(|p| p.as_ref().map_or(true, |p| p.sensor as usize == i));
+        let mut mem = MemorySink::default();
+        let summary = replay(plots, sensors, config, &mut NoFeedback, &mut mem)?;
+        rows.extend(mem.tracks.into_iter().filter(|r| r.confirmed));
+        sources.push(summary);
+    }
+    rows.sort_by_key(|r| (r.time_ns, r.sensor, r.track_id, r.plot_id));
+    Ok((rows, sources))
+}
+
+/// The gated, code-compatible system track for a new source track that no
+/// other live source track of its sensor feeds (fed by it within
+/// `busy_ns`); a matching Mode S / Mode 3/A code wins over distance.
+fn best_free_track(
+    tracks: &[SystemTrack],
+    r: &TrackRow,
+    src: &Estimate<4>,
+    busy_ns: i64,
+    fcfg: &FusionConfig,
+) -> Option<usize> {
+    let mut best: Option<((bool, f64), usize)> = None;
+    for (k, t) in tracks.iter().enumerate() {
+        if conflicts(t, r) {
+            continue;
+        }
+        if t.last_by_sensor[r.sensor as usize].is_some_and(|l| r.time_ns - l < busy_ns) {
+            continue;
+        }
+        let code_match = matches!((t.mode_s, r.mode_s), (Some(a), Some(b)) if a == b)
+            || matches!((t.mode3a, r.mode3a), (Some(a), Some(b)) if a == b);
+        let pr = predict(t, r.time_ns, fcfg.q);
+        let d = Vector2::new(src.x[0] - pr.x[0], src.x[1] - pr.x[1]);
+        let s = pr.p.fixed_view::<2, 2>(0, 0) + src.p.fixed_view::<2, 2>(0, 0);
+        let Some(ch) = s.cholesky() else { continue };
+        let d2 = d.dot(&ch.solve(&d));
+        let rank = (!code_match, d2);
+        if d2 <= fcfg.gate_chi2 && best.is_none_or(|(b, _)| rank < b) {
+            best = Some((rank, k));
+        }
+    }
+    best.map(|(_, k)| k)
+}
+
+/// Fuses the source estimate into the system track by covariance
+/// intersection (the source alone where that fails: false).
+fn fuse_into(t: &mut SystemTrack, r: &TrackRow, src: Estimate<4>, fcfg: &FusionConfig) -> bool {
+    let pr = predict(t, r.time_ns, fcfg.q);
+    let (fused, ok) = match covariance_intersection(&pr, &src) {
+        Some((f, _)) => (f, true),
+        None => (src, false),
+    };
+    t.est = fused;
+    t.time_ns = r.time_ns;
+    t.alt_m = r.alt_m;
+    t.alt_rate_mps = r.alt_rate_mps;
+    t.mode3a = t.mode3a.or(r.mode3a);
+    t.mode_s = t.mode_s.or(r.mode_s);
+    ok
+}
+
+/// The system track's row after source row `r`.
+fn system_row(
+    t: &SystemTrack,
+    r: &TrackRow,
+    geometry: &crate::track::tracker::Geometry,
+) -> TrackRow {
+    let (lat, lon) = geometry
+        .plane
+        .geodetic_from_plane(&Vector2::new(t.est.x[0], t.est.x[1]));
+    TrackRow {
+        track_id: t.id,
+        time_ns: r.time_ns,
+        x_m: t.est.x[0],
+        y_m: t.est.x[1],
+        vx_mps: t.est.x[2],
+        vy_mps: t.est.x[3],
+        alt_m: t.alt_m,
+        alt_rate_mps: t.alt_rate_mps,
+        p_xx: t.est.p[(0, 0)],
+        p_xy: t.est.p[(0, 1)],
+        p_yy: t.est.p[(1, 1)],
+        p_vxvx: t.est.p[(2, 2)],
+        p_vyvy: t.est.p[(3, 3)],
+        mode_cv: r.mode_cv,
+        mode_turn: r.mode_turn,
+        sensor: r.sensor,
+        plot_id: r.plot_id,
+        confirmed: true,
+        lat_deg: lat,
+        lon_deg: lon,
+        mode3a: t.mode3a,
+        mode_s: t.mode_s,
+    }
 }
 
 /// One `ReplaySummary` for `run.json`: the plot counts of all source
