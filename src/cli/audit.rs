@@ -167,28 +167,95 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let _lock = lock_out(&args.out)?;
-    let store = args.out.join("store");
-    let run_dir = args.out.join("run");
-    let pass1_dir = args.out.join("run_pass1");
-    let nobias_dir = args.out.join("run_nobias");
-    let work = [
-        WorkDir {
-            path: &store,
-            foreign: radalign::store::layout::foreign_entry,
-        },
-        WorkDir {
-            path: &run_dir,
+    let layout = Layout::of(&args.out);
+    let comparison = !(args.no_comparison || args.no_bias_control);
+    let prior_bytes = prepare_out(&args, &layout, comparison)?;
+
+    stage(quiet, 1, "ingest");
+    let (ingest_code, ingested) = ingest_night(&args, &layout.store, quiet)?;
+    if ingest_code != 0 && ingest_code != ingest::PARTIAL {
+        return Ok(ingest_code);
+    }
+
+    stage(quiet, 2, "replay");
+    let store_reader = replay::open_store(&layout.store)?;
+    let night = Night {
+        store_reader: &store_reader,
+        store: &layout.store,
+        config: &config,
+        progress,
+        quiet,
+        feedback: !args.no_bias_control,
+        time_reference: args.time_reference.clone(),
+    };
+    let prior = match (&args.bias_prior, &prior_bytes) {
+        (Some(p), Some(bytes)) => Some((p.as_path(), bytes.as_slice())),
+        _ => None,
+    };
+    let pass1 = args.two_pass.then_some(layout.pass1.as_path());
+    replay_night(&night, &layout.run, pass1, prior)?;
+    if comparison {
+        replay_comparison(
+            &store_reader,
+            &layout.store,
+            &layout.run,
+            &layout.nobias,
+            &config,
+            quiet,
+        )?;
+    }
+
+    stage(quiet, 3, "report");
+    let summary = report_night(&args, &layout, comparison, quiet)?;
+    // A report of what could be used, but not of everything given.
+    let status = ingest_code;
+    if args.json {
+        print_summary(status, ingested, &layout.run, summary)?;
+    }
+    Ok(status)
+}
+
+/// The audit's work folders inside `--out`.
+struct Layout {
+    store: PathBuf,
+    run: PathBuf,
+    pass1: PathBuf,
+    nobias: PathBuf,
+}
+
+impl Layout {
+    fn of(out: &Path) -> Self {
+        Layout {
+            store: out.join("store"),
+            run: out.join("run"),
+            pass1: out.join("run_pass1"),
+            nobias: out.join("run_nobias"),
+        }
+    }
+
+    /// Store, run, first-pass run and comparison run, in that order.
+    fn work_dirs(&self) -> [WorkDir<'_>; 4] {
+        let run = |path| WorkDir {
+            path,
             foreign: radalign::pipeline::foreign_run_entry,
-        },
-        WorkDir {
-            path: &pass1_dir,
-            foreign: radalign::pipeline::foreign_run_entry,
-        },
-        WorkDir {
-            path: &nobias_dir,
-            foreign: radalign::pipeline::foreign_run_entry,
-        },
-    ];
+        };
+        [
+            WorkDir {
+                path: &self.store,
+                foreign: radalign::store::layout::foreign_entry,
+            },
+            run(&self.run),
+            run(&self.pass1),
+            run(&self.nobias),
+        ]
+    }
+}
+
+/// Checks the inputs against the work folders, reads the bias prior, then
+/// withdraws last night's report and clears the work folders this audit
+/// writes. Returns the prior's bytes.
+fn prepare_out(args: &Args, layout: &Layout, comparison: bool) -> anyhow::Result<Option<Vec<u8>>> {
+    let work = layout.work_dirs();
     let work_refs: Vec<&WorkDir> = work.iter().collect();
     for input in &args.inputs {
         refuse_inside(input, "input", &work_refs)?;
@@ -213,18 +280,24 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     if args.two_pass {
         fresh_dir(&work[2])?;
     }
-    let comparison = !(args.no_comparison || args.no_bias_control);
     if comparison {
         fresh_dir(&work[3])?;
     }
+    Ok(prior_bytes)
+}
 
-    stage(quiet, 1, "ingest");
+/// Stage 1: the recordings into the store, with its summary line.
+fn ingest_night(
+    args: &Args,
+    store: &Path,
+    quiet: bool,
+) -> anyhow::Result<(i32, radalign::ingest::IngestSummary)> {
     let (code, ingested) = ingest::run_summary(
         ingest::Args {
-            inputs: args.inputs,
-            store: store.clone(),
-            sensors: args.sensors,
-            asterix: args.asterix,
+            inputs: args.inputs.clone(),
+            store: store.to_path_buf(),
+            sensors: args.sensors.clone(),
+            asterix: args.asterix.clone(),
             json: false,
         },
         if quiet {
@@ -236,39 +309,22 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     if !quiet {
         println!("{}", ingested.line());
     }
-    if code != 0 && code != ingest::PARTIAL {
-        return Ok(code);
-    }
-    let ingest_code = code;
+    Ok((code, ingested))
+}
 
-    stage(quiet, 2, "replay");
-    let store_reader = replay::open_store(&store)?;
-    let night = Night {
-        store_reader: &store_reader,
-        store: &store,
-        config: &config,
-        progress,
-        quiet,
-        feedback: !args.no_bias_control,
-        time_reference: args.time_reference.clone(),
-    };
-    let prior = match (&args.bias_prior, &prior_bytes) {
-        (Some(p), Some(bytes)) => Some((p.as_path(), bytes.as_slice())),
-        _ => None,
-    };
-    let pass1 = args.two_pass.then_some(pass1_dir.as_path());
-    replay_night(&night, &run_dir, pass1, prior)?;
-    if comparison {
-        replay_comparison(&store_reader, &store, &run_dir, &nobias_dir, &config, quiet)?;
-    }
-
-    stage(quiet, 3, "report");
+/// Stage 3: the report of the night's run, with its summary line.
+fn report_night(
+    args: &Args,
+    layout: &Layout,
+    comparison: bool,
+    quiet: bool,
+) -> anyhow::Result<report::ReportSummary> {
     let summary = report::run_summary(report::Args {
-        run: run_dir.clone(),
+        run: layout.run.clone(),
         out: args.out.clone(),
-        sensors: Some(store),
-        comparison_run: comparison.then_some(nobias_dir),
-        apply: args.apply,
+        sensors: Some(layout.store.clone()),
+        comparison_run: comparison.then(|| layout.nobias.clone()),
+        apply: args.apply.clone(),
         quiet,
         json: false,
     })?;
@@ -281,12 +337,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
             args.out.display()
         );
     }
-    // A report of what could be used, but not of everything given.
-    let status = ingest_code;
-    if args.json {
-        print_summary(status, ingested, &run_dir, summary)?;
-    }
-    Ok(status)
+    Ok(summary)
 }
 
 /// One audit at a time per --out folder.
