@@ -408,6 +408,43 @@ impl Run<'_> {
 /// head of a corrupt chunk.
 type DecodedUnit = (Option<u64>, Result<Records, String>, Vec<u8>);
 
+/// Phase A (parallel): chunks decompressed; a corrupt one keeps the head
+/// of its body for its quarantine row.
+fn decompress(units: Vec<Unit>, limit: usize) -> Vec<DecodedUnit> {
+    units
+        .into_par_iter()
+        .map(|u| match u {
+            Unit::Loose(r) => (None, Ok(r), Vec::new()),
+            Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
+                Ok(r) => (Some(index), Ok(r), Vec::new()),
+                Err(e) => {
+                    let head = body[..body.len().min(RAW_LIMIT)].to_vec();
+                    (Some(index), Err(e), head)
+                }
+            },
+        })
+        .collect()
+}
+
+/// Phase C (parallel): JSON decoding and field validation of every
+/// message, in unit and message order.
+fn decode_messages(
+    decoded: &[DecodedUnit],
+    work: &[Vec<decode::MsgRef>],
+) -> Vec<Vec<decode::Decoded>> {
+    decoded
+        .par_iter()
+        .zip(work.par_iter())
+        .map(|((_, recs, _), msgs)| match recs {
+            Err(_) => Vec::new(),
+            Ok(recs) => msgs
+                .iter()
+                .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
+                .collect(),
+        })
+        .collect()
+}
+
 /// Where a message's plots come from, for their quarantine rows and spill
 /// records.
 struct MessageAt<'a> {
@@ -640,24 +677,31 @@ impl Run<'_> {
         next_index: &mut u64,
         units: Vec<Unit>,
     ) -> Result<(), IngestError> {
-        let limit = self.opts.record_length_limit;
-        // Phase A (parallel): decompress chunks.
-        let decoded: Vec<DecodedUnit> = units
-            .into_par_iter()
-            .map(|u| match u {
-                Unit::Loose(r) => (None, Ok(r), Vec::new()),
-                Unit::Chunk { index, body } => match source::decode_chunk(&body, limit) {
-                    Ok(r) => (Some(index), Ok(r), Vec::new()),
-                    Err(e) => {
-                        let head = body[..body.len().min(RAW_LIMIT)].to_vec();
-                        (Some(index), Err(e), head)
-                    }
-                },
-            })
-            .collect();
-        // Phase B (sequential): channels and message numbering.
+        let decoded = decompress(units, self.opts.record_length_limit);
+        let work = self.resolve_messages(fi, name, channels, next_index, &decoded)?;
+        let results = decode_messages(&decoded, &work);
+        // Phase D (sequential): accounting, quarantine, spill.
+        for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
+            let Ok(recs) = recs else { continue };
+            for (m, d) in msgs.iter().zip(res) {
+                self.take_message(fi, name, channels, *chunk, recs, m, d)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Phase B (sequential): channels and message numbering; corrupt chunks
+    /// and bad records quarantined. One message list per unit.
+    fn resolve_messages(
+        &mut self,
+        fi: usize,
+        name: &str,
+        channels: &mut decode::Channels,
+        next_index: &mut u64,
+        decoded: &[DecodedUnit],
+    ) -> Result<Vec<Vec<decode::MsgRef>>, IngestError> {
         let mut work = Vec::with_capacity(decoded.len());
-        for (chunk, recs, head) in &decoded {
+        for (chunk, recs, head) in decoded {
             match recs {
                 Err(reason) => {
                     self.counts[fi].quarantined_chunks += 1;
@@ -692,82 +736,80 @@ impl Run<'_> {
                 }
             }
         }
-        // Phase C (parallel): JSON decoding and field validation.
-        let results: Vec<Vec<decode::Decoded>> = decoded
-            .par_iter()
-            .zip(work.par_iter())
-            .map(|((_, recs, _), msgs)| match recs {
-                Err(_) => Vec::new(),
-                Ok(recs) => msgs
-                    .iter()
-                    .map(|m| decode::decode(&m.kind, recs.get(m.span).1, m.log_time))
-                    .collect(),
-            })
-            .collect();
-        // Phase D (sequential): accounting, quarantine, spill.
-        for (((chunk, recs, _), msgs), res) in decoded.iter().zip(&work).zip(results) {
-            let Ok(recs) = recs else { continue };
-            for (m, d) in msgs.iter().zip(res) {
-                self.counts[fi].messages += 1;
-                let body = recs.get(m.span).1;
-                let payload = decode::payload(body);
-                let topic = channels.topic(m.channel);
-                let message_at = |sensor| MessageAt {
-                    fi,
+        Ok(work)
+    }
+
+    /// One decoded message: counted, then skipped, quarantined with its
+    /// reason, taken as a sensor description, or its plots taken.
+    #[allow(clippy::too_many_arguments)]
+    fn take_message(
+        &mut self,
+        fi: usize,
+        name: &str,
+        channels: &decode::Channels,
+        chunk: Option<u64>,
+        recs: &Records,
+        m: &decode::MsgRef,
+        d: decode::Decoded,
+    ) -> Result<(), IngestError> {
+        self.counts[fi].messages += 1;
+        let body = recs.get(m.span).1;
+        let payload = decode::payload(body);
+        let topic = channels.topic(m.channel);
+        let message_at = |sensor| MessageAt {
+            fi,
+            file: name,
+            index: m.index,
+            chunk,
+            topic,
+            payload,
+            sensor,
+        };
+        match d {
+            decode::Decoded::Skipped => self.counts[fi].skipped += 1,
+            decode::Decoded::Bad(reason) => {
+                self.counts[fi].quarantined_messages += 1;
+                self.q(QuarantineRow {
                     file: name,
-                    index: m.index,
-                    chunk: *chunk,
-                    topic,
-                    payload,
-                    sensor,
-                };
-                match d {
-                    decode::Decoded::Skipped => self.counts[fi].skipped += 1,
-                    decode::Decoded::Bad(reason) => {
-                        self.counts[fi].quarantined_messages += 1;
-                        self.q(QuarantineRow {
-                            file: name,
-                            message_index: Some(m.index),
-                            chunk_index: *chunk,
-                            channel: topic,
-                            kind: "message",
-                            reason: &reason,
-                            plots: 0,
-                            raw: payload,
-                        })?;
-                    }
-                    decode::Decoded::Sensor(s) => {
-                        self.counts[fi].sensor_messages += 1;
-                        self.describe(fi, s);
-                    }
-                    decode::Decoded::Plots { sensor, plots } => {
-                        self.counts[fi].plot_messages += 1;
-                        self.counts[fi].plots += plots.len() as u64;
-                        let at = message_at(self.intern(sensor.as_str()));
-                        let mut raw_ref = None;
-                        for (pi, p) in plots.into_iter().enumerate() {
-                            self.take_plot(&at, pi, p, &mut raw_ref)?;
-                        }
-                    }
-                    decode::Decoded::Streamed { sensor, plots } => {
-                        self.counts[fi].plot_messages += 1;
-                        self.counts[fi].plots += plots as u64;
-                        let at = message_at(self.intern(sensor.as_str()));
-                        let (mut raw_ref, mut pi, mut failed) = (None, 0usize, None);
-                        // The parallel phase validated the whole message:
-                        // this pass cannot fail on the JSON, only on I/O.
-                        let again = decode::decode_batch(payload, m.log_time, &mut |p| {
-                            if failed.is_none() {
-                                failed = self.take_plot(&at, pi, p, &mut raw_ref).err();
-                            }
-                            pi += 1;
-                        });
-                        if let Some(e) = failed {
-                            return Err(e);
-                        }
-                        debug_assert!(again.is_ok() && pi == plots);
-                    }
+                    message_index: Some(m.index),
+                    chunk_index: chunk,
+                    channel: topic,
+                    kind: "message",
+                    reason: &reason,
+                    plots: 0,
+                    raw: payload,
+                })?;
+            }
+            decode::Decoded::Sensor(s) => {
+                self.counts[fi].sensor_messages += 1;
+                self.describe(fi, s);
+            }
+            decode::Decoded::Plots { sensor, plots } => {
+                self.counts[fi].plot_messages += 1;
+                self.counts[fi].plots += plots.len() as u64;
+                let at = message_at(self.intern(sensor.as_str()));
+                let mut raw_ref = None;
+                for (pi, p) in plots.into_iter().enumerate() {
+                    self.take_plot(&at, pi, p, &mut raw_ref)?;
                 }
+            }
+            decode::Decoded::Streamed { sensor, plots } => {
+                self.counts[fi].plot_messages += 1;
+                self.counts[fi].plots += plots as u64;
+                let at = message_at(self.intern(sensor.as_str()));
+                let (mut raw_ref, mut pi, mut failed) = (None, 0usize, None);
+                // The parallel phase validated the whole message: this pass
+                // cannot fail on the JSON, only on I/O.
+                let again = decode::decode_batch(payload, m.log_time, &mut |p| {
+                    if failed.is_none() {
+                        failed = self.take_plot(&at, pi, p, &mut raw_ref).err();
+                    }
+                    pi += 1;
+                });
+                if let Some(e) = failed {
+                    return Err(e);
+                }
+                debug_assert!(again.is_ok() && pi == plots);
             }
         }
         Ok(())
@@ -945,10 +987,7 @@ pub fn ingest(
         b.finish_and_clear();
     }
 
-    // Sensors in force.
-    let mut table = run.base.clone();
-    table.extend(run.recorded.clone());
-    table.extend(overrides.iter().map(|s| (s.id.clone(), s.clone())));
+    let table = sensors_in_force(&run, &overrides);
     let sensors: Vec<Sensor> = table.values().cloned().collect();
 
     // Merge, dedup, write partitions.
@@ -991,28 +1030,7 @@ pub fn ingest(
         .par_iter()
         .map(|&s| write_sensor(&ctx, &spilled, s))
         .collect();
-    let mut new_parts: Vec<PartEntry> = Vec::new();
-    let mut strays: Vec<SpillPlot> = Vec::new();
-    let mut first_err = None;
-    for o in outputs {
-        match o {
-            Ok(o) => {
-                o.pending.into_iter().for_each(|p| writer.stage(p));
-                new_parts.extend(o.parts);
-                for (fi, (st, du)) in o.stored.iter().zip(&o.duplicates).enumerate() {
-                    counts[fi].stored += st;
-                    counts[fi].duplicates += du;
-                }
-                strays.extend(o.strays);
-            }
-            Err(e) => {
-                first_err.get_or_insert(e);
-            }
-        }
-    }
-    if let Some(e) = first_err {
-        return Err(e);
-    }
+    let (new_parts, strays) = gather_sensor_outputs(outputs, &mut writer, &mut counts)?;
     quarantine_strays(&mut quarantine, &strays, &stray, &file_names, &mut counts)?;
     let raw = RawPlots {
         file: &mut raw_in,
@@ -1031,17 +1049,7 @@ pub fn ingest(
         &scratch,
         &mut counts,
     )?;
-    let (q_pending, q_rows) = quarantine.finish()?;
-    let q_entry = if q_rows > 0 {
-        writer.stage(q_pending);
-        Some(QuarantineEntry {
-            path: q_rel,
-            rows: q_rows,
-        })
-    } else {
-        q_pending.discard();
-        None
-    };
+    let (q_entry, q_rows) = stage_quarantine(quarantine, q_rel, &mut writer)?;
 
     // Counts and the new manifest.
     let total = record_inputs(
@@ -1069,6 +1077,69 @@ pub fn ingest(
         sensors: manifest.sensors.len(),
         store_plots: store_plots(&manifest),
     })
+}
+
+/// The sensors in force, by id: the store's, then the recordings'
+/// descriptions, then the `--sensors` file's, each overriding the earlier.
+fn sensors_in_force(run: &Run, overrides: &[Sensor]) -> BTreeMap<String, Sensor> {
+    let mut table = run.base.clone();
+    table.extend(run.recorded.clone());
+    table.extend(overrides.iter().map(|s| (s.id.clone(), s.clone())));
+    table
+}
+
+/// The sensors' written parts, staged for the commit, and their counts
+/// added to the inputs'; the plots on stray days, for the quarantine. The
+/// first sensor's error, in sensor order, fails the ingest.
+fn gather_sensor_outputs(
+    outputs: Vec<Result<SensorOut, IngestError>>,
+    writer: &mut StoreWriter,
+    counts: &mut [InputCounts],
+) -> Result<(Vec<PartEntry>, Vec<SpillPlot>), IngestError> {
+    let mut new_parts: Vec<PartEntry> = Vec::new();
+    let mut strays: Vec<SpillPlot> = Vec::new();
+    let mut first_err = None;
+    for o in outputs {
+        match o {
+            Ok(o) => {
+                o.pending.into_iter().for_each(|p| writer.stage(p));
+                new_parts.extend(o.parts);
+                for (fi, (st, du)) in o.stored.iter().zip(&o.duplicates).enumerate() {
+                    counts[fi].stored += st;
+                    counts[fi].duplicates += du;
+                }
+                strays.extend(o.strays);
+            }
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok((new_parts, strays)),
+    }
+}
+
+/// The quarantine part staged for the commit, with its manifest entry,
+/// when it holds rows; discarded otherwise.
+fn stage_quarantine(
+    quarantine: QuarantineWriter,
+    q_rel: String,
+    writer: &mut StoreWriter,
+) -> Result<(Option<QuarantineEntry>, u64), IngestError> {
+    let (q_pending, q_rows) = quarantine.finish()?;
+    let q_entry = if q_rows > 0 {
+        writer.stage(q_pending);
+        Some(QuarantineEntry {
+            path: q_rel,
+            rows: q_rows,
+        })
+    } else {
+        q_pending.discard();
+        None
+    };
+    Ok((q_entry, q_rows))
 }
 
 /// Quarantines the plots dated on stray days (`stray_days`), one row each.
