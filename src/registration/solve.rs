@@ -832,7 +832,6 @@ fn best_step(
     cfg: &RegistrationConfig,
 ) -> Option<Vec<Extra>> {
     let p = prob.p;
-    let d = p + extras.len();
     let keys: Vec<i64> = prob.col.bins.keys().copied().collect();
     if keys.len() < 3 {
         return None;
@@ -840,29 +839,29 @@ fn best_step(
     let bin_ns = prob.col.bin_ns;
     let side = (cfg.step_min_side_s * 1e9 / bin_ns as f64).ceil() as i64;
     let scores = prob.scores(sol, extras);
-    let min_size = [
-        cfg.step_min_range_m,
-        cfg.step_min_gain_ppm,
-        cfg.step_min_azimuth_deg * 1e3,
-        cfg.step_min_time_ms,
-    ];
     let s = prob.col.sensors;
     let total = &prob.plots;
     let (first, last) = (keys[0], keys[keys.len() - 1]);
-    let mut before = vec![0u64; s];
-    let mut per_bin_before: Vec<Vec<u64>> = Vec::with_capacity(keys.len());
-    for b in prob.col.bins.values() {
-        per_bin_before.push(before.clone());
-        for (a, v) in before.iter_mut().zip(&b.plots) {
-            *a += v;
-        }
-    }
-    // Each extra's information row from its own start: a candidate's
-    // column against extra e needs N summed from max(k, k_e).
-    let extra_rows: Vec<Vec<f64>> = extras
-        .iter()
-        .map(|ex| prob.suffix_row(ex.from_bin, ex.param).0)
-        .collect();
+    let per_bin_before = plots_before_bins(prob);
+    let scan = StepScan {
+        prob,
+        sol,
+        extras,
+        // Each extra's information row from its own start: a candidate's
+        // column against extra e needs N summed from max(k, k_e).
+        extra_rows: extras
+            .iter()
+            .map(|ex| prob.suffix_row(ex.from_bin, ex.param).0)
+            .collect(),
+        s2,
+        cfg,
+        min_size: [
+            cfg.step_min_range_m,
+            cfg.step_min_gain_ppm,
+            cfg.step_min_azimuth_deg * 1e3,
+            cfg.step_min_time_ms,
+        ],
+    };
     let mut suffix_n = vec![0.0; p * p];
     let mut suffix_r = vec![0.0; p];
     let mut best: Option<(f64, Vec<Extra>)> = None;
@@ -889,81 +888,122 @@ fn best_step(
             if near {
                 continue;
             }
-            let clock_ok = !prob
-                .components
-                .iter()
-                .any(|c| c.len() < 2 && c.contains(&i));
-            let params: Vec<usize> = (0..4)
-                .filter(|&k| k != Param::Time as usize || clock_ok)
-                .collect();
-            let q = params.len();
-            // Candidate columns (base + extras) of the sensor's parameters.
-            let cols: Vec<Vec<f64>> = params
-                .iter()
-                .map(|&k| {
-                    let j = index(i as SensorIdx, k);
-                    let mut a = vec![0.0; d];
-                    for r in 0..p {
-                        a[r] = suffix_n[r * p + j];
-                    }
-                    for (e, ex) in extras.iter().enumerate() {
-                        a[p + e] = if key >= ex.from_bin {
-                            suffix_n[ex.param * p + j]
-                        } else {
-                            extra_rows[e][j]
-                        };
-                    }
-                    a
-                })
-                .collect();
-            // C a for each column.
-            let ca: Vec<Vec<f64>> = cols
-                .iter()
-                .map(|a| {
-                    (0..d)
-                        .map(|r| (0..d).map(|c| sol.cov[(r, c)] * a[c]).sum())
-                        .collect()
-                })
-                .collect();
-            let mut schur = nalgebra::DMatrix::<f64>::zeros(q, q);
-            let mut e = nalgebra::DVector::<f64>::zeros(q);
-            for (x, &kx) in params.iter().enumerate() {
-                let jx = index(i as SensorIdx, kx);
-                e[x] = suffix_r[jx];
-                for (y, &ky) in params.iter().enumerate() {
-                    let jy = index(i as SensorIdx, ky);
-                    let quad: f64 = cols[x].iter().zip(&ca[y]).map(|(a, b)| a * b).sum();
-                    schur[(x, y)] = suffix_n[jx * p + jy] - quad;
-                }
-            }
-            let Some(ch) = schur.clone().cholesky() else {
+            let Some((stat, chosen)) = scan.candidate(i, key, &suffix_n, &suffix_r) else {
                 continue;
             };
-            let delta = ch.solve(&e);
-            let stat = e.dot(&delta) / s2;
-            if stat < cfg.step_sigmas * cfg.step_sigmas {
-                continue;
-            }
-            let cov = ch.inverse() * s2;
-            let chosen: Vec<Extra> = params
-                .iter()
-                .enumerate()
-                .filter(|&(x, &k)| {
-                    let z = delta[x].abs() / cov[(x, x)].max(0.0).sqrt();
-                    z >= 0.5 * cfg.step_sigmas && delta[x].abs() >= min_size[k]
-                })
-                .map(|(_, &k)| Extra {
-                    param: index(i as SensorIdx, k),
-                    from_bin: key,
-                })
-                .collect();
-            if chosen.is_empty() {
-                continue;
-            }
             if best.as_ref().is_none_or(|(bt, _)| stat > *bt) {
                 best = Some((stat, chosen));
             }
         }
     }
     best.map(|(_, e)| e)
+}
+
+/// Per bin, every sensor's plot count in the bins before it.
+fn plots_before_bins(prob: &Problem) -> Vec<Vec<u64>> {
+    let mut before = vec![0u64; prob.col.sensors];
+    let mut per_bin_before: Vec<Vec<u64>> = Vec::with_capacity(prob.col.bins.len());
+    for b in prob.col.bins.values() {
+        per_bin_before.push(before.clone());
+        for (a, v) in before.iter_mut().zip(&b.plots) {
+            *a += v;
+        }
+    }
+    per_bin_before
+}
+
+/// What the scan for a bias step shares across its candidates.
+struct StepScan<'a> {
+    prob: &'a Problem<'a>,
+    sol: &'a Solution,
+    extras: &'a [Extra],
+    extra_rows: Vec<Vec<f64>>,
+    s2: f64,
+    cfg: &'a RegistrationConfig,
+    /// Smallest step worth reporting per parameter, in the solver's units.
+    min_size: [f64; 4],
+}
+
+impl StepScan<'_> {
+    /// The score test of a step of sensor `i`'s parameters from bin `key`
+    /// on (the information `suffix_n` and score `suffix_r` summed from that
+    /// bin): its statistic and the parameters that stepped, when it passes.
+    fn candidate(
+        &self,
+        i: usize,
+        key: i64,
+        suffix_n: &[f64],
+        suffix_r: &[f64],
+    ) -> Option<(f64, Vec<Extra>)> {
+        let (prob, sol, extras, cfg) = (self.prob, self.sol, self.extras, self.cfg);
+        let p = prob.p;
+        let d = p + extras.len();
+        let clock_ok = !prob
+            .components
+            .iter()
+            .any(|c| c.len() < 2 && c.contains(&i));
+        let params: Vec<usize> = (0..4)
+            .filter(|&k| k != Param::Time as usize || clock_ok)
+            .collect();
+        let q = params.len();
+        // Candidate columns (base + extras) of the sensor's parameters.
+        let cols: Vec<Vec<f64>> = params
+            .iter()
+            .map(|&k| {
+                let j = index(i as SensorIdx, k);
+                let mut a = vec![0.0; d];
+                for r in 0..p {
+                    a[r] = suffix_n[r * p + j];
+                }
+                for (e, ex) in extras.iter().enumerate() {
+                    a[p + e] = if key >= ex.from_bin {
+                        suffix_n[ex.param * p + j]
+                    } else {
+                        self.extra_rows[e][j]
+                    };
+                }
+                a
+            })
+            .collect();
+        // C a for each column.
+        let ca: Vec<Vec<f64>> = cols
+            .iter()
+            .map(|a| {
+                (0..d)
+                    .map(|r| (0..d).map(|c| sol.cov[(r, c)] * a[c]).sum())
+                    .collect()
+            })
+            .collect();
+        let mut schur = nalgebra::DMatrix::<f64>::zeros(q, q);
+        let mut e = nalgebra::DVector::<f64>::zeros(q);
+        for (x, &kx) in params.iter().enumerate() {
+            let jx = index(i as SensorIdx, kx);
+            e[x] = suffix_r[jx];
+            for (y, &ky) in params.iter().enumerate() {
+                let jy = index(i as SensorIdx, ky);
+                let quad: f64 = cols[x].iter().zip(&ca[y]).map(|(a, b)| a * b).sum();
+                schur[(x, y)] = suffix_n[jx * p + jy] - quad;
+            }
+        }
+        let ch = schur.clone().cholesky()?;
+        let delta = ch.solve(&e);
+        let stat = e.dot(&delta) / self.s2;
+        if stat < cfg.step_sigmas * cfg.step_sigmas {
+            return None;
+        }
+        let cov = ch.inverse() * self.s2;
+        let chosen: Vec<Extra> = params
+            .iter()
+            .enumerate()
+            .filter(|&(x, &k)| {
+                let z = delta[x].abs() / cov[(x, x)].max(0.0).sqrt();
+                z >= 0.5 * cfg.step_sigmas && delta[x].abs() >= self.min_size[k]
+            })
+            .map(|(_, &k)| Extra {
+                param: index(i as SensorIdx, k),
+                from_bin: key,
+            })
+            .collect();
+        (!chosen.is_empty()).then_some((stat, chosen))
+    }
 }
