@@ -439,8 +439,66 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
             done.push((members, 0.0));
             continue;
         }
+        match split_piece(&members, edges, &adj, &mut cut, &mut local, rules) {
+            Some(l2) => done.push((members, l2)),
+            None => todo.push(members),
+        }
+    }
+    let mut groups = groups_of(done, n, edges, &cut);
+    groups.sort_by_key(|g| g.members[0]);
+    mark_split_off(&mut groups, n, &adj);
+    groups
+}
+
+/// One connected piece of the graph under examination: its uncut edges
+/// (indices into the graph's edges, sorted), the same between local node
+/// indices, its median sensor strength and the weak-link threshold.
+struct Piece {
+    inner: Vec<usize>,
+    ledges: Vec<Edge>,
+    s_med: f64,
+    thr: f64,
+}
+
+/// Cuts the weak links of one connected piece (`members`, sorted): `None`
+/// when it cut some, so the piece falls apart and is looked at again;
+/// else the piece is a group, with its algebraic connectivity. `local` is
+/// all `usize::MAX` on entry and on return.
+fn split_piece(
+    members: &[usize],
+    edges: &[Edge],
+    adj: &[Vec<(usize, usize)>],
+    cut: &mut [bool],
+    local: &mut [usize],
+    rules: &SplitRules,
+) -> Option<f64> {
+    let m = members.len();
+    members.iter().enumerate().for_each(|(i, &u)| local[u] = i);
+    let piece = Piece::new(members, edges, adj, cut, local, rules);
+    let split = piece.cut_at_spanning_levels(m, cut);
+    // Else the best ratio cut along the Fiedler vector (a cluster held
+    // by several light edges that are, piece by piece, not weak).
+    let lambda2 = if split {
+        None
+    } else {
+        piece.cut_along_fiedler(m, rules, cut)
+    };
+    members.iter().for_each(|&u| local[u] = usize::MAX);
+    lambda2
+}
+
+impl Piece {
+    /// The piece's uncut edges and strengths; `local` holds the members'
+    /// local indices.
+    fn new(
+        members: &[usize],
+        edges: &[Edge],
+        adj: &[Vec<(usize, usize)>],
+        cut: &[bool],
+        local: &[usize],
+        rules: &SplitRules,
+    ) -> Piece {
         let m = members.len();
-        members.iter().enumerate().for_each(|(i, &u)| local[u] = i);
         let mut inner: Vec<usize> = members
             .iter()
             .flat_map(|&u| adj[u].iter().map(|&(_, k)| k))
@@ -465,61 +523,72 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
         }
         let s_med = median(strength);
         let thr = rules.weak_link_ratio * s_med;
-        // Cuts the edges leaving every part of the partition `side` (values
-        // in 0..parts) that is linked to the rest by less than `thr`.
-        let mut cut_weak = |side: &[usize], parts: usize| -> bool {
-            let mut c = vec![0.0; parts];
-            for e in &ledges {
-                let (p, q) = (side[e.a], side[e.b]);
-                if p != q {
-                    c[p] += e.w;
-                    c[q] += e.w;
-                }
-            }
-            let mut any = false;
-            for (&k, e) in inner.iter().zip(&ledges) {
-                let (p, q) = (side[e.a], side[e.b]);
-                if p != q && (c[p] < thr || c[q] < thr) {
-                    cut[k] = true;
-                    any = true;
-                }
-            }
-            any
-        };
-        // First candidates: the pieces left without the edges up to a level
-        // t, for the levels t (below the threshold) at which the group falls
-        // apart, lightest first: the maximum spanning tree's edges. A part
-        // linked by less than the threshold is linked by such edges only;
-        // taking the lightest level first keeps a weakly attached cluster
-        // whole, its inner links judged later against its own strengths.
-        let mut split = false;
-        for t in spanning_levels(m, &ledges, thr) {
-            let side = pieces_above(m, &ledges, t);
-            let parts = side.iter().max().map_or(0, |&p| p + 1);
-            if parts > 1 && cut_weak(&side, parts) {
-                split = true;
-                break;
-            }
-        }
-        // Else the best ratio cut along the Fiedler vector (a cluster held
-        // by several light edges that are, piece by piece, not weak).
-        let lambda2 = if split {
-            None
-        } else {
-            match fiedler(m, &ledges, DENSE_EIGEN_MAX) {
-                None => Some(0.0),
-                Some((l2, _)) if l2 >= rules.min_relative_connectivity * s_med => Some(l2),
-                Some((l2, v)) => (!cut_weak(&sweep_cut(m, &ledges, &v), 2)).then_some(l2),
-            }
-        };
-        members.iter().for_each(|&u| local[u] = usize::MAX);
-        match lambda2 {
-            Some(l2) => done.push((members, l2)),
-            None => todo.push(members),
+        Piece {
+            inner,
+            ledges,
+            s_med,
+            thr,
         }
     }
-    let mut groups: Vec<Group> = done
-        .into_iter()
+
+    /// Cuts the edges leaving every part of the partition `side` (values
+    /// in 0..parts) that is linked to the rest by less than `thr`.
+    fn cut_weak(&self, side: &[usize], parts: usize, cut: &mut [bool]) -> bool {
+        let mut c = vec![0.0; parts];
+        for e in &self.ledges {
+            let (p, q) = (side[e.a], side[e.b]);
+            if p != q {
+                c[p] += e.w;
+                c[q] += e.w;
+            }
+        }
+        let mut any = false;
+        for (&k, e) in self.inner.iter().zip(&self.ledges) {
+            let (p, q) = (side[e.a], side[e.b]);
+            if p != q && (c[p] < self.thr || c[q] < self.thr) {
+                cut[k] = true;
+                any = true;
+            }
+        }
+        any
+    }
+
+    /// The first candidates: the pieces left without the edges up to a
+    /// level t, for the levels t (below the threshold) at which the group
+    /// falls apart, lightest first: the maximum spanning tree's edges. A
+    /// part linked by less than the threshold is linked by such edges
+    /// only; taking the lightest level first keeps a weakly attached
+    /// cluster whole, its inner links judged later against its own
+    /// strengths. True if it cut.
+    fn cut_at_spanning_levels(&self, m: usize, cut: &mut [bool]) -> bool {
+        for t in spanning_levels(m, &self.ledges, self.thr) {
+            let side = pieces_above(m, &self.ledges, t);
+            let parts = side.iter().max().map_or(0, |&p| p + 1);
+            if parts > 1 && self.cut_weak(&side, parts, cut) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The sweep cut along the Fiedler vector when the algebraic
+    /// connectivity is low: `None` if it cut, else the algebraic
+    /// connectivity (0 when the eigen-solve gave none).
+    fn cut_along_fiedler(&self, m: usize, rules: &SplitRules, cut: &mut [bool]) -> Option<f64> {
+        match fiedler(m, &self.ledges, DENSE_EIGEN_MAX) {
+            None => Some(0.0),
+            Some((l2, _)) if l2 >= rules.min_relative_connectivity * self.s_med => Some(l2),
+            Some((l2, v)) => {
+                (!self.cut_weak(&sweep_cut(m, &self.ledges, &v), 2, cut)).then_some(l2)
+            }
+        }
+    }
+}
+
+/// The finished pieces as groups (unsorted), each naming the cut links
+/// that touch it.
+fn groups_of(done: Vec<(Vec<usize>, f64)>, n: usize, edges: &[Edge], cut: &[bool]) -> Vec<Group> {
+    done.into_iter()
         .map(|(members, lambda)| {
             let mut inset = vec![false; n];
             members.iter().for_each(|&u| inset[u] = true);
@@ -533,14 +602,16 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
                 split_off: false,
             }
         })
-        .collect();
-    groups.sort_by_key(|g| g.members[0]);
-    // Per connected component the core is its one largest group; every
-    // other group of the component was split off. Where two groups tie for
-    // the most members there is no core that does not depend on the
-    // sensors' labels, and all of them are split off.
+        .collect()
+}
+
+/// Per connected component the core is its one largest group; every
+/// other group of the component was split off. Where two groups tie for
+/// the most members there is no core that does not depend on the
+/// sensors' labels, and all of them are split off.
+fn mark_split_off(groups: &mut [Group], n: usize, adj: &[Vec<(usize, usize)>]) {
     let all: Vec<usize> = (0..n).collect();
-    let comps = components_of(&all, &adj, &|_| true);
+    let comps = components_of(&all, adj, &|_| true);
     let mut comp_of = vec![0usize; n];
     for (c, nodes) in comps.iter().enumerate() {
         nodes.iter().for_each(|&u| comp_of[u] = c);
@@ -560,7 +631,6 @@ pub fn split_groups(n: usize, edges: &[Edge], rules: &SplitRules) -> Vec<Group> 
         let c = comp_of[groups[gi].members[0]];
         groups[gi].split_off = core[c].1 != Some(gi);
     }
-    groups
 }
 
 /// The weights below `thr` of a maximum spanning forest's edges (Kruskal,

@@ -84,130 +84,22 @@ pub fn solve_group(
     members.sort_unstable();
     members.dedup();
     let m = members.len();
-    let nmax = members.last().map_or(0, |&x| x + 1);
-    let mut local = vec![usize::MAX; nmax];
-    for (i, &u) in members.iter().enumerate() {
-        local[u] = i;
-    }
-    let inside = |u: usize| u < nmax && local[u] != usize::MAX;
-    let idx: Vec<usize> = (0..meas.len())
-        .filter(|&k| inside(meas[k].a) && inside(meas[k].b))
-        .collect();
-    let edges: Vec<Edge> = idx
-        .iter()
-        .map(|&k| Edge {
-            a: local[meas[k].a],
-            b: local[meas[k].b],
-            w: meas[k].w,
-        })
-        .collect();
-    let mut b = vec![0.0; m];
-    for &k in &idx {
-        let e = &meas[k];
-        b[local[e.a]] += e.w * e.d;
-        b[local[e.b]] -= e.w * e.d;
-    }
-    let ref_local = reference.filter(|&r| inside(r)).map(|r| local[r]);
-
-    let ldl = if m > dense_max && m > 1 {
-        let g = ref_local.unwrap_or(0);
-        graph::grounded_ldl(m, &edges, g).map(|f| (g, f))
-    } else {
-        None
+    let local = local_index(&members);
+    let (idx, edges) = group_edges(&local, meas);
+    let b = normal_rhs(m, &local, &idx, meas);
+    let ref_local = reference.filter(|&r| inside(&local, r)).map(|r| local[r]);
+    let PseudoInverse {
+        mut t,
+        pdiag,
+        reff,
+        rank,
+    } = match grounded_factor(m, &edges, ref_local, dense_max) {
+        Some((g, f)) => sparse_pseudo_inverse(m, g, &f, &b),
+        None => dense_pseudo_inverse(m, &edges, &b)?,
     };
-    // What the standard errors need from L^+: its diagonal, and the
-    // effective resistance of each edge.
-    let (mut t, pdiag, reff, rank): (Vec<f64>, Vec<f64>, Resistance, usize) = match ldl {
-        Some((g, f)) => {
-            // Reduced index of node i: i below the ground, i - 1 above.
-            let red = move |i: usize| {
-                if i < g {
-                    Some(i)
-                } else if i == g {
-                    None
-                } else {
-                    Some(i - 1)
-                }
-            };
-            let rb: Vec<f64> = (0..m).filter(|&i| i != g).map(|i| b[i]).collect();
-            let x = f.solve(&rb);
-            let t: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| x[r])).collect();
-            // X0 = the grounded inverse padded by zeros at the ground, known
-            // on the factor's pattern (its diagonal and every edge) by the
-            // selected inversion; L^+ = P X0 P with P = I - 1 1^T / m, whose
-            // diagonal needs X0's row sums X0 1 (one more solve) too.
-            let z = f.selected_inverse();
-            let ones = vec![1.0; m - 1];
-            let r1 = f.solve(&ones);
-            let x0_row: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| r1[r])).collect();
-            let tot: f64 = x0_row.iter().sum();
-            let mf = m as f64;
-            let pdiag = (0..m)
-                .map(|i| {
-                    let x0 = red(i).map_or(0.0, |r| z.diag(r));
-                    x0 - 2.0 * x0_row[i] / mf + tot / (mf * mf)
-                })
-                .collect();
-            let reff = move |i: usize, j: usize| -> f64 {
-                // (e_i - e_j)^T X0 (e_i - e_j), grounding-invariant; the
-                // pair is an edge or involves the ground, so every entry is
-                // on the pattern.
-                match (red(i), red(j)) {
-                    (None, None) => 0.0,
-                    (Some(a), None) | (None, Some(a)) => z.diag(a),
-                    (Some(a), Some(c)) => {
-                        let x = z.get(a, c).expect("an edge is on the factor's pattern");
-                        z.diag(a) + z.diag(c) - 2.0 * x
-                    }
-                }
-            };
-            (t, pdiag, Box::new(reff), m - 1)
-        }
-        None => {
-            let nodes: Vec<usize> = (0..m).collect();
-            let l = graph::laplacian(&nodes, &edges, &|_| true);
-            let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
-            let lmax = vals.iter().cloned().fold(0.0, f64::max);
-            let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
-            let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
-            let pinv = Mat::from_fn(m, m, |i, j| {
-                keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
-            });
-            let t = (0..m)
-                .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
-                .collect();
-            let pdiag = (0..m).map(|i| pinv[(i, i)]).collect();
-            let rank = keep.len();
-            let reff = move |i: usize, j: usize| -> f64 {
-                pinv[(i, i)] + pinv[(j, j)] - 2.0 * pinv[(i, j)]
-            };
-            (t, pdiag, Box::new(reff), rank)
-        }
-    };
-    // The minimum-norm solution is already zero-sum per component; the
-    // sparse one is grounded: centre it (only valid connected, which the
-    // pivot check ensured).
-    if let Some(r) = ref_local {
-        let tr = t[r];
-        t.iter_mut().for_each(|x| *x -= tr);
-    } else if chol_used(m, dense_max, rank) {
-        let mean = t.iter().sum::<f64>() / m as f64;
-        t.iter_mut().for_each(|x| *x -= mean);
-    }
-    let wrss: f64 = idx
-        .iter()
-        .zip(&edges)
-        .map(|(&k, e)| e.w * (t[e.a] - t[e.b] - meas[k].d).powi(2))
-        .sum();
-    let dof = edges.len().saturating_sub(rank);
-    let s2 = if dof > 0 { wrss / dof as f64 } else { 1.0 };
-    let sigmas = (0..m)
-        .map(|i| match ref_local {
-            Some(r) if r == i => 0.0,
-            Some(r) => (reff(i, r).max(0.0) * s2).sqrt(),
-            None => (pdiag[i].max(0.0) * s2).sqrt(),
-        })
-        .collect();
+    centre(&mut t, ref_local, chol_used(m, dense_max, rank));
+    let (s2, dof) = residual_variance(&t, &idx, &edges, meas, rank);
+    let sigmas = offset_sigmas(m, ref_local, &pdiag, &*reff, s2);
     let leverage = idx
         .iter()
         .zip(&edges)
@@ -224,6 +116,213 @@ pub fn solve_group(
     })
 }
 
+/// What the standard errors need from L^+ (its diagonal, and the effective
+/// resistance of each edge), with the solution `L^+ b` and the numerical
+/// rank of `L`.
+struct PseudoInverse {
+    t: Vec<f64>,
+    pdiag: Vec<f64>,
+    reff: Resistance,
+    rank: usize,
+}
+
+/// Local index of every node up to the largest member, `usize::MAX` for a
+/// node outside the group, so that edges can be renumbered in one lookup.
+fn local_index(members: &[usize]) -> Vec<usize> {
+    let nmax = members.last().map_or(0, |&x| x + 1);
+    let mut local = vec![usize::MAX; nmax];
+    for (i, &u) in members.iter().enumerate() {
+        local[u] = i;
+    }
+    local
+}
+
+/// Whether node `u` is a member, for nodes beyond the largest member too.
+#[inline]
+fn inside(local: &[usize], u: usize) -> bool {
+    u < local.len() && local[u] != usize::MAX
+}
+
+/// The measurements with both ends in the group: their indices into
+/// `meas`, and the same in that order as edges between local indices.
+fn group_edges(local: &[usize], meas: &[PairMeasurement]) -> (Vec<usize>, Vec<Edge>) {
+    let idx: Vec<usize> = (0..meas.len())
+        .filter(|&k| inside(local, meas[k].a) && inside(local, meas[k].b))
+        .collect();
+    let edges: Vec<Edge> = idx
+        .iter()
+        .map(|&k| Edge {
+            a: local[meas[k].a],
+            b: local[meas[k].b],
+            w: meas[k].w,
+        })
+        .collect();
+    (idx, edges)
+}
+
+/// The right-hand side `b` of the normal equations `L t = b`: per local
+/// node the weighted differences it starts minus those it ends.
+fn normal_rhs(m: usize, local: &[usize], idx: &[usize], meas: &[PairMeasurement]) -> Vec<f64> {
+    let mut b = vec![0.0; m];
+    for &k in idx {
+        let e = &meas[k];
+        b[local[e.a]] += e.w * e.d;
+        b[local[e.b]] -= e.w * e.d;
+    }
+    b
+}
+
+/// The sparse grounded factor and its ground (the reference, else node 0)
+/// for a group above `dense_max`; `None` for the dense path, also when a
+/// pivot vanishes.
+fn grounded_factor(
+    m: usize,
+    edges: &[Edge],
+    ref_local: Option<usize>,
+    dense_max: usize,
+) -> Option<(usize, linalg::SparseLdl)> {
+    if m > dense_max && m > 1 {
+        let g = ref_local.unwrap_or(0);
+        graph::grounded_ldl(m, edges, g).map(|f| (g, f))
+    } else {
+        None
+    }
+}
+
+/// The large-group path: the grounded solve and, from the selected
+/// inverse, L^+ on the entries the standard errors need.
+fn sparse_pseudo_inverse(m: usize, g: usize, f: &linalg::SparseLdl, b: &[f64]) -> PseudoInverse {
+    // Reduced index of node i: i below the ground, i - 1 above.
+    let red = move |i: usize| {
+        if i < g {
+            Some(i)
+        } else if i == g {
+            None
+        } else {
+            Some(i - 1)
+        }
+    };
+    let rb: Vec<f64> = (0..m).filter(|&i| i != g).map(|i| b[i]).collect();
+    let x = f.solve(&rb);
+    let t: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| x[r])).collect();
+    // X0 = the grounded inverse padded by zeros at the ground, known
+    // on the factor's pattern (its diagonal and every edge) by the
+    // selected inversion; L^+ = P X0 P with P = I - 1 1^T / m, whose
+    // diagonal needs X0's row sums X0 1 (one more solve) too.
+    let z = f.selected_inverse();
+    let ones = vec![1.0; m - 1];
+    let r1 = f.solve(&ones);
+    let x0_row: Vec<f64> = (0..m).map(|i| red(i).map_or(0.0, |r| r1[r])).collect();
+    let tot: f64 = x0_row.iter().sum();
+    let mf = m as f64;
+    let pdiag = (0..m)
+        .map(|i| {
+            let x0 = red(i).map_or(0.0, |r| z.diag(r));
+            x0 - 2.0 * x0_row[i] / mf + tot / (mf * mf)
+        })
+        .collect();
+    let reff = move |i: usize, j: usize| -> f64 {
+        // (e_i - e_j)^T X0 (e_i - e_j), grounding-invariant; the
+        // pair is an edge or involves the ground, so every entry is
+        // on the pattern.
+        match (red(i), red(j)) {
+            (None, None) => 0.0,
+            (Some(a), None) | (None, Some(a)) => z.diag(a),
+            (Some(a), Some(c)) => {
+                let x = z.get(a, c).expect("an edge is on the factor's pattern");
+                z.diag(a) + z.diag(c) - 2.0 * x
+            }
+        }
+    };
+    PseudoInverse {
+        t,
+        pdiag,
+        reff: Box::new(reff),
+        rank: m - 1,
+    }
+}
+
+/// The small-group (and fallback) path: the whole L^+ from the dense
+/// eigen-decomposition, rank-revealing, so a disconnected set gets the
+/// minimum-norm solution.
+fn dense_pseudo_inverse(m: usize, edges: &[Edge], b: &[f64]) -> Result<PseudoInverse, SolveError> {
+    let nodes: Vec<usize> = (0..m).collect();
+    let l = graph::laplacian(&nodes, edges, &|_| true);
+    let (vals, u) = linalg::sym_eigen(&l).ok_or(SolveError::NoConvergence)?;
+    let lmax = vals.iter().cloned().fold(0.0, f64::max);
+    let tol = (m.max(1) as f64) * f64::EPSILON * lmax.max(f64::MIN_POSITIVE) * 16.0;
+    let keep: Vec<usize> = (0..m).filter(|&k| vals[k] > tol).collect();
+    let pinv = Mat::from_fn(m, m, |i, j| {
+        keep.iter().map(|&k| u[(i, k)] * u[(j, k)] / vals[k]).sum()
+    });
+    let t: Vec<f64> = (0..m)
+        .map(|i| (0..m).map(|j| pinv[(i, j)] * b[j]).sum())
+        .collect();
+    let pdiag = (0..m).map(|i| pinv[(i, i)]).collect();
+    let rank = keep.len();
+    let reff =
+        move |i: usize, j: usize| -> f64 { pinv[(i, i)] + pinv[(j, j)] - 2.0 * pinv[(i, j)] };
+    Ok(PseudoInverse {
+        t,
+        pdiag,
+        reff: Box::new(reff),
+        rank,
+    })
+}
+
+/// Pins the offsets to the reference, or centres a grounded solution.
+fn centre(t: &mut [f64], ref_local: Option<usize>, grounded: bool) {
+    // The minimum-norm solution is already zero-sum per component; the
+    // sparse one is grounded: centre it (only valid connected, which the
+    // pivot check ensured).
+    if let Some(r) = ref_local {
+        let tr = t[r];
+        t.iter_mut().for_each(|x| *x -= tr);
+    } else if grounded {
+        let mean = t.iter().sum::<f64>() / t.len() as f64;
+        t.iter_mut().for_each(|x| *x -= mean);
+    }
+}
+
+/// The residual variance `s2` that scales the standard errors (1 without
+/// degrees of freedom), and the degrees of freedom.
+fn residual_variance(
+    t: &[f64],
+    idx: &[usize],
+    edges: &[Edge],
+    meas: &[PairMeasurement],
+    rank: usize,
+) -> (f64, usize) {
+    let wrss: f64 = idx
+        .iter()
+        .zip(edges)
+        .map(|(&k, e)| e.w * (t[e.a] - t[e.b] - meas[k].d).powi(2))
+        .sum();
+    let dof = edges.len().saturating_sub(rank);
+    let s2 = if dof > 0 { wrss / dof as f64 } else { 1.0 };
+    (s2, dof)
+}
+
+/// Standard error of each offset: of its difference to the reference, or
+/// under the zero-sum constraint.
+fn offset_sigmas(
+    m: usize,
+    ref_local: Option<usize>,
+    pdiag: &[f64],
+    reff: &dyn Fn(usize, usize) -> f64,
+    s2: f64,
+) -> Vec<f64> {
+    (0..m)
+        .map(|i| match ref_local {
+            Some(r) if r == i => 0.0,
+            Some(r) => (reff(i, r).max(0.0) * s2).sqrt(),
+            None => (pdiag[i].max(0.0) * s2).sqrt(),
+        })
+        .collect()
+}
+
+/// Whether the sparse grounded factor served a group, which leaves its
+/// solution grounded rather than zero-sum.
 fn chol_used(m: usize, dense_max: usize, rank: usize) -> bool {
     m > dense_max && m > 1 && rank + 1 == m
 }

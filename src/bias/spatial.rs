@@ -7,10 +7,11 @@
 //! of being made up). Also the per-cell residual table. Reads the
 //! collector's cells; owns no state.
 
-use super::collect::{Cell, CellMap, HEIGHT, NPAR};
+use super::collect::{Cell, CellMap, CompAcc, HEIGHT, NPAR};
 use super::linalg;
 use crate::model::SensorIdx;
 use faer::Mat;
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -290,124 +291,205 @@ pub(super) fn propagated_sigmas(
     rules: &FitRules,
     tau_s: f64,
 ) -> Option<Vec<[Option<f64>; 4]>> {
-    use nalgebra::{DMatrix, DVector};
     let n = fits.len();
     let np = 4 * n;
     if np == 0 || np > MAX_JOINT_PARAMS {
         return None;
     }
-    // Global parameter index of (sensor, spatial k): k = 0 offset, 1 gain,
-    // 2 azimuth, 3 height (the collector's order, HEIGHT = 3).
-    let gi = |i: usize, k: usize| 4 * i + k;
     let mut kmat = DMatrix::<f64>::zeros(np, np);
     let mut sdiag = DMatrix::<f64>::zeros(np, np);
     for i in 0..n {
         let f = &fits[i];
-        let radial_cols: Vec<usize> = [
-            (0, f.range_offset_m),
-            (1, f.range_gain_ppm),
-            (HEIGHT, f.height_offset_m),
-        ]
-        .iter()
-        .filter(|(_, v)| v.is_some())
-        .map(|(k, _)| *k)
-        .collect();
-        // (component, columns, sigma^2 scale from the fit) per sub-fit.
-        let mut subfits: Vec<(bool, Vec<usize>)> = Vec::new();
-        if !radial_cols.is_empty() {
-            subfits.push((true, radial_cols));
-        }
-        if f.azimuth_bias_rad.is_some() {
-            subfits.push((false, vec![2]));
-        }
-        for (radial, cols) in subfits {
-            let used: Vec<&Cell> = cells[i]
-                .values()
-                .filter(|c| c.n * c.decay_at(t_ns, tau_s) >= rules.min_cell_count)
-                .collect();
+        for (radial, cols) in sub_fits(f) {
+            let used = used_cells(&cells[i], t_ns, rules, tau_s);
             let m = used.len();
             let q = cols.len();
             if m <= q {
                 continue;
             }
-            let mut a = DMatrix::<f64>::zeros(m, q);
-            let mut w = DVector::<f64>::zeros(m);
-            for (r, c) in used.iter().enumerate() {
-                let comp = if radial { &c.radial } else { &c.cross };
-                let x = comp.regressors();
-                for (k, &col) in cols.iter().enumerate() {
-                    a[(r, k)] = x[col];
-                }
-                w[r] = comp.w * c.decay_at(t_ns, tau_s);
-            }
-            let atw = {
-                let mut t = a.transpose();
-                for r in 0..m {
-                    for k in 0..q {
-                        t[(k, r)] *= w[r];
-                    }
-                }
-                t
-            };
+            let (a, atw) = weighted_design(&used, radial, &cols, t_ns, tau_s);
             let Some(ninv) = (&atw * &a).try_inverse() else {
                 continue;
             };
-            // The fit's own covariance: its reported sigmas squared scale
-            // the information matrix's inverse (residual variance).
-            let sig: Vec<f64> = cols
-                .iter()
-                .map(|&col| match col {
-                    0 => f.range_offset_m.map_or(0.0, |v| v.1),
-                    1 => f.range_gain_ppm.map_or(0.0, |v| v.1),
-                    2 => f.azimuth_bias_rad.map_or(0.0, |v| v.1),
-                    _ => f.height_offset_m.map_or(0.0, |v| v.1),
-                })
-                .collect();
-            let s2 = if ninv[(0, 0)] > 0.0 {
-                sig[0] * sig[0] / ninv[(0, 0)]
-            } else {
+            let Some(s2) = fit_variance(f, &cols, &ninv) else {
                 continue;
             };
             let h = &ninv * &atw; // q x m
-            for k1 in 0..q {
-                for k2 in 0..q {
-                    sdiag[(gi(i, cols[k1]), gi(i, cols[k2]))] = s2 * ninv[(k1, k2)];
-                }
-            }
-            // C: the partners' coefficient means per cell.
-            let partners: std::collections::BTreeSet<SensorIdx> = used
-                .iter()
-                .flat_map(|c| {
-                    let comp = if radial { &c.radial } else { &c.cross };
-                    comp.cross.keys().collect::<Vec<_>>()
-                })
-                .collect();
-            for j in partners {
-                let ju = j as usize;
-                if ju >= n || ju == i {
-                    continue;
-                }
-                let mut cj = DMatrix::<f64>::zeros(m, 4);
-                for (r, c) in used.iter().enumerate() {
-                    let comp = if radial { &c.radial } else { &c.cross };
-                    if let (Some(v), true) = (comp.cross.get(j), comp.w > 0.0) {
-                        for k in 0..4 {
-                            cj[(r, k)] = v[k] / comp.w;
-                        }
-                    }
-                }
-                let kij = &h * cj; // q x 4
-                for (k1, &col) in cols.iter().enumerate() {
-                    for k in 0..4 {
-                        kmat[(gi(i, col), gi(ju, k))] += kij[(k1, k)];
-                    }
-                }
-            }
+            set_own_covariance(&mut sdiag, i, &cols, s2, &ninv);
+            add_partner_sensitivities(&mut kmat, i, n, radial, &cols, &used, &h);
         }
     }
     // Parameters nobody estimated stay out: keep their rows/columns as
     // identity so the system stays regular.
     let active: Vec<bool> = (0..np).map(|g| sdiag[(g, g)] > 0.0).collect();
+    let imk = identity_minus_k(&kmat, &active);
+    let cov = propagate(imk, &sdiag)?;
+    Some(joint_sigmas(n, &cov, &active))
+}
+
+/// Global parameter index of (sensor, spatial k): k = 0 offset, 1 gain,
+/// 2 azimuth, 3 height (the collector's order, HEIGHT = 3).
+#[inline]
+fn gi(i: usize, k: usize) -> usize {
+    4 * i + k
+}
+
+/// The least-squares sub-fits a sensor's estimates came from, as
+/// (radial component, columns): the radial one over the columns it
+/// estimated, and the azimuth one.
+fn sub_fits(f: &SpatialFit) -> Vec<(bool, Vec<usize>)> {
+    let radial_cols: Vec<usize> = [
+        (0, f.range_offset_m),
+        (1, f.range_gain_ppm),
+        (HEIGHT, f.height_offset_m),
+    ]
+    .iter()
+    .filter(|(_, v)| v.is_some())
+    .map(|(k, _)| *k)
+    .collect();
+    let mut subfits: Vec<(bool, Vec<usize>)> = Vec::new();
+    if !radial_cols.is_empty() {
+        subfits.push((true, radial_cols));
+    }
+    if f.azimuth_bias_rad.is_some() {
+        subfits.push((false, vec![2]));
+    }
+    subfits
+}
+
+/// The cells the fit used at `t_ns`: those its count threshold kept.
+fn used_cells<'a>(cells: &'a CellMap, t_ns: i64, rules: &FitRules, tau_s: f64) -> Vec<&'a Cell> {
+    cells
+        .values()
+        .filter(|c| c.n * c.decay_at(t_ns, tau_s) >= rules.min_cell_count)
+        .collect()
+}
+
+/// The residual component a sub-fit works on.
+#[inline]
+fn component(c: &Cell, radial: bool) -> &CompAcc {
+    if radial {
+        &c.radial
+    } else {
+        &c.cross
+    }
+}
+
+/// A sub-fit's design `A` (cells x columns) and `A^T W` with the cells'
+/// decayed weights.
+fn weighted_design(
+    used: &[&Cell],
+    radial: bool,
+    cols: &[usize],
+    t_ns: i64,
+    tau_s: f64,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let m = used.len();
+    let q = cols.len();
+    let mut a = DMatrix::<f64>::zeros(m, q);
+    let mut w = DVector::<f64>::zeros(m);
+    for (r, c) in used.iter().enumerate() {
+        let comp = component(c, radial);
+        let x = comp.regressors();
+        for (k, &col) in cols.iter().enumerate() {
+            a[(r, k)] = x[col];
+        }
+        w[r] = comp.w * c.decay_at(t_ns, tau_s);
+    }
+    let atw = {
+        let mut t = a.transpose();
+        for r in 0..m {
+            for k in 0..q {
+                t[(k, r)] *= w[r];
+            }
+        }
+        t
+    };
+    (a, atw)
+}
+
+/// The residual variance behind a sub-fit: the fit's own covariance is its
+/// reported sigmas squared, which scale the information matrix's inverse
+/// `ninv`. `None` when `ninv` cannot carry that scale.
+fn fit_variance(f: &SpatialFit, cols: &[usize], ninv: &DMatrix<f64>) -> Option<f64> {
+    let sig: Vec<f64> = cols
+        .iter()
+        .map(|&col| match col {
+            0 => f.range_offset_m.map_or(0.0, |v| v.1),
+            1 => f.range_gain_ppm.map_or(0.0, |v| v.1),
+            2 => f.azimuth_bias_rad.map_or(0.0, |v| v.1),
+            _ => f.height_offset_m.map_or(0.0, |v| v.1),
+        })
+        .collect();
+    if ninv[(0, 0)] > 0.0 {
+        Some(sig[0] * sig[0] / ninv[(0, 0)])
+    } else {
+        None
+    }
+}
+
+/// Sensor `i`'s block of `diag(S_i)` for the sub-fit's columns.
+fn set_own_covariance(
+    sdiag: &mut DMatrix<f64>,
+    i: usize,
+    cols: &[usize],
+    s2: f64,
+    ninv: &DMatrix<f64>,
+) {
+    let q = cols.len();
+    for k1 in 0..q {
+        for k2 in 0..q {
+            sdiag[(gi(i, cols[k1]), gi(i, cols[k2]))] = s2 * ninv[(k1, k2)];
+        }
+    }
+}
+
+/// Adds `K_ij = H_i C_ij` of the sub-fit (`h` = `H_i`, q x cells) to sensor
+/// `i`'s rows of `K` for every partner `j` in the network.
+fn add_partner_sensitivities(
+    kmat: &mut DMatrix<f64>,
+    i: usize,
+    n: usize,
+    radial: bool,
+    cols: &[usize],
+    used: &[&Cell],
+    h: &DMatrix<f64>,
+) {
+    let m = used.len();
+    // C: the partners' coefficient means per cell.
+    let partners: std::collections::BTreeSet<SensorIdx> = used
+        .iter()
+        .flat_map(|c| {
+            let comp = component(c, radial);
+            comp.cross.keys().collect::<Vec<_>>()
+        })
+        .collect();
+    for j in partners {
+        let ju = j as usize;
+        if ju >= n || ju == i {
+            continue;
+        }
+        let mut cj = DMatrix::<f64>::zeros(m, 4);
+        for (r, c) in used.iter().enumerate() {
+            let comp = component(c, radial);
+            if let (Some(v), true) = (comp.cross.get(j), comp.w > 0.0) {
+                for k in 0..4 {
+                    cj[(r, k)] = v[k] / comp.w;
+                }
+            }
+        }
+        let kij = h * cj; // q x 4
+        for (k1, &col) in cols.iter().enumerate() {
+            for k in 0..4 {
+                kmat[(gi(i, col), gi(ju, k))] += kij[(k1, k)];
+            }
+        }
+    }
+}
+
+/// `I - K` on the active parameters, identity elsewhere.
+fn identity_minus_k(kmat: &DMatrix<f64>, active: &[bool]) -> DMatrix<f64> {
+    let np = active.len();
     let mut imk = DMatrix::<f64>::identity(np, np);
     for r in 0..np {
         for c in 0..np {
@@ -416,10 +498,20 @@ pub(super) fn propagated_sigmas(
             }
         }
     }
+    imk
+}
+
+/// `cov(p) = (I - K)^-1 S (I - K)^-T` from one LU factorisation; `None`
+/// when `I - K` is singular.
+fn propagate(imk: DMatrix<f64>, sdiag: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     let lu = imk.lu();
-    let x = lu.solve(&sdiag)?; // (I-K)^-1 S
-    let cov = lu.solve(&x.transpose())?; // (I-K)^-1 ((I-K)^-1 S)^T
-    let out = (0..n)
+    let x = lu.solve(sdiag)?; // (I-K)^-1 S
+    lu.solve(&x.transpose()) // (I-K)^-1 ((I-K)^-1 S)^T
+}
+
+/// Per sensor the propagated sigma of each parameter it estimated.
+fn joint_sigmas(n: usize, cov: &DMatrix<f64>, active: &[bool]) -> Vec<[Option<f64>; 4]> {
+    (0..n)
         .map(|i| {
             std::array::from_fn(|k| {
                 let g = gi(i, k);
@@ -427,8 +519,7 @@ pub(super) fn propagated_sigmas(
                 (active[g] && v.is_finite() && v > 0.0).then(|| v.sqrt())
             })
         })
-        .collect();
-    Some(out)
+        .collect()
 }
 
 /// One row of `residual_cells.parquet`.

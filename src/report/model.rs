@@ -305,145 +305,118 @@ impl Report {
     /// errors.
     pub fn validate(&self, file: &str) -> Result<(), ReportError> {
         check_format(file, &self.format, REPORT_FORMAT_PREFIX, REPORT_VERSION)?;
-        for w in self.sensors.windows(2) {
-            if w[0].id >= w[1].id {
-                return Err(ReportError::invalid(
-                    file,
-                    format!(
-                        "sensors not sorted by id without duplicates: {:?} before {:?}",
-                        w[0].id, w[1].id
-                    ),
-                ));
-            }
-        }
-        let known = |id: &str| {
-            self.sensors
-                .binary_search_by(|s| s.id.as_str().cmp(id))
-                .is_ok()
-        };
+        check_sorted_ids(file, "sensors", &self.sensors, |s| &s.id)?;
         for s in &self.sensors {
-            crate::model::validate_sensor_id(&s.id)
-                .map_err(|e| ReportError::invalid(file, e.to_string()))?;
-            for (e, v, sigma) in s.estimates() {
-                finite_opt(file, format!("sensor {} {}", s.id, e.field()), v)?;
-                finite_opt(file, format!("sensor {} {} sigma", s.id, e.field()), sigma)?;
-                if let Some(sig) = sigma {
-                    if sig < 0.0 {
-                        return Err(ReportError::invalid(
-                            file,
-                            format!("sensor {} {} sigma is negative ({sig})", s.id, e.field()),
-                        ));
-                    }
-                }
-            }
-            finite_opt(file, format!("sensor {} lat_deg", s.id), s.lat_deg)?;
-            finite_opt(file, format!("sensor {} lon_deg", s.id), s.lon_deg)?;
-            finite_opt(file, format!("sensor {} weight", s.id), s.weight)?;
-            if s.weight.is_some_and(|w| w < 0.0) {
-                return Err(ReportError::invalid(
-                    file,
-                    format!("sensor {} weight is negative", s.id),
-                ));
-            }
-            if s.associated_plots > s.plots {
-                return Err(ReportError::invalid(
-                    file,
-                    format!(
-                        "sensor {}: associated_plots {} exceeds plots {}",
-                        s.id, s.associated_plots, s.plots
-                    ),
-                ));
-            }
-            if s.correctable && s.estimates().iter().all(|(_, v, _)| v.is_none()) {
-                return Err(ReportError::invalid(
-                    file,
-                    format!("sensor {} is correctable but has no estimate", s.id),
-                ));
-            }
-            if let Some(g) = &s.group {
-                if !self.groups.iter().any(|x| &x.id == g) {
-                    return Err(ReportError::invalid(
-                        file,
-                        format!("sensor {} names unknown group {g:?}", s.id),
-                    ));
-                }
-            }
+            self.check_sensor(file, s)?;
         }
         for g in &self.groups {
-            finite_opt(
-                file,
-                format!("group {} algebraic_connectivity", g.id),
-                g.algebraic_connectivity,
-            )?;
-            for id in g.sensors.iter().chain(g.weak_links.iter().flatten()) {
-                if !known(id) {
-                    return Err(ReportError::invalid(
-                        file,
-                        format!("group {} names unknown sensor {id:?}", g.id),
-                    ));
-                }
-            }
+            self.check_group(file, g)?;
         }
-        for w in self.groups.windows(2) {
-            if w[0].id >= w[1].id {
-                return Err(ReportError::invalid(
-                    file,
-                    format!(
-                        "groups not sorted by id without duplicates: {:?} before {:?}",
-                        w[0].id, w[1].id
-                    ),
-                ));
-            }
-        }
+        check_sorted_ids(file, "groups", &self.groups, |g| &g.id)?;
         for p in &self.pairs {
-            let what = format!("pair {}-{}", p.a, p.b);
-            if p.a >= p.b {
-                return Err(ReportError::invalid(
-                    file,
-                    format!("{what}: a must sort before b"),
-                ));
-            }
-            for id in [&p.a, &p.b] {
-                if !known(id) {
-                    return Err(ReportError::invalid(
-                        file,
-                        format!("{what} names unknown sensor {id:?}"),
-                    ));
-                }
-            }
-            finite(file, format!("{what} weight"), p.weight)?;
-            if p.weight < 0.0 {
-                return Err(ReportError::invalid(
-                    file,
-                    format!("{what} weight is negative"),
-                ));
-            }
-            finite_opt(
-                file,
-                format!("{what} time_difference_ms"),
-                p.time_difference_ms,
-            )?;
+            self.check_pair(file, p)?;
         }
-        for w in self.pairs.windows(2) {
-            if (&w[0].a, &w[0].b) >= (&w[1].a, &w[1].b) {
-                return Err(ReportError::invalid(
-                    file,
-                    format!(
-                        "pairs not sorted by id without duplicates: {}-{} before {}-{}",
-                        w[0].a, w[0].b, w[1].a, w[1].b
-                    ),
-                ));
-            }
-        }
-        let f = self.tracking.associated_fraction;
-        finite(file, "tracking associated_fraction".to_string(), f)?;
-        if !(0.0..=1.0).contains(&f) {
+        check_pairs_sorted(file, &self.pairs)?;
+        check_tracking(file, &self.tracking)
+    }
+
+    /// Whether a sensor of that id is in the (sorted) sensor list.
+    fn knows_sensor(&self, id: &str) -> bool {
+        self.sensors
+            .binary_search_by(|s| s.id.as_str().cmp(id))
+            .is_ok()
+    }
+
+    /// One sensor: a valid id, sane numbers, counts that fit, and a group
+    /// that exists.
+    fn check_sensor(&self, file: &str, s: &SensorReport) -> Result<(), ReportError> {
+        crate::model::validate_sensor_id(&s.id)
+            .map_err(|e| ReportError::invalid(file, e.to_string()))?;
+        check_estimates(file, s)?;
+        finite_opt(file, format!("sensor {} lat_deg", s.id), s.lat_deg)?;
+        finite_opt(file, format!("sensor {} lon_deg", s.id), s.lon_deg)?;
+        finite_opt(file, format!("sensor {} weight", s.id), s.weight)?;
+        if s.weight.is_some_and(|w| w < 0.0) {
             return Err(ReportError::invalid(
                 file,
-                format!("tracking associated_fraction {f} is not in [0, 1]"),
+                format!("sensor {} weight is negative", s.id),
             ));
         }
+        if s.associated_plots > s.plots {
+            return Err(ReportError::invalid(
+                file,
+                format!(
+                    "sensor {}: associated_plots {} exceeds plots {}",
+                    s.id, s.associated_plots, s.plots
+                ),
+            ));
+        }
+        if s.correctable && s.estimates().iter().all(|(_, v, _)| v.is_none()) {
+            return Err(ReportError::invalid(
+                file,
+                format!("sensor {} is correctable but has no estimate", s.id),
+            ));
+        }
+        if let Some(g) = &s.group {
+            if !self.groups.iter().any(|x| &x.id == g) {
+                return Err(ReportError::invalid(
+                    file,
+                    format!("sensor {} names unknown group {g:?}", s.id),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// One group: a finite connectivity, and only known sensors in it and
+    /// its weak links.
+    fn check_group(&self, file: &str, g: &GroupReport) -> Result<(), ReportError> {
+        finite_opt(
+            file,
+            format!("group {} algebraic_connectivity", g.id),
+            g.algebraic_connectivity,
+        )?;
+        for id in g.sensors.iter().chain(g.weak_links.iter().flatten()) {
+            if !self.knows_sensor(id) {
+                return Err(ReportError::invalid(
+                    file,
+                    format!("group {} names unknown sensor {id:?}", g.id),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// One pair: ordered known ends, a finite non-negative weight and a
+    /// finite time difference.
+    fn check_pair(&self, file: &str, p: &PairReport) -> Result<(), ReportError> {
+        let what = format!("pair {}-{}", p.a, p.b);
+        if p.a >= p.b {
+            return Err(ReportError::invalid(
+                file,
+                format!("{what}: a must sort before b"),
+            ));
+        }
+        for id in [&p.a, &p.b] {
+            if !self.knows_sensor(id) {
+                return Err(ReportError::invalid(
+                    file,
+                    format!("{what} names unknown sensor {id:?}"),
+                ));
+            }
+        }
+        finite(file, format!("{what} weight"), p.weight)?;
+        if p.weight < 0.0 {
+            return Err(ReportError::invalid(
+                file,
+                format!("{what} weight is negative"),
+            ));
+        }
+        finite_opt(
+            file,
+            format!("{what} time_difference_ms"),
+            p.time_difference_ms,
+        )
     }
 
     /// The canonical bytes of report.json: pretty-printed serde_json with a
@@ -479,6 +452,75 @@ impl Report {
             .ok()
             .map(|i| &self.sensors[i])
     }
+}
+
+/// A sensor's estimates and their sigmas: finite, sigmas not negative.
+fn check_estimates(file: &str, s: &SensorReport) -> Result<(), ReportError> {
+    for (e, v, sigma) in s.estimates() {
+        finite_opt(file, format!("sensor {} {}", s.id, e.field()), v)?;
+        finite_opt(file, format!("sensor {} {} sigma", s.id, e.field()), sigma)?;
+        if let Some(sig) = sigma {
+            if sig < 0.0 {
+                return Err(ReportError::invalid(
+                    file,
+                    format!("sensor {} {} sigma is negative ({sig})", s.id, e.field()),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The order CONTRACT section 4 promises for sensors and groups: by id,
+/// without duplicates (`kind` names the list in the error).
+fn check_sorted_ids<T>(
+    file: &str,
+    kind: &str,
+    items: &[T],
+    id: impl Fn(&T) -> &String,
+) -> Result<(), ReportError> {
+    for w in items.windows(2) {
+        if id(&w[0]) >= id(&w[1]) {
+            return Err(ReportError::invalid(
+                file,
+                format!(
+                    "{kind} not sorted by id without duplicates: {:?} before {:?}",
+                    id(&w[0]),
+                    id(&w[1])
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Pairs are sorted by (a, b) without duplicates.
+fn check_pairs_sorted(file: &str, pairs: &[PairReport]) -> Result<(), ReportError> {
+    for w in pairs.windows(2) {
+        if (&w[0].a, &w[0].b) >= (&w[1].a, &w[1].b) {
+            return Err(ReportError::invalid(
+                file,
+                format!(
+                    "pairs not sorted by id without duplicates: {}-{} before {}-{}",
+                    w[0].a, w[0].b, w[1].a, w[1].b
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The tracking summary's associated fraction is a finite fraction.
+fn check_tracking(file: &str, tracking: &TrackingReport) -> Result<(), ReportError> {
+    let f = tracking.associated_fraction;
+    finite(file, "tracking associated_fraction".to_string(), f)?;
+    if !(0.0..=1.0).contains(&f) {
+        return Err(ReportError::invalid(
+            file,
+            format!("tracking associated_fraction {f} is not in [0, 1]"),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
