@@ -186,6 +186,7 @@ fn bench_observe(c: &mut Criterion) {
                 track_xy: pred,
                 velocity: [150.0, 120.0],
                 dxy_dheight: [0.0, 0.0],
+                dxy_height_sigma: [0.0; 2],
                 maneuvering: false,
                 confirmed: true,
                 reported: Default::default(),

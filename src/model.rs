@@ -337,6 +337,14 @@ pub struct Observation {
     /// Lets the bias control keep a Mode C height error out of the range
     /// estimates.
     pub dxy_dheight: [f64; 2],
+    /// How the plot's plane position moves for one standard deviation of a
+    /// height the track does not know from a measurement (m, system plane):
+    /// the default cruise height's sigma times the projection's derivative;
+    /// zero when the height is barometric. Such an error is common to the
+    /// track's plots and moves every sensor's plot of the same target, so
+    /// the bias control counts it as systematic per track, not as noise
+    /// that averages out over the track's plots.
+    pub dxy_height_sigma: [f64; 2],
     /// The IMM says the target is turning or accelerating: keep it out of
     /// the time statistics.
     pub maneuvering: bool,

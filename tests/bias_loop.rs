@@ -295,6 +295,7 @@ fn run_with(
             track_xy: pred,
             velocity: tgt.v,
             dxy_dheight: [0.0, 0.0],
+            dxy_height_sigma: [0.0; 2],
             maneuvering: false,
             confirmed: true,
             reported: Default::default(),

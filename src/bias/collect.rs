@@ -30,10 +30,17 @@ pub(super) const NSPATIAL: usize = 4;
 pub(super) const HEIGHT: usize = 3;
 /// Index of (minus) the clock offset.
 pub(super) const TIME: usize = 4;
+/// Layout of the per (track, sensor) time filter: the along-track time
+/// deviation, the coefficients of the spatial parameters, the along-track
+/// shift of one sigma of an unknown height (s).
+const TH: usize = 1 + NSPATIAL;
+const TN: usize = TH + 1;
 /// Layout of the per (track, sensor) deviation filter: deviation (2), the
-/// coefficient vectors (2 each), the covariance (3).
+/// coefficient vectors (2 each), the covariance (3), the plane shift of one
+/// sigma of an unknown height (2).
 const ZCOV: usize = 2 + 2 * NPAR;
-const ZN: usize = ZCOV + 3;
+const ZH: usize = ZCOV + 3;
+const ZN: usize = ZH + 2;
 
 /// A sensor's correction as the parameter vector of the coefficients.
 pub(super) fn param_vector(
@@ -112,13 +119,13 @@ impl Default for CollectRules {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct SensorTrackState {
     /// Sample-count low-pass of `[z(2), u_r(2), 1e-6 r u_r(2), r u_c(2),
-    /// dxy/dh(2), v(2), cov_xx, cov_xy, cov_yy]`
+    /// dxy/dh(2), v(2), cov_xx, cov_xy, cov_yy, height sigma shift(2)]`
     /// where z = predicted - plot with the applied correction added back.
     pub z: LowPass<ZN>,
-    /// Information-weighted low-pass of `[dt_raw, a_dr, a_gain, a_az, a_h]`:
-    /// the along-track time deviation and the coefficients that map spatial
-    /// corrections into it.
-    pub dt: LowPass<{ 1 + NSPATIAL }>,
+    /// Information-weighted low-pass of `[dt_raw, a_dr, a_gain, a_az, a_h,
+    /// dt_height_sigma]`: the along-track time deviation, the coefficients
+    /// that map spatial corrections into it, and an unknown height's shift.
+    pub dt: LowPass<TN>,
     /// Track-specific residual after the corrections in force (plot minus
     /// the other sensors' mean, radial and cross-range, m), and the
     /// per-sample noise variance of each component (m^2): the residual's
@@ -750,7 +757,7 @@ impl Collector {
 /// filtered state).
 type Partner = (SensorIdx, f64, [f64; ZN]);
 /// A partner's time state: (sensor, decayed weight, filtered state).
-type TimePartner = (SensorIdx, f64, [f64; 1 + NSPATIAL]);
+type TimePartner = (SensorIdx, f64, [f64; TN]);
 
 /// One plot's directions in the plane, its bias coefficients and its
 /// correction-invariant deviation: worked out once, read by both the
@@ -849,6 +856,8 @@ fn invariant_deviation(
 struct OwnFiltered {
     z: [f64; 2],
     coefs: [[f64; 2]; NPAR],
+    /// Plane shift of one sigma of the track's unknown height.
+    h_sigma: [f64; 2],
     n: f64,
 }
 
@@ -865,12 +874,15 @@ impl OwnFiltered {
         zs[ZCOV] = o.cov[0];
         zs[ZCOV + 1] = 0.5 * (o.cov[1] + o.cov[2]);
         zs[ZCOV + 2] = o.cov[3];
+        zs[ZH] = o.dxy_height_sigma[0];
+        zs[ZH + 1] = o.dxy_height_sigma[1];
         st.z.add(o.time_ns, &zs, 1.0, tau_s);
         st.phi = geo.phi;
         let own_z = st.z.x;
         OwnFiltered {
             z: [own_z[0], own_z[1]],
             coefs: std::array::from_fn(|k| [own_z[2 + 2 * k], own_z[3 + 2 * k]]),
+            h_sigma: [own_z[ZH], own_z[ZH + 1]],
             n: st.z.g,
         }
     }
@@ -1028,6 +1040,7 @@ fn component_sample(
         let cj = filtered_cov(x);
         var += f * f * quad(&cj, u) / g.max(1.0);
     }
+    var += height_variance(u, partners, gsum, ctx.filt.h_sigma);
     let w = 1.0 / (var * (2.0 * own_n - 1.0).max(1.0));
     cs.w = w;
     cs.y = w * dot2(u, y_raw);
@@ -1045,6 +1058,26 @@ fn component_sample(
         }
         cs.cross.push((*j, c));
     }
+}
+
+/// The variance of one residual component that an unknown height leaves
+/// in it: one height error moves the own plot and every partner's, each
+/// along its own radial, so the residual (partners' mean minus own) moves
+/// by the difference of those shifts, the same for every plot of the
+/// track. It is systematic, so it is not divided by the sample count: a
+/// track whose height nobody measured says little about range, and what it
+/// says about the cross-range direction is kept where the shifts cancel.
+/// Zero (exactly: outputs do not move) when the height is known.
+#[inline]
+fn height_variance(u: [f64; 2], partners: &[Partner], gsum: f64, own: [f64; 2]) -> f64 {
+    let mut e = [-own[0], -own[1]];
+    for (_, g, x) in partners {
+        let f = g / gsum;
+        e[0] += f * x[ZH];
+        e[1] += f * x[ZH + 1];
+    }
+    let d = dot2(u, e);
+    d * d
 }
 
 /// The partners' current estimates put back into the residual, so the
@@ -1094,7 +1127,7 @@ fn time_step(
         return false;
     };
     let (s, t) = (ctx.o.sensor, ctx.o.time_ns);
-    let sample = time_sample(ctx.o.velocity, &ctx.geo);
+    let sample = time_sample(ctx.o.velocity, &ctx.geo, ctx.o.dxy_height_sigma);
     let (own_dt, own_dt_g) = {
         let st = &mut track.sensors.states[ctx.own];
         st.dt.add(t, &sample, w, ctx.rules.tau_track_s);
@@ -1140,13 +1173,14 @@ fn time_weight(o: &Observation, ur: [f64; 2], rules: &CollectRules) -> Option<f6
 /// spatial corrections into it, kept apart so the time statistics stay
 /// correction-invariant too.
 #[inline]
-fn time_sample(v: [f64; 2], geo: &PlotFrame) -> [f64; 1 + NSPATIAL] {
+fn time_sample(v: [f64; 2], geo: &PlotFrame, h_sigma: [f64; 2]) -> [f64; TN] {
     let v2 = dot2(v, v);
     let dt_raw = dot2(geo.z, v) / v2;
-    let mut sample = [dt_raw; 1 + NSPATIAL];
+    let mut sample = [dt_raw; TN];
     for k in 0..NSPATIAL {
         sample[1 + k] = dot2(geo.coefs[k], v) / v2;
     }
+    sample[TH] = dot2(h_sigma, v) / v2;
     sample
 }
 
@@ -1177,15 +1211,18 @@ impl PairSample {
     #[inline]
     fn new(
         own_is_lo: bool,
-        own_dt: &[f64; 1 + NSPATIAL],
+        own_dt: &[f64; TN],
         g_own: f64,
-        xj: &[f64; 1 + NSPATIAL],
+        xj: &[f64; TN],
         gj: f64,
         own_n: f64,
     ) -> Self {
         // Variance of the difference of the two filtered values, spread
-        // over the ~2 n correlated samples.
-        let wp = 1.0 / ((1.0 / g_own + 1.0 / gj) * (2.0 * own_n - 1.0).max(1.0));
+        // over the ~2 n correlated samples; an unknown height's shift is
+        // common to the track's samples (`height_variance`), zero when the
+        // height is known.
+        let eh = own_dt[TH] - xj[TH];
+        let wp = 1.0 / ((1.0 / g_own + 1.0 / gj + eh * eh) * (2.0 * own_n - 1.0).max(1.0));
         let a_own: [f64; NSPATIAL] = std::array::from_fn(|k| own_dt[1 + k]);
         let a_j: [f64; NSPATIAL] = std::array::from_fn(|k| xj[1 + k]);
         let (d, a_lo, a_hi) = if own_is_lo {
@@ -1234,6 +1271,7 @@ mod tests {
             track_xy: pred,
             velocity: [200.0, 0.0],
             dxy_dheight: [0.0, 0.0],
+            dxy_height_sigma: [0.0; 2],
             maneuvering: false,
             confirmed: true,
             reported: Default::default(),
@@ -1360,5 +1398,40 @@ mod tests {
         assert_eq!(c.counts[0].tentative, 1);
         assert_eq!(c.unknown_sensor, 1);
         assert!(c.tracks.is_empty());
+    }
+
+    /// The long memory's summed weights (radial, cross) of sensor 0 after
+    /// 20 scans of two sensors seeing track 7 along different radials, each
+    /// plot shifted by one sigma of an unknown height along its radial
+    /// (`shift` m).
+    fn weights_with_height_shift(shift: f64) -> (f64, f64) {
+        let mut c = Collector::new(2, rules(), 300.0, 3600.0);
+        let p = vec![[0.0; NPAR]; 2];
+        for k in 0..20 {
+            for (s, az) in [(0, 30.0f64), (1, 120.0)] {
+                let mut o = obs(s, 4.0 * k as f64 + s as f64, 50_000.0, az, [5.0, -3.0]);
+                let a = az.to_radians();
+                o.dxy_height_sigma = [shift * a.sin(), shift * a.cos()];
+                c.observe(&o, &PlotCorrection::NONE, &p);
+            }
+        }
+        c.long.cells[0].values().fold((0.0, 0.0), |(r, x), cell| {
+            (r + cell.radial.w, x + cell.cross.w)
+        })
+    }
+
+    /// A height nobody measured moves both sensors' plots of a track by
+    /// the same height error: the range information it leaves is that of
+    /// its sigma (480 m here), not of the plots' noise.
+    #[test]
+    fn an_unknown_height_is_systematic_per_track() {
+        let (r0, c0) = weights_with_height_shift(0.0);
+        let (r1, c1) = weights_with_height_shift(480.0);
+        assert!(r0 > 0.0 && c0 > 0.0);
+        assert!(r1 < 1e-2 * r0, "radial {r1} vs {r0}");
+        assert!(
+            c1 < 1e-2 * c0,
+            "cross {c1} vs {c0}: the partner's radial is this cross"
+        );
     }
 }

@@ -36,6 +36,40 @@ pub struct TrackSample {
     pub vy_mps: f64,
     pub mode_turn: f64,
     pub confirmed: bool,
+    /// The track's height, its sigma and its source (`alt_source`).
+    pub alt_m: Option<f64>,
+    pub alt_sigma_m: Option<f64>,
+    pub alt_source: HeightSourceTag,
+}
+
+/// A track height's source as the tracks table names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum HeightSourceTag {
+    None,
+    Geometric,
+    Radar3d,
+    ModeC,
+}
+
+impl HeightSourceTag {
+    fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "none" => HeightSourceTag::None,
+            "geometric" => HeightSourceTag::Geometric,
+            "radar_3d" => HeightSourceTag::Radar3d,
+            "mode_c" => HeightSourceTag::ModeC,
+            _ => return None,
+        })
+    }
+
+    pub fn label(self) -> &'static str {
+        match self {
+            HeightSourceTag::None => "none",
+            HeightSourceTag::Geometric => "geometric",
+            HeightSourceTag::Radar3d => "radar_3d",
+            HeightSourceTag::ModeC => "mode_c",
+        }
+    }
 }
 
 /// Truth samples grouped by target id, each sorted by time.
@@ -85,7 +119,16 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
         let (lat, lon) = (b.col(tracks::LAT_DEG)?, b.col(tracks::LON_DEG)?);
         let (vx, vy) = (b.col(tracks::VX_MPS)?, b.col(tracks::VY_MPS)?);
         let turn = b.col(tracks::MODE_TURN)?;
+        let (alt, alt_sigma) = (b.col(tracks::ALT_M)?, b.col(tracks::ALT_SIGMA_M)?);
+        let source = b.col(tracks::ALT_SOURCE)?;
         for i in 0..b.rows() {
+            let tag = source.str(i)?;
+            let alt_source = HeightSourceTag::parse(tag).ok_or_else(|| {
+                FileError::parquet(
+                    b.file,
+                    format!("row {}: unknown alt_source {tag:?}", b.first_row + i),
+                )
+            })?;
             out.entry(id.u64(i)?).or_default().push(TrackSample {
                 time_ns: t.time_ns(i)?,
                 lat_deg: lat.f64(i)?,
@@ -94,6 +137,9 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
                 vy_mps: vy.f64(i)?,
                 mode_turn: turn.f64(i)?,
                 confirmed: confirmed.value(i),
+                alt_m: alt.opt_f64(i)?,
+                alt_sigma_m: alt_sigma.opt_f64(i)?,
+                alt_source,
             });
         }
         Ok::<(), EvalError>(())

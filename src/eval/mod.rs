@@ -119,6 +119,20 @@ pub struct TargetBreakdown {
     pub plot_noise_rms_m: Option<f64>,
 }
 
+/// Track heights of one source against the truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeightErrors {
+    pub updates: usize,
+    /// RMS of track height minus true height (m).
+    pub rmse_m: f64,
+    /// Mean of track minus true height (m): a Mode C height carries the
+    /// pressure field's offset.
+    pub mean_error_m: f64,
+    /// RMS of the error over the track's own height sigma: about 1 when
+    /// the sigma is honest.
+    pub normalised_rms: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Maneuvers {
     pub onsets: usize,
@@ -151,6 +165,11 @@ pub struct EvalReport {
     pub false_confirmed_fraction: f64,
     pub continuity: Continuity,
     pub maneuvers: Maneuvers,
+    /// Track heights against the true height by the height's source
+    /// (`mode_c`, `radar_3d`, `geometric`; a source no update had is
+    /// absent), over the same updates as the position RMSE.
+    #[serde(default)]
+    pub height: BTreeMap<String, HeightErrors>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub per_target: Option<Vec<TargetBreakdown>>,
     /// With the per-target breakdown: the false tracks.
@@ -275,6 +294,21 @@ pub fn evaluate(
         velocity_rmse_mps: rms(acc.errors.vel_sq, acc.errors.vel_n),
         assigned_updates: n_upd,
         gospa: acc.gospa.means(config.cutoff_m, acc.epochs),
+        height: acc
+            .errors
+            .height
+            .iter()
+            .map(|(tag, &(sum, sq, zsq, n))| {
+                let nf = n as f64;
+                let errors = HeightErrors {
+                    updates: n,
+                    rmse_m: (sq / nf).sqrt(),
+                    mean_error_m: sum / nf,
+                    normalised_rms: (zsq / nf).sqrt(),
+                };
+                (tag.label().to_string(), errors)
+            })
+            .collect(),
         completeness: ratio_or_zero(acc.counts.truth_assigned, acc.counts.truth_epochs),
         false_track_fraction: ratio_or_zero(acc.counts.track_unassigned, acc.counts.track_epochs),
         false_tracks,
@@ -420,6 +454,8 @@ struct UpdateErrors {
     noise_n: usize,
     vel_sq: f64,
     vel_n: usize,
+    /// Height source -> (error sum, error sq, normalised sq, updates).
+    height: BTreeMap<load::HeightSourceTag, (f64, f64, f64, usize)>,
     /// Target -> (position sq, noise sq, updates).
     per_target: BTreeMap<u32, (f64, f64, usize)>,
 }
@@ -442,6 +478,15 @@ impl UpdateErrors {
             self.noise_sq += n * n;
             self.noise_n += 1;
             e.1 += n * n;
+        }
+        if let (Some(h), Some(tr)) = (ts.alt_m, truth_at(target_truth, ts.time_ns)) {
+            let e = h - tr.alt_m;
+            let z = ts.alt_sigma_m.filter(|s| *s > 0.0).map_or(0.0, |s| e / s);
+            let acc = self.height.entry(ts.alt_source).or_default();
+            acc.0 += e;
+            acc.1 += e * e;
+            acc.2 += z * z;
+            acc.3 += 1;
         }
         if let Some(plane) = &inp.plane {
             if let Some(tr) = truth_at(target_truth, ts.time_ns) {
@@ -892,6 +937,9 @@ mod tests {
                 vy_mps: 0.0,
                 mode_turn: if s.turning { 0.9 } else { 0.1 },
                 confirmed: true,
+                alt_m: Some(s.alt_m + 80.0),
+                alt_sigma_m: Some(40.0),
+                alt_source: load::HeightSourceTag::Geometric,
             })
             .collect()
     }
@@ -910,6 +958,11 @@ mod tests {
         assert_eq!(r.continuity.id_swaps, 0);
         assert!(r.completeness > 0.98, "{}", r.completeness);
         assert!(r.gospa.mean_m > 90.0 && r.gospa.mean_m < 200.0);
+        // Heights 80 m high with a 40 m sigma, all geometric.
+        let h = &r.height["geometric"];
+        assert_eq!((r.height.len(), h.updates), (1, r.assigned_updates));
+        assert!((h.rmse_m - 80.0).abs() < 1e-9 && (h.mean_error_m - 80.0).abs() < 1e-9);
+        assert!((h.normalised_rms - 2.0).abs() < 1e-9);
     }
 
     #[test]

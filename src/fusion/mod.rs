@@ -49,9 +49,11 @@ struct SystemTrack {
     time_ns: i64,
     est: Estimate<4>,
     /// The last source update's height, `None` when that source track had
-    /// no Mode C.
+    /// no measured height.
     alt_m: Option<f64>,
     alt_rate_mps: Option<f64>,
+    alt_sigma_m: Option<f64>,
+    alt_source: &'static str,
     mode3a: Option<u16>,
     mode_s: Option<u32>,
     /// Time of the last update from each sensor.
@@ -144,6 +146,8 @@ where
                     est: src,
                     alt_m: r.alt_m,
                     alt_rate_mps: r.alt_rate_mps,
+                    alt_sigma_m: r.alt_sigma_m,
+                    alt_source: r.alt_source,
                     mode3a: r.mode3a,
                     mode_s: r.mode_s,
                     last_by_sensor: vec![None; sensors.len()],
@@ -236,6 +240,8 @@ fn fuse_into(t: &mut SystemTrack, r: &TrackRow, src: Estimate<4>, fcfg: &FusionC
     t.time_ns = r.time_ns;
     t.alt_m = r.alt_m;
     t.alt_rate_mps = r.alt_rate_mps;
+    t.alt_sigma_m = r.alt_sigma_m;
+    t.alt_source = r.alt_source;
     t.mode3a = t.mode3a.or(r.mode3a);
     t.mode_s = t.mode_s.or(r.mode_s);
     ok
@@ -259,6 +265,8 @@ fn system_row(
         vy_mps: t.est.x[3],
         alt_m: t.alt_m,
         alt_rate_mps: t.alt_rate_mps,
+        alt_sigma_m: t.alt_sigma_m,
+        alt_source: t.alt_source,
         p_xx: t.est.p[(0, 0)],
         p_xy: t.est.p[(0, 1)],
         p_yy: t.est.p[(1, 1)],

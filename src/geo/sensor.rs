@@ -218,6 +218,32 @@ impl SensorGeometry {
         (p, h)
     }
 
+    /// A 3-D radar's plot (slant range, azimuth, geometric elevation, rad)
+    /// -> the target's height above the ellipsoid, exact through the
+    /// ellipsoid, and d(height)/d(elevation) (m/rad): the height's
+    /// sensitivity to the elevation noise.
+    pub fn height_from_polar(
+        &self,
+        range_m: f64,
+        azimuth_rad: f64,
+        elevation_rad: f64,
+    ) -> (f64, f64) {
+        let (sa, ca) = azimuth_rad.sin_cos();
+        let (se, ce) = elevation_rad.sin_cos();
+        let enu = Vector3::new(range_m * ce * sa, range_m * ce * ca, range_m * se);
+        let d_enu = Vector3::new(-range_m * se * sa, -range_m * se * ca, range_m * ce);
+        let ecef = self.enu.ecef_from_enu(&enu);
+        let p = (ecef.x * ecef.x + ecef.y * ecef.y).sqrt();
+        let (sp, cp, alt) = lat_sc_alt_from_pz(p, ecef.z);
+        let (cl, sl) = if p > 0.0 {
+            (ecef.x / p, ecef.y / p)
+        } else {
+            (1.0, 0.0)
+        };
+        let up = self.enu.rot * Vector3::new(cp * cl, cp * sl, sp);
+        (alt, d_enu.dot(&up))
+    }
+
     /// `polar_from_plane`, plus d(range, azimuth)/d(target_alt_m) at a fixed
     /// plane position (the H column of a height state).
     pub fn polar_from_plane_with_height(
@@ -295,6 +321,29 @@ mod tests {
             0.0f64..2_000.0,
             (-2.5f64..2.5, -2.5f64..2.5),
         )
+    }
+
+    /// The height of a 3-D plot against the independent route: the
+    /// target's geodetic position seen through the sensor's ENU frame.
+    #[test]
+    fn height_from_polar_inverts_the_geometric_elevation() {
+        for &(lat, lon, alt, e, n, h) in &[
+            (50.0, 8.6, 300.0, 80_000.0, 120_000.0, 9_000.0),
+            (-33.0, 151.0, 50.0, -250_000.0, 10_000.0, 12_000.0),
+            (62.0, 25.0, 900.0, 3_000.0, -4_000.0, 1_500.0),
+        ] {
+            let (sg, g) = setup(lat, lon, alt, (0.5, -0.5), e, n, h);
+            let pol = polar_from_enu(&sg.enu.enu_from_geodetic(&g));
+            let (hh, dh) = sg.height_from_polar(pol.range_m, pol.azimuth_rad, pol.elevation_rad);
+            assert!((hh - h).abs() < 1e-6, "{hh} vs {h}");
+            let eps = 1e-7;
+            let (hp, _) =
+                sg.height_from_polar(pol.range_m, pol.azimuth_rad, pol.elevation_rad + eps);
+            let (hm, _) =
+                sg.height_from_polar(pol.range_m, pol.azimuth_rad, pol.elevation_rad - eps);
+            let num = (hp - hm) / (2.0 * eps);
+            assert!((num - dh).abs() < 1e-4 * dh.abs().max(1.0), "{num} vs {dh}");
+        }
     }
 
     proptest! {

@@ -266,6 +266,7 @@ mod tests {
                             track_xy: [0.0; 2],
                             velocity: [0.0; 2],
                             dxy_dheight: [0.0; 2],
+                            dxy_height_sigma: [0.0; 2],
                             maneuvering: false,
                             confirmed: true,
                             reported: ReportedPlot {

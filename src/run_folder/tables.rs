@@ -10,9 +10,13 @@ pub mod tracks {
     pub const Y_M: &str = "y_m";
     pub const VX_MPS: &str = "vx_mps";
     pub const VY_MPS: &str = "vy_mps";
-    /// Null while the track has no Mode C height.
+    /// Null while the track has no measured height.
     pub const ALT_M: &str = "alt_m";
     pub const ALT_RATE_MPS: &str = "alt_rate_mps";
+    /// The height's standard error (m), null with `alt_m`.
+    pub const ALT_SIGMA_M: &str = "alt_sigma_m";
+    /// Where the height comes from: `mode_c`, `radar_3d` or `none`.
+    pub const ALT_SOURCE: &str = "alt_source";
     pub const P_XX: &str = "p_xx";
     pub const P_XY: &str = "p_xy";
     pub const P_YY: &str = "p_yy";

@@ -205,6 +205,21 @@ pub struct AltitudeConfig {
     pub mode_c_sigma_m: f64,
     /// Altitude filter process noise (m^2/s^3). Default 1.0.
     pub q_altitude: f64,
+    /// A 3-D radar's elevation noise (1-sigma, deg): the sensor description
+    /// carries no elevation accuracy. A plot's height from its elevation has
+    /// the sigma this gives at its range. Default 0.2.
+    pub elevation_sigma_deg: f64,
+    /// Height from the slant ranges of two or more 2-D sensors for tracks
+    /// with neither Mode C nor a 3-D radar: on by default.
+    pub geometric: bool,
+    /// The fit's window of recent plots (s, default 90), how often it is
+    /// refitted (s, default 8), the largest height sigma accepted (m,
+    /// default 1000: beyond it the default height's treatment is as good),
+    /// and the climb rate's prior sigma (m/s, default 15).
+    pub geometric_window_s: f64,
+    pub geometric_refit_s: f64,
+    pub geometric_max_sigma_m: f64,
+    pub geometric_climb_sigma_mps: f64,
 }
 
 impl Default for AltitudeConfig {
@@ -214,6 +229,12 @@ impl Default for AltitudeConfig {
             default_altitude_sigma_m: 4000.0,
             mode_c_sigma_m: 30.0,
             q_altitude: 1.0,
+            elevation_sigma_deg: 0.2,
+            geometric: true,
+            geometric_window_s: 90.0,
+            geometric_refit_s: 8.0,
+            geometric_max_sigma_m: 1000.0,
+            geometric_climb_sigma_mps: 15.0,
         }
     }
 }
@@ -364,6 +385,14 @@ impl TrackerConfig {
         )?;
         pos("mode_c_sigma_m", self.altitude.mode_c_sigma_m)?;
         pos("q_altitude", self.altitude.q_altitude)?;
+        pos("elevation_sigma_deg", self.altitude.elevation_sigma_deg)?;
+        pos("geometric_window_s", self.altitude.geometric_window_s)?;
+        pos("geometric_refit_s", self.altitude.geometric_refit_s)?;
+        pos("geometric_max_sigma_m", self.altitude.geometric_max_sigma_m)?;
+        pos(
+            "geometric_climb_sigma_mps",
+            self.altitude.geometric_climb_sigma_mps,
+        )?;
         for (f, v) in [
             ("mode_s_bonus", self.gate.mode_s_bonus),
             ("mode3a_bonus", self.gate.mode3a_bonus),

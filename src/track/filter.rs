@@ -620,14 +620,39 @@ pub(crate) fn gate_distance(pred: &Prediction, m: &Linearized) -> Option<(f64, M
     }
 }
 
-/// Altitude filter on Mode C: state (height, climb rate). A track with no
-/// Mode C yet keeps the configured default and its large uncertainty.
+/// Where a track's height comes from, best first: a barometric Mode C
+/// height, a 3-D radar's elevation, the geometry of several 2-D sensors'
+/// slant ranges (`tracker::height`), or nothing (the default cruise height,
+/// a guess the projection needs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum HeightSource {
+    None,
+    Geometric,
+    Radar3d,
+    ModeC,
+}
+
+impl HeightSource {
+    /// The tracks table's `alt_source` text.
+    pub(crate) fn label(self) -> &'static str {
+        match self {
+            HeightSource::None => "none",
+            HeightSource::Geometric => "geometric",
+            HeightSource::Radar3d => "radar_3d",
+            HeightSource::ModeC => "mode_c",
+        }
+    }
+}
+
+/// Altitude filter: state (height, climb rate), fed by the best height
+/// source the track has (`HeightSource`). A track with no measured height
+/// keeps the configured default and its large uncertainty.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct AltFilter {
     pub x: Vector2<f64>,
     pub p: Matrix2<f64>,
-    /// Whether any Mode C has been seen.
-    pub measured: bool,
+    /// The source of the heights filtered so far.
+    pub source: HeightSource,
 }
 
 impl AltFilter {
@@ -635,13 +660,33 @@ impl AltFilter {
         AltFilter {
             x: Vector2::new(default_m, 0.0),
             p: Matrix2::new(sigma_m * sigma_m, 0.0, 0.0, 1.0),
-            measured: false,
+            source: HeightSource::None,
         }
+    }
+
+    /// A measured height, not the default guess.
+    pub(crate) fn known(&self) -> bool {
+        self.source != HeightSource::None
+    }
+
+    /// A Mode C height, with the barometric error the bias control's
+    /// height nuisance models.
+    pub(crate) fn barometric(&self) -> bool {
+        self.source == HeightSource::ModeC
+    }
+
+    /// A height estimated elsewhere (the geometric fit), replacing the
+    /// state: the fit's window overlaps the earlier fits', so it is not
+    /// fused with them.
+    pub(crate) fn set(&mut self, x: Vector2<f64>, p: Matrix2<f64>, source: HeightSource) {
+        self.x = x;
+        self.p = p;
+        self.source = source;
     }
 
     /// Predicted (height, variance) after `dt` seconds.
     pub(crate) fn predict(&self, dt: f64, q: f64) -> (Vector2<f64>, Matrix2<f64>) {
-        if !self.measured {
+        if !self.known() {
             return (self.x, self.p);
         }
         let dt = dt.max(0.0);
@@ -655,14 +700,26 @@ impl AltFilter {
         (f * self.x, f * self.p * f.transpose() + qm)
     }
 
-    /// Update with one Mode C height; the first one initialises the filter
-    /// (climb rate unknown: 20 m/s sigma).
-    pub(crate) fn update(&mut self, dt: f64, q: f64, height_m: f64, sigma_m: f64) {
+    /// Update with one height of `source`. The first height of a better
+    /// source than the filter's (re)initialises it (climb rate unknown:
+    /// 20 m/s sigma): a barometric height and a geometric one differ by the
+    /// pressure field, so they are not mixed; a worse source is ignored.
+    pub(crate) fn update(
+        &mut self,
+        dt: f64,
+        q: f64,
+        height_m: f64,
+        sigma_m: f64,
+        source: HeightSource,
+    ) {
         let r = sigma_m * sigma_m;
-        if !self.measured {
+        if source < self.source {
+            return;
+        }
+        if source > self.source {
             self.x = Vector2::new(height_m, 0.0);
             self.p = Matrix2::new(r, 0.0, 0.0, 400.0);
-            self.measured = true;
+            self.source = source;
             return;
         }
         let (x, p) = self.predict(dt, q);
@@ -1338,11 +1395,41 @@ mod tests {
     #[test]
     fn altitude_filter_tracks_climb() {
         let mut a = AltFilter::unknown(6000.0, 4000.0);
-        assert!(!a.measured);
+        assert!(!a.known());
         for k in 0..30 {
-            a.update(4.0, 1.0, 3000.0 + 10.0 * 4.0 * k as f64, 30.0);
+            a.update(
+                4.0,
+                1.0,
+                3000.0 + 10.0 * 4.0 * k as f64,
+                30.0,
+                HeightSource::ModeC,
+            );
         }
+        assert!(a.barometric());
         assert!((a.x[0] - (3000.0 + 10.0 * 4.0 * 29.0)).abs() < 30.0);
         assert!((a.x[1] - 10.0).abs() < 3.0);
+    }
+
+    /// A 3-D radar's heights start the filter; the first Mode C replaces
+    /// them (the pressure field separates the two), and later 3-D heights
+    /// leave a barometric track alone.
+    #[test]
+    fn altitude_filter_prefers_mode_c_over_radar_heights() {
+        let mut a = AltFilter::unknown(6000.0, 4000.0);
+        for k in 0..10 {
+            a.update(
+                4.0,
+                1.0,
+                8000.0 + 50.0 * (k % 2) as f64,
+                400.0,
+                HeightSource::Radar3d,
+            );
+        }
+        assert_eq!(a.source, HeightSource::Radar3d);
+        assert!((a.x[0] - 8025.0).abs() < 200.0 && a.p[(0, 0)] < 400.0 * 400.0);
+        a.update(4.0, 1.0, 7900.0, 30.0, HeightSource::ModeC);
+        assert_eq!((a.source, a.x[0]), (HeightSource::ModeC, 7900.0));
+        a.update(4.0, 1.0, 9000.0, 400.0, HeightSource::Radar3d);
+        assert_eq!(a.x[0], 7900.0);
     }
 }

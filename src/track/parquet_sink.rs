@@ -277,9 +277,11 @@ pub(super) fn tracks_schema() -> SchemaRef {
     for n in [tracks::X_M, tracks::Y_M, tracks::VX_MPS, tracks::VY_MPS] {
         f.push(field(n, Float64));
     }
-    // Null while the track has no Mode C height (never the default guess).
+    // Null while the track has no measured height (never the default guess).
     f.push(nullable(tracks::ALT_M, Float64));
     f.push(nullable(tracks::ALT_RATE_MPS, Float64));
+    f.push(nullable(tracks::ALT_SIGMA_M, Float64));
+    f.push(field(tracks::ALT_SOURCE, Utf8));
     for n in [
         tracks::P_XX,
         tracks::P_XY,
@@ -314,6 +316,10 @@ fn encode_tracks(
         f64_col(rows, |r| r.vy_mps),
         opt_f64_col(rows, |r| r.alt_m),
         opt_f64_col(rows, |r| r.alt_rate_mps),
+        opt_f64_col(rows, |r| r.alt_sigma_m),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.alt_source),
+        )),
         f64_col(rows, |r| r.p_xx),
         f64_col(rows, |r| r.p_xy),
         f64_col(rows, |r| r.p_yy),
@@ -650,6 +656,8 @@ mod tests {
                         vy_mps: f[3],
                         alt_m: height.then_some(f[4]),
                         alt_rate_mps: height.then_some(f[5]),
+                        alt_sigma_m: height.then_some(f[13]),
+                        alt_source: if height { "radar_3d" } else { "none" },
                         p_xx: f[6],
                         p_xy: f[7],
                         p_yy: f[8],
@@ -718,6 +726,9 @@ mod tests {
                 t.iter().map(|x| x.alt_m.map_or(1, f64::to_bits)).collect::<Vec<_>>());
             prop_assert_eq!(f64s(&b, "alt_rate_mps"),
                 t.iter().map(|x| x.alt_rate_mps.map_or(1, f64::to_bits)).collect::<Vec<_>>());
+            prop_assert_eq!(f64s(&b, "alt_sigma_m"),
+                t.iter().map(|x| x.alt_sigma_m.map_or(1, f64::to_bits)).collect::<Vec<_>>());
+            prop_assert_eq!(strs(&b, "alt_source"), t.iter().map(|x| x.alt_source.to_string()).collect::<Vec<_>>());
             let cols: [FloatCol<TrackRow>; 13] = [
                 ("x_m", |x| x.x_m), ("y_m", |x| x.y_m), ("vx_mps", |x| x.vx_mps),
                 ("vy_mps", |x| x.vy_mps), ("p_xx", |x| x.p_xx),
@@ -808,7 +819,7 @@ mod tests {
                 let has = |e: Encoding| enc.contains(&e);
                 let dict = has(Encoding::RLE_DICTIONARY);
                 match name.as_str() {
-                    "sensor" | "outcome" | "track_id" | "mode3a" | "mode_s" => {
+                    "sensor" | "outcome" | "track_id" | "mode3a" | "mode_s" | "alt_source" => {
                         assert!(dict, "{file}.{name}: {enc:?}")
                     }
                     "time_ns" => {
@@ -836,7 +847,7 @@ mod tests {
 
     /// What an analyst's tool sees: `time_ns` a UTC nanosecond timestamp in
     /// the Parquet schema itself (not only in the embedded Arrow schema),
-    /// `alt_m` null for a track without a Mode C height, codes as text.
+    /// `alt_m` null for a track without a measured height, codes as text.
     #[test]
     fn analyst_types_and_null_height() {
         use parquet::basic::{LogicalType, TimeUnit as PqUnit};
@@ -850,6 +861,8 @@ mod tests {
             vy_mps: 4.0,
             alt_m: alt,
             alt_rate_mps: alt.map(|_| -2.5),
+            alt_sigma_m: alt.map(|_| 12.0),
+            alt_source: if alt.is_some() { "mode_c" } else { "none" },
             p_xx: 1.0,
             p_xy: 0.0,
             p_yy: 1.0,
@@ -932,9 +945,18 @@ mod tests {
             s(&[Some("3C4A5F"), None, Some("000A0B")])
         );
         let schema = tracks_schema();
-        for n in ["alt_m", "alt_rate_mps", "mode3a", "mode_s"] {
+        for n in ["alt_m", "alt_rate_mps", "alt_sigma_m", "mode3a", "mode_s"] {
             assert!(schema.field_with_name(n).unwrap().is_nullable(), "{n}");
         }
+        assert_eq!(
+            strs(&b, "alt_source"),
+            ["mode_c", "none", "mode_c"].map(str::to_string)
+        );
+        assert_eq!(
+            f64s(&b, "alt_sigma_m")[1],
+            1,
+            "the sigma is null with the height"
+        );
         let b = read(&dir.path().join(ASSOCIATIONS_FILE));
         assert_eq!(times(&b, "time_ns"), [5]);
     }

@@ -47,12 +47,15 @@ pub struct TrackRow {
     pub y_m: f64,
     pub vx_mps: f64,
     pub vy_mps: f64,
-    /// The track's height (m) and climb rate (m/s) from its Mode C filter;
-    /// `None` while the track has had no Mode C height (the filter then
-    /// holds only the configured default cruise height, which is not
-    /// written).
+    /// The track's height (m), climb rate (m/s) and the height's standard
+    /// error (m) from its altitude filter; `None` while the track has had
+    /// no measured height (the filter then holds only the configured
+    /// default cruise height, which is not written).
     pub alt_m: Option<f64>,
     pub alt_rate_mps: Option<f64>,
+    pub alt_sigma_m: Option<f64>,
+    /// The height's source: `mode_c`, `radar_3d` or `none`.
+    pub alt_source: &'static str,
     pub p_xx: f64,
     pub p_xy: f64,
     pub p_yy: f64,

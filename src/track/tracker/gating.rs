@@ -36,6 +36,20 @@ impl Tracker {
         )
     }
 
+    /// A 3-D radar plot's own height (m above the ellipsoid) from its
+    /// elevation at its corrected slant range and azimuth, and the height's
+    /// variance from the configured elevation noise; `None` for a plot
+    /// without elevation.
+    pub(super) fn radar_height(&self, cp: &CorrectedPlot) -> Option<(f64, f64)> {
+        let el = cp.plot.elevation_deg?;
+        let info = &self.geo.sensors[cp.plot.sensor as usize];
+        let (h, dh_del) = info
+            .geom
+            .height_from_polar(cp.range_m, cp.azimuth_rad, el.to_radians());
+        let s = dh_del * self.cfg.altitude.elevation_sigma_deg.to_radians();
+        (h.is_finite() && s.is_finite()).then_some((h, s * s))
+    }
+
     /// `plane_from_polar_with_height` of a plot of `sensor`, memoised.
     pub(super) fn project(
         &self,
@@ -72,16 +86,20 @@ impl Tracker {
                 h,
                 self.cfg.altitude.mode_c_sigma_m * self.cfg.altitude.mode_c_sigma_m,
             ),
-            None => {
-                let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
-                let (x, p) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
-                // A height-less track seen by this sensor alone lives in
-                // that sensor's projection at the default height: the
-                // height error is common to its plots, not noise.
-                let own =
-                    !tr.alt.measured && tr.sensors.len() == 1 && tr.sensors[0].0 == cp.plot.sensor;
-                (x[0], if own { 0.0 } else { p[(0, 0)] })
-            }
+            None => match self.radar_height(cp).filter(|_| !tr.alt.known()) {
+                Some(hv) => hv,
+                None => {
+                    let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
+                    let (x, p) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
+                    // A height-less track seen by this sensor alone lives in
+                    // that sensor's projection at the default height: the
+                    // height error is common to its plots, not noise.
+                    let own = !tr.alt.known()
+                        && tr.sensors.len() == 1
+                        && tr.sensors[0].0 == cp.plot.sensor;
+                    (x[0], if own { 0.0 } else { p[(0, 0)] })
+                }
+            },
         };
         let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
         let xy = Vector2::new(pred.xc[0], pred.xc[1]);

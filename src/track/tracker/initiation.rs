@@ -53,24 +53,45 @@ impl Tracker {
                 return self.emit_untracked(cp, Outcome::GatedOut, Some(d), out);
             }
         }
+        let radar = self.radar_height(cp);
         let cfg = &self.cfg;
         let info = &self.geo.sensors[cp.plot.sensor as usize];
-        let (alt, alt_m, var_h) = match cp.plot.height_m {
-            Some(h) => {
+        let (alt, alt_m, var_h) = match (cp.plot.height_m, radar) {
+            (Some(h), _) => {
                 let mut a = AltFilter::unknown(
                     cfg.altitude.default_altitude_m,
                     cfg.altitude.default_altitude_sigma_m,
                 );
-                a.update(0.0, cfg.altitude.q_altitude, h, cfg.altitude.mode_c_sigma_m);
+                a.update(
+                    0.0,
+                    cfg.altitude.q_altitude,
+                    h,
+                    cfg.altitude.mode_c_sigma_m,
+                    HeightSource::ModeC,
+                );
                 (
                     a,
                     h,
                     cfg.altitude.mode_c_sigma_m * cfg.altitude.mode_c_sigma_m,
                 )
             }
+            (None, Some((h, var))) => {
+                let mut a = AltFilter::unknown(
+                    cfg.altitude.default_altitude_m,
+                    cfg.altitude.default_altitude_sigma_m,
+                );
+                a.update(
+                    0.0,
+                    cfg.altitude.q_altitude,
+                    h,
+                    var.sqrt(),
+                    HeightSource::Radar3d,
+                );
+                (a, h, var)
+            }
             // Projected at the default height; the height uncertainty
             // enters when another sensor's plot is compared (`evaluate`).
-            None => (
+            (None, None) => (
                 AltFilter::unknown(
                     cfg.altitude.default_altitude_m,
                     cfg.altitude.default_altitude_sigma_m,
@@ -138,6 +159,7 @@ impl Tracker {
                 check_ns: CHECK_NEXT_TICK,
                 pending_assoc: Vec::new(),
                 pending_resid: Vec::new(),
+                heights: None,
             },
         );
         self.index_until_rebuild(id, cp.time_ns);

@@ -13,7 +13,9 @@ use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 
 use super::assign::{assign, Edge};
 use super::config::TrackerConfig;
-use super::filter::{gate_distance, AltFilter, Imm, ImmParams, Linearized, Prediction};
+use super::filter::{
+    gate_distance, AltFilter, HeightSource, Imm, ImmParams, Linearized, Prediction,
+};
 use super::grid::Grid;
 use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
 use super::table::IdTable;
@@ -21,6 +23,7 @@ use crate::geo::{local_earth_radius, SensorGeometry, SystemPlane};
 use crate::model::{BiasFeedback, Observation, Plot, ReportedPlot, Sensor, SensorIdx};
 
 mod gating;
+mod height;
 mod identity;
 mod initiation;
 mod lifecycle;
@@ -195,6 +198,9 @@ struct Track {
     /// are written) or deleted (then its plots were clutter).
     pending_assoc: Vec<AssociationRow>,
     pending_resid: Vec<ResidualRow>,
+    /// The 2-D plots of a track without a measured height, once two
+    /// sensors see it (`height`).
+    heights: Option<Box<height::HeightWindow>>,
 }
 
 /// What the once-a-second duplicate check needs of a confirmed track, kept

@@ -83,6 +83,7 @@ impl Tracker {
         };
         let dev = self.plot_deviation(cp, ev, &imm, pred_xy);
         let would_confirm = self.absorb_plot(id, cp, imm, prev_misses);
+        self.absorb_geometric_height(id, cp);
         let (newly_confirmed, confirmed) = self.settle_confirmation(id, cp.time_ns, would_confirm);
         out.feedback
             .observe(&self.bias_observation(id, cp, ev, &dev, confirmed));
@@ -119,19 +120,67 @@ impl Tracker {
         }
     }
 
+    /// A 2-D plot without Mode C of a track whose height nobody measured,
+    /// seen by two or more sensors: into the geometric fit's window, and
+    /// the fit's height into the track when one is accepted.
+    fn absorb_geometric_height(&mut self, id: u64, cp: &CorrectedPlot) {
+        self.expire_geometric_height(id, cp.time_ns);
+        let tr = &self.tracks[&id];
+        let wanted = cp.plot.height_m.is_none()
+            && cp.plot.elevation_deg.is_none()
+            && tr.alt.source <= HeightSource::Geometric
+            && tr.sensors.len() >= 2;
+        if !wanted {
+            if tr.heights.is_some() && tr.alt.source > HeightSource::Geometric {
+                // A measured height came: the window is no longer needed.
+                self.tracks.get_mut(&id).expect("live").heights = None;
+            }
+            return;
+        }
+        if let Some(fit) = self.geometric_height(id, cp) {
+            let tr = self.tracks.get_mut(&id).expect("assigned track is live");
+            tr.alt.set(fit.x, fit.p, HeightSource::Geometric);
+            tr.alt_time_ns = cp.time_ns;
+        }
+    }
+
+    /// A geometric height that no fit has renewed for so long that its
+    /// sigma (the climb rate's uncertainty, extrapolated) exceeds what a
+    /// fit may have: the track is back to the default height.
+    fn expire_geometric_height(&mut self, id: u64, now_ns: i64) {
+        let alt_cfg = &self.cfg.altitude;
+        let tr = self.tracks.get_mut(&id).expect("assigned track is live");
+        if tr.alt.source != HeightSource::Geometric {
+            return;
+        }
+        let adt = (now_ns - tr.alt_time_ns) as f64 * 1e-9;
+        let (_, p) = tr.alt.predict(adt, alt_cfg.q_altitude);
+        if p[(0, 0)] > alt_cfg.geometric_max_sigma_m * alt_cfg.geometric_max_sigma_m {
+            tr.alt =
+                AltFilter::unknown(alt_cfg.default_altitude_m, alt_cfg.default_altitude_sigma_m);
+            tr.alt_time_ns = now_ns;
+        }
+    }
+
     /// Takes the filtered state and the plot's codes, height and sensor
     /// into the track, and books the misses and the hit; whether the track
     /// now meets the confirmation rule (the shadow test comes after, as it
     /// needs the updated state).
     fn absorb_plot(&mut self, id: u64, cp: &CorrectedPlot, imm: Imm, prev_misses: u32) -> bool {
+        let height = match cp.plot.height_m {
+            Some(h) => Some((h, self.cfg.altitude.mode_c_sigma_m, HeightSource::ModeC)),
+            None => self
+                .radar_height(cp)
+                .map(|(h, var)| (h, var.sqrt(), HeightSource::Radar3d)),
+        };
         let cfg = &self.cfg;
         let tr = self.tracks.get_mut(&id).expect("assigned track is live");
         (tr.xc, tr.sig_pos, tr.sig_vel) = summary_of(&imm);
         tr.imm = imm;
-        if let Some(h) = cp.plot.height_m {
+        if let Some((h, sigma, source)) = height.filter(|&(_, _, s)| s >= tr.alt.source) {
             let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
             tr.alt
-                .update(adt, cfg.altitude.q_altitude, h, cfg.altitude.mode_c_sigma_m);
+                .update(adt, cfg.altitude.q_altitude, h, sigma, source);
             tr.alt_time_ns = cp.time_ns;
         }
         if cp.plot.mode_s.is_some() {
@@ -194,12 +243,33 @@ impl Tracker {
     ) -> Observation {
         let tr = &self.tracks[&id];
         let (xc, _) = tr.imm.combined();
-        let baro = if tr.alt.measured {
+        let baro = if tr.alt.barometric() {
             dev.dxy_dh
         } else {
             Vector2::zeros()
         };
+        // The plot's own Mode C is as good as the track's: only a height
+        // neither knows is an error common to the track.
+        let free = if tr.alt.barometric() || cp.plot.height_m.is_some() {
+            Vector2::zeros()
+        } else {
+            let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
+            let (_, p) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
+            dev.dxy_dh * p[(0, 0)].max(0.0).sqrt()
+        };
         let (dx, s_dev) = (dev.dx, dev.s_dev);
+        // The registration fits a free height per segment about the height
+        // it is given, with plot-to-plot variations of tens of metres: a
+        // geometric or 3-D height renewed every few seconds by hundreds of
+        // metres would break that model, so it gets the default height
+        // the segment offset starts from, as for a height nobody measured.
+        let alt_measured = cp.plot.height_m.is_some() || tr.alt.barometric();
+        let registration_alt = if alt_measured {
+            ev.alt_m
+        } else {
+            let info = &self.geo.sensors[cp.plot.sensor as usize];
+            Self::feasible_alt(info, cp.range_m, self.cfg.altitude.default_altitude_m)
+        };
         Observation {
             track_id: id,
             sensor: cp.plot.sensor,
@@ -213,6 +283,7 @@ impl Tracker {
             track_xy: [xc[0], xc[1]],
             velocity: [xc[2], xc[3]],
             dxy_dheight: [baro[0], baro[1]],
+            dxy_height_sigma: [free[0], free[1]],
             maneuvering: dev.maneuvering,
             confirmed,
             reported: ReportedPlot {
@@ -220,8 +291,8 @@ impl Tracker {
                 range_m: cp.plot.range_m,
                 azimuth_rad: cp.plot.azimuth_deg.to_radians(),
                 mode_c_m: cp.plot.height_m,
-                alt_m: ev.alt_m,
-                alt_measured: cp.plot.height_m.is_some() || tr.alt.measured,
+                alt_m: registration_alt,
+                alt_measured,
             },
         }
     }
@@ -257,10 +328,10 @@ impl Tracker {
         let tr = &self.tracks[&id];
         let (xc, pc) = tr.imm.combined();
         let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
-        let (alt, _) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
-        // Without any Mode C the filter holds the default cruise height: a
-        // guess the projection needs, not a value to write.
-        let known = tr.alt.measured;
+        let (alt, alt_p) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
+        // Without a measured height the filter holds the default cruise
+        // height: a guess the projection needs, not a value to write.
+        let known = tr.alt.known();
         let (lat, lon) = self
             .geo
             .plane
@@ -274,6 +345,8 @@ impl Tracker {
             vy_mps: xc[3],
             alt_m: known.then_some(alt[0]),
             alt_rate_mps: known.then_some(alt[1]),
+            alt_sigma_m: known.then(|| alt_p[(0, 0)].max(0.0).sqrt()),
+            alt_source: tr.alt.source.label(),
             p_xx: pc[(0, 0)],
             p_xy: pc[(0, 1)],
             p_yy: pc[(1, 1)],
@@ -484,5 +557,66 @@ mod tests {
         assert!((r.d_range_m + 150.0).abs() < 1e-6, "{}", r.d_range_m);
         let obs = corrected.fb.observations.last().unwrap();
         assert_eq!(obs.plot_range_m, cp.range_m);
+    }
+
+    /// A 3-D radar's primary plots give the track a height from their
+    /// elevations (`radar_3d`, with a sigma that covers the error), written
+    /// in the track rows; the first Mode C plot takes over.
+    #[test]
+    fn radar_3d_elevation_gives_the_height_until_mode_c_arrives() {
+        let mut s = one_sensor();
+        s[0].dimension = 3;
+        let mut b = Bench::new(s, TrackerConfig::default());
+        let f = Flight::cruise();
+        for t in scans(0.5, 4.0, 8) {
+            let mut cp = primary(b.plot(0, t, f.at(t)));
+            let info = &b.tracker.geo.sensors[0];
+            let (polar, _) = info.geom.polar_from_plane(&f.at(t), ALT_M);
+            cp.plot.elevation_deg = Some(polar.elevation_rad.to_degrees());
+            b.feed(&[cp]);
+        }
+        let tr = b.track(1);
+        assert_eq!(tr.alt.source, HeightSource::Radar3d);
+        let sigma = tr.alt.p[(0, 0)].sqrt();
+        // 0.2 deg at about 50 km is 175 m a plot; eight plots average it.
+        assert!(sigma > 20.0 && sigma < 175.0, "{sigma}");
+        assert!((tr.alt.x[0] - ALT_M).abs() < 1.0, "{}", tr.alt.x[0]);
+        let row = b.sink.tracks.last().unwrap();
+        assert_eq!(row.alt_source, "radar_3d");
+        assert!(row.alt_m.is_some() && row.alt_sigma_m.is_some());
+        // A known height leaves no systematic height error for the bias
+        // control beyond its own sigma.
+        let obs = b.fb.observations.last().unwrap();
+        let shift = obs.dxy_height_sigma[0].hypot(obs.dxy_height_sigma[1]);
+        assert!(shift > 0.0 && shift < sigma, "{shift}");
+        let cp = b.plot(0, 32.5, f.at(32.5));
+        b.feed(&[cp]);
+        assert_eq!(b.track(1).alt.source, HeightSource::ModeC);
+        assert_eq!(b.sink.tracks.last().unwrap().alt_source, "mode_c");
+        assert_eq!(b.fb.observations.last().unwrap().dxy_height_sigma, [0.0; 2]);
+    }
+
+    /// A 2-D primary track's height is unknown: null in its rows, and the
+    /// bias control is told the plane shift of the default height's sigma.
+    #[test]
+    fn unknown_height_is_null_and_reaches_the_bias_control_as_a_sigma() {
+        let mut b = Bench::new(one_sensor(), TrackerConfig::default());
+        let f = Flight::cruise();
+        for t in scans(0.5, 4.0, 6) {
+            let cp = primary(b.plot(0, t, f.at(t)));
+            b.feed(&[cp]);
+        }
+        let row = b.sink.tracks.last().unwrap();
+        assert_eq!(
+            (row.alt_m, row.alt_sigma_m, row.alt_source),
+            (None, None, "none")
+        );
+        let obs = b.fb.observations.last().unwrap();
+        let cfg = TrackerConfig::default();
+        let shift = obs.dxy_height_sigma[0].hypot(obs.dxy_height_sigma[1]);
+        // d(ground range)/d(height) at 50 km and 6 km is about 0.12.
+        let k = shift / cfg.altitude.default_altitude_sigma_m;
+        assert!(k > 0.05 && k < 0.2, "{k}");
+        assert_eq!(obs.dxy_dheight, [0.0; 2]);
     }
 }
