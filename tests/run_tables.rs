@@ -48,27 +48,46 @@ fn heights_codes_and_times_as_an_analyst_reads_them() {
     )
     .unwrap();
 
-    // Per confirmed track: (updates, updates with a height, a code seen).
-    let mut tracks: BTreeMap<u64, (usize, usize, bool)> = BTreeMap::new();
+    // Per track: (updates, updates with a Mode C height, a code seen,
+    // updates with a geometric height).
+    let mut tracks: BTreeMap<u64, (usize, usize, bool, usize)> = BTreeMap::new();
     let mut times = Vec::new();
     for_each_batch(&dir.path().join("tracks.parquet"), |b| {
         let (id, t, pid) = (b.col("track_id")?, b.col("time_ns")?, b.col("plot_id")?);
         let (alt, rate) = (b.col("alt_m")?, b.col("alt_rate_mps")?);
+        let (sigma, source) = (b.col("alt_sigma_m")?, b.col("alt_source")?);
         let (m3, ms) = (b.col("mode3a")?, b.col("mode_s")?);
         for r in 0..b.rows() {
             pid.u64(r)?;
             times.push(t.time_ns(r)?);
             let h = alt.opt_f64(r)?;
+            let s = sigma.opt_f64(r)?;
             assert_eq!(h.is_some(), rate.opt_f64(r)?.is_some(), "row {r}");
-            if let Some(h) = h {
-                assert!(
-                    (h - 9000.0).abs() < 100.0,
-                    "height {h}: Mode C, not a default"
-                );
-            }
+            assert_eq!(h.is_some(), s.is_some(), "row {r}");
+            let src = source.str(r)?;
+            assert_eq!(h.is_none(), src == "none", "row {r}: {src}");
             let e = tracks.entry(id.u64(r)?).or_default();
             e.0 += 1;
-            e.1 += usize::from(h.is_some());
+            match (h, s, src) {
+                (Some(h), _, "mode_c") => {
+                    assert!(
+                        (h - 9000.0).abs() < 100.0,
+                        "height {h}: Mode C, not a default"
+                    );
+                    e.1 += 1;
+                }
+                // Three 2-D radars see the target without transponder: its
+                // height from their slant ranges, within its own sigma.
+                (Some(h), Some(s), "geometric") => {
+                    assert!(
+                        (h - 9000.0).abs() < 4.0 * s && s < 1000.0,
+                        "height {h} +- {s}"
+                    );
+                    e.3 += 1;
+                }
+                (None, None, "none") => {}
+                other => panic!("row {r}: {other:?}"),
+            }
             match (m3.opt_mode3a(r)?, ms.opt_mode_s(r)?) {
                 (Some(0o1234), Some(0x3C4A5F)) => e.2 = true,
                 (None, None) => {}
@@ -83,11 +102,11 @@ fn heights_codes_and_times_as_an_analyst_reads_them() {
         "times are ns since the epoch"
     );
     let with_code = tracks.values().filter(|t| t.2 && t.1 > 0).count();
-    let heightless = tracks
+    let geometric = tracks
         .values()
-        .filter(|t| t.0 > 10 && t.1 == 0 && !t.2)
+        .filter(|t| t.0 > 10 && t.1 == 0 && !t.2 && t.3 > 0)
         .count();
-    assert!(with_code >= 1 && heightless >= 1, "{tracks:?}");
+    assert!(with_code >= 1 && geometric >= 1, "{tracks:?}");
 
     if std::env::var("RADALIGN_SKIP_PYTHON").as_deref() == Ok("1") {
         eprintln!("RADALIGN_SKIP_PYTHON=1: DuckDB / pyarrow check skipped");

@@ -20,8 +20,11 @@ use std::thread::{self, JoinHandle};
 
 use crate::model::{BiasFeedback, Observation, PlotCorrection, SensorIdx};
 
-/// Calls queued between two ticks.
+/// Calls queued between two ticks. Nearly every call is an observation, so
+/// the few `Ended` calls wasting its size cost less than a box (an
+/// allocation per plot) would.
 #[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
 enum Call {
     Observe(Observation),
     Ended(u64),
