@@ -291,12 +291,12 @@ fn markdown(e: &Experiment) -> String {
         "# Experiment: {} (seed {}, {:.0} s, {} sensors)\n\n",
         e.scenario, e.seed, e.duration_s, e.sensors
     ));
-    s.push_str("| variant | biases | pos RMSE m | vel RMSE m/s | maneuver latency s (median) | held by one track | false tracks | GOSPA m |\n");
-    s.push_str("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    s.push_str("| variant | biases | pos RMSE m | vel RMSE m/s | maneuver latency s (median) | held by one track | false tracks | GOSPA m | time to confirm s (median) | geometric height RMSE m |\n");
+    s.push_str("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     for v in &e.variants {
         let m = &v.metrics;
         s.push_str(&format!(
-            "| {}{} | {} | {} | {} | {} | {:.3} | {} | {:.1} |\n",
+            "| {}{} | {} | {} | {} | {} | {:.3} | {} | {:.1} | {} | {} |\n",
             v.architecture,
             if v.reference { " (reference)" } else { "" },
             if v.biases { "yes" } else { "no" },
@@ -306,6 +306,8 @@ fn markdown(e: &Experiment) -> String {
             m.continuity.held_by_one_fraction,
             m.false_tracks,
             m.gospa.mean_m,
+            fmt(m.initiation.median_time_to_confirm_s, 1),
+            fmt(m.height.get("geometric").map(|h| h.rmse_m), 0),
         ));
     }
     let tables = e.variants.iter().flat_map(|v| {

@@ -119,6 +119,40 @@ pub struct TargetBreakdown {
     pub plot_noise_rms_m: Option<f64>,
 }
 
+/// Time from a target's first epoch in coverage to its first epoch held by
+/// a confirmed track (epoch resolution), over the targets that had both.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Initiation {
+    /// Targets that entered some sensor's coverage.
+    pub covered_targets: usize,
+    /// Of them, those a confirmed track held at some epoch.
+    pub confirmed_targets: usize,
+    pub median_time_to_confirm_s: Option<f64>,
+    pub p90_time_to_confirm_s: Option<f64>,
+}
+
+/// The initiation figures from the first covered and first held epochs.
+fn initiation(acc: &Accumulators) -> Initiation {
+    let mut delays: Vec<f64> = acc
+        .first_covered
+        .iter()
+        .filter_map(|(id, &t0)| {
+            let t1 = acc.assigned_at.get(id)?.first()?.0;
+            Some(((t1 - t0) as f64 * 1e-9).max(0.0))
+        })
+        .collect();
+    delays.sort_by(f64::total_cmp);
+    let quantile = |q: f64| {
+        (!delays.is_empty()).then(|| delays[((delays.len() - 1) as f64 * q).round() as usize])
+    };
+    Initiation {
+        covered_targets: acc.first_covered.len(),
+        confirmed_targets: delays.len(),
+        median_time_to_confirm_s: quantile(0.5),
+        p90_time_to_confirm_s: quantile(0.9),
+    }
+}
+
 /// Track heights of one source against the truth.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeightErrors {
@@ -165,6 +199,9 @@ pub struct EvalReport {
     pub false_confirmed_fraction: f64,
     pub continuity: Continuity,
     pub maneuvers: Maneuvers,
+    /// How fast targets get a confirmed track.
+    #[serde(default)]
+    pub initiation: Initiation,
     /// Track heights against the true height by the height's source
     /// (`mode_c`, `radar_3d`, `geometric`; a source no update had is
     /// absent), over the same updates as the position RMSE.
@@ -294,6 +331,7 @@ pub fn evaluate(
         velocity_rmse_mps: rms(acc.errors.vel_sq, acc.errors.vel_n),
         assigned_updates: n_upd,
         gospa: acc.gospa.means(config.cutoff_m, acc.epochs),
+        initiation: initiation(&acc),
         height: acc
             .errors
             .height
@@ -400,6 +438,9 @@ struct Accumulators {
     assigned_at: BTreeMap<u32, Vec<(i64, u64)>>,
     /// Target -> epochs covered per sensor: who sees the target.
     covered: BTreeMap<u32, Vec<usize>>,
+    /// Target -> its first epoch in some sensor's coverage (its first
+    /// epoch alive without the sensors): where initiation's clock starts.
+    first_covered: BTreeMap<u32, i64>,
 }
 
 /// Per-epoch GOSPA terms, summed; the report gives their means over epochs.
@@ -524,6 +565,17 @@ fn run_epoch(inp: &EpochInputs, t: i64, acc: &mut Accumulators) {
         .collect();
     if !inp.config.sensors.is_empty() {
         count_coverage(&mut acc.covered, &alive_truth, &inp.config.sensors);
+    }
+    for (id, s) in &alive_truth {
+        let seen = inp.config.sensors.is_empty()
+            || inp
+                .config
+                .sensors
+                .iter()
+                .any(|c| c.plot_noise_m(s).is_some());
+        if seen {
+            acc.first_covered.entry(*id).or_insert(t);
+        }
     }
     let alive_tracks: Vec<(u64, usize, TrackSample)> = inp
         .tracks
@@ -963,6 +1015,20 @@ mod tests {
         assert_eq!((r.height.len(), h.updates), (1, r.assigned_updates));
         assert!((h.rmse_m - 80.0).abs() < 1e-9 && (h.mean_error_m - 80.0).abs() < 1e-9);
         assert!((h.normalised_rms - 2.0).abs() < 1e-9);
+        let i = &r.initiation;
+        assert_eq!((i.covered_targets, i.confirmed_targets), (1, 1));
+        assert_eq!(i.median_time_to_confirm_s, Some(0.0));
+    }
+
+    /// A target whose track starts 60 s after it appears confirms in 60 s.
+    #[test]
+    fn late_track_gives_its_delay_as_time_to_confirm() {
+        let a = truth_line(0.0, 300, |_| false);
+        let truth = BTreeMap::from([(1u32, a.clone())]);
+        let tracks = BTreeMap::from([(7u64, follow(&a, 10.0, 60..300))]);
+        let r = evaluate(&truth, &tracks, &EvalConfig::default());
+        let d = r.initiation.median_time_to_confirm_s.unwrap();
+        assert!((d - 60.0).abs() <= 5.0, "{d}");
     }
 
     #[test]

@@ -100,6 +100,13 @@ pub struct LifecycleConfig {
     /// tentative track with transponder data: this many hits suffice.
     /// Default 2.
     pub confirm_m_multi_sensor: u32,
+    /// The same for a primary-only tentative track seen by two or more
+    /// sensors. Default 5, the single-sensor rule's count, so off: on
+    /// `psr_network.json` (four overlapping psr with clutter) 3 hits
+    /// confirmed 181 false tracks instead of 7 and no target sooner
+    /// (`docs/heights.md`): a new track's wide velocity gate takes clutter
+    /// of two sensors as readily as of one.
+    pub confirm_m_primary_multi_sensor: u32,
     /// A confirmed track is deleted after this many missed expected
     /// detections in a row (summed over the sensors that should see it).
     /// Default 3.
@@ -129,6 +136,7 @@ impl Default for LifecycleConfig {
             confirm_m_primary: 5,
             confirm_n_primary: 7,
             confirm_m_multi_sensor: 2,
+            confirm_m_primary_multi_sensor: 5,
             delete_misses: 3,
             max_coast_s: 40.0,
             max_position_sigma_m: 15_000.0,
@@ -343,6 +351,13 @@ impl TrackerConfig {
         if self.lifecycle.confirm_m_multi_sensor == 0 {
             return Err(ConfigError {
                 field: "confirm_m_multi_sensor",
+                value: "0".into(),
+                rule: ">= 1",
+            });
+        }
+        if self.lifecycle.confirm_m_primary_multi_sensor == 0 {
+            return Err(ConfigError {
+                field: "confirm_m_primary_multi_sensor",
                 value: "0".into(),
                 rule: ">= 1",
             });

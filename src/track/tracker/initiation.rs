@@ -341,13 +341,32 @@ mod tests {
         b.fly(0, &f, &[0.5]);
         b.fly(1, &f, &[2.5]);
         assert!(!b.track(1).confirmed);
-        // Primary plots of two sensors take the primary rule.
-        let mut b = Bench::new(two_sensors(), TrackerConfig::default());
+        // Primary plots of two sensors take the primary multi-sensor rule
+        // (off by default): here three hits, not the single sensor's five.
+        let cfg = TrackerConfig {
+            lifecycle: LifecycleConfig {
+                confirm_m_primary_multi_sensor: 3,
+                ..TrackerConfig::default().lifecycle
+            },
+            ..TrackerConfig::default()
+        };
+        let mut b = Bench::new(two_sensors(), cfg.clone());
         for (s, t) in [(0, 0.5), (1, 2.5)] {
             let cp = primary(b.plot(s, t, f.at(t)));
             b.feed(&[cp]);
         }
         assert_eq!(b.track(1).hits, 2);
+        assert!(!b.track(1).confirmed);
+        let cp = primary(b.plot(0, 4.5, f.at(4.5)));
+        b.feed(&[cp]);
+        assert!(b.track(1).confirmed, "3 hits of two sensors");
+        // One sensor's three primary plots are not enough.
+        let mut b = Bench::new(one_sensor(), cfg);
+        for t in scans(0.5, 4.0, 3) {
+            let cp = primary(b.plot(0, t, f.at(t)));
+            b.feed(&[cp]);
+        }
+        assert_eq!(b.track(1).hits, 3);
         assert!(!b.track(1).confirmed);
     }
 

@@ -394,8 +394,8 @@ fn track_linearization(
     }
 }
 
-/// Whether a tentative track has enough hits to confirm: fewer with
-/// secondary codes seen by two sensors, more for primary-only tracks.
+/// Whether a tentative track has enough hits to confirm: more for
+/// primary-only tracks, fewer for either kind once two sensors see it.
 fn meets_confirmation(tr: &Track, cfg: &TrackerConfig) -> bool {
     !tr.confirmed
         && if tr.secondary {
@@ -403,6 +403,8 @@ fn meets_confirmation(tr: &Track, cfg: &TrackerConfig) -> bool {
                 || (tr.hits >= cfg.lifecycle.confirm_m_multi_sensor && tr.sensors.len() >= 2)
         } else {
             tr.hits >= cfg.lifecycle.confirm_m_primary
+                || (tr.hits >= cfg.lifecycle.confirm_m_primary_multi_sensor
+                    && tr.sensors.len() >= 2)
         }
         // Clutter strung together often moves faster than aircraft.
         && xc_speed(&tr.imm) <= cfg.lifecycle.max_speed_mps
