@@ -59,6 +59,9 @@ fn main() -> std::process::ExitCode {
     };
     match result {
         Ok(code) => std::process::ExitCode::from(code as u8),
+        Err(e) if e.downcast_ref::<cli::StdoutClosed>().is_some() => {
+            std::process::ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("radalign: error: {}", error_text(&e));
             std::process::ExitCode::from(2)

@@ -307,7 +307,7 @@ fn ingest_night(
         },
     )?;
     if !quiet {
-        println!("{}", ingested.line());
+        super::out(&format!("{}\n", ingested.line()))?;
     }
     Ok((code, ingested))
 }
@@ -418,7 +418,7 @@ fn print_summary(
         tracking: serde_json::to_value(&run.tracking)?,
         report,
     };
-    println!("{}", serde_json::to_string_pretty(&s)?);
+    super::out(&format!("{}\n", serde_json::to_string_pretty(&s)?))?;
     Ok(())
 }
 

@@ -52,12 +52,12 @@ pub(crate) struct Args {
 pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     if args.defaults {
         let text = serde_json::to_string_pretty(&ReplayConfig::default())?;
-        println!("{text}");
+        super::out(&format!("{text}\n"))?;
     } else if args.schema {
-        print!("{}", schema_text());
+        super::out(&schema_text())?;
     } else if let Some(p) = &args.check {
         load(Some(p))?;
-        println!("{}: valid", p.display());
+        super::out(&format!("{}: valid\n", p.display()))?;
     }
     Ok(0)
 }

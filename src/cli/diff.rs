@@ -7,7 +7,6 @@
 //! associated fraction; 5 % in track counts; 1 % of common plots changing
 //! association (run folders only). Argument handling only.
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use radalign::report::diff::{self, Tolerances};
@@ -48,6 +47,6 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         Format::Md => diff::to_markdown(&d),
         Format::Json => serde_json::to_string_pretty(&d)? + "\n",
     };
-    std::io::stdout().lock().write_all(text.as_bytes())?;
+    super::out(&text)?;
     Ok(if d.within_tolerance { 0 } else { 1 })
 }

@@ -76,7 +76,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     match args.out {
         Some(path) => radalign::util::write_atomic(&path, json.as_bytes())
             .with_context(|| format!("cannot write {}", path.display()))?,
-        None => print!("{json}"),
+        None => super::out(&json)?,
     }
     Ok(0)
 }

@@ -454,7 +454,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     radalign::util::write_atomic(&args.out.join("experiment.json"), json.as_bytes())?;
     let md = markdown(&exp);
     radalign::util::write_atomic(&args.out.join("experiment.md"), md.as_bytes())?;
-    print!("{md}");
+    super::out(&md)?;
     Ok(0)
 }
 

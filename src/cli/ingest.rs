@@ -86,9 +86,9 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let json = args.json;
     let (code, summary) = run_summary(args, Output::Normal)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        super::out(&format!("{}\n", serde_json::to_string_pretty(&summary)?))?;
     } else {
-        println!("{}", summary.line());
+        super::out(&format!("{}\n", summary.line()))?;
     }
     Ok(code)
 }

@@ -119,7 +119,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     if args.json {
         let run = std::fs::read_to_string(args.out.join("run.json"))
             .with_context(|| format!("reading {}", args.out.join("run.json").display()))?;
-        print!("{run}");
+        super::out(&run)?;
     }
     Ok(0)
 }

@@ -102,7 +102,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         );
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        super::out(&format!("{}\n", serde_json::to_string_pretty(&s)?))?;
     }
     Ok(0)
 }

@@ -5,7 +5,6 @@
 //! Exit 0 when nothing is flagged, 1 when something is, 2 on error.
 //! Argument handling only.
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use radalign::report::diff::Tolerances;
@@ -35,9 +34,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
     let nights = trend::load_nights(&args.reports)?;
     let t = trend::build(&nights, &tol);
     trend::write_outputs(&t, &args.out)?;
-    let mut out = std::io::stdout().lock();
+    let mut lines = String::new();
     for f in &t.flags {
-        writeln!(out, "{}", trend::flag_line(&t, f))?;
+        lines.push_str(&trend::flag_line(&t, f));
+        lines.push('\n');
     }
+    super::out(&lines)?;
     Ok(if t.flags.is_empty() { 0 } else { 1 })
 }

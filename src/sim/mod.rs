@@ -95,7 +95,7 @@ pub fn simulate(
     let mcap_path = out_dir.join(RECORDING_FILE);
     let tracks_path = out_dir.join(TRUTH_TRACKS_FILE);
     let mut failure: Option<SimError> = None;
-    let mut result: Option<(u64, u64, u64, usize)> = None;
+    let mut result: Option<RunOutput> = None;
     let outer = crate::util::write_atomic_with(&mcap_path, |mw| {
         crate::util::write_atomic_with(&tracks_path, |tw| {
             match run(
@@ -127,8 +127,13 @@ pub fn simulate(
         path: mcap_path.clone(),
         source,
     })?;
-    let (messages, targets, truth_rows, max_buffered) =
-        result.expect("run reported success without a result");
+    let RunOutput {
+        messages,
+        targets,
+        truth_rows,
+        max_buffered,
+        formation_events,
+    } = result.expect("run reported success without a result");
 
     let end_ns = start_ns + (dur * 1e9).round() as i64;
     let mut per_sensor = std::collections::BTreeMap::new();
@@ -179,6 +184,7 @@ pub fn simulate(
             truth_rows,
             per_sensor,
         },
+        formation_events,
     };
     let mut text = serde_json::to_vec_pretty(&doc).expect("truth document serialises");
     text.push(b'\n');
@@ -198,6 +204,15 @@ pub fn simulate(
     })
 }
 
+/// What the simulation loop hands back besides the files it wrote.
+struct RunOutput {
+    messages: u64,
+    targets: u64,
+    truth_rows: u64,
+    max_buffered: usize,
+    formation_events: Vec<traffic::FormationEvent>,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run<M, T>(
     scenario: &Scenario,
@@ -208,7 +223,7 @@ fn run<M, T>(
     tw: T,
     mcap_path: &Path,
     tracks_path: &Path,
-) -> Result<(u64, u64, u64, usize), SimError>
+) -> Result<RunOutput, SimError>
 where
     M: io::Write + io::Seek,
     T: io::Write + Send,
@@ -283,5 +298,11 @@ where
     let max_buffered = rec.max_buffered;
     let messages = rec.finish().map_err(mcap_err)?;
     let rows = truth.finish().map_err(pq_err)?;
-    Ok((messages, targets, rows, max_buffered))
+    Ok(RunOutput {
+        messages,
+        targets,
+        truth_rows: rows,
+        max_buffered,
+        formation_events: traffic.formation_events,
+    })
 }

@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Poisson, StandardNormal};
 use serde::Serialize;
 
-use super::scenario::{Baro, BiasStep, MessageMode, SensorSpec};
+use super::scenario::{Baro, BiasStep, MessageMode, ResolutionCell, SensorSpec};
 use super::traffic::{mode_c_height_m, radii_of_curvature, Aircraft};
 use crate::geo::{self, EnuFrame, Geodetic};
 use crate::model::{format_mode3a, format_mode_s, PlotBatchMsg, PlotMsg, Sensor, SensorKind};
@@ -134,6 +134,66 @@ fn wrap_deg(x: f64, res: f64) -> f64 {
     }
 }
 
+/// Merges primary-only target plots that share a resolution cell (within
+/// `cell` in range and azimuth) into one at their centroid, stamped at the
+/// first crossing: the antenna sees one echo. `plots` is sorted by time;
+/// secondary replies carry their own codes and stay resolved. A pair split
+/// by a sector boundary stays two plots. Returns the number merged away.
+fn merge_unresolved(
+    plots: &mut Vec<Pending>,
+    cell: &ResolutionCell,
+    omega: f64,
+    s: &SensorSpec,
+) -> u64 {
+    let primary_only =
+        |p: &Pending| p.msg.mode3a.is_none() && p.msg.mode_s.is_none() && p.msg.height_m.is_none();
+    // The beam sweeps the cell's width in this time.
+    let window_s = cell.azimuth_deg.to_radians() / omega + 1e-3;
+    let mut gone = vec![false; plots.len()];
+    let mut merged = 0u64;
+    for i in 0..plots.len() {
+        if gone[i] || !primary_only(&plots[i]) {
+            continue;
+        }
+        let mut members = 1.0;
+        let (mut sum_r, mut sum_daz, mut sum_el) = (plots[i].msg.range_m, 0.0, 0.0);
+        let az0 = plots[i].msg.azimuth_deg;
+        let el0 = plots[i].msg.elevation_deg;
+        for j in i + 1..plots.len() {
+            if plots[j].t - plots[i].t > window_s {
+                break;
+            }
+            let (a, b) = (&plots[i].msg, &plots[j].msg);
+            let daz = (b.azimuth_deg - az0 + 540.0).rem_euclid(360.0) - 180.0;
+            if gone[j]
+                || !primary_only(&plots[j])
+                || (b.range_m - a.range_m).abs() >= cell.range_m
+                || daz.abs() >= cell.azimuth_deg
+            {
+                continue;
+            }
+            gone[j] = true;
+            merged += 1;
+            members += 1.0;
+            sum_r += b.range_m;
+            sum_daz += daz;
+            if let (Some(e0), Some(e)) = (el0, b.elevation_deg) {
+                sum_el += e - e0;
+            }
+        }
+        if members > 1.0 {
+            let m = &mut plots[i].msg;
+            m.range_m =
+                quantise(sum_r / members, s.range_resolution_m).max(s.range_resolution_m.max(0.1));
+            m.azimuth_deg = wrap_deg(az0 + sum_daz / members, s.azimuth_resolution_deg);
+            m.elevation_deg = el0.map(|e0| quantise(e0 + sum_el / members, 0.001));
+        }
+    }
+    let mut keep = gone.iter().map(|g| !g);
+    plots.retain(|_| keep.next().unwrap_or(true));
+    merged
+}
+
 /// Per-sensor tallies, for truth.json and the tests.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct Counts {
@@ -148,6 +208,14 @@ pub struct Counts {
     /// Beam crossings whose time did not converge (none expected; a
     /// target circling the antenna at the beam's speed would).
     pub unconverged: u64,
+    /// Primary-only target plots merged into another's (same resolution
+    /// cell): not in `plots`.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub unresolved: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// An encoded message waiting for its reception time.
@@ -535,7 +603,13 @@ impl RadarSim {
             }
         }
         let take = self.pending.partition_point(|p| p.t < t_end);
-        plots.extend(self.pending.drain(..take));
+        let mut targets: Vec<Pending> = self.pending.drain(..take).collect();
+        if let Some(cell) = s.resolution_cell {
+            let merged = merge_unresolved(&mut targets, &cell, self.omega, &s);
+            self.counts.plots -= merged;
+            self.counts.unresolved += merged;
+        }
+        plots.extend(targets);
         plots.sort_by(|x, y| x.t.total_cmp(&y.t).then(x.key.cmp(&y.key)));
         match s.messages {
             MessageMode::Batch => {
@@ -636,6 +710,61 @@ mod tests {
         assert_eq!(wrap_deg(-0.25, 0.001), 359.75);
         assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12 || (wrap_pi(3.0 * PI) + PI).abs() < 1e-12);
         assert!((wrap_pi(0.1 - TAU) - 0.1).abs() < 1e-12);
+    }
+
+    /// Two primary echoes in one cell become one plot at their centroid; a
+    /// secondary reply, an echo a cell away in range and one a beam width
+    /// away in azimuth stay plots of their own.
+    #[test]
+    fn unresolved_echoes_merge_at_their_centroid() {
+        let spec: SensorSpec = serde_json::from_str(
+            r#"{"id": "P1", "lat_deg": 50, "lon_deg": 8, "alt_m": 100, "kind": "cmb",
+                "sigma_range_m": 50, "sigma_azimuth_deg": 0.08, "scan_period_s": 4,
+                "max_range_m": 200000, "range_resolution_m": 0.5,
+                "azimuth_resolution_deg": 0.001,
+                "resolution_cell": {"range_m": 250, "azimuth_deg": 1.4}}"#,
+        )
+        .unwrap();
+        let cell = spec.resolution_cell.unwrap();
+        let omega = TAU / spec.scan_period_s;
+        let at = |key: u64, range_m: f64, azimuth_deg: f64| Pending {
+            t: azimuth_deg.to_radians() / omega,
+            key,
+            msg: PlotMsg {
+                sensor: None,
+                time_ns: 0,
+                range_m,
+                azimuth_deg,
+                height_m: None,
+                elevation_deg: None,
+                mode3a: None,
+                mode_s: None,
+            },
+        };
+        let mut ssr = at(3, 100_050.0, 10.2);
+        ssr.msg.mode3a = Some("1234".into());
+        let mut plots = vec![
+            at(1, 100_000.0, 10.0),
+            at(2, 100_200.0, 10.6),
+            ssr,
+            at(4, 100_400.0, 10.7),
+            at(5, 100_100.0, 11.5),
+        ];
+        plots.sort_by(|x, y| x.t.total_cmp(&y.t));
+        assert_eq!(merge_unresolved(&mut plots, &cell, omega, &spec), 1);
+        let keys: Vec<u64> = plots.iter().map(|p| p.key).collect();
+        assert_eq!(keys, [1, 3, 4, 5]);
+        assert_eq!(plots[0].msg.range_m, 100_100.0);
+        assert!((plots[0].msg.azimuth_deg - 10.3).abs() < 1e-9);
+        // Across north the centroid wraps.
+        let mut north = vec![at(1, 50_000.0, 359.8), at(2, 50_000.0, 0.4)];
+        north[1].t = north[0].t + 0.6f64.to_radians() / omega;
+        assert_eq!(merge_unresolved(&mut north, &cell, omega, &spec), 1);
+        assert!(
+            (north[0].msg.azimuth_deg - 0.1).abs() < 1e-9,
+            "{:?}",
+            north[0].msg
+        );
     }
 
     #[test]

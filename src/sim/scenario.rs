@@ -152,8 +152,24 @@ pub struct SensorSpec {
     /// Antenna azimuth at the scenario start; drawn from the seed if absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub antenna_start_azimuth_deg: Option<f64>,
+    /// The primary channel's resolution cell: two primary-only detections
+    /// of one sector closer than this in range and in azimuth (the beam
+    /// width) return one plot at their centroid. Absent: every target is
+    /// resolved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resolution_cell: Option<ResolutionCell>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub bias_steps: Vec<BiasStep>,
+}
+
+/// Range and azimuth extent of a primary radar's resolution cell.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResolutionCell {
+    /// Pulse-length resolution (m).
+    pub range_m: f64,
+    /// 3 dB beam width (deg).
+    pub azimuth_deg: f64,
 }
 
 /// The rectangle traffic flies in: a box in the ENU plane tangent at its
@@ -240,6 +256,120 @@ pub struct Traffic {
     /// Share of aircraft without a transponder (primary radar only).
     #[serde(default = "d_no_xpdr")]
     pub no_transponder_fraction: f64,
+    /// Formations flying on top of the independent aircraft.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub formations: Option<Formations>,
+}
+
+fn d_f_size() -> [u32; 2] {
+    [2, 4]
+}
+fn d_f_spacing() -> [f64; 2] {
+    [0.5, 2.0]
+}
+fn d_f_joining() -> f64 {
+    0.3
+}
+fn d_f_join_distance() -> [f64; 2] {
+    [4.0, 8.0]
+}
+fn d_f_closing() -> [f64; 2] {
+    [15.0, 30.0]
+}
+fn d_f_split() -> [f64; 2] {
+    [600.0, 2400.0]
+}
+fn d_f_no_xpdr() -> f64 {
+    1.0
+}
+fn d_f_stack() -> f64 {
+    60.0
+}
+
+/// Formations: a leader flying the traffic's plan and 1-3 wingmen keeping
+/// station on it (0.5-2 NM), some joining from a few miles away, each
+/// splitting off after a while to fly on alone. A formation whose leader
+/// leaves is replaced by a new one, so `count` are in the air at any time;
+/// the wingmen are not replaced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Formations {
+    /// Formations in the air at any time.
+    pub count: u32,
+    /// Aircraft per formation, leader included (2-8).
+    #[serde(default = "d_f_size")]
+    pub size: [u32; 2],
+    /// Distance of a wingman's station from the leader (NM).
+    #[serde(default = "d_f_spacing")]
+    pub spacing_nm: [f64; 2],
+    /// Height of a wingman's station above or below the leader, at most (m).
+    #[serde(default = "d_f_stack")]
+    pub stack_m: f64,
+    /// Share of wingmen that join from afar instead of starting in station.
+    #[serde(default = "d_f_joining")]
+    pub joining_fraction: f64,
+    /// Where a joining wingman starts: this far from its station (NM),
+    /// behind the leader's beam.
+    #[serde(default = "d_f_join_distance")]
+    pub join_distance_nm: [f64; 2],
+    /// A joining wingman's speed towards its station (m/s); the leader
+    /// flies straight until every wingman is in station.
+    #[serde(default = "d_f_closing")]
+    pub closing_speed_mps: [f64; 2],
+    /// Time in station before a wingman splits off (s).
+    #[serde(default = "d_f_split")]
+    pub split_after_s: [f64; 2],
+    /// Share of formations without transponders (seen by primary radar
+    /// only); the others squawk like the traffic.
+    #[serde(default = "d_f_no_xpdr")]
+    pub no_transponder_fraction: f64,
+}
+
+impl Formations {
+    fn validate(&self) -> Result<(), ScenarioError> {
+        if self.count > 10_000 {
+            return Err(invalid("traffic.formations.count", "at most 10000"));
+        }
+        let [lo, hi] = self.size;
+        if !(2..=8).contains(&lo) || !(2..=8).contains(&hi) || lo > hi {
+            return Err(invalid(
+                "traffic.formations.size",
+                format!("[{lo}, {hi}] must be an ordered interval within [2, 8]"),
+            ));
+        }
+        interval("traffic.formations.spacing_nm", self.spacing_nm, 0.05, 20.0)?;
+        in_range("traffic.formations.stack_m", self.stack_m, 0.0, 1000.0)?;
+        in_range(
+            "traffic.formations.joining_fraction",
+            self.joining_fraction,
+            0.0,
+            1.0,
+        )?;
+        interval(
+            "traffic.formations.join_distance_nm",
+            self.join_distance_nm,
+            0.1,
+            50.0,
+        )?;
+        interval(
+            "traffic.formations.closing_speed_mps",
+            self.closing_speed_mps,
+            1.0,
+            200.0,
+        )?;
+        interval(
+            "traffic.formations.split_after_s",
+            self.split_after_s,
+            1.0,
+            1.0e6,
+        )?;
+        in_range(
+            "traffic.formations.no_transponder_fraction",
+            self.no_transponder_fraction,
+            0.0,
+            1.0,
+        )
+    }
 }
 
 fn d_baro_mean() -> f64 {
@@ -491,6 +621,16 @@ impl SensorSpec {
         if let Some(a) = self.antenna_start_azimuth_deg {
             in_range(&f("antenna_start_azimuth_deg"), a, 0.0, 360.0)?;
         }
+        if let Some(c) = self.resolution_cell {
+            if !self.kind.has_primary() {
+                return Err(invalid(
+                    f("resolution_cell"),
+                    "only psr and cmb sensors have a primary channel",
+                ));
+            }
+            in_range(&f("resolution_cell.range_m"), c.range_m, 0.0, 10_000.0)?;
+            in_range(&f("resolution_cell.azimuth_deg"), c.azimuth_deg, 0.0, 10.0)?;
+        }
         let mut last = 0.0;
         for st in &self.bias_steps {
             in_range(&f("bias_steps[].at_s"), st.at_s, 0.0, 40.0 * 86400.0)?;
@@ -549,6 +689,9 @@ impl Traffic {
             0.0,
             1.0,
         )?;
+        if let Some(f) = &self.formations {
+            f.validate()?;
+        }
         Ok(())
     }
 }

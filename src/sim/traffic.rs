@@ -145,11 +145,27 @@ pub struct Aircraft {
     vert_left: u32,
     /// Seconds until the flight ends.
     life_left: u32,
+    /// Whether a newcomer takes its place when it leaves, and its part in a
+    /// formation.
+    origin: Origin,
+    member: Option<formation::Member>,
+}
+
+/// What replaces an aircraft that leaves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Origin {
+    /// Independent traffic: a new independent aircraft.
+    Traffic,
+    /// A formation's leader: a new formation.
+    FormationLeader,
+    /// A wingman, in station or split off: nothing.
+    Wingman,
 }
 
 impl Aircraft {
+    /// Turning, or following a turning leader.
     pub fn turning(&self) -> bool {
-        self.ctl.turn_rate != 0.0
+        self.ctl.turn_rate != 0.0 || self.member.is_some_and(|m| m.leader_turning())
     }
     pub fn has_transponder(&self) -> bool {
         self.mode3a.is_some()
@@ -205,6 +221,10 @@ pub(super) struct TrafficSim {
     next_id: u32,
     /// Sorted by id (new aircraft get larger ids and are appended).
     pub aircraft: Vec<Aircraft>,
+    /// Whole seconds advanced.
+    second: u32,
+    /// Formation changes so far, in time order.
+    pub formation_events: Vec<formation::FormationEvent>,
 }
 
 /// Why an aircraft leaves.
@@ -233,10 +253,16 @@ impl TrafficSim {
             codes,
             next_id: 1,
             aircraft: Vec::with_capacity(spec.aircraft as usize),
+            second: 0,
+            formation_events: Vec::new(),
         };
         for _ in 0..spec.aircraft {
             let a = t.spawn(true);
             t.aircraft.push(a);
+        }
+        for _ in 0..spec.formations.as_ref().map_or(0, |f| f.count) {
+            let members = t.spawn_formation(true);
+            t.aircraft.extend(members);
         }
         t
     }
@@ -330,6 +356,8 @@ impl TrafficSim {
             horiz_left: 0,
             vert_left: 0,
             life_left: whole_seconds(life),
+            origin: Origin::Traffic,
+            member: None,
         };
         a.horiz_left = whole_seconds(
             uni(&mut a.rng, sp.leg_s) * if initial { a.rng.random::<f64>() } else { 1.0 },
@@ -404,8 +432,12 @@ impl TrafficSim {
     /// Sets the controls for the coming second (plans that ran out are
     /// replaced first). Call before using `Aircraft::at` for that second.
     pub(super) fn prepare_second(&mut self) {
+        self.formation_changes();
         let spec = &self.spec;
         for a in &mut self.aircraft {
+            if a.member.is_some_and(|m| m.follows()) {
+                continue;
+            }
             if a.horiz_left == 0 {
                 Self::next_horizontal(spec, a);
             }
@@ -428,24 +460,28 @@ impl TrafficSim {
             }
             a.refresh_velocity();
         }
+        self.follow_leaders();
     }
 
     /// Moves every aircraft one second on; returns those that left (with
-    /// their final state) and replaces each by a newcomer.
+    /// their final state) and replaces each by a newcomer (a formation's
+    /// leader by a new formation, a wingman by nobody).
     pub(super) fn advance(&mut self) -> Vec<(Aircraft, Leave)> {
         for a in &mut self.aircraft {
             a.state = propagate(&a.state, &a.ctl, 1.0);
-            a.horiz_left -= 1;
-            a.vert_left -= 1;
+            a.horiz_left = a.horiz_left.saturating_sub(1);
+            a.vert_left = a.vert_left.saturating_sub(1);
             a.life_left = a.life_left.saturating_sub(1);
             a.refresh();
         }
+        self.second += 1;
         let mut left = Vec::new();
         let mut kept = Vec::with_capacity(self.aircraft.len());
         for a in std::mem::take(&mut self.aircraft) {
+            // A wingman in formation leaves with its leader, wherever it is.
             let why = if a.life_left == 0 {
                 Some(Leave::FlightEnd)
-            } else if !self.inside(&a.state.pos) {
+            } else if !a.member.is_some_and(|m| m.follows()) && !self.inside(&a.state.pos) {
                 Some(Leave::AreaExit)
             } else {
                 None
@@ -456,13 +492,26 @@ impl TrafficSim {
             }
         }
         self.aircraft = kept;
-        for _ in 0..left.len() {
-            let a = self.spawn(false);
-            self.aircraft.push(a);
+        self.dissolve_formations_of(&left);
+        for (a, _) in &left {
+            match a.origin {
+                Origin::Traffic => {
+                    let n = self.spawn(false);
+                    self.aircraft.push(n);
+                }
+                Origin::FormationLeader => {
+                    let members = self.spawn_formation(false);
+                    self.aircraft.extend(members);
+                }
+                Origin::Wingman => {}
+            }
         }
         left
     }
 }
+
+mod formation;
+pub(super) use formation::FormationEvent;
 
 #[cfg(test)]
 mod tests {

@@ -19,7 +19,7 @@ use serde::Serialize;
 
 use super::radar::{BiasState, Counts};
 use super::scenario::{BiasStep, Scenario};
-use super::traffic::Aircraft;
+use super::traffic::{Aircraft, FormationEvent};
 use crate::model::SensorKind;
 
 pub(super) const TRUTH_FORMAT: &str = "radalign.truth/1";
@@ -221,4 +221,7 @@ pub(super) struct TruthDoc {
     pub end_time_ns: i64,
     pub sensors: Vec<TruthSensor>,
     pub counts: TruthCounts,
+    /// Formation changes (scenarios with formations), in time order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub formation_events: Vec<FormationEvent>,
 }
