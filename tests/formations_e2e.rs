@@ -29,7 +29,6 @@ fn formations_are_simulated_and_the_biases_survive_them() {
     let dir = tempfile::tempdir().unwrap();
     let (sim, audit) = (dir.path().join("sim"), dir.path().join("audit"));
     let scen_path = root().join("samples/scenarios/formations.json");
-    let scen = json(&scen_path);
     run(&[
         "simulate",
         "--scenario",
@@ -38,7 +37,8 @@ fn formations_are_simulated_and_the_biases_survive_them() {
         sim.to_str().unwrap(),
     ]);
     let truth = json(&sim.join("truth.json"));
-    let f = &scen["traffic"]["formations"];
+    // The scenario as run, its defaults filled in.
+    let f = &truth["scenario"]["traffic"]["formations"];
     let count = f["count"].as_u64().unwrap() as usize;
 
     // Every formation in the air at the start leads; wingmen appear in
@@ -52,18 +52,22 @@ fn formations_are_simulated_and_the_biases_survive_them() {
         / f["closing_speed_mps"][0].as_f64().unwrap();
     let joined = events(&truth, "joined");
     assert!(!joined.is_empty());
+    let end_s = num(&truth, "duration_s");
     for j in events(&truth, "joining") {
         let id = &j["aircraft"];
         let t0 = num(j, "time_s");
-        let done = truth["formation_events"]
+        let next = truth["formation_events"]
             .as_array()
             .unwrap()
             .iter()
-            .find(|e| e["aircraft"] == *id && e["change"] != "joining")
-            .unwrap_or_else(|| panic!("wingman {id} never joined"));
+            .find(|e| e["aircraft"] == *id && e["change"] != "joining");
+        let Some(done) = next else {
+            assert!(end_s - t0 < slowest_join_s, "wingman {id} never joined");
+            continue;
+        };
         let dt = num(done, "time_s") - t0;
         assert!(
-            done["change"] == "dissolved" || dt <= slowest_join_s + 2.0,
+            done["change"] != "joined" || dt <= slowest_join_s + 2.0,
             "wingman {id}: {done} after {dt} s"
         );
     }

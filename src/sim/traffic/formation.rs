@@ -81,6 +81,8 @@ pub(in crate::sim) enum FormationChange {
     Split,
     /// The leader left: its wingmen fly on alone.
     Dissolved,
+    /// A wingman left the scenario while in formation (with its leader).
+    Left,
 }
 
 /// One formation change at a whole scenario second.
@@ -292,6 +294,11 @@ impl TrafficSim {
 
     /// The wingmen of leaders that just left fly on alone.
     pub(super) fn dissolve_formations_of(&mut self, left: &[(Aircraft, Leave)]) {
+        for (a, _) in left {
+            if let Some(m) = a.member.filter(|m| m.follows()) {
+                self.log(a.id, m.leader, FormationChange::Left);
+            }
+        }
         let gone: Vec<u32> = left
             .iter()
             .filter(|(a, _)| a.origin == Origin::FormationLeader)
