@@ -40,6 +40,8 @@ pub struct TrackSample {
     pub alt_m: Option<f64>,
     pub alt_sigma_m: Option<f64>,
     pub alt_source: HeightSourceTag,
+    /// Position covariance in the system plane (m², `p_xx`, `p_xy`, `p_yy`).
+    pub p_pos: [f64; 3],
 }
 
 /// A track height's source as the tracks table names it.
@@ -121,6 +123,11 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
         let turn = b.col(tracks::MODE_TURN)?;
         let (alt, alt_sigma) = (b.col(tracks::ALT_M)?, b.col(tracks::ALT_SIGMA_M)?);
         let source = b.col(tracks::ALT_SOURCE)?;
+        let (pxx, pxy, pyy) = (
+            b.col(tracks::P_XX)?,
+            b.col(tracks::P_XY)?,
+            b.col(tracks::P_YY)?,
+        );
         for i in 0..b.rows() {
             let tag = source.str(i)?;
             let alt_source = HeightSourceTag::parse(tag).ok_or_else(|| {
@@ -140,6 +147,7 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
                 alt_m: alt.opt_f64(i)?,
                 alt_sigma_m: alt_sigma.opt_f64(i)?,
                 alt_source,
+                p_pos: [pxx.f64(i)?, pxy.f64(i)?, pyy.f64(i)?],
             });
         }
         Ok::<(), EvalError>(())

@@ -167,6 +167,27 @@ pub struct HeightErrors {
     pub normalised_rms: f64,
 }
 
+/// Normalised estimation error squared of the track positions: e' P^-1 e
+/// of the 2-D position error against the track's own covariance. Its mean
+/// is 2 for a filter whose covariance matches its errors; above 2 the
+/// covariance is too small (the gates then need margins the error model
+/// does not explain).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct NeesBin {
+    pub updates: usize,
+    pub mean: Option<f64>,
+    /// Share of updates beyond the 99 % point of chi-square(2), 9.21 (0.01
+    /// when consistent).
+    pub beyond_99: Option<f64>,
+}
+
+/// Position NEES of the assigned updates, by the target's motion then.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Consistency {
+    pub straight: NeesBin,
+    pub turning: NeesBin,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Maneuvers {
     pub onsets: usize,
@@ -207,6 +228,9 @@ pub struct EvalReport {
     /// absent), over the same updates as the position RMSE.
     #[serde(default)]
     pub height: BTreeMap<String, HeightErrors>,
+    /// Position NEES (needs the sensors, for the system plane).
+    #[serde(default)]
+    pub consistency: Consistency,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub per_target: Option<Vec<TargetBreakdown>>,
     /// With the per-target breakdown: the false tracks.
@@ -347,6 +371,10 @@ pub fn evaluate(
                 (tag.label().to_string(), errors)
             })
             .collect(),
+        consistency: Consistency {
+            straight: nees_bin(&acc.errors.nees[0]),
+            turning: nees_bin(&acc.errors.nees[1]),
+        },
         completeness: ratio_or_zero(acc.counts.truth_assigned, acc.counts.truth_epochs),
         false_track_fraction: ratio_or_zero(acc.counts.track_unassigned, acc.counts.track_epochs),
         false_tracks,
@@ -499,6 +527,8 @@ struct UpdateErrors {
     height: BTreeMap<load::HeightSourceTag, (f64, f64, f64, usize)>,
     /// Target -> (position sq, noise sq, updates).
     per_target: BTreeMap<u32, (f64, f64, usize)>,
+    /// Position NEES (sum, updates beyond 9.21, updates): straight, turning.
+    nees: [(f64, usize, usize); 2],
 }
 
 impl UpdateErrors {
@@ -534,6 +564,12 @@ impl UpdateErrors {
                 let dv = velocity_error(plane, &tr, ts);
                 self.vel_sq += dv * dv;
                 self.vel_n += 1;
+                if let Some(q) = position_nees(plane, &tr, ts) {
+                    let bin = &mut self.nees[usize::from(tr.turning)];
+                    bin.0 += q;
+                    bin.1 += usize::from(q > CHI2_2_99);
+                    bin.2 += 1;
+                }
             }
         }
     }
@@ -691,6 +727,28 @@ fn velocity_error(plane: &SystemPlane, tr: &TruthSample, ts: &TrackSample) -> f6
     let xy = plane.plane_from_geodetic(tr.lat_deg, tr.lon_deg);
     let k_scale = plane.scale_at(&xy);
     (Vector2::new(ts.vx_mps, ts.vy_mps) - vt).norm() / k_scale
+}
+
+/// The 99 % point of chi-square with 2 degrees of freedom.
+const CHI2_2_99: f64 = 9.21;
+
+/// e' P^-1 e of the track's plane position against the truth's (None for
+/// a covariance that is not positive definite).
+fn position_nees(plane: &SystemPlane, tr: &TruthSample, ts: &TrackSample) -> Option<f64> {
+    let e = plane.plane_from_geodetic(ts.lat_deg, ts.lon_deg)
+        - plane.plane_from_geodetic(tr.lat_deg, tr.lon_deg);
+    let [xx, xy, yy] = ts.p_pos;
+    let det = xx * yy - xy * xy;
+    (xx > 0.0 && det > 0.0)
+        .then(|| (yy * e[0] * e[0] - 2.0 * xy * e[0] * e[1] + xx * e[1] * e[1]) / det)
+}
+
+fn nees_bin(&(sum, beyond, n): &(f64, usize, usize)) -> NeesBin {
+    NeesBin {
+        updates: n,
+        mean: (n > 0).then(|| sum / n as f64),
+        beyond_99: (n > 0).then(|| beyond as f64 / n as f64),
+    }
 }
 
 /// Root mean square from a sum of squares over `n` (None without samples).
@@ -992,8 +1050,41 @@ mod tests {
                 alt_m: Some(s.alt_m + 80.0),
                 alt_sigma_m: Some(40.0),
                 alt_source: load::HeightSourceTag::Geometric,
+                p_pos: [40_000.0, 0.0, 40_000.0],
             })
             .collect()
+    }
+
+    /// A track 100 m off its target with a 200 m sigma each way: NEES
+    /// (100/200)² = 0.25 on every update; 300 m off with a 50 m sigma:
+    /// 36, beyond the 99 % point. Turning truth goes to its own bin.
+    #[test]
+    fn position_nees_is_the_error_over_the_track_covariance() {
+        let a = truth_line(0.0, 300, |k| k >= 200);
+        let truth = BTreeMap::from([(1u32, a.clone())]);
+        let mut near = follow(&a, 100.0, 0..200);
+        let mut far = follow(&a, 300.0, 200..300);
+        for s in &mut far {
+            s.p_pos = [2500.0, 0.0, 2500.0];
+        }
+        near.append(&mut far);
+        let tracks = BTreeMap::from([(7u64, near)]);
+        let config = EvalConfig {
+            plane_centre_deg: Some((50.0, 10.3)),
+            cutoff_m: 2000.0,
+            ..EvalConfig::default()
+        };
+        let r = evaluate(&truth, &tracks, &config);
+        let (st, tu) = (&r.consistency.straight, &r.consistency.turning);
+        assert_eq!(st.updates + tu.updates, r.assigned_updates);
+        // The plane's scale is within 1e-4 of 1 this close to its centre.
+        assert!((st.mean.unwrap() - 0.25).abs() < 1e-3, "{st:?}");
+        assert_eq!(st.beyond_99, Some(0.0));
+        assert!((tu.mean.unwrap() - 36.0).abs() < 0.05, "{tu:?}");
+        assert_eq!(tu.beyond_99, Some(1.0));
+        // Without the plane there is nothing to score.
+        let r = evaluate(&truth, &tracks, &EvalConfig::default());
+        assert_eq!(r.consistency, Consistency::default());
     }
 
     #[test]
