@@ -8,57 +8,15 @@ use std::path::Path;
 use serde_json::Value;
 
 mod common;
-use common::{json, root, run};
+use common::{json, num, root, run, sensor, simulate_and_audit_file};
 
 fn simulate_and_audit(scenario: &str, dir: &Path) -> (Value, Value) {
     simulate_and_audit_file(&root().join("samples/scenarios").join(scenario), dir)
 }
 
-fn simulate_and_audit_file(scen: &Path, dir: &Path) -> (Value, Value) {
-    let sim = dir.join("sim");
-    let audit = dir.join("audit");
-    run(&[
-        "simulate",
-        "--scenario",
-        scen.to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]);
-    run(&[
-        "audit",
-        sim.join("recording.mcap").to_str().unwrap(),
-        "--out",
-        audit.to_str().unwrap(),
-    ]);
-    (
-        json(&audit.join("report.json")),
-        json(&sim.join("truth.json")),
-    )
-}
-
-fn truth_of<'a>(truth: &'a Value, id: &str) -> &'a Value {
-    truth["sensors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == id)
-        .unwrap_or_else(|| panic!("no truth for {id}"))
-}
-
-fn num(v: &Value, k: &str) -> f64 {
-    v[k].as_f64()
-        .unwrap_or_else(|| panic!("{k} is not a number: {v}"))
-}
-
 /// Per group, the truth clock offsets relative to the group's zero sum.
 fn relative_truth_time(report: &Value, truth: &Value, id: &str) -> f64 {
-    let s = report["sensors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == id)
-        .unwrap();
-    let group = &s["group"];
+    let group = &sensor(report, id)["group"];
     let members: Vec<&Value> = report["sensors"]
         .as_array()
         .unwrap()
@@ -67,10 +25,10 @@ fn relative_truth_time(report: &Value, truth: &Value, id: &str) -> f64 {
         .collect();
     let mean = members
         .iter()
-        .map(|m| num(truth_of(truth, m["id"].as_str().unwrap()), "time_offset_ms"))
+        .map(|m| num(sensor(truth, m["id"].as_str().unwrap()), "time_offset_ms"))
         .sum::<f64>()
         / members.len() as f64;
-    num(truth_of(truth, id), "time_offset_ms") - mean
+    num(sensor(truth, id), "time_offset_ms") - mean
 }
 
 #[test]
@@ -163,7 +121,7 @@ fn check_all_four(report: &Value, truth: &Value) {
     for s in sensors {
         let id = s["id"].as_str().unwrap();
         assert_eq!(s["correctable"], true, "{id} should be correctable");
-        let t = truth_of(truth, id);
+        let t = sensor(truth, id);
         let e_off = num(s, "range_offset_m") - num(t, "range_offset_m");
         let e_gain = num(s, "range_gain_ppm") - num(t, "range_gain_ppm");
         let e_az = num(s, "azimuth_bias_deg") - num(t, "azimuth_bias_deg");
@@ -267,7 +225,7 @@ fn a_described_time_reference_makes_clocks_actionable() {
     std::fs::write(&path, serde_json::to_vec(&scen).unwrap()).unwrap();
     let (report, truth) = simulate_and_audit_file(&path, dir.path());
     assert_eq!(report["time_reference"], reference.as_str());
-    let t_ref = num(truth_of(&truth, &reference), "time_offset_ms");
+    let t_ref = num(sensor(&truth, &reference), "time_offset_ms");
     let corr = json(&dir.path().join("audit/corrections.json"));
     assert_eq!(corr["time_reference"], reference.as_str());
     for (s, c) in report["sensors"]
@@ -283,7 +241,7 @@ fn a_described_time_reference_makes_clocks_actionable() {
             assert!(num(s, "time_offset_ms").abs() < 1e-6, "{s}");
             continue;
         }
-        let want = num(truth_of(&truth, id), "time_offset_ms") - t_ref;
+        let want = num(sensor(&truth, id), "time_offset_ms") - t_ref;
         let got = num(s, "time_offset_ms");
         assert!((got - want).abs() <= 10.0, "{id}: {got} ms against {want}");
         let sigma = num(s, "time_offset_sigma_ms");

@@ -8,12 +8,7 @@
 use serde_json::Value;
 
 mod common;
-use common::{json, root, run};
-
-fn num(v: &Value, k: &str) -> f64 {
-    v[k].as_f64()
-        .unwrap_or_else(|| panic!("{k} is not a number: {v}"))
-}
+use common::{num, root, sensor, simulate_and_audit_file};
 
 fn events<'a>(truth: &'a Value, change: &str) -> Vec<&'a Value> {
     truth["formation_events"]
@@ -27,16 +22,10 @@ fn events<'a>(truth: &'a Value, change: &str) -> Vec<&'a Value> {
 #[test]
 fn formations_are_simulated_and_the_biases_survive_them() {
     let dir = tempfile::tempdir().unwrap();
-    let (sim, audit) = (dir.path().join("sim"), dir.path().join("audit"));
-    let scen_path = root().join("samples/scenarios/formations.json");
-    run(&[
-        "simulate",
-        "--scenario",
-        scen_path.to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]);
-    let truth = json(&sim.join("truth.json"));
+    let (report, truth) = simulate_and_audit_file(
+        &root().join("samples/scenarios/formations.json"),
+        dir.path(),
+    );
     // The scenario as run, its defaults filled in.
     let f = &truth["scenario"]["traffic"]["formations"];
     let count = f["count"].as_u64().unwrap() as usize;
@@ -90,25 +79,13 @@ fn formations_are_simulated_and_the_biases_survive_them() {
         }
     }
 
-    run(&[
-        "audit",
-        sim.join("recording.mcap").to_str().unwrap(),
-        "--out",
-        audit.to_str().unwrap(),
-    ]);
-    let report = json(&audit.join("report.json"));
     // Formation members' plots swap between one and two per scan and a
     // track may hold either member: its deviations are correlated over
     // scans, which the estimates' sigmas (built for independent noise) do
     // not know. Measured: at most 3.2 sigma, 13 m. 4 sigma bounds it.
     for s in report["sensors"].as_array().unwrap() {
         let id = s["id"].as_str().unwrap();
-        let t = truth["sensors"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|x| x["id"] == id)
-            .unwrap();
+        let t = sensor(&truth, id);
         for (what, est) in [("online", &s["online"]), ("registration", s)] {
             // The slack is the reported resolution's order of size.
             for (k, sk, slack) in [

@@ -3,45 +3,17 @@
 //! heights nobody measures must not leak into the psr range offsets, and
 //! the tracks' geometric heights are scored against the truth.
 
-use serde_json::Value;
-
 mod common;
-use common::{json, root, run};
-
-fn sensor<'a>(doc: &'a Value, id: &str) -> &'a Value {
-    doc["sensors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == id)
-        .unwrap_or_else(|| panic!("no sensor {id}"))
-}
-
-fn num(v: &Value, k: &str) -> f64 {
-    v[k].as_f64()
-        .unwrap_or_else(|| panic!("{k} is not a number: {v}"))
-}
+use common::{json, num, root, run, sensor, simulate_and_audit_file};
 
 #[test]
 fn unknown_heights_stay_out_of_the_psr_range_offsets() {
     let dir = tempfile::tempdir().unwrap();
     let (sim, audit) = (dir.path().join("sim"), dir.path().join("audit"));
-    let scen = root().join("samples/scenarios/psr_network.json");
-    run(&[
-        "simulate",
-        "--scenario",
-        scen.to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]);
-    run(&[
-        "audit",
-        sim.join("recording.mcap").to_str().unwrap(),
-        "--out",
-        audit.to_str().unwrap(),
-    ]);
-    let report = json(&audit.join("report.json"));
-    let truth = json(&sim.join("truth.json"));
+    let (report, truth) = simulate_and_audit_file(
+        &root().join("samples/scenarios/psr_network.json"),
+        dir.path(),
+    );
     for id in ["P1", "P2", "P3", "P4"] {
         let s = sensor(&report, id);
         let want = num(sensor(&truth, id), "range_offset_m");

@@ -195,6 +195,17 @@ fn uni(rng: &mut ChaCha8Rng, r: [f64; 2]) -> f64 {
     r[0] + (r[1] - r[0]) * rng.random::<f64>()
 }
 
+/// A turn through `delta` (rad, to the side `sign`) at the `wanted` rate
+/// (rad/s) or the bank limit at `speed`, whichever is lower, in whole
+/// seconds: the plan and its duration.
+fn turn_plan(spec: &Traffic, speed: f64, delta: f64, sign: f64, wanted: f64) -> (Horizontal, u32) {
+    let bank_limit = G * spec.max_bank_deg.to_radians().tan() / speed;
+    let rate = wanted.min(bank_limit);
+    // Rounding up keeps the rate within the wanted and the bank limit.
+    let n = whole_seconds((delta / rate).ceil());
+    (Horizontal::Turn(sign * delta / f64::from(n)), n)
+}
+
 fn whole_seconds(x: f64) -> u32 {
     (x.round().max(1.0)).min(u32::MAX as f64 / 2.0) as u32
 }
@@ -383,13 +394,9 @@ impl TrafficSim {
                     let delta = (15.0 + 165.0 * rng.random::<f64>()).to_radians();
                     let sign = if rng.random::<f64>() < 0.5 { -1.0 } else { 1.0 };
                     let wanted = uni(rng, spec.turn_rate_deg_s).to_radians();
-                    let bank_limit = G * spec.max_bank_deg.to_radians().tan() / a.state.speed;
-                    let rate = wanted.min(bank_limit);
-                    // Rounding up keeps the rate within the wanted and the
-                    // bank limit.
-                    let n = whole_seconds((delta / rate).ceil());
+                    let (turn, n) = turn_plan(spec, a.state.speed, delta, sign, wanted);
                     a.horiz_left = n;
-                    Horizontal::Turn(sign * delta / f64::from(n))
+                    turn
                 } else if u < 0.85 {
                     let target = uni(rng, spec.speed_mps);
                     let dv = target - a.state.speed;

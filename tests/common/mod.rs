@@ -37,6 +37,46 @@ pub(crate) fn json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).expect("read")).expect("json")
 }
 
+/// Simulates the scenario file into `dir/sim` and audits its recording
+/// into `dir/audit`; returns the report and the simulator's truth.json.
+pub(crate) fn simulate_and_audit_file(scen: &Path, dir: &Path) -> (Value, Value) {
+    let sim = dir.join("sim");
+    let audit = dir.join("audit");
+    run(&[
+        "simulate",
+        "--scenario",
+        scen.to_str().unwrap(),
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    run(&[
+        "audit",
+        sim.join("recording.mcap").to_str().unwrap(),
+        "--out",
+        audit.to_str().unwrap(),
+    ]);
+    (
+        json(&audit.join("report.json")),
+        json(&sim.join("truth.json")),
+    )
+}
+
+/// The entry of `doc["sensors"]` (a report or a truth.json) with this id.
+pub(crate) fn sensor<'a>(doc: &'a Value, id: &str) -> &'a Value {
+    doc["sensors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == id)
+        .unwrap_or_else(|| panic!("no sensor {id}"))
+}
+
+/// `v[k]` as a number, failing the test with `v` if it is not one.
+pub(crate) fn num(v: &Value, k: &str) -> f64 {
+    v[k].as_f64()
+        .unwrap_or_else(|| panic!("{k} is not a number: {v}"))
+}
+
 /// Runs `tests/python/SCRIPT ARGS...`, an independent reader's check of
 /// radalign's files, and fails the test with its output unless it passes.
 /// The scripts exit 3 when their modules are missing: `install` says what

@@ -16,8 +16,8 @@
 use rand::Rng;
 use serde::Serialize;
 
-use super::{propagate, step, uni, whole_seconds, Aircraft, Controls, Horizontal, Origin};
-use super::{Leave, TrafficSim, G};
+use super::{propagate, step, turn_plan, uni, whole_seconds, Aircraft, Controls, Horizontal};
+use super::{Leave, Origin, TrafficSim};
 use crate::geo;
 
 const NM: f64 = 1852.0;
@@ -194,7 +194,7 @@ impl TrafficSim {
         if self.spec.formations.is_none() {
             return;
         }
-        let spec = self.spec.clone();
+        let spec = &self.spec;
         let mut splits = Vec::new();
         for a in &mut self.aircraft {
             let Some(m) = a.member.as_mut() else { continue };
@@ -210,10 +210,7 @@ impl TrafficSim {
             a.member = None;
             let delta = (30.0 + 60.0 * a.rng.random::<f64>()).to_radians();
             let wanted = uni(&mut a.rng, spec.turn_rate_deg_s).to_radians();
-            let bank_limit = G * spec.max_bank_deg.to_radians().tan() / a.state.speed.max(1.0);
-            let n = whole_seconds((delta / wanted.min(bank_limit)).ceil());
-            a.horiz = Horizontal::Turn(side * delta / f64::from(n));
-            a.horiz_left = n;
+            (a.horiz, a.horiz_left) = turn_plan(spec, a.state.speed.max(1.0), delta, side, wanted);
             a.vert_left = 0;
         }
         for (id, leader) in splits {

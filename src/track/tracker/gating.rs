@@ -50,6 +50,21 @@ impl Tracker {
         (h.is_finite() && s.is_finite()).then_some((h, s * s))
     }
 
+    /// The height the plot itself measures, with its variance and source:
+    /// Mode C, else a 3-D radar's elevation; `None` for a 2-D plot without
+    /// Mode C.
+    pub(super) fn measured_height(&self, cp: &CorrectedPlot) -> Option<(f64, f64, HeightSource)> {
+        match cp.plot.height_m {
+            Some(h) => {
+                let s = self.cfg.altitude.mode_c_sigma_m;
+                Some((h, s * s, HeightSource::ModeC))
+            }
+            None => self
+                .radar_height(cp)
+                .map(|(h, var)| (h, var, HeightSource::Radar3d)),
+        }
+    }
+
     /// `plane_from_polar_with_height` of a plot of `sensor`, memoised.
     pub(super) fn project(
         &self,

@@ -53,52 +53,21 @@ impl Tracker {
                 return self.emit_untracked(cp, Outcome::GatedOut, Some(d), out);
             }
         }
-        let radar = self.radar_height(cp);
+        let measured = self.measured_height(cp);
         let cfg = &self.cfg;
         let info = &self.geo.sensors[cp.plot.sensor as usize];
-        let (alt, alt_m, var_h) = match (cp.plot.height_m, radar) {
-            (Some(h), _) => {
-                let mut a = AltFilter::unknown(
-                    cfg.altitude.default_altitude_m,
-                    cfg.altitude.default_altitude_sigma_m,
-                );
-                a.update(
-                    0.0,
-                    cfg.altitude.q_altitude,
-                    h,
-                    cfg.altitude.mode_c_sigma_m,
-                    HeightSource::ModeC,
-                );
-                (
-                    a,
-                    h,
-                    cfg.altitude.mode_c_sigma_m * cfg.altitude.mode_c_sigma_m,
-                )
-            }
-            (None, Some((h, var))) => {
-                let mut a = AltFilter::unknown(
-                    cfg.altitude.default_altitude_m,
-                    cfg.altitude.default_altitude_sigma_m,
-                );
-                a.update(
-                    0.0,
-                    cfg.altitude.q_altitude,
-                    h,
-                    var.sqrt(),
-                    HeightSource::Radar3d,
-                );
-                (a, h, var)
+        let mut alt = AltFilter::unknown(
+            cfg.altitude.default_altitude_m,
+            cfg.altitude.default_altitude_sigma_m,
+        );
+        let (alt_m, var_h) = match measured {
+            Some((h, var, source)) => {
+                alt.update(0.0, cfg.altitude.q_altitude, h, var.sqrt(), source);
+                (h, var)
             }
             // Projected at the default height; the height uncertainty
             // enters when another sensor's plot is compared (`evaluate`).
-            (None, None) => (
-                AltFilter::unknown(
-                    cfg.altitude.default_altitude_m,
-                    cfg.altitude.default_altitude_sigma_m,
-                ),
-                cfg.altitude.default_altitude_m,
-                0.0,
-            ),
+            None => (cfg.altitude.default_altitude_m, 0.0),
         };
         let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
         let (xy, j, _) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt_m);

@@ -167,12 +167,9 @@ impl Tracker {
     /// now meets the confirmation rule (the shadow test comes after, as it
     /// needs the updated state).
     fn absorb_plot(&mut self, id: u64, cp: &CorrectedPlot, imm: Imm, prev_misses: u32) -> bool {
-        let height = match cp.plot.height_m {
-            Some(h) => Some((h, self.cfg.altitude.mode_c_sigma_m, HeightSource::ModeC)),
-            None => self
-                .radar_height(cp)
-                .map(|(h, var)| (h, var.sqrt(), HeightSource::Radar3d)),
-        };
+        let height = self
+            .measured_height(cp)
+            .map(|(h, var, source)| (h, var.sqrt(), source));
         let cfg = &self.cfg;
         let tr = self.tracks.get_mut(&id).expect("assigned track is live");
         (tr.xc, tr.sig_pos, tr.sig_vel) = summary_of(&imm);
