@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use serde_json::Value;
 
 mod common;
-use common::{json, run};
+use common::{json, sensor, simulate_and_audit_file};
 
 #[test]
 fn spatial_standard_errors_are_calibrated() {
@@ -26,29 +26,9 @@ fn spatial_standard_errors_are_calibrated() {
         std::fs::create_dir_all(&d).unwrap();
         let scen = d.join("scenario.json");
         std::fs::write(&scen, serde_json::to_vec(&sc).unwrap()).unwrap();
-        let (sim, audit) = (d.join("sim"), d.join("audit"));
-        run(&[
-            "simulate",
-            "--scenario",
-            scen.to_str().unwrap(),
-            "--out",
-            sim.to_str().unwrap(),
-        ]);
-        run(&[
-            "audit",
-            sim.join("recording.mcap").to_str().unwrap(),
-            "--out",
-            audit.to_str().unwrap(),
-        ]);
-        let report = json(&audit.join("report.json"));
-        let truth = json(&sim.join("truth.json"));
+        let (report, truth) = simulate_and_audit_file(&scen, &d);
         for s in report["sensors"].as_array().unwrap() {
-            let t = truth["sensors"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|t| t["id"] == s["id"])
-                .unwrap();
+            let t = sensor(&truth, s["id"].as_str().unwrap());
             for (k, sk) in [
                 ("range_offset_m", "range_offset_sigma_m"),
                 ("range_gain_ppm", "range_gain_sigma_ppm"),

@@ -9,7 +9,7 @@ use std::path::Path;
 use serde_json::Value;
 
 mod common;
-use common::{root, run};
+use common::{root, run, sensor};
 
 fn audit(mcap: &Path, out: &Path) -> Value {
     run(&[
@@ -48,15 +48,6 @@ fn sensors_of(g: &Value) -> Vec<&str> {
         .iter()
         .map(|s| s.as_str().unwrap())
         .collect()
-}
-
-fn sensor<'a>(report: &'a Value, id: &str) -> &'a Value {
-    report["sensors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == id)
-        .unwrap()
 }
 
 /// The sample's R6 (scenario `sample.json`: "mssr east, weakly
