@@ -188,6 +188,7 @@ fn bench_observe(c: &mut Criterion) {
                 dxy_dheight: [0.0, 0.0],
                 dxy_height_sigma: [0.0; 2],
                 maneuvering: false,
+                group: false,
                 confirmed: true,
                 reported: Default::default(),
             }

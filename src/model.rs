@@ -348,6 +348,11 @@ pub struct Observation {
     /// The IMM says the target is turning or accelerating: keep it out of
     /// the time statistics.
     pub maneuvering: bool,
+    /// The track holds more than one aircraft (group tracking): its plots
+    /// come from alternating members, so its deviations are correlated
+    /// from scan to scan and say nothing about the sensor. Kept out of
+    /// every statistic.
+    pub group: bool,
     /// Tentative tracks' deviations are mostly noise and clutter: the bias
     /// control may ignore them.
     pub confirmed: bool,

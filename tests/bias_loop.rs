@@ -297,6 +297,7 @@ fn run_with(
             dxy_dheight: [0.0, 0.0],
             dxy_height_sigma: [0.0; 2],
             maneuvering: false,
+            group: false,
             confirmed: true,
             reported: Default::default(),
         });

@@ -571,6 +571,8 @@ pub(crate) struct SensorCounts {
     pub rejected: u64,
     /// Observations of tentative tracks, skipped by configuration.
     pub tentative: u64,
+    /// Observations of tracks holding a group of aircraft (left out).
+    pub group: u64,
 }
 
 /// Buffers `observe` reuses, so an observation allocates nothing once
@@ -728,6 +730,10 @@ impl Collector {
         self.counts[si].observations += 1;
         if !o.confirmed && !self.rules.use_tentative {
             self.counts[si].tentative += 1;
+            return None;
+        }
+        if o.group {
+            self.counts[si].group += 1;
             return None;
         }
         if !finite_obs(o) {
@@ -1273,6 +1279,7 @@ mod tests {
             dxy_dheight: [0.0, 0.0],
             dxy_height_sigma: [0.0; 2],
             maneuvering: false,
+            group: false,
             confirmed: true,
             reported: Default::default(),
         }

@@ -835,6 +835,7 @@ mod tests {
                 dxy_dheight: [0.0, 0.0],
                 dxy_height_sigma: [0.0; 2],
                 maneuvering: false,
+                group: false,
                 confirmed: true,
                 reported: Default::default(),
             };
@@ -882,6 +883,7 @@ mod tests {
                     dxy_dheight: [0.0, 0.0],
                     dxy_height_sigma: [0.0; 2],
                     maneuvering: false,
+                    group: false,
                     confirmed: true,
                     reported: Default::default(),
                 };
@@ -918,6 +920,7 @@ mod tests {
             dxy_dheight: [0.0, 0.0],
             dxy_height_sigma: [0.0; 2],
             maneuvering: false,
+            group: false,
             confirmed: true,
             reported: Default::default(),
         });

@@ -61,6 +61,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         Some(p) => coverage::load_sensors(p)?,
         None => Vec::new(),
     };
+    let formation_splits = match &truth_json {
+        Some(p) => radalign::eval::load::load_formation_splits(p)?,
+        None => Vec::new(),
+    };
     let config = EvalConfig {
         epoch_s: args.epoch_s,
         cutoff_m: args.cutoff_m,
@@ -68,6 +72,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         maneuver_threshold,
         sensors,
         per_target: args.per_target,
+        formation_splits,
         ..defaults
     };
     let report = evaluate_files(&args.run.join("tracks.parquet"), &args.truth, &config)?;

@@ -291,12 +291,14 @@ fn markdown(e: &Experiment) -> String {
         "# Experiment: {} (seed {}, {:.0} s, {} sensors)\n\n",
         e.scenario, e.seed, e.duration_s, e.sensors
     ));
-    s.push_str("| variant | biases | pos RMSE m | vel RMSE m/s | maneuver latency s (median) | held by one track | false tracks | GOSPA m | time to confirm s (median) | geometric height RMSE m |\n");
-    s.push_str("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+    s.push_str("| variant | biases | pos RMSE m | vel RMSE m/s | maneuver latency s (median) | held by one track | false tracks | GOSPA m | time to confirm s (median) | geometric height RMSE m | group size right (groups / single) | split latency s (median) |\n");
+    s.push_str(
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+    );
     for v in &e.variants {
         let m = &v.metrics;
         s.push_str(&format!(
-            "| {}{} | {} | {} | {} | {} | {:.3} | {} | {:.1} | {} | {} |\n",
+            "| {}{} | {} | {} | {} | {} | {:.3} | {} | {:.1} | {} | {} | {} / {} | {} |\n",
             v.architecture,
             if v.reference { " (reference)" } else { "" },
             if v.biases { "yes" } else { "no" },
@@ -308,6 +310,9 @@ fn markdown(e: &Experiment) -> String {
             m.gospa.mean_m,
             fmt(m.initiation.median_time_to_confirm_s, 1),
             fmt(m.height.get("geometric").map(|h| h.rmse_m), 0),
+            fmt(m.groups.group_right_fraction, 3),
+            fmt(m.groups.single_right_fraction, 3),
+            fmt(m.groups.median_split_latency_s, 0),
         ));
     }
     let tables = e.variants.iter().flat_map(|v| {
@@ -404,6 +409,9 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         );
         let eval_cfg = EvalConfig {
             plane_centre_deg: Some(centre),
+            formation_splits: radalign::eval::load::load_formation_splits(
+                &sim_dir.join(sim::TRUTH_FILE),
+            )?,
             ..EvalConfig::default()
         };
         for arch in [

@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use super::groups::FormationSplit;
 use super::EvalError;
 use crate::run_folder::tables::tracks;
 use crate::run_folder::{for_each_batch, FileError};
@@ -42,6 +43,8 @@ pub struct TrackSample {
     pub alt_source: HeightSourceTag,
     /// Position covariance in the system plane (m², `p_xx`, `p_xy`, `p_yy`).
     pub p_pos: [f64; 3],
+    /// Aircraft the tracker says the track holds.
+    pub group_size: u16,
 }
 
 /// A track height's source as the tracks table names it.
@@ -123,6 +126,7 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
         let turn = b.col(tracks::MODE_TURN)?;
         let (alt, alt_sigma) = (b.col(tracks::ALT_M)?, b.col(tracks::ALT_SIGMA_M)?);
         let source = b.col(tracks::ALT_SOURCE)?;
+        let group = b.col(tracks::GROUP_SIZE)?;
         let (pxx, pxy, pyy) = (
             b.col(tracks::P_XX)?,
             b.col(tracks::P_XY)?,
@@ -148,12 +152,53 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
                 alt_sigma_m: alt_sigma.opt_f64(i)?,
                 alt_source,
                 p_pos: [pxx.f64(i)?, pxy.f64(i)?, pyy.f64(i)?],
+                group_size: u16::try_from(group.u64(i)?).map_err(|_| {
+                    FileError::parquet(
+                        b.file,
+                        format!("row {}: group_size beyond 16 bits", b.first_row + i),
+                    )
+                })?,
             });
         }
         Ok::<(), EvalError>(())
     })?;
     for v in out.values_mut() {
         v.sort_by_key(|s| s.time_ns);
+    }
+    Ok(out)
+}
+
+/// The formation splits of a simulator `truth.json` (its
+/// `formation_events` with change `split`; none when it has no events).
+pub fn load_formation_splits(truth_json: &Path) -> Result<Vec<FormationSplit>, EvalError> {
+    let err = |reason: String| EvalError::Input {
+        file: truth_json.display().to_string(),
+        reason,
+    };
+    let text = std::fs::read_to_string(truth_json).map_err(|e| err(e.to_string()))?;
+    let doc: serde_json::Value = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+    let start = doc
+        .get("start_time_ns")
+        .and_then(|v| v.as_i64())
+        .unwrap_or(0);
+    let Some(events) = doc.get("formation_events").and_then(|v| v.as_array()) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for (k, e) in events.iter().enumerate() {
+        if e.get("change").and_then(|v| v.as_str()) != Some("split") {
+            continue;
+        }
+        let field = |name: &str| {
+            e.get(name)
+                .and_then(|v| v.as_f64())
+                .ok_or_else(|| err(format!("formation_events[{k}]: no number {name:?}")))
+        };
+        out.push(FormationSplit {
+            wingman: field("aircraft")? as u32,
+            leader: field("formation")? as u32,
+            time_ns: start + (field("time_s")? * 1e9).round() as i64,
+        });
     }
     Ok(out)
 }

@@ -2,13 +2,15 @@
 //! ground truth (position and velocity RMSE, GOSPA, completeness, false
 //! tracks, continuity, maneuver detection latency) and, given the
 //! simulated sensors (`coverage`), which sensors covered each target and
-//! the plot noise of the best of them, per target on request. Reads only
-//! the two Parquet files through `load` and the truth's sensor list; never
+//! the plot noise of the best of them, per target on request, and the
+//! group sizes and formation splits (`groups`). Reads only the two Parquet
+//! files through `load` and the truth's sensor list and splits; never
 //! touches the tracker or the store.
 
 pub mod assign;
 pub mod coverage;
 pub mod crlb;
+pub mod groups;
 pub mod load;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -57,6 +59,15 @@ pub struct EvalConfig {
     pub seen_epochs: usize,
     /// Report the per-target breakdown. Default false.
     pub per_target: bool,
+    /// A target without a track of its own counts as held by the nearest
+    /// track within this distance (m), for the group sizes: about the
+    /// extent of a track's gate at 100 km (noise, bias margin, 3.7 sigma).
+    /// Default 1000.
+    pub group_radius_m: f64,
+    /// The simulated formations' splits (from `truth.json`); without them
+    /// no split latency is computed.
+    #[serde(skip)]
+    pub formation_splits: Vec<groups::FormationSplit>,
 }
 
 impl Default for EvalConfig {
@@ -71,6 +82,8 @@ impl Default for EvalConfig {
             sensors: Vec::new(),
             seen_epochs: 3,
             per_target: false,
+            group_radius_m: 1000.0,
+            formation_splits: Vec::new(),
         }
     }
 }
@@ -231,6 +244,9 @@ pub struct EvalReport {
     /// Position NEES (needs the sensors, for the system plane).
     #[serde(default)]
     pub consistency: Consistency,
+    /// Group sizes against the aircraft each track holds, and split latency.
+    #[serde(default)]
+    pub groups: groups::GroupFigures,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub per_target: Option<Vec<TargetBreakdown>>,
     /// With the per-target breakdown: the false tracks.
@@ -375,6 +391,12 @@ pub fn evaluate(
             straight: nees_bin(&acc.errors.nees[0]),
             turning: nees_bin(&acc.errors.nees[1]),
         },
+        groups: groups::figures(
+            &acc.groups,
+            &config.formation_splits,
+            &acc.assigned_at,
+            epoch_ns,
+        ),
         completeness: ratio_or_zero(acc.counts.truth_assigned, acc.counts.truth_epochs),
         false_track_fraction: ratio_or_zero(acc.counts.track_unassigned, acc.counts.track_epochs),
         false_tracks,
@@ -469,6 +491,8 @@ struct Accumulators {
     /// Target -> its first epoch in some sensor's coverage (its first
     /// epoch alive without the sensors): where initiation's clock starts.
     first_covered: BTreeMap<u32, i64>,
+    /// Right group sizes, over track epochs.
+    groups: groups::GroupSums,
 }
 
 /// Per-epoch GOSPA terms, summed; the report gives their means over epochs.
@@ -652,6 +676,52 @@ fn run_epoch(inp: &EpochInputs, t: i64, acc: &mut Accumulators) {
     for (i, (id, _)) in alive_truth.iter().enumerate() {
         acc.per_target.entry(*id).or_default().push(truth_hit[i]);
     }
+    let mut assigned = vec![None; alive_truth.len()];
+    for &(i, j, _) in &pairs {
+        assigned[i] = Some(j);
+    }
+    let nearest = nearest_tracks(inp, &alive_truth, &alive_tracks, &assigned);
+    let sizes: Vec<u16> = alive_tracks.iter().map(|(_, _, s)| s.group_size).collect();
+    acc.groups
+        .add_epoch(&sizes, &assigned, &nearest, inp.config.group_radius_m);
+}
+
+/// For each target without a track of its own this epoch, the nearest
+/// alive track within the group radius and its distance on the ellipsoid (the
+/// candidate frame only preselects): the group that may hold it.
+fn nearest_tracks(
+    inp: &EpochInputs,
+    alive_truth: &[(u32, TruthSample)],
+    alive_tracks: &[(u64, usize, TrackSample)],
+    assigned: &[Option<usize>],
+) -> Vec<Option<(usize, f64)>> {
+    let c = inp.config.group_radius_m;
+    let kc: Vec<assign::Candidate> = alive_tracks
+        .iter()
+        .map(|(_, _, s)| inp.frame.candidate(s.lat_deg, s.lon_deg))
+        .collect();
+    alive_truth
+        .iter()
+        .zip(assigned)
+        .map(|((id, s), a)| {
+            if a.is_some() {
+                return None;
+            }
+            let p = inp.frame.candidate(s.lat_deg, s.lon_deg);
+            let mut best: Option<(usize, f64)> = None;
+            for (j, k) in kc.iter().enumerate() {
+                // The frame's distortion is far below a factor of 2 here.
+                if (k.x - p.x).hypot(k.y - p.y) > 2.0 * c {
+                    continue;
+                }
+                let d = surface_distance(&inp.truth[id], &alive_tracks[j].2);
+                if d < c && best.is_none_or(|(_, bd)| d < bd) {
+                    best = Some((j, d));
+                }
+            }
+            best
+        })
+        .collect()
 }
 
 /// Counts, per alive target, the sensors covering it this epoch: who "sees" it.
@@ -1051,6 +1121,7 @@ mod tests {
                 alt_sigma_m: Some(40.0),
                 alt_source: load::HeightSourceTag::Geometric,
                 p_pos: [40_000.0, 0.0, 40_000.0],
+                group_size: 1,
             })
             .collect()
     }

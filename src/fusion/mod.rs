@@ -281,6 +281,7 @@ fn system_row(
         lon_deg: lon,
         mode3a: t.mode3a,
         mode_s: t.mode_s,
+        group_size: r.group_size,
     }
 }
 

@@ -53,6 +53,8 @@ pub struct SegmentCounts {
     pub maneuvering_plots: u64,
     /// Plots above `max_elevation_deg` (left out).
     pub high_elevation_plots: u64,
+    /// Plots of tracks holding a group of aircraft (left out).
+    pub group_plots: u64,
 }
 
 /// Everything collected, handed to the solver.
@@ -146,6 +148,7 @@ pub struct Collector {
     open: HashMap<u64, Vec<SegPlot>>,
     maneuvering_plots: u64,
     high_elevation_plots: u64,
+    group_plots: u64,
     /// Site heights (m), for the elevation limit.
     site_alt_m: Vec<f64>,
     /// Sine of `max_elevation_deg`.
@@ -199,6 +202,7 @@ impl Collector {
             open: HashMap::new(),
             maneuvering_plots: 0,
             high_elevation_plots: 0,
+            group_plots: 0,
             site_alt_m: sensors.iter().map(|s| s.alt_m).collect(),
             sin_max_elevation,
             batch: Vec::with_capacity(SEGMENTS_PER_MESSAGE),
@@ -214,6 +218,13 @@ impl Collector {
         }
         if o.maneuvering {
             self.maneuvering_plots += 1;
+            self.close(o.track_id);
+            return;
+        }
+        if o.group {
+            // Its plots alternate between members: no segment of one
+            // aircraft's motion.
+            self.group_plots += 1;
             self.close(o.track_id);
             return;
         }
@@ -302,6 +313,7 @@ impl Collector {
         let mut counts = reducer.counts;
         counts.maneuvering_plots = self.maneuvering_plots;
         counts.high_elevation_plots = self.high_elevation_plots;
+        counts.group_plots = self.group_plots;
         Collected {
             sensors: reducer.models.len(),
             bin_ns: reducer.bin_ns,

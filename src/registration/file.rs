@@ -67,6 +67,9 @@ pub struct SegmentsOut {
     /// Plots above the elevation limit (left out).
     #[serde(default)]
     pub high_elevation_plots: u64,
+    /// Plots of tracks holding a group of aircraft (left out).
+    #[serde(default)]
+    pub group_plots: u64,
 }
 
 /// registration.json as a whole.

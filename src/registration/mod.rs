@@ -268,6 +268,7 @@ mod tests {
                             dxy_dheight: [0.0; 2],
                             dxy_height_sigma: [0.0; 2],
                             maneuvering: false,
+                            group: false,
                             confirmed: true,
                             reported: ReportedPlot {
                                 time_ns: reported_ns,

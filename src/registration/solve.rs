@@ -451,6 +451,7 @@ pub fn solve(
             rejected_plots: c.rejected_plots,
             maneuvering_plots: c.maneuvering_plots,
             high_elevation_plots: c.high_elevation_plots,
+            group_plots: c.group_plots,
         },
     }
 }

@@ -31,6 +31,8 @@ pub mod tracks {
     pub const LON_DEG: &str = "lon_deg";
     pub const MODE3A: &str = "mode3a";
     pub const MODE_S: &str = "mode_s";
+    /// Aircraft the track holds by its detections per scan (1 alone).
+    pub const GROUP_SIZE: &str = "group_size";
 }
 
 /// `associations.parquet`: one row per plot and what became of it.

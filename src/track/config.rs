@@ -26,6 +26,9 @@ pub struct TrackerConfig {
     /// The altitude filter and the height of tracks without Mode C.
     #[serde(flatten)]
     pub altitude: AltitudeConfig,
+    /// Group tracking: aircraft per track from the detections per scan, and splits.
+    #[serde(flatten)]
+    pub group: GroupConfig,
     /// How the replay batches and reads its plots and writes its tables.
     #[serde(flatten)]
     pub stream: StreamConfig,
@@ -247,6 +250,51 @@ impl Default for AltitudeConfig {
     }
 }
 
+/// Group tracking: aircraft per track from the detections per scan, and splits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct GroupConfig {
+    /// Scans per sensor (the latest) whose detections in the track's gate
+    /// are averaged, at most 32. Default 16.
+    pub group_window_scans: u32,
+    /// Detected scans, all sensors together, before a size is estimated.
+    /// Default 8.
+    pub group_min_scans: u32,
+    /// A track holds a group once its mean detections per detected scan
+    /// exceed `group_enter_mean`, and one aircraft again once the mean
+    /// falls to `group_leave_mean`. Two aircraft at Pd 0.9 give 1.8, one
+    /// with a residual second-detection probability of 0.2 gives 1.2; a
+    /// 16-scan window of the latter passes 1.5 about once in a thousand
+    /// scans. Defaults 1.5 and 1.3.
+    pub group_enter_mean: f64,
+    pub group_leave_mean: f64,
+    /// One aircraft's detection probability, for the size of a group:
+    /// round(mean / pd), at least 2. Default 0.9.
+    pub group_pd: f64,
+    /// A plot no gate took within this distance (m) of a group track's
+    /// prediction starts a track split off the group. Default 4000
+    /// (formations fly 0.5-2 NM apart).
+    pub group_split_radius_m: f64,
+    /// Hits that confirm a track split off a group: the group's count
+    /// already says an aircraft is there. 0 confirms split-offs like any
+    /// new track. Default 2.
+    pub confirm_m_split: u32,
+}
+
+impl Default for GroupConfig {
+    fn default() -> Self {
+        GroupConfig {
+            group_window_scans: 16,
+            group_min_scans: 8,
+            group_enter_mean: 1.5,
+            group_leave_mean: 1.3,
+            group_pd: 0.9,
+            group_split_radius_m: 4000.0,
+            confirm_m_split: 2,
+        }
+    }
+}
+
 /// How the replay batches and reads its plots and writes its tables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
@@ -435,6 +483,7 @@ impl TrackerConfig {
         pos("grid_cell_m", self.gate.grid_cell_m)?;
         pos("identity_gate_m", self.gate.identity_gate_m)?;
         pos("merge_chi2", self.lifecycle.merge_chi2)?;
+        self.group.validate()?;
         if self.stream.row_group_rows == 0 {
             return Err(ConfigError {
                 field: "row_group_rows",
@@ -443,6 +492,35 @@ impl TrackerConfig {
             });
         }
         Ok(())
+    }
+}
+
+impl GroupConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.group_window_scans == 0 || self.group_window_scans > 32 {
+            return Err(ConfigError {
+                field: "group_window_scans",
+                value: self.group_window_scans.to_string(),
+                rule: "in 1..=32",
+            });
+        }
+        pos("group_enter_mean", self.group_enter_mean)?;
+        pos("group_leave_mean", self.group_leave_mean)?;
+        if self.group_leave_mean > self.group_enter_mean {
+            return Err(ConfigError {
+                field: "group_leave_mean",
+                value: self.group_leave_mean.to_string(),
+                rule: "<= group_enter_mean",
+            });
+        }
+        if !(self.group_pd > 0.0 && self.group_pd <= 1.0) {
+            return Err(ConfigError {
+                field: "group_pd",
+                value: self.group_pd.to_string(),
+                rule: "in (0, 1]",
+            });
+        }
+        pos("group_split_radius_m", self.group_split_radius_m)
     }
 }
 

@@ -15,7 +15,7 @@ use std::thread::JoinHandle;
 use arrow_array::builder::StringBuilder;
 use arrow_array::{
     ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, TimestampNanosecondArray,
-    UInt64Array,
+    UInt16Array, UInt64Array,
 };
 use arrow_schema::{DataType, Field, Schema, SchemaRef, TimeUnit};
 use parquet::arrow::ArrowWriter;
@@ -300,6 +300,7 @@ pub(super) fn tracks_schema() -> SchemaRef {
     f.push(field(tracks::LON_DEG, Float64));
     f.push(nullable(tracks::MODE3A, Utf8));
     f.push(nullable(tracks::MODE_S, Utf8));
+    f.push(field(tracks::GROUP_SIZE, UInt16));
     Arc::new(Schema::new(f))
 }
 
@@ -334,6 +335,9 @@ fn encode_tracks(
         f64_col(rows, |r| r.lon_deg),
         code_col(rows, |r| r.mode3a.map(u32::from), false),
         code_col(rows, |r| r.mode_s, true),
+        Arc::new(UInt16Array::from_iter_values(
+            rows.iter().map(|r| u16::from(r.group_size)),
+        )),
     ];
     RecordBatch::try_new(tracks_schema(), cols)
 }
@@ -672,6 +676,7 @@ mod tests {
                         lon_deg: f[14],
                         mode3a,
                         mode_s,
+                        group_size: 1 + (plot_id % 3) as u8,
                     }
                 },
             )
@@ -830,7 +835,7 @@ mod tests {
                         assert!(!dict, "{file}.{name}: {enc:?}");
                         assert_eq!(c.compression(), Compression::UNCOMPRESSED, "{file}.{name}");
                     }
-                    "alt_m" | "alt_rate_mps" | "confirmed" | "maneuvering" => {
+                    "alt_m" | "alt_rate_mps" | "confirmed" | "maneuvering" | "group_size" => {
                         assert!(!dict && has(Encoding::PLAIN), "{file}.{name}: {enc:?}")
                     }
                     _ => assert!(
@@ -877,6 +882,7 @@ mod tests {
             lon_deg: 8.0,
             mode3a: m3,
             mode_s: ms,
+            group_size: 1,
         };
         let t = [
             row(1, Some(10_668.0), Some(0o1234), Some(0x3C4A5F)),

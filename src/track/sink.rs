@@ -72,6 +72,9 @@ pub struct TrackRow {
     pub mode3a: Option<u16>,
     /// The 24-bit Mode S address (written as six hex digits).
     pub mode_s: Option<u32>,
+    /// Aircraft the track is estimated to hold (group tracking; 1 for a
+    /// single aircraft).
+    pub group_size: u8,
 }
 
 /// One plot's fate (`associations.parquet`).

@@ -100,6 +100,12 @@ impl Tracker {
             [0.5, 0.5],
             &self.params,
         );
+        let split_from = if outcome == Outcome::Initiated {
+            self.group_parent(&xy, cp.time_ns)
+        } else {
+            None
+        };
+        let cfg = &self.cfg;
         let id = self.next_id;
         self.next_id += 1;
         let confirmed = if has_secondary(&cp.plot) {
@@ -129,6 +135,8 @@ impl Tracker {
                 pending_assoc: Vec::new(),
                 pending_resid: Vec::new(),
                 heights: None,
+                group: group::GroupCounter::default(),
+                split_from,
             },
         );
         self.index_until_rebuild(id, cp.time_ns);

@@ -23,6 +23,7 @@ use crate::geo::{local_earth_radius, SensorGeometry, SystemPlane};
 use crate::model::{BiasFeedback, Observation, Plot, ReportedPlot, Sensor, SensorIdx};
 
 mod gating;
+mod group;
 mod height;
 mod identity;
 mod initiation;
@@ -201,6 +202,10 @@ struct Track {
     /// The 2-D plots of a track without a measured height, once two
     /// sensors see it (`height`).
     heights: Option<Box<height::HeightWindow>>,
+    /// Detections per scan and the aircraft they say the track holds.
+    group: group::GroupCounter,
+    /// The group track this one split off, while it is tentative.
+    split_from: Option<u64>,
 }
 
 /// What the once-a-second duplicate check needs of a confirmed track, kept
@@ -266,7 +271,8 @@ struct BatchScratch {
     edges: Vec<Edge>,
     /// The evaluation behind each edge (same index).
     evals: Vec<PairEval>,
-    best_confirmed: Vec<Option<f64>>,
+    /// The nearest gated confirmed track of each plot: (d2, id).
+    best_confirmed: Vec<Option<(f64, u64)>>,
     conflict: Vec<bool>,
 }
 
@@ -544,8 +550,10 @@ impl Tracker {
                     cost -= self.cfg.gate.mode3a_bonus;
                 }
                 if tr.confirmed {
-                    let b = best_confirmed[i].get_or_insert(ev.d2);
-                    *b = b.min(ev.d2);
+                    let b = best_confirmed[i].get_or_insert((ev.d2, id));
+                    if (ev.d2, id) < *b {
+                        *b = (ev.d2, id);
+                    }
                 }
                 let col = match cols.iter().position(|&c| c == id) {
                     Some(c) => c,
@@ -574,7 +582,12 @@ impl Tracker {
                     }
                 }
                 None => match best_confirmed[i] {
-                    Some(d2) => self.emit_untracked(cp, Outcome::GatedOut, Some(d2), out)?,
+                    Some((d2, id)) => {
+                        // A second plot in a confirmed track's gate: one
+                        // more detection of it (a group, or a split plot).
+                        self.count_detection(id, cp);
+                        self.emit_untracked(cp, Outcome::GatedOut, Some(d2), out)?
+                    }
                     None => {
                         let o = if conflict[i] {
                             Outcome::Conflict

@@ -82,6 +82,7 @@ impl Tracker {
             self.misses(tr, cp.time_ns, &pred_xy)
         };
         let dev = self.plot_deviation(cp, ev, &imm, pred_xy);
+        self.count_detection(id, cp);
         let would_confirm = self.absorb_plot(id, cp, imm, prev_misses);
         self.absorb_geometric_height(id, cp);
         let (newly_confirmed, confirmed) = self.settle_confirmation(id, cp.time_ns, would_confirm);
@@ -219,6 +220,10 @@ impl Tracker {
             tr.confirmed = true;
         }
         let confirmed = tr.confirmed;
+        if newly_confirmed {
+            self.settle_split(id);
+            self.tracks.get_mut(&id).expect("live").split_from = None;
+        }
         if confirmed {
             let dup = self.confirmed.get(&id).and_then(|c| c.dup);
             let tr = &self.tracks[&id];
@@ -282,6 +287,7 @@ impl Tracker {
             dxy_dheight: [baro[0], baro[1]],
             dxy_height_sigma: [free[0], free[1]],
             maneuvering: dev.maneuvering,
+            group: tr.group.size() > 1,
             confirmed,
             reported: ReportedPlot {
                 time_ns: cp.plot.time_ns,
@@ -358,6 +364,7 @@ impl Tracker {
             lon_deg: lon,
             mode3a: tr.mode3a,
             mode_s: tr.mode_s,
+            group_size: tr.group.size(),
         }
     }
 }
@@ -394,8 +401,11 @@ fn track_linearization(
 /// Whether a tentative track has enough hits to confirm: more for
 /// primary-only tracks, fewer for either kind once two sensors see it.
 fn meets_confirmation(tr: &Track, cfg: &TrackerConfig) -> bool {
+    let split = cfg.group.confirm_m_split;
     !tr.confirmed
-        && if tr.secondary {
+        && if tr.split_from.is_some() && split > 0 && tr.hits >= split {
+            true
+        } else if tr.secondary {
             tr.hits >= cfg.lifecycle.confirm_m
                 || (tr.hits >= cfg.lifecycle.confirm_m_multi_sensor && tr.sensors.len() >= 2)
         } else {
