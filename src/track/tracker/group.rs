@@ -169,6 +169,17 @@ impl Tracker {
         if let Some(tr) = self.tracks.get_mut(&id) {
             tr.group
                 .detect(cp.plot.sensor, cp.time_ns, scan_s, &self.cfg.group);
+            let size = tr.group.size();
+            self.note_group_size(id, size);
+        }
+    }
+
+    /// Keeps `group_tracks` the set of live tracks holding a group.
+    fn note_group_size(&mut self, id: u64, size: u8) {
+        if size > 1 {
+            self.group_tracks.insert(id);
+        } else {
+            self.group_tracks.remove(&id);
         }
     }
 
@@ -181,14 +192,12 @@ impl Tracker {
         if self.cfg.group.confirm_m_split == 0 {
             return None;
         }
-        let mut cands = std::mem::take(&mut self.cands);
-        self.grid.query(xy[0], xy[1], radius, &mut cands);
+        // Group tracks are few: walking them beats a grid query for every
+        // plot that starts a track (clutter, mostly).
         let mut best: Option<(f64, u64)> = None;
-        for &id in &cands {
-            let Some(tr) = self.tracks.get(&id) else {
-                continue;
-            };
-            if !tr.confirmed || tr.group.size() < 2 {
+        for &id in &self.group_tracks {
+            let tr = &self.tracks[&id];
+            if !tr.confirmed {
                 continue;
             }
             let dt = ((now_ns - tr.time_ns) as f64 * 1e-9).max(0.0);
@@ -197,7 +206,6 @@ impl Tracker {
                 best = Some((d, id));
             }
         }
-        self.cands = cands;
         best.map(|(_, id)| id)
     }
 
@@ -209,6 +217,8 @@ impl Tracker {
         };
         if let Some(p) = self.tracks.get_mut(&parent) {
             p.group.split();
+            let size = p.group.size();
+            self.note_group_size(parent, size);
         }
     }
 }

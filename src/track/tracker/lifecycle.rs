@@ -310,6 +310,7 @@ impl Tracker {
         self.flush_pending(id, if confirmed { None } else { Some(()) }, out)?;
         self.tracks.remove(&id);
         self.confirmed.remove(&id);
+        self.group_tracks.remove(&id);
         if merged {
             self.counts.merged_tracks += 1;
         } else {
@@ -329,6 +330,7 @@ impl Tracker {
             self.confirmed.remove(&id);
             out.feedback.track_ended(id);
         }
+        self.group_tracks.clear();
         Ok(())
     }
 }

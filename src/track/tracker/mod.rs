@@ -329,6 +329,8 @@ pub struct Tracker {
     scratch: BatchScratch,
     /// Systematic range (m) and azimuth (rad) allowance of the gate.
     gate_sys: [f64; 2],
+    /// Live tracks whose group size is 2 or more, in id order.
+    group_tracks: std::collections::BTreeSet<u64>,
 }
 
 /// `Track::check_ns` of a track started or updated since the last
@@ -471,6 +473,7 @@ impl Tracker {
                 cfg.gate.gate_systematic_range_m,
                 cfg.gate.gate_systematic_azimuth_deg.to_radians(),
             ],
+            group_tracks: std::collections::BTreeSet::new(),
         }
     }
 

@@ -339,6 +339,7 @@ impl Tracker {
             .geo
             .plane
             .geodetic_from_plane(&Vector2::new(xc[0], xc[1]));
+        let p_pos = pos_cov(&pc) + self.height_shift_cov(cp, alt[0], alt_p[(0, 0)]);
         TrackRow {
             track_id: id,
             time_ns: cp.time_ns,
@@ -350,9 +351,9 @@ impl Tracker {
             alt_rate_mps: known.then_some(alt[1]),
             alt_sigma_m: known.then(|| alt_p[(0, 0)].max(0.0).sqrt()),
             alt_source: tr.alt.source.label(),
-            p_xx: pc[(0, 0)],
-            p_xy: pc[(0, 1)],
-            p_yy: pc[(1, 1)],
+            p_xx: p_pos[(0, 0)],
+            p_xy: p_pos[(0, 1)],
+            p_yy: p_pos[(1, 1)],
             p_vxvx: pc[(2, 2)],
             p_vyvy: pc[(3, 3)],
             mode_cv: tr.imm.mu[0],
@@ -365,6 +366,37 @@ impl Tracker {
             mode3a: tr.mode3a,
             mode_s: tr.mode_s,
             group_size: tr.group.size(),
+        }
+    }
+}
+
+impl Tracker {
+    /// The position covariance a height error adds to a track: the plot
+    /// was projected to the plane at a height (its Mode C, else the
+    /// track's), and an error of that height moves the plot's ground
+    /// position along `dxy_dh`. For a track whose height nobody measured
+    /// that shift is the same on every plot of the sensor, so the filter,
+    /// which takes the plots one by one, cannot average it away; it is a
+    /// consider parameter of the written covariance, not of the filter.
+    /// Taken at the latest plot's sensor: where two sensors on opposite
+    /// sides see the track, their shifts partly cancel and this overstates.
+    fn height_shift_cov(
+        &self,
+        cp: &CorrectedPlot,
+        track_alt_m: f64,
+        track_alt_var: f64,
+    ) -> Matrix2<f64> {
+        let (alt, var) = match cp.plot.height_m {
+            Some(h) => (h, self.cfg.altitude.mode_c_sigma_m.powi(2)),
+            None => (track_alt_m, track_alt_var.max(0.0)),
+        };
+        let info = &self.geo.sensors[cp.plot.sensor as usize];
+        let alt = Self::feasible_alt(info, cp.range_m, alt);
+        let (_, _, g) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt);
+        if g[0].is_finite() && g[1].is_finite() {
+            g * g.transpose() * var
+        } else {
+            Matrix2::zeros()
         }
     }
 }
@@ -627,5 +659,40 @@ mod tests {
         let k = shift / cfg.altitude.default_altitude_sigma_m;
         assert!(k > 0.05 && k < 0.2, "{k}");
         assert_eq!(obs.dxy_dheight, [0.0; 2]);
+    }
+
+    /// The written covariance of a track without a measured height holds
+    /// the ground shift of its height's sigma (the same on every plot of
+    /// its sensor, so the filter's own covariance lacks it); a Mode C
+    /// track's barely differs from the filter's.
+    #[test]
+    fn written_covariance_counts_an_unknown_heights_ground_shift() {
+        let f = Flight::cruise();
+        let cfg = TrackerConfig::default();
+        let trace = |mode_c: bool| {
+            let mut b = Bench::new(one_sensor(), cfg.clone());
+            for t in scans(0.5, 4.0, 8) {
+                let cp = b.plot(0, t, f.at(t));
+                b.feed(&[if mode_c { cp } else { primary(cp) }]);
+            }
+            let row = *b.sink.tracks.last().unwrap();
+            let (_, pc) = b.track(1).imm.combined();
+            let obs = *b.fb.observations.last().unwrap();
+            (row.p_xx + row.p_yy, pc[(0, 0)] + pc[(1, 1)], obs)
+        };
+        let (written, filter, obs) = trace(false);
+        // The bias control is told the same shift: dxy_dh times the sigma.
+        let shift2 = obs.dxy_height_sigma[0].powi(2) + obs.dxy_height_sigma[1].powi(2);
+        assert!(shift2 > 0.0);
+        assert!(
+            ((written - filter) - shift2).abs() < 1e-6 * shift2,
+            "{written} - {filter} vs {shift2}"
+        );
+        let (written, filter, _) = trace(true);
+        // 30 m of Mode C at a slope under 0.2: under 36 m^2.
+        assert!(
+            written - filter < 36.0 && written >= filter,
+            "{written} {filter}"
+        );
     }
 }
