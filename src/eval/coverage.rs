@@ -85,12 +85,8 @@ impl CoverageSensor {
 
 /// The sensors of the scenario recorded in a simulator `truth.json`.
 pub fn load_sensors(truth_json: &Path) -> Result<Vec<CoverageSensor>, EvalError> {
-    let err = |reason: String| EvalError::Input {
-        file: truth_json.display().to_string(),
-        reason,
-    };
-    let text = std::fs::read_to_string(truth_json).map_err(|e| err(e.to_string()))?;
-    let doc: serde_json::Value = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+    let err = |reason: String| super::load::input_error(truth_json, reason);
+    let doc = super::load::read_truth_json(truth_json)?;
     let sc = doc
         .get("scenario")
         .ok_or_else(|| err("no \"scenario\" object".into()))?;

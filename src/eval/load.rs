@@ -168,22 +168,33 @@ pub fn load_tracks(path: &Path) -> Result<BTreeMap<u64, Vec<TrackSample>>, EvalE
     Ok(out)
 }
 
+/// An input error naming the file.
+pub(super) fn input_error(file: &Path, reason: String) -> EvalError {
+    EvalError::Input {
+        file: file.display().to_string(),
+        reason,
+    }
+}
+
+/// A simulator `truth.json`, parsed.
+pub(super) fn read_truth_json(truth_json: &Path) -> Result<serde_json::Value, EvalError> {
+    let err = |reason: String| input_error(truth_json, reason);
+    let text = std::fs::read_to_string(truth_json).map_err(|e| err(e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| err(e.to_string()))
+}
+
 /// The formation splits of a simulator `truth.json` (its
 /// `formation_events` with change `split`; none when it has no events).
 pub fn load_formation_splits(truth_json: &Path) -> Result<Vec<FormationSplit>, EvalError> {
-    let err = |reason: String| EvalError::Input {
-        file: truth_json.display().to_string(),
-        reason,
-    };
-    let text = std::fs::read_to_string(truth_json).map_err(|e| err(e.to_string()))?;
-    let doc: serde_json::Value = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
-    let start = doc
-        .get("start_time_ns")
-        .and_then(|v| v.as_i64())
-        .unwrap_or(0);
+    let err = |reason: String| input_error(truth_json, reason);
+    let doc = read_truth_json(truth_json)?;
     let Some(events) = doc.get("formation_events").and_then(|v| v.as_array()) else {
         return Ok(Vec::new());
     };
+    let start = doc
+        .get("start_time_ns")
+        .and_then(|v| v.as_i64())
+        .ok_or_else(|| err("formation_events without a start_time_ns".into()))?;
     let mut out = Vec::new();
     for (k, e) in events.iter().enumerate() {
         if e.get("change").and_then(|v| v.as_str()) != Some("split") {
@@ -201,4 +212,39 @@ pub fn load_formation_splits(truth_json: &Path) -> Result<Vec<FormationSplit>, E
         });
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formation_splits_are_read_at_their_absolute_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("truth.json");
+        std::fs::write(
+            &p,
+            r#"{"start_time_ns": 1000000000000, "formation_events": [
+                {"time_s": 0, "aircraft": 7, "formation": 7, "change": "leads"},
+                {"time_s": 12.5, "aircraft": 8, "formation": 7, "change": "split"}]}"#,
+        )
+        .unwrap();
+        let s = load_formation_splits(&p).unwrap();
+        assert_eq!(
+            s,
+            vec![FormationSplit {
+                wingman: 8,
+                leader: 7,
+                time_ns: 1_012_500_000_000
+            }]
+        );
+        std::fs::write(&p, r#"{"start_time_ns": 5}"#).unwrap();
+        assert!(load_formation_splits(&p).unwrap().is_empty());
+        std::fs::write(&p, r#"{"formation_events": []}"#).unwrap();
+        let e = load_formation_splits(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("truth.json") && e.contains("start_time_ns"),
+            "{e}"
+        );
+    }
 }

@@ -241,6 +241,11 @@ pub struct EvalReport {
     /// absent), over the same updates as the position RMSE.
     #[serde(default)]
     pub height: BTreeMap<String, HeightErrors>,
+    /// The geometric heights by the widest separation of the primary
+    /// sensors covering the target (`0-100 km`, `100-200 km`, ...; needs
+    /// the sensors).
+    #[serde(default)]
+    pub geometric_height_by_separation: BTreeMap<String, HeightErrors>,
     /// Position NEES (needs the sensors, for the system plane).
     #[serde(default)]
     pub consistency: Consistency,
@@ -376,15 +381,16 @@ pub fn evaluate(
             .errors
             .height
             .iter()
-            .map(|(tag, &(sum, sq, zsq, n))| {
-                let nf = n as f64;
-                let errors = HeightErrors {
-                    updates: n,
-                    rmse_m: (sq / nf).sqrt(),
-                    mean_error_m: sum / nf,
-                    normalised_rms: (zsq / nf).sqrt(),
-                };
-                (tag.label().to_string(), errors)
+            .map(|(tag, sums)| (tag.label().to_string(), height_errors(sums)))
+            .collect(),
+        geometric_height_by_separation: acc
+            .errors
+            .geometric_by_separation
+            .iter()
+            .map(|(&bin, sums)| {
+                let km = SEPARATION_BIN_M / 1000.0;
+                let label = format!("{:.0}-{:.0} km", bin as f64 * km, (bin + 1) as f64 * km);
+                (label, height_errors(sums))
             })
             .collect(),
         consistency: Consistency {
@@ -553,6 +559,9 @@ struct UpdateErrors {
     per_target: BTreeMap<u32, (f64, f64, usize)>,
     /// Position NEES (sum, updates beyond 9.21, updates): straight, turning.
     nees: [(f64, usize, usize); 2],
+    /// Geometric heights by the widest separation (100 km bins) of the
+    /// primary sensors covering the target: as `height`.
+    geometric_by_separation: BTreeMap<u32, (f64, f64, f64, usize)>,
 }
 
 impl UpdateErrors {
@@ -577,11 +586,19 @@ impl UpdateErrors {
         if let (Some(h), Some(tr)) = (ts.alt_m, truth_at(target_truth, ts.time_ns)) {
             let e = h - tr.alt_m;
             let z = ts.alt_sigma_m.filter(|s| *s > 0.0).map_or(0.0, |s| e / s);
-            let acc = self.height.entry(ts.alt_source).or_default();
-            acc.0 += e;
-            acc.1 += e * e;
-            acc.2 += z * z;
-            acc.3 += 1;
+            let mut accs = vec![self.height.entry(ts.alt_source).or_default()];
+            if ts.alt_source == load::HeightSourceTag::Geometric {
+                if let Some(sep) = primary_separation_m(&inp.config.sensors, &tr) {
+                    let bin = (sep / SEPARATION_BIN_M) as u32;
+                    accs.push(self.geometric_by_separation.entry(bin).or_default());
+                }
+            }
+            for acc in accs {
+                acc.0 += e;
+                acc.1 += e * e;
+                acc.2 += z * z;
+                acc.3 += 1;
+            }
         }
         if let Some(plane) = &inp.plane {
             if let Some(tr) = truth_at(target_truth, ts.time_ns) {
@@ -596,6 +613,45 @@ impl UpdateErrors {
                 }
             }
         }
+    }
+}
+
+/// Width of the sensor-separation bins of the geometric height errors.
+const SEPARATION_BIN_M: f64 = 100_000.0;
+
+/// The widest distance between two sensors with a primary channel (psr,
+/// cmb) that cover the truth sample: the best baseline a geometric height
+/// can have had. `None` unless two do.
+fn primary_separation_m(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
+    let sites: Vec<_> = sensors
+        .iter()
+        .filter(|c| {
+            matches!(
+                c.kind,
+                crate::model::SensorKind::Psr | crate::model::SensorKind::Cmb
+            )
+        })
+        .filter(|c| c.plot_noise_m(s).is_some())
+        .map(|c| c.site_ecef)
+        .collect();
+    let mut widest: Option<f64> = None;
+    for (i, a) in sites.iter().enumerate() {
+        for b in &sites[i + 1..] {
+            let d = (a - b).norm();
+            widest = Some(widest.map_or(d, |w| w.max(d)));
+        }
+    }
+    widest
+}
+
+/// Summed height errors as the report gives them.
+fn height_errors(&(sum, sq, zsq, n): &(f64, f64, f64, usize)) -> HeightErrors {
+    let nf = n as f64;
+    HeightErrors {
+        updates: n,
+        rmse_m: (sq / nf).sqrt(),
+        mean_error_m: sum / nf,
+        normalised_rms: (zsq / nf).sqrt(),
     }
 }
 
@@ -1223,6 +1279,33 @@ mod tests {
         }))
         .unwrap();
         coverage::CoverageSensor::from_spec(&spec)
+    }
+
+    /// The baseline of a geometric height is the widest pair of covering
+    /// sensors with a primary channel; secondary-only sensors and sensors
+    /// out of range do not count.
+    #[test]
+    fn primary_separation_is_the_widest_covering_primary_pair() {
+        let kind = |mut c: coverage::CoverageSensor, k| {
+            c.kind = k;
+            c
+        };
+        use crate::model::SensorKind::{Cmb, Psr, Ssr};
+        // About 0.9 deg of latitude apart: 100 km; the target between.
+        let sensors = vec![
+            kind(coverage_sensor("A", 49.55, 10.0, 250.0), Psr),
+            kind(coverage_sensor("B", 50.45, 10.0, 250.0), Cmb),
+            kind(coverage_sensor("C", 50.0, 12.5, 250.0), Ssr),
+            kind(coverage_sensor("D", 52.5, 10.0, 50.0), Psr),
+        ];
+        let mut t = truth_line(0.0, 1, |_| false)[0];
+        t.lat_deg = 50.0;
+        t.lon_deg = 10.0;
+        t.alt_m = 8000.0;
+        t.transponder = false;
+        let d = primary_separation_m(&sensors, &t).expect("two primaries");
+        assert!((d - 100_000.0).abs() < 1_000.0, "{d}");
+        assert_eq!(primary_separation_m(&sensors[..1], &t), None);
     }
 
     /// Two targets, one inside both sensors' coverage and one inside only

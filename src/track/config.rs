@@ -129,6 +129,13 @@ pub struct LifecycleConfig {
     /// into the older. Defaults 9.21 and 3.
     pub merge_chi2: f64,
     pub merge_checks: u32,
+    /// Redundant tracks: a confirmed track is deleted once, in this many
+    /// batches in a row since its last update, a plot inside its gate
+    /// went to another confirmed track and none came to it (a region with
+    /// more tracks than plots per scan). An update by any sensor resets
+    /// the count, so a member of a pair that one radar merges lives on
+    /// while another resolves it. 0 turns it off. Default 0.
+    pub delete_redundant_batches: u32,
 }
 
 impl Default for LifecycleConfig {
@@ -146,6 +153,7 @@ impl Default for LifecycleConfig {
             max_speed_mps: 400.0,
             merge_chi2: 9.21,
             merge_checks: 3,
+            delete_redundant_batches: 0,
         }
     }
 }

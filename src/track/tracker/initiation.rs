@@ -128,6 +128,7 @@ impl Tracker {
                 secondary: has_secondary(&cp.plot),
                 hits: 1,
                 missed_before: 0,
+                starved: 0,
                 sensors: vec![(cp.plot.sensor, cp.time_ns)],
                 mode3a: cp.plot.mode3a,
                 mode_s: cp.plot.mode_s,

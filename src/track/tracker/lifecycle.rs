@@ -154,9 +154,11 @@ impl Tracker {
                 let sp = lambda_max(&pos_cov(&p.pc)).sqrt();
                 sp.is_nan() || sp > max_sigma
             };
+            let redundant = self.cfg.lifecycle.delete_redundant_batches;
             let dead = now_ns - tr.time_ns > max_coast_ns
                 || vague
                 || !any
+                || (tr.confirmed && redundant > 0 && tr.starved >= redundant)
                 || if tr.confirmed {
                     m >= self.cfg.lifecycle.delete_misses
                 } else {
@@ -201,6 +203,52 @@ impl Tracker {
             self.ids = ids;
         }
         self.merge_duplicates(now_ns, out)
+    }
+
+    /// After a batch's assignment: each confirmed track that gated a plot
+    /// which went to another confirmed track, and got none itself, has
+    /// been starved once more; it is checked at the next maintenance.
+    pub(super) fn mark_starved(
+        &mut self,
+        assignment: &[Option<usize>],
+        cols: &[u64],
+        edges: &[Edge],
+    ) {
+        if self.cfg.lifecycle.delete_redundant_batches == 0 {
+            return;
+        }
+        let mut fed = vec![false; cols.len()];
+        let mut taken_by_confirmed = vec![false; assignment.len()];
+        for (i, a) in assignment.iter().enumerate() {
+            if let Some(k) = *a {
+                let col = edges[k].track;
+                fed[col] = true;
+                taken_by_confirmed[i] = self.tracks.get(&cols[col]).is_some_and(|t| t.confirmed);
+            }
+        }
+        let mut starved = vec![false; cols.len()];
+        for e in edges {
+            if !fed[e.track] && taken_by_confirmed[e.plot] {
+                starved[e.track] = true;
+            }
+        }
+        for (col, &s) in starved.iter().enumerate() {
+            if !s {
+                continue;
+            }
+            let id = cols[col];
+            let Some(tr) = self.tracks.get_mut(&id) else {
+                continue;
+            };
+            if !tr.confirmed {
+                continue;
+            }
+            tr.starved += 1;
+            if tr.check_ns != CHECK_NEXT_TICK {
+                tr.check_ns = CHECK_NEXT_TICK;
+                self.checks.push(Reverse((CHECK_NEXT_TICK, id)));
+            }
+        }
     }
 
     /// Marks confirmed tracks whose predictions at `now_ns` are within
@@ -363,6 +411,67 @@ mod tests {
                 assert!(!b.tracker.confirmed.contains_key(&1));
             }
         }
+    }
+
+    /// A confirmed track 400 m beyond track 1, too far to be merged as
+    /// its duplicate but close enough to gate track 1's plots, which all go
+    /// to track 1: with `delete_redundant_batches` it goes after that many
+    /// starved batches, without it only by its misses.
+    #[test]
+    fn a_starved_redundant_track_is_deleted_after_delete_redundant_batches() {
+        let run = |redundant: u32| {
+            let mut cfg = TrackerConfig::default();
+            cfg.lifecycle.delete_redundant_batches = redundant;
+            let (mut b, f) = established(cfg);
+            let mut twin = b.track(1).clone();
+            // Along the radar's line of sight, where the gate's range
+            // margin is widest.
+            let side = Vector2::new(twin.xc[0], twin.xc[1]).normalize() * 400.0;
+            twin.imm = Imm::new(
+                Vector4::new(
+                    twin.xc[0] + side[0],
+                    twin.xc[1] + side[1],
+                    twin.xc[2],
+                    twin.xc[3],
+                ),
+                twin.imm.combined().1,
+                [0.5, 0.5],
+                &b.tracker.params,
+            );
+            (twin.xc, twin.sig_pos, twin.sig_vel) = summary_of(&twin.imm);
+            twin.mode_s = None;
+            twin.mode3a = None;
+            let now = twin.time_ns;
+            b.tracker.tracks.insert(2, twin);
+            b.tracker.next_id = 3;
+            let summary = ConfirmedSummary::of(b.track(2), None);
+            b.tracker.confirmed.insert(2, summary);
+            b.tracker.index_until_rebuild(2, now);
+            // Its deletion check, as every new track has.
+            b.tracker.tracks.get_mut(&2).unwrap().check_ns = CHECK_NEXT_TICK;
+            b.tracker.checks.push(Reverse((CHECK_NEXT_TICK, 2)));
+            let mut gone_after = None;
+            for k in 0..3 {
+                let t = 24.5 + 4.0 * k as f64;
+                let cp = primary(b.plot(0, t, f.at(t)));
+                if b.is_live(2) {
+                    assert!(
+                        b.d2(2, &cp) < b.tracker.cfg.gate.gate_chi2,
+                        "the twin gates it"
+                    );
+                }
+                b.feed(&[cp]);
+                b.tick_until_s(t + 1.0);
+                if gone_after.is_none() && !b.is_live(2) {
+                    gone_after = Some(k + 1);
+                }
+            }
+            assert!(b.is_live(1));
+            assert_eq!(b.tracker.counts.merged_tracks, 0, "not a duplicate");
+            gone_after
+        };
+        assert_eq!(run(2), Some(2));
+        assert_eq!(run(0), None);
     }
 
     #[test]

@@ -188,6 +188,10 @@ struct Track {
     hits: u32,
     /// Missed expected detections accumulated before the last update.
     missed_before: u32,
+    /// Batches in a row, since its last update, in which a plot inside its
+    /// gate went to another confirmed track and none came to it: more
+    /// tracks than plots there (`delete_redundant_batches`).
+    starved: u32,
     /// (sensor, time of its last detection), sorted by sensor.
     sensors: Vec<(SensorIdx, i64)>,
     mode3a: Option<u16>,
@@ -575,6 +579,7 @@ impl Tracker {
         }
         self.cands = cands;
         let assignment = assign(batch.len(), cols.len(), edges, gate);
+        self.mark_starved(&assignment, cols, edges);
         for (i, cp) in batch.iter().enumerate() {
             self.count_plot(cp.plot.sensor);
             match assignment[i] {

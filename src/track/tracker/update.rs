@@ -189,6 +189,7 @@ impl Tracker {
         }
         tr.missed_before += prev_misses;
         tr.hits += 1;
+        tr.starved = 0;
         tr.time_ns = tr.time_ns.max(cp.time_ns);
         // Checked again at the next maintenance (one entry however many
         // updates come before it).
