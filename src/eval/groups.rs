@@ -86,7 +86,8 @@ fn fraction((n, right): (usize, usize)) -> Option<f64> {
     (n > 0).then(|| right as f64 / n as f64)
 }
 
-fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+/// The `q` quantile of sorted values (nearest rank); `None` when empty.
+pub(super) fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
     (!sorted.is_empty()).then(|| sorted[((sorted.len() - 1) as f64 * q).round() as usize])
 }
 

@@ -155,9 +155,7 @@ fn initiation(acc: &Accumulators) -> Initiation {
         })
         .collect();
     delays.sort_by(f64::total_cmp);
-    let quantile = |q: f64| {
-        (!delays.is_empty()).then(|| delays[((delays.len() - 1) as f64 * q).round() as usize])
-    };
+    let quantile = |q: f64| groups::quantile(&delays, q);
     Initiation {
         covered_targets: acc.first_covered.len(),
         confirmed_targets: delays.len(),
