@@ -409,6 +409,21 @@ pub struct PlotCorrection {
     /// Multiplier (>= 1) on the sensor's range and azimuth sigma: a sensor
     /// the bias control cannot yet correct is trusted less.
     pub noise_inflation: f64,
+    /// What is still unknown of the sensor's systematic errors once this
+    /// correction is applied (the estimates' standard errors), for the
+    /// correlation gates; `None` while the sensor is not corrected, so its
+    /// plots carry its whole systematic error.
+    pub sigma: Option<CorrectionSigma>,
+}
+
+/// Standard errors of a correction in force (CONTRACT units but the
+/// azimuth in rad and the time in s).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CorrectionSigma {
+    pub range_offset_m: f64,
+    pub range_gain_ppm: f64,
+    pub azimuth_rad: f64,
+    pub time_s: f64,
 }
 
 impl PlotCorrection {
@@ -418,6 +433,7 @@ impl PlotCorrection {
         azimuth_bias_rad: 0.0,
         time_offset_ns: 0,
         noise_inflation: 1.0,
+        sigma: None,
     };
 
     /// Applies the correction to reported range (m).

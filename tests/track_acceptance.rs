@@ -178,9 +178,10 @@ fn ssr_only_network_meets_the_tracking_acceptance() {
 /// within `confirm_n_primary` (7) scans. Clutter falls uniformly over the
 /// radar's coverage disc: density `beta = clutter_per_scan / (pi R^2)` per
 /// scan. A one-plot track's next gate spans the initial velocity
-/// uncertainty (150 m/s, 1 sigma) over a scan at the gate's sqrt(13.82) =
-/// 3.7 sigma: radius `3.7 * 150 * T`; once two plots fix the velocity to
-/// the plot noise over a scan (generously 100 m/s), radius `3.7 * 100 * T`.
+/// uncertainty (150 m/s, 1 sigma) over a scan at the gate's
+/// sqrt(gate_chi2) sigma (5.9 at the default 35): radius `5.9 * 150 * T`;
+/// once two plots fix the velocity to the plot noise over a scan
+/// (generously 100 m/s), radius `5.9 * 100 * T`.
 /// The chance a clutter plot grows into a confirmed track is at most
 /// C(6, 4) (choices of the 4 further hits among 6 scans) times the chance
 /// of a clutter plot in the first gate times that of the next three; times
@@ -195,7 +196,7 @@ fn expected_clutter_tracks(sc: &Value, duration_s: f64) -> f64 {
         let r = s["max_range_m"].as_f64().unwrap();
         let scan = s["scan_period_s"].as_f64().unwrap();
         let beta = clutter / (std::f64::consts::PI * r * r);
-        let gate = 13.82f64.sqrt();
+        let gate = radalign::track::TrackerConfig::default().gate.gate_chi2.sqrt();
         let p1 = beta * std::f64::consts::PI * (gate * 150.0 * scan).powi(2);
         let p2 = beta * std::f64::consts::PI * (gate * 100.0 * scan).powi(2);
         let plots = clutter * duration_s / scan;

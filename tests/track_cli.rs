@@ -128,7 +128,7 @@ fn ingest_then_replay_twice_gives_identical_run_folders() {
         "{j}"
     );
     assert_eq!(j["sensors"].as_array().unwrap().len(), 3);
-    assert_eq!(j["config"]["tracker"]["gate_chi2"], 13.82);
+    assert_eq!(j["config"]["tracker"]["gate_chi2"], 35.0);
     let tr = j["time_range_ns"].as_array().unwrap();
     assert!(tr[0].as_i64().unwrap() >= T0_NS && tr[1].as_i64().unwrap() <= T0_NS + 200_000_000_000);
     // Nothing but the outputs in the run folder.

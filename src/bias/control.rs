@@ -24,7 +24,9 @@ use super::prior::{BiasPrior, SensorPrior};
 use super::result::{BiasResult, HistoryRow};
 use super::solver::{self, PairMeasurement};
 use super::spatial::{self, SpatialFit};
-use crate::model::{BiasFeedback, BiasValues, Observation, PlotCorrection, Sensor, SensorIdx};
+use crate::model::{
+    BiasFeedback, BiasValues, CorrectionSigma, Observation, PlotCorrection, Sensor, SensorIdx,
+};
 
 #[derive(Debug, Clone, Default)]
 struct TimeState {
@@ -495,6 +497,18 @@ impl BiasControl {
     /// The correction of the current estimates of sensor `i`.
     fn estimate_correction(&self, i: usize) -> PlotCorrection {
         let p = self.params[i];
+        let f = &self.fits[i];
+        let se = |v: Option<(f64, f64)>| v.map_or(0.0, |(_, s)| if s.is_finite() { s } else { 0.0 });
+        let sigma = CorrectionSigma {
+            range_offset_m: se(f.range_offset_m),
+            range_gain_ppm: se(f.range_gain_ppm),
+            azimuth_rad: se(f.azimuth_bias_rad),
+            time_s: if self.known[i][TIME] {
+                se(self.time.sol[i])
+            } else {
+                0.0
+            },
+        };
         PlotCorrection {
             range_offset_m: p[0],
             range_gain_ppm: p[1],
@@ -505,6 +519,7 @@ impl BiasControl {
                 0
             },
             noise_inflation: 1.0,
+            sigma: Some(sigma),
         }
     }
 

@@ -287,6 +287,7 @@ mod tests {
                             azimuth_bias_rad: (biases[si][2] + 0.004).to_radians(),
                             time_offset_ns: ((biases[si][3] - 20.0) * 1e6) as i64,
                             noise_inflation: 1.0,
+                            sigma: None,
                         };
                         events.push((reported_ns, obs, corr));
                     }

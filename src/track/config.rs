@@ -38,15 +38,25 @@ pub struct TrackerConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct GateConfig {
-    /// Chi-square gate on the 2-D (range, azimuth) innovation. Default 13.82
-    /// (2 degrees of freedom, 99.9 %).
+    /// Chi-square gate on the 2-D (range, azimuth) innovation. Default 35:
+    /// with the gates from the error model (the filter's covariance with
+    /// the unknown height as a consider parameter, the plot's noise, and
+    /// the systematic terms below) the normalised distances of the right
+    /// plots have a far heavier tail than a chi-square at a manoeuvre's
+    /// onset, and the 99.9 % point (13.82) broke tracks on the bias-free
+    /// clutter preset (49 id swaps against 3; docs/experiment.md).
     pub gate_chi2: f64,
-    /// Systematic errors the gate allows for on top of the noise (1-sigma
-    /// range m, azimuth deg): uncorrected sensor biases, before the bias
-    /// control has converged or without it. Not used in the filter update.
-    /// Defaults 150 m and 0.1 deg.
+    /// Systematic errors the gate allows for on top of the noise for a
+    /// sensor the bias control has not corrected (1-sigma range m, azimuth
+    /// deg): its biases' prior spread, before the bias control has
+    /// converged on it, or without bias control. Not used in the filter
+    /// update. Defaults 150 m and 0.1 deg.
     pub gate_systematic_range_m: f64,
     pub gate_systematic_azimuth_deg: f64,
+    /// For a corrected sensor the gate allows for this many standard errors
+    /// of the correction in force instead (range offset, gain, azimuth and
+    /// clock, from the bias control's estimates). Default 3.
+    pub gate_correction_sigmas: f64,
     /// Acceleration spectral density (m^2/s^3) the conservative pre-gate
     /// and the spatial index allow for between updates, on top of the
     /// tracks' covariance: it bounds the coordinated-turn model's departure
@@ -74,9 +84,10 @@ pub struct GateConfig {
 impl Default for GateConfig {
     fn default() -> Self {
         GateConfig {
-            gate_chi2: 13.82,
+            gate_chi2: 35.0,
             gate_systematic_range_m: 150.0,
             gate_systematic_azimuth_deg: 0.1,
+            gate_correction_sigmas: 3.0,
             q_maneuver: 400.0,
             mode_s_bonus: 20.0,
             mode3a_bonus: 6.0,
@@ -373,6 +384,7 @@ impl TrackerConfig {
                 "gate_systematic_azimuth_deg",
                 self.gate.gate_systematic_azimuth_deg,
             ),
+            ("gate_correction_sigmas", self.gate.gate_correction_sigmas),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError {

@@ -241,6 +241,11 @@ pub(crate) struct Imm {
     pub p_ct: Matrix5<f64>,
     /// Mode probabilities, indexed by `MODEL_CV` and `MODEL_CT`.
     pub mu: [f64; N_MODELS],
+    /// Each model's cross-covariance of its state error with the error of
+    /// the height the track's 2-D plots are projected at (the consider
+    /// parameter: see `Linearized::j`).
+    pub c_cv: Vector4<f64>,
+    pub c_ct: Vector5<f64>,
 }
 
 /// An IMM prediction to some time, before any measurement.
@@ -255,6 +260,12 @@ pub(crate) struct Prediction {
     /// Moment-matched combination of the kinematic states (x, y, vx, vy).
     pub xc: Vector4<f64>,
     pub pc: Matrix4<f64>,
+    /// Predicted cross-covariances with the height error, per model and
+    /// combined (the height error's mean is zero in every model, so the
+    /// combination has no spread term).
+    pub c_cv: Vector4<f64>,
+    pub c_ct: Vector5<f64>,
+    pub cc: Vector4<f64>,
 }
 
 /// The mixing step's result: predicted mode probabilities and each model's
@@ -265,15 +276,43 @@ struct Mixed {
     p0_cv: Matrix4<f64>,
     x0_ct: Vector5<f64>,
     p0_ct: Matrix5<f64>,
+    c0_cv: Vector4<f64>,
+    c0_ct: Vector5<f64>,
 }
 
 /// A measurement linearised at the combined prediction: innovation
 /// `nu = z - h(xc)`, Jacobian `h = dz/d(x, y)` and noise covariance `r`.
+///
+/// A 2-D plot is compared at the track's height, whose error `b` is common
+/// to all the track's plots, so it is not noise: the filter carries it as
+/// a Schmidt-Kalman consider parameter (Schmidt 1966; Simon, "Optimal
+/// State Estimation", 7.4). `j = dz/db` and `var_b` its variance; the
+/// filter is not asked to estimate `b`, but its state error's correlation
+/// with `b` (`Imm::c_*`) is kept, so plots of one sensor, all shifted
+/// alike, do not count the shift again, while a second sensor's plots,
+/// shifted otherwise, see the difference with the right covariance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Linearized {
     pub nu: Vector2<f64>,
     pub h: Matrix2<f64>,
     pub r: Matrix2<f64>,
+    pub j: Vector2<f64>,
+    pub var_b: f64,
+}
+
+impl Linearized {
+    /// The innovation covariance against a (position) covariance `pp` and
+    /// the position's cross-covariance `cp` with the height error:
+    /// `H P H' + H c j' + j c' H' + j j' var_b + R`.
+    fn innovation_cov(&self, pp: &Matrix2<f64>, cp: &Vector2<f64>) -> Matrix2<f64> {
+        let hc = self.h * cp;
+        let hcj = hc * self.j.transpose();
+        self.h * pp * self.h.transpose()
+            + hcj
+            + hcj.transpose()
+            + self.j * self.j.transpose() * self.var_b
+            + self.r
+    }
 }
 
 /// (P + P^T) / 2 in place, entry by entry (the same values as the dense
@@ -325,6 +364,30 @@ fn mix<const N: usize>(
         }
     }
     (xc, pc)
+}
+
+/// Combines the models' cross-covariances with the height error with
+/// weights `w` (the height error's mean is zero in both, so no spread).
+#[inline]
+fn mix_cross<const N: usize>(c: &[SVector<f64, N>; N_MODELS], w: &[f64; N_MODELS]) -> SVector<f64, N> {
+    let mut cc = SVector::<f64, N>::zeros();
+    for i in 0..N {
+        cc[i] = 0.0 + c[0][i] * w[0] + c[1][i] * w[1];
+    }
+    cc
+}
+
+/// The CT Jacobian times a vector (the cross-covariance's prediction).
+#[inline]
+fn ct_jacobian_times(j: &CtJacobian, v: &Vector5<f64>) -> Vector5<f64> {
+    let (a, nb, b, c, ns, s) = (j.a, -j.b, j.b, j.c, -j.s, j.s);
+    Vector5::new(
+        ((v[0] + a * v[2]) + nb * v[3]) + j.f04 * v[4],
+        ((v[1] + b * v[2]) + a * v[3]) + j.f14 * v[4],
+        (c * v[2] + ns * v[3]) + j.f24 * v[4],
+        (s * v[2] + c * v[3]) + j.f34 * v[4],
+        v[4],
+    )
 }
 
 /// The CV prediction of a mean: F x with F's zero and unit entries
@@ -448,19 +511,25 @@ pub(crate) fn combine(
 
 /// The Kalman update of one model (Joseph form) with the combined
 /// innovation shifted by the model's own position offset from the combined
-/// prediction; returns the state, covariance and log-likelihood.
+/// prediction, and the Schmidt-Kalman consider term of `m` (state error
+/// cross-covariance `c` with the height error); returns the state,
+/// covariance, cross-covariance and log-likelihood.
 fn model_update<const N: usize>(
     x: &SVector<f64, N>,
     p: &SMatrix<f64, N, N>,
+    c: &SVector<f64, N>,
     xc_pos: &Vector2<f64>,
     m: &Linearized,
-) -> Option<(SVector<f64, N>, SMatrix<f64, N, N>, f64)> {
+) -> Option<ModelUpdate<N>> {
     let mut h = SMatrix::<f64, 2, N>::zeros();
     h.fixed_view_mut::<2, 2>(0, 0).copy_from(&m.h);
     let dpos = Vector2::new(x[0] - xc_pos[0], x[1] - xc_pos[1]);
     let nu = m.nu - m.h * dpos;
-    let ph = p * h.transpose();
-    let s = h * ph + m.r;
+    let cj = c * m.j.transpose();
+    let ph = p * h.transpose() + cj;
+    let hcj = h * cj;
+    let rb = m.j * m.j.transpose() * m.var_b + m.r;
+    let s = h * p * h.transpose() + hcj + hcj.transpose() + rb;
     let det = s.determinant();
     if !(det.is_finite() && det > 0.0) {
         return None;
@@ -469,10 +538,28 @@ fn model_update<const N: usize>(
     let k = ph * s_inv;
     let xn = x + k * nu;
     let ikh = SMatrix::<f64, N, N>::identity() - k * h;
-    let mut pn = ikh * p * ikh.transpose() + k * m.r * k.transpose();
+    let kj = k * m.j;
+    let a_c = ikh * c;
+    let cross = a_c * kj.transpose();
+    let mut pn = ikh * p * ikh.transpose() - cross - cross.transpose() + k * rb * k.transpose();
     symmetrize(&mut pn);
+    let cn = a_c - kj * m.var_b;
     let d2 = (nu.transpose() * s_inv * nu)[(0, 0)];
-    Some((xn, pn, -0.5 * d2 - 0.5 * det.ln()))
+    Some(ModelUpdate {
+        x: xn,
+        p: pn,
+        c: cn,
+        log_likelihood: -0.5 * d2 - 0.5 * det.ln(),
+    })
+}
+
+/// One model's updated state, covariance and cross-covariance with the
+/// height error, and the measurement's log-likelihood under it.
+struct ModelUpdate<const N: usize> {
+    x: SVector<f64, N>,
+    p: SMatrix<f64, N, N>,
+    c: SVector<f64, N>,
+    log_likelihood: f64,
 }
 
 impl Imm {
@@ -495,7 +582,27 @@ impl Imm {
             x_ct,
             p_ct,
             mu,
+            c_cv: Vector4::zeros(),
+            c_ct: Vector5::zeros(),
         }
+    }
+
+    /// Sets both models' cross-covariance with the height error to the
+    /// same kinematic vector `c` (a new track: its position error is the
+    /// first plot's shift with the height error).
+    pub(crate) fn with_height_cross(mut self, c: Vector4<f64>) -> Self {
+        self.c_cv = c;
+        self.c_ct.fixed_rows_mut::<4>(0).copy_from(&c);
+        self.c_ct[4] = 0.0;
+        self
+    }
+
+    /// Scales the cross-covariance with the height error by `f`: the
+    /// track's height was re-estimated, and the new error keeps the share
+    /// `f` of the old one (0: a new, independent height).
+    pub(crate) fn scale_height_cross(&mut self, f: f64) {
+        self.c_cv *= f;
+        self.c_ct *= f;
     }
 
     /// Combined kinematic estimate (x, y, vx, vy) and its covariance.
@@ -543,12 +650,19 @@ impl Imm {
         aug_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.p_cv);
         aug_p[(4, 4)] = self.p_ct[(4, 4)];
         let (x0_ct, p0_ct) = mix(&[aug_x, self.x_ct], &[aug_p, self.p_ct], &weights(MODEL_CT));
+        let w_cv = weights(MODEL_CV);
+        let c0_cv = mix_cross(&[self.c_cv, head4(&self.c_ct)], &w_cv);
+        let mut aug_c = self.c_ct;
+        aug_c.fixed_rows_mut::<4>(0).copy_from(&self.c_cv);
+        let c0_ct = mix_cross(&[aug_c, self.c_ct], &weights(MODEL_CT));
         Mixed {
             c,
             x0_cv,
             p0_cv,
             x0_ct,
             p0_ct,
+            c0_cv,
+            c0_ct,
         }
     }
 
@@ -562,6 +676,9 @@ impl Imm {
         let (x_ct, jac) = ct_motion(&m.x0_ct, dt);
         let p_ct = ct_predict_cov(&m.p0_ct, &jac, dt, params.q_ct, params.q_turn_rate);
         let (xc, pc) = combine(&[x_cv, head4(&x_ct)], &[p_cv, head44(&p_ct)], &m.c);
+        let c_cv = cv_predict_state(&m.c0_cv, dt);
+        let c_ct = ct_jacobian_times(&jac, &m.c0_ct);
+        let cc = mix_cross(&[c_cv, head4(&c_ct)], &m.c);
         Prediction {
             x_cv,
             p_cv,
@@ -570,6 +687,9 @@ impl Imm {
             c: m.c,
             xc,
             pc,
+            c_cv,
+            c_ct,
+            cc,
         }
     }
 
@@ -580,8 +700,9 @@ impl Imm {
     /// covariance is not positive definite.
     pub(crate) fn update(pred: &Prediction, m: &Linearized) -> Option<Imm> {
         let xc_pos = Vector2::new(pred.xc[0], pred.xc[1]);
-        let (x_cv, p_cv, l0) = model_update(&pred.x_cv, &pred.p_cv, &xc_pos, m)?;
-        let (x_ct, p_ct, l1) = model_update(&pred.x_ct, &pred.p_ct, &xc_pos, m)?;
+        let cv = model_update(&pred.x_cv, &pred.p_cv, &pred.c_cv, &xc_pos, m)?;
+        let ct = model_update(&pred.x_ct, &pred.p_ct, &pred.c_ct, &xc_pos, m)?;
+        let (l0, l1) = (cv.log_likelihood, ct.log_likelihood);
         let ll = [l0, l1];
         let lmax = l0.max(l1);
         let mut mu = [0.0; N_MODELS];
@@ -597,11 +718,13 @@ impl Imm {
             *v /= sum;
         }
         Some(Imm {
-            x_cv,
-            p_cv,
-            x_ct,
-            p_ct,
+            x_cv: cv.x,
+            p_cv: cv.p,
+            x_ct: ct.x,
+            p_ct: ct.p,
             mu,
+            c_cv: cv.c,
+            c_ct: ct.c,
         })
     }
 }
@@ -610,7 +733,7 @@ impl Imm {
 /// measurement against the combined prediction.
 pub(crate) fn gate_distance(pred: &Prediction, m: &Linearized) -> Option<(f64, Matrix2<f64>)> {
     let pp = pred.pc.fixed_view::<2, 2>(0, 0).into_owned();
-    let s = m.h * pp * m.h.transpose() + m.r;
+    let s = m.innovation_cov(&pp, &Vector2::new(pred.cc[0], pred.cc[1]));
     let s_inv = s.try_inverse()?;
     let d2 = (m.nu.transpose() * s_inv * m.nu)[(0, 0)];
     if d2.is_finite() && d2 >= 0.0 {
@@ -770,8 +893,127 @@ mod tests {
             nu: z - Vector2::new(pred.xc[0], pred.xc[1]),
             h: Matrix2::identity(),
             r: Matrix2::identity() * (SIGMA * SIGMA),
+            j: Vector2::zeros(),
+            var_b: 0.0,
         };
         Imm::update(&pred, &m).unwrap()
+    }
+
+    /// Position NEES, averaged over runs, at the last step of a CV target
+    /// seen by one sensor, or alternately by two, whose plots a common,
+    /// unknown height error `b` (sigma 4 km) shifts by `j_a b` and `j_b b`
+    /// (plane measurements, so `h` = I, and the first plot's shift is
+    /// `j_a b` wherever the track starts). With the consider term
+    /// (`consider`) the filter carries b's effect; without it, b is left
+    /// out of the filter altogether, as a track living in its one sensor's
+    /// projection used to be.
+    fn height_nees(consider: bool, sensors: usize, runs: usize, steps: usize) -> f64 {
+        let p = cv_only();
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let var_b = 4000.0f64 * 4000.0;
+        let js = [Vector2::new(0.06, 0.0), Vector2::new(-0.03, 0.05)];
+        let r = Matrix2::identity() * (SIGMA * SIGMA);
+        let mut sum = 0.0;
+        for _ in 0..runs {
+            let truth = truth_run(&mut rng, &p, None, steps);
+            let b = 4000.0 * unit.sample(&mut rng);
+            let mut plot = |k: usize, rng: &mut ChaCha8Rng| {
+                Vector2::new(truth[k][0], truth[k][1])
+                    + js[k % sensors] * b
+                    + Vector2::new(SIGMA * unit.sample(rng), SIGMA * unit.sample(rng))
+            };
+            let z0 = plot(0, &mut rng);
+            let mut p0 = Matrix4::zeros();
+            let mut pp = r;
+            if consider {
+                pp += js[0] * js[0].transpose() * var_b;
+            }
+            p0.fixed_view_mut::<2, 2>(0, 0).copy_from(&pp);
+            p0[(2, 2)] = 150.0 * 150.0;
+            p0[(3, 3)] = 150.0 * 150.0;
+            let g = js[0] * var_b;
+            let mut f = Imm::new(Vector4::new(z0[0], z0[1], 0.0, 0.0), p0, [1.0, 0.0], &p);
+            if consider {
+                f = f.with_height_cross(Vector4::new(g[0], g[1], 0.0, 0.0));
+            }
+            for k in 1..=steps {
+                let pred = f.predict(DT, &p);
+                let z = plot(k, &mut rng);
+                let j = js[k % sensors];
+                let m = Linearized {
+                    nu: z - Vector2::new(pred.xc[0], pred.xc[1]),
+                    h: Matrix2::identity(),
+                    r,
+                    // z = h(x, height used) - j b: a plot shifted by +j b
+                    // has dz/db = -j.
+                    j: if consider { -j } else { Vector2::zeros() },
+                    var_b: if consider { var_b } else { 0.0 },
+                };
+                f = Imm::update(&pred, &m).unwrap();
+            }
+            let (xc, pc) = f.combined();
+            let e = Vector2::new(xc[0] - truth[steps][0], xc[1] - truth[steps][1]);
+            let pp = pc.fixed_view::<2, 2>(0, 0).into_owned();
+            sum += (e.transpose() * pp.try_inverse().unwrap() * e)[(0, 0)];
+        }
+        sum / runs as f64
+    }
+
+    #[test]
+    fn a_common_height_error_as_a_consider_parameter_keeps_the_filter_consistent() {
+        let runs = 400;
+        // Mean of `runs` chi-square(2) draws: sigma 2 / sqrt(runs) = 0.1.
+        for sensors in [1, 2] {
+            let with = height_nees(true, sensors, runs, 30);
+            assert!((with - 2.0).abs() < 0.4, "{sensors} sensors: {with}");
+        }
+        // Left out, the shift (240 m a sigma) is in the state's error but
+        // not in its covariance.
+        let without = height_nees(false, 1, runs, 30);
+        assert!(without > 10.0, "left out: {without}");
+    }
+
+    #[test]
+    fn consider_term_of_zero_variance_is_the_plain_update() {
+        let p = params();
+        let mut f = start(Vector2::new(1000.0, -500.0), &p, [0.5, 0.5]);
+        let pred = f.predict(DT, &p);
+        let plain = Linearized {
+            nu: Vector2::new(30.0, -20.0),
+            h: Matrix2::new(0.8, 0.6, -0.6, 0.8),
+            r: Matrix2::identity() * (SIGMA * SIGMA),
+            j: Vector2::zeros(),
+            var_b: 0.0,
+        };
+        let consider = Linearized {
+            j: Vector2::new(0.07, 0.0),
+            ..plain
+        };
+        let a = Imm::update(&pred, &plain).unwrap();
+        let b = Imm::update(&pred, &consider).unwrap();
+        assert_eq!(a.x_cv, b.x_cv);
+        assert_eq!(a.p_cv, b.p_cv);
+        assert_eq!(a.p_ct, b.p_ct);
+        // With a variance, the same sensor's shift is taken as the
+        // track's: the first plot's shift explains the second's.
+        f = f.with_height_cross(Vector4::new(-0.07 * 1.0e6, 0.0, 0.0, 0.0));
+        let pred = f.predict(DT, &p);
+        let with_var = Linearized {
+            var_b: 1.0e6,
+            h: Matrix2::identity(),
+            ..consider
+        };
+        let (_, s_with) = gate_distance(&pred, &with_var).unwrap();
+        let (_, s_plain) = gate_distance(
+            &pred,
+            &Linearized {
+                h: Matrix2::identity(),
+                ..plain
+            },
+        )
+        .unwrap();
+        assert!(s_with[(0, 0)] < s_plain[(0, 0)], "{s_with} {s_plain}");
     }
 
     /// Chi-square quantile (Wilson-Hilferty; relative error below 1e-3 for
@@ -1257,6 +1499,29 @@ mod tests {
             let mut p_ct = f * p0_ct * f.transpose() + q;
             symmetrize(&mut p_ct);
             let (xc, pc) = mix(&[x_cv, head4(&x_ct)], &[p_cv, head44(&p_ct)], &c);
+            // The cross-covariances: mixed without spread, then F c.
+            let (c0_cv, _) = mix(
+                &[imm.c_cv, head4(&imm.c_ct)],
+                &[Matrix4::zeros(), Matrix4::zeros()],
+                &weights(MODEL_CV),
+            );
+            let mut aug_c = imm.c_ct;
+            aug_c.fixed_rows_mut::<4>(0).copy_from(&imm.c_cv);
+            let (c0_ct, _) = mix(
+                &[aug_c, imm.c_ct],
+                &[Matrix5::zeros(), Matrix5::zeros()],
+                &weights(MODEL_CT),
+            );
+            let mut f_cv = Matrix4::identity();
+            f_cv[(0, 2)] = dt;
+            f_cv[(1, 3)] = dt;
+            let c_cv = f_cv * c0_cv;
+            let c_ct = f * c0_ct;
+            let (cc, _) = mix(
+                &[c_cv, head4(&c_ct)],
+                &[Matrix4::zeros(), Matrix4::zeros()],
+                &c,
+            );
             Prediction {
                 x_cv,
                 p_cv,
@@ -1265,6 +1530,9 @@ mod tests {
                 c,
                 xc,
                 pc,
+                c_cv,
+                c_ct,
+                cc,
             }
         }
     }
@@ -1306,6 +1574,8 @@ mod tests {
                     x_ct,
                     p_ct,
                     mu: [mu0, 1.0 - mu0],
+                    c_cv: Vector4::new(a[0], a[1], a[2], a[3]) * d[0],
+                    c_ct: Vector5::new(a[4], a[5], a[6], a[7], a[8] * 1e-4) * d[1],
                 }
             })
     }
@@ -1345,6 +1615,9 @@ mod tests {
             same("p_ct", &got.p_ct, &want.p_ct)?;
             same("xc", &got.xc, &want.xc)?;
             same("pc", &got.pc, &want.pc)?;
+            same("c_cv", &got.c_cv, &want.c_cv)?;
+            same("c_ct", &got.c_ct, &want.c_ct)?;
+            same("cc", &got.cc, &want.cc)?;
         }
 
         /// Against the original code as a whole (the switching matrix from

@@ -130,6 +130,7 @@ mod tests {
             azimuth_rad: 0.0,
             sigma_range_m: 50.0,
             sigma_azimuth_rad: 0.001,
+            correction_sigma: None,
         }
     }
 

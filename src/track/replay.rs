@@ -237,6 +237,7 @@ where
             azimuth_rad: c.azimuth(p.azimuth_deg.to_radians()),
             sigma_range_m: s.sigma_range_m * infl,
             sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians() * infl,
+            correction_sigma: c.sigma,
         };
         pending.push(cp, arrival as u64);
         // Anything not yet read has a corrected time of at least this.

@@ -92,33 +92,87 @@ impl Tracker {
         p
     }
 
+    /// The covariance of the plot's remaining systematic error in (range,
+    /// azimuth), which the gate adds to the noise. A corrected sensor's is
+    /// `gate_correction_sigmas` times the correction's standard errors: the
+    /// range offset and gain at the plot's range, the azimuth, and the
+    /// clock's along the track's velocity (`h` is d(polar)/d(x, y) at the
+    /// prediction `xc`). A sensor not yet corrected (the paper's section
+    /// 2.2) keeps its prior spread, `gate_systematic_*`.
+    pub(super) fn systematic_cov(
+        &self,
+        cp: &CorrectedPlot,
+        h: &Matrix2<f64>,
+        xc: &Vector4<f64>,
+    ) -> Matrix2<f64> {
+        match cp.correction_sigma {
+            Some(s) => {
+                let k2 = self.cfg.gate.gate_correction_sigmas.powi(2);
+                let gain = cp.range_m * s.range_gain_ppm * 1e-6;
+                let clock = h * Vector2::new(xc[2], xc[3]) * s.time_s;
+                (Matrix2::new(
+                    s.range_offset_m * s.range_offset_m + gain * gain,
+                    0.0,
+                    0.0,
+                    s.azimuth_rad * s.azimuth_rad,
+                ) + clock * clock.transpose())
+                    * k2
+            }
+            None => Matrix2::new(
+                self.gate_sys[0] * self.gate_sys[0],
+                0.0,
+                0.0,
+                self.gate_sys[1] * self.gate_sys[1],
+            ),
+        }
+    }
+
+    /// A bound (m, one sigma) of the plane extent `systematic_cov` adds to
+    /// a plot's gate, for the pre-gate: the clock's share taken at
+    /// `max_speed_mps`.
+    pub(super) fn systematic_extent_m(&self, cp: &CorrectedPlot) -> f64 {
+        let (sr, sa, clock) = match cp.correction_sigma {
+            Some(s) => {
+                let k = self.cfg.gate.gate_correction_sigmas;
+                let gain = cp.range_m * s.range_gain_ppm * 1e-6;
+                (
+                    k * s.range_offset_m.hypot(gain),
+                    k * s.azimuth_rad,
+                    k * s.time_s * self.cfg.lifecycle.max_speed_mps,
+                )
+            }
+            None => (self.gate_sys[0], self.gate_sys[1], 0.0),
+        };
+        sr.max(cp.range_m * sa) + clock
+    }
+
     pub(super) fn evaluate(&self, tr: &Track, cp: &CorrectedPlot) -> PairEval {
         let info = &self.geo.sensors[cp.plot.sensor as usize];
         let dt_s = (cp.time_ns - tr.time_ns) as f64 * 1e-9;
         let pred = tr.imm.predict(dt_s, &self.params);
-        let (alt_m, var_h) = match cp.plot.height_m {
+        // The plot's own height (Mode C, a 3-D radar's elevation) is
+        // noise of this plot alone; the track's height is common to all its
+        // 2-D plots, the filter's consider parameter.
+        let (alt_m, var_noise, var_b) = match cp.plot.height_m {
             Some(h) => (
                 h,
                 self.cfg.altitude.mode_c_sigma_m * self.cfg.altitude.mode_c_sigma_m,
+                0.0,
             ),
             None => match self.radar_height(cp).filter(|_| !tr.alt.known()) {
-                Some(hv) => hv,
+                Some((h, var)) => (h, var, 0.0),
                 None => {
                     let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
                     let (x, p) = tr.alt.predict(adt, self.cfg.altitude.q_altitude);
-                    // A height-less track seen by this sensor alone lives in
-                    // that sensor's projection at the default height: the
-                    // height error is common to its plots, not noise.
-                    let own = !tr.alt.known()
-                        && tr.sensors.len() == 1
-                        && tr.sensors[0].0 == cp.plot.sensor;
-                    (x[0], if own { 0.0 } else { p[(0, 0)] })
+                    (x[0], 0.0, p[(0, 0)].max(0.0))
                 }
             },
         };
         let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
         let xy = Vector2::new(pred.xc[0], pred.xc[1]);
-        let (polar, h) = info.geom.polar_from_plane(&xy, alt_m);
+        // d(polar)/d(height) at the predicted position: exactly minus H
+        // times the projection's dxy/dh, so a sensor's own shift cancels.
+        let (polar, h, j) = info.geom.polar_from_plane_with_height(&xy, alt_m);
         let nu = Vector2::new(
             cp.range_m - polar.range_m,
             wrap_pi(cp.azimuth_rad - polar.azimuth_rad),
@@ -126,18 +180,16 @@ impl Tracker {
         let lin = Linearized {
             nu,
             h,
-            r: Self::meas_cov(info, cp, alt_m, var_h),
+            r: Self::meas_cov(info, cp, alt_m, var_noise),
+            // A plot at its own height does not see the track's.
+            j: if var_b > 0.0 { j } else { Vector2::zeros() },
+            var_b,
         };
-        // The gate allows for the sensors' uncorrected systematic errors
-        // (the filter update does not: they are not noise).
+        // The gate allows for what is still unknown of the sensor's
+        // systematic errors (the filter update does not: they are not
+        // noise).
         let gate_lin = Linearized {
-            r: lin.r
-                + Matrix2::new(
-                    self.gate_sys[0] * self.gate_sys[0],
-                    0.0,
-                    0.0,
-                    self.gate_sys[1] * self.gate_sys[1],
-                ),
+            r: lin.r + self.systematic_cov(cp, &h, &pred.xc),
             ..lin
         };
         let d2 = gate_distance(&pred, &gate_lin).map_or(f64::INFINITY, |(d2, _)| d2);
@@ -190,6 +242,53 @@ mod tests {
         assert!(!t2.confirmed);
         assert_eq!(t2.pending_assoc[0].plot_id, far.plot.plot_id);
         assert_eq!(t2.pending_assoc[0].outcome, Outcome::Initiated);
+    }
+
+    /// A corrected sensor's gate allows for `gate_correction_sigmas` of its
+    /// correction's standard errors (gain at the plot's range, clock along
+    /// the track), an uncorrected one's for the prior spread; the pre-gate
+    /// bound covers both.
+    #[test]
+    fn gate_margin_follows_the_correction_sigmas() {
+        let cfg = TrackerConfig::default();
+        let (b, f) = established(cfg.clone());
+        let probe = b.plot(0, 24.5, f.at(24.5));
+        let cp = b.off_prediction(1, &probe, 300.0, 0.0);
+        let tr = b.track(1);
+        let pred = tr.imm.predict(0.0, &b.tracker.params);
+        let info = &b.tracker.geo.sensors[cp.plot.sensor as usize];
+        let (_, h) = info
+            .geom
+            .polar_from_plane(&Vector2::new(pred.xc[0], pred.xc[1]), ALT_M);
+        let prior = b.tracker.systematic_cov(&cp, &h, &pred.xc);
+        assert_eq!(prior[(0, 0)], 150.0f64.powi(2));
+        assert_eq!(prior[(1, 1)], 0.1f64.to_radians().powi(2));
+        let sigma = CorrectionSigma {
+            range_offset_m: 4.0,
+            range_gain_ppm: 20.0,
+            azimuth_rad: 0.01f64.to_radians(),
+            time_s: 0.005,
+        };
+        let corrected = CorrectedPlot {
+            correction_sigma: Some(sigma),
+            ..cp
+        };
+        let c = b.tracker.systematic_cov(&corrected, &h, &pred.xc);
+        let gain = cp.range_m * 20e-6;
+        let clock = h * Vector2::new(pred.xc[2], pred.xc[3]) * 0.005;
+        let want_rr = 9.0 * (16.0 + gain * gain + clock[0] * clock[0]);
+        assert!((c[(0, 0)] - want_rr).abs() < 1e-9 * want_rr, "{c}");
+        let want_aa = 9.0 * (sigma.azimuth_rad.powi(2) + clock[1] * clock[1]);
+        assert!((c[(1, 1)] - want_aa).abs() < 1e-9 * want_aa, "{c}");
+        // A plot 300 m off in range: inside the prior's gate, outside the
+        // corrected sensor's (50 m noise against a few metres left).
+        assert!(b.d2(1, &cp) < cfg.gate.gate_chi2);
+        assert!(b.d2(1, &corrected) > cfg.gate.gate_chi2);
+        // The pre-gate's bound holds the larger margin.
+        let speed = cfg.lifecycle.max_speed_mps;
+        let bound = b.tracker.systematic_extent_m(&corrected);
+        assert!(bound >= c[(0, 0)].sqrt() && bound >= 3.0 * 0.005 * speed);
+        assert!(b.tracker.systematic_extent_m(&cp) >= 150.0);
     }
 
     #[test]

@@ -60,20 +60,26 @@ impl Tracker {
             cfg.altitude.default_altitude_m,
             cfg.altitude.default_altitude_sigma_m,
         );
-        let (alt_m, var_h) = match measured {
+        // The first plot places the track at a height (the plot's own, or
+        // the default), and the track's position error starts as that
+        // height's shift of the plot: the filter's consider parameter.
+        let var_b = match measured {
             Some((h, var, source)) => {
                 alt.update(0.0, cfg.altitude.q_altitude, h, var.sqrt(), source);
-                (h, var)
+                var
             }
-            // Projected at the default height; the height uncertainty
-            // enters when another sensor's plot is compared (`evaluate`).
-            None => (cfg.altitude.default_altitude_m, 0.0),
+            None => cfg.altitude.default_altitude_sigma_m * cfg.altitude.default_altitude_sigma_m,
         };
-        let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
-        let (xy, j, _) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt_m);
-        let r = Self::meas_cov(info, cp, alt_m, var_h);
+        let alt_m = Self::feasible_alt(info, cp.range_m, alt.x[0]);
+        let (xy, j, g) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt_m);
+        let r = Self::meas_cov(info, cp, alt_m, 0.0);
         let pp = j * r * j.transpose();
         let sigma = lambda_max(&pp).sqrt();
+        let g = if g[0].is_finite() && g[1].is_finite() {
+            g
+        } else {
+            Vector2::zeros()
+        };
         if !(xy[0].is_finite() && xy[1].is_finite() && sigma <= cfg.lifecycle.max_position_sigma_m)
         {
             // Too vague to start anything (a primary plot right over the
@@ -90,16 +96,19 @@ impl Tracker {
             );
         }
         let mut p = Matrix4::zeros();
-        p.fixed_view_mut::<2, 2>(0, 0).copy_from(&pp);
+        p.fixed_view_mut::<2, 2>(0, 0)
+            .copy_from(&(pp + g * g.transpose() * var_b));
         let sv = cfg.filter.init_velocity_sigma_mps * cfg.filter.init_velocity_sigma_mps;
         p[(2, 2)] = sv;
         p[(3, 3)] = sv;
+        let c = g * var_b;
         let imm = Imm::new(
             Vector4::new(xy[0], xy[1], 0.0, 0.0),
             p,
             [0.5, 0.5],
             &self.params,
-        );
+        )
+        .with_height_cross(Vector4::new(c[0], c[1], 0.0, 0.0));
         let split_from = if outcome == Outcome::Initiated {
             self.group_parent(&xy, cp.time_ns)
         } else {

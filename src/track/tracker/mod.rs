@@ -20,7 +20,9 @@ use super::grid::Grid;
 use super::sink::{AssociationRow, Outcome, ReplaySink, ResidualRow, SinkError, TrackRow};
 use super::table::IdTable;
 use crate::geo::{local_earth_radius, SensorGeometry, SystemPlane};
-use crate::model::{BiasFeedback, Observation, Plot, ReportedPlot, Sensor, SensorIdx};
+use crate::model::{
+    BiasFeedback, CorrectionSigma, Observation, Plot, ReportedPlot, Sensor, SensorIdx,
+};
 
 mod gating;
 mod group;
@@ -107,6 +109,9 @@ pub struct CorrectedPlot {
     /// Noise after inflation (m, rad).
     pub sigma_range_m: f64,
     pub sigma_azimuth_rad: f64,
+    /// The correction's remaining uncertainty (`PlotCorrection::sigma`):
+    /// `None` for a sensor not yet corrected.
+    pub correction_sigma: Option<CorrectionSigma>,
 }
 
 impl CorrectedPlot {
@@ -519,11 +524,10 @@ impl Tracker {
             let alt0 = Self::feasible_alt(info, cp.range_m, alt0);
             let (xy0, _, _) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt0);
             let k = Self::drange_dheight(info, cp.range_m, alt0).abs();
-            let extent = sqrt_gate
-                * (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad)
-                + k * sig_h;
+            let plot_sigma = (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad)
+                + self.systematic_extent_m(cp);
+            let extent = sqrt_gate * plot_sigma + k * sig_h;
             self.grid.query(xy0[0], xy0[1], extent, &mut cands);
-            let plot_sigma = (cp.sigma_range_m + k * sig_h).max(cp.range_m * cp.sigma_azimuth_rad);
             for &id in &cands {
                 let Some(tr) = self.tracks.get(&id) else {
                     continue;

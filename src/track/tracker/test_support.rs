@@ -140,6 +140,7 @@ impl Bench {
             azimuth_rad: 0.0,
             sigma_range_m: s.sigma_range_m,
             sigma_azimuth_rad: s.sigma_azimuth_deg.to_radians(),
+            correction_sigma: None,
         };
         cp.time_ns = cp.plot.time_ns;
         self.moved(cp, polar.range_m, polar.azimuth_rad)

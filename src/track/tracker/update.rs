@@ -110,7 +110,14 @@ impl Tracker {
     ) -> PlotDeviation {
         let (plot_xy, jp, dxy_dh) =
             self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, ev.alt_m);
-        let s_dev = pos_cov(&ev.pred.pc) + jp * ev.lin.r * jp.transpose();
+        // Prediction minus plot: the prediction's error is correlated with
+        // the height error that shifts the plot (the filter's consider
+        // parameter), so the shift is counted net of that correlation.
+        let c_pos = Vector2::new(ev.pred.cc[0], ev.pred.cc[1]);
+        let gc = dxy_dh * c_pos.transpose();
+        let s_dev = pos_cov(&ev.pred.pc) - gc - gc.transpose()
+            + dxy_dh * dxy_dh.transpose() * ev.lin.var_b
+            + jp * ev.lin.r * jp.transpose();
         let dx = pred_xy - plot_xy;
         let maneuvering = imm.mu[1] > self.cfg.filter.maneuver_threshold;
         PlotDeviation {
@@ -142,6 +149,8 @@ impl Tracker {
             let tr = self.tracks.get_mut(&id).expect("assigned track is live");
             tr.alt.set(fit.x, fit.p, HeightSource::Geometric);
             tr.alt_time_ns = cp.time_ns;
+            // The fit's error is not the old height's.
+            tr.imm.scale_height_cross(0.0);
         }
     }
 
@@ -160,6 +169,7 @@ impl Tracker {
             tr.alt =
                 AltFilter::unknown(alt_cfg.default_altitude_m, alt_cfg.default_altitude_sigma_m);
             tr.alt_time_ns = now_ns;
+            tr.imm.scale_height_cross(0.0);
         }
     }
 
@@ -177,9 +187,20 @@ impl Tracker {
         tr.imm = imm;
         if let Some((h, sigma, source)) = height.filter(|&(_, _, s)| s >= tr.alt.source) {
             let adt = (cp.time_ns - tr.alt_time_ns) as f64 * 1e-9;
+            let (_, p_before) = tr.alt.predict(adt, cfg.altitude.q_altitude);
+            let same_source = source == tr.alt.source;
             tr.alt
                 .update(adt, cfg.altitude.q_altitude, h, sigma, source);
             tr.alt_time_ns = cp.time_ns;
+            // A height fused into the old keeps the share p_after / p_before
+            // of the old error (a scalar filter's 1 - gain); a better
+            // source's first height replaces it.
+            let keep = if same_source && p_before[(0, 0)] > 0.0 {
+                (tr.alt.p[(0, 0)] / p_before[(0, 0)]).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            tr.imm.scale_height_cross(keep);
         }
         if cp.plot.mode_s.is_some() {
             tr.mode_s = cp.plot.mode_s;
@@ -340,7 +361,7 @@ impl Tracker {
             .geo
             .plane
             .geodetic_from_plane(&Vector2::new(xc[0], xc[1]));
-        let p_pos = pos_cov(&pc) + self.height_shift_cov(cp, alt[0], alt_p[(0, 0)]);
+        let p_pos = pos_cov(&pc);
         TrackRow {
             track_id: id,
             time_ns: cp.time_ns,
@@ -367,37 +388,6 @@ impl Tracker {
             mode3a: tr.mode3a,
             mode_s: tr.mode_s,
             group_size: tr.group.size(),
-        }
-    }
-}
-
-impl Tracker {
-    /// The position covariance a height error adds to a track: the plot
-    /// was projected to the plane at a height (its Mode C, else the
-    /// track's), and an error of that height moves the plot's ground
-    /// position along `dxy_dh`. For a track whose height nobody measured
-    /// that shift is the same on every plot of the sensor, so the filter,
-    /// which takes the plots one by one, cannot average it away; it is a
-    /// consider parameter of the written covariance, not of the filter.
-    /// Taken at the latest plot's sensor: where two sensors on opposite
-    /// sides see the track, their shifts partly cancel and this overstates.
-    fn height_shift_cov(
-        &self,
-        cp: &CorrectedPlot,
-        track_alt_m: f64,
-        track_alt_var: f64,
-    ) -> Matrix2<f64> {
-        let (alt, var) = match cp.plot.height_m {
-            Some(h) => (h, self.cfg.altitude.mode_c_sigma_m.powi(2)),
-            None => (track_alt_m, track_alt_var.max(0.0)),
-        };
-        let info = &self.geo.sensors[cp.plot.sensor as usize];
-        let alt = Self::feasible_alt(info, cp.range_m, alt);
-        let (_, _, g) = self.project(cp.plot.sensor, cp.range_m, cp.azimuth_rad, alt);
-        if g[0].is_finite() && g[1].is_finite() {
-            g * g.transpose() * var
-        } else {
-            Matrix2::zeros()
         }
     }
 }
@@ -662,12 +652,13 @@ mod tests {
         assert_eq!(obs.dxy_dheight, [0.0; 2]);
     }
 
-    /// The written covariance of a track without a measured height holds
-    /// the ground shift of its height's sigma (the same on every plot of
-    /// its sensor, so the filter's own covariance lacks it); a Mode C
-    /// track's barely differs from the filter's.
+    /// The covariance of a track without a measured height holds the
+    /// ground shift of its height's sigma: the shift is the same on every
+    /// plot of its sensor, so the plots cannot average it away, and the
+    /// filter carries it as its consider parameter. A Mode C track's is
+    /// far smaller. The written covariance is the filter's.
     #[test]
-    fn written_covariance_counts_an_unknown_heights_ground_shift() {
+    fn track_covariance_counts_an_unknown_heights_ground_shift() {
         let f = Flight::cruise();
         let cfg = TrackerConfig::default();
         let trace = |mode_c: bool| {
@@ -682,18 +673,13 @@ mod tests {
             (row.p_xx + row.p_yy, pc[(0, 0)] + pc[(1, 1)], obs)
         };
         let (written, filter, obs) = trace(false);
+        assert_eq!(written, filter);
         // The bias control is told the same shift: dxy_dh times the sigma.
         let shift2 = obs.dxy_height_sigma[0].powi(2) + obs.dxy_height_sigma[1].powi(2);
-        assert!(shift2 > 0.0);
-        assert!(
-            ((written - filter) - shift2).abs() < 1e-6 * shift2,
-            "{written} - {filter} vs {shift2}"
-        );
+        assert!(shift2 > 1.0e4);
+        assert!(filter > shift2 && filter < 1.5 * shift2, "{filter} vs {shift2}");
         let (written, filter, _) = trace(true);
-        // 30 m of Mode C at a slope under 0.2: under 36 m^2.
-        assert!(
-            written - filter < 36.0 && written >= filter,
-            "{written} {filter}"
-        );
+        assert_eq!(written, filter);
+        assert!(written < 0.1 * shift2, "{written} vs {shift2}");
     }
 }
