@@ -196,7 +196,10 @@ fn expected_clutter_tracks(sc: &Value, duration_s: f64) -> f64 {
         let r = s["max_range_m"].as_f64().unwrap();
         let scan = s["scan_period_s"].as_f64().unwrap();
         let beta = clutter / (std::f64::consts::PI * r * r);
-        let gate = radalign::track::TrackerConfig::default().gate.gate_chi2.sqrt();
+        let gate = radalign::track::TrackerConfig::default()
+            .gate
+            .gate_chi2
+            .sqrt();
         let p1 = beta * std::f64::consts::PI * (gate * 150.0 * scan).powi(2);
         let p2 = beta * std::f64::consts::PI * (gate * 100.0 * scan).powi(2);
         let plots = clutter * duration_s / scan;

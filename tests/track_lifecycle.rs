@@ -448,10 +448,10 @@ fn gated_out_plot_with_a_confirmed_tracks_identity_starts_no_track() {
     let sensors = vec![three_sensors()[0].clone()];
     let sc = one_target(sensors.clone(), 9);
     let mut plots: Vec<Plot> = sc.plots.iter().map(|g| g.plot).collect();
-    // One plot 800 m long in range (the gate's range sigma is about 160 m
+    // One plot 1200 m long in range (the gate's range sigma is about 160 m
     // with the systematic allowance, so it is out), its Mode S kept.
     let k = 20;
-    plots[k].range_m += 800.0;
+    plots[k].range_m += 1200.0;
     let odd = plots[k].plot_id;
     let (sink, s, _) = run_plots(&plots, &sensors, &TrackerConfig::default());
     assert_eq!(s.counts.tracks, 1, "{:?}", s.counts);

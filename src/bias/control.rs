@@ -498,7 +498,8 @@ impl BiasControl {
     fn estimate_correction(&self, i: usize) -> PlotCorrection {
         let p = self.params[i];
         let f = &self.fits[i];
-        let se = |v: Option<(f64, f64)>| v.map_or(0.0, |(_, s)| if s.is_finite() { s } else { 0.0 });
+        let se =
+            |v: Option<(f64, f64)>| v.map_or(0.0, |(_, s)| if s.is_finite() { s } else { 0.0 });
         let sigma = CorrectionSigma {
             range_offset_m: se(f.range_offset_m),
             range_gain_ppm: se(f.range_gain_ppm),

@@ -369,7 +369,10 @@ fn mix<const N: usize>(
 /// Combines the models' cross-covariances with the height error with
 /// weights `w` (the height error's mean is zero in both, so no spread).
 #[inline]
-fn mix_cross<const N: usize>(c: &[SVector<f64, N>; N_MODELS], w: &[f64; N_MODELS]) -> SVector<f64, N> {
+fn mix_cross<const N: usize>(
+    c: &[SVector<f64, N>; N_MODELS],
+    w: &[f64; N_MODELS],
+) -> SVector<f64, N> {
     let mut cc = SVector::<f64, N>::zeros();
     for i in 0..N {
         cc[i] = 0.0 + c[0][i] * w[0] + c[1][i] * w[1];
@@ -918,7 +921,7 @@ mod tests {
         for _ in 0..runs {
             let truth = truth_run(&mut rng, &p, None, steps);
             let b = 4000.0 * unit.sample(&mut rng);
-            let mut plot = |k: usize, rng: &mut ChaCha8Rng| {
+            let plot = |k: usize, rng: &mut ChaCha8Rng| {
                 Vector2::new(truth[k][0], truth[k][1])
                     + js[k % sensors] * b
                     + Vector2::new(SIGMA * unit.sample(rng), SIGMA * unit.sample(rng))

@@ -177,13 +177,14 @@ impl Tracker {
             cp.range_m - polar.range_m,
             wrap_pi(cp.azimuth_rad - polar.azimuth_rad),
         );
+        let shift = h.try_inverse().map_or(f64::INFINITY, |hi| (hi * j).norm());
         let lin = Linearized {
             nu,
             h,
             r: Self::meas_cov(info, cp, alt_m, var_noise),
             // A plot at its own height does not see the track's.
             j: if var_b > 0.0 { j } else { Vector2::zeros() },
-            var_b,
+            var_b: capped_height_var(var_b, shift),
         };
         // The gate allows for what is still unknown of the sensor's
         // systematic errors (the filter update does not: they are not
@@ -201,6 +202,25 @@ impl Tracker {
             predicted_range_m: polar.range_m,
             predicted_azimuth_rad: polar.azimuth_rad,
         }
+    }
+}
+
+/// The largest ground shift (m, one sigma) the consider parameter is let to
+/// carry: close to overhead a 2-D plot's ground position moves by more
+/// than a metre per metre of height, the shift is far from linear over the
+/// height's 4 km sigma, and the linearised consider terms would claim to
+/// learn the height from the next plots (a track's covariance collapsing to
+/// metres). There the height's effect is held at this bound.
+pub(super) const MAX_HEIGHT_SHIFT_M: f64 = 2000.0;
+
+/// `var_b` of a plot whose ground position moves `shift` metres per metre
+/// of height, held to `MAX_HEIGHT_SHIFT_M` of ground shift.
+pub(super) fn capped_height_var(var_b: f64, shift: f64) -> f64 {
+    let cap = MAX_HEIGHT_SHIFT_M / shift;
+    if shift.is_finite() && shift > 0.0 {
+        var_b.min(cap * cap)
+    } else {
+        0.0
     }
 }
 
@@ -253,7 +273,7 @@ mod tests {
         let cfg = TrackerConfig::default();
         let (b, f) = established(cfg.clone());
         let probe = b.plot(0, 24.5, f.at(24.5));
-        let cp = b.off_prediction(1, &probe, 300.0, 0.0);
+        let cp = b.off_prediction(1, &probe, 450.0, 0.0);
         let tr = b.track(1);
         let pred = tr.imm.predict(0.0, &b.tracker.params);
         let info = &b.tracker.geo.sensors[cp.plot.sensor as usize];
@@ -280,7 +300,7 @@ mod tests {
         assert!((c[(0, 0)] - want_rr).abs() < 1e-9 * want_rr, "{c}");
         let want_aa = 9.0 * (sigma.azimuth_rad.powi(2) + clock[1] * clock[1]);
         assert!((c[(1, 1)] - want_aa).abs() < 1e-9 * want_aa, "{c}");
-        // A plot 300 m off in range: inside the prior's gate, outside the
+        // A plot 450 m off in range: inside the prior's gate, outside the
         // corrected sensor's (50 m noise against a few metres left).
         assert!(b.d2(1, &cp) < cfg.gate.gate_chi2);
         assert!(b.d2(1, &corrected) > cfg.gate.gate_chi2);
@@ -360,9 +380,9 @@ mod tests {
         // A pure range (azimuth) offset's d2 is offset^2 over the Schur
         // complement of the innovation covariance, which a diagonal margin
         // raises by exactly its variance.
-        let dr = b0.off_prediction(1, &probe, 400.0, 0.0);
-        let var0 = 400.0f64.powi(2) / b0.d2(1, &dr);
-        let var_r = 400.0f64.powi(2) / br.d2(1, &dr);
+        let dr = b0.off_prediction(1, &probe, 500.0, 0.0);
+        let var0 = 500.0f64.powi(2) / b0.d2(1, &dr);
+        let var_r = 500.0f64.powi(2) / br.d2(1, &dr);
         assert!(
             (var_r - var0 - 150.0f64.powi(2)).abs() < 1e-6 * var_r,
             "{var0} -> {var_r}"
@@ -375,7 +395,7 @@ mod tests {
             (vara - vara0 - sys_a).abs() < 1e-6 * vara,
             "{vara0} -> {vara}"
         );
-        // 400 m long: out of the noise-only gate, inside the default one.
+        // 500 m long: out of the noise-only gate, inside the default one.
         assert!(b0.d2(1, &dr) > default.gate.gate_chi2, "{}", b0.d2(1, &dr));
         assert!(bd.d2(1, &dr) < default.gate.gate_chi2, "{}", bd.d2(1, &dr));
         // The update itself ignores the margins.

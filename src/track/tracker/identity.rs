@@ -106,7 +106,7 @@ mod tests {
 
     #[test]
     fn gated_out_plot_with_the_tracks_mode_s_starts_no_track() {
-        let (mut b, cp) = long_plot(TrackerConfig::default(), 800.0);
+        let (mut b, cp) = long_plot(TrackerConfig::default(), 1200.0);
         b.feed(&[cp]);
         assert_eq!(b.tracker.live_tracks(), 1);
         assert_eq!(b.tracker.counts.tracks, 1);
@@ -122,7 +122,7 @@ mod tests {
 
     #[test]
     fn conflicting_mode_s_outside_the_gate_starts_a_track() {
-        let (mut b, mut cp) = long_plot(TrackerConfig::default(), 800.0);
+        let (mut b, mut cp) = long_plot(TrackerConfig::default(), 1200.0);
         cp.plot.mode_s = Some(0xBA_DBAD);
         b.feed(&[cp]);
         assert_eq!(b.tracker.live_tracks(), 2);
@@ -135,12 +135,12 @@ mod tests {
 
     #[test]
     fn mode3a_identifies_a_plot_without_mode_s() {
-        let (mut b, mut cp) = long_plot(TrackerConfig::default(), 800.0);
+        let (mut b, mut cp) = long_plot(TrackerConfig::default(), 1200.0);
         cp.plot.mode_s = None;
         b.feed(&[cp]);
         assert_eq!(b.tracker.live_tracks(), 1);
         assert_eq!(b.row(cp.plot.plot_id).unwrap().outcome, Outcome::GatedOut);
-        let (mut b, mut cp) = long_plot(TrackerConfig::default(), 800.0);
+        let (mut b, mut cp) = long_plot(TrackerConfig::default(), 1200.0);
         cp.plot.mode_s = None;
         cp.plot.mode3a = Some(0o7000);
         b.feed(&[cp]);

@@ -80,6 +80,7 @@ impl Tracker {
         } else {
             Vector2::zeros()
         };
+        let var_b = super::gating::capped_height_var(var_b, g.norm());
         if !(xy[0].is_finite() && xy[1].is_finite() && sigma <= cfg.lifecycle.max_position_sigma_m)
         {
             // Too vague to start anything (a primary plot right over the

@@ -677,7 +677,10 @@ mod tests {
         // The bias control is told the same shift: dxy_dh times the sigma.
         let shift2 = obs.dxy_height_sigma[0].powi(2) + obs.dxy_height_sigma[1].powi(2);
         assert!(shift2 > 1.0e4);
-        assert!(filter > shift2 && filter < 1.5 * shift2, "{filter} vs {shift2}");
+        assert!(
+            filter > shift2 && filter < 1.5 * shift2,
+            "{filter} vs {shift2}"
+        );
         let (written, filter, _) = trace(true);
         assert_eq!(written, filter);
         assert!(written < 0.1 * shift2, "{written} vs {shift2}");
