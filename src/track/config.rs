@@ -46,6 +46,12 @@ pub struct GateConfig {
     /// onset, and the 99.9 % point (13.82) broke tracks on the bias-free
     /// clutter preset (49 id swaps against 3; docs/experiment.md).
     pub gate_chi2: f64,
+    /// The gate of a tentative track (at most `gate_chi2`). Default 13.82
+    /// (2 degrees of freedom, 99.9 %): a track of a few plots has no
+    /// manoeuvre to follow, and its velocity's uncertainty already makes
+    /// its gate kilometres wide, so the wide bound would only feed it
+    /// clutter and other aircraft's plots.
+    pub gate_chi2_tentative: f64,
     /// Systematic errors the gate allows for on top of the noise for a
     /// sensor the bias control has not corrected (1-sigma range m, azimuth
     /// deg): its biases' prior spread, before the bias control has
@@ -85,6 +91,7 @@ impl Default for GateConfig {
     fn default() -> Self {
         GateConfig {
             gate_chi2: 35.0,
+            gate_chi2_tentative: 13.82,
             gate_systematic_range_m: 150.0,
             gate_systematic_azimuth_deg: 0.1,
             gate_correction_sigmas: 3.0,
@@ -378,6 +385,7 @@ impl TrackerConfig {
     /// Checks that every value is usable, so the tracker need not.
     pub fn validate(&self) -> Result<(), ConfigError> {
         pos("gate_chi2", self.gate.gate_chi2)?;
+        pos("gate_chi2_tentative", self.gate.gate_chi2_tentative)?;
         for (f, v) in [
             ("gate_systematic_range_m", self.gate.gate_systematic_range_m),
             (

@@ -113,9 +113,9 @@ mod tests {
         let row = b.row(cp.plot.plot_id).expect("written at once");
         assert_eq!(row.outcome, Outcome::GatedOut);
         assert_eq!(row.track_id, None);
-        // Distance over identity_gate_m, squared: about 0.8 km of 2 km.
+        // Distance over identity_gate_m, squared: about 1.2 km of 2 km.
         let d2 = row.distance2.expect("distance to the confirmed track");
-        assert!((0.14..0.19).contains(&d2), "{d2}");
+        assert!((0.33..0.40).contains(&d2), "{d2}");
         // The plot did not update the track.
         assert!(b.track(1).time_ns < cp.time_ns);
     }

@@ -499,6 +499,7 @@ impl Tracker {
         out: &mut Outputs<'_>,
     ) -> Result<(), SinkError> {
         let gate = self.cfg.gate.gate_chi2;
+        let gate_tentative = self.cfg.gate.gate_chi2_tentative.min(gate);
         let sqrt_gate = gate.sqrt();
         // Buffers kept between batches: a batch is usually one plot, and
         // fresh vectors per batch showed as malloc/free in the profile.
@@ -546,7 +547,7 @@ impl Tracker {
                     continue;
                 }
                 let ev = self.evaluate(tr, cp);
-                if ev.d2 > gate {
+                if ev.d2 > if tr.confirmed { gate } else { gate_tentative } {
                     continue;
                 }
                 if codes_conflict(tr, &cp.plot) {
