@@ -205,20 +205,20 @@ impl Tracker {
     }
 }
 
-/// The largest ground shift (m, one sigma) the consider parameter is let to
-/// carry: close to overhead a 2-D plot's ground position moves by more
-/// than a metre per metre of height, the shift is far from linear over the
-/// height's 4 km sigma, and the linearised consider terms would claim to
-/// learn the height from the next plots (a track's covariance collapsing to
-/// metres). There the height's effect is held at this bound.
-pub(super) const MAX_HEIGHT_SHIFT_M: f64 = 2000.0;
+/// The largest ground shift per metre of height (an elevation of about
+/// 27 deg) at which the consider parameter is used. Closer to overhead a
+/// 2-D plot's ground position is far from linear in the height over its
+/// 4 km sigma, the linearised consider terms of successive plots disagree,
+/// and a track's gate for its own sensor's plots opens by kilometres
+/// (clutter near a psr then confirmed as tracks); there the height is left
+/// out, and such a track lives in its sensor's projection.
+pub(super) const MAX_HEIGHT_SLOPE: f64 = 0.5;
 
 /// `var_b` of a plot whose ground position moves `shift` metres per metre
-/// of height, held to `MAX_HEIGHT_SHIFT_M` of ground shift.
+/// of height: itself up to `MAX_HEIGHT_SLOPE`, else 0.
 pub(super) fn capped_height_var(var_b: f64, shift: f64) -> f64 {
-    let cap = MAX_HEIGHT_SHIFT_M / shift;
-    if shift.is_finite() && shift > 0.0 {
-        var_b.min(cap * cap)
+    if shift.is_finite() && shift <= MAX_HEIGHT_SLOPE {
+        var_b
     } else {
         0.0
     }
