@@ -178,13 +178,16 @@ impl Tracker {
             wrap_pi(cp.azimuth_rad - polar.azimuth_rad),
         );
         let shift = h.try_inverse().map_or(f64::INFINITY, |hi| (hi * j).norm());
+        let var_b = capped_height_var(var_b, shift);
         let lin = Linearized {
             nu,
             h,
             r: Self::meas_cov(info, cp, alt_m, var_noise),
-            // A plot at its own height does not see the track's.
+            // A plot at its own height does not see the track's, nor does
+            // one too close to overhead; without a variance the cross terms
+            // must go too, or the joint covariance is not positive.
             j: if var_b > 0.0 { j } else { Vector2::zeros() },
-            var_b: capped_height_var(var_b, shift),
+            var_b,
         };
         // The gate allows for what is still unknown of the sensor's
         // systematic errors (the filter update does not: they are not
