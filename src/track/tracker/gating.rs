@@ -314,6 +314,19 @@ mod tests {
         assert!(b.tracker.systematic_extent_m(&cp) >= 150.0);
     }
 
+    /// The consider variance is used up to `MAX_HEIGHT_SLOPE` of ground
+    /// shift per metre of height, and dropped beyond it or when the slope
+    /// is unknown.
+    #[test]
+    fn consider_variance_stops_at_the_height_slope_limit() {
+        let var = 4000.0f64.powi(2);
+        assert_eq!(capped_height_var(var, 0.06), var);
+        assert_eq!(capped_height_var(var, MAX_HEIGHT_SLOPE), var);
+        assert_eq!(capped_height_var(var, MAX_HEIGHT_SLOPE * 1.01), 0.0);
+        assert_eq!(capped_height_var(var, f64::INFINITY), 0.0);
+        assert_eq!(capped_height_var(var, f64::NAN), 0.0);
+    }
+
     #[test]
     fn gate_threshold_is_gate_chi2() {
         let cfg = TrackerConfig::default();
