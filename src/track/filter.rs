@@ -639,11 +639,12 @@ impl Imm {
             }
             w
         };
+        let (w_cv, w_ct) = (weights(MODEL_CV), weights(MODEL_CT));
         // Into CV: the turn model's kinematic part, its turn rate dropped.
         let (x0_cv, p0_cv) = mix(
             &[self.x_cv, head4(&self.x_ct)],
             &[self.p_cv, head44(&self.p_ct)],
-            &weights(MODEL_CV),
+            &w_cv,
         );
         // Into CT: the CV estimate augmented with the turn model's own turn
         // rate and variance (no cross-covariance: CV has no opinion on it).
@@ -652,12 +653,11 @@ impl Imm {
         let mut aug_p = Matrix5::zeros();
         aug_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.p_cv);
         aug_p[(4, 4)] = self.p_ct[(4, 4)];
-        let (x0_ct, p0_ct) = mix(&[aug_x, self.x_ct], &[aug_p, self.p_ct], &weights(MODEL_CT));
-        let w_cv = weights(MODEL_CV);
+        let (x0_ct, p0_ct) = mix(&[aug_x, self.x_ct], &[aug_p, self.p_ct], &w_ct);
         let c0_cv = mix_cross(&[self.c_cv, head4(&self.c_ct)], &w_cv);
         let mut aug_c = self.c_ct;
         aug_c.fixed_rows_mut::<4>(0).copy_from(&self.c_cv);
-        let c0_ct = mix_cross(&[aug_c, self.c_ct], &weights(MODEL_CT));
+        let c0_ct = mix_cross(&[aug_c, self.c_ct], &w_ct);
         Mixed {
             c,
             x0_cv,

@@ -177,8 +177,14 @@ impl Tracker {
             cp.range_m - polar.range_m,
             wrap_pi(cp.azimuth_rad - polar.azimuth_rad),
         );
-        let shift = h.try_inverse().map_or(f64::INFINITY, |hi| (hi * j).norm());
-        let var_b = capped_height_var(var_b, shift);
+        // The slope only matters where there is a variance to hold back
+        // (not for a Mode C plot, most of them).
+        let var_b = if var_b > 0.0 {
+            let shift = h.try_inverse().map_or(f64::INFINITY, |hi| (hi * j).norm());
+            capped_height_var(var_b, shift)
+        } else {
+            0.0
+        };
         let lin = Linearized {
             nu,
             h,
