@@ -116,7 +116,7 @@ fn main() {
 
     let dir = tempfile::tempdir().unwrap();
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
-    let mut sink = ParquetSink::create(dir.path(), ids, cfg.stream.row_group_rows).unwrap();
+    let mut sink = ParquetSink::create(dir.path(), ids, cfg.stream.row_group_rows, None).unwrap();
     let t0 = Instant::now();
     replay(
         sc.plot_stream(),

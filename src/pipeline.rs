@@ -145,6 +145,17 @@ pub struct BiasOptions {
     pub prior: Option<BiasPrior>,
 }
 
+/// Which rows the replay's tables (tracks, associations, residuals) hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Tables {
+    /// The rows of the run's last `run_folder::TAIL_TABLES_S`: what the
+    /// report reads (a run no longer than that gets every row).
+    #[default]
+    Tail,
+    /// Every row (`--tables`): evaluation, diffs of whole nights.
+    Full,
+}
+
 /// Everything a replay runs with.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
@@ -153,6 +164,7 @@ pub struct ReplayOptions {
     pub architecture: Architecture,
     /// `None`: no bias control (no bias files, no corrections).
     pub bias: Option<BiasOptions>,
+    pub tables: Tables,
     /// Progress of the plots replayed, on stderr.
     pub progress: crate::util::ProgressMode,
 }
@@ -257,11 +269,27 @@ pub fn run_replay(
             Ok(p) => !isolated.iter().any(|r| r.contains(p.sensor, p.time_ns)),
             Err(_) => true,
         });
-    let mut sink = ParquetSink::create(out, ids.clone(), config.tracker.stream.row_group_rows)?;
+    let tables_from_ns = match opts.tables {
+        Tables::Full => None,
+        Tables::Tail => tail_start_ns(store, opts.range),
+    };
+    let mut sink = ParquetSink::create(
+        out,
+        ids.clone(),
+        config.tracker.stream.row_group_rows,
+        tables_from_ns,
+    )?;
     if opts.architecture == Architecture::TrackFusion {
         drop(plots);
-        let input = input_record(store, isolated_plots)?;
-        return replay_track_fusion(store, out, opts, &sensors, &mut sink, input, warnings);
+        let info = RunInfo {
+            store_manifest_sha256: store.manifest_sha256(),
+            config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
+            bias_control: false,
+            input: input_record(store, isolated_plots)?,
+            warnings,
+            tables_from_ns,
+        };
+        return replay_track_fusion(store, out, opts, &sensors, &mut sink, &info);
     }
     let bias = bias_control(opts, &sensors)?;
     // The bias control runs on its own thread (same results, see
@@ -303,10 +331,26 @@ pub fn run_replay(
         bias_control: opts.bias.is_some(),
         input: input_record(store, isolated_plots)?,
         warnings,
+        tables_from_ns,
     };
     crate::run_folder::write_run_sensors(out, &sensors)?;
     write_run_json(out, &info, &sensors, &outcome.summary)?;
     Ok(outcome)
+}
+
+/// Where the default tables start: `TAIL_TABLES_S` before the last stored
+/// plot time in `range`, or `None` when that is not after the first (the
+/// tail is the whole run).
+fn tail_start_ns(store: &StoreReader, range: TimeRange) -> Option<i64> {
+    let parts = store.manifest().parts.iter();
+    let parts = parts.filter(|p| range.overlaps(p.min_time_ns, p.max_time_ns));
+    let (first, last) = parts.fold((i64::MAX, i64::MIN), |(a, b), p| {
+        (a.min(p.min_time_ns), b.max(p.max_time_ns))
+    });
+    let first = range.from_ns.map_or(first, |f| first.max(f));
+    let last = range.to_ns.map_or(last, |t| last.min(t));
+    let from = last.saturating_sub((run_folder::TAIL_TABLES_S * 1e9) as i64);
+    (first <= last && from > first).then_some(from)
 }
 
 /// The track-fusion baseline: one replay per sensor, fused; no bias
@@ -317,8 +361,7 @@ fn replay_track_fusion(
     opts: &ReplayOptions,
     sensors: &[Sensor],
     sink: &mut ParquetSink,
-    input: crate::run_folder::RunInput,
-    warnings: Vec<String>,
+    info: &RunInfo,
 ) -> Result<ReplayOutcome, PipelineError> {
     let config = &opts.config;
     let range = opts.range;
@@ -334,15 +377,8 @@ fn replay_track_fusion(
         sink,
     )?;
     let summary = crate::fusion::combined_summary(&fs);
-    let info = RunInfo {
-        store_manifest_sha256: store.manifest_sha256(),
-        config: serde_json::json!({"tracker": config.tracker, "architecture": "track-fusion"}),
-        bias_control: false,
-        input,
-        warnings,
-    };
     crate::run_folder::write_run_sensors(out, sensors)?;
-    write_run_json(out, &info, sensors, &summary)?;
+    write_run_json(out, info, sensors, &summary)?;
     Ok(ReplayOutcome {
         summary,
         bias: None,

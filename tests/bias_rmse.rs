@@ -27,7 +27,7 @@ fn p(x: &Path) -> &str {
 /// prior may be meant to fail).
 fn replay_with_prior(store: &Path, out: &Path, prior: &Path) -> std::process::Output {
     Command::new(bin())
-        .args(["replay", "--store", p(store), "--out", p(out)])
+        .args(["replay", "--store", p(store), "--out", p(out), "--tables"])
         .args(["--bias-prior", p(prior)])
         .output()
         .unwrap()
@@ -76,7 +76,14 @@ fn settled_rmse(run_dir: &Path, truth: &Path) -> f64 {
 }
 
 fn rmse(store: &Path, truth: &Path, run_dir: &Path, extra: &[&str]) -> f64 {
-    let mut args = vec!["replay", "--store", p(store), "--out", p(run_dir)];
+    let mut args = vec![
+        "replay",
+        "--store",
+        p(store),
+        "--out",
+        p(run_dir),
+        "--tables",
+    ];
     args.extend_from_slice(extra);
     run(&args);
     let out = run_dir.join("eval.json");

@@ -132,7 +132,13 @@ fn experiment_table_has_every_variant_and_metric() {
     let cli_run = dir.path().join("cli_fusion");
     let bin = env!("CARGO_BIN_EXE_radalign");
     let o = Command::new(bin)
-        .args(["replay", "--architecture", "track-fusion", "--store"])
+        .args([
+            "replay",
+            "--tables",
+            "--architecture",
+            "track-fusion",
+            "--store",
+        ])
         .arg(out.join("biased/store"))
         .arg("--out")
         .arg(&cli_run)

@@ -53,6 +53,7 @@ fn close_formations_are_counted_and_isolated_aircraft_stay_single() {
         "--config",
         off_cfg.to_str().unwrap(),
         "--quiet",
+        "--tables",
     ]);
     let off = evaluate(dir.path(), &off_run, "eval_off.json");
 

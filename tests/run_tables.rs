@@ -38,7 +38,7 @@ fn heights_codes_and_times_as_an_analyst_reads_them() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = TrackerConfig::default();
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
-    let mut sink = ParquetSink::create(dir.path(), ids, 200).unwrap();
+    let mut sink = ParquetSink::create(dir.path(), ids, 200, None).unwrap();
     replay(
         sc.plot_stream(),
         &sc.sensors,

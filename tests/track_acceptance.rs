@@ -68,6 +68,7 @@ fn pipeline(name: &str, dir: &Path) -> (Value, Value) {
         "--out",
         &s(&run),
         "--no-bias",
+        "--tables",
     ]);
     let eval = dir.join("eval.json");
     radalign(&[

@@ -258,3 +258,117 @@ fn replay_refuses_a_from_after_its_to() {
     assert!(err.contains("--from must be before --to"), "{err}");
     assert!(!out.exists());
 }
+
+/// Every row of a replay table as text, in file order, with its time.
+fn table_rows(path: &Path) -> Vec<(i64, String)> {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let mut times = Vec::new();
+    radalign::run_folder::for_each_batch(path, |b| {
+        let t = b.col("time_ns")?;
+        for r in 0..b.rows() {
+            times.push(t.time_ns(r)?);
+        }
+        Ok::<(), radalign::run_folder::FileError>(())
+    })
+    .unwrap();
+    let reader = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    let rows: Vec<String> = reader
+        .get_row_iter(None)
+        .unwrap()
+        .map(|r| r.unwrap().to_string())
+        .collect();
+    assert_eq!(rows.len(), times.len());
+    times.into_iter().zip(rows).collect()
+}
+
+/// The default tables hold the run's last 10 minutes, row for row those
+/// of the full tables (`--tables`) from that time on; run.json says where
+/// they start, every other file is the same, and `evaluate` refuses them.
+#[test]
+fn default_tables_are_the_tail_of_the_full_ones() {
+    let mut targets = Vec::new();
+    for k in 0..3 {
+        let mut t = Target::straight(
+            (-40_000.0 + 30_000.0 * k as f64, 20_000.0),
+            90.0,
+            200.0,
+            100.0,
+        );
+        t.mode_s = Some(0x4B0000 + k);
+        targets.push(t);
+    }
+    let sc = generate(
+        three_sensors(),
+        targets,
+        &GenOptions {
+            duration_s: 900.0,
+            clutter_per_scan: 5,
+            ..Default::default()
+        },
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.mcap");
+    write_mcap(&sc, &rec);
+    let store = dir.path().join("store");
+    let o = radalign(&[
+        "ingest",
+        "--store",
+        store.to_str().unwrap(),
+        rec.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (tail, full) = (dir.path().join("tail"), dir.path().join("full"));
+    for (out, extra) in [(&tail, None), (&full, Some("--tables"))] {
+        let mut args = vec!["replay", "--quiet", "--store", store.to_str().unwrap()];
+        args.extend(["--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        let o = radalign(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (mut jt, jf) = (run_json(&tail), run_json(&full));
+    assert!(jf.get("tables_from_ns").is_none(), "{jf}");
+    let from = jt["tables_from_ns"].as_i64().expect("a tail");
+    let last_plot = sc.plots.iter().map(|g| g.plot.time_ns).max().unwrap();
+    let window = (radalign::run_folder::TAIL_TABLES_S * 1e9) as i64;
+    assert_eq!(from, last_plot - window);
+    jt.as_object_mut().unwrap().remove("tables_from_ns");
+    assert_eq!(jt, jf);
+    for file in [
+        "bias.json",
+        "bias_history.parquet",
+        "residual_cells.parquet",
+        "sensors.json",
+    ] {
+        assert_eq!(
+            std::fs::read(tail.join(file)).unwrap(),
+            std::fs::read(full.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+    for file in [
+        "tracks.parquet",
+        "associations.parquet",
+        "residuals.parquet",
+    ] {
+        let all = table_rows(&full.join(file));
+        let kept: Vec<&(i64, String)> = all.iter().filter(|(t, _)| *t >= from).collect();
+        let got = table_rows(&tail.join(file));
+        assert!(
+            !got.is_empty() && got.len() < all.len(),
+            "{file}: {} of {}",
+            got.len(),
+            all.len()
+        );
+        assert_eq!(got.iter().collect::<Vec<_>>(), kept, "{file}");
+    }
+    let truth = dir.path().join("truth.parquet");
+    let o = radalign(&[
+        "evaluate",
+        "--run",
+        tail.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--tables"), "{err}");
+}

@@ -322,7 +322,7 @@ fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
         ..Default::default()
     };
     let ids = sc.sensors.iter().map(|s| s.id.clone()).collect();
-    let mut sink = ParquetSink::create(dir, ids, cfg.stream.row_group_rows).unwrap();
+    let mut sink = ParquetSink::create(dir, ids, cfg.stream.row_group_rows, None).unwrap();
     let mut fb = NoFeedback;
     let summary = replay(sc.plot_stream(), &sc.sensors, &cfg, &mut fb, &mut sink).unwrap();
     let info = RunInfo {
@@ -338,6 +338,7 @@ fn parquet_run(sc: &Scenario, dir: &std::path::Path) {
             extra: Default::default(),
         },
         warnings: Vec::new(),
+        tables_from_ns: None,
     };
     write_run_json(dir, &info, &sc.sensors, &summary).unwrap();
 }

@@ -64,6 +64,10 @@ pub(crate) struct Args {
     /// counts, tracking, recommendations, warnings); stderr as `--quiet`.
     #[arg(long)]
     pub json: bool,
+    /// Write the night's full tracks, associations and residuals tables
+    /// into DIR/run (else the run's last 10 minutes, what the report reads).
+    #[arg(long)]
+    pub tables: bool,
 }
 
 /// `--json`'s summary.
@@ -187,6 +191,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         quiet,
         feedback: !args.no_bias_control,
         time_reference: args.time_reference.clone(),
+        tables: replay::tables(args.tables),
     };
     let prior = match (&args.bias_prior, &prior_bytes) {
         (Some(p), Some(bytes)) => Some((p.as_path(), bytes.as_slice())),
@@ -362,6 +367,7 @@ struct Night<'a> {
     quiet: bool,
     feedback: bool,
     time_reference: Option<String>,
+    tables: radalign::pipeline::Tables,
 }
 
 /// The night's replay with bias control into `run_dir`: warm-started from
@@ -382,6 +388,7 @@ fn replay_night(
                 time_reference: night.time_reference.clone(),
                 prior,
             }),
+            tables: night.tables,
             progress: night.progress,
         };
         replay::replay_into(night.store_reader, night.store, out, &opts, night.quiet)?;
@@ -445,6 +452,8 @@ fn replay_comparison(
         },
         architecture: Architecture::Centralized,
         bias: None,
+        // A window of `TAIL_TABLES_S`: its tail is all of it.
+        tables: radalign::pipeline::Tables::Tail,
         progress: if quiet {
             ProgressMode::Off
         } else {

@@ -35,6 +35,8 @@ pub(crate) struct Args {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
+    // A truth metric over the run's tail alone would pass for the night's.
+    radalign::run_folder::read_run_json(&args.run)?.require_full_tables(&args.run, "evaluate")?;
     let run_json = args.run.join("run.json");
     let text = std::fs::read_to_string(&run_json)
         .with_context(|| format!("cannot read {}", run_json.display()))?;

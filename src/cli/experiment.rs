@@ -275,6 +275,8 @@ fn run_variant(
             feedback: true,
             ..BiasOptions::default()
         }),
+        // The evaluation reads every track update.
+        tables: radalign::pipeline::Tables::Full,
         progress: radalign::util::ProgressMode::Off,
     };
     let outcome = run_replay(store, run_dir, &opts)?;

@@ -1,14 +1,17 @@
 //! `radalign replay --store DIR --out RUN [--config FILE] [--from T] [--to T]
-//! [--bias-prior BIAS.json]`:
+//! [--bias-prior BIAS.json] [--tables]`:
 //! replays a store through the tracker into a run folder (tracks,
-//! associations, residuals Parquet, then run.json). Maps the arguments to
+//! associations, residuals Parquet of the run's tail or, with `--tables`,
+//! of all of it, then run.json). Maps the arguments to
 //! `pipeline::ReplayOptions`; the wiring is `radalign::pipeline`.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use radalign::bias::prior::BiasPrior;
-use radalign::pipeline::{run_replay, Architecture, BiasOptions, ReplayOptions, ReplayOutcome};
+use radalign::pipeline::{
+    run_replay, Architecture, BiasOptions, ReplayOptions, ReplayOutcome, Tables,
+};
 use radalign::store::{StoreReader, TimeRange};
 use radalign::util::ProgressMode;
 
@@ -59,6 +62,20 @@ pub(crate) struct Args {
     /// Print the run's summary (run.json) on stdout; no progress.
     #[arg(long)]
     pub json: bool,
+    /// Write every row of the tracks, associations and residuals tables
+    /// (about ten times the store for a night). Without it they hold the
+    /// run's last 10 minutes, what the report reads.
+    #[arg(long)]
+    pub tables: bool,
+}
+
+/// The table scope of a `--tables` switch.
+pub(crate) fn tables(full: bool) -> Tables {
+    if full {
+        Tables::Full
+    } else {
+        Tables::Tail
+    }
 }
 
 /// A time argument: integer ns since the epoch, or UTC
@@ -109,6 +126,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         },
         architecture,
         bias,
+        tables: tables(args.tables),
         progress: if args.quiet || args.json {
             ProgressMode::Off
         } else {

@@ -18,8 +18,9 @@ use crate::run_folder::tables::{residuals, tracks};
 
 /// Length of the comparison replay without bias control that `audit`
 /// runs at the end of the night: a cold start has confirmed its tracks
-/// well before the picture's span begins.
-pub const COMPARISON_WINDOW_S: f64 = 600.0;
+/// well before the picture's span begins. The default tables of a run
+/// cover this window.
+pub const COMPARISON_WINDOW_S: f64 = crate::run_folder::TAIL_TABLES_S;
 /// Length of the picture's time span, ending at the comparison window's
 /// end: long enough for tracks, short enough that they stay apart.
 pub const SPAN_S: f64 = 240.0;
@@ -104,7 +105,7 @@ fn read_tracks(
 ) -> Result<(Vec<TrackUpdate>, BTreeMap<u64, f64>), ReportError> {
     let mut out = Vec::new();
     let mut heights = BTreeMap::new();
-    for_each_batch(&run.join("tracks.parquet"), |b| {
+    for_each_batch(&run.join(crate::run_folder::TRACKS_FILE), |b| {
         let (id, time, plot) = (
             b.col(tracks::TRACK_ID)?,
             b.col(tracks::TIME_NS)?,
@@ -138,7 +139,7 @@ fn read_side(
 ) -> Result<RunSide, ReportError> {
     let (tracks, heights) = read_tracks(run, span)?;
     let mut plots = Vec::new();
-    for_each_batch(&run.join("residuals.parquet"), |b| {
+    for_each_batch(&run.join(crate::run_folder::RESIDUALS_FILE), |b| {
         let (plot, track, sensor) = (
             b.col(residuals::PLOT_ID)?,
             b.col(residuals::TRACK_ID)?,
@@ -290,6 +291,10 @@ pub fn load(
         return Ok(None);
     };
     let span = [w1 - (SPAN_S * 1e9) as i64, w1];
+    let main_run = read_run_json(main)?;
+    if main_run.tables_from_ns.is_some_and(|from| from > span[0]) {
+        main_run.require_full_tables(main, "the track picture of the comparison run's window")?;
+    }
     let sites: BTreeMap<&str, &Sensor> = sensors.iter().map(|s| (s.id.as_str(), s)).collect();
     let with = read_side(main, span, &sites)?;
     let Some((c_lat, c_lon)) = busiest_centre(&with) else {

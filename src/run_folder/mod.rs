@@ -36,6 +36,11 @@ pub const TRACKS_FILE: &str = "tracks.parquet";
 pub const ASSOCIATIONS_FILE: &str = "associations.parquet";
 /// One row per plot-to-track deviation the bias control used.
 pub const RESIDUALS_FILE: &str = "residuals.parquet";
+/// The span (s, ending at the replay's last plot) that the three replay
+/// tables cover by default (`RunJson::tables_from_ns`): the report's track
+/// picture and the audit's comparison window. A night's full per-update
+/// tables are ten times the store; `replay --tables` asks for them.
+pub const TAIL_TABLES_S: f64 = 600.0;
 /// The bias control's final estimates.
 pub const BIAS_FILE: &str = "bias.json";
 /// Every estimate update of the bias control.

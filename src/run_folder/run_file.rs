@@ -116,6 +116,29 @@ pub struct RunJson {
     pub system_plane: Option<SystemPlaneCentre>,
     #[serde(default)]
     pub time_range_ns: Option<[i64; 2]>,
+    /// Set when the replay tables (tracks, associations, residuals) hold
+    /// only the rows from this time (ns) on: the default, the last
+    /// `TAIL_TABLES_S` of the run. Absent: every row (`--tables`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tables_from_ns: Option<i64>,
+}
+
+impl RunJson {
+    /// An error naming `purpose` unless the run folder holds the full
+    /// replay tables.
+    pub fn require_full_tables(&self, run_dir: &Path, purpose: &str) -> Result<(), FileError> {
+        match self.tables_from_ns {
+            None => Ok(()),
+            Some(from) => Err(FileError::invalid(
+                &run_dir.join(RUN_FILE).display().to_string(),
+                format!(
+                    "the run's tables hold only the rows from {} on (the default tail); \
+                     {purpose} needs every row: replay with --tables",
+                    crate::util::format_utc_ns(from)
+                ),
+            )),
+        }
+    }
 }
 
 /// A run's identity: the store it read, the configuration and the tool
@@ -266,6 +289,7 @@ mod tests {
                 lon_deg: 8.5,
             }),
             time_range_ns: Some([1, 2]),
+            tables_from_ns: Some(1_700_000_000_000_000_000),
         };
         write_run_json(dir.path(), &run).unwrap();
         assert_eq!(read_run_json(dir.path()).unwrap(), run);

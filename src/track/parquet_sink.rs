@@ -428,15 +428,19 @@ pub struct ParquetSink {
     tracks: TableWriter<TrackRow>,
     associations: TableWriter<AssociationRow>,
     residuals: TableWriter<ResidualRow>,
+    /// Rows before this time (ns) are dropped (`RunJson::tables_from_ns`).
+    from_ns: i64,
 }
 
 impl ParquetSink {
     /// Opens the three tables in `dir` (which must exist). `sensor_ids` maps
-    /// `SensorIdx` to the id written in the `sensor` columns.
+    /// `SensorIdx` to the id written in the `sensor` columns. With
+    /// `from_ns`, only the rows of that time and later are written.
     pub fn create(
         dir: &Path,
         sensor_ids: Vec<String>,
         row_group_rows: usize,
+        from_ns: Option<i64>,
     ) -> Result<Self, SinkError> {
         let ids = Arc::new(sensor_ids);
         let cap = row_group_rows.max(1);
@@ -465,19 +469,32 @@ impl ParquetSink {
                 ids,
                 cap,
             )?,
+            from_ns: from_ns.unwrap_or(i64::MIN),
         })
     }
 }
 
 impl ReplaySink for ParquetSink {
     fn track(&mut self, row: &TrackRow) -> Result<(), SinkError> {
+        if !self.keeps(row.time_ns) {
+            return Ok(());
+        }
         self.tracks.push(*row)
     }
     fn association(&mut self, row: &AssociationRow) -> Result<(), SinkError> {
+        if !self.keeps(row.time_ns) {
+            return Ok(());
+        }
         self.associations.push(*row)
     }
     fn residual(&mut self, row: &ResidualRow) -> Result<(), SinkError> {
+        if !self.keeps(row.time_ns) {
+            return Ok(());
+        }
         self.residuals.push(*row)
+    }
+    fn keeps(&self, time_ns: i64) -> bool {
+        time_ns >= self.from_ns
     }
     fn finish(&mut self) -> Result<(), SinkError> {
         self.tracks.finish()?;
@@ -690,7 +707,7 @@ mod tests {
         r: &[ResidualRow],
     ) -> Result<(), SinkError> {
         let ids = SENSORS.iter().map(|s| s.to_string()).collect();
-        let mut sink = ParquetSink::create(dir, ids, group)?;
+        let mut sink = ParquetSink::create(dir, ids, group, None)?;
         // Interleaved as the tracker does, so the three threads overlap.
         for i in 0..t.len().max(a.len()).max(r.len()) {
             if let Some(x) = t.get(i) {

@@ -26,6 +26,9 @@ pub struct RunInfo {
     pub input: RunInput,
     /// What went wrong with the input (truncated files, plots left out).
     pub warnings: Vec<String>,
+    /// The time the tables' rows start at, when they hold only the run's
+    /// tail (`RunJson::tables_from_ns`).
+    pub tables_from_ns: Option<i64>,
 }
 
 impl RunInfo {
@@ -87,6 +90,7 @@ pub(super) fn run_json(info: &RunInfo, sensors: &[Sensor], summary: &ReplaySumma
             lon_deg: centre.1,
         }),
         time_range_ns: summary.time_range_ns.map(|(a, b)| [a, b]),
+        tables_from_ns: info.tables_from_ns,
     }
 }
 

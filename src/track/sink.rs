@@ -123,6 +123,12 @@ pub trait ReplaySink {
     fn track(&mut self, row: &TrackRow) -> Result<(), SinkError>;
     fn association(&mut self, row: &AssociationRow) -> Result<(), SinkError>;
     fn residual(&mut self, row: &ResidualRow) -> Result<(), SinkError>;
+    /// Whether rows of this time (ns) are written at all: a sink that
+    /// keeps only a tail lets the tracker skip building the rows it would
+    /// drop. The sink itself still drops them.
+    fn keeps(&self, _time_ns: i64) -> bool {
+        true
+    }
     /// Called once after the last row.
     fn finish(&mut self) -> Result<(), SinkError>;
 }

@@ -54,6 +54,8 @@ pub(crate) fn simulate_and_audit_file(scen: &Path, dir: &Path) -> (Value, Value)
         sim.join("recording.mcap").to_str().unwrap(),
         "--out",
         audit.to_str().unwrap(),
+        // The tests evaluate the night's tracks.
+        "--tables",
     ]);
     (
         json(&audit.join("report.json")),

@@ -158,8 +158,12 @@ impl Tracker {
             let summary = ConfirmedSummary::of(&self.tracks[&id], None);
             self.confirmed.insert(id, summary);
         }
-        let row = self.track_row(id, cp);
-        out.sink.track(&row)?;
+        // The row's geodetic position costs; a sink keeping only a tail
+        // drops most rows.
+        if out.sink.keeps(cp.time_ns) {
+            let row = self.track_row(id, cp);
+            out.sink.track(&row)?;
+        }
         let assoc = cp.association(Some(id), outcome, None);
         if confirmed {
             self.emit_assoc(assoc, out)?;

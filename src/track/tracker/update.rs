@@ -88,8 +88,12 @@ impl Tracker {
         let (newly_confirmed, confirmed) = self.settle_confirmation(id, cp.time_ns, would_confirm);
         out.feedback
             .observe(&self.bias_observation(id, cp, ev, &dev, confirmed));
-        let row = self.track_row(id, cp);
-        out.sink.track(&row)?;
+        // The row's geodetic position costs; a sink keeping only a tail
+        // drops most rows.
+        if out.sink.keeps(cp.time_ns) {
+            let row = self.track_row(id, cp);
+            out.sink.track(&row)?;
+        }
         let assoc = cp.association(Some(id), Outcome::Associated, Some(ev.d2));
         let resid = residual_row(id, cp, ev, &dev);
         self.emit_update_rows(id, assoc, resid, newly_confirmed, confirmed, out)?;
