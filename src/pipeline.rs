@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::bias::pipelined::Pipelined;
+use crate::bias::pipelined::{Lagged, Pipelined};
 use crate::bias::prior::BiasPrior;
 use crate::bias::{BiasConfig, BiasControl, BiasError, BiasJson};
 use crate::model::{NoFeedback, Sensor, SensorIdx};
@@ -156,6 +156,10 @@ pub enum Tables {
     Full,
 }
 
+/// The replay's stage threads unless asked otherwise: the build machine's
+/// two cores.
+pub const DEFAULT_THREADS: usize = 2;
+
 /// Everything a replay runs with.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
@@ -165,6 +169,11 @@ pub struct ReplayOptions {
     /// `None`: no bias control (no bias files, no corrections).
     pub bias: Option<BiasOptions>,
     pub tables: Tables,
+    /// Threads of the replay's stages: 1 decodes the store and runs the
+    /// bias control on the tracker's thread, 2 or more each on its own
+    /// (the Parquet tables are encoded on threads of their own either
+    /// way). Every output is the same bytes for any count.
+    pub threads: usize,
     /// Progress of the plots replayed, on stderr.
     pub progress: crate::util::ProgressMode,
 }
@@ -292,28 +301,34 @@ pub fn run_replay(
         return replay_track_fusion(store, out, opts, &sensors, &mut sink, &info);
     }
     let bias = bias_control(opts, &sensors)?;
+    let threaded = opts.threads > 1;
     // The bias control runs on its own thread (same results, see
     // `bias::pipelined`) unless it applies track-specific corrections.
-    let track_corrections = config.bias.feedback.track_correction_gain > 0.0
-        && opts.bias.as_ref().is_some_and(|b| b.feedback);
+    let pipelined = threaded
+        && !(config.bias.feedback.track_correction_gain > 0.0
+            && opts.bias.as_ref().is_some_and(|b| b.feedback));
     // The store is decoded on a thread of its own (same stream, see
     // `store::prefetch`).
-    let plots = Prefetched::new(plots);
+    let plots: Box<dyn Iterator<Item = _>> = if threaded {
+        Box::new(Prefetched::new(plots))
+    } else {
+        Box::new(plots)
+    };
     let (summary, bias) = match bias {
         None => (
             replay(plots, &sensors, &config.tracker, &mut NoFeedback, &mut sink),
             None,
         ),
-        Some(b) => match Pipelined::new(b, sensors.len(), track_corrections) {
-            Ok(mut p) => {
-                let s = replay(plots, &sensors, &config.tracker, &mut p, &mut sink);
-                (s, Some(p.into_inner()))
-            }
-            Err(mut b) => {
-                let s = replay(plots, &sensors, &config.tracker, &mut b, &mut sink);
-                (s, Some(b))
-            }
-        },
+        Some(b) if pipelined => {
+            let mut p = Pipelined::new(b, sensors.len());
+            let s = replay(plots, &sensors, &config.tracker, &mut p, &mut sink);
+            (s, Some(p.into_inner()))
+        }
+        Some(b) => {
+            let mut b = Lagged::new(b, sensors.len());
+            let s = replay(plots, &sensors, &config.tracker, &mut b, &mut sink);
+            (s, Some(b.into_inner()))
+        }
     };
     let summary = summary?;
     let mut outcome = ReplayOutcome {

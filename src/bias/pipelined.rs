@@ -1,18 +1,24 @@
-//! Runs a bias feedback (the bias control) on a thread of its own beside
-//! the replay, with results identical to running it inline.
+//! The bias feedback's schedule: corrections computed at a tick come into
+//! force at the next tick, and the feedback may run on a thread of its own
+//! beside the replay ([`Pipelined`]) or inline ([`Lagged`]) with identical
+//! results.
 //!
-//! Owns only the hand-over: observations and track ends are queued in
-//! order and sent in chunks; at every tick the queue is flushed, the tick
-//! runs on the bias thread, and the replay waits for the corrections it
-//! produced before it reads another plot. Corrections therefore change at
-//! exactly the points they change inline, and the bias thread sees the same
-//! calls in the same order: the estimates are bit-identical. Must not know
-//! what the wrapped feedback computes.
+//! Owns only the hand-over and that one-tick lag. Observations and track
+//! ends are queued in order and sent in chunks; at every tick the queue is
+//! flushed and the tick sent, and the replay goes on with the corrections
+//! of the tick before, which the bias thread finished while the replay
+//! tracked the last second of plots. The replay waits only when the bias
+//! thread is more than a tick behind. The bias thread sees the same calls
+//! in the same order as inline, and corrections change at the same ticks
+//! in both: the estimates and every output are bit-identical whatever the
+//! thread count. (A real control loop has the same latency: the plots of a
+//! second are corrected with what was known before it.) Must not know what
+//! the wrapped feedback computes.
 //!
 //! Track-specific corrections (`BiasFeedback::track_correction`) read state
 //! that every observation changes, so they cannot be answered from a
-//! snapshot: a feedback that uses them must run inline (see
-//! [`Pipelined::new`]).
+//! snapshot: a feedback that uses them must run inline, in [`Lagged`],
+//! which passes them through live.
 
 use std::panic;
 use std::sync::mpsc::{self, Receiver, SyncSender};
@@ -54,6 +60,8 @@ pub(crate) struct Pipelined<F: BiasFeedback + Send + 'static> {
     queue: Vec<Call>,
     spare: Vec<Vec<Call>>,
     corrections: Vec<PlotCorrection>,
+    /// A tick was sent whose corrections the replay has not taken yet.
+    tick_running: bool,
     handle: Option<JoinHandle<F>>,
 }
 
@@ -74,18 +82,16 @@ fn snapshot<F: BiasFeedback>(inner: &F, sensors: usize) -> Vec<PlotCorrection> {
 
 impl<F: BiasFeedback + Send + 'static> Pipelined<F> {
     /// Moves `inner` onto a new thread. `sensors` is the number of sensors
-    /// whose corrections the replay will ask for. When `track_corrections`
-    /// says the feedback answers track-specific corrections, it must run
-    /// inline and is handed back as `Err`.
-    pub(crate) fn new(inner: F, sensors: usize, track_corrections: bool) -> Result<Self, F> {
-        if track_corrections {
-            return Err(inner);
-        }
+    /// whose corrections the replay will ask for. A feedback that answers
+    /// track-specific corrections must not be moved (the module doc).
+    pub(crate) fn new(inner: F, sensors: usize) -> Self {
         let corrections = snapshot(&inner, sensors);
         // Bounded: the replay can run at most a few chunks ahead, which
         // bounds the memory of queued observations.
         let (tx, in_rx) = mpsc::sync_channel::<Msg>(8);
-        let (out_tx, rx) = mpsc::sync_channel::<Reply>(1);
+        // Room for the one reply the replay has not yet asked for, so
+        // that the bias thread never blocks on it.
+        let (out_tx, rx) = mpsc::sync_channel::<Reply>(2);
         let handle = thread::Builder::new()
             .name("bias-control".into())
             .spawn(move || {
@@ -116,14 +122,15 @@ impl<F: BiasFeedback + Send + 'static> Pipelined<F> {
                 inner
             })
             .expect("spawning the bias-control thread");
-        Ok(Pipelined {
+        Pipelined {
             tx: Some(tx),
             rx,
             queue: Vec::with_capacity(CHUNK),
             spare: Vec::new(),
             corrections,
+            tick_running: false,
             handle: Some(handle),
-        })
+        }
     }
 
     fn take_queue(&mut self) -> Vec<Call> {
@@ -194,13 +201,66 @@ impl<F: BiasFeedback + Send + 'static> BiasFeedback for Pipelined<F> {
     fn tick(&mut self, time_ns: i64) {
         let q = self.take_queue();
         self.send(Msg::Tick(q, time_ns));
-        match self.rx.recv() {
-            Ok(reply) => {
-                self.corrections = reply.corrections;
-                self.spare.push(reply.spare);
+        if std::mem::replace(&mut self.tick_running, true) {
+            match self.rx.recv() {
+                Ok(reply) => {
+                    self.corrections = reply.corrections;
+                    self.spare.push(reply.spare);
+                }
+                Err(_) => self.rethrow(),
             }
-            Err(_) => self.rethrow(),
         }
+    }
+}
+
+/// A feedback run inline on [`Pipelined`]'s schedule: the corrections of a
+/// tick come into force at the next one.
+pub(crate) struct Lagged<F: BiasFeedback> {
+    inner: F,
+    in_force: Vec<PlotCorrection>,
+    /// The corrections of the last tick, in force from the next.
+    next: Vec<PlotCorrection>,
+}
+
+impl<F: BiasFeedback> Lagged<F> {
+    pub(crate) fn new(inner: F, sensors: usize) -> Self {
+        let in_force = snapshot(&inner, sensors);
+        Lagged {
+            inner,
+            next: in_force.clone(),
+            in_force,
+        }
+    }
+
+    pub(crate) fn into_inner(self) -> F {
+        self.inner
+    }
+}
+
+impl<F: BiasFeedback> BiasFeedback for Lagged<F> {
+    fn correction(&self, sensor: SensorIdx) -> PlotCorrection {
+        self.in_force
+            .get(sensor as usize)
+            .copied()
+            .unwrap_or(PlotCorrection::NONE)
+    }
+
+    fn observe(&mut self, obs: &Observation) {
+        self.inner.observe(obs);
+    }
+
+    fn track_ended(&mut self, track_id: u64) {
+        self.inner.track_ended(track_id);
+    }
+
+    fn tick(&mut self, time_ns: i64) {
+        self.inner.tick(time_ns);
+        let fresh = snapshot(&self.inner, self.in_force.len());
+        self.in_force = std::mem::replace(&mut self.next, fresh);
+    }
+
+    fn track_correction(&self, track_id: u64, sensor: SensorIdx) -> Option<[f64; 2]> {
+        self.inner.track_correction(track_id, sensor)
     }
 }
 
@@ -285,21 +345,37 @@ mod tests {
 
     #[test]
     fn same_calls_and_corrections_as_inline() {
-        let mut inline = Recorder::default();
+        let mut inline = Lagged::new(Recorder::default(), 3);
         let mut a = Vec::new();
         drive(&mut inline, &mut a);
-        let mut p = Pipelined::new(Recorder::default(), 3, false).ok().unwrap();
+        let mut p = Pipelined::new(Recorder::default(), 3);
         let mut b = Vec::new();
         drive(&mut p, &mut b);
         let threaded = p.into_inner();
         assert_eq!(a, b);
-        assert_eq!(inline.log, threaded.log);
+        assert_eq!(inline.into_inner().log, threaded.log);
         assert!(a.iter().any(|&x| x != 2.0), "the corrections did change");
     }
 
     #[test]
-    fn track_corrections_stay_inline() {
-        assert!(Pipelined::new(Recorder::default(), 1, true).is_err());
+    fn a_tick_comes_into_force_at_the_next() {
+        let mut plain = Recorder::default();
+        let mut want = Vec::new();
+        drive(&mut plain, &mut want);
+        let mut lagged = Lagged::new(Recorder::default(), 3);
+        let mut got = Vec::new();
+        drive(&mut lagged, &mut got);
+        // Ticks at calls 999, 1999, ...: what the plain feedback answers
+        // from tick k on, the lagged one answers from tick k + 1 on.
+        assert_eq!(got[..1999], [2.0; 1999]);
+        for k in 1..9 {
+            let (t_k, t_next) = (1000 * k - 1, 1000 * (k + 1) - 1);
+            assert_eq!(
+                got[t_next..t_next + 1000],
+                want[t_k..t_k + 1000],
+                "tick {k}"
+            );
+        }
     }
 
     struct Boom;
@@ -316,8 +392,12 @@ mod tests {
 
     #[test]
     fn a_panic_on_the_bias_thread_reaches_the_replay() {
-        let mut p = Pipelined::new(Boom, 1, false).ok().unwrap();
-        let r = panic::catch_unwind(panic::AssertUnwindSafe(|| p.tick(5)));
+        let mut p = Pipelined::new(Boom, 1);
+        // The first tick's corrections are asked for at the second.
+        let r = panic::catch_unwind(panic::AssertUnwindSafe(|| {
+            p.tick(5);
+            p.tick(6);
+        }));
         let msg = r.unwrap_err();
         assert_eq!(msg.downcast_ref::<&str>().copied(), Some("boom in tick"));
     }

@@ -389,6 +389,7 @@ fn replay_night(
                 prior,
             }),
             tables: night.tables,
+            threads: radalign::pipeline::DEFAULT_THREADS,
             progress: night.progress,
         };
         replay::replay_into(night.store_reader, night.store, out, &opts, night.quiet)?;
@@ -454,6 +455,7 @@ fn replay_comparison(
         bias: None,
         // A window of `TAIL_TABLES_S`: its tail is all of it.
         tables: radalign::pipeline::Tables::Tail,
+        threads: radalign::pipeline::DEFAULT_THREADS,
         progress: if quiet {
             ProgressMode::Off
         } else {

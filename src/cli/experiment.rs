@@ -277,6 +277,7 @@ fn run_variant(
         }),
         // The evaluation reads every track update.
         tables: radalign::pipeline::Tables::Full,
+        threads: radalign::pipeline::DEFAULT_THREADS,
         progress: radalign::util::ProgressMode::Off,
     };
     let outcome = run_replay(store, run_dir, &opts)?;

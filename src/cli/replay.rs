@@ -67,6 +67,12 @@ pub(crate) struct Args {
     /// run's last 10 minutes, what the report reads.
     #[arg(long)]
     pub tables: bool,
+    /// Threads of the replay's stages: 1 runs the store decoding and the
+    /// bias control on the tracker's thread. Outputs are the same bytes for
+    /// any count.
+    #[arg(long, default_value_t = radalign::pipeline::DEFAULT_THREADS as u16,
+          value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: u16,
 }
 
 /// The table scope of a `--tables` switch.
@@ -127,6 +133,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
         architecture,
         bias,
         tables: tables(args.tables),
+        threads: usize::from(args.threads),
         progress: if args.quiet || args.json {
             ProgressMode::Off
         } else {
