@@ -75,4 +75,5 @@ for name in ["simulate", "ingest", "replay"]:
     w, c, r = parse(name)
     print(f"| {name} | {w:.1f} | {c:.1f} | {plots / w:,.0f} | {plots / c:,.0f} | {r:.0f} |")
 PY
+echo "run folder: $(du -sh "$out/run" | cut -f1) (replay options: ${replay_args:-(none)})"
 echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
