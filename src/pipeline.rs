@@ -253,12 +253,13 @@ pub fn run_replay(
         .map(|i| i as SensorIdx);
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     clear_run_files(out)?;
-    let isolated = crate::store::isolated::isolated_runs(
+    let isolation = crate::store::isolated::isolated_runs(
         store,
         opts.range,
         (config.input.isolation_gap_s * 1e9) as i64,
         config.input.isolation_max_plots,
     )?;
+    let isolated = isolation.runs;
     let warnings = input_warnings(store, &isolated)?;
     let isolated_plots: u64 = isolated.iter().map(|r| r.plots).sum();
     // The parts overlapping the range bound the plots to come.
@@ -280,7 +281,7 @@ pub fn run_replay(
         });
     let tables_from_ns = match opts.tables {
         Tables::Full => None,
-        Tables::Tail => tail_start_ns(store, opts.range),
+        Tables::Tail => isolation.kept_ns.and_then(tail_start_ns),
     };
     let mut sink = ParquetSink::create(
         out,
@@ -353,19 +354,12 @@ pub fn run_replay(
     Ok(outcome)
 }
 
-/// Where the default tables start: `TAIL_TABLES_S` before the last stored
-/// plot time in `range`, or `None` when that is not after the first (the
-/// tail is the whole run).
-fn tail_start_ns(store: &StoreReader, range: TimeRange) -> Option<i64> {
-    let parts = store.manifest().parts.iter();
-    let parts = parts.filter(|p| range.overlaps(p.min_time_ns, p.max_time_ns));
-    let (first, last) = parts.fold((i64::MAX, i64::MIN), |(a, b), p| {
-        (a.min(p.min_time_ns), b.max(p.max_time_ns))
-    });
-    let first = range.from_ns.map_or(first, |f| first.max(f));
-    let last = range.to_ns.map_or(last, |t| last.min(t));
+/// Where the default tables start: `TAIL_TABLES_S` before the last plot
+/// replayed (isolated plots left out), or `None` when that is not after
+/// the first (the tail is the whole run).
+fn tail_start_ns((first, last): (i64, i64)) -> Option<i64> {
     let from = last.saturating_sub((run_folder::TAIL_TABLES_S * 1e9) as i64);
-    (first <= last && from > first).then_some(from)
+    (from > first).then_some(from)
 }
 
 /// The track-fusion baseline: one replay per sensor, fused; no bias

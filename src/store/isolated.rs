@@ -24,15 +24,25 @@ impl IsolatedRun {
     }
 }
 
+/// The isolated runs and what is left.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct Isolation {
+    /// Sorted by (sensor, first time).
+    pub runs: Vec<IsolatedRun>,
+    /// First and last time of the plots in the range that are not
+    /// isolated, if any.
+    pub kept_ns: Option<(i64, i64)>,
+}
+
 /// Per sensor the runs of plots whose consecutive times are at most
 /// `gap_ns` apart; a run of at most `max_plots` plots that is not its
-/// sensor's largest is isolated. Sorted by (sensor, first time).
+/// sensor's largest is isolated.
 pub(crate) fn isolated_runs(
     store: &StoreReader,
     range: TimeRange,
     gap_ns: i64,
     max_plots: u64,
-) -> Result<Vec<IsolatedRun>, StoreError> {
+) -> Result<Isolation, StoreError> {
     let n = store.sensors().len();
     let mut runs: Vec<Vec<IsolatedRun>> = vec![Vec::new(); n];
     let none = PlotColumns {
@@ -56,19 +66,27 @@ pub(crate) fn isolated_runs(
             }),
         }
     }
-    Ok(runs
-        .into_iter()
-        .flat_map(|rs| {
-            // The first of equally large runs is the sensor's main body.
-            let main = rs
-                .iter()
-                .enumerate()
-                .max_by(|a, b| a.1.plots.cmp(&b.1.plots).then(b.0.cmp(&a.0)))
-                .map(|(i, _)| i);
-            rs.into_iter()
-                .enumerate()
-                .filter(move |&(i, r)| Some(i) != main && r.plots <= max_plots)
-                .map(|(_, r)| r)
-        })
-        .collect())
+    let mut out = Isolation {
+        runs: Vec::new(),
+        kept_ns: None,
+    };
+    for rs in runs {
+        // The first of equally large runs is the sensor's main body.
+        let main = rs
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.plots.cmp(&b.1.plots).then(b.0.cmp(&a.0)))
+            .map(|(i, _)| i);
+        for (i, r) in rs.into_iter().enumerate() {
+            if Some(i) != main && r.plots <= max_plots {
+                out.runs.push(r);
+            } else {
+                out.kept_ns = Some(match out.kept_ns {
+                    None => (r.first_ns, r.last_ns),
+                    Some((a, b)) => (a.min(r.first_ns), b.max(r.last_ns)),
+                });
+            }
+        }
+    }
+    Ok(out)
 }
