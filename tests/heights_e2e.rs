@@ -52,4 +52,18 @@ fn unknown_heights_stay_out_of_the_psr_range_offsets() {
     assert!(z > 0.6 && z < 1.6, "{geo}");
     let mode_c = &eval["height"]["mode_c"];
     assert!(num(mode_c, "rmse_m") < num(geo, "rmse_m"), "{mode_c}");
+    // Where the fit's geometry of the moment allows 300 m, its heights
+    // reach it (measured: 251 m over 1 459 updates), and sensors on
+    // opposite sides do better than the whole (547 m against 724 m).
+    let by_sigma = &eval["geometric_height_by_sigma"];
+    let (mut sq, mut n) = (0.0, 0.0);
+    for bin in ["0-150 m", "150-300 m"] {
+        let b = &by_sigma[bin];
+        sq += num(b, "rmse_m").powi(2) * num(b, "updates");
+        n += num(b, "updates");
+    }
+    assert!(n > 300.0 && (sq / n).sqrt() < 350.0, "{by_sigma}");
+    let opposite = &eval["geometric_height_by_opposition"]["opposite"];
+    assert!(num(opposite, "updates") > 300.0, "{opposite}");
+    assert!(num(opposite, "rmse_m") < num(geo, "rmse_m"), "{opposite}");
 }

@@ -244,6 +244,19 @@ pub struct EvalReport {
     /// the sensors).
     #[serde(default)]
     pub geometric_height_by_separation: BTreeMap<String, HeightErrors>,
+    /// The geometric heights by the fit's own sigma at the update
+    /// (`0-150 m`, `150-300 m`, `300-600 m`, `600-1200 m`, `1200 m and
+    /// more`): where the geometry of the moment allows a given accuracy,
+    /// whether the fit reaches it. Keys sort as text, not by size.
+    #[serde(default)]
+    pub geometric_height_by_sigma: BTreeMap<String, HeightErrors>,
+    /// The geometric heights by the widest angle, at the true target,
+    /// between two primary sensors covering it (`opposite` at least
+    /// 120 deg, `across` 60-120 deg, `same side` under 60 deg; needs the
+    /// sensors): only opposite sensors measure height and along-line
+    /// position apart (docs/heights.md).
+    #[serde(default)]
+    pub geometric_height_by_opposition: BTreeMap<String, HeightErrors>,
     /// Position NEES (needs the sensors, for the system plane).
     #[serde(default)]
     pub consistency: Consistency,
@@ -390,6 +403,18 @@ pub fn evaluate(
                 let label = format!("{:.0}-{:.0} km", bin as f64 * km, (bin + 1) as f64 * km);
                 (label, height_errors(sums))
             })
+            .collect(),
+        geometric_height_by_sigma: acc
+            .errors
+            .geometric_by_sigma
+            .iter()
+            .map(|(&bin, sums)| (sigma_bin_label(bin), height_errors(sums)))
+            .collect(),
+        geometric_height_by_opposition: acc
+            .errors
+            .geometric_by_opposition
+            .iter()
+            .map(|(&label, sums)| (label.to_string(), height_errors(sums)))
             .collect(),
         consistency: Consistency {
             straight: nees_bin(&acc.errors.nees[0]),
@@ -560,6 +585,10 @@ struct UpdateErrors {
     /// Geometric heights by the widest separation (100 km bins) of the
     /// primary sensors covering the target: as `height`.
     geometric_by_separation: BTreeMap<u32, (f64, f64, f64, usize)>,
+    /// Geometric heights by their own sigma (`SIGMA_BINS_M`): as `height`.
+    geometric_by_sigma: BTreeMap<usize, (f64, f64, f64, usize)>,
+    /// Geometric heights by the primary sensors' opposition: as `height`.
+    geometric_by_opposition: BTreeMap<&'static str, (f64, f64, f64, usize)>,
 }
 
 impl UpdateErrors {
@@ -590,6 +619,18 @@ impl UpdateErrors {
                     let bin = (sep / SEPARATION_BIN_M) as u32;
                     accs.push(self.geometric_by_separation.entry(bin).or_default());
                 }
+                if let Some(angle) = primary_opposition_deg(&inp.config.sensors, &tr) {
+                    let label = match angle {
+                        a if a >= 120.0 => "opposite",
+                        a if a >= 60.0 => "across",
+                        _ => "same side",
+                    };
+                    accs.push(self.geometric_by_opposition.entry(label).or_default());
+                }
+                if let Some(sigma) = ts.alt_sigma_m {
+                    let bin = SIGMA_BINS_M.partition_point(|&edge| edge <= sigma);
+                    accs.push(self.geometric_by_sigma.entry(bin).or_default());
+                }
             }
             for acc in accs {
                 acc.0 += e;
@@ -616,12 +657,30 @@ impl UpdateErrors {
 
 /// Width of the sensor-separation bins of the geometric height errors.
 const SEPARATION_BIN_M: f64 = 100_000.0;
+/// Upper edges of the geometric-height sigma bins (m); the last bin is
+/// open.
+const SIGMA_BINS_M: [f64; 4] = [150.0, 300.0, 600.0, 1200.0];
+
+fn sigma_bin_label(bin: usize) -> String {
+    match (
+        bin.checked_sub(1).map(|i| SIGMA_BINS_M[i]),
+        SIGMA_BINS_M.get(bin),
+    ) {
+        (lo, Some(hi)) => format!("{:.0}-{hi:.0} m", lo.unwrap_or(0.0)),
+        (Some(lo), None) => format!("{lo:.0} m and more"),
+        (None, None) => unreachable!("four edges"),
+    }
+}
 
 /// The widest distance between two sensors with a primary channel (psr,
 /// cmb) that cover the truth sample: the best baseline a geometric height
 /// can have had. `None` unless two do.
-fn primary_separation_m(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
-    let sites: Vec<_> = sensors
+/// The primary (psr, cmb) sites covering the target at `s`.
+fn primary_sites(
+    sensors: &[coverage::CoverageSensor],
+    s: &TruthSample,
+) -> Vec<nalgebra::Vector3<f64>> {
+    sensors
         .iter()
         .filter(|c| {
             matches!(
@@ -631,12 +690,35 @@ fn primary_separation_m(sensors: &[coverage::CoverageSensor], s: &TruthSample) -
         })
         .filter(|c| c.plot_noise_m(s).is_some())
         .map(|c| c.site_ecef)
-        .collect();
+        .collect()
+}
+
+fn primary_separation_m(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
+    let sites = primary_sites(sensors, s);
     let mut widest: Option<f64> = None;
     for (i, a) in sites.iter().enumerate() {
         for b in &sites[i + 1..] {
             let d = (a - b).norm();
             widest = Some(widest.map_or(d, |w| w.max(d)));
+        }
+    }
+    widest
+}
+
+/// The widest angle (deg) at the true target between the lines of sight
+/// of two primary sensors covering it; `None` with fewer than two.
+fn primary_opposition_deg(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
+    let t = ecef_from_geodetic(&Geodetic {
+        lat_deg: s.lat_deg,
+        lon_deg: s.lon_deg,
+        alt_m: s.alt_m,
+    });
+    let sites = primary_sites(sensors, s);
+    let mut widest: Option<f64> = None;
+    for (i, a) in sites.iter().enumerate() {
+        for b in &sites[i + 1..] {
+            let deg = (a - t).angle(&(b - t)).to_degrees();
+            widest = Some(widest.map_or(deg, |w| w.max(deg)));
         }
     }
     widest
@@ -1304,6 +1386,45 @@ mod tests {
         let d = primary_separation_m(&sensors, &t).expect("two primaries");
         assert!((d - 100_000.0).abs() < 1_000.0, "{d}");
         assert_eq!(primary_separation_m(&sensors[..1], &t), None);
+    }
+
+    /// The opposition of the primaries covering a target: 180 deg less
+    /// twice the elevation (about 9 deg at 8 km height and 50 km) with the
+    /// target between two of them, a few degrees beside both.
+    #[test]
+    fn primary_opposition_is_the_widest_angle_at_the_target() {
+        use crate::model::SensorKind::Psr;
+        let psr = |id, lat| {
+            let mut c = coverage_sensor(id, lat, 10.0, 400.0);
+            c.kind = Psr;
+            c
+        };
+        let sensors = vec![psr("A", 49.55), psr("B", 50.45)];
+        let mut t = truth_line(0.0, 1, |_| false)[0];
+        (t.lat_deg, t.lon_deg, t.alt_m, t.transponder) = (50.0, 10.0, 8000.0, false);
+        let between = primary_opposition_deg(&sensors, &t).expect("two primaries");
+        assert!((between - 162.0).abs() < 1.5, "{between}");
+        t.lat_deg = 51.5;
+        let beside = primary_opposition_deg(&sensors, &t).expect("two primaries");
+        assert!(beside < 15.0, "{beside}");
+        assert_eq!(primary_opposition_deg(&sensors[..1], &t), None);
+    }
+
+    #[test]
+    fn sigma_bins_are_labelled_by_their_edges() {
+        let labels: Vec<String> = (0..=SIGMA_BINS_M.len()).map(sigma_bin_label).collect();
+        assert_eq!(
+            labels,
+            [
+                "0-150 m",
+                "150-300 m",
+                "300-600 m",
+                "600-1200 m",
+                "1200 m and more"
+            ]
+        );
+        assert_eq!(SIGMA_BINS_M.partition_point(|&e| e <= 150.0), 1);
+        assert_eq!(SIGMA_BINS_M.partition_point(|&e| e <= 149.9), 0);
     }
 
     /// Two targets, one inside both sensors' coverage and one inside only
