@@ -146,14 +146,12 @@ impl Tracker {
         sr.max(cp.range_m * sa) + clock
     }
 
-    pub(super) fn evaluate(&self, tr: &Track, cp: &CorrectedPlot) -> PairEval {
-        let info = &self.geo.sensors[cp.plot.sensor as usize];
-        let dt_s = (cp.time_ns - tr.time_ns) as f64 * 1e-9;
-        let pred = tr.imm.predict(dt_s, &self.params);
-        // The plot's own height (Mode C, a 3-D radar's elevation) is
-        // noise of this plot alone; the track's height is common to all its
-        // 2-D plots, the filter's consider parameter.
-        let (alt_m, var_noise, var_b) = match cp.plot.height_m {
+    /// The height a plot is placed at against this track, the plot's own
+    /// height variance and the track height's (the consider parameter's).
+    /// The plot's own height (Mode C, a 3-D radar's elevation) is noise of
+    /// this plot alone; the track's height is common to all its 2-D plots.
+    pub(super) fn pair_height(&self, tr: &Track, cp: &CorrectedPlot) -> (f64, f64, f64) {
+        match cp.plot.height_m {
             Some(h) => (
                 h,
                 self.cfg.altitude.mode_c_sigma_m * self.cfg.altitude.mode_c_sigma_m,
@@ -167,7 +165,14 @@ impl Tracker {
                     (x[0], 0.0, p[(0, 0)].max(0.0))
                 }
             },
-        };
+        }
+    }
+
+    pub(super) fn evaluate(&self, tr: &Track, cp: &CorrectedPlot) -> PairEval {
+        let info = &self.geo.sensors[cp.plot.sensor as usize];
+        let dt_s = (cp.time_ns - tr.time_ns) as f64 * 1e-9;
+        let pred = tr.imm.predict(dt_s, &self.params);
+        let (alt_m, var_noise, var_b) = self.pair_height(tr, cp);
         let alt_m = Self::feasible_alt(info, cp.range_m, alt_m);
         let xy = Vector2::new(pred.xc[0], pred.xc[1]);
         // d(polar)/d(height) at the predicted position: exactly minus H
