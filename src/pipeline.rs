@@ -303,13 +303,14 @@ pub fn run_replay(
     }
     let bias = bias_control(opts, &sensors)?;
     let threaded = opts.threads > 1;
-    // The bias control runs on its own thread (same results, see
-    // `bias::pipelined`) unless it applies track-specific corrections.
+    // The bias control runs on its own thread unless it applies
+    // track-specific corrections or the replay has one thread; inline it
+    // keeps the same one-tick schedule (same results, `bias::pipelined`).
     let pipelined = threaded
         && !(config.bias.feedback.track_correction_gain > 0.0
             && opts.bias.as_ref().is_some_and(|b| b.feedback));
-    // The store is decoded on a thread of its own (same stream, see
-    // `store::prefetch`).
+    // The store is decoded on a thread of its own with two threads (same
+    // stream, see `store::prefetch`).
     let plots: Box<dyn Iterator<Item = _>> = if threaded {
         Box::new(Prefetched::new(plots))
     } else {

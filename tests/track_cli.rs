@@ -63,6 +63,22 @@ fn radalign(args: &[&str]) -> std::process::Output {
     Command::new(BIN).args(args).output().unwrap()
 }
 
+/// The scenario recorded into `dir/rec.mcap` and ingested into
+/// `dir/store`; returns the store.
+fn ingested(sc: &Scenario, dir: &Path) -> std::path::PathBuf {
+    let rec = dir.join("rec.mcap");
+    write_mcap(sc, &rec);
+    let store = dir.join("store");
+    let o = radalign(&[
+        "ingest",
+        "--store",
+        store.to_str().unwrap(),
+        rec.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    store
+}
+
 fn run_json(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("run.json")).unwrap()).unwrap()
 }
@@ -71,16 +87,7 @@ fn run_json(dir: &Path) -> serde_json::Value {
 fn ingest_then_replay_twice_gives_identical_run_folders() {
     let sc = scenario();
     let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("rec.mcap");
-    write_mcap(&sc, &rec);
-    let store = dir.path().join("store");
-    let o = radalign(&[
-        "ingest",
-        "--store",
-        store.to_str().unwrap(),
-        rec.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let store = ingested(&sc, dir.path());
     let runs: Vec<_> = ["run1", "run2"]
         .iter()
         .map(|r| dir.path().join(r))
@@ -307,16 +314,7 @@ fn default_tables_are_the_tail_of_the_full_ones() {
         },
     );
     let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("rec.mcap");
-    write_mcap(&sc, &rec);
-    let store = dir.path().join("store");
-    let o = radalign(&[
-        "ingest",
-        "--store",
-        store.to_str().unwrap(),
-        rec.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let store = ingested(&sc, dir.path());
     let (tail, full) = (dir.path().join("tail"), dir.path().join("full"));
     for (out, extra) in [(&tail, None), (&full, Some("--tables"))] {
         let mut args = vec!["replay", "--quiet", "--store", store.to_str().unwrap()];
