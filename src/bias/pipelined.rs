@@ -80,6 +80,14 @@ fn snapshot<F: BiasFeedback>(inner: &F, sensors: usize) -> Vec<PlotCorrection> {
         .collect()
 }
 
+/// A sensor's entry of a snapshot; none for a sensor it does not know.
+fn of_sensor(snapshot: &[PlotCorrection], sensor: SensorIdx) -> PlotCorrection {
+    snapshot
+        .get(sensor as usize)
+        .copied()
+        .unwrap_or(PlotCorrection::NONE)
+}
+
 impl<F: BiasFeedback + Send + 'static> Pipelined<F> {
     /// Moves `inner` onto a new thread. `sensors` is the number of sensors
     /// whose corrections the replay will ask for. A feedback that answers
@@ -184,10 +192,7 @@ impl<F: BiasFeedback + Send + 'static> Pipelined<F> {
 
 impl<F: BiasFeedback + Send + 'static> BiasFeedback for Pipelined<F> {
     fn correction(&self, sensor: SensorIdx) -> PlotCorrection {
-        self.corrections
-            .get(sensor as usize)
-            .copied()
-            .unwrap_or(PlotCorrection::NONE)
+        of_sensor(&self.corrections, sensor)
     }
 
     fn observe(&mut self, obs: &Observation) {
@@ -239,10 +244,7 @@ impl<F: BiasFeedback> Lagged<F> {
 
 impl<F: BiasFeedback> BiasFeedback for Lagged<F> {
     fn correction(&self, sensor: SensorIdx) -> PlotCorrection {
-        self.in_force
-            .get(sensor as usize)
-            .copied()
-            .unwrap_or(PlotCorrection::NONE)
+        of_sensor(&self.in_force, sensor)
     }
 
     fn observe(&mut self, obs: &Observation) {

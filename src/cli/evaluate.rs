@@ -35,20 +35,15 @@ pub(crate) struct Args {
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<i32> {
+    let run = radalign::run_folder::read_run_json(&args.run)?;
     // A truth metric over the run's tail alone would pass for the night's.
-    radalign::run_folder::read_run_json(&args.run)?.require_full_tables(&args.run, "evaluate")?;
-    let run_json = args.run.join("run.json");
-    let text = std::fs::read_to_string(&run_json)
-        .with_context(|| format!("cannot read {}", run_json.display()))?;
-    let run: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not valid JSON", run_json.display()))?;
-    let centre = run
-        .get("system_plane")
-        .and_then(|p| Some((p.get("lat_deg")?.as_f64()?, p.get("lon_deg")?.as_f64()?)));
+    run.require_full_tables(&args.run, "evaluate")?;
+    let centre = run.system_plane.map(|p| (p.lat_deg, p.lon_deg));
     let defaults = EvalConfig::default();
     // The manoeuvre flag is the tracker's: its threshold from the run.
     let maneuver_threshold = run
-        .pointer("/config/tracker/maneuver_threshold")
+        .config
+        .pointer("/tracker/maneuver_threshold")
         .and_then(|v| v.as_f64())
         .unwrap_or(defaults.maneuver_threshold);
     let truth_json = match args.truth_json {

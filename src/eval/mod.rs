@@ -672,9 +672,6 @@ fn sigma_bin_label(bin: usize) -> String {
     }
 }
 
-/// The widest distance between two sensors with a primary channel (psr,
-/// cmb) that cover the truth sample: the best baseline a geometric height
-/// can have had. `None` unless two do.
 /// The primary (psr, cmb) sites covering the target at `s`.
 fn primary_sites(
     sensors: &[coverage::CoverageSensor],
@@ -693,16 +690,27 @@ fn primary_sites(
         .collect()
 }
 
-fn primary_separation_m(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
-    let sites = primary_sites(sensors, s);
+/// The largest `measure` over the pairs of `sites`; `None` with fewer than
+/// two.
+fn widest_pair(
+    sites: &[nalgebra::Vector3<f64>],
+    measure: impl Fn(&nalgebra::Vector3<f64>, &nalgebra::Vector3<f64>) -> f64,
+) -> Option<f64> {
     let mut widest: Option<f64> = None;
     for (i, a) in sites.iter().enumerate() {
         for b in &sites[i + 1..] {
-            let d = (a - b).norm();
-            widest = Some(widest.map_or(d, |w| w.max(d)));
+            let m = measure(a, b);
+            widest = Some(widest.map_or(m, |w| w.max(m)));
         }
     }
     widest
+}
+
+/// The widest distance between two sensors with a primary channel (psr,
+/// cmb) that cover the truth sample: the best baseline a geometric height
+/// can have had. `None` unless two do.
+fn primary_separation_m(sensors: &[coverage::CoverageSensor], s: &TruthSample) -> Option<f64> {
+    widest_pair(&primary_sites(sensors, s), |a, b| (a - b).norm())
 }
 
 /// The widest angle (deg) at the true target between the lines of sight
@@ -713,15 +721,9 @@ fn primary_opposition_deg(sensors: &[coverage::CoverageSensor], s: &TruthSample)
         lon_deg: s.lon_deg,
         alt_m: s.alt_m,
     });
-    let sites = primary_sites(sensors, s);
-    let mut widest: Option<f64> = None;
-    for (i, a) in sites.iter().enumerate() {
-        for b in &sites[i + 1..] {
-            let deg = (a - t).angle(&(b - t)).to_degrees();
-            widest = Some(widest.map_or(deg, |w| w.max(deg)));
-        }
-    }
-    widest
+    widest_pair(&primary_sites(sensors, s), |a, b| {
+        (a - t).angle(&(b - t)).to_degrees()
+    })
 }
 
 /// Summed height errors as the report gives them.

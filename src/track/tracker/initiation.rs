@@ -158,12 +158,7 @@ impl Tracker {
             let summary = ConfirmedSummary::of(&self.tracks[&id], None);
             self.confirmed.insert(id, summary);
         }
-        // The row's geodetic position costs; a sink keeping only a tail
-        // drops most rows.
-        if out.sink.keeps(cp.time_ns) {
-            let row = self.track_row(id, cp);
-            out.sink.track(&row)?;
-        }
+        self.emit_track_row(id, cp, out)?;
         let assoc = cp.association(Some(id), outcome, None);
         if confirmed {
             self.emit_assoc(assoc, out)?;

@@ -88,12 +88,7 @@ impl Tracker {
         let (newly_confirmed, confirmed) = self.settle_confirmation(id, cp.time_ns, would_confirm);
         out.feedback
             .observe(&self.bias_observation(id, cp, ev, &dev, confirmed));
-        // The row's geodetic position costs; a sink keeping only a tail
-        // drops most rows.
-        if out.sink.keeps(cp.time_ns) {
-            let row = self.track_row(id, cp);
-            out.sink.track(&row)?;
-        }
+        self.emit_track_row(id, cp, out)?;
         let assoc = cp.association(Some(id), Outcome::Associated, Some(ev.d2));
         let resid = residual_row(id, cp, ev, &dev);
         self.emit_update_rows(id, assoc, resid, newly_confirmed, confirmed, out)?;
@@ -349,6 +344,21 @@ impl Tracker {
             let tr = self.tracks.get_mut(&id).expect("live");
             tr.pending_assoc.push(assoc);
             tr.pending_resid.push(resid);
+        }
+        Ok(())
+    }
+
+    /// The track's row after `cp`, built only where the sink keeps it: the
+    /// row's geodetic position costs, and a sink keeping only a tail drops
+    /// most rows.
+    pub(super) fn emit_track_row(
+        &self,
+        id: u64,
+        cp: &CorrectedPlot,
+        out: &mut Outputs<'_>,
+    ) -> Result<(), SinkError> {
+        if out.sink.keeps(cp.time_ns) {
+            out.sink.track(&self.track_row(id, cp))?;
         }
         Ok(())
     }
